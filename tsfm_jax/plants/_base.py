@@ -1,0 +1,59 @@
+"""The interface every plant implements (PAPER_NOTES sections 1, 8, 9)."""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float
+
+from .._types import Disturbance, Input, Memberships, Output, State
+from ..fuzzy import TSModel
+
+
+class AbstractPlant(eqx.Module):
+    """A nonlinear plant x' = A(x) x + B1(x) (u + g(x)) + B2 w, z = C x + D u (eq. (1)),
+    with the sector-nonlinearity T-S model that is exact on a region.
+
+    Physical parameters are array leaves, so a batch of load cases is a plant PyTree
+    with a leading batch axis on those leaves (vmap over it). Sector bounds are static.
+    """
+
+    @abc.abstractmethod
+    def vector_field(self, t: Float[Array, ""], x: State, u: Input) -> State:
+        """Nonlinear dynamics with the plant's own disturbance w(t, x) and actuator term."""
+
+    @abc.abstractmethod
+    def disturbance(self, t: Float[Array, ""], x: State) -> Disturbance:
+        """The disturbance input w(t, x) of the example."""
+
+    @abc.abstractmethod
+    def actuator_term(self, x: State) -> Input:
+        """The matched term g(x) (fbar in eq. (1)); the sliding gain rho must bound it."""
+
+    @abc.abstractmethod
+    def outputs(self, x: State, u: Input) -> Output:
+        """All performance outputs z = C x + D u of the example (every channel's rows)."""
+
+    @abc.abstractmethod
+    def memberships(self, x: State) -> Memberships:
+        """h(mu) of the T-S model (eqs. (4)-(5)), with premises taken from this plant."""
+
+    @abc.abstractmethod
+    def in_region(self, x: State) -> Bool[Array, ""]:
+        """True where the T-S model equals the nonlinear plant (the sector region)."""
+
+    @abc.abstractmethod
+    def ts_model(self) -> TSModel:
+        """The stacked rule matrices and the performance channels."""
+
+    @abc.abstractmethod
+    def initial_state(self) -> State:
+        """The default initial state of the example."""
+
+    def rho_bound(self, x: State, S: Float[Array, "r m n"]) -> Float[Array, ""]:
+        """max_i ||S_i B1_i g(x)||: the smallest sliding gain Lemma 1 admits at x."""
+        B1 = self.ts_model().B1
+        v = jnp.einsum("rmn,rnk,k->rm", S, B1, self.actuator_term(x))
+        return jnp.max(jnp.linalg.norm(v, axis=-1))

@@ -1,0 +1,210 @@
+"""Example 2: the half-car active suspension (eqs. (83)-(84); PAPER_NOTES section 9).
+
+States: x1, x2 front/rear suspension deflection; x3, x4 front/rear tire deflection;
+x5, x6 front/rear body vertical velocity; x7, x8 front/rear wheel vertical velocity.
+w = (zrf', zrr'), u = (uf, ur). With a1 = 1/ms + l1^2/I, a2 = 1/ms - l1 l2/I,
+a3 = 1/ms + l2^2/I:
+
+    x1' = x5 - x7                x2' = x6 - x8
+    x3' = x7 - zrf'              x4' = x8 - zrr'
+    x5' = a1 Ff + a2 Fr          x6' = a2 Ff + a3 Fr
+    x7' = (-Ff - ktf x3)/muf     x8' = (-Fr - ktr x4)/mur
+    Ff = -ksf x1 - csf (x5 - x7) + uf,   Fr = -ksr x2 - csr (x6 - x8) + ur
+
+(each row equals the notes' expanded form). Outputs z, in this order:
+0 heave acceleration (Ff + Fr)/ms, 1 pitch acceleration (-l1 Ff + l2 Fr)/I  -> channel "ride";
+2, 3 strokes x1/smax, x2/smax; 4, 5 tire loads ktf x3/Fsf, ktr x4/Fsr; 6, 7 forces uf/umax,
+ur/umax -> channel "constraint" (each |.| <= 1 is the constraint of ref. [30]).
+
+Table 1 is missing from the paper; the values are ref. [30]'s (PAPER_NOTES section 9).
+Chosen here (the paper is silent): the force limit umax = 2000 N; the static wheel
+loads Fsf = (ms0 l2/(l1+l2) + muf0) g0, Fsr = (ms0 l1/(l1+l2) + mur0) g0 at the NOMINAL
+masses in the design channel (a fixed normalization; metrics use the true masses);
+actuator term g(x) = (0.5 x1, 0.5 x1) as printed in the paper.
+
+T-S model: premises mu = (1/ms, 1/muf, 1/mur); A(mu), B1(mu), D(mu) are affine in each
+premise, so the 8 vertex rules are exact on the whole mass box. Rule order is the
+paper's: M1N1O1, M1N2O1, M2N1O1, M2N2O1, M2N2O2, M2N1O2, M1N2O2, M1N1O2, where index 1
+is the vertex with the upper value of the premise (the LIGHT mass: M1 = (1/ms -
+1/759)/(1/621 - 1/759)) and index 2 the lower one.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ..fuzzy import Channel, TSModel, normalized_memberships, sector_weights
+from ._base import AbstractPlant
+from .road import bump_velocity
+
+#: the paper's rule order; entry 1 = upper premise value (light mass), 0 = lower value
+_PAPER_ORDER = ("M1N1O1", "M1N2O1", "M2N1O1", "M2N2O1", "M2N2O2", "M2N1O2", "M1N2O2", "M1N1O2")
+RULES = np.array([[1 if s[k] == "1" else 0 for k in (1, 3, 5)] for s in _PAPER_ORDER])
+
+MS_BOX = (621.0, 759.0)
+MUF_BOX = (39.6, 40.4)
+MUR_BOX = (44.55, 45.45)
+GRAVITY = 9.81
+
+CHANNELS = (
+    Channel("ride", (0, 1), (0, 1), "heave and pitch acceleration (m/s^2, rad/s^2)"),
+    Channel("constraint", (2, 3, 4, 5, 6, 7), (0, 1),
+            "strokes / 0.1 m, tire loads / static loads, forces / 2000 N"),
+)
+
+
+class HalfCar(AbstractPlant):
+    """Example 2 plant. Masses and stiffnesses are leaves (vmap over load cases)."""
+
+    ms: float | jnp.ndarray = 690.0
+    muf: float | jnp.ndarray = 40.0
+    mur: float | jnp.ndarray = 45.0
+    inertia: float | jnp.ndarray = 1222.0
+    ksf: float | jnp.ndarray = 18000.0
+    ksr: float | jnp.ndarray = 22000.0
+    ktf: float | jnp.ndarray = 200000.0
+    ktr: float | jnp.ndarray = 200000.0
+    csf: float | jnp.ndarray = 1000.0
+    csr: float | jnp.ndarray = 1000.0
+    l1: float | jnp.ndarray = 1.3
+    l2: float | jnp.ndarray = 1.5
+    fault_gain: float | jnp.ndarray = 0.5
+    bump_height: float | jnp.ndarray = 0.1
+    bump_length: float | jnp.ndarray = 2.5
+    speed: float | jnp.ndarray = 20.0 / 3.6
+    stroke_max: float = eqx.field(static=True, default=0.1)
+    force_max: float = eqx.field(static=True, default=2000.0)
+    ms_box: tuple[float, float] = eqx.field(static=True, default=MS_BOX)
+    muf_box: tuple[float, float] = eqx.field(static=True, default=MUF_BOX)
+    mur_box: tuple[float, float] = eqx.field(static=True, default=MUR_BOX)
+    nominal: tuple[float, float, float] = eqx.field(static=True, default=(690.0, 40.0, 45.0))
+
+    def __check_init__(self):
+        for name in ("ms_box", "muf_box", "mur_box"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo < hi:
+                raise ValueError(f"HalfCar: {name} must be (lo, hi) with 0 < lo < hi, got {(lo, hi)}")
+
+    # matrices as functions of the premises (1/ms, 1/muf, 1/mur) -----------------------------
+    def _matrices(self, ims, imuf, imur):
+        I, l1, l2 = self.inertia, self.l1, self.l2
+        ksf, ksr, ktf, ktr, csf, csr = self.ksf, self.ksr, self.ktf, self.ktr, self.csf, self.csr
+        a1 = ims + l1**2 / I
+        a2 = ims - l1 * l2 / I
+        a3 = ims + l2**2 / I
+        # forces in terms of x: Ff = kf . x + uf, Fr = kr . x + ur
+        kf = jnp.array([-ksf, 0.0, 0.0, 0.0, -csf, 0.0, csf, 0.0])
+        kr = jnp.array([0.0, -ksr, 0.0, 0.0, 0.0, -csr, 0.0, csr])
+        e = jnp.eye(8)
+        A = jnp.stack([
+            e[4] - e[6],
+            e[5] - e[7],
+            e[6],
+            e[7],
+            a1 * kf + a2 * kr,
+            a2 * kf + a3 * kr,
+            (-kf - ktf * e[2]) * imuf,
+            (-kr - ktr * e[3]) * imur,
+        ])
+        B1 = jnp.array([
+            [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0],
+            [a1, a2], [a2, a3], [-imuf, 0.0], [0.0, -imur],
+        ])
+        B1 = B1 * jnp.ones_like(ims * 1.0)
+        B2 = jnp.zeros((8, 2)).at[2, 0].set(-1.0).at[3, 1].set(-1.0)
+        ms0, muf0, mur0 = self.nominal
+        fsf = (ms0 * l2 / (l1 + l2) + muf0) * GRAVITY
+        fsr = (ms0 * l1 / (l1 + l2) + mur0) * GRAVITY
+        C = jnp.stack([
+            (kf + kr) * ims,
+            (-l1 * kf + l2 * kr) / I,
+            e[0] / self.stroke_max,
+            e[1] / self.stroke_max,
+            ktf * e[2] / fsf,
+            ktr * e[3] / fsr,
+            jnp.zeros(8),
+            jnp.zeros(8),
+        ])
+        D = jnp.array([
+            [ims, ims],
+            [-l1 / I, l2 / I],
+            [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0],
+            [1.0 / self.force_max, 0.0],
+            [0.0, 1.0 / self.force_max],
+        ]) * jnp.ones_like(ims * 1.0)
+        return A, B1, B2, C, D
+
+    def _true(self):
+        return self._matrices(1.0 / self.ms, 1.0 / self.muf, 1.0 / self.mur)
+
+    # the nonlinear plant --------------------------------------------------------------------
+    def road_velocity(self, t):
+        """(zrf', zrr'): one bump, the rear wheel delayed by (l1 + l2)/V."""
+        kw = dict(height=self.bump_height, length=self.bump_length, speed=self.speed)
+        delay = (self.l1 + self.l2) / self.speed
+        return jnp.stack([bump_velocity(t, **kw), bump_velocity(t - delay, **kw)])
+
+    def disturbance(self, t, x):
+        return self.road_velocity(t)
+
+    def actuator_term(self, x):
+        return self.fault_gain * jnp.stack([x[0], x[0]])
+
+    def vector_field(self, t, x, u):
+        A, B1, B2, _, _ = self._true()
+        return A @ x + B1 @ (u + self.actuator_term(x)) + B2 @ self.disturbance(t, x)
+
+    def outputs(self, x, u):
+        """z at the true masses; the tire-load rows use the true static loads."""
+        _, _, _, C, D = self._true()
+        z = C @ x + D @ u
+        ms0, muf0, mur0 = self.nominal
+        l1, l2 = self.l1, self.l2
+        scale_f = (ms0 * l2 / (l1 + l2) + muf0) / (self.ms * l2 / (l1 + l2) + self.muf)
+        scale_r = (ms0 * l1 / (l1 + l2) + mur0) / (self.ms * l1 / (l1 + l2) + self.mur)
+        return z.at[4].multiply(scale_f).at[5].multiply(scale_r)
+
+    # the T-S model ----------------------------------------------------------------------------
+    def premises(self, x=None):
+        return jnp.stack([1.0 / self.ms, 1.0 / self.muf, 1.0 / self.mur])
+
+    def _premise_bounds(self):
+        return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (self.ms_box, self.muf_box, self.mur_box))
+
+    def memberships(self, x=None):
+        th = self.premises()
+        w = jnp.stack([sector_weights(th[k], lo, hi)
+                       for k, (lo, hi) in enumerate(self._premise_bounds())])
+        return normalized_memberships(w, jnp.asarray(RULES))
+
+    def in_region(self, x=None):
+        ok = jnp.array(True)
+        for v, (lo, hi) in zip((self.ms, self.muf, self.mur),
+                               (self.ms_box, self.muf_box, self.mur_box), strict=True):
+            ok = ok & (v >= lo) & (v <= hi)
+        return ok
+
+    def ts_model(self):
+        bounds = self._premise_bounds()
+        mats = [self._matrices(*(bounds[k][idx] for k, idx in enumerate(rule))) for rule in RULES]
+        A, B1, B2, C, D = (jnp.stack(ms) for ms in zip(*mats, strict=True))
+        return TSModel(
+            A=A, B1=B1, B2=B2, C=C, D=D,
+            channels=CHANNELS,
+            state_names=("x1 front stroke", "x2 rear stroke", "x3 front tire", "x4 rear tire",
+                         "x5 front body vel", "x6 rear body vel", "x7 front wheel vel",
+                         "x8 rear wheel vel"),
+            output_names=("heave acc", "pitch acc", "front stroke ratio", "rear stroke ratio",
+                          "front tire load ratio", "rear tire load ratio",
+                          "front force ratio", "rear force ratio"),
+        )
+
+    def initial_state(self):
+        return jnp.zeros(8)
+
+
+def ts_model(**kwargs) -> TSModel:
+    """The 8-rule T-S model of Example 2 (keyword arguments go to `HalfCar`)."""
+    return HalfCar(**kwargs).ts_model()

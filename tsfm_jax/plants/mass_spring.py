@@ -1,0 +1,134 @@
+"""Example 1: the two-mass spring system (eq. (82); PAPER_NOTES section 8).
+
+States X1 = x1 - x2, X2 = X1', X3 = x2, X4 = X3':
+
+    X1' = X2
+    X2' = -(k + ka^2 X1^2) X1 - c X2 + u + g(X) - w
+    X3' = X4
+    X4' = (k + ka^2 X1^2) X1 + c X2 - (k + ka^2 X3^2) X3 - c X4 - w
+
+g(X) = 0.1 X1 (actuator term), w = 0.01 sin(pi X1) if 0 <= X1 <= 0.1 else 0,
+z1 = X1, z2 = X3.
+
+The paper gives neither k, ka, c, the masses nor the sector region. Chosen here, in this
+one place, and overridable as constructor arguments:
+- unit masses (eq. (82) has none), k = 1 N/m, ka = 1 (with k = 1 the readings
+  "-k - ka^2 X1^2" and "-k (1 + a^2 X1^2)" of the garbled print coincide), c = 0.5 N s/m
+  (light damping: the passive system is stable but lightly damped, so control matters);
+- sector region |X1| <= 1, |X3| <= 1 (ten times the 0.1 m the disturbance acts on), so
+  theta1 = X1^2 in [0, 1] and theta2 = X3^2 in [0, 1]: 4 rules;
+- initial state X(0) = (0.2, 0, 0.1, 0).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ..fuzzy import Channel, TSModel, normalized_memberships, sector_weights
+from ._base import AbstractPlant
+
+#: rule i uses (theta1 vertex, theta2 vertex); 0 = lower bound, 1 = upper bound
+RULES = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
+
+CHANNELS = (
+    Channel("z", (0, 1), (0,), "z = (X1, X3): the paper's one-channel design"),
+    Channel("z1", (0,), (0,), "z1 = X1"),
+    Channel("z2", (1,), (0,), "z2 = X3"),
+)
+
+
+class MassSpring(AbstractPlant):
+    """Example 1 plant. Physical parameters are leaves; sector bounds are static."""
+
+    k: float | jnp.ndarray = 1.0
+    ka: float | jnp.ndarray = 1.0
+    c: float | jnp.ndarray = 0.5
+    fault_gain: float | jnp.ndarray = 0.1
+    w_amplitude: float | jnp.ndarray = 0.01
+    X1_bound: float = eqx.field(static=True, default=1.0)
+    X3_bound: float = eqx.field(static=True, default=1.0)
+
+    def __check_init__(self):
+        if not (self.X1_bound > 0 and self.X3_bound > 0):
+            raise ValueError(f"MassSpring: X1_bound and X3_bound must be > 0, got "
+                             f"{self.X1_bound}, {self.X3_bound}")
+
+    # the nonlinear plant ------------------------------------------------------------------
+    def _A(self, th1, th2):
+        k, ka2, c = self.k, self.ka**2, self.c
+        z = jnp.zeros_like(th1 * 1.0)
+        s1 = k + ka2 * th1
+        s3 = k + ka2 * th2
+        return jnp.array([
+            [z, z + 1.0, z, z],
+            [-s1, z - c, z, z],
+            [z, z, z, z + 1.0],
+            [s1, z + c, -s3, z - c],
+        ])
+
+    @property
+    def B1(self):
+        return jnp.array([[0.0], [1.0], [0.0], [0.0]])
+
+    @property
+    def B2(self):
+        return jnp.array([[0.0], [-1.0], [0.0], [-1.0]])
+
+    @property
+    def Cz(self):
+        return jnp.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+
+    def disturbance(self, t, x):
+        X1 = x[0]
+        active = (X1 >= 0.0) & (X1 <= 0.1)
+        return jnp.where(active, self.w_amplitude * jnp.sin(jnp.pi * X1), 0.0)[None]
+
+    def actuator_term(self, x):
+        return (self.fault_gain * x[0])[None]
+
+    def vector_field(self, t, x, u):
+        A = self._A(x[0] ** 2, x[2] ** 2)
+        return A @ x + self.B1 @ (u + self.actuator_term(x)) + self.B2 @ self.disturbance(t, x)
+
+    def outputs(self, x, u):
+        return self.Cz @ x
+
+    # the T-S model ------------------------------------------------------------------------
+    def premises(self, x):
+        return jnp.stack([x[0] ** 2, x[2] ** 2])
+
+    def memberships(self, x):
+        th = self.premises(x)
+        w = jnp.stack([
+            sector_weights(th[0], 0.0, self.X1_bound**2),
+            sector_weights(th[1], 0.0, self.X3_bound**2),
+        ])
+        return normalized_memberships(w, jnp.asarray(RULES))
+
+    def in_region(self, x):
+        return (jnp.abs(x[0]) <= self.X1_bound) & (jnp.abs(x[2]) <= self.X3_bound)
+
+    def ts_model(self):
+        bounds = (jnp.array([0.0, self.X1_bound**2]), jnp.array([0.0, self.X3_bound**2]))
+        A = jnp.stack([self._A(bounds[0][a], bounds[1][b]) for a, b in RULES])
+        r = len(RULES)
+        return TSModel(
+            A=A,
+            B1=jnp.broadcast_to(self.B1, (r, 4, 1)),
+            B2=jnp.broadcast_to(self.B2, (r, 4, 1)),
+            C=jnp.broadcast_to(self.Cz, (r, 2, 4)),
+            D=jnp.zeros((r, 2, 1)),
+            channels=CHANNELS,
+            state_names=("X1", "X2", "X3", "X4"),
+            output_names=("z1 = X1", "z2 = X3"),
+        )
+
+    def initial_state(self):
+        return jnp.array([0.2, 0.0, 0.1, 0.0])
+
+
+def ts_model(**kwargs) -> TSModel:
+    """The 4-rule T-S model of Example 1 (keyword arguments go to `MassSpring`)."""
+    return MassSpring(**kwargs).ts_model()
