@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
@@ -57,3 +58,23 @@ class AbstractPlant(eqx.Module):
         B1 = self.ts_model().B1
         v = jnp.einsum("rmn,rnk,k->rm", S, B1, self.actuator_term(x))
         return jnp.max(jnp.linalg.norm(v, axis=-1))
+
+
+def as_batch(plant: AbstractPlant, n: int | None = None) -> AbstractPlant:
+    """Broadcast every parameter leaf of `plant` to a leading batch axis of length n.
+
+    `HalfCar(ms=jnp.linspace(621, 759, 5))` has one batched leaf and scalar others;
+    `as_batch` of it has all leaves of shape (5,), so `jax.vmap(f)(batch)` maps over load
+    cases. n defaults to the length of the batched leaves (which must agree).
+    """
+    leaves = [x for x in jax.tree_util.tree_leaves(plant) if eqx.is_array_like(x)]
+    lengths = {int(jnp.shape(x)[0]) for x in leaves if jnp.ndim(x) >= 1}
+    if n is None:
+        if len(lengths) > 1:
+            raise ValueError(f"as_batch: parameter leaves have different batch lengths {sorted(lengths)}")
+        n = lengths.pop() if lengths else 1
+    elif lengths - {n}:
+        raise ValueError(f"as_batch: n={n} but parameter leaves have batch lengths {sorted(lengths)}")
+    return jax.tree_util.tree_map(
+        lambda x: jnp.broadcast_to(jnp.asarray(x, dtype=float), (n,)) if eqx.is_array_like(x) else x, plant
+    )
