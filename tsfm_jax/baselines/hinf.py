@@ -1,0 +1,146 @@
+"""Ref. [30]'s gain design, reconstructed: a PDC state feedback from an H-infinity LMI.
+
+The paper compares against ref. [30] (Li, Yu, Hilton, Liu, IEEE TIE 60(8), 2013), which
+designs T-S fuzzy gains u = sum h_j K_j x from a bounded-real-lemma LMI and adds an
+(integral-type, adaptive) sliding mode term. The paper gives neither [30]'s matrices nor
+its LMIs, so this is a RECONSTRUCTION: the textbook PDC H-infinity synthesis with a
+common Lyapunov matrix (X > 0, Y_j = K_j X) and Tanaka's relaxation
+
+    Phi_ii < 0,  Phi_ij + Phi_ji < 0 (i < j),
+    Phi_ij = [[He(A_i X + B1_i Y_j), B2_i, (C_i X + D_i Y_j)'],
+              [B2_i', -g I, 0], [C_i X + D_i Y_j, 0, -g I]],
+
+which certifies ||T_wz||_inf < g for every membership. Channels: minimize g on the
+objective channel, with other channels' H-infinity gains bounded. NumPy + cvxpy only.
+The returned g is re-checked a posteriori with a Hamiltonian bisection on the blended loop
+at every rule vertex and at random memberships (the relaxation certifies blends, not cross
+pairs).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from ..design._errors import DesignError
+from ..design._system import as_system, check_channels
+from ..design.scaling import compute_scaling
+
+
+@dataclasses.dataclass(frozen=True)
+class HinfDesign:
+    """K (r,m,n) PDC gains; g: channel -> certified H-infinity bound (NOT squared);
+    `worst`: channel -> the largest H-infinity norm, checked a posteriori, of the blended
+    closed loop at every rule vertex and at random memberships (infinite if one is not
+    Hurwitz); `verified` only if every worst <= g (1e-6 relative)."""
+
+    K: np.ndarray
+    g: dict[str, float]
+    worst: dict[str, float]
+    verified: bool
+    status: str
+    seconds: float
+
+
+def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> float:
+    """||C (sI - A)^-1 B||_inf for Hurwitz A (no feedthrough), by Hamiltonian bisection
+    (Boyd-Balakrishnan-Kabamba): g > norm iff the Hamiltonian has no imaginary eigenvalue."""
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        return float("inf")
+    w = np.logspace(-3, 4, 200)
+    n = A.shape[0]
+    lo = max(np.linalg.norm(C @ np.linalg.solve(1j * wk * np.eye(n) - A, B), 2) for wk in w)
+    lo = max(lo, np.linalg.norm(C @ np.linalg.solve(-A, B), 2))
+    hi = 2.0 * lo + 1e-12
+
+    def has_imag(g):
+        H = np.block([[A, B @ B.T / g**2], [-C.T @ C, -A.T]])
+        ev = np.linalg.eigvals(H)
+        return bool(np.any(np.abs(ev.real) < 1e-8 * max(1.0, np.abs(ev).max())))
+
+    while has_imag(hi):
+        lo, hi = hi, 2.0 * hi
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        if has_imag(mid):
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
+             solver: str = "clarabel", scaling="auto", n_check: int = 64) -> HinfDesign:
+    """Minimize the H-infinity bound of channel `objective` with `bounds` (channel ->
+    H-infinity level) on the others. Raises `DesignError` when infeasible."""
+    sys = as_system(model)
+    channels, bounds = check_channels(sys, (objective,), bounds or {})
+    if solver not in ("clarabel", "scs"):
+        raise ValueError(f"solver: expected 'clarabel' or 'scs', got {solver!r}")
+    sc = compute_scaling(sys, scaling)
+    s = sc.apply(sys)
+    r, n, m = s.r, s.n, s.m
+    t0 = time.perf_counter()
+    X = cp.Variable((n, n), symmetric=True)
+    Y = [cp.Variable((m, n)) for _ in range(r)]
+    g = {name: cp.Variable(nonneg=True) for name in channels}
+    cons = [X >> 1e-6 * np.eye(n)]
+    names = list(channels) + [b for b in bounds if b not in channels]
+    for name in names:
+        B2, C, D = s.channel(name)
+        gam = g[name] if name in g else float(bounds[name])
+        p, q = B2.shape[2], C.shape[1]
+
+        def phi(i, j, B2=B2, C=C, D=D, gam=gam, p=p, q=q):
+            AXB = s.A[i] @ X + s.B1[i] @ Y[j]
+            CD = C[i] @ X + D[i] @ Y[j]
+            return cp.bmat([
+                [AXB + AXB.T, B2[i], CD.T],
+                [B2[i].T, -gam * np.eye(p), np.zeros((p, q))],
+                [CD, np.zeros((q, p)), -gam * np.eye(q)],
+            ])
+
+        size = n + p + q
+        for i in range(r):
+            for j in range(i, r):
+                M = phi(i, i) if i == j else phi(i, j) + phi(j, i)
+                M = 0.5 * (M + M.T)
+                cons.append(M << -1e-7 * np.eye(size))
+        if name in bounds and name in g:
+            cons.append(g[name] <= float(bounds[name]))
+    prob = cp.Problem(cp.Minimize(g[objective]), cons)
+    try:
+        prob.solve(solver=cp.CLARABEL if solver == "clarabel" else cp.SCS)
+    except cp.SolverError as e:
+        raise DesignError(f"H-infinity PDC design: solver {solver} failed: {e}", "solver_error",
+                          f"minimize channel {objective}") from None
+    if prob.status not in cp.settings.SOLUTION_PRESENT:
+        spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
+        raise DesignError(f"H-infinity PDC design {prob.status}: {spec}", prob.status, spec)
+    Xv = X.value
+    Ks = np.stack([Yj.value @ np.linalg.inv(Xv) for Yj in Y])
+    K = Ks * sc.tu[None, :, None] / sc.t[None, None, :]
+    gv = {k: float(v.value) for k, v in g.items()}
+    gv.update({k: float(v) for k, v in bounds.items() if k not in gv})
+    # Tanaka's relaxation certifies the blended loop sum_ij h_i h_j (.)_ij, not each cross
+    # pair, so the check is on blended loops: every rule vertex plus random memberships.
+    rng = np.random.default_rng(0)
+    hs = np.vstack([np.eye(r), rng.dirichlet(np.ones(r), size=n_check)])
+    worst, ok = {}, True
+    for name in names:
+        B2, C, D = sys.channel(name)
+        w = 0.0
+        for h in hs:
+            Kh = np.einsum("r,rmn->mn", h, K)
+            Acl = np.einsum("r,rij->ij", h, sys.A) + np.einsum("r,rij->ij", h, sys.B1) @ Kh
+            Ccl = np.einsum("r,rij->ij", h, C) + np.einsum("r,rij->ij", h, D) @ Kh
+            w = max(w, hinf_norm(Acl, np.einsum("r,rij->ij", h, B2), Ccl))
+        worst[name] = w
+        ok = ok and w <= gv[name] * (1 + 1e-6)
+    return HinfDesign(K=K, g=gv, worst=worst, verified=bool(ok), status=prob.status,
+                      seconds=time.perf_counter() - t0)
+
+

@@ -1,0 +1,269 @@
+"""A-posteriori certificates on returned numbers, and the analysis LMI for fixed gains.
+
+Tolerances (documented once, here):
+- LMI blocks: the definiteness margin (lmi.definiteness_margin, an exact power-of-two
+  congruence of the unscaled block) must be > 0.
+- H2: every frozen closed loop must be Hurwitz and its squared H2 norm (controllability
+  Gramian from scipy.linalg.solve_continuous_lyapunov, on an exact power-of-two balancing
+  of A_cl) must satisfy h2sq <= gamma * (1 + H2_RTOL), H2_RTOL = 1e-6 (well above the
+  Lyapunov solve's rounding, well below any design-relevant difference).
+- Lemma 3: the m smallest singular values of A_j + B1_j K_j - lam I, relative to
+  max(||.||_2, 1), are <= LAM_RTOL = 1e-7 and the (m+1)-th is not.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg
+
+from . import lmi
+from ._errors import DesignError
+from ._system import System, as_system, check_lam
+from .eigenstructure import lam_multiplicity
+from .h2 import _FAIL, _SOLVERS, SOLVER_OPTIONS, solver_name
+from .scaling import compute_scaling
+
+H2_RTOL = 1e-6
+LAM_RTOL = 1e-7
+
+
+def h2_squared(Acl, B2, Ccl) -> float:
+    """Squared H2 norm of (Acl "n n", B2 "n p", Ccl "q n") (no feedthrough); inf if Acl is
+    not Hurwitz. trace(Ccl Wc Ccl') with Acl Wc + Wc Acl' + B2 B2' = 0."""
+    if np.max(np.linalg.eigvals(Acl).real) >= 0:
+        return float("inf")
+    _, (sc, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
+    Ab = Acl / sc[:, None] * sc[None, :]
+    Bb = B2 / sc[:, None]
+    Cb = Ccl * sc[None, :]
+    W = scipy.linalg.solve_continuous_lyapunov(Ab, -Bb @ Bb.T)
+    return float(np.trace(Cb @ W @ Cb.T))
+
+
+def membership_grid(r: int, n_random: int = 32, seed: int = 0) -> np.ndarray:
+    """Frozen memberships h "k r" for the blended check: the r vertices, all pairwise
+    midpoints, the centroid and `n_random` Dirichlet(1) samples (fixed seed)."""
+    pts = [np.eye(r)[i] for i in range(r)]
+    for i in range(r):
+        for j in range(i + 1, r):
+            h = np.zeros(r)
+            h[i] = h[j] = 0.5
+            pts.append(h)
+    pts.append(np.full(r, 1.0 / r))
+    if r > 1 and n_random:
+        pts.extend(np.random.default_rng(seed).dirichlet(np.ones(r), size=n_random))
+    return np.asarray(pts)
+
+
+def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
+    """True squared H2 norm of every frozen pair (i, j) closed loop
+    (A_i + B1_i K_j, B2_i, C_i + D_i K_j) and of the blended loop on membership_grid,
+    per channel, against gamma[channel]."""
+    r = sys.r
+    out = {}
+    grid = membership_grid(r, n_random)
+    for c, g in gamma.items():
+        B2c, Cc, Dc = sys.channel(c)
+        pair = np.zeros((r, r))
+        for i in range(r):
+            for j in range(r):
+                pair[i, j] = h2_squared(sys.A[i] + sys.B1[i] @ K[j], B2c[i], Cc[i] + Dc[i] @ K[j])
+        blend = []
+        for h in grid:
+            A = np.einsum("r,rab->ab", h, sys.A)
+            B1 = np.einsum("r,rab->ab", h, sys.B1)
+            B2 = np.einsum("r,rab->ab", h, B2c)
+            C = np.einsum("r,rab->ab", h, Cc)
+            D = np.einsum("r,rab->ab", h, Dc)
+            Kh = np.einsum("r,rab->ab", h, K)
+            blend.append(h2_squared(A + B1 @ Kh, B2, C + D @ Kh))
+        worst_pair, worst_blend = float(pair.max()), float(max(blend))
+        worst = max(worst_pair, worst_blend)
+        out[c] = {
+            "gamma": float(g), "worst_pair": worst_pair, "worst_blend": worst_blend,
+            "pair_h2sq": pair.tolist(), "n_grid": len(grid),
+            "ok": bool(np.isfinite(worst) and worst <= g * (1 + H2_RTOL)),
+        }
+    return out
+
+
+def eig_checks(sys: System, K, lam: float) -> dict:
+    """Lemma 3 on each rule's own loop A_j + B1_j K_j (not cross pairs, not the blend)."""
+    per = [lam_multiplicity(sys.A[j] + sys.B1[j] @ K[j], lam, sys.m, LAM_RTOL)
+           for j in range(sys.r)]
+    return {"per_rule": per, "max_residual": max(p["residual"] for p in per),
+            "min_gap": min(p["gap"] for p in per), "ok": all(p["ok"] for p in per)}
+
+
+def stability_checks(sys: System, K) -> dict:
+    """Spectral abscissa of every pair loop A_i + B1_i K_j."""
+    ab = [[float(np.max(np.linalg.eigvals(sys.A[i] + sys.B1[i] @ K[j]).real))
+           for j in range(sys.r)] for i in range(sys.r)]
+    worst = max(max(a) for a in ab)
+    return {"max_real_part": worst, "ok": bool(worst < 0)}
+
+
+def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict) -> dict:
+    """Definiteness margins of every LMI block of the design on the unscaled returned point:
+    eq. (33) (form "dilated") or form (b) (form "common", all pairs), eq. (34) (fixed) and
+    trace(Z_psi) <= 1 (eq. (35))."""
+    r = sys.r
+    out = {}
+    for c, g in gamma.items():
+        B2c, Cc, Dc = sys.channel(c)
+        Xc, Zc = X[c], Z[c]
+        m_main = np.inf
+        for j in range(r):
+            for i in range(r):
+                if form == "dilated":
+                    Phi = lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], Y[j], Xc, g)
+                else:
+                    Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
+                m_main = min(m_main, lmi.definiteness_margin(-Phi))
+        m_gram = min(lmi.definiteness_margin(lmi.gram_num(Xc, B2c[i], Zc)) for i in range(r))
+        tr = float(np.trace(Zc))
+        out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram),
+                  "trace_Z": tr,
+                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + 1e-12)}
+    return out
+
+
+def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict) -> dict:
+    """LMI margins of the analysis form (b) with fixed K (all pairs)."""
+    out = {}
+    for c, g in gamma.items():
+        B2c, Cc, Dc = sys.channel(c)
+        m_main = min(lmi.definiteness_margin(-lmi.analysis_num(
+            sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], X[c], g))
+            for i in range(sys.r) for j in range(sys.r))
+        m_gram = min(lmi.definiteness_margin(np.block([[Z[c], B2c[i].T], [B2c[i], X[c]]]))
+                     for i in range(sys.r))
+        tr = float(np.trace(Z[c]))
+        out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram), "trace_Z": tr,
+                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + 1e-12)}
+    return out
+
+
+def certify_gains(model, K, channels=None, *, lam: float | None = None,
+                  solver: str = "clarabel", relaxed: bool = False, scaling="auto",
+                  eps: float = 1e-7, n_random: int = 32, **solver_opts):
+    """Certified H2 bound per channel for FIXED gains K "r m n" (analysis LMI, form (b)).
+
+    For each channel psi (default: all of the model's channels), minimize gamma_psi over a
+    common X_psi > 0, Z_psi subject to, for all ordered pairs (i, j),
+    [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
+    Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[Z, B2_i'], [B2_i, X]] > 0,
+    trace(Z) < 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
+
+    Returns (gamma: dict[str, float], verified: bool, checks: dict). `verified` is True
+    only if every LMI margin is positive on the returned (unscaled) X, Z, every frozen pair
+    and grid-blended loop has true squared H2 norm <= gamma (1 + H2_RTOL), and (if `lam`
+    is given) lam is an eigenvalue of each A_j + B1_j K_j of geometric multiplicity m.
+    Raises DesignError if an analysis SDP is infeasible (e.g. a pair loop is unstable).
+    """
+    t0 = time.perf_counter()
+    sys = as_system(model)
+    solver = solver_name(solver)
+    K = np.asarray(K, dtype=float)
+    if K.ndim == 2:
+        K = K[None]
+    if K.shape != (sys.r, sys.m, sys.n):
+        raise ValueError(f"K: expected shape {(sys.r, sys.m, sys.n)}, got {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ValueError("K: contains NaN or Inf entries")
+    if lam is not None:
+        lam = check_lam(lam)
+    if channels is None:
+        channels = tuple(sys.channels)
+    elif isinstance(channels, str):
+        channels = (channels,)
+    for c in channels:
+        if c not in sys.channels:
+            raise ValueError(f"channels: no channel named {c!r}; the model has "
+                             f"{tuple(sys.channels)}")
+    sc = compute_scaling(sys, scaling)
+    ss = sc.apply(sys)
+    Ks = K / sc.tu[None, :, None] * sc.t[None, None, :]
+    gamma, X, Z, status = {}, {}, {}, {}
+    opts = dict(SOLVER_OPTIONS[solver])
+    opts.update(solver_opts)
+    n, r = sys.n, sys.r
+    for c in channels:
+        B2c, Cc, Dc = ss.channel(c)
+        pc, qc = B2c.shape[2], Cc.shape[1]
+        Xv = cp.Variable((n, n), symmetric=True)
+        Zv = cp.Variable((pc, pc), symmetric=True)
+        g = cp.Variable()
+        cons = [cp.trace(Zv) <= 1]
+        for i in range(r):
+            cons.append(cp.bmat([[Zv, np.zeros((pc, n))], [2 * B2c[i], Xv]])
+                        - eps * np.eye(n + pc) >> 0)
+        for i in range(r):
+            for j in range(r):
+                if relaxed and i > j:
+                    continue
+                Acl = ss.A[i] + ss.B1[i] @ Ks[j]
+                Ccl = Cc[i] + Dc[i] @ Ks[j]
+                if relaxed and i != j:
+                    Acl = Acl + ss.A[j] + ss.B1[j] @ Ks[i]
+                    Ccl = Ccl + Cc[j] + Dc[j] @ Ks[i]
+                    blk = lmi.analysis_expr(Acl, Ccl, Xv, 2 * g)
+                else:
+                    blk = lmi.analysis_expr(Acl, Ccl, Xv, g)
+                cons.append(-blk - eps * np.eye(n + qc) >> 0)
+        prob = cp.Problem(cp.Minimize(g), cons)
+        try:
+            prob.solve(solver=_SOLVERS[solver], **opts)
+            st = prob.status
+        except cp.error.SolverError as e:
+            st = f"solver_error: {e}"
+        status[c] = str(st)
+        if st in _FAIL or g.value is None:
+            spec = f"analysis of fixed gains, channel {c}"
+            raise DesignError(f"{'infeasible' if 'infeasible' in str(st) else 'no solution'}: "
+                              f"{spec} (cvxpy status {st!r}, solver {solver})",
+                              status=str(st), spec=spec)
+        gamma[c] = float(g.value)
+        X[c] = sc.unscale_x(np.asarray(Xv.value))
+        Z[c] = np.asarray(Zv.value)
+    checks = {
+        "lmi": certify_analysis(sys, K, X, Z, gamma),
+        "h2": h2_checks(sys, K, gamma, n_random),
+        "stability": stability_checks(sys, K),
+        "status": status,
+    }
+    if lam is not None:
+        checks["eig"] = eig_checks(sys, K, lam)
+    verified = all(v["ok"] for v in checks["lmi"].values()) and \
+        all(v["ok"] for v in checks["h2"].values()) and checks["stability"]["ok"] and \
+        (lam is None or checks["eig"]["ok"])
+    checks["verified"] = bool(verified)
+    checks["seconds"] = time.perf_counter() - t0
+    return gamma, bool(verified), checks
+
+
+def certify_design(sys: System, form: str, K, G, Y, X, Z, gamma, lam, *, structured=True,
+                   n_random: int = 32) -> tuple[bool, dict]:
+    """All a-posteriori checks of a design point (unscaled): LMI margins, Lemma 3 (when
+    structured), stability of every pair, true H2 <= gamma for pairs and blended grid."""
+    checks = {
+        "lmi": lmi_checks(sys, form, G, Y, K, X, Z, gamma),
+        "h2": h2_checks(sys, K, gamma, n_random),
+        "stability": stability_checks(sys, K),
+        "cond_G": [float(np.linalg.cond(G[j])) for j in range(sys.r)],
+    }
+    ok = all(v["ok"] for v in checks["lmi"].values()) and \
+        all(v["ok"] for v in checks["h2"].values()) and checks["stability"]["ok"]
+    if structured:
+        checks["eig"] = eig_checks(sys, K, lam)
+        ok = ok and checks["eig"]["ok"]
+    elif lam is not None:
+        checks["eig"] = eig_checks(sys, K, lam)
+        checks["eig"]["required"] = False
+    checks["tolerances"] = {"h2_rtol": H2_RTOL, "lam_rtol": LAM_RTOL,
+                            "lmi": "definiteness margin > 0 after exact power-of-two congruence"}
+    checks["verified"] = bool(ok)
+    return bool(ok), checks

@@ -1,0 +1,261 @@
+"""The multi-channel H2 design SDP (Lemma 2 forms (b)/(c), eqs. (33)-(35), (44)-(47),
+(51)) compiled once and re-solved per lam (DPP).
+
+Each channel psi has its own X_psi, Z_psi, gamma_psi; the slack G_j and Y_j are shared
+(eqs. (44)-(47)). The objective is sum of gamma_psi over the objective channels, with
+gamma_theta <= b_theta for the bounded channels: a plain SDP (gamma enters linearly).
+
+How lam enters (DPP, one scalar Parameter): the first m columns V_j of G_j must be
+M_j H_j for some H_j (eq. (49)). With B1_perp B1 = 0 and B1_pinv B1 = I (both
+lam-independent) that is exactly the linear constraint B1_perp (A_j V_j - lam V_j) = 0,
+and then N_j H_j = -B1_pinv (A_j V_j - lam V_j). So G_j = [V_j, L_j],
+Y_j = [-B1_pinv (A_j - lam I) V_j, F_j] is affine in (V_j, L_j, F_j) with lam a
+Parameter multiplying a variable: DPP-compliant, and the compiled problem is re-used for
+every lam. (M_j, N_j) themselves are computed from eq. (48) at the returned lam, and
+H_j = M_j^+ V_j.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from . import lmi
+from ._errors import DesignError
+from ._system import System, as_system, check_channels, check_lam
+from .eigenstructure import annihilators
+from .scaling import compute_scaling
+
+_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
+_FAIL = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+
+#: Default solver options (measured in experiments/benchmarks/design.py).
+SOLVER_OPTIONS = {
+    "clarabel": {},
+    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 100_000},
+}
+
+
+def solver_name(solver: str) -> str:
+    s = str(solver).lower()
+    if s not in _SOLVERS:
+        raise ValueError(f"solver: expected one of {tuple(_SOLVERS)}, got {solver!r}")
+    return s
+
+
+def _unique(keys):
+    """Indices of the first occurrence of each distinct key (redundant LMIs dropped)."""
+    seen, out = set(), []
+    for i, k in enumerate(keys):
+        if k not in seen:
+            seen.add(k)
+            out.append(i)
+    return out
+
+
+def _key(*arrs):
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in arrs)
+
+
+class DesignProblem:
+    """A compiled H2 design SDP for one model and specification; `.solve(lam)` re-solves.
+
+    form: "dilated" (Lemma 2 (c), eq. (33), all ordered pairs (i, j)) or "common"
+    (Lemma 2 (b), common X, Y_j = K_j X; `relaxed=True` uses Phi_ii < 0 and
+    Phi_ij + Phi_ji < 0, i < j). structured: impose G_j = [M_j H_j, L_j],
+    Y_j = [N_j H_j, F_j] (eqs. (49)-(50); form "dilated" only). The problem is built on
+    the scaled data (see scaling.py); `solve` returns scaled values.
+    Pairs (i, j) with identical rule data i are generated once (redundant LMIs).
+    """
+
+    def __init__(self, model, channels=("z",), bounds=None, *, form: str = "dilated",
+                 structured: bool = True, relaxed: bool = False, scaling="auto",
+                 eps: float = 1e-7):
+        sys = as_system(model)
+        if form not in ("dilated", "common"):
+            raise ValueError(f"form: expected 'dilated' (Lemma 2 (c)) or 'common' "
+                             f"(Lemma 2 (b)), got {form!r}")
+        if structured and form != "dilated":
+            raise ValueError("structured: the eigenstructure (eqs. (49)-(50)) needs the free X "
+                             "of form='dilated'; use structured=False with form='common'")
+        if relaxed and form != "common":
+            raise ValueError("relaxed: the Phi_ij + Phi_ji relaxation is valid for form "
+                             "'common' (Lemma 2 (b)) only, not for the dilated form")
+        self.channels, self.bounds = check_channels(sys, channels, bounds)
+        self.sys = sys
+        self.form, self.structured, self.relaxed, self.eps = form, bool(structured), \
+            bool(relaxed), float(eps)
+        self.scaling = compute_scaling(sys, scaling)
+        self.ssys = self.scaling.apply(sys)
+        self._solved_lams: list[float] = []
+        t0 = time.perf_counter()
+        self._build()
+        self.build_seconds = time.perf_counter() - t0
+        self._compiled_for: set[str] = set()
+
+    # ------------------------------------------------------------------------------
+    def _build(self):
+        s: System = self.ssys
+        r, n, m = s.r, s.n, s.m
+        eps = self.eps
+        self.lam = cp.Parameter(name="lam", value=-1.0)
+        names = list(self.channels) + list(self.bounds)
+        self.bound_params = {c: cp.Parameter(nonneg=True, name=f"bound_{c}", value=b)
+                             for c, b in self.bounds.items()}
+        cons = []
+        self.V = self.Lv = self.Fv = None
+        if self.form == "dilated":
+            if self.structured:
+                self.V = [cp.Variable((n, m), name=f"V{j}") for j in range(r)]
+                self.Lv = [cp.Variable((n, n - m), name=f"L{j}") for j in range(r)] \
+                    if n > m else []
+                self.Fv = [cp.Variable((m, n - m), name=f"F{j}") for j in range(r)] \
+                    if n > m else []
+                G, Y = [], []
+                for j in range(r):
+                    Bp, Bi = annihilators(s.B1[j])
+                    W = s.A[j] @ self.V[j] - self.lam * self.V[j]
+                    if n > m:
+                        cons.append(Bp @ W == 0)
+                    G.append(cp.hstack([self.V[j], self.Lv[j]]) if n > m else self.V[j])
+                    Y.append(cp.hstack([-Bi @ W, self.Fv[j]]) if n > m else -Bi @ W)
+            else:
+                G = [cp.Variable((n, n), name=f"G{j}") for j in range(r)]
+                Y = [cp.Variable((m, n), name=f"Y{j}") for j in range(r)]
+            self.G, self.Y = G, Y
+        else:
+            self.G = None
+            self.Xc = cp.Variable((n, n), symmetric=True, name="X")
+            self.Y = [cp.Variable((m, n), name=f"Y{j}") for j in range(r)]
+        self.X, self.Z, self.gamma = {}, {}, {}
+        self.n_psd = 0
+        for c in names:
+            B2c, Cc, Dc = s.channel(c)
+            pc, qc = B2c.shape[2], Cc.shape[1]
+            X = cp.Variable((n, n), symmetric=True, name=f"X_{c}") if self.form == "dilated" \
+                else self.Xc
+            Z = cp.Variable((pc, pc), symmetric=True, name=f"Z_{c}")
+            g = cp.Variable(name=f"gamma_{c}")
+            self.X[c], self.Z[c], self.gamma[c] = X, Z, g
+            for i in _unique([_key(B2c[i]) for i in range(r)]):
+                cons.append(lmi.gram_expr(X, B2c[i], Z) - eps * np.eye(n + pc) >> 0)
+                self.n_psd += 1
+            cons.append(cp.trace(Z) <= 1)
+            uniq = _unique([_key(s.A[i], s.B1[i], Cc[i], Dc[i]) for i in range(r)])
+            I = np.eye(2 * n + qc) if self.form == "dilated" else np.eye(n + qc)
+            if self.form == "dilated":
+                for j in range(r):
+                    for i in uniq:
+                        cons.append(-lmi.dilated_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.G[j],
+                                                      self.Y[j], X, g) - eps * I >> 0)
+                        self.n_psd += 1
+            else:
+                for j in range(r):
+                    for i in range(r):
+                        if self.relaxed:
+                            if i > j:
+                                continue
+                            if i == j:
+                                blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j],
+                                                      X, g)
+                            else:
+                                blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j],
+                                                      X, 2 * g, self.Y[i], s.A[j], s.B1[j],
+                                                      Cc[j], Dc[j])
+                        else:
+                            if i not in uniq:
+                                continue
+                            blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j], X, g)
+                        cons.append(-blk - eps * I >> 0)
+                        self.n_psd += 1
+            if c in self.bound_params:
+                cons.append(g <= self.bound_params[c])
+        obj = cp.sum(cp.hstack([self.gamma[c] for c in self.channels])) if self.channels \
+            else cp.Constant(0.0)
+        self.problem = cp.Problem(cp.Minimize(obj), cons)
+        assert self.problem.is_dpp()
+
+    # ------------------------------------------------------------------------------
+    def spec_text(self, lam) -> str:
+        obj = " + ".join(f"gamma[{c}]" for c in self.channels) or "0 (feasibility)"
+        bnd = ", ".join(f"channel {c} bounded by {b:g}" for c, b in self.bounds.items())
+        st = "structured (eqs. (49)-(50))" if self.structured else "unstructured PDC"
+        return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "")
+                + f"; lam={lam:g}; form={self.form}{' relaxed' if self.relaxed else ''}; {st}")
+
+    def solve(self, lam: float | None = None, *, solver: str = "clarabel", bounds=None,
+              **solver_opts) -> dict:
+        """Solve at `lam` (required when structured) and optional new `bounds` values.
+
+        Returns the scaled solution dict {status, gamma, X, Z, G, Y, V, L, F, seconds
+        {compile, solve}, lam, solver, iterations}. Raises `DesignError` if the status is
+        infeasible/unbounded or no solution is present; an "optimal_inaccurate" point is
+        returned with its status (the certificate decides whether it is usable).
+        """
+        solver = solver_name(solver)
+        if self.structured:
+            if lam is None:
+                raise ValueError("lam: required for a structured design")
+            lam = check_lam(lam, self.sys)
+        elif lam is not None:
+            lam = check_lam(lam)
+        if lam is not None:
+            self.lam.value = lam
+        if bounds is not None:
+            for c, b in bounds.items():
+                if c not in self.bound_params:
+                    raise ValueError(f"bounds: channel {c!r} is not bounded in this problem "
+                                     f"(bounded: {tuple(self.bound_params)})")
+                b = float(b)
+                if not np.isfinite(b) or b <= 0:
+                    raise ValueError(f"bounds: bound for {c!r} must be finite and > 0")
+                self.bound_params[c].value = b
+        opts = dict(SOLVER_OPTIONS[solver])
+        opts.update(solver_opts)
+        t0 = time.perf_counter()
+        status = None
+        try:
+            self.problem.solve(solver=_SOLVERS[solver], **opts)
+            status = self.problem.status
+        except cp.error.SolverError as e:
+            status = f"solver_error: {e}"
+        wall = time.perf_counter() - t0
+        stats = self.problem.solver_stats
+        tsolve = float(stats.solve_time) if stats is not None and stats.solve_time else wall
+        tcomp = float(getattr(self.problem, "compilation_time", None) or max(wall - tsolve, 0))
+        first = solver not in self._compiled_for
+        self._compiled_for.add(solver)
+        spec = self.spec_text(lam if lam is not None else float("nan"))
+        if status in _FAIL or status is None or str(status).startswith("solver_error") or \
+                self.gamma[next(iter(self.gamma))].value is None:
+            kind = "infeasible" if "infeasible" in str(status) else \
+                "unbounded" if "unbounded" in str(status) else "no solution"
+            raise DesignError(f"{kind}: {spec} (cvxpy status {status!r}, solver {solver})",
+                              status=str(status), spec=spec)
+        val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
+        out = {
+            "status": str(status), "lam": lam, "solver": solver,
+            "gamma": {c: float(g.value) for c, g in self.gamma.items()},
+            "Z": {c: val(z) for c, z in self.Z.items()},
+            "seconds": {"compile": tcomp, "solve": tsolve, "wall": wall,
+                        "first_solve": first},
+            "iterations": int(stats.num_iters) if stats is not None and stats.num_iters else None,
+        }
+        if self.form == "dilated":
+            out["X"] = {c: val(x) for c, x in self.X.items()}
+            out["G"] = np.stack([val(g) for g in self.G])
+            out["Y"] = np.stack([val(y) for y in self.Y])
+        else:
+            Xc = val(self.Xc)
+            out["X"] = {c: Xc for c in self.X}
+            out["G"] = np.stack([Xc] * self.ssys.r)
+            out["Y"] = np.stack([val(y) for y in self.Y])
+        if self.structured:
+            out["V"] = np.stack([val(v) for v in self.V])
+            n, m = self.ssys.n, self.ssys.m
+            r = self.ssys.r
+            out["L"] = np.stack([val(v) for v in self.Lv]) if n > m else np.zeros((r, n, 0))
+            out["F"] = np.stack([val(v) for v in self.Fv]) if n > m else np.zeros((r, m, 0))
+        return out

@@ -1,0 +1,91 @@
+"""Sliding surface gains S_j (eqs. (56)-(59)).
+
+u_eq,j = K_j x exactly when S_j (A_j + B1_j K_j - lam I) = 0 with S_j B1_j invertible, i.e.
+the rows of S_j span the left eigenspace of A_j + B1_j K_j at lam (section 6).
+
+Two solutions, both normalized S_j B1_j = I_m, both reported with the residual
+||S_j (A_j + B1_j K_j - lam I)||_2:
+- `sliding_exact`: left singular vectors of A_cl - lam I for its m smallest singular
+  values (the left eigenspace when lam has geometric multiplicity m), W -> (W B1)^-1 W.
+  W B1 is invertible: a left eigenvector v with v' B1 = 0 would make lam an
+  uncontrollable mode of (A_j, B1_j), excluded by the input checks.
+- `sliding_lmi`: eq. (58) with the erratum fixed. As printed (min delta, S = B1' P,
+  P >= 0) P = 0 is optimal, so we add the normalization B1' P B1 = I_m and bound the
+  residual by the spectral norm:
+      minimize delta  s.t.  P = P' >= 0,  B1' P B1 = I_m,
+      [[delta I_m, R], [R', delta I_n]] >= 0,  R = B1' P (A_cl - lam I) D,
+  solved in exactly balanced coordinates (D = power-of-two diagonal from
+  scipy.linalg.matrix_balance of A_cl; P = D^-1 Pt D^-1 stays >= 0, S = B1' P).
+  The exact solution is feasible for it (P = S' S gives B1' P = S), so its optimum is
+  delta = 0 up to the solver's tolerance; it is kept for comparison with the paper.
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg
+
+from .h2 import _SOLVERS, solver_name
+
+
+def _closed(A, B1, K):
+    return np.asarray(A) + np.asarray(B1) @ np.asarray(K)
+
+
+def residual(S, A, B1, K, lam: float) -> np.ndarray:
+    """||S_j (A_j + B1_j K_j - lam I)||_2 per rule; inputs "r ..." -> "r"."""
+    n = A.shape[-1]
+    return np.array([np.linalg.norm(S[j] @ (_closed(A[j], B1[j], K[j]) - lam * np.eye(n)), 2)
+                     for j in range(A.shape[0])])
+
+
+def sliding_exact(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact left-eigenvector surfaces. A "r n n", B1 "r n m", K "r m n" ->
+    (S "r m n" with S_j B1_j = I, residual "r")."""
+    A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
+    r, n, m = B1.shape
+    S = np.zeros((r, m, n))
+    for j in range(r):
+        Acl = _closed(A[j], B1[j], K[j]) - lam * np.eye(n)
+        _, (d, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
+        Ab = Acl / d[:, None] * d[None, :]  # D^-1 Acl D (exact)
+        U, _, _ = np.linalg.svd(Ab)
+        Wb = U[:, n - m:].T  # Wb Ab ~ 0
+        W = Wb / d[None, :]  # W Acl = Wb D^-1 Acl = Wb Ab D^-1 ~ 0
+        S[j] = np.linalg.solve(W @ B1[j], W)
+    return S, residual(S, A, B1, K, lam)
+
+
+def sliding_lmi(A, B1, K, lam: float, solver: str = "clarabel",
+                **solver_opts) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """eq. (58) with the normalization B1_j' P_j B1_j = I (see module docstring).
+    Returns (S "r m n", residual "r", statuses)."""
+    A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
+    solver = solver_name(solver)
+    r, n, m = B1.shape
+    S = np.zeros((r, m, n))
+    statuses = []
+    for j in range(r):
+        Acl = _closed(A[j], B1[j], K[j]) - lam * np.eye(n)
+        _, (d, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
+        Ab = Acl / d[:, None] * d[None, :]
+        Bt = B1[j] / d[:, None]
+        Pt = cp.Variable((n, n), symmetric=True)
+        delta = cp.Variable()
+        R = Bt.T @ Pt @ Ab
+        cons = [Pt >> 0, Bt.T @ Pt @ Bt == np.eye(m),
+                cp.bmat([[delta * np.eye(m), np.zeros((m, n))], [2 * R.T, delta * np.eye(n)]])
+                >> 0]
+        prob = cp.Problem(cp.Minimize(delta), cons)
+        try:
+            prob.solve(solver=_SOLVERS[solver], **solver_opts)
+            statuses.append(str(prob.status))
+        except cp.error.SolverError as e:
+            statuses.append(f"solver_error: {e}")
+        if Pt.value is None:
+            S[j] = np.nan
+            continue
+        P = np.asarray(Pt.value) / d[:, None] / d[None, :]
+        S[j] = B1[j].T @ P
+    return S, residual(S, A, B1, K, lam), statuses
