@@ -140,6 +140,13 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
             w = max(w, hinf_norm(Acl, np.einsum("r,rij->ij", h, B2), Ccl))
         worst[name] = w
         ok = ok and w <= gv[name] * (1 + 1e-6)
+    if not all(np.isfinite(w) for w in worst.values()):
+        # an inaccurate solver point whose gains do not even stabilize: report it as what
+        # it is (an LMI at the feasibility boundary), not as a design
+        spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
+        raise DesignError(f"infeasible (numerically): H-infinity PDC design, {spec}; solver status "
+                          f"{prob.status!r} and the returned gains leave a blended loop unstable",
+                          prob.status, spec)
     return HinfDesign(K=K, g=gv, worst=worst, verified=bool(ok), status=prob.status,
                       seconds=time.perf_counter() - t0)
 

@@ -34,8 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ._common import UserError
     from ..design._errors import DesignError
+    from ._common import UserError
 
     args = build_parser().parse_args(argv)
     try:
