@@ -17,13 +17,13 @@ def _jsonable(x):
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
+        x = x.item()
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     if isinstance(x, float) and not np.isfinite(x):
-        return str(x)
+        return str(x)  # "inf" / "nan": strict JSON has no such numbers; float() reads them back
     return x
 
 
@@ -34,7 +34,7 @@ def write_json_atomic(path, data) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(_jsonable(data), f, indent=1)
+            json.dump(_jsonable(data), f, indent=1, allow_nan=False)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -114,3 +114,16 @@ class Design:
     @classmethod
     def from_json(cls, path) -> Design:
         return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+@dataclasses.dataclass(frozen=True)
+class FailedDesign:
+    """A `design_sweep` entry whose lam gave no design: the error message and status."""
+
+    lam: float
+    error: str
+    status: str
+    verified: bool = False
+
+    def to_dict(self) -> dict:
+        return {"lam": self.lam, "error": self.error, "status": self.status, "verified": False}

@@ -106,7 +106,8 @@ def stability_checks(sys: System, K) -> dict:
     return {"max_real_part": worst, "ok": bool(worst < 0)}
 
 
-def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict) -> dict:
+def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict,
+               relaxed: bool = False) -> dict:
     """Definiteness margins of every LMI block of the design on the unscaled returned point:
     eq. (33) (form "dilated") or form (b) (form "common", all pairs), eq. (34) (fixed) and
     trace(Z_psi) <= 1 (eq. (35))."""
@@ -120,6 +121,12 @@ def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict) -
             for i in range(r):
                 if form == "dilated":
                     Phi = lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], Y[j], Xc, g)
+                elif relaxed:  # Phi_ii < 0 and Phi_ij + Phi_ji < 0 (i < j), as solved
+                    if i > j:
+                        continue
+                    Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
+                    if i != j:
+                        Phi = Phi + lmi.common_num(sys.A[j], sys.B1[j], Cc[j], Dc[j], K[i], Xc, g)
                 else:
                     Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
                 m_main = min(m_main, lmi.definiteness_margin(-Phi))
@@ -131,14 +138,24 @@ def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict) -
     return out
 
 
-def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict) -> dict:
-    """LMI margins of the analysis form (b) with fixed K (all pairs)."""
+def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: bool = False) -> dict:
+    """LMI margins of the analysis form (b) with fixed K: all ordered pairs, or (relaxed)
+    Phi_ii and Phi_ij + Phi_ji for i < j, as solved."""
     out = {}
+    r = sys.r
+
+    def phi(c, i, j, g):
+        _, Cc, Dc = sys.channel(c)
+        return lmi.analysis_num(sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], X[c], g)
+
     for c, g in gamma.items():
-        B2c, Cc, Dc = sys.channel(c)
-        m_main = min(lmi.definiteness_margin(-lmi.analysis_num(
-            sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], X[c], g))
-            for i in range(sys.r) for j in range(sys.r))
+        B2c, _, _ = sys.channel(c)
+        if relaxed:
+            blocks = [phi(c, i, i, g) for i in range(r)] + \
+                [phi(c, i, j, g) + phi(c, j, i, g) for i in range(r) for j in range(i + 1, r)]
+        else:
+            blocks = [phi(c, i, j, g) for i in range(r) for j in range(r)]
+        m_main = min(lmi.definiteness_margin(-b) for b in blocks)
         m_gram = min(lmi.definiteness_margin(np.block([[Z[c], B2c[i].T], [B2c[i], X[c]]]))
                      for i in range(sys.r))
         tr = float(np.trace(Z[c]))
@@ -199,8 +216,8 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
         g = cp.Variable()
         cons = [cp.trace(Zv) <= 1]
         for i in range(r):
-            cons.append(cp.bmat([[Zv, np.zeros((pc, n))], [2 * B2c[i], Xv]])
-                        - eps * np.eye(n + pc) >> 0)
+            # eq. (34) (erratum fixed): [[X, B2_i], [B2_i', Z]] > 0, as in the design SDP
+            cons.append(lmi.gram_expr(Xv, B2c[i], Zv) - eps * np.eye(n + pc) >> 0)
         for i in range(r):
             for j in range(r):
                 if relaxed and i > j:
@@ -230,7 +247,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
         X[c] = sc.unscale_x(np.asarray(Xv.value))
         Z[c] = np.asarray(Zv.value)
     checks = {
-        "lmi": certify_analysis(sys, K, X, Z, gamma),
+        "lmi": certify_analysis(sys, K, X, Z, gamma, relaxed),
         "h2": h2_checks(sys, K, gamma, n_random),
         "stability": stability_checks(sys, K),
         "status": status,
@@ -246,11 +263,11 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
 
 
 def certify_design(sys: System, form: str, K, G, Y, X, Z, gamma, lam, *, structured=True,
-                   n_random: int = 32) -> tuple[bool, dict]:
+                   relaxed: bool = False, n_random: int = 32) -> tuple[bool, dict]:
     """All a-posteriori checks of a design point (unscaled): LMI margins, Lemma 3 (when
     structured), stability of every pair, true H2 <= gamma for pairs and blended grid."""
     checks = {
-        "lmi": lmi_checks(sys, form, G, Y, K, X, Z, gamma),
+        "lmi": lmi_checks(sys, form, G, Y, K, X, Z, gamma, relaxed),
         "h2": h2_checks(sys, K, gamma, n_random),
         "stability": stability_checks(sys, K),
         "cond_G": [float(np.linalg.cond(G[j])) for j in range(sys.r)],

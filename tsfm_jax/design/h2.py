@@ -94,6 +94,8 @@ class DesignProblem:
         self._build()
         self.build_seconds = time.perf_counter() - t0
         self._compiled_for: set[str] = set()
+        #: how many times cvxpy ran its reduction chain (1 per solver for a DPP sweep)
+        self.compiles = 0
 
     # ------------------------------------------------------------------------------
     def _build(self):
@@ -216,6 +218,8 @@ class DesignProblem:
         opts.update(solver_opts)
         t0 = time.perf_counter()
         status = None
+        cache = getattr(self.problem, "_cache", None)
+        before = getattr(cache, "param_prog", None)
         try:
             self.problem.solve(solver=_SOLVERS[solver], **opts)
             status = self.problem.status
@@ -225,13 +229,17 @@ class DesignProblem:
         stats = self.problem.solver_stats
         tsolve = float(stats.solve_time) if stats is not None and stats.solve_time else wall
         tcomp = float(getattr(self.problem, "compilation_time", None) or max(wall - tsolve, 0))
-        first = solver not in self._compiled_for
+        after = getattr(getattr(self.problem, "_cache", None), "param_prog", None)
+        first = after is None or after is not before
+        self.compiles += int(first)
         self._compiled_for.add(solver)
         spec = self.spec_text(lam if lam is not None else float("nan"))
         if status in _FAIL or status is None or str(status).startswith("solver_error") or \
                 self.gamma[next(iter(self.gamma))].value is None:
             kind = "infeasible" if "infeasible" in str(status) else \
-                "unbounded" if "unbounded" in str(status) else "no solution"
+                "unbounded" if "unbounded" in str(status) else \
+                "no solution (the solver stopped on a numerical error; an infeasible or nearly " \
+                "infeasible specification is the usual cause)"
             raise DesignError(f"{kind}: {spec} (cvxpy status {status!r}, solver {solver})",
                               status=str(status), spec=spec)
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731

@@ -1,0 +1,191 @@
+"""Algorithm 1, steps 1-8, as one call: model + lam + specification -> certified `Design`.
+
+Step 1: structured G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (48)-(50)).
+Steps 2-3: the H2 SDP, one channel (eqs. (33)-(35)) or several (eqs. (44)-(47), (51)).
+Steps 4-7: K_j = Y_j G_j^-1 (eq. (51)) and the sliding gains S_j (eqs. (56)-(59), exact
+left eigenvectors and eq. (58) with the normalization B1_j' P_j B1_j = I).
+Step 8: the a-posteriori certificate (certify.certify_design).
+
+Measured on this project's 2-core CPU machine (experiments/benchmarks/design.py writes the
+current figures to results/benchmarks/design.json), against the paper:
+
+=============================================  ===========  ==================
+specification (gamma = squared H2 bound)        ours         paper
+=============================================  ===========  ==================
+Ex. 1, lam=-10, objective z = (X1, X3)          0.4838       13.4741
+Ex. 1, lam=-10, objective z1, bound z2<=2.5891  0.0077       2.7982
+Ex. 2, lam=-30, min ride + constraint           see below    7.71 (ride only)
+=============================================  ===========  ==================
+
+Ex. 1 uses this package's chosen k, ka, c and sector box (plants/mass_spring.py; the
+paper gives none), so its numbers are not comparable in value. Ex. 2: the one-channel
+ride problem is degenerate (PAPER_NOTES section 9: infimum 0 with no stabilizing
+minimizer); the constraint-channel bound 1 is infeasible at lam=-30 (its minimum is
+about 478); minimizing gamma_ride + gamma_constraint gives about 7.4e3 + 8.6e2 (passive:
+1.34e3 ride, 1.64e2 constraint). The paper's 7.71 is not on this scale.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ._errors import DesignError
+from ._result import Design, FailedDesign
+from ._system import as_system, check_channels, check_lam
+from .certify import certify_design
+from .eigenstructure import gains, null_basis
+from .h2 import DesignProblem, solver_name
+from .sliding import sliding_exact, sliding_lmi
+
+
+def _ts(model):
+    """An AbstractPlant -> its T-S model; anything else unchanged."""
+    if hasattr(model, "ts_model") and callable(model.ts_model) and not hasattr(model, "all_channels"):
+        return model.ts_model()
+    return model
+
+
+def default_channels(sys, channels, bounds):
+    """Objective channels: as given, or the model's only channel; else ValueError."""
+    if channels is not None:
+        return (channels,) if isinstance(channels, str) else tuple(channels)
+    if bounds:
+        free = tuple(c for c in sys.channels if c not in bounds)
+        if len(free) == 1:
+            return free
+    if len(sys.channels) == 1:
+        return tuple(sys.channels)
+    raise ValueError(f"channels: the model has several channels {tuple(sys.channels)}; "
+                     f"choose the objective channel(s) (and optionally bounds for others)")
+
+
+def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structured):
+    if not isinstance(problem, DesignProblem):
+        raise ValueError(f"problem: expected a DesignProblem, got {type(problem).__name__}")
+    same = all(np.array_equal(getattr(problem.sys, k), getattr(sys, k)) for k in ("A", "B1", "B2", "C", "D"))
+    if not same or problem.sys.channels != sys.channels:
+        raise ValueError("problem: was built for a different model")
+    if problem.channels != tuple(channels) or set(problem.bounds) != set(bounds):
+        raise ValueError(f"problem: was built for objective {problem.channels} and bounded "
+                         f"{tuple(problem.bounds)}, not {tuple(channels)} and {tuple(bounds)}")
+    if problem.form != form or problem.structured != bool(structured):
+        raise ValueError(f"problem: was built for form={problem.form!r}, structured="
+                         f"{problem.structured}, not form={form!r}, structured={structured}")
+
+
+def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", form: str = "dilated",
+           structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
+           n_random: int = 32, with_sliding_lmi: bool = True, **solver_opts) -> Design:
+    """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
+
+    model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
+    lam: the sliding pole (< 0, a controllable mode of every (A_j, B1_j)).
+    channels: objective channel names (default: the model's only channel, or the only
+    channel not in `bounds`). bounds: {channel: bound on its gamma}.
+    form: "dilated" (Lemma 2 (c), eq. (33)) or "common" (Lemma 2 (b); unstructured only,
+    `relaxed` for Phi_ij + Phi_ji). structured=False is the plain PDC H2 baseline; lam
+    then only enters the sliding gains, whose residual shows Lemma 3 does not hold.
+    problem: a DesignProblem built with the same model and specification, re-solved at
+    this lam (DPP: no recompilation); `bounds` values may differ from its build values.
+
+    Raises ValueError on bad input (before any solver runs) and DesignError when the
+    solver returns no point (message "infeasible: <specification> ..." etc.). A point
+    with status optimal_inaccurate is returned with verified=False.
+    """
+    t0 = time.perf_counter()
+    sys = as_system(_ts(model))
+    solver = solver_name(solver)
+    lam = check_lam(lam, sys)
+    channels = default_channels(sys, channels, bounds)
+    channels, bounds = check_channels(sys, channels, bounds)
+    if problem is None:
+        tb = time.perf_counter()
+        problem = DesignProblem(sys, channels, bounds, form=form, structured=structured,
+                                relaxed=relaxed, scaling=scaling)
+        build = time.perf_counter() - tb
+    else:
+        _check_problem(problem, sys, channels, bounds, form, structured)
+        build = 0.0
+    out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **solver_opts)
+    sc = problem.scaling
+    G, Y = sc.unscale_gy(out["G"], out["Y"])
+    X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
+    Z = out["Z"]
+    gamma = out["gamma"]
+    K = gains(G, Y)
+    m = sys.m
+    if structured:
+        M, N = null_basis(sys.A, sys.B1, lam)
+        H = np.swapaxes(M, -1, -2) @ G[:, :, :m]  # M orthonormal: M^+ = M'
+        L, F = G[:, :, m:], Y[:, :, m:]
+    else:
+        M = N = H = L = F = None
+    tc = time.perf_counter()
+    S, res = sliding_exact(sys.A, sys.B1, K, lam)
+    if with_sliding_lmi:
+        S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=solver)
+    else:
+        S_lmi, res_lmi, st_lmi = None, None, []
+    ok, checks = certify_design(sys, problem.form, K, G, Y, X, Z, gamma, lam, structured=structured,
+                                relaxed=problem.relaxed, n_random=n_random)
+    status_ok = out["status"] == "optimal"
+    checks["solver_status_ok"] = status_ok
+    checks["sliding"] = {
+        "exact_residual": res.tolist(),
+        "lmi_residual": None if res_lmi is None else res_lmi.tolist(),
+        "lmi_status": st_lmi,
+        "note": "residual ||S_j (A_j + B1_j K_j - lam I)||_2; S_j B1_j = I for both",
+    }
+    if structured:
+        checks["lemma3_scope"] = "each rule's own loop A_j + B1_j K_j; not cross pairs, not the blend"
+    verified = bool(ok and status_ok)
+    checks["verified"] = verified
+    tcert = time.perf_counter() - tc
+    comp = out["seconds"]["compile"]
+    seconds = {"build": build, "compile": comp, "solve": out["seconds"]["solve"],
+               "solve_wall": out["seconds"]["wall"], "certify": tcert,
+               "total": time.perf_counter() - t0, "recompiled": bool(out["seconds"]["first_solve"])}
+    spec = {
+        "text": problem.spec_text(lam), "objective": list(channels),
+        "bounds": {c: float(problem.bound_params[c].value) for c in problem.bounds},
+        "form": problem.form, "relaxed": problem.relaxed, "structured": bool(structured),
+        "scaling": sc.to_dict(), "eps": problem.eps, "n_psd": problem.n_psd,
+        "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership",
+        "iterations": out["iterations"],
+    }
+    return Design(lam=lam, K=K, S=S, S_lmi=S_lmi, gamma=gamma, X=X, G=G, Y=Y, M=M, N=N, H=H, L=L, F=F,
+                  structured=bool(structured), verified=verified, checks=checks, solver=solver,
+                  status=out["status"], seconds=seconds, spec=spec)
+
+
+def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProblem | None = None,
+                 **kwargs) -> list[Design | FailedDesign]:
+    """`design` at each lam of `lams` on ONE compiled DesignProblem (DPP re-solves).
+
+    A lam whose solve raises DesignError (or ValueError, e.g. an uncontrollable mode of
+    one rule) gives a FailedDesign entry recording the error; the others are kept."""
+    sys = as_system(_ts(model))
+    channels = default_channels(sys, channels, bounds)
+    channels, bounds = check_channels(sys, channels, bounds)
+    lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
+    for v in lams:
+        check_lam(v)  # sign/finiteness up front; mode checks per lam below
+    if problem is None:
+        problem = DesignProblem(sys, channels, bounds, form=kwargs.get("form", "dilated"),
+                                structured=kwargs.get("structured", True),
+                                relaxed=kwargs.get("relaxed", False), scaling=kwargs.get("scaling", "auto"))
+    out = []
+    for v in lams:
+        try:
+            out.append(design(sys, v, channels, bounds, problem=problem, **kwargs))
+        except (DesignError, ValueError) as e:
+            out.append(FailedDesign(lam=v, error=str(e), status=getattr(e, "status", "value_error")))
+    return out
+
+
+def pdc_h2(model, lam, channels=None, bounds=None, *, form: str = "common", **kwargs) -> Design:
+    """The plain PDC H2 baseline (no eigenstructure): `design(..., structured=False)`.
+    form "common" (Lemma 2 (b)) or "dilated" (Lemma 2 (c)); lam only sets S."""
+    return design(model, lam, channels, bounds, form=form, structured=False, **kwargs)
