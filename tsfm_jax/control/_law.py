@@ -1,15 +1,15 @@
 """The interface the control laws share, and the per-case binding used by the simulator.
 
-A law is an `equinox.Module` holding gains (arrays; a stack of designs is a leading batch
-axis on them) and, optionally, a *controller plant*: the plant whose T-S model and
-memberships the controller uses. `None` means "the simulated plant itself". Passing a
-nominal plant while the simulated one varies models premise mis-estimation (the
-controller assumes nominal masses).
+A law is an `equinox.Module` whose gains are array leaves (K "r m n", S "r m n", lam); a
+stack of designs is a leading batch axis on them ("B r m n", "B"), so `jax.vmap` runs a
+lambda sweep. A law may carry a *controller plant*: the plant whose T-S model and
+memberships the controller uses. `None` means "the simulated plant itself"; a nominal
+plant while the simulated one varies models premise mis-estimation.
 
 `bind(plant)` is called once per case, outside the ODE: it builds the rule tables
 (inverses, products) and, when the memberships do not depend on the state (the half-car:
-premises are the masses), evaluates them once. The bound law is what the vector field
-calls.
+the premises are the masses), evaluates them once and blends the gains once. The bound
+law is what the vector field calls.
 """
 
 from __future__ import annotations
@@ -26,60 +26,77 @@ from ..plants import AbstractPlant
 SWITCHES = ("exact", "boundary")
 
 
-def _attr_or_key(obj, name):
-    if isinstance(obj, dict):
-        if name not in obj:
-            raise ValueError(f"design: missing {name!r}")
-        return obj[name]
-    if not hasattr(obj, name):
-        raise ValueError(f"design: object of type {type(obj).__name__} has no attribute {name!r}")
-    return getattr(obj, name)
+def _abstract(tree):
+    return jax.tree_util.tree_map(
+        lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a)) if eqx.is_array_like(a) else a, tree
+    )
 
 
-def memberships_depend_on_state(plant: AbstractPlant, x: Float[Array, " n"]) -> bool:
-    """True unless `plant.memberships(x)` provably ignores x (checked on its jaxpr)."""
-    jaxpr = jax.make_jaxpr(lambda p, xx: p.memberships(xx))(plant, x).jaxpr
+def memberships_depend_on_state(plant: AbstractPlant, n: int) -> bool:
+    """True unless `plant.memberships(x)` provably ignores x (checked on its jaxpr, with
+    abstract values, so it also works on traced / batched plants)."""
+    params, static = eqx.partition(plant, eqx.is_array_like)
+    p_abs = _abstract(params)
+
+    def f(p, xx):
+        return eqx.combine(p, static).memberships(xx)
+
+    closed = jax.make_jaxpr(f)(p_abs, jax.ShapeDtypeStruct((n,), jnp.float64))
+    jaxpr = closed.jaxpr
     xvar = jaxpr.invars[-1]
-    used = set()
+    if xvar in jaxpr.outvars:
+        return True
     for eqn in jaxpr.eqns:
-        for v in eqn.invars:
-            if isinstance(v, jax.core.Var):
-                used.add(v)
-    return xvar in used or xvar in jaxpr.outvars
+        if any(v is xvar for v in eqn.invars):
+            return True
+    return False
 
 
-def unit_switch(sigma, switch: str, eps):
-    """sigma/||sigma|| (exact, 0 at sigma = 0) or the boundary layer sigma/(||sigma|| + eps).
-
-    The exact form uses a double-where so that it is NaN-free (also its derivative) at 0.
-    """
+def unit_switch(sigma: Float[Array, "*b m"], switch: str, eps) -> Float[Array, "*b m"]:
+    """The unit vector of eqs. (13), (25), (75): sigma/||sigma|| ("exact", 0 at sigma = 0)
+    or the boundary layer sigma/(||sigma|| + eps) ("boundary"; continuous, for adaptive
+    steps and gradients). Both are NaN-free, also in their derivatives, at sigma = 0."""
     sq = jnp.sum(sigma**2, axis=-1, keepdims=True)
-    if switch == "boundary":
-        # sqrt(sq + tiny) keeps d/dsigma finite at sigma = 0
-        return sigma / (jnp.sqrt(sq + 1e-300) + eps)
     safe = jnp.where(sq > 0, sq, 1.0)
-    return jnp.where(sq > 0, sigma / jnp.sqrt(safe), 0.0)
+    if switch == "boundary":
+        return jnp.where(sq > 0, sigma / (jnp.sqrt(safe) + eps), sigma / eps)
+    if switch == "exact":
+        return jnp.where(sq > 0, sigma / jnp.sqrt(safe), 0.0)
+    raise ValueError(f"switch: must be one of {SWITCHES}, got {switch!r}")
 
 
 class LawOutput(eqx.Module):
+    """What a law returns at (t, x, aux): the input u, the blended surface value sigma
+    (zeros for PDC) and the desired state x_d (zeros when not tracking)."""
+
     u: Float[Array, " m"]
     sigma: Float[Array, " m"]
     x_d: Float[Array, " n"]
 
 
 class AbstractLaw(eqx.Module):
-    """Common fields: K (r,m,n), S (r,m,n) or None, lam (scalar), ctrl_plant."""
+    """A state-feedback law. Subclasses define `K`, `lam`, `ctrl_plant` and implement
+    `tables` and `evaluate`; laws with an internal ODE state (the tracking law's desired
+    state generator) also override `n_aux`, `init_aux` and `aux_rhs`.
+
+    `rule_leaves` names the fields stacked per rule ("r m n"); they carry a batch axis iff
+    their ndim is 4. Every other array leaf is batched iff its ndim >= 1 (so keep
+    scalar parameters scalar).
+    """
+
+    rule_leaves = ("K",)
 
     @abc.abstractmethod
-    def tables(self, ctrl: AbstractPlant) -> dict:
-        """Rule tables built once per case from the controller plant's T-S model."""
+    def tables(self, ctrl: AbstractPlant, h0: Array | None) -> dict:
+        """Rule tables built once per case from the controller plant's T-S model; h0 are the
+        frozen memberships (None when they depend on the state)."""
 
     @abc.abstractmethod
     def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
         """u, sigma and x_d at (t, x, aux)."""
 
     def n_aux(self, n: int) -> int:
-        """Number of extra ODE states the law integrates beside the plant (x_d)."""
+        """Number of extra ODE states the law integrates beside the plant."""
         return 0
 
     def init_aux(self, bound: BoundLaw, t0, x0):
@@ -88,17 +105,24 @@ class AbstractLaw(eqx.Module):
     def aux_rhs(self, bound: BoundLaw, t, x, aux):
         return jnp.zeros((0,), dtype=x.dtype)
 
-    def bind(self, plant: AbstractPlant, *, frozen_memberships: bool | None = None,
-             x_example=None) -> BoundLaw:
-        """Attach the controller plant (default: `plant`), build the rule tables and, if the
-        memberships do not depend on x, evaluate them once (`frozen_memberships=None`: decide
-        from the jaxpr of `memberships`)."""
+    def check(self, plant: AbstractPlant) -> None:
+        """Eager structural checks against one (unbatched) plant; raise ValueError."""
+        model = (self.ctrl_plant if self.ctrl_plant is not None else plant).ts_model()
+        r, n, m = model.B1.shape
+        for name in self.rule_leaves:
+            v = getattr(self, name)
+            if v is not None and tuple(v.shape[-3:]) != (r, m, n):
+                raise ValueError(f"{type(self).__name__}: {name} must be (r, m, n) = {(r, m, n)} for "
+                                 f"this plant, got {tuple(v.shape)}")
+
+    def bind(self, plant: AbstractPlant) -> BoundLaw:
+        """Attach the controller plant (default: `plant`), decide whether its memberships
+        depend on x, and build the rule tables (once per case, outside the ODE)."""
         ctrl = self.ctrl_plant if self.ctrl_plant is not None else plant
-        if frozen_memberships is None:
-            xe = ctrl.initial_state() if x_example is None else x_example
-            frozen_memberships = not memberships_depend_on_state(ctrl, xe)
-        h0 = ctrl.memberships(ctrl.initial_state()) if frozen_memberships else None
-        return BoundLaw(law=self, ctrl=ctrl, tab=self.tables(ctrl), h0=h0)
+        n = ctrl.ts_model().A.shape[-1]
+        frozen = not memberships_depend_on_state(ctrl, n)
+        h0 = ctrl.memberships(jnp.zeros(n)) if frozen else None
+        return BoundLaw(law=self, ctrl=ctrl, tab=self.tables(ctrl, h0), h0=h0)
 
 
 class BoundLaw(eqx.Module):
@@ -122,10 +146,16 @@ class BoundLaw(eqx.Module):
         return self.law.aux_rhs(self, t, x, aux)
 
 
-def check_gains(K, S, lam, name: str):
+def blend(h: Float[Array, " r"], M: Float[Array, "r ..."]) -> Array:
+    """sum_i h_i M_i (eqs. (6), (23))."""
+    return jnp.tensordot(h, M, axes=1)
+
+
+def check_gains(K, S, lam, name: str) -> None:
     """Shape checks (before any solver runs). K, S: (..., r, m, n); lam scalar or (...,)."""
-    if K.ndim < 3:
-        raise ValueError(f"{name}: K must be stacked rule gains (r, m, n), got shape {K.shape}")
+    if K.ndim not in (3, 4):
+        raise ValueError(f"{name}: K must be stacked rule gains (r, m, n) or a stack of designs "
+                         f"(B, r, m, n), got shape {K.shape}")
     if S is not None and S.shape != K.shape:
         raise ValueError(f"{name}: S must have the shape of K {K.shape}, got {S.shape}")
     if lam is not None and jnp.ndim(lam) != K.ndim - 3:
@@ -136,10 +166,17 @@ def check_gains(K, S, lam, name: str):
 def sliding_gain(bound: BoundLaw, x, margin, eta):
     """rho(x) = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1: rho >= ||S_i B1_i fbar_i||).
 
-    Same number as `AbstractPlant.rho_bound(x, S)` of the controller plant, from the
-    precomputed S_i B1_i. `eta > 0` turns the asymptotic bound V' <= lambda ||sigma||^2 into
-    finite-time reaching: d||sigma||/dt <= lambda ||sigma|| - eta.
+    The same number as `AbstractPlant.rho_bound(x, S)` of the controller plant (margin 0,
+    eta 0), from the precomputed S_i B1_i. `eta > 0` turns V' <= lambda ||sigma||^2 into
+    finite-time reaching: d||sigma||/dt <= lambda ||sigma|| - eta (away from sigma = 0).
     """
     g = bound.ctrl.actuator_term(x)
     v = jnp.einsum("rmk,k->rm", bound.tab["SB1"], g)
-    return (1.0 + margin) * jnp.max(jnp.linalg.norm(v, axis=-1)) + eta
+    return (1.0 + margin) * jnp.max(safe_norm(v)) + eta
+
+
+def safe_norm(v: Float[Array, "*b m"]) -> Float[Array, "*b"]:
+    """||v|| over the last axis with a finite (zero) derivative at v = 0."""
+    sq = jnp.sum(v**2, axis=-1)
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)

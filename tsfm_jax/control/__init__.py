@@ -1,0 +1,29 @@
+"""Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25)),
+output tracking (eqs. (60)-(75)); `make_law` builds them from a Design."""
+
+from ._law import (
+    SWITCHES as SWITCHES,
+    AbstractLaw as AbstractLaw,
+    BoundLaw as BoundLaw,
+    LawOutput as LawOutput,
+    memberships_depend_on_state as memberships_depend_on_state,
+    safe_norm as safe_norm,
+    sliding_gain as sliding_gain,
+    unit_switch as unit_switch,
+)
+from .eigenstructure import (
+    gains_from_free as gains_from_free,
+    structured_slack as structured_slack,
+    surface_residual as surface_residual,
+    surfaces_from_gains as surfaces_from_gains,
+)
+from .make import KINDS as KINDS, design_arrays as design_arrays, make_law as make_law
+from .pdc import PDC as PDC
+from .placement import placement_design as placement_design
+from .reference import Sinusoid as Sinusoid, example1_reference as example1_reference
+from .smc import FORMS as FORMS, SlidingMode as SlidingMode
+from .tracking import (
+    ChainGenerator as ChainGenerator,
+    Tracking as Tracking,
+    example1_generator as example1_generator,
+)

@@ -1,0 +1,79 @@
+"""`make_law`: a law from a Design (or a dict with K, S, lam), and stacks of designs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._law import SWITCHES, AbstractLaw
+from .pdc import PDC
+from .smc import FORMS, SlidingMode
+from .tracking import ChainGenerator, Tracking, example1_generator
+
+KINDS = ("pdc", "smc", "tracking")
+
+
+def _get(design, name, required=True):
+    if isinstance(design, dict):
+        v = design.get(name)
+    else:
+        v = getattr(design, name, None)
+    if v is None and required:
+        raise ValueError(f"design: missing {name!r} (needs K, S, lam)")
+    return v
+
+
+def design_arrays(design) -> tuple[jnp.ndarray, jnp.ndarray | None, jnp.ndarray]:
+    """(K, S, lam) as float64 JAX arrays from a Design, a dict or a list of either (stacked
+    along a leading design axis: K "B r m n", S "B r m n", lam "B")."""
+    if isinstance(design, Sequence) and not isinstance(design, (dict, str)):
+        if len(design) == 0:
+            raise ValueError("design: empty list of designs")
+        parts = [design_arrays(d) for d in design]
+        shapes = {tuple(p[0].shape) for p in parts}
+        if len(shapes) > 1:
+            raise ValueError(f"design: designs in a stack must have equal K shapes, got {sorted(shapes)}")
+        K = jnp.stack([p[0] for p in parts])
+        S = None if any(p[1] is None for p in parts) else jnp.stack([p[1] for p in parts])
+        return K, S, jnp.stack([p[2] for p in parts])
+    K = jnp.asarray(np.asarray(_get(design, "K"), dtype=float))
+    S = _get(design, "S", required=False)
+    S = None if S is None else jnp.asarray(np.asarray(S, dtype=float))
+    lam = jnp.asarray(np.asarray(_get(design, "lam"), dtype=float))
+    if not (np.all(np.isfinite(np.asarray(K))) and (S is None or np.all(np.isfinite(np.asarray(S))))):
+        raise ValueError("design: K and S must be finite")
+    return K, S, lam
+
+
+def make_law(kind: str, design, *, switch: str = "boundary", eps: float = 1e-2, ctrl_plant=None,
+             form: str = "blended", margin: float = 0.1, eta: float = 0.0,
+             generator: ChainGenerator | None = None) -> AbstractLaw:
+    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "blended"
+    or "rule") or "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
+
+    design: a `Design`, a dict with K, S, lam (lists are fine), or a list of those (a stack
+    of designs: a leading batch axis, for lambda sweeps). eps: boundary-layer width
+    (switch="boundary"); margin, eta: rho = (1 + margin) max_i ||S_i B1_i g(x)|| + eta.
+    ctrl_plant: the plant the controller believes in (None: the simulated plant).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
+    if switch not in SWITCHES:
+        raise ValueError(f"switch: must be one of {SWITCHES}, got {switch!r}")
+    if form not in FORMS:
+        raise ValueError(f"form: must be one of {FORMS}, got {form!r}")
+    for name, v in (("eps", eps), ("margin", margin), ("eta", eta)):
+        if not np.isfinite(v) or v < 0 or (name == "eps" and v == 0):
+            raise ValueError(f"{name}: must be finite and {'> 0' if name == 'eps' else '>= 0'}, got {v}")
+    K, S, lam = design_arrays(design)
+    if kind == "pdc":
+        return PDC(K=K, lam=lam, ctrl_plant=ctrl_plant)
+    if S is None:
+        raise ValueError(f"design: kind {kind!r} needs the sliding matrices S")
+    common = dict(K=K, S=S, lam=lam, eps=jnp.asarray(eps), margin=jnp.asarray(margin),
+                  eta=jnp.asarray(eta), switch=switch, ctrl_plant=ctrl_plant)
+    if kind == "smc":
+        return SlidingMode(form=form, **common)
+    return Tracking(generator=example1_generator() if generator is None else generator, **common)

@@ -1,0 +1,30 @@
+"""Parallel distributed compensation u = sum_j h_j K_j x (eq. (6))."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..plants import AbstractPlant
+from ._law import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
+
+
+class PDC(AbstractLaw):
+    """u = sum_j h_j(mu) K_j x (eq. (6)). K "r m n" (or "B r m n" for a stack of designs)."""
+
+    K: Float[Array, "*B r m n"]
+    lam: Float[Array, "*B"]
+    ctrl_plant: AbstractPlant | None = None
+
+    def __check_init__(self):
+        check_gains(self.K, None, self.lam, "PDC")
+
+    def tables(self, ctrl, h0):
+        return {} if h0 is None else {"Kb": blend(h0, self.K)}
+
+    def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
+        Kb = bound.tab["Kb"] if "Kb" in bound.tab else blend(bound.memberships(x), self.K)
+        u = Kb @ x
+        return LawOutput(u=u, sigma=jnp.zeros_like(u), x_d=jnp.zeros_like(x))
+
+

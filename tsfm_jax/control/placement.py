@@ -1,0 +1,40 @@
+"""A quick non-LMI design for tests and benchmarks: pole placement per rule with lambda
+of multiplicity m, and the exact surfaces (section 6). It carries no H2 certificate;
+use `tsfm_jax.design` for the paper's designs."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+
+def placement_design(model, lam: float, poles=None) -> dict:
+    """{K "r m n", S "r m n", lam} with eig(A_j + B1_j K_j) = poles and lambda repeated m
+    times among them (so S_j (A_j + B1_j K_j - lambda I) = 0 with S_j B1_j = I is solvable).
+
+    poles: the other n - m closed-loop poles (default: the open-loop poles of rule 1 with
+    real parts clipped to <= -1 and the m slowest replaced by lambda).
+    """
+    A, B1 = np.asarray(model.A, float), np.asarray(model.B1, float)
+    r, n, m = B1.shape
+    if poles is None:
+        ev = np.linalg.eigvals(A[0])
+        ev = ev[ev.imag >= 0]  # one of each conjugate pair, and the real poles
+        ev = ev[np.argsort(ev.real)]  # fastest first
+        poles = []
+        for p in ev:
+            re = min(p.real, -1.0)
+            group = [complex(re, p.imag), complex(re, -p.imag)] if p.imag > 1e-12 else [complex(re, 0.0)]
+            if len(poles) + len(group) <= n - m:
+                poles += group
+        while len(poles) < n - m:
+            poles.append(complex(lam * (1.5 + 0.25 * len(poles)), 0.0))
+    poles = np.concatenate([np.full(m, lam, dtype=complex), np.asarray(poles, dtype=complex)])
+    K = np.stack([-scipy.signal.place_poles(A[j], B1[j], poles, method="YT").gain_matrix for j in range(r)])
+    S = np.zeros((r, m, n))
+    for j in range(r):
+        Acl = A[j] + B1[j] @ K[j] - lam * np.eye(n)
+        W = scipy.linalg.null_space(Acl.T, rcond=1e-9).T[:m]
+        S[j] = np.linalg.solve(W @ B1[j], W)
+    return {"K": K, "S": S, "lam": float(lam)}

@@ -1,0 +1,140 @@
+"""Output tracking by fuzzy sliding mode (eqs. (60)-(75), Theorem 1; PAPER_NOTES section 7).
+
+Error x~ = x - x_d. With g1(x) = sum_i h_i B1_i = [0; B(x)] (eq. (68)) in the rows the input
+enters ("input rows"; Example 1: the input enters X2, so the states are read in the
+permuted order (X1, X3, X4 | X2): top rows = all but X2, bottom row = X2):
+
+    desired state (eqs. (71)-(72)):  x_d,top' = A(x)_top x_d,   ybar = h(x_d) = reference,
+    tau  = sum_i h_i K_i x~ + tau_n                                          (eq. (74)),
+    tau_n = -sum_i h_i (S_i B1_i)^-1 rho unit(sigma_i),  sigma_i = S_i x~     (eq. (75)),
+    u    = tau - B(x)^-1 (A(x)_bottom x_d - x_d,bottom')                      (eq. (73)),
+
+with A(x) = sum_i h_i(x) A_i at the plant state and rho as in Lemma 1.
+
+`ChainGenerator` solves eqs. (71)-(72) when the tracked state y has derivative state v
+(row y of every A_i is e_v, v an input row): x_d[y] = r, x_d[v] = r' (the row-y equation of
+(71)), x_d,bottom' = r'', and the other top components of x_d are the ODE state
+integrated beside the plant. That is Example 1 (y = X1, v = X2).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..plants import AbstractPlant
+from ._law import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, sliding_gain, unit_switch
+from .reference import Sinusoid, example1_reference
+
+
+class ChainGenerator(eqx.Module):
+    """Desired state of eqs. (71)-(72) for a tracked state y with derivative state v.
+
+    n: number of states; y_index: tracked state; v_index: its derivative state, which must
+    be the (single) input row; reference: r(t) -> (r, r', r''). aux = x_d at the free
+    indices (all but y and v), started at the plant's initial values there.
+    """
+
+    reference: Sinusoid
+    n: int = eqx.field(static=True)
+    y_index: int = eqx.field(static=True, default=0)
+    v_index: int = eqx.field(static=True, default=1)
+
+    @property
+    def free(self) -> tuple[int, ...]:
+        return tuple(i for i in range(self.n) if i not in (self.y_index, self.v_index))
+
+    @property
+    def input_rows(self) -> tuple[int, ...]:
+        return (self.v_index,)
+
+    def desired(self, t, aux) -> tuple[Float[Array, " n"], Float[Array, " m"]]:
+        """(x_d, x_d,bottom') at t."""
+        r, dr, ddr = self.reference(t)
+        xd = jnp.zeros(self.n, dtype=aux.dtype).at[self.y_index].set(r).at[self.v_index].set(dr)
+        xd = xd.at[jnp.array(self.free, dtype=int)].set(aux)
+        return xd, jnp.reshape(ddr, (1,))
+
+    def init(self, t0, x0):
+        return x0[jnp.array(self.free, dtype=int)]
+
+    def rhs(self, t, aux, A_x: Float[Array, "n n"]):
+        xd, _ = self.desired(t, aux)
+        return A_x[jnp.array(self.free, dtype=int)] @ xd  # eq. (71), free top rows
+
+    def check(self, model) -> None:
+        A, B1 = np.asarray(model.A), np.asarray(model.B1)
+        r, n, m = B1.shape
+        if n != self.n or m != 1:
+            raise ValueError(f"ChainGenerator: needs n={self.n}, m=1; the model has n={n}, m={m}")
+        other = [i for i in range(n) if i != self.v_index]
+        if np.any(B1[:, other, :] != 0) or np.any(np.abs(B1[:, self.v_index, 0]) == 0):
+            raise ValueError(f"ChainGenerator: the input must enter state {self.v_index} only "
+                             f"(eq. (68)); B1 rows are {B1[0, :, 0].tolist()}")
+        e = np.eye(n)[self.v_index]
+        if not np.all(A[:, self.y_index, :] == e):
+            raise ValueError(f"ChainGenerator: state {self.v_index} must be the derivative of state "
+                             f"{self.y_index} in every rule")
+
+
+def example1_generator() -> ChainGenerator:
+    """Example 1: track X1 (index 0) with the reference of `reference.example1_reference`;
+    X2 = X1' is the input row; x_d at (X3, X4) is integrated by eq. (71)."""
+    return ChainGenerator(reference=example1_reference(), n=4, y_index=0, v_index=1)
+
+
+class Tracking(AbstractLaw):
+    """Practical input eq. (73) with tau from eqs. (74)-(75). Gains "r m n" or "B r m n"."""
+
+    K: Float[Array, "*B r m n"]
+    S: Float[Array, "*B r m n"]
+    lam: Float[Array, "*B"]
+    generator: ChainGenerator
+    eps: Float[Array, ""] | float = 1e-2
+    margin: Float[Array, ""] | float = 0.1
+    eta: Float[Array, ""] | float = 0.0
+    switch: str = eqx.field(static=True, default="boundary")
+    ctrl_plant: AbstractPlant | None = None
+
+    rule_leaves = ("K", "S")
+
+    def __check_init__(self):
+        check_gains(self.K, self.S, self.lam, "Tracking")
+        if self.switch not in SWITCHES:
+            raise ValueError(f"switch: must be one of {SWITCHES}, got {self.switch!r}")
+
+    def check(self, plant):
+        super().check(plant)
+        self.generator.check((self.ctrl_plant if self.ctrl_plant is not None else plant).ts_model())
+
+    def tables(self, ctrl, h0):
+        model = ctrl.ts_model()
+        SB1 = self.S @ model.B1
+        return {"SB1": SB1, "W": jnp.linalg.inv(SB1), "A": model.A, "B1": model.B1}
+
+    def n_aux(self, n):
+        return len(self.generator.free)
+
+    def init_aux(self, bound, t0, x0):
+        return self.generator.init(t0, x0)
+
+    def aux_rhs(self, bound, t, x, aux):
+        A_x = blend(bound.memberships(x), bound.tab["A"])
+        return self.generator.rhs(t, aux, A_x)
+
+    def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
+        tab = bound.tab
+        h = bound.memberships(x)
+        xd, dxd_bot = self.generator.desired(t, aux)
+        e = x - xd
+        rho = sliding_gain(bound, x, self.margin, self.eta)
+        sig_i = self.S @ e  # (r, m), sigma_i = S_i x~
+        tau_n = -rho * blend(h, jnp.einsum("rmk,rk->rm", tab["W"], unit_switch(sig_i, self.switch, self.eps)))
+        tau = blend(h, self.K) @ e + tau_n  # eq. (74)
+        rows = jnp.array(self.generator.input_rows, dtype=int)
+        A_x = blend(h, tab["A"])
+        B_x = blend(h, tab["B1"])[rows]  # B(x) of eq. (68), (m, m)
+        u = tau - jnp.linalg.solve(B_x, A_x[rows] @ xd - dxd_bot)  # eq. (73)
+        return LawOutput(u=u, sigma=blend(h, sig_i), x_d=xd)

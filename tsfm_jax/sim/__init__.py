@@ -1,0 +1,20 @@
+"""Closed-loop simulation in JAX + diffrax: rollouts, batches, sweeps and metrics."""
+
+from .closed_loop import (
+    batch_rollout as batch_rollout,
+    batch_size as batch_size,
+    law_axes as law_axes,
+    plant_axes as plant_axes,
+    rollout as rollout,
+    simulate as simulate,
+    validate as validate,
+)
+from .config import SimConfig as SimConfig, make_config as make_config
+from .result import (
+    DIVERGED as DIVERGED,
+    FAILED as FAILED,
+    MAX_STEPS as MAX_STEPS,
+    OK as OK,
+    STATUS_NAMES as STATUS_NAMES,
+    SimResult as SimResult,
+)

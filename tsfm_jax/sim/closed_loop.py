@@ -1,0 +1,189 @@
+"""The closed loop: nonlinear plant + law (+ its desired-state generator) with diffrax.
+
+Functional API (pure; jit, vmap and grad work on each):
+- `rollout(plant, law, cfg, x0=None) -> SimResult`: one case.
+- `batch_rollout(plant, law, cfg, x0=None) -> SimResult`: vmap over every batched input
+  (plant parameter leaves with ndim >= 1, laws with K "B r m n", x0 "B n"); all batched
+  inputs must share the length B.
+- `simulate(plant, law, *, t1, ...)`: validates eagerly (ValueError naming the argument),
+  builds the SimConfig, then runs the jitted `batch_rollout` (optionally sharded over all
+  devices). A result has a leading case axis iff some input is batched.
+
+The ODE state is (x, aux): the plant state and the law's auxiliary state (the tracking
+law's desired state, eq. (71)). The right-hand side is `plant.vector_field(t, x, u)`, the
+NONLINEAR plant with its own disturbance / road input, not the T-S model.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..control import AbstractLaw
+from ..plants import AbstractPlant
+from .config import SimConfig, make_config
+from .result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
+
+
+def _rhs(t, y, args):
+    plant, bound = args
+    x, aux = y
+    out = bound(t, x, aux)
+    return plant.vector_field(t, x, out.u), bound.aux_rhs(t, x, aux)
+
+
+def _diverged(t, y, args, **kwargs):
+    x, _ = y
+    cfg_xmax = args[2]
+    return ~jnp.all(jnp.isfinite(x)) | (jnp.max(jnp.abs(x)) > cfg_xmax)
+
+
+def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
+    """One closed-loop case from t0 to t1, saved at cfg.ts (see `SimResult`)."""
+    x0 = plant.initial_state() if x0 is None else jnp.asarray(x0, dtype=float)
+    bound = law.bind(plant)
+    aux0 = bound.init_aux(cfg.t0, x0)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, y, a: _rhs(t, y, a[:2])),
+        cfg.solver,
+        t0=cfg.t0,
+        t1=cfg.t1,
+        dt0=cfg.dt0,
+        y0=(x0, aux0),
+        args=(plant, bound, cfg.x_max),
+        saveat=diffrax.SaveAt(ts=cfg.ts),
+        stepsize_controller=cfg.step_controller(),
+        adjoint=cfg.adjoint,
+        max_steps=cfg.max_steps,
+        event=diffrax.Event(_diverged),
+        throw=False,
+    )
+    xs, auxs = sol.ys
+    out = jax.vmap(bound)(sol.ts, xs, auxs)
+    z = jax.vmap(plant.outputs)(xs, out.u)
+    h = jax.vmap(plant.memberships)(xs)
+    inreg = jax.vmap(lambda x: jnp.broadcast_to(plant.in_region(x), ()))(xs)
+    finite = jnp.all(jnp.isfinite(xs))
+    res = sol.result
+    status = jnp.where(
+        res == diffrax.RESULTS.successful,
+        jnp.where(finite, OK, DIVERGED),
+        jnp.where(res == diffrax.RESULTS.event_occurred, DIVERGED,
+                  jnp.where(res == diffrax.RESULTS.max_steps_reached, MAX_STEPS, FAILED)),
+    )
+    fin_t = jnp.all(jnp.isfinite(xs), axis=-1)
+    return SimResult(
+        t=sol.ts, x=xs, u=out.u, sigma=out.sigma, z=z, x_d=out.x_d, h=h,
+        in_region=inreg,
+        status=status.astype(jnp.int32),
+        left_region=jnp.any(fin_t & ~inreg),
+        n_steps=jnp.asarray(sol.stats["num_accepted_steps"], dtype=jnp.int32),
+    )
+
+
+# ---- batching ------------------------------------------------------------------------------
+def _leaf_axis(leaf):
+    return 0 if eqx.is_array(leaf) and jnp.ndim(leaf) >= 1 else None
+
+
+def plant_axes(plant: AbstractPlant):
+    """vmap in_axes for a plant: 0 on parameter leaves with ndim >= 1 (see `as_batch`)."""
+    return jax.tree_util.tree_map(_leaf_axis, plant)
+
+
+def law_axes(law: AbstractLaw):
+    """vmap in_axes for a law: the rule leaves (K, S) are batched iff ndim == 4, every other
+    array leaf iff ndim >= 1."""
+    axes = jax.tree_util.tree_map(_leaf_axis, law)
+    for name in law.rule_leaves:
+        v = getattr(law, name)
+        if v is not None:
+            axes = eqx.tree_at(lambda a, nm=name: getattr(a, nm), axes, 0 if v.ndim == 4 else None,
+                               is_leaf=lambda x: x is None)
+    return axes
+
+
+def batch_size(plant, law, x0) -> int | None:
+    """The common batch length of the batched inputs (None when nothing is batched)."""
+    def lead(tree):
+        return {int(jnp.shape(v)[0]) for v in jax.tree_util.tree_leaves(tree)
+                if eqx.is_array(v) and jnp.ndim(v) >= 1}
+
+    sizes = {}
+    others = law
+    for name in law.rule_leaves:
+        v = getattr(law, name)
+        if v is not None:
+            if v.ndim == 4:
+                sizes.setdefault("law", set()).add(int(v.shape[0]))
+            others = eqx.tree_at(lambda a, nm=name: getattr(a, nm), others, None)
+    if lead(others):
+        sizes.setdefault("law", set()).update(lead(others))
+    if lead(plant):
+        sizes["plant"] = lead(plant)
+    if x0 is not None and jnp.ndim(x0) == 2:
+        sizes["x0"] = {int(jnp.shape(x0)[0])}
+    allsz = set().union(*sizes.values()) if sizes else set()
+    if len(allsz) > 1:
+        raise ValueError(f"batch: batched inputs disagree on the number of cases: "
+                         f"{ {k: sorted(v) for k, v in sizes.items()} }")
+    return allsz.pop() if allsz else None
+
+
+def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
+    """`rollout` vmapped over every batched input (see the module docstring)."""
+    if batch_size(plant, law, x0) is None:
+        return rollout(plant, law, cfg, x0)
+    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+    return jax.vmap(rollout, in_axes=(plant_axes(plant), law_axes(law), None, x_ax))(plant, law, cfg, x0)
+
+
+_batch_rollout_jit = eqx.filter_jit(batch_rollout)
+
+
+def _first_case(tree, axes):
+    return jax.tree_util.tree_map(lambda leaf, ax: leaf if ax is None else leaf[0], tree, axes,
+                                  is_leaf=lambda x: x is None)
+
+
+def validate(plant, law, x0=None) -> int | None:
+    """Eager checks before any JIT; returns the batch size (None: one case)."""
+    if not isinstance(plant, AbstractPlant):
+        raise ValueError(f"plant: must be an AbstractPlant, got {type(plant).__name__}")
+    if not isinstance(law, AbstractLaw):
+        raise ValueError(f"law: must be an AbstractLaw (see control.make_law), got {type(law).__name__}")
+    B = batch_size(plant, law, x0)
+    p1 = jax.tree_util.tree_map(lambda leaf, ax: leaf if ax is None else leaf[0], plant, plant_axes(plant),
+                                is_leaf=lambda x: x is None)
+    n = p1.ts_model().A.shape[-1]
+    if x0 is not None:
+        x0 = jnp.asarray(x0)
+        if x0.ndim not in (1, 2) or x0.shape[-1] != n:
+            raise ValueError(f"x0: must have shape (n,) or (cases, n) with n = {n}, got {x0.shape}")
+    _first_case(law, law_axes(law)).check(p1)
+    return B
+
+
+def simulate(plant: AbstractPlant, law: AbstractLaw, *, t1: float, ts=None, n_save: int = 101, x0=None,
+             t0: float = 0.0, rtol: float = 1e-6, atol: float = 1e-9, max_steps: int = 16384,
+             solver=None, dt0: float | None = None, controller=None, adjoint=None, x_max: float = 1e6,
+             shard: bool = False) -> SimResult:
+    """Simulate the closed loop (nonlinear plant, its disturbance / road, the law, the
+    desired state) from t0 to t1 with diffrax (Tsit5 + PID step control by default).
+
+    Batched inputs (load cases from `as_batch`, stacks of designs, x0 "B n") give a result
+    with a leading case axis; each case has its own status, so a failing case does not spoil
+    the others. shard=True splits the case axis over all JAX devices (`sim.sharding`).
+    """
+    B = validate(plant, law, x0)
+    cfg = make_config(t1, ts=ts, n_save=n_save, t0=t0, rtol=rtol, atol=atol, max_steps=max_steps,
+                      solver=solver, dt0=dt0, controller=controller, adjoint=adjoint, x_max=x_max)
+    if x0 is not None:
+        x0 = jnp.asarray(x0, dtype=float)
+    if shard and B is not None:
+        from .sharding import sharded_rollout
+
+        return sharded_rollout(plant, law, cfg, x0)
+    return _batch_rollout_jit(plant, law, cfg, x0)

@@ -1,0 +1,68 @@
+"""Solver and saving options of a closed-loop run (one static description per sweep)."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+
+class SimConfig(eqx.Module):
+    """ts: saved times "T" (an array leaf, so new times do not recompile); the rest is static.
+
+    x_max: a case whose ||x||_inf exceeds it (or becomes non-finite) is stopped and marked
+    "diverged" (a terminating event, so a blown-up case does not burn max_steps).
+    controller: None -> diffrax.PIDController(rtol, atol); pass
+    diffrax.ConstantStepSize() (with dt0) for a fixed step.
+    """
+
+    ts: Float[Array, " T"]
+    t0: float = eqx.field(static=True, default=0.0)
+    t1: float = eqx.field(static=True, default=1.0)
+    rtol: float = eqx.field(static=True, default=1e-6)
+    atol: float = eqx.field(static=True, default=1e-9)
+    max_steps: int = eqx.field(static=True, default=16384)
+    dt0: float | None = eqx.field(static=True, default=None)
+    x_max: float = eqx.field(static=True, default=1e6)
+    solver: diffrax.AbstractSolver = diffrax.Tsit5()
+    controller: diffrax.AbstractStepSizeController | None = None
+    adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
+
+    def step_controller(self):
+        if self.controller is not None:
+            return self.controller
+        return diffrax.PIDController(rtol=self.rtol, atol=self.atol)
+
+
+def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol: float = 1e-6,
+                atol: float = 1e-9, max_steps: int = 16384, solver=None, dt0: float | None = None,
+                controller=None, adjoint=None, x_max: float = 1e6) -> SimConfig:
+    """Validated SimConfig (ValueError naming the argument). ts: saved times in [t0, t1]
+    (default: n_save equally spaced, both ends included)."""
+    t0, t1 = float(t0), float(t1)
+    if not (np.isfinite(t1) and np.isfinite(t0) and t1 > t0):
+        raise ValueError(f"t1: must be finite and > t0 = {t0}, got {t1}")
+    if ts is None:
+        if int(n_save) < 2:
+            raise ValueError(f"n_save: must be >= 2, got {n_save}")
+        ts = np.linspace(t0, t1, int(n_save))
+    ts = np.asarray(ts, dtype=float)
+    if ts.ndim != 1 or ts.size < 1 or ts[0] < t0 or ts[-1] > t1 or np.any(np.diff(ts) < 0):
+        raise ValueError(f"ts: must be 1-D, non-decreasing, inside [t0, t1] = [{t0}, {t1}]")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: must be finite and > 0, got {v}")
+    if int(max_steps) < 1:
+        raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
+    if dt0 is not None and not (np.isfinite(dt0) and dt0 > 0):
+        raise ValueError(f"dt0: must be finite and > 0, got {dt0}")
+    if controller is not None and isinstance(controller, diffrax.ConstantStepSize) and dt0 is None:
+        raise ValueError("dt0: required with a constant step size")
+    if not (x_max > 0):
+        raise ValueError(f"x_max: must be > 0, got {x_max}")
+    return SimConfig(ts=jnp.asarray(ts), t0=t0, t1=t1, rtol=float(rtol), atol=float(atol),
+                     max_steps=int(max_steps), dt0=None if dt0 is None else float(dt0), x_max=float(x_max),
+                     solver=diffrax.Tsit5() if solver is None else solver, controller=controller,
+                     adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
