@@ -1,0 +1,100 @@
+"""`tsfm-jax design MODEL --lam L [--channel NAME ...] [--bound NAME=VALUE ...]`:
+Algorithm 1 steps 1-8 (tsfm_jax.design.design), written to a Design JSON file.
+
+Default specifications of the built-in examples (used when no --channel/--bound is given):
+- mass-spring: minimize gamma on channel "z" = (X1, X3), the paper's one-channel design.
+- half-car: minimize gamma_ride + gamma_constraint. The ride channel alone is degenerate
+  (D_i invertible: infimum 0, no stabilizing minimizer; PAPER_NOTES section 9), so a
+  constraint channel must enter. Bounding it by 1 (the |.| <= 1 of ref. [30] read as a
+  squared H2 bound) is infeasible at lam = -30: the smallest constraint gamma there is
+  about 4.8e2 for unit-intensity white road velocity. Minimizing the sum is feasible
+  whenever any structured design exists and needs no scale-dependent bound; give
+  --channel ride --bound constraint=VALUE for the bounded form.
+A model file has one channel "z" (all outputs), which is the default objective.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import UserError, load_model
+
+DEFAULT_SPECS = {
+    "mass-spring": (("z",), {}),
+    "half-car": (("ride", "constraint"), {}),
+}
+
+
+def _bounds(items) -> dict[str, float]:
+    out = {}
+    for it in items or ():
+        name, sep, val = it.partition("=")
+        if not sep or not name:
+            raise UserError(f"--bound: expected NAME=VALUE, got {it!r}")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            raise UserError(f"--bound: value of {name!r} is not a number: {val!r}") from None
+    return out
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "design", help="H2 design with eigenstructure assignment (Algorithm 1 steps 1-8)",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", metavar="MODEL", help="mass-spring | half-car | path of a model JSON file")
+    p.add_argument("--lam", type=float, required=True, help="sliding pole lambda < 0 (e.g. -10)")
+    p.add_argument("--channel", action="append", dest="channels", metavar="NAME",
+                   help="objective channel (repeatable); gamma of these is minimized (summed)")
+    p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
+                   help="bound a channel's gamma (squared H2) by VALUE (repeatable)")
+    p.add_argument("--solver", choices=("clarabel", "scs"), default="clarabel")
+    p.add_argument("--unstructured", action="store_true",
+                   help="plain PDC H2 baseline (no eigenstructure assignment)")
+    p.add_argument("--out", default="design.json", help="output Design JSON (default design.json)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from ..design import design
+
+    try:
+        _, model = load_model(args.model)
+    except ValueError as e:  # TSModel.from_json: not JSON, missing key, bad shapes
+        raise UserError(f"MODEL: {e}") from None
+    bounds = _bounds(args.bounds)
+    channels = args.channels
+    if channels is None and not bounds and args.model in DEFAULT_SPECS:
+        channels, bounds = DEFAULT_SPECS[args.model]
+        channels = list(channels)
+    d = design(model, args.lam, channels, bounds, solver=args.solver, structured=not args.unstructured)
+    d.to_json(args.out)
+    print(summary(d, args.out))
+    return 0
+
+
+def summary(d, out: str | None = None) -> str:
+    """One screen: specification, gamma per channel vs true worst squared H2, checks."""
+    lines = [f"design: {d.spec['text']}",
+             f"solver {d.solver}: status {d.status}; verified: {d.verified}"]
+    for c, g in d.gamma.items():
+        h = d.checks["h2"][c]
+        role = "objective" if c in d.spec["objective"] else f"bound {d.spec['bounds'].get(c, '')}"
+        lines.append(f"  gamma[{c}] = {g:.6g}  ({role}; true worst squared H2: pairs "
+                     f"{h['worst_pair']:.6g}, blended {h['worst_blend']:.6g})")
+    if "eig" in d.checks:
+        lines.append(f"  Lemma 3 (lam={d.lam:g} multiplicity m on each A_j + B1_j K_j): "
+                     f"{d.checks['eig']['ok']}, max residual {d.checks['eig']['max_residual']:.2e}")
+    sl = d.checks.get("sliding", {})
+    if sl.get("exact_residual"):
+        lines.append(f"  sliding S residual: exact {max(sl['exact_residual']):.2e}"
+                     + (f", eq. (58) {max(sl['lmi_residual']):.2e}" if sl.get("lmi_residual") else ""))
+    s = d.seconds
+    lines.append(f"  seconds: total {s['total']:.2f} (compile {s['compile']:.2f}, solve {s['solve']:.2f}, "
+                 f"certify {s['certify']:.2f})")
+    if not d.verified:
+        lines.append("  NOT VERIFIED: gamma above is the solver's claim, not a certificate")
+    if out:
+        lines.append(f"  written: {out}")
+    return "\n".join(lines)
