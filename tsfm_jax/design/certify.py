@@ -7,6 +7,10 @@ Tolerances (documented once, here):
   Gramian from scipy.linalg.solve_continuous_lyapunov, on an exact power-of-two balancing
   of A_cl) must satisfy h2sq <= gamma * (1 + H2_RTOL), H2_RTOL = 1e-6 (well above the
   Lyapunov solve's rounding, well below any design-relevant difference).
+- trace(Z_psi) <= 1 (eq. (35)) is accepted up to 1 + H2_RTOL: scaling (X, G, Y) by
+  t = trace(Z) turns any point with the strict LMIs into one with trace 1 and gamma t
+  (a congruence of eqs. (31)/(33)), so the LMIs certify gamma * max(trace Z, 1), recorded
+  as "lmi_gamma", which is within the same relative tolerance as the H2 check.
 - Lemma 3: the m smallest singular values of A_j + B1_j K_j - lam I, relative to
   max(||.||_2, 1), are <= LAM_RTOL = 1e-7 and the (m+1)-th is not.
 """
@@ -133,8 +137,8 @@ def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict,
         m_gram = min(lmi.definiteness_margin(lmi.gram_num(Xc, B2c[i], Zc)) for i in range(r))
         tr = float(np.trace(Zc))
         out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram),
-                  "trace_Z": tr,
-                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + 1e-12)}
+                  "trace_Z": tr, "lmi_gamma": float(g) * max(tr, 1.0),
+                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + H2_RTOL)}
     return out
 
 
@@ -160,7 +164,8 @@ def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: boo
                      for i in range(sys.r))
         tr = float(np.trace(Z[c]))
         out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram), "trace_Z": tr,
-                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + 1e-12)}
+                  "lmi_gamma": float(g) * max(tr, 1.0),
+                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + H2_RTOL)}
     return out
 
 

@@ -107,6 +107,7 @@ class DesignProblem:
         self.bound_params = {c: cp.Parameter(nonneg=True, name=f"bound_{c}", value=b)
                              for c, b in self.bounds.items()}
         cons = []
+        bound_cons = []
         self.V = self.Lv = self.Fv = None
         if self.form == "dilated":
             if self.structured:
@@ -173,11 +174,14 @@ class DesignProblem:
                         cons.append(-blk - eps * I >> 0)
                         self.n_psd += 1
             if c in self.bound_params:
-                cons.append(g <= self.bound_params[c])
+                bound_cons.append((c, g))
         obj = cp.sum(cp.hstack([self.gamma[c] for c in self.channels])) if self.channels \
             else cp.Constant(0.0)
-        self.problem = cp.Problem(cp.Minimize(obj), cons)
+        self.problem = cp.Problem(cp.Minimize(obj), cons + [g <= self.bound_params[c] for c, g in bound_cons])
         assert self.problem.is_dpp()
+        # phase one for bounded specifications (built lazily, on a failed solve only):
+        # minimize t s.t. gamma_theta <= t b_theta; t* > 1 proves the bounds infeasible at lam.
+        self._base_cons, self._bound_vars, self._phase1 = cons, bound_cons, None
 
     # ------------------------------------------------------------------------------
     def spec_text(self, lam) -> str:
@@ -186,6 +190,21 @@ class DesignProblem:
         st = "structured (eqs. (49)-(50))" if self.structured else "unstructured PDC"
         return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "")
                 + f"; lam={lam:g}; form={self.form}{' relaxed' if self.relaxed else ''}; {st}")
+
+    def _phase_one(self, solver, opts):
+        """min t s.t. the LMIs and gamma_theta <= t b_theta: (t*, gammas) or (None, {})."""
+        if self._phase1 is None:
+            t = cp.Variable(name="t")
+            cons = self._base_cons + [g <= t * self.bound_params[c] for c, g in self._bound_vars]
+            self._phase1 = (cp.Problem(cp.Minimize(t), cons), t)
+        prob, t = self._phase1
+        try:
+            prob.solve(solver=_SOLVERS[solver], **opts)
+        except cp.error.SolverError:
+            return None, {}
+        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or t.value is None:
+            return None, {}
+        return float(t.value), {c: float(g.value) for c, g in self._bound_vars}
 
     def solve(self, lam: float | None = None, *, solver: str = "clarabel", bounds=None,
               **solver_opts) -> dict:
@@ -240,7 +259,15 @@ class DesignProblem:
                 "unbounded" if "unbounded" in str(status) else \
                 "no solution (the solver stopped on a numerical error; an infeasible or nearly " \
                 "infeasible specification is the usual cause)"
-            raise DesignError(f"{kind}: {spec} (cvxpy status {status!r}, solver {solver})",
+            why = ""
+            if self.bounds and kind != "unbounded":
+                t, gam = self._phase_one(solver, opts)
+                if t is not None and t > 1:
+                    kind = "infeasible"
+                    why = (f"; the bounds cannot all hold: the smallest achievable max over bounded "
+                           f"channels of gamma/bound is {t:.4g} > 1 (at gamma "
+                           + ", ".join(f"{c}={v:.4g}" for c, v in gam.items()) + ")")
+            raise DesignError(f"{kind}: {spec}{why} (cvxpy status {status!r}, solver {solver})",
                               status=str(status), spec=spec)
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
         out = {

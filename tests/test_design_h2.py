@@ -1,0 +1,97 @@
+"""The H2 SDP (Lemma 2 (b), (c); eqs. (33)-(35), (44)-(47)) against independent optima,
+DPP re-use, and the solver-outcome messages."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from tsfm_jax.design import DesignError, DesignProblem, FailedDesign, design, design_sweep, pdc_h2
+from tsfm_jax.plants import MassSpring
+
+
+def _single_rule(seed=0, n=3, m=1, p=2):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n))
+    B1 = rng.normal(size=(n, m))
+    B2 = rng.normal(size=(n, p))
+    Cx = rng.normal(size=(2, n))
+    Du = np.diag(rng.uniform(0.5, 2.0, size=m))
+    # z = [Cx x; Du u]: D'C = 0, D'D = Du'Du > 0
+    C = np.vstack([Cx, np.zeros((m, n))])
+    D = np.vstack([np.zeros((2, m)), Du])
+    return {"A": A, "B1": B1, "B2": B2, "C": C, "D": D}
+
+
+def _riccati_optimum(s):
+    """Optimal squared H2 norm of state feedback: trace(B2' P B2), P from the CARE."""
+    Q = s["C"].T @ s["C"]
+    R = s["D"].T @ s["D"]
+    P = scipy.linalg.solve_continuous_are(s["A"], s["B1"], Q, R)
+    return float(np.trace(s["B2"].T @ P @ s["B2"])), -np.linalg.solve(R, s["B1"].T @ P)
+
+
+@pytest.mark.parametrize("form", ["common", "dilated"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_single_rule_unstructured_equals_riccati(form, seed):
+    s = _single_rule(seed)
+    opt, K_opt = _riccati_optimum(s)
+    d = pdc_h2(s, -1.0, form=form, with_sliding_lmi=False)
+    assert d.verified, d.checks
+    assert d.gamma["z"] == pytest.approx(opt, rel=1e-4)
+    true = d.checks["h2"]["z"]["worst_pair"]
+    assert opt * (1 - 1e-6) <= true <= d.gamma["z"] * (1 + 1e-6)
+    np.testing.assert_allclose(d.K[0], K_opt, rtol=1e-2, atol=1e-3 * np.abs(K_opt).max())
+
+
+def test_structured_single_rule_no_better_than_riccati():
+    s = _single_rule(3)
+    opt, _ = _riccati_optimum(s)
+    d = design(s, -2.0, with_sliding_lmi=False)
+    assert d.verified
+    assert d.gamma["z"] >= opt * (1 - 1e-6)
+    assert d.checks["eig"]["ok"]
+
+
+def test_dpp_sweep_does_not_recompile():
+    model = MassSpring().ts_model()
+    prob = DesignProblem(model, ("z",))
+    ds = design_sweep(model, [-10.0, -5.0, -2.0], "z", problem=prob, with_sliding_lmi=False)
+    assert prob.compiles == 1
+    assert [d.seconds["recompiled"] for d in ds] == [True, False, False]
+    assert all(d.verified for d in ds)
+    assert ds[1].seconds["compile"] < ds[0].seconds["compile"]
+    # same problem object passed to design() re-solves without recompiling
+    d = design(model, -7.0, "z", problem=prob, with_sliding_lmi=False)
+    assert prob.compiles == 1 and d.verified and d.lam == -7.0
+
+
+def test_sweep_keeps_the_others_when_one_lam_fails():
+    # lam = -3 is an uncontrollable mode of rule 0
+    A = np.stack([np.diag([-2.0, -3.0]), np.diag([-2.0, -3.5])])
+    B1 = np.stack([np.array([[1.0], [0.0]]), np.array([[1.0], [0.2]])])
+    s = {"A": A, "B1": B1, "B2": np.ones((2, 2, 1)), "C": np.stack([np.eye(2)] * 2),
+         "D": np.zeros((2, 2, 1))}
+    out = design_sweep(s, [-1.0, -3.0, -2.5], with_sliding_lmi=False)
+    assert isinstance(out[1], FailedDesign) and "uncontrollable" in out[1].error
+    assert not isinstance(out[0], FailedDesign) and not isinstance(out[2], FailedDesign)
+    assert out[0].lam == -1.0 and out[2].lam == -2.5
+
+
+def test_infeasible_bound_says_infeasible_and_which_spec():
+    with pytest.raises(DesignError, match=r"^infeasible") as e:
+        design(MassSpring(), -10.0, "z1", {"z2": 1e-3}, with_sliding_lmi=False)
+    assert "z2 bounded by 0.001" in str(e.value)
+    assert e.value.spec and "lam=-10" in e.value.spec
+
+
+def test_bound_is_respected_and_relaxed_common_form():
+    d = design(MassSpring(), -10.0, "z1", {"z2": 0.5}, with_sliding_lmi=False)
+    assert d.verified and d.gamma["z2"] <= 0.5 * (1 + 1e-6)
+    # Example 1 has D = 0 (cheap control): its unstructured H2 problem has no minimizer,
+    # so the relaxation is compared on a two-rule system with D'D > 0
+    a, b = _single_rule(4), _single_rule(5)
+    s = {k: np.stack([a[k], a[k] + 0.3 * (b[k] - a[k])]) for k in a}
+    d2 = pdc_h2(s, -1.0, relaxed=True, with_sliding_lmi=False)
+    d3 = pdc_h2(s, -1.0, with_sliding_lmi=False)
+    assert d2.verified and d3.verified
+    assert d2.gamma["z"] <= d3.gamma["z"] * (1 + 1e-5)  # the relaxation is less conservative
