@@ -53,6 +53,13 @@ class AbstractPlant(eqx.Module):
     def initial_state(self) -> State:
         """The default initial state of the example."""
 
+    def design_spec(self) -> dict:
+        """The well-posed default H2 specification of this example: {"channels": objective
+        channel names, "bounds": {channel: bound on its squared H2 norm}} (PAPER_NOTES
+        sections 8, 9 explain why the paper's one-channel problems need a bounded channel)."""
+        model = self.ts_model()
+        return {"channels": tuple(model.channel_names), "bounds": {}}
+
     def rho_bound(self, x: State, S: Float[Array, "r m n"]) -> Float[Array, ""]:
         """max_i ||S_i B1_i g(x)||: the smallest sliding gain Lemma 1 admits at x."""
         B1 = self.ts_model().B1

@@ -8,7 +8,7 @@ States X1 = x1 - x2, X2 = X1', X3 = x2, X4 = X3':
     X4' = (k + ka^2 X1^2) X1 + c X2 - (k + ka^2 X3^2) X3 - c X4 - w
 
 g(X) = 0.1 X1 (actuator term), w = 0.01 sin(pi X1) if 0 <= X1 <= 0.1 else 0,
-z1 = X1, z2 = X3.
+z1 = X1, z2 = X3, and (ours) z3 = u / u_max.
 
 The paper gives neither k, ka, c, the masses nor the sector region. Chosen here, in this
 one place, and overridable as constructor arguments:
@@ -17,7 +17,13 @@ one place, and overridable as constructor arguments:
   (light damping: the passive system is stable but lightly damped, so control matters);
 - sector region |X1| <= 1, |X3| <= 1 (ten times the 0.1 m the disturbance acts on), so
   theta1 = X1^2 in [0, 1] and theta2 = X3^2 in [0, 1]: 4 rules;
-- initial state X(0) = (0.2, 0, 0.1, 0).
+- initial state X(0) = (0.2, 0, 0.1, 0);
+- an effort output z3 = u / u_max with u_max = 5 N (channel "effort"). The paper's channel
+  z = (X1, X3) has D = 0, so its H2 problem is cheap control: the infimum is approached
+  by unbounded gains (measured: gamma_z = 0.48 with |K| ~ 1e5 and a closed-loop pole at
+  -1.3e4, a stiff loop no explicit integrator can run). Bounding the effort channel's
+  squared H2 norm by 1 makes the design well posed (`design_spec`); with lambda = -10 its
+  infimum is 0.5 at u_max = 5 (eigenvalue -10 forces some effort), so 1 leaves room.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ CHANNELS = (
     Channel("z", (0, 1), (0,), "z = (X1, X3): the paper's one-channel design"),
     Channel("z1", (0,), (0,), "z1 = X1"),
     Channel("z2", (1,), (0,), "z2 = X3"),
+    Channel("effort", (2,), (0,), "z3 = u / u_max: control effort (ours, see module docstring)"),
 )
 
 
@@ -49,11 +56,12 @@ class MassSpring(AbstractPlant):
     w_amplitude: float | jnp.ndarray = 0.01
     X1_bound: float = eqx.field(static=True, default=1.0)
     X3_bound: float = eqx.field(static=True, default=1.0)
+    u_max: float = eqx.field(static=True, default=5.0)
 
     def __check_init__(self):
-        if not (self.X1_bound > 0 and self.X3_bound > 0):
-            raise ValueError(f"MassSpring: X1_bound and X3_bound must be > 0, got "
-                             f"{self.X1_bound}, {self.X3_bound}")
+        if not (self.X1_bound > 0 and self.X3_bound > 0 and self.u_max > 0):
+            raise ValueError(f"MassSpring: X1_bound, X3_bound and u_max must be > 0, got "
+                             f"{self.X1_bound}, {self.X3_bound}, {self.u_max}")
 
     # the nonlinear plant ------------------------------------------------------------------
     def _A(self, th1, th2):
@@ -93,7 +101,10 @@ class MassSpring(AbstractPlant):
         return A @ x + self.B1 @ (u + self.actuator_term(x)) + self.B2 @ self.disturbance(t, x)
 
     def outputs(self, x, u):
-        return self.Cz @ x
+        return jnp.concatenate([self.Cz @ x, u / self.u_max])
+
+    def design_spec(self):
+        return {"channels": ("z",), "bounds": {"effort": 1.0}}
 
     # the T-S model ------------------------------------------------------------------------
     def premises(self, x):
@@ -118,11 +129,11 @@ class MassSpring(AbstractPlant):
             A=A,
             B1=jnp.broadcast_to(self.B1, (r, 4, 1)),
             B2=jnp.broadcast_to(self.B2, (r, 4, 1)),
-            C=jnp.broadcast_to(self.Cz, (r, 2, 4)),
-            D=jnp.zeros((r, 2, 1)),
+            C=jnp.broadcast_to(jnp.concatenate([self.Cz, jnp.zeros((1, 4))]), (r, 3, 4)),
+            D=jnp.broadcast_to(jnp.array([[0.0], [0.0], [1.0 / self.u_max]]), (r, 3, 1)),
             channels=CHANNELS,
             state_names=("X1", "X2", "X3", "X4"),
-            output_names=("z1 = X1", "z2 = X3"),
+            output_names=("z1 = X1", "z2 = X3", "z3 = u / u_max"),
         )
 
     def initial_state(self):
