@@ -18,3 +18,5 @@ from .result import (
     STATUS_NAMES as STATUS_NAMES,
     SimResult as SimResult,
 )
+from .metrics import case_metrics as case_metrics, metrics as metrics, reaching_time as reaching_time
+from .sweep import parameter_boxes as parameter_boxes, sample_load_cases as sample_load_cases, sweep as sweep

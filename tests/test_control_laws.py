@@ -1,0 +1,135 @@
+"""Control laws: switches, blending, the sliding identities (section 6), tracking eqs. (71)-(73)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tsfm_jax.control import (
+    PDC,
+    make_law,
+    memberships_depend_on_state,
+    placement_design,
+    surface_residual,
+    unit_switch,
+)
+from tsfm_jax.plants import HalfCar, MassSpring
+
+
+@pytest.fixture(scope="module")
+def ms_design():
+    return placement_design(MassSpring().ts_model(), -10.0)
+
+
+@pytest.fixture(scope="module")
+def hc_design():
+    return placement_design(HalfCar().ts_model(), -10.0)
+
+
+def test_unit_switch_values_and_grad_at_zero():
+    s = jnp.array([3.0, 4.0])
+    np.testing.assert_allclose(unit_switch(s, "exact", 0.1), [0.6, 0.8])
+    np.testing.assert_allclose(unit_switch(s, "boundary", 1.0), [0.5, 4 / 6])
+    z = jnp.zeros(2)
+    assert np.all(unit_switch(z, "exact", 0.1) == 0)
+    for sw in ("exact", "boundary"):
+        g = jax.jacfwd(lambda v, sw=sw: unit_switch(v, sw, 0.1))(z)
+        assert np.all(np.isfinite(g))
+    with pytest.raises(ValueError, match="switch"):
+        unit_switch(s, "sign", 0.1)
+
+
+def test_placement_design_identities(ms_design, hc_design):
+    for plant, d in ((MassSpring(), ms_design), (HalfCar(), hc_design)):
+        m = plant.ts_model()
+        assert np.max(np.asarray(surface_residual(m.A, m.B1, d["K"], d["S"], d["lam"]))) < 1e-6
+        np.testing.assert_allclose(d["S"] @ np.asarray(m.B1), np.broadcast_to(np.eye(m.B1.shape[-1]),
+                                   d["S"].shape[:1] + (m.B1.shape[-1],) * 2), atol=1e-9)
+        for j in range(m.A.shape[0]):
+            assert np.max(np.linalg.eigvals(m.A[j] + m.B1[j] @ d["K"][j]).real) < 0
+
+
+def test_frozen_memberships_detected():
+    assert memberships_depend_on_state(MassSpring(), 4)
+    assert not memberships_depend_on_state(HalfCar(), 8)
+
+
+def test_pdc_is_blended_gain(ms_design):
+    p = MassSpring()
+    law = make_law("pdc", ms_design)
+    assert isinstance(law, PDC)
+    x = jnp.array([0.3, -0.1, 0.2, 0.05])
+    b = law.bind(p)
+    h = p.memberships(x)
+    np.testing.assert_allclose(b(0.0, x, b.init_aux(0.0, x)).u, np.einsum("r,rmn,n->m", h, ms_design["K"], x))
+
+
+@pytest.mark.parametrize("plant_cls", [MassSpring, HalfCar])
+def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_design, hc_design):
+    """With S_i (A_i + B1_i K_i - lam I) = 0 and S_i B1_i = I, (S_i B1_i)^-1 S_i (lam I - A_i) = K_i:
+    the per-rule law eq. (13) and the blended law share the equivalent control (rho = 0)."""
+    p = plant_cls()
+    d = ms_design if plant_cls is MassSpring else hc_design
+    x = jnp.linspace(0.01, 0.08, p.ts_model().A.shape[-1])
+    us = {}
+    for form in ("blended", "rule"):
+        law = make_law("smc", d, form=form, margin=0.0, eta=0.0)
+        b = law.bind(p)
+        out = b(0.0, x, b.init_aux(0.0, x))
+        # rho = 0 when g(x) = 0: the equivalent control only
+        p0 = plant_cls(fault_gain=0.0)
+        b0 = law.bind(p0)
+        us[form] = b0(0.0, x, b0.init_aux(0.0, x)).u
+        assert np.all(np.isfinite(out.u))
+    np.testing.assert_allclose(us["blended"], us["rule"], rtol=1e-6, atol=1e-8 * np.max(np.abs(us["rule"])))
+
+
+def test_smc_switch_term_sign(ms_design):
+    """u - K x = -rho unit(sigma): opposes sigma (Lemma 1)."""
+    p = MassSpring()
+    law = make_law("smc", ms_design, switch="exact", eta=0.5)
+    b = law.bind(p)
+    x = jnp.array([0.3, -0.1, 0.2, 0.05])
+    out = b(0.0, x, b.init_aux(0.0, x))
+    h = p.memberships(x)
+    ueq = np.einsum("r,rmn,n->m", h, ms_design["K"], x)
+    assert np.all((out.u - ueq) * out.sigma < 0)
+    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_design["S"]))) + 0.5
+    np.testing.assert_allclose(np.abs(out.u - ueq), rho, rtol=1e-12)
+
+
+def test_tracking_desired_state_equations(ms_design):
+    """x_d satisfies eqs. (71)-(72): X1_d = r, X1_d' = X2_d (row 1 of (71)), X3_d' = X4_d."""
+    p = MassSpring()
+    law = make_law("tracking", ms_design)
+    b = law.bind(p)
+    x = jnp.array([0.1, 0.0, 0.05, 0.0])
+    aux = b.init_aux(0.0, x)
+    t = 1.3
+    xd, dbot = law.generator.desired(t, aux)
+    r, dr, ddr = law.generator.reference(t)
+    assert float(xd[0]) == pytest.approx(float(r)) and float(xd[1]) == pytest.approx(float(dr))
+    daux = b.aux_rhs(t, x, aux)
+    assert float(daux[0]) == pytest.approx(float(xd[3]))
+    # eq. (73) with B(x) = 1: u - tau = -(A(x)_X2 x_d - r'')
+    A = np.einsum("r,rij->ij", p.memberships(x), p.ts_model().A)
+    out = b(t, x, aux)
+    e = x - xd
+    tau_lin = np.einsum("r,rmn,n->m", p.memberships(x), ms_design["K"], e)
+    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_design["S"])))
+    assert abs(float(out.u[0] - tau_lin[0] + (A[1] @ xd - ddr))) <= rho + 1e-12
+
+
+def test_make_law_validation(ms_design, hc_design):
+    with pytest.raises(ValueError, match="kind"):
+        make_law("lqr", ms_design)
+    with pytest.raises(ValueError, match="eps"):
+        make_law("smc", ms_design, eps=0.0)
+    with pytest.raises(ValueError, match="S"):
+        make_law("smc", {"K": ms_design["K"], "lam": -10.0})
+    with pytest.raises(ValueError, match="lam"):
+        make_law("pdc", {"K": ms_design["K"]})
+    stack = make_law("smc", [ms_design, ms_design])
+    assert stack.K.shape == (2, 4, 1, 4) and stack.lam.shape == (2,)
+    with pytest.raises(ValueError, match="ChainGenerator"):
+        make_law("tracking", hc_design).check(HalfCar())

@@ -1,0 +1,221 @@
+"""Closed loop vs scipy.integrate.solve_ivp (DOP853) on an independent NumPy right-hand side
+(the nonlinear equations of PAPER_NOTES sections 8-9 and the laws written out in NumPy)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.plants import HalfCar, MassSpring, as_batch
+from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
+
+EPS, MARGIN, ETA = 1e-2, 0.1, 0.05
+
+
+@pytest.fixture(scope="module")
+def ms_design():
+    return placement_design(MassSpring().ts_model(), -10.0)
+
+
+@pytest.fixture(scope="module")
+def hc_design():
+    return placement_design(HalfCar().ts_model(), -10.0)
+
+
+# ---- NumPy references -------------------------------------------------------------------------
+def ms_rhs(X, u):
+    k, ka, c = 1.0, 1.0, 0.5
+    X1, X2, X3, X4 = X
+    w = 0.01 * np.sin(np.pi * X1) if 0.0 <= X1 <= 0.1 else 0.0
+    s1, s3 = k + ka**2 * X1**2, k + ka**2 * X3**2
+    return np.array([X2, -s1 * X1 - c * X2 + u[0] + 0.1 * X1 - w, X4, s1 * X1 + c * X2 - s3 * X3 - c * X4 - w])
+
+
+def ms_h(X):
+    th1, th3 = X[0] ** 2, X[2] ** 2
+    w1, w3 = (1 - th1, th1), (1 - th3, th3)
+    return np.array([w1[a] * w3[b] for a, b in ((0, 0), (0, 1), (1, 0), (1, 1))])
+
+
+def hc_rhs(t, x, u, ms=690.0, muf=40.0, mur=45.0):
+    I, l1, l2 = 1222.0, 1.3, 1.5
+    ksf, ksr, ktf, ktr, csf, csr = 18000.0, 22000.0, 2e5, 2e5, 1000.0, 1000.0
+    V, L, Hb = 20 / 3.6, 2.5, 0.1
+    om = 2 * np.pi * V / L
+
+    def bump(tt):
+        return 0.5 * Hb * om * np.sin(om * tt) if 0 <= tt <= L / V else 0.0
+
+    zf, zr = bump(t), bump(t - (l1 + l2) / V)
+    uf, ur = u[0] + 0.5 * x[0], u[1] + 0.5 * x[0]
+    a1, a2, a3 = 1 / ms + l1**2 / I, 1 / ms - l1 * l2 / I, 1 / ms + l2**2 / I
+    x1, x2, x3, x4, x5, x6, x7, x8 = x
+    return np.array([
+        x5 - x7, x6 - x8, x7 - zf, x8 - zr,
+        -a1 * ksf * x1 - a2 * ksr * x2 - a1 * csf * x5 - a2 * csr * x6 + a1 * csf * x7 + a2 * csr * x8 + a1 * uf + a2 * ur,
+        -a2 * ksf * x1 - a3 * ksr * x2 - a2 * csf * x5 - a3 * csr * x6 + a2 * csf * x7 + a3 * csr * x8 + a2 * uf + a3 * ur,
+        (ksf * x1 - ktf * x3 + csf * x5 - csf * x7 - uf) / muf,
+        (ksr * x2 - ktr * x4 + csr * x6 - csr * x8 - ur) / mur,
+    ])
+
+
+def hc_h(ms=690.0, muf=40.0, mur=45.0):
+    def w(v, lo, hi):  # weight of the upper premise value 1/lo (light mass)
+        up = (1 / v - 1 / hi) / (1 / lo - 1 / hi)
+        return (1 - up, up)
+
+    W = (w(ms, 621, 759), w(muf, 39.6, 40.4), w(mur, 44.55, 45.45))
+    order = ("M1N1O1", "M1N2O1", "M2N1O1", "M2N2O1", "M2N2O2", "M2N1O2", "M1N2O2", "M1N1O2")
+    return np.array([np.prod([W[k][1 if s[2 * k + 1] == "1" else 0] for k in range(3)]) for s in order])
+
+
+def np_law(kind, d, B1, g, A=None):
+    K, S = np.asarray(d["K"]), np.asarray(d["S"])
+    SB1 = S @ B1
+
+    def rho(x):
+        return (1 + MARGIN) * np.max(np.linalg.norm(SB1 @ g(x), axis=-1)) + ETA
+
+    def law(t, x, aux, h):
+        if kind == "pdc":
+            return np.einsum("r,rmn,n->m", h, K, x)
+        if kind == "smc":
+            sig = np.einsum("r,rmn,n->m", h, S, x)
+            return np.einsum("r,rmn,n->m", h, K, x) - rho(x) * sig / (np.linalg.norm(sig) + EPS)
+        r, dr, ddr = 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t), -0.075 * np.sin(0.5 * t)
+        xd = np.array([r, dr, aux[0], aux[1]])
+        e = x - xd
+        sig_i = S @ e
+        W = np.linalg.inv(SB1)
+        tau = np.einsum("r,rmn,n->m", h, K, e) - rho(x) * np.einsum(
+            "r,rmk,rk->m", h, W, sig_i / (np.linalg.norm(sig_i, axis=-1, keepdims=True) + EPS))
+        Ax = np.einsum("r,rij->ij", h, A)
+        Bx = np.einsum("r,rij->ij", h, B1)[1, 0]
+        return tau - (Ax[1] @ xd - ddr) / Bx, Ax[[2, 3]] @ xd
+
+    return law
+
+
+CASES = [("mass-spring", "pdc"), ("mass-spring", "smc"), ("mass-spring", "tracking"),
+         ("half-car", "pdc"), ("half-car", "smc")]
+
+
+@pytest.mark.parametrize("example,kind", CASES)
+def test_matches_solve_ivp(example, kind, ms_design, hc_design):
+    if example == "mass-spring":
+        plant, d, t1 = MassSpring(), ms_design, 4.0
+    else:
+        plant, d, t1 = HalfCar(), hc_design, 1.0
+    m = plant.ts_model()
+    B1, A = np.asarray(m.B1), np.asarray(m.A)
+    x0 = np.asarray(plant.initial_state())
+    ts = np.linspace(0.0, t1, 21)
+    law = make_law(kind, d, eps=EPS, margin=MARGIN, eta=ETA)
+    res = simulate(plant, law, t1=t1, ts=ts, rtol=1e-10, atol=1e-12, max_steps=200000)
+    assert int(res.status) == OK
+    if example == "mass-spring":
+        nl = np_law(kind, d, B1, lambda x: np.array([0.1 * x[0]]), A)
+
+        def f(t, y):
+            x = y[:4]
+            h = ms_h(x)
+            if kind == "tracking":
+                u, daux = nl(t, x, y[4:], h)
+                return np.concatenate([ms_rhs(x, u), daux])
+            return ms_rhs(x, nl(t, x, None, h))
+
+        y0 = np.concatenate([x0, x0[2:]]) if kind == "tracking" else x0
+    else:
+        nl = np_law(kind, d, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
+        h = hc_h()
+
+        def f(t, y):
+            return hc_rhs(t, y, nl(t, y, None, h))
+
+        y0 = x0
+    ref = solve_ivp(f, (0.0, t1), y0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ts)
+    assert ref.success
+    xr = ref.y[: len(x0)].T
+    scale = np.max(np.abs(xr), axis=0)
+    np.testing.assert_allclose(np.asarray(res.x), xr, rtol=0, atol=1e-7 * np.max(scale) + 1e-12)
+    assert not bool(res.left_region)
+
+
+def test_jit_equals_eager_and_vmap_shapes(ms_design, hc_design):
+    plant = HalfCar()
+    law = make_law("smc", hc_design)
+    cfg = make_config(0.5, n_save=6)
+    eager = rollout(plant, law, cfg)
+    jitted = jax.jit(rollout)(plant, law, cfg)
+    np.testing.assert_allclose(np.asarray(eager.x), np.asarray(jitted.x), rtol=1e-12, atol=1e-14)
+    pb = as_batch(HalfCar(ms=jnp.array([630.0, 690.0, 750.0])))
+    res = simulate(pb, law, t1=0.5, n_save=6)
+    assert res.x.shape == (3, 6, 8) and res.u.shape == (3, 6, 2) and res.z.shape == (3, 6, 8)
+    assert res.h.shape == (3, 6, 8) and res.status.shape == (3,)
+    np.testing.assert_allclose(np.asarray(res.x[1]), np.asarray(eager.x), rtol=1e-9, atol=1e-12)
+    # a stack of designs (lambda sweep) with one plant, and batched initial states
+    stack = make_law("smc", [hc_design, hc_design])
+    assert simulate(HalfCar(), stack, t1=0.2, n_save=3).x.shape == (2, 3, 8)
+    x0 = np.zeros((4, 8))
+    x0[:, 4] = np.linspace(0, 0.1, 4)
+    assert simulate(HalfCar(), law, t1=0.2, n_save=3, x0=x0).x.shape == (4, 3, 8)
+    with pytest.raises(ValueError, match="batch"):
+        simulate(pb, stack, t1=0.2, n_save=3)
+    with pytest.raises(ValueError, match="x0"):
+        simulate(HalfCar(), law, t1=0.2, x0=np.zeros(3))
+    with pytest.raises(ValueError, match="t1"):
+        simulate(HalfCar(), law, t1=-1.0)
+    d = res.to_dict()
+    assert len(d["status"]) == 3 and d["status"][0] == "ok"
+
+
+def test_blow_up_is_flagged_others_intact(ms_design):
+    plant = MassSpring()
+    bad = dict(ms_design, K=-20.0 * np.asarray(ms_design["K"]))
+    stack = make_law("smc", [ms_design, bad, ms_design])
+    res = simulate(plant, stack, t1=5.0, n_save=11, x_max=1e3)
+    st = np.asarray(res.status)
+    assert st[0] == OK and st[2] == OK and st[1] == DIVERGED
+    single = simulate(plant, make_law("smc", ms_design), t1=5.0, n_save=11, x_max=1e3)
+    np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
+    assert not np.all(np.isfinite(np.asarray(res.x[1])))
+    assert np.isnan(res.to_dict()["x"][1][-1][0] or np.nan)
+
+
+def test_left_region_flag(ms_design):
+    plant = MassSpring(X1_bound=0.15, X3_bound=1.0)
+    res = simulate(plant, make_law("pdc", ms_design), t1=1.0, n_save=5)
+    assert bool(res.left_region) and not bool(res.in_region[0])
+
+
+def test_lemma1_finite_time_reaching(ms_design):
+    """Exact unit-vector switch, fixed small step: sigma reaches a small neighbourhood of 0
+    in finite time and stays there (Lemma 1 with eta > 0)."""
+    import diffrax
+
+    plant = MassSpring()
+    law = make_law("smc", ms_design, switch="exact", eta=0.2)
+    res = simulate(plant, law, t1=3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4,
+                   max_steps=40000)
+    assert int(res.status) == OK
+    sn = np.linalg.norm(np.asarray(res.sigma), axis=-1)
+    tol = 5e-3
+    m = metrics(res, plant, sigma_tol=tol)
+    t_reach = float(m["reaching_time"])
+    assert sn[0] > 20 * tol
+    assert np.isfinite(t_reach) and t_reach < 2.0
+    assert np.all(sn[np.asarray(res.t) >= t_reach] < tol)
+
+
+def test_example1_tracking_error_converges(ms_design):
+    plant = MassSpring()
+    res = simulate(plant, make_law("tracking", ms_design), t1=15.0, n_save=151)
+    assert int(res.status) == OK and not bool(res.left_region)
+    e = np.linalg.norm(np.asarray(res.x - res.x_d), axis=-1)
+    assert e[0] > 0.1
+    assert np.max(e[-30:]) < 5e-3  # the mismatched w (0 <= X1 <= 0.1) keeps it from 0
+    m = metrics(res, plant)
+    assert float(m["final_error"]) < 5e-3 and float(m["ise_X1"]) > 0

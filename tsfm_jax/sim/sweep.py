@@ -1,0 +1,197 @@
+"""Sweeps: load cases over the paper's mass boxes, chunked runs that resume.
+
+`sample_load_cases(plant, n, seed, mode)` draws n cases from the plant's parameter boxes
+(static attributes `<leaf>_box = (lo, hi)`; HalfCar: ms_box, muf_box, mur_box, eq. (84)).
+`sweep(plant, law, cfg, ...)` runs `batch_rollout` + `metrics` in chunks of `chunk` cases;
+each finished chunk is written to `directory/chunk_XXXXX.npz` (atomically), so an
+interrupted sweep started again with the same inputs skips the finished chunks. A
+manifest with a fingerprint of the inputs guards against mixing different sweeps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..plants import AbstractPlant
+from .closed_loop import batch_rollout, batch_size, law_axes, plant_axes
+from .config import SimConfig
+from .metrics import metrics as _metrics
+
+
+def parameter_boxes(plant: AbstractPlant) -> dict[str, tuple[float, float]]:
+    """{leaf name: (lo, hi)} from the plant's static `<name>_box` attributes."""
+    out = {}
+    for f in getattr(type(plant), "__dataclass_fields__", {}):
+        if f.endswith("_box") and hasattr(plant, f[:-4]):
+            lo, hi = getattr(plant, f)
+            out[f[:-4]] = (float(lo), float(hi))
+    return out
+
+
+def sample_load_cases(plant: AbstractPlant, n: int, seed: int = 0, mode: str = "uniform") -> AbstractPlant:
+    """A batch of n load cases (every parameter leaf with a leading axis n).
+
+    mode "uniform": independent uniform draws in each box (jax.random, `seed`);
+    "grid": a full tensor grid with c points per box, n = c^d (c = 1: the box centres).
+    """
+    from ..plants import as_batch
+
+    boxes = parameter_boxes(plant)
+    if not boxes:
+        raise ValueError(f"plant: {type(plant).__name__} has no parameter boxes (<name>_box attributes)")
+    if int(n) < 1:
+        raise ValueError(f"n: must be >= 1, got {n}")
+    n = int(n)
+    d = len(boxes)
+    if mode == "uniform":
+        u = np.asarray(jax.random.uniform(jax.random.PRNGKey(int(seed)), (n, d), dtype=jnp.float64))
+    elif mode == "grid":
+        c = int(round(n ** (1.0 / d)))
+        if c**d != n:
+            raise ValueError(f"n: mode 'grid' needs n = c^{d} (one axis per box {tuple(boxes)}), got {n}")
+        axis = np.array([0.5]) if c == 1 else np.linspace(0.0, 1.0, c)
+        u = np.stack(np.meshgrid(*([axis] * d), indexing="ij"), axis=-1).reshape(n, d)
+    else:
+        raise ValueError(f"mode: must be 'uniform' or 'grid', got {mode!r}")
+    names = list(boxes)
+    vals = [boxes[k][0] + u[:, i] * (boxes[k][1] - boxes[k][0]) for i, k in enumerate(names)]
+    batched = eqx.tree_at(lambda p: [getattr(p, k) for k in names], plant, [jnp.asarray(v) for v in vals])
+    return as_batch(batched, n)
+
+
+def _slice(tree, axes, lo, hi, size):
+    """Cases lo:hi of every batched leaf, padded to `size` by repeating the last case."""
+
+    def cut(leaf, ax):
+        if ax is None:
+            return leaf
+        part = leaf[lo:hi]
+        if hi - lo < size:
+            part = jnp.concatenate([part, jnp.broadcast_to(part[-1:], (size - (hi - lo),) + part.shape[1:])])
+        return part
+
+    return jax.tree_util.tree_map(cut, tree, axes, is_leaf=lambda x: x is None)
+
+
+def fingerprint(*trees) -> str:
+    """sha256 over the array bytes and the static structure of the inputs."""
+    hsh = hashlib.sha256()
+    for tree in trees:
+        arrays, static = eqx.partition(tree, eqx.is_array)
+        hsh.update(repr(jax.tree_util.tree_structure(arrays)).encode())
+        hsh.update(repr(static).encode())
+        for leaf in jax.tree_util.tree_leaves(arrays):
+            hsh.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
+    return hsh.hexdigest()[:16]
+
+
+def _save_npz(path: Path, data: dict):
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@eqx.filter_jit
+def _chunk_fn(plant, law, cfg, x0, sigma_tol):
+    res = batch_rollout(plant, law, cfg, x0)
+    m = _metrics(res, plant, sigma_tol=sigma_tol)
+    return m, res.status, res.left_region, res.n_steps
+
+
+def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 256, directory=None,
+          progress: bool = True, sigma_tol: float = 1e-2, shard: bool = False, max_chunks: int | None = None
+          ) -> dict:
+    """Run every case in chunks; returns {"metrics": {name: "B ..."}, "status": "B",
+    "left_region": "B", "n_steps": "B", "chunks_run": int, "chunks_loaded": int}.
+
+    directory: where finished chunks are kept (None: nothing is written, no resume).
+    shard: split each chunk over all JAX devices (chunk is rounded up to a multiple of the
+    device count). max_chunks: stop after running this many new chunks (to test resuming).
+    """
+    B = batch_size(plant, law, x0)
+    if B is None:
+        raise ValueError("sweep: nothing is batched (use sample_load_cases, a stack of designs or x0 'B n')")
+    if int(chunk) < 1:
+        raise ValueError(f"chunk: must be >= 1, got {chunk}")
+    chunk = min(int(chunk), B)
+    mesh = None
+    if shard:
+        from .sharding import case_mesh
+
+        mesh = case_mesh()
+        k = mesh.devices.size
+        chunk = -(-chunk // k) * k
+    pa, la = plant_axes(plant), law_axes(law)
+    xa = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+    n_chunks = -(-B // chunk)
+    d = None
+    if directory is not None:
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        fp = fingerprint(plant, law, cfg, x0, np.array([chunk, B, sigma_tol]))
+        man = d / "manifest.json"
+        if man.exists():
+            old = json.loads(man.read_text())
+            if old.get("fingerprint") != fp:
+                raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
+                                 f"{old.get('fingerprint')} != {fp}); use another directory")
+        else:
+            man.write_text(json.dumps({"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}))
+    parts, run, loaded = [], 0, 0
+    bar = tqdm(total=B, desc="sweep", unit="case", disable=not progress)
+    for c in range(n_chunks):
+        lo, hi = c * chunk, min((c + 1) * chunk, B)
+        path = None if d is None else d / f"chunk_{c:05d}.npz"
+        if path is not None and path.exists():
+            with np.load(path) as f:
+                parts.append({k: f[k] for k in f.files})
+            loaded += 1
+            bar.update(hi - lo)
+            continue
+        if max_chunks is not None and run >= max_chunks:
+            break
+        p_c = _slice(plant, pa, lo, hi, chunk)
+        l_c = _slice(law, la, lo, hi, chunk)
+        x_c = None if x0 is None else (_slice(x0, xa, lo, hi, chunk) if xa == 0 else x0)
+        if mesh is not None:
+            from .sharding import put_cases
+
+            p_c, l_c = put_cases(p_c, pa, mesh), put_cases(l_c, la, mesh)
+            if xa == 0:
+                x_c = put_cases(x_c, 0, mesh)
+        m, st, lr, ns = _chunk_fn(p_c, l_c, cfg, x_c, sigma_tol)
+        n_real = hi - lo
+        data = {f"m_{k}": np.asarray(v)[:n_real] for k, v in m.items()}
+        data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
+                    n_steps=np.asarray(ns)[:n_real])
+        if path is not None:
+            _save_npz(path, data)
+        parts.append(data)
+        run += 1
+        bar.update(n_real)
+    bar.close()
+    keys = parts[0].keys() if parts else []
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+    return {
+        "metrics": {k[2:]: v for k, v in cat.items() if k.startswith("m_")},
+        "status": cat.get("status"), "left_region": cat.get("left_region"), "n_steps": cat.get("n_steps"),
+        "cases": int(sum(len(p["status"]) for p in parts)), "chunks_run": run, "chunks_loaded": loaded,
+        "complete": len(parts) == n_chunks,
+    }
