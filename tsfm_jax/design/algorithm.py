@@ -118,7 +118,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     m = sys.m
     if structured:
         M, N = null_basis(sys.A, sys.B1, lam)
-        H = np.swapaxes(M, -1, -2) @ G[:, :, :m]  # M orthonormal: M^+ = M'
+        H = np.linalg.pinv(M) @ G[:, :, :m]  # H_j = M_j^+ V_j (M_j has full column rank)
         L, F = G[:, :, m:], Y[:, :, m:]
     else:
         M = N = H = L = F = None
@@ -132,11 +132,15 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
                                 relaxed=problem.relaxed, n_random=n_random)
     status_ok = out["status"] == "optimal"
     checks["solver_status_ok"] = status_ok
+    scale = [float(np.linalg.norm(sys.A[j] + sys.B1[j] @ K[j] - lam * np.eye(sys.n), 2)
+                   * np.linalg.norm(S[j], 2)) for j in range(sys.r)]
     checks["sliding"] = {
         "exact_residual": res.tolist(),
+        "exact_residual_rel": [float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)],
         "lmi_residual": None if res_lmi is None else res_lmi.tolist(),
         "lmi_status": st_lmi,
-        "note": "residual ||S_j (A_j + B1_j K_j - lam I)||_2; S_j B1_j = I for both",
+        "note": "residual ||S_j (A_j + B1_j K_j - lam I)||_2 (rel: / (||A_cl - lam I|| ||S_j||)); "
+                "S_j B1_j = I for both",
     }
     if structured:
         checks["lemma3_scope"] = "each rule's own loop A_j + B1_j K_j; not cross pairs, not the blend"

@@ -1,0 +1,81 @@
+"""Bad input: a ValueError naming the argument, raised before any solver runs."""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from tsfm_jax.design import DesignProblem, design
+from tsfm_jax.plants import MassSpring
+
+
+@pytest.fixture(autouse=True)
+def no_solver(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("a solver ran before the input was checked")
+
+    monkeypatch.setattr(cp.Problem, "solve", boom)
+
+
+def _sys(**over):
+    s = {"A": np.stack([np.diag([-1.0, -2.0])] * 2), "B1": np.stack([np.array([[1.0], [1.0]])] * 2),
+         "B2": np.ones((2, 2, 1)), "C": np.stack([np.eye(2)] * 2), "D": np.zeros((2, 2, 1))}
+    s.update(over)
+    return s
+
+
+@pytest.mark.parametrize("over, match", [
+    ({"B1": np.ones((3, 2, 1))}, r"model: B1 has shape"),
+    ({"C": np.ones((2, 2, 3))}, r"model: C has shape"),
+    ({"A": np.full((2, 2, 2), np.nan)}, r"model: A contains NaN"),
+    ({"B2": np.full((2, 2, 1), np.inf)}, r"model: B2 contains NaN or Inf"),
+    ({"B1": np.ones((2, 2, 3)), "D": np.zeros((2, 2, 3))}, r"model: B1 has m=3 inputs > n=2"),
+    ({"B1": np.stack([np.ones((2, 2))] * 2), "D": np.zeros((2, 2, 2))}, r"model: B1\[0\] does not have full"),
+])
+def test_bad_model(over, match):
+    with pytest.raises(ValueError, match=match):
+        design(_sys(**over), -1.0)
+
+
+@pytest.mark.parametrize("lam, match", [(0.0, "lam: the sliding pole must be negative"),
+                                        (2.0, "lam: the sliding pole must be negative"),
+                                        (float("nan"), "lam: must be finite"),
+                                        ("x", "lam: expected a real number")])
+def test_bad_lam(lam, match):
+    with pytest.raises(ValueError, match=match):
+        design(_sys(), lam)
+
+
+def test_uncontrollable_lam():
+    s = _sys(A=np.stack([np.diag([-1.0, -2.0]), np.diag([-1.0, -3.0])]),
+             B1=np.stack([np.array([[1.0], [1.0]]), np.array([[1.0], [0.0]])]))
+    with pytest.raises(ValueError, match=r"lam=-3.0 is an uncontrollable mode of \(A\[1\], B1\[1\]\)"):
+        design(s, -3.0)
+
+
+def test_channels():
+    with pytest.raises(ValueError, match="channels: no channel named 'w'"):
+        design(MassSpring(), -10.0, "w")
+    with pytest.raises(ValueError, match="bounds: no channel named 'q'"):
+        design(MassSpring(), -10.0, "z1", {"q": 1.0})
+    with pytest.raises(ValueError, match="bounds: bound for 'z2' must be finite and > 0"):
+        design(MassSpring(), -10.0, "z1", {"z2": -1.0})
+    with pytest.raises(ValueError, match="channels: the model has several channels"):
+        design(MassSpring(), -10.0)
+    with pytest.raises(ValueError, match="both objective and bounded"):
+        design(MassSpring(), -10.0, "z1", {"z1": 1.0})
+
+
+def test_options_and_problem_mismatch():
+    with pytest.raises(ValueError, match="solver: expected one of"):
+        design(_sys(), -1.0, solver="mosek")
+    with pytest.raises(ValueError, match="form: expected"):
+        design(_sys(), -1.0, form="other")
+    with pytest.raises(ValueError, match="structured: the eigenstructure"):
+        design(_sys(), -1.0, form="common")
+    with pytest.raises(ValueError, match="relaxed:"):
+        design(_sys(), -1.0, relaxed=True)
+    prob = DesignProblem(MassSpring().ts_model(), ("z",))
+    with pytest.raises(ValueError, match="problem: was built for objective"):
+        design(MassSpring(), -10.0, "z1", problem=prob)
+    with pytest.raises(ValueError, match="problem: was built for a different model"):
+        design(_sys(), -1.0, problem=prob)
