@@ -73,9 +73,19 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float = 1e-9) ->
 
 
 def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
-             solver: str = "clarabel", scaling="auto", n_check: int = 64) -> HinfDesign:
+             solver: str = "clarabel", scaling="auto", n_check: int = 64,
+             pole_radius: float | None = None) -> HinfDesign:
     """Minimize the H-infinity bound of channel `objective` with `bounds` (channel ->
-    H-infinity level) on the others. Raises `DesignError` when infeasible."""
+    H-infinity level) on the others. Raises `DesignError` when infeasible.
+
+    pole_radius: if given, also place the poles of every blended loop in the disk |s| < R
+    (Chilali-Gahinet disk region with the same common X: [[-R X, A X + B1 Y], [., -R X]] < 0,
+    relaxed like the H-infinity blocks). Without it the H-infinity optimum of a channel with
+    no input weight drives some gain entries to ~1e6 (fast modes the channel does not see),
+    and the loop is too stiff to simulate.
+    """
+    if pole_radius is not None and not (np.isfinite(pole_radius) and pole_radius > 0):
+        raise ValueError(f"pole_radius: must be finite and > 0, got {pole_radius}")
     sys = as_system(model)
     channels, bounds = check_channels(sys, (objective,), bounds or {})
     if solver not in ("clarabel", "scs"):
@@ -111,6 +121,17 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
                 cons.append(M << -1e-7 * np.eye(size))
         if name in bounds and name in g:
             cons.append(g[name] <= float(bounds[name]))
+    if pole_radius is not None:
+        R = float(pole_radius)
+
+        def disk(i, j):
+            AXB = s.A[i] @ X + s.B1[i] @ Y[j]
+            return cp.bmat([[-R * X, AXB], [AXB.T, -R * X]])
+
+        for i in range(r):
+            for j in range(i, r):
+                M = disk(i, i) if i == j else disk(i, j) + disk(j, i)
+                cons.append(0.5 * (M + M.T) << -1e-7 * np.eye(2 * n))
     prob = cp.Problem(cp.Minimize(g[objective]), cons)
     try:
         prob.solve(solver=cp.CLARABEL if solver == "clarabel" else cp.SCS)

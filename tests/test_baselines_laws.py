@@ -1,0 +1,47 @@
+"""Ref. [30]'s reconstructed integral adaptive sliding mode law and the passive law."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc, passive_law
+from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.sim import simulate
+
+
+def test_passive_law_gives_zero_input_and_the_open_loop():
+    hc = HalfCar()
+    res = simulate(hc, passive_law(hc), t1=0.5, n_save=26)
+    assert np.all(np.asarray(res.u) == 0.0)
+    assert res.status_names() == "ok"
+
+
+def test_integral_smc_starts_on_the_surface_and_adapts_monotonically():
+    ms = MassSpring()
+    h = hinf_pdc(ms.ts_model(), "z", bounds={"effort": 1.0}, pole_radius=50.0)
+    assert h.verified
+    law = IntegralAdaptiveSMC(K=jnp.asarray(h.K), lam=jnp.asarray(-1.0), adapt=5.0)
+    res = simulate(ms, law, t1=2.0, n_save=41)
+    assert res.status_names() == "ok"
+    sig = np.asarray(res.sigma)[:, 0]
+    # integral-type surface: sigma(0) = G x(0) - q(0) = 0 (no reaching phase)
+    assert abs(sig[0]) < 1e-12
+    # sigma' = -rho unit(sigma) + g + G B2 w stays small next to the state
+    assert np.max(np.abs(sig)) < 0.1 * np.max(np.abs(np.asarray(res.x)))
+    # the closed loop is regulated towards 0 (X1 shrinks)
+    x = np.asarray(res.x)
+    assert abs(x[-1, 0]) < 0.5 * abs(x[0, 0])
+
+
+def test_integral_smc_aux_rhs_is_the_adaptation_law():
+    ms = MassSpring()
+    K = jnp.zeros((4, 1, 4))
+    law = IntegralAdaptiveSMC(K=K, lam=jnp.asarray(-1.0), adapt=3.0)
+    bound = law.bind(ms)
+    x0 = jnp.array([0.2, 0.0, 0.1, 0.0])
+    aux0 = bound.init_aux(0.0, x0)
+    x = jnp.array([0.3, 0.1, 0.0, 0.0])
+    d = bound.aux_rhs(0.0, x, aux0)
+    # B1 = e2, so G = e2': sigma = X2 - X2(0) = 0.1 and rho_hat' = 3 |sigma|
+    np.testing.assert_allclose(float(d[-1]), 0.3, rtol=1e-12)
+    A = np.asarray(ms.ts_model().blend(ms.memberships(x))[0])
+    np.testing.assert_allclose(float(d[0]), (A @ np.asarray(x))[1], rtol=1e-12)
