@@ -1,0 +1,76 @@
+"""Gradients of a batch-mean closed-loop cost w.r.t. K and the free H/L/F entries (boundary
+layer) match central finite differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tsfm_jax.control import gains_from_free, make_law, placement_design
+from tsfm_jax.design.eigenstructure import null_basis
+from tsfm_jax.plants import MassSpring
+from tsfm_jax.sim import batch_rollout, make_config, metrics
+
+CFG = make_config(2.0, n_save=41, rtol=1e-10, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    # w = 0: Example 1's disturbance jumps where X1 crosses 0.1; AD through the solver does not
+    # see the crossing-time sensitivity of that jump, finite differences do (about 3e-4 relative).
+    plant = MassSpring(w_amplitude=0.0)
+    d = placement_design(plant.ts_model(), -10.0)
+    law = make_law("smc", d, switch="boundary", eps=0.05, eta=0.05)
+    x0 = jnp.array([[0.2, 0.0, 0.1, 0.0], [-0.1, 0.1, 0.0, 0.0]])
+    return plant, d, law, x0
+
+
+def cost_of(plant, law, x0):
+    res = batch_rollout(plant, law, CFG, x0)
+    m = metrics(res, plant)
+    return jnp.mean(m["tracking_ise"] + 1e-3 * m["control_energy"])
+
+
+def test_grad_wrt_K_matches_fd(setup):
+    plant, d, law, x0 = setup
+
+    def f(K):
+        return cost_of(plant, law.__class__(**{**law.__dict__, "K": K}), x0)
+
+    K = law.K
+    g = jax.jit(jax.grad(f))(K)
+    rng = np.random.default_rng(0)
+    v = jnp.asarray(rng.standard_normal(K.shape)) * jnp.abs(K) * 1e-2
+    h = 1e-3
+    fd = (f(K + h * v) - f(K - h * v)) / (2 * h)
+    np.testing.assert_allclose(float(jnp.vdot(g, v)), float(fd), rtol=1e-4)
+
+
+def test_grad_wrt_free_entries_matches_fd(setup):
+    plant, d, law, x0 = setup
+    model = plant.ts_model()
+    r, n, m = model.B1.shape
+    M, N = zip(*[null_basis(np.asarray(model.A[j]), np.asarray(model.B1[j]), -10.0) for j in range(r)],
+               strict=True)
+    M, N = jnp.asarray(np.stack(M)), jnp.asarray(np.stack(N))
+    # free entries reproducing the placement gains: G = [M H, L], Y = [N H, K L]
+    rng = np.random.default_rng(1)
+    H = jnp.ones((r, m, m))
+    L = jnp.asarray(rng.standard_normal((r, n, n - m)))
+    F = jnp.asarray(d["K"]) @ L
+    np.testing.assert_allclose(np.asarray(gains_from_free(M, N, H, L, F)), d["K"], rtol=1e-6, atol=1e-8)
+
+    def f(free):
+        K = gains_from_free(M, N, *free)
+        return cost_of(plant, law.__class__(**{**law.__dict__, "K": K}), x0)
+
+    free = (H, L, F)
+    g = jax.jit(jax.grad(f))(free)
+    v = jax.tree_util.tree_map(lambda a: jnp.asarray(rng.standard_normal(a.shape)) * 1e-2, free)
+    h = 1e-3
+    plus = jax.tree_util.tree_map(lambda a, b: a + h * b, free, v)
+    minus = jax.tree_util.tree_map(lambda a, b: a - h * b, free, v)
+    fd = (f(plus) - f(minus)) / (2 * h)
+    dot = sum(float(jnp.vdot(a, b)) for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(v),
+                                                      strict=True))
+    np.testing.assert_allclose(dot, float(fd), rtol=1e-4)
