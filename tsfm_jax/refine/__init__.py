@@ -1,0 +1,24 @@
+"""Gradient refinement of the free eigenstructure entries (H_j, L_j, F_j) of an LMI design
+(eqs. (49)-(50)): K_j = Y_j G_j^-1 in JAX keeps Lemma 3 for every parameter value; optax
+Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
+
+from .api import RefineResult as RefineResult, refine as refine
+from .cases import Cases as Cases, sample_cases as sample_cases
+from .costs import (
+    HalfCarCost as HalfCarCost,
+    TrackingCost as TrackingCost,
+    half_car_metrics as half_car_metrics,
+    tracking_metrics as tracking_metrics,
+)
+from .guards import (
+    abscissa as abscissa,
+    cond_numbers as cond_numbers,
+    lam_residuals as lam_residuals,
+    lyapunov as lyapunov,
+    pair_abscissa as pair_abscissa,
+    pair_h2sq as pair_h2sq,
+)
+from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedule as make_schedule
+from .objective import aggregate as aggregate, make_objective as make_objective
+from .params import FreeEntries as FreeEntries, Parametrization as Parametrization
+from .recertify import certify_fixed as certify_fixed, refined_design as refined_design

@@ -1,0 +1,90 @@
+"""Simulated per-case costs of the refinement (PAPER_NOTES sections 8, 9).
+
+Example 2 (half-car, SMC law of eqs. (22)-(25)):
+    J = (rms_heave / ref_heave + rms_pitch / ref_pitch) / 2
+        + ratio_weight * sum_k relu(ratio_k - ratio_target)^2,
+ratios k = max |stroke| / stroke_max, max |tire load| / static load, max |u| / force_max
+(each front and rear; ref. [30]'s constraints are ratio <= 1). ref_* normalize the RMS
+accelerations (the LMI design's training mean by default), so J ~ 1 at the start when
+the constraints hold.
+Example 1 (mass-spring, tracking law of eqs. (60)-(75)):
+    J = tracking_ise / ref_ise + energy_weight * control_energy / ref_energy.
+
+A case whose rollout does not finish (diverged, max_steps) costs NaN, which the loop
+rejects (loop.py). Peaks are taken over the saved grid.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..sim import OK, SimResult
+
+
+def trapezoid(y, t):
+    """int y dt over the leading (time) axis of y."""
+    return jnp.tensordot(jnp.diff(t), 0.5 * (y[1:] + y[:-1]), axes=1)
+
+
+def half_car_metrics(res: SimResult, plant) -> dict:
+    """rms_heave (m/s^2), rms_pitch (rad/s^2), and the six peak constraint ratios of one
+    half-car case (outputs z of plants/half_car.py: 0 heave, 1 pitch, 2-3 strokes / smax,
+    4-5 tire loads / static loads, 6-7 forces / umax)."""
+    t, z = res.t, res.z
+    T = t[-1] - t[0]
+    rms = jnp.sqrt(trapezoid(z[:, :2] ** 2, t) / T)
+    peak = jnp.max(jnp.abs(z[:, 2:8]), axis=0)
+    return {"rms_heave": rms[0], "rms_pitch": rms[1],
+            "stroke_ratio": jnp.max(peak[0:2]), "tire_load_ratio": jnp.max(peak[2:4]),
+            "force_ratio": jnp.max(peak[4:6]), "ok": res.status == OK}
+
+
+def tracking_metrics(res: SimResult, plant) -> dict:
+    """tracking_ise = int ||x - x_d||^2 dt and control_energy = int ||u||^2 dt of one case."""
+    e = res.x - res.x_d
+    return {"tracking_ise": trapezoid(jnp.sum(e**2, axis=-1), res.t),
+            "control_energy": trapezoid(jnp.sum(res.u**2, axis=-1), res.t), "ok": res.status == OK}
+
+
+class HalfCarCost(eqx.Module):
+    """Example 2 cost (module docstring) from `half_car_metrics`."""
+
+    ref_heave: float = 1.0
+    ref_pitch: float = 1.0
+    ratio_weight: float = 100.0
+    ratio_target: float = 0.97
+
+    metrics = staticmethod(half_car_metrics)
+    names = ("rms_heave", "rms_pitch", "stroke_ratio", "tire_load_ratio", "force_ratio")
+
+    def from_metrics(self, mt: dict) -> jax.Array:
+        perf = 0.5 * (mt["rms_heave"] / self.ref_heave + mt["rms_pitch"] / self.ref_pitch)
+        pen = sum(jax.nn.relu(mt[k] - self.ratio_target) ** 2
+                  for k in ("stroke_ratio", "tire_load_ratio", "force_ratio"))
+        return jnp.where(mt["ok"], perf + self.ratio_weight * pen, jnp.nan)
+
+    def normalized(self, mt: dict) -> HalfCarCost:
+        """The same cost with ref_* set to the means of the given (batched) metrics."""
+        return eqx.tree_at(lambda c: (c.ref_heave, c.ref_pitch), self,
+                           (float(jnp.mean(mt["rms_heave"])), float(jnp.mean(mt["rms_pitch"]))))
+
+
+class TrackingCost(eqx.Module):
+    """Example 1 cost (module docstring) from `tracking_metrics`."""
+
+    ref_ise: float = 1.0
+    ref_energy: float = 1.0
+    energy_weight: float = 0.1
+
+    metrics = staticmethod(tracking_metrics)
+    names = ("tracking_ise", "control_energy")
+
+    def from_metrics(self, mt: dict) -> jax.Array:
+        J = mt["tracking_ise"] / self.ref_ise + self.energy_weight * mt["control_energy"] / self.ref_energy
+        return jnp.where(mt["ok"], J, jnp.nan)
+
+    def normalized(self, mt: dict) -> TrackingCost:
+        return eqx.tree_at(lambda c: (c.ref_ise, c.ref_energy), self,
+                           (float(jnp.mean(mt["tracking_ise"])), float(jnp.mean(mt["control_energy"]))))

@@ -1,0 +1,121 @@
+"""The refinement objective: a simulated cost over a batch of load cases (mean, CVaR or
+worst case), optionally plus the pair-loop squared H2 term, plus the guard penalties.
+
+    J(theta) = agg_c cost(K(theta), S(theta), case_c)                 (simulated, vmapped)
+             + h2_weight * sum_psi max_ij H2sq_psi,ij(K) / ref_psi       (objective channels)
+             + bound_weight * sum_theta relu(max_ij H2sq_theta,ij / (b_theta (1 - margin)) - 1)^2
+             + cond_weight * sum_j relu(log cond Gs_j - log cond_max)^2,  Gs_j = T^-1 G_j T^-1
+             + stab_weight * sum_ij relu((alpha_ij + margin) / margin)^2
+
+with K_j = Y_j G_j^-1 from the free entries (eqs. (49)-(50), (55)), S_j from eqs. (56)-(59),
+H2sq_ij the squared H2 norm of the frozen pair loop (A_i + B1_i K_j, B2_i, C_i + D_i K_j)
+(the analysis LMI of eqs. (29)-(31) bounds its max) and alpha_ij its spectral abscissa.
+The max over pairs is a lower bound of the certified gamma: the certificate is redone
+after refinement (recertify.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import guards
+from .params import FreeEntries, Parametrization
+
+AGGREGATES = ("mean", "cvar", "max")
+
+
+def aggregate(costs: jax.Array, how: str = "mean", alpha: float = 0.2) -> jax.Array:
+    """mean; cvar: mean of the worst ceil(alpha B) costs (CVaR_alpha); max: the worst."""
+    if how == "mean":
+        return jnp.mean(costs)
+    if how == "max":
+        return jnp.max(costs)
+    if how == "cvar":
+        k = max(1, int(np.ceil(alpha * costs.shape[0])))
+        return jnp.mean(jax.lax.top_k(costs, k)[0])
+    raise ValueError(f"aggregate: expected one of {AGGREGATES}, got {how!r}")
+
+
+def _channel(model, name):
+    B2, C, D = model.channel(name)
+    return jnp.asarray(B2), jnp.asarray(C), jnp.asarray(D)
+
+
+def make_objective(param: Parametrization, model, *, case_cost: Callable | None = None,
+                   cases=None, agg: str = "mean", cvar_alpha: float = 0.2,
+                   batch_size: int | None = None, h2_weight: float = 0.0,
+                   h2_channels=(), h2_ref: dict | None = None, bounds: dict | None = None,
+                   bound_weight: float = 10.0, bound_margin: float = 0.02,
+                   cond_max: float = 1e6, cond_weight: float = 1.0,
+                   stab_margin: float = 1e-2, stab_weight: float = 1.0,
+                   cond_hard: float = 1e10) -> Callable:
+    """loss(theta: FreeEntries, key) -> (J, aux) for `loop.adam_loop` (see module docstring).
+
+    case_cost(K "r m n", S "r m n", case) -> scalar: the simulated cost of one load case;
+    `cases` is a PyTree whose leaves have a leading batch axis (vmapped). batch_size: use a
+    random subset of that many cases per step (drawn from `key`). h2_ref: normalization of
+    the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every
+    cond(T^-1 G_j T^-1) <= cond_hard, every pair loop Hurwitz and J finite.
+    """
+    if agg not in AGGREGATES:
+        raise ValueError(f"agg: expected one of {AGGREGATES}, got {agg!r}")
+    if case_cost is None and h2_weight == 0.0:
+        raise ValueError("make_objective: give case_cost (with cases) or a positive h2_weight")
+    if case_cost is not None and cases is None:
+        raise ValueError("cases: required with case_cost")
+    A, B1 = jnp.asarray(model.A), jnp.asarray(model.B1)
+    h2_channels = tuple(h2_channels)
+    bounds = dict(bounds or {})
+    chans = {c: _channel(model, c) for c in set(h2_channels) | set(bounds)}
+    n_cases = None
+    if cases is not None:
+        n_cases = int(jax.tree_util.tree_leaves(cases)[0].shape[0])
+        if batch_size is not None and not 0 < batch_size <= n_cases:
+            raise ValueError(f"batch_size: must be in 1..{n_cases}, got {batch_size}")
+
+    def worst_h2(K, c):
+        B2, C, D = chans[c]
+        return jnp.max(guards.pair_h2sq(A, B1, B2, C, D, K))
+
+    if h2_weight and h2_ref is None:
+        K0 = param.gains(param.init())
+        h2_ref = {c: float(worst_h2(K0, c)) for c in h2_channels}
+
+    def loss(theta: FreeEntries, key):
+        G = param.scaled_slack(theta)
+        K = param.gains(theta)
+        aux = {}
+        J = jnp.asarray(0.0)
+        if case_cost is not None:
+            S = param.surfaces(theta, A, B1)
+            sel = cases
+            if batch_size is not None and batch_size < n_cases:
+                idx = jax.random.choice(key, n_cases, (batch_size,), replace=False)
+                sel = jax.tree_util.tree_map(lambda x: x[idx], cases)
+            costs = jax.vmap(lambda case: case_cost(K, S, case))(sel)
+            aux["sim"] = aggregate(costs, agg, cvar_alpha)
+            J = J + aux["sim"]
+        if h2_weight:
+            h2 = sum(worst_h2(K, c) / h2_ref[c] for c in h2_channels)
+            aux["h2"] = h2
+            J = J + h2_weight * h2
+        if bounds:
+            pen = sum(jax.nn.relu(worst_h2(K, c) / (b * (1 - bound_margin)) - 1.0) ** 2
+                      for c, b in bounds.items())
+            aux["bound_penalty"] = pen
+            J = J + bound_weight * pen
+        alpha = guards.pair_abscissa(A, B1, K)
+        cond = guards.cond_numbers(G)
+        J = J + cond_weight * guards.cond_penalty(G, cond_max) + \
+            stab_weight * jnp.sum(jax.nn.relu((alpha + stab_margin) / stab_margin) ** 2)
+        aux["alpha_max"] = jnp.max(alpha)
+        aux["cond_max"] = jnp.max(cond)
+        aux["feasible"] = (jnp.max(cond) <= cond_hard) & (jnp.max(alpha) < 0) & jnp.isfinite(J)
+        return J, aux
+
+    return loss
+
