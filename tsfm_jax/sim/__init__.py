@@ -10,6 +10,7 @@ from .closed_loop import (
     validate as validate,
 )
 from .config import SimConfig as SimConfig, make_config as make_config
+from .metrics import case_metrics as case_metrics, metrics as metrics, reaching_time as reaching_time
 from .result import (
     DIVERGED as DIVERGED,
     FAILED as FAILED,
@@ -18,5 +19,4 @@ from .result import (
     STATUS_NAMES as STATUS_NAMES,
     SimResult as SimResult,
 )
-from .metrics import case_metrics as case_metrics, metrics as metrics, reaching_time as reaching_time
 from .sweep import parameter_boxes as parameter_boxes, sample_load_cases as sample_load_cases, sweep as sweep

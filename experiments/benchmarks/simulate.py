@@ -1,0 +1,144 @@
+"""Benchmark: half-car, sliding-mode law (boundary layer), bump road, 3 s, rtol 1e-6, atol 1e-9.
+
+For 1, 256 and 4096 load cases: compile_s, warm_s, per_case_ms (JAX, this machine's devices);
+the same cases with scipy solve_ivp (RK45, same tolerances, NumPy right-hand side) looped
+over `--scipy-cases` cases: scipy_per_case_ms, speedup_vs_scipy, max_abs_dev (states at the
+saved times); grad_over_forward: time of jax.grad of the mean cost over 256 cases divided
+by the forward time. Writes results/benchmarks/simulate.json. Usage:
+    python experiments/benchmarks/simulate.py [--sizes 1 256 4096] [--scipy-cases 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import tsfm_jax  # noqa: F401  (float64)
+from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.plants import HalfCar
+from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
+
+T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
+
+
+def get_design(plant):
+    """The design layer's structured H2 design if available, else the pole-placement one."""
+    try:
+        from tsfm_jax.design import design
+
+        d = design(plant.ts_model(), LAM, ["ride"], {"constraint": 1.0})
+        return {"K": d.K, "S": d.S, "lam": d.lam}, "tsfm_jax.design.design (ride, constraint <= 1)"
+    except Exception as e:  # noqa: BLE001
+        return placement_design(plant.ts_model(), LAM), f"placement_design (design layer failed: {e!s:.80})"
+
+
+def numpy_rhs(plant1, law):
+    """Independent NumPy closed loop for one case (HalfCar equations, blended SMC)."""
+    A, B1, B2, _, _ = (np.asarray(a) for a in plant1._true())
+    m = plant1.ts_model()
+    h = np.asarray(plant1.memberships())
+    K, S = np.asarray(law.K), np.asarray(law.S)
+    Kb, Sb = np.einsum("r,rmn->mn", h, K), np.einsum("r,rmn->mn", h, S)
+    SB1 = S @ np.asarray(m.B1)
+    fg, margin, eta, eps = float(plant1.fault_gain), float(law.margin), float(law.eta), float(law.eps)
+    V, L, H = float(plant1.speed), float(plant1.bump_length), float(plant1.bump_height)
+    om, delay = 2 * np.pi * V / L, (float(plant1.l1) + float(plant1.l2)) / V
+
+    def bump(t):
+        return 0.5 * H * om * np.sin(om * t) if 0 <= t <= L / V else 0.0
+
+    def f(t, x):
+        g = fg * np.array([x[0], x[0]])
+        rho = (1 + margin) * np.max(np.linalg.norm(SB1 @ g, axis=-1)) + eta
+        sig = Sb @ x
+        u = Kb @ x - rho * sig / (np.linalg.norm(sig) + eps)
+        return A @ x + B1 @ (u + g) + B2 @ np.array([bump(t), bump(t - delay)])
+
+    return f
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 256, 4096])
+    ap.add_argument("--scipy-cases", type=int, default=8)
+    ap.add_argument("--grad-cases", type=int, default=256)
+    ap.add_argument("--out", default="results/benchmarks/simulate.json")
+    a = ap.parse_args(argv)
+    plant = HalfCar()
+    d, source = get_design(plant)
+    law = make_law("smc", d, switch="boundary", eps=EPS)
+    cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
+    fwd = eqx_jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
+    out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
+           "design": source, "law": "smc blended, boundary layer eps=1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
+           "n_save": NSAVE, "sizes": {}}
+    for n in a.sizes:
+        p = sample_load_cases(plant, n, seed=0) if n > 1 else plant
+        t0 = time.perf_counter()
+        x = fwd(p, law).block_until_ready()
+        compile_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        x = fwd(p, law).block_until_ready()
+        warm = time.perf_counter() - t0
+        x = np.asarray(x).reshape(-1 if n > 1 else 1, NSAVE, 8)
+        k = min(a.scipy_cases, n)
+        ts = np.asarray(cfg.ts)
+        t0 = time.perf_counter()
+        refs = []
+        for i in range(k):
+            p1 = jax.tree_util.tree_map(lambda v, i=i: v[i] if jnp.ndim(v) else v, p)
+            r = solve_ivp(numpy_rhs(p1, law), (0, T1), np.zeros(8), method="RK45", rtol=RTOL, atol=ATOL, t_eval=ts)
+            refs.append(r.y.T)
+        sc = (time.perf_counter() - t0) / k
+        dev = float(np.max(np.abs(x[:k] - np.stack(refs))))
+        out["sizes"][str(n)] = {"compile_s": compile_s, "warm_s": warm, "per_case_ms": 1e3 * warm / n,
+                                "scipy_cases": k, "scipy_per_case_ms": 1e3 * sc,
+                                "speedup_vs_scipy": sc / (warm / n), "max_abs_dev": dev,
+                                "all_finite": bool(np.all(np.isfinite(x)))}
+        print(n, out["sizes"][str(n)], flush=True)
+    # gradient of the mean cost over grad-cases load cases w.r.t. K
+    ng = a.grad_cases
+    pg = sample_load_cases(plant, ng, seed=1)
+
+    def cost(K, p):
+        lw = law.__class__(**{**law.__dict__, "K": K})
+        m = metrics(batch_rollout(p, lw, cfg), p)
+        return jnp.mean(m["rms_heave"] ** 2 + m["rms_pitch"] ** 2)
+
+    fcost = jax.jit(cost)
+    gcost = jax.jit(jax.grad(cost))
+    fcost(law.K, pg).block_until_ready()
+    t0 = time.perf_counter()
+    fcost(law.K, pg).block_until_ready()
+    tf = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    gcost(law.K, pg).block_until_ready()
+    gcomp = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    g = gcost(law.K, pg).block_until_ready()
+    tg = time.perf_counter() - t0
+    out["grad"] = {"cases": ng, "forward_s": tf, "grad_s": tg, "grad_compile_s": gcomp,
+                   "grad_over_forward": tg / tf, "grad_finite": bool(np.all(np.isfinite(np.asarray(g))))}
+    print(out["grad"], flush=True)
+    path = Path(a.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, indent=1))
+    tmp.replace(path)
+    print("->", path)
+
+
+def eqx_jit(f):
+    return jax.jit(f)
+
+
+if __name__ == "__main__":
+    main()
