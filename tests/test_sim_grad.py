@@ -31,6 +31,7 @@ def cost_of(plant, law, x0):
     return jnp.mean(m["tracking_ise"] + 1e-3 * m["control_energy"])
 
 
+@pytest.mark.slow
 def test_grad_wrt_K_matches_fd(setup):
     plant, d, law, x0 = setup
 
@@ -46,6 +47,7 @@ def test_grad_wrt_K_matches_fd(setup):
     np.testing.assert_allclose(float(jnp.vdot(g, v)), float(fd), rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_grad_wrt_free_entries_matches_fd(setup):
     plant, d, law, x0 = setup
     model = plant.ts_model()

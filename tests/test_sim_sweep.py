@@ -49,6 +49,7 @@ def test_interrupted_sweep_resumes(tmp_path, hc_law):
         sweep(sample_load_cases(HalfCar(), 5, seed=1), hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
 
 
+@pytest.mark.slow
 def test_sharded_over_two_host_devices():
     code = textwrap.dedent("""
         import numpy as np, jax
