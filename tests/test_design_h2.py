@@ -35,7 +35,7 @@ def _riccati_optimum(s):
 def test_single_rule_unstructured_equals_riccati(form, seed):
     s = _single_rule(seed)
     opt, K_opt = _riccati_optimum(s)
-    d = pdc_h2(s, -1.0, form=form, with_sliding_lmi=False)
+    d = pdc_h2(s, -1.0, form=form, with_sliding_lmi=False, eps=1e-8)  # margin << 1e-4 tolerance
     assert d.verified, d.checks
     assert d.gamma["z"] == pytest.approx(opt, rel=1e-4)
     true = d.checks["h2"]["z"]["worst_pair"]
@@ -78,10 +78,16 @@ def test_sweep_keeps_the_others_when_one_lam_fails():
 
 
 def test_infeasible_bound_says_infeasible_and_which_spec():
+    # a bound at half the Riccati optimum is provably infeasible (well-posed: D'D > 0)
+    s = _single_rule(0)
+    opt, _ = _riccati_optimum(s)
+    rows = tuple(range(s["C"].shape[0]))
+    s["channels"] = {"a": (rows, (0, 1)), "b": (rows, (0, 1))}
+    bound = 0.5 * opt
     with pytest.raises(DesignError, match=r"^infeasible") as e:
-        design(MassSpring(), -10.0, "z1", {"z2": 1e-3}, with_sliding_lmi=False)
-    assert "z2 bounded by 0.001" in str(e.value)
-    assert e.value.spec and "lam=-10" in e.value.spec
+        pdc_h2(s, -1.0, "a", {"b": bound}, form="dilated", with_sliding_lmi=False)
+    assert f"channel b bounded by {bound:g}" in str(e.value)
+    assert "unstructured PDC" in e.value.spec and "is 2 > 1" in str(e.value)
 
 
 def test_bound_is_respected_and_relaxed_common_form():

@@ -36,7 +36,7 @@ from ._result import Design, FailedDesign
 from ._system import as_system, check_channels, check_lam
 from .certify import certify_design
 from .eigenstructure import gains, null_basis
-from .h2 import DesignProblem, solver_name
+from .h2 import EPS, DesignProblem, solver_name
 from .sliding import sliding_exact, sliding_lmi
 
 
@@ -77,7 +77,8 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
 
 def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", form: str = "dilated",
            structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
-           n_random: int = 32, with_sliding_lmi: bool = True, **solver_opts) -> Design:
+           n_random: int = 32, with_sliding_lmi: bool = True, eps: float | None = None,
+           **solver_opts) -> Design:
     """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
@@ -89,6 +90,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     then only enters the sliding gains, whose residual shows Lemma 3 does not hold.
     problem: a DesignProblem built with the same model and specification, re-solved at
     this lam (DPP: no recompilation); `bounds` values may differ from its build values.
+    eps: strictness margin of the LMIs (default h2.EPS).
 
     Raises ValueError on bad input (before any solver runs) and DesignError when the
     solver returns no point (message "infeasible: <specification> ..." etc.). A point
@@ -103,7 +105,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     if problem is None:
         tb = time.perf_counter()
         problem = DesignProblem(sys, channels, bounds, form=form, structured=structured,
-                                relaxed=relaxed, scaling=scaling)
+                                relaxed=relaxed, scaling=scaling, eps=EPS if eps is None else eps)
         build = time.perf_counter() - tb
     else:
         _check_problem(problem, sys, channels, bounds, form, structured)

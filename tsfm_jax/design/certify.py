@@ -27,7 +27,7 @@ from . import lmi
 from ._errors import DesignError
 from ._system import System, as_system, check_lam
 from .eigenstructure import lam_multiplicity
-from .h2 import _FAIL, _SOLVERS, SOLVER_OPTIONS, solver_name
+from .h2 import _FAIL, _SOLVERS, EPS, SOLVER_OPTIONS, solver_name
 from .scaling import compute_scaling
 
 H2_RTOL = 1e-6
@@ -171,7 +171,7 @@ def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: boo
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None,
                   solver: str = "clarabel", relaxed: bool = False, scaling="auto",
-                  eps: float = 1e-7, n_random: int = 32, **solver_opts):
+                  eps: float = EPS, n_random: int = 32, **solver_opts):
     """Certified H2 bound per channel for FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels), minimize gamma_psi over a

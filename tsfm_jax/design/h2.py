@@ -31,6 +31,13 @@ from .scaling import compute_scaling
 _SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
 _FAIL = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
 
+#: Strictness margin of every "< 0" / "> 0" LMI, in the scaled data (-Phi >= EPS I). With
+#: 1e-7 Clarabel's returned points on Example 2 violated blocks by up to ~6e-7 (relative,
+#: after the exact congruence of lmi.definiteness_margin), so the a-posteriori check failed
+#: although every true H2 norm was well inside gamma; 1e-5 leaves room for the solver's
+#: feasibility tolerance and moves gamma by a negligible amount.
+EPS = 1e-5
+
 #: Default solver options (measured in experiments/benchmarks/design.py).
 SOLVER_OPTIONS = {
     "clarabel": {},
@@ -72,7 +79,7 @@ class DesignProblem:
 
     def __init__(self, model, channels=("z",), bounds=None, *, form: str = "dilated",
                  structured: bool = True, relaxed: bool = False, scaling="auto",
-                 eps: float = 1e-7):
+                 eps: float = EPS):
         sys = as_system(model)
         if form not in ("dilated", "common"):
             raise ValueError(f"form: expected 'dilated' (Lemma 2 (c)) or 'common' "
