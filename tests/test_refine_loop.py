@@ -1,0 +1,81 @@
+"""The Adam loop: decrease on a small problem, exact resume, determinism, guarded steps."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_refine_params import LAM, small_model
+
+from tsfm_jax.design import design
+from tsfm_jax.refine import Parametrization, adam_loop, aggregate, make_objective
+
+
+@pytest.fixture(scope="module")
+def problem():
+    model = small_model()
+    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    p = Parametrization.from_design(d, *[np.asarray(d.spec["scaling"][k]) for k in ("t", "tu")])
+    return p, make_objective(p, model, h2_weight=1.0, h2_channels=("z",))
+
+
+def leaves(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_objective_decreases(problem):
+    p, loss = problem
+    res = adam_loop(loss, p.init(), steps=40, lr=0.03, progress=False)
+    assert res.history[0] == pytest.approx(1.0)  # normalized by its value at the LMI design
+    assert res.best_value < 0.985 * res.history[0]
+    assert float(loss(res.best_theta, None)[0]) == pytest.approx(res.best_value, rel=1e-12)
+
+
+def test_resume_equals_uninterrupted(problem, tmp_path):
+    p, loss = problem
+    kw = dict(steps=12, lr=0.03, seed=3, progress=False, checkpoint_every=4)
+    full = adam_loop(loss, p.init(), **kw)
+    ck = tmp_path / "ck.npz"
+    part = adam_loop(loss, p.init(), checkpoint=ck, stop_after=6, **kw)
+    assert part.steps_run == 6 and np.isnan(part.history[6:]).all()
+    rest = adam_loop(loss, p.init(), checkpoint=ck, **kw)
+    assert rest.resumed_from == 6 and rest.steps_run == 6
+    np.testing.assert_array_equal(rest.history, full.history)
+    for a, b in zip(leaves(rest.best_theta), leaves(full.best_theta), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="another run"):
+        adam_loop(loss, p.init(), checkpoint=ck, **{**kw, "lr": 0.01})
+
+
+def test_deterministic_minibatch_keys():
+    # a loss that depends on the per-step key: identical runs for a seed, different for another
+    def loss(theta, key):
+        w = jax.random.normal(key, (3,))
+        return jnp.sum((theta - w) ** 2), {"feasible": jnp.asarray(True)}
+
+    a = adam_loop(loss, jnp.zeros(3), steps=8, lr=0.1, seed=1, progress=False)
+    b = adam_loop(loss, jnp.zeros(3), steps=8, lr=0.1, seed=1, progress=False)
+    c = adam_loop(loss, jnp.zeros(3), steps=8, lr=0.1, seed=2, progress=False)
+    np.testing.assert_array_equal(a.history, b.history)
+    assert not np.array_equal(a.history, c.history)
+
+
+def test_infeasible_steps_are_rejected():
+    # feasible only for x < 1: the loop must never accept a point with x >= 1
+    def loss(x, key):
+        return -x[0], {"feasible": x[0] < 1.0}
+
+    seen = []
+    res = adam_loop(loss, jnp.zeros(1), steps=60, lr=0.3, schedule="constant", progress=False,
+                    callback=lambda k, th, v, aux: seen.append(float(th[0])))
+    assert max(seen) < 1.0 and not res.accepted.all()
+    assert np.isnan(res.history[~res.accepted]).all()
+    assert res.best_value == pytest.approx(-max(seen))
+
+
+def test_aggregates():
+    c = jnp.arange(10.0)
+    assert float(aggregate(c, "mean")) == 4.5
+    assert float(aggregate(c, "max")) == 9.0
+    assert float(aggregate(c, "cvar", 0.2)) == 8.5
+    with pytest.raises(ValueError):
+        aggregate(c, "median")
