@@ -71,7 +71,8 @@ def test_cli_bound_and_errors(tmp_path, capsys):
     assert "NAME=VALUE" in capsys.readouterr().err
     assert main(["design", "mass-spring", "--lam", "-10", "--channel", "z1", "--bound", "z2=1e-3",
                  "--out", str(out)]) == 2
-    assert "error: infeasible" in capsys.readouterr().err
+    err = capsys.readouterr().err  # one line naming the specification, no traceback
+    assert "z2 bounded by 0.001" in err and "Traceback" not in err and err.count("\n") == 1
 
 
 def test_cli_model_file(tmp_path):
