@@ -1,0 +1,78 @@
+"""`tsfm-jax refine MODEL --design design.json [--steps N] [--cases M] [--seed S] --out refined.json`:
+gradient refinement of the free eigenstructure entries (H_j, L_j, F_j, eqs. (49)-(50)) of
+a structured design on the simulated closed loop of a built-in example (tsfm_jax.refine).
+
+The output is a design file (the keys of design.json, loadable by Design.from_json) with
+K, S, gamma, verified, checks re-computed for the refined gains (gamma from the analysis
+LMI with K fixed), plus `heldout` ({before, after} on held-out load cases drawn with a
+different seed) and `history` (training objective per step).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import UserError, load_plant, read_json
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "refine", help="gradient refinement of a design's free eigenstructure entries",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", metavar="MODEL", help="mass-spring | half-car (a built-in example)")
+    p.add_argument("--design", required=True, help="structured Design JSON (from `tsfm-jax design`)")
+    p.add_argument("--steps", type=int, default=100, help="Adam steps (default 100)")
+    p.add_argument("--cases", type=int, default=16, help="training load cases (default 16)")
+    p.add_argument("--heldout-cases", type=int, default=32, help="held-out load cases (default 32)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (held-out: another seed)")
+    p.add_argument("--lr", type=float, default=0.02, help="Adam learning rate (default 0.02)")
+    p.add_argument("--schedule", choices=("cosine", "constant", "exponential"), default="cosine")
+    p.add_argument("--agg", choices=("mean", "cvar", "max"), default="mean",
+                   help="aggregate of the per-case cost over the training cases")
+    p.add_argument("--h2-weight", type=float, default=0.0, help="weight of the pair-loop H2 term")
+    p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists")
+    p.add_argument("--checkpoint-every", type=int, default=10)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--out", default="refined.json", help="output design JSON (default refined.json)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from ..design import Design
+    from ..refine import refine
+
+    plant = load_plant(args.model)
+    data = read_json(args.design, "--design")
+    try:
+        d = Design.from_dict(data)
+    except (TypeError, ValueError, KeyError) as e:
+        raise UserError(f"--design: {args.design!r} is not a design file ({e})") from None
+    for name, v, lo in (("--steps", args.steps, 0), ("--cases", args.cases, 1),
+                        ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
+        if v < lo:
+            raise UserError(f"{name}: must be >= {lo}, got {v}")
+    r = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
+               lr=args.lr, schedule=args.schedule, agg=args.agg, h2_weight=args.h2_weight,
+               checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
+               progress=not args.no_progress)
+    r.to_json(args.out)
+    print(summary(r, args.out))
+    return 0
+
+
+def summary(r, out: str | None = None) -> str:
+    hb, ha = r.heldout["before"], r.heldout["after"]
+    c = r.certificate
+    lines = [f"refine: {r.config['steps']} steps on {r.config['cases']} cases (seed {r.config['seed']}); "
+             f"held-out {r.heldout['n']} cases (seed {r.heldout['seed']})",
+             f"  held-out mean cost: before {hb['cost']:.6g}, after {ha['cost']:.6g} "
+             f"({100 * (ha['cost'] / hb['cost'] - 1):+.1f}%)"]
+    if c.get("after") is not None:
+        for ch, g in c["after"]["gamma"].items():
+            lines.append(f"  certified gamma[{ch}] (analysis LMI, K fixed): before {c['before']['gamma'][ch]:.6g}, "
+                         f"after {g:.6g}")
+        lines.append(f"  verified: before {c['before']['verified']}, after {c['after']['verified']}")
+    if out:
+        lines.append(f"written: {out}")
+    return "\n".join(lines)
