@@ -1,0 +1,46 @@
+"""refine() end to end on the half-car (slow) and the CLI's argument errors (fast)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from tsfm_jax.cli import main
+from tsfm_jax.design import Design, design
+from tsfm_jax.plants import HalfCar
+from tsfm_jax.refine import lam_residuals, refine
+
+
+def test_cli_errors(tmp_path, capsys):
+    assert main(["refine", "half-car", "--design", str(tmp_path / "missing.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"lam": -1.0}))
+    assert main(["refine", "half-car", "--design", str(bad), "--steps", "-1"]) == 2
+
+
+@pytest.mark.slow
+def test_refine_half_car_end_to_end(tmp_path):
+    plant = HalfCar()
+    d = design(plant.ts_model(), -30.0, ("ride", "constraint"), with_sliding_lmi=False)
+    r = refine(plant, d, steps=3, cases=2, heldout_cases=2, seed=0, lr=0.02, progress=False)
+    assert r.heldout["seed"] != r.config["seed"]
+    assert np.isfinite(r.history[0]) and r.heldout["after"]["n"] == 2
+    m = plant.ts_model()
+    res, gap = lam_residuals(m.A, m.B1, r.design.K, d.lam, m.m)
+    assert np.all(np.asarray(res) <= 1e-8) and np.all(np.asarray(gap) > 1e-6)
+    # verified is the certificate's verdict, with its checks recorded
+    chk = r.design.checks
+    assert r.design.verified == (chk["certificate_ok"] and chk["bounds"]["ok"])
+    assert chk["certificate_ok"] == (all(v["ok"] for v in chk["lmi"].values()) and
+                                     all(v["ok"] for v in chk["h2"].values()) and
+                                     chk["stability"]["ok"] and chk["eig"]["ok"])
+    for c, g in r.design.gamma.items():
+        assert chk["h2"][c]["worst_pair"] <= g * (1 + 1e-6)
+    path = tmp_path / "refined.json"
+    r.to_json(path)
+    back = Design.from_json(path)
+    np.testing.assert_array_equal(back.K, r.design.K)
+    raw = json.loads(path.read_text())
+    assert set(raw["heldout"]) >= {"before", "after"} and len(raw["history"]) == 3
+    assert np.max(np.abs(np.asarray(back.S) @ np.asarray(m.B1) - np.eye(2))) < 1e-8
