@@ -1,8 +1,11 @@
 """`tsfm-jax design MODEL --lam L [--channel NAME ...] [--bound NAME=VALUE ...]`:
 Algorithm 1 steps 1-8 (tsfm_jax.design.design), written to a Design JSON file.
 
-Default specifications of the built-in examples (used when no --channel/--bound is given):
-- mass-spring: minimize gamma on channel "z" = (X1, X3), the paper's one-channel design.
+Default specifications of the built-in examples (used when no --channel/--bound is given),
+from the plant's `design_spec()`:
+- mass-spring: minimize gamma on channel "z" = (X1, X3) with the effort channel u / u_max
+  bounded by 1. The paper's channel z alone has D = 0 (cheap control: gains of order 1e5);
+  `--channel z` alone gives that design.
 - half-car: minimize gamma_ride + gamma_constraint. The ride channel alone is degenerate
   (D_i invertible: infimum 0, no stabilizing minimizer; PAPER_NOTES section 9), so a
   constraint channel must enter. Bounding it by 1 (the |.| <= 1 of ref. [30] read as a
@@ -18,11 +21,6 @@ from __future__ import annotations
 import argparse
 
 from ._common import UserError, load_model
-
-DEFAULT_SPECS = {
-    "mass-spring": (("z",), {}),
-    "half-car": (("ride", "constraint"), {}),
-}
 
 
 def _bounds(items) -> dict[str, float]:
@@ -60,14 +58,14 @@ def run(args) -> int:
     from ..design import design
 
     try:
-        _, model = load_model(args.model)
+        plant, model = load_model(args.model)
     except ValueError as e:  # TSModel.from_json: not JSON, missing key, bad shapes
         raise UserError(f"MODEL: {e}") from None
     bounds = _bounds(args.bounds)
     channels = args.channels
-    if channels is None and not bounds and args.model in DEFAULT_SPECS:
-        channels, bounds = DEFAULT_SPECS[args.model]
-        channels = list(channels)
+    if channels is None and not bounds and plant is not None:
+        spec = plant.design_spec()
+        channels, bounds = list(spec["channels"]), dict(spec["bounds"])
     d = design(model, args.lam, channels, bounds, solver=args.solver, structured=not args.unstructured)
     d.to_json(args.out)
     print(summary(d, args.out))

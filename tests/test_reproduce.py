@@ -1,0 +1,62 @@
+"""`tsfm-jax reproduce --quick` end to end, and summary.json checked against its designs."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tsfm_jax.design import Design
+from tsfm_jax.plants import HalfCar, MassSpring
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
+                          capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_reproduce_writes_report_figures_and_summary(quick_run):
+    out, s = quick_run
+    assert s["quick"] is True
+    report = (out / "REPORT.md").read_text()
+    for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep"):
+        assert needle in report
+    figs = s["figures"]
+    for n in list(range(2, 9)) + list(range(10, 21)):
+        assert any(f"fig{n:02d}_" in f for f in figs), n
+    for f in figs:
+        assert (out / f).stat().st_size > 5000, f
+
+
+@pytest.mark.parametrize("example, plant", [("example1", MassSpring), ("example2", HalfCar)])
+def test_summary_matches_the_design_it_came_from(quick_run, example, plant):
+    out, s = quick_run
+    e = s[example]
+    d = Design.from_json(out / e["design_file"])
+    rec = e["designs"]["ours"]
+    # the certified gamma reported is the design file's, and it is certified
+    assert rec["gamma"] == d.gamma
+    assert rec["verified"] is True and d.verified is True
+    assert rec["lam"] == d.lam == e["lam"]
+    # lambda is an eigenvalue of every rule's own loop, recomputed here from the file's K
+    model = plant().ts_model()
+    for j in range(model.r):
+        Acl = np.asarray(model.A[j] + model.B1[j] @ d.K[j])
+        sv = np.linalg.svd(Acl - d.lam * np.eye(model.n), compute_uv=False)
+        assert sv[-model.m] <= 1e-6 * max(sv[0], 1.0), (j, sv[-model.m:])
+    # every simulated case of the main runs finished
+    for runs in e["simulations"].values():
+        assert runs["ours"]["status"] == "ok"
+
+
+def test_claims_are_decided_from_numbers(quick_run):
+    _, s = quick_run
+    for ex in ("example1", "example2"):
+        for name, c in s[ex]["claims"].items():
+            assert c["holds"] in (True, False), name
+            assert c["evidence"]

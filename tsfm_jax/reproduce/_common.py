@@ -1,0 +1,92 @@
+"""Helpers shared by the two examples' reproduction runs."""
+
+from __future__ import annotations
+
+import time
+import traceback
+
+import diffrax
+import numpy as np
+
+from ..design import Design, as_system
+from ..design.certify import LAM_RTOL, eig_checks
+from ..sim import metrics, simulate
+
+
+def design_record(d: Design, spec: str, file: str | None = None) -> dict:
+    """What summary.json says about a design: the certificate's figures, re-derived where
+    cheap (Lemma 3 on each rule's own loop, recomputed here from the returned K)."""
+    rec = {
+        "spec": spec,
+        "lam": d.lam,
+        "gamma": dict(d.gamma),
+        "verified": bool(d.verified),
+        "status": d.status,
+        "solver": d.solver,
+        "structured": bool(d.structured),
+        "seconds": {k: v for k, v in d.seconds.items() if isinstance(v, (int, float))},
+        "max_abs_K": float(np.max(np.abs(d.K))),
+        # the true squared H2 norms the bound covers (Lyapunov, every rule pair / blended grid)
+        "true_worst_h2sq": {c: float(v["worst_pair"]) for c, v in d.checks.get("h2", {}).items()
+                            if isinstance(v, dict) and "worst_pair" in v},
+    }
+    if file is not None:
+        rec["file"] = file
+    return rec
+
+
+def lemma3_record(model, K, lam) -> dict:
+    """Lemma 3 re-checked on the returned numbers: per rule, the residual and gap of the
+    singular-value test, and the closed-loop eigenvalue nearest to lam."""
+    sys = as_system(model)
+    ec = eig_checks(sys, np.asarray(K), float(lam))
+    nearest = []
+    for j in range(sys.r):
+        ev = np.linalg.eigvals(sys.A[j] + sys.B1[j] @ np.asarray(K)[j])
+        nearest.append(float(np.min(np.abs(ev - lam))))
+    return {"ok": bool(ec["ok"]), "max_residual": ec["max_residual"], "min_gap": ec["min_gap"],
+            "multiplicity": [p["multiplicity"] for p in ec["per_rule"]], "m": sys.m,
+            "nearest_eig_distance": nearest, "rtol": LAM_RTOL}
+
+
+def scalar_metrics(res, plant) -> dict:
+    """Scalar metrics of one simulated case as floats, plus its status."""
+    met = metrics(res, plant)
+    out = {k: float(v) for k, v in met.items() if np.ndim(v) == 0}
+    out["status"] = res.status_names()
+    out["left_region"] = bool(res.left_region)
+    return out
+
+
+def run_sim(plant, law, *, t1: float, n_save: int, exact: bool = False, dt: float = 1e-4,
+            **kw):
+    """simulate() with the defaults of the reproduction. exact=True: the exact unit-vector
+    switch needs a fixed step (Heun, dt) - an adaptive controller would shrink the step
+    at every crossing of sigma = 0 and stall."""
+    if exact:
+        n_steps = int(np.ceil(t1 / dt))
+        return simulate(plant, law, t1=t1, n_save=n_save, solver=diffrax.Heun(), dt0=dt,
+                        controller=diffrax.ConstantStepSize(), max_steps=n_steps + 16, **kw)
+    return simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000, **kw)
+
+
+class Timer:
+    def __init__(self):
+        self.t0 = time.perf_counter()
+        self.marks: dict[str, float] = {}
+
+    def mark(self, name: str):
+        now = time.perf_counter()
+        self.marks[name] = round(now - self.t0, 2)
+        return self.marks[name]
+
+
+def attempt(errors: dict, name: str, fn, *args, **kwargs):
+    """Run one item of the reproduction; on failure record the error and go on, so one
+    failing baseline never loses the other results."""
+    try:
+        return fn(*args, **kwargs)
+    except Exception as e:  # noqa: BLE001 - recorded per item in summary.json
+        errors[name] = f"{type(e).__name__}: {e}"
+        errors[name + "_trace"] = traceback.format_exc(limit=3)
+        return None

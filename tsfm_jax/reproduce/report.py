@@ -1,0 +1,186 @@
+"""REPORT.md from summary.json: the paper's numbers and claims beside ours, with the
+specification behind each of ours and the reason for each difference."""
+
+from __future__ import annotations
+
+import math
+
+from . import paper
+
+
+def _f(x, nd=4):
+    if x is None:
+        return "n/a"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (int, float)):
+        if not math.isfinite(x):
+            return str(x)
+        return f"{x:.{nd}g}"
+    return str(x)
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(_f(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _gamma(rec: dict | None, ch: str):
+    return None if rec is None else rec.get("gamma", {}).get(ch)
+
+
+def _cert(rec: dict | None) -> str:
+    if rec is None:
+        return "not solved"
+    return "certified" if rec.get("verified") else "UNVERIFIED (solver claim only)"
+
+
+def render(s: dict) -> str:
+    e1, e2 = s.get("example1", {}), s.get("example2", {})
+    d1, d2 = e1.get("designs", {}), e2.get("designs", {})
+    L = [f"# tsfm_jax reproduction report ({'quick' if s['quick'] else 'full'} run)", "",
+         f"Run on {s['date']} in {s['seconds']:.0f} s ({s['platform']}; jax {s['versions'].get('jax')}, "
+         f"cvxpy {s['versions'].get('cvxpy')}). Every gamma below is a squared H2 bound from the design "
+         "LMIs, re-checked a posteriori (LMI margins, Lyapunov H2 norms of every rule pair and of blended "
+         "loops, Lemma 3 by singular values); 'certified' means all checks passed on the returned numbers.",
+         "", "## The paper's numbers beside ours", ""]
+    rows = [
+        ["Ex. 1: gamma, one channel z = (X1, X3)", paper.EX1_GAMMA_ONE_CHANNEL,
+         _gamma(d1.get("paper_spec"), "z"), _cert(d1.get("paper_spec")),
+         d1.get("paper_spec", {}).get("spec", "")
+         + f"; max |K| = {_f(d1.get('paper_spec', {}).get('max_abs_K'))} (cheap control, see below)"],
+        ["Ex. 1: gamma, z with effort bounded (our well-posed default)", paper.EX1_GAMMA_ONE_CHANNEL,
+         _gamma(d1.get("ours"), "z"), _cert(d1.get("ours")), d1.get("ours", {}).get("spec", "")],
+        ["Ex. 1: gamma_z1 with gamma_z2 = 2.5891", paper.EX1_GAMMA_Z1,
+         _gamma(d1.get("two_channel_paper_spec"), "z1"), _cert(d1.get("two_channel_paper_spec")),
+         d1.get("two_channel_paper_spec", {}).get("spec", "")],
+        ["Ex. 1: same, effort bounded", paper.EX1_GAMMA_Z1, _gamma(d1.get("two_channel"), "z1"),
+         _cert(d1.get("two_channel")), d1.get("two_channel", {}).get("spec", e1.get("errors", {}).get("two_channel", ""))],
+        ["Ex. 2: gamma (paper: one channel, 'less than 7.71')", paper.EX2_GAMMA,
+         _gamma(d2.get("ours"), "ride"), _cert(d2.get("ours")),
+         d2.get("ours", {}).get("spec", "") + f"; gamma_constraint = {_f(_gamma(d2.get('ours'), 'constraint'))}"],
+    ]
+    L.append(_table(["quantity", "paper", "ours", "certificate", "our specification"], rows))
+    worst = [[name, ", ".join(f"{c} {_f(g)} / {_f(rec.get('true_worst_h2sq', {}).get(c))}"
+                              for c, g in rec.get("gamma", {}).items())]
+             for ex, dd in (("Ex. 1", d1), ("Ex. 2", d2)) for name0, rec in dd.items()
+             if "gamma" in rec for name in [f"{ex} {name0}"]]
+    L += ["", "Certified bound against the true worst squared H2 norm over every rule pair (i, j) "
+          "(Lyapunov equations on the returned gains); the gap is the conservatism of the LMI relaxation:",
+          "", _table(["design", "channel: gamma / true worst"], worst)]
+    L += ["", "Why they differ:",
+          "- Example 1: the paper omits k, ka, c, the masses and the sector region (our choices: "
+          "`plants/mass_spring.py`). Its channel z has no input weight, so the H2 infimum is approached "
+          "by unbounded gains; the solver's point is certified but its gains are of order 1e5 and the loop "
+          "is too stiff to simulate. We add an effort output u / u_max and bound it: that gamma is the one "
+          "our simulations use.",
+          "- Example 2: the one-channel problem is degenerate (each D_i is invertible, PAPER_NOTES section 9), "
+          "so we minimize ride + constraint channels. Our numbers are squared H2 norms per unit-intensity "
+          "white-noise road velocity; the paper's 7.71 is not on this scale and its units are not stated.",
+          ""]
+    lm = [(name, d.get("lemma3")) for name, d in (("Example 1", d1.get("ours")), ("Example 2", d2.get("ours")))
+          if d and d.get("lemma3")]
+    if lm:
+        L += ["### Eigenvalues at lambda (Lemma 3), re-checked on the returned gains", "",
+              _table(["example", "lambda", "holds", "multiplicity per rule (want m)", "max residual", "min gap",
+                      "max |eig - lambda|"],
+                     [[n, s[k]["lam"], r["ok"], f"{r['multiplicity']} (m = {r['m']})", r["max_residual"],
+                       r["min_gap"], max(r["nearest_eig_distance"])] for (n, r), k in
+                      zip(lm, ["example1", "example2"][:len(lm)], strict=False)]),
+              "", "Lemma 3 holds for each rule's own loop A_j + B1_j K_j, not for cross pairs nor the blend.", ""]
+    pg = e2.get("paper_printed_gains")
+    if pg:
+        L += ["### The paper's printed K and S (Example 2) on our model", "",
+              _table(["reading of the garbled print", "max Re eig over rules", "all rules stable",
+                      "min |eig - (-30)|"],
+                     [[k, v["max_real_part_over_rules"], v["stable_all_rules"], v["min_distance_eig_to_lam"]]
+                      for k, v in pg.items()]),
+              "", "Neither reading stabilizes our reconstruction or places -30, and S B1 is far from "
+              "invertible-normalized: the printout cannot be checked (layout lost, Table 1 missing). Our K and "
+              "S are in `example2/design.json`.", ""]
+    L += ["## The paper's claims, tested", ""]
+    rows = []
+    for ex, e in (("Example 1", e1), ("Example 2", e2)):
+        for k, c in e.get("claims", {}).items():
+            rows.append([ex, paper.CLAIMS.get(k, k.replace("_", " ")), c.get("holds"), c.get("evidence", "")])
+    L.append(_table(["example", "claim", "holds here", "evidence"], rows))
+    L += ["", "Comparisons with [30] use our reconstruction of it (`baselines/`): an H-infinity PDC LMI "
+          "with an integral-type adaptive sliding mode term. The paper gives neither [30]'s matrices nor "
+          "its LMIs, so a 'no' there is about that reconstruction.", ""]
+    for ex, key, e in (("Example 1 (regulation from X(0))", "regulation", e1), ("Example 2 (bump)", "bump", e2)):
+        sims = e.get("simulations", {}).get(key)
+        if not sims:
+            continue
+        cols = ["control_energy", "u_peak", "chattering", "reaching_time"]
+        cols += (["rms_heave", "rms_pitch", "max_stroke_ratio", "max_tire_load_ratio", "max_force_ratio"]
+                 if key == "bump" else ["tracking_ise", "final_error"])
+        L += [f"### {ex}", "", _table(["run"] + cols + ["status"],
+                                      [[k] + [v.get(c) for c in cols] + [v.get("status")] for k, v in sims.items()]), ""]
+    if "tracking" in e1.get("simulations", {}):
+        tr = e1["simulations"]["tracking"]
+        L += ["### Example 1, output tracking (eqs. (60)-(75)), reference X1_ref = 0.3 sin(0.5 t)", "",
+              _table(["run", "ise_X1", "tracking_ise", "final_error", "reaching_time", "control_energy", "status"],
+                     [[k, v.get("ise_X1"), v.get("tracking_ise"), v.get("final_error"), v.get("reaching_time"),
+                       v.get("control_energy"), v.get("status")] for k, v in tr.items()]), ""]
+    L += ["## Beyond the paper (Example 2)", ""]
+    if e2.get("lambda_sweep"):
+        L += ["### lambda sweep (certified gamma and bump response)", "",
+              _table(["lambda", "gamma_ride", "gamma_constraint", "certified", "RMS heave", "RMS pitch",
+                      "worst constraint ratio"],
+                     [[r["lam"], r.get("gamma", {}).get("ride"), r.get("gamma", {}).get("constraint"),
+                       r.get("verified"), r.get("rms_heave"), r.get("rms_pitch"), r.get("worst_constraint_ratio")]
+                      if "gamma" in r else [r["lam"], "failed: " + r.get("error", "")[:80], None, None, None, None, None]
+                      for r in e2["lambda_sweep"]]),
+              "", "The assigned eigenvalue dominates ride comfort: a fast lambda forces large gains on the "
+              "sliding dynamics and costs acceleration; the paper's -30 is not a good choice for this model.", ""]
+    if e2.get("load_grid"):
+        g = e2["load_grid"]
+        L += [f"### Load sweep over the mass box (grid {len(g['ms'])} x {len(g['muf'])} in (ms, muf), "
+              f"mur = {g['mur']}); premise mis-estimation", "",
+              _table(["law", "cases", "mean RMS heave", "max RMS heave", "max worst constraint ratio",
+                      "failed", "left region"],
+                     [[k, v["cases"], v["rms_heave_mean"], v["rms_heave_max"], v["worst_constraint_ratio_max"],
+                       v["failed_cases"], v["left_region_cases"]] for k, v in g["summary"].items()]), ""]
+    if e2.get("load_uniform"):
+        u = e2["load_uniform"]
+        L += [f"Uniform draws over the whole (ms, muf, mur) box: {u['cases']} cases (seed {u['seed']}), "
+              f"{u['ok_cases']} ok; mean RMS heave {_f(u['rms_heave_mean'])}, 95th percentile "
+              f"{_f(u['rms_heave_p95'])}; worst constraint ratio {_f(u['worst_constraint_ratio_max'])}; "
+              f"fraction of cases with a ratio > 1: {_f(u['fraction_violating'])}.", ""]
+    if s.get("refined"):
+        r = s["refined"]
+        L += ["### Refined gains (gradient refinement of the free H/L/F entries)", ""]
+        if "error" in r:
+            L.append(f"Refinement failed: {r['error']}")
+        else:
+            cert = r.get("certificate", {})
+
+            def gam(g):
+                return ", ".join(f"{k} {_f(v)}" for k, v in (g or {}).items())
+
+            def ver(c):
+                return "certified" if c.get("verified") else "UNVERIFIED"
+
+            L += [f"{r['steps']} Adam steps on {r['cases']} training load cases; {r['heldout_cases']} held-out cases.",
+                  "", _table(["", "held-out mean cost", "certified gamma (analysis LMI, K fixed)", "certificate"],
+                             [["LMI design", r.get("heldout_before"), gam(r.get("gamma_before")),
+                               ver(cert.get("before", {}))],
+                              ["refined", r.get("heldout_after"), gam(r.get("gamma_after")),
+                               ver(cert.get("after", {}))]]),
+                  "", r.get("note", "")]
+            if r.get("bump"):
+                b = r["bump"]
+                L += ["", "Nominal bump response of the refined gains (same law, eps, horizon as above): "
+                      f"RMS heave {_f(b['rms_heave'])}, RMS pitch {_f(b['rms_pitch'])}, stroke "
+                      f"{_f(b['max_stroke_ratio'])}, tire load {_f(b['max_tire_load_ratio'])}, force "
+                      f"{_f(b['max_force_ratio'])}, status {b['status']}."]
+        L.append("")
+    errs = {f"{ex}: {k}": v for ex, e in (("example1", e1), ("example2", e2))
+            for k, v in e.get("errors", {}).items() if not k.endswith("_trace")}
+    if errs:
+        L += ["## Items that failed (recorded, the rest of the run went on)", ""]
+        L += [f"- {k}: {v}" for k, v in errs.items()] + [""]
+    L += ["## Figures", ""] + [f"- `{f}`" for f in s.get("figures", [])] + [""]
+    L += ["## Timings (s)", "", _table(["step", "seconds"], [[k, v] for k, v in s.get("timings", {}).items()]), ""]
+    return "\n".join(L)

@@ -1,0 +1,88 @@
+"""The whole reproduction in one call."""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import json
+import platform
+import time
+from pathlib import Path
+
+import jax
+
+from ..design._result import write_json_atomic
+from . import example1, example2, report
+from ._common import run_sim, scalar_metrics
+
+
+def _versions() -> dict:
+    out = {}
+    for pkg in ("jax", "diffrax", "equinox", "cvxpy", "clarabel", "scs", "optax", "numpy", "scipy"):
+        try:
+            out[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _refined(out: Path, quick: bool, progress) -> dict:
+    """Gradient refinement of Example 2's free entries (issue 4), on held-out load cases."""
+    from ..control import make_law
+    from ..design import Design
+    from ..plants import HalfCar
+    from ..refine import refine
+
+    d = Design.from_json(out / "example2" / "design.json")
+    steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)
+    progress(f"refinement: {steps} steps on {cases} load cases")
+    r = refine(HalfCar(), d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
+    r.to_json(out / "example2" / "refined.json")
+    cert = r.certificate
+    plant = HalfCar()
+    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=3.0,
+                                  n_save=301 if quick else 601), plant)
+    return {"steps": steps, "cases": cases, "heldout_cases": held, "file": "example2/refined.json",
+            "heldout": r.heldout, "certificate": cert,
+            "heldout_before": r.heldout.get("before", {}).get("cost"),
+            "heldout_after": r.heldout.get("after", {}).get("cost"),
+            "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
+            "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
+            "history": [None if v != v else float(v) for v in r.history],
+            "note": "held-out load cases are drawn with a different seed from the training cases; the "
+                    "certified gamma of both rows is the analysis LMI with the gains fixed."}
+
+
+def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True) -> dict:
+    """Run Examples 1 and 2 (designs, simulations, baselines, sweeps), write figures,
+    `summary.json` and `REPORT.md` under `out`, and return the summary dict.
+
+    quick: shorter horizons, coarser grids, fewer cases and lambdas (the CI setting).
+    refine: also run the gradient refinement of Example 2's design (skipped with a note if
+    it fails; every other item is kept).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    progress = progress or (lambda *_: None)
+    s = {"quick": bool(quick), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+         "platform": f"{platform.machine()}, {jax.devices()[0].platform}, {len(jax.devices())} device(s)",
+         "versions": _versions()}
+    s["example1"] = example1.run(out, quick, progress)
+    s["example2"] = example2.run(out, quick, progress)
+    if refine:
+        try:
+            s["refined"] = _refined(out, quick, progress)
+        except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+            s["refined"] = {"error": f"{type(e).__name__}: {e}"}
+    s["figures"] = s["example1"]["figures"] + s["example2"]["figures"]
+    s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
+    s["seconds"] = time.perf_counter() - t0
+    s["timings"]["total"] = round(s["seconds"], 1)
+    write_json_atomic(out / "summary.json", s)
+    text = report.render(json.loads((out / "summary.json").read_text()))
+    tmp = out / "REPORT.md.tmp"
+    tmp.write_text(text)
+    tmp.replace(out / "REPORT.md")
+    progress(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
+    return s
