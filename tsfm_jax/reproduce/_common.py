@@ -70,6 +70,31 @@ def run_sim(plant, law, *, t1: float, n_save: int, exact: bool = False, dt: floa
     return simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000, **kw)
 
 
+def ref30_record(h, text: str) -> dict:
+    """What summary.json says about the ref. [30] reconstruction (`baselines.hinf_pdc`)."""
+    return {"spec": "[30] reconstruction: PDC H-infinity LMI (common X, Tanaka relaxation), " + text,
+            "hinf_bound": h.g, "hinf_worst_checked": {k: float(v) for k, v in h.worst.items()},
+            "verified": h.verified, "status": h.status, "seconds": h.seconds,
+            "max_abs_K": float(np.max(np.abs(h.K)))}
+
+
+def baseline_runs(plant, pdc_design, ref30, lam: float, errors: dict, **sim_kw) -> dict:
+    """The baselines every example runs: plain PDC H2, ref. [30] reconstructed, passive."""
+    import jax.numpy as jnp
+
+    from ..baselines import IntegralAdaptiveSMC, passive_law
+    from ..control import make_law
+
+    runs = {}
+    if pdc_design is not None:
+        runs["PDC H2 (no eigenstructure)"] = run_sim(plant, make_law("pdc", pdc_design), **sim_kw)
+    if ref30 is not None:
+        law = IntegralAdaptiveSMC(K=jnp.asarray(ref30.K), lam=jnp.asarray(lam))
+        runs["[30] (reconstruction)"] = attempt(errors, "ref30_sim", run_sim, plant, law, **sim_kw)
+    runs["passive (u = 0)"] = run_sim(plant, passive_law(plant), **sim_kw)
+    return {k: v for k, v in runs.items() if v is not None}
+
+
 class Timer:
     def __init__(self):
         self.t0 = time.perf_counter()

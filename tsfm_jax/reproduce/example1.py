@@ -19,12 +19,21 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from ..baselines import IntegralAdaptiveSMC, hinf_pdc, passive_law
+from ..baselines import hinf_pdc
 from ..control import example1_reference, make_law
 from ..design import design, pdc_h2
 from ..plants import MassSpring
 from . import figures, paper
-from ._common import Timer, attempt, design_record, lemma3_record, run_sim, scalar_metrics
+from ._common import (
+    Timer,
+    attempt,
+    baseline_runs,
+    design_record,
+    lemma3_record,
+    ref30_record,
+    run_sim,
+    scalar_metrics,
+)
 
 EFFORT_BOUND = 1.0
 #: the effort bound of the two-channel scenario: with gamma_z2 <= 2.5891 the effort channel
@@ -53,7 +62,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     plant = MassSpring()
     model = plant.ts_model()
     lam = paper.EX1_LAM
-    t1, n_save = (10.0, 501) if quick else (20.0, 2001)
+    t1, n_save = (10.0, 1001) if quick else (20.0, 2001)  # 0.01 s: the initial transient is resolved
     #: the exact switch is saved at every fixed step, so its chattering is visible
     fine = int(round(t1 / 1e-3)) + 1
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}
@@ -89,12 +98,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     h = attempt(errors, "ref30", hinf_pdc, model, "z", bounds={"effort": EFFORT_BOUND},
                 pole_radius=REF30_POLE_RADIUS)
     if h is not None:
-        res["designs"]["ref30"] = {
-            "spec": f"[30] reconstruction: PDC H-infinity LMI (common X, Tanaka relaxation), minimize "
-                    f"||T_wz||_inf s.t. ||T_w,effort||_inf <= {EFFORT_BOUND}, poles in |s| < {REF30_POLE_RADIUS}",
-            "hinf_bound": h.g, "hinf_worst_checked": {k: float(v) for k, v in h.worst.items()},
-            "verified": h.verified, "status": h.status, "seconds": h.seconds,
-            "max_abs_K": float(np.max(np.abs(h.K)))}
+        res["designs"]["ref30"] = ref30_record(
+            h, f"minimize ||T_wz||_inf s.t. ||T_w,effort||_inf <= {EFFORT_BOUND}, poles in |s| < {REF30_POLE_RADIUS}")
     timer.mark("designs")
 
     # --- tracking (Figs. 2-8) -------------------------------------------------------------
@@ -114,13 +119,7 @@ def run(out: Path, quick: bool, progress) -> dict:
            "ours, PDC part only": run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)}
     reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact"),
                                          t1=t1, n_save=fine, exact=True, dt=1e-3)
-    if pd is not None:
-        reg["PDC H2 (no eigenstructure)"] = run_sim(plant, make_law("pdc", pd), t1=t1, n_save=n_save)
-    if h is not None:
-        reg["[30] (reconstruction)"] = attempt(
-            errors, "ref30_sim", run_sim, plant, IntegralAdaptiveSMC(K=jnp.asarray(h.K), lam=jnp.asarray(lam)),
-            t1=t1, n_save=n_save)
-    reg["passive (u = 0)"] = run_sim(plant, passive_law(plant), t1=t1, n_save=n_save)
+    reg.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
     reg = {k: v for k, v in reg.items() if v is not None}
     sims["regulation"] = {k: scalar_metrics(v, plant) for k, v in reg.items()}
     timer.mark("regulation")

@@ -17,13 +17,22 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..baselines import IntegralAdaptiveSMC, hinf_pdc, passive_law
+from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
 from ..design import as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import metrics, sample_load_cases, simulate
 from . import figures, paper
-from ._common import Timer, attempt, design_record, lemma3_record, run_sim, scalar_metrics
+from ._common import (
+    Timer,
+    attempt,
+    baseline_runs,
+    design_record,
+    lemma3_record,
+    ref30_record,
+    run_sim,
+    scalar_metrics,
+)
 
 #: ref. [30] reconstruction: H-infinity of the constraint channel <= 3 (<= 1 is infeasible:
 #: the least achievable level is about 1.7), poles of every blended loop in |s| < 300
@@ -91,13 +100,9 @@ def run(out: Path, quick: bool, progress) -> dict:
     h = attempt(errors, "ref30", hinf_pdc, model, "ride", bounds={"constraint": REF30_CONSTRAINT_HINF},
                 pole_radius=REF30_POLE_RADIUS)
     if h is not None:
-        res["designs"]["ref30"] = {
-            "spec": f"[30] reconstruction: PDC H-infinity LMI (common X, Tanaka relaxation), minimize "
-                    f"||T_w,ride||_inf s.t. ||T_w,constraint||_inf <= {REF30_CONSTRAINT_HINF}, "
-                    f"poles in |s| < {REF30_POLE_RADIUS}",
-            "hinf_bound": h.g, "hinf_worst_checked": {k: float(v) for k, v in h.worst.items()},
-            "verified": h.verified, "status": h.status, "seconds": h.seconds,
-            "max_abs_K": float(np.max(np.abs(h.K)))}
+        res["designs"]["ref30"] = ref30_record(
+            h, f"minimize ||T_w,ride||_inf s.t. ||T_w,constraint||_inf <= {REF30_CONSTRAINT_HINF}, "
+               f"poles in |s| < {REF30_POLE_RADIUS}")
     res["paper_printed_gains"] = printed_gains_check(model, lam)
     timer.mark("designs")
 
@@ -107,13 +112,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     runs["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact"),
                                           t1=t1, n_save=fine, exact=True, dt=1e-4)
     runs["ours, PDC part only"] = run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)
-    if pd is not None:
-        runs["PDC H2 (no eigenstructure)"] = run_sim(plant, make_law("pdc", pd), t1=t1, n_save=n_save)
-    if h is not None:
-        runs["[30] (reconstruction)"] = attempt(
-            errors, "ref30_sim", run_sim, plant, IntegralAdaptiveSMC(K=jnp.asarray(h.K), lam=jnp.asarray(lam)),
-            t1=t1, n_save=n_save)
-    runs["passive (u = 0)"] = run_sim(plant, passive_law(plant), t1=t1, n_save=n_save)
+    runs.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
     runs = {k: v for k, v in runs.items() if v is not None}
     bump = {}
     for k, v in runs.items():

@@ -52,8 +52,8 @@ def time_plot(path: Path, title: str, panels: list[tuple[str, dict[str, tuple]]]
             ax.axhline(-h, color="r", lw=0.6, ls=":")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
     axes[0, 0].set_title(title, fontsize=10)
-    axes[0, 0].legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel(xlabel)
     return save(fig, path)
 
