@@ -50,7 +50,9 @@ def test_cli_mass_spring(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "gamma[z]" in text and "verified: True" in text
     d = Design.from_json(out)
-    assert d.verified and d.lam == -10.0 and set(d.gamma) == {"z"}
+    # the default spec of mass-spring (plant.design_spec()): z with the effort channel bounded by 1
+    assert d.verified and d.lam == -10.0 and set(d.gamma) == {"z", "effort"}
+    assert d.gamma["effort"] <= 1.0 + 1e-6
 
 
 def test_cli_bound_and_errors(tmp_path, capsys):

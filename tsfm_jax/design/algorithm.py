@@ -94,7 +94,10 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
 
     Raises ValueError on bad input (before any solver runs) and DesignError when the
     solver returns no point (message "infeasible: <specification> ..." etc.). A point
-    with status optimal_inaccurate is returned with verified=False.
+    with status optimal_inaccurate is returned with that status; it is `verified` only if
+    every a-posteriori check holds on its numbers (the certificate is the check of the
+    returned point, not the solver's own accuracy claim; `checks["solver_status_ok"]`
+    records the latter).
     """
     t0 = time.perf_counter()
     sys = as_system(_ts(model))
@@ -146,7 +149,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     }
     if structured:
         checks["lemma3_scope"] = "each rule's own loop A_j + B1_j K_j; not cross pairs, not the blend"
-    verified = bool(ok and status_ok)
+    verified = bool(ok)
     checks["verified"] = verified
     tcert = time.perf_counter() - tc
     comp = out["seconds"]["compile"]
