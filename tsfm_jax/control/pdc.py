@@ -6,7 +6,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._law import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
+from ._law import AbstractLaw, BoundLaw, LawOutput, blend, check_gains, matvec
 
 
 class PDC(AbstractLaw):
@@ -24,7 +24,7 @@ class PDC(AbstractLaw):
 
     def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
         Kb = bound.tab["Kb"] if "Kb" in bound.tab else blend(bound.memberships(x), self.K)
-        u = Kb @ x
+        u = matvec(Kb, x)
         return LawOutput(u=u, sigma=jnp.zeros_like(u), x_d=jnp.zeros_like(x))
 
 

@@ -21,7 +21,17 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._law import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, sliding_gain, unit_switch
+from ._law import (
+    SWITCHES,
+    AbstractLaw,
+    BoundLaw,
+    LawOutput,
+    blend,
+    check_gains,
+    matvec,
+    sliding_gain,
+    unit_switch,
+)
 
 FORMS = ("blended", "rule")
 
@@ -73,8 +83,8 @@ class SlidingMode(AbstractLaw):
             else:
                 h = bound.memberships(x)
                 Kb, Sb = blend(h, self.K), blend(h, self.S)
-            sigma = Sb @ x
-            u = Kb @ x - rho * unit_switch(sigma, self.switch, self.eps)
+            sigma = matvec(Sb, x)
+            u = matvec(Kb, x) - rho * unit_switch(sigma, self.switch, self.eps)
         else:
             h = bound.memberships(x)
             sig_i = self.S @ x  # (r, m)

@@ -153,8 +153,14 @@ class HalfCar(AbstractPlant):
         return self.fault_gain * jnp.stack([x[0], x[0]])
 
     def vector_field(self, t, x, u):
+        return self.simulation_field()(t, x, u)
+
+    def simulation_field(self) -> HalfCarField:
+        """`vector_field` with the true-mass matrices built once (the simulator calls this
+        once per case, outside the ODE, and integrates the returned field)."""
         A, B1, B2, _, _ = self._true()
-        return A @ x + B1 @ (u + self.actuator_term(x)) + B2 @ self.disturbance(t, x)
+        t = lambda M: jnp.swapaxes(M, -1, -2)  # noqa: E731
+        return HalfCarField(AT=t(A), B1T=t(B1), B2T=t(B2), plant=self)
 
     def outputs(self, x, u):
         """z at the true masses; the tire-load rows use the true static loads."""
@@ -203,6 +209,23 @@ class HalfCar(AbstractPlant):
 
     def initial_state(self):
         return jnp.zeros(8)
+
+
+class HalfCarField(eqx.Module):
+    """x' = A x + B1 (u + g(x)) + B2 w(t) with A, B1, B2 the true-mass matrices of `plant`.
+
+    Built once per case by `HalfCar.simulation_field`, so the ODE step does not rebuild the
+    matrices; the transposes are stored (x @ A^T: the faster layout of the batched dot on
+    CPU, measured)."""
+
+    AT: jnp.ndarray
+    B1T: jnp.ndarray
+    B2T: jnp.ndarray
+    plant: HalfCar
+
+    def __call__(self, t, x, u):
+        p = self.plant
+        return x @ self.AT + (u + p.actuator_term(x)) @ self.B1T + p.disturbance(t, x) @ self.B2T
 
 
 def ts_model(**kwargs) -> TSModel:

@@ -28,16 +28,29 @@ from .result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
 
 
 def _rhs(t, y, args):
-    plant, bound = args
+    field, bound = args
     x, aux = y
     out = bound(t, x, aux)
-    return plant.vector_field(t, x, out.u), bound.aux_rhs(t, x, aux)
+    return field(t, x, out.u), bound.aux_rhs(t, x, aux)
+
+
+def _field(plant: AbstractPlant):
+    """The plant's vector field for the ODE: `plant.simulation_field()` where the plant
+    offers one (the same dynamics with the x-independent parts built once per case),
+    else `plant.vector_field`."""
+    make = getattr(plant, "simulation_field", None)
+    return make() if make is not None else plant.vector_field
 
 
 def _diverged(t, y, args, **kwargs):
+    """Some |x_k| > x_max or non-finite (NaN fails every comparison). Written out over the
+    few states: a reduction over them is a separate slow kernel per step on CPU."""
     x, _ = y
     cfg_xmax = args[2]
-    return ~jnp.all(jnp.isfinite(x)) | (jnp.max(jnp.abs(x)) > cfg_xmax)
+    bad = ~(jnp.abs(x[0]) <= cfg_xmax)
+    for k in range(1, x.shape[0]):
+        bad = bad | ~(jnp.abs(x[k]) <= cfg_xmax)
+    return bad
 
 
 def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
@@ -52,7 +65,7 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
         t1=cfg.t1,
         dt0=cfg.dt0,
         y0=(x0, aux0),
-        args=(plant, bound, cfg.x_max),
+        args=(_field(plant), bound, cfg.x_max),
         saveat=diffrax.SaveAt(ts=cfg.ts),
         stepsize_controller=cfg.step_controller(),
         adjoint=cfg.adjoint,
@@ -132,15 +145,62 @@ def batch_size(plant, law, x0) -> int | None:
     return allsz.pop() if allsz else None
 
 
-def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
-    """`rollout` vmapped over every batched input (see the module docstring)."""
+#: cases per vmapped solve: a larger batch runs as ceil(B / CHUNK) equal chunks one after
+#: the other (`lax.map`). On CPU the per-step work of a vmapped diffrax solve stops fitting
+#: in cache beyond a few hundred cases (half-car, 4096 cases: chunks of 256 take ~0.77x the
+#: time of one 4096-wide solve); each case's solution is the same either way.
+CHUNK = 256
+
+
+def _vmap_rollout(plant, law, cfg, x0, axes):
+    return jax.vmap(rollout, in_axes=(axes[0], axes[1], None, axes[2]))(plant, law, cfg, x0)
+
+
+def _unchunked(plant, law, cfg, x0=None) -> SimResult:
     if batch_size(plant, law, x0) is None:
         return rollout(plant, law, cfg, x0)
     x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
-    return jax.vmap(rollout, in_axes=(plant_axes(plant), law_axes(law), None, x_ax))(plant, law, cfg, x0)
+    return _vmap_rollout(plant, law, cfg, x0, (plant_axes(plant), law_axes(law), x_ax))
+
+
+def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
+    """`rollout` vmapped over every batched input (see the module docstring); more than
+    `CHUNK` cases run as equal chunks in sequence (padded by repeating the last case)."""
+    B = batch_size(plant, law, x0)
+    if B is None or B <= CHUNK:
+        return _unchunked(plant, law, cfg, x0)
+    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+    axes = (plant_axes(plant), law_axes(law), x_ax)
+    n_chunks = -(-B // CHUNK)
+    size = -(-B // n_chunks)
+    pad_to = n_chunks * size
+
+    def split(tree, ax_tree):
+        mask = jax.tree_util.tree_map(lambda a: a == 0, ax_tree, is_leaf=lambda a: a is None)
+        dyn, static = eqx.partition(tree, mask)
+
+        def cut(leaf):
+            if pad_to > B:
+                leaf = jnp.concatenate([leaf, jnp.broadcast_to(leaf[-1:], (pad_to - B,) + leaf.shape[1:])])
+            return leaf.reshape((n_chunks, size) + leaf.shape[1:])
+
+        return jax.tree_util.tree_map(cut, dyn), static
+
+    parts = [split(tree, ax) for tree, ax in zip((plant, law, x0), axes, strict=True)]
+    dyns = tuple(d for d, _ in parts)
+    statics = tuple(s for _, s in parts)
+
+    def one(dyn):
+        p, lw, x = (eqx.combine(d, s) for d, s in zip(dyn, statics, strict=True))
+        return _vmap_rollout(p, lw, cfg, x, axes)
+
+    res = jax.lax.map(one, dyns)
+    return jax.tree_util.tree_map(lambda a: a.reshape((pad_to,) + a.shape[2:])[:B], res)
 
 
 _batch_rollout_jit = eqx.filter_jit(batch_rollout)
+#: one vmapped solve over all cases (`sharding`: the case axis is already split over devices)
+_unchunked_jit = eqx.filter_jit(_unchunked)
 
 
 def _first_case(tree, axes):

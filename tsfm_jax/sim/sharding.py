@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .closed_loop import _batch_rollout_jit, batch_size, law_axes, plant_axes
+from .closed_loop import _unchunked_jit, batch_size, law_axes, plant_axes
 
 
 def case_mesh(devices=None) -> Mesh:
@@ -58,5 +58,5 @@ def sharded_rollout(plant, law, cfg, x0=None, mesh: Mesh | None = None):
     if x0 is not None and jnp.ndim(x0) == 2:
         x0, _ = pad_cases(x0, 0, B, k)
         x0 = put_cases(x0, 0, mesh)
-    res = _batch_rollout_jit(plant, law, cfg, x0)
+    res = _unchunked_jit(plant, law, cfg, x0)
     return jax.tree_util.tree_map(lambda a: a[:B], res)
