@@ -2,8 +2,11 @@
 
 For 1, 256 and 4096 load cases: compile_s, warm_s, per_case_ms (JAX, this machine's devices);
 the same cases with scipy solve_ivp (RK45, same tolerances, NumPy right-hand side) looped
-over `--scipy-cases` cases: scipy_per_case_ms, speedup_vs_scipy, max_abs_dev (states at the
-saved times); grad_over_forward: time of jax.grad of the mean cost over 256 cases divided
+over `--scipy-cases` cases: scipy_per_case_ms, speedup_vs_scipy (timed at the same tolerances),
+max_abs_dev (JAX vs that same-tolerance SciPy run: the difference of two rtol-1e-6 integrators),
+max_abs_dev_vs_ref (JAX vs a tight SciPy DOP853 reference, rtol 1e-10 / atol 1e-13: the JAX
+solution's own error) and scipy_dev_vs_ref (the same-tolerance SciPy run's own error), all over
+the states at the saved times; grad_over_forward: time of jax.grad of the mean cost over 256 cases divided
 by the forward time. Writes results/benchmarks/simulate.json. Usage:
     python experiments/benchmarks/simulate.py [--sizes 1 256 4096] [--scipy-cases 8]
 """
@@ -27,6 +30,7 @@ from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 
 T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
+REF_RTOL, REF_ATOL = 1e-10, 1e-13  # the accuracy reference (not timed)
 
 
 def get_design(plant):
@@ -79,7 +83,15 @@ def main(argv=None):
     fwd = eqx_jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
     out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
            "design": source, "law": "smc blended, boundary layer eps=1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
-           "n_save": NSAVE, "sizes": {}}
+           "n_save": NSAVE,
+           "deviation_note": ("speedup_vs_scipy times SciPy RK45 at the same rtol/atol as JAX. max_abs_dev "
+                              "is JAX minus that same-tolerance SciPy run, i.e. the difference of two "
+                              "rtol-1e-6 integrators (each has an error of that order: see "
+                              "scipy_dev_vs_ref). max_abs_dev_vs_ref is JAX minus an untimed DOP853 "
+                              f"reference at rtol {REF_RTOL:g} / atol {REF_ATOL:g}: the JAX solution's "
+                              "own error. All: max over states and saved times of the first scipy_cases "
+                              "cases."),
+           "sizes": {}}
     for n in a.sizes:
         p = sample_load_cases(plant, n, seed=0) if n > 1 else plant
         t0 = time.perf_counter()
@@ -98,10 +110,19 @@ def main(argv=None):
             r = solve_ivp(numpy_rhs(p1, law), (0, T1), np.zeros(8), method="RK45", rtol=RTOL, atol=ATOL, t_eval=ts)
             refs.append(r.y.T)
         sc = (time.perf_counter() - t0) / k
-        dev = float(np.max(np.abs(x[:k] - np.stack(refs))))
+        tight = []
+        for i in range(k):
+            p1 = jax.tree_util.tree_map(lambda v, i=i: v[i] if jnp.ndim(v) else v, p)
+            r = solve_ivp(numpy_rhs(p1, law), (0, T1), np.zeros(8), method="DOP853", rtol=REF_RTOL,
+                          atol=REF_ATOL, t_eval=ts)
+            tight.append(r.y.T)
+        refs, tight = np.stack(refs), np.stack(tight)
+        dev = float(np.max(np.abs(x[:k] - refs)))
         out["sizes"][str(n)] = {"compile_s": compile_s, "warm_s": warm, "per_case_ms": 1e3 * warm / n,
                                 "scipy_cases": k, "scipy_per_case_ms": 1e3 * sc,
                                 "speedup_vs_scipy": sc / (warm / n), "max_abs_dev": dev,
+                                "max_abs_dev_vs_ref": float(np.max(np.abs(x[:k] - tight))),
+                                "scipy_dev_vs_ref": float(np.max(np.abs(refs - tight))),
                                 "all_finite": bool(np.all(np.isfinite(x)))}
         print(n, out["sizes"][str(n)], flush=True)
     # gradient of the mean cost over grad-cases load cases w.r.t. K
