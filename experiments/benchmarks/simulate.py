@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import tsfm_jax  # noqa: F401  (float64)
-from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 
@@ -34,14 +34,14 @@ REF_RTOL, REF_ATOL = 1e-10, 1e-13  # the accuracy reference (not timed)
 
 
 def get_design(plant):
-    """The design layer's structured H2 design if available, else the pole-placement one."""
-    try:
-        from tsfm_jax.design import design
+    """The design layer's structured H2 design with the half-car's default specification
+    (minimize gamma_ride + gamma_constraint, `HalfCar.design_spec()`), verified."""
+    from tsfm_jax.design import design
 
-        d = design(plant.ts_model(), LAM, ["ride"], {"constraint": 1.0})
-        return {"K": d.K, "S": d.S, "lam": d.lam}, "tsfm_jax.design.design (ride, constraint <= 1)"
-    except Exception as e:  # noqa: BLE001
-        return placement_design(plant.ts_model(), LAM), f"placement_design (design layer failed: {e!s:.80})"
+    d = design(plant, LAM, **plant.design_spec())
+    if not d.verified:
+        raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
+    return {"K": d.K, "S": d.S, "lam": d.lam}, f"tsfm_jax.design.design ({d.spec['text']})"
 
 
 def numpy_rhs(plant1, law):
