@@ -6,23 +6,10 @@ Steps 4-7: K_j = Y_j G_j^-1 (eq. (51)) and the sliding gains S_j (eqs. (56)-(59)
 left eigenvectors and eq. (58) with the normalization B1_j' P_j B1_j = I).
 Step 8: the a-posteriori certificate (certify.certify_design).
 
-Measured on this project's 2-core CPU machine (experiments/benchmarks/design.py writes the
-current figures to results/benchmarks/design.json), against the paper:
-
-=============================================  ===========  ==================
-specification (gamma = squared H2 bound)        ours         paper
-=============================================  ===========  ==================
-Ex. 1, lam=-10, objective z = (X1, X3)          0.4838       13.4741
-Ex. 1, lam=-10, objective z1, bound z2<=2.5891  0.0077       2.7982
-Ex. 2, lam=-30, min ride + constraint           see below    7.71 (ride only)
-=============================================  ===========  ==================
-
-Ex. 1 uses this package's chosen k, ka, c and sector box (plants/mass_spring.py; the
-paper gives none), so its numbers are not comparable in value. Ex. 2: the one-channel
-ride problem is degenerate (PAPER_NOTES section 9: infimum 0 with no stabilizing
-minimizer); the constraint-channel bound 1 is infeasible at lam=-30 (its minimum is
-about 478); minimizing gamma_ride + gamma_constraint gives about 7.4e3 + 8.6e2 (passive:
-1.34e3 ride, 1.64e2 constraint). The paper's 7.71 is not on this scale.
+Our gammas against the paper's (13.4741, 2.7982, 7.71), with the specification behind
+each, are computed by `tsfm-jax reproduce` (REPORT.md); why they differ is listed in
+docs/READING.md (Example 1: cheap control unless the effort channel is bounded;
+Example 2: the one-channel problem is degenerate, and the scales differ).
 """
 
 from __future__ import annotations
