@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .._io import atomic_open
 
 _ARRAYS = ("K", "S", "S_lmi", "G", "Y", "M", "N", "H", "L", "F")
 
@@ -29,17 +29,8 @@ def _jsonable(x):
 
 def write_json_atomic(path, data) -> None:
     """json.dump to a temp file in the target directory, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(_jsonable(data), f, indent=1, allow_nan=False)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "w") as f:
+        json.dump(_jsonable(data), f, indent=1, allow_nan=False)
 
 
 @dataclasses.dataclass(frozen=True)

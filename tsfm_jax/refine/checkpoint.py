@@ -4,30 +4,20 @@ fingerprint of the run configuration, written atomically (temp file + os.replace
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from .._io import save_npz_atomic
+
 
 def save(path, state, meta: dict) -> None:
     """Write the leaves of `state` and `meta` (JSON-able) to `path` (an .npz file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     leaves = jax.tree_util.tree_leaves(state)
     arrays = {f"leaf_{k:04d}": np.asarray(x) for k, x in enumerate(leaves)}
     arrays["meta"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    save_npz_atomic(path, arrays)
 
 
 def load(path, like):

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import equinox as eqx
@@ -22,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._io import save_npz_atomic
 from ..plants import AbstractPlant
 from .closed_loop import batch_rollout, batch_size, law_axes, plant_axes
 from .config import SimConfig
@@ -93,19 +92,6 @@ def fingerprint(*trees) -> str:
         for leaf in jax.tree_util.tree_leaves(arrays):
             hsh.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
     return hsh.hexdigest()[:16]
-
-
-def _save_npz(path: Path, data: dict):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @eqx.filter_jit
@@ -182,7 +168,7 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
                     n_steps=np.asarray(ns)[:n_real])
         if path is not None:
-            _save_npz(path, data)
+            save_npz_atomic(path, data)
         parts.append(data)
         run += 1
         bar.update(n_real)
