@@ -171,7 +171,7 @@ def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: boo
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None,
                   solver: str = "clarabel", relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, **solver_opts):
+                  eps: float = EPS, n_random: int = 32, return_x: bool = False, **solver_opts):
     """Certified H2 bound per channel for FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels), minimize gamma_psi over a
@@ -185,6 +185,8 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
     and grid-blended loop has true squared H2 norm <= gamma (1 + H2_RTOL), and (if `lam`
     is given) lam is an eigenvalue of each A_j + B1_j K_j of geometric multiplicity m.
     Raises DesignError if an analysis SDP is infeasible (e.g. a pair loop is unstable).
+    return_x=True: also return X (channel -> "n n", unscaled), the Lyapunov matrices of
+    the certificate, as a fourth item.
     """
     t0 = time.perf_counter()
     sys = as_system(model)
@@ -264,6 +266,8 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
         (lam is None or checks["eig"]["ok"])
     checks["verified"] = bool(verified)
     checks["seconds"] = time.perf_counter() - t0
+    if return_x:
+        return gamma, bool(verified), checks, X
     return gamma, bool(verified), checks
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from ..design._result import Design
 from ..design._system import as_system
 from ..design.certify import certify_gains
-from ..design.sliding import sliding_exact
+from ..design.sliding import sliding_exact, sliding_lmi
 
 
 def design_bounds(design) -> dict:
@@ -31,9 +31,9 @@ def design_bounds(design) -> dict:
 def certify_fixed(model, design_like_K, channels, lam: float, *, solver: str = "clarabel") -> dict:
     """certify_gains on fixed gains K "r m n": {gamma, verified, checks, seconds}."""
     t0 = time.perf_counter()
-    gamma, verified, checks = certify_gains(model, np.asarray(design_like_K, float), tuple(channels),
-                                            lam=lam, solver=solver)
-    return {"gamma": gamma, "verified": bool(verified), "checks": checks,
+    gamma, verified, checks, X = certify_gains(model, np.asarray(design_like_K, float), tuple(channels),
+                                               lam=lam, solver=solver, return_x=True)
+    return {"gamma": gamma, "verified": bool(verified), "checks": checks, "X": X,
             "seconds": time.perf_counter() - t0}
 
 
@@ -45,11 +45,13 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "cl
     sys = as_system(model)
     K = np.asarray(K, float)
     S, res = sliding_exact(sys.A, sys.B1, K, design.lam)
+    S_lmi, res_lmi, _ = sliding_lmi(sys.A, sys.B1, K, design.lam, solver=solver)
     cert = certify_fixed(model, K, tuple(design.gamma), design.lam, solver=solver)
     bounds = design_bounds(design)
     within = {c: bool(cert["gamma"][c] <= b) for c, b in bounds.items() if c in cert["gamma"]}
     checks = dict(cert["checks"])
     checks["surface_residual"] = [float(x) for x in res]
+    checks["surface_residual_lmi"] = None if res_lmi is None else [float(x) for x in res_lmi]
     checks["cond_G"] = [float(np.linalg.cond(g)) for g in np.asarray(G)]
     checks["bounds"] = {"bounds": bounds, "within": within, "ok": all(within.values())}
     checks["certificate_ok"] = cert["verified"]
@@ -61,7 +63,7 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "cl
                  "design.certify.certify_gains)", "refined": True, **(extra_spec or {})})
     t1 = time.perf_counter()
     return dataclasses.replace(
-        design, K=K, S=S, S_lmi=None, gamma=cert["gamma"], X={}, G=np.asarray(G, float),
+        design, K=K, S=S, S_lmi=S_lmi, gamma=cert["gamma"], X=cert["X"], G=np.asarray(G, float),
         Y=np.asarray(Y, float), H=np.asarray(H, float), L=np.asarray(L, float),
         F=np.asarray(F, float), verified=verified, checks=checks, solver=solver,
         status="refined", seconds={"certify": cert["seconds"], "total": t1 - t0}, spec=spec)
