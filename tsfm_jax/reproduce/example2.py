@@ -231,9 +231,14 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     # --- claims -------------------------------------------------------------------------------
     ours = bump["ours"]
+    sigma_peak = float(np.max(np.linalg.norm(np.asarray(runs["ours"].sigma), axis=-1)))
+    bump_end = float(plant.bump_length / plant.speed + (plant.l1 + plant.l2) / plant.speed)
     claims = {"finite_time_reaching": {
         "holds": bool(np.isfinite(ours["reaching_time"]) and ours["reaching_time"] < t1),
-        "evidence": f"||sigma|| < 1e-2 from t = {ours['reaching_time']:.3g} s (boundary layer)"}}
+        "evidence": f"||sigma|| < 1e-2 from t = {ours['reaching_time']:.3g} s (boundary layer). The road "
+                    f"enters through B2, not matched with u, so the bump pushes sigma off the surface (peak "
+                    f"||sigma|| = {sigma_peak:.3g}) until the rear wheel has left it (t = {bump_end:.2f} s); "
+                    "Lemma 1 covers the matched term only"}}
     if "[30] (reconstruction)" in bump:
         r30 = bump["[30] (reconstruction)"]
         claims["better_ride_than_30"] = {
