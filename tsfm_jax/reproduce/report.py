@@ -169,6 +169,12 @@ def render(s: dict) -> str:
                               ["refined", r.get("heldout_after"), gam(r.get("gamma_after")),
                                ver(cert.get("after", {}))]]),
                   "", r.get("note", "")]
+            gb, ga = r.get("gamma_before") or {}, r.get("gamma_after") or {}
+            worse = [f"{c} from {_f(gb[c])} to {_f(ga[c])}" for c in ga if c in gb and ga[c] > gb[c]]
+            if worse:
+                L += ["", "The refinement cost is the bump response; the certified bound grew for "
+                      + "; ".join(worse) + " (no channel is bounded in this specification: pass "
+                      "`h2_weight` or bound the channel to hold it)."]
             if r.get("bump"):
                 b = r["bump"]
                 L += ["", "Nominal bump response of the refined gains (same law, eps, horizon as above): "
