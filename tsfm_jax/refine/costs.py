@@ -21,31 +21,24 @@ import jax
 import jax.numpy as jnp
 
 from ..sim import OK, SimResult
-
-
-def trapezoid(y, t):
-    """int y dt over the leading (time) axis of y."""
-    return jnp.tensordot(jnp.diff(t), 0.5 * (y[1:] + y[:-1]), axes=1)
+from ..sim.metrics import case_metrics
 
 
 def half_car_metrics(res: SimResult, plant) -> dict:
-    """rms_heave (m/s^2), rms_pitch (rad/s^2), and the six peak constraint ratios of one
-    half-car case (outputs z of plants/half_car.py: 0 heave, 1 pitch, 2-3 strokes / smax,
-    4-5 tire loads / static loads, 6-7 forces / umax)."""
-    t, z = res.t, res.z
-    T = t[-1] - t[0]
-    rms = jnp.sqrt(trapezoid(z[:, :2] ** 2, t) / T)
-    peak = jnp.max(jnp.abs(z[:, 2:8]), axis=0)
-    return {"rms_heave": rms[0], "rms_pitch": rms[1],
-            "stroke_ratio": jnp.max(peak[0:2]), "tire_load_ratio": jnp.max(peak[2:4]),
-            "force_ratio": jnp.max(peak[4:6]), "ok": res.status == OK}
+    """rms_heave (m/s^2), rms_pitch (rad/s^2) and the peak constraint ratios of one half-car
+    case, as `sim.metrics.case_metrics` defines them (strokes / stroke_max, tire loads /
+    static loads, forces / force_max; each the max over front and rear)."""
+    m = case_metrics(res, plant)
+    return {"rms_heave": m["rms_heave"], "rms_pitch": m["rms_pitch"],
+            "stroke_ratio": m["max_stroke_ratio"], "tire_load_ratio": m["max_tire_load_ratio"],
+            "force_ratio": m["max_force_ratio"], "ok": res.status == OK}
 
 
 def tracking_metrics(res: SimResult, plant) -> dict:
-    """tracking_ise = int ||x - x_d||^2 dt and control_energy = int ||u||^2 dt of one case."""
-    e = res.x - res.x_d
-    return {"tracking_ise": trapezoid(jnp.sum(e**2, axis=-1), res.t),
-            "control_energy": trapezoid(jnp.sum(res.u**2, axis=-1), res.t), "ok": res.status == OK}
+    """tracking_ise = int ||x - x_d||^2 dt and control_energy = int ||u||^2 dt of one case
+    (`sim.metrics.case_metrics`)."""
+    m = case_metrics(res, plant)
+    return {"tracking_ise": m["tracking_ise"], "control_energy": m["control_energy"], "ok": res.status == OK}
 
 
 class HalfCarCost(eqx.Module):
