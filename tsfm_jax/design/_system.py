@@ -100,6 +100,18 @@ def as_system(model, arg: str = "model") -> System:
     return System(A, B1, B2, C, D, dict(channels))
 
 
+def check_rule_gains(sys: System, K, arg: str = "K") -> np.ndarray:
+    """PDC gains K "r m n" for `sys` (a 2-D K is read as a single rule), finite."""
+    K = np.asarray(K, dtype=float)
+    if K.ndim == 2:
+        K = K[None]
+    if K.shape != (sys.r, sys.m, sys.n):
+        raise ValueError(f"{arg}: expected shape {(sys.r, sys.m, sys.n)}, got {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f"{arg}: contains NaN or Inf entries")
+    return K
+
+
 def check_lam(lam, sys: System | None = None, arg: str = "lam") -> float:
     """lam must be a finite real < 0 and (given `sys`) a controllable mode of every
     (A_j, B1_j): rank [A_j - lam I, B1_j] = n (section 5)."""

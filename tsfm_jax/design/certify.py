@@ -25,7 +25,7 @@ import scipy.linalg
 
 from . import lmi
 from ._errors import DesignError
-from ._system import System, as_system, check_lam
+from ._system import System, as_system, check_lam, check_rule_gains
 from .eigenstructure import lam_multiplicity
 from .h2 import _FAIL, _SOLVERS, EPS, SOLVER_OPTIONS, solver_name
 from .scaling import compute_scaling
@@ -191,13 +191,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
     t0 = time.perf_counter()
     sys = as_system(model)
     solver = solver_name(solver)
-    K = np.asarray(K, dtype=float)
-    if K.ndim == 2:
-        K = K[None]
-    if K.shape != (sys.r, sys.m, sys.n):
-        raise ValueError(f"K: expected shape {(sys.r, sys.m, sys.n)}, got {K.shape}")
-    if not np.all(np.isfinite(K)):
-        raise ValueError("K: contains NaN or Inf entries")
+    K = check_rule_gains(sys, K)
     if lam is not None:
         lam = check_lam(lam)
     if channels is None:

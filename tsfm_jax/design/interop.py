@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from ._system import as_system
+from ._system import as_system, check_rule_gains
 
 
 def closed_loop_statespace(model, K, channel: str, i: int | None = None, j: int | None = None):
@@ -18,11 +18,7 @@ def closed_loop_statespace(model, K, channel: str, i: int | None = None, j: int 
     if hasattr(model, "ts_model") and not hasattr(model, "all_channels"):
         model = model.ts_model()
     sys = as_system(model)
-    K = np.asarray(K, dtype=float)
-    if K.ndim == 2:
-        K = K[None]
-    if K.shape != (sys.r, sys.m, sys.n):
-        raise ValueError(f"K: expected shape {(sys.r, sys.m, sys.n)}, got {K.shape}")
+    K = check_rule_gains(sys, K)
     if channel not in sys.channels:
         raise ValueError(f"channel: no channel named {channel!r}; the model has {tuple(sys.channels)}")
     B2c, Cc, Dc = sys.channel(channel)
