@@ -6,4 +6,20 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+import pytest  # noqa: E402
+
 import tsfm_jax  # noqa: E402,F401
+from tsfm_jax.control import placement_design  # noqa: E402
+from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def ms_placement():
+    """Example 1 gains with lam = -10 assigned by pole placement (no cvxpy; exact surfaces)."""
+    return placement_design(MassSpring().ts_model(), -10.0)
+
+
+@pytest.fixture(scope="session")
+def hc_placement():
+    """Example 2 gains with lam = -10 assigned by pole placement (no cvxpy; exact surfaces)."""
+    return placement_design(HalfCar().ts_model(), -10.0)

@@ -9,21 +9,10 @@ from tsfm_jax.control import (
     PDC,
     make_law,
     memberships_depend_on_state,
-    placement_design,
     surface_residual,
     unit_switch,
 )
 from tsfm_jax.plants import HalfCar, MassSpring
-
-
-@pytest.fixture(scope="module")
-def ms_design():
-    return placement_design(MassSpring().ts_model(), -10.0)
-
-
-@pytest.fixture(scope="module")
-def hc_design():
-    return placement_design(HalfCar().ts_model(), -10.0)
 
 
 def test_unit_switch_values_and_grad_at_zero():
@@ -39,8 +28,8 @@ def test_unit_switch_values_and_grad_at_zero():
         unit_switch(s, "sign", 0.1)
 
 
-def test_placement_design_identities(ms_design, hc_design):
-    for plant, d in ((MassSpring(), ms_design), (HalfCar(), hc_design)):
+def test_placement_design_identities(ms_placement, hc_placement):
+    for plant, d in ((MassSpring(), ms_placement), (HalfCar(), hc_placement)):
         m = plant.ts_model()
         assert np.max(np.asarray(surface_residual(m.A, m.B1, d["K"], d["S"], d["lam"]))) < 1e-6
         np.testing.assert_allclose(d["S"] @ np.asarray(m.B1), np.broadcast_to(np.eye(m.B1.shape[-1]),
@@ -54,22 +43,22 @@ def test_frozen_memberships_detected():
     assert not memberships_depend_on_state(HalfCar(), 8)
 
 
-def test_pdc_is_blended_gain(ms_design):
+def test_pdc_is_blended_gain(ms_placement):
     p = MassSpring()
-    law = make_law("pdc", ms_design)
+    law = make_law("pdc", ms_placement)
     assert isinstance(law, PDC)
     x = jnp.array([0.3, -0.1, 0.2, 0.05])
     b = law.bind(p)
     h = p.memberships(x)
-    np.testing.assert_allclose(b(0.0, x, b.init_aux(0.0, x)).u, np.einsum("r,rmn,n->m", h, ms_design["K"], x))
+    np.testing.assert_allclose(b(0.0, x, b.init_aux(0.0, x)).u, np.einsum("r,rmn,n->m", h, ms_placement["K"], x))
 
 
 @pytest.mark.parametrize("plant_cls", [MassSpring, HalfCar])
-def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_design, hc_design):
+def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_placement, hc_placement):
     """With S_i (A_i + B1_i K_i - lam I) = 0 and S_i B1_i = I, (S_i B1_i)^-1 S_i (lam I - A_i) = K_i:
     the per-rule law eq. (13) and the blended law share the equivalent control (rho = 0)."""
     p = plant_cls()
-    d = ms_design if plant_cls is MassSpring else hc_design
+    d = ms_placement if plant_cls is MassSpring else hc_placement
     x = jnp.linspace(0.01, 0.08, p.ts_model().A.shape[-1])
     us = {}
     for form in ("blended", "rule"):
@@ -84,24 +73,24 @@ def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_design, hc_design):
     np.testing.assert_allclose(us["blended"], us["rule"], rtol=1e-6, atol=1e-8 * np.max(np.abs(us["rule"])))
 
 
-def test_smc_switch_term_sign(ms_design):
+def test_smc_switch_term_sign(ms_placement):
     """u - K x = -rho unit(sigma): opposes sigma (Lemma 1)."""
     p = MassSpring()
-    law = make_law("smc", ms_design, switch="exact", eta=0.5)
+    law = make_law("smc", ms_placement, switch="exact", eta=0.5)
     b = law.bind(p)
     x = jnp.array([0.3, -0.1, 0.2, 0.05])
     out = b(0.0, x, b.init_aux(0.0, x))
     h = p.memberships(x)
-    ueq = np.einsum("r,rmn,n->m", h, ms_design["K"], x)
+    ueq = np.einsum("r,rmn,n->m", h, ms_placement["K"], x)
     assert np.all((out.u - ueq) * out.sigma < 0)
-    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_design["S"]))) + 0.5
+    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_placement["S"]))) + 0.5
     np.testing.assert_allclose(np.abs(out.u - ueq), rho, rtol=1e-12)
 
 
-def test_tracking_desired_state_equations(ms_design):
+def test_tracking_desired_state_equations(ms_placement):
     """x_d satisfies eqs. (71)-(72): X1_d = r, X1_d' = X2_d (row 1 of (71)), X3_d' = X4_d."""
     p = MassSpring()
-    law = make_law("tracking", ms_design)
+    law = make_law("tracking", ms_placement)
     b = law.bind(p)
     x = jnp.array([0.1, 0.0, 0.05, 0.0])
     aux = b.init_aux(0.0, x)
@@ -115,21 +104,21 @@ def test_tracking_desired_state_equations(ms_design):
     A = np.einsum("r,rij->ij", p.memberships(x), p.ts_model().A)
     out = b(t, x, aux)
     e = x - xd
-    tau_lin = np.einsum("r,rmn,n->m", p.memberships(x), ms_design["K"], e)
-    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_design["S"])))
+    tau_lin = np.einsum("r,rmn,n->m", p.memberships(x), ms_placement["K"], e)
+    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_placement["S"])))
     assert abs(float(out.u[0] - tau_lin[0] + (A[1] @ xd - ddr))) <= rho + 1e-12
 
 
-def test_make_law_validation(ms_design, hc_design):
+def test_make_law_validation(ms_placement, hc_placement):
     with pytest.raises(ValueError, match="kind"):
-        make_law("lqr", ms_design)
+        make_law("lqr", ms_placement)
     with pytest.raises(ValueError, match="eps"):
-        make_law("smc", ms_design, eps=0.0)
+        make_law("smc", ms_placement, eps=0.0)
     with pytest.raises(ValueError, match="S"):
-        make_law("smc", {"K": ms_design["K"], "lam": -10.0})
+        make_law("smc", {"K": ms_placement["K"], "lam": -10.0})
     with pytest.raises(ValueError, match="lam"):
-        make_law("pdc", {"K": ms_design["K"]})
-    stack = make_law("smc", [ms_design, ms_design])
+        make_law("pdc", {"K": ms_placement["K"]})
+    stack = make_law("smc", [ms_placement, ms_placement])
     assert stack.K.shape == (2, 4, 1, 4) and stack.lam.shape == (2,)
     with pytest.raises(ValueError, match="ChainGenerator"):
-        make_law("tracking", hc_design).check(HalfCar())
+        make_law("tracking", hc_placement).check(HalfCar())

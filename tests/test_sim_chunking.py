@@ -5,17 +5,16 @@ import jax.numpy as jnp
 import numpy as np
 
 import tsfm_jax.sim.closed_loop as cl
-from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import make_config, sample_load_cases
 
 
-def test_chunked_batch_equals_unchunked(monkeypatch):
+def test_chunked_batch_equals_unchunked(monkeypatch, hc_placement):
     plant = HalfCar()
     B = 7  # with CHUNK = 3: 3 chunks of 3, two padded cases cut off
     cases = sample_load_cases(plant, B, seed=1)
-    d = placement_design(plant.ts_model(), -10.0)
-    law = make_law("smc", [d] * B)
+    law = make_law("smc", [hc_placement] * B)
     x0 = jnp.asarray(np.random.default_rng(0).normal(scale=1e-3, size=(B, 8)))
     cfg = make_config(0.5, n_save=21)
     ref = cl._unchunked(cases, law, cfg, x0)

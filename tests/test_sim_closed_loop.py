@@ -7,21 +7,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
 
 EPS, MARGIN, ETA = 1e-2, 0.1, 0.05
-
-
-@pytest.fixture(scope="module")
-def ms_design():
-    return placement_design(MassSpring().ts_model(), -10.0)
-
-
-@pytest.fixture(scope="module")
-def hc_design():
-    return placement_design(HalfCar().ts_model(), -10.0)
 
 
 # ---- NumPy references -------------------------------------------------------------------------
@@ -103,11 +93,11 @@ CASES = [("mass-spring", "pdc"), ("mass-spring", "smc"), ("mass-spring", "tracki
 
 
 @pytest.mark.parametrize("example,kind", CASES)
-def test_matches_solve_ivp(example, kind, ms_design, hc_design):
+def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
     if example == "mass-spring":
-        plant, d, t1 = MassSpring(), ms_design, 4.0
+        plant, d, t1 = MassSpring(), ms_placement, 4.0
     else:
-        plant, d, t1 = HalfCar(), hc_design, 1.0
+        plant, d, t1 = HalfCar(), hc_placement, 1.0
     m = plant.ts_model()
     B1, A = np.asarray(m.B1), np.asarray(m.A)
     x0 = np.asarray(plant.initial_state())
@@ -143,9 +133,9 @@ def test_matches_solve_ivp(example, kind, ms_design, hc_design):
     assert not bool(res.left_region)
 
 
-def test_jit_equals_eager_and_vmap_shapes(ms_design, hc_design):
+def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
     plant = HalfCar()
-    law = make_law("smc", hc_design)
+    law = make_law("smc", hc_placement)
     cfg = make_config(0.5, n_save=6)
     eager = rollout(plant, law, cfg)
     jitted = jax.jit(rollout)(plant, law, cfg)
@@ -156,7 +146,7 @@ def test_jit_equals_eager_and_vmap_shapes(ms_design, hc_design):
     assert res.h.shape == (3, 6, 8) and res.status.shape == (3,)
     np.testing.assert_allclose(np.asarray(res.x[1]), np.asarray(eager.x), rtol=1e-9, atol=1e-12)
     # a stack of designs (lambda sweep) with one plant, and batched initial states
-    stack = make_law("smc", [hc_design, hc_design])
+    stack = make_law("smc", [hc_placement, hc_placement])
     assert simulate(HalfCar(), stack, t1=0.2, n_save=3).x.shape == (2, 3, 8)
     x0 = np.zeros((4, 8))
     x0[:, 4] = np.linspace(0, 0.1, 4)
@@ -171,33 +161,33 @@ def test_jit_equals_eager_and_vmap_shapes(ms_design, hc_design):
     assert len(d["status"]) == 3 and d["status"][0] == "ok"
 
 
-def test_blow_up_is_flagged_others_intact(ms_design):
+def test_blow_up_is_flagged_others_intact(ms_placement):
     plant = MassSpring()
-    bad = dict(ms_design, K=-20.0 * np.asarray(ms_design["K"]))
-    stack = make_law("smc", [ms_design, bad, ms_design])
+    bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
+    stack = make_law("smc", [ms_placement, bad, ms_placement])
     res = simulate(plant, stack, t1=5.0, n_save=11, x_max=1e3)
     st = np.asarray(res.status)
     assert st[0] == OK and st[2] == OK and st[1] == DIVERGED
-    single = simulate(plant, make_law("smc", ms_design), t1=5.0, n_save=11, x_max=1e3)
+    single = simulate(plant, make_law("smc", ms_placement), t1=5.0, n_save=11, x_max=1e3)
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(np.asarray(res.x[1])))
     assert np.isnan(res.to_dict()["x"][1][-1][0] or np.nan)
 
 
-def test_left_region_flag(ms_design):
+def test_left_region_flag(ms_placement):
     plant = MassSpring(X1_bound=0.15, X3_bound=1.0)
-    res = simulate(plant, make_law("pdc", ms_design), t1=1.0, n_save=5)
+    res = simulate(plant, make_law("pdc", ms_placement), t1=1.0, n_save=5)
     assert bool(res.left_region) and not bool(res.in_region[0])
 
 
-def test_lemma1_finite_time_reaching(ms_design):
+def test_lemma1_finite_time_reaching(ms_placement):
     """Exact unit-vector switch, fixed small step: sigma reaches a small neighbourhood of 0
     in finite time and stays there (Lemma 1 with eta > 0)."""
     import diffrax
 
     plant = MassSpring()
-    law = make_law("smc", ms_design, switch="exact", eta=0.2)
+    law = make_law("smc", ms_placement, switch="exact", eta=0.2)
     res = simulate(plant, law, t1=3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4,
                    max_steps=40000)
     assert int(res.status) == OK
@@ -210,9 +200,9 @@ def test_lemma1_finite_time_reaching(ms_design):
     assert np.all(sn[np.asarray(res.t) >= t_reach] < tol)
 
 
-def test_example1_tracking_error_converges(ms_design):
+def test_example1_tracking_error_converges(ms_placement):
     plant = MassSpring()
-    res = simulate(plant, make_law("tracking", ms_design), t1=15.0, n_save=151)
+    res = simulate(plant, make_law("tracking", ms_placement), t1=15.0, n_save=151)
     assert int(res.status) == OK and not bool(res.left_region)
     e = np.linalg.norm(np.asarray(res.x - res.x_d), axis=-1)
     assert e[0] > 0.1
