@@ -9,7 +9,7 @@ import diffrax
 import numpy as np
 
 from ..design import Design, as_system
-from ..design.certify import LAM_RTOL, eig_checks
+from ..design.certify import LAM_RTOL
 from ..sim import metrics, simulate
 
 
@@ -35,15 +35,13 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
     return rec
 
 
-def lemma3_record(model, K, lam) -> dict:
-    """Lemma 3 re-checked on the returned numbers: per rule, the residual and gap of the
-    singular-value test, and the closed-loop eigenvalue nearest to lam."""
+def lemma3_record(d: Design, model) -> dict:
+    """Lemma 3 as the design's certificate found it (`checks["eig"]`: singular-value test per
+    rule on the returned K), plus the closed-loop eigenvalue nearest to lam per rule."""
     sys = as_system(model)
-    ec = eig_checks(sys, np.asarray(K), float(lam))
-    nearest = []
-    for j in range(sys.r):
-        ev = np.linalg.eigvals(sys.A[j] + sys.B1[j] @ np.asarray(K)[j])
-        nearest.append(float(np.min(np.abs(ev - lam))))
+    ec = d.checks["eig"]
+    nearest = [float(np.min(np.abs(np.linalg.eigvals(sys.A[j] + sys.B1[j] @ d.K[j]) - d.lam)))
+               for j in range(sys.r)]
     return {"ok": bool(ec["ok"]), "max_residual": ec["max_residual"], "min_gap": ec["min_gap"],
             "multiplicity": [p["multiplicity"] for p in ec["per_rule"]], "m": sys.m,
             "nearest_eig_distance": nearest, "rtol": LAM_RTOL}

@@ -73,7 +73,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["designs"]["ours"] = design_record(
         d, f"minimize gamma_z s.t. gamma_effort <= {EFFORT_BOUND} (u_max = {plant.u_max} N)",
         "example1/design.json")
-    res["designs"]["ours"]["lemma3"] = lemma3_record(model, d.K, lam)
+    res["designs"]["ours"]["lemma3"] = lemma3_record(d, model)
     res["design_file"] = "example1/design.json"
 
     specs = {

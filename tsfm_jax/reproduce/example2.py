@@ -93,7 +93,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
-    res["designs"]["ours"]["lemma3"] = lemma3_record(model, d.K, lam)
+    res["designs"]["ours"]["lemma3"] = lemma3_record(d, model)
     pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, **spec)
     if pd is not None:
         res["designs"]["pdc_h2"] = design_record(pd, "plain PDC H2 (Lemma 2 (b), no eigenstructure), " + spec_text)
