@@ -19,9 +19,9 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
-from ..design import as_system, design, design_sweep, pdc_h2
+from ..design import DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
-from ..sim import metrics, sample_load_cases, simulate
+from ..sim import OK, metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
     Timer,
@@ -89,7 +89,9 @@ def run(out: Path, quick: bool, progress) -> dict:
                  + "".join(f" s.t. gamma_{c} <= {b}" for c, b in spec["bounds"].items()))
 
     progress("example 2: designs")
-    d = design(plant, lam, **spec)
+    # one compiled SDP (DPP, lam a Parameter) serves this design and the lambda sweep below
+    problem = DesignProblem(model, spec["channels"], spec["bounds"])
+    d = design(plant, lam, problem=problem, **spec)
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
@@ -157,7 +159,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     # --- lambda sweep -------------------------------------------------------------------------
     progress("example 2: lambda sweep")
     lams = [-5.0, -30.0] if quick else [-2.0, -5.0, -10.0, -20.0, -30.0, -50.0]
-    ds = design_sweep(plant, lams, **spec)
+    others = iter(design_sweep(plant, [v for v in lams if v != lam], problem=problem, **spec))
+    ds = [d if v == lam else next(others) for v in lams]
     ok = [dd for dd in ds if hasattr(dd, "K")]
     rows = []
     rms = {}
@@ -200,13 +203,13 @@ def run(out: Path, quick: bool, progress) -> dict:
     for name, law in laws.items():
         r = simulate(grid, law, t1=t1, n_save=n_save, max_steps=200_000)
         met = metrics(r, grid)
-        wr = np.where(np.asarray(r.status) == 0, worst_ratio(met), np.nan)
-        rh = np.where(np.asarray(r.status) == 0, np.asarray(met["rms_heave"]), np.nan)
+        wr = np.where(np.asarray(r.status) == OK, worst_ratio(met), np.nan)
+        rh = np.where(np.asarray(r.status) == OK, np.asarray(met["rms_heave"]), np.nan)
         heat_rms[name] = rh.reshape(n_muf, n_ms)
         heat_ratio[name] = wr.reshape(n_muf, n_ms)
         load[name] = {"rms_heave_mean": float(np.nanmean(rh)), "rms_heave_max": float(np.nanmax(rh)),
                       "worst_constraint_ratio_max": float(np.nanmax(wr)),
-                      "cases": int(rh.size), "failed_cases": int(np.sum(np.asarray(r.status) != 0)),
+                      "cases": int(rh.size), "failed_cases": int(np.sum(np.asarray(r.status) != OK)),
                       "left_region_cases": int(np.sum(np.asarray(r.left_region)))}
     res["load_grid"] = {"ms": ms_axis.tolist(), "muf": muf_axis.tolist(), "mur": float(plant.mur), "summary": load}
     figs.append("example2/" + figures.heatmap(fdir / "load_sweep_rms_heave.png", "RMS heave acceleration over the mass box",
@@ -220,7 +223,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     cases = sample_load_cases(plant, n_uni, seed=0)
     r = simulate(cases, make_law("smc", d, switch="boundary"), t1=t1, n_save=n_save, max_steps=200_000)
     met = metrics(r, cases)
-    okm = np.asarray(r.status) == 0
+    okm = np.asarray(r.status) == OK
     wr = worst_ratio(met)[okm]
     res["load_uniform"] = {"cases": n_uni, "seed": 0, "ok_cases": int(okm.sum()),
                            "rms_heave_mean": float(np.mean(np.asarray(met["rms_heave"])[okm])),
