@@ -182,14 +182,15 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
     G1, Y1 = param.slack(theta)
     H1, L1, F1 = param.free(theta)
 
-    def both(cs: Cases):
+    def both(cs: Cases, before=None):
+        """before / after summaries on `cs`; `before`: its LMI-design metrics if known."""
         out = {}
         for tag, (K, S) in (("before", (K0, S0)), ("after", (K1, S1))):
-            mt = batch_metrics(K, S, cs)
+            mt = before if tag == "before" and before is not None else batch_metrics(K, S, cs)
             out[tag] = summarize(mt, jax.vmap(cost.from_metrics)(mt), cost.names)
         return out
 
-    heldout, trainsum = both(held), both(train)
+    heldout, trainsum = both(held), both(train, before=mt0)
     heldout.update(n=held.size, seed=heldout_seed)
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(steps), "seed": int(seed)}}
     t_cert = time.perf_counter()
