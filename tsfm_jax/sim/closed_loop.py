@@ -152,6 +152,19 @@ def batch_size(plant, law, x0) -> int | None:
 CHUNK = 256
 
 
+def pad_cases(tree, axes, n: int):
+    """Every batched leaf of `tree` (axis 0 where `axes` says 0) padded to length n by
+    repeating its last case; unbatched leaves unchanged. Used to make equal chunks and
+    device-count multiples; the padded cases are cut off again by the caller."""
+
+    def pad(leaf, ax):
+        if ax is None or leaf.shape[0] == n:
+            return leaf
+        return jnp.concatenate([leaf, jnp.broadcast_to(leaf[-1:], (n - leaf.shape[0],) + leaf.shape[1:])])
+
+    return jax.tree_util.tree_map(pad, tree, axes, is_leaf=lambda x: x is None)
+
+
 def _vmap_rollout(plant, law, cfg, x0, axes):
     return jax.vmap(rollout, in_axes=(axes[0], axes[1], None, axes[2]))(plant, law, cfg, x0)
 
@@ -177,14 +190,8 @@ def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=Non
 
     def split(tree, ax_tree):
         mask = jax.tree_util.tree_map(lambda a: a == 0, ax_tree, is_leaf=lambda a: a is None)
-        dyn, static = eqx.partition(tree, mask)
-
-        def cut(leaf):
-            if pad_to > B:
-                leaf = jnp.concatenate([leaf, jnp.broadcast_to(leaf[-1:], (pad_to - B,) + leaf.shape[1:])])
-            return leaf.reshape((n_chunks, size) + leaf.shape[1:])
-
-        return jax.tree_util.tree_map(cut, dyn), static
+        dyn, static = eqx.partition(pad_cases(tree, ax_tree, pad_to), mask)
+        return jax.tree_util.tree_map(lambda leaf: leaf.reshape((n_chunks, size) + leaf.shape[1:]), dyn), static
 
     parts = [split(tree, ax) for tree, ax in zip((plant, law, x0), axes, strict=True)]
     dyns = tuple(d for d, _ in parts)

@@ -8,27 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .closed_loop import _unchunked_jit, batch_size, law_axes, plant_axes
+from .closed_loop import _unchunked_jit, batch_size, law_axes, pad_cases, plant_axes
 
 
 def case_mesh(devices=None) -> Mesh:
     """A 1-D mesh named "cases" over `devices` (default: all)."""
     return Mesh(np.asarray(jax.devices() if devices is None else devices), ("cases",))
-
-
-def pad_cases(tree, axes, B: int, multiple: int):
-    """Pad every batched leaf (axis 0) from B to the next multiple of `multiple`."""
-    Bp = -(-B // multiple) * multiple
-    if Bp == B:
-        return tree, B
-
-    def pad(leaf, ax):
-        if ax is None:
-            return leaf
-        reps = jnp.broadcast_to(leaf[-1:], (Bp - B,) + leaf.shape[1:])
-        return jnp.concatenate([leaf, reps])
-
-    return jax.tree_util.tree_map(pad, tree, axes, is_leaf=lambda x: x is None), Bp
 
 
 def put_cases(tree, axes, mesh: Mesh):
@@ -52,11 +37,10 @@ def sharded_rollout(plant, law, cfg, x0=None, mesh: Mesh | None = None):
         raise ValueError("shard: nothing is batched")
     k = mesh.devices.size
     pa, la = plant_axes(plant), law_axes(law)
-    plant, _ = pad_cases(plant, pa, B, k)
-    law, _ = pad_cases(law, la, B, k)
+    Bp = -(-B // k) * k  # the next multiple of the device count
+    plant, law = pad_cases(plant, pa, Bp), pad_cases(law, la, Bp)
     plant, law = put_cases(plant, pa, mesh), put_cases(law, la, mesh)
     if x0 is not None and jnp.ndim(x0) == 2:
-        x0, _ = pad_cases(x0, 0, B, k)
-        x0 = put_cases(x0, 0, mesh)
+        x0 = put_cases(pad_cases(x0, 0, Bp), 0, mesh)
     res = _unchunked_jit(plant, law, cfg, x0)
     return jax.tree_util.tree_map(lambda a: a[:B], res)

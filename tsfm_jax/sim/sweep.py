@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 
 from .._io import save_npz_atomic
 from ..plants import AbstractPlant
-from .closed_loop import batch_rollout, batch_size, law_axes, plant_axes
+from .closed_loop import batch_rollout, batch_size, law_axes, pad_cases, plant_axes
 from .config import SimConfig
 from .metrics import metrics as _metrics
 
@@ -70,16 +70,9 @@ def sample_load_cases(plant: AbstractPlant, n: int, seed: int = 0, mode: str = "
 
 def _slice(tree, axes, lo, hi, size):
     """Cases lo:hi of every batched leaf, padded to `size` by repeating the last case."""
-
-    def cut(leaf, ax):
-        if ax is None:
-            return leaf
-        part = leaf[lo:hi]
-        if hi - lo < size:
-            part = jnp.concatenate([part, jnp.broadcast_to(part[-1:], (size - (hi - lo),) + part.shape[1:])])
-        return part
-
-    return jax.tree_util.tree_map(cut, tree, axes, is_leaf=lambda x: x is None)
+    part = jax.tree_util.tree_map(lambda leaf, ax: leaf if ax is None else leaf[lo:hi], tree, axes,
+                                  is_leaf=lambda x: x is None)
+    return pad_cases(part, axes, size)
 
 
 def fingerprint(*trees) -> str:
