@@ -160,8 +160,7 @@ def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: boo
         else:
             blocks = [phi(c, i, j, g) for i in range(r) for j in range(r)]
         m_main = min(lmi.definiteness_margin(-b) for b in blocks)
-        m_gram = min(lmi.definiteness_margin(np.block([[Z[c], B2c[i].T], [B2c[i], X[c]]]))
-                     for i in range(sys.r))
+        m_gram = min(lmi.definiteness_margin(lmi.gram_num(X[c], B2c[i], Z[c])) for i in range(sys.r))
         tr = float(np.trace(Z[c]))
         out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram), "trace_Z": tr,
                   "lmi_gamma": float(g) * max(tr, 1.0),
