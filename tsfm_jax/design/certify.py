@@ -62,6 +62,18 @@ def membership_grid(r: int, n_random: int = 32, seed: int = 0) -> np.ndarray:
     return np.asarray(pts)
 
 
+def blended_loop(sys: System, K, h, channel: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A(h) + B1(h) K(h), B2(h), C(h) + D(h) K(h)) of `channel` with the memberships
+    frozen at h "r" (PDC, eq. (6)): the blended closed loop the certificates check."""
+    B2c, Cc, Dc = sys.channel(channel)
+
+    def bl(M):
+        return np.einsum("r,rab->ab", h, M)
+
+    Kh = bl(K)
+    return bl(sys.A) + bl(sys.B1) @ Kh, bl(B2c), bl(Cc) + bl(Dc) @ Kh
+
+
 def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
     """True squared H2 norm of every frozen pair (i, j) closed loop
     (A_i + B1_i K_j, B2_i, C_i + D_i K_j) and of the blended loop on membership_grid,
@@ -75,15 +87,7 @@ def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
         for i in range(r):
             for j in range(r):
                 pair[i, j] = h2_squared(sys.A[i] + sys.B1[i] @ K[j], B2c[i], Cc[i] + Dc[i] @ K[j])
-        blend = []
-        for h in grid:
-            A = np.einsum("r,rab->ab", h, sys.A)
-            B1 = np.einsum("r,rab->ab", h, sys.B1)
-            B2 = np.einsum("r,rab->ab", h, B2c)
-            C = np.einsum("r,rab->ab", h, Cc)
-            D = np.einsum("r,rab->ab", h, Dc)
-            Kh = np.einsum("r,rab->ab", h, K)
-            blend.append(h2_squared(A + B1 @ Kh, B2, C + D @ Kh))
+        blend = [h2_squared(*blended_loop(sys, K, h, c)) for h in grid]
         worst_pair, worst_blend = float(pair.max()), float(max(blend))
         worst = max(worst_pair, worst_blend)
         out[c] = {
