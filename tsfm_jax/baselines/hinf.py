@@ -27,6 +27,7 @@ import numpy as np
 
 from ..design._errors import DesignError
 from ..design._system import as_system, check_channels
+from ..design.certify import blended_loop, membership_grid
 from ..design.scaling import compute_scaling
 
 
@@ -132,14 +133,13 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
             for j in range(i, r):
                 M = disk(i, i) if i == j else disk(i, j) + disk(j, i)
                 cons.append(0.5 * (M + M.T) << -1e-7 * np.eye(2 * n))
+    spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
     prob = cp.Problem(cp.Minimize(g[objective]), cons)
     try:
         prob.solve(solver=cp.CLARABEL if solver == "clarabel" else cp.SCS)
     except cp.SolverError as e:
-        raise DesignError(f"H-infinity PDC design: solver {solver} failed: {e}", "solver_error",
-                          f"minimize channel {objective}") from None
+        raise DesignError(f"H-infinity PDC design: solver {solver} failed: {e}", "solver_error", spec) from None
     if prob.status not in cp.settings.SOLUTION_PRESENT:
-        spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
         raise DesignError(f"H-infinity PDC design {prob.status}: {spec}", prob.status, spec)
     Xv = X.value
     Ks = np.stack([Yj.value @ np.linalg.inv(Xv) for Yj in Y])
@@ -147,24 +147,14 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
     gv = {k: float(v.value) for k, v in g.items()}
     gv.update({k: float(v) for k, v in bounds.items() if k not in gv})
     # Tanaka's relaxation certifies the blended loop sum_ij h_i h_j (.)_ij, not each cross
-    # pair, so the check is on blended loops: every rule vertex plus random memberships.
-    rng = np.random.default_rng(0)
-    hs = np.vstack([np.eye(r), rng.dirichlet(np.ones(r), size=n_check)])
-    worst, ok = {}, True
-    for name in names:
-        B2, C, D = sys.channel(name)
-        w = 0.0
-        for h in hs:
-            Kh = np.einsum("r,rmn->mn", h, K)
-            Acl = np.einsum("r,rij->ij", h, sys.A) + np.einsum("r,rij->ij", h, sys.B1) @ Kh
-            Ccl = np.einsum("r,rij->ij", h, C) + np.einsum("r,rij->ij", h, D) @ Kh
-            w = max(w, hinf_norm(Acl, np.einsum("r,rij->ij", h, B2), Ccl))
-        worst[name] = w
-        ok = ok and w <= gv[name] * (1 + 1e-6)
+    # pair, so the check is on blended loops: the design layer's membership grid (rule
+    # vertices, pairwise midpoints, centroid, n_check random memberships).
+    grid = membership_grid(r, n_check)
+    worst = {name: max(hinf_norm(*blended_loop(sys, K, h, name)) for h in grid) for name in names}
+    ok = all(worst[name] <= gv[name] * (1 + 1e-6) for name in names)
     if not all(np.isfinite(w) for w in worst.values()):
         # an inaccurate solver point whose gains do not even stabilize: report it as what
         # it is (an LMI at the feasibility boundary), not as a design
-        spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
         raise DesignError(f"infeasible (numerically): H-infinity PDC design, {spec}; solver status "
                           f"{prob.status!r} and the returned gains leave a blended loop unstable",
                           prob.status, spec)
