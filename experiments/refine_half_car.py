@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     plant = HalfCar()
-    d = design(plant.ts_model(), args.lam, ("ride", "constraint"))
+    d = design(plant, args.lam, **plant.design_spec())
     t1 = time.perf_counter()
     res = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
                  lr=args.lr, agg=args.agg, checkpoint=args.checkpoint)
