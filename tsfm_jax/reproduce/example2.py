@@ -38,6 +38,9 @@ from ._common import (
 #: the least achievable level is about 1.7), poles of every blended loop in |s| < 300
 REF30_CONSTRAINT_HINF = 3.0
 REF30_POLE_RADIUS = 300.0
+#: bump horizon [s] and saved points (quick, full) of every Example 2 simulation
+T1 = 3.0
+N_SAVE = {True: 301, False: 601}
 
 
 def worst_ratio(met: dict):
@@ -81,7 +84,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     model = plant.ts_model()
     lam = paper.EX2_LAM
     spec = plant.design_spec()
-    t1, n_save = 3.0, (301 if quick else 601)
+    t1, n_save = T1, N_SAVE[bool(quick)]
     #: the exact switch is saved at every fixed step, so its chattering is visible
     fine = int(round(t1 / 1e-4)) + 1
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}

@@ -36,12 +36,12 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     d = Design.from_json(out / "example2" / "design.json")
     steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)
     progress(f"refinement: {steps} steps on {cases} load cases")
-    r = refine(HalfCar(), d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
+    plant = HalfCar()
+    r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
     r.to_json(out / "example2" / "refined.json")
     cert = r.certificate
-    plant = HalfCar()
-    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=3.0,
-                                  n_save=301 if quick else 601), plant)
+    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=example2.T1,
+                                  n_save=example2.N_SAVE[bool(quick)]), plant)
     return {"steps": steps, "cases": cases, "heldout_cases": held, "file": "example2/refined.json",
             "heldout": r.heldout, "certificate": cert,
             "heldout_before": r.heldout.get("before", {}).get("cost"),
