@@ -28,7 +28,7 @@ from ._errors import DesignError
 from ._system import System, as_system, check_lam, check_rule_gains
 from .eigenstructure import lam_multiplicity
 from .h2 import _FAIL, _SOLVERS, EPS, SOLVER_OPTIONS, solver_name
-from .scaling import compute_scaling
+from .scaling import balance, compute_scaling
 
 H2_RTOL = 1e-6
 LAM_RTOL = 1e-7
@@ -39,8 +39,7 @@ def h2_squared(Acl, B2, Ccl) -> float:
     not Hurwitz. trace(Ccl Wc Ccl') with Acl Wc + Wc Acl' + B2 B2' = 0."""
     if np.max(np.linalg.eigvals(Acl).real) >= 0:
         return float("inf")
-    _, (sc, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
-    Ab = Acl / sc[:, None] * sc[None, :]
+    Ab, sc = balance(Acl)
     Bb = B2 / sc[:, None]
     Cb = Ccl * sc[None, :]
     W = scipy.linalg.solve_continuous_lyapunov(Ab, -Bb @ Bb.T)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import scipy.linalg
 
 from ._system import System
 
@@ -23,10 +24,6 @@ class Scaling:
 
     t: np.ndarray
     tu: np.ndarray
-
-    @property
-    def identity(self) -> bool:
-        return bool(np.all(self.t == 1.0) and np.all(self.tu == 1.0))
 
     def apply(self, sys: System) -> System:
         t, tu = self.t, self.tu
@@ -50,6 +47,13 @@ class Scaling:
 
     def to_dict(self) -> dict:
         return {"t": self.t.tolist(), "tu": self.tu.tolist()}
+
+
+def balance(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(D^-1 M D, d) with D = diag(d) from scipy.linalg.matrix_balance (powers of two, no
+    permutation): an exact similarity that equalizes row and column norms of M "n n"."""
+    _, (d, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
+    return M / d[:, None] * d[None, :], d
 
 
 def compute_scaling(sys: System, mode="auto") -> Scaling:

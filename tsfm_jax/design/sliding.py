@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
-import scipy.linalg
 
 from .h2 import _SOLVERS, solver_name
+from .scaling import balance
 
 
 def _closed(A, B1, K):
@@ -48,8 +48,7 @@ def sliding_exact(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
     S = np.zeros((r, m, n))
     for j in range(r):
         Acl = _closed(A[j], B1[j], K[j]) - lam * np.eye(n)
-        _, (d, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
-        Ab = Acl / d[:, None] * d[None, :]  # D^-1 Acl D (exact)
+        Ab, d = balance(Acl)  # D^-1 Acl D (exact)
         U, _, _ = np.linalg.svd(Ab)
         Wb = U[:, n - m:].T  # Wb Ab ~ 0
         W = Wb / d[None, :]  # W Acl = Wb D^-1 Acl = Wb Ab D^-1 ~ 0
@@ -68,8 +67,7 @@ def sliding_lmi(A, B1, K, lam: float, solver: str = "clarabel",
     statuses = []
     for j in range(r):
         Acl = _closed(A[j], B1[j], K[j]) - lam * np.eye(n)
-        _, (d, _) = scipy.linalg.matrix_balance(Acl, permute=False, separate=True)
-        Ab = Acl / d[:, None] * d[None, :]
+        Ab, d = balance(Acl)
         Bt = B1[j] / d[:, None]
         Pt = cp.Variable((n, n), symmetric=True)
         delta = cp.Variable()
