@@ -120,3 +120,30 @@ def test_gains_that_are_not_lam_structured_fail_lemma3():
     d = design(model, -1.0, with_sliding_lmi=False)
     _, verified, checks = certify_gains(model, d.K, lam=-4.0)
     assert not verified and not checks["eig"]["ok"]
+
+
+def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypatch):
+    """A fixed-gain minimizer that fails its own LMI margins is re-solved at
+    gamma (1 + BACKOFF) as a feasibility problem, and that larger gamma is what is certified."""
+    from tsfm_jax.design import certify as cert, design
+    from tsfm_jax.plants import MassSpring
+
+    model = MassSpring().ts_model()
+    K = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}).K
+    g0, ok0, _ = cert.certify_gains(model, K, ("z",))
+    assert ok0
+    real = cert.certify_analysis
+    calls = {"n": 0}
+
+    def first_fails(*a, **kw):
+        out = real(*a, **kw)
+        calls["n"] += 1
+        if calls["n"] == 1:  # the per-channel check right after the minimization
+            out = {c: {**v, "ok": False} for c, v in out.items()}
+        return out
+
+    monkeypatch.setattr(cert, "certify_analysis", first_fails)
+    g1, ok1, checks = cert.certify_gains(model, K, ("z",))
+    assert "backoff" in checks["status"]["z"]
+    assert g1["z"] == pytest.approx(g0["z"] * (1 + cert.BACKOFF), rel=1e-9)
+    assert ok1 and checks["lmi"]["z"]["main_margin"] > 0

@@ -32,6 +32,9 @@ from .scaling import balance, compute_scaling
 
 H2_RTOL = 1e-6
 LAM_RTOL = 1e-7
+#: relative increase of a fixed-gain gamma (certify_gains) when its minimizer misses the
+#: LMI margins: the point is re-solved as a feasibility problem at gamma (1 + BACKOFF)
+BACKOFF = 1e-3
 
 
 def h2_squared(Acl, B2, Ccl) -> float:
@@ -249,6 +252,22 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
         gamma[c] = float(g.value)
         X[c] = sc.unscale_x(np.asarray(Xv.value))
         Z[c] = np.asarray(Zv.value)
+        if not certify_analysis(sys, K, {c: X[c]}, {c: Z[c]}, {c: gamma[c]}, relaxed)[c]["ok"]:
+            # the minimizer sits on the boundary of the LMI set, where an inaccurate solver
+            # point can miss the margins by rounding: back off to gamma (1 + BACKOFF) and ask
+            # for any feasible (interior-point: central) X, Z; the larger gamma is reported
+            g_back = gamma[c] * (1 + BACKOFF)
+            back = cp.Problem(cp.Minimize(0), cons + [g == g_back])
+            try:
+                back.solve(solver=_SOLVERS[solver], **opts)
+                st_back = str(back.status)
+            except cp.error.SolverError as e:
+                st_back = f"solver_error: {e}"
+            status[c] = f"{status[c]}; backoff to gamma (1 + {BACKOFF:g}): {st_back}"
+            if Xv.value is not None and back.status not in _FAIL:
+                gamma[c] = g_back
+                X[c] = sc.unscale_x(np.asarray(Xv.value))
+                Z[c] = np.asarray(Zv.value)
     checks = {
         "lmi": certify_analysis(sys, K, X, Z, gamma, relaxed),
         "h2": h2_checks(sys, K, gamma, n_random),
