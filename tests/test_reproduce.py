@@ -1,27 +1,31 @@
-"""`tsfm-jax reproduce --quick` end to end, and summary.json checked against its designs."""
+"""`tsfm-jax reproduce --quick` end to end, and summary.json checked against its designs.
+
+One test runs the command once and makes all the checks: a module fixture shared by
+several tests would run once per pytest-xdist worker."""
 
 import json
 import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from tsfm_jax.design import Design
 from tsfm_jax.plants import HalfCar, MassSpring
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
+def test_reproduce_quick(tmp_path):
+    out = tmp_path
     proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
                           capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, json.loads((out / "summary.json").read_text())
+    s = json.loads((out / "summary.json").read_text())
+    check_report_figures_and_summary(out, s)
+    for example, plant in (("example1", MassSpring), ("example2", HalfCar)):
+        check_summary_matches_the_design_it_came_from(out, s, example, plant)
+    check_claims_are_decided_from_numbers(s)
 
 
-def test_reproduce_writes_report_figures_and_summary(quick_run):
-    out, s = quick_run
+def check_report_figures_and_summary(out, s):
     assert s["quick"] is True
     report = (out / "REPORT.md").read_text()
     for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep"):
@@ -33,9 +37,7 @@ def test_reproduce_writes_report_figures_and_summary(quick_run):
         assert (out / f).stat().st_size > 5000, f
 
 
-@pytest.mark.parametrize("example, plant", [("example1", MassSpring), ("example2", HalfCar)])
-def test_summary_matches_the_design_it_came_from(quick_run, example, plant):
-    out, s = quick_run
+def check_summary_matches_the_design_it_came_from(out, s, example, plant):
     e = s[example]
     d = Design.from_json(out / e["design_file"])
     rec = e["designs"]["ours"]
@@ -54,8 +56,7 @@ def test_summary_matches_the_design_it_came_from(quick_run, example, plant):
         assert runs["ours"]["status"] == "ok"
 
 
-def test_claims_are_decided_from_numbers(quick_run):
-    _, s = quick_run
+def check_claims_are_decided_from_numbers(s):
     for ex in ("example1", "example2"):
         for name, c in s[ex]["claims"].items():
             assert c["holds"] in (True, False), name
