@@ -1,5 +1,5 @@
 """Closed loop vs scipy.integrate.solve_ivp (DOP853) on an independent NumPy right-hand side
-(the nonlinear equations of PAPER_NOTES sections 8-9 and the laws written out in NumPy)."""
+(the nonlinear equations of docs/METHOD.md sections 8-9 and the laws written out in NumPy)."""
 
 import jax
 import jax.numpy as jnp

@@ -1,7 +1,7 @@
 """Ref. [30]'s law, reconstructed: T-S integral sliding mode with an adaptive switching gain.
 
 The paper compares against ref. [30] (Li, Yu, Hilton, Liu, IEEE TIE 60(8), 2013) but states
-only "an integral-type sliding surface" and "adaptive" (PAPER_NOTES section 10). This is
+only "an integral-type sliding surface" and "adaptive" (docs/METHOD.md section 10). This is
 the textbook construction with those two features, on gains K_j from `hinf_pdc`; it is a
 RECONSTRUCTION, labelled as such wherever it is plotted:
 

@@ -7,7 +7,7 @@ from the plant's `design_spec()`:
   bounded by 1. The paper's channel z alone has D = 0 (cheap control: gains of order 1e5);
   `--channel z` alone gives that design.
 - half-car: minimize gamma_ride + gamma_constraint. The ride channel alone is degenerate
-  (D_i invertible: infimum 0, no stabilizing minimizer; PAPER_NOTES section 9), so a
+  (D_i invertible: infimum 0, no stabilizing minimizer; docs/METHOD.md section 9), so a
   constraint channel must enter. Bounding it by 1 (the |.| <= 1 of ref. [30] read as a
   squared H2 bound) is infeasible at lam = -30: the smallest constraint gamma there is
   about 4.8e2 for unit-intensity white road velocity. Minimizing the sum is feasible

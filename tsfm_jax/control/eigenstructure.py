@@ -1,5 +1,5 @@
 """Gains from the free eigenstructure entries, in JAX (eqs. (49)-(55), Lemma 3;
-PAPER_NOTES sections 5 and 6).
+docs/METHOD.md sections 5 and 6).
 
 These maps are differentiable, so a refinement can move the free entries (H_j, L_j, F_j)
 by gradient steps while Lemma 3 (lambda is an eigenvalue of A_j + B1_j K_j of geometric
@@ -50,7 +50,7 @@ def surfaces_from_gains(
     lam: Float[Array, ""] | float,
 ) -> Float[Array, "r m n"]:
     """Sliding matrices S_j with S_j (A_j + B1_j K_j - lambda I) = 0 and S_j B1_j = I_m
-    (eqs. (56)-(59), with the normalization of PAPER_NOTES section 6).
+    (eqs. (56)-(59), with the normalization of docs/METHOD.md section 6).
 
     Solves S_j [A_j + B1_j K_j - lambda I, B1_j] = [0, I_m] in the least-squares sense
     (exact when the left eigenspace of A_j + B1_j K_j at lambda has dimension m, e.g. for

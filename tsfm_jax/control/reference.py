@@ -1,6 +1,6 @@
 """Reference signals for output tracking, and THE reference of Example 1 (one place).
 
-The paper gives no reference for Example 1 (PAPER_NOTES section 8). Chosen here:
+The paper gives no reference for Example 1 (docs/METHOD.md section 8). Chosen here:
     ybar(t) = X1_ref(t) = 0.3 sin(0.5 t)   [m, t in s]
 Why: smooth (r, r', r'' continuous, so the practical input eq. (73) is continuous);
 |X1| <= 0.3 stays well inside the sector region |X1| <= 1; it passes through

@@ -1,4 +1,4 @@
-"""Output tracking by fuzzy sliding mode (eqs. (60)-(75), Theorem 1; PAPER_NOTES section 7).
+"""Output tracking by fuzzy sliding mode (eqs. (60)-(75), Theorem 1; docs/METHOD.md section 7).
 
 Error x~ = x - x_d. With g1(x) = sum_i h_i B1_i = [0; B(x)] (eq. (68)) in the rows the input
 enters ("input rows"; Example 1: the input enters X2, so the states are read in the

@@ -1,4 +1,4 @@
-"""Sector nonlinearity and product inference (PAPER_NOTES section 1, eqs. (1)-(5))."""
+"""Sector nonlinearity and product inference (docs/METHOD.md section 1, eqs. (1)-(5))."""
 
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int

@@ -1,4 +1,4 @@
-"""The interface every plant implements (PAPER_NOTES sections 1, 8, 9)."""
+"""The interface every plant implements (docs/METHOD.md sections 1, 8, 9)."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ class AbstractPlant(eqx.Module):
 
     def design_spec(self) -> dict:
         """The well-posed default H2 specification of this example: {"channels": objective
-        channel names, "bounds": {channel: bound on its squared H2 norm}} (PAPER_NOTES
+        channel names, "bounds": {channel: bound on its squared H2 norm}} (docs/METHOD.md
         sections 8, 9 explain why the paper's one-channel problems need a bounded channel)."""
         model = self.ts_model()
         return {"channels": tuple(model.channel_names), "bounds": {}}

@@ -1,4 +1,4 @@
-"""Example 2: the half-car active suspension (eqs. (83)-(84); PAPER_NOTES section 9).
+"""Example 2: the half-car active suspension (eqs. (83)-(84); docs/METHOD.md section 9).
 
 States: x1, x2 front/rear suspension deflection; x3, x4 front/rear tire deflection;
 x5, x6 front/rear body vertical velocity; x7, x8 front/rear wheel vertical velocity.
@@ -16,7 +16,7 @@ a3 = 1/ms + l2^2/I:
 2, 3 strokes x1/smax, x2/smax; 4, 5 tire loads ktf x3/Fsf, ktr x4/Fsr; 6, 7 forces uf/umax,
 ur/umax -> channel "constraint" (each |.| <= 1 is the constraint of ref. [30]).
 
-Table 1 is missing from the paper; the values are ref. [30]'s (PAPER_NOTES section 9).
+Table 1 is missing from the paper; the values are ref. [30]'s (docs/METHOD.md section 9).
 Chosen here (the paper is silent): the force limit umax = 2000 N; the static wheel
 loads Fsf = (ms0 l2/(l1+l2) + muf0) g0, Fsr = (ms0 l1/(l1+l2) + mur0) g0 at the NOMINAL
 masses in the design channel (a fixed normalization; metrics use the true masses);

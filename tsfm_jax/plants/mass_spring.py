@@ -1,4 +1,4 @@
-"""Example 1: the two-mass spring system (eq. (82); PAPER_NOTES section 8).
+"""Example 1: the two-mass spring system (eq. (82); docs/METHOD.md section 8).
 
 States X1 = x1 - x2, X2 = X1', X3 = x2, X4 = X3':
 

@@ -1,4 +1,4 @@
-"""Road profiles for Example 2 (PAPER_NOTES section 9)."""
+"""Road profiles for Example 2 (docs/METHOD.md section 9)."""
 
 import jax.numpy as jnp
 from jaxtyping import Array, Float

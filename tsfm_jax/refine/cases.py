@@ -1,7 +1,7 @@
 """Load cases for training and held-out evaluation: a batched plant plus initial states.
 
 Half-car: masses ms, muf, mur uniform in the plant's boxes (where the 8-rule T-S model
-is exact, PAPER_NOTES section 9). Mass-spring: the initial state X(0) scaled entrywise by
+is exact, docs/METHOD.md section 9). Mass-spring: the initial state X(0) scaled entrywise by
 U(0.5, 1.5) (Example 1 has no uncertain parameter; its premises are states).
 Deterministic for a seed (NumPy Generator); training and held-out sets use different seeds.
 """

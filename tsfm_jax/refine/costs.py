@@ -1,4 +1,4 @@
-"""Simulated per-case costs of the refinement (PAPER_NOTES sections 8, 9).
+"""Simulated per-case costs of the refinement (docs/METHOD.md sections 8, 9).
 
 Example 2 (half-car, SMC law of eqs. (22)-(25)):
     J = (rms_heave / ref_heave + rms_pitch / ref_pitch) / 2

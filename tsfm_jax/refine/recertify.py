@@ -1,5 +1,5 @@
 """After refinement: recompute S_j, re-certify the fixed refined gains, and package the
-result as a `Design` (PAPER_NOTES section 5: the H2 bound must be re-checked with an
+result as a `Design` (docs/METHOD.md section 5: the H2 bound must be re-checked with an
 analysis LMI once the free entries have moved).
 
 The new gamma comes from `design.certify.certify_gains` (analysis LMI of eqs. (29)-(31),

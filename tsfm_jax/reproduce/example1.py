@@ -1,4 +1,4 @@
-"""Example 1 (two-mass spring, eq. (82), PAPER_NOTES section 8): Algorithm 1, the tracking
+"""Example 1 (two-mass spring, eq. (82), docs/METHOD.md section 8): Algorithm 1, the tracking
 law of eqs. (60)-(75), Figs. 2-8, and the comparison with ref. [30] and the baselines.
 
 Specifications (all with lambda = -10, the paper's):

@@ -1,9 +1,9 @@
-"""Example 2 (half-car active suspension, eqs. (83)-(84), PAPER_NOTES section 9): Algorithm 1
+"""Example 2 (half-car active suspension, eqs. (83)-(84), docs/METHOD.md section 9): Algorithm 1
 at the paper's lambda = -30, the bump response (Figs. 10-20) against the baselines, and
 what the paper did not do: a load sweep over the whole mass box, premise mis-estimation,
 a lambda sweep, and a check of the paper's printed gains on our reconstructed model.
 
-Specification (PAPER_NOTES section 9: the one-channel problem is degenerate): minimize
+Specification (docs/METHOD.md section 9: the one-channel problem is degenerate): minimize
 gamma_ride + gamma_constraint, the squared H2 norms from the road velocities (w, as unit
 white noise) to the accelerations and to the constraint outputs (strokes / 0.1 m, tire
 loads / static load, forces / 2000 N). `HalfCar.design_spec()` is that default.

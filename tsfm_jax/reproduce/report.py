@@ -75,7 +75,7 @@ def render(s: dict) -> str:
           "by unbounded gains; the solver's point is certified but its gains are of order 1e5 and the loop "
           "is too stiff to simulate. We add an effort output u / u_max and bound it: that gamma is the one "
           "our simulations use.",
-          "- Example 2: the one-channel problem is degenerate (each D_i is invertible, PAPER_NOTES section 9), "
+          "- Example 2: the one-channel problem is degenerate (each D_i is invertible, docs/METHOD.md section 9), "
           "so we minimize ride + constraint channels. Our numbers are squared H2 norms per unit-intensity "
           "white-noise road velocity; the paper's 7.71 is not on this scale and its units are not stated.",
           ""]
