@@ -1,5 +1,6 @@
 """Control laws: switches, blending, the sliding identities (section 6), tracking eqs. (71)-(73)."""
 
+import _reference as ref
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,38 +54,98 @@ def test_pdc_is_blended_gain(ms_placement):
     np.testing.assert_allclose(b(0.0, x, b.init_aux(0.0, x)).u, np.einsum("r,rmn,n->m", h, ms_placement["K"], x))
 
 
+def _np_unit(s, switch, eps):
+    n = np.linalg.norm(s, axis=-1, keepdims=True)
+    if switch == "exact":
+        return np.where(n > 0, s / np.where(n > 0, n, 1.0), 0.0)
+    return s / (n + eps)
+
+
+def _np_smc(form, K, S, lam, A, B1, h, g, x, switch, eps, margin, eta):
+    """eqs. (12)-(13) per rule, blended by eq. (22) ("rule"), or eqs. (22)-(25) ("blended"),
+    with rho = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1), written out in NumPy."""
+    n = x.shape[0]
+    SB1 = S @ B1
+    rho = (1 + margin) * np.max(np.linalg.norm(SB1 @ g, axis=-1)) + eta
+    if form == "blended":
+        sig = np.einsum("r,rmn,n->m", h, S, x)
+        return np.einsum("r,rmn,n->m", h, K, x) - rho * _np_unit(sig, switch, eps), sig
+    u = np.zeros(S.shape[1])
+    for i in range(len(h)):
+        W = np.linalg.inv(SB1[i])
+        s_i = S[i] @ x
+        u += h[i] * W @ (S[i] @ (lam * np.eye(n) - A[i]) @ x - rho * _np_unit(s_i, switch, eps))
+    return u, np.einsum("r,rmn,n->m", h, S, x)
+
+
+@pytest.mark.parametrize("switch", ["boundary", "exact"])
+@pytest.mark.parametrize("form", ["rule", "blended"])
 @pytest.mark.parametrize("plant_cls", [MassSpring, HalfCar])
-def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_placement, hc_placement):
-    """With S_i (A_i + B1_i K_i - lam I) = 0 and S_i B1_i = I, (S_i B1_i)^-1 S_i (lam I - A_i) = K_i:
-    the per-rule law eq. (13) and the blended law share the equivalent control (rho = 0)."""
+def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, hc_placement):
+    """Both sliding-mode forms with rho > 0 (margin, eta > 0, g(x) != 0) against an independent
+    NumPy law, on surfaces that are NOT exact (S perturbed, so S_i B1_i != I and the two forms
+    differ): a wrong sign, a dropped (S_i B1_i)^-1, the rule's A_i swapped for K_i, or a
+    dropped margin all change u."""
     p = plant_cls()
     d = ms_placement if plant_cls is MassSpring else hc_placement
-    x = jnp.linspace(0.01, 0.08, p.ts_model().A.shape[-1])
-    us = {}
-    for form in ("blended", "rule"):
-        law = make_law("smc", d, form=form, margin=0.0, eta=0.0)
-        b = law.bind(p)
-        out = b(0.0, x, b.init_aux(0.0, x))
-        # rho = 0 when g(x) = 0: the equivalent control only
-        p0 = plant_cls(fault_gain=0.0)
-        b0 = law.bind(p0)
-        us[form] = b0(0.0, x, b0.init_aux(0.0, x)).u
-        assert np.all(np.isfinite(out.u))
-    np.testing.assert_allclose(us["blended"], us["rule"], rtol=1e-6, atol=1e-8 * np.max(np.abs(us["rule"])))
+    a = ref.arrays(p)
+    rng = np.random.default_rng(5)
+    S = np.asarray(d["S"]) * (1 + 0.3 * rng.standard_normal(np.shape(d["S"])))
+    K = np.asarray(d["K"])
+    eps, margin, eta = 0.05, 0.2, 0.3
+    law = make_law("smc", {"K": K, "S": S, "lam": d["lam"]}, form=form, switch=switch, eps=eps,
+                   margin=margin, eta=eta)
+    n = a["A"].shape[-1]
+    X = 0.05 * rng.standard_normal((4, n))
+    X[:, 0] = [0.3, -0.2, 0.1, 0.45]  # g(x) != 0 (g depends on the first state in both examples)
+    u, sigma, _ = ref.law_at(p, law, X)
+    for k, x in enumerate(X):
+        if plant_cls is MassSpring:
+            h, g = ref.mass_spring_h(x), np.array([0.1 * x[0]])
+        else:
+            h, g = ref.half_car_h(), np.array([0.5 * x[0], 0.5 * x[0]])
+        u_ref, sig_ref = _np_smc(form, K, S, d["lam"], a["A"], a["B1"], h, g, x, switch, eps, margin, eta)
+        np.testing.assert_allclose(u[k], u_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(u_ref)))
+        np.testing.assert_allclose(sigma[k], sig_ref, rtol=1e-10, atol=1e-14)
+    # the two forms really differ here (so the comparison above is not of one number twice)
+    other = make_law("smc", {"K": K, "S": S, "lam": d["lam"]}, form="blended" if form == "rule" else "rule",
+                     switch=switch, eps=eps, margin=margin, eta=eta)
+    assert np.max(np.abs(ref.law_at(p, other, X)[0] - u)) > 1e-3 * np.max(np.abs(u))
 
 
-def test_smc_switch_term_sign(ms_placement):
-    """u - K x = -rho unit(sigma): opposes sigma (Lemma 1)."""
+def test_law_at_is_what_the_simulator_applies(hc_placement):
+    """The cheap pointwise evaluation used above equals the simulator's saved u at t0."""
+    law = make_law("smc", hc_placement, form="rule", eta=0.2)
+    X = np.zeros((2, 8))
+    X[:, 0], X[:, 5] = [0.02, -0.03], [0.1, -0.2]
+    for a, b in zip(ref.law_at(HalfCar(), law, X), ref.law_at(HalfCar(), law, X, via_simulate=True), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_smc_forms_share_the_equivalent_control_on_exact_surfaces(ms_placement):
+    """With S_i (A_i + B1_i K_i - lam I) = 0 and S_i B1_i = I, (S_i B1_i)^-1 S_i (lam I - A_i) = K_i:
+    with g = 0 and eta = 0 (rho = 0) the per-rule law is the PDC law sum_j h_j K_j x."""
+    p = MassSpring(fault_gain=0.0)
+    X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.6, 0.2, 0.7, -0.3]])
+    u_rule = ref.law_at(p, make_law("smc", ms_placement, form="rule", eta=0.0), X)[0]
+    for k, x in enumerate(X):
+        np.testing.assert_allclose(u_rule[k], np.einsum("r,rmn,n->m", ref.mass_spring_h(x), ms_placement["K"], x),
+                                   rtol=1e-7)
+
+
+def test_smc_switch_term_sign_and_size(ms_placement):
+    """u - K x = -rho unit(sigma) with rho = 1.1 * 0.1 |X1| + 0.5 (S_i B1_i = 1): opposes sigma
+    (Lemma 1), with the exact size."""
     p = MassSpring()
     law = make_law("smc", ms_placement, switch="exact", eta=0.5)
-    b = law.bind(p)
-    x = jnp.array([0.3, -0.1, 0.2, 0.05])
-    out = b(0.0, x, b.init_aux(0.0, x))
-    h = p.memberships(x)
-    ueq = np.einsum("r,rmn,n->m", h, ms_placement["K"], x)
-    assert np.all((out.u - ueq) * out.sigma < 0)
-    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_placement["S"]))) + 0.5
-    np.testing.assert_allclose(np.abs(out.u - ueq), rho, rtol=1e-12)
+    X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.4, 0.3, -0.1, 0.0]])
+    u, sigma, _ = ref.law_at(p, law, X)
+    for k, x in enumerate(X):
+        ueq = np.einsum("r,rmn,n->m", ref.mass_spring_h(x), ms_placement["K"], x)
+        sig = np.einsum("r,rmn,n->m", ref.mass_spring_h(x), ms_placement["S"], x)
+        np.testing.assert_allclose(sigma[k], sig, rtol=1e-10)
+        rho = 1.1 * 0.1 * abs(x[0]) + 0.5
+        np.testing.assert_allclose(u[k] - ueq, -rho * np.sign(sig), rtol=1e-10)
 
 
 def test_tracking_desired_state_equations(ms_placement):
@@ -93,20 +154,63 @@ def test_tracking_desired_state_equations(ms_placement):
     law = make_law("tracking", ms_placement)
     b = law.bind(p)
     x = jnp.array([0.1, 0.0, 0.05, 0.0])
-    aux = b.init_aux(0.0, x)
+    aux = jnp.array([0.07, -0.02])
     t = 1.3
     xd, dbot = law.generator.desired(t, aux)
-    r, dr, ddr = law.generator.reference(t)
-    assert float(xd[0]) == pytest.approx(float(r)) and float(xd[1]) == pytest.approx(float(dr))
-    daux = b.aux_rhs(t, x, aux)
-    assert float(daux[0]) == pytest.approx(float(xd[3]))
-    # eq. (73) with B(x) = 1: u - tau = -(A(x)_X2 x_d - r'')
-    A = np.einsum("r,rij->ij", p.memberships(x), p.ts_model().A)
-    out = b(t, x, aux)
-    e = x - xd
-    tau_lin = np.einsum("r,rmn,n->m", p.memberships(x), ms_placement["K"], e)
-    rho = 1.1 * float(p.rho_bound(x, jnp.asarray(ms_placement["S"])))
-    assert abs(float(out.u[0] - tau_lin[0] + (A[1] @ xd - ddr))) <= rho + 1e-12
+    r, dr, ddr = 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t), -0.075 * np.sin(0.5 * t)
+    np.testing.assert_allclose(np.asarray(xd), [r, dr, 0.07, -0.02], rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(dbot), [ddr], rtol=1e-14)
+    # eq. (71), free rows X3, X4 with A(x) blended at the PLANT state
+    A = np.einsum("r,rij->ij", ref.mass_spring_h(np.asarray(x)), ref.arrays(p)["A"])
+    np.testing.assert_allclose(np.asarray(b.aux_rhs(t, x, aux)), A[[2, 3]] @ np.asarray(xd), rtol=1e-12)
+
+
+def test_tracking_input_exact_value(ms_placement):
+    """eq. (73) with B(x) = 1, S_i B1_i = 1, tau from eqs. (74)-(75):
+    u = sum_i h_i K_i e - rho sum_i h_i unit(S_i e) - (A(x)_X2 x_d - r''), rho = 1.1 * 0.1 |X1|,
+    e = x - x_d, x_d = (r, r', X3(t0), X4(t0)) at the start of a run."""
+    p = MassSpring()
+    eps = 0.05
+    law = make_law("tracking", ms_placement, eps=eps)
+    t = 1.3
+    X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.2, 0.4, -0.5, 0.1]])
+    u, sigma, xd_got = ref.law_at(p, law, X, t=t)
+    r, dr, ddr = 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t), -0.075 * np.sin(0.5 * t)
+    K, S, A = np.asarray(ms_placement["K"]), np.asarray(ms_placement["S"]), ref.arrays(p)["A"]
+    for k, x in enumerate(X):
+        h = ref.mass_spring_h(x)
+        xd = np.array([r, dr, x[2], x[3]])
+        np.testing.assert_allclose(xd_got[k], xd, rtol=1e-12)
+        e = x - xd
+        s_i = S @ e  # (r, 1)
+        rho = 1.1 * 0.1 * abs(x[0])
+        tau = np.einsum("r,rmn,n->m", h, K, e) - rho * np.einsum("r,rm->m", h, s_i / (np.abs(s_i) + eps))
+        Ax = np.einsum("r,rij->ij", h, A)
+        np.testing.assert_allclose(u[k], tau - (Ax[1] @ xd - ddr), rtol=1e-10)
+        np.testing.assert_allclose(sigma[k], np.einsum("r,rm->m", h, s_i), rtol=1e-10, atol=1e-15)
+
+
+def test_premise_mis_estimation_uses_the_controller_plant(hc_placement):
+    """ctrl_plant: the controller blends its gains with the memberships of the plant it
+    believes in (nominal masses), not the simulated plant's (heavy car)."""
+    true = HalfCar(ms=750.0, muf=40.3, mur=44.6)
+    K, S = np.asarray(hc_placement["K"]), np.asarray(hc_placement["S"])
+    X = np.zeros((2, 8))
+    X[:, 0], X[:, 4], X[:, 6] = [0.02, -0.01], [0.3, 0.1], [-0.2, 0.4]
+    for kind in ("pdc", "smc"):
+        nominal = ref.law_at(true, make_law(kind, hc_placement, ctrl_plant=HalfCar()), X)[0]
+        own = ref.law_at(true, make_law(kind, hc_placement), X)[0]
+        for k, x in enumerate(X):
+            for u, h in ((nominal[k], ref.half_car_h()), (own[k], ref.half_car_h(750.0, 40.3, 44.6))):
+                ueq = np.einsum("r,rmn,n->m", h, K, x)
+                if kind == "pdc":
+                    np.testing.assert_allclose(u, ueq, rtol=1e-10)
+                else:
+                    sig = np.einsum("r,rmn,n->m", h, S, x)
+                    rho = 1.1 * np.max(np.linalg.norm(S @ ref.arrays(true)["B1"] @ (0.5 * np.array([x[0], x[0]])),
+                                                      axis=-1))
+                    np.testing.assert_allclose(u, ueq - rho * sig / (np.linalg.norm(sig) + 1e-2), rtol=1e-9)
+        assert np.max(np.abs(nominal - own)) > 1e-3 * np.max(np.abs(own))
 
 
 def test_make_law_validation(ms_placement, hc_placement):

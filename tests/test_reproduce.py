@@ -1,28 +1,42 @@
-"""`tsfm-jax reproduce --quick` end to end, and summary.json checked against its designs.
+"""`tsfm-jax reproduce --quick` end to end, and summary.json checked against its design files.
 
 One test runs the command once and makes all the checks: a module fixture shared by
-several tests would run once per pytest-xdist worker."""
+several tests would run once per pytest-xdist worker. The references are independent of
+the package's certificate code (tests/_reference.py: Lyapunov H2 norms with SciPy, Lemma 3
+by singular values, the analysis LMI re-derived), plus relations that follow from the
+specifications (a bounded channel stays under its bound, dropping a constraint can only
+lower the optimum, the lambda sweep's lambda = -30 row is the main design)."""
 
 import json
+import shutil
 import subprocess
 import sys
 
+import _reference as ref
 import numpy as np
+import pytest
 
 from tsfm_jax.design import Design
 from tsfm_jax.plants import HalfCar, MassSpring
 
+REL = 1e-6  # the certificate's own relative H2 tolerance, and solver-level slack on bounds
 
-def test_reproduce_quick(tmp_path):
-    out = tmp_path
+
+def test_reproduce_quick(tmp_path, monkeypatch):
+    out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
                           capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     check_report_figures_and_summary(out, s)
+    check_no_item_failed(s)
     for example, plant in (("example1", MassSpring), ("example2", HalfCar)):
         check_summary_matches_the_design_it_came_from(out, s, example, plant)
+    check_example1_specifications(s["example1"])
+    check_example2_lambda_sweep_and_baselines(s["example2"])
+    check_refined_file(out, s)
     check_claims_are_decided_from_numbers(s)
+    check_no_refine(tmp_path, s, out, monkeypatch)
 
 
 def check_report_figures_and_summary(out, s):
@@ -30,6 +44,11 @@ def check_report_figures_and_summary(out, s):
     report = (out / "REPORT.md").read_text()
     for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep"):
         assert needle in report
+    # the report shows the certified gamma of the design files (4 significant digits)
+    for ex in ("example1", "example2"):
+        g = s[ex]["designs"]["ours"]["gamma"]
+        first = next(iter(g.values()))
+        assert f"{first:.4g}" in report, (ex, first)
     figs = s["figures"]
     for n in list(range(2, 9)) + list(range(10, 21)):
         assert any(f"fig{n:02d}_" in f for f in figs), n
@@ -37,27 +56,161 @@ def check_report_figures_and_summary(out, s):
         assert (out / f).stat().st_size > 5000, f
 
 
+def check_no_item_failed(s):
+    """Every item of the reproduction ran: a failure is recorded per item in `errors` (and
+    as `refined.error`) instead of stopping the run, so it must be looked for here."""
+    for ex in ("example1", "example2"):
+        assert s[ex]["errors"] == {}, s[ex]["errors"]
+        for group, runs in s[ex]["simulations"].items():
+            for name, m in runs.items():
+                assert m["status"] == "ok", (ex, group, name)
+    assert "error" not in s["refined"], s["refined"].get("error")
+
+
 def check_summary_matches_the_design_it_came_from(out, s, example, plant):
     e = s[example]
     d = Design.from_json(out / e["design_file"])
     rec = e["designs"]["ours"]
-    # the certified gamma reported is the design file's, and it is certified
+    model = plant().ts_model()
     assert rec["gamma"] == d.gamma
     assert rec["verified"] is True and d.verified is True
     assert rec["lam"] == d.lam == e["lam"]
-    # lambda is an eigenvalue of every rule's own loop, recomputed here from the file's K
-    model = plant().ts_model()
-    for j in range(model.r):
-        Acl = np.asarray(model.A[j] + model.B1[j] @ d.K[j])
-        sv = np.linalg.svd(Acl - d.lam * np.eye(model.n), compute_uv=False)
-        assert sv[-model.m] <= 1e-6 * max(sv[0], 1.0), (j, sv[-model.m:])
-    # every simulated case of the main runs finished
-    for runs in e["simulations"].values():
-        assert runs["ours"]["status"] == "ok"
+    # lambda is an eigenvalue of multiplicity m of every rule's own loop, and the surfaces
+    # are the exact ones, recomputed here from the file's K and S
+    assert ref.lemma3_holds(model, d.K, d.lam)
+    assert ref.surfaces_ok(model, d.K, d.S, d.lam)
+    for c, g in d.gamma.items():
+        # the summary's "true worst" is the worst frozen pair, recomputed with SciPy
+        pairs = ref.true_worst_h2(model, d.K, c, n_random=0)
+        assert rec["true_worst_h2sq"][c] == pytest.approx(pairs, rel=1e-6)
+        assert ref.true_worst_h2(model, d.K, c) <= g * (1 + REL)
+    for c, b in d.spec["bounds"].items():
+        assert d.gamma[c] <= b * (1 + REL)
+
+
+def check_example1_specifications(e):
+    ds = e["designs"]
+    z2 = 2.5891
+    for name in ("paper_spec", "two_channel", "two_channel_paper_spec", "pdc_h2", "ours"):
+        rec = ds[name]
+        assert rec["verified"] is True, name
+        for c, g in rec["gamma"].items():
+            assert rec["true_worst_h2sq"][c] <= g * (1 + REL), (name, c)
+    assert ds["pdc_h2"]["structured"] is False and ds["ours"]["structured"] is True
+    assert ds["ours"]["gamma"]["effort"] <= 1.0 * (1 + REL)
+    assert ds["pdc_h2"]["gamma"]["effort"] <= 1.0 * (1 + REL)
+    assert ds["two_channel"]["gamma"]["z2"] <= z2 * (1 + REL)
+    assert ds["two_channel"]["gamma"]["effort"] <= 4.0 * (1 + REL)
+    assert ds["two_channel_paper_spec"]["gamma"]["z2"] <= z2 * (1 + REL)
+    # one constraint fewer can only lower the optimum (solver slack allowed)
+    assert ds["two_channel_paper_spec"]["gamma"]["z1"] <= ds["two_channel"]["gamma"]["z1"] * (1 + 1e-4)
+    assert ds["paper_spec"]["gamma"]["z"] <= ds["ours"]["gamma"]["z"] * (1 + 1e-4)
+    # cheap control: without the effort bound the gains are huge
+    assert ds["paper_spec"]["max_abs_K"] > 100 * ds["ours"]["max_abs_K"]
+    r30 = ds["ref30"]
+    assert r30["verified"] is True
+    for c, g in r30["hinf_bound"].items():
+        assert r30["hinf_worst_checked"][c] <= g * (1 + REL), c
+    assert r30["hinf_bound"]["effort"] <= 1.0 * (1 + REL)
+
+
+def check_example2_lambda_sweep_and_baselines(e):
+    rows = e["lambda_sweep"]
+    assert [r["lam"] for r in rows] == [-5.0, -30.0]
+    for r in rows:
+        assert "error" not in r and r["verified"] is True and r["status"] == "ok", r
+    main = next(r for r in rows if r["lam"] == e["lam"])
+    # the lambda = -30 row is the main design, simulated the same way as the bump response
+    assert main["gamma"] == e["designs"]["ours"]["gamma"]
+    bump = e["simulations"]["bump"]["ours"]
+    for k in ("rms_heave", "rms_pitch", "worst_constraint_ratio"):
+        assert main[k] == pytest.approx(bump[k], rel=1e-6), k
+    other = next(r for r in rows if r["lam"] != e["lam"])
+    assert other["gamma"] != main["gamma"]
+    for name, m in e["simulations"]["bump"].items():
+        assert m["worst_constraint_ratio"] == max(m["max_stroke_ratio"], m["max_tire_load_ratio"],
+                                                  m["max_force_ratio"]), name
+    # the plain PDC H2 design is unstructured, and its certificate bounds its true norms
+    pd = e["designs"]["pdc_h2"]
+    assert pd["verified"] is True and pd["structured"] is False
+    for c, g in pd["gamma"].items():
+        assert pd["true_worst_h2sq"][c] <= g * (1 + REL)
+    r30 = e["designs"]["ref30"]
+    assert r30["verified"] is True and r30["hinf_bound"]["constraint"] <= 3.0 * (1 + REL)
+    for c, g in r30["hinf_bound"].items():
+        assert r30["hinf_worst_checked"][c] <= g * (1 + REL)
+    # the passive car has no force: the force ratio is exactly 0
+    assert e["simulations"]["bump"]["passive (u = 0)"]["max_force_ratio"] == 0.0
+    assert e["load_uniform"]["ok_cases"] == e["load_uniform"]["cases"]
+    for name, row in e["load_grid"]["summary"].items():
+        assert row["failed_cases"] == 0 and row["left_region_cases"] == 0, name
+
+
+def check_refined_file(out, s):
+    rs = s["refined"]
+    path = out / rs["file"]
+    d = Design.from_json(path)
+    raw = json.loads(path.read_text())
+    model = HalfCar().ts_model()
+    initial = Design.from_json(out / s["example2"]["design_file"])
+    assert d.lam == initial.lam
+    assert not np.allclose(d.K, initial.K)  # the gains moved
+    assert ref.lemma3_holds(model, d.K, d.lam)  # Lemma 3 holds for the refined free entries
+    assert ref.surfaces_ok(model, d.K, d.S, d.lam)
+    assert rs["verified_after"] is d.verified is True
+    assert rs["gamma_after"] == d.gamma
+    for c, g in d.gamma.items():
+        assert ref.true_worst_h2(model, d.K, c) <= g * (1 + REL), c
+        # the file's X proves its gamma (analysis LMI re-derived here)
+        assert ref.analysis_lmi_certifies(model, d.K, d.X[c], g, c), c
+    hist = raw["history"]
+    assert len(hist) == rs["steps"] and hist[0] is not None and np.isfinite(hist[0])
+    assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"]
+    assert raw["heldout"]["n"] == rs["heldout_cases"]
+    assert rs["heldout_after"] == raw["heldout"]["after"]["cost"]
+    assert rs["heldout_before"] == raw["heldout"]["before"]["cost"]
 
 
 def check_claims_are_decided_from_numbers(s):
+    """Each claim's verdict is the comparison its evidence states, on the summary's numbers."""
+    e1, e2 = s["example1"], s["example2"]
+    reg, tr, bump = e1["simulations"]["regulation"], e1["simulations"]["tracking"], e2["simulations"]["bump"]
+    expect = {
+        ("example1", "finite_time_reaching"): float(tr["ours"]["reaching_time"]) < e1["horizon_s"],
+        ("example1", "no_chattering"): reg["ours"]["chattering"] <= 1.25 * reg["ours, PDC part only"]["chattering"],
+        ("example1", "less_effort_than_30"):
+            reg["ours"]["control_energy"] < reg["[30] (reconstruction)"]["control_energy"],
+        ("example2", "finite_time_reaching"): float(bump["ours"]["reaching_time"]) < e2["horizon_s"],
+        ("example2", "better_ride_than_30"):
+            bump["ours"]["rms_heave"] < bump["[30] (reconstruction)"]["rms_heave"]
+            and bump["ours"]["rms_pitch"] < bump["[30] (reconstruction)"]["rms_pitch"],
+        ("example2", "less_effort_than_30"):
+            bump["ours"]["control_energy"] < bump["[30] (reconstruction)"]["control_energy"],
+        ("example2", "no_chattering"): bump["ours"]["chattering"] <= 1.25 * bump["ours, PDC part only"]["chattering"],
+        ("example2", "constraints_hold"): bump["ours"]["worst_constraint_ratio"] <= 1.0,
+    }
+    got = {(ex, k): c["holds"] for ex in ("example1", "example2") for k, c in s[ex]["claims"].items()}
+    assert set(got) == set(expect)
+    for key, v in expect.items():
+        assert got[key] is bool(v), key
+
+
+def check_no_refine(tmp_path, s, out, monkeypatch):
+    """`reproduce --no-refine` writes no refined.json and no refined section. The two
+    examples are replayed from the run above (a second full run would cost ~2 CPU-minutes);
+    what is tested is the command and the summary/report writing around them."""
+    from tsfm_jax.cli import main
+    from tsfm_jax.reproduce import example1, example2
+
+    out2 = tmp_path / "no_refine"
     for ex in ("example1", "example2"):
-        for name, c in s[ex]["claims"].items():
-            assert c["holds"] in (True, False), name
-            assert c["evidence"]
+        shutil.copytree(out / ex, out2 / ex)
+    (out2 / "example2" / "refined.json").unlink()
+    monkeypatch.setattr(example1, "run", lambda *a, **k: s["example1"])
+    monkeypatch.setattr(example2, "run", lambda *a, **k: s["example2"])
+    assert main(["reproduce", "--quick", "--no-refine", "--out", str(out2)]) == 0
+    s2 = json.loads((out2 / "summary.json").read_text())
+    assert "refined" not in s2
+    assert not (out2 / "example2" / "refined.json").exists()
+    assert "Refined gains" not in (out2 / "REPORT.md").read_text()
+    assert "Refined gains" in (out / "REPORT.md").read_text()
