@@ -19,13 +19,21 @@ import scipy.linalg
 
 def arrays(model) -> dict:
     """A, B1, B2, C, D of a TSModel (or a plant's ts_model()) as NumPy arrays."""
+    if isinstance(model, dict):
+        return {k: np.asarray(model[k], dtype=float) for k in ("A", "B1", "B2", "C", "D")}
     if hasattr(model, "ts_model"):
         model = model.ts_model()
     return {k: np.asarray(getattr(model, k), dtype=float) for k in ("A", "B1", "B2", "C", "D")}
 
 
 def channel(model, name: str):
-    """(B2, C, D) restricted to one channel, as NumPy arrays "r n p", "r q n", "r q m"."""
+    """(B2, C, D) restricted to one channel, as NumPy arrays "r n p", "r q n", "r q m". A plain
+    mapping of matrices has the one channel "z" (all outputs, all disturbances)."""
+    if isinstance(model, dict):
+        if name != "z":
+            raise ValueError(name)
+        a = arrays(model)
+        return a["B2"], a["C"], a["D"]
     if hasattr(model, "ts_model"):
         model = model.ts_model()
     return tuple(np.asarray(a, dtype=float) for a in model.channel(name))

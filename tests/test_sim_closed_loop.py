@@ -175,10 +175,23 @@ def test_blow_up_is_flagged_others_intact(ms_placement):
     assert np.isnan(res.to_dict()["x"][1][-1][0] or np.nan)
 
 
-def test_left_region_flag(ms_placement):
-    plant = MassSpring(X1_bound=0.15, X3_bound=1.0)
-    res = simulate(plant, make_law("pdc", ms_placement), t1=1.0, n_save=5)
-    assert bool(res.left_region) and not bool(res.in_region[0])
+def test_left_region_flag():
+    """Starting INSIDE the sector region, a case that leaves it mid-run (and comes back) is
+    flagged, one that stays inside is not, per case in one batch; in_region at every saved
+    time is |X1| <= X1_bound and |X3| <= X3_bound recomputed from the saved states."""
+    from tsfm_jax.baselines import passive_law
+
+    plant = MassSpring(X1_bound=0.15, X3_bound=0.05)
+    x0 = np.array([[0.1, 0.3, 0.0, 0.0],     # X1 overshoots 0.15 at t ~ 0.2 s, back by t ~ 2.2 s
+                   [0.0, 0.0, 0.04, 0.2],    # X3 leaves |X3| <= 0.05
+                   [0.01, 0.0, 0.0, 0.0]])    # stays inside
+    res = simulate(plant, passive_law(plant), t1=4.0, n_save=41, x0=x0)
+    x = np.asarray(res.x)
+    inside = (np.abs(x[..., 0]) <= 0.15) & (np.abs(x[..., 2]) <= 0.05)
+    np.testing.assert_array_equal(np.asarray(res.in_region), inside)
+    assert inside[:, 0].all()
+    assert not inside[0].all() and inside[0, -1] and not inside[1].all() and inside[2].all()
+    np.testing.assert_array_equal(np.asarray(res.left_region), [True, True, False])
 
 
 def test_lemma1_finite_time_reaching(ms_placement):
