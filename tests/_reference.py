@@ -117,6 +117,41 @@ def half_car_h(ms=690.0, muf=40.0, mur=45.0) -> np.ndarray:
     return np.array([np.prod([W[k][1 if s[2 * k + 1] == "1" else 0] for k in range(3)]) for s in order])
 
 
+def mass_spring_rhs(X, u, k=1.0, ka=1.0, c=0.5, fault=0.1, w_amp=0.01):
+    """Example 1, eq. (82), written out: X1' = X2, X2' = -(k + ka^2 X1^2) X1 - c X2 + u + g - w,
+    X3' = X4, X4' = (k + ka^2 X1^2) X1 + c X2 - (k + ka^2 X3^2) X3 - c X4 - w, g = 0.1 X1,
+    w = 0.01 sin(pi X1) on 0 <= X1 <= 0.1."""
+    X1, X2, X3, X4 = X
+    w = w_amp * np.sin(np.pi * X1) if 0.0 <= X1 <= 0.1 else 0.0
+    s1, s3 = k + ka**2 * X1**2, k + ka**2 * X3**2
+    return np.array([X2, -s1 * X1 - c * X2 + u[0] + fault * X1 - w, X4,
+                     s1 * X1 + c * X2 - s3 * X3 - c * X4 - w])
+
+
+def half_car_rhs(t, x, u, ms=690.0, muf=40.0, mur=45.0):
+    """Example 2, eqs. (83)-(84), written out with the bump road (height 0.1 m, length 2.5 m,
+    20 km/h, rear wheel delayed by (l1 + l2)/V) and g(x) = 0.5 (x1, x1)."""
+    I, l1, l2 = 1222.0, 1.3, 1.5
+    ksf, ksr, ktf, ktr, csf, csr = 18000.0, 22000.0, 2e5, 2e5, 1000.0, 1000.0
+    V, L, Hb = 20 / 3.6, 2.5, 0.1
+    om = 2 * np.pi * V / L
+
+    def bump(tt):
+        return 0.5 * Hb * om * np.sin(om * tt) if 0 <= tt <= L / V else 0.0
+
+    zf, zr = bump(t), bump(t - (l1 + l2) / V)
+    uf, ur = u[0] + 0.5 * x[0], u[1] + 0.5 * x[0]
+    a1, a2, a3 = 1 / ms + l1**2 / I, 1 / ms - l1 * l2 / I, 1 / ms + l2**2 / I
+    x1, x2, x3, x4, x5, x6, x7, x8 = x
+    return np.array([
+        x5 - x7, x6 - x8, x7 - zf, x8 - zr,
+        -a1 * ksf * x1 - a2 * ksr * x2 - a1 * csf * x5 - a2 * csr * x6 + a1 * csf * x7 + a2 * csr * x8 + a1 * uf + a2 * ur,
+        -a2 * ksf * x1 - a3 * ksr * x2 - a2 * csf * x5 - a3 * csr * x6 + a2 * csf * x7 + a3 * csr * x8 + a2 * uf + a3 * ur,
+        (ksf * x1 - ktf * x3 + csf * x5 - csf * x7 - uf) / muf,
+        (ksr * x2 - ktr * x4 + csr * x6 - csr * x8 - ur) / mur,
+    ])
+
+
 def law_at(plant, law, X, t: float = 0.0, via_simulate: bool = False):
     """(u "B m", sigma "B m", x_d "B n") of `law` on `plant` at states X "B n" and time t, with
     the law's internal state as a run started at (t, x) has it.

@@ -1,7 +1,9 @@
 """Ref. [30]'s reconstructed integral adaptive sliding mode law and the passive law."""
 
+import _reference as ref
 import jax.numpy as jnp
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc, passive_law
 from tsfm_jax.plants import HalfCar, MassSpring
@@ -9,10 +11,19 @@ from tsfm_jax.sim import simulate
 
 
 def test_passive_law_gives_zero_input_and_the_open_loop():
-    hc = HalfCar()
-    res = simulate(hc, passive_law(hc), t1=0.5, n_save=26)
-    assert np.all(np.asarray(res.u) == 0.0)
-    assert res.status_names() == "ok"
+    """u = 0 and the trajectory is the uncontrolled half-car over the bump, integrated here
+    by scipy's DOP853 on the NumPy equations of motion (tests/_reference.py), also for a
+    load case off the nominal masses."""
+    for hc, masses in ((HalfCar(), (690.0, 40.0, 45.0)), (HalfCar(ms=740.0, muf=39.8, mur=45.3), (740.0, 39.8, 45.3))):
+        ts = np.linspace(0.0, 1.0, 26)
+        res = simulate(hc, passive_law(hc), t1=1.0, ts=ts, rtol=1e-10, atol=1e-12, max_steps=100000)
+        assert np.all(np.asarray(res.u) == 0.0)
+        assert res.status_names() == "ok"
+        sol = solve_ivp(lambda t, x, m=masses: ref.half_car_rhs(t, x, np.zeros(2), *m), (0.0, 1.0), np.zeros(8),
+                        method="DOP853", rtol=1e-10, atol=1e-12, t_eval=ts)
+        x = np.asarray(res.x)
+        assert np.max(np.abs(x)) > 1e-2  # the bump moves the car
+        np.testing.assert_allclose(x, sol.y.T, rtol=0, atol=1e-7 * np.max(np.abs(sol.y)))
 
 
 def test_integral_smc_starts_on_the_surface_and_adapts_monotonically():

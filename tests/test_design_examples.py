@@ -1,8 +1,11 @@
-"""The paper's Example 1 (eq. (82)) and Example 2 (eqs. (83)-(84)) designs verify.
+"""The paper's Example 1 (eq. (82)) and Example 2 (eqs. (83)-(84)) designs verify, checked
+independently: squared H2 norms from SciPy Lyapunov solves over every rule pair and a
+blended grid (tests/_reference.py), Lemma 3 and the surfaces by NumPy linear algebra.
 
 The gammas are NOT the paper's (13.4741, 2.7982, 7.71): see tsfm_jax/design/algorithm.py
 for the specification each uses and why they differ."""
 
+import _reference as ref
 import numpy as np
 import pytest
 
@@ -10,38 +13,48 @@ from tsfm_jax.design import design, design_sweep
 from tsfm_jax.plants import HalfCar, MassSpring
 
 
-def _true_worst(d, c):
-    return max(d.checks["h2"][c]["worst_pair"], d.checks["h2"][c]["worst_blend"])
+def _check(d, model, lam):
+    assert d.verified and d.lam == lam
+    assert ref.lemma3_holds(model, d.K, lam) and ref.surfaces_ok(model, d.K, d.S, lam)
+    for c, g in d.gamma.items():
+        worst = ref.true_worst_h2(model, d.K, c)
+        assert worst <= g * (1 + 1e-6), (c, worst, g)
+        assert worst > 1e-2 * g, (c, worst, g)  # a bound, not a vacuous one
 
 
 def test_example1_one_channel():
+    model = MassSpring().ts_model()
     d = design(MassSpring(), -10.0, "z")
-    assert d.verified and d.checks["eig"]["ok"]
-    assert _true_worst(d, "z") <= d.gamma["z"]
-    assert max(d.checks["sliding"]["exact_residual_rel"]) < 1e-9
+    _check(d, model, -10.0)
     # D = 0 in Example 1 (no input weight): the H2 problem is a cheap-control one, so
     # the optimizer drives the n - m free poles far left; the gains are large
     assert np.abs(d.K).max() > 1e3
 
 
 def test_example1_bounded_channel():
+    model = MassSpring().ts_model()
     d = design(MassSpring(), -10.0, "z1", {"z2": 2.5891})
-    assert d.verified
-    assert d.gamma["z2"] <= 2.5891 * (1 + 1e-6)
-    assert _true_worst(d, "z1") <= d.gamma["z1"] and _true_worst(d, "z2") <= d.gamma["z2"]
+    _check(d, model, -10.0)
+    assert set(d.gamma) == {"z1", "z2"} and d.gamma["z2"] <= 2.5891 * (1 + 1e-6)
 
 
 def test_example1_lambda_trades_off():
-    ds = design_sweep(MassSpring(), [-10.0, -2.0], "z", with_sliding_lmi=False)
-    assert all(d.verified for d in ds)
-    for d in ds:
-        assert d.checks["eig"]["ok"]
+    """With the effort bounded, a faster sliding pole costs H2 performance (lambda = -10
+    forces effort into the loop): gamma_z(-10) > gamma_z(-2), measured 7.09 vs 1.18; each
+    design places its own lambda (the sweep does not return one design twice)."""
+    model = MassSpring().ts_model()
+    ds = design_sweep(MassSpring(), [-10.0, -2.0], "z", {"effort": 1.0}, with_sliding_lmi=False)
+    for d, lam in zip(ds, [-10.0, -2.0], strict=True):
+        _check(d, model, lam)
+        assert d.gamma["effort"] <= 1.0 * (1 + 1e-6)
+    assert not ref.lemma3_holds(model, ds[0].K, -2.0) and not ref.lemma3_holds(model, ds[1].K, -10.0)
+    assert ds[0].gamma["z"] > 2 * ds[1].gamma["z"]
+    # the true norms trade off too, not only the bounds
+    assert ref.true_worst_h2(model, ds[0].K, "z") > ref.true_worst_h2(model, ds[1].K, "z")
 
 
 @pytest.mark.slow
 def test_example2_ride_and_constraint():
+    model = HalfCar().ts_model()
     d = design(HalfCar(), -30.0, ["ride", "constraint"], with_sliding_lmi=False, n_random=8)
-    assert d.verified, (d.status, d.checks["lmi"])
-    assert d.checks["eig"]["ok"]
-    for c in ("ride", "constraint"):
-        assert _true_worst(d, c) <= d.gamma[c]
+    _check(d, model, -30.0)

@@ -1,6 +1,7 @@
 """Closed loop vs scipy.integrate.solve_ivp (DOP853) on an independent NumPy right-hand side
 (the nonlinear equations of docs/METHOD.md sections 8-9 and the laws written out in NumPy)."""
 
+import _reference as ref
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,51 +15,8 @@ from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
 EPS, MARGIN, ETA = 1e-2, 0.1, 0.05
 
 
-# ---- NumPy references -------------------------------------------------------------------------
-def ms_rhs(X, u):
-    k, ka, c = 1.0, 1.0, 0.5
-    X1, X2, X3, X4 = X
-    w = 0.01 * np.sin(np.pi * X1) if 0.0 <= X1 <= 0.1 else 0.0
-    s1, s3 = k + ka**2 * X1**2, k + ka**2 * X3**2
-    return np.array([X2, -s1 * X1 - c * X2 + u[0] + 0.1 * X1 - w, X4, s1 * X1 + c * X2 - s3 * X3 - c * X4 - w])
-
-
-def ms_h(X):
-    th1, th3 = X[0] ** 2, X[2] ** 2
-    w1, w3 = (1 - th1, th1), (1 - th3, th3)
-    return np.array([w1[a] * w3[b] for a, b in ((0, 0), (0, 1), (1, 0), (1, 1))])
-
-
-def hc_rhs(t, x, u, ms=690.0, muf=40.0, mur=45.0):
-    I, l1, l2 = 1222.0, 1.3, 1.5
-    ksf, ksr, ktf, ktr, csf, csr = 18000.0, 22000.0, 2e5, 2e5, 1000.0, 1000.0
-    V, L, Hb = 20 / 3.6, 2.5, 0.1
-    om = 2 * np.pi * V / L
-
-    def bump(tt):
-        return 0.5 * Hb * om * np.sin(om * tt) if 0 <= tt <= L / V else 0.0
-
-    zf, zr = bump(t), bump(t - (l1 + l2) / V)
-    uf, ur = u[0] + 0.5 * x[0], u[1] + 0.5 * x[0]
-    a1, a2, a3 = 1 / ms + l1**2 / I, 1 / ms - l1 * l2 / I, 1 / ms + l2**2 / I
-    x1, x2, x3, x4, x5, x6, x7, x8 = x
-    return np.array([
-        x5 - x7, x6 - x8, x7 - zf, x8 - zr,
-        -a1 * ksf * x1 - a2 * ksr * x2 - a1 * csf * x5 - a2 * csr * x6 + a1 * csf * x7 + a2 * csr * x8 + a1 * uf + a2 * ur,
-        -a2 * ksf * x1 - a3 * ksr * x2 - a2 * csf * x5 - a3 * csr * x6 + a2 * csf * x7 + a3 * csr * x8 + a2 * uf + a3 * ur,
-        (ksf * x1 - ktf * x3 + csf * x5 - csf * x7 - uf) / muf,
-        (ksr * x2 - ktr * x4 + csr * x6 - csr * x8 - ur) / mur,
-    ])
-
-
-def hc_h(ms=690.0, muf=40.0, mur=45.0):
-    def w(v, lo, hi):  # weight of the upper premise value 1/lo (light mass)
-        up = (1 / v - 1 / hi) / (1 / lo - 1 / hi)
-        return (1 - up, up)
-
-    W = (w(ms, 621, 759), w(muf, 39.6, 40.4), w(mur, 44.55, 45.45))
-    order = ("M1N1O1", "M1N2O1", "M2N1O1", "M2N2O1", "M2N2O2", "M2N1O2", "M1N2O2", "M1N1O2")
-    return np.array([np.prod([W[k][1 if s[2 * k + 1] == "1" else 0] for k in range(3)]) for s in order])
+# ---- NumPy references (plants: tests/_reference.py) -------------------------------------------
+ms_rhs, hc_rhs, ms_h, hc_h = ref.mass_spring_rhs, ref.half_car_rhs, ref.mass_spring_h, ref.half_car_h
 
 
 def np_law(kind, d, B1, g, A=None):
