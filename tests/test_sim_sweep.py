@@ -1,9 +1,11 @@
 """Load-case sampling, chunked sweeps that resume, sharding over two host devices."""
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -47,6 +49,112 @@ def test_interrupted_sweep_resumes(tmp_path, hc_law):
     assert again["chunks_run"] == 0 and again["chunks_loaded"] == 3
     with pytest.raises(ValueError, match="directory"):
         sweep(sample_load_cases(HalfCar(), 5, seed=1), hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
+
+
+CFG_ARGS = (0.6, 31)  # horizon, saved points of the resume tests
+
+
+def _direct(plant, law):
+    return metrics(simulate(plant, law, t1=CFG_ARGS[0], n_save=CFG_ARGS[1]), plant)
+
+
+def _assert_equals_direct(done, plant, law):
+    assert done["complete"] and done["status"].shape == (plant.ms.shape[0],)
+    direct = _direct(plant, law)
+    for k in ("rms_heave", "max_tire_load_ratio", "control_energy"):
+        # same cases, solver tolerance rtol 1e-6 (another chunk width may take other steps)
+        np.testing.assert_allclose(done["metrics"][k], np.asarray(direct[k]), rtol=1e-6, err_msg=k)
+
+
+def test_resume_ignores_leftover_temp_files(tmp_path, hc_law):
+    """An interrupted atomic write leaves `<name>.<random>.tmp` beside the chunks (and beside
+    the manifest); resuming must neither load them nor trip over them."""
+    plant = sample_load_cases(HalfCar(), 5, seed=0)
+    cfg = make_config(*CFG_ARGS[:1], n_save=CFG_ARGS[1])
+    sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False, max_chunks=1)
+    (tmp_path / "chunk_00001.npz.k3j2.tmp").write_bytes(b"PK\x03\x04 half a zip file")
+    (tmp_path / "chunk_00002.npz.x9q1.tmp").write_bytes(b"")
+    (tmp_path / "manifest.json.a1b2.tmp").write_text('{"fingerp')
+    done = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
+    assert done["chunks_loaded"] == 1 and done["chunks_run"] == 2
+    _assert_equals_direct(done, plant, hc_law)
+
+
+def test_chunks_without_or_with_a_broken_manifest_are_never_mixed_in(tmp_path, hc_law):
+    """A chunk folder whose manifest is missing (or unreadable) may hold another sweep's
+    chunks: the sweep either refuses it with a ValueError naming the directory or returns
+    exactly this sweep's numbers, never a mix."""
+    cfg = make_config(*CFG_ARGS[:1], n_save=CFG_ARGS[1])
+    mine = sample_load_cases(HalfCar(), 5, seed=0)
+    other = sample_load_cases(HalfCar(), 5, seed=1)
+    for case in ("foreign chunks", "own chunks", "broken manifest"):
+        d = tmp_path / case.replace(" ", "_")
+        sweep(mine if case != "foreign chunks" else other, hc_law, cfg, chunk=2, directory=d, progress=False,
+              max_chunks=2)
+        if case == "broken manifest":
+            (d / "manifest.json").write_text('{"fingerprint": "ab')
+        else:
+            (d / "manifest.json").unlink()
+        try:
+            done = sweep(mine, hc_law, cfg, chunk=2, directory=d, progress=False)
+        except ValueError as e:
+            assert "directory" in str(e) and str(d) in str(e), (case, e)
+            continue
+        _assert_equals_direct(done, mine, hc_law)
+
+
+def test_stale_manifest_is_refused(tmp_path, hc_law):
+    """Same directory, other inputs (another horizon; other designs): refused, and the
+    finished chunks of the first sweep are left as they were."""
+    plant = sample_load_cases(HalfCar(), 4, seed=0)
+    sweep(plant, hc_law, make_config(0.6, n_save=31), chunk=2, directory=tmp_path, progress=False, max_chunks=1)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    stamp = (tmp_path / "chunk_00000.npz").read_bytes()
+    with pytest.raises(ValueError, match="directory"):
+        sweep(plant, hc_law, make_config(0.7, n_save=31), chunk=2, directory=tmp_path, progress=False)
+    other = make_law("smc", placement_design(HalfCar().ts_model(), -12.0))
+    with pytest.raises(ValueError, match="directory"):
+        sweep(plant, other, make_config(0.6, n_save=31), chunk=2, directory=tmp_path, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "chunk_00000.npz").read_bytes() == stamp
+
+
+_KILLED_SWEEP = textwrap.dedent("""
+    import sys
+    import tsfm_jax
+    from tsfm_jax.control import make_law, placement_design
+    from tsfm_jax.plants import HalfCar
+    from tsfm_jax.sim import make_config, sample_load_cases, sweep
+    law = make_law("smc", placement_design(HalfCar().ts_model(), -10.0))
+    plant = sample_load_cases(HalfCar(), int(sys.argv[2]), seed=7)
+    sweep(plant, law, make_config(0.6, n_save=31), chunk=1, directory=sys.argv[1], progress=False)
+    print("FINISHED")
+""")
+
+
+def test_resume_after_the_process_is_killed(tmp_path, hc_law):
+    """SIGKILL (no cleanup, no finally blocks) while chunks are being written; a new run with
+    the same inputs loads what was finished, runs the rest and gives the uninterrupted
+    numbers."""
+    B = 12
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_SWEEP, str(tmp_path), str(B)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 300
+    try:
+        while len(list(tmp_path.glob("chunk_*.npz"))) < 2:
+            assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+            assert time.time() < deadline, "the sweep subprocess wrote no chunks in 300 s"
+            time.sleep(0.002)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL  # it was killed, it did not finish
+    n_done = len(list(tmp_path.glob("chunk_*.npz")))
+    assert 2 <= n_done < B
+    plant = sample_load_cases(HalfCar(), B, seed=7)
+    done = sweep(plant, hc_law, make_config(0.6, n_save=31), chunk=1, directory=tmp_path, progress=False)
+    assert done["chunks_loaded"] == n_done and done["chunks_run"] == B - n_done
+    _assert_equals_direct(done, plant, hc_law)
 
 
 @pytest.mark.slow

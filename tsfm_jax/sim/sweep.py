@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from .._io import save_npz_atomic
+from .._io import atomic_open, save_npz_atomic
 from ..plants import AbstractPlant
 from .closed_loop import batch_rollout, batch_size, law_axes, pad_cases, plant_axes
 from .config import SimConfig
@@ -127,12 +127,22 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         fp = fingerprint(plant, law, cfg, x0, np.array([chunk, B, sigma_tol]))
         man = d / "manifest.json"
         if man.exists():
-            old = json.loads(man.read_text())
+            try:
+                old = json.loads(man.read_text())
+            except json.JSONDecodeError:
+                raise ValueError(f"directory: {str(d)!r} has an unreadable manifest.json; use another "
+                                 f"directory") from None
             if old.get("fingerprint") != fp:
                 raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
                                  f"{old.get('fingerprint')} != {fp}); use another directory")
+        elif any(d.glob("chunk_*.npz")):
+            # chunks without a manifest cannot be matched to these inputs; loading them could
+            # mix another sweep's results into this one
+            raise ValueError(f"directory: {str(d)!r} holds chunk files but no manifest.json, so they "
+                             f"cannot be matched to this sweep; use another directory")
         else:
-            man.write_text(json.dumps({"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}))
+            with atomic_open(man, "w") as f:
+                json.dump({"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}, f)
     parts, run, loaded = [], 0, 0
     bar = tqdm(total=B, desc="sweep", unit="case", disable=not progress)
     for c in range(n_chunks):
