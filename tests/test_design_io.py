@@ -2,6 +2,7 @@
 
 import json
 
+import _reference as ref
 import numpy as np
 import pytest
 
@@ -84,3 +85,49 @@ def test_cli_model_file(tmp_path):
     out = tmp_path / "f.json"
     assert main(["design", str(f), "--lam", "-10", "--out", str(out)]) == 0
     assert Design.from_json(out).verified
+
+
+def test_cli_unstructured_is_the_plain_pdc_baseline(tmp_path, capsys):
+    """--unstructured: no eigenstructure (no H, L, F; lambda is not placed), certified, and
+    no worse than the structured design of the same specification (its feasible set
+    contains the structured one)."""
+    model = MassSpring().ts_model()
+    un, st = tmp_path / "un.json", tmp_path / "st.json"
+    assert main(["design", "mass-spring", "--lam", "-10", "--unstructured", "--out", str(un)]) == 0
+    assert main(["design", "mass-spring", "--lam", "-10", "--out", str(st)]) == 0
+    capsys.readouterr()
+    du, ds = Design.from_json(un), Design.from_json(st)
+    assert du.structured is False and du.H is None and du.L is None and du.F is None
+    assert du.verified and du.gamma["effort"] <= 1.0 + 1e-6
+    for c, g in du.gamma.items():
+        assert ref.true_worst_h2(model, du.K, c) <= g * (1 + 1e-6)
+    assert not ref.lemma3_holds(model, du.K, -10.0) and ref.lemma3_holds(model, ds.K, -10.0)
+    assert du.gamma["z"] <= ds.gamma["z"] * (1 + 1e-6)
+    # the surfaces are still normalized, S_j B1_j = I
+    np.testing.assert_allclose(np.einsum("rmn,rnk->rmk", du.S, ref.arrays(model)["B1"]), np.ones((4, 1, 1)),
+                               atol=1e-9)
+
+
+def test_cli_solver_scs(tmp_path, capsys):
+    """--solver scs on a small model file (SCS needs minutes on Example 1): the file records
+    the solver; a verified SCS design is a true bound (SciPy), an unverified one says so."""
+    from test_design_certify import _random_ts
+
+    from tsfm_jax import TSModel
+
+    s = _random_ts(0)
+    f = tmp_path / "model.json"
+    TSModel(**s).to_json(f)
+    out = tmp_path / "scs.json"
+    assert main(["design", str(f), "--lam", "-1", "--solver", "scs", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    d = Design.from_json(out)
+    assert d.solver == "scs" and "solver scs" in text
+    assert ref.lemma3_holds(s, d.K, -1.0, rtol=1e-6)
+    if d.verified:
+        assert ref.true_worst_h2(s, d.K, "z") <= d.gamma["z"] * (1 + 1e-6)
+    else:
+        assert "NOT VERIFIED" in text
+    # the same specification with Clarabel reaches the same optimum (to SCS's accuracy)
+    assert main(["design", str(f), "--lam", "-1", "--out", str(tmp_path / "c.json")]) == 0
+    assert d.gamma["z"] == pytest.approx(Design.from_json(tmp_path / "c.json").gamma["z"], rel=1e-3)

@@ -44,3 +44,43 @@ def test_refine_half_car_end_to_end(tmp_path):
     raw = json.loads(path.read_text())
     assert set(raw["heldout"]) >= {"before", "after"} and len(raw["history"]) == 3
     assert np.max(np.abs(np.asarray(back.S) @ np.asarray(m.B1) - np.eye(2))) < 1e-8
+
+
+def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys):
+    """The fast path through refinement (CI): `design` then `refine` (2 Adam steps through
+    the simulated tracking loop of Example 1, 2 training and 2 held-out cases) with a
+    checkpoint. The refined file is checked independently (Lemma 3 and the surfaces by NumPy,
+    squared H2 norms by SciPy, the analysis LMI re-derived on its X, the effort bound); the
+    same command again restores the finished run from the checkpoint (same gains), and a
+    run with other settings refuses that checkpoint."""
+    import _reference as ref
+
+    from tsfm_jax.plants import MassSpring
+
+    model = MassSpring().ts_model()
+    d0 = tmp_path / "design.json"
+    assert main(["design", "mass-spring", "--lam", "-10", "--out", str(d0)]) == 0
+    ck, out = tmp_path / "ck.npz", tmp_path / "refined.json"
+    argv = ["refine", "mass-spring", "--design", str(d0), "--steps", "2", "--cases", "2", "--heldout-cases", "2",
+            "--checkpoint", str(ck), "--checkpoint-every", "1", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "verified: before True, after True" in text
+    r, initial = Design.from_json(out), Design.from_json(d0)
+    raw = json.loads(out.read_text())
+    assert ck.exists()
+    assert r.lam == initial.lam and not np.allclose(r.K, initial.K)
+    assert ref.lemma3_holds(model, r.K, r.lam) and ref.surfaces_ok(model, r.K, r.S, r.lam)
+    assert r.verified and set(r.gamma) == {"z", "effort"} and r.gamma["effort"] <= 1.0
+    for c, g in r.gamma.items():
+        assert ref.true_worst_h2(model, r.K, c) <= g * (1 + 1e-6), c
+        assert ref.analysis_lmi_certifies(model, r.K, r.X[c], g, c), c
+    assert len(raw["history"]) == 2 and np.isfinite(raw["history"][0])
+    assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"] and raw["heldout"]["n"] == 2
+    out2 = tmp_path / "again.json"
+    assert main([*argv[:-1], str(out2)]) == 0
+    capsys.readouterr()
+    np.testing.assert_array_equal(Design.from_json(out2).K, r.K)
+    assert json.loads(out2.read_text())["history"] == raw["history"]
+    assert main([*argv[:-1], str(tmp_path / "other.json"), "--lr", "0.05"]) == 2
+    assert "another run" in capsys.readouterr().err

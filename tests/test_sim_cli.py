@@ -46,3 +46,41 @@ def test_simulate_missing_design(tmp_path, capsys):
 def test_sweep_wrong_design_for_model(tmp_path, design_file, capsys):
     rc = main(["sweep", "half-car", "--design", str(design_file), "--cases", "2", "--out", str(tmp_path / "w.json")])
     assert rc == 2 and "--design" in capsys.readouterr().err
+
+
+def test_sweep_two_designs_writes_metrics_and_resumes(tmp_path, capsys):
+    """`sweep` with two designs (a lambda sweep) over 3 load cases in chunks of 2: the
+    per-case metrics are those of a direct simulation of the same cases with each design;
+    run again on the same --dir it loads the chunks and writes the same numbers."""
+    from tsfm_jax.control import make_law
+    from tsfm_jax.plants import HalfCar
+    from tsfm_jax.sim import metrics, sample_load_cases, simulate
+
+    files, designs = [], []
+    for lam in (-10.0, -14.0):
+        d = placement_design(HalfCar().ts_model(), lam)
+        p = tmp_path / f"d{int(-lam)}.json"
+        p.write_text(json.dumps({k: np.asarray(v).tolist() for k, v in d.items()}))
+        files.append(p)
+        designs.append(d)
+    out, chunks = tmp_path / "sweep.json", tmp_path / "chunks"
+    argv = ["sweep", "half-car", "--design", str(files[0]), "--design", str(files[1]), "--cases", "3", "--chunk", "2",
+            "--seed", "4", "--horizon", "0.5", "--n-save", "26", "--dir", str(chunks), "--out", str(out)]
+    assert main(argv) == 0
+    first = json.loads(out.read_text())
+    assert [r["lam"] for r in first["designs"]] == [-10.0, -14.0]
+    cases = sample_load_cases(HalfCar(), 3, seed=4)
+    for r, d in zip(first["designs"], designs, strict=True):
+        assert r["status"] == ["ok"] * 3
+        m = metrics(simulate(cases, make_law("smc", d), t1=0.5, n_save=26), cases)
+        for k in ("rms_heave", "rms_pitch", "max_force_ratio"):
+            np.testing.assert_allclose(r["metrics"][k], np.asarray(m[k]), rtol=1e-6, err_msg=k)
+            assert r["summary"][k]["max"] == pytest.approx(float(np.max(m[k])), rel=1e-6)
+    assert first["designs"][0]["metrics"]["rms_heave"] != first["designs"][1]["metrics"]["rms_heave"]
+    assert sorted(p.name for p in (chunks / "design_000").glob("chunk_*.npz")) == ["chunk_00000.npz",
+                                                                                   "chunk_00001.npz"]
+    stamp = (chunks / "design_001" / "chunk_00001.npz").stat().st_mtime_ns
+    assert main(argv) == 0  # resumes: every chunk is loaded, none rewritten
+    assert (chunks / "design_001" / "chunk_00001.npz").stat().st_mtime_ns == stamp
+    assert json.loads(out.read_text())["designs"] == first["designs"]
+    capsys.readouterr()
