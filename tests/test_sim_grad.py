@@ -31,6 +31,32 @@ def cost_of(plant, law, x0):
     return jnp.mean(m["tracking_ise"] + 1e-3 * m["control_energy"])
 
 
+def test_grad_through_the_simulator_fast(setup):
+    """CI's fast path: the gradient of a short closed-loop cost (0.4 s, one case, the sliding
+    mode law with boundary layer on the nonlinear plant) w.r.t. K and w.r.t. the initial
+    state matches central finite differences."""
+    plant, d, law, _ = setup
+    cfg = make_config(0.4, n_save=9, rtol=1e-10, atol=1e-12)
+
+    def f(K, x0):
+        res = batch_rollout(plant, law.__class__(**{**law.__dict__, "K": K}), cfg, x0)
+        m = metrics(res, plant)
+        return m["tracking_ise"] + 1e-3 * m["control_energy"]
+
+    K, x0 = law.K, jnp.array([0.2, 0.0, 0.1, 0.0])
+    gK, gx = jax.jit(jax.grad(f, argnums=(0, 1)))(K, x0)
+    rng = np.random.default_rng(2)
+    vK = jnp.asarray(rng.standard_normal(K.shape)) * jnp.abs(K) * 1e-2
+    vx = jnp.asarray(rng.standard_normal(4)) * 1e-2
+    h = 1e-3
+    jf = jax.jit(f)
+    fK = (jf(K + h * vK, x0) - jf(K - h * vK, x0)) / (2 * h)
+    fx = (jf(K, x0 + h * vx) - jf(K, x0 - h * vx)) / (2 * h)
+    assert abs(float(fK)) > 1e-8 and abs(float(fx)) > 1e-8
+    np.testing.assert_allclose(float(jnp.vdot(gK, vK)), float(fK), rtol=1e-5)
+    np.testing.assert_allclose(float(jnp.vdot(gx, vx)), float(fx), rtol=1e-5)
+
+
 @pytest.mark.slow
 def test_grad_wrt_K_matches_fd(setup):
     plant, d, law, x0 = setup
