@@ -28,7 +28,7 @@ def _result(t, x, u, z, sigma, x_d=None):
 
 
 def test_generic_and_half_car_metrics_by_hand():
-    t = np.array([0.0, 0.5, 1.5, 2.0, 3.0])  # uneven steps: the trapezoid weights matter
+    t = np.array([0.5, 1.0, 2.0, 2.5, 3.5])  # uneven steps, t0 != 0: the trapezoid weights and T matter
     rng = np.random.default_rng(0)
     x, x_d = rng.normal(size=(5, 8)), rng.normal(size=(5, 8))
     u = np.array([[100.0, -50.0], [300.0, 20.0], [-2500.0, 10.0], [40.0, 1800.0], [0.0, 0.0]])
@@ -44,8 +44,8 @@ def test_generic_and_half_car_metrics_by_hand():
         "u_peak": 2500.0,
         "chattering": float(np.abs(np.diff(u, axis=0)).sum()),
         "tracking_ise": _trapz((e**2).sum(1), t),
-        # ||sigma|| < 0.01 at t = 0.5 (0.005), not at 1.5 (0.02), then at 2.0 and 3.0: from 2.0 on
-        "reaching_time": 2.0,
+        # ||sigma|| < 0.01 at t = 1.0 (0.005), not at 2.0 (0.02), then at 2.5 and 3.5: from 2.5 on
+        "reaching_time": 2.5,
         "rms_heave": np.sqrt(_trapz(z[:, 0] ** 2, t) / 3.0),
         "rms_pitch": np.sqrt(_trapz(z[:, 1] ** 2, t) / 3.0),
         "peak_heave": np.max(np.abs(z[:, 0])),

@@ -35,6 +35,27 @@ def test_sample_load_cases():
         sample_load_cases(MassSpring(), 4)
 
 
+def test_sample_load_cases_cover_the_box_independently():
+    """Uniform draws: each mass fills its own box (eq. (84)), the three are drawn
+    independently (not one draw reused), the same seed repeats, another seed does not; the
+    grid holds every vertex combination once."""
+    p = HalfCar()
+    b = sample_load_cases(p, 400, seed=0)
+    boxes = {"ms": (621.0, 759.0), "muf": (39.6, 40.4), "mur": (44.55, 45.45)}
+    U = np.stack([(np.asarray(getattr(b, k)) - lo) / (hi - lo) for k, (lo, hi) in boxes.items()], axis=1)
+    assert np.all((U >= 0) & (U <= 1))
+    assert np.all(U.min(0) < 0.02) and np.all(U.max(0) > 0.98) and np.all(np.abs(U.mean(0) - 0.5) < 0.06)
+    C = np.corrcoef(U.T)
+    assert np.max(np.abs(C - np.eye(3))) < 0.2
+    np.testing.assert_array_equal(np.asarray(sample_load_cases(p, 400, seed=0).muf), np.asarray(b.muf))
+    assert not np.array_equal(np.asarray(sample_load_cases(p, 400, seed=1).ms), np.asarray(b.ms))
+    g = sample_load_cases(p, 27, mode="grid")
+    pts = {tuple(np.round([float(np.asarray(getattr(g, k))[i]) for k in boxes], 6)) for i in range(27)}
+    want = {tuple(np.round(v, 6)) for v in np.stack(np.meshgrid(*[np.linspace(lo, hi, 3) for lo, hi in boxes.values()],
+                                                                indexing="ij"), -1).reshape(-1, 3)}
+    assert pts == want
+
+
 def test_interrupted_sweep_resumes(tmp_path, hc_law):
     plant = sample_load_cases(HalfCar(), 5, seed=0)
     cfg = make_config(0.6, n_save=31)
