@@ -160,7 +160,7 @@ def law_at(plant, law, X, t: float = 0.0, via_simulate: bool = False):
     via_simulate=True reads the first saved point of the public `simulate` instead (the two
     are compared in test_control_laws)."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
-    if via_simulate:
+    if via_simulate or not hasattr(law, "bind"):  # the public path, if the binding API changes
         from tsfm_jax.sim import simulate
 
         res = simulate(plant, law, t0=t, t1=t + 1e-6, ts=[t], x0=X)
