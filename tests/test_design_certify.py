@@ -9,12 +9,14 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from tsfm_jax.design import (
     DesignError,
+    SolverOutcome,
     as_system,
     certify_design,
     certify_gains,
     closed_loop_statespace,
     design,
     membership_grid,
+    solver,
 )
 from tsfm_jax.plants import MassSpring
 
@@ -58,6 +60,16 @@ def _true_worst(s, K, channel="z"):
     return worst
 
 
+def _block33(sys, i, K, G, X, g, channel):
+    """eq. (33) for pair (i, j) built by hand with Y_j := K_j G_j (the gains the law uses)."""
+    B2c, Cc, Dc = sys.channel(channel)
+    n, q = sys.n, Cc.shape[1]
+    T21 = sys.A[i] @ G + sys.B1[i] @ K @ G + X + G
+    T31 = Cc[i] @ G + Dc[i] @ K @ G
+    return np.block([[-(G + G.T), T21.T, T31.T], [T21, -2 * X, np.zeros((n, q))],
+                     [T31, np.zeros((q, n)), -g * np.eye(q)]])
+
+
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), lam=st.sampled_from([-0.5, -1.0, -3.0]))
 def test_verified_gamma_bounds_true_h2(seed, lam):
@@ -70,19 +82,18 @@ def test_verified_gamma_bounds_true_h2(seed, lam):
         assert _true_worst(s, d.K) <= d.gamma["z"] * (1 + 1e-6)
         # a gamma below the true worst is never verified
         sys = as_system(s)
-        worst = d.checks["h2"]["z"]["worst_pair"]
+        worst = _true_worst(s, d.K)
         Z = {"z": np.full((1, 1), 0.5)}  # any Z: the H2 check alone must refuse
-        ok, checks = certify_design(sys, "dilated", d.K, d.G, d.Y, d.X, Z, {"z": 0.9 * worst}, lam,
-                                    n_random=8)
-        assert not checks["h2"]["z"]["ok"]
-        assert not ok
+        c = certify_design(sys, "dilated", d.K, d.G, d.X, Z, {"z": 0.9 * worst}, lam, d.certificate.solver,
+                           n_random=8)
+        assert not c.verified and any("above gamma" in r for r in c.reasons)
 
 
 @pytest.mark.parametrize("seed", [1, 3, 4])
 def test_random_designs_verify_and_bound(seed):
     s = _random_ts(seed)
     d = design(s, -1.0, with_sliding_lmi=False, n_random=8)
-    assert d.verified, (d.status, d.checks["lmi"], d.checks["h2"]["z"]["worst_pair"])
+    assert d.verified, d.reasons
     assert _true_worst(s, d.K) <= d.gamma["z"] * (1 + 1e-6)
 
 
@@ -90,22 +101,123 @@ def test_pair_h2_matches_impulse_response():
     d = design(MassSpring(), -10.0, "z", with_sliding_lmi=False)
     ss = closed_loop_statespace(MassSpring(), d.K, "z", 1, 2)
     assert _h2sq_impulse(ss) == pytest.approx(_h2sq_control(ss), rel=1e-3)
-    assert d.checks["h2"]["z"]["pair_h2sq"][1][2] == pytest.approx(_h2sq_control(ss), rel=1e-8)
+    assert d.certificate.channels["z"].pair[1][2] == pytest.approx(_h2sq_control(ss), rel=1e-8)
     assert _true_worst(MassSpring().ts_model(), d.K) <= d.gamma["z"]
 
 
+# ---- one test per certificate clause, each broken on purpose -------------------------------
+@pytest.fixture(scope="module")
+def bounded():
+    """Example 1 with the effort channel bounded: a verified structured design."""
+    model = MassSpring().ts_model()
+    d = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}, n_random=8)
+    assert d.verified, d.reasons
+    return model, as_system(model), d
+
+
+def _recertify(sys, d, *, K=None, G=None, gamma=None, bounds=None, outcome=None):
+    c = d.certificate
+    return certify_design(sys, "dilated", d.K if K is None else K, d.G if G is None else G, c.X, c.Z,
+                          {k: ch.solver_gamma for k, ch in c.channels.items()} if gamma is None else gamma,
+                          d.lam, c.solver if outcome is None else outcome,
+                          bounds=d.spec.bounds if bounds is None else bounds, n_random=8)
+
+
+def test_unbroken_certificate_verifies_and_checks_the_law_gains(bounded):
+    model, sys, d = bounded
+    c = _recertify(sys, d)
+    assert c.verified and c.reasons == []
+    # eq. (33) by hand with Y_j := K_j G_j: negative definite for every ordered pair
+    for ch in ("z", "effort"):
+        g = d.certificate.channels[ch].solver_gamma
+        for i in range(sys.r):
+            for j in range(sys.r):
+                blk = _block33(sys, i, d.K[j], d.G[j], d.X[ch], g, ch)
+                D = np.diag(1 / np.sqrt(np.abs(np.diag(blk))))
+                assert np.linalg.eigvalsh(D @ blk @ D).max() < 0
+    # the reported gamma is what the LMIs prove: gamma * max(trace Z, 1)
+    for ch in ("z", "effort"):
+        cc = d.certificate.channels[ch]
+        assert d.gamma[ch] == pytest.approx(cc.solver_gamma * max(np.trace(cc.Z), 1.0), rel=1e-12)
+
+
+def test_clause_indefinite_lmi_block(bounded):
+    model, sys, d = bounded
+    G = d.G.copy()
+    G[2] = -G[2]  # -(G_2 + G_2') becomes positive definite: eq. (33) cannot be < 0
+    blk = _block33(sys, 0, d.K[2], G[2], d.X["z"], d.gamma["z"], "z")
+    assert np.linalg.eigvalsh(blk).max() > 0  # hand check: the block is indefinite
+    c = _recertify(sys, d, G=G)
+    assert not c.verified
+    assert any("LMI block is not definite" in r for r in c.reasons), c.reasons
+
+
+def test_clause_pair_h2_above_gamma(bounded):
+    model, sys, d = bounded
+    pairs = closed_loop_statespace(model, d.K, "z")
+    true = np.array([[_h2sq_control(pairs[i][j]) for j in range(sys.r)] for i in range(sys.r)])
+    i, j = np.unravel_index(np.argmax(true), true.shape)
+    gamma = {"z": 0.999 * true.max(), "effort": d.certificate.channels["effort"].solver_gamma}
+    c = _recertify(sys, d, gamma=gamma)
+    assert not c.verified
+    assert any(f"channel z: pair loop ({i}, {j})" in r for r in c.reasons), c.reasons
+
+
+def test_clause_lam_multiplicity_reduced(bounded):
+    model, sys, d = bounded
+    K = d.K.copy()
+    K[1] = K[1] * (1 + 1e-3)  # rule 1's own loop loses its eigenvalue at lam
+    ev = np.linalg.eigvals(sys.A[1] + sys.B1[1] @ K[1])
+    assert np.min(np.abs(ev - d.lam)) > 1e-6  # hand check: lam is no longer an eigenvalue
+    c = _recertify(sys, d, K=K)
+    assert not c.verified
+    assert any(r.startswith("Lemma 3: rule 1:") for r in c.reasons), c.reasons
+    assert not any(r.startswith("Lemma 3: rule 0:") for r in c.reasons)
+
+
+def test_clause_bound_exceeded(bounded):
+    model, sys, d = bounded
+    c = _recertify(sys, d, bounds={"effort": 0.5 * d.gamma["effort"]})
+    assert not c.verified
+    assert any(r.startswith("channel effort: gamma") and "above its bound" in r for r in c.reasons), c.reasons
+    assert not c.channels["effort"].within_bound and c.channels["z"].within_bound
+
+
+def test_clause_solver_status_without_solution(bounded):
+    model, sys, d = bounded
+    c = _recertify(sys, d, outcome=SolverOutcome(solver="clarabel", status="infeasible"))
+    assert not c.verified
+    assert c.reasons == ["solver: status 'infeasible' carries no solution"]
+    # and the solver module raises instead of returning a point without a solution
+    import cvxpy as cp
+
+    x = cp.Variable()
+    with pytest.raises(DesignError, match="^infeasible: toy") as e:
+        solver.run(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "clarabel", "toy", [x])
+    assert e.value.status in cp.settings.INF_OR_UNB
+
+
+def test_verified_is_derived_not_stored(bounded):
+    _, _, d = bounded
+    with pytest.raises(AttributeError):
+        d.verified = False
+    with pytest.raises(AttributeError):
+        d.certificate.verified = False
+
+
+# ---- fixed gains (the analysis LMI: refinement's re-certification) ---------------------------
 def test_certify_gains_on_design_gains():
     # a random system with D'D > 0 (Example 1 has D = 0: its design gains are ~1e6, see
     # test_design_examples, and an analysis LMI on them is ill-conditioned)
     model = _random_ts(4)
     d = design(model, -1.0, with_sliding_lmi=False)
-    gamma, verified, checks = certify_gains(model, d.K, lam=-1.0)
-    assert verified, checks
-    worst = d.checks["h2"]["z"]["worst_pair"]
+    c = certify_gains(model, d.K, lam=-1.0)
+    assert c.verified, c.reasons
+    worst = _true_worst(model, d.K)
     # both are valid bounds on the same true norm; neither form dominates the other
-    assert worst <= gamma["z"] * (1 + 1e-6)
-    assert 0.2 * d.gamma["z"] <= gamma["z"] <= 5 * d.gamma["z"]
-    assert checks["eig"]["ok"]
+    assert worst <= c.gamma["z"] * (1 + 1e-6)
+    assert 0.2 * d.gamma["z"] <= c.gamma["z"] <= 5 * d.gamma["z"]
+    assert c.lemma3_ok
 
 
 def test_certify_gains_rejects_destabilizing_gains():
@@ -118,32 +230,40 @@ def test_certify_gains_rejects_destabilizing_gains():
 def test_gains_that_are_not_lam_structured_fail_lemma3():
     model = _random_ts(4)
     d = design(model, -1.0, with_sliding_lmi=False)
-    _, verified, checks = certify_gains(model, d.K, lam=-4.0)
-    assert not verified and not checks["eig"]["ok"]
+    c = certify_gains(model, d.K, lam=-4.0)
+    assert not c.verified and not c.lemma3_ok
+    assert all(r.startswith("Lemma 3: rule") for r in c.reasons)
+
+
+def test_certify_gains_bound_clause():
+    model = MassSpring().ts_model()
+    K = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}).K
+    c = certify_gains(model, K, ("z",), bounds={"effort": 1e-3})
+    assert not c.verified and any("channel effort" in r and "above its bound" in r for r in c.reasons)
 
 
 def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypatch):
     """A fixed-gain minimizer that fails its own LMI margins is re-solved at
     gamma (1 + BACKOFF) as a feasibility problem, and that larger gamma is what is certified."""
-    from tsfm_jax.design import certify as cert, design
-    from tsfm_jax.plants import MassSpring
+    from tsfm_jax.design import certify as cert
 
     model = MassSpring().ts_model()
     K = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}).K
-    g0, ok0, _ = cert.certify_gains(model, K, ("z",))
-    assert ok0
-    real = cert.certify_analysis
+    c0 = cert.certify_gains(model, K, ("z",))
+    assert c0.verified
+    real = cert.analysis_margins
     calls = {"n": 0}
 
     def first_fails(*a, **kw):
         out = real(*a, **kw)
         calls["n"] += 1
         if calls["n"] == 1:  # the per-channel check right after the minimization
-            out = {c: {**v, "ok": False} for c, v in out.items()}
+            out = {c: (-1.0, *v[1:]) for c, v in out.items()}
         return out
 
-    monkeypatch.setattr(cert, "certify_analysis", first_fails)
-    g1, ok1, checks = cert.certify_gains(model, K, ("z",))
-    assert "backoff" in checks["status"]["z"]
-    assert g1["z"] == pytest.approx(g0["z"] * (1 + cert.BACKOFF), rel=1e-9)
-    assert ok1 and checks["lmi"]["z"]["main_margin"] > 0
+    monkeypatch.setattr(cert, "analysis_margins", first_fails)
+    c1 = cert.certify_gains(model, K, ("z",))
+    assert "backoff" in c1.solver.note
+    g0, g1 = c0.channels["z"].solver_gamma, c1.channels["z"].solver_gamma
+    assert g1 == pytest.approx(g0 * (1 + cert.BACKOFF), rel=1e-9)
+    assert c1.verified and c1.channels["z"].lmi_margin > 0

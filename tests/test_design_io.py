@@ -1,6 +1,7 @@
 """Design JSON round trip and the `design` subcommand."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,12 +16,16 @@ def ms_design():
     return design(MassSpring(), -10.0, "z")
 
 
+DATA = Path(__file__).parent / "data"
+
+
 def test_json_round_trip(ms_design, tmp_path):
     d = ms_design
     p = tmp_path / "d.json"
     d.to_json(p)
-    raw = json.loads(p.read_text())  # strict JSON (no NaN/Infinity tokens)
-    for key in ("lam", "K", "S", "gamma", "verified", "checks", "solver", "seconds"):
+    raw = json.loads(p.read_text(), parse_constant=_refuse)  # strict JSON (no NaN/Infinity tokens)
+    assert raw["format"] == 2
+    for key in ("spec", "gains", "certificate", "seconds", "lam", "K", "S", "gamma", "verified"):
         assert key in raw
     assert np.asarray(raw["K"]).shape == (4, 1, 4) and np.asarray(raw["S"]).shape == (4, 1, 4)
     assert raw["gamma"] == {"z": d.gamma["z"]}
@@ -29,7 +34,38 @@ def test_json_round_trip(ms_design, tmp_path):
         np.testing.assert_array_equal(getattr(e, name), getattr(d, name))
     np.testing.assert_array_equal(e.X["z"], d.X["z"])
     assert e.gamma == d.gamma and e.lam == d.lam and e.verified == d.verified
-    assert e.checks == json.loads(json.dumps(raw["checks"]))
+    assert e.reasons == d.reasons and e.spec == d.spec
+    np.testing.assert_array_equal(e.certificate.channels["z"].pair, d.certificate.channels["z"].pair)
+    # the reloaded certificate derives its verdict from the reloaded numbers: a file whose
+    # numbers were edited to break a clause no longer loads as verified
+    raw["certificate"]["channels"]["z"]["lmi_margin"] = -1e-3
+    raw["verified"] = True  # the flat flag is written for old readers, never read back
+    p.write_text(json.dumps(raw))
+    bad = Design.from_json(p)
+    assert not bad.verified and any("LMI block is not definite" in r for r in bad.reasons)
+
+
+def _refuse(token):
+    raise ValueError(f"non-strict JSON token {token}")
+
+
+@pytest.mark.parametrize("name", ["design_v1_mass_spring_cheap", "design_v1_mass_spring", "design_v1_pdc_h2",
+                                  "design_v1_refined", "design_v1_uncertified"])
+def test_format1_files_still_load(name):
+    """design.json files written by the format-1 writer (tests/data, kept from that version)."""
+    raw = json.loads((DATA / f"{name}.json").read_text())
+    d = Design.from_json(DATA / f"{name}.json")
+    np.testing.assert_array_equal(d.K, np.asarray(raw["K"]))
+    np.testing.assert_array_equal(d.S, np.asarray(raw["S"]))
+    assert d.lam == raw["lam"] and d.verified == raw["verified"]
+    if raw["verified"]:
+        # format 1 kept the LMI-proved gamma in checks; format 2 reports it as gamma
+        for c, v in raw["checks"]["lmi"].items():
+            assert d.gamma[c] == v["lmi_gamma"] >= raw["gamma"][c]
+        assert d.reasons == []
+    else:
+        assert d.reasons and d.reasons[0].startswith("not certified")
+    assert d.spec.bounds == {k: float(v) for k, v in (raw["spec"].get("bounds") or {}).items()}
 
 
 def test_design_fields(ms_design):

@@ -32,3 +32,38 @@ def save_npz_atomic(path, arrays: dict) -> None:
 
     with atomic_open(path, "wb") as f:
         np.savez(f, **arrays)
+
+
+def jsonable(x):
+    """`x` with NumPy / JAX arrays and scalars as lists and Python numbers, and the
+    non-finite floats as the strings "inf", "-inf", "nan" (strict JSON has no such numbers;
+    `float()` and `np.asarray(..., dtype=float)` read the strings back). The one encoding of
+    non-finite numbers in every file tsfm_jax writes."""
+    import numpy as np
+
+    if hasattr(x, "__array__") and not isinstance(x, (str, bytes)) and not np.isscalar(x):
+        x = np.asarray(x)
+        return jsonable(x.tolist()) if x.ndim else jsonable(x.item())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return str(x)
+    return x
+
+
+def write_json(path, data, indent: int | None = 1) -> None:
+    """`jsonable(data)` as strict JSON to `path`, atomically."""
+    import json
+
+    with atomic_open(path, "w") as f:
+        json.dump(jsonable(data), f, indent=indent, allow_nan=False)
+
+
+def write_text(path, text: str) -> None:
+    """`text` to `path`, atomically."""
+    with atomic_open(path, "w") as f:
+        f.write(text)

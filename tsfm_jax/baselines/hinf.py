@@ -12,9 +12,12 @@ common Lyapunov matrix (X > 0, Y_j = K_j X) and Tanaka's relaxation
 
 which certifies ||T_wz||_inf < g for every membership. Channels: minimize g on the
 objective channel, with other channels' H-infinity gains bounded. NumPy + cvxpy only.
-The returned g is re-checked a posteriori with a Hamiltonian bisection on the blended loop
-at every rule vertex and at random memberships (the relaxation certifies blends, not cross
-pairs).
+The returned point goes through the design layer's one certify path
+(`tsfm_jax.design.certificate`, norm "hinf"): the margins of every relaxed block, on the
+unscaled point with Y_j := K_j X (the gains the law uses), and the H-infinity norm
+(Hamiltonian bisection) and spectral abscissa of the blended loop on the membership grid
+(rule vertices, pairwise midpoints, centroid, random memberships; the relaxation certifies
+blends, not cross pairs).
 """
 
 from __future__ import annotations
@@ -25,25 +28,74 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from ..design._errors import DesignError
-from ..design._system import as_system, check_channels
-from ..design.certify import blended_loop, membership_grid
-from ..design.scaling import compute_scaling
+from ..design import (
+    Certificate,
+    DesignError,
+    as_system,
+    certificate,
+    check_channels,
+    compute_scaling,
+    definiteness_margin,
+    solver as _solver,
+    solver_name,
+)
 
 
 @dataclasses.dataclass(frozen=True)
 class HinfDesign:
-    """K (r,m,n) PDC gains; g: channel -> certified H-infinity bound (NOT squared);
-    `worst`: channel -> the largest H-infinity norm, checked a posteriori, of the blended
-    closed loop at every rule vertex and at random memberships (infinite if one is not
-    Hurwitz); `verified` only if every worst <= g (1e-6 relative)."""
+    """K (r,m,n) PDC gains; X "n n": the common Lyapunov matrix (unscaled); certificate:
+    the a-posteriori checks (norm "hinf": LMI margins, blended-grid H-infinity norms and
+    abscissae; `verified` derived from it).
+
+    g: channel -> the H-infinity level (NOT squared); worst: channel -> the largest
+    H-infinity norm of the blended loops checked (infinite if one is not Hurwitz)."""
 
     K: np.ndarray
-    g: dict[str, float]
-    worst: dict[str, float]
-    verified: bool
-    status: str
+    X: np.ndarray
+    certificate: Certificate
     seconds: float
+
+    @property
+    def g(self) -> dict[str, float]:
+        return self.certificate.gamma
+
+    @property
+    def worst(self) -> dict[str, float]:
+        return {c: ch.worst_blend for c, ch in self.certificate.channels.items()}
+
+    @property
+    def verified(self) -> bool:
+        return self.certificate.verified
+
+    @property
+    def reasons(self) -> list[str]:
+        return self.certificate.reasons
+
+    @property
+    def status(self) -> str:
+        return self.certificate.solver.status
+
+
+def brl_block(Ai, B1i, B2i, Ci, Di, Kj, X, g) -> np.ndarray:
+    """Phi_ij of the module docstring with Y_j = K_j X, as a symmetric NumPy matrix (< 0)."""
+    AX = (Ai + B1i @ Kj) @ X
+    CX = (Ci + Di @ Kj) @ X
+    p, q = B2i.shape[1], Ci.shape[0]
+    return np.block([[AX + AX.T, B2i, CX.T], [B2i.T, -g * np.eye(p), np.zeros((p, q))],
+                     [CX, np.zeros((q, p)), -g * np.eye(q)]])
+
+
+def brl_margin(sys, K, X, channel: str, g: float) -> float:
+    """Smallest definiteness margin of -(Phi_ii) and -(Phi_ij + Phi_ji), i < j (as solved)."""
+    B2, C, D = sys.channel(channel)
+    out = np.inf
+    for i in range(sys.r):
+        for j in range(i, sys.r):
+            M = brl_block(sys.A[i], sys.B1[i], B2[i], C[i], D[i], K[j], X, g)
+            if i != j:
+                M = M + brl_block(sys.A[j], sys.B1[j], B2[j], C[j], D[j], K[i], X, g)
+            out = min(out, definiteness_margin(-M))
+    return float(out)
 
 
 def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> float:
@@ -89,8 +141,7 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
         raise ValueError(f"pole_radius: must be finite and > 0, got {pole_radius}")
     sys = as_system(model)
     channels, bounds = check_channels(sys, (objective,), bounds or {})
-    if solver not in ("clarabel", "scs"):
-        raise ValueError(f"solver: expected 'clarabel' or 'scs', got {solver!r}")
+    solver = solver_name(solver)
     sc = compute_scaling(sys, scaling)
     s = sc.apply(sys)
     r, n, m = s.r, s.n, s.m
@@ -135,30 +186,21 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
                 cons.append(0.5 * (M + M.T) << -1e-7 * np.eye(2 * n))
     spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
     prob = cp.Problem(cp.Minimize(g[objective]), cons)
-    try:
-        prob.solve(solver=cp.CLARABEL if solver == "clarabel" else cp.SCS)
-    except cp.SolverError as e:
-        raise DesignError(f"H-infinity PDC design: solver {solver} failed: {e}", "solver_error", spec) from None
-    if prob.status not in cp.settings.SOLUTION_PRESENT:
-        raise DesignError(f"H-infinity PDC design {prob.status}: {spec}", prob.status, spec)
-    Xv = X.value
-    Ks = np.stack([Yj.value @ np.linalg.inv(Xv) for Yj in Y])
+    outcome = _solver.run(prob, solver, f"H-infinity PDC design, {spec}", [X, *Y, *g.values()])
+    Xs = X.value
+    Ks = np.stack([Yj.value @ np.linalg.inv(Xs) for Yj in Y])
     K = Ks * sc.tu[None, :, None] / sc.t[None, None, :]
+    Xu = Xs * sc.t[:, None] * sc.t[None, :]
     gv = {k: float(v.value) for k, v in g.items()}
     gv.update({k: float(v) for k, v in bounds.items() if k not in gv})
-    # Tanaka's relaxation certifies the blended loop sum_ij h_i h_j (.)_ij, not each cross
-    # pair, so the check is on blended loops: the design layer's membership grid (rule
-    # vertices, pairwise midpoints, centroid, n_check random memberships).
-    grid = membership_grid(r, n_check)
-    worst = {name: max(hinf_norm(*blended_loop(sys, K, h, name)) for h in grid) for name in names}
-    ok = all(worst[name] <= gv[name] * (1 + 1e-6) for name in names)
-    if not all(np.isfinite(w) for w in worst.values()):
+    margins = {name: (brl_margin(sys, K, Xu, name, gv[name]), None, None) for name in names}
+    cert = certificate(sys, K, {name: gv[name] for name in names}, margins, outcome, bounds=bounds,
+                       X={name: Xu for name in names}, pairs=False, norm="hinf", norm_fn=hinf_norm,
+                       n_random=n_check)
+    if not all(np.isfinite(ch.worst_blend) for ch in cert.channels.values()):
         # an inaccurate solver point whose gains do not even stabilize: report it as what
         # it is (an LMI at the feasibility boundary), not as a design
         raise DesignError(f"infeasible (numerically): H-infinity PDC design, {spec}; solver status "
-                          f"{prob.status!r} and the returned gains leave a blended loop unstable",
-                          prob.status, spec)
-    return HinfDesign(K=K, g=gv, worst=worst, verified=bool(ok), status=prob.status,
-                      seconds=time.perf_counter() - t0)
-
-
+                          f"{outcome.status!r} and the returned gains leave a blended loop unstable",
+                          outcome.status, spec)
+    return HinfDesign(K=K, X=Xu, certificate=cert, seconds=time.perf_counter() - t0)

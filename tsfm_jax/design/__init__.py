@@ -1,23 +1,57 @@
 """The offline design layer (NumPy + cvxpy): H2 LMIs with generalized partial eigenstructure
-assignment (Lemma 2, Lemma 3, eqs. (33)-(59)) and a-posteriori certificates."""
+assignment (Lemma 2, Lemma 3, eqs. (33)-(59)) and a-posteriori certificates.
 
+A `Design` holds a `Specification`, the `Gains` and a `Certificate` whose `verified` is
+derived from the checked numbers; `certify_design`, `certify_gains` and `certificate` are
+the one certify path (design, refinement, baselines); solver.py is the one solver module."""
+
+from ._certificate import (
+    H2_RTOL as H2_RTOL,
+    LAM_RTOL as LAM_RTOL,
+    Certificate as Certificate,
+    ChannelCertificate as ChannelCertificate,
+    RuleLemma3 as RuleLemma3,
+    SurfaceCheck as SurfaceCheck,
+)
 from ._errors import DesignError as DesignError
+from ._gains import Gains as Gains
 from ._result import Design as Design, FailedDesign as FailedDesign
-from ._system import System as System, as_system as as_system
+from ._specification import Specification as Specification
+from ._system import System as System, as_system as as_system, check_channels as check_channels
 from .algorithm import design as design, design_sweep as design_sweep, pdc_h2 as pdc_h2
 from .certify import (
+    blended_loop as blended_loop,
+    certificate as certificate,
     certify_design as certify_design,
     certify_gains as certify_gains,
     h2_squared as h2_squared,
+    lam_residuals as lam_residuals,
     membership_grid as membership_grid,
+    pair_abscissa as pair_abscissa,
 )
 from .eigenstructure import (
     gains as gains,
+    gains_from_free as gains_from_free,
+    gains_from_slack as gains_from_slack,
     lam_multiplicity as lam_multiplicity,
     null_basis as null_basis,
     structured_gy as structured_gy,
+    structured_slack as structured_slack,
 )
 from .h2 import DesignProblem as DesignProblem
 from .interop import closed_loop_statespace as closed_loop_statespace
+from .lmi import definiteness_margin as definiteness_margin
 from .scaling import Scaling as Scaling, compute_scaling as compute_scaling
-from .sliding import sliding_exact as sliding_exact, sliding_lmi as sliding_lmi
+from .sliding import (
+    sliding_exact as sliding_exact,
+    sliding_lmi as sliding_lmi,
+    surface_residual as surface_residual,
+    surfaces_from_gains as surfaces_from_gains,
+)
+from .solver import (
+    SOLVER_OPTIONS as SOLVER_OPTIONS,
+    SOLVERS as SOLVERS,
+    SolverOutcome as SolverOutcome,
+    register_solver as register_solver,
+    solver_name as solver_name,
+)

@@ -18,13 +18,17 @@ import time
 
 import numpy as np
 
+from ._certificate import SurfaceCheck
 from ._errors import DesignError
+from ._gains import Gains
 from ._result import Design, FailedDesign
+from ._specification import Specification
 from ._system import as_system, check_channels, check_lam
 from .certify import certify_design
-from .eigenstructure import gains, null_basis
-from .h2 import EPS, DesignProblem, solver_name
-from .sliding import sliding_exact, sliding_lmi
+from .eigenstructure import gains_from_slack, null_basis
+from .h2 import EPS, DesignProblem
+from .sliding import sliding_lmi, surfaces_from_gains
+from .solver import solver_name
 
 
 def _ts(model):
@@ -83,8 +87,8 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     solver returns no point (message "infeasible: <specification> ..." etc.). A point
     with status optimal_inaccurate is returned with that status; it is `verified` only if
     every a-posteriori check holds on its numbers (the certificate is the check of the
-    returned point, not the solver's own accuracy claim; `checks["solver_status_ok"]`
-    records the latter).
+    returned point, not the solver's own accuracy claim; `certificate.solver.optimal`
+    records the latter). `Design.reasons` names every failed check.
     """
     t0 = time.perf_counter()
     sys = as_system(_ts(model))
@@ -105,8 +109,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     G, Y = sc.unscale_gy(out["G"], out["Y"])
     X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
     Z = out["Z"]
-    gamma = out["gamma"]
-    K = gains(G, Y)
+    K = gains_from_slack(G, Y)
     m = sys.m
     if structured:
         M, N = null_basis(sys.A, sys.B1, lam)
@@ -115,45 +118,35 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     else:
         M = N = H = L = F = None
     tc = time.perf_counter()
-    S, res = sliding_exact(sys.A, sys.B1, K, lam)
+    S, res = surfaces_from_gains(sys.A, sys.B1, K, lam)
+    S_lmi, res_lmi, st_lmi = None, None, ()
     if with_sliding_lmi:
-        S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=solver)
-    else:
-        S_lmi, res_lmi, st_lmi = None, None, []
-    ok, checks = certify_design(sys, problem.form, K, G, Y, X, Z, gamma, lam, structured=structured,
-                                relaxed=problem.relaxed, n_random=n_random)
-    status_ok = out["status"] == "optimal"
-    checks["solver_status_ok"] = status_ok
+        try:
+            S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=solver)
+        except DesignError as e:  # eq. (58) is a comparison with the paper, not a clause
+            st_lmi = (f"no surface: {e}",)
     scale = [float(np.linalg.norm(sys.A[j] + sys.B1[j] @ K[j] - lam * np.eye(sys.n), 2)
                    * np.linalg.norm(S[j], 2)) for j in range(sys.r)]
-    checks["sliding"] = {
-        "exact_residual": res.tolist(),
-        "exact_residual_rel": [float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)],
-        "lmi_residual": None if res_lmi is None else res_lmi.tolist(),
-        "lmi_status": st_lmi,
-        "note": "residual ||S_j (A_j + B1_j K_j - lam I)||_2 (rel: / (||A_cl - lam I|| ||S_j||)); "
-                "S_j B1_j = I for both",
-    }
-    if structured:
-        checks["lemma3_scope"] = "each rule's own loop A_j + B1_j K_j; not cross pairs, not the blend"
-    verified = bool(ok)
-    checks["verified"] = verified
+    surfaces = SurfaceCheck(
+        exact_residual=tuple(float(v) for v in res),
+        exact_residual_rel=tuple(float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)),
+        lmi_residual=None if res_lmi is None else tuple(float(v) for v in res_lmi), lmi_status=tuple(st_lmi))
+    bound_values = {c: float(problem.bound_params[c].value) for c in problem.bounds}
+    cert = certify_design(sys, problem.form, K, G, X, Z, out["gamma"], lam, out["outcome"],
+                          structured=structured, relaxed=problem.relaxed, bounds=bound_values,
+                          n_random=n_random, surfaces=surfaces)
     tcert = time.perf_counter() - tc
     comp = out["seconds"]["compile"]
     seconds = {"build": build, "compile": comp, "solve": out["seconds"]["solve"],
                "solve_wall": out["seconds"]["wall"], "certify": tcert,
                "total": time.perf_counter() - t0, "recompiled": bool(out["seconds"]["first_solve"])}
-    spec = {
-        "text": problem.spec_text(lam), "objective": list(channels),
-        "bounds": {c: float(problem.bound_params[c].value) for c in problem.bounds},
-        "form": problem.form, "relaxed": problem.relaxed, "structured": bool(structured),
-        "scaling": sc.to_dict(), "eps": problem.eps, "n_psd": problem.n_psd,
-        "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership",
-        "iterations": out["iterations"],
-    }
-    return Design(lam=lam, K=K, S=S, S_lmi=S_lmi, gamma=gamma, X=X, G=G, Y=Y, M=M, N=N, H=H, L=L, F=F,
-                  structured=bool(structured), verified=verified, checks=checks, solver=solver,
-                  status=out["status"], seconds=seconds, spec=spec)
+    spec = Specification(
+        objective=tuple(channels), bounds=bound_values, form=problem.form, structured=bool(structured),
+        relaxed=problem.relaxed, scaling=(sc.t, sc.tu), eps=problem.eps, text=problem.spec_text(lam),
+        extra={"n_psd": problem.n_psd, "iterations": out["iterations"],
+               "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"})
+    gains = Gains(lam=lam, K=K, S=S, S_lmi=S_lmi, G=G, Y=Y, M=M, N=N, H=H, L=L, F=F)
+    return Design(spec=spec, gains=gains, certificate=cert, seconds=seconds)
 
 
 def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProblem | None = None,

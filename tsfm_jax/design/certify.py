@@ -1,37 +1,39 @@
-"""A-posteriori certificates on returned numbers, and the analysis LMI for fixed gains.
+"""The one certify path: a-posteriori checks on returned numbers -> `Certificate`
+(_certificate.py), for the design SDP (`certify_design`), for fixed gains (`certify_gains`:
+the analysis LMI, used by refinement's re-certification) and for the ref. [30] baseline
+(`certificate` with norm "hinf"; baselines/hinf.py).
 
-Tolerances (documented once, here):
-- LMI blocks: the definiteness margin (lmi.definiteness_margin, an exact power-of-two
-  congruence of the unscaled block) must be > 0.
-- H2: every frozen closed loop must be Hurwitz and its squared H2 norm (controllability
-  Gramian from scipy.linalg.solve_continuous_lyapunov, on an exact power-of-two balancing
-  of A_cl) must satisfy h2sq <= gamma * (1 + H2_RTOL), H2_RTOL = 1e-6 (well above the
-  Lyapunov solve's rounding, well below any design-relevant difference).
-- trace(Z_psi) <= 1 (eq. (35)) is accepted up to 1 + H2_RTOL: scaling (X, G, Y) by
-  t = trace(Z) turns any point with the strict LMIs into one with trace 1 and gamma t
-  (a congruence of eqs. (31)/(33)), so the LMIs certify gamma * max(trace Z, 1), recorded
-  as "lmi_gamma", which is within the same relative tolerance as the H2 check.
-- Lemma 3: the m smallest singular values of A_j + B1_j K_j - lam I, relative to
-  max(||.||_2, 1), are <= LAM_RTOL = 1e-7 and the (m+1)-th is not.
+Tolerances (documented once, in _certificate.py): LMI blocks must have definiteness margin
+> 0 (lmi.definiteness_margin, an exact power-of-two congruence of the unscaled block); true
+norms (controllability Gramian from scipy.linalg.solve_continuous_lyapunov on an exact
+power-of-two balancing of A_cl) <= gamma (1 + H2_RTOL); bounded channels' gamma <= bound
+(1 + H2_RTOL); Lemma 3 by singular values relative to max(||.||_2, 1) <= LAM_RTOL.
+
+The checks run on the gains the laws use: the dilated blocks (eq. (33)) are evaluated with
+Y_j := K_j G_j (K the returned gains), not with the solver's Y_j, so whatever rounding
+K = Y G^-1 introduced is inside the check.
 """
 
 from __future__ import annotations
-
-import time
 
 import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from . import lmi
+from . import lmi, solver as _solver
+from ._certificate import (
+    H2_RTOL as H2_RTOL,
+    LAM_RTOL as LAM_RTOL,
+    Certificate,
+    ChannelCertificate,
+    RuleLemma3,
+)
 from ._errors import DesignError
-from ._system import System, as_system, check_lam, check_rule_gains
-from .eigenstructure import lam_multiplicity
-from .h2 import _FAIL, _SOLVERS, EPS, SOLVER_OPTIONS, solver_name
+from ._system import System, as_system, check_channels, check_lam, check_rule_gains
+from .h2 import EPS
 from .scaling import balance, compute_scaling
+from .solver import SolverOutcome
 
-H2_RTOL = 1e-6
-LAM_RTOL = 1e-7
 #: relative increase of a fixed-gain gamma (certify_gains) when its minimizer misses the
 #: LMI margins: the point is re-solved as a feasibility problem at gamma (1 + BACKOFF)
 BACKOFF = 1e-3
@@ -100,27 +102,41 @@ def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
     return out
 
 
-def eig_checks(sys: System, K, lam: float) -> dict:
+def lam_residuals(A, B1, K, lam: float, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lemma 3 test per rule (NumPy twin of refine.guards.lam_residuals): (m-th smallest,
+    (m+1)-th smallest) singular value of A_j + B1_j K_j - lam I, both relative to
+    max(||.||_2, 1). A "r n n", B1 "r n m", K "r m n" -> two arrays "r"."""
+    A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
+    n = A.shape[-1]
+    s = np.linalg.svd(A + B1 @ K - lam * np.eye(n), compute_uv=False)
+    scale = np.maximum(s[..., 0], 1.0)
+    gap = s[..., n - m - 1] / scale if n - m - 1 >= 0 else np.full(s.shape[:-1], np.inf)
+    return s[..., n - m] / scale, gap
+
+
+def lemma3_checks(sys: System, K, lam: float, rtol: float = LAM_RTOL) -> tuple[RuleLemma3, ...]:
     """Lemma 3 on each rule's own loop A_j + B1_j K_j (not cross pairs, not the blend)."""
-    per = [lam_multiplicity(sys.A[j] + sys.B1[j] @ K[j], lam, sys.m, LAM_RTOL)
-           for j in range(sys.r)]
-    return {"per_rule": per, "max_residual": max(p["residual"] for p in per),
-            "min_gap": min(p["gap"] for p in per), "ok": all(p["ok"] for p in per)}
+    n = sys.n
+    out = []
+    for j in range(sys.r):
+        s = np.linalg.svd(sys.A[j] + sys.B1[j] @ K[j] - lam * np.eye(n), compute_uv=False)
+        rel = s / max(float(s[0]), 1.0)
+        gap = float(rel[n - sys.m - 1]) if n - sys.m - 1 >= 0 else float("inf")
+        out.append(RuleLemma3(residual=float(rel[n - sys.m]), gap=gap, multiplicity=int(np.sum(rel <= rtol))))
+    return tuple(out)
 
 
-def stability_checks(sys: System, K) -> dict:
-    """Spectral abscissa of every pair loop A_i + B1_i K_j."""
-    ab = [[float(np.max(np.linalg.eigvals(sys.A[i] + sys.B1[i] @ K[j]).real))
-           for j in range(sys.r)] for i in range(sys.r)]
-    worst = max(max(a) for a in ab)
-    return {"max_real_part": worst, "ok": bool(worst < 0)}
+def pair_abscissa(sys: System, K) -> np.ndarray:
+    """Spectral abscissa of every pair loop A_i + B1_i K_j, "r r" (index [i, j])."""
+    return np.array([[float(np.max(np.linalg.eigvals(sys.A[i] + sys.B1[i] @ K[j]).real))
+                      for j in range(sys.r)] for i in range(sys.r)])
 
 
-def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict,
-               relaxed: bool = False) -> dict:
-    """Definiteness margins of every LMI block of the design on the unscaled returned point:
-    eq. (33) (form "dilated") or form (b) (form "common", all pairs), eq. (34) (fixed) and
-    trace(Z_psi) <= 1 (eq. (35))."""
+def design_margins(sys: System, form: str, G, K, X: dict, Z: dict, gamma: dict,
+                   relaxed: bool = False) -> dict[str, tuple[float, float, float]]:
+    """{channel: (main margin, eq. (34) margin, trace Z)} of the design LMIs on the unscaled
+    point: eq. (33) with Y_j := K_j G_j (form "dilated", all ordered pairs) or form (b)
+    with Y_j = K_j X (form "common": all pairs, or `relaxed` Phi_ii and Phi_ij + Phi_ji)."""
     r = sys.r
     out = {}
     for c, g in gamma.items():
@@ -130,7 +146,7 @@ def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict,
         for j in range(r):
             for i in range(r):
                 if form == "dilated":
-                    Phi = lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], Y[j], Xc, g)
+                    Phi = lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], K[j] @ G[j], Xc, g)
                 elif relaxed:  # Phi_ii < 0 and Phi_ij + Phi_ji < 0 (i < j), as solved
                     if i > j:
                         continue
@@ -141,16 +157,14 @@ def lmi_checks(sys: System, form: str, G, Y, K, X: dict, Z: dict, gamma: dict,
                     Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
                 m_main = min(m_main, lmi.definiteness_margin(-Phi))
         m_gram = min(lmi.definiteness_margin(lmi.gram_num(Xc, B2c[i], Zc)) for i in range(r))
-        tr = float(np.trace(Zc))
-        out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram),
-                  "trace_Z": tr, "lmi_gamma": float(g) * max(tr, 1.0),
-                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + H2_RTOL)}
+        out[c] = (float(m_main), float(m_gram), float(np.trace(Zc)))
     return out
 
 
-def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: bool = False) -> dict:
-    """LMI margins of the analysis form (b) with fixed K: all ordered pairs, or (relaxed)
-    Phi_ii and Phi_ij + Phi_ji for i < j, as solved."""
+def analysis_margins(sys: System, K, X: dict, Z: dict, gamma: dict,
+                     relaxed: bool = False) -> dict[str, tuple[float, float, float]]:
+    """{channel: (main margin, eq. (34) margin, trace Z)} of the analysis form (b) with K
+    fixed: all ordered pairs, or (relaxed) Phi_ii and Phi_ij + Phi_ji for i < j, as solved."""
     out = {}
     r = sys.r
 
@@ -166,36 +180,86 @@ def certify_analysis(sys: System, K, X: dict, Z: dict, gamma: dict, relaxed: boo
         else:
             blocks = [phi(c, i, j, g) for i in range(r) for j in range(r)]
         m_main = min(lmi.definiteness_margin(-b) for b in blocks)
-        m_gram = min(lmi.definiteness_margin(lmi.gram_num(X[c], B2c[i], Z[c])) for i in range(sys.r))
-        tr = float(np.trace(Z[c]))
-        out[c] = {"main_margin": float(m_main), "gram_margin": float(m_gram), "trace_Z": tr,
-                  "lmi_gamma": float(g) * max(tr, 1.0),
-                  "ok": bool(m_main > 0 and m_gram > 0 and tr <= 1 + H2_RTOL)}
+        m_gram = min(lmi.definiteness_margin(lmi.gram_num(X[c], B2c[i], Z[c])) for i in range(r))
+        out[c] = (float(m_main), float(m_gram), float(np.trace(Z[c])))
     return out
 
 
-def certify_gains(model, K, channels=None, *, lam: float | None = None,
-                  solver: str = "clarabel", relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, return_x: bool = False, **solver_opts):
-    """Certified H2 bound per channel for FIXED gains K "r m n" (analysis LMI, form (b)).
+def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: SolverOutcome, *,
+                lam: float | None = None, lemma3_required: bool = False, bounds: dict | None = None,
+                X: dict | None = None, Z: dict | None = None, pairs: bool = True, norm: str = "h2sq",
+                norm_fn=None, n_random: int = 32, surfaces=None, cond_G=()) -> Certificate:
+    """The one assembly of a `Certificate` from an LMI point's margins and the gains K "r m n".
 
-    For each channel psi (default: all of the model's channels), minimize gamma_psi over a
-    common X_psi > 0, Z_psi subject to, for all ordered pairs (i, j),
-    [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
-    Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[Z, B2_i'], [B2_i, X]] > 0,
-    trace(Z) < 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
-
-    Returns (gamma: dict[str, float], verified: bool, checks: dict). `verified` is True
-    only if every LMI margin is positive on the returned (unscaled) X, Z, every frozen pair
-    and grid-blended loop has true squared H2 norm <= gamma (1 + H2_RTOL), and (if `lam`
-    is given) lam is an eigenvalue of each A_j + B1_j K_j of geometric multiplicity m.
-    Raises DesignError if an analysis SDP is infeasible (e.g. a pair loop is unstable).
-    return_x=True: also return X (channel -> "n n", unscaled), the Lyapunov matrices of
-    the certificate, as a fourth item.
+    solver_gamma: channel -> the solver's gamma; margins: channel -> (main, gram | None,
+    trace_Z | None). The proved gamma is solver_gamma * max(trace_Z, 1) (module docstring of
+    _certificate.py). pairs: the form certifies every frozen pair loop (i, j) (True for the
+    dilated form, form (b) over all pairs, the analysis LMI; False for the Phi_ij + Phi_ji
+    relaxation, which certifies blends only): the pairs' true norms and abscissae are then
+    checked, else the blended grid's abscissae. norm_fn(Acl, B2, Ccl) -> true norm
+    (default h2_squared; baselines pass their H-infinity norm with norm="hinf").
     """
-    t0 = time.perf_counter()
+    K = np.asarray(K, float)
+    bounds = dict(bounds or {})
+    fn = h2_squared if norm_fn is None else norm_fn
+    grid = membership_grid(sys.r, n_random)
+    chans = {}
+    for c, g in solver_gamma.items():
+        main, gram, tr = margins[c]
+        proved = float(g) * max(tr, 1.0) if tr is not None else float(g)
+        B2c, Cc, Dc = sys.channel(c)
+        pair = None
+        if pairs:
+            pair = np.array([[fn(sys.A[i] + sys.B1[i] @ K[j], B2c[i], Cc[i] + Dc[i] @ K[j])
+                              for j in range(sys.r)] for i in range(sys.r)])
+        blend = max(fn(*blended_loop(sys, K, h, c)) for h in grid)
+        chans[c] = ChannelCertificate(
+            name=c, gamma=proved, solver_gamma=float(g), lmi_margin=float(main), gram_margin=gram,
+            trace_Z=tr, worst_pair=None if pair is None else float(pair.max()), worst_blend=float(blend),
+            pair=pair, n_grid=len(grid), bound=bounds.get(c), norm=norm,
+            X=None if X is None else np.asarray(X[c], float), Z=None if Z is None or c not in Z else
+            np.asarray(Z[c], float))
+    if pairs:
+        absc = float(pair_abscissa(sys, K).max())
+    else:
+        absc = max(float(np.max(np.linalg.eigvals(blended_loop(sys, K, h, next(iter(sys.channels)))[0]).real))
+                   for h in grid)
+    lem = () if lam is None else lemma3_checks(sys, K, lam)
+    return Certificate(channels=chans, solver=outcome, lam=None if lam is None else float(lam), m=sys.m,
+                       lemma3=lem, lemma3_required=bool(lemma3_required), abscissa=absc,
+                       stability_over="pairs" if pairs else "grid", surfaces=surfaces,
+                       cond_G=tuple(float(v) for v in cond_G))
+
+
+def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, lam, outcome: SolverOutcome,
+                   *, structured: bool = True, relaxed: bool = False, bounds: dict | None = None,
+                   n_random: int = 32, surfaces=None) -> Certificate:
+    """The certificate of a design point (unscaled K, G, X, Z; the solver's gamma): eq. (33)
+    with Y_j := K_j G_j or form (b), eq. (34), true H2 of pairs and grid blends, stability,
+    bounds, and Lemma 3 (a clause when `structured`; recorded otherwise)."""
+    margins = design_margins(sys, form, G, K, X, Z, gamma, relaxed)
+    cond = [float(np.linalg.cond(G[j])) for j in range(sys.r)] if G is not None else ()
+    return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=structured, bounds=bounds,
+                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond)
+
+
+def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
+                  solver: str = "clarabel", relaxed: bool = False, scaling="auto",
+                  eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
+    """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
+
+    For each channel psi (default: all of the model's channels, plus those of `bounds`),
+    minimize gamma_psi over a common X_psi > 0, Z_psi subject to, for all ordered pairs
+    (i, j), [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
+    Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[X, B2_i], [B2_i', Z]] > 0,
+    trace(Z) <= 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
+
+    Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
+    on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
+    Raises DesignError if an analysis SDP returns no point (e.g. a pair loop is unstable).
+    """
     sys = as_system(model)
-    solver = solver_name(solver)
+    solver = _solver.solver_name(solver)
     K = check_rule_gains(sys, K)
     if lam is not None:
         lam = check_lam(lam)
@@ -203,16 +267,19 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
         channels = tuple(sys.channels)
     elif isinstance(channels, str):
         channels = (channels,)
-    for c in channels:
+    bounds = dict(bounds or {})
+    for c in list(channels) + list(bounds):
         if c not in sys.channels:
             raise ValueError(f"channels: no channel named {c!r}; the model has "
                              f"{tuple(sys.channels)}")
+    if bounds:
+        check_channels(sys, (), bounds)
+    channels = tuple(channels) + tuple(c for c in bounds if c not in channels)
     sc = compute_scaling(sys, scaling)
     ss = sc.apply(sys)
     Ks = K / sc.tu[None, :, None] * sc.t[None, None, :]
-    gamma, X, Z, status = {}, {}, {}, {}
-    opts = dict(SOLVER_OPTIONS[solver])
-    opts.update(solver_opts)
+    gamma, X, Z, notes = {}, {}, {}, []
+    statuses, iters, tsolve, twall = [], 0, 0.0, 0.0
     n, r = sys.n, sys.r
     for c in channels:
         B2c, Cc, Dc = ss.channel(c)
@@ -238,73 +305,31 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None,
                     blk = lmi.analysis_expr(Acl, Ccl, Xv, g)
                 cons.append(-blk - eps * np.eye(n + qc) >> 0)
         prob = cp.Problem(cp.Minimize(g), cons)
-        try:
-            prob.solve(solver=_SOLVERS[solver], **opts)
-            st = prob.status
-        except cp.error.SolverError as e:
-            st = f"solver_error: {e}"
-        status[c] = str(st)
-        if st in _FAIL or g.value is None:
-            spec = f"analysis of fixed gains, channel {c}"
-            raise DesignError(f"{'infeasible' if 'infeasible' in str(st) else 'no solution'}: "
-                              f"{spec} (cvxpy status {st!r}, solver {solver})",
-                              status=str(st), spec=spec)
+        out = _solver.run(prob, solver, f"analysis of fixed gains, channel {c}", [g, Xv, Zv], solver_opts)
+        statuses.append(out.status)
+        iters += out.iterations or 0
+        tsolve += out.solve_seconds
+        twall += out.wall_seconds
         gamma[c] = float(g.value)
         X[c] = sc.unscale_x(np.asarray(Xv.value))
         Z[c] = np.asarray(Zv.value)
-        if not certify_analysis(sys, K, {c: X[c]}, {c: Z[c]}, {c: gamma[c]}, relaxed)[c]["ok"]:
+        if not analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gamma[c]}, relaxed)[c][0] > 0:
             # the minimizer sits on the boundary of the LMI set, where an inaccurate solver
             # point can miss the margins by rounding: back off to gamma (1 + BACKOFF) and ask
             # for any feasible (interior-point: central) X, Z; the larger gamma is reported
             g_back = gamma[c] * (1 + BACKOFF)
             back = cp.Problem(cp.Minimize(0), cons + [g == g_back])
             try:
-                back.solve(solver=_SOLVERS[solver], **opts)
-                st_back = str(back.status)
-            except cp.error.SolverError as e:
-                st_back = f"solver_error: {e}"
-            status[c] = f"{status[c]}; backoff to gamma (1 + {BACKOFF:g}): {st_back}"
-            if Xv.value is not None and back.status not in _FAIL:
+                ob = _solver.run(back, solver, f"back-off of channel {c}", [Xv, Zv], solver_opts)
+                notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {ob.status}")
                 gamma[c] = g_back
                 X[c] = sc.unscale_x(np.asarray(Xv.value))
                 Z[c] = np.asarray(Zv.value)
-    checks = {
-        "lmi": certify_analysis(sys, K, X, Z, gamma, relaxed),
-        "h2": h2_checks(sys, K, gamma, n_random),
-        "stability": stability_checks(sys, K),
-        "status": status,
-    }
-    if lam is not None:
-        checks["eig"] = eig_checks(sys, K, lam)
-    verified = all(v["ok"] for v in checks["lmi"].values()) and \
-        all(v["ok"] for v in checks["h2"].values()) and checks["stability"]["ok"] and \
-        (lam is None or checks["eig"]["ok"])
-    checks["verified"] = bool(verified)
-    checks["seconds"] = time.perf_counter() - t0
-    if return_x:
-        return gamma, bool(verified), checks, X
-    return gamma, bool(verified), checks
-
-
-def certify_design(sys: System, form: str, K, G, Y, X, Z, gamma, lam, *, structured=True,
-                   relaxed: bool = False, n_random: int = 32) -> tuple[bool, dict]:
-    """All a-posteriori checks of a design point (unscaled): LMI margins, Lemma 3 (when
-    structured), stability of every pair, true H2 <= gamma for pairs and blended grid."""
-    checks = {
-        "lmi": lmi_checks(sys, form, G, Y, K, X, Z, gamma, relaxed),
-        "h2": h2_checks(sys, K, gamma, n_random),
-        "stability": stability_checks(sys, K),
-        "cond_G": [float(np.linalg.cond(G[j])) for j in range(sys.r)],
-    }
-    ok = all(v["ok"] for v in checks["lmi"].values()) and \
-        all(v["ok"] for v in checks["h2"].values()) and checks["stability"]["ok"]
-    if structured:
-        checks["eig"] = eig_checks(sys, K, lam)
-        ok = ok and checks["eig"]["ok"]
-    elif lam is not None:
-        checks["eig"] = eig_checks(sys, K, lam)
-        checks["eig"]["required"] = False
-    checks["tolerances"] = {"h2_rtol": H2_RTOL, "lam_rtol": LAM_RTOL,
-                            "lmi": "definiteness margin > 0 after exact power-of-two congruence"}
-    checks["verified"] = bool(ok)
-    return bool(ok), checks
+            except DesignError as e:
+                notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {e.status}")
+    worst = next((st for st in statuses if st != "optimal"), "optimal")
+    outcome = SolverOutcome(solver=solver, status=worst, iterations=iters, solve_seconds=tsolve,
+                            wall_seconds=twall, note="; ".join(notes))
+    margins = analysis_margins(sys, K, X, Z, gamma, relaxed)
+    return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
+                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random)

@@ -1,4 +1,9 @@
-"""Generalized partial eigenstructure assignment (eqs. (48)-(50), Lemma 3)."""
+"""Generalized partial eigenstructure assignment (eqs. (48)-(50), Lemma 3), in NumPy.
+
+Twins: `structured_slack`, `gains_from_slack`, `gains_from_free` have JAX twins of the same
+names in tsfm_jax.control.eigenstructure (differentiable, for refinement); the NumPy
+`surfaces_from_gains` / `surface_residual` are in design/sliding.py, `lam_residuals` in
+design/certify.py (JAX twin: tsfm_jax.refine.guards.lam_residuals)."""
 
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ def null_basis(A, B1, lam: float) -> tuple[np.ndarray, np.ndarray]:
     return V[:n], V[n:]
 
 
-def structured_gy(M, N, H, L, F) -> tuple[np.ndarray, np.ndarray]:
+def structured_slack(M, N, H, L, F) -> tuple[np.ndarray, np.ndarray]:
     """G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (49)-(50)).
 
     M "(r) n m", N "(r) m m", H "(r) m m", L "(r) n n-m", F "(r) m n-m" ->
@@ -37,12 +42,22 @@ def structured_gy(M, N, H, L, F) -> tuple[np.ndarray, np.ndarray]:
     return G, Y
 
 
-def gains(G, Y) -> np.ndarray:
+def gains_from_slack(G, Y) -> np.ndarray:
     """K_j = Y_j G_j^-1 (eq. (51)); G "(r) n n", Y "(r) m n" -> K "(r) m n"."""
     G = np.asarray(G, float)
     Y = np.asarray(Y, float)
     # K G = Y  <=>  G' K' = Y'
     return np.swapaxes(np.linalg.solve(np.swapaxes(G, -1, -2), np.swapaxes(Y, -1, -2)), -1, -2)
+
+
+def gains_from_free(M, N, H, L, F) -> np.ndarray:
+    """K_j = Y_j G_j^-1 with G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (50), (55))."""
+    return gains_from_slack(*structured_slack(M, N, H, L, F))
+
+
+#: format-1 names
+structured_gy = structured_slack
+gains = gains_from_slack
 
 
 def lam_multiplicity(Acl, lam: float, m: int, rtol: float = 1e-7) -> dict:

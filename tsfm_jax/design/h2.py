@@ -22,14 +22,12 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from . import lmi
+from . import lmi, solver as _solver
 from ._errors import DesignError
 from ._system import System, as_system, check_channels, check_lam
 from .eigenstructure import annihilators
 from .scaling import compute_scaling
-
-_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
-_FAIL = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+from .solver import SOLVER_OPTIONS as SOLVER_OPTIONS, solver_name as solver_name
 
 #: Strictness margin of every "< 0" / "> 0" LMI, in the scaled data (-Phi >= EPS I). With
 #: 1e-7 Clarabel's returned points on Example 2 violated blocks by up to ~6e-7 (relative,
@@ -37,20 +35,6 @@ _FAIL = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INA
 #: although every true H2 norm was well inside gamma; 1e-5 leaves room for the solver's
 #: feasibility tolerance and moves gamma by a negligible amount.
 EPS = 1e-5
-
-#: Default solver options (measured in experiments/benchmarks/design.py).
-SOLVER_OPTIONS = {
-    "clarabel": {},
-    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 100_000},
-}
-
-
-def solver_name(solver: str) -> str:
-    s = str(solver).lower()
-    if s not in _SOLVERS:
-        raise ValueError(f"solver: expected one of {tuple(_SOLVERS)}, got {solver!r}")
-    return s
-
 
 def _unique(keys):
     """Indices of the first occurrence of each distinct key (redundant LMIs dropped)."""
@@ -206,10 +190,8 @@ class DesignProblem:
             self._phase1 = (cp.Problem(cp.Minimize(t), cons), t)
         prob, t = self._phase1
         try:
-            prob.solve(solver=_SOLVERS[solver], **opts)
-        except cp.error.SolverError:
-            return None, {}
-        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or t.value is None:
+            _solver.run(prob, solver, "phase one of the bounds", [t], opts)
+        except DesignError:
             return None, {}
         return float(t.value), {c: float(g.value) for c, g in self._bound_vars}
 
@@ -240,42 +222,34 @@ class DesignProblem:
                 if not np.isfinite(b) or b <= 0:
                     raise ValueError(f"bounds: bound for {c!r} must be finite and > 0")
                 self.bound_params[c].value = b
-        opts = dict(SOLVER_OPTIONS[solver])
-        opts.update(solver_opts)
-        t0 = time.perf_counter()
-        status = None
-        cache = getattr(self.problem, "_cache", None)
-        before = getattr(cache, "param_prog", None)
-        try:
-            self.problem.solve(solver=_SOLVERS[solver], **opts)
-            status = self.problem.status
-        except cp.error.SolverError as e:
-            status = f"solver_error: {e}"
-        wall = time.perf_counter() - t0
-        stats = self.problem.solver_stats
-        tsolve = float(stats.solve_time) if stats is not None and stats.solve_time else wall
-        tcomp = float(getattr(self.problem, "compilation_time", None) or max(wall - tsolve, 0))
-        after = getattr(getattr(self.problem, "_cache", None), "param_prog", None)
-        first = after is None or after is not before
-        self.compiles += int(first)
-        self._compiled_for.add(solver)
         spec = self.spec_text(lam if lam is not None else float("nan"))
-        if status in _FAIL or status is None or str(status).startswith("solver_error") or \
-                self.gamma[next(iter(self.gamma))].value is None:
-            kind = "infeasible" if "infeasible" in str(status) else \
-                "unbounded" if "unbounded" in str(status) else \
-                "no solution (the solver stopped on a numerical error; an infeasible or nearly " \
-                "infeasible specification is the usual cause)"
+        # a DPP problem is compiled once per solver (cvxpy caches the parametrized program
+        # per solver); the first solve with a solver is the compiling one
+        first = solver not in self._compiled_for
+        variables = list(self.gamma.values())
+        try:
+            outcome = _solver.run(self.problem, solver, spec, variables, solver_opts)
+        except DesignError as e:
             why = ""
+            kind = str(e).split(":", 1)[0]
+            if kind == "no solution":
+                kind = ("no solution (the solver stopped on a numerical error; an infeasible or "
+                        "nearly infeasible specification is the usual cause)")
             if self.bounds and kind != "unbounded":
-                t, gam = self._phase_one(solver, opts)
+                t, gam = self._phase_one(solver, solver_opts)
                 if t is not None and t > 1:
                     kind = "infeasible"
                     why = (f"; the bounds cannot all hold: the smallest achievable max over bounded "
                            f"channels of gamma/bound is {t:.4g} > 1 (at gamma "
                            + ", ".join(f"{c}={v:.4g}" for c, v in gam.items()) + ")")
-            raise DesignError(f"{kind}: {spec}{why} (cvxpy status {status!r}, solver {solver})",
-                              status=str(status), spec=spec)
+            raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver})",
+                              status=e.status, spec=spec) from None
+        finally:
+            self._compiled_for.add(solver)
+        self.compiles += int(first)
+        wall, tsolve = outcome.wall_seconds, outcome.solve_seconds
+        tcomp = max(wall - tsolve, 0.0) if first else 0.0
+        status = outcome.status
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
         out = {
             "status": str(status), "lam": lam, "solver": solver,
@@ -283,7 +257,7 @@ class DesignProblem:
             "Z": {c: val(z) for c, z in self.Z.items()},
             "seconds": {"compile": tcomp, "solve": tsolve, "wall": wall,
                         "first_solve": first},
-            "iterations": int(stats.num_iters) if stats is not None and stats.num_iters else None,
+            "iterations": outcome.iterations, "outcome": outcome,
         }
         if self.form == "dilated":
             out["X"] = {c: val(x) for c, x in self.X.items()}

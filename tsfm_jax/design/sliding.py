@@ -18,6 +18,7 @@ Two solutions, both normalized S_j B1_j = I_m, both reported with the residual
   scipy.linalg.matrix_balance of A_cl; P = D^-1 Pt D^-1 stays >= 0, S = B1' P).
   The exact solution is feasible for it (P = S' S gives B1' P = S), so its optimum is
   delta = 0 up to the solver's tolerance; it is kept for comparison with the paper.
+  A rule whose SDP returns no point raises `DesignError` (solver.py), never a NaN surface.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from .h2 import _SOLVERS, solver_name
+from . import solver as _solver
 from .scaling import balance
 
 
@@ -33,16 +34,17 @@ def _closed(A, B1, K):
     return np.asarray(A) + np.asarray(B1) @ np.asarray(K)
 
 
-def residual(S, A, B1, K, lam: float) -> np.ndarray:
+def surface_residual(A, B1, K, S, lam: float) -> np.ndarray:
     """||S_j (A_j + B1_j K_j - lam I)||_2 per rule; inputs "r ..." -> "r"."""
+    A, B1, K, S = (np.asarray(a, float) for a in (A, B1, K, S))
     n = A.shape[-1]
     return np.array([np.linalg.norm(S[j] @ (_closed(A[j], B1[j], K[j]) - lam * np.eye(n)), 2)
                      for j in range(A.shape[0])])
 
 
-def sliding_exact(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact left-eigenvector surfaces. A "r n n", B1 "r n m", K "r m n" ->
-    (S "r m n" with S_j B1_j = I, residual "r")."""
+def surfaces_from_gains(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact left-eigenvector surfaces (NumPy twin of control.surfaces_from_gains).
+    A "r n n", B1 "r n m", K "r m n" -> (S "r m n" with S_j B1_j = I, residual "r")."""
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
     r, n, m = B1.shape
     S = np.zeros((r, m, n))
@@ -53,15 +55,20 @@ def sliding_exact(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
         Wb = U[:, n - m:].T  # Wb Ab ~ 0
         W = Wb / d[None, :]  # W Acl = Wb D^-1 Acl = Wb Ab D^-1 ~ 0
         S[j] = np.linalg.solve(W @ B1[j], W)
-    return S, residual(S, A, B1, K, lam)
+    return S, surface_residual(A, B1, K, S, lam)
+
+
+#: format-1 name
+sliding_exact = surfaces_from_gains
 
 
 def sliding_lmi(A, B1, K, lam: float, solver: str = "clarabel",
-                **solver_opts) -> tuple[np.ndarray, np.ndarray, list[str]]:
+                **solver_opts) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """eq. (58) with the normalization B1_j' P_j B1_j = I (see module docstring).
-    Returns (S "r m n", residual "r", statuses)."""
+    Returns (S "r m n", residual "r", statuses). Raises DesignError when the SDP of a rule
+    returns no point."""
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
-    solver = solver_name(solver)
+    solver = _solver.solver_name(solver)
     r, n, m = B1.shape
     S = np.zeros((r, m, n))
     statuses = []
@@ -76,14 +83,9 @@ def sliding_lmi(A, B1, K, lam: float, solver: str = "clarabel",
                 cp.bmat([[delta * np.eye(m), np.zeros((m, n))], [2 * R.T, delta * np.eye(n)]])
                 >> 0]
         prob = cp.Problem(cp.Minimize(delta), cons)
-        try:
-            prob.solve(solver=_SOLVERS[solver], **solver_opts)
-            statuses.append(str(prob.status))
-        except cp.error.SolverError as e:
-            statuses.append(f"solver_error: {e}")
-        if Pt.value is None:
-            S[j] = np.nan
-            continue
+        out = _solver.run(prob, solver, f"sliding surface LMI (eq. (58)) of rule {j}", [Pt, delta],
+                          solver_opts)
+        statuses.append(out.status)
         P = np.asarray(Pt.value) / d[:, None] / d[None, :]
         S[j] = B1[j].T @ P
-    return S, residual(S, A, B1, K, lam), statuses
+    return S, surface_residual(A, B1, K, S, lam), tuple(statuses)

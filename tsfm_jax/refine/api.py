@@ -13,10 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._io import write_json
 from ..control import SlidingMode, Tracking, example1_generator
-from ..design._result import Design, write_json_atomic
-from ..design._system import as_system
-from ..design.scaling import compute_scaling
+from ..design import Certificate, Design, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant, HalfCar, MassSpring
 from ..sim import make_config, rollout
 from .cases import Cases, sample_cases
@@ -53,19 +52,18 @@ class RefineResult:
         """A design file (Design.to_dict keys) plus heldout, history and refine."""
         d = self.design.to_dict()
         d["heldout"] = self.heldout
-        d["history"] = [None if not np.isfinite(v) else float(v) for v in self.history]
+        d["history"] = np.asarray(self.history, float)
         d["refine"] = {"train": self.train, "certificate": self.certificate, "config": self.config,
                        "accepted": [bool(a) for a in self.accepted], "seconds": self.seconds}
         return d
 
     def to_json(self, path) -> None:
-        write_json_atomic(path, self.to_dict())
+        write_json(path, self.to_dict())
 
 
 def _scaling(design: Design, model):
-    sc = (design.spec or {}).get("scaling")
-    if isinstance(sc, dict) and "t" in sc and "tu" in sc:
-        return np.asarray(sc["t"], float), np.asarray(sc["tu"], float)
+    if design.spec.scaling is not None:
+        return tuple(np.asarray(v, float) for v in design.spec.scaling)
     s = compute_scaling(as_system(model), "auto")
     return s.t, s.tu
 
@@ -195,21 +193,22 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(steps), "seed": int(seed)}}
     t_cert = time.perf_counter()
     if certify:
-        cert_before = certify_fixed(model, np.asarray(K0), tuple(design.gamma), design.lam, solver=solver)
+        cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
         new = refined_design(model, design, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
+        after = new.certificate
         certificate = {
-            "before": {"gamma": cert_before["gamma"], "verified": cert_before["verified"]},
-            "after": {"gamma": dict(new.gamma), "verified": bool(new.verified),
-                      "certificate_ok": bool(new.checks["certificate_ok"]),
-                      "within_bounds": new.checks["bounds"]["within"]},
+            "before": {"gamma": cert_before.gamma, "verified": cert_before.verified,
+                       "reasons": cert_before.reasons},
+            "after": {"gamma": dict(new.gamma), "verified": bool(new.verified), "reasons": new.reasons,
+                      "within_bounds": {c: ch.within_bound for c, ch in after.channels.items()
+                                        if ch.bound is not None}},
             "design_lmi_gamma": dict(design.gamma), "design_verified": bool(design.verified)}
     else:
-        S_np = np.asarray(S1)
-        new = dataclasses.replace(design, K=np.asarray(K1), S=S_np, S_lmi=None, G=np.asarray(G1),
-                                  Y=np.asarray(Y1), H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1),
-                                  gamma={}, X={}, verified=False, status="refined_uncertified",
-                                  checks={"verified": False, "note": "certify=False: not re-certified"},
-                                  spec={**(design.spec or {}), **extra})
+        gains = Gains(lam=design.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
+                      M=design.M, N=design.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
+        spec = dataclasses.replace(design.spec, extra={**design.spec.extra, **extra})
+        new = Design(spec=spec, gains=gains,
+                     certificate=Certificate.uncertified("certify=False: the refined gains were not re-certified"))
         certificate = {"before": None, "after": None}
     t_end = time.perf_counter()
     seconds = {"setup": t_train - t_start, "train": t_trained - t_train, "evaluate": t_cert - t_trained,

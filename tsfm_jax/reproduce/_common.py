@@ -9,7 +9,6 @@ import diffrax
 import numpy as np
 
 from ..design import Design, as_system
-from ..design.certify import LAM_RTOL
 from ..sim import metrics, simulate
 
 
@@ -21,14 +20,15 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
         "lam": d.lam,
         "gamma": dict(d.gamma),
         "verified": bool(d.verified),
+        "reasons": d.reasons,
         "status": d.status,
         "solver": d.solver,
         "structured": bool(d.structured),
         "seconds": {k: v for k, v in d.seconds.items() if isinstance(v, (int, float))},
         "max_abs_K": float(np.max(np.abs(d.K))),
         # the true squared H2 norms the bound covers (Lyapunov, every rule pair / blended grid)
-        "true_worst_h2sq": {c: float(v["worst_pair"]) for c, v in d.checks.get("h2", {}).items()
-                            if isinstance(v, dict) and "worst_pair" in v},
+        "true_worst_h2sq": {c: float(max(ch.worst_blend, ch.worst_pair if ch.worst_pair is not None else 0.0))
+                            for c, ch in d.certificate.channels.items()},
     }
     if file is not None:
         rec["file"] = file
@@ -36,15 +36,15 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
 
 
 def lemma3_record(d: Design, model) -> dict:
-    """Lemma 3 as the design's certificate found it (`checks["eig"]`: singular-value test per
-    rule on the returned K), plus the closed-loop eigenvalue nearest to lam per rule."""
+    """Lemma 3 as the design's certificate found it (`certificate.lemma3`: singular-value test
+    per rule on the returned K), plus the closed-loop eigenvalue nearest to lam per rule."""
     sys = as_system(model)
-    ec = d.checks["eig"]
+    c = d.certificate
     nearest = [float(np.min(np.abs(np.linalg.eigvals(sys.A[j] + sys.B1[j] @ d.K[j]) - d.lam)))
                for j in range(sys.r)]
-    return {"ok": bool(ec["ok"]), "max_residual": ec["max_residual"], "min_gap": ec["min_gap"],
-            "multiplicity": [p["multiplicity"] for p in ec["per_rule"]], "m": sys.m,
-            "nearest_eig_distance": nearest, "rtol": LAM_RTOL}
+    return {"ok": c.lemma3_ok, "max_residual": max(r.residual for r in c.lemma3),
+            "min_gap": min(r.gap for r in c.lemma3), "multiplicity": [r.multiplicity for r in c.lemma3],
+            "m": sys.m, "nearest_eig_distance": nearest, "rtol": c.lam_rtol}
 
 
 def scalar_metrics(res, plant) -> dict:

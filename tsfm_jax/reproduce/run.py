@@ -11,7 +11,7 @@ from pathlib import Path
 
 import jax
 
-from ..design._result import write_json_atomic
+from .._io import write_json, write_text
 from . import example1, example2, report
 from ._common import run_sim, scalar_metrics
 
@@ -48,7 +48,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
             "heldout_after": r.heldout.get("after", {}).get("cost"),
             "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
             "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
-            "history": [None if v != v else float(v) for v in r.history],
+            "history": r.history,
             "note": "held-out load cases are drawn with a different seed from the training cases; the "
                     "certified gamma of both rows is the analysis LMI with the gains fixed."}
 
@@ -79,10 +79,7 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
     s["seconds"] = time.perf_counter() - t0
     s["timings"]["total"] = round(s["seconds"], 1)
-    write_json_atomic(out / "summary.json", s)
-    text = report.render(json.loads((out / "summary.json").read_text()))
-    tmp = out / "REPORT.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "REPORT.md")
+    write_json(out / "summary.json", s)
+    write_text(out / "REPORT.md", report.render(json.loads((out / "summary.json").read_text())))
     progress(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
     return s
