@@ -79,3 +79,27 @@ def test_options_and_problem_mismatch():
         design(MassSpring(), -10.0, "z1", problem=prob)
     with pytest.raises(ValueError, match="problem: was built for a different model"):
         design(_sys(), -1.0, problem=prob)
+
+
+def test_one_system_type():
+    """TSModel.to_system(), a plant and a plain mapping give the same validated System;
+    duck-typed look-alikes are refused (isinstance, not hasattr)."""
+    from tsfm_jax.design import System, as_system
+
+    plant = MassSpring()
+    model = plant.ts_model()
+    a, b = model.to_system(), as_system(plant)
+    mats = {k: np.asarray(getattr(model, k)) for k in ("A", "B1", "B2", "C", "D")}
+    c = as_system({**mats, "channels": {ch.name: (ch.z_rows, ch.w_cols) for ch in model.all_channels()}})
+    for s in (a, b, c):
+        assert isinstance(s, System) and s.channels == a.channels
+        for k, v in mats.items():
+            np.testing.assert_array_equal(getattr(s, k), v)
+    assert a.channels["effort"] == ((2,), (0,))
+
+    class LooksLikeAPlant:
+        def ts_model(self):
+            return model
+
+    with pytest.raises(ValueError, match="model: expected a TSModel, a plant or a mapping"):
+        as_system(LooksLikeAPlant())

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from tsfm_jax.cli import main
 from tsfm_jax.design import Design, design
@@ -29,14 +30,20 @@ def test_refine_half_car_end_to_end(tmp_path):
     m = plant.ts_model()
     res, gap = lam_residuals(m.A, m.B1, r.design.K, d.lam, m.m)
     assert np.all(np.asarray(res) <= 1e-8) and np.all(np.asarray(gap) > 1e-6)
-    # verified is the certificate's verdict, with its checks recorded
-    chk = r.design.checks
-    assert r.design.verified == (chk["certificate_ok"] and chk["bounds"]["ok"])
-    assert chk["certificate_ok"] == (all(v["ok"] for v in chk["lmi"].values()) and
-                                     all(v["ok"] for v in chk["h2"].values()) and
-                                     chk["stability"]["ok"] and chk["eig"]["ok"])
-    for c, g in r.design.gamma.items():
-        assert chk["h2"][c]["worst_pair"] <= g * (1 + 1e-6)
+    # verified is the certificate's verdict (derived), Lemma 3 and the bounds are clauses
+    cert = r.design.certificate
+    assert r.design.verified == (cert.reasons == [])
+    assert cert.lemma3_required
+    assert {c: ch.bound for c, ch in cert.channels.items()} == {"ride": None, "constraint": None}
+    if r.design.verified:  # an independent Lyapunov solve of every frozen pair loop
+        for c, g in r.design.gamma.items():
+            B2, C, D = (np.asarray(a) for a in m.channel(c))
+            for i in range(m.r):
+                for j in range(m.r):
+                    Acl = np.asarray(m.A[i] + m.B1[i] @ r.design.K[j])
+                    W = scipy.linalg.solve_continuous_lyapunov(Acl, -B2[i] @ B2[i].T)
+                    Ccl = C[i] + D[i] @ r.design.K[j]
+                    assert np.trace(Ccl @ W @ Ccl.T) <= g * (1 + 1e-6)
     path = tmp_path / "refined.json"
     r.to_json(path)
     back = Design.from_json(path)

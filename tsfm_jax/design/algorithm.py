@@ -31,13 +31,6 @@ from .sliding import sliding_lmi, surfaces_from_gains
 from .solver import solver_name
 
 
-def _ts(model):
-    """An AbstractPlant -> its T-S model; anything else unchanged."""
-    if hasattr(model, "ts_model") and callable(model.ts_model) and not hasattr(model, "all_channels"):
-        return model.ts_model()
-    return model
-
-
 def default_channels(sys, channels, bounds):
     """Objective channels: as given, or the model's only channel; else ValueError."""
     if channels is not None:
@@ -91,7 +84,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     records the latter). `Design.reasons` names every failed check.
     """
     t0 = time.perf_counter()
-    sys = as_system(_ts(model))
+    sys = as_system(model)
     solver = solver_name(solver)
     lam = check_lam(lam, sys)
     channels = default_channels(sys, channels, bounds)
@@ -155,7 +148,7 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
 
     A lam whose solve raises DesignError (or ValueError, e.g. an uncontrollable mode of
     one rule) gives a FailedDesign entry recording the error; the others are kept."""
-    sys = as_system(_ts(model))
+    sys = as_system(model)
     channels = default_channels(sys, channels, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]

@@ -15,8 +15,6 @@ def closed_loop_statespace(model, K, channel: str, i: int | None = None, j: int 
 
     K "r m n". With i and j given: one StateSpace; with both None: a nested list
     [i][j] of all r x r pairs. model: a TSModel, a plant (its ts_model()) or a mapping."""
-    if hasattr(model, "ts_model") and not hasattr(model, "all_channels"):
-        model = model.ts_model()
     sys = as_system(model)
     K = check_rule_gains(sys, K)
     if channel not in sys.channels:

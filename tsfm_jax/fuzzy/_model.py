@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .. import _system
+from .._io import write_text
 from .._types import Memberships, RuleA, RuleB1, RuleB2, RuleC, RuleD
 
 
@@ -48,39 +50,18 @@ class TSModel(eqx.Module):
     output_names: tuple[str, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
-        names = ("A", "B1", "B2", "C", "D")
-        mats = (self.A, self.B1, self.B2, self.C, self.D)
-        for name, M in zip(names, mats, strict=True):
-            if jnp.ndim(M) != 3:
-                raise ValueError(f"TSModel: {name} must be stacked rule matrices (r, rows, cols), "
-                                 f"got shape {jnp.shape(M)}")
-        r, n, n2 = self.A.shape
-        if n != n2:
-            raise ValueError(f"TSModel: A must be (r, n, n), got {self.A.shape}")
-        checks = {
-            "B1": (r, n, None), "B2": (r, n, None), "C": (r, None, n), "D": (r, None, self.B1.shape[2]),
-        }
-        for name, want in checks.items():
-            got = getattr(self, name).shape
-            for w, g in zip(want, got, strict=True):
-                if w is not None and w != g:
-                    raise ValueError(f"TSModel: {name} has shape {got}, expected {want} "
-                                     f"(None = any) from A {self.A.shape} and B1 {self.B1.shape}")
-        if self.D.shape[1] != self.C.shape[1]:
-            raise ValueError(f"TSModel: C {self.C.shape} and D {self.D.shape} need the same q")
-        for name, M in zip(names, mats, strict=True):
-            if _is_concrete(M) and not bool(np.all(np.isfinite(np.asarray(M)))):
-                raise ValueError(f"TSModel: {name} contains NaN or Inf entries")
-        q, p = self.C.shape[1], self.B2.shape[2]
-        seen = set()
-        for ch in self.channels:
-            if ch.name in seen:
-                raise ValueError(f"TSModel: duplicate channel name {ch.name!r}")
-            seen.add(ch.name)
-            if not ch.z_rows or any(not 0 <= k < q for k in ch.z_rows):
-                raise ValueError(f"TSModel: channel {ch.name!r} z_rows {ch.z_rows} not in 0..{q - 1}")
-            if not ch.w_cols or any(not 0 <= k < p for k in ch.w_cols):
-                raise ValueError(f"TSModel: channel {ch.name!r} w_cols {ch.w_cols} not in 0..{p - 1}")
+        # the one validator of rule stacks (shared with the design layer's System)
+        mats = {k: getattr(self, k) for k in _system.KEYS}
+        _system.validate_shapes({k: jnp.shape(M) for k, M in mats.items()},
+                                [(ch.name, ch.z_rows, ch.w_cols) for ch in self.channels], "TSModel")
+        for name, M in mats.items():
+            if _is_concrete(M):
+                _system.validate_finite(name, M, "TSModel")
+
+    def to_system(self, arg: str = "model") -> _system.System:
+        """The design layer's (JAX-free, float64 NumPy) `System` of this model, validated."""
+        return _system.System.from_arrays(
+            self.numpy(), {ch.name: (tuple(ch.z_rows), tuple(ch.w_cols)) for ch in self.all_channels()}, arg)
 
     # sizes ----------------------------------------------------------------------------
     @property
@@ -157,4 +138,4 @@ class TSModel(eqx.Module):
         return cls(**mats)
 
     def to_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({k: v.tolist() for k, v in self.numpy().items()}))
+        write_text(path, json.dumps({k: v.tolist() for k, v in self.numpy().items()}))

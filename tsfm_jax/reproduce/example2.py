@@ -19,7 +19,7 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
-from ..design import DesignProblem, as_system, design, design_sweep, pdc_h2
+from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import OK, metrics, sample_load_cases, simulate
 from . import figures, paper
@@ -164,7 +164,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     lams = [-5.0, -30.0] if quick else [-2.0, -5.0, -10.0, -20.0, -30.0, -50.0]
     others = iter(design_sweep(plant, [v for v in lams if v != lam], problem=problem, **spec))
     ds = [d if v == lam else next(others) for v in lams]
-    ok = [dd for dd in ds if hasattr(dd, "K")]
+    ok = [dd for dd in ds if isinstance(dd, Design)]
     rows = []
     rms = {}
     if ok:
@@ -177,7 +177,7 @@ def run(out: Path, quick: bool, progress) -> dict:
                            "status": r.status_names()[i]}
     for lm, dd in zip(lams, ds, strict=True):
         row = {"lam": lm}
-        if hasattr(dd, "K"):
+        if isinstance(dd, Design):
             row.update({"gamma": dict(dd.gamma), "verified": bool(dd.verified), **rms.get(dd.lam, {})})
         else:
             row["error"] = str(getattr(dd, "error", dd))
