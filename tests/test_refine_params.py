@@ -141,6 +141,6 @@ def test_guards_penalties_zero_inside():
 def test_rejects_unstructured_and_inconsistent(setup):
     model, d, p = setup
     with pytest.raises(ValueError, match="structured"):
-        Parametrization.from_design(dataclasses.replace(d, H=None))
+        Parametrization.from_design(d.replace(gains=dataclasses.replace(d.gains, H=None)))
     with pytest.raises(ValueError, match="inconsistent"):
-        Parametrization.from_design(dataclasses.replace(d, H=2 * d.H))
+        Parametrization.from_design(d.replace(gains=dataclasses.replace(d.gains, H=2 * d.H)))

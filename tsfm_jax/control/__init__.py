@@ -13,6 +13,7 @@ from ._law import (
 )
 from .eigenstructure import (
     gains_from_free as gains_from_free,
+    gains_from_slack as gains_from_slack,
     structured_slack as structured_slack,
     surface_residual as surface_residual,
     surfaces_from_gains as surfaces_from_gains,

@@ -4,6 +4,10 @@ docs/METHOD.md sections 5 and 6).
 These maps are differentiable, so a refinement can move the free entries (H_j, L_j, F_j)
 by gradient steps while Lemma 3 (lambda is an eigenvalue of A_j + B1_j K_j of geometric
 multiplicity m) keeps holding by construction.
+
+Each function has a NumPy twin of the same name in the design layer
+(tsfm_jax.design: `structured_slack`, `gains_from_slack`, `gains_from_free`,
+`surfaces_from_gains`, `surface_residual`); tests/test_twins.py checks that each pair agrees.
 """
 
 from __future__ import annotations
@@ -25,6 +29,12 @@ def structured_slack(
     return G, Y
 
 
+def gains_from_slack(G: Float[Array, "r n n"], Y: Float[Array, "r m n"]) -> Float[Array, "r m n"]:
+    """K_j = Y_j G_j^{-1} (eq. (51)), as a linear solve (K_j G_j = Y_j), not an inverse."""
+    # K G = Y  <=>  G^T K^T = Y^T
+    return jnp.swapaxes(jnp.linalg.solve(jnp.swapaxes(G, -1, -2), jnp.swapaxes(Y, -1, -2)), -1, -2)
+
+
 def gains_from_free(
     M: Float[Array, "r n m"],
     N: Float[Array, "r m m"],
@@ -38,9 +48,7 @@ def gains_from_free(
     lambda M_j H_j whenever G_j is invertible (Lemma 3). Works on one rule (no leading r
     axis) as well as on stacks. Computed as a linear solve (K_j G_j = Y_j), not an inverse.
     """
-    G, Y = structured_slack(M, N, H, L, F)
-    # K G = Y  <=>  G^T K^T = Y^T
-    return jnp.swapaxes(jnp.linalg.solve(jnp.swapaxes(G, -1, -2), jnp.swapaxes(Y, -1, -2)), -1, -2)
+    return gains_from_slack(*structured_slack(M, N, H, L, F))
 
 
 def surfaces_from_gains(
@@ -69,7 +77,7 @@ def surfaces_from_gains(
 
 
 def surface_residual(A, B1, K, S, lam) -> Float[Array, " r"]:
-    """||S_j (A_j + B1_j K_j - lambda I)||_F per rule (0 when u_eq,j = K_j x exactly, eq. (57))."""
+    """||S_j (A_j + B1_j K_j - lambda I)||_2 per rule (0 when u_eq,j = K_j x exactly, eq. (57))."""
     n = A.shape[-1]
     R = S @ (A + B1 @ K - lam * jnp.eye(n))
-    return jnp.linalg.norm(R, axis=(-2, -1))
+    return jnp.linalg.norm(R, ord=2, axis=(-2, -1))

@@ -5,7 +5,6 @@ use `tsfm_jax.design` for the paper's designs."""
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
 
@@ -32,9 +31,7 @@ def placement_design(model, lam: float, poles=None) -> dict:
             poles.append(complex(lam * (1.5 + 0.25 * len(poles)), 0.0))
     poles = np.concatenate([np.full(m, lam, dtype=complex), np.asarray(poles, dtype=complex)])
     K = np.stack([-scipy.signal.place_poles(A[j], B1[j], poles, method="YT").gain_matrix for j in range(r)])
-    S = np.zeros((r, m, n))
-    for j in range(r):
-        Acl = A[j] + B1[j] @ K[j] - lam * np.eye(n)
-        W = scipy.linalg.null_space(Acl.T, rcond=1e-9).T[:m]
-        S[j] = np.linalg.solve(W @ B1[j], W)
+    from ..design import surfaces_from_gains  # the design layer's exact surfaces (NumPy)
+
+    S, _ = surfaces_from_gains(A, B1, K, lam)
     return {"K": K, "S": S, "lam": float(lam)}

@@ -13,9 +13,11 @@ from .costs import (
 from .guards import (
     abscissa as abscissa,
     cond_numbers as cond_numbers,
+    h2_squared as h2_squared,
     lam_residuals as lam_residuals,
     lyapunov as lyapunov,
     pair_abscissa as pair_abscissa,
+    pair_h2_squared as pair_h2_squared,
     pair_h2sq as pair_h2sq,
 )
 from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedule as make_schedule

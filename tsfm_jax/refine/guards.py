@@ -74,24 +74,31 @@ def lyapunov(A: Float[Array, "n n"], Q: Float[Array, "n n"]) -> Float[Array, "n 
     return 0.5 * (P + P.T)
 
 
-def h2sq(Acl: Float[Array, "n n"], B2: Float[Array, "n p"], Ccl: Float[Array, "q n"]) -> Float[Array, ""]:
-    """Squared H2 norm trace(Ccl Wc Ccl') with Acl Wc + Wc Acl' + B2 B2' = 0 (no feedthrough)."""
+def h2_squared(Acl: Float[Array, "n n"], B2: Float[Array, "n p"], Ccl: Float[Array, "q n"]) -> Float[Array, ""]:
+    """Squared H2 norm trace(Ccl Wc Ccl') with Acl Wc + Wc Acl' + B2 B2' = 0 (no feedthrough);
+    JAX twin of design.h2_squared (meaningful for Hurwitz Acl; the NumPy twin returns inf
+    otherwise)."""
     W = lyapunov(Acl, B2 @ B2.T)
     return jnp.trace(Ccl @ W @ Ccl.T)
 
 
-def pair_h2sq(A, B1, B2, C, D, K) -> Float[Array, "r r"]:
+def pair_h2_squared(A, B1, B2, C, D, K) -> Float[Array, "r r"]:
     """Squared H2 norm of every frozen pair loop (A_i + B1_i K_j, B2_i, C_i + D_i K_j)
     (index [i, j]); the analysis LMI's gamma (eqs. (29)-(31)) bounds their maximum.
     B2 "r n p", C "r q n", D "r q m": one channel's rows and columns (eq. (43))."""
     Acl = pair_closed_loops(A, B1, K)
     Ccl = C[:, None] + jnp.einsum("iqm,jmn->ijqn", D, K)
     B2b = jnp.broadcast_to(B2[:, None], Acl.shape[:2] + B2.shape[1:])
-    return jax.vmap(jax.vmap(h2sq))(Acl, B2b, Ccl)
+    return jax.vmap(jax.vmap(h2_squared))(Acl, B2b, Ccl)
+
+
+#: earlier names
+h2sq = h2_squared
+pair_h2sq = pair_h2_squared
 
 
 def lam_residuals(A, B1, K, lam: float, m: int) -> tuple[Float[Array, " r"], Float[Array, " r"]]:
-    """Lemma 3 test per rule: (m-th smallest, (m+1)-th smallest) singular value of
+    """Lemma 3 test per rule (JAX twin of design.lam_residuals): (m-th smallest, (m+1)-th smallest) singular value of
     A_j + B1_j K_j - lam I, both relative to max(||.||_2, 1). Multiplicity m <=> the first
     is ~0 (rounding) and the second is not."""
     n = A.shape[-1]

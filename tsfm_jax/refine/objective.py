@@ -79,7 +79,7 @@ def make_objective(param: Parametrization, model, *, case_cost: Callable | None 
 
     def worst_h2(K, c):
         B2, C, D = chans[c]
-        return jnp.max(guards.pair_h2sq(A, B1, B2, C, D, K))
+        return jnp.max(guards.pair_h2_squared(A, B1, B2, C, D, K))
 
     if h2_weight and h2_ref is None:
         K0 = param.gains(param.init())
