@@ -73,6 +73,33 @@ def test_smc_forms_agree_on_exact_surfaces(plant_cls, ms_placement, hc_placement
     np.testing.assert_allclose(us["blended"], us["rule"], rtol=1e-6, atol=1e-8 * np.max(np.abs(us["rule"])))
 
 
+def test_rule_form_is_eq24_by_hand(ms_placement):
+    """form "rule" is eq. (24): u = sum_i h_i (S_i B1_i)^-1 [S_i (lam I - A_i) x - rho sigma_i /
+    (||sigma_i|| + eps)], checked by hand in NumPy with surfaces made inexact on purpose (so it
+    differs from the blended switch)."""
+    p = MassSpring()
+    m = p.ts_model()
+    A, B1 = np.asarray(m.A), np.asarray(m.B1)
+    S = np.asarray(ms_placement["S"]) + 0.05 * np.array([[[0.3, 0.0, -0.2, 0.1]]])
+    d = {**ms_placement, "S": S}
+    lam, eps, margin = ms_placement["lam"], 1e-2, 0.1
+    x = np.array([0.3, -0.1, 0.2, 0.05])
+    h = np.asarray(p.memberships(jnp.asarray(x)))
+    g = np.asarray(p.actuator_term(jnp.asarray(x)))
+    SB1 = S @ B1
+    rho = (1 + margin) * max(np.linalg.norm(SB1[i] @ g) for i in range(4))
+    u = np.zeros(1)
+    for i in range(4):
+        sig = S[i] @ x
+        u += h[i] * np.linalg.solve(SB1[i], S[i] @ (lam * np.eye(4) - A[i]) @ x - rho * sig / (np.linalg.norm(sig) + eps))
+    outs = {}
+    for form in ("rule", "blended"):
+        b = make_law("smc", d, form=form, eps=eps, margin=margin).bind(p)
+        outs[form] = np.asarray(b(0.0, jnp.asarray(x), b.init_aux(0.0, jnp.asarray(x))).u)
+    np.testing.assert_allclose(outs["rule"], u, rtol=1e-10)
+    assert abs(outs["blended"][0] - u[0]) > 1e-5 * abs(u[0])  # the two laws differ here
+
+
 def test_smc_switch_term_sign(ms_placement):
     """u - K x = -rho unit(sigma): opposes sigma (Lemma 1)."""
     p = MassSpring()

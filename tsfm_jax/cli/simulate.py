@@ -52,7 +52,7 @@ def law_from_file(path, arg: str, kind: str, switch: str, eps: float):
 
     d = read_json(path, arg)
     try:
-        return make_law(kind, d, switch=switch, eps=eps)
+        return make_law(kind, d, switch=switch, eps=eps, form="rule")  # eq. (24), the paper's law
     except ValueError as e:
         raise UserError(f"{arg}: {path}: {e}") from None
 

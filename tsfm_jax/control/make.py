@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -38,13 +39,22 @@ def design_arrays(design) -> tuple[jnp.ndarray, jnp.ndarray | None, jnp.ndarray]
         K = jnp.stack([p[0] for p in parts])
         S = None if any(p[1] is None for p in parts) else jnp.stack([p[1] for p in parts])
         return K, S, jnp.stack([p[2] for p in parts])
-    K = jnp.asarray(np.asarray(_get(design, "K"), dtype=float))
-    S = _get(design, "S", required=False)
-    S = None if S is None else jnp.asarray(np.asarray(S, dtype=float))
-    lam = jnp.asarray(np.asarray(_get(design, "lam"), dtype=float))
-    if not (np.all(np.isfinite(np.asarray(K))) and (S is None or np.all(np.isfinite(np.asarray(S))))):
+    K, S, lam = _as_array(_get(design, "K")), _as_array(_get(design, "S", required=False)), \
+        _as_array(_get(design, "lam"))
+    concrete = [v for v in (K, S) if v is not None and not isinstance(v, jax.core.Tracer)]
+    if not all(bool(np.all(np.isfinite(np.asarray(v)))) for v in concrete):
         raise ValueError("design: K and S must be finite")
     return K, S, lam
+
+
+def _as_array(v):
+    """float64 JAX array; JAX arrays (also traced ones, e.g. inside a refinement's jit) pass
+    through unchanged, so `make_law` can be called on traced gains."""
+    if v is None:
+        return None
+    if isinstance(v, jax.Array):
+        return v
+    return jnp.asarray(np.asarray(v, dtype=float))
 
 
 def make_law(kind: str, design, *, switch: str = "boundary", eps: float = 1e-2, ctrl_plant=None,

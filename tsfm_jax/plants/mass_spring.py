@@ -20,8 +20,9 @@ one place, and overridable as constructor arguments:
 - initial state X(0) = (0.2, 0, 0.1, 0);
 - an effort output z3 = u / u_max with u_max = 5 N (channel "effort"). The paper's channel
   z = (X1, X3) has D = 0, so its H2 problem is cheap control: the infimum is approached
-  by unbounded gains (measured: gamma_z = 0.48 with |K| ~ 1e5 and a closed-loop pole at
-  -1.3e4, a stiff loop no explicit integrator can run). Bounding the effort channel's
+  by unbounded gains (measured with Clarabel at lambda = -10: gamma_z = 0.484 with
+  max |K| = 8.1e5 and closed-loop poles down to -1.05e5, a stiff loop no explicit
+  integrator can run; docs/READING.md #10). Bounding the effort channel's
   squared H2 norm by 1 makes the design well posed (`design_spec`); with lambda = -10 its
   infimum is 0.5 at u_max = 5 (eigenvalue -10 forces some effort), so 1 leaves room.
 """

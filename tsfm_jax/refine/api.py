@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._io import write_json
-from ..control import SlidingMode, Tracking, example1_generator
+from ..control import make_law
 from ..design import Certificate, Design, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant, HalfCar, MassSpring
 from ..sim import make_config, rollout
@@ -68,16 +68,13 @@ def _scaling(design: Design, model):
     return s.t, s.tu
 
 
-def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: float):
-    """(K, S) -> law, traceable (no NumPy conversion of the gains)."""
+def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: float,
+                form: str = "rule"):
+    """(K, S) -> law, traceable (`control.make_law` on the gains as JAX arrays)."""
+    if law not in LAWS:
+        raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
     lam = jnp.asarray(lam)
-    if law == "smc":
-        return lambda K, S: SlidingMode(K=K, S=S, lam=lam, eps=jnp.asarray(eps), margin=jnp.asarray(margin))
-    if law == "tracking":
-        gen = example1_generator()
-        return lambda K, S: Tracking(K=K, S=S, lam=lam, generator=gen, eps=jnp.asarray(eps),
-                                     margin=jnp.asarray(margin))
-    raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
+    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, eps=eps, margin=margin, form=form)
 
 
 def summarize(mt: dict, costs, names) -> dict:

@@ -11,6 +11,26 @@ import numpy as np
 from ..design import Design, as_system
 from ..sim import metrics, simulate
 
+#: the sliding-mode law of the reproduction: eq. (24)'s per-rule switch
+#: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode form "rule"); the blended
+#: switch -rho S(h) x / ||S(h) x|| (form "blended") is run beside it for the comparison row
+#: of REPORT.md (docs/READING.md #17)
+SMC_FORM = "rule"
+SWITCH_FORMS = {"rule": "eq. (24): per rule (default)", "blended": "blended: -rho S(h)x / ||S(h)x||"}
+
+
+def switch_comparison(plant, d, *, t1: float, n_save: int, default_metrics: dict, extra=None) -> dict:
+    """The default law's metrics beside those of the blended switch (same design, eps,
+    horizon); `extra(metrics)` may add derived figures to the blended run's metrics."""
+    from ..control import make_law
+
+    other = "blended" if SMC_FORM == "rule" else "rule"
+    m = scalar_metrics(run_sim(plant, make_law("smc", d, switch="boundary", form=other), t1=t1,
+                               n_save=n_save), plant)
+    if extra is not None:
+        extra(m)
+    return {SWITCH_FORMS[SMC_FORM]: default_metrics, SWITCH_FORMS[other]: m}
+
 
 def design_record(d: Design, spec: str, file: str | None = None) -> dict:
     """What summary.json says about a design: the certificate's figures, re-derived where

@@ -25,6 +25,7 @@ from ..design import design, pdc_h2
 from ..plants import MassSpring
 from . import figures, paper
 from ._common import (
+    SMC_FORM,
     Timer,
     attempt,
     baseline_runs,
@@ -33,6 +34,7 @@ from ._common import (
     ref30_record,
     run_sim,
     scalar_metrics,
+    switch_comparison,
 )
 
 EFFORT_BOUND = 1.0
@@ -115,13 +117,15 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     # --- regulation from X(0): the comparison with [30] and the baselines -----------------
     progress("example 1: regulation comparison")
-    reg = {"ours": run_sim(plant, make_law("smc", d, switch="boundary"), t1=t1, n_save=n_save),
+    reg = {"ours": run_sim(plant, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save),
            "ours, PDC part only": run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)}
-    reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact"),
+    reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact", form=SMC_FORM),
                                          t1=t1, n_save=fine, exact=True, dt=1e-3)
     reg.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
     reg = {k: v for k, v in reg.items() if v is not None}
     sims["regulation"] = {k: scalar_metrics(v, plant) for k, v in reg.items()}
+    sims["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1, n_save=n_save,
+                                   default_metrics=sims["regulation"]["ours"]) or {}
     timer.mark("regulation")
 
     # --- figures ---------------------------------------------------------------------------

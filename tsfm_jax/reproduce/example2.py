@@ -24,6 +24,7 @@ from ..plants import HalfCar, as_batch
 from ..sim import OK, metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
+    SMC_FORM,
     Timer,
     attempt,
     baseline_runs,
@@ -32,6 +33,7 @@ from ._common import (
     ref30_record,
     run_sim,
     scalar_metrics,
+    switch_comparison,
 )
 
 #: ref. [30] reconstruction: H-infinity of the constraint channel <= 3 (<= 1 is infeasible:
@@ -113,8 +115,8 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     # --- bump response (Figs. 10-20) ------------------------------------------------------
     progress("example 2: bump response")
-    runs = {"ours": run_sim(plant, make_law("smc", d, switch="boundary"), t1=t1, n_save=n_save)}
-    runs["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact"),
+    runs = {"ours": run_sim(plant, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save)}
+    runs["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact", form=SMC_FORM),
                                           t1=t1, n_save=fine, exact=True, dt=1e-4)
     runs["ours, PDC part only"] = run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)
     runs.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
@@ -125,6 +127,12 @@ def run(out: Path, quick: bool, progress) -> dict:
         m["worst_constraint_ratio"] = float(worst_ratio(m))
         bump[k] = m
     res["simulations"]["bump"] = bump
+
+    def _ratio(m):
+        m["worst_constraint_ratio"] = float(worst_ratio(m))
+
+    res["simulations"]["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1,
+                                                 n_save=n_save, default_metrics=bump["ours"], extra=_ratio) or {}
     timer.mark("bump")
 
     progress("example 2: figures")
@@ -168,7 +176,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     rows = []
     rms = {}
     if ok:
-        law = make_law("smc", ok, switch="boundary")
+        law = make_law("smc", ok, switch="boundary", form=SMC_FORM)
         r = simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000)
         met = metrics(r, plant)
         for i, dd in enumerate(ok):
@@ -199,8 +207,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     progress("example 2: load sweep")
     n_ms, n_muf = (5, 3) if quick else (15, 9)
     grid, ms_axis, muf_axis = _grid_plant(plant, n_ms, n_muf)
-    laws = {"ours, true premises": make_law("smc", d, switch="boundary"),
-            "ours, nominal premises (mis-estimated)": make_law("smc", d, switch="boundary", ctrl_plant=HalfCar()),
+    laws = {"ours, true premises": make_law("smc", d, switch="boundary", form=SMC_FORM),
+            "ours, nominal premises (mis-estimated)": make_law("smc", d, switch="boundary", form=SMC_FORM, ctrl_plant=HalfCar()),
             "passive (u = 0)": passive_law(plant)}
     heat_rms, heat_ratio, load = {}, {}, {}
     for name, law in laws.items():
@@ -224,7 +232,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     # uniform draws over the whole 3-D box (ms, muf, mur)
     n_uni = 64 if quick else 1024
     cases = sample_load_cases(plant, n_uni, seed=0)
-    r = simulate(cases, make_law("smc", d, switch="boundary"), t1=t1, n_save=n_save, max_steps=200_000)
+    r = simulate(cases, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save, max_steps=200_000)
     met = metrics(r, cases)
     okm = np.asarray(r.status) == OK
     wr = worst_ratio(met)[okm]

@@ -72,7 +72,7 @@ def render(s: dict) -> str:
     L += ["", "Why they differ:",
           "- Example 1: the paper omits k, ka, c, the masses and the sector region (our choices: "
           "`plants/mass_spring.py`). Its channel z has no input weight, so the H2 infimum is approached "
-          "by unbounded gains; the solver's point is certified but its gains are of order 1e5 and the loop "
+          "by unbounded gains; the solver's point is certified but its gains reach ~1e6 (max |K| above) and the loop "
           "is too stiff to simulate. We add an effort output u / u_max and bound it: that gamma is the one "
           "our simulations use.",
           "- Example 2: the one-channel problem is degenerate (each D_i is invertible, docs/METHOD.md section 9), "
@@ -117,6 +117,26 @@ def render(s: dict) -> str:
                  if key == "bump" else ["tracking_ise", "final_error"])
         L += [f"### {ex}", "", _table(["run"] + cols + ["status"],
                                       [[k] + [v.get(c) for c in cols] + [v.get("status")] for k, v in sims.items()]), ""]
+    sw = [(ex, e.get("simulations", {}).get("switch_forms")) for ex, e in
+          (("Example 1 (regulation from X(0))", e1), ("Example 2 (bump)", e2))]
+    sw = [(ex, v) for ex, v in sw if v and len(v) == 2]
+    if sw:
+        def pair(v, k):
+            a, b = (v[n].get(k) for n in v)
+            return f"{_f(a)} / {_f(b)}"
+
+        (n1, n2) = next(iter(sw))[1].keys()
+        L += [f"### Switching law: {n1} against {n2}", "",
+              "Same design, boundary layer eps and horizon; each cell is default / blended "
+              "(docs/READING.md #17).", "",
+              _table(["example", "control_energy", "u_peak", "chattering", "reaching_time", "main figure",
+                      "status"],
+                     [[ex, pair(v, "control_energy"), pair(v, "u_peak"), pair(v, "chattering"),
+                       pair(v, "reaching_time"),
+                       ("RMS heave " + pair(v, "rms_heave") + ", worst constraint ratio "
+                        + pair(v, "worst_constraint_ratio")) if "rms_heave" in next(iter(v.values()))
+                       else "final error " + pair(v, "final_error"),
+                       " / ".join(str(x.get("status")) for x in v.values())] for ex, v in sw]), ""]
     if "tracking" in e1.get("simulations", {}):
         tr = e1["simulations"]["tracking"]
         L += ["### Example 1, output tracking (eqs. (60)-(75)), reference X1_ref = 0.3 sin(0.5 t)", "",

@@ -13,7 +13,7 @@ import jax
 
 from .._io import write_json, write_text
 from . import example1, example2, report
-from ._common import run_sim, scalar_metrics
+from ._common import SMC_FORM, run_sim, scalar_metrics
 
 
 def _versions() -> dict:
@@ -40,7 +40,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
     r.to_json(out / "example2" / "refined.json")
     cert = r.certificate
-    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=example2.T1,
+    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary", form=SMC_FORM), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
     return {"steps": steps, "cases": cases, "heldout_cases": held, "file": "example2/refined.json",
             "heldout": r.heldout, "certificate": cert,
