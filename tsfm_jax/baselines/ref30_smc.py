@@ -22,7 +22,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..control._law import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, unit_switch
+from ..control import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, unit_switch
 from ..plants import AbstractPlant
 
 

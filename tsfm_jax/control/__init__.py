@@ -1,15 +1,14 @@
 """Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25)),
 output tracking (eqs. (60)-(75)); `make_law` builds them from a Design."""
 
-from ._law import (
-    SWITCHES as SWITCHES,
+from ._algebra import safe_norm as safe_norm
+from ._inspect import memberships_depend_on_state as memberships_depend_on_state
+from ._interface import (
     AbstractLaw as AbstractLaw,
     BoundLaw as BoundLaw,
     LawOutput as LawOutput,
-    memberships_depend_on_state as memberships_depend_on_state,
-    safe_norm as safe_norm,
-    sliding_gain as sliding_gain,
-    unit_switch as unit_switch,
+    blend as blend,
+    check_gains as check_gains,
 )
 from .eigenstructure import (
     gains_from_free as gains_from_free,
@@ -23,6 +22,7 @@ from .pdc import PDC as PDC
 from .placement import placement_design as placement_design
 from .reference import Sinusoid as Sinusoid, example1_reference as example1_reference
 from .smc import FORMS as FORMS, SlidingMode as SlidingMode
+from .switch import SWITCHES as SWITCHES, sliding_gain as sliding_gain, unit_switch as unit_switch
 from .tracking import (
     ChainGenerator as ChainGenerator,
     Tracking as Tracking,

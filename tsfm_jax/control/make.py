@@ -8,9 +8,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._law import SWITCHES, AbstractLaw
+from ._interface import AbstractLaw
 from .pdc import PDC
 from .smc import FORMS, SlidingMode
+from .switch import SWITCHES
 from .tracking import ChainGenerator, Tracking, example1_generator
 
 KINDS = ("pdc", "smc", "tracking")

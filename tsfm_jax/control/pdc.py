@@ -6,7 +6,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._law import AbstractLaw, BoundLaw, LawOutput, blend, check_gains, matvec
+from ._algebra import matvec
+from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
 
 
 class PDC(AbstractLaw):

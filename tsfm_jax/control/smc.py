@@ -21,17 +21,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._law import (
-    SWITCHES,
-    AbstractLaw,
-    BoundLaw,
-    LawOutput,
-    blend,
-    check_gains,
-    matvec,
-    sliding_gain,
-    unit_switch,
-)
+from ._algebra import matvec
+from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
+from .switch import SWITCHES, sliding_gain, unit_switch
 
 FORMS = ("blended", "rule")
 

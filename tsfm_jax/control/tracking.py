@@ -25,8 +25,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._law import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, sliding_gain, unit_switch
+from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
 from .reference import Sinusoid, example1_reference
+from .switch import SWITCHES, sliding_gain, unit_switch
 
 
 class ChainGenerator(eqx.Module):

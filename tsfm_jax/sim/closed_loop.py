@@ -25,6 +25,7 @@ from ..control import AbstractLaw
 from ..plants import AbstractPlant
 from .config import SimConfig, make_config
 from .result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
+from .sharding import case_mesh, put_cases
 
 
 def _rhs(t, y, args):
@@ -250,7 +251,23 @@ def simulate(plant: AbstractPlant, law: AbstractLaw, *, t1: float, ts=None, n_sa
     if x0 is not None:
         x0 = jnp.asarray(x0, dtype=float)
     if shard and B is not None:
-        from .sharding import sharded_rollout
-
         return sharded_rollout(plant, law, cfg, x0)
     return _batch_rollout_jit(plant, law, cfg, x0)
+
+
+def sharded_rollout(plant, law, cfg, x0=None, mesh=None):
+    """`batch_rollout` with the case axis split over `mesh` (default: all devices), padded
+    to a multiple of the device count by repeating the last case (cut off again)."""
+    mesh = case_mesh() if mesh is None else mesh
+    B = batch_size(plant, law, x0)
+    if B is None:
+        raise ValueError("shard: nothing is batched")
+    k = mesh.devices.size
+    pa, la = plant_axes(plant), law_axes(law)
+    Bp = -(-B // k) * k  # the next multiple of the device count
+    plant, law = pad_cases(plant, pa, Bp), pad_cases(law, la, Bp)
+    plant, law = put_cases(plant, pa, mesh), put_cases(law, la, mesh)
+    if x0 is not None and jnp.ndim(x0) == 2:
+        x0 = put_cases(pad_cases(x0, 0, Bp), 0, mesh)
+    res = _unchunked_jit(plant, law, cfg, x0)
+    return jax.tree_util.tree_map(lambda a: a[:B], res)
