@@ -5,7 +5,7 @@ import pytest
 
 from tsfm_jax import TSModel
 from tsfm_jax.baselines import hinf_norm, hinf_pdc
-from tsfm_jax.design._errors import DesignError
+from tsfm_jax.design import DesignError
 from tsfm_jax.plants import MassSpring
 
 
@@ -60,3 +60,41 @@ def test_hinf_pdc_tighter_bound_costs_objective():
     assert loose.verified and tight.verified
     assert tight.g["z1"] >= loose.g["z1"] * (1 - 1e-6)
     assert tight.worst["z2"] <= 0.1 * (1 + 1e-6)
+
+
+def test_hinf_certificate_checks_its_lmi_margins():
+    """The ref. [30] reconstruction goes through the design layer's certify path: its relaxed
+    bounded-real blocks are re-checked on the unscaled point with Y_j := K_j X (by hand here),
+    and a point that breaks them is not verified, with the reason named."""
+    import dataclasses
+
+    from tsfm_jax.baselines.hinf import brl_margin
+    from tsfm_jax.design import as_system, certificate
+
+    model = MassSpring().ts_model()
+    d = hinf_pdc(model, "z")
+    sys = as_system(model)
+    g = d.g["z"]
+    B2, C, D = sys.channel("z")
+
+    def block(i, j):
+        AX = (sys.A[i] + sys.B1[i] @ d.K[j]) @ d.X
+        CX = (C[i] + D[i] @ d.K[j]) @ d.X
+        return np.block([[AX + AX.T, B2[i], CX.T], [B2[i].T, -g * np.eye(1), np.zeros((1, 2))],
+                         [CX, np.zeros((2, 1)), -g * np.eye(2)]])
+
+    for i in range(sys.r):
+        for j in range(i, sys.r):
+            M = block(i, i) if i == j else block(i, j) + block(j, i)
+            Dg = np.diag(1 / np.sqrt(np.abs(np.diag(M))))
+            assert np.linalg.eigvalsh(Dg @ M @ Dg).max() < 0
+    assert d.certificate.channels["z"].lmi_margin > 0 and d.certificate.stability_over == "grid"
+    # the same path with the level halved: the blocks are indefinite, and it says so
+    assert brl_margin(sys, d.K, d.X, "z", 0.5 * g) < 0
+    half = certificate(sys, d.K, {"z": 0.5 * g}, {"z": (brl_margin(sys, d.K, d.X, "z", 0.5 * g), None, None)},
+                       d.certificate.solver, pairs=False, norm="hinf", norm_fn=hinf_norm, n_random=8)
+    assert not half.verified
+    assert any("LMI block is not definite" in r for r in half.reasons)
+    assert any("H-infinity norm" in r and "above gamma" in r for r in half.reasons)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.certificate.abscissa = 0.0
