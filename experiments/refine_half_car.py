@@ -22,8 +22,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401  (float64)
+from tsfm_jax._io import write_json, write_text  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
-from tsfm_jax.design._result import write_json_atomic  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
 from tsfm_jax.refine import refine  # noqa: E402
 
@@ -106,18 +106,19 @@ def main(argv=None) -> int:
     reduction = 1 - ha["cost"] / hb["cost"]
     summary = {
         "heldout": res.heldout, "train": res.train, "certificate": res.certificate, "config": res.config,
-        "ride_part": perf, "history": [None if not np.isfinite(v) else float(v) for v in res.history],
+        "ride_part": perf, "history": res.history,
         "target": {"heldout_cost_reduction": reduction, "meets_15pct": bool(reduction >= 0.15),
                    "ratios_le_1_after": ratios_ok,
                    "ratios_le_1_before": all(hb[k] <= 1.0 for k in ("stroke_ratio_max", "tire_load_ratio_max",
                                                                       "force_ratio_max")),
                    "recertified": bool(res.certificate["after"]["verified"])},
-        "lemma3_after": res.design.checks.get("eig"),
+        "lemma3_after": [r.to_dict() for r in res.design.certificate.lemma3],
+        "reasons_after": res.design.reasons,
         "seconds": {"design": t1 - t0, **res.seconds, "total": time.perf_counter() - t0},
         "refined_design": res.design.to_dict(),
     }
-    write_json_atomic(out / "table.json", summary)
-    (out / "table.md").write_text(table_md(res, args, perf))
+    write_json(out / "table.json", summary)
+    write_text(out / "table.md", table_md(res, args, perf))
     learning_curve(res, out / "learning_curve.png")
     print((out / "table.md").read_text())
     print(f"target: {summary['target']}; total {summary['seconds']['total']:.0f} s")

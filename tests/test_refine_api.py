@@ -20,6 +20,33 @@ def test_cli_errors(tmp_path, capsys):
     assert main(["refine", "half-car", "--design", str(bad), "--steps", "-1"]) == 2
 
 
+def test_typed_configuration_and_legacy_keywords():
+    """refine() is configured by typed records (checked when built); the earlier flat
+    keywords fill the same records; mixing a record with its keywords, or an unknown
+    keyword, is refused before anything is compiled."""
+    from tsfm_jax.refine import Adam, Guards, Law, Objective, Sampling, Simulation
+    from tsfm_jax.refine.config import resolve
+
+    got = resolve({}, {"steps": 3, "lr": 0.1, "cases": 4, "heldout_cases": 5, "t1": 1.5, "eps": 0.05,
+                       "law": "smc", "agg": "cvar", "cond_max": 1e5})
+    assert got["optimiser"] == Adam(steps=3, lr=0.1)
+    assert got["sampling"] == Sampling(cases=4, heldout_cases=5)
+    assert got["simulation"] == Simulation(t1=1.5) and got["law"] == Law(kind="smc", eps=0.05)
+    assert got["objective"] == Objective(agg="cvar") and got["guards"] == Guards(cond_max=1e5)
+    assert Law().form == "rule"  # eq. (24) by default
+    for bad, match in ((lambda: Adam(lr=-1.0), "lr: must be a positive"),
+                       (lambda: Adam(schedule="step"), "schedule: expected one of"),
+                       (lambda: Sampling(seed=3, heldout_seed=3), "heldout_seed: must differ"),
+                       (lambda: Law(form="mixed"), "form: expected one of"),
+                       (lambda: Objective(agg="median"), "agg: expected one of"),
+                       (lambda: resolve({"optimiser": Adam()}, {"steps": 3}), "steps= sets a field of `optimiser`"),
+                       (lambda: resolve({}, {"stepz": 3}), r"unknown keyword argument\(s\) \['stepz'\]")):
+        with pytest.raises(ValueError, match=match):
+            bad()
+    with pytest.raises(ValueError, match="design: expected a Design"):
+        refine(HalfCar(), {"K": np.zeros((8, 2, 8))}, Adam(steps=1))
+
+
 @pytest.mark.slow
 def test_refine_half_car_end_to_end(tmp_path):
     plant = HalfCar()

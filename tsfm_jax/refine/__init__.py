@@ -4,6 +4,14 @@ Adam on a simulated cost over load cases; new S_j, a new certificate, held-out c
 
 from .api import RefineResult as RefineResult, refine as refine
 from .cases import Cases as Cases, sample_cases as sample_cases
+from .config import (
+    Adam as Adam,
+    Guards as Guards,
+    Law as Law,
+    Objective as Objective,
+    Sampling as Sampling,
+    Simulation as Simulation,
+)
 from .costs import (
     HalfCarCost as HalfCarCost,
     TrackingCost as TrackingCost,

@@ -19,6 +19,7 @@ from ..design import Certificate, Design, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant, HalfCar, MassSpring
 from ..sim import make_config, rollout
 from .cases import Cases, sample_cases
+from .config import Adam, Guards, Law, Objective, Sampling, Simulation, resolve
 from .costs import HalfCarCost, TrackingCost
 from .loop import adam_loop
 from .objective import make_objective
@@ -87,33 +88,49 @@ def summarize(mt: dict, costs, names) -> dict:
     return out
 
 
-def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int = 16, seed: int = 0,
-           heldout_cases: int = 32, heldout_seed: int | None = None, lr: float = 0.02,
-           schedule: str = "cosine", warmup: int = 0, checkpoint=None, checkpoint_every: int = 10,
-           resume: bool = True, agg: str = "mean", cvar_alpha: float = 0.2, batch_size: int | None = None,
-           h2_weight: float = 0.0, law: str | None = None, t1: float | None = None, n_save: int = 401,
-           rtol: float = 1e-5, atol: float = 1e-8, max_steps: int = 16384, cost=None,
-           cond_max: float = 1e6, stab_margin: float = 1e-2, bound_weight: float = 10.0,
-           eps: float = 1e-2, margin: float = 0.1, certify: bool = True, solver: str = "clarabel",
-           progress: bool = True, stop_after: int | None = None, callback=None) -> RefineResult:
+def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
+           sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
+           simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
+           solver: str = "clarabel", progress: bool = True, callback=None, **legacy) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
-    Training: `cases` load cases (seed `seed`), objective `agg` (mean / cvar / max) of the
-    per-case cost (costs.py; default HalfCarCost for the half-car with the SMC law,
-    TrackingCost for the mass-spring with the tracking law), normalized by the LMI design's
-    training means; plus `h2_weight` times the worst pair squared H2 of the design's
-    objective channels; plus penalties keeping the bounded channels' pair H2 inside their
-    bounds, cond(G_j) <= cond_max and every pair loop left of -stab_margin (objective.py).
-    Adam on `schedule` (loop.py), checkpoint / resume via `checkpoint`.
-    Result: the best accepted point, with new S_j and (if `certify`) a new certificate from
-    the analysis LMI with K fixed (the LMI design's gains are certified the same way for the
-    "before" column); held-out comparison on `heldout_cases` cases drawn with
-    `heldout_seed` (default seed + HELDOUT_SEED_OFFSET, never equal to `seed`).
+    Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
+    (`Adam`: steps, lr, schedule, warmup, checkpoint / resume), and a few typed records say
+    the rest (config.py): `sampling` (training / held-out load cases and seeds),
+    `objective` (per-case cost, aggregate mean / cvar / max, minibatch, H2 weight),
+    `guards` (cond(G_j), pair stability margin, bound penalty weight), `simulation`
+    (horizon, saved points, tolerances), `law` (kind "smc" / "tracking", form "rule" =
+    eq. (24) by default or "blended", eps, margin). The earlier flat keywords (steps=,
+    cases=, lr=, t1=, eps=, law="smc", ...) are still accepted and fill the same records.
+
+    Training: the objective's aggregate of the per-case cost (costs.py; default HalfCarCost
+    for the half-car with the SMC law, TrackingCost for the mass-spring with the tracking
+    law), normalized by the LMI design's training means; plus h2_weight times the worst pair
+    squared H2 of the design's objective channels; plus the guards' penalties
+    (objective.py). Result: the best accepted point, with new S_j and (if `certify`) the
+    certificate of the analysis LMI with K fixed, Lemma 3 and the design's bounds as
+    clauses (the LMI design's gains are certified the same way for the "before" column);
+    held-out comparison on cases drawn with another seed.
     """
+    if isinstance(law, str):
+        legacy["law"] = law
+        law = None
+    cfgs = resolve({"optimiser": optimiser, "sampling": sampling, "objective": objective, "guards": guards,
+                    "simulation": simulation, "law": law}, legacy)
+    opt, smp, obj, grd, sim_cfg, lw = (cfgs[k] for k in ("optimiser", "sampling", "objective", "guards",
+                                                           "simulation", "law"))
+    steps, lr, schedule, warmup = opt.steps, opt.lr, opt.schedule, opt.warmup
+    cases, seed, heldout_cases, heldout_seed = smp.cases, smp.seed, smp.heldout_cases, smp.heldout_seed
+    cost, agg, cvar_alpha, batch_size, h2_weight = obj.cost, obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
+    cond_max, stab_margin, bound_weight = grd.cond_max, grd.stab_margin, grd.bound_weight
+    t1, n_save, rtol, atol, max_steps = sim_cfg.t1, sim_cfg.n_save, sim_cfg.rtol, sim_cfg.atol, sim_cfg.max_steps
+    law, form, eps, margin = lw.kind, lw.form, lw.eps, lw.margin
     t_start = time.perf_counter()
     if not isinstance(plant, AbstractPlant):
         raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
-    if not getattr(design, "structured", False) or design.H is None:
+    if not isinstance(design, Design):
+        raise ValueError(f"design: expected a Design, got {type(design).__name__}")
+    if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
     heldout_seed = seed + HELDOUT_SEED_OFFSET if heldout_seed is None else int(heldout_seed)
     if heldout_seed == seed:
@@ -130,7 +147,7 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
         raise ValueError(f"design: K has shape {design.K.shape}, the plant's model needs "
                          f"{(model.r, model.m, model.n)}")
     param = Parametrization.from_design(design, *_scaling(design, model))
-    law_fn = make_law_fn(plant, design.lam, law, eps, margin)
+    law_fn = make_law_fn(plant, design.lam, law, eps, margin, form)
     cfg = make_config(t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
     train = sample_cases(plant, cases, seed)
     held = sample_cases(plant, heldout_cases, heldout_seed)
@@ -161,7 +178,7 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
               "agg": agg, "cvar_alpha": float(cvar_alpha), "batch_size": batch_size,
               "h2_weight": float(h2_weight), "law": law, "t1": float(t1), "n_save": int(n_save),
               "rtol": rtol, "atol": atol, "cond_max": cond_max, "stab_margin": stab_margin,
-              "bound_weight": bound_weight, "eps": eps, "margin": margin, "plant": type(plant).__name__,
+              "bound_weight": bound_weight, "eps": eps, "margin": margin, "form": form, "plant": type(plant).__name__,
               "cost": {k: float(v) if isinstance(v, (int, float)) else str(v)
                        for k, v in dataclasses.asdict(cost).items()} if dataclasses.is_dataclass(cost)
               else repr(cost)}
@@ -169,8 +186,8 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     t_train = time.perf_counter()
     res = adam_loop(loss, param.init(), steps=steps, lr=lr, schedule=schedule, warmup=warmup, seed=seed,
-                    checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
-                    fingerprint=fingerprint, progress=progress, stop_after=stop_after, callback=callback)
+                    checkpoint=opt.checkpoint, checkpoint_every=opt.checkpoint_every, resume=opt.resume,
+                    fingerprint=fingerprint, progress=progress, stop_after=opt.stop_after, callback=callback)
     t_trained = time.perf_counter()
     theta = res.best_theta
     K1, S1 = param.gains(theta), param.surfaces(theta, A, B1)

@@ -1,0 +1,187 @@
+"""The typed configuration of `refine` (in the manner of optimistix's
+`minimise(fn, solver, y0, ...)`: the optimiser is an object, the rest are a few small
+records). Every field is checked when the record is built (ValueError naming the field)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from .loop import SCHEDULES
+from .objective import AGGREGATES
+
+LAW_KINDS = ("smc", "tracking")
+LAW_FORMS = ("rule", "blended")
+
+
+def _pos(name, v, integer=False, allow_zero=False):
+    ok = isinstance(v, int) if integer else isinstance(v, (int, float)) and math.isfinite(v)
+    if not ok or isinstance(v, bool) or (v < 0 if allow_zero else v <= 0):
+        raise ValueError(f"{name}: must be a {'non-negative' if allow_zero else 'positive'} "
+                         f"{'integer' if integer else 'finite number'}, got {v!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Adam:
+    """optax Adam on a learning-rate schedule (loop.py): `steps` steps, rate `lr`, schedule
+    "cosine" (linear `warmup`, cosine decay to lr/10), "constant" or "exponential".
+    checkpoint: an .npz path written every `checkpoint_every` steps; `resume` continues a
+    matching one. stop_after: stop after this global step (an interruption, for tests)."""
+
+    steps: int = 100
+    lr: float = 0.02
+    schedule: str = "cosine"
+    warmup: int = 0
+    checkpoint: str | Path | None = None
+    checkpoint_every: int = 10
+    resume: bool = True
+    stop_after: int | None = None
+
+    def __post_init__(self):
+        _pos("steps", self.steps, integer=True, allow_zero=True)
+        _pos("lr", self.lr)
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"schedule: expected one of {SCHEDULES}, got {self.schedule!r}")
+        _pos("warmup", self.warmup, integer=True, allow_zero=True)
+        _pos("checkpoint_every", self.checkpoint_every, integer=True)
+        if self.stop_after is not None:
+            _pos("stop_after", self.stop_after, integer=True, allow_zero=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sampling:
+    """`cases` training load cases drawn with `seed`; `heldout` held-out cases drawn with
+    `heldout_seed` (default seed + HELDOUT_SEED_OFFSET; never equal to `seed`)."""
+
+    cases: int = 16
+    heldout_cases: int = 32
+    seed: int = 0
+    heldout_seed: int | None = None
+
+    def __post_init__(self):
+        _pos("cases", self.cases, integer=True)
+        _pos("heldout_cases", self.heldout_cases, integer=True)
+        if self.heldout_seed is not None and self.heldout_seed == self.seed:
+            raise ValueError("heldout_seed: must differ from seed (held-out cases are not used in training)")
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    """The training objective (objective.py): `agg` ("mean", "cvar" with `cvar_alpha`,
+    "max") of the per-case `cost` (default: HalfCarCost with the SMC law, TrackingCost with
+    the tracking law) over a random `batch_size` subset per step (None: all), plus
+    `h2_weight` times the worst pair squared H2 of the objective channels."""
+
+    cost: object | None = None
+    agg: str = "mean"
+    cvar_alpha: float = 0.2
+    batch_size: int | None = None
+    h2_weight: float = 0.0
+
+    def __post_init__(self):
+        if self.agg not in AGGREGATES:
+            raise ValueError(f"agg: expected one of {AGGREGATES}, got {self.agg!r}")
+        if not 0 < self.cvar_alpha <= 1:
+            raise ValueError(f"cvar_alpha: must be in (0, 1], got {self.cvar_alpha}")
+        if self.batch_size is not None:
+            _pos("batch_size", self.batch_size, integer=True)
+        _pos("h2_weight", self.h2_weight, allow_zero=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Guards:
+    """Penalties that keep a step meaningful (guards.py): cond(T^-1 G_j T^-1) <= cond_max,
+    every pair loop left of -stab_margin, bounded channels' pair H2 inside their bounds
+    (weight bound_weight)."""
+
+    cond_max: float = 1e6
+    stab_margin: float = 1e-2
+    bound_weight: float = 10.0
+
+    def __post_init__(self):
+        _pos("cond_max", self.cond_max)
+        _pos("stab_margin", self.stab_margin)
+        _pos("bound_weight", self.bound_weight, allow_zero=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Simulation:
+    """The rollouts of the cost: horizon t1 (default 2 s for the half-car, 10 s otherwise),
+    n_save saved points, diffrax tolerances rtol / atol, max_steps."""
+
+    t1: float | None = None
+    n_save: int = 401
+    rtol: float = 1e-5
+    atol: float = 1e-8
+    max_steps: int = 16384
+
+    def __post_init__(self):
+        if self.t1 is not None:
+            _pos("t1", self.t1)
+        _pos("n_save", self.n_save, integer=True)
+        _pos("rtol", self.rtol)
+        _pos("atol", self.atol)
+        _pos("max_steps", self.max_steps, integer=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Law:
+    """The law trained through (control.make_law): kind "smc" or "tracking" (default:
+    tracking for the mass-spring, smc otherwise), form "rule" (eq. (24), the default) or
+    "blended", boundary-layer width eps, rho margin."""
+
+    kind: str | None = None
+    form: str = "rule"
+    eps: float = 1e-2
+    margin: float = 0.1
+
+    def __post_init__(self):
+        if self.kind is not None and self.kind not in LAW_KINDS:
+            raise ValueError(f"law: expected one of {LAW_KINDS}, got {self.kind!r}")
+        if self.form not in LAW_FORMS:
+            raise ValueError(f"form: expected one of {LAW_FORMS}, got {self.form!r}")
+        _pos("eps", self.eps)
+        _pos("margin", self.margin, allow_zero=True)
+
+
+#: the flat keyword arguments of the earlier refine(), and the record field each sets
+LEGACY = {
+    "steps": ("optimiser", "steps"), "lr": ("optimiser", "lr"), "schedule": ("optimiser", "schedule"),
+    "warmup": ("optimiser", "warmup"), "checkpoint": ("optimiser", "checkpoint"),
+    "checkpoint_every": ("optimiser", "checkpoint_every"), "resume": ("optimiser", "resume"),
+    "stop_after": ("optimiser", "stop_after"),
+    "cases": ("sampling", "cases"), "heldout_cases": ("sampling", "heldout_cases"), "seed": ("sampling", "seed"),
+    "heldout_seed": ("sampling", "heldout_seed"),
+    "cost": ("objective", "cost"), "agg": ("objective", "agg"), "cvar_alpha": ("objective", "cvar_alpha"),
+    "batch_size": ("objective", "batch_size"), "h2_weight": ("objective", "h2_weight"),
+    "cond_max": ("guards", "cond_max"), "stab_margin": ("guards", "stab_margin"),
+    "bound_weight": ("guards", "bound_weight"),
+    "t1": ("simulation", "t1"), "n_save": ("simulation", "n_save"), "rtol": ("simulation", "rtol"),
+    "atol": ("simulation", "atol"), "max_steps": ("simulation", "max_steps"),
+    "law": ("law", "kind"), "form": ("law", "form"), "eps": ("law", "eps"), "margin": ("law", "margin"),
+}
+RECORDS = {"optimiser": Adam, "sampling": Sampling, "objective": Objective, "guards": Guards,
+           "simulation": Simulation, "law": Law}
+
+
+def resolve(given: dict, legacy: dict) -> dict:
+    """The six records from the typed arguments `given` (name -> record or None) and the
+    flat keywords `legacy`; ValueError for an unknown keyword, or a keyword whose record was
+    also passed."""
+    unknown = sorted(set(legacy) - set(LEGACY))
+    if unknown:
+        raise ValueError(f"refine: unknown keyword argument(s) {unknown}")
+    fields: dict[str, dict] = {k: {} for k in RECORDS}
+    for k, v in legacy.items():
+        rec, field = LEGACY[k]
+        if given.get(rec) is not None:
+            raise ValueError(f"refine: {k}= sets a field of `{rec}`, which was also given; set it there")
+        fields[rec][field] = v
+    out = {}
+    for rec, cls in RECORDS.items():
+        obj = given.get(rec)
+        if obj is not None and not isinstance(obj, cls):
+            raise ValueError(f"{rec}: expected a {cls.__name__}, got {type(obj).__name__}")
+        out[rec] = obj if obj is not None else cls(**fields[rec])
+    return out
