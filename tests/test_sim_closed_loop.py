@@ -172,7 +172,7 @@ def test_blow_up_is_flagged_others_intact(ms_placement):
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(np.asarray(res.x[1])))
-    assert np.isnan(res.to_dict()["x"][1][-1][0] or np.nan)
+    assert res.to_dict()["x"][1][-1][0] in ("inf", "-inf", "nan")  # the one JSON encoding of non-finite
 
 
 def test_left_region_flag(ms_placement):

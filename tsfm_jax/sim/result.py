@@ -6,6 +6,8 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from .._io import jsonable
+
 #: per-case status codes
 OK, MAX_STEPS, DIVERGED, FAILED = 0, 1, 2, 3
 STATUS_NAMES = ("ok", "max_steps", "diverged", "solver_failed")
@@ -13,13 +15,9 @@ STATUS_NAMES = ("ok", "max_steps", "diverged", "solver_failed")
 
 
 def _json_list(a):
-    """Nested lists with non-finite floats as None (valid JSON)."""
-    a = np.asarray(a)
-    if a.dtype.kind != "f" or np.all(np.isfinite(a)):
-        return a.tolist()
-    obj = a.astype(object)
-    obj[~np.isfinite(a)] = None
-    return obj.tolist()
+    """Nested lists with non-finite floats as "inf" / "-inf" / "nan" (the one encoding of
+    every tsfm_jax JSON file, `_io.jsonable`)."""
+    return jsonable(np.asarray(a))
 
 
 class SimResult(eqx.Module):
@@ -53,7 +51,7 @@ class SimResult(eqx.Module):
         return STATUS_NAMES[int(s)] if s.ndim == 0 else [STATUS_NAMES[int(v)] for v in s]
 
     def to_dict(self) -> dict:
-        """JSON-able dict; non-finite floats become null, status as names."""
+        """JSON-able dict; non-finite floats as "inf" / "-inf" / "nan", status as names."""
         d = {name: _json_list(getattr(self, name)) for name in
              ("t", "x", "u", "sigma", "z", "x_d", "h", "in_region", "left_region", "n_steps")}
         d["status"] = self.status_names()
