@@ -28,8 +28,14 @@ def test_reproduce_quick(tmp_path):
 def check_report_figures_and_summary(out, s):
     assert s["quick"] is True
     report = (out / "REPORT.md").read_text()
-    for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep"):
+    for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep",
+                   "Switching law: eq. (24): per rule (default) against blended"):
         assert needle in report
+    for ex, main in (("example1", "regulation"), ("example2", "bump")):
+        # the default law of the run is eq. (24): its row is the main run's own numbers
+        sw = s[ex]["switch_forms"]
+        assert sw["eq. (24): per rule (default)"]["control_energy"] == s[ex]["simulations"][main]["ours"]["control_energy"]
+        assert set(sw) == {"eq. (24): per rule (default)", "blended: -rho S(h)x / ||S(h)x||"}
     figs = s["figures"]
     for n in list(range(2, 9)) + list(range(10, 21)):
         assert any(f"fig{n:02d}_" in f for f in figs), n

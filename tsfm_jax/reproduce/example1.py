@@ -119,13 +119,14 @@ def run(out: Path, quick: bool, progress) -> dict:
     progress("example 1: regulation comparison")
     reg = {"ours": run_sim(plant, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save),
            "ours, PDC part only": run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)}
-    reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact", form=SMC_FORM),
+    reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant,
+                                         make_law("smc", d, switch="exact", form=SMC_FORM),
                                          t1=t1, n_save=fine, exact=True, dt=1e-3)
     reg.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
     reg = {k: v for k, v in reg.items() if v is not None}
     sims["regulation"] = {k: scalar_metrics(v, plant) for k, v in reg.items()}
-    sims["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1, n_save=n_save,
-                                   default_metrics=sims["regulation"]["ours"]) or {}
+    res["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1, n_save=n_save,
+                                  default_metrics=sims["regulation"]["ours"]) or {}
     timer.mark("regulation")
 
     # --- figures ---------------------------------------------------------------------------

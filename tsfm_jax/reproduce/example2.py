@@ -131,8 +131,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     def _ratio(m):
         m["worst_constraint_ratio"] = float(worst_ratio(m))
 
-    res["simulations"]["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1,
-                                                 n_save=n_save, default_metrics=bump["ours"], extra=_ratio) or {}
+    res["switch_forms"] = attempt(errors, "switch_forms", switch_comparison, plant, d, t1=t1,
+                                  n_save=n_save, default_metrics=bump["ours"], extra=_ratio) or {}
     timer.mark("bump")
 
     progress("example 2: figures")

@@ -117,7 +117,7 @@ def render(s: dict) -> str:
                  if key == "bump" else ["tracking_ise", "final_error"])
         L += [f"### {ex}", "", _table(["run"] + cols + ["status"],
                                       [[k] + [v.get(c) for c in cols] + [v.get("status")] for k, v in sims.items()]), ""]
-    sw = [(ex, e.get("simulations", {}).get("switch_forms")) for ex, e in
+    sw = [(ex, e.get("switch_forms")) for ex, e in
           (("Example 1 (regulation from X(0))", e1), ("Example 2 (bump)", e2))]
     sw = [(ex, v) for ex, v in sw if v and len(v) == 2]
     if sw:
