@@ -101,7 +101,8 @@ class Design:
         c = self.certificate
         out = {"verified": c.verified, "reasons": c.reasons,
                "lmi": {k: {"main_margin": ch.lmi_margin, "gram_margin": ch.gram_margin, "trace_Z": ch.trace_Z,
-                           "lmi_gamma": ch.gamma, "ok": ch.lmi_margin > 0 and (ch.gram_margin or 1) > 0}
+                           "lmi_gamma": ch.gamma,
+                           "ok": ch.lmi_margin > 0 and (ch.gram_margin is None or ch.gram_margin > 0)}
                        for k, ch in c.channels.items()},
                "h2": {k: {"gamma": ch.gamma, "worst_pair": ch.worst_pair if ch.worst_pair is not None
                           else ch.worst_blend, "worst_blend": ch.worst_blend,
@@ -218,7 +219,14 @@ class FailedDesign:
     lam: float
     error: str
     status: str
-    verified: bool = False
+
+    @property
+    def verified(self) -> bool:
+        return False
+
+    @property
+    def reasons(self) -> list[str]:
+        return [f"no design: {self.error}"]
 
     def to_dict(self) -> dict:
         return {"lam": self.lam, "error": self.error, "status": self.status, "verified": False}
