@@ -84,7 +84,8 @@ class DesignProblem:
         t0 = time.perf_counter()
         self._build()
         self.build_seconds = time.perf_counter() - t0
-        self._compiled_for: set[str] = set()
+        #: the solver whose parametrized program cvxpy holds (it keeps one, keyed by solver)
+        self._compiled_for: str | None = None
         #: how many times cvxpy ran its reduction chain (1 per solver for a DPP sweep)
         self.compiles = 0
 
@@ -223,9 +224,9 @@ class DesignProblem:
                     raise ValueError(f"bounds: bound for {c!r} must be finite and > 0")
                 self.bound_params[c].value = b
         spec = self.spec_text(lam if lam is not None else float("nan"))
-        # a DPP problem is compiled once per solver (cvxpy caches the parametrized program
-        # per solver); the first solve with a solver is the compiling one
-        first = solver not in self._compiled_for
+        # a DPP problem is compiled on its first solve and whenever the solver changes (cvxpy
+        # caches one parametrized program, for the last solver); the other solves re-use it
+        first = solver != self._compiled_for
         variables = list(self.gamma.values())
         try:
             outcome = _solver.run(self.problem, solver, spec, variables, solver_opts)
@@ -245,7 +246,7 @@ class DesignProblem:
             raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver})",
                               status=e.status, spec=spec) from None
         finally:
-            self._compiled_for.add(solver)
+            self._compiled_for = solver
         self.compiles += int(first)
         wall, tsolve = outcome.wall_seconds, outcome.solve_seconds
         tcomp = max(wall - tsolve, 0.0) if first else 0.0
