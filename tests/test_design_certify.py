@@ -267,3 +267,22 @@ def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypat
     g0, g1 = c0.channels["z"].solver_gamma, c1.channels["z"].solver_gamma
     assert g1 == pytest.approx(g0 * (1 + cert.BACKOFF), rel=1e-9)
     assert c1.verified and c1.channels["z"].lmi_margin > 0
+
+
+def test_relaxed_form_certifies_blends_not_pairs():
+    """Phi_ii, Phi_ij + Phi_ji (form (b) relaxed) certify blended loops only: the certificate
+    checks the grid's blends (python-control here) and its stability clause is on the grid."""
+    from tsfm_jax.design import pdc_h2
+
+    s = _random_ts(3)
+    d = pdc_h2(s, -1.0, relaxed=True, with_sliding_lmi=False, n_random=8)
+    c = d.certificate.channels["z"]
+    assert d.certificate.stability_over == "grid" and c.worst_pair is None and c.pair is None
+    assert d.verified, d.reasons
+    sys = as_system(s)
+    B2c, Cc, Dc = sys.channel("z")
+    for h in membership_grid(sys.r, 8, seed=0):
+        bl = lambda M, h=h: np.einsum("r,rab->ab", h, M)  # noqa: E731
+        Kh = bl(d.K)
+        ss = control.ss(bl(sys.A) + bl(sys.B1) @ Kh, bl(B2c), bl(Cc) + bl(Dc) @ Kh, 0)
+        assert _h2sq_control(ss) <= d.gamma["z"] * (1 + 1e-6)
