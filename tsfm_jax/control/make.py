@@ -61,8 +61,10 @@ def _as_array(v):
 def make_law(kind: str, design, *, switch: str = "boundary", eps: float = 1e-2, ctrl_plant=None,
              form: str = "blended", margin: float = 0.1, eta: float = 0.0,
              generator: ChainGenerator | None = None) -> AbstractLaw:
-    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "blended"
-    or "rule") or "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
+    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "rule" is
+    eq. (24), the paper's per-rule switch that the CLI and `reproduce` use; "blended" is the
+    switch -rho S(h)x / ||S(h)x||, the default here for code written against it) or
+    "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
 
     design: a `Design`, a dict with K, S, lam (lists are fine), or a list of those (a stack
     of designs: a leading batch axis, for lambda sweeps). eps: boundary-layer width

@@ -4,9 +4,11 @@ Rule surfaces sigma_i = S_i x (eq. (8)) with S_i B1_i = I and S_i (A_i + B1_i K_
 = 0 (section 6), so (S_i B1_i)^-1 S_i (lambda I - A_i) = K_i: the equivalent control of
 rule i is K_i x.
 
-form="blended" (the default; eqs. (22)-(25) with S = sum_i h_i S_i):
+form="blended" (the class's and `make_law`'s default, kept for code written against it;
+eqs. (22)-(25) read with S = sum_i h_i S_i):
     u = sum_j h_j K_j x - rho(x) unit(sigma),   sigma = (sum_i h_i S_i) x.
-form="rule" (eqs. (12)-(13) per rule, blended by eq. (22)):
+form="rule" (eq. (24): eqs. (12)-(13) per rule, blended by eq. (22); the paper's law and the
+default of `tsfm-jax reproduce`, `simulate`, `sweep` and `refine`, docs/READING.md #17):
     u = sum_i h_i (S_i B1_i)^-1 [S_i (lambda I - A_i) x - rho(x) unit(S_i x)],
     with the rule's own A_i (not K_i), so it differs from "blended" when the surfaces are
     not exact.
