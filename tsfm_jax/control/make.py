@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._law import SWITCHES, AbstractLaw
+from ._interface import AbstractLaw
 from .pdc import PDC
 from .smc import FORMS, SlidingMode
+from .switch import SWITCHES
 from .tracking import ChainGenerator, Tracking, example1_generator
 
 KINDS = ("pdc", "smc", "tracking")
@@ -38,20 +40,31 @@ def design_arrays(design) -> tuple[jnp.ndarray, jnp.ndarray | None, jnp.ndarray]
         K = jnp.stack([p[0] for p in parts])
         S = None if any(p[1] is None for p in parts) else jnp.stack([p[1] for p in parts])
         return K, S, jnp.stack([p[2] for p in parts])
-    K = jnp.asarray(np.asarray(_get(design, "K"), dtype=float))
-    S = _get(design, "S", required=False)
-    S = None if S is None else jnp.asarray(np.asarray(S, dtype=float))
-    lam = jnp.asarray(np.asarray(_get(design, "lam"), dtype=float))
-    if not (np.all(np.isfinite(np.asarray(K))) and (S is None or np.all(np.isfinite(np.asarray(S))))):
+    K, S, lam = _as_array(_get(design, "K")), _as_array(_get(design, "S", required=False)), \
+        _as_array(_get(design, "lam"))
+    concrete = [v for v in (K, S) if v is not None and not isinstance(v, jax.core.Tracer)]
+    if not all(bool(np.all(np.isfinite(np.asarray(v)))) for v in concrete):
         raise ValueError("design: K and S must be finite")
     return K, S, lam
+
+
+def _as_array(v):
+    """float64 JAX array; JAX arrays (also traced ones, e.g. inside a refinement's jit) pass
+    through unchanged, so `make_law` can be called on traced gains."""
+    if v is None:
+        return None
+    if isinstance(v, jax.Array):
+        return v
+    return jnp.asarray(np.asarray(v, dtype=float))
 
 
 def make_law(kind: str, design, *, switch: str = "boundary", eps: float = 1e-2, ctrl_plant=None,
              form: str = "blended", margin: float = 0.1, eta: float = 0.0,
              generator: ChainGenerator | None = None) -> AbstractLaw:
-    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "blended"
-    or "rule") or "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
+    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "rule" is
+    eq. (24), the paper's per-rule switch that the CLI and `reproduce` use; "blended" is the
+    switch -rho S(h)x / ||S(h)x||, the default here for code written against it) or
+    "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
 
     design: a `Design`, a dict with K, S, lam (lists are fine), or a list of those (a stack
     of designs: a leading batch axis, for lambda sweeps). eps: boundary-layer width
