@@ -158,6 +158,7 @@ def run(out: Path, quick: bool, progress) -> dict:
         ("z2 (tracking)", series(tr, lambda v: np.asarray(v.z)[:, 1])),
         ("z2 (regulation)", series(reg, lambda v: np.asarray(v.z)[:, 1])),
     ]))
+    figs.append("example1/" + figures.certificate_plot(fdir / "certificate.png", d, "Example 1 certificate"))
     timer.mark("figures")
 
     # --- the paper's qualitative claims, tested on our numbers -------------------------------

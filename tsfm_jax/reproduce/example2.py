@@ -185,14 +185,15 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["lambda_sweep"] = rows
     good = [r_ for r_ in rows if "gamma" in r_]
     if good:
-        L = [r_["lam"] for r_ in good]
-        figs.append("example2/" + figures.xy_plot(
-            fdir / "lambda_sweep.png", "lambda trade-off (bump, sliding mode with boundary layer)", L,
-            {f"gamma_{c}": [r_["gamma"][c] for r_ in good] for c in spec["channels"]},
-            xlabel="lambda", ylabel="certified squared H2 bound", logy=True,
-            twin={"RMS heave": [r_.get("rms_heave", np.nan) for r_ in good],
-                  "RMS pitch": [r_.get("rms_pitch", np.nan) for r_ in good]},
-            twin_label="RMS acceleration"))
+        figs.append("example2/" + figures.lambda_plot(
+            fdir / "lambda_sweep.png", "lambda trade-off (bump, sliding mode with boundary layer)",
+            [dd for dd in ds if hasattr(dd, "K")],
+            {"RMS heave [m/s²]": [rms.get(dd.lam, {}).get("rms_heave", np.nan) for dd in ok],
+             "RMS pitch [rad/s²]": [rms.get(dd.lam, {}).get("rms_pitch", np.nan) for dd in ok]},
+            metric_label="RMS acceleration on the bump"))
+        figs.append("example2/" + figures.eigen_plot(fdir / "lambda_eigenvalues.png", ok, model,
+                                                     "closed-loop eigenvalues of every rule against lambda"))
+    figs.append("example2/" + figures.certificate_plot(fdir / "certificate.png", d, "Example 2 certificate"))
     timer.mark("lambda_sweep")
 
     # --- load sweep over the mass box, true and mis-estimated premises -------------------
@@ -217,10 +218,11 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["load_grid"] = {"ms": ms_axis.tolist(), "muf": muf_axis.tolist(), "mur": float(plant.mur), "summary": load}
     figs.append("example2/" + figures.heatmap(fdir / "load_sweep_rms_heave.png", "RMS heave acceleration over the mass box",
                                               ms_axis, muf_axis, heat_rms, xlabel="ms [kg]", ylabel="muf [kg]",
-                                              cbar="RMS heave [m/s^2]"))
+                                              cbar="RMS heave [m/s²]", mark=(plant.ms, plant.muf)))
     figs.append("example2/" + figures.heatmap(fdir / "load_sweep_worst_ratio.png", "worst constraint ratio over the mass box",
                                               ms_axis, muf_axis, heat_ratio, xlabel="ms [kg]", ylabel="muf [kg]",
-                                              cbar="max(stroke, tire load, force) ratio"))
+                                              cbar="max(stroke, tire load, force) ratio",
+                                              mark=(plant.ms, plant.muf)))
     # uniform draws over the whole 3-D box (ms, muf, mur)
     n_uni = 64 if quick else 1024
     cases = sample_load_cases(plant, n_uni, seed=0)

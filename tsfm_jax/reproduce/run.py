@@ -11,6 +11,7 @@ from pathlib import Path
 
 import jax
 
+from .._progress import Stages
 from ..design._result import write_json_atomic
 from . import example1, example2, report
 from ._common import run_sim, scalar_metrics
@@ -39,6 +40,10 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     plant = HalfCar()
     r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
     r.to_json(out / "example2" / "refined.json")
+    from . import figures
+
+    fig = "example2/" + figures.learning_plot(out / "example2" / "refine_learning_curve.png", r,
+                                              f"refinement of Example 2: {steps} steps, {cases} load cases")
     cert = r.certificate
     bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
@@ -48,35 +53,46 @@ def _refined(out: Path, quick: bool, progress) -> dict:
             "heldout_after": r.heldout.get("after", {}).get("cost"),
             "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
             "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
-            "history": [None if v != v else float(v) for v in r.history],
+            "history": [None if v != v else float(v) for v in r.history], "figures": [fig],
             "note": "held-out load cases are drawn with a different seed from the training cases; the "
                     "certified gamma of both rows is the analysis LMI with the gains fixed."}
 
 
-def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True) -> dict:
+def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
+              quiet: bool = False) -> dict:
     """Run Examples 1 and 2 (designs, simulations, baselines, sweeps), write figures,
     `summary.json` and `REPORT.md` under `out`, and return the summary dict.
 
     quick: shorter horizons, coarser grids, fewer cases and lambdas (the CI setting).
     refine: also run the gradient refinement of Example 2's design (skipped with a note if
     it fails; every other item is kept).
+    progress: a callable taking one line (default print): each stage and sub-stage is
+    reported with the elapsed time since the start, "[  12.3 s] example 1: designs", and
+    each stage's end with its duration. quiet=True or progress=None: nothing is printed
+    (the stage durations are in summary.json's "timings" either way).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    progress = progress or (lambda *_: None)
+    st = Stages(progress, quiet=quiet)
+    say = st.say
     s = {"quick": bool(quick), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
          "platform": f"{platform.machine()}, {jax.devices()[0].platform}, {len(jax.devices())} device(s)",
          "versions": _versions()}
-    s["example1"] = example1.run(out, quick, progress)
-    s["example2"] = example2.run(out, quick, progress)
+    with st("example 1"):
+        s["example1"] = example1.run(out, quick, say)
+    with st("example 2"):
+        s["example2"] = example2.run(out, quick, say)
     if refine:
-        try:
-            s["refined"] = _refined(out, quick, progress)
-        except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
-            s["refined"] = {"error": f"{type(e).__name__}: {e}"}
-    s["figures"] = s["example1"]["figures"] + s["example2"]["figures"]
+        with st("refinement"):
+            try:
+                s["refined"] = _refined(out, quick, say)
+            except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+                s["refined"] = {"error": f"{type(e).__name__}: {e}"}
+    s["figures"] = s["example1"]["figures"] + s["example2"]["figures"] + s.get("refined", {}).get("figures", [])
     s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
+    if "refinement" in st.seconds:
+        s["timings"]["refinement"] = st.seconds["refinement"]
     s["seconds"] = time.perf_counter() - t0
     s["timings"]["total"] = round(s["seconds"], 1)
     write_json_atomic(out / "summary.json", s)
@@ -84,5 +100,5 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     tmp = out / "REPORT.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "REPORT.md")
-    progress(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
+    say(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
     return s

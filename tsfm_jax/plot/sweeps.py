@@ -1,0 +1,169 @@
+"""Sweep figures: heatmaps over two parameters (a grid or scattered load cases) and the
+lambda trade-off (certified gamma and simulated metrics against lambda)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ._style import as_np
+
+
+def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str, cbar: str,
+            title: str = "", mark: tuple[float, float] | None = None, fmt: str | None = None):
+    """Side-by-side heatmaps on one shared colour scale: one per entry of `values`, each
+    "len(y) len(x)" (NaN cells, e.g. failed cases, stay blank). mark: one (x, y) point
+    drawn on every panel (e.g. the nominal parameters). fmt: also print each cell's value
+    (e.g. "{:.2f}"; only sensible on coarse grids). Returns the Figure."""
+    vals = {k: as_np(v) for k, v in values.items()}
+    if not vals:
+        raise ValueError("values: need at least one heatmap")
+    x, y = as_np(x), as_np(y)
+    for k, v in vals.items():
+        if v.shape != (len(y), len(x)):
+            raise ValueError(f"values[{k!r}]: shape {v.shape}, expected (len(y), len(x)) = {(len(y), len(x))}")
+    finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()])
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    fig, axes = plt.subplots(1, len(vals), figsize=(4.2 * len(vals) + 1.2, 3.8), squeeze=False,
+                             layout="constrained", sharey=True)
+    im = None
+    for k, (ax, (name, v)) in enumerate(zip(axes[0], vals.items(), strict=True)):
+        im = ax.pcolormesh(x, y, v, shading="nearest", vmin=vmin, vmax=vmax, cmap="viridis")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel(xlabel)
+        if k == 0:
+            ax.set_ylabel(ylabel)
+        if mark is not None:
+            ax.plot([mark[0]], [mark[1]], marker="+", color="w", ms=10, mew=2, ls="none", label="nominal")
+        if fmt is not None:
+            for iy, yy in enumerate(y):
+                for ix, xx in enumerate(x):
+                    if np.isfinite(v[iy, ix]):
+                        ax.text(xx, yy, fmt.format(v[iy, ix]), ha="center", va="center", fontsize=6, color="w")
+    fig.colorbar(im, ax=axes[0].tolist(), label=cbar)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _params(cases, names: Sequence[str]) -> dict[str, np.ndarray]:
+    if isinstance(cases, Mapping):
+        return {k: as_np(cases[k]) for k in names}
+    return {k: as_np(getattr(cases, k)) for k in names}
+
+
+def binned(px: np.ndarray, py: np.ndarray, v: np.ndarray, bins: int | None = None, agg: str = "max"):
+    """Cell centres (xc, yc) and the `agg` ("max", "mean", "median") of v in each cell of a
+    bins x bins grid over (px, py); an exact grid (few distinct values) keeps its points."""
+    fns = {"max": np.nanmax, "mean": np.nanmean, "median": np.nanmedian}
+    if agg not in fns:
+        raise ValueError(f"agg: must be one of {tuple(fns)}, got {agg!r}")
+    ux, uy = np.unique(px), np.unique(py)
+    if bins is None and len(ux) * len(uy) <= len(v) and len(ux) <= 50 and len(uy) <= 50:
+        xc, yc = ux, uy
+        ix, iy = np.searchsorted(ux, px), np.searchsorted(uy, py)
+    else:
+        b = int(bins or max(2, min(12, int(np.sqrt(len(v) / 4)))))
+        ex, ey = np.linspace(px.min(), px.max(), b + 1), np.linspace(py.min(), py.max(), b + 1)
+        xc, yc = 0.5 * (ex[1:] + ex[:-1]), 0.5 * (ey[1:] + ey[:-1])
+        ix = np.clip(np.searchsorted(ex, px, side="right") - 1, 0, b - 1)
+        iy = np.clip(np.searchsorted(ey, py, side="right") - 1, 0, b - 1)
+    out = np.full((len(yc), len(xc)), np.nan)
+    for a in range(len(yc)):
+        for c in range(len(xc)):
+            sel = (iy == a) & (ix == c) & np.isfinite(v)
+            if sel.any():
+                out[a, c] = fns[agg](v[sel])
+    return xc, yc, out
+
+
+def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: str, x: str, y: str,
+                  bins: int | None = None, agg: str = "max", xlabel: str | None = None,
+                  ylabel: str | None = None, cbar: str | None = None, title: str = ""):
+    """A metric of a load sweep over two plant parameters.
+
+    summaries: the dict `tsfm_jax.sim.sweep` returns ({"metrics": {...}, "status": ...}),
+    or {label: such a dict} for side-by-side panels on one colour scale. cases: the batched
+    plant the sweep ran (e.g. `sample_load_cases`) or a dict {parameter: "B"}. Cases whose
+    status is not OK are left out. Scattered cases are binned (bins x bins cells, `agg` per
+    cell); a full grid is drawn as it is. Returns the Figure.
+    """
+    if "metrics" in summaries:
+        summaries = {"": summaries}
+    p = _params(cases, (x, y))
+    vals = {}
+    xc = yc = None
+    for name, s in summaries.items():
+        if metric not in s["metrics"]:
+            raise ValueError(f"metric: {metric!r} not in the sweep's metrics {sorted(s['metrics'])}")
+        v = as_np(s["metrics"][metric]).copy()
+        if v.shape != p[x].shape:
+            raise ValueError(f"cases: {p[x].shape[0]} cases, the sweep {name!r} has {v.shape[0]}")
+        st = s.get("status")
+        if st is not None:
+            st = np.asarray(st)
+            bad = (st != 0) if st.dtype.kind in "iu" else (st != "ok")
+            v[bad] = np.nan
+        xc, yc, vals[name or metric] = binned(p[x], p[y], v, bins, agg)
+    return heatmap(xc, yc, vals, xlabel=xlabel or x, ylabel=ylabel or y, cbar=cbar or f"{agg} {metric}",
+                   title=title)
+
+
+def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | None = None, *,
+                    channels: Sequence[str] | None = None, metric_label: str = "", title: str = "",
+                    logy: bool = True):
+    """Certified gamma per channel against lambda (log scale), and optionally simulated
+    metrics on a twin axis (metrics: {name: one value per design}).
+
+    designs: a `design_sweep` list (Design or FailedDesign entries). Verified designs are
+    filled markers, unverified ones hollow, failed lambdas a grey x on the lambda axis.
+    Returns the Figure.
+    """
+    designs = list(designs)
+    if not designs:
+        raise ValueError("designs: empty")
+    good = [d for d in designs if hasattr(d, "gamma") and hasattr(d, "K")]
+    failed = [d for d in designs if not any(d is g for g in good)]
+    if channels is None:
+        channels = list(good[0].gamma) if good else []
+    fig, ax = plt.subplots(figsize=(6.8, 3.8), layout="constrained")
+    lam = np.array([d.lam for d in good])
+    order = np.argsort(lam)
+    for k, c in enumerate(channels):
+        g = np.array([d.gamma[c] for d in good])[order]
+        ver = np.array([bool(d.verified) for d in good])[order]
+        ax.plot(lam[order], g, color=f"C{k}", lw=1.2, label=f"gamma_{c} (certified squared H2)")
+        ax.plot(lam[order][ver], g[ver], "o", color=f"C{k}", ls="none")
+        if (~ver).any():
+            ax.plot(lam[order][~ver], g[~ver], "o", mfc="none", color=f"C{k}", ls="none",
+                    label=f"gamma_{c}: not verified")
+    if failed:
+        for d in failed:
+            ax.axvline(d.lam, color="0.6", lw=0.8, ls="--")
+        ax.plot([], [], color="0.6", ls="--", label="no design (failed)")
+    if logy:
+        from matplotlib.ticker import FuncFormatter
+
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+    ax.set_xlabel("lambda (assigned sliding pole) [1/s]")
+    ax.set_ylabel("certified squared H2 bound")
+    ax.grid(alpha=0.3, which="both")
+    h1, l1 = ax.get_legend_handles_labels()
+    if metrics:
+        ax2 = ax.twinx()
+        for k, (name, vals) in enumerate(metrics.items()):
+            v = as_np(vals)
+            if len(v) != len(good):
+                raise ValueError(f"metrics[{name!r}]: {len(v)} values for {len(good)} designs")
+            ax2.plot(lam[order], v[order], marker="s", ls="--", color=f"C{k + len(channels) + 2}", label=name)
+        ax2.set_ylabel(metric_label or "simulated metric")
+        h2, l2 = ax2.get_legend_handles_labels()
+        h1, l1 = h1 + h2, l1 + l2
+    ax.legend(h1, l1, fontsize=7, loc="best", framealpha=0.85)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return fig
