@@ -157,11 +157,12 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
 
 
 def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProblem | None = None,
-                 **kwargs) -> list[Design | FailedDesign]:
+                 progress: bool | None = None, **kwargs) -> list[Design | FailedDesign]:
     """`design` at each lam of `lams` on ONE compiled DesignProblem (DPP re-solves).
 
     A lam whose solve raises DesignError (or ValueError, e.g. an uncontrollable mode of
-    one rule) gives a FailedDesign entry recording the error; the others are kept."""
+    one rule) gives a FailedDesign entry recording the error; the others are kept.
+    progress: a bar over the lambdas (None: on a terminal outside CI; False: never)."""
     sys = as_system(_ts(model))
     channels = default_channels(sys, channels, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
@@ -173,7 +174,9 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
                                 structured=kwargs.get("structured", True),
                                 relaxed=kwargs.get("relaxed", False), scaling=kwargs.get("scaling", "auto"))
     out = []
-    for v in lams:
+    from .._progress import bar
+
+    for v in bar(lams, desc="lambda sweep", unit="lambda", quiet=None if progress is None else not progress):
         try:
             out.append(design(sys, v, channels, bounds, problem=problem, **kwargs))
         except (DesignError, ValueError) as e:
