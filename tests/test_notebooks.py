@@ -1,24 +1,124 @@
-"""The notebooks run top to bottom (quick mode: TSFM_QUICK=1), on a fresh kernel."""
+"""The notebooks: their stored outputs show figures (a reader on the web sees them without
+running anything), and each runs top to bottom in quick mode (TSFM_QUICK=1) on a fresh
+kernel, with its numbers checked against independent computations (SciPy Lyapunov solves
+for the H2 norms, singular values for Lemma 3, a trapezoid RMS)."""
 
+import json
+import os
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
+import scipy.linalg
 from nbclient import NotebookClient
 
-NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+ROOT = Path(__file__).parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+TAUGHT = ("01_quickstart", "02_half_car_sweeps", "03_gain_refinement")
 
 
-def test_the_three_notebooks_exist():
-    assert [p.stem for p in NOTEBOOKS] == ["01_quickstart", "02_half_car_sweeps", "03_gain_refinement"]
+def test_the_teaching_notebooks_and_the_execute_script_exist():
+    assert set(TAUGHT) <= {p.stem for p in NOTEBOOKS}
+    assert (ROOT / "notebooks" / "execute.py").exists()
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes(path, tmp_path, monkeypatch):
+def test_stored_outputs_show_figures_and_no_error(path):
+    nb = json.loads(path.read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    outs = [o for c in code for o in c.get("outputs", [])]
+    images = [o for o in outs if "image/png" in o.get("data", {})]
+    assert len(images) >= 1, f"{path.name}: no stored figure; run python notebooks/execute.py"
+    assert not [o for o in outs if o["output_type"] == "error"], f"{path.name}: stored an error"
+    counts = [c.get("execution_count") for c in code]
+    assert all(isinstance(k, int) for k in counts) and counts == sorted(counts), \
+        f"{path.name}: not executed top to bottom in one run"
+    if path.stem in TAUGHT:
+        assert len(images) >= 4  # one picture per idea
+        assert nb["metadata"].get("tsfm_jax", {}).get("quick") is False, "stored outputs must be a full run"
+        prose = sum(len("".join(c["source"])) for c in nb["cells"] if c["cell_type"] == "markdown")
+        assert prose > 3000
+
+
+def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
+    """Execute a copy in quick mode; return its `summary` dict (written by an added cell)."""
     monkeypatch.setenv("TSFM_QUICK", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "commit notebooks without outputs"
+    out = tmp_path / "summary.json"
+    nb.cells.append(nbformat.v4.new_code_cell(
+        "import json, pathlib\n"
+        f"pathlib.Path({str(out)!r}).write_text(json.dumps(summary) if 'summary' in globals() else '{{}}')"))
     NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
+    return json.loads(out.read_text())
+
+
+def h2sq(A, B, C) -> float:
+    """Squared H2 norm of (A, B, C) from the controllability Gramian (SciPy)."""
+    assert np.max(np.linalg.eigvals(A).real) < 0
+    W = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    return float(np.trace(C @ W @ C.T))
+
+
+def worst_pair(model, K, channel) -> float:
+    A, B1 = np.asarray(model.A), np.asarray(model.B1)
+    B2c, Cc, Dc = (np.asarray(a) for a in model.channel(channel))
+    return max(h2sq(A[i] + B1[i] @ K[j], B2c[i], Cc[i] + Dc[i] @ K[j])
+               for i in range(model.r) for j in range(model.r))
+
+
+def lemma3(model, K, lam) -> float:
+    """Largest of the m smallest singular values of A_j + B1_j K_j - lam I, relative."""
+    A, B1 = np.asarray(model.A), np.asarray(model.B1)
+    worst = 0.0
+    for j in range(model.r):
+        s = np.linalg.svd(A[j] + B1[j] @ K[j] - lam * np.eye(model.n), compute_uv=False)
+        worst = max(worst, s[-model.m:].max() / max(s[0], 1.0))
+    return worst
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_runs_in_quick_mode_and_its_numbers_hold(path, tmp_path, monkeypatch):
+    from tsfm_jax.plants import HalfCar, MassSpring
+
+    s = run_quick(path, tmp_path, monkeypatch)
+    if path.stem == "01_quickstart":
+        model = MassSpring().ts_model()
+        K = np.asarray(s["K"])
+        assert K.shape == (model.r, model.m, model.n) and s["verified"]
+        assert lemma3(model, K, s["lam"]) <= 1e-7
+        for c in ("z", "effort"):
+            assert worst_pair(model, K, c) <= s["gamma"][c] * (1 + 1e-6)
+        assert s["exact_err"] < 1e-10
+        assert 0 < s["reaching_time"] < 5.0 and 0 < s["ise_X1"] < 1.0
+        assert s["batch_all_ok"]
+    elif path.stem == "02_half_car_sweeps":
+        model = HalfCar().ts_model()
+        assert s["compiles"] == 1 and s["lams"] == [-5.0, -30.0] and all(s["verified"])
+        for lam, K, g in zip(s["lams"], s["K"], s["gamma"], strict=True):
+            K = np.asarray(K)
+            assert lemma3(model, K, lam) <= 1e-7
+            for c in ("ride", "constraint"):
+                assert worst_pair(model, K, c) <= g[c] * (1 + 1e-6)
+        t, z = np.asarray(s["t"]), np.asarray(s["heave0"])
+        rms = np.sqrt(np.sum(np.diff(t) * 0.5 * (z[1:] ** 2 + z[:-1] ** 2)) / (t[-1] - t[0]))
+        assert rms == pytest.approx(s["rms_heave"][0], rel=1e-9)
+        assert set(s["sweep_cases"].values()) == {27}
+        m = s["sweep_mean_rms"]
+        assert m["passive (u = 0)"] > 2 * m["true premises"]  # lambda = -5 rides far better than passive
+        assert s["explorer_solves"] == 0  # the explorer reused the sweep's designs
+    elif path.stem == "03_gain_refinement":
+        model = HalfCar().ts_model()
+        lam = s["lam"]
+        assert lemma3(model, np.asarray(s["K_random"]), lam) <= 1e-7  # any free entries keep lambda
+        Kr = np.asarray(s["K_refined"])
+        assert lemma3(model, Kr, lam) <= 1e-7
+        assert len(s["history"]) == s["steps"]
+        assert np.isfinite(s["heldout_before"]) and np.isfinite(s["heldout_after"])
+        if s["verified_after"]:
+            for c, g in s["gamma_after"].items():
+                assert worst_pair(model, Kr, c) <= g * (1 + 1e-6)

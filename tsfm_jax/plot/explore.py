@@ -139,7 +139,7 @@ class Explorer:
         from ._style import signal_info
 
         runs = {float(v): self.simulate(v, **params)[1] for v in lams}
-        panels = []
+        panels, lims = [], []
         for kind, i in self.signals:
             curves = {}
             for lam, res in runs.items():
@@ -147,10 +147,11 @@ class Explorer:
                 y = np.asarray(getattr(res, kind))[..., i][ok]
                 curves[f"lambda = {lam:g} (median of {ok.sum()})"] = (np.asarray(res.t)[0], np.median(y, axis=0))
             size = np.shape(getattr(next(iter(runs.values())), kind))[-1]
-            label = signal_info(self.plant, kind, size)[i][0] if kind != "sigma" else f"sigma_{i + 1}"
+            label, lim = signal_info(self.plant, kind, size)[i] if kind != "sigma" else (f"sigma_{i + 1}", None)
             panels.append((label, curves))
+            lims.append(lim)
         pv = ", ".join(f"{k} = {v:g}" for k, v in self.values(**params).items())
-        fig = time_panels(panels, title=f"batch medians for {len(runs)} values of lambda" + (f" ({pv})" if pv else ""))
+        fig = time_panels(panels, limits=lims, title=f"batch medians for {len(runs)} values of lambda" + (f" ({pv})" if pv else ""))
         for ax, (kind, i) in zip(fig.axes, self.signals, strict=True):
             for k, res in enumerate(runs.values()):
                 ok = np.asarray(res.status) == OK

@@ -37,6 +37,8 @@ def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str,
             ax.set_ylabel(ylabel)
         if mark is not None:
             ax.plot([mark[0]], [mark[1]], marker="+", color="w", ms=10, mew=2, ls="none", label="nominal")
+            if k == 0:
+                ax.legend(fontsize=7, loc="upper right", facecolor="0.5", labelcolor="w", framealpha=0.6)
         if fmt is not None:
             for iy, yy in enumerate(y):
                 for ix, xx in enumerate(x):
@@ -81,7 +83,8 @@ def binned(px: np.ndarray, py: np.ndarray, v: np.ndarray, bins: int | None = Non
 
 def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: str, x: str, y: str,
                   bins: int | None = None, agg: str = "max", xlabel: str | None = None,
-                  ylabel: str | None = None, cbar: str | None = None, title: str = ""):
+                  ylabel: str | None = None, cbar: str | None = None, title: str = "",
+                  mark: tuple[float, float] | None = None, fmt: str | None = None):
     """A metric of a load sweep over two plant parameters.
 
     summaries: the dict `tsfm_jax.sim.sweep` returns ({"metrics": {...}, "status": ...}),
@@ -108,7 +111,7 @@ def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: 
             v[bad] = np.nan
         xc, yc, vals[name or metric] = binned(p[x], p[y], v, bins, agg)
     return heatmap(xc, yc, vals, xlabel=xlabel or x, ylabel=ylabel or y, cbar=cbar or f"{agg} {metric}",
-                   title=title)
+                   title=title, mark=mark, fmt=fmt)
 
 
 def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | None = None, *,
@@ -148,7 +151,10 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
 
         ax.set_yscale("log")
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+        # label the 2x and 5x minor ticks too: a range under a decade still gets numbers
+        ax.yaxis.set_minor_formatter(FuncFormatter(
+            lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** np.floor(np.log10(v))) in (2, 5) else ""))
+        ax.tick_params(axis="y", which="minor", labelsize=7)
     ax.set_xlabel("lambda (assigned sliding pole) [1/s]")
     ax.set_ylabel("certified squared H2 bound")
     ax.grid(alpha=0.3, which="both")

@@ -103,6 +103,8 @@ def trajectory(res: SimResult | Mapping[str, SimResult], plant=None, *, x: Seque
         ylabel, lim = _label(plant, kind, i, sizes[kind])
         curves = {lab: (r.t, _series(r, kind, i)) for lab, r in runs.items()}
         if kind == "x" and desired and np.any(np.asarray(first.x_d) != 0):
+            if list(curves) == [""]:
+                curves = {"simulated": curves[""]}
             curves["desired"] = (first.t, _series(first, "x_d", i))
         panels.append((ylabel, curves))
         lims.append(lim if limits else None)
