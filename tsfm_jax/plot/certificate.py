@@ -37,7 +37,7 @@ def certificate(design, *, title: str = ""):
             ax.bar(xs, pair, w, color="C1", label="true worst, rule pairs (i, j)"),
             ax.bar(xs + w, blend, w, color="C2", label="true worst, blended grid")]
     for b, vals in zip(bars, (g, pair, blend), strict=True):
-        ax.bar_label(b, labels=[f"{v:.3g}" for v in vals], fontsize=7, padding=1)
+        ax.bar_label(b, labels=[f"{v:.4g}" for v in vals], fontsize=7, padding=1)
     ax.set_xticks(xs, [f"channel {c}" for c in chans])
     ax.set_yscale("log")
     ax.set_ylabel("squared H2 norm")
