@@ -45,7 +45,7 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     """Execute a copy in quick mode; return its `summary` dict (written by an added cell)."""
     monkeypatch.setenv("TSFM_QUICK", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     nb = nbformat.read(path, as_version=4)
     out = tmp_path / "summary.json"
     nb.cells.append(nbformat.v4.new_code_cell(

@@ -219,6 +219,16 @@ def test_eigenvalues_show_lambda_in_every_rule(ms_designs):
         sv = np.linalg.svd(acl + 10.0 * np.eye(model.n), compute_uv=False)
         assert sv[-1] <= 1e-7 * max(sv[0], 1.0)
         assert np.min(np.abs(line.get_xdata() - (-10.0))) < 1e-4 * 10.0
+    # xlim hides the far-left eigenvalues (and says how many), never an unstable one
+    unstable = types.SimpleNamespace(K=np.full_like(d10.K, 5.0), lam=-10.0)
+    ev = np.concatenate([np.linalg.eigvals(np.asarray(model.A[j]) + np.asarray(model.B1[j]) @ unstable.K[j])
+                         for j in range(model.r)])
+    assert ev.real.max() > 0
+    left = float(np.ceil(ev.real.min()) + 0.5)  # at least the leftmost one is hidden
+    (ax,) = plot.eigenvalues(unstable, p, xlim=left).axes
+    assert ax.get_xlim()[1] >= ev.real.max() and ax.get_xlim()[0] == left
+    hidden = int(np.sum(ev.real < left))
+    assert hidden >= 1 and f"({hidden} eigenvalue(s) left of {left:g} not shown)" in ax.get_xlabel()
     fig = plot.eigenvalues_vs_lambda([d5, d10], p)
     (ax,) = fig.axes
     pts = [line for line in ax.lines if line.get_marker() == "o"]
@@ -263,14 +273,19 @@ def test_explorer_reuses_cached_designs_and_draws_the_batch(ms_designs, monkeypa
     assert [line.get_label().split(" (")[0] for line in fig.axes[0].lines] == ["lambda = -5", "lambda = -10"]
     ex.design(-7.0)
     assert ex.solves == 1 and ex.cache[-7.0].verified
-    ui = ex.widget()
-    import ipywidgets
+    monkeypatch.setitem(__import__("sys").modules, "ipywidgets", None)
+    assert ex.widget() is None  # no ipywidgets: the static fallback path
 
+
+def test_explorer_widget_has_one_slider_per_parameter():
+    ipywidgets = pytest.importorskip("ipywidgets")  # the [notebook] extra
+    ex = plot.Explorer(HalfCar(), problem=object(), cases=2)
+    ui = ex.widget(lam=-10.0)
     assert isinstance(ui, ipywidgets.VBox)
     sliders = [w for box in ui.children[:2] for w in box.children]
-    assert [s.description for s in sliders] == ["lambda"]
-    monkeypatch.setitem(__import__("sys").modules, "ipywidgets", None)
-    assert ex.widget() is None  # the static fallback path
+    assert [s.description for s in sliders] == ["lambda", "ms", "muf", "mur"]
+    assert sliders[0].value == -10.0 and (sliders[1].min, sliders[1].max) == (621.0, 759.0)
+    assert all(not s.continuous_update for s in sliders)
 
 
 def test_explorer_load_sliders_and_bad_values():

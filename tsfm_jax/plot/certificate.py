@@ -58,20 +58,26 @@ def _rule_eigs(sys, K) -> list[np.ndarray]:
 def eigenvalues(design, model, *, title: str = "", xlim: float | None = None):
     """Eigenvalues of every rule's own loop A_j + B1_j K_j in the complex plane, with
     lambda marked: Lemma 3 puts lambda in each spectrum with multiplicity m. xlim: the
-    left end of the real axis shown (default: the whole spectrum). Returns the Figure."""
+    left end of the real axis shown (default: the whole spectrum; the number of eigenvalues
+    left of it is printed, and the right end always shows every unstable one). design: any
+    object with K "r m n" and lam. Returns the Figure."""
     sys = _system(model)
     K = np.asarray(design.K)
     if K.shape != (sys.r, sys.m, sys.n):
         raise ValueError(f"design: K has shape {K.shape}, the model needs {(sys.r, sys.m, sys.n)}")
     fig, ax = plt.subplots(figsize=(6.4, 3.8), layout="constrained")
     marks = "o^sv<>Dp*h"
-    for j, ev in enumerate(_rule_eigs(sys, K)):
+    eigs = _rule_eigs(sys, K)
+    for j, ev in enumerate(eigs):
         ax.plot(ev.real, ev.imag, marks[j % len(marks)], mfc="none", ms=6, ls="none", label=f"rule {j + 1}")
     ax.axvline(design.lam, color="k", lw=0.9, ls="--", label=f"lambda = {design.lam:g}")
-    ax.axvline(0.0, color="r", lw=0.8, ls=":")
+    ax.axvline(0.0, color="r", lw=0.8, ls=":", label="stability boundary")
     if xlim is not None:
-        ax.set_xlim(left=xlim, right=max(1.0, 0.05 * abs(xlim)))
-    ax.set_xlabel("real part [1/s]")
+        # never hide an unstable eigenvalue: the right end covers the largest real part
+        top = max(float(np.max(ev.real)) for ev in eigs)
+        ax.set_xlim(left=xlim, right=max(1.0, 0.05 * abs(xlim), 1.1 * top + 1.0))
+    hidden = 0 if xlim is None else sum(int(np.sum(ev.real < xlim)) for ev in eigs)
+    ax.set_xlabel("real part [1/s]" + (f"  ({hidden} eigenvalue(s) left of {xlim:g} not shown)" if hidden else ""))
     ax.set_ylabel("imaginary part [1/s]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best", ncols=2 if sys.r > 4 else 1, framealpha=0.85)

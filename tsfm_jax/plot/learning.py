@@ -6,11 +6,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
-def learning_curve(result, *, title: str = "", logy: bool = False):
+def learning_curve(result, *, title: str = "", logy: bool | None = None):
     """Training objective per step (rejected steps, NaN in the history, as red x on the
     axis), the best-so-far curve, and, if `result` is a RefineResult, the held-out cost
     before and after as horizontal lines (the number that says whether refinement helped
-    on cases it never saw). result: a RefineResult or a 1-D history. Returns the Figure."""
+    on cases it never saw). result: a RefineResult or a 1-D history. logy: log scale
+    (default: when the finite values are positive and span more than a factor 20).
+    Returns the Figure."""
     hist = np.asarray(getattr(result, "history", result), dtype=float).ravel()
     if hist.size == 0:
         raise ValueError("result: empty history")
@@ -30,6 +32,9 @@ def learning_curve(result, *, title: str = "", logy: bool = False):
             v = held.get(key, {}).get("cost") if isinstance(held.get(key), dict) else None
             if v is not None and np.isfinite(v):
                 ax.axhline(float(v), color="C3", lw=1.0, ls=ls, label=f"held-out cost {key} ({float(v):.3g})")
+    fin = hist[np.isfinite(hist)]
+    if logy is None:
+        logy = bool(fin.size and fin.min() > 0 and fin.max() / fin.min() > 20)
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("step")
