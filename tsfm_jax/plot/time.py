@@ -14,6 +14,18 @@ from ._style import LIMIT_STYLE, as_np, signal_info, style
 _KINDS = ("x", "z", "u", "sigma")
 
 
+def _legend(ax) -> None:
+    """Inside the axes for a few entries; outside on the right for many (they would cover
+    the curves)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not (len(labels) > 1 or (labels and labels[0])):
+        return
+    if len(labels) > 4:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, framealpha=0.9)
+    else:
+        ax.legend(fontsize=7, loc="best", framealpha=0.8)
+
+
 def time_panels(panels: Sequence[tuple[str, Mapping[str, tuple]]], *, title: str = "",
                 hlines: Sequence[float] = (), limits: Sequence[float | None] | None = None,
                 xlabel: str = "t [s]", width: float = 7.5, height: float = 2.4):
@@ -37,9 +49,7 @@ def time_panels(panels: Sequence[tuple[str, Mapping[str, tuple]]], *, title: str
             ax.axhline(-h, **LIMIT_STYLE)
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
-        handles, labels = ax.get_legend_handles_labels()
-        if len(labels) > 1 or (labels and labels[0]):
-            ax.legend(fontsize=7, loc="best", framealpha=0.8)
+        _legend(ax)
     if title:
         axes[0, 0].set_title(title, fontsize=10)
     axes[-1, 0].set_xlabel(xlabel)
@@ -156,5 +166,5 @@ def batch(res: SimResult, plant=None, *, signals: Sequence[tuple[str, int]] = ((
     fig = time_panels([p[:2] for p in panels], title=title, limits=lims)
     for ax, p in zip(fig.axes, panels, strict=True):
         ax.fill_between(t, p[2][0], p[2][1], color="C0", alpha=0.25, lw=0, label=f"{lo:g}-{hi:g} percentile band")
-        ax.legend(fontsize=7, loc="best", framealpha=0.8)
+        _legend(ax)
     return fig

@@ -135,28 +135,30 @@ def run(out: Path, quick: bool, progress) -> dict:
     o = tr["ours"]
     figs = res["figures"]
     figs.append("example1/" + figures.time_plot(fdir / "fig02_x1_x3.png", "Fig. 2: X1, X3 and desired", [
-        ("X1", {**series(tr, lambda v: np.asarray(v.x)[:, 0]), "desired": (o.t, np.asarray(o.x_d)[:, 0])}),
-        ("X3", {**series(tr, lambda v: np.asarray(v.x)[:, 2]), "desired": (o.t, np.asarray(o.x_d)[:, 2])}),
+        ("X1 [m]", {**series(tr, lambda v: np.asarray(v.x)[:, 0]), "desired": (o.t, np.asarray(o.x_d)[:, 0])}),
+        ("X3 [m]", {**series(tr, lambda v: np.asarray(v.x)[:, 2]), "desired": (o.t, np.asarray(o.x_d)[:, 2])}),
     ]))
     figs.append("example1/" + figures.time_plot(fdir / "fig03_x2.png", "Fig. 3: X2 and desired", [
-        ("X2", {**series(tr, lambda v: np.asarray(v.x)[:, 1]), "desired": (o.t, np.asarray(o.x_d)[:, 1])})]))
+        ("X2 [m/s]", {**series(tr, lambda v: np.asarray(v.x)[:, 1]), "desired": (o.t, np.asarray(o.x_d)[:, 1])})]))
     figs.append("example1/" + figures.time_plot(fdir / "fig04_x4.png", "Fig. 4: X4 and desired", [
-        ("X4", {**series(tr, lambda v: np.asarray(v.x)[:, 3]), "desired": (o.t, np.asarray(o.x_d)[:, 3])})]))
+        ("X4 [m/s]", {**series(tr, lambda v: np.asarray(v.x)[:, 3]), "desired": (o.t, np.asarray(o.x_d)[:, 3])})]))
     figs.append("example1/" + figures.time_plot(fdir / "fig05_sigma.png", "Fig. 5: sliding variable", [
         ("sigma (tracking)", series(tr, lambda v: np.asarray(v.sigma)[:, 0])),
-        ("sigma (regulation)", series(reg, lambda v: np.asarray(v.sigma)[:, 0])),
+        # the laws without a sliding surface (PDC, passive) have sigma = 0: left out
+        ("sigma (regulation)", series({k: v for k, v in reg.items() if np.any(np.asarray(v.sigma) != 0)},
+                                      lambda v: np.asarray(v.sigma)[:, 0])),
     ]))
     figs.append("example1/" + figures.time_plot(fdir / "fig06_tau_u.png", "Fig. 6: tau (eq. (74)) and input u", [
-        ("tau (tracking)", series(tr, lambda v: _tau(v, plant))),
+        ("tau (tracking) [N]", series(tr, lambda v: _tau(v, plant))),
         ("u (regulation) [N]", series(reg, lambda v: np.asarray(v.u)[:, 0])),
     ]))
     figs.append("example1/" + figures.time_plot(fdir / "fig07_z1.png", "Fig. 7: z1 = X1", [
-        ("z1 (tracking)", series(tr, lambda v: np.asarray(v.z)[:, 0])),
-        ("z1 (regulation)", series(reg, lambda v: np.asarray(v.z)[:, 0])),
+        ("z1 = X1, tracking [m]", series(tr, lambda v: np.asarray(v.z)[:, 0])),
+        ("z1 = X1, regulation [m]", series(reg, lambda v: np.asarray(v.z)[:, 0])),
     ]))
     figs.append("example1/" + figures.time_plot(fdir / "fig08_z2.png", "Fig. 8: z2 = X3", [
-        ("z2 (tracking)", series(tr, lambda v: np.asarray(v.z)[:, 1])),
-        ("z2 (regulation)", series(reg, lambda v: np.asarray(v.z)[:, 1])),
+        ("z2 = X3, tracking [m]", series(tr, lambda v: np.asarray(v.z)[:, 1])),
+        ("z2 = X3, regulation [m]", series(reg, lambda v: np.asarray(v.z)[:, 1])),
     ]))
     figs.append("example1/" + figures.certificate_plot(fdir / "certificate.png", d, "Example 1 certificate"))
     timer.mark("figures")
