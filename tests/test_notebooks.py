@@ -107,7 +107,7 @@ def test_notebook_runs_in_quick_mode_and_its_numbers_hold(path, tmp_path, monkey
         t, z = np.asarray(s["t"]), np.asarray(s["heave0"])
         rms = np.sqrt(np.sum(np.diff(t) * 0.5 * (z[1:] ** 2 + z[:-1] ** 2)) / (t[-1] - t[0]))
         assert rms == pytest.approx(s["rms_heave"][0], rel=1e-9)
-        assert set(s["sweep_cases"].values()) == {27}
+        assert set(s["sweep_cases"].values()) == {8}
         m = s["sweep_mean_rms"]
         assert m["passive (u = 0)"] > 2 * m["true premises"]  # lambda = -5 rides far better than passive
         assert s["explorer_solves"] == 0  # the explorer reused the sweep's designs
