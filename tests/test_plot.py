@@ -63,7 +63,9 @@ def test_trajectory_panels_lines_units_and_limits():
     hl = lambda ax: sorted(float(line.get_ydata()[0]) for line in ax.lines[1:])  # noqa: E731
     assert hl(axes[1]) == [-1.0, 1.0] and hl(axes[2]) == []
     assert hl(axes[0]) == [-0.1, 0.1] and hl(axes[3]) == [-2000.0, 2000.0]
-    assert "limit" in [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert "limit" in [t.get_text() for t in axes[0].get_legend().get_texts()]
+    assert axes[1].get_legend() is None  # same entries as the top panel: one legend only
+    assert axes[2].get_legend() is None  # nothing to name
 
 
 def test_trajectory_compares_runs_and_draws_desired_state():

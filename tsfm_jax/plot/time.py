@@ -49,7 +49,11 @@ def time_panels(panels: Sequence[tuple[str, Mapping[str, tuple]]], *, title: str
             ax.axhline(-h, **LIMIT_STYLE)
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
-        _legend(ax)
+    # the same runs on every panel: one legend, on the top panel
+    label_sets = [tuple(a.get_legend_handles_labels()[1]) for a in axes[:, 0]]
+    for k, ax in enumerate(axes[:, 0]):
+        if k == 0 or label_sets[k] != label_sets[0]:
+            _legend(ax)
     if title:
         axes[0, 0].set_title(title, fontsize=10)
     axes[-1, 0].set_xlabel(xlabel)

@@ -156,7 +156,7 @@ def run(out: Path, quick: bool, progress) -> dict:
         ("sigma_2", {k: (np.asarray(v.t), np.asarray(v.sigma)[:, 1]) for k, v in sm.items()}),
     ]))
     fig("fig20_accelerations.png", "Fig. 20: heave and pitch accelerations",
-        [("heave [m/s^2]", col(z(0))), ("pitch [rad/s^2]", col(z(1)))])
+        [("heave [m/s²]", col(z(0))), ("pitch [rad/s²]", col(z(1)))])
     timer.mark("figures")
 
     # --- lambda sweep -------------------------------------------------------------------------
