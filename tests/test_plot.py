@@ -2,7 +2,6 @@
 numbers they should (checked against independent computations: NumPy percentiles, SciPy
 Lyapunov solves, eigenvalues), not only "no error"."""
 
-import dataclasses
 import types
 
 import jax.numpy as jnp
@@ -166,7 +165,7 @@ def test_heatmap_shape_check_and_nominal_mark():
 def test_lambda_tradeoff_marks_verified_unverified_and_failed(ms_designs):
     _, ds = ms_designs
     d5, d10 = ds
-    unver = dataclasses.replace(d5, verified=False)
+    unver = types.SimpleNamespace(lam=d5.lam, K=d5.K, gamma=d5.gamma, verified=False)
     failed = FailedDesign(lam=-3.0, error="infeasible", status="infeasible")
     fig = plot.lambda_tradeoff([d10, unver, failed], {"ISE": [2.0, 1.0]}, metric_label="ISE [m² s]")
     ax, ax2 = fig.axes
@@ -196,6 +195,9 @@ def test_certificate_bars_are_gamma_and_independent_true_norms(ms_designs):
     heights = np.array([b.get_height() for b in ax.patches]).reshape(3, -1)  # gamma, pair, blend x channel
     chans = list(d.gamma)
     np.testing.assert_allclose(heights[0], [d.gamma[c] for c in chans])
+    # the bounded effort channel carries its specification bound (1) as a black tick
+    (tick,) = [line for line in ax.lines if line.get_label() == "bound in the specification"]
+    assert tick.get_ydata()[0] == 1.0
     for k, c in enumerate(chans):
         B2c, Cc, Dc = model.channel(c)
         worst = max(_true_h2sq(A[i] + B1[i] @ d.K[j], np.asarray(B2c[i]), np.asarray(Cc[i]) + np.asarray(Dc[i]) @ d.K[j])

@@ -17,19 +17,30 @@ def _system(model):
     return as_system(model)
 
 
+def _channel_rows(design) -> list[tuple[str, float, float, float, float | None]]:
+    """(name, gamma, worst pair, worst blend, bound) per channel, from the typed
+    `design.certificate` (or a format-1 `checks` dict)."""
+    cert = getattr(design, "certificate", None)
+    chans = getattr(cert, "channels", None)
+    if isinstance(chans, dict) and chans:
+        return [(c, float(ch.gamma), np.nan if ch.worst_pair is None else float(ch.worst_pair),
+                 float(ch.worst_blend), None if ch.bound is None else float(ch.bound)) for c, ch in chans.items()]
+    h2 = design.checks.get("h2", {}) if isinstance(getattr(design, "checks", None), dict) else {}
+    return [(c, float(design.gamma[c]), float(h2[c].get("worst_pair", np.nan)), float(h2[c].get("worst_blend", np.nan)),
+             None) for c in design.gamma if isinstance(h2.get(c), dict)]
+
+
 def certificate(design, *, title: str = ""):
     """Per channel: the certified bound gamma (the LMI's number), the true worst squared H2
     norm over every frozen rule pair (i, j), and over blended memberships on a grid (both
-    Lyapunov solves on the returned gains, from `design.checks["h2"]`), log scale. A bar
-    above gamma would mean a wrong certificate: the title says whether the design is
-    verified. Returns the Figure."""
-    h2 = design.checks.get("h2", {}) if isinstance(design.checks, dict) else {}
-    chans = [c for c in design.gamma if isinstance(h2.get(c), dict)]
-    if not chans:
-        raise ValueError("design: its checks hold no H2 certificate (checks['h2'])")
-    g = np.array([float(design.gamma[c]) for c in chans])
-    pair = np.array([float(h2[c]["worst_pair"]) for c in chans])
-    blend = np.array([float(h2[c].get("worst_blend", np.nan)) for c in chans])
+    Lyapunov solves on the returned gains, from `design.certificate`), log scale; a bounded
+    channel's bound from the specification as a black tick. A bar above gamma would mean a
+    wrong certificate: the title says whether the design is verified. Returns the Figure."""
+    rows = _channel_rows(design)
+    if not rows:
+        raise ValueError("design: it holds no H2 certificate (design.certificate.channels)")
+    chans = [r[0] for r in rows]
+    g, pair, blend = (np.array([r[k] for r in rows]) for k in (1, 2, 3))
     fig, ax = plt.subplots(figsize=(1.9 * len(chans) + 3.2, 3.6), layout="constrained")
     xs = np.arange(len(chans))
     w = 0.26
@@ -37,13 +48,17 @@ def certificate(design, *, title: str = ""):
             ax.bar(xs, pair, w, color="C1", label="true worst, rule pairs (i, j)"),
             ax.bar(xs + w, blend, w, color="C2", label="true worst, blended grid")]
     for b, vals in zip(bars, (g, pair, blend), strict=True):
-        ax.bar_label(b, labels=[f"{v:.4g}" for v in vals], fontsize=7, padding=1)
+        ax.bar_label(b, labels=["n/a" if not np.isfinite(v) else f"{v:.4g}" for v in vals], fontsize=7, padding=1)
+    bounded = [(x, r[4]) for x, r in zip(xs, rows, strict=True) if r[4] is not None]
+    for k, (x, bnd) in enumerate(bounded):
+        ax.plot([x - 1.5 * w, x + 1.5 * w], [bnd, bnd], color="k", lw=1.2,
+                label="bound in the specification" if k == 0 else None)
     ax.set_xticks(xs, [f"channel {c}" for c in chans])
     ax.set_yscale("log")
     ax.set_ylabel("squared H2 norm")
-    top = np.nanmax(np.concatenate([g, pair, blend]))
-    bottom = np.nanmin(np.concatenate([g, pair, blend]))
-    ax.set_ylim(bottom=bottom / 4, top=top * 6)
+    allv = np.concatenate([g, pair, blend, [b for _, b in bounded]])
+    allv = allv[np.isfinite(allv) & (allv > 0)]
+    ax.set_ylim(bottom=allv.min() / 4, top=allv.max() * 6)
     ax.grid(alpha=0.3, axis="y", which="both")
     ax.legend(fontsize=7, loc="upper left", ncols=1, framealpha=0.85)
     state = "verified" if design.verified else "NOT verified"

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import jax
 
+from .._io import write_json, write_text
 from .._progress import Stages
-from ..design._result import write_json_atomic
 from . import example1, example2, report
-from ._common import run_sim, scalar_metrics
+from ._common import SMC_FORM, run_sim, scalar_metrics
 
 
 def _versions() -> dict:
@@ -45,7 +45,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     fig = "example2/" + figures.learning_plot(out / "example2" / "refine_learning_curve.png", r,
                                               f"refinement of Example 2: {steps} steps, {cases} load cases")
     cert = r.certificate
-    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary"), t1=example2.T1,
+    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary", form=SMC_FORM), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
     return {"steps": steps, "cases": cases, "heldout_cases": held, "file": "example2/refined.json",
             "heldout": r.heldout, "certificate": cert,
@@ -53,7 +53,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
             "heldout_after": r.heldout.get("after", {}).get("cost"),
             "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
             "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
-            "history": [None if v != v else float(v) for v in r.history], "figures": [fig],
+            "history": r.history, "figures": [fig],
             "note": "held-out load cases are drawn with a different seed from the training cases; the "
                     "certified gamma of both rows is the analysis LMI with the gains fixed."}
 
@@ -95,10 +95,7 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         s["timings"]["refinement"] = st.seconds["refinement"]
     s["seconds"] = time.perf_counter() - t0
     s["timings"]["total"] = round(s["seconds"], 1)
-    write_json_atomic(out / "summary.json", s)
-    text = report.render(json.loads((out / "summary.json").read_text()))
-    tmp = out / "REPORT.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "REPORT.md")
+    write_json(out / "summary.json", s)
+    write_text(out / "REPORT.md", report.render(json.loads((out / "summary.json").read_text())))
     say(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
     return s
