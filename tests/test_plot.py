@@ -290,6 +290,22 @@ def test_explorer_widget_has_one_slider_per_parameter():
     assert [s.description for s in sliders] == ["lambda", "ms", "muf", "mur"]
     assert sliders[0].value == -10.0 and (sliders[1].min, sliders[1].max) == (621.0, 759.0)
     assert all(not s.continuous_update for s in sliders)
+    status = ui.children[2]
+    assert status.value.startswith("ValueError: problem")  # the error is shown, the UI stays usable
+
+
+def test_explorer_lambda_slider_resolves_once_and_caches(ms_designs):
+    pytest.importorskip("ipywidgets")
+    p, ds = ms_designs
+    ex = plot.Explorer(p, designs=ds, cases=3, t1=1.0, n_save=11)
+    ui = ex.widget(lam=-10.0)
+    lam_slider, status = ui.children[0].children[0], ui.children[2]
+    assert ex.solves == 0 and "0 solve(s)" in status.value  # first draw from the cached design
+    lam_slider.value = -8.0  # what a user's slider release does
+    assert ex.solves == 1 and -8.0 in ex.cache and "1 solve(s)" in status.value
+    lam_slider.value = -10.0
+    lam_slider.value = -8.0
+    assert ex.solves == 1  # both already cached
 
 
 def test_explorer_load_sliders_and_bad_values():
