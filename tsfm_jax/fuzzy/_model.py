@@ -35,7 +35,8 @@ class TSModel(eqx.Module):
 
     Shapes: A (r,n,n), B1 (r,n,m), B2 (r,n,p), C (r,q,n), D (r,q,m). `channels` name the
     performance channels; the default is one channel "z" with every output and every
-    disturbance. `state_names`, `input_names`, `output_names` are for plots and reports.
+    disturbance. `state_names` (n), `input_names` (m), `output_names` (q) are optional
+    labels for plots and reports (empty, or one per state / input / output).
     """
 
     A: RuleA
@@ -46,6 +47,7 @@ class TSModel(eqx.Module):
     channels: tuple[Channel, ...] = eqx.field(static=True, default=())
     state_names: tuple[str, ...] = eqx.field(static=True, default=())
     output_names: tuple[str, ...] = eqx.field(static=True, default=())
+    input_names: tuple[str, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
         names = ("A", "B1", "B2", "C", "D")
@@ -72,6 +74,10 @@ class TSModel(eqx.Module):
             if _is_concrete(M) and not bool(np.all(np.isfinite(np.asarray(M)))):
                 raise ValueError(f"TSModel: {name} contains NaN or Inf entries")
         q, p = self.C.shape[1], self.B2.shape[2]
+        for name, labels, size in (("state_names", self.state_names, n), ("input_names", self.input_names,
+                                   self.B1.shape[2]), ("output_names", self.output_names, q)):
+            if labels and len(labels) != size:
+                raise ValueError(f"TSModel: {name} has {len(labels)} names, expected {size} (or none)")
         seen = set()
         for ch in self.channels:
             if ch.name in seen:
@@ -132,10 +138,60 @@ class TSModel(eqx.Module):
         return {k: np.asarray(getattr(self, k), dtype=np.float64) for k in ("A", "B1", "B2", "C", "D")}
 
     # files ------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """JSON-able dict: A, B1, B2, C, D as nested lists, `channels` as a list of
+        {name, z_rows, w_cols, description} (the default channel "z" if none was given),
+        and the names lists (empty lists where unset)."""
+        d = {k: v.tolist() for k, v in self.numpy().items()}
+        d["channels"] = [{"name": c.name, "z_rows": list(c.z_rows), "w_cols": list(c.w_cols),
+                          "description": c.description} for c in self.all_channels()]
+        d["state_names"] = list(self.state_names)
+        d["input_names"] = list(self.input_names)
+        d["output_names"] = list(self.output_names)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "model") -> TSModel:
+        """Inverse of `to_dict`; `channels` and the names are optional (default: one channel
+        "z" with every output and every disturbance column)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a JSON object with keys A, B1, B2, C, D")
+        missing = [k for k in ("A", "B1", "B2", "C", "D") if k not in data]
+        if missing:
+            raise ValueError(f"{where} lacks key(s) {missing}")
+        mats = {}
+        for k in ("A", "B1", "B2", "C", "D"):
+            try:
+                mats[k] = jnp.asarray(np.asarray(data[k], dtype=np.float64))
+            except (ValueError, TypeError) as e:
+                raise ValueError(f"{where}: key {k} is not a numeric array: {e}") from None
+        chans = []
+        for j, c in enumerate(data.get("channels") or ()):
+            if not isinstance(c, dict) or not {"name", "z_rows", "w_cols"} <= set(c):
+                raise ValueError(f"{where}: channels[{j}] must be an object with name, z_rows, w_cols")
+            try:
+                chans.append(Channel(str(c["name"]), tuple(int(i) for i in c["z_rows"]),
+                                     tuple(int(i) for i in c["w_cols"]), str(c.get("description", ""))))
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{where}: channels[{j}] ({c.get('name')!r}): z_rows / w_cols must be "
+                                 f"lists of integers ({e})") from None
+        names = {}
+        for k in ("state_names", "input_names", "output_names"):
+            v = data.get(k) or ()
+            if not isinstance(v, (list, tuple)) or not all(isinstance(s, str) for s in v):
+                raise ValueError(f"{where}: {k} must be a list of strings")
+            names[k] = tuple(v)
+        try:
+            return cls(**mats, channels=tuple(chans), **names)
+        except ValueError as e:
+            raise ValueError(f"{where}: {e}") from None
+
     @classmethod
     def from_json(cls, path: str | Path) -> TSModel:
         """Read a model file: JSON with keys A, B1, B2, C, D as nested lists of shapes
-        (r,n,n), (r,n,m), (r,n,p), (r,q,n), (r,q,m). One channel "z": all outputs."""
+        (r,n,n), (r,n,m), (r,n,p), (r,q,n), (r,q,m); optional `channels` (list of {name,
+        z_rows, w_cols, description}; default one channel "z": all outputs, all
+        disturbances) and `state_names`, `input_names`, `output_names`."""
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -143,18 +199,8 @@ class TSModel(eqx.Module):
             raise ValueError(f"model file {str(path)!r} does not exist") from None
         except json.JSONDecodeError as e:
             raise ValueError(f"model file {str(path)!r} is not valid JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"model file {str(path)!r}: expected a JSON object with keys A, B1, B2, C, D")
-        missing = [k for k in ("A", "B1", "B2", "C", "D") if k not in data]
-        if missing:
-            raise ValueError(f"model file {str(path)!r} lacks key(s) {missing}")
-        mats = {}
-        for k in ("A", "B1", "B2", "C", "D"):
-            try:
-                mats[k] = jnp.asarray(np.asarray(data[k], dtype=np.float64))
-            except (ValueError, TypeError) as e:
-                raise ValueError(f"model file {str(path)!r}: key {k} is not a numeric array: {e}") from None
-        return cls(**mats)
+        return cls.from_dict(data, where=f"model file {str(path)!r}")
 
     def to_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({k: v.tolist() for k, v in self.numpy().items()}))
+        """Write `to_dict` as JSON (round-trips through `from_json`, channels included)."""
+        Path(path).write_text(json.dumps(self.to_dict()))

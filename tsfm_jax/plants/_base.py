@@ -1,64 +1,286 @@
-"""The interface every plant implements (docs/METHOD.md sections 1, 8, 9)."""
+"""The plant contract: everything plant-specific lives in the plant class (docs/OWN_PLANT.md,
+docs/METHOD.md sections 1, 8, 9).
+
+A plant is an `equinox.Module` whose dataclass fields are its physical parameters. Every
+method below is pure JAX unless it says "eager": it must run under `jax.jit`, `jax.vmap`
+(over a batch of plants, see `as_batch`) and `jax.grad`, with x a float64 array. Shapes:
+n states, m inputs, p disturbance inputs, q performance outputs, r rules.
+"""
 
 from __future__ import annotations
 
 import abc
+import dataclasses
+import math
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._types import Disturbance, Input, Memberships, Output, State
-from ..fuzzy import TSModel
+from ..fuzzy import SectorModel, SectorSpec, TSModel
+from ..fuzzy.sector import premise_bounds_of
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """An uncertain plant parameter: the dataclass field `name`, its nominal value and its
+    box (lo, hi) (the T-S model must be exact for every value in the box)."""
+
+    name: str
+    nominal: float
+    box: tuple[float, float]
+    description: str = ""
+
+    def __post_init__(self):
+        lo, hi = self.box
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"Parameter {self.name!r}: empty or inverted box, need lo < hi, got {self.box}")
+        if not lo <= self.nominal <= hi:
+            raise ValueError(f"Parameter {self.name!r}: nominal {self.nominal} outside its box {self.box}")
+
+
+class Cases(eqx.Module):
+    """A batch of simulation cases: `plant` with every parameter leaf batched "B", x0 "B n"."""
+
+    plant: AbstractPlant
+    x0: Float[Array, "B n"]
+
+    @property
+    def size(self) -> int:
+        return int(self.x0.shape[0])
+
+
+#: premise bounds per plant structure (they are computed eagerly, once; see `sector_model`)
+_BOUNDS_CACHE: dict = {}
 
 
 class AbstractPlant(eqx.Module):
-    """A nonlinear plant x' = A(x) x + B1(x) (u + g(x)) + B2 w, z = C x + D u (eq. (1)),
-    with the sector-nonlinearity T-S model that is exact on a region.
+    """A nonlinear plant x' = A(x) x + B1(x) (u + g(x)) + B2(x) w, z = C(x) x + D(x) u
+    (eq. (1)), with a T-S model that is exact on a region.
 
-    Physical parameters are array leaves, so a batch of load cases is a plant PyTree
-    with a leading batch axis on those leaves (vmap over it). Sector bounds are static.
+    Must implement: `vector_field`, `disturbance`, `actuator_term`, `outputs`,
+    `initial_state`, and EITHER `sector` (the T-S model is then built automatically,
+    recommended) OR all three of `ts_model`, `memberships`, `in_region`.
+    Should implement (the defaults say what they do): `parameters`, `default_lam`,
+    `design_spec`, `default_horizon`, `default_law`, `tracking_generator`,
+    `named_metrics`, `default_cost`, `sample_initial_states`.
+
+    Physical parameters are array leaves, so a batch of load cases is a plant PyTree with
+    a leading batch axis on those leaves (`as_batch`, `sample`). Everything static (boxes,
+    limits) is an `eqx.field(static=True)`.
     """
 
+    # --- the nonlinear plant (must implement; pure JAX) -------------------------------------
     @abc.abstractmethod
     def vector_field(self, t: Float[Array, ""], x: State, u: Input) -> State:
-        """Nonlinear dynamics with the plant's own disturbance w(t, x) and actuator term."""
+        """x' "n" of the nonlinear plant at time t, state x "n", input u "m".
+
+        It is the WHOLE right-hand side: it includes the matched term B1(x) g(x) (with g from
+        `actuator_term`) and the disturbance term B2(x) w (with w from `disturbance(t, x)`);
+        the simulator integrates exactly this. Pure JAX (runs under jit/vmap/grad)."""
 
     @abc.abstractmethod
     def disturbance(self, t: Float[Array, ""], x: State) -> Disturbance:
-        """The disturbance input w(t, x) of the example."""
+        """w "p" at (t, x): the disturbance input of the performance channels (columns of B2)."""
 
     @abc.abstractmethod
     def actuator_term(self, x: State) -> Input:
-        """The matched term g(x) (fbar in eq. (1)); the sliding gain rho must bound it."""
+        """g(x) "m": the matched term (fbar in eq. (1)) that enters with u through B1; the
+        sliding gain rho must dominate ||S_i B1_i g(x)|| (Lemma 1). Zeros if there is none."""
 
     @abc.abstractmethod
     def outputs(self, x: State, u: Input) -> Output:
-        """All performance outputs z = C x + D u of the example (every channel's rows)."""
-
-    @abc.abstractmethod
-    def memberships(self, x: State) -> Memberships:
-        """h(mu) of the T-S model (eqs. (4)-(5)), with premises taken from this plant."""
-
-    @abc.abstractmethod
-    def in_region(self, x: State) -> Bool[Array, ""]:
-        """True where the T-S model equals the nonlinear plant (the sector region)."""
-
-    @abc.abstractmethod
-    def ts_model(self) -> TSModel:
-        """The stacked rule matrices and the performance channels."""
+        """z "q": every performance output (all channels' rows), at the true parameters."""
 
     @abc.abstractmethod
     def initial_state(self) -> State:
-        """The default initial state of the example."""
+        """x(0) "n" of the default simulation."""
+
+    # --- the T-S model ------------------------------------------------------------------------
+    def sector(self) -> SectorSpec:
+        """The sector-nonlinearity declaration of the T-S model (tsfm_jax.fuzzy.SectorSpec):
+        premises z_k = phi_k(x, theta), the matrices as (multi-)affine functions of z, the
+        region and the parameter boxes. Premise functions and `matrices` may use the
+        plant's fixed fields (self.l, ...); uncertain parameters come in through theta
+        (a dict name -> value, see `theta`). Override this, or the three methods below."""
+        raise NotImplementedError(
+            f"{type(self).__name__}: define sector() (automatic T-S model) or override ts_model(), "
+            f"memberships() and in_region()")
+
+    def sector_model(self) -> SectorModel:
+        """The SectorModel of `sector()`. Premise bounds are computed eagerly the first time
+        (dense grid + local optimiser, or the declared bounds checked) and cached per plant
+        structure and fixed-parameter values; under jit/vmap the cached bounds are used and
+        the vertex matrices are rebuilt from the (possibly traced) fields."""
+        spec = self.sector()
+        key_struct = jax.tree_util.tree_structure(self)
+        fixed = self._fixed_key()
+        if fixed is not None:
+            key = (key_struct, fixed)
+            if key not in _BOUNDS_CACHE:
+                _BOUNDS_CACHE[key] = premise_bounds_of(spec)
+            bounds = _BOUNDS_CACHE[key]
+            _BOUNDS_CACHE[key_struct] = bounds
+        elif key_struct in _BOUNDS_CACHE:
+            bounds = _BOUNDS_CACHE[key_struct]
+        else:
+            raise ValueError(f"{type(self).__name__}: the premise bounds are computed eagerly; call "
+                             f"plant.sector_model() (or ts_model()) once outside jit/vmap first")
+        return SectorModel.from_bounds(spec, bounds)
+
+    def _fixed_key(self):
+        """Hashable values of the non-uncertain leaves, or None if any is traced."""
+        unc = {p.name for p in self.parameters()}
+        out = []
+        for f in dataclasses.fields(self):
+            if f.name in unc or f.metadata.get("static", False):
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, jax.core.Tracer):
+                return None
+            if eqx.is_array_like(v):
+                a = np.asarray(v, dtype=float)
+                out.append((f.name, float(a.ravel()[0]) if a.size and np.all(a == a.ravel()[0]) else a.tobytes()))
+        return tuple(out)
+
+    def ts_model(self) -> TSModel:
+        """The r stacked rule matrices A (r,n,n), B1 (r,n,m), B2 (r,n,p), C (r,q,n), D (r,q,m)
+        and the channels. Pure JAX in the fields (traceable); default from `sector()`."""
+        return self.sector_model().ts
+
+    def memberships(self, x: State | None = None) -> Memberships:
+        """h "r" at state x (eqs. (4)-(5)): h_i >= 0, sum 1 inside the region, with the
+        premises at this plant's true parameters. Pure JAX; default from `sector()`."""
+        return self.sector_model().memberships(x, self.theta())
+
+    def in_region(self, x: State | None = None) -> Bool[Array, ""]:
+        """True where the T-S model equals the plant: the region box holds and every premise
+        is inside its bounds. Pure JAX; default from `sector()`."""
+        return self.sector_model().in_region(x, self.theta())
+
+    def check_model(self, *, n_points: int = 10_000, seed: int = 0, rtol_matrices: float = 1e-12,
+                    rtol_field: float = 1e-10) -> dict:
+        """Eager exactness check of the sector model (SectorModel.validate) at `n_points`
+        random points of the region x parameter box: blended rule matrices vs matrices(z(x))
+        and the T-S vector field vs `vector_field`. Returns the figures; ValueError above
+        the tolerances."""
+        sm = self.sector_model()
+
+        def field(t, x, u, theta):
+            p = self.with_parameters(check=False, **theta)
+            return p.vector_field(t, x, u), p.actuator_term(x), p.disturbance(t, x)
+
+        return sm.validate(field, n_points=n_points, seed=seed, rtol_matrices=rtol_matrices,
+                           rtol_field=rtol_field)
+
+    # --- uncertain parameters and the one sampler -----------------------------------------------
+    def parameters(self) -> tuple[Parameter, ...]:
+        """The uncertain parameters (name = a dataclass field, nominal, box). Default none."""
+        return ()
+
+    def theta(self) -> dict:
+        """{name: current value} of the uncertain parameters (what premises receive)."""
+        return {p.name: getattr(self, p.name) for p in self.parameters()}
+
+    def with_parameters(self, *, check: bool = True, **values) -> AbstractPlant:
+        """A copy with fields replaced (scalars or "B" arrays). check=True: ValueError for a
+        name that is not a field, or an uncertain parameter outside its box."""
+        fields = {f.name for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
+        boxes = {p.name: p.box for p in self.parameters()}
+        for k, v in values.items():
+            if k not in fields:
+                raise ValueError(f"parameter: {type(self).__name__} has no parameter {k!r}; "
+                                 f"its parameters are {sorted(fields)}")
+            if check and k in boxes and not isinstance(v, jax.core.Tracer):
+                a = np.asarray(v, dtype=float)
+                lo, hi = boxes[k]
+                if not np.all((a >= lo) & (a <= hi)):
+                    raise ValueError(f"parameter: {k}={v} is outside its box [{lo}, {hi}]")
+        if not values:
+            return self
+        names = list(values)
+        return eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
+                           [jnp.asarray(values[k], dtype=float) for k in names])
+
+    def sample_initial_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, n_states) initial states of n sampled cases, drawn with `rng` after the
+        parameters. Default: `initial_state()` for every case (no draw)."""
+        x0 = np.asarray(self.initial_state(), dtype=float)
+        return np.broadcast_to(x0, (n, x0.shape[0])).copy()
+
+    def sample(self, n: int, seed: int = 0, *, mode: str = "uniform") -> Cases:
+        """n simulation cases: THE sampler of the package (sim, refine, reproduce use it).
+
+        RNG convention: `numpy.random.default_rng(seed)` draws, in this order, the uncertain
+        parameters (an (n, len(parameters())) uniform array, one column per parameter in
+        `parameters()` order, scaled to its box), then `sample_initial_states(rng, n)`.
+        mode "grid": the parameters on a full tensor grid, c points per box (n = c^d; c = 1:
+        the box centres). Eager. Returns Cases(plant batched "B", x0 "B n")."""
+        n = int(n)
+        if n < 1:
+            raise ValueError(f"n: must be >= 1, got {n}")
+        params = self.parameters()
+        rng = np.random.default_rng(int(seed))
+        d = len(params)
+        if mode == "uniform":
+            unit = rng.uniform(size=(n, d))
+        elif mode == "grid":
+            if d == 0:
+                raise ValueError(f"mode: 'grid' needs uncertain parameters; {type(self).__name__} has none")
+            c = int(round(n ** (1.0 / d)))
+            if c**d != n:
+                raise ValueError(f"n: mode 'grid' needs n = c^{d} (one axis per parameter "
+                                 f"{tuple(p.name for p in params)}), got {n}")
+            axis = np.array([0.5]) if c == 1 else np.linspace(0.0, 1.0, c)
+            unit = np.stack(np.meshgrid(*([axis] * d), indexing="ij"), axis=-1).reshape(n, d)
+        else:
+            raise ValueError(f"mode: must be 'uniform' or 'grid', got {mode!r}")
+        vals = {p.name: p.box[0] + unit[:, i] * (p.box[1] - p.box[0]) for i, p in enumerate(params)}
+        x0 = self.sample_initial_states(rng, n)
+        return Cases(plant=as_batch(self.with_parameters(check=False, **vals), n), x0=jnp.asarray(x0))
+
+    # --- defaults of the tool chain (override as needed) -----------------------------------------
+    def default_lam(self) -> float | None:
+        """The sliding pole lambda < 0 of `design` when --lam is not given (None: required)."""
+        return None
 
     def design_spec(self) -> dict:
-        """The well-posed default H2 specification of this example: {"channels": objective
-        channel names, "bounds": {channel: bound on its squared H2 norm}} (docs/METHOD.md
-        sections 8, 9 explain why the paper's one-channel problems need a bounded channel)."""
+        """The default H2 specification: {"channels": objective channel names, "bounds":
+        {channel: bound on its squared H2 norm}} (docs/METHOD.md sections 4, 8, 9: a
+        one-channel problem with D = 0 is cheap control; bound an effort channel)."""
         model = self.ts_model()
         return {"channels": tuple(model.channel_names), "bounds": {}}
+
+    def default_horizon(self) -> float:
+        """Final time (s) of `simulate`, `sweep` and `refine` when none is given."""
+        return 10.0
+
+    def default_law(self) -> str:
+        """The law `refine` uses when none is given: "smc" (eqs. (22)-(25)) or "tracking"
+        (eqs. (60)-(75), needs `tracking_generator`)."""
+        return "smc"
+
+    def tracking_generator(self):
+        """The desired-state generator of the tracking law (eqs. (71)-(72)), e.g.
+        `tsfm_jax.control.ChainGenerator(reference, n, y_index, v_index)`; None: this plant
+        has no tracking task."""
+        return None
+
+    def named_metrics(self, res, generic: dict) -> dict:
+        """Plant-specific metrics of ONE case (added to `sim.metrics`): res a SimResult of one
+        case, generic the package's metrics of it (control_energy, z_rms "q", ...). Pure JAX,
+        each value a scalar. Default none."""
+        return {}
+
+    def default_cost(self, law: str):
+        """The default per-case refinement cost for `law` (a tsfm_jax.refine cost object).
+        Default: tracking ISE + 0.1 x control energy (normalized), for any law."""
+        from ..refine.costs import TrackingCost
+
+        return TrackingCost()
 
     def rho_bound(self, x: State, S: Float[Array, "r m n"]) -> Float[Array, ""]:
         """max_i ||S_i B1_i g(x)||: the smallest sliding gain Lemma 1 admits at x."""

@@ -22,8 +22,9 @@ loads Fsf = (ms0 l2/(l1+l2) + muf0) g0, Fsr = (ms0 l1/(l1+l2) + mur0) g0 at the 
 masses in the design channel (a fixed normalization; metrics use the true masses);
 actuator term g(x) = (0.5 x1, 0.5 x1) as printed in the paper.
 
-T-S model: premises mu = (1/ms, 1/muf, 1/mur); A(mu), B1(mu), D(mu) are affine in each
-premise, so the 8 vertex rules are exact on the whole mass box. Rule order is the
+T-S model (built by `fuzzy.sector_model` from `sector()`): premises mu = (1/ms, 1/muf,
+1/mur); A(mu), B1(mu), D(mu) are affine in each premise, so the 8 vertex rules are exact
+on the whole mass box. Rule order is the
 paper's: M1N1O1, M1N2O1, M2N1O1, M2N2O1, M2N2O2, M2N1O2, M1N2O2, M1N1O2, where index 1
 is the vertex with the upper value of the premise (the LIGHT mass: M1 = (1/ms -
 1/759)/(1/621 - 1/759)) and index 2 the lower one.
@@ -35,8 +36,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..fuzzy import Channel, TSModel, normalized_memberships, sector_weights
-from ._base import AbstractPlant
+from ..fuzzy import Channel, Premise, SectorSpec, TSModel
+from ._base import AbstractPlant, Parameter
 from .road import bump_velocity
 
 #: the paper's rule order; entry 1 = upper premise value (light mass), 0 = lower value
@@ -179,36 +180,69 @@ class HalfCar(AbstractPlant):
     def _premise_bounds(self):
         return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (self.ms_box, self.muf_box, self.mur_box))
 
-    def memberships(self, x=None):
-        th = self.premises()
-        w = jnp.stack([sector_weights(th[k], lo, hi)
-                       for k, (lo, hi) in enumerate(self._premise_bounds())])
-        return normalized_memberships(w, jnp.asarray(RULES))
+    def parameters(self):
+        """ms, muf, mur uniform in their boxes (eq. (84)); nominal 690, 40, 45 kg."""
+        ms0, muf0, mur0 = self.nominal
+        return (Parameter("ms", ms0, self.ms_box, "sprung (body) mass, kg"),
+                Parameter("muf", muf0, self.muf_box, "front unsprung mass, kg"),
+                Parameter("mur", mur0, self.mur_box, "rear unsprung mass, kg"))
 
-    def in_region(self, x=None):
-        ok = jnp.array(True)
-        for v, (lo, hi) in zip((self.ms, self.muf, self.mur),
-                               (self.ms_box, self.muf_box, self.mur_box), strict=True):
-            ok = ok & (v >= lo) & (v <= hi)
-        return ok
-
-    def ts_model(self):
-        bounds = self._premise_bounds()
-        mats = [self._matrices(*(bounds[k][idx] for k, idx in enumerate(rule))) for rule in RULES]
-        A, B1, B2, C, D = (jnp.stack(ms) for ms in zip(*mats, strict=True))
-        return TSModel(
-            A=A, B1=B1, B2=B2, C=C, D=D,
+    def sector(self) -> SectorSpec:
+        """Premises 1/ms, 1/muf, 1/mur (bounds given: exact, from the mass boxes); the
+        matrices are affine in each, so 8 rules, in the paper's order (RULES)."""
+        b = self._premise_bounds()
+        return SectorSpec(
+            premises=(Premise("1/ms", lambda x, th: 1.0 / th["ms"], b[0]),
+                      Premise("1/muf", lambda x, th: 1.0 / th["muf"], b[1]),
+                      Premise("1/mur", lambda x, th: 1.0 / th["mur"], b[2])),
+            matrices=lambda z: dict(zip(("A", "B1", "B2", "C", "D"), self._matrices(z[0], z[1], z[2]),
+                                        strict=True)),
+            n=8,
+            parameters={"ms": self.ms_box, "muf": self.muf_box, "mur": self.mur_box},
+            nominal=dict(zip(("ms", "muf", "mur"), self.nominal, strict=True)),
+            rules=RULES,
             channels=CHANNELS,
             state_names=("x1 front stroke", "x2 rear stroke", "x3 front tire", "x4 rear tire",
                          "x5 front body vel", "x6 rear body vel", "x7 front wheel vel",
                          "x8 rear wheel vel"),
+            input_names=("uf front force", "ur rear force"),
             output_names=("heave acc", "pitch acc", "front stroke ratio", "rear stroke ratio",
                           "front tire load ratio", "rear tire load ratio",
                           "front force ratio", "rear force ratio"),
+            free_box=(-0.05, 0.05),
+            input_box=(-300.0, 300.0),
         )
 
     def initial_state(self):
         return jnp.zeros(8)
+
+    # defaults of the tool chain -----------------------------------------------------------------
+    def default_lam(self) -> float:
+        """lambda = -30 (the paper's, Example 2)."""
+        return -30.0
+
+    def default_horizon(self) -> float:
+        """3 s: the bump lasts 0.45 s; the body settles well within 3 s."""
+        return 3.0
+
+    def default_law(self) -> str:
+        return "smc"
+
+    def named_metrics(self, res, generic):
+        """rms_heave, peak_heave (m/s^2), rms_pitch, peak_pitch (rad/s^2) from outputs 0, 1;
+        max_stroke_ratio = max |x1, x2| / stroke_max, max_tire_load_ratio = max dynamic tire
+        load / static load, max_force_ratio = max |u| / force_max (each <= 1 is ref. [30]'s
+        constraint)."""
+        zr, zp = generic["z_rms"], generic["z_peak"]
+        return dict(rms_heave=zr[0], peak_heave=zp[0], rms_pitch=zr[1], peak_pitch=zp[1],
+                    max_stroke_ratio=jnp.max(zp[2:4]), max_tire_load_ratio=jnp.max(zp[4:6]),
+                    max_force_ratio=jnp.max(jnp.abs(res.u)) / self.force_max)
+
+    def default_cost(self, law):
+        """HalfCarCost (normalized RMS accelerations + constraint-ratio penalties)."""
+        from ..refine.costs import HalfCarCost
+
+        return HalfCarCost()
 
 
 class HalfCarField(eqx.Module):

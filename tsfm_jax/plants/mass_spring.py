@@ -32,11 +32,12 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..fuzzy import Channel, TSModel, normalized_memberships, sector_weights
+from ..fuzzy import Channel, Premise, SectorSpec, TSModel, default_rules
 from ._base import AbstractPlant
 
-#: rule i uses (theta1 vertex, theta2 vertex); 0 = lower bound, 1 = upper bound
-RULES = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
+#: rule i uses (theta1 vertex, theta2 vertex); 0 = lower bound, 1 = upper bound (the
+#: default order of `fuzzy.sector_model`)
+RULES = default_rules(2)
 
 CHANNELS = (
     Channel("z", (0, 1), (0,), "z = (X1, X3): the paper's one-channel design"),
@@ -110,34 +111,58 @@ class MassSpring(AbstractPlant):
     def premises(self, x):
         return jnp.stack([x[0] ** 2, x[2] ** 2])
 
-    def memberships(self, x):
-        th = self.premises(x)
-        w = jnp.stack([
-            sector_weights(th[0], 0.0, self.X1_bound**2),
-            sector_weights(th[1], 0.0, self.X3_bound**2),
-        ])
-        return normalized_memberships(w, jnp.asarray(RULES))
-
-    def in_region(self, x):
-        return (jnp.abs(x[0]) <= self.X1_bound) & (jnp.abs(x[2]) <= self.X3_bound)
-
-    def ts_model(self):
-        bounds = (jnp.array([0.0, self.X1_bound**2]), jnp.array([0.0, self.X3_bound**2]))
-        A = jnp.stack([self._A(bounds[0][a], bounds[1][b]) for a, b in RULES])
-        r = len(RULES)
-        return TSModel(
-            A=A,
-            B1=jnp.broadcast_to(self.B1, (r, 4, 1)),
-            B2=jnp.broadcast_to(self.B2, (r, 4, 1)),
-            C=jnp.broadcast_to(jnp.concatenate([self.Cz, jnp.zeros((1, 4))]), (r, 3, 4)),
-            D=jnp.broadcast_to(jnp.array([[0.0], [0.0], [1.0 / self.u_max]]), (r, 3, 1)),
+    def sector(self) -> SectorSpec:
+        """theta1 = X1^2 in [0, X1_bound^2], theta2 = X3^2 in [0, X3_bound^2] (bounds given:
+        they are exact), A affine in (theta1, theta2); rules in the default order."""
+        return SectorSpec(
+            premises=(Premise("X1^2", lambda x, th: x[0] ** 2, (0.0, self.X1_bound**2)),
+                      Premise("X3^2", lambda x, th: x[2] ** 2, (0.0, self.X3_bound**2))),
+            matrices=lambda z: {"A": self._A(z[0], z[1]), "B1": self.B1, "B2": self.B2,
+                                "C": jnp.concatenate([self.Cz, jnp.zeros((1, 4))]),
+                                "D": jnp.array([[0.0], [0.0], [1.0 / self.u_max]])},
+            n=4,
+            region={0: (-self.X1_bound, self.X1_bound), 2: (-self.X3_bound, self.X3_bound)},
             channels=CHANNELS,
             state_names=("X1", "X2", "X3", "X4"),
+            input_names=("u",),
             output_names=("z1 = X1", "z2 = X3", "z3 = u / u_max"),
+            input_box=(-5.0, 5.0),
         )
 
     def initial_state(self):
         return jnp.array([0.2, 0.0, 0.1, 0.0])
+
+    # defaults of the tool chain -------------------------------------------------------------
+    def default_lam(self) -> float:
+        """lambda = -10 (the paper's, eq. (82))."""
+        return -10.0
+
+    def default_horizon(self) -> float:
+        return 10.0
+
+    def default_law(self) -> str:
+        return "tracking"
+
+    def tracking_generator(self):
+        """Track X1 with X1_ref(t) = 0.3 sin(0.5 t) (control.example1_generator)."""
+        from ..control import example1_generator
+
+        return example1_generator()
+
+    def sample_initial_states(self, rng, n):
+        """X(0) scaled entrywise by U(0.5, 1.5) (Example 1 has no uncertain parameter; its
+        premises are states)."""
+        x0 = np.broadcast_to(np.asarray(self.initial_state(), dtype=float), (n, 4))
+        return x0 * rng.uniform(0.5, 1.5, size=x0.shape)
+
+    def named_metrics(self, res, generic):
+        """ise_X1 = int (X1 - X1_d)^2 dt (the tracked output), final_error = ||x - x_d|| at
+        the last saved time."""
+        from ..control import safe_norm
+        from ..sim.metrics import trapezoid
+
+        e = res.x - res.x_d
+        return {"ise_X1": trapezoid(e[:, 0] ** 2, res.t), "final_error": safe_norm(e[-1])}
 
 
 def ts_model(**kwargs) -> TSModel:

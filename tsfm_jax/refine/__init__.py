@@ -3,11 +3,13 @@
 Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
 
 from .api import RefineResult as RefineResult, refine as refine
-from .cases import Cases as Cases, sample_cases as sample_cases
+from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
 from .costs import (
+    CallableCost as CallableCost,
     HalfCarCost as HalfCarCost,
     TrackingCost as TrackingCost,
     half_car_metrics as half_car_metrics,
+    resolve_cost as resolve_cost,
     tracking_metrics as tracking_metrics,
 )
 from .guards import (

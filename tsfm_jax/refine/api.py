@@ -13,22 +13,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..control import SlidingMode, Tracking, example1_generator
+from ..control import SlidingMode, Tracking
 from ..design._result import Design, write_json_atomic
 from ..design._system import as_system
 from ..design.scaling import compute_scaling
-from ..plants import AbstractPlant, HalfCar, MassSpring
+from ..plants import AbstractPlant
 from ..sim import make_config, rollout
-from .cases import Cases, sample_cases
-from .costs import HalfCarCost, TrackingCost
+from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
+from .costs import resolve_cost
 from .loop import adam_loop
 from .objective import make_objective
 from .params import FreeEntries, Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
 
 LAWS = ("smc", "tracking")
-#: offset between the training and the default held-out seed
-HELDOUT_SEED_OFFSET = 1_000_003
+__all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +75,10 @@ def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: 
     if law == "smc":
         return lambda K, S: SlidingMode(K=K, S=S, lam=lam, eps=jnp.asarray(eps), margin=jnp.asarray(margin))
     if law == "tracking":
-        gen = example1_generator()
+        gen = plant.tracking_generator()
+        if gen is None:
+            raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
+                             f"returns None")
         return lambda K, S: Tracking(K=K, S=S, lam=lam, generator=gen, eps=jnp.asarray(eps),
                                      margin=jnp.asarray(margin))
     raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
@@ -104,8 +106,8 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Training: `cases` load cases (seed `seed`), objective `agg` (mean / cvar / max) of the
-    per-case cost (costs.py; default HalfCarCost for the half-car with the SMC law,
-    TrackingCost for the mass-spring with the tracking law), normalized by the LMI design's
+    per-case cost (`cost`: None -> plant.default_cost(law); or a callable (SimResult, plant)
+    -> scalar; costs.resolve_cost), normalized by the LMI design's
     training means; plus `h2_weight` times the worst pair squared H2 of the design's
     objective channels; plus penalties keeping the bounded channels' pair H2 inside their
     bounds, cond(G_j) <= cond_max and every pair loop left of -stab_margin (objective.py).
@@ -120,15 +122,9 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
         raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
     if not getattr(design, "structured", False) or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
-    heldout_seed = seed + HELDOUT_SEED_OFFSET if heldout_seed is None else int(heldout_seed)
-    if heldout_seed == seed:
-        raise ValueError("heldout_seed: must differ from seed (held-out cases are not used in training)")
-    if law is None:
-        law = "tracking" if isinstance(plant, MassSpring) else "smc"
-    if t1 is None:
-        t1 = 2.0 if isinstance(plant, HalfCar) else 10.0
-    if cost is None:
-        cost = HalfCarCost() if law == "smc" else TrackingCost()
+    law = plant.default_law() if law is None else law
+    t1 = plant.default_horizon() if t1 is None else t1
+    cost = resolve_cost(cost, plant, law)
     model = plant.ts_model()
     A, B1 = model.A, model.B1
     if design.K.shape != (model.r, model.m, model.n):
@@ -137,8 +133,7 @@ def refine(plant: AbstractPlant, design: Design, *, steps: int = 100, cases: int
     param = Parametrization.from_design(design, *_scaling(design, model))
     law_fn = make_law_fn(plant, design.lam, law, eps, margin)
     cfg = make_config(t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
-    train = sample_cases(plant, cases, seed)
-    held = sample_cases(plant, heldout_cases, heldout_seed)
+    train, held, heldout_seed = train_and_heldout(plant, cases, seed, heldout_cases, heldout_seed)
 
     def case_metrics(K, S, case: Cases):
         res = rollout(case.plant, law_fn(K, S), cfg, case.x0)

@@ -1,47 +1,38 @@
 """Load cases for training and held-out evaluation: a batched plant plus initial states.
 
-Half-car: masses ms, muf, mur uniform in the plant's boxes (where the 8-rule T-S model
-is exact, docs/METHOD.md section 9). Mass-spring: the initial state X(0) scaled entrywise by
-U(0.5, 1.5) (Example 1 has no uncertain parameter; its premises are states).
-Deterministic for a seed (NumPy Generator); training and held-out sets use different seeds.
+Drawn by the plant's own sampler (`AbstractPlant.sample`: numpy.random.default_rng(seed),
+the uncertain parameters uniform in their boxes, then the plant's initial-state draw), so
+sim, refine and reproduce share one RNG convention. Training and held-out sets use
+different seeds (`heldout_seed`).
 """
 
 from __future__ import annotations
 
-import equinox as eqx
-import jax.numpy as jnp
-import numpy as np
-from jaxtyping import Array, Float
+from ..plants import AbstractPlant
+from ..plants._base import Cases as Cases
 
-from ..plants import AbstractPlant, HalfCar, MassSpring, as_batch
-
-
-class Cases(eqx.Module):
-    """plant: the plant with every parameter leaf batched "B"; x0 "B n"."""
-
-    plant: AbstractPlant
-    x0: Float[Array, "B n"]
-
-    @property
-    def size(self) -> int:
-        return int(self.x0.shape[0])
+#: offset between the training and the default held-out seed
+HELDOUT_SEED_OFFSET = 1_000_003
 
 
 def sample_cases(plant: AbstractPlant, n: int, seed: int) -> Cases:
-    """n load cases around `plant` (see the module docstring)."""
+    """n cases from `plant.sample(n, seed)` (ValueError naming `cases` if n < 1)."""
     n = int(n)
     if n < 1:
         raise ValueError(f"cases: must be >= 1, got {n}")
-    rng = np.random.default_rng(int(seed))
-    x0 = np.broadcast_to(np.asarray(plant.initial_state(), dtype=float), (n, len(plant.initial_state())))
-    if isinstance(plant, HalfCar):
-        draw = {k: rng.uniform(*getattr(plant, f"{k}_box"), size=n) for k in ("ms", "muf", "mur")}
-        p = eqx.tree_at(lambda q: (q.ms, q.muf, q.mur), plant,
-                        tuple(jnp.asarray(draw[k]) for k in ("ms", "muf", "mur")))
-    elif isinstance(plant, MassSpring):
-        p = plant
-        x0 = x0 * rng.uniform(0.5, 1.5, size=x0.shape)
-    else:
-        raise ValueError(f"plant: no load-case sampler for {type(plant).__name__} "
-                         f"(known: HalfCar, MassSpring)")
-    return Cases(plant=as_batch(p, n), x0=jnp.asarray(np.array(x0)))
+    return plant.sample(n, int(seed))
+
+
+def heldout_seed_of(seed: int, heldout_seed: int | None) -> int:
+    """The held-out seed: `heldout_seed`, or seed + HELDOUT_SEED_OFFSET; never `seed`."""
+    h = int(seed) + HELDOUT_SEED_OFFSET if heldout_seed is None else int(heldout_seed)
+    if h == int(seed):
+        raise ValueError("heldout_seed: must differ from seed (held-out cases are not used in training)")
+    return h
+
+
+def train_and_heldout(plant: AbstractPlant, cases: int, seed: int, heldout_cases: int,
+                      heldout_seed: int | None) -> tuple[Cases, Cases, int]:
+    """(training cases, held-out cases, held-out seed), both from the plant's sampler."""
+    h = heldout_seed_of(seed, heldout_seed)
+    return sample_cases(plant, cases, seed), sample_cases(plant, heldout_cases, h), h

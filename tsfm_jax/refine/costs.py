@@ -10,6 +10,10 @@ the constraints hold.
 Example 1 (mass-spring, tracking law of eqs. (60)-(75)):
     J = tracking_ise / ref_ise + energy_weight * control_energy / ref_energy.
 
+Any plant: the plant's `default_cost(law)` (TrackingCost unless the plant says otherwise),
+or a user callable cost(res: SimResult, plant) -> scalar, wrapped by `CallableCost`
+(normalized by its mean over the LMI design's training cases). `resolve_cost` picks.
+
 A case whose rollout does not finish (diverged, max_steps) costs NaN, which the loop
 rejects (loop.py). Peaks are taken over the saved grid.
 """
@@ -81,3 +85,36 @@ class TrackingCost(eqx.Module):
     def normalized(self, mt: dict) -> TrackingCost:
         return eqx.tree_at(lambda c: (c.ref_ise, c.ref_energy), self,
                            (float(jnp.mean(mt["tracking_ise"])), float(jnp.mean(mt["control_energy"]))))
+
+
+class CallableCost(eqx.Module):
+    """A user cost fn(res: SimResult of one case, plant) -> scalar (pure JAX, differentiable
+    in the trajectory), divided by `ref` (its training mean for the LMI design)."""
+
+    fn: object
+    ref: float = 1.0
+
+    names = ("cost",)
+
+    def metrics(self, res: SimResult, plant) -> dict:
+        return {"cost": jnp.asarray(self.fn(res, plant), dtype=float).reshape(()), "ok": res.status == OK}
+
+    def from_metrics(self, mt: dict) -> jax.Array:
+        return jnp.where(mt["ok"], mt["cost"] / self.ref, jnp.nan)
+
+    def normalized(self, mt: dict) -> CallableCost:
+        ref = float(jnp.mean(jnp.abs(mt["cost"])))
+        return eqx.tree_at(lambda c: c.ref, self, ref if ref > 0 and jnp.isfinite(ref) else 1.0)
+
+
+def resolve_cost(cost, plant, law: str):
+    """The refinement cost: None -> plant.default_cost(law); a cost object (metrics,
+    from_metrics, normalized, names) as is; any other callable -> CallableCost(cost)."""
+    if cost is None:
+        return plant.default_cost(law)
+    if all(hasattr(cost, a) for a in ("metrics", "from_metrics", "normalized", "names")):
+        return cost
+    if callable(cost):
+        return CallableCost(fn=cost)
+    raise ValueError(f"cost: expected None, a cost object or a callable (SimResult, plant) -> scalar, "
+                     f"got {type(cost).__name__}")

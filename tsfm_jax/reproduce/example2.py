@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
@@ -70,7 +68,7 @@ def _grid_plant(nominal: HalfCar, n_ms: int, n_muf: int):
     ms = np.linspace(*nominal.ms_box, n_ms)
     muf = np.linspace(*nominal.muf_box, n_muf)
     MS, MUF = np.meshgrid(ms, muf, indexing="xy")  # (n_muf, n_ms)
-    p = eqx.tree_at(lambda q: (q.ms, q.muf), nominal, (jnp.asarray(MS.ravel()), jnp.asarray(MUF.ravel())))
+    p = nominal.with_parameters(ms=MS.ravel(), muf=MUF.ravel())
     return as_batch(p, MS.size), ms, muf
 
 

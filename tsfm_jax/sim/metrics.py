@@ -6,12 +6,8 @@ Generic (every plant): integrals by the trapezoid rule on the saved grid, peaks 
 - tracking_ise = int ||x - x_d||^2 dt (for non-tracking laws x_d = 0: the regulation ISE);
 - reaching_time = the first saved time from which ||sigma|| stays below `sigma_tol` (inf if
   never; Lemma 1); z_rms "q", z_peak "q": RMS and peak |z| of every plant output.
-Example-specific names:
-- HalfCar: rms_heave, peak_heave (m/s^2), rms_pitch, peak_pitch (rad/s^2) from outputs 0, 1;
-  max_stroke_ratio = max |x1, x2| / stroke_max, max_tire_load_ratio = max dynamic tire load /
-  static load, max_force_ratio = max |u| / force_max (each <= 1 is ref. [30]'s constraint).
-- MassSpring: ise_X1 = int (X1 - X1_d)^2 dt (the tracked output), final_error = ||x - x_d||
-  at the last saved time.
+Plant-specific names come from `plant.named_metrics(res, generic)` (e.g. HalfCar:
+rms_heave, max_stroke_ratio, ...; MassSpring: ise_X1, final_error; see each plant).
 """
 
 from __future__ import annotations
@@ -20,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from ..control import safe_norm
-from ..plants import AbstractPlant, HalfCar, MassSpring
+from ..plants import AbstractPlant
 from .result import SimResult
 
 
@@ -50,16 +46,12 @@ def case_metrics(res: SimResult, plant: AbstractPlant, *, sigma_tol: float = 1e-
         "z_rms": jnp.sqrt(trapezoid(z**2, t) / (t[-1] - t[0])),
         "z_peak": jnp.max(jnp.abs(z), axis=0),
     }
-    if isinstance(plant, HalfCar):
-        out.update(
-            rms_heave=out["z_rms"][0], peak_heave=out["z_peak"][0],
-            rms_pitch=out["z_rms"][1], peak_pitch=out["z_peak"][1],
-            max_stroke_ratio=jnp.max(out["z_peak"][2:4]),
-            max_tire_load_ratio=jnp.max(out["z_peak"][4:6]),
-            max_force_ratio=jnp.max(jnp.abs(u)) / plant.force_max,
-        )
-    elif isinstance(plant, MassSpring):
-        out.update(ise_X1=trapezoid(e[:, 0] ** 2, t), final_error=safe_norm(e[-1]))
+    extra = plant.named_metrics(res, out)
+    clash = set(extra) & set(out)
+    if clash:
+        raise ValueError(f"plant: named_metrics of {type(plant).__name__} redefines generic metric(s) "
+                         f"{sorted(clash)}")
+    out.update(extra)
     return out
 
 

@@ -1,7 +1,7 @@
 """Sweeps: load cases over the paper's mass boxes, chunked runs that resume.
 
-`sample_load_cases(plant, n, seed, mode)` draws n cases from the plant's parameter boxes
-(static attributes `<leaf>_box = (lo, hi)`; HalfCar: ms_box, muf_box, mur_box, eq. (84)).
+`sample_load_cases(plant, n, seed, mode)` draws n cases from the plant's uncertain
+parameters (`plant.parameters()`, through the plant's one sampler `plant.sample`).
 `sweep(plant, law, cfg, ...)` runs `batch_rollout` + `metrics` in chunks of `chunk` cases;
 each finished chunk is written to `directory/chunk_XXXXX.npz` (atomically), so an
 interrupted sweep started again with the same inputs skips the finished chunks. A
@@ -28,44 +28,16 @@ from .metrics import metrics as _metrics
 
 
 def parameter_boxes(plant: AbstractPlant) -> dict[str, tuple[float, float]]:
-    """{leaf name: (lo, hi)} from the plant's static `<name>_box` attributes."""
-    out = {}
-    for f in getattr(type(plant), "__dataclass_fields__", {}):
-        if f.endswith("_box") and hasattr(plant, f[:-4]):
-            lo, hi = getattr(plant, f)
-            out[f[:-4]] = (float(lo), float(hi))
-    return out
+    """{name: (lo, hi)} of the plant's uncertain parameters (`plant.parameters()`)."""
+    return {p.name: (float(p.box[0]), float(p.box[1])) for p in plant.parameters()}
 
 
 def sample_load_cases(plant: AbstractPlant, n: int, seed: int = 0, mode: str = "uniform") -> AbstractPlant:
-    """A batch of n load cases (every parameter leaf with a leading axis n).
-
-    mode "uniform": independent uniform draws in each box (jax.random, `seed`);
-    "grid": a full tensor grid with c points per box, n = c^d (c = 1: the box centres).
-    """
-    from ..plants import as_batch
-
-    boxes = parameter_boxes(plant)
-    if not boxes:
-        raise ValueError(f"plant: {type(plant).__name__} has no parameter boxes (<name>_box attributes)")
-    if int(n) < 1:
-        raise ValueError(f"n: must be >= 1, got {n}")
-    n = int(n)
-    d = len(boxes)
-    if mode == "uniform":
-        u = np.asarray(jax.random.uniform(jax.random.PRNGKey(int(seed)), (n, d), dtype=jnp.float64))
-    elif mode == "grid":
-        c = int(round(n ** (1.0 / d)))
-        if c**d != n:
-            raise ValueError(f"n: mode 'grid' needs n = c^{d} (one axis per box {tuple(boxes)}), got {n}")
-        axis = np.array([0.5]) if c == 1 else np.linspace(0.0, 1.0, c)
-        u = np.stack(np.meshgrid(*([axis] * d), indexing="ij"), axis=-1).reshape(n, d)
-    else:
-        raise ValueError(f"mode: must be 'uniform' or 'grid', got {mode!r}")
-    names = list(boxes)
-    vals = [boxes[k][0] + u[:, i] * (boxes[k][1] - boxes[k][0]) for i, k in enumerate(names)]
-    batched = eqx.tree_at(lambda p: [getattr(p, k) for k in names], plant, [jnp.asarray(v) for v in vals])
-    return as_batch(batched, n)
+    """A batch of n load cases (every parameter leaf with a leading axis n), drawn by
+    `plant.sample(n, seed, mode=mode)` (mode "uniform" or "grid", see there)."""
+    if not plant.parameters():
+        raise ValueError(f"plant: {type(plant).__name__} has no uncertain parameters (parameters())")
+    return plant.sample(n, seed, mode=mode).plant
 
 
 def _slice(tree, axes, lo, hi, size):

@@ -1,0 +1,477 @@
+"""Sector-nonlinearity construction of an exact T-S model (docs/METHOD.md section 1).
+
+The user declares
+
+- premise variables z_k = phi_k(x, theta), k = 1..p: scalar JAX functions of the state
+  x "n" and of the uncertain parameters theta (a dict name -> scalar);
+- the system matrices as a function of z "p": `matrices(z) -> {"A": (n,n), "B1": (n,m),
+  "B2": (n,pw), "C": (q,n), "D": (q,m)}`, each entry affine (or multi-affine: affine in
+  each z_k separately) in z. Uncertain parameters may enter the matrices ONLY through the
+  premises (the rule matrices are constants);
+- a region: a box on the states the premises depend on, {state index: (lo, hi)};
+- the box of each uncertain parameter, {name: (lo, hi)}.
+
+`sector_model` computes each premise's bounds [a_k, b_k] over region x parameter box (a
+dense grid, refined from the grid's extreme points by a bounded local optimiser, then
+widened outward by a recorded margin; or the bounds the user gives, which are checked to
+contain every grid value), and builds the 2^p vertex rules
+
+    rule i  <->  vertex v_i in {0, 1}^p,  matrices_i = matrices(z = (a or b per v_ik)),
+
+with 0 = the lower bound a_k and 1 = the upper bound b_k. Default order: binary counting
+with premise 1 the most significant digit (rule 1 = all lower bounds, rule 2^p = all
+upper); pass `rules` (r, p) for another order. Memberships are product inference of the
+sector weights (eqs. (4)-(5)): W_k,0 = (b_k - z_k)/(b_k - a_k), W_k,1 = 1 - W_k,0,
+h_i = prod_k W_k,v_ik. Then sum_i h_i matrices_i = matrices(z) exactly for every z inside
+the bounds, because a multi-affine function equals the multilinear interpolation of its
+vertex values.
+
+`SectorModel.validate` measures that identity (and, with a plant vector field, that the
+T-S vector field equals the plant) at random points of the region and the box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._membership import normalized_memberships, sector_weights
+from ._model import Channel, TSModel
+
+MATRIX_KEYS = ("A", "B1", "B2", "C", "D")
+#: premise values whose magnitude exceeds this on the region count as unbounded
+UNBOUNDED = 1e12
+
+
+@dataclasses.dataclass(frozen=True)
+class Premise:
+    """One premise variable z = fn(x, theta) (a scalar).
+
+    fn(x "n", theta dict name -> scalar) -> scalar, written with jax.numpy (it is vmapped
+    and differentiated; it must be finite on the whole region x parameter box).
+    bounds: (lo, hi) known bounds of z over the region (checked), or None to compute them.
+    """
+
+    name: str
+    fn: Callable
+    bounds: tuple[float, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class PremiseBounds:
+    """Computed (or given) bounds of one premise, with how they were obtained."""
+
+    name: str
+    lo: float
+    hi: float
+    source: str  # "given" or "computed"
+    grid_lo: float
+    grid_hi: float
+    margin: float  # outward margin added on each side (0 for given bounds)
+
+
+def _box(name: str, box) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in box)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a box (lo, hi) of two numbers, got {box!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise ValueError(f"{name}: box bounds must be finite, got ({lo}, {hi})")
+    if not lo < hi:
+        raise ValueError(f"{name}: empty or inverted box, need lo < hi, got ({lo}, {hi})")
+    return lo, hi
+
+
+def default_rules(p: int) -> np.ndarray:
+    """(2^p, p) vertex table in the default order: row i is i in binary, premise 1 the most
+    significant digit; 0 = lower bound, 1 = upper bound."""
+    return np.array(list(itertools.product((0, 1), repeat=p)), dtype=int).reshape(2**p, p)
+
+
+@dataclasses.dataclass(frozen=True)
+class SectorSpec:
+    """The declaration of a sector model (module docstring). n: number of states.
+
+    region {state index: (lo, hi)}; parameters {name: (lo, hi)}; nominal {name: value}
+    (default: the box centres). free_box: the box from which `validate` draws the states
+    the premises do not depend on (default (-1, 1)), input_box the same for u.
+    grid: grid points per dimension for the bounds (default: about 2e5 points in all).
+    margin: relative outward margin of computed bounds (times max(hi - lo, |lo|, |hi|)).
+    """
+
+    premises: tuple[Premise, ...]
+    matrices: Callable
+    n: int
+    region: Mapping[int, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    parameters: Mapping[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    nominal: Mapping[str, float] | None = None
+    rules: Sequence[Sequence[int]] | None = None
+    channels: tuple[Channel, ...] = ()
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+    free_box: tuple[float, float] = (-1.0, 1.0)
+    input_box: tuple[float, float] = (-1.0, 1.0)
+    grid: int | None = None
+    margin: float = 1e-9
+
+
+class SectorModel:
+    """The result of `sector_model`: premise bounds, the vertex table and the TSModel.
+
+    premises(x, theta) "p", memberships(x, theta) "r", in_region(x, theta) "" and
+    blended(x, theta) (the five blended matrices) are pure JAX (jit / vmap / grad work,
+    theta values may be traced); `validate` and the constructor run eagerly.
+    """
+
+    def __init__(self, spec: SectorSpec, bounds: tuple[PremiseBounds, ...]):
+        self.spec = spec
+        self.bounds = tuple(bounds)
+        self.rules = _rules(spec)
+        self._lo = np.array([b.lo for b in self.bounds])
+        self._hi = np.array([b.hi for b in self.bounds])
+        self._ts = None
+
+    @classmethod
+    def from_bounds(cls, spec: SectorSpec, bounds: tuple[PremiseBounds, ...]) -> SectorModel:
+        """The model of `spec` with premise bounds already known (traceable: the matrices
+        may depend on traced plant fields)."""
+        if len(bounds) != len(spec.premises):
+            raise ValueError(f"bounds: {len(bounds)} premise bounds for {len(spec.premises)} premises")
+        return cls(spec, bounds)
+
+    @property
+    def ts(self) -> TSModel:
+        """The TSModel of the vertex rules (built on first use; pure JAX in the matrices)."""
+        if self._ts is None:
+            self._ts = _vertex_model(self.spec, self.bounds, self.rules)
+        return self._ts
+
+    @property
+    def p(self) -> int:
+        return len(self.bounds)
+
+    def premises(self, x, theta) -> jax.Array:
+        """z "p" at state x "n" and parameters theta (dict)."""
+        if not self.spec.premises:
+            return jnp.zeros((0,))
+        return jnp.stack([jnp.asarray(pr.fn(x, theta), dtype=float) for pr in self.spec.premises])
+
+    def memberships(self, x, theta) -> jax.Array:
+        """h "r" by product inference of the sector weights (eqs. (4)-(5))."""
+        if self.p == 0:
+            return jnp.ones((1,))
+        z = self.premises(x, theta)
+        w = jnp.stack([sector_weights(z[k], float(self._lo[k]), float(self._hi[k])) for k in range(self.p)])
+        return normalized_memberships(w, jnp.asarray(self.rules))
+
+    def in_region(self, x, theta) -> jax.Array:
+        """True where the region box holds and every premise is inside its bounds (there the
+        T-S model equals the plant)."""
+        ok = jnp.array(True)
+        for i, (lo, hi) in self.spec.region.items():
+            ok = ok & (x[i] >= lo) & (x[i] <= hi)
+        if self.p:
+            z = self.premises(x, theta)
+            ok = ok & jnp.all(z >= jnp.asarray(self._lo)) & jnp.all(z <= jnp.asarray(self._hi))
+        return ok
+
+    def blended(self, x, theta):
+        """sum_i h_i (A_i, B1_i, B2_i, C_i, D_i) at (x, theta) (eq. (3))."""
+        return self.ts.blend(self.memberships(x, theta))
+
+    def report(self) -> dict:
+        """Bounds and their provenance, as a JSON-able dict."""
+        return {"premises": [dataclasses.asdict(b) for b in self.bounds], "rules": self.rules.tolist(),
+                "order": "rule i uses vertex rules[i]; 0 = lower bound, 1 = upper bound"}
+
+    # validation ---------------------------------------------------------------------------
+    def sample(self, n_points: int, seed: int = 0):
+        """(x "N n", theta dict of "N" arrays): states uniform in the region (free states in
+        free_box), parameters uniform in their boxes (numpy.random.default_rng(seed))."""
+        rng = np.random.default_rng(int(seed))
+        spec = self.spec
+        x = rng.uniform(*spec.free_box, size=(n_points, spec.n))
+        for i, (lo, hi) in spec.region.items():
+            x[:, i] = rng.uniform(lo, hi, size=n_points)
+        theta = {k: rng.uniform(lo, hi, size=n_points) for k, (lo, hi) in spec.parameters.items()}
+        return x, theta
+
+    def validate(self, vector_field: Callable | None = None, *, n_points: int = 10_000, seed: int = 0,
+                 rtol_matrices: float = 1e-12, rtol_field: float = 1e-10, raise_on_fail: bool = True) -> dict:
+        """Exactness figures at `n_points` random points (`sample`).
+
+        matrices: max over points and entries of |sum_i h_i M_i - M(z(x))| / scale(entry),
+        scale = the entry's largest magnitude over the points and the vertices; reported per
+        matrix with the worst entry. vector_field(t, x, u, theta) -> (f "n", g "m", w "pw"):
+        the plant's x' and its matched term g(x) and disturbance w; the T-S field
+        A(x) x + B1(x)(u + g) + B2(x) w is compared with f, relative to
+        ||A x|| + ||B1 (u + g)|| + ||B2 w|| + ||f|| per point. With raise_on_fail a figure
+        above its tolerance raises ValueError naming the entry and the error.
+        """
+        x, theta = self.sample(int(n_points), seed)
+        xs, ths = jnp.asarray(x), {k: jnp.asarray(v) for k, v in theta.items()}
+        mats = self.spec.matrices
+        self.ts  # noqa: B018
+
+        def at(xi, th):
+            z = self.premises(xi, th)
+            true = mats(z)
+            bl = self.ts.blend(self.memberships(xi, th))
+            return tuple(jnp.asarray(true[k], dtype=float) for k in MATRIX_KEYS), bl
+
+        true, bl = jax.vmap(at)(xs, ths)
+        out: dict = {"n_points": int(n_points), "seed": int(seed), "matrices": {}}
+        worst = 0.0
+        for k, T, B in zip(MATRIX_KEYS, true, bl, strict=True):
+            T, B = np.asarray(T), np.asarray(B)
+            V = np.asarray(getattr(self.ts, k))
+            scale = np.maximum(np.max(np.abs(T), axis=0), np.max(np.abs(V), axis=0))
+            err = np.max(np.abs(B - T), axis=0) / np.where(scale > 0, scale, 1.0)
+            idx = np.unravel_index(int(np.argmax(err)), err.shape) if err.size else ()
+            e = float(np.max(err)) if err.size else 0.0
+            out["matrices"][k] = {"max_rel_error": e, "worst_entry": [int(i) for i in idx]}
+            worst = max(worst, e)
+            if raise_on_fail and e > rtol_matrices:
+                ij = ",".join(str(int(i)) for i in idx)
+                raise ValueError(f"matrices: entry {k}[{ij}] is not (multi-)affine in the premises: blended "
+                                 f"rule matrices differ from matrices(z) by relative {e:.3e} "
+                                 f"(tolerance {rtol_matrices:g}) at {n_points} random points")
+        out["matrices_max_rel_error"] = worst
+        if vector_field is not None:
+            rng = np.random.default_rng(int(seed) + 1)
+            m = self.ts.m
+            u = jnp.asarray(rng.uniform(*self.spec.input_box, size=(n_points, m)))
+            t = jnp.asarray(rng.uniform(0.0, 1.0, size=n_points))
+
+            def field(ti, xi, ui, th):
+                f, g, w = vector_field(ti, xi, ui, th)
+                A, B1, B2, _, _ = self.ts.blend(self.memberships(xi, th))
+                terms = (A @ xi, B1 @ (ui + g), B2 @ w)
+                ts = terms[0] + terms[1] + terms[2]
+                scale = sum(jnp.linalg.norm(v) for v in terms) + jnp.linalg.norm(f)
+                return jnp.linalg.norm(ts - f) / jnp.where(scale > 0, scale, 1.0)
+
+            rel = np.asarray(jax.vmap(field)(t, xs, u, ths))
+            e = float(np.max(rel))
+            out["vector_field_max_rel_error"] = e
+            if raise_on_fail and not e <= rtol_field:
+                i = int(np.nanargmax(np.where(np.isfinite(rel), rel, np.inf)))
+                raise ValueError(f"vector_field: the T-S vector field differs from the plant's by relative "
+                                 f"{e:.3e} (tolerance {rtol_field:g}), worst at x={x[i].tolist()}, "
+                                 f"theta={ {k: float(v[i]) for k, v in theta.items()} }")
+        return out
+
+
+def _check_spec(spec: SectorSpec) -> None:
+    """Every bad input of the declaration, before anything is evaluated."""
+    if not isinstance(spec.n, (int, np.integer)) or spec.n < 1:
+        raise ValueError(f"n: number of states must be an integer >= 1, got {spec.n!r}")
+    if not callable(spec.matrices):
+        raise ValueError(f"matrices: must be a callable z -> dict of A, B1, B2, C, D, got {type(spec.matrices)}")
+    names = set()
+    for k, pr in enumerate(spec.premises):
+        if not isinstance(pr, Premise):
+            raise ValueError(f"premises[{k}]: expected a Premise, got {type(pr).__name__}")
+        if not callable(pr.fn):
+            raise ValueError(f"premises[{k}] ({pr.name!r}): fn must be callable (x, theta) -> scalar")
+        if pr.name in names:
+            raise ValueError(f"premises[{k}]: duplicate premise name {pr.name!r}")
+        names.add(pr.name)
+        if pr.bounds is not None:
+            _box(f"premises[{k}] ({pr.name!r}).bounds", pr.bounds)
+    for i, box in spec.region.items():
+        if not isinstance(i, (int, np.integer)) or not 0 <= i < spec.n:
+            raise ValueError(f"region: state index {i!r} is not in 0..{spec.n - 1}")
+        _box(f"region[{i}]", box)
+    for k, box in spec.parameters.items():
+        _box(f"parameters[{k!r}]", box)
+    for k, v in (spec.nominal or {}).items():
+        if k not in spec.parameters:
+            raise ValueError(f"nominal: {k!r} is not an uncertain parameter {tuple(spec.parameters)}")
+        lo, hi = spec.parameters[k]
+        if not lo <= float(v) <= hi:
+            raise ValueError(f"nominal: {k}={v} is outside its box ({lo}, {hi})")
+    _box("free_box", spec.free_box)
+    _box("input_box", spec.input_box)
+    if not (np.isfinite(spec.margin) and spec.margin >= 0):
+        raise ValueError(f"margin: must be finite and >= 0, got {spec.margin}")
+    if spec.grid is not None and int(spec.grid) < 2:
+        raise ValueError(f"grid: need >= 2 points per dimension, got {spec.grid}")
+
+
+def _rules(spec: SectorSpec) -> np.ndarray:
+    p = len(spec.premises)
+    if spec.rules is None:
+        return default_rules(p)
+    rules = np.asarray(spec.rules)
+    if rules.shape != (2**p, p) or not np.all((rules == 0) | (rules == 1)):
+        raise ValueError(f"rules: expected a (2^p, p) = {(2**p, p)} table of 0/1, got shape {rules.shape}")
+    if len({tuple(r) for r in rules.tolist()}) != 2**p:
+        raise ValueError("rules: every vertex must appear exactly once")
+    return rules.astype(int)
+
+
+def _nominal(spec: SectorSpec) -> dict[str, float]:
+    nom = {k: 0.5 * (lo + hi) for k, (lo, hi) in spec.parameters.items()}
+    nom.update({k: float(v) for k, v in (spec.nominal or {}).items()})
+    return nom
+
+
+def _grid_points(spec: SectorSpec):
+    """Grid over (region states, parameters): x "N n" (free states 0), theta dict "N"."""
+    region, params = list(spec.region.items()), list(spec.parameters.items())
+    d = len(region) + len(params)
+    if d == 0:
+        return np.zeros((1, spec.n)), {}
+    per = int(spec.grid) if spec.grid is not None else max(3, int(round(2e5 ** (1.0 / d))))
+    per = min(per, 2001)
+    axes = [np.linspace(lo, hi, per) for _, (lo, hi) in region + params]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+    x = np.zeros((mesh.shape[0], spec.n))
+    for j, (i, _) in enumerate(region):
+        x[:, i] = mesh[:, j]
+    theta = {k: mesh[:, len(region) + j] for j, (k, _) in enumerate(params)}
+    return x, theta
+
+
+def _check_premise_output(spec: SectorSpec, k: int, pr: Premise, x0, th0) -> None:
+    try:
+        v = pr.fn(jnp.asarray(x0), {kk: jnp.asarray(vv) for kk, vv in th0.items()})
+    except Exception as e:  # noqa: BLE001 - report the user's function failure with its name
+        raise ValueError(f"premises[{k}] ({pr.name!r}): evaluating fn(x, theta) failed: "
+                         f"{type(e).__name__}: {e}") from None
+    if jnp.shape(v) != ():
+        raise ValueError(f"premises[{k}] ({pr.name!r}): must return a scalar, got shape {jnp.shape(v)}")
+    # the premise may depend only on the states the region bounds
+    free = [i for i in range(spec.n) if i not in spec.region]
+    if free:
+        rng = np.random.default_rng(7)
+        for _ in range(3):
+            xr = np.array(x0, dtype=float)
+            xr[free] = rng.uniform(*spec.free_box, size=len(free))
+            gx = np.asarray(jax.grad(lambda xx: jnp.asarray(pr.fn(xx, th0), dtype=float))(jnp.asarray(xr)))
+            dep = [i for i in free if np.isfinite(gx[i]) and gx[i] != 0.0]
+            if dep:
+                raise ValueError(f"premises[{k}] ({pr.name!r}): depends on state(s) {dep}, which the region "
+                                 f"does not bound; add them to region")
+
+
+def _premise_bounds(spec: SectorSpec, k: int, pr: Premise, xg, thg) -> PremiseBounds:
+    vals = np.asarray(jax.vmap(lambda xi, th: jnp.asarray(pr.fn(xi, th), dtype=float))(
+        jnp.asarray(xg), {kk: jnp.asarray(v) for kk, v in thg.items()}))
+    bad = ~np.isfinite(vals)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise ValueError(f"premises[{k}] ({pr.name!r}): not finite (value {vals[i]}) at x={xg[i].tolist()}, "
+                         f"theta={ {kk: float(v[i]) for kk, v in thg.items()} } on the region x parameter box")
+    if np.max(np.abs(vals)) > UNBOUNDED:
+        i = int(np.argmax(np.abs(vals)))
+        raise ValueError(f"premises[{k}] ({pr.name!r}): unbounded on the region (|z| = {abs(vals[i]):.3e} at "
+                         f"x={xg[i].tolist()}, theta={ {kk: float(v[i]) for kk, v in thg.items()} })")
+    glo, ghi = float(np.min(vals)), float(np.max(vals))
+    if pr.bounds is not None:
+        lo, hi = (float(b) for b in pr.bounds)
+        tol = 1e-12 * max(1.0, abs(lo), abs(hi))
+        if glo < lo - tol or ghi > hi + tol:
+            raise ValueError(f"premises[{k}] ({pr.name!r}).bounds: ({lo}, {hi}) do not contain the premise's "
+                             f"range on the region, which reaches [{glo}, {ghi}]")
+        return PremiseBounds(pr.name, lo, hi, "given", glo, ghi, 0.0)
+    lo, hi = glo, ghi
+    # local refinement from the grid's extreme points (bounded L-BFGS-B on the box)
+    lo, hi = _refine_extrema(spec, pr, xg, thg, vals, lo, hi)
+    width = max(hi - lo, abs(lo), abs(hi), 1e-12)
+    margin = spec.margin * width
+    if hi - lo < 1e-12 * max(1.0, abs(lo), abs(hi)):  # constant premise: give the sector a width
+        margin = max(margin, 1e-9 * max(1.0, abs(lo)))
+    return PremiseBounds(pr.name, lo - margin, hi + margin, "computed", glo, ghi, margin)
+
+
+def _refine_extrema(spec, pr, xg, thg, vals, lo, hi):
+    import scipy.optimize as so
+
+    region, params = list(spec.region.items()), list(spec.parameters.items())
+    boxes = [b for _, b in region] + [b for _, b in params]
+    if not boxes:
+        return lo, hi
+
+    def unpack(v):
+        x = jnp.zeros(spec.n)
+        for j, (i, _) in enumerate(region):
+            x = x.at[i].set(v[j])
+        th = {k: v[len(region) + j] for j, (k, _) in enumerate(params)}
+        return x, th
+
+    f = jax.jit(jax.value_and_grad(lambda v: jnp.asarray(pr.fn(*unpack(v)), dtype=float)))
+
+    def start(i):
+        return np.array([xg[i, j] for j, _ in region] + [thg[k][i] for k, _ in params])
+
+    for sign, i0 in ((1.0, int(np.argmin(vals))), (-1.0, int(np.argmax(vals)))):
+        def obj(v, s=sign):
+            val, g = f(jnp.asarray(v))
+            return s * float(val), s * np.asarray(g, dtype=float)
+
+        try:
+            r = so.minimize(obj, start(i0), jac=True, method="L-BFGS-B", bounds=boxes)
+        except (ValueError, FloatingPointError):
+            continue
+        if np.isfinite(r.fun):
+            v = sign * float(r.fun)
+            lo, hi = (min(lo, v), hi) if sign > 0 else (lo, max(hi, v))
+    return lo, hi
+
+
+def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
+    verts = []
+    for v in rules:
+        z = jnp.asarray([bounds[k].hi if v[k] else bounds[k].lo for k in range(len(bounds))], dtype=float)
+        try:
+            M = spec.matrices(z)
+        except Exception as e:  # noqa: BLE001 - name the user's function
+            raise ValueError(f"matrices: evaluating matrices(z) failed: {type(e).__name__}: {e}") from None
+        if not isinstance(M, Mapping) or any(k not in M for k in MATRIX_KEYS):
+            raise ValueError(f"matrices: must return a dict with keys {MATRIX_KEYS}")
+        verts.append({k: jnp.asarray(M[k], dtype=float) for k in MATRIX_KEYS})
+    for k in MATRIX_KEYS:
+        if jnp.ndim(verts[0][k]) != 2:
+            raise ValueError(f"matrices: {k} must be a 2-D matrix, got shape {jnp.shape(verts[0][k])}")
+    if verts[0]["A"].shape != (spec.n, spec.n):
+        raise ValueError(f"matrices: A has shape {verts[0]['A'].shape}, but n = {spec.n}")
+    stacked = {k: jnp.stack([v[k] for v in verts]) for k in MATRIX_KEYS}
+    try:
+        return TSModel(**stacked, channels=tuple(spec.channels), state_names=tuple(spec.state_names),
+                       input_names=tuple(spec.input_names), output_names=tuple(spec.output_names))
+    except ValueError as e:
+        raise ValueError(f"matrices: {e}") from None
+
+
+def premise_bounds_of(spec: SectorSpec) -> tuple[PremiseBounds, ...]:
+    """Eager: check the declaration and compute (or check) every premise's bounds."""
+    if not isinstance(spec, SectorSpec):
+        raise ValueError(f"spec: expected a SectorSpec, got {type(spec).__name__}")
+    _check_spec(spec)
+    _rules(spec)
+    nominal = _nominal(spec)
+    x0 = np.zeros(spec.n)
+    for i, (lo, hi) in spec.region.items():
+        x0[i] = 0.5 * (lo + hi)
+    for k, pr in enumerate(spec.premises):
+        _check_premise_output(spec, k, pr, x0, nominal)
+    xg, thg = _grid_points(spec)
+    return tuple(_premise_bounds(spec, k, pr, xg, thg) for k, pr in enumerate(spec.premises))
+
+
+def sector_model(spec: SectorSpec) -> SectorModel:
+    """Build the exact T-S model of `spec` (module docstring); raises ValueError naming the
+    argument for a bad declaration (empty/inverted box, non-scalar or non-finite premise,
+    bounds that do not contain a premise's range, malformed matrices). Eager. Call
+    `.validate()` on the result for the exactness figures."""
+    sm = SectorModel(spec, premise_bounds_of(spec))
+    sm.ts  # noqa: B018 - build (and check) the rule matrices now
+    return sm
