@@ -82,5 +82,7 @@ def test_cli_model_file(tmp_path):
     f = tmp_path / "model.json"
     m.to_json(f)
     out = tmp_path / "f.json"
-    assert main(["design", str(f), "--lam", "-10", "--out", str(out)]) == 0
-    assert Design.from_json(out).verified
+    # the file carries the four channels of Example 1, so the bounded-effort spec is possible
+    assert main(["design", str(f), "--lam", "-10", "--channel", "z", "--bound", "effort=1", "--out", str(out)]) == 0
+    d = Design.from_json(out)
+    assert d.verified and d.gamma["effort"] <= 1.0 + 1e-6

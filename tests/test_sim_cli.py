@@ -24,13 +24,16 @@ def test_simulate_writes_json(tmp_path, design_file):
                "--n-save", "11", "--out", str(out)])
     assert rc == 0
     d = json.loads(out.read_text())
-    assert np.array(d["x"]).shape == (1, 11, 4) and np.array(d["u"]).shape == (1, 11, 1)
-    assert d["status"] == ["ok"] and "tracking_ise" in d["metrics"][0] and len(d["t"]) == 11
+    assert d["status"] == ["ok"] and "tracking_ise" in d["metrics"][0]
+    assert d["trajectories"] == "sim.npz" and "x" not in d  # trajectories live in the .npz
+    with np.load(tmp_path / "sim.npz") as f:
+        assert f["x"].shape == (1, 11, 4) and f["u"].shape == (1, 11, 1) and f["t"].shape == (11,)
+        assert f["status"].tolist() == [0]
 
 
 @pytest.mark.parametrize("argv,name", [
     (["--eps", "0"], "--eps"), (["--cases", "0"], "--cases"), (["--horizon", "-1"], "--horizon"),
-    (["--cases", "3"], "--cases"),  # mass-spring has no parameter boxes
+    (["--n-save", "1"], "--n-save"), (["--param", "k"], "--param"), (["--param", "nope=1"], "--param"),
 ])
 def test_simulate_validates(tmp_path, design_file, capsys, argv, name):
     rc = main(["simulate", "mass-spring", "--design", str(design_file), "--out", str(tmp_path / "s.json"), *argv])

@@ -1,44 +1,162 @@
-"""Shared helpers of the subcommands: resolving MODEL, reading and writing JSON."""
+"""Shared helpers of the subcommands: resolving PLANT / MODEL, --param, help formatting,
+reading and writing JSON."""
 
 from __future__ import annotations
 
+import argparse
+import importlib
+import importlib.util
+import inspect
 import json
+import sys
 from pathlib import Path
 
 from ..fuzzy import TSModel
-from ..plants import AbstractPlant, HalfCar, MassSpring
+from ..plants import AbstractPlant, HalfCar, InvertedPendulum, MassSpring
 
-#: built-in examples: name -> plant class (nominal parameters)
-EXAMPLES = {"mass-spring": MassSpring, "half-car": HalfCar}
+#: built-in plants: name -> plant class (instantiated with its defaults)
+EXAMPLES = {"mass-spring": MassSpring, "half-car": HalfCar, "inverted-pendulum": InvertedPendulum}
+
+PLANT_HELP = ("a built-in plant (" + " | ".join(EXAMPLES) + "), a class given as package.module:Class, "
+              "or a plant file given as path/to/file.py:Class (instantiated with its defaults; "
+              "see docs/OWN_PLANT.md)")
 
 
 class UserError(Exception):
     """A mistake in the command line or an input file (printed as one line, exit 2)."""
 
 
-def load_model(spec: str) -> tuple[AbstractPlant | None, TSModel]:
-    """MODEL argument -> (plant or None, T-S model).
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the module docstrings' layout and appends "(default: X)" to every option whose
+    help does not already say its default."""
 
-    `mass-spring` / `half-car`: the built-in example with nominal parameters. Anything
-    else is the path of a model file (JSON, see README "Model file"); a file model has no
-    nonlinear plant, so it can be designed but not simulated.
-    """
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default is argparse.SUPPRESS or not action.option_strings:
+            return h
+        if action.required:
+            return h + " (required)"
+        return h + " (default: %(default)s)"
+
+
+def add_plant_args(p: argparse.ArgumentParser, *, model_file: bool = False) -> None:
+    """PLANT positional and --param (every command that takes a plant)."""
+    p.add_argument("model", metavar="PLANT", help=PLANT_HELP + ("; or the path of a model JSON file "
+                   "(design only: a T-S model without a nonlinear plant)" if model_file else ""))
+    p.add_argument("--param", action="append", dest="params", metavar="NAME=VALUE", default=None,
+                   help="override a plant parameter (repeatable); an uncertain parameter must stay in its "
+                        "box (default: none, the plant's defaults)")
+
+
+def add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bars or progress messages")
+
+
+def parse_params(items) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for it in items or ():
+        name, sep, val = it.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise UserError(f"--param: expected NAME=VALUE, got {it!r}")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            raise UserError(f"--param: value of {name!r} is not a number: {val!r}") from None
+    return out
+
+
+def _import_file(path: Path, where: str):
+    name = "tsfm_user_plant_" + str(abs(hash(str(path.resolve()))))
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise UserError(f"{where}: cannot import {str(path)!r} as a Python file")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except Exception as e:  # noqa: BLE001 - the user's file: report its failure in one line
+        del sys.modules[name]
+        raise UserError(f"{where}: importing {str(path)!r} failed: {type(e).__name__}: {e}") from None
+    return mod
+
+
+def plant_class(spec: str, where: str = "PLANT") -> type:
+    """The plant class named by `spec` (built-in name, package.module:Class, file.py:Class)."""
     if spec in EXAMPLES:
-        plant = EXAMPLES[spec]()
+        return EXAMPLES[spec]
+    target, sep, cls_name = spec.rpartition(":")
+    if not sep or not target or not cls_name:
+        raise UserError(f"{where}: {spec!r} is neither a built-in plant {tuple(EXAMPLES)} nor of the form "
+                        f"package.module:Class or path/to/file.py:Class")
+    if target.endswith(".py") or "/" in target or "\\" in target:
+        path = Path(target)
+        if not path.is_file():
+            raise UserError(f"{where}: plant file {target!r} does not exist")
+        mod = _import_file(path, where)
+    else:
+        try:
+            mod = importlib.import_module(target)
+        except ImportError as e:
+            raise UserError(f"{where}: cannot import module {target!r} ({e})") from None
+        except Exception as e:  # noqa: BLE001
+            raise UserError(f"{where}: importing {target!r} failed: {type(e).__name__}: {e}") from None
+    cls = getattr(mod, cls_name, None)
+    if cls is None:
+        found = sorted(k for k, v in vars(mod).items() if inspect.isclass(v) and issubclass(v, AbstractPlant)
+                       and v.__module__ == mod.__name__)
+        raise UserError(f"{where}: {target!r} has no class {cls_name!r} (plants defined there: {found or 'none'})")
+    if not (inspect.isclass(cls) and issubclass(cls, AbstractPlant)):
+        raise UserError(f"{where}: {spec!r} is not a plant (a subclass of tsfm_jax.plants.AbstractPlant)")
+    if inspect.isabstract(cls):
+        missing = sorted(getattr(cls, "__abstractmethods__", ()))
+        raise UserError(f"{where}: plant class {cls_name!r} does not implement {missing}")
+    return cls
+
+
+def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
+    """Instantiate the plant of `spec` with its defaults, then apply --param overrides."""
+    cls = plant_class(spec, where)
+    try:
+        plant = cls()
+    except Exception as e:  # noqa: BLE001
+        raise UserError(f"{where}: instantiating {cls.__name__}() failed: {type(e).__name__}: {e}") from None
+    values = parse_params(params)
+    try:
+        return plant.with_parameters(**values)
+    except ValueError as e:
+        raise UserError(f"--param: {e}") from None
+
+
+def load_model(spec: str, params=None) -> tuple[AbstractPlant | None, TSModel]:
+    """PLANT / MODEL argument -> (plant or None, T-S model). A path to an existing .json file
+    is a model file (no nonlinear plant: it can be designed, not simulated)."""
+    if spec not in EXAMPLES and ":" not in spec:
+        path = Path(spec)
+        if not path.exists():
+            raise UserError(f"MODEL: {spec!r} is neither a built-in plant {tuple(EXAMPLES)}, nor "
+                            f"package.module:Class / file.py:Class, nor an existing model file")
+        if params:
+            raise UserError("--param: a model file has no plant parameters")
+        try:
+            return None, TSModel.from_json(path)
+        except ValueError as e:
+            raise UserError(f"MODEL: {e}") from None
+    plant = make_plant(spec, params)
+    try:
         return plant, plant.ts_model()
-    path = Path(spec)
-    if not path.exists():
-        raise UserError(f"MODEL: {spec!r} is neither a built-in example {tuple(EXAMPLES)} "
-                        f"nor an existing file")
-    return None, TSModel.from_json(path)
+    except ValueError as e:
+        raise UserError(f"PLANT: building the T-S model of {type(plant).__name__} failed: {e}") from None
 
 
-def load_plant(spec: str) -> AbstractPlant:
-    """MODEL argument for commands that simulate: a built-in example only."""
-    plant, _ = load_model(spec)
+def load_plant(spec: str, params=None) -> AbstractPlant:
+    """PLANT argument for commands that simulate (a model file has no nonlinear plant)."""
+    plant, _ = load_model(spec, params)
     if plant is None:
-        raise UserError(f"MODEL: {spec!r} is a model file; simulation needs the nonlinear "
-                        f"plant of a built-in example {tuple(EXAMPLES)}")
+        raise UserError(f"PLANT: {spec!r} is a model file; simulation needs a plant "
+                        f"({PLANT_HELP})")
     return plant
 
 

@@ -1,8 +1,10 @@
-"""`tsfm-jax design MODEL --lam L [--channel NAME ...] [--bound NAME=VALUE ...]`:
+"""`tsfm-jax design PLANT [--lam L] [--channel NAME ...] [--bound NAME=VALUE ...]`:
 Algorithm 1 steps 1-8 (tsfm_jax.design.design), written to a Design JSON file.
 
-Default specifications of the built-in examples (used when no --channel/--bound is given),
-from the plant's `design_spec()`:
+PLANT is a built-in plant, package.module:Class, path/to/file.py:Class (docs/OWN_PLANT.md)
+or a model JSON file. --lam defaults to the plant's `default_lam()`.
+Default specification (used when no --channel/--bound is given): the plant's
+`design_spec()`. For the built-in plants:
 - mass-spring: minimize gamma on channel "z" = (X1, X3) with the effort channel u / u_max
   bounded by 1. The paper's channel z alone has D = 0 (cheap control: gains of order 1e5);
   `--channel z` alone gives that design.
@@ -13,14 +15,16 @@ from the plant's `design_spec()`:
   about 4.8e2 for unit-intensity white road velocity. Minimizing the sum is feasible
   whenever any structured design exists and needs no scale-dependent bound; give
   --channel ride --bound constraint=VALUE for the bounded form.
-A model file has one channel "z" (all outputs), which is the default objective.
+- inverted-pendulum: minimize gamma_angle with the effort channel u / 200 N bounded by 1.
+A model file carries its channels; with one channel it is the default objective, with
+several give --channel (and --bound).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from ._common import UserError, load_model
+from ._common import HelpFormatter, UserError, add_plant_args, load_model
 
 
 def _bounds(items) -> dict[str, float]:
@@ -39,17 +43,20 @@ def _bounds(items) -> dict[str, float]:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "design", help="H2 design with eigenstructure assignment (Algorithm 1 steps 1-8)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("model", metavar="MODEL", help="mass-spring | half-car | path of a model JSON file")
-    p.add_argument("--lam", type=float, required=True, help="sliding pole lambda < 0 (e.g. -10)")
+        description=__doc__, formatter_class=HelpFormatter)
+    add_plant_args(p, model_file=True)
+    p.add_argument("--lam", type=float, default=None,
+                   help="sliding pole lambda < 0 (default: the plant's default_lam(); required for a model file)")
     p.add_argument("--channel", action="append", dest="channels", metavar="NAME",
-                   help="objective channel (repeatable); gamma of these is minimized (summed)")
+                   help="objective channel (repeatable); gamma of these is minimized (summed) "
+                        "(default: the plant's design_spec())")
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
-                   help="bound a channel's gamma (squared H2) by VALUE (repeatable)")
-    p.add_argument("--solver", choices=("clarabel", "scs"), default="clarabel")
+                   help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
+                        "design_spec() when no --channel is given)")
+    p.add_argument("--solver", choices=("clarabel", "scs"), default="clarabel", help="SDP solver")
     p.add_argument("--unstructured", action="store_true",
                    help="plain PDC H2 baseline (no eigenstructure assignment)")
-    p.add_argument("--out", default="design.json", help="output Design JSON (default design.json)")
+    p.add_argument("--out", default="design.json", help="output Design JSON")
     p.set_defaults(func=run)
     return p
 
@@ -57,16 +64,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     from ..design import design
 
-    try:
-        plant, model = load_model(args.model)
-    except ValueError as e:  # TSModel.from_json: not JSON, missing key, bad shapes
-        raise UserError(f"MODEL: {e}") from None
+    plant, model = load_model(args.model, args.params)
+    lam = args.lam
+    if lam is None:
+        lam = plant.default_lam() if plant is not None else None
+        if lam is None:
+            raise UserError("--lam: required (the " + ("model file" if plant is None else
+                            f"plant {type(plant).__name__} has no default_lam()") + ")")
     bounds = _bounds(args.bounds)
     channels = args.channels
     if channels is None and not bounds and plant is not None:
         spec = plant.design_spec()
         channels, bounds = list(spec["channels"]), dict(spec["bounds"])
-    d = design(model, args.lam, channels, bounds, solver=args.solver, structured=not args.unstructured)
+    d = design(model, lam, channels, bounds, solver=args.solver, structured=not args.unstructured)
     d.to_json(args.out)
     print(summary(d, args.out))
     return 0

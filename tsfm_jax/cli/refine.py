@@ -1,6 +1,8 @@
-"""`tsfm-jax refine MODEL --design design.json [--steps N] [--cases M] [--seed S] --out refined.json`:
+"""`tsfm-jax refine PLANT --design design.json [--steps N] [--cases M] [--seed S] --out refined.json`:
 gradient refinement of the free eigenstructure entries (H_j, L_j, F_j, eqs. (49)-(50)) of
-a structured design on the simulated closed loop of a built-in example (tsfm_jax.refine).
+a structured design on the simulated closed loop of a plant (tsfm_jax.refine), against
+the plant's default cost (`default_cost`), its default law and horizon unless given.
+Training and held-out cases come from the plant's sampler with different seeds.
 
 The output is a design file (the keys of design.json, loadable by Design.from_json) with
 K, S, gamma, verified, checks re-computed for the refined gains (gamma from the analysis
@@ -12,28 +14,34 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import UserError, load_plant, read_json
+from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "refine", help="gradient refinement of a design's free eigenstructure entries",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("model", metavar="MODEL", help="mass-spring | half-car (a built-in example)")
+        description=__doc__, formatter_class=HelpFormatter)
+    add_plant_args(p)
     p.add_argument("--design", required=True, help="structured Design JSON (from `tsfm-jax design`)")
-    p.add_argument("--steps", type=int, default=100, help="Adam steps (default 100)")
-    p.add_argument("--cases", type=int, default=16, help="training load cases (default 16)")
-    p.add_argument("--heldout-cases", type=int, default=32, help="held-out load cases (default 32)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (held-out: another seed)")
-    p.add_argument("--lr", type=float, default=0.02, help="Adam learning rate (default 0.02)")
-    p.add_argument("--schedule", choices=("cosine", "constant", "exponential"), default="cosine")
+    p.add_argument("--steps", type=int, default=100, help="Adam steps")
+    p.add_argument("--cases", type=int, default=16, help="training cases (the plant's sampler, --seed)")
+    p.add_argument("--heldout-cases", type=int, default=32, help="held-out cases (the plant's sampler, another seed)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (held-out: seed + 1000003)")
+    p.add_argument("--law", choices=("smc", "tracking"), default=None,
+                   help="law of the simulated cost (default: the plant's default_law())")
+    p.add_argument("--horizon", type=float, default=None,
+                   help="final time in s (default: the plant's default_horizon())")
+    p.add_argument("--lr", type=float, default=0.02, help="Adam learning rate")
+    p.add_argument("--schedule", choices=("cosine", "constant", "exponential"), default="cosine",
+                   help="learning-rate schedule")
     p.add_argument("--agg", choices=("mean", "cvar", "max"), default="mean",
                    help="aggregate of the per-case cost over the training cases")
     p.add_argument("--h2-weight", type=float, default=0.0, help="weight of the pair-loop H2 term")
-    p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists")
-    p.add_argument("--checkpoint-every", type=int, default=10)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--out", default="refined.json", help="output design JSON (default refined.json)")
+    p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists (default: none)")
+    p.add_argument("--checkpoint-every", type=int, default=10, help="steps between checkpoints")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
+    add_quiet(p)
+    p.add_argument("--out", default="refined.json", help="output design JSON")
     p.set_defaults(func=run)
     return p
 
@@ -42,7 +50,7 @@ def run(args) -> int:
     from ..design import Design
     from ..refine import refine
 
-    plant = load_plant(args.model)
+    plant = load_plant(args.model, args.params)
     data = read_json(args.design, "--design")
     try:
         d = Design.from_dict(data)
@@ -52,10 +60,15 @@ def run(args) -> int:
                         ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
         if v < lo:
             raise UserError(f"{name}: must be >= {lo}, got {v}")
+    if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
+        raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
+    law = args.law if args.law is not None else plant.default_law()
+    if law == "tracking" and plant.tracking_generator() is None:
+        raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
     r = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
                lr=args.lr, schedule=args.schedule, agg=args.agg, h2_weight=args.h2_weight,
                checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
-               progress=not args.no_progress)
+               law=law, t1=args.horizon, progress=not (args.no_progress or args.quiet))
     r.to_json(args.out)
     print(summary(r, args.out))
     return 0

@@ -1,34 +1,41 @@
-"""`tsfm-jax simulate MODEL --design design.json ...`: closed-loop simulation of a design.
+"""`tsfm-jax simulate PLANT --design design.json ...`: closed-loop simulation of a design.
 
-Writes JSON with t "T", x (cases, T, n), u (cases, T, m), metrics (per case), status (per
-case) and left_region (per case). With --cases 1 the nominal parameters; with more, load
-cases drawn uniformly from the plant's parameter boxes (--seed).
+Writes OUT (JSON: the summary, per-case metrics, status and left_region, parameter values)
+and the trajectories beside it as OUT with suffix .npz (arrays t "T", x "cases T n",
+u "cases T m", sigma, z, x_d, h, in_region "cases T", status, left_region, n_steps "cases",
+and one array per uncertain parameter). With --cases 1 the plant as given (nominal unless
+--param); with more, cases drawn by the plant's sampler (`AbstractPlant.sample`, --seed).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
-from ._common import UserError, load_plant, read_json
+from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
 LAWS = ("pdc", "smc", "tracking")
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", metavar="MODEL", help="mass-spring | half-car")
-    p.add_argument("--law", choices=LAWS, default="smc", help="control law (default smc)")
+    add_plant_args(p)
+    p.add_argument("--law", choices=LAWS, default=None,
+                   help="control law: pdc (eq. (6)), smc (eqs. (22)-(25)), tracking (eqs. (60)-(75)) "
+                        "(default: the plant's default_law())")
     p.add_argument("--switch", choices=("exact", "boundary"), default="boundary",
-                   help="unit-vector switch: exact or boundary layer (default)")
-    p.add_argument("--eps", type=float, default=1e-2, help="boundary-layer width (default 1e-2)")
-    p.add_argument("--cases", type=int, default=1, help="number of load cases (1: nominal)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the load-case draw")
+                   help="unit-vector switch: exact or boundary layer")
+    p.add_argument("--eps", type=float, default=1e-2, help="boundary-layer width")
+    p.add_argument("--cases", type=int, default=1,
+                   help="number of cases (1: the plant as given; more: drawn by the plant's sampler)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the case draw")
     p.add_argument("--horizon", type=float, default=None,
-                   help="final time in s (default: 3 for half-car, 10 for mass-spring)")
-    p.add_argument("--n-save", type=int, default=301, help="saved time points (default 301)")
-    p.add_argument("--rtol", type=float, default=1e-6)
-    p.add_argument("--atol", type=float, default=1e-9)
+                   help="final time in s (default: the plant's default_horizon())")
+    p.add_argument("--n-save", type=int, default=301, help="saved time points")
+    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance of the ODE solver")
+    p.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance of the ODE solver")
+    add_quiet(p)
 
 
 def check_common(args) -> None:
@@ -47,37 +54,66 @@ def check_common(args) -> None:
             raise UserError(f"--{name}: must be finite and > 0, got {v}")
 
 
-def law_from_file(path, arg: str, kind: str, switch: str, eps: float):
+def law_kind(args, plant) -> str:
+    return args.law if args.law is not None else plant.default_law()
+
+
+def law_from_file(path, arg: str, kind: str, switch: str, eps: float, plant=None):
     from ..control import make_law
 
     d = read_json(path, arg)
+    gen = None
+    if kind == "tracking":
+        gen = plant.tracking_generator() if plant is not None else None
+        if gen is None:
+            raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
     try:
-        return make_law(kind, d, switch=switch, eps=eps)
+        return make_law(kind, d, switch=switch, eps=eps, generator=gen)
     except ValueError as e:
         raise UserError(f"{arg}: {path}: {e}") from None
 
 
 def cases_of(plant, n: int, seed: int):
-    from ..sim import sample_load_cases
-
+    """(plant or batched plant, x0 or None): n == 1 the plant as given, else its sampler."""
     if n == 1:
-        return plant
+        return plant, None
     try:
-        return sample_load_cases(plant, n, seed=seed)
+        c = plant.sample(n, seed)
     except ValueError as e:
         raise UserError(f"--cases: {e}") from None
+    return c.plant, c.x0
 
 
-def horizon(args) -> float:
-    return args.horizon if args.horizon is not None else (10.0 if args.model == "mass-spring" else 3.0)
+def horizon(args, plant) -> float:
+    return args.horizon if args.horizon is not None else float(plant.default_horizon())
+
+
+def npz_path(out) -> Path:
+    """The trajectory file beside a JSON output: OUT with suffix .npz."""
+    return Path(out).with_suffix(".npz")
+
+
+def summary_of(metrics: dict) -> dict:
+    """{name: {mean, max}} over the cases of every scalar-per-case metric (NaN-aware; all-NaN
+    or infinite values give null / inf)."""
+    out = {}
+    for k, v in metrics.items():
+        a = np.asarray(v, dtype=float)
+        if a.ndim != 1:
+            continue
+        fin = a[np.isfinite(a)]
+        out[k] = {"mean": float(np.mean(fin)) if fin.size else None,
+                  "max": float(np.max(a[~np.isnan(a)])) if np.any(~np.isnan(a)) else None,
+                  "finite_cases": int(fin.size)}
+    return out
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("simulate", help="closed-loop simulation of a design", description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+                              formatter_class=HelpFormatter)
     add_common(p)
     p.add_argument("--design", required=True, help="Design JSON (from `tsfm-jax design`)")
-    p.add_argument("--out", default="sim.json", help="output JSON (default sim.json)")
+    p.add_argument("--out", default="sim.json", help="output JSON (trajectories: the same name with .npz)")
     p.set_defaults(func=run)
     return p
 
@@ -90,34 +126,47 @@ def _jsonable_metrics(m, cases: int) -> list[dict]:
 
 def run(args) -> int:
     check_common(args)
-    plant = load_plant(args.model)
-    law = law_from_file(args.design, "--design", args.law, args.switch, args.eps)
+    plant = load_plant(args.model, args.params)
+    kind = law_kind(args, plant)
+    law = law_from_file(args.design, "--design", kind, args.switch, args.eps, plant)
     try:
         law.check(plant)
     except ValueError as e:
-        raise UserError(f"--law {args.law} / --design: {e}") from None
-    batch = cases_of(plant, args.cases, args.seed)
+        raise UserError(f"--law {kind} / --design: {e}") from None
+    batch, x0 = cases_of(plant, args.cases, args.seed)
+    from .._io import save_npz_atomic
     from ..design._result import write_json_atomic
     from ..sim import metrics, simulate
     from ..sim.result import _json_list
 
-    res = simulate(batch, law, t1=horizon(args), n_save=args.n_save, rtol=args.rtol, atol=args.atol)
+    t1 = horizon(args, plant)
+    if not args.quiet:
+        print(f"simulate: {args.cases} case(s) of {type(plant).__name__}, law {kind}, horizon {t1:g} s ...")
+    res = simulate(batch, law, t1=t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol, x0=x0)
     if res.t.ndim == 1:  # one case: add the case axis
         import jax
 
         res = jax.tree_util.tree_map(lambda a: a[None], res)
     m = metrics(res, batch)
+    params = {p.name: np.broadcast_to(np.asarray(getattr(batch, p.name), dtype=float), (args.cases,))
+              for p in plant.parameters()}
+    traj = npz_path(args.out)
+    arrays = {k: np.asarray(getattr(res, k)) for k in ("x", "u", "sigma", "z", "x_d", "h", "in_region",
+                                                        "status", "left_region", "n_steps")}
+    arrays["t"] = np.asarray(res.t[0])
+    arrays.update({f"param_{k}": v for k, v in params.items()})
+    save_npz_atomic(traj, arrays)
     out = {
-        "model": args.model, "law": args.law, "switch": args.switch, "eps": args.eps,
-        "cases": args.cases, "seed": args.seed,
-        "t": _json_list(res.t[0]), "x": _json_list(res.x), "u": _json_list(res.u),
+        "model": args.model, "plant": type(plant).__name__, "law": kind, "switch": args.switch, "eps": args.eps,
+        "cases": args.cases, "seed": args.seed, "horizon": t1, "n_save": args.n_save,
+        "trajectories": traj.name,
+        "summary": summary_of(m),
         "metrics": _jsonable_metrics(m, args.cases), "status": res.status_names(),
         "left_region": _json_list(res.left_region),
+        "parameters": {k: _json_list(v) for k, v in params.items()},
     }
-    if hasattr(batch, "ms"):
-        out["load_cases"] = {k: _json_list(np.broadcast_to(np.asarray(getattr(batch, k)), (args.cases,)))
-                             for k in ("ms", "muf", "mur")}
     write_json_atomic(args.out, out)
     n_ok = sum(s == "ok" for s in out["status"])
-    print(f"simulate: {args.cases} case(s), {n_ok} ok -> {args.out}")
+    n_left = int(np.sum(np.asarray(res.left_region)))
+    print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region -> {args.out} (+ {traj})")
     return 0

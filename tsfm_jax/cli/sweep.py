@@ -1,6 +1,14 @@
-"""`tsfm-jax sweep MODEL --design d.json [--design d2.json ...] ...`: load-case sweep in
-chunks (resumable with --dir), metrics and status per case; with several --design files a
-lambda sweep (every design on every load case)."""
+"""`tsfm-jax sweep PLANT --design d.json [--design d2.json ...] ...`: case sweep in chunks
+(resumable with --dir), metrics and status per case; with several --design files a lambda
+sweep (every design on every case). Cases are drawn by the plant's sampler
+(`AbstractPlant.sample`, --seed).
+
+Writes OUT (JSON: per design the summary {metric: mean, max}, status counts and the
+per-case metrics) and beside it OUT with suffix .npz: per design i the per-case arrays
+`d{i}_<metric>`, `d{i}_status`, `d{i}_left_region`, and one `param_<name>` array per
+uncertain parameter. (A sweep streams metrics chunk by chunk and keeps no trajectories;
+use `simulate` for trajectories.)
+"""
 
 from __future__ import annotations
 
@@ -8,21 +16,33 @@ import argparse
 
 import numpy as np
 
-from ._common import UserError, load_plant
-from .simulate import add_common, cases_of, check_common, horizon, law_from_file
+from ._common import HelpFormatter, UserError, load_plant
+from .simulate import (
+    add_common,
+    cases_of,
+    check_common,
+    horizon,
+    law_from_file,
+    law_kind,
+    npz_path,
+    summary_of,
+)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("sweep", help="load-case / lambda sweep with metrics", description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser("sweep", help="case / lambda sweep with metrics", description=__doc__,
+                              formatter_class=HelpFormatter)
     add_common(p)
     p.set_defaults(cases=64)
+    for a in p._actions:
+        if a.dest == "cases":
+            a.help = "number of cases drawn by the plant's sampler (1: the plant as given)"
     p.add_argument("--design", action="append", required=True, dest="designs",
                    help="Design JSON (repeat for a lambda sweep)")
-    p.add_argument("--chunk", type=int, default=256, help="cases per chunk (default 256)")
-    p.add_argument("--dir", default=None, help="directory for finished chunks (resume)")
+    p.add_argument("--chunk", type=int, default=256, help="cases per chunk")
+    p.add_argument("--dir", default=None, help="directory for finished chunks, to resume (default: none)")
     p.add_argument("--shard", action="store_true", help="split chunks over all JAX devices")
-    p.add_argument("--out", default="sweep.json", help="output JSON (default sweep.json)")
+    p.add_argument("--out", default="sweep.json", help="output JSON (per-case arrays: the same name with .npz)")
     p.set_defaults(func=run)
     return p
 
@@ -31,36 +51,50 @@ def run(args) -> int:
     check_common(args)
     if args.chunk < 1:
         raise UserError(f"--chunk: must be >= 1, got {args.chunk}")
-    plant = load_plant(args.model)
-    laws = [law_from_file(f, "--design", args.law, args.switch, args.eps) for f in args.designs]
+    plant = load_plant(args.model, args.params)
+    kind = law_kind(args, plant)
+    laws = [law_from_file(f, "--design", kind, args.switch, args.eps, plant) for f in args.designs]
     for f, law in zip(args.designs, laws, strict=True):
         try:
             law.check(plant)
         except ValueError as e:
             raise UserError(f"--design {f}: {e}") from None
-    batch = cases_of(plant, args.cases, args.seed)
-    if args.cases == 1:
-        from ..plants import as_batch
+    batch, x0 = cases_of(plant, args.cases, args.seed)
+    from ..plants import as_batch
 
+    if args.cases == 1:
         batch = as_batch(plant, 1)
+    from .._io import save_npz_atomic
     from ..design._result import write_json_atomic
     from ..sim import make_config, sweep
     from ..sim.result import STATUS_NAMES, _json_list
 
-    cfg = make_config(horizon(args), n_save=args.n_save, rtol=args.rtol, atol=args.atol)
-    results = []
+    t1 = horizon(args, plant)
+    cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)
+    results, arrays = [], {}
+    for p in plant.parameters():
+        arrays[f"param_{p.name}"] = np.broadcast_to(np.asarray(getattr(batch, p.name), dtype=float), (args.cases,))
     for i, (f, law) in enumerate(zip(args.designs, laws, strict=True)):
         d = None if args.dir is None else f"{args.dir}/design_{i:03d}"
-        r = sweep(batch, law, cfg, chunk=args.chunk, directory=d, shard=args.shard)
+        r = sweep(batch, law, cfg, x0=x0, chunk=args.chunk, directory=d, shard=args.shard,
+                  progress=not args.quiet)
+        status = [STATUS_NAMES[int(s)] for s in r["status"]]
         results.append({
             "design": f, "lam": float(np.asarray(law.lam)),
+            "summary": summary_of(r["metrics"]),
+            "status_counts": {s: status.count(s) for s in STATUS_NAMES if s in status},
+            "left_region_cases": int(np.sum(r["left_region"])),
             "metrics": {k: _json_list(v) for k, v in r["metrics"].items()},
-            "status": [STATUS_NAMES[int(s)] for s in r["status"]],
+            "status": status,
             "left_region": _json_list(r["left_region"]),
-            "summary": {k: {"mean": float(np.nanmean(v)), "max": float(np.nanmax(v))}
-                        for k, v in r["metrics"].items() if np.ndim(v) == 1},
         })
-    write_json_atomic(args.out, {"model": args.model, "law": args.law, "cases": args.cases, "seed": args.seed,
-                                 "horizon": horizon(args), "designs": results})
-    print(f"sweep: {len(laws)} design(s) x {args.cases} case(s) -> {args.out}")
+        arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r["metrics"].items()})
+        arrays[f"d{i}_status"] = np.asarray(r["status"])
+        arrays[f"d{i}_left_region"] = np.asarray(r["left_region"])
+    traj = npz_path(args.out)
+    save_npz_atomic(traj, arrays)
+    write_json_atomic(args.out, {"model": args.model, "plant": type(plant).__name__, "law": kind,
+                                 "cases": args.cases, "seed": args.seed, "horizon": t1, "arrays": traj.name,
+                                 "designs": results})
+    print(f"sweep: {len(laws)} design(s) x {args.cases} case(s) -> {args.out} (+ {traj})")
     return 0

@@ -1,6 +1,12 @@
-"""The two example plants: physics in JAX, their T-S models and performance channels."""
+"""Plants: the plant contract (AbstractPlant), the two examples of the paper and the
+inverted pendulum on a cart (docs/OWN_PLANT.md): physics in JAX, T-S models, channels."""
 
-from . import half_car as half_car, mass_spring as mass_spring, road as road
+from . import (
+    half_car as half_car,
+    inverted_pendulum as inverted_pendulum,
+    mass_spring as mass_spring,
+    road as road,
+)
 from ._base import (
     AbstractPlant as AbstractPlant,
     Cases as Cases,
@@ -8,4 +14,5 @@ from ._base import (
     as_batch as as_batch,
 )
 from .half_car import HalfCar as HalfCar
+from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .mass_spring import MassSpring as MassSpring
