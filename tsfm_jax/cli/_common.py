@@ -67,7 +67,8 @@ def parse_params(items) -> dict[str, float]:
 
 
 def _import_file(path: Path, where: str):
-    name = "tsfm_user_plant_" + str(abs(hash(str(path.resolve()))))
+    st = path.stat()  # the module is reused only while the file is unchanged
+    name = "tsfm_user_plant_" + str(abs(hash((str(path.resolve()), st.st_mtime_ns, st.st_size))))
     if name in sys.modules:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, path)

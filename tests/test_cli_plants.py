@@ -1,0 +1,153 @@
+"""CLI: plants by name / module:Class / file.py:Class, --param, help texts, .npz outputs,
+model files with channels."""
+
+import argparse
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tsfm_jax import Channel, TSModel
+from tsfm_jax.cli import build_parser, main
+from tsfm_jax.cli._common import HelpFormatter, make_plant
+from tsfm_jax.control import make_law, placement_design
+from tsfm_jax.plants import InvertedPendulum, MassSpring
+from tsfm_jax.sim import simulate
+
+
+@pytest.fixture(scope="module")
+def ms_design(tmp_path_factory):
+    d = placement_design(MassSpring().ts_model(), -10.0)
+    p = tmp_path_factory.mktemp("d") / "design.json"
+    p.write_text(json.dumps({k: np.asarray(v).tolist() for k, v in d.items()}))
+    return p
+
+
+def _subparsers():
+    p = build_parser()
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+def test_every_option_has_help_text_and_shows_its_default():
+    for name, sp in _subparsers().items():
+        fmt = HelpFormatter(prog=name)
+        for a in sp._actions:
+            if isinstance(a, argparse._HelpAction):
+                continue
+            assert a.help and a.help.strip(), f"{name} {a.option_strings or a.dest}: no help text"
+            if a.option_strings:
+                text = fmt._get_help_string(a)
+                assert "default" in text or "required" in text, f"{name} {a.option_strings}: {text!r}"
+        if name in ("simulate", "sweep", "refine"):
+            assert any("--quiet" in a.option_strings for a in sp._actions), name
+
+
+def test_sweep_cases_help_matches_its_default():
+    sw = _subparsers()["sweep"]
+    a = next(a for a in sw._actions if a.dest == "cases")
+    assert a.default == 64
+    text = HelpFormatter(prog="sweep")._get_help_string(a) % {"default": a.default}
+    assert "(default: 64)" in text and "1: nominal" not in text
+
+
+def test_plant_specs():
+    assert type(make_plant("inverted-pendulum")) is InvertedPendulum
+    assert type(make_plant("tsfm_jax.plants:InvertedPendulum")) is InvertedPendulum
+    p = make_plant("inverted-pendulum", ["m=2.2", "gust=0.5"])
+    assert float(p.m) == 2.2 and float(p.gust) == 0.5
+
+
+@pytest.mark.parametrize("spec,params,match", [
+    ("nope/plant.py:Foo", None, "plant file 'nope/plant.py' does not exist"),
+    ("tsfm_jax.plants:Nope", None, "has no class 'Nope'"),
+    ("tsfm_jax.fuzzy:Channel", None, "is not a plant"),
+    ("no_such_module_xyz:Foo", None, "cannot import module"),
+    ("tsfm_jax.plants:AbstractPlant", None, "does not implement"),
+    ("inverted-pendulum", ["mass=2"], "--param: .*no parameter 'mass'"),
+    ("inverted-pendulum", ["m=9"], r"--param: .*m=9.0 is outside its box \[1.5, 2.5\]"),
+    ("inverted-pendulum", ["m"], "--param: expected NAME=VALUE"),
+    ("inverted-pendulum", ["m=abc"], "--param: value of 'm' is not a number"),
+])
+def test_bad_plants_and_params_give_one_line(tmp_path, capsys, spec, params, match):
+    argv = ["design", spec, "--out", str(tmp_path / "d.json")]
+    for it in params or ():
+        argv += ["--param", it]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    import re
+
+    assert re.search(match, err), err
+
+
+def test_file_that_is_not_a_plant(tmp_path, capsys):
+    f = tmp_path / "thing.py"
+    f.write_text("class Thing:\n    pass\n")
+    assert main(["design", f"{f}:Thing"]) == 2
+    assert "is not a plant" in capsys.readouterr().err
+    assert main(["design", f"{f}:Other"]) == 2
+    assert "has no class 'Other'" in capsys.readouterr().err
+    f.write_text("raise RuntimeError('boom')\n")
+    assert main(["design", f"{f}:Thing"]) == 2
+    assert "importing" in capsys.readouterr().err
+
+
+def test_simulate_npz_round_trip(tmp_path, ms_design):
+    """The .npz beside the JSON holds exactly the trajectories sim.simulate returns."""
+    out = tmp_path / "s.json"
+    assert main(["simulate", "mass-spring", "--design", str(ms_design), "--law", "smc", "--horizon", "1",
+                 "--n-save", "21", "--cases", "3", "--seed", "4", "--quiet", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["trajectories"] == "s.npz" and len(d["metrics"]) == 3 and "summary" in d
+    c = MassSpring().sample(3, 4)
+    law = make_law("smc", json.loads(ms_design.read_text()))
+    res = simulate(c.plant, law, t1=1.0, n_save=21, x0=c.x0)
+    with np.load(tmp_path / "s.npz") as f:
+        for k in ("x", "u", "sigma", "z", "x_d", "status", "left_region"):
+            np.testing.assert_array_equal(f[k], np.asarray(getattr(res, k)), err_msg=k)
+        np.testing.assert_array_equal(f["t"], np.asarray(res.t[0]))
+    assert d["summary"]["u_peak"]["max"] == pytest.approx(float(np.max(np.abs(np.asarray(res.u)))))
+
+
+def test_sweep_writes_per_case_arrays(tmp_path, ms_design):
+    out = tmp_path / "w.json"
+    assert main(["sweep", "mass-spring", "--design", str(ms_design), "--law", "smc", "--horizon", "0.5",
+                 "--n-save", "11", "--cases", "3", "--chunk", "2", "--quiet", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    with np.load(tmp_path / "w.npz") as f:
+        assert f["d0_status"].shape == (3,)
+        np.testing.assert_allclose(f["d0_u_peak"], d["designs"][0]["metrics"]["u_peak"])
+        assert d["designs"][0]["summary"]["u_peak"]["max"] == pytest.approx(float(np.max(f["d0_u_peak"])))
+
+
+def test_model_file_round_trips_channels_and_names(tmp_path):
+    rng = np.random.default_rng(0)
+    mats = dict(A=rng.normal(size=(2, 3, 3)), B1=rng.normal(size=(2, 3, 1)), B2=rng.normal(size=(2, 3, 2)),
+                C=rng.normal(size=(2, 2, 3)), D=rng.normal(size=(2, 2, 1)))
+    m = TSModel(**{k: jnp.asarray(v) for k, v in mats.items()},
+                channels=(Channel("a", (0,), (0, 1), "first"), Channel("b", (1,), (1,))),
+                state_names=("p", "q", "r"), input_names=("u",), output_names=("za", "zb"))
+    f = tmp_path / "m.json"
+    m.to_json(f)
+    back = TSModel.from_json(f)
+    assert back.channels == m.channels
+    assert (back.state_names, back.input_names, back.output_names) == (("p", "q", "r"), ("u",), ("za", "zb"))
+    for k in mats:
+        np.testing.assert_array_equal(np.asarray(getattr(back, k)), mats[k])
+    data = json.loads(f.read_text())
+    data["channels"][0]["z_rows"] = [7]
+    f.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="channel 'a' z_rows"):
+        TSModel.from_json(f)
+
+
+def test_pendulum_model_file_designs_the_bounded_spec(tmp_path):
+    f = tmp_path / "pend.json"
+    InvertedPendulum().ts_model().to_json(f)
+    out = tmp_path / "d.json"
+    assert main(["design", str(f), "--lam", "-4", "--channel", "angle", "--bound", "effort=1",
+                 "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["verified"] and d["gamma"]["effort"] <= 1.0 + 1e-6
