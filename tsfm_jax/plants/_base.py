@@ -192,13 +192,13 @@ class AbstractPlant(eqx.Module):
         boxes = {p.name: p.box for p in self.parameters()}
         for k, v in values.items():
             if k not in fields:
-                raise ValueError(f"parameter: {type(self).__name__} has no parameter {k!r}; "
+                raise ValueError(f"{type(self).__name__} has no parameter {k!r}; "
                                  f"its parameters are {sorted(fields)}")
             if check and k in boxes and not isinstance(v, jax.core.Tracer):
                 a = np.asarray(v, dtype=float)
                 lo, hi = boxes[k]
                 if not np.all((a >= lo) & (a <= hi)):
-                    raise ValueError(f"parameter: {k}={v} is outside its box [{lo}, {hi}]")
+                    raise ValueError(f"{k}={v} is outside its box [{lo}, {hi}]")
         if not values:
             return self
         names = list(values)
