@@ -73,7 +73,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     cases = plant.sample(n_cases, seed=0)
     law = make_law("smc", d)
-    cfg = make_config(plant.default_horizon(), n_save=201)
+    cfg = make_config(plant.default_horizon(), n_save=1001)
     r = sweep(cases.plant, law, cfg, x0=cases.x0, chunk=512, progress=False)
     st = np.asarray(r["status"])
     rt = np.asarray(r["metrics"]["reaching_time"])

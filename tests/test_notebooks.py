@@ -10,7 +10,7 @@ NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
 def test_the_three_notebooks_exist():
-    assert [p.stem for p in NOTEBOOKS] == ["01_quickstart", "02_half_car_sweeps", "03_gain_refinement"]
+    assert [p.stem for p in NOTEBOOKS] == ["01_quickstart", "02_half_car_sweeps", "03_gain_refinement", "04_own_plant"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
