@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
+from ._common import HelpFormatter
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's examples, baselines, sweeps and figures",
                        description="Run Algorithm 1 on Examples 1 and 2, simulate the nonlinear plants "
                        "with the paper's laws and the baselines, sweep loads and lambda, refine the gains, "
-                       "and write figures, summary.json and REPORT.md.")
+                       "and write figures, summary.json and REPORT.md.", formatter_class=HelpFormatter)
     p.add_argument("--quick", action="store_true", help="short horizons and coarse sweeps (the CI setting)")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--out", default="results", help="output directory")
     p.add_argument("--no-refine", action="store_true", help="skip the gradient refinement step")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     from ..reproduce import reproduce
 
-    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine)
+    kw = {"progress": (lambda *a, **k: None)} if args.quiet else {}
+    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, **kw)
     claims = [(ex, k, c["holds"]) for ex in ("example1", "example2") for k, c in s[ex].get("claims", {}).items()]
     print(f"Example 1 gamma: {s['example1']['designs']['ours']['gamma']} "
           f"({'certified' if s['example1']['designs']['ours']['verified'] else 'UNVERIFIED'})")
