@@ -136,3 +136,22 @@ def test_callable_cost_wraps_a_user_function():
     assert float(c2.from_metrics(mt)) == pytest.approx(1 / 1.5)
     with pytest.raises(ValueError, match="cost"):
         resolve_cost(3.0, p, "smc")
+
+
+def test_a_plant_whose_matrices_are_not_affine_is_refused_before_any_solver(tmp_path, capsys):
+    """The first use of the T-S model checks it: a quadratic entry is named with its error."""
+    src = (Path(__file__).parent / "data" / "guide_plant.py").read_text()
+    bad = src.replace('self.g / self.l * z[0]', 'self.g / self.l * z[0] ** 2')
+    assert bad != src
+    f = tmp_path / "bad_plant.py"
+    f.write_text(bad)
+    from tsfm_jax.cli import main
+
+    assert main(["design", f"{f}:TorquePendulum", "--out", str(tmp_path / "d.json")]) == 2
+    err = capsys.readouterr().err
+    assert "matrices: entry A[1,0] is not (multi-)affine" in err and err.count("\n") == 1
+    # a vector field that disagrees with the declared matrices is named too
+    f2 = tmp_path / "bad_field.py"
+    f2.write_text(src.replace("- self.c * om / ml2", "- 2 * self.c * om / ml2"))
+    assert main(["design", f"{f2}:TorquePendulum", "--out", str(tmp_path / "d.json")]) == 2
+    assert "vector_field: the T-S vector field differs" in capsys.readouterr().err

@@ -112,7 +112,9 @@ class AbstractPlant(eqx.Module):
 
     def sector_model(self) -> SectorModel:
         """The SectorModel of `sector()`. Premise bounds are computed eagerly the first time
-        (dense grid + local optimiser, or the declared bounds checked) and cached per plant
+        (dense grid + local optimiser, or the declared bounds checked), the model is checked
+        against the plant at 2000 random points (ValueError if not exact), and the bounds are
+        cached per plant
         structure and fixed-parameter values; under jit/vmap the cached bounds are used and
         the vertex matrices are rebuilt from the (possibly traced) fields."""
         spec = self.sector()
@@ -121,7 +123,11 @@ class AbstractPlant(eqx.Module):
         if fixed is not None:
             key = (key_struct, fixed)
             if key not in _BOUNDS_CACHE:
-                _BOUNDS_CACHE[key] = premise_bounds_of(spec)
+                bounds = premise_bounds_of(spec)
+                # a quick exactness check before anything uses the model (the full 1e4-point
+                # figures: check_model); raises ValueError naming the entry that is not affine
+                self._validate(SectorModel.from_bounds(spec, bounds), n_points=2000, seed=0)
+                _BOUNDS_CACHE[key] = bounds
             bounds = _BOUNDS_CACHE[key]
             _BOUNDS_CACHE[key_struct] = bounds
         elif key_struct in _BOUNDS_CACHE:
@@ -167,14 +173,15 @@ class AbstractPlant(eqx.Module):
         random points of the region x parameter box: blended rule matrices vs matrices(z(x))
         and the T-S vector field vs `vector_field`. Returns the figures; ValueError above
         the tolerances."""
-        sm = self.sector_model()
+        return self._validate(self.sector_model(), n_points=n_points, seed=seed, rtol_matrices=rtol_matrices,
+                              rtol_field=rtol_field)
 
+    def _validate(self, sm: SectorModel, **kw) -> dict:
         def field(t, x, u, theta):
             p = self.with_parameters(check=False, **theta)
             return p.vector_field(t, x, u), p.actuator_term(x), p.disturbance(t, x)
 
-        return sm.validate(field, n_points=n_points, seed=seed, rtol_matrices=rtol_matrices,
-                           rtol_field=rtol_field)
+        return sm.validate(field, **kw)
 
     # --- uncertain parameters and the one sampler -----------------------------------------------
     def parameters(self) -> tuple[Parameter, ...]:
