@@ -3,6 +3,7 @@ model files with channels."""
 
 import argparse
 import json
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -151,3 +152,14 @@ def test_pendulum_model_file_designs_the_bounded_spec(tmp_path):
                  "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["verified"] and d["gamma"]["effort"] <= 1.0 + 1e-6
+
+
+def test_plant_file_may_import_its_sibling_module(tmp_path):
+    """A plant file is imported with its folder on sys.path (for helpers beside it), and an
+    edited file is re-imported."""
+    src = (Path(__file__).parent / "data" / "guide_plant.py").read_text()
+    (tmp_path / "helpers.py").write_text("THETA_MAX = 0.6\n")
+    f = tmp_path / "with_helper.py"
+    f.write_text("from helpers import THETA_MAX\n" + src.replace("default=0.8)", "default=THETA_MAX)"))
+    p = make_plant(f"{f}:TorquePendulum")
+    assert p.theta_max == 0.6

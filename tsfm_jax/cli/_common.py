@@ -76,11 +76,15 @@ def _import_file(path: Path, where: str):
         raise UserError(f"{where}: cannot import {str(path)!r} as a Python file")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
+    folder = str(path.resolve().parent)  # the file may import its sibling modules
+    sys.path.insert(0, folder)
     try:
         spec.loader.exec_module(mod)
     except Exception as e:  # noqa: BLE001 - the user's file: report its failure in one line
         del sys.modules[name]
         raise UserError(f"{where}: importing {str(path)!r} failed: {type(e).__name__}: {e}") from None
+    finally:
+        sys.path.remove(folder)
     return mod
 
 
