@@ -155,3 +155,14 @@ def test_a_plant_whose_matrices_are_not_affine_is_refused_before_any_solver(tmp_
     f2.write_text(src.replace("- self.c * om / ml2", "- 2 * self.c * om / ml2"))
     assert main(["design", f"{f2}:TorquePendulum", "--out", str(tmp_path / "d.json")]) == 2
     assert "vector_field: the T-S vector field differs" in capsys.readouterr().err
+
+
+def test_sector_parameter_boxes_default_to_parameters_and_must_agree():
+    from tsfm_jax.fuzzy import SectorSpec
+
+    p = InvertedPendulum()
+    spec = p.sector()
+    assert p._complete(SectorSpec(**{**spec.__dict__, "parameters": {}, "nominal": None})).parameters == {
+        "m": (1.5, 2.5), "M": (6.0, 10.0)}
+    with pytest.raises(ValueError, match=r"sector: parameters\['m'\] = \(1.0, 2.5\) disagrees"):
+        p._complete(SectorSpec(**{**spec.__dict__, "parameters": {"m": (1.0, 2.5), "M": (6.0, 10.0)}}))

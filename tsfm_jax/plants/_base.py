@@ -117,7 +117,7 @@ class AbstractPlant(eqx.Module):
         cached per plant
         structure and fixed-parameter values; under jit/vmap the cached bounds are used and
         the vertex matrices are rebuilt from the (possibly traced) fields."""
-        spec = self.sector()
+        spec = self._complete(self.sector())
         key_struct = jax.tree_util.tree_structure(self)
         fixed = self._fixed_key()
         if fixed is not None:
@@ -136,6 +136,28 @@ class AbstractPlant(eqx.Module):
             raise ValueError(f"{type(self).__name__}: the premise bounds are computed eagerly; call "
                              f"plant.sector_model() (or ts_model()) once outside jit/vmap first")
         return SectorModel.from_bounds(spec, bounds)
+
+    def _complete(self, spec: SectorSpec) -> SectorSpec:
+        """Fill SectorSpec.parameters / nominal from `parameters()` where not given; refuse a
+        declaration whose boxes disagree with `parameters()`."""
+        if not isinstance(spec, SectorSpec):
+            raise ValueError(f"sector: {type(self).__name__}.sector() must return a SectorSpec, "
+                             f"got {type(spec).__name__}")
+        params = self.parameters()
+        if not params:
+            return spec
+        mine = {p.name: (float(p.box[0]), float(p.box[1])) for p in params}
+        if not spec.parameters:
+            spec = dataclasses.replace(spec, parameters=mine)
+        else:
+            for k, box in spec.parameters.items():
+                if k in mine and tuple(float(b) for b in box) != mine[k]:
+                    raise ValueError(f"sector: parameters[{k!r}] = {tuple(box)} disagrees with "
+                                     f"parameters() box {mine[k]}")
+        if spec.nominal is None:
+            spec = dataclasses.replace(spec, nominal={p.name: float(p.nominal) for p in params
+                                                      if p.name in spec.parameters})
+        return spec
 
     def _fixed_key(self):
         """Hashable values of the non-uncertain leaves, or None if any is traced."""
