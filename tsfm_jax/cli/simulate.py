@@ -68,7 +68,7 @@ def law_from_file(path, arg: str, kind: str, switch: str, eps: float, plant=None
         if gen is None:
             raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
     try:
-        return make_law(kind, d, switch=switch, eps=eps, generator=gen)
+        return make_law(kind, d, switch=switch, eps=eps, form="rule", generator=gen)  # eq. (24), the paper's law
     except ValueError as e:
         raise UserError(f"{arg}: {path}: {e}") from None
 

@@ -4,6 +4,14 @@ Adam on a simulated cost over load cases; new S_j, a new certificate, held-out c
 
 from .api import RefineResult as RefineResult, refine as refine
 from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
+from .config import (
+    Adam as Adam,
+    Guards as Guards,
+    Law as Law,
+    Objective as Objective,
+    Sampling as Sampling,
+    Simulation as Simulation,
+)
 from .costs import (
     CallableCost as CallableCost,
     HalfCarCost as HalfCarCost,
@@ -15,9 +23,11 @@ from .costs import (
 from .guards import (
     abscissa as abscissa,
     cond_numbers as cond_numbers,
+    h2_squared as h2_squared,
     lam_residuals as lam_residuals,
     lyapunov as lyapunov,
     pair_abscissa as pair_abscissa,
+    pair_h2_squared as pair_h2_squared,
     pair_h2sq as pair_h2sq,
 )
 from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedule as make_schedule

@@ -9,8 +9,27 @@ import diffrax
 import numpy as np
 
 from ..design import Design, as_system
-from ..design.certify import LAM_RTOL
 from ..sim import metrics, simulate
+
+#: the sliding-mode law of the reproduction: eq. (24)'s per-rule switch
+#: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode form "rule"); the blended
+#: switch -rho S(h) x / ||S(h) x|| (form "blended") is run beside it for the comparison row
+#: of REPORT.md (docs/READING.md #17)
+SMC_FORM = "rule"
+SWITCH_FORMS = {"rule": "eq. (24): per rule (default)", "blended": "blended: -rho S(h)x / ||S(h)x||"}
+
+
+def switch_comparison(plant, d, *, t1: float, n_save: int, default_metrics: dict, extra=None) -> dict:
+    """The default law's metrics beside those of the blended switch (same design, eps,
+    horizon); `extra(metrics)` may add derived figures to the blended run's metrics."""
+    from ..control import make_law
+
+    other = "blended" if SMC_FORM == "rule" else "rule"
+    m = scalar_metrics(run_sim(plant, make_law("smc", d, switch="boundary", form=other), t1=t1,
+                               n_save=n_save), plant)
+    if extra is not None:
+        extra(m)
+    return {SWITCH_FORMS[SMC_FORM]: default_metrics, SWITCH_FORMS[other]: m}
 
 
 def design_record(d: Design, spec: str, file: str | None = None) -> dict:
@@ -21,14 +40,15 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
         "lam": d.lam,
         "gamma": dict(d.gamma),
         "verified": bool(d.verified),
+        "reasons": d.reasons,
         "status": d.status,
         "solver": d.solver,
         "structured": bool(d.structured),
         "seconds": {k: v for k, v in d.seconds.items() if isinstance(v, (int, float))},
         "max_abs_K": float(np.max(np.abs(d.K))),
         # the true squared H2 norms the bound covers (Lyapunov, every rule pair / blended grid)
-        "true_worst_h2sq": {c: float(v["worst_pair"]) for c, v in d.checks.get("h2", {}).items()
-                            if isinstance(v, dict) and "worst_pair" in v},
+        "true_worst_h2sq": {c: float(max(ch.worst_blend, ch.worst_pair if ch.worst_pair is not None else 0.0))
+                            for c, ch in d.certificate.channels.items()},
     }
     if file is not None:
         rec["file"] = file
@@ -36,15 +56,15 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
 
 
 def lemma3_record(d: Design, model) -> dict:
-    """Lemma 3 as the design's certificate found it (`checks["eig"]`: singular-value test per
-    rule on the returned K), plus the closed-loop eigenvalue nearest to lam per rule."""
+    """Lemma 3 as the design's certificate found it (`certificate.lemma3`: singular-value test
+    per rule on the returned K), plus the closed-loop eigenvalue nearest to lam per rule."""
     sys = as_system(model)
-    ec = d.checks["eig"]
+    c = d.certificate
     nearest = [float(np.min(np.abs(np.linalg.eigvals(sys.A[j] + sys.B1[j] @ d.K[j]) - d.lam)))
                for j in range(sys.r)]
-    return {"ok": bool(ec["ok"]), "max_residual": ec["max_residual"], "min_gap": ec["min_gap"],
-            "multiplicity": [p["multiplicity"] for p in ec["per_rule"]], "m": sys.m,
-            "nearest_eig_distance": nearest, "rtol": LAM_RTOL}
+    return {"ok": c.lemma3_ok, "max_residual": max(r.residual for r in c.lemma3),
+            "min_gap": min(r.gap for r in c.lemma3), "multiplicity": [r.multiplicity for r in c.lemma3],
+            "m": sys.m, "nearest_eig_distance": nearest, "rtol": c.lam_rtol}
 
 
 def scalar_metrics(res, plant) -> dict:
