@@ -72,7 +72,7 @@ def main(argv=None) -> dict:
     # 2. uncertain cases: status, region, reaching time
     t0 = time.perf_counter()
     cases = plant.sample(n_cases, seed=0)
-    law = make_law("smc", d)
+    law = make_law("smc", d, form="rule")  # eq. (24), the paper's per-rule switch
     cfg = make_config(plant.default_horizon(), n_save=1001)
     r = sweep(cases.plant, law, cfg, x0=cases.x0, chunk=512, progress=False)
     st = np.asarray(r["status"])
