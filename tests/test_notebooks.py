@@ -19,7 +19,7 @@ TAUGHT = ("01_quickstart", "02_half_car_sweeps", "03_gain_refinement")
 
 
 def test_the_teaching_notebooks_and_the_execute_script_exist():
-    assert set(TAUGHT) <= {p.stem for p in NOTEBOOKS}
+    assert set(TAUGHT + ("04_own_plant",)) <= {p.stem for p in NOTEBOOKS}
     assert (ROOT / "notebooks" / "execute.py").exists()
 
 
