@@ -20,8 +20,7 @@ def add_parser(sub) -> None:
 def _run(args) -> int:
     from ..reproduce import reproduce
 
-    kw = {"progress": (lambda *a, **k: None)} if args.quiet else {}
-    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, **kw)
+    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, quiet=args.quiet)
     claims = [(ex, k, c["holds"]) for ex in ("example1", "example2") for k, c in s[ex].get("claims", {}).items()]
     print(f"Example 1 gamma: {s['example1']['designs']['ours']['gamma']} "
           f"({'certified' if s['example1']['designs']['ours']['verified'] else 'UNVERIFIED'})")

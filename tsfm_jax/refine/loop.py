@@ -121,8 +121,10 @@ def adam_loop(loss: Callable, theta0, *, steps: int, lr: float, schedule: str = 
     good = (state.good_theta, state.good_opt_state)
     bar = None
     if progress and end > start:
-        from tqdm.auto import tqdm
-        bar = tqdm(total=end - start, desc=desc, leave=False)
+        from .._progress import bar as progress_bar
+
+        # progress=True allows a bar (a terminal, outside CI); False silences it
+        bar = progress_bar(total=end - start, desc=desc, unit="step")
 
     def snapshot(k):
         return LoopState(step=jnp.asarray(k), theta=theta, opt_state=opt_state, good_theta=good[0],
