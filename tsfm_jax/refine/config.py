@@ -69,8 +69,8 @@ class Sampling:
 @dataclasses.dataclass(frozen=True)
 class Objective:
     """The training objective (objective.py): `agg` ("mean", "cvar" with `cvar_alpha`,
-    "max") of the per-case `cost` (default: HalfCarCost with the SMC law, TrackingCost with
-    the tracking law) over a random `batch_size` subset per step (None: all), plus
+    "max") of the per-case `cost` (default: the plant's `default_cost(law)`; or a callable
+    (SimResult of one case, plant) -> scalar) over a random `batch_size` subset per step (None: all), plus
     `h2_weight` times the worst pair squared H2 of the objective channels."""
 
     cost: object | None = None
@@ -107,7 +107,7 @@ class Guards:
 
 @dataclasses.dataclass(frozen=True)
 class Simulation:
-    """The rollouts of the cost: horizon t1 (default 2 s for the half-car, 10 s otherwise),
+    """The rollouts of the cost: horizon t1 (default: the plant's `default_horizon()`),
     n_save saved points, diffrax tolerances rtol / atol, max_steps."""
 
     t1: float | None = None
@@ -128,7 +128,7 @@ class Simulation:
 @dataclasses.dataclass(frozen=True)
 class Law:
     """The law trained through (control.make_law): kind "smc" or "tracking" (default:
-    tracking for the mass-spring, smc otherwise), form "rule" (eq. (24), the default) or
+    the plant's `default_law()`), form "rule" (eq. (24), the default) or
     "blended", boundary-layer width eps, rho margin."""
 
     kind: str | None = None
