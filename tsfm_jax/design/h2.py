@@ -22,13 +22,13 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from . import lmi
+from . import _ipm, lmi
 from ._errors import DesignError
 from ._system import System, as_system, check_channels, check_lam
 from .eigenstructure import annihilators
 from .scaling import compute_scaling
 
-_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
+_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS, "ipm": _ipm.IPM()}
 _FAIL = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
 
 #: Strictness margin of every "< 0" / "> 0" LMI, in the scaled data (-Phi >= EPS I). With
@@ -42,6 +42,7 @@ EPS = 1e-5
 SOLVER_OPTIONS = {
     "clarabel": {},
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 100_000},
+    "ipm": {},
 }
 
 

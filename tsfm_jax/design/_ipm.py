@@ -1,0 +1,493 @@
+"""A primal-dual interior-point method for LMI problems with many small PSD blocks,
+offered to cvxpy as a custom solver (`IPM`, registered in h2 as solver "ipm").
+
+The conic form cvxpy hands a solver is min c'x s.t. A_e x = b_e, h - G x in K, with K a
+product of nonnegative rays and PSD cones. Every cone is treated as a PSD block (a ray is
+a 1 x 1 block): S_k(x) = C_k - sum_a x_a F_ka, C_k, F_ka symmetric n_k x n_k (the
+symmetric parts of what cvxpy writes: our LMIs are lower-block-triangular, see lmi.py).
+
+Each iteration is a Mehrotra predictor-corrector step with the Nesterov-Todd scaling
+W_k = R_k R_k' (R_k^-1 S_k R_k^-T = R_k' Z_k R_k = Lambda_k diagonal), solved through the
+Schur complement H = sum_k H_k, H_k[a, b] = tr(F_ka W_k^-1 F_kb W_k^-1), a dense matrix
+of the scalar variables only, with the equality constraints eliminated by a second
+(small) Schur complement. Blocks of one size are batched: P_k = R_k^-1, and
+H_k = U_k' U_k with U_k[:, a] = vec(P_k F_ka P_k'), one batched matrix product per group.
+A general-purpose sparse conic solver (Clarabel) instead factors a KKT matrix that holds
+one dense n_k(n_k+1)/2 square block per cone; with ~130 blocks of 22 x 22 and ~750
+variables (Example 2) the Schur complement is far smaller.
+
+No homogeneous embedding: infeasibility is reported from the dual (primal) iterates
+growing along a certificate direction, see `solve_lmi`. The returned point is what the
+caller's a-posteriori certificate checks; this module claims only its own residuals.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+__all__ = ["IPM", "solve_lmi"]
+
+
+class _Group:
+    """Blocks of one size n: columns idx "nb na" (padded with column 0 and zero F),
+    F "nb na n n" and C "nb n n" (symmetric)."""
+
+    def __init__(self, n, idx, F, C):
+        self.n, self.idx, self.F, self.C = n, idx, F, C
+        self.nb, self.na = idx.shape
+
+    def _sparse(self):
+        """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(a i) j" and
+        BG[k] "a (i j)" (CSR), for F_ka W_k^-1 and <F_ka, T_kb> in one product each."""
+        nb, na, n = self.nb, self.na, self.n
+        used = np.abs(self.F).reshape(nb, na, -1).max(axis=2) > 0
+        self.cnt = [int(np.nonzero(u)[0].max(initial=-1)) + 1 for u in used]
+        self.BF = [sp.csr_matrix(self.F[k, :c].reshape(c * n, n)) for k, c in enumerate(self.cnt)]
+        self.BG = [sp.csr_matrix(self.F[k, :c].reshape(c, n * n)) for k, c in enumerate(self.cnt)]
+        k, a, i, j = np.nonzero(self.F)
+        self.Gs = sp.csr_matrix((self.F[k, a, i, j], ((k * n + i) * n + j, self.idx[k, a])),
+                                shape=(nb * n * n, self.N))
+        self.GsT = self.Gs.T.tocsr()
+
+    def op(self, x):
+        """sum_a x_a F_ka "nb n n"."""
+        return (self.Gs @ x).reshape(self.nb, self.n, self.n)
+
+    def adj(self, Z, N):
+        """(G' z) restricted to this group: <F_ka, Z_k> as a vector of R^N."""
+        return self.GsT @ Z.reshape(-1)
+
+
+def _sym(M):
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
+
+
+def _groups(G: sp.csr_matrix, h: np.ndarray, nonneg: int, psd: list[int]) -> list[_Group]:
+    """Split the cone rows of (G, h) (rays first, then PSD cones column-major n^2 each) into
+    size groups."""
+    Gc = G.tocsr()
+    blocks = [(1, r, r + 1) for r in range(nonneg)]
+    off = nonneg
+    for n in psd:
+        blocks.append((n, off, off + n * n))
+        off += n * n
+    by = {}
+    for n, a, b in blocks:
+        by.setdefault(n, []).append((a, b))
+    out = []
+    for n, rng in sorted(by.items()):
+        cols = []
+        for a, b in rng:
+            sub = Gc[a:b]
+            cols.append(np.unique(sub.indices))
+        na = max(1, max(len(c) for c in cols))
+        nb = len(rng)
+        idx = np.zeros((nb, na), dtype=np.int64)
+        F = np.zeros((nb, na, n, n))
+        C = np.zeros((nb, n, n))
+        for k, ((a, b), cl) in enumerate(zip(rng, cols, strict=True)):
+            idx[k, :len(cl)] = cl
+            sub = Gc[a:b][:, cl].toarray()  # (n*n, len(cl)), column-major vec
+            F[k, :len(cl)] = sub.T.reshape(len(cl), n, n).swapaxes(1, 2)
+            C[k] = h[a:b].reshape(n, n).T
+        grp = _Group(n, idx, _sym(F), _sym(C))
+        grp.N = G.shape[1]
+        out.append(grp)
+    return out
+
+
+class _Scaling:
+    """NT scaling of one group: R with R^-1 S R^-T = R' Z R = diag(lam); P = R^-1."""
+
+    def __init__(self, S, Z):
+        Ls = np.linalg.cholesky(S)
+        Lz = np.linalg.cholesky(Z)
+        U, lam, Vt = np.linalg.svd(np.swapaxes(Lz, -1, -2) @ Ls)
+        del U
+        self.lam = lam
+        sq = np.sqrt(lam)
+        Lsinv = np.linalg.inv(Ls)
+        self.P = sq[:, :, None] * (Vt @ Lsinv)  # diag(sqrt lam) V' Ls^-1
+        self.R = (Ls @ np.swapaxes(Vt, -1, -2)) / sq[:, None, :]  # Ls V diag(lam^-1/2)
+        self.Winv = np.swapaxes(self.P, -1, -2) @ self.P  # W^-1 = P'P
+
+    def to_scaled_s(self, M):  # P M P'
+        return self.P @ M @ np.swapaxes(self.P, -1, -2)
+
+    def to_scaled_z(self, M):  # R' M R
+        return np.swapaxes(self.R, -1, -2) @ M @ self.R
+
+    def from_scaled_z(self, M):  # P' M P
+        return np.swapaxes(self.P, -1, -2) @ M @ self.P
+
+
+def _schur(groups, scal, N):
+    """H = sum_k H_k, H_k[a, b] = <F_ka, W_k^-1 F_kb W_k^-1> (W = I when scal is None).
+
+    Per block: Y_b = F_b W^-1 (sparse F), T_b = Y_b' W^-1 = W^-1 F_b W^-1, then
+    H_k = BG_k T' (sparse F again): small enough to stay in cache, which on a CPU beats
+    one batched dense product over all blocks (measured ~3x on Example 2's 22 x 22 group)."""
+    H = np.zeros((N, N))
+    for g, sc in zip(groups, scal, strict=True):
+        nb, na, n = g.nb, g.na, g.n
+        if sc is None:
+            U = g.F.reshape(nb, na, n * n)
+            Hk = U @ np.swapaxes(U, 1, 2)
+            flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
+            H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N).reshape(N, N)
+        elif n == 1:
+            p2 = sc.P[:, 0, 0] ** 2
+            f = g.F[:, :, 0, 0] * p2[:, None]
+            Hk = f[:, :, None] * f[:, None, :]
+            flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
+            H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N).reshape(N, N)
+        else:
+            Wi = sc.Winv
+            for k in range(nb):
+                c = g.cnt[k]
+                if c == 0:
+                    continue
+                Y = (g.BF[k] @ Wi[k]).reshape(c, n, n)
+                T = (np.swapaxes(Y, 1, 2) @ Wi[k]).reshape(c, n * n)
+                cl = g.idx[k, :c]
+                H[np.ix_(cl, cl)] += g.BG[k] @ T.T
+    return H
+
+
+def _kkt(H, Ae, reg):
+    """Factor [[H, Ae'], [Ae, 0]]: returns solve(r1, r2) -> (dx, dy) (with iterative
+    refinement against the unregularized H). H is regularized by reg * max diag, raised
+    by factors of 100 from 1e-14 if the Cholesky factorization fails."""
+    dg = np.maximum(np.abs(np.diag(H)), 1e-300)
+    cf = None
+    for r in [reg] + [1e-14 * 100.0 ** k for k in range(5)]:
+        if r < reg:
+            continue
+        try:
+            cf = scipy.linalg.cho_factor(H + np.diag(r * dg), lower=True, check_finite=False)
+            break
+        except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+            continue
+    if cf is None:
+        raise np.linalg.LinAlgError("Schur complement not positive definite")
+    if Ae.shape[0]:
+        Aed = Ae.toarray() if sp.issparse(Ae) else np.asarray(Ae)
+        HiAt = scipy.linalg.cho_solve(cf, Aed.T, check_finite=False)
+        Se = Aed @ HiAt
+        cfe = scipy.linalg.cho_factor(Se + 1e-14 * max(1.0, float(np.diag(Se).max())) * np.eye(Se.shape[0]),
+                                      lower=True, check_finite=False)
+    else:
+        Aed = HiAt = cfe = None
+
+    def solve(r1, r2):
+        u = scipy.linalg.cho_solve(cf, r1, check_finite=False)
+        if Aed is None:
+            return u, np.zeros(0)
+        dy = scipy.linalg.cho_solve(cfe, Aed @ u - r2, check_finite=False)
+        return u - HiAt @ dy, dy
+
+    def refine(r1, r2, k=4):
+        dx, dy = solve(r1, r2)
+        scale = max(float(np.abs(r1).max(initial=0.0)), float(np.abs(r2).max(initial=0.0)), 1e-300)
+        for _ in range(k):
+            e1 = r1 - H @ dx - (Aed.T @ dy if Aed is not None else 0.0)
+            e2 = r2 - (Aed @ dx if Aed is not None else 0.0)
+            if max(float(np.abs(e1).max(initial=0.0)), float(np.abs(e2).max(initial=0.0))) <= 1e-14 * scale:
+                break
+            ex, ey = solve(e1, e2)
+            dx, dy = dx + ex, dy + ey
+        return dx, dy
+
+    return refine
+
+
+def _max_step(lam, D):
+    """Largest alpha with diag(lam) + alpha D > 0 (per block, then min), capped at 1e30."""
+    isq = 1.0 / np.sqrt(lam)
+    M = isq[:, :, None] * D * isq[:, None, :]
+    emin = np.linalg.eigvalsh(_sym(M))[:, 0].min()
+    return 1e30 if emin >= 0 else -1.0 / emin
+
+
+def _jordan_div(lam, B):
+    """U with diag(lam) o U = B, o the symmetrized product: U_ij = 2 B_ij / (l_i + l_j)."""
+    return 2.0 * B / (lam[:, :, None] + lam[:, None, :])
+
+
+def _equilibrate(groups, Ae, N, iters=8, lo=1e-4, hi=1e4):
+    """Ruiz scaling in place: block k multiplied by d_k, variable a by e_a (x = e x_hat),
+    equality row i by r_i, so the Frobenius norms ||d_k e_a F_ka|| and |r_i e_a Ae_ia| are
+    near one at their maxima. Returns (e, d per group, r)."""
+    e = np.ones(N)
+    d = [np.ones(g.nb) for g in groups]
+    Ae = Ae.tocsr().astype(float)
+    r = np.ones(Ae.shape[0])
+    nrm = [np.sqrt(np.einsum("kaij,kaij->ka", g.F, g.F)) for g in groups]
+    Aabs = abs(Ae).tocsc()
+    for _ in range(iters):
+        colmax = np.zeros(N)
+        for g, B, dk in zip(groups, nrm, d, strict=True):
+            Bs = B * dk[:, None] * e[g.idx]
+            np.maximum.at(colmax, g.idx.ravel(), Bs.ravel())
+            rowmax = Bs.max(axis=1)
+            dk *= 1.0 / np.sqrt(np.where(rowmax > 0, rowmax, 1.0))
+        if Ae.shape[0]:
+            As = sp.diags(r) @ Aabs @ sp.diags(e)
+            colmax = np.maximum(colmax, np.asarray(As.max(axis=0).todense()).ravel())
+            rm = np.asarray(As.max(axis=1).todense()).ravel()
+            r *= 1.0 / np.sqrt(np.where(rm > 0, rm, 1.0))
+        e *= 1.0 / np.sqrt(np.where(colmax > 0, colmax, 1.0))
+        np.clip(e, lo, hi, out=e)
+        for dk in d:
+            np.clip(dk, lo, hi, out=dk)
+        np.clip(r, lo, hi, out=r)
+    for g, dk in zip(groups, d, strict=True):
+        g.F *= dk[:, None, None, None] * e[g.idx][:, :, None, None]
+        g.C *= dk[:, None, None]
+    return e, d, r
+
+
+def solve_lmi(c, Ae, be, G, h, nonneg, psd, *, tol=1e-7, max_iter=100, verbose=False,
+              reg=0.0, equilibrate=True):
+    """min c'x s.t. Ae x = be, h - G x in K (nonneg rays, then PSD cones vectorized
+    column-major, their symmetric parts constrained).
+
+    Returns {status: "optimal" | "optimal_inaccurate" | "infeasible" | "unbounded" |
+    "solver_error", x, y (equality duals), z (cone duals, same layout as h), iterations,
+    seconds, pres, dres, gap}. Stopping: relative primal residual, dual residual and
+    relative gap all <= tol ("optimal"); <= sqrt(tol) after max_iter or a stalled step
+    ("optimal_inaccurate"). The data are Ruiz-equilibrated first (`_equilibrate`)."""
+    t0 = time.perf_counter()
+    N = G.shape[1]
+    groups = _groups(G, h, nonneg, psd)
+    Ae = sp.csr_matrix(Ae) if Ae is not None else sp.csr_matrix((0, N))
+    be = np.asarray(be, float) if be is not None else np.zeros(0)
+    c = np.asarray(c, float)
+    if equilibrate:
+        e, d, r = _equilibrate(groups, Ae, N)
+    else:
+        e, d, r = np.ones(N), [np.ones(g.nb) for g in groups], np.ones(Ae.shape[0])
+    for g in groups:
+        g._sparse()
+    Ae = (sp.diags(r) @ Ae @ sp.diags(e)).tocsr()
+    be = r * be
+    c = e * c
+    sig = 1.0 / max(1.0, float(np.abs(c).max(initial=0.0)))
+    c = sig * c
+    out = _core(groups, c, Ae, be, N, tol=tol, max_iter=max_iter, verbose=verbose, reg=reg)
+    out["x"] = e * out["x"]
+    out["y"] = r * out["y"] / sig
+    Z = [Zg * dk[:, None, None] / sig for Zg, dk in zip(out.pop("Z"), d, strict=True)]
+    out["value"] = out["value"] / sig
+    # cone duals in cvxpy's layout (rays, then column-major n^2 per cone)
+    z = np.zeros(h.shape[0])
+    per_size = {g.n: Zg for g, Zg in zip(groups, Z, strict=True)}
+    if nonneg:
+        z[:nonneg] = per_size[1][:nonneg, 0, 0]
+    used = {n: 0 for n in per_size}
+    used[1] = nonneg
+    off = nonneg
+    for n in psd:
+        z[off:off + n * n] = per_size[n][used[n]].T.reshape(-1)
+        used[n] += 1
+        off += n * n
+    out["z"] = z
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
+    deg = sum(g.nb * g.n for g in groups)
+
+    def Gop(x):
+        return [g.op(x) for g in groups]
+
+    def Gadj(Zs):
+        out = np.zeros(N)
+        for g, Z in zip(groups, Zs, strict=True):
+            out += g.adj(Z, N)
+        return out
+
+    def inner(As, Bs):
+        return sum(float(np.einsum("kij,kij->", a, b)) for a, b in zip(As, Bs, strict=True))
+
+    C = [g.C for g in groups]
+    nh = np.sqrt(inner(C, C))
+    nc = float(np.linalg.norm(c))
+    nb_ = float(np.linalg.norm(be))
+
+    # initial point (as CVXOPT's conelp): least squares x, minimum-norm z, shifted inside
+    H0 = _schur(groups, [None] * len(groups), N)
+    kkt = _kkt(H0, Ae, 1e-10)
+    x, _ = kkt(Gadj(C), be)
+    S = [Cg - Gx for Cg, Gx in zip(C, Gop(x), strict=True)]
+    v, y = kkt(-c, np.zeros(Ae.shape[0]))
+    Z = Gop(v)
+
+    def shift(Ms):
+        """M + (1 - lam_min) I unless M is already inside the cone (CVXOPT's rule)."""
+        emin = min(float(np.linalg.eigvalsh(M)[:, 0].min()) for M in Ms)
+        if emin > 1e-8 * max(np.sqrt(inner(Ms, Ms)), 1.0):
+            return Ms
+        return [M + (1.0 - emin) * np.eye(M.shape[-1])[None] for M in Ms]
+
+    # z = G v satisfies G'z + Ae'y + c = 0 (the min-norm dual point), then both shifted inside
+    S, Z = shift(S), shift(Z)
+    status, it = "solver_error", 0
+    hist = {}
+    for it in range(1, max_iter + 1):
+        Gx = Gop(x)
+        rz = [gx + s - cc for gx, s, cc in zip(Gx, S, C, strict=True)]
+        GtZ = Gadj(Z)
+        Aty = Ae.T @ y if Ae.shape[0] else np.zeros(N)
+        rx = c + GtZ + Aty
+        Ax = Ae @ x if Ae.shape[0] else np.zeros(0)
+        ry = Ax - be
+        sz = inner(S, Z)
+        mu = sz / deg
+        pcost = float(c @ x)
+        dcost = -inner(C, Z) - float(be @ y)
+        pres = max(np.sqrt(inner(rz, rz)) / (1.0 + max(nh, np.sqrt(inner(Gx, Gx)))),
+                   float(np.linalg.norm(ry)) / (1.0 + max(nb_, float(np.linalg.norm(Ax)))))
+        dres = float(np.linalg.norm(rx)) / (1.0 + max(nc, float(np.linalg.norm(GtZ)),
+                                                      float(np.linalg.norm(Aty))))
+        gap = sz
+        rgap = gap / max(1.0, min(abs(pcost), abs(dcost)))
+        hist = {"pres": pres, "dres": dres, "gap": rgap, "pcost": pcost, "dcost": dcost}
+        if verbose:
+            print(f"{it:3d} pcost {pcost:+.6e} dcost {dcost:+.6e} gap {rgap:.1e} pres {pres:.1e} "
+                  f"dres {dres:.1e} mu {mu:.1e}")
+        if pres <= tol and dres <= tol and rgap <= tol:
+            status = "optimal"
+            break
+        # certificates (no embedding): dual ray h'z + b'y < 0 with G'z + A'y ~ 0, primal ray c'x < 0
+        hz = -dcost
+        if hz < 0 and np.linalg.norm(rx - c) / -hz < tol and dres > 1e-3:
+            status = "infeasible"
+            break
+        if pcost < 0 and np.sqrt(inner(rz, rz)) / -pcost < tol and pres > 1e-3 and \
+                float(np.linalg.norm(ry)) / -pcost < tol:
+            status = "unbounded"
+            break
+        try:
+            sc = [_Scaling(s, z) for s, z in zip(S, Z, strict=True)]
+        except np.linalg.LinAlgError:
+            status = "solver_error"
+            break
+        H = _schur(groups, sc, N)
+        try:
+            kkt = _kkt(H, Ae, reg)
+        except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+            status = "solver_error"
+            break
+
+        def direction(bx, by, bz, bs):
+            # diag(lam) o (P dS P' + R' dZ R) = bs ; G dx + dS = bz ; G'dZ + A'dy = bx ; A dx = by
+            Ut = [_jordan_div(s.lam, b) for s, b in zip(sc, bs, strict=True)]
+            q = [s.from_scaled_z(u - s.to_scaled_s(z)) for s, u, z in zip(sc, Ut, bz, strict=True)]
+            dx, dy = kkt(bx - Gadj(q), by)
+            Gdx = Gop(dx)
+            dS = [z - gd for z, gd in zip(bz, Gdx, strict=True)]
+            dSt = [s.to_scaled_s(d) for s, d in zip(sc, dS, strict=True)]
+            dZt = [u - d for u, d in zip(Ut, dSt, strict=True)]
+            dZ = [s.from_scaled_z(d) for s, d in zip(sc, dZt, strict=True)]
+            return dx, dy, dS, dZ, dSt, dZt
+
+        lamsq = [s.lam[:, :, None] * np.eye(s.lam.shape[1])[None] * s.lam[:, None, :] for s in sc]
+        bz0 = [-r for r in rz]
+        # predictor
+        dx, dy, dS, dZ, dSt, dZt = direction(-rx, -ry, bz0, [-m for m in lamsq])
+        a_p = min(_max_step(s.lam, d) for s, d in zip(sc, dSt, strict=True))
+        a_d = min(_max_step(s.lam, d) for s, d in zip(sc, dZt, strict=True))
+        a = min(1.0, a_p, a_d)
+        mu_aff = inner([s + a * d for s, d in zip(S, dS, strict=True)],
+                       [z + a * d for z, d in zip(Z, dZ, strict=True)]) / deg
+        sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
+        # corrector
+        bs = []
+        for s, m, ds, dz in zip(sc, lamsq, dSt, dZt, strict=True):
+            corr = _sym(ds @ dz)
+            bs.append(-m - corr + sigma * mu * np.eye(s.lam.shape[1])[None])
+        dx, dy, dS, dZ, dSt, dZt = direction(-rx, -ry, bz0, bs)
+        a_p = min(_max_step(s.lam, d) for s, d in zip(sc, dSt, strict=True))
+        a_d = min(_max_step(s.lam, d) for s, d in zip(sc, dZt, strict=True))
+        a = min(1.0, 0.99 * min(a_p, a_d))
+        if a < 1e-10:
+            status = "stalled"
+            break
+        x = x + a * dx
+        y = y + a * dy if Ae.shape[0] else y
+        S = [_sym(s + a * d) for s, d in zip(S, dS, strict=True)]
+        Z = [_sym(z + a * d) for z, d in zip(Z, dZ, strict=True)]
+    else:
+        status = "max_iter"
+    hist["stop"] = status
+    if status in ("stalled", "max_iter", "solver_error") and hist:
+        lim = np.sqrt(tol)
+        if hist["pres"] <= lim and hist["dres"] <= lim and hist["gap"] <= lim:
+            status = "optimal_inaccurate"
+        elif status != "solver_error":
+            status = "solver_error"
+    return {"status": status, "x": x, "y": y, "Z": Z, "iterations": it, "value": float(c @ x), **hist}
+
+
+# ---------------------------------------------------------------------------------------
+# cvxpy interface
+# ---------------------------------------------------------------------------------------
+import cvxpy.settings as _s  # noqa: E402
+from cvxpy.constraints import PSD as _PSD, NonNeg as _NonNeg, Zero as _Zero  # noqa: E402
+from cvxpy.reductions.solution import Solution as _Solution, failure_solution as _failure  # noqa: E402
+from cvxpy.reductions.solvers import utilities as _util  # noqa: E402
+from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _ConicSolver  # noqa: E402
+
+_STATUS = {"optimal": _s.OPTIMAL, "optimal_inaccurate": _s.OPTIMAL_INACCURATE,
+           "infeasible": _s.INFEASIBLE, "unbounded": _s.UNBOUNDED, "solver_error": _s.SOLVER_ERROR}
+
+
+class IPM(_ConicSolver):
+    """cvxpy custom solver wrapping `solve_lmi` (use ONE instance: cvxpy caches the compiled
+    problem per solver object). Options: tol (1e-8), max_iter (100), verbose."""
+
+    MIP_CAPABLE = False
+    SUPPORTED_CONSTRAINTS = [_Zero, _NonNeg, _PSD]
+
+    def name(self):
+        return "TSFM_IPM"
+
+    def import_solver(self):
+        return None
+
+    def cite(self, data):
+        return ""
+
+    def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
+        dims = data[_ConicSolver.DIMS]
+        A = sp.csr_matrix(data[_s.A])
+        b = np.asarray(data[_s.B], float)
+        c = np.asarray(data[_s.C], float)
+        nz = int(dims.zero)
+        if dims.soc or dims.exp or getattr(dims, "p3d", None):
+            raise ValueError("ipm: only zero, nonnegative and PSD cones are supported")
+        opts = dict(solver_opts)
+        return solve_lmi(c, A[:nz], b[:nz], A[nz:], b[nz:], int(dims.nonneg), [int(v) for v in dims.psd],
+                         tol=float(opts.pop("tol", 1e-8)), max_iter=int(opts.pop("max_iter", 100)),
+                         verbose=bool(verbose or opts.pop("verbose", False)), **opts)
+
+    def invert(self, solution, inverse_data):
+        status = _STATUS.get(solution["status"], _s.SOLVER_ERROR)
+        attr = {_s.SOLVE_TIME: solution["seconds"], _s.NUM_ITERS: solution["iterations"]}
+        if status in _s.SOLUTION_PRESENT:
+            nz = inverse_data[_ConicSolver.DIMS].zero
+            eq = _util.get_dual_values(solution["y"], _util.extract_dual_value,
+                                       inverse_data[_ConicSolver.EQ_CONSTR])
+            ineq = _util.get_dual_values(solution["z"], _util.extract_dual_value,
+                                         inverse_data[_ConicSolver.NEQ_CONSTR])
+            del nz
+            opt = solution["value"] + inverse_data[_s.OFFSET]
+            return _Solution(status, opt, {inverse_data[_ConicSolver.VAR_ID]: solution["x"]},
+                             eq | ineq, attr)
+        return _failure(status, attr)
