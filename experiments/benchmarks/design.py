@@ -1,24 +1,39 @@
 """Benchmark of the design layer (Algorithm 1 steps 1-8) -> results/benchmarks/design.json.
 
-Example 2 (half-car, 8 rules, lam = -30, objective gamma_ride + gamma_constraint; see
-tsfm_jax/cli/design.py for why this is the default specification) with each solver:
-seconds (cvxpy compilation included), status, verified, gamma; Clarabel settings
-variants on the compiled problem; a lam sweep on one compiled problem; and the
-Example 1 gammas next to the paper's. Run: python experiments/benchmarks/design.py
-[--quick] (quick: SCS capped at 60 s, 4 sweep values).
+1. Example 2 (half-car, 8 rules, lam = -30, objective gamma_ride + gamma_constraint; the
+   CLI's default specification) with each solver: seconds from the model to a certified
+   `Design` (cvxpy build and compilation included), status, verified, gamma, iterations;
+   solvers interleaved and repeated (`--repeats`), medians and the ratio to Clarabel
+   reported, since the machine may be shared.
+2. Clarabel settings on the compiled problem (direct solver faer / qdldl, chordal
+   decomposition off, no equilibration), solve only.
+3. A lam sweep on ONE compiled problem (DPP: the cost per value is the solver's).
+4. Scaling in the number of rules: models of the half-car's size (n = 8, m = 2) with 4, 8,
+   16 and 32 rules (premises 1/ms, 1/muf, then 1/mur, front damping csf, rear damping csr,
+   each a sector of two vertices; deterministic), per solver, with status and verified;
+   the growth factor t(r) / t(8).
+5. Example 1 gammas next to the paper's.
+
+Run: python experiments/benchmarks/design.py [--quick] [--solvers ipm clarabel scs]
+(quick: one repeat, no SCS, Clarabel settings reduced to faer/qdldl, scaling up to 16
+rules for Clarabel and 32 for ipm, 4 sweep values).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
+import statistics
 import time
 
 import numpy as np
 
 from tsfm_jax.design import DesignError, DesignProblem, design
 from tsfm_jax.design._result import write_json_atomic
+from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.plants.half_car import CHANNELS
 
 LAM2 = -30.0
 SPEC2 = (["ride", "constraint"], {})
@@ -33,10 +48,21 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
     except DesignError as e:
         return {"seconds": time.perf_counter() - t0, "status": e.status, "verified": False,
                 "error": str(e)[:300]}
-    return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": d.verified,
-            "gamma": d.gamma, "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
-                                             for c, v in d.checks["h2"].items()},
-            "breakdown": d.seconds, "iterations": d.spec["iterations"]}
+    return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
+            "gamma": dict(d.gamma), "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
+                                                   for c, v in d.checks["h2"].items()},
+            "breakdown": dict(d.seconds), "iterations": d.spec["iterations"]}
+
+
+def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
+    """Model -> certified design on a NEW problem (build + compile + solve + certify)."""
+    tb = time.perf_counter()
+    prob = DesignProblem(model, channels, bounds)
+    build = time.perf_counter() - tb
+    r = _run(model, lam, channels, bounds, solver, problem=prob, **opts)
+    r["seconds"] += build
+    r["build_seconds"] = build
+    return r, prob
 
 
 def _size(prob: DesignProblem) -> dict:
@@ -47,74 +73,141 @@ def _size(prob: DesignProblem) -> dict:
                                        if c.__class__.__name__ == "PSD"})}
 
 
+def rules_model(r: int) -> TSModel:
+    """A T-S model of the half-car's size (n = 8, m = 2) with r in {4, 8, 16, 32} rules.
+
+    The premises are 1/ms, 1/muf (4 rules), + 1/mur (8 rules: Example 2's model, rules in
+    vertex order), + front damping csf in [0.8, 1.2] x nominal (16), + rear damping csr
+    (32); every rule is a vertex of the premise box (A, B1, ... from `HalfCar._matrices`
+    at that vertex), so each model is an exact sector model of a richer plant."""
+    if r not in (4, 8, 16, 32):
+        raise ValueError(f"r: expected 4, 8, 16 or 32, got {r}")
+    hc = HalfCar()
+    inv = [(1.0 / hi, 1.0 / lo) for lo, hi in (hc.ms_box, hc.muf_box, hc.mur_box)]
+    nom_mur = 2.0 / (hc.mur_box[0] + hc.mur_box[1])
+    damp = [(0.8 * float(hc.csf), 1.2 * float(hc.csf)), (0.8 * float(hc.csr), 1.2 * float(hc.csr))]
+    n_prem = {4: 2, 8: 3, 16: 4, 32: 5}[r]
+    mats = []
+    for v in itertools.product((0, 1), repeat=n_prem):
+        ims, imuf = inv[0][v[0]], inv[1][v[1]]
+        imur = inv[2][v[2]] if n_prem >= 3 else nom_mur
+        csf = damp[0][v[3]] if n_prem >= 4 else float(hc.csf)
+        csr = damp[1][v[4]] if n_prem >= 5 else float(hc.csr)
+        p = HalfCar(csf=csf, csr=csr)
+        mats.append([np.asarray(m) for m in p._matrices(ims, imuf, imur)])
+    A, B1, B2, C, D = (np.stack(ms) for ms in zip(*mats, strict=True))
+    return TSModel(A=A, B1=B1, B2=B2, C=C, D=D, channels=CHANNELS)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats (default 3, quick 1)")
+    ap.add_argument("--solvers", nargs="+", default=None,
+                    help="Example 2 solvers (default: ipm clarabel scs; quick: ipm clarabel)")
     ap.add_argument("--out", default="results/benchmarks/design.json")
     args = ap.parse_args(argv)
+    reps = args.repeats or (1 if args.quick else 3)
+    solvers = args.solvers or (["ipm", "clarabel"] if args.quick else ["ipm", "clarabel", "scs"])
+    t_all = time.perf_counter()
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor()},
-           "example2": {"lam": LAM2, "objective": SPEC2[0], "bounds": SPEC2[1]}}
+           "quick": bool(args.quick),
+           "example2": {"lam": LAM2, "objective": SPEC2[0], "bounds": SPEC2[1], "repeats": reps}}
     hc = HalfCar().ts_model()
 
-    # passive reference (u = 0)
+    # 1. Example 2 per solver, interleaved
     from tsfm_jax.design import as_system
     from tsfm_jax.design.certify import h2_checks
     pas = h2_checks(as_system(hc), np.zeros((hc.r, hc.m, hc.n)), {"ride": 1.0, "constraint": 1.0}, 0)
     out["example2"]["passive_h2sq"] = {c: v["worst_pair"] for c, v in pas.items()}
-
-    solvers = {}
+    runs = {s: [] for s in solvers}
     probs = {}
-    for solver, opts in (("clarabel", {}), ("scs", {"time_limit_secs": 60.0 if args.quick else 300.0})):
-        tb = time.perf_counter()
-        prob = DesignProblem(hc, SPEC2[0], SPEC2[1])
-        build = time.perf_counter() - tb
-        r = _run(hc, LAM2, *SPEC2, solver, problem=prob, **opts)
-        r["seconds"] += build
-        r["build_seconds"] = build
-        r["options"] = opts
-        solvers[solver] = r
-        probs[solver] = prob
-        print(f"example 2 {solver:9s} {r['seconds']:8.2f} s  {r['status']:20s} verified={r['verified']} "
-              f"gamma={r.get('gamma')}")
-    out["example2"]["solvers"] = solvers
-    out["example2"]["size"] = _size(probs["clarabel"])
-    ok = {s: r["seconds"] for s, r in solvers.items() if r["verified"]}
-    out["example2"]["default_solver"] = min(ok, key=ok.get) if ok else None
+    for _ in range(reps):
+        for solver in solvers:
+            opts = {"time_limit_secs": 300.0} if solver == "scs" else {}
+            r, prob = _fresh(hc, solver, **opts)
+            r["options"] = opts
+            runs[solver].append(r)
+            probs[solver] = prob
+            print(f"example 2 {solver:9s} {r['seconds']:8.2f} s  {r['status']:20s} verified={r['verified']} "
+                  f"gamma={r.get('gamma')} iterations={r.get('iterations')}", flush=True)
+    summary = {}
+    for s, rs in runs.items():
+        summary[s] = {"median_seconds": statistics.median(r["seconds"] for r in rs),
+                      "all_seconds": [r["seconds"] for r in rs],
+                      "verified": all(r["verified"] for r in rs), "runs": rs}
+    if "clarabel" in summary:
+        for s in summary:
+            summary[s]["ratio_to_clarabel"] = summary[s]["median_seconds"] / summary["clarabel"]["median_seconds"]
+    out["example2"]["solvers"] = summary
+    out["example2"]["size"] = _size(next(iter(probs.values())))
+    ok = {s: v["median_seconds"] for s, v in summary.items() if v["verified"]}
+    out["example2"]["fastest_certified"] = min(ok, key=ok.get) if ok else None
 
-    # Clarabel settings on the compiled problem (solve only: no recompilation)
-    variants = {"default": {}, "tol_1e-7": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7},
-                "merge_parent_child": {"chordal_decomposition_merge_method": "parent_child"}}
-    if args.quick:
-        variants.pop("merge_parent_child")
-    out["example2"]["clarabel_variants"] = {}
-    for name, o in variants.items():
-        r = _run(hc, LAM2, *SPEC2, "clarabel", problem=probs["clarabel"], **o)
-        out["example2"]["clarabel_variants"][name] = {"options": o, **r}
-        print(f"clarabel {name:20s} {r['seconds']:8.2f} s  {r['status']} verified={r['verified']}")
+    # 2. Clarabel settings on the compiled problem (solve only)
+    if "clarabel" in probs:
+        variants = {"default": {}, "qdldl": {"direct_solve_method": "qdldl"},
+                    "no_chordal": {"chordal_decomposition_enable": False},
+                    "no_equilibration": {"equilibrate_enable": False}}
+        if args.quick:
+            variants = {k: variants[k] for k in ("default", "qdldl")}
+        out["example2"]["clarabel_variants"] = {}
+        for name, o in variants.items():
+            r = _run(hc, LAM2, *SPEC2, "clarabel", problem=probs["clarabel"], **o)
+            out["example2"]["clarabel_variants"][name] = {"options": o, **r}
+            print(f"clarabel {name:20s} {r['seconds']:8.2f} s  {r['status']} verified={r['verified']}", flush=True)
 
-    # lam sweep on the compiled Clarabel problem
+    # 3. lam sweep on one compiled problem, fastest certified solver
+    sw_solver = out["example2"]["fastest_certified"] or solvers[0]
+    prob = probs.get(sw_solver) or DesignProblem(hc, *SPEC2)
     lams = SWEEP[:4] if args.quick else SWEEP
     sweep = []
     t0 = time.perf_counter()
     for lam in lams:
-        r = _run(hc, lam, *SPEC2, "clarabel", problem=probs["clarabel"])
+        r = _run(hc, lam, *SPEC2, sw_solver, problem=prob)
         sweep.append({"lam": lam, **r})
-        print(f"sweep lam={lam:6.1f} {r['seconds']:7.2f} s verified={r['verified']} gamma={r.get('gamma')}")
-    out["example2"]["lam_sweep"] = sweep
-    out["example2"]["lam_sweep_seconds_per_value"] = (time.perf_counter() - t0) / len(lams)
-    out["example2"]["lam_sweep_compiles"] = probs["clarabel"].compiles
+        print(f"sweep {sw_solver} lam={lam:6.1f} {r['seconds']:7.2f} s verified={r['verified']} "
+              f"gamma={r.get('gamma')}", flush=True)
+    out["example2"]["lam_sweep"] = {"solver": sw_solver, "designs": sweep,
+                                    "seconds_per_value": (time.perf_counter() - t0) / len(lams),
+                                    "compiles": prob.compiles}
 
-    # Example 1 next to the paper
+    # 4. scaling in the number of rules
+    caps = {"ipm": 32, "clarabel": 16 if args.quick else 32, "scs": 8}
+    scal = {}
+    for solver in [s for s in solvers if s != "scs"]:
+        scal[solver] = {}
+        for r_ in (4, 8, 16, 32):
+            if r_ > caps.get(solver, 32):
+                scal[solver][str(r_)] = {"skipped": f"over the cap {caps[solver]} rules for this solver here"}
+                continue
+            m = rules_model(r_)
+            r, prob = _fresh(m, solver)
+            r["size"] = _size(prob)
+            scal[solver][str(r_)] = r
+            print(f"scaling {solver:9s} r={r_:2d} {r['seconds']:8.2f} s {r['status']:20s} verified={r['verified']} "
+                  f"blocks={prob.n_psd}", flush=True)
+        base = scal[solver].get("8", {}).get("seconds")
+        scal[solver]["growth_vs_8"] = {k: v["seconds"] / base for k, v in scal[solver].items()
+                                       if isinstance(v, dict) and "seconds" in v and base}
+    out["scaling"] = {"note": "half-car-size models (n=8, m=2), lam=-30, ride+constraint; seconds "
+                              "from the model to a certified design (build, compile, solve, certify)",
+                      "solvers": scal}
+
+    # 5. Example 1 next to the paper
     ms = MassSpring()
     ex1 = {}
-    for key, ch, b, paper in (("z", "z", {}, 13.4741), ("z1|z2<=2.5891", "z1", {"z2": 2.5891}, 2.7982)):
-        r = _run(ms, -10.0, ch, b, "clarabel")
-        r["paper"] = paper
-        ex1[key] = r
-        print(f"example 1 {key:14s} gamma={r.get('gamma')} verified={r['verified']} (paper {paper})")
+    for solver in [s for s in solvers if s != "scs"] + (["scs"] if "scs" in solvers else []):
+        for key, ch, b, paper in (("z", "z", {}, 13.4741), ("z1|z2<=2.5891", "z1", {"z2": 2.5891}, 2.7982)):
+            r = _run(ms, -10.0, ch, b, solver)
+            r["paper"] = paper
+            ex1[f"{solver}:{key}"] = r
+            print(f"example 1 {solver} {key:14s} gamma={r.get('gamma')} verified={r['verified']} "
+                  f"(paper {paper}) {r['seconds']:.2f} s", flush=True)
     out["example1"] = {"lam": -10.0, "designs": ex1}
+    out["total_seconds"] = time.perf_counter() - t_all
     write_json_atomic(args.out, out)
-    print(f"written {args.out}")
+    print(f"written {args.out} ({out['total_seconds']:.0f} s)")
     return 0
 
 

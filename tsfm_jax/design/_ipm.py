@@ -25,9 +25,14 @@ from __future__ import annotations
 
 import time
 
+import cvxpy.settings as _s
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+from cvxpy.constraints import PSD as _PSD, NonNeg as _NonNeg, Zero as _Zero
+from cvxpy.reductions.solution import Solution as _Solution, failure_solution as _failure
+from cvxpy.reductions.solvers import utilities as _util
+from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _ConicSolver
 
 __all__ = ["IPM", "solve_lmi"]
 
@@ -43,14 +48,20 @@ class _Group:
     def _sparse(self):
         """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(a i) j" and
         BG[k] "a (i j)" (CSR), for F_ka W_k^-1 and <F_ka, T_kb> in one product each."""
-        nb, na, n = self.nb, self.na, self.n
-        used = np.abs(self.F).reshape(nb, na, -1).max(axis=2) > 0
-        self.cnt = [int(np.nonzero(u)[0].max(initial=-1)) + 1 for u in used]
-        self.BF = [sp.csr_matrix(self.F[k, :c].reshape(c * n, n)) for k, c in enumerate(self.cnt)]
-        self.BG = [sp.csr_matrix(self.F[k, :c].reshape(c, n * n)) for k, c in enumerate(self.cnt)]
-        k, a, i, j = np.nonzero(self.F)
-        self.Gs = sp.csr_matrix((self.F[k, a, i, j], ((k * n + i) * n + j, self.idx[k, a])),
-                                shape=(nb * n * n, self.N))
+        nb, n = self.nb, self.n
+        k, a, i, j = np.nonzero(self.F)  # C order: sorted by block, then variable
+        v = self.F[k, a, i, j]
+        cnt = np.zeros(nb, dtype=np.int64)
+        np.maximum.at(cnt, k, a + 1)
+        self.cnt = [int(t) for t in cnt]
+        cut = np.searchsorted(k, np.arange(nb + 1))
+        self.BF, self.BG = [], []
+        for kk in range(nb):
+            sl = slice(cut[kk], cut[kk + 1])
+            c = self.cnt[kk]
+            self.BF.append(sp.csr_matrix((v[sl], (a[sl] * n + i[sl], j[sl])), shape=(c * n, n)))
+            self.BG.append(sp.csr_matrix((v[sl], (a[sl], i[sl] * n + j[sl])), shape=(c, n * n)))
+        self.Gs = sp.csr_matrix((v, ((k * n + i) * n + j, self.idx[k, a])), shape=(nb * n * n, self.N))
         self.GsT = self.Gs.T.tocsr()
 
     def op(self, x):
@@ -69,31 +80,43 @@ def _sym(M):
 def _groups(G: sp.csr_matrix, h: np.ndarray, nonneg: int, psd: list[int]) -> list[_Group]:
     """Split the cone rows of (G, h) (rays first, then PSD cones column-major n^2 each) into
     size groups."""
-    Gc = G.tocsr()
+    Gc = G.tocoo()
     blocks = [(1, r, r + 1) for r in range(nonneg)]
     off = nonneg
     for n in psd:
         blocks.append((n, off, off + n * n))
         off += n * n
-    by = {}
-    for n, a, b in blocks:
-        by.setdefault(n, []).append((a, b))
+    starts = np.array([a for _, a, _ in blocks] + [off])
+    sizes = np.array([n for n, _, _ in blocks])
+    blk = np.searchsorted(starts, Gc.row, side="right") - 1  # block of each nonzero
+    pos = Gc.row - starts[blk]
+    order = np.lexsort((Gc.col, blk))
+    blk, pos, col, val = blk[order], pos[order], Gc.col[order], Gc.data[order]
     out = []
-    for n, rng in sorted(by.items()):
-        cols = []
-        for a, b in rng:
-            sub = Gc[a:b]
-            cols.append(np.unique(sub.indices))
-        na = max(1, max(len(c) for c in cols))
-        nb = len(rng)
-        idx = np.zeros((nb, na), dtype=np.int64)
-        F = np.zeros((nb, na, n, n))
-        C = np.zeros((nb, n, n))
-        for k, ((a, b), cl) in enumerate(zip(rng, cols, strict=True)):
-            idx[k, :len(cl)] = cl
-            sub = Gc[a:b][:, cl].toarray()  # (n*n, len(cl)), column-major vec
-            F[k, :len(cl)] = sub.T.reshape(len(cl), n, n).swapaxes(1, 2)
-            C[k] = h[a:b].reshape(n, n).T
+    for n in sorted(set(sizes.tolist())):
+        ks = np.nonzero(sizes == n)[0]
+        local = np.full(len(blocks), -1)
+        local[ks] = np.arange(len(ks))
+        m = local[blk] >= 0
+        b_, p_, c_, v_ = local[blk[m]], pos[m], col[m], val[m]
+        # distinct (block, column) pairs -> local variable slot a within the block
+        key = b_ * (G.shape[1] + 1) + c_
+        uk, inv = np.unique(key, return_inverse=True)
+        ub = uk // (G.shape[1] + 1)
+        first = np.searchsorted(ub, np.arange(len(ks)))
+        slot_of_key = np.arange(len(uk)) - first[ub]
+        na = max(1, int(np.bincount(ub, minlength=len(ks)).max(initial=1)))
+        idx = np.zeros((len(ks), na), dtype=np.int64)
+        idx[ub, slot_of_key] = uk % (G.shape[1] + 1)
+        F = np.zeros((len(ks), na, n, n))
+        slot = slot_of_key[inv]
+        # column-major vec: position p = i + n j  ->  entry (i, j)
+        np.add.at(F, (b_, slot, p_ % n, p_ // n), v_)
+        C = np.zeros((len(ks), n * n))
+        hb = np.asarray(h, float)
+        for t, kb in enumerate(ks):
+            C[t] = hb[blocks[kb][1]:blocks[kb][2]]
+        C = C.reshape(len(ks), n, n).swapaxes(1, 2)
         grp = _Group(n, idx, _sym(F), _sym(C))
         grp.N = G.shape[1]
         out.append(grp)
@@ -216,6 +239,19 @@ def _max_step(lam, D):
 def _jordan_div(lam, B):
     """U with diag(lam) o U = B, o the symmetrized product: U_ij = 2 B_ij / (l_i + l_j)."""
     return 2.0 * B / (lam[:, :, None] + lam[:, None, :])
+
+
+def _direction(sc, kkt, Gop, Gadj, bx, by, bz, bs):
+    """Solve diag(lam) o (P dS P' + R' dZ R) = bs, G dx + dS = bz, G'dZ + A'dy = bx,
+    A dx = by (per block, o the symmetrized product) through the Schur complement."""
+    Ut = [_jordan_div(s.lam, b) for s, b in zip(sc, bs, strict=True)]
+    q = [s.from_scaled_z(u - s.to_scaled_s(z)) for s, u, z in zip(sc, Ut, bz, strict=True)]
+    dx, dy = kkt(bx - Gadj(q), by)
+    dS = [z - gd for z, gd in zip(bz, Gop(dx), strict=True)]
+    dSt = [s.to_scaled_s(d) for s, d in zip(sc, dS, strict=True)]
+    dZt = [u - d for u, d in zip(Ut, dSt, strict=True)]
+    dZ = [s.from_scaled_z(d) for s, d in zip(sc, dZt, strict=True)]
+    return dx, dy, dS, dZ, dSt, dZt
 
 
 def _equilibrate(groups, Ae, N, iters=8, lo=1e-4, hi=1e4):
@@ -364,12 +400,14 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
         if pres <= tol and dres <= tol and rgap <= tol:
             status = "optimal"
             break
-        # certificates (no embedding): dual ray h'z + b'y < 0 with G'z + A'y ~ 0, primal ray c'x < 0
+        # certificates (no embedding): a dual ray (h'z + b'y < 0, G'z + A'y ~ 0) proves primal
+        # infeasibility, a primal ray (c'x < 0, G x + s ~ h, A x ~ b) unboundedness; the
+        # iterates run off along them, so test the normalized residuals once they are large
         hz = -dcost
-        if hz < 0 and np.linalg.norm(rx - c) / -hz < tol and dres > 1e-3:
+        if hz < -1e6 * max(1.0, abs(pcost)) and np.linalg.norm(rx - c) / -hz < tol:
             status = "infeasible"
             break
-        if pcost < 0 and np.sqrt(inner(rz, rz)) / -pcost < tol and pres > 1e-3 and \
+        if pcost < -1e6 * max(1.0, abs(dcost)) and np.sqrt(inner(rz, rz)) / -pcost < tol and \
                 float(np.linalg.norm(ry)) / -pcost < tol:
             status = "unbounded"
             break
@@ -385,22 +423,10 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
             status = "solver_error"
             break
 
-        def direction(bx, by, bz, bs):
-            # diag(lam) o (P dS P' + R' dZ R) = bs ; G dx + dS = bz ; G'dZ + A'dy = bx ; A dx = by
-            Ut = [_jordan_div(s.lam, b) for s, b in zip(sc, bs, strict=True)]
-            q = [s.from_scaled_z(u - s.to_scaled_s(z)) for s, u, z in zip(sc, Ut, bz, strict=True)]
-            dx, dy = kkt(bx - Gadj(q), by)
-            Gdx = Gop(dx)
-            dS = [z - gd for z, gd in zip(bz, Gdx, strict=True)]
-            dSt = [s.to_scaled_s(d) for s, d in zip(sc, dS, strict=True)]
-            dZt = [u - d for u, d in zip(Ut, dSt, strict=True)]
-            dZ = [s.from_scaled_z(d) for s, d in zip(sc, dZt, strict=True)]
-            return dx, dy, dS, dZ, dSt, dZt
-
         lamsq = [s.lam[:, :, None] * np.eye(s.lam.shape[1])[None] * s.lam[:, None, :] for s in sc]
         bz0 = [-r for r in rz]
         # predictor
-        dx, dy, dS, dZ, dSt, dZt = direction(-rx, -ry, bz0, [-m for m in lamsq])
+        dx, dy, dS, dZ, dSt, dZt = _direction(sc, kkt, Gop, Gadj, -rx, -ry, bz0, [-m for m in lamsq])
         a_p = min(_max_step(s.lam, d) for s, d in zip(sc, dSt, strict=True))
         a_d = min(_max_step(s.lam, d) for s, d in zip(sc, dZt, strict=True))
         a = min(1.0, a_p, a_d)
@@ -412,7 +438,7 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
         for s, m, ds, dz in zip(sc, lamsq, dSt, dZt, strict=True):
             corr = _sym(ds @ dz)
             bs.append(-m - corr + sigma * mu * np.eye(s.lam.shape[1])[None])
-        dx, dy, dS, dZ, dSt, dZt = direction(-rx, -ry, bz0, bs)
+        dx, dy, dS, dZ, dSt, dZt = _direction(sc, kkt, Gop, Gadj, -rx, -ry, bz0, bs)
         a_p = min(_max_step(s.lam, d) for s, d in zip(sc, dSt, strict=True))
         a_d = min(_max_step(s.lam, d) for s, d in zip(sc, dZt, strict=True))
         a = min(1.0, 0.99 * min(a_p, a_d))
@@ -438,12 +464,6 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
 # ---------------------------------------------------------------------------------------
 # cvxpy interface
 # ---------------------------------------------------------------------------------------
-import cvxpy.settings as _s  # noqa: E402
-from cvxpy.constraints import PSD as _PSD, NonNeg as _NonNeg, Zero as _Zero  # noqa: E402
-from cvxpy.reductions.solution import Solution as _Solution, failure_solution as _failure  # noqa: E402
-from cvxpy.reductions.solvers import utilities as _util  # noqa: E402
-from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _ConicSolver  # noqa: E402
-
 _STATUS = {"optimal": _s.OPTIMAL, "optimal_inaccurate": _s.OPTIMAL_INACCURATE,
            "infeasible": _s.INFEASIBLE, "unbounded": _s.UNBOUNDED, "solver_error": _s.SOLVER_ERROR}
 
@@ -473,9 +493,9 @@ class IPM(_ConicSolver):
         if dims.soc or dims.exp or getattr(dims, "p3d", None):
             raise ValueError("ipm: only zero, nonnegative and PSD cones are supported")
         opts = dict(solver_opts)
+        opts["verbose"] = bool(verbose or opts.get("verbose", False))
         return solve_lmi(c, A[:nz], b[:nz], A[nz:], b[nz:], int(dims.nonneg), [int(v) for v in dims.psd],
-                         tol=float(opts.pop("tol", 1e-8)), max_iter=int(opts.pop("max_iter", 100)),
-                         verbose=bool(verbose or opts.pop("verbose", False)), **opts)
+                         **opts)
 
     def invert(self, solution, inverse_data):
         status = _STATUS.get(solution["status"], _s.SOLVER_ERROR)

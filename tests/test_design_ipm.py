@@ -1,0 +1,111 @@
+"""The Schur-complement interior-point solver (design/_ipm.py, solver="ipm").
+
+References: Clarabel (an independent conic solver) on random SDPs; hand-derived optima;
+the design layer's a-posteriori certificate (true H2 norms from Lyapunov solves, LMI
+margins) on the Example 1 and Example 2 designs."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from tsfm_jax.design import design
+from tsfm_jax.design._ipm import IPM, solve_lmi
+from tsfm_jax.plants import HalfCar, MassSpring
+
+SOLVER = IPM()
+
+
+def _random_sdp(seed):
+    """min <C, X1> + <D, X2> + c'v s.t. a mix of PSD blocks (3x3, 4x4, a 5x5 LMI in v),
+    equalities and nonnegative rows; bounded and strictly feasible by construction."""
+    rng = np.random.default_rng(seed)
+    X1 = cp.Variable((3, 3), symmetric=True)
+    X2 = cp.Variable((4, 4), symmetric=True)
+    v = cp.Variable(3)
+    C = rng.standard_normal((3, 3))
+    C = C @ C.T + np.eye(3)
+    D = rng.standard_normal((4, 4))
+    D = D @ D.T + np.eye(4)
+    F = [rng.standard_normal((5, 5)) for _ in range(3)]
+    F = [0.5 * (f + f.T) for f in F]
+    lmi = np.eye(5) * 3 + sum(v[i] * F[i] for i in range(3))
+    cons = [X1 >> 0, X2 >> 0, lmi >> 0, cp.trace(X1) + cp.trace(X2) == 2.0,
+            X1[0, 1] >= -0.1, v >= -1, v <= 1]
+    obj = cp.trace(C @ X1) + cp.trace(D @ X2) + rng.standard_normal(3) @ v
+    return cp.Problem(cp.Minimize(obj), cons)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_sdps_match_clarabel(seed):
+    p = _random_sdp(seed)
+    p.solve(solver=cp.CLARABEL)
+    ref = p.value
+    p.solve(solver=SOLVER)
+    assert p.status == cp.OPTIMAL
+    assert p.value == pytest.approx(ref, rel=1e-5, abs=1e-6)  # both stop at ~1e-7 relative gaps
+    # the returned point is feasible (cvxpy's own residuals of each constraint)
+    for c in p.constraints:
+        assert np.max(np.abs(c.violation())) < 1e-7
+
+
+def test_hand_derived_lyapunov_optimum():
+    # min trace(P) s.t. A'P + PA <= -I with A = -a I: P = I / (2a) exactly, trace n / (2a)
+    a, n = 3.0, 4
+    P = cp.Variable((n, n), symmetric=True)
+    A = -a * np.eye(n)
+    p = cp.Problem(cp.Minimize(cp.trace(P)), [A.T @ P + P @ A << -np.eye(n)])
+    p.solve(solver=SOLVER)
+    assert p.status == cp.OPTIMAL
+    np.testing.assert_allclose(P.value, np.eye(n) / (2 * a), atol=1e-7)
+
+
+def test_infeasible_and_unbounded_are_reported():
+    X = cp.Variable((2, 2), symmetric=True)
+    p = cp.Problem(cp.Minimize(0), [X >> np.eye(2), cp.trace(X) <= 1])
+    p.solve(solver=SOLVER)
+    assert p.status == cp.INFEASIBLE
+    t = cp.Variable()
+    Y = cp.Variable((2, 2), symmetric=True)
+    q = cp.Problem(cp.Minimize(t), [Y >> 0, Y[0, 0] == 1, cp.bmat([[Y[1, 1], 0], [0, 1]]) >> 0, t <= Y[0, 1]])
+    q.solve(solver=SOLVER)
+    assert q.status == cp.UNBOUNDED
+
+
+def test_solve_lmi_rejects_nothing_silently_on_a_plain_lp():
+    # an LP through the raw interface: min x1 + x2 s.t. x1 + 2 x2 = 2, x >= 0 -> 1 at (0, 1)
+    import scipy.sparse as sp
+
+    G = sp.csr_matrix(-np.eye(2))
+    out = solve_lmi(np.array([1.0, 1.0]), sp.csr_matrix([[1.0, 2.0]]), np.array([2.0]), G, np.zeros(2), 2, [])
+    assert out["status"] == "optimal"
+    np.testing.assert_allclose(out["x"], [0.0, 1.0], atol=1e-7)
+
+
+@pytest.mark.parametrize("channels,bounds", [("z", {}), ("z1", {"z2": 2.5891})])
+def test_example1_designs_certify_with_ipm(channels, bounds):
+    ms = MassSpring()
+    d = design(ms, -10.0, channels, bounds, solver="ipm")
+    ref = design(ms, -10.0, channels, bounds, solver="clarabel")
+    assert d.verified, d.checks
+    for c, g in d.gamma.items():
+        # both minimize the same SDP: the optima agree to the solvers' tolerances
+        assert g == pytest.approx(ref.gamma[c], rel=2e-3)
+        # and the certificate's Lyapunov H2 of every frozen loop is inside the returned gamma
+        h = d.checks["h2"][c]
+        assert max(h["worst_pair"], h["worst_blend"]) <= g * (1 + 1e-6)
+
+
+def test_example2_design_certifies_with_ipm():
+    hc = HalfCar()
+    d = design(hc, -30.0, ["ride", "constraint"], {}, solver="ipm", with_sliding_lmi=False, n_random=8)
+    assert d.verified, d.checks
+    # Clarabel's optimum on the same problem (measured: ride 7463.745, constraint 860.322,
+    # sum 8324.067); the objective is the sum, individual gammas may trade off
+    assert sum(d.gamma.values()) == pytest.approx(8324.067, rel=1e-4)
+    for c, g in d.gamma.items():
+        h = d.checks["h2"][c]
+        assert max(h["worst_pair"], h["worst_blend"]) <= g * (1 + 1e-6)
+    # Lemma 3 holds on each rule's loop (the equality constraints were kept exactly)
+    assert d.checks["eig"]["ok"]
