@@ -15,8 +15,9 @@
 5. Example 1 gammas next to the paper's.
 
 Run: python experiments/benchmarks/design.py [--quick] [--solvers ipm clarabel scs]
-(quick: one repeat, no SCS, Clarabel settings reduced to faer/qdldl, scaling up to 16
-rules for Clarabel and 32 for ipm, 4 sweep values).
+(quick: one repeat, no SCS, Clarabel settings reduced to default/qdldl, scaling up to 8
+rules for Clarabel and 16 for ipm, 4 sweep values; full: Clarabel up to 16 rules (32 would
+take tens of minutes), ipm up to 32).
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ def main(argv=None) -> int:
                                     "compiles": prob.compiles}
 
     # 4. scaling in the number of rules
-    caps = {"ipm": 32, "clarabel": 16 if args.quick else 32, "scs": 8}
+    caps = {"ipm": 16 if args.quick else 32, "clarabel": 8 if args.quick else 16, "scs": 8}
     scal = {}
     for solver in [s for s in solvers if s != "scs"]:
         scal[solver] = {}

@@ -38,22 +38,26 @@ __all__ = ["IPM", "solve_lmi"]
 
 
 class _Group:
-    """Blocks of one size n: columns idx "nb na" (padded with column 0 and zero F),
-    F "nb na n n" and C "nb n n" (symmetric)."""
+    """Blocks of one size n, F stored as symmetrized triplets: block k, variable slot a,
+    entry (i, j), value v (sorted by block, then slot); idx "nb na" maps slots to columns
+    of x (padded with column 0), cnt[k] the slots in use; C "nb n n" (symmetric)."""
 
-    def __init__(self, n, idx, F, C):
-        self.n, self.idx, self.F, self.C = n, idx, F, C
+    def __init__(self, n, N, idx, cnt, k, a, i, j, v, C):
+        self.n, self.N, self.idx, self.cnt = n, N, idx, cnt
+        self.k, self.a, self.i, self.j, self.v, self.C = k, a, i, j, v, C
         self.nb, self.na = idx.shape
+
+    def norms(self):
+        """Frobenius norm of each F_ka, "nb na"."""
+        return np.sqrt(np.bincount(self.k * self.na + self.a, weights=self.v ** 2,
+                                   minlength=self.nb * self.na)).reshape(self.nb, self.na)
 
     def _sparse(self):
         """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(a i) j" and
-        BG[k] "a (i j)" (CSR), for F_ka W_k^-1 and <F_ka, T_kb> in one product each."""
+        BG[k] "a (i j)" (CSR), for F_ka W_k^-1 and <F_ka, T_kb> in one product each; Gs
+        "(k i j) N" for G x and G'Z."""
         nb, n = self.nb, self.n
-        k, a, i, j = np.nonzero(self.F)  # C order: sorted by block, then variable
-        v = self.F[k, a, i, j]
-        cnt = np.zeros(nb, dtype=np.int64)
-        np.maximum.at(cnt, k, a + 1)
-        self.cnt = [int(t) for t in cnt]
+        k, a, i, j, v = self.k, self.a, self.i, self.j, self.v
         cut = np.searchsorted(k, np.arange(nb + 1))
         self.BF, self.BG = [], []
         for kk in range(nb):
@@ -108,18 +112,29 @@ def _groups(G: sp.csr_matrix, h: np.ndarray, nonneg: int, psd: list[int]) -> lis
         na = max(1, int(np.bincount(ub, minlength=len(ks)).max(initial=1)))
         idx = np.zeros((len(ks), na), dtype=np.int64)
         idx[ub, slot_of_key] = uk % (G.shape[1] + 1)
-        F = np.zeros((len(ks), na, n, n))
         slot = slot_of_key[inv]
-        # column-major vec: position p = i + n j  ->  entry (i, j)
-        np.add.at(F, (b_, slot, p_ % n, p_ // n), v_)
+        # column-major vec: position p = i + n j -> entry (i, j); symmetric part: half of
+        # each value at (i, j) and at (j, i), duplicates summed, exact zeros dropped
+        ii, jj = p_ % n, p_ // n
+        kk = np.concatenate([b_, b_])
+        aa = np.concatenate([slot, slot])
+        i2, j2 = np.concatenate([ii, jj]), np.concatenate([jj, ii])
+        key = ((kk * na + aa) * n + i2) * n + j2
+        ukey, kinv = np.unique(key, return_inverse=True)
+        vv = np.bincount(kinv, weights=np.concatenate([v_, v_]) * 0.5, minlength=len(ukey))
+        keep = vv != 0
+        ukey, vv = ukey[keep], vv[keep]
+        t_, jj_ = np.divmod(ukey, n)
+        t_, ii_ = np.divmod(t_, n)
+        kb_, aa_ = np.divmod(t_, na)
+        cnt = np.zeros(len(ks), dtype=np.int64)
+        np.maximum.at(cnt, kb_, aa_ + 1)
         C = np.zeros((len(ks), n * n))
         hb = np.asarray(h, float)
         for t, kb in enumerate(ks):
             C[t] = hb[blocks[kb][1]:blocks[kb][2]]
         C = C.reshape(len(ks), n, n).swapaxes(1, 2)
-        grp = _Group(n, idx, _sym(F), _sym(C))
-        grp.N = G.shape[1]
-        out.append(grp)
+        out.append(_Group(n, G.shape[1], idx, [int(t) for t in cnt], kb_, aa_, ii_, jj_, vv, _sym(C)))
     return out
 
 
@@ -154,31 +169,27 @@ def _schur(groups, scal, N):
     Per block: Y_b = F_b W^-1 (sparse F), T_b = Y_b' W^-1 = W^-1 F_b W^-1, then
     H_k = BG_k T' (sparse F again): small enough to stay in cache, which on a CPU beats
     one batched dense product over all blocks (measured ~3x on Example 2's 22 x 22 group)."""
-    H = np.zeros((N, N))
+    H = np.zeros(N * N)
     for g, sc in zip(groups, scal, strict=True):
         nb, na, n = g.nb, g.na, g.n
-        if sc is None:
-            U = g.F.reshape(nb, na, n * n)
-            Hk = U @ np.swapaxes(U, 1, 2)
-            flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
-            H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N).reshape(N, N)
-        elif n == 1:
-            p2 = sc.P[:, 0, 0] ** 2
-            f = g.F[:, :, 0, 0] * p2[:, None]
-            Hk = f[:, :, None] * f[:, None, :]
-            flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
-            H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N).reshape(N, N)
-        else:
-            Wi = sc.Winv
-            for k in range(nb):
-                c = g.cnt[k]
-                if c == 0:
-                    continue
+        Hk = np.zeros((nb, na, na))
+        Wi = None if sc is None else sc.Winv
+        for k in range(nb):
+            c = g.cnt[k]
+            if c == 0:
+                continue
+            if Wi is None:
+                Hk[k, :c, :c] = (g.BG[k] @ g.BG[k].T).toarray()
+            elif n == 1:
+                f = g.BG[k].toarray()[:, 0] * Wi[k, 0, 0]
+                Hk[k, :c, :c] = np.outer(f, f)
+            else:
                 Y = (g.BF[k] @ Wi[k]).reshape(c, n, n)
                 T = (np.swapaxes(Y, 1, 2) @ Wi[k]).reshape(c, n * n)
-                cl = g.idx[k, :c]
-                H[np.ix_(cl, cl)] += g.BG[k] @ T.T
-    return H
+                Hk[k, :c, :c] = g.BG[k] @ T.T
+        flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
+        H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N)
+    return H.reshape(N, N)
 
 
 def _kkt(H, Ae, reg):
@@ -262,7 +273,7 @@ def _equilibrate(groups, Ae, N, iters=8, lo=1e-4, hi=1e4):
     d = [np.ones(g.nb) for g in groups]
     Ae = Ae.tocsr().astype(float)
     r = np.ones(Ae.shape[0])
-    nrm = [np.sqrt(np.einsum("kaij,kaij->ka", g.F, g.F)) for g in groups]
+    nrm = [g.norms() for g in groups]
     Aabs = abs(Ae).tocsc()
     for _ in range(iters):
         colmax = np.zeros(N)
@@ -282,7 +293,7 @@ def _equilibrate(groups, Ae, N, iters=8, lo=1e-4, hi=1e4):
             np.clip(dk, lo, hi, out=dk)
         np.clip(r, lo, hi, out=r)
     for g, dk in zip(groups, d, strict=True):
-        g.F *= dk[:, None, None, None] * e[g.idx][:, :, None, None]
+        g.v = g.v * dk[g.k] * e[g.idx[g.k, g.a]]
         g.C *= dk[:, None, None]
     return e, d, r
 
