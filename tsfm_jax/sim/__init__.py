@@ -19,4 +19,10 @@ from .result import (
     STATUS_NAMES as STATUS_NAMES,
     SimResult as SimResult,
 )
-from .sweep import parameter_boxes as parameter_boxes, sample_load_cases as sample_load_cases, sweep as sweep
+from .sweep import (
+    chunk_cases as chunk_cases,
+    parameter_boxes as parameter_boxes,
+    sample_load_cases as sample_load_cases,
+    sweep as sweep,
+    sweep_cases as sweep_cases,
+)

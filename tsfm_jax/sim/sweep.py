@@ -174,3 +174,152 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         "cases": int(sum(len(p["status"]) for p in parts)), "chunks_run": run, "chunks_loaded": loaded,
         "complete": len(parts) == n_chunks,
     }
+
+
+# ---- streaming sweeps: cases drawn per chunk, chunks on disk, shared over processes --------
+def chunk_cases(plant: AbstractPlant, n: int, chunk: int, index: int, seed: int = 0) -> tuple[AbstractPlant, int]:
+    """Chunk `index` of an n-case uniform load-case stream: (a batch of exactly `chunk`
+    cases, padded by repeating the last one, and the number of real cases in it).
+
+    Chunk c draws its cases from jax.random.fold_in(PRNGKey(seed), c), so any chunk can
+    be built alone (by any process, in any order) and the whole stream is never held in
+    memory. (This is a different stream from `sample_load_cases(plant, n, seed)`.)"""
+    from ..plants import as_batch
+
+    boxes = parameter_boxes(plant)
+    if not boxes:
+        raise ValueError(f"plant: {type(plant).__name__} has no parameter boxes (<name>_box attributes)")
+    n, chunk, index = int(n), int(chunk), int(index)
+    n_chunks = -(-n // chunk)
+    if not 0 <= index < n_chunks:
+        raise ValueError(f"index: must be in [0, {n_chunks}) for n={n}, chunk={chunk}, got {index}")
+    lo, hi = index * chunk, min((index + 1) * chunk, n)
+    names = list(boxes)
+    key = jax.random.fold_in(jax.random.PRNGKey(int(seed)), index)
+    u = np.asarray(jax.random.uniform(key, (hi - lo, len(names)), dtype=jnp.float64))
+    u = np.concatenate([u, np.repeat(u[-1:], chunk - (hi - lo), axis=0)])
+    vals = [boxes[k][0] + u[:, i] * (boxes[k][1] - boxes[k][0]) for i, k in enumerate(names)]
+    batched = eqx.tree_at(lambda p: [getattr(p, k) for k in names], plant, [jnp.asarray(v) for v in vals])
+    return as_batch(batched, chunk), hi - lo
+
+
+def _processes(process_index, process_count) -> tuple[int, int]:
+    if process_index is None and process_count is None:
+        return jax.process_index(), jax.process_count()
+    if process_index is None or process_count is None:
+        raise ValueError("process_index, process_count: give both or neither")
+    pi, pc = int(process_index), int(process_count)
+    if pc < 1 or not 0 <= pi < pc:
+        raise ValueError(f"process_index: must be in [0, process_count={pc}), got {pi}")
+    return pi, pc
+
+
+def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int = 0, chunk: int = 4096,
+                directory=None, sigma_tol: float = 1e-2, progress: bool = False, collect: bool = True,
+                max_chunks: int | None = None, process_index: int | None = None,
+                process_count: int | None = None) -> dict:
+    """n uniform load cases of `plant` (one unbatched `law`) in chunks with bounded memory.
+
+    Each chunk's cases are drawn on the fly (`chunk_cases`), run with `batch_rollout` +
+    `metrics` (only per-case metrics, status, left_region and n_steps leave the device) and,
+    with `directory`, written to `directory/chunk_XXXXX.npz` atomically; a rerun with the
+    same inputs skips finished chunks (resume). Across processes: with `jax.distributed`
+    initialized (or explicit process_index / process_count), process p runs the chunks
+    c = p (mod count), waits for the others (`multihost_utils.sync_global_devices`) and then
+    every process can read the whole result from `directory` (required when count > 1).
+
+    Returns {"cases", "chunks", "chunks_run", "chunks_loaded", "complete", "seconds_run",
+    "cases_run", "status_counts", and with collect=True "metrics" {name: "n"}, "status",
+    "left_region", "n_steps"}. collect=False keeps only the counts, so memory does not grow
+    with n. max_chunks: stop after running this many new chunks (to test resuming).
+    """
+    import time
+
+    n = int(n)
+    if n < 1:
+        raise ValueError(f"n: must be >= 1, got {n}")
+    if int(chunk) < 1:
+        raise ValueError(f"chunk: must be >= 1, got {chunk}")
+    if batch_size(plant, law, None) is not None:
+        raise ValueError("plant, law: sweep_cases draws the cases itself; pass an unbatched plant and law")
+    pi, pc = _processes(process_index, process_count)
+    if pc > 1 and directory is None:
+        raise ValueError("directory: required when the sweep is shared by several processes")
+    chunk = min(int(chunk), n)
+    n_chunks = -(-n // chunk)
+    d = None
+    if directory is not None:
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        fp = fingerprint(plant, law, cfg, np.array([n, chunk, seed, sigma_tol]))
+        man = d / "manifest.json"
+        if man.exists():
+            old = json.loads(man.read_text())
+            if old.get("fingerprint") != fp:
+                raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
+                                 f"{old.get('fingerprint')} != {fp}); use another directory")
+        elif pi == 0 or pc == 1:
+            from .._io import atomic_open
+
+            with atomic_open(man) as f:
+                f.write(json.dumps({"fingerprint": fp, "cases": n, "chunk": chunk, "chunks": n_chunks,
+                                    "seed": int(seed), "kind": "sweep_cases"}))
+    run = loaded = cases_run = 0
+    t_run = 0.0
+    parts, counts = [], {}
+    bar = tqdm(total=n, desc=f"sweep p{pi}", unit="case", disable=not progress)
+
+    def record(data):
+        for s, k in zip(*np.unique(data["status"], return_counts=True), strict=True):
+            counts[int(s)] = counts.get(int(s), 0) + int(k)
+        if collect:
+            parts.append(data)
+
+    for c in range(pi, n_chunks, pc):
+        path = None if d is None else d / f"chunk_{c:05d}.npz"
+        if path is not None and path.exists():
+            loaded += 1
+            if pc == 1:
+                with np.load(path) as f:
+                    record({k: f[k] for k in f.files})
+            bar.update(min(chunk, n - c * chunk))
+            continue
+        if max_chunks is not None and run >= max_chunks:
+            break
+        t0 = time.perf_counter()
+        p_c, n_real = chunk_cases(plant, n, chunk, c, seed)
+        m, st, lr, ns = _chunk_fn(p_c, law, cfg, None, sigma_tol)
+        data = {f"m_{k}": np.asarray(v)[:n_real] for k, v in m.items()}
+        data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
+                    n_steps=np.asarray(ns)[:n_real])
+        t_run += time.perf_counter() - t0
+        if path is not None:
+            save_npz_atomic(path, data)
+        if pc == 1:
+            record(data)
+        run += 1
+        cases_run += n_real
+        bar.update(n_real)
+    bar.close()
+    if pc > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(f"tsfm_jax sweep_cases {d}")
+        # read every chunk that exists, in order (the other processes wrote theirs)
+        parts, counts = [], {}
+        for c in range(n_chunks):
+            path = d / f"chunk_{c:05d}.npz"
+            if path.exists():
+                with np.load(path) as f:
+                    record({k: f[k] for k in f.files})
+    have = sum(1 for c in range(n_chunks) if d is not None and (d / f"chunk_{c:05d}.npz").exists()) \
+        if d is not None else run
+    out = {"cases": n, "chunks": n_chunks, "chunks_run": run, "chunks_loaded": loaded,
+           "complete": have == n_chunks, "seconds_run": t_run, "cases_run": cases_run,
+           "status_counts": dict(sorted(counts.items()))}
+    if collect and parts:
+        keys = parts[0].keys()
+        cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+        out.update(metrics={k[2:]: v for k, v in cat.items() if k.startswith("m_")}, status=cat["status"],
+                   left_region=cat["left_region"], n_steps=cat["n_steps"])
+    return out
