@@ -320,6 +320,7 @@ def solve_lmi(c, Ae, be, G, h, nonneg, psd, *, tol=1e-7, max_iter=100, verbose=F
         e, d, r = np.ones(N), [np.ones(g.nb) for g in groups], np.ones(Ae.shape[0])
     for g in groups:
         g._sparse()
+    Ae0, be0 = Ae, be
     Ae = (sp.diags(r) @ Ae @ sp.diags(e)).tocsr()
     be = r * be
     c = e * c
@@ -327,6 +328,15 @@ def solve_lmi(c, Ae, be, G, h, nonneg, psd, *, tol=1e-7, max_iter=100, verbose=F
     c = sig * c
     out = _core(groups, c, Ae, be, N, tol=tol, max_iter=max_iter, verbose=verbose, reg=reg)
     out["x"] = e * out["x"]
+    if Ae0.shape[0] and out["status"] in ("optimal", "optimal_inaccurate"):
+        # the equalities (e.g. the eigenstructure constraints, eq. (49)) hold to the
+        # solver's tolerance; project x onto them exactly (least-norm correction): it moves
+        # the PSD blocks by O(residual), far inside their strictness margin
+        Ad = Ae0.toarray()
+        res = Ad @ out["x"] - be0
+        out["x"] = out["x"] - Ad.T @ np.linalg.lstsq(Ad @ Ad.T, res, rcond=None)[0]
+        out["eq_residual"] = {"before": float(np.abs(res).max(initial=0.0)),
+                              "after": float(np.abs(Ad @ out["x"] - be0).max(initial=0.0))}
     out["y"] = r * out["y"] / sig
     Z = [Zg * dk[:, None, None] / sig for Zg, dk in zip(out.pop("Z"), d, strict=True)]
     out["value"] = out["value"] / sig
