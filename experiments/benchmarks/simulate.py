@@ -8,7 +8,8 @@ max_abs_dev_vs_ref (JAX vs a tight SciPy DOP853 reference, rtol 1e-10 / atol 1e-
 solution's own error) and scipy_dev_vs_ref (the same-tolerance SciPy run's own error), all over
 the states at the saved times; grad_over_forward: time of jax.grad of the mean cost over 256 cases divided
 by the forward time. Writes results/benchmarks/simulate.json. Usage:
-    python experiments/benchmarks/simulate.py [--sizes 1 256 4096] [--scipy-cases 8]
+    python experiments/benchmarks/simulate.py [--quick] [--sizes 1 256 4096] [--scipy-cases 8]
+(quick: sizes 1 256 1024, 4 SciPy cases, gradient over 64 cases).
 """
 
 from __future__ import annotations
@@ -35,10 +36,11 @@ REF_RTOL, REF_ATOL = 1e-10, 1e-13  # the accuracy reference (not timed)
 
 def get_design(plant):
     """The design layer's structured H2 design with the half-car's default specification
-    (minimize gamma_ride + gamma_constraint, `HalfCar.design_spec()`), verified."""
+    (minimize gamma_ride + gamma_constraint, `HalfCar.design_spec()`), verified (solver
+    ipm: the fast route for this size, see design.py)."""
     from tsfm_jax.design import design
 
-    d = design(plant, LAM, **plant.design_spec())
+    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
     return {"K": d.K, "S": d.S, "lam": d.lam}, f"tsfm_jax.design.design ({d.spec['text']})"
@@ -71,11 +73,15 @@ def numpy_rhs(plant1, law):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 256, 4096])
-    ap.add_argument("--scipy-cases", type=int, default=8)
-    ap.add_argument("--grad-cases", type=int, default=256)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="+", default=None)
+    ap.add_argument("--scipy-cases", type=int, default=None)
+    ap.add_argument("--grad-cases", type=int, default=None)
     ap.add_argument("--out", default="results/benchmarks/simulate.json")
     a = ap.parse_args(argv)
+    a.sizes = a.sizes or ([1, 256, 1024] if a.quick else [1, 256, 4096])
+    a.scipy_cases = a.scipy_cases or (4 if a.quick else 8)
+    a.grad_cases = a.grad_cases or (64 if a.quick else 256)
     plant = HalfCar()
     d, source = get_design(plant)
     law = make_law("smc", d, switch="boundary", eps=EPS)

@@ -105,11 +105,13 @@ def main(argv=None) -> int:
         out["throughput_gpu"] = "no GPU available to JAX on this machine"
     print(f"scale: {n_scale} cases streamed to disk", flush=True)
     rss0 = rss_gib()
-    sc = timed_sweep(plant, law, cfg, n_scale, a.chunk, base / "scale")
+    cpu = jax.devices("cpu")[0]  # the same device context as above: the compiled chunk is re-used
+    sc = timed_sweep(plant, law, cfg, n_scale, a.chunk, base / "scale", device=cpu)
     sc["peak_rss_gib"] = rss_gib()
     sc["peak_rss_gib_before"] = rss0
     t0 = time.perf_counter()
-    again = sweep_cases(plant, law, cfg, n_scale, chunk=a.chunk, directory=base / "scale", collect=False)
+    with jax.default_device(cpu):
+        again = sweep_cases(plant, law, cfg, n_scale, chunk=a.chunk, directory=base / "scale", collect=False)
     sc["resume"] = {"seconds": time.perf_counter() - t0, "chunks_run": again["chunks_run"],
                     "chunks_loaded": again["chunks_loaded"], "complete": again["complete"]}
     out["scale"] = sc
