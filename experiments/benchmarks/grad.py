@@ -16,6 +16,8 @@ Settings:
   the adaptive solve), checkpoints = steps; its cost differs from the adaptive one by the
   integrator's error, reported as cost_rel_dev.
 - "n_save=31" (training option): the cost from 31 saved points instead of 301.
+- "fixed_tsit5+n_save=31": both training options.
+grad_over_default_forward: each setting's gradient time over the default forward time.
 
 Run: python experiments/benchmarks/grad.py [--quick] [--cases 256] (quick: 64 cases).
 """
@@ -102,14 +104,20 @@ def main(argv=None) -> int:
                                  adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps + 8)),
         "n_save=31": make_config(T1, n_save=31, rtol=RTOL, atol=ATOL,
                                  adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=ck)),
+        "fixed_tsit5+n_save=31": make_config(T1, n_save=31, dt0=T1 / steps, solver=diffrax.Tsit5(),
+                                             controller=diffrax.ConstantStepSize(), max_steps=steps + 8,
+                                             adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps + 8)),
     }
     for name, cfg in settings.items():
         r = measure(law, pg, cfg, reps=2 if a.quick else 3)
         out["settings"][name] = r
         print(name, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     c_ref = out["settings"]["default"]["cost"]
+    f_ref = out["settings"]["default"]["forward_s"]
     for r in out["settings"].values():
         r["cost_rel_dev"] = abs(r["cost"] - c_ref) / abs(c_ref)
+        # a training gradient against the evaluation (default, adaptive) forward pass
+        r["grad_over_default_forward"] = r["grad_s"] / f_ref
     write_json_atomic(a.out, out)
     print("->", a.out)
     return 0
