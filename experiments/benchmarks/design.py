@@ -52,7 +52,7 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
     return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
             "gamma": dict(d.gamma), "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
                                                    for c, v in d.checks["h2"].items()},
-            "breakdown": dict(d.seconds), "iterations": d.spec["iterations"]}
+            "breakdown": dict(d.seconds), "iterations": d.spec.extra.get("iterations")}
 
 
 def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
