@@ -16,19 +16,18 @@ import numpy as np
 from .._io import write_json
 from ..control import make_law
 from ..design import Certificate, Design, Gains, as_system, compute_scaling
-from ..plants import AbstractPlant, HalfCar, MassSpring
+from ..plants import AbstractPlant
 from ..sim import make_config, rollout
-from .cases import Cases, sample_cases
+from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
 from .config import Adam, Guards, Law, Objective, Sampling, Simulation, resolve
-from .costs import HalfCarCost, TrackingCost
+from .costs import resolve_cost
 from .loop import adam_loop
 from .objective import make_objective
 from .params import FreeEntries, Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
 
 LAWS = ("smc", "tracking")
-#: offset between the training and the default held-out seed
-HELDOUT_SEED_OFFSET = 1_000_003
+__all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,7 +74,14 @@ def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: 
     if law not in LAWS:
         raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
     lam = jnp.asarray(lam)
-    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, eps=eps, margin=margin, form=form)
+    gen = None
+    if law == "tracking":
+        gen = plant.tracking_generator()
+        if gen is None:
+            raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
+                             f"returns None")
+    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, eps=eps, margin=margin, form=form,
+                                 generator=gen)
 
 
 def summarize(mt: dict, costs, names) -> dict:
@@ -102,10 +108,13 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     (horizon, saved points, tolerances), `law` (kind "smc" / "tracking", form "rule" =
     eq. (24) by default or "blended", eps, margin). The earlier flat keywords (steps=,
     cases=, lr=, t1=, eps=, law="smc", ...) are still accepted and fill the same records.
+    Unset, the law kind, the horizon and the cost are the plant's (`default_law()`,
+    `default_horizon()`, `default_cost(law)`); the cost may also be a callable
+    (SimResult of one case, plant) -> scalar (costs.resolve_cost). Training and held-out
+    cases come from the plant's sampler (`plant.sample`) with different seeds.
 
-    Training: the objective's aggregate of the per-case cost (costs.py; default HalfCarCost
-    for the half-car with the SMC law, TrackingCost for the mass-spring with the tracking
-    law), normalized by the LMI design's training means; plus h2_weight times the worst pair
+    Training: the objective's aggregate of the per-case cost, normalized by the LMI design's
+    training means; plus h2_weight times the worst pair
     squared H2 of the design's objective channels; plus the guards' penalties
     (objective.py). Result: the best accepted point, with new S_j and (if `certify`) the
     certificate of the analysis LMI with K fixed, Lemma 3 and the design's bounds as
@@ -132,15 +141,9 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
-    heldout_seed = seed + HELDOUT_SEED_OFFSET if heldout_seed is None else int(heldout_seed)
-    if heldout_seed == seed:
-        raise ValueError("heldout_seed: must differ from seed (held-out cases are not used in training)")
-    if law is None:
-        law = "tracking" if isinstance(plant, MassSpring) else "smc"
-    if t1 is None:
-        t1 = 2.0 if isinstance(plant, HalfCar) else 10.0
-    if cost is None:
-        cost = HalfCarCost() if law == "smc" else TrackingCost()
+    law = plant.default_law() if law is None else law
+    t1 = plant.default_horizon() if t1 is None else t1
+    cost = resolve_cost(cost, plant, law)
     model = plant.ts_model()
     A, B1 = model.A, model.B1
     if design.K.shape != (model.r, model.m, model.n):
@@ -149,8 +152,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     param = Parametrization.from_design(design, *_scaling(design, model))
     law_fn = make_law_fn(plant, design.lam, law, eps, margin, form)
     cfg = make_config(t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
-    train = sample_cases(plant, cases, seed)
-    held = sample_cases(plant, heldout_cases, heldout_seed)
+    train, held, heldout_seed = train_and_heldout(plant, cases, seed, heldout_cases, heldout_seed)
 
     def case_metrics(K, S, case: Cases):
         res = rollout(case.plant, law_fn(K, S), cfg, case.x0)
