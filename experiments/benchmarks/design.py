@@ -30,8 +30,8 @@ import time
 
 import numpy as np
 
+from tsfm_jax._io import write_json as write_json_atomic
 from tsfm_jax.design import DesignError, DesignProblem, design
-from tsfm_jax.design._result import write_json_atomic
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS

@@ -28,9 +28,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import tsfm_jax  # noqa: F401
+from tsfm_jax._io import write_json as write_json_atomic
 from tsfm_jax.control import make_law
 from tsfm_jax.design import design
-from tsfm_jax.design._result import write_json_atomic
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, closed_loop, make_config, sample_load_cases
 

@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..design._errors import DesignError
+    from ..design import DesignError
     from ._common import UserError
 
     args = build_parser().parse_args(argv)

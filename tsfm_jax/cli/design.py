@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..design.solver import SOLVERS
 from ._common import HelpFormatter, UserError, add_plant_args, load_model
 
 
@@ -53,7 +54,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
-    p.add_argument("--solver", choices=("clarabel", "scs"), default="clarabel", help="SDP solver")
+    p.add_argument("--solver", choices=tuple(SOLVERS), default="clarabel",
+                   help="SDP solver (clarabel: the default, certifies on every model tested; ipm: the structure-exploiting interior-point route, about 4x faster on Example 2; scs: first-order, slow)")
     p.add_argument("--unstructured", action="store_true",
                    help="plain PDC H2 baseline (no eigenstructure assignment)")
     p.add_argument("--out", default="design.json", help="output Design JSON")

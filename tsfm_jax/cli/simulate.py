@@ -119,7 +119,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _jsonable_metrics(m, cases: int) -> list[dict]:
-    from ..sim.result import _json_list
+    from .._io import jsonable as _json_list
 
     return [{k: _json_list(np.asarray(v)[i]) for k, v in m.items()} for i in range(cases)]
 
@@ -134,10 +134,8 @@ def run(args) -> int:
     except ValueError as e:
         raise UserError(f"--law {kind} / --design: {e}") from None
     batch, x0 = cases_of(plant, args.cases, args.seed)
-    from .._io import save_npz_atomic
-    from ..design._result import write_json_atomic
+    from .._io import jsonable as _json_list, save_npz_atomic, write_json as write_json_atomic
     from ..sim import metrics, simulate
-    from ..sim.result import _json_list
 
     t1 = horizon(args, plant)
     if not args.quiet:

@@ -64,10 +64,9 @@ def run(args) -> int:
 
     if args.cases == 1:
         batch = as_batch(plant, 1)
-    from .._io import save_npz_atomic
-    from ..design._result import write_json_atomic
+    from .._io import jsonable as _json_list, save_npz_atomic, write_json as write_json_atomic
     from ..sim import make_config, sweep
-    from ..sim.result import STATUS_NAMES, _json_list
+    from ..sim.result import STATUS_NAMES
 
     t1 = horizon(args, plant)
     cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)

@@ -18,9 +18,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm.auto import tqdm
 
-from .._io import save_npz_atomic
+from .._io import save_npz_atomic, write_json
+from .._progress import bar as progress_bar
 from ..plants import AbstractPlant
 from .closed_loop import batch_rollout, batch_size, law_axes, pad_cases, plant_axes
 from .config import SimConfig
@@ -104,9 +104,9 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
                 raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
                                  f"{old.get('fingerprint')} != {fp}); use another directory")
         else:
-            man.write_text(json.dumps({"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}))
+            write_json(man, {"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}, indent=None)
     parts, run, loaded = [], 0, 0
-    bar = tqdm(total=B, desc="sweep", unit="case", disable=not progress)
+    bar = progress_bar(total=B, desc="sweep", unit="case", quiet=True if not progress else None)
     for c in range(n_chunks):
         lo, hi = c * chunk, min((c + 1) * chunk, B)
         path = None if d is None else d / f"chunk_{c:05d}.npz"
@@ -239,7 +239,7 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
     run = loaded = cases_run = 0
     t_run = 0.0
     parts, counts = [], {}
-    bar = tqdm(total=n, desc=f"sweep p{pi}", unit="case", disable=not progress)
+    bar = progress_bar(total=n, desc=f"sweep p{pi}", unit="case", quiet=True if not progress else None)
 
     def record(data):
         for s, k in zip(*np.unique(data["status"], return_counts=True), strict=True):
