@@ -199,3 +199,28 @@ def test_sharded_over_two_host_devices():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "OK" in out.stdout
+
+
+def test_streamed_sweep_never_mixes_in_chunks_without_a_manifest(tmp_path, hc_law):
+    """The same guard for `sweep_cases` (one process): another seed's chunks left without a
+    manifest, or a broken manifest, are refused (ValueError naming the directory) or
+    recomputed, never loaded as this sweep's."""
+    from tsfm_jax.sim import chunk_cases, sweep_cases
+
+    cfg = make_config(*CFG_ARGS[:1], n_save=CFG_ARGS[1])
+    for case in ("foreign chunks", "broken manifest"):
+        d = tmp_path / case.replace(" ", "_")
+        sweep_cases(HalfCar(), hc_law, cfg, 4, chunk=2, seed=1 if case == "foreign chunks" else 0, directory=d,
+                    max_chunks=1)
+        if case == "broken manifest":
+            (d / "manifest.json").write_text('{"fingerp')
+        else:
+            (d / "manifest.json").unlink()
+        try:
+            done = sweep_cases(HalfCar(), hc_law, cfg, 4, chunk=2, seed=0, directory=d)
+        except ValueError as e:
+            assert "directory" in str(e) and str(d) in str(e), (case, e)
+            continue
+        want = np.concatenate([np.asarray(_direct(chunk_cases(HalfCar(), 4, 2, c, 0)[0], hc_law)["rms_heave"])[:2]
+                               for c in range(2)])
+        np.testing.assert_allclose(done["metrics"]["rms_heave"], want, rtol=1e-6)

@@ -18,6 +18,7 @@ from collections.abc import Iterable
 
 import cvxpy as cp
 
+from . import _ipm
 from ._errors import DesignError
 
 #: solver name (as the package spells it) -> cvxpy solver constant
@@ -38,6 +39,10 @@ def register_solver(name: str, cvxpy_solver: str, options: dict | None = None) -
     constant `cvxpy_solver`, default options `options`)."""
     SOLVERS[str(name).lower()] = cvxpy_solver
     SOLVER_OPTIONS[str(name).lower()] = dict(options or {})
+
+
+#: "ipm": the Schur-complement interior-point method for many small LMI blocks (_ipm.py)
+register_solver("ipm", _ipm.IPM())
 
 
 def solver_name(solver: str, arg: str = "solver") -> str:
