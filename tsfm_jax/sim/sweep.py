@@ -66,6 +66,32 @@ def _chunk_fn(plant, law, cfg, x0, sigma_tol):
     return m, res.status, res.left_region, res.n_steps
 
 
+
+def _open_chunk_dir(d: Path, fp: str, meta: dict) -> None:
+    """Check or create the manifest of chunk folder `d` for the sweep with fingerprint `fp`.
+
+    A manifest with another fingerprint, an unreadable one, or chunk files without a manifest
+    (they cannot be matched to these inputs) are refused with a ValueError naming the folder,
+    so two sweeps' results are never mixed. Otherwise the manifest {"fingerprint": fp, **meta}
+    is written atomically: every process of a shared sweep writes the same content before its
+    first chunk, so concurrent writers agree.
+    """
+    man = d / "manifest.json"
+    if man.exists():
+        try:
+            old = json.loads(man.read_text())
+        except json.JSONDecodeError:
+            raise ValueError(f"directory: {str(d)!r} has an unreadable manifest.json; use another "
+                             f"directory") from None
+        if old.get("fingerprint") != fp:
+            raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
+                             f"{old.get('fingerprint')} != {fp}); use another directory")
+    elif any(d.glob("chunk_*.npz")):
+        raise ValueError(f"directory: {str(d)!r} holds chunk files but no manifest.json, so they "
+                         f"cannot be matched to this sweep; use another directory")
+    else:
+        write_json(man, {"fingerprint": fp, **meta}, indent=None)
+
 def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 256, directory=None,
           progress: bool = True, sigma_tol: float = 1e-2, shard: bool = False, max_chunks: int | None = None
           ) -> dict:
@@ -97,23 +123,7 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         fp = fingerprint(plant, law, cfg, x0, np.array([chunk, B, sigma_tol]))
-        man = d / "manifest.json"
-        if man.exists():
-            try:
-                old = json.loads(man.read_text())
-            except json.JSONDecodeError:
-                raise ValueError(f"directory: {str(d)!r} has an unreadable manifest.json; use another "
-                                 f"directory") from None
-            if old.get("fingerprint") != fp:
-                raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
-                                 f"{old.get('fingerprint')} != {fp}); use another directory")
-        elif any(d.glob("chunk_*.npz")):
-            # chunks without a manifest cannot be matched to these inputs; loading them could
-            # mix another sweep's results into this one
-            raise ValueError(f"directory: {str(d)!r} holds chunk files but no manifest.json, so they "
-                             f"cannot be matched to this sweep; use another directory")
-        else:
-            write_json(man, {"fingerprint": fp, "cases": B, "chunk": chunk, "chunks": n_chunks}, indent=None)
+        _open_chunk_dir(d, fp, {"cases": B, "chunk": chunk, "chunks": n_chunks})
     parts, run, loaded = [], 0, 0
     bar = progress_bar(total=B, desc="sweep", unit="case", quiet=True if not progress else None)
     for c in range(n_chunks):
@@ -233,27 +243,8 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         fp = fingerprint(plant, law, cfg, np.array([n, chunk, seed, sigma_tol]))
-        man = d / "manifest.json"
-        if man.exists():
-            try:
-                old = json.loads(man.read_text())
-            except json.JSONDecodeError:
-                raise ValueError(f"directory: {str(d)!r} has an unreadable manifest.json; use another "
-                                 f"directory") from None
-            if old.get("fingerprint") != fp:
-                raise ValueError(f"directory: {str(d)!r} holds a different sweep (fingerprint "
-                                 f"{old.get('fingerprint')} != {fp}); use another directory")
-        elif any(d.glob("chunk_*.npz")):
-            # chunks without a manifest cannot be matched to these inputs (every process writes
-            # the manifest before its first chunk, so a sweep's own chunks always have one)
-            raise ValueError(f"directory: {str(d)!r} holds chunk files but no manifest.json, so they "
-                             f"cannot be matched to this sweep; use another directory")
-        else:  # any process: the same content, written atomically, so concurrent writers agree
-            from .._io import atomic_open
-
-            with atomic_open(man) as f:
-                f.write(json.dumps({"fingerprint": fp, "cases": n, "chunk": chunk, "chunks": n_chunks,
-                                    "seed": int(seed), "kind": "sweep_cases"}))
+        _open_chunk_dir(d, fp, {"cases": n, "chunk": chunk, "chunks": n_chunks, "seed": int(seed),
+                               "kind": "sweep_cases"})
     run = loaded = cases_run = 0
     t_run = 0.0
     parts, counts = [], {}
