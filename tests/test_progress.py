@@ -61,3 +61,28 @@ def test_stages_report_elapsed_and_durations():
     with st("a"):
         pass
     assert quiet == [] and "a" in st.seconds
+
+
+def test_design_reports_its_stages_only_when_asked(tty, capsys):
+    import numpy as np
+
+    from tsfm_jax.design import design
+
+    # one rule, a double integrator: cheap to solve, certified
+    model = {"A": np.array([[[0.0, 1.0], [0.0, 0.0]]]), "B1": np.array([[[0.0], [1.0]]]),
+             "B2": np.array([[[0.0], [1.0]]]), "C": np.array([[[1.0, 0.0], [0.0, 0.0]]]),
+             "D": np.array([[[0.0], [1.0]]])}
+    tty(False)
+    d = design(model, -2.0)  # the library default: silent
+    assert d.verified and capsys.readouterr().out == ""
+    design(model, -2.0, progress=None)  # terminal only: not a terminal here
+    assert capsys.readouterr().out == ""
+    tty(True)
+    design(model, -2.0, progress=None, with_sliding_lmi=False)
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln.startswith("[")]
+    assert any("design: build the LMIs" in ln for ln in lines)
+    assert any("design: solve at lambda = -2 (clarabel" in ln for ln in lines)
+    assert any("certificate done" in ln and ln.endswith("verified") for ln in lines)
+    design(model, -2.0, progress=False)
+    assert capsys.readouterr().out == ""

@@ -59,6 +59,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--unstructured", action="store_true",
                    help="plain PDC H2 baseline (no eigenstructure assignment)")
     p.add_argument("--out", default="design.json", help="output Design JSON")
+    p.add_argument("--quiet", action="store_true", help="no stage messages (they are shown on a terminal only)")
+    p.add_argument("--verbose", action="store_true", help="stage messages always, and the solver's iteration log")
     p.set_defaults(func=run)
     return p
 
@@ -78,7 +80,8 @@ def run(args) -> int:
     if channels is None and not bounds and plant is not None:
         spec = plant.design_spec()
         channels, bounds = list(spec["channels"]), dict(spec["bounds"])
-    d = design(model, lam, channels, bounds, solver=args.solver, structured=not args.unstructured)
+    d = design(model, lam, channels, bounds, solver=args.solver, structured=not args.unstructured,
+               progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
     print(summary(d, args.out))
     return 0

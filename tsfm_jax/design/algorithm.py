@@ -62,7 +62,7 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
 def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", form: str = "dilated",
            structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
            n_random: int = 32, with_sliding_lmi: bool = True, eps: float | None = None,
-           **solver_opts) -> Design:
+           progress: bool | None = False, **solver_opts) -> Design:
     """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
@@ -75,6 +75,11 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     problem: a DesignProblem built with the same model and specification, re-solved at
     this lam (DPP: no recompilation); `bounds` values may differ from its build values.
     eps: strictness margin of the LMIs (default h2.EPS).
+    progress: one line per stage (build, solve, surfaces and certificate) with elapsed
+    times. False (the default, for library use): never; None: on a terminal outside CI
+    only (what `tsfm-jax design` passes); True: on a terminal or not (silent only where the
+    CI or TSFM_QUIET environment variable is set), with the solver's own iteration
+    log (cvxpy's verbose=True, unless solver_opts set verbose).
 
     Raises ValueError on bad input (before any solver runs) and DesignError when the
     solver returns no point (message "infeasible: <specification> ..." etc.). A point
@@ -84,6 +89,11 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     records the latter). `Design.reasons` names every failed check.
     """
     t0 = time.perf_counter()
+    from .._progress import Stages, enabled
+
+    st = Stages(quiet=not enabled(None if progress is None else not progress), prefix="design: ")
+    if progress is True:
+        solver_opts.setdefault("verbose", True)
     sys = as_system(model)
     solver = solver_name(solver)
     lam = check_lam(lam, sys)
@@ -91,13 +101,15 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     channels, bounds = check_channels(sys, channels, bounds)
     if problem is None:
         tb = time.perf_counter()
-        problem = DesignProblem(sys, channels, bounds, form=form, structured=structured,
-                                relaxed=relaxed, scaling=scaling, eps=EPS if eps is None else eps)
+        with st("build the LMIs"):
+            problem = DesignProblem(sys, channels, bounds, form=form, structured=structured,
+                                    relaxed=relaxed, scaling=scaling, eps=EPS if eps is None else eps)
         build = time.perf_counter() - tb
     else:
         _check_problem(problem, sys, channels, bounds, form, structured)
         build = 0.0
-    out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **solver_opts)
+    with st(f"solve at lambda = {lam:g} ({solver}, {problem.n_psd} PSD blocks)"):
+        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **solver_opts)
     sc = problem.scaling
     G, Y = sc.unscale_gy(out["G"], out["Y"])
     X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
@@ -111,6 +123,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     else:
         M = N = H = L = F = None
     tc = time.perf_counter()
+    st.say("sliding surfaces and a-posteriori certificate")
     S, res = surfaces_from_gains(sys.A, sys.B1, K, lam)
     S_lmi, res_lmi, st_lmi = None, None, ()
     if with_sliding_lmi:
@@ -129,6 +142,8 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
                           structured=structured, relaxed=problem.relaxed, bounds=bound_values,
                           n_random=n_random, surfaces=surfaces)
     tcert = time.perf_counter() - tc
+    st.say(f"certificate done in {tcert:.1f} s: "
+           + ("verified" if cert.verified else "NOT verified: " + "; ".join(cert.reasons)))
     comp = out["seconds"]["compile"]
     seconds = {"build": build, "compile": comp, "solve": out["seconds"]["solve"],
                "solve_wall": out["seconds"]["wall"], "certify": tcert,
@@ -164,7 +179,7 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
 
     for v in bar(lams, desc="lambda sweep", unit="lambda", quiet=None if progress is None else not progress):
         try:
-            out.append(design(sys, v, channels, bounds, problem=problem, **kwargs))
+            out.append(design(sys, v, channels, bounds, problem=problem, progress=False, **kwargs))
         except (DesignError, ValueError) as e:
             out.append(FailedDesign(lam=v, error=str(e), status=getattr(e, "status", "value_error")))
     return out
