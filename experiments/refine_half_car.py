@@ -7,7 +7,7 @@ T-S box), re-certifies the refined gains (analysis LMI, K fixed) and compares be
 after on --heldout-cases cases drawn with another seed.
 
 Writes results/refine_half_car/{table.json, table.md, learning_curve.png}.
-Run: /work/venv/bin/python experiments/refine_half_car.py [--steps 60 --cases 8 ...]
+Run: python experiments/refine_half_car.py [--steps 60 --cases 8 ...]
 """
 
 from __future__ import annotations
