@@ -25,10 +25,6 @@ from .solver import SolverOutcome
 
 FORMAT = 2
 
-#: format-1 name of `_io.write_json`, kept for callers outside the design layer
-write_json_atomic = write_json
-
-
 @dataclasses.dataclass(frozen=True)
 class Design:
     """Result of Algorithm 1 steps 1-8 (`tsfm_jax.design.design`), of a refinement or of an

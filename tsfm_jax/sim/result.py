@@ -13,13 +13,6 @@ OK, MAX_STEPS, DIVERGED, FAILED = 0, 1, 2, 3
 STATUS_NAMES = ("ok", "max_steps", "diverged", "solver_failed")
 
 
-
-def _json_list(a):
-    """Nested lists with non-finite floats as "inf" / "-inf" / "nan" (the one encoding of
-    every tsfm_jax JSON file, `_io.jsonable`)."""
-    return jsonable(np.asarray(a))
-
-
 class SimResult(eqx.Module):
     """Saved on the time grid t "T" (a batch adds a leading case axis to every field):
     x "T n", u "T m", sigma "T m" (blended surface value; zeros for PDC), z "T q"
@@ -52,7 +45,7 @@ class SimResult(eqx.Module):
 
     def to_dict(self) -> dict:
         """JSON-able dict; non-finite floats as "inf" / "-inf" / "nan", status as names."""
-        d = {name: _json_list(getattr(self, name)) for name in
+        d = {name: jsonable(getattr(self, name)) for name in
              ("t", "x", "u", "sigma", "z", "x_d", "h", "in_region", "left_region", "n_steps")}
         d["status"] = self.status_names()
         return d
