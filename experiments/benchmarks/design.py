@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from tsfm_jax._io import write_json as write_json_atomic
+from tsfm_jax._io import write_json
 from tsfm_jax.design import DesignError, DesignProblem, design
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, MassSpring
@@ -207,7 +207,7 @@ def main(argv=None) -> int:
                   f"(paper {paper}) {r['seconds']:.2f} s", flush=True)
     out["example1"] = {"lam": -10.0, "designs": ex1}
     out["total_seconds"] = time.perf_counter() - t_all
-    write_json_atomic(args.out, out)
+    write_json(args.out, out)
     print(f"written {args.out} ({out['total_seconds']:.0f} s)")
     return 0
 

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tsfm_jax  # noqa: F401  (float64)
-from tsfm_jax._io import write_json as write_json_atomic
+from tsfm_jax._io import write_json
 from tsfm_jax.control import make_law
 from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
         r["cost_rel_dev"] = abs(r["cost"] - c_ref) / abs(c_ref)
         # a training gradient against the evaluation (default, adaptive) forward pass
         r["grad_over_default_forward"] = r["grad_s"] / f_ref
-    write_json_atomic(a.out, out)
+    write_json(a.out, out)
     print("->", a.out)
     return 0
 

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tsfm_jax  # noqa: F401
-from tsfm_jax._io import write_json as write_json_atomic
+from tsfm_jax._io import write_json
 from tsfm_jax.control import make_law
 from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     out["variants_s"] = {k: float(np.median(v)) for k, v in times.items()}
     out["variants_ratio_to_default"] = {k: v / out["variants_s"]["default"] for k, v in out["variants_s"].items()}
     print(out)
-    write_json_atomic(a.out, out)
+    write_json(a.out, out)
     print("->", a.out)
     return 0
 

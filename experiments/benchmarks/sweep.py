@@ -28,7 +28,7 @@ from pathlib import Path
 import jax
 
 import tsfm_jax  # noqa: F401  (float64)
-from tsfm_jax._io import write_json as write_json_atomic
+from tsfm_jax._io import write_json
 from tsfm_jax.control import make_law
 from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     out["peak_rss_gib"] = rss_gib()
     print(sc, flush=True)
     shutil.rmtree(base, ignore_errors=True)
-    write_json_atomic(a.out, out)
+    write_json(a.out, out)
     print("->", a.out)
     return 0
 

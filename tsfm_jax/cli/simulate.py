@@ -119,9 +119,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _jsonable_metrics(m, cases: int) -> list[dict]:
-    from .._io import jsonable as _json_list
+    from .._io import jsonable
 
-    return [{k: _json_list(np.asarray(v)[i]) for k, v in m.items()} for i in range(cases)]
+    return [{k: jsonable(np.asarray(v)[i]) for k, v in m.items()} for i in range(cases)]
 
 
 def run(args) -> int:
@@ -134,7 +134,7 @@ def run(args) -> int:
     except ValueError as e:
         raise UserError(f"--law {kind} / --design: {e}") from None
     batch, x0 = cases_of(plant, args.cases, args.seed)
-    from .._io import jsonable as _json_list, save_npz_atomic, write_json as write_json_atomic
+    from .._io import jsonable, save_npz_atomic, write_json
     from ..sim import metrics, simulate
 
     t1 = horizon(args, plant)
@@ -160,10 +160,10 @@ def run(args) -> int:
         "trajectories": traj.name,
         "summary": summary_of(m),
         "metrics": _jsonable_metrics(m, args.cases), "status": res.status_names(),
-        "left_region": _json_list(res.left_region),
-        "parameters": {k: _json_list(v) for k, v in params.items()},
+        "left_region": jsonable(res.left_region),
+        "parameters": {k: jsonable(v) for k, v in params.items()},
     }
-    write_json_atomic(args.out, out)
+    write_json(args.out, out)
     n_ok = sum(s == "ok" for s in out["status"])
     n_left = int(np.sum(np.asarray(res.left_region)))
     print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region -> {args.out} (+ {traj})")

@@ -64,7 +64,7 @@ def run(args) -> int:
 
     if args.cases == 1:
         batch = as_batch(plant, 1)
-    from .._io import jsonable as _json_list, save_npz_atomic, write_json as write_json_atomic
+    from .._io import jsonable, save_npz_atomic, write_json
     from ..sim import make_config, sweep
     from ..sim.result import STATUS_NAMES
 
@@ -83,16 +83,16 @@ def run(args) -> int:
             "summary": summary_of(r["metrics"]),
             "status_counts": {s: status.count(s) for s in STATUS_NAMES if s in status},
             "left_region_cases": int(np.sum(r["left_region"])),
-            "metrics": {k: _json_list(v) for k, v in r["metrics"].items()},
+            "metrics": {k: jsonable(v) for k, v in r["metrics"].items()},
             "status": status,
-            "left_region": _json_list(r["left_region"]),
+            "left_region": jsonable(r["left_region"]),
         })
         arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r["metrics"].items()})
         arrays[f"d{i}_status"] = np.asarray(r["status"])
         arrays[f"d{i}_left_region"] = np.asarray(r["left_region"])
     traj = npz_path(args.out)
     save_npz_atomic(traj, arrays)
-    write_json_atomic(args.out, {"model": args.model, "plant": type(plant).__name__, "law": kind,
+    write_json(args.out, {"model": args.model, "plant": type(plant).__name__, "law": kind,
                                  "cases": args.cases, "seed": args.seed, "horizon": t1, "arrays": traj.name,
                                  "designs": results})
     print(f"sweep: {len(laws)} design(s) x {args.cases} case(s) -> {args.out} (+ {traj})")
