@@ -52,18 +52,24 @@ def add_quiet(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars or progress messages")
 
 
-def parse_params(items) -> dict[str, float]:
+def parse_assignments(items, option: str) -> dict[str, float]:
+    """NAME=VALUE strings of a repeatable option -> {NAME: float(VALUE)}; UserError naming
+    `option` on a missing "=", an empty name or a value that is not a number."""
     out: dict[str, float] = {}
     for it in items or ():
         name, sep, val = it.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise UserError(f"--param: expected NAME=VALUE, got {it!r}")
+        if not sep or not name.strip():
+            raise UserError(f"{option}: expected NAME=VALUE, got {it!r}")
         try:
             out[name] = float(val)
         except ValueError:
-            raise UserError(f"--param: value of {name!r} is not a number: {val!r}") from None
+            raise UserError(f"{option}: value of {name!r} is not a number: {val!r}") from None
     return out
+
+
+def parse_params(items) -> dict[str, float]:
+    """--param NAME=VALUE items (names stripped of surrounding spaces)."""
+    return {k.strip(): v for k, v in parse_assignments(items, "--param").items()}
 
 
 def _import_file(path: Path, where: str):

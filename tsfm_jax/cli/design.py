@@ -25,20 +25,7 @@ from __future__ import annotations
 import argparse
 
 from ..design.solver import SOLVERS
-from ._common import HelpFormatter, UserError, add_plant_args, load_model
-
-
-def _bounds(items) -> dict[str, float]:
-    out = {}
-    for it in items or ():
-        name, sep, val = it.partition("=")
-        if not sep or not name:
-            raise UserError(f"--bound: expected NAME=VALUE, got {it!r}")
-        try:
-            out[name] = float(val)
-        except ValueError:
-            raise UserError(f"--bound: value of {name!r} is not a number: {val!r}") from None
-    return out
+from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -75,7 +62,7 @@ def run(args) -> int:
         if lam is None:
             raise UserError("--lam: required (the " + ("model file" if plant is None else
                             f"plant {type(plant).__name__} has no default_lam()") + ")")
-    bounds = _bounds(args.bounds)
+    bounds = parse_assignments(args.bounds, "--bound")
     channels = args.channels
     if channels is None and not bounds and plant is not None:
         spec = plant.design_spec()
