@@ -15,20 +15,20 @@ by the forward time. Writes results/benchmarks/simulate.json. Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from grad import measure  # the sibling benchmark script (run from this folder or by path)
 from scipy.integrate import solve_ivp
 
 import tsfm_jax  # noqa: F401  (float64)
+from tsfm_jax._io import write_json
 from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar
-from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
+from tsfm_jax.sim import batch_rollout, make_config, sample_load_cases
 
 T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 REF_RTOL, REF_ATOL = 1e-10, 1e-13  # the accuracy reference (not timed)
@@ -86,7 +86,7 @@ def main(argv=None):
     d, source = get_design(plant)
     law = make_law("smc", d, switch="boundary", eps=EPS)
     cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
-    fwd = eqx_jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
+    fwd = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
     out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
            "design": source, "law": "smc blended, boundary layer eps=1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
            "n_save": NSAVE,
@@ -135,36 +135,12 @@ def main(argv=None):
     ng = a.grad_cases
     pg = sample_load_cases(plant, ng, seed=1)
 
-    def cost(K, p):
-        lw = law.__class__(**{**law.__dict__, "K": K})
-        m = metrics(batch_rollout(p, lw, cfg), p)
-        return jnp.mean(m["rms_heave"] ** 2 + m["rms_pitch"] ** 2)
-
-    fcost = jax.jit(cost)
-    gcost = jax.jit(jax.grad(cost))
-    fcost(law.K, pg).block_until_ready()
-    t0 = time.perf_counter()
-    fcost(law.K, pg).block_until_ready()
-    tf = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    gcost(law.K, pg).block_until_ready()
-    gcomp = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    g = gcost(law.K, pg).block_until_ready()
-    tg = time.perf_counter() - t0
-    out["grad"] = {"cases": ng, "forward_s": tf, "grad_s": tg, "grad_compile_s": gcomp,
-                   "grad_over_forward": tg / tf, "grad_finite": bool(np.all(np.isfinite(np.asarray(g))))}
+    g = measure(law, pg, cfg, fd=False)  # grad.py's measurement (interleaved, medians)
+    out["grad"] = {"cases": ng, **{k: g[k] for k in ("forward_s", "grad_s", "grad_compile_s",
+                                                     "grad_over_forward", "grad_finite")}}
     print(out["grad"], flush=True)
-    path = Path(a.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=1))
-    tmp.replace(path)
-    print("->", path)
-
-
-def eqx_jit(f):
-    return jax.jit(f)
+    write_json(a.out, out)
+    print("->", a.out)
 
 
 if __name__ == "__main__":
