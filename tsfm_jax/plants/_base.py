@@ -304,6 +304,14 @@ class AbstractPlant(eqx.Module):
         each value a scalar. Default none."""
         return {}
 
+    def signal_info(self, kind: str) -> list[tuple[str, float | None]] | None:
+        """Plot labels of the entries of x ("x"), z ("z") or u ("u"): [(label with unit,
+        |limit| or None)], or None for index labels. Default: the T-S model's state / output
+        names, no limits. Plain Python, not under jit."""
+        model = self.ts_model()
+        names = {"x": model.state_names, "z": model.output_names}.get(kind)
+        return [(str(nm), None) for nm in names] if names else None
+
     def default_cost(self, law: str):
         """The default per-case refinement cost for `law` (a tsfm_jax.refine cost object).
         Default: tracking ISE + 0.1 x control energy (normalized), for any law."""

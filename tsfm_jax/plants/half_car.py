@@ -228,6 +228,20 @@ class HalfCar(AbstractPlant):
     def default_law(self) -> str:
         return "smc"
 
+    def signal_info(self, kind):
+        """Axis labels with units; the strokes and forces carry their limits."""
+        return {
+            "x": [("x1 front stroke [m]", self.stroke_max), ("x2 rear stroke [m]", self.stroke_max),
+                  ("x3 front tire defl. [m]", None), ("x4 rear tire defl. [m]", None),
+                  ("x5 front body vel. [m/s]", None), ("x6 rear body vel. [m/s]", None),
+                  ("x7 front wheel vel. [m/s]", None), ("x8 rear wheel vel. [m/s]", None)],
+            "z": [("heave acc. [m/s²]", None), ("pitch acc. [rad/s²]", None),
+                  ("front stroke / 0.1 m", 1.0), ("rear stroke / 0.1 m", 1.0),
+                  ("front tire load / static", 1.0), ("rear tire load / static", 1.0),
+                  ("uf / 2000 N", 1.0), ("ur / 2000 N", 1.0)],
+            "u": [("uf [N]", self.force_max), ("ur [N]", self.force_max)],
+        }[kind]
+
     def named_metrics(self, res, generic):
         """rms_heave, peak_heave (m/s^2), rms_pitch, peak_pitch (rad/s^2) from outputs 0, 1;
         max_stroke_ratio = max |x1, x2| / stroke_max, max_tire_load_ratio = max dynamic tire

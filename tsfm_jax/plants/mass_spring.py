@@ -156,6 +156,15 @@ class MassSpring(AbstractPlant):
         x0 = np.broadcast_to(np.asarray(self.initial_state(), dtype=float), (n, 4))
         return x0 * rng.uniform(0.5, 1.5, size=x0.shape)
 
+    def signal_info(self, kind):
+        """Axis labels with units (eq. (82)'s states, outputs z1, z2 and the effort)."""
+        return {
+            "x": [("X1 = x1 - x2 [m]", None), ("X2 = X1' [m/s]", None), ("X3 = x2 [m]", None),
+                  ("X4 = X3' [m/s]", None)],
+            "z": [("z1 = X1 [m]", None), ("z2 = X3 [m]", None), ("z3 = u / u_max", None)],
+            "u": [("u [N]", None)],
+        }[kind]
+
     def named_metrics(self, res, generic):
         """ise_X1 = int (X1 - X1_d)^2 dt (the tracked output), final_error = ||x - x_d|| at
         the last saved time."""
