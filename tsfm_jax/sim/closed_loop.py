@@ -20,6 +20,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.sharding import PartitionSpec
 
 from ..control import AbstractLaw
 from ..plants import AbstractPlant
@@ -177,21 +178,17 @@ def _unchunked(plant, law, cfg, x0=None) -> SimResult:
     return _vmap_rollout(plant, law, cfg, x0, (plant_axes(plant), law_axes(law), x_ax))
 
 
-def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
-    """`rollout` vmapped over every batched input (see the module docstring); more than
-    `CHUNK` cases run as equal chunks in sequence (padded by repeating the last case)."""
-    B = batch_size(plant, law, x0)
-    if B is None or B <= CHUNK:
-        return _unchunked(plant, law, cfg, x0)
-    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
-    axes = (plant_axes(plant), law_axes(law), x_ax)
+def _chunked(plant, law, cfg, x0, axes, B: int) -> SimResult:
+    """B cases on one device: one vmapped solve, or equal chunks of at most `CHUNK` cases
+    in sequence (`lax.map`), padded by repeating the last case and cut off again."""
+    if B <= CHUNK:
+        return _vmap_rollout(plant, law, cfg, x0, axes)
     n_chunks = -(-B // CHUNK)
     size = -(-B // n_chunks)
     pad_to = n_chunks * size
 
     def split(tree, ax_tree):
-        mask = jax.tree_util.tree_map(lambda a: a == 0, ax_tree, is_leaf=lambda a: a is None)
-        dyn, static = eqx.partition(pad_cases(tree, ax_tree, pad_to), mask)
+        dyn, static = eqx.partition(pad_cases(tree, ax_tree, pad_to), _batched_mask(ax_tree))
         return jax.tree_util.tree_map(lambda leaf: leaf.reshape((n_chunks, size) + leaf.shape[1:]), dyn), static
 
     parts = [split(tree, ax) for tree, ax in zip((plant, law, x0), axes, strict=True)]
@@ -204,6 +201,85 @@ def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=Non
 
     res = jax.lax.map(one, dyns)
     return jax.tree_util.tree_map(lambda a: a.reshape((pad_to,) + a.shape[2:])[:B], res)
+
+
+def _batched_mask(ax_tree):
+    return jax.tree_util.tree_map(lambda a: a == 0, ax_tree, is_leaf=lambda a: a is None)
+
+
+def split_devices(B: int) -> tuple | None:
+    """The devices a B-case batch is split over: this process's devices of the default
+    backend (on CPU one per core, see `tsfm_jax._cores`), at most B of them; None (no
+    split) with a single device or a single case, and inside a mesh context (the caller's
+    own `shard_map`, `pmap` or `jax.set_mesh`: the caller has placed the work already)."""
+    devs = jax.local_devices()
+    if len(devs) < 2 or B < 2 or not jax.sharding.get_abstract_mesh().empty:
+        return None
+    return tuple(devs[: min(len(devs), B)])
+
+
+def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
+    """The B cases split evenly over `devices`: one `_chunked` solve per device
+    (`jax.shard_map`), padded to a multiple of the device count by repeating the last case
+    and cut off again; unbatched leaves and cfg are replicated.
+
+    Differentiable: the reverse pass is the vector-Jacobian product of the same cases solved
+    on one device (a custom VJP). Reverse-mode differentiation of diffrax's checkpointed
+    loop inside `shard_map` is refused by equinox 0.13 (a closure-conversion check that
+    compares sharding metadata), so gradients run on one core, after a split forward pass;
+    `batch_rollout(..., split=False)` skips that forward pass where only the gradient is
+    wanted (refinement does)."""
+    k = len(devices)
+    per = -(-B // k)
+    trees = tuple(pad_cases(tree, ax, per * k) for tree, ax in zip((plant, law, x0), axes, strict=True))
+    batched, rest = zip(*(eqx.partition(t, _batched_mask(ax)) for t, ax in zip(trees, axes, strict=True)),
+                        strict=True)
+    shared, static = eqx.partition((rest, cfg), eqx.is_array)
+
+    def solve(n):
+        def f(batched, shared):
+            rest, c = eqx.combine(shared, static)
+            p, lw, x = (eqx.combine(b, r) for b, r in zip(batched, rest, strict=True))
+            return _chunked(p, lw, c, x, axes, n)
+        return f
+
+    split = jax.shard_map(solve(per), mesh=case_mesh(devices), in_specs=(PartitionSpec("cases"), PartitionSpec()),
+                          out_specs=PartitionSpec("cases"), check_vma=False)
+
+    @jax.custom_vjp
+    def run(batched, shared):
+        return split(batched, shared)
+
+    def run_fwd(batched, shared):
+        return split(batched, shared), (batched, shared)
+
+    def run_bwd(inputs, ct):
+        return jax.vjp(solve(per * k), *inputs)[1](ct)
+
+    run.defvjp(run_fwd, run_bwd)
+    res = run(tuple(batched), shared)
+    return res if per * k == B else jax.tree_util.tree_map(lambda a: a[:B], res)
+
+
+def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None, *,
+                  split: bool = True) -> SimResult:
+    """`rollout` vmapped over every batched input (see the module docstring).
+
+    split: divide the cases evenly over this process's devices when it has several
+    (`split_devices`; on CPU one device per core, see `tsfm_jax._cores`), one solve per
+    device in parallel. On each device more than `CHUNK` cases run as equal chunks in
+    sequence. Each case's solution is the same either way (the cases of a vmapped solve do
+    not interact). Gradients are correct either way; with split=True they cost one extra
+    (split) forward pass, see `_split`."""
+    B = batch_size(plant, law, x0)
+    if B is None:
+        return rollout(plant, law, cfg, x0)
+    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+    axes = (plant_axes(plant), law_axes(law), x_ax)
+    devices = split_devices(B) if split else None
+    if devices is None:
+        return _chunked(plant, law, cfg, x0, axes, B)
+    return _split(plant, law, cfg, x0, axes, B, devices)
 
 
 _batch_rollout_jit = eqx.filter_jit(batch_rollout)
