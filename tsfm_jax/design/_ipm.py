@@ -23,6 +23,10 @@ caller's a-posteriori certificate checks; this module claims only its own residu
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
+import os
 import time
 
 import cvxpy.settings as _s
@@ -34,7 +38,53 @@ from cvxpy.reductions.solution import Solution as _Solution, failure_solution as
 from cvxpy.reductions.solvers import utilities as _util
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _ConicSolver
 
-__all__ = ["IPM", "solve_lmi"]
+__all__ = ["IPM", "blas_threads", "solve_lmi"]
+
+_BLAS_SETTERS: list | None = None
+
+
+def _blas_setters() -> list:
+    """The `openblas_set_num_threads_local` functions of the OpenBLAS libraries loaded in
+    this process (numpy's and scipy's wheels each bundle one); empty when none is found
+    (another BLAS, or no /proc): `blas_threads` is then a no-op."""
+    global _BLAS_SETTERS
+    if _BLAS_SETTERS is None:
+        paths = set()
+        try:
+            with open("/proc/self/maps") as f:
+                paths |= {ln.split()[-1] for ln in f if "openblas" in ln.lower() and "/" in ln}
+        except OSError:
+            pass
+        for mod in (np, scipy):
+            root = os.path.dirname(os.path.dirname(mod.__file__))
+            paths |= set(glob.glob(os.path.join(root, "*", "*openblas*")))
+        out = []
+        for p in sorted(paths):
+            try:
+                fn = getattr(ctypes.CDLL(p), "openblas_set_num_threads_local", None)
+            except OSError:
+                continue
+            if fn is not None:
+                fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
+                out.append(fn)
+        _BLAS_SETTERS = out
+    return _BLAS_SETTERS
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None):
+    """Run the block with OpenBLAS limited to `n` threads in the calling thread (restored
+    on exit; None: unchanged). The IPM's work is thousands of products and factorizations
+    of 10-30 x 10-30 blocks plus one Schur-complement Cholesky: threads only add
+    synchronization there. Measured (experiments/benchmarks/design.py, 2 loaded cores):
+    the 4-rule half-car-size model took 5.3 s with OpenBLAS' default threads and 0.77 s
+    with one."""
+    prev = [] if n is None else [(f, f(int(n))) for f in _blas_setters()]
+    try:
+        yield
+    finally:
+        for f, old in reversed(prev):
+            f(old)
 
 
 class _Group:
@@ -491,7 +541,8 @@ _STATUS = {"optimal": _s.OPTIMAL, "optimal_inaccurate": _s.OPTIMAL_INACCURATE,
 
 class IPM(_ConicSolver):
     """cvxpy custom solver wrapping `solve_lmi` (use ONE instance: cvxpy caches the compiled
-    problem per solver object). Options: tol (1e-8), max_iter (100), verbose."""
+    problem per solver object). Options: tol (1e-8), max_iter (100), verbose, threads
+    (OpenBLAS threads during the solve, default 1, see `blas_threads`; None: unchanged)."""
 
     MIP_CAPABLE = False
     SUPPORTED_CONSTRAINTS = [_Zero, _NonNeg, _PSD]
@@ -515,8 +566,9 @@ class IPM(_ConicSolver):
             raise ValueError("ipm: only zero, nonnegative and PSD cones are supported")
         opts = dict(solver_opts)
         opts["verbose"] = bool(verbose or opts.get("verbose", False))
-        return solve_lmi(c, A[:nz], b[:nz], A[nz:], b[nz:], int(dims.nonneg), [int(v) for v in dims.psd],
-                         **opts)
+        with blas_threads(opts.pop("threads", 1)):
+            return solve_lmi(c, A[:nz], b[:nz], A[nz:], b[nz:], int(dims.nonneg),
+                             [int(v) for v in dims.psd], **opts)
 
     def invert(self, solution, inverse_data):
         status = _STATUS.get(solution["status"], _s.SOLVER_ERROR)
