@@ -126,7 +126,7 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float = 1e-9) ->
 
 
 def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
-             solver: str = "clarabel", scaling="auto", n_check: int = 64,
+             solver: str = "auto", scaling="auto", n_check: int = 64,
              pole_radius: float | None = None) -> HinfDesign:
     """Minimize the H-infinity bound of channel `objective` with `bounds` (channel ->
     H-infinity level) on the others. Raises `DesignError` when infeasible.

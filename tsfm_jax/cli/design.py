@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..design.solver import SOLVERS
+from ..design.solver import AUTO_IPM_MIN_VARIABLES, solver_choices
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
 
@@ -41,8 +41,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
-    p.add_argument("--solver", choices=tuple(SOLVERS), default="clarabel",
-                   help="SDP solver (clarabel: the default, certifies on every model tested; ipm: the structure-exploiting interior-point route, about 4x faster on Example 2; scs: first-order, slow)")
+    p.add_argument("--solver", choices=solver_choices(), default="auto",
+                   help=f"SDP solver (auto, the default: ipm for SDPs of >= {AUTO_IPM_MIN_VARIABLES} scalar "
+                        "variables (the half-car and larger), clarabel below (Example 1, the pendulum), and a "
+                        "re-solve with the other one when the first point is not verified or no point is "
+                        "returned; the design file records which solver produced the point; clarabel: the "
+                        "general-purpose conic solver; ipm: the structure-exploiting interior-point route, "
+                        "about 5x faster on Example 2; scs: first-order, slow)")
     p.add_argument("--unstructured", action="store_true",
                    help="plain PDC H2 baseline (no eigenstructure assignment)")
     p.add_argument("--out", default="design.json", help="output Design JSON")

@@ -14,6 +14,7 @@ Example 2: the one-channel problem is degenerate, and the scales differ).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -28,7 +29,7 @@ from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
 from .sliding import sliding_lmi, surfaces_from_gains
-from .solver import solver_name
+from .solver import AUTO, AUTO_IPM_MIN_VARIABLES, annotate, fallback_solver, solver_name
 
 
 def default_channels(sys, channels, bounds):
@@ -59,7 +60,7 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
                          f"{problem.structured}, not form={form!r}, structured={structured}")
 
 
-def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", form: str = "dilated",
+def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form: str = "dilated",
            structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
            n_random: int = 32, with_sliding_lmi: bool = True, eps: float | None = None,
            progress: bool | None = False, **solver_opts) -> Design:
@@ -87,6 +88,16 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     every a-posteriori check holds on its numbers (the certificate is the check of the
     returned point, not the solver's own accuracy claim; `certificate.solver.optimal`
     records the latter). `Design.reasons` names every failed check.
+
+    solver: "auto" (default), "clarabel", "ipm" or "scs". "auto" solves with
+    `problem.auto_solver` (ipm for SDPs of at least solver.AUTO_IPM_MIN_VARIABLES scalar
+    variables, Clarabel below) and, when that solve raises DesignError or its point is not
+    verified, re-solves with the other solver and returns that design if it verifies. If
+    neither verifies, the design with fewer failed clauses is returned (the first on a tie),
+    unverified; if neither returns a point, DesignError names both. The certificate's
+    `solver` outcome records who produced the point (`.solver`), `requested="auto"`,
+    `attempts` (each solve: solver, status, verified, reasons or error), `fell_back`, and
+    a `note` saying what happened; `seconds["total"]` includes every attempt.
     """
     t0 = time.perf_counter()
     from .._progress import Stages, enabled
@@ -108,6 +119,61 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     else:
         _check_problem(problem, sys, channels, bounds, form, structured)
         build = 0.0
+    args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
+            solver_opts)
+    if solver != AUTO:
+        return _solve_certify(*args, solver, solver)
+    first = problem.auto_solver
+    second = fallback_solver(first)
+    why = f"auto: {first} ({problem.n_variables} scalar variables, ipm from {AUTO_IPM_MIN_VARIABLES})"
+    try:
+        d1 = _solve_certify(*args, first, AUTO)
+    except DesignError as e1:
+        st.say(f"{first} returned no point ({e1.status}); re-solving with {second}")
+        try:
+            d2 = _solve_certify(*args, second, AUTO)
+        except DesignError as e2:
+            raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
+        att = ({"solver": first, "status": e1.status, "error": str(e1)}, _attempt(d2))
+        return _with_outcome(d2, att, f"{why} returned no point ({e1.status}); fell back to {second}"
+                             + ("" if d2.verified else ", whose point is not verified either"), t0)
+    if d1.verified:
+        return _with_outcome(d1, (_attempt(d1),), why, t0)
+    st.say(f"{first}'s point is not verified; re-solving with {second}")
+    try:
+        d2 = _solve_certify(*args, second, AUTO)
+    except DesignError as e2:
+        att = (_attempt(d1), {"solver": second, "status": e2.status, "error": str(e2)})
+        return _with_outcome(d1, att, f"{why} not verified; {second} returned no point ({e2.status}); "
+                                      f"returned {first}'s point, unverified", t0)
+    att = (_attempt(d1), _attempt(d2))
+    if d2.verified:
+        return _with_outcome(d2, att, f"{why} not verified ({'; '.join(d1.reasons)}); fell back to {second}: "
+                                      f"verified", t0)
+    best, other = (d2, d1) if len(d2.reasons) < len(d1.reasons) else (d1, d2)
+    return _with_outcome(best, att, f"{why} not verified; {second} not verified either; returned "
+                                    f"{best.solver}'s point (fewer failed clauses: {len(best.reasons)} vs "
+                                    f"{len(other.reasons)}), unverified", t0)
+
+
+def _attempt(d: Design) -> dict:
+    return {"solver": d.solver, "status": d.status, "verified": bool(d.verified), "reasons": list(d.reasons)}
+
+
+def _with_outcome(d: Design, attempts, note: str, t0: float) -> Design:
+    """`d` with its certificate's outcome marked as solver="auto"'s (and total seconds of all
+    attempts)."""
+    out = annotate(d.certificate.solver, attempts, note)
+    cert = dataclasses.replace(d.certificate, solver=out)
+    seconds = {**d.seconds, "total": time.perf_counter() - t0, "attempts": len(attempts)}
+    return d.replace(certificate=cert, seconds=seconds)
+
+
+def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
+                   solver_opts, solver, sliding_solver) -> Design:
+    """Steps 2-8 with one concrete solver on a built `problem` (eq. (58) with
+    `sliding_solver`: "auto" sends those tiny SDPs to Clarabel)."""
+    solver_opts = dict(solver_opts)
     with st(f"solve at lambda = {lam:g} ({solver}, {problem.n_psd} PSD blocks)"):
         out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **solver_opts)
     sc = problem.scaling
@@ -128,7 +194,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "clarabel", 
     S_lmi, res_lmi, st_lmi = None, None, ()
     if with_sliding_lmi:
         try:
-            S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=solver)
+            S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=sliding_solver)
         except DesignError as e:  # eq. (58) is a comparison with the paper, not a clause
             st_lmi = (f"no surface: {e}",)
     scale = [float(np.linalg.norm(sys.A[j] + sys.B1[j] @ K[j] - lam * np.eye(sys.n), 2)

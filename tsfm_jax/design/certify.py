@@ -16,6 +16,8 @@ K = Y G^-1 introduced is inside the check.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cvxpy as cp
 import numpy as np
 import scipy.linalg
@@ -244,7 +246,7 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
-                  solver: str = "clarabel", relaxed: bool = False, scaling="auto",
+                  solver: str = "auto", relaxed: bool = False, scaling="auto",
                   eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
@@ -257,9 +259,50 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
     Raises DesignError if an analysis SDP returns no point (e.g. a pair loop is unstable).
+
+    solver "auto": each channel's SDP (a common X: n(n+1)/2 + p(p+1)/2 + 1 scalar
+    variables) is solved by solver.auto_choice (Clarabel for every model here); when the
+    certificate does not verify, the whole analysis is re-solved with the other solver and
+    its certificate returned if it verifies (else the one with fewer failed clauses, the
+    first on a tie). The outcome records `requested="auto"` and both attempts.
     """
     sys = as_system(model)
     solver = _solver.solver_name(solver)
+    if solver == _solver.AUTO:
+        kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
+                  n_random=n_random, **solver_opts)
+        n, p = sys.n, max(sys.channel(c)[0].shape[2] for c in sys.channels)
+        first = _solver.auto_choice(n * n + p * p + 1)
+        second = _solver.fallback_solver(first)
+        why = f"auto: {first} (analysis SDPs of <= {n * n + p * p + 1} scalar variables)"
+
+        def attempt(c):
+            return {"solver": c.solver.solver, "status": c.solver.status, "verified": c.verified,
+                    "reasons": list(c.reasons)}
+
+        try:
+            c1 = certify_gains(model, K, solver=first, **kw)
+        except DesignError as e1:
+            try:
+                c2 = certify_gains(model, K, solver=second, **kw)
+            except DesignError as e2:
+                raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
+            return dataclasses.replace(c2, solver=_solver.annotate(
+                c2.solver, ({"solver": first, "status": e1.status, "error": str(e1)}, attempt(c2)),
+                f"{why} returned no point ({e1.status}); fell back to {second}"))
+        if c1.verified:
+            return dataclasses.replace(c1, solver=_solver.annotate(c1.solver, (attempt(c1),), why))
+        try:
+            c2 = certify_gains(model, K, solver=second, **kw)
+        except DesignError as e2:
+            return dataclasses.replace(c1, solver=_solver.annotate(
+                c1.solver, (attempt(c1), {"solver": second, "status": e2.status, "error": str(e2)}),
+                f"{why} not verified; {second} returned no point; returned {first}'s, unverified"))
+        best = c2 if c2.verified or len(c2.reasons) < len(c1.reasons) else c1
+        return dataclasses.replace(best, solver=_solver.annotate(
+            best.solver, (attempt(c1), attempt(c2)),
+            f"{why} not verified; fell back to {second}: " + ("verified" if c2.verified else
+                                                              f"not verified either; returned {best.solver.solver}'s")))
     K = check_rule_gains(sys, K)
     if lam is not None:
         lam = check_lam(lam)

@@ -84,10 +84,14 @@ class DesignProblem:
         t0 = time.perf_counter()
         self._build()
         self.build_seconds = time.perf_counter() - t0
-        #: the solver whose parametrized program cvxpy holds (it keeps one, keyed by solver)
-        self._compiled_for: str | None = None
-        #: how many times cvxpy ran its reduction chain (1 per solver for a DPP sweep)
+        #: one cvxpy Problem per solver used (same variables, constraints and objective):
+        #: cvxpy caches one parametrized program per Problem object, so a sweep that falls
+        #: back from one solver to the other and back compiles each only once
+        self._problems: dict[str, cp.Problem] = {}
+        #: how many times cvxpy ran its reduction chain (1 per solver used in a DPP sweep)
         self.compiles = 0
+        #: the solver solver="auto" starts with (solver.auto_choice on this problem's size)
+        self.auto_solver = _solver.auto_choice(self.n_variables)
 
     # ------------------------------------------------------------------------------
     def _build(self):
@@ -175,6 +179,17 @@ class DesignProblem:
         # minimize t s.t. gamma_theta <= t b_theta; t* > 1 proves the bounds infeasible at lam.
         self._base_cons, self._bound_vars, self._phase1 = cons, bound_cons, None
 
+    @property
+    def n_variables(self) -> int:
+        """Scalar variables of the SDP (what solver="auto" decides on)."""
+        return _solver.n_variables(self.problem)
+
+    def _problem_for(self, solver: str) -> cp.Problem:
+        if solver not in self._problems:
+            self._problems[solver] = self.problem if not self._problems else \
+                cp.Problem(self.problem.objective, self.problem.constraints)
+        return self._problems[solver]
+
     # ------------------------------------------------------------------------------
     def spec_text(self, lam) -> str:
         obj = " + ".join(f"gamma[{c}]" for c in self.channels) or "0 (feasibility)"
@@ -196,7 +211,7 @@ class DesignProblem:
             return None, {}
         return float(t.value), {c: float(g.value) for c, g in self._bound_vars}
 
-    def solve(self, lam: float | None = None, *, solver: str = "clarabel", bounds=None,
+    def solve(self, lam: float | None = None, *, solver: str = "auto", bounds=None,
               **solver_opts) -> dict:
         """Solve at `lam` (required when structured) and optional new `bounds` values.
 
@@ -204,8 +219,29 @@ class DesignProblem:
         {compile, solve}, lam, solver, iterations}. Raises `DesignError` if the status is
         infeasible/unbounded or no solution is present; an "optimal_inaccurate" point is
         returned with its status (the certificate decides whether it is usable).
+        solver "auto": `auto_solver`, re-solved with the other solver when it returns no
+        point (the verification fallback is `design`'s: it needs the certificate).
         """
         solver = solver_name(solver)
+        if solver == _solver.AUTO:
+            first = self.auto_solver
+            why = (f"auto: {first} ({self.n_variables} scalar variables, ipm from "
+                   f"{_solver.AUTO_IPM_MIN_VARIABLES})")
+            try:
+                out = self.solve(lam, solver=first, bounds=bounds, **solver_opts)
+                out["outcome"] = _solver.annotate(out["outcome"], ({"solver": first, "status": out["status"]},), why)
+                return out
+            except DesignError as e1:
+                second = _solver.fallback_solver(first)
+                try:
+                    out = self.solve(lam, solver=second, bounds=bounds, **solver_opts)
+                except DesignError as e2:
+                    raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
+                out["outcome"] = _solver.annotate(
+                    out["outcome"], ({"solver": first, "status": e1.status, "error": str(e1)},
+                                     {"solver": second, "status": out["status"]}),
+                    f"{why} returned no point ({e1.status}); fell back to {second}")
+                return out
         if self.structured:
             if lam is None:
                 raise ValueError("lam: required for a structured design")
@@ -226,10 +262,10 @@ class DesignProblem:
         spec = self.spec_text(lam if lam is not None else float("nan"))
         # a DPP problem is compiled on its first solve and whenever the solver changes (cvxpy
         # caches one parametrized program, for the last solver); the other solves re-use it
-        first = solver != self._compiled_for
+        first = solver not in self._problems
         variables = list(self.gamma.values())
         try:
-            outcome = _solver.run(self.problem, solver, spec, variables, solver_opts)
+            outcome = _solver.run(self._problem_for(solver), solver, spec, variables, solver_opts)
         except DesignError as e:
             why = ""
             kind = str(e).split(":", 1)[0]
@@ -246,8 +282,7 @@ class DesignProblem:
             raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver})",
                               status=e.status, spec=spec) from None
         finally:
-            self._compiled_for = solver
-        self.compiles += int(first)
+            self.compiles += int(first)
         wall, tsolve = outcome.wall_seconds, outcome.solve_seconds
         tcomp = max(wall - tsolve, 0.0) if first else 0.0
         status = outcome.status

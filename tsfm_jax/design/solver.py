@@ -8,6 +8,12 @@ exception, no values) raises `DesignError` naming what was solved. Whether a ret
 is usable is then decided by the a-posteriori certificate (certify.py), never by the
 status alone: "optimal_inaccurate" points are kept and checked, "optimal" points are checked
 too.
+
+solver="auto" (the default everywhere): `auto_choice` picks "ipm" for SDPs with at least
+AUTO_IPM_MIN_VARIABLES scalar variables and "clarabel" below; a solve that returns no
+point is re-solved with the other one (`run`), and `design` / `certify_gains` also re-solve
+with the other one when the first point does not verify. The returned `SolverOutcome`
+records the request ("auto"), the solver that produced the point and every attempt.
 """
 
 from __future__ import annotations
@@ -45,12 +51,52 @@ def register_solver(name: str, cvxpy_solver: str, options: dict | None = None) -
 register_solver("ipm", _ipm.IPM())
 
 
+#: the default `solver=`: choose by size, fall back to the other solver (module docstring)
+AUTO = "auto"
+
+#: auto picks "ipm" at or above this many scalar variables (the dimension of the IPM's
+#: Schur complement), "clarabel" below. Measured (experiments/benchmarks/design.py, model
+#: to certified design, same run): Example 1 (112 variables) and the inverted pendulum (32)
+#: take 0.2-0.4 s with either solver; the half-car-size models, 442 (4 rules) and 746
+#: (8 rules, Example 2) variables, take 0.6 / 2.7 s with ipm against 4.4 / 15 s with
+#: Clarabel. Small problems go to Clarabel: no time to gain, and on Example 1's cheap-control
+#: specification Clarabel's point is the one that passes Lemma 3 (docs/READING.md).
+AUTO_IPM_MIN_VARIABLES = 256
+
+
+def solver_choices() -> tuple[str, ...]:
+    """Every valid `solver=` value: "auto" and the registered solvers."""
+    return (AUTO, *SOLVERS)
+
+
 def solver_name(solver: str, arg: str = "solver") -> str:
-    """The normalized solver name; ValueError naming `arg` when unknown."""
+    """The normalized solver name ("auto" or a registered solver); ValueError naming `arg`
+    when unknown."""
     s = str(solver).lower()
-    if s not in SOLVERS:
-        raise ValueError(f"{arg}: expected one of {tuple(SOLVERS)}, got {solver!r}")
+    if s != AUTO and s not in SOLVERS:
+        raise ValueError(f"{arg}: expected one of {solver_choices()}, got {solver!r}")
     return s
+
+
+def n_variables(problem: cp.Problem) -> int:
+    """Scalar variables of a cvxpy problem (symmetric matrices counted in full)."""
+    return int(sum(v.size for v in problem.variables()))
+
+
+def auto_choice(n_vars: int) -> str:
+    """The solver "auto" starts with for an SDP of `n_vars` scalar variables."""
+    return "ipm" if int(n_vars) >= AUTO_IPM_MIN_VARIABLES else "clarabel"
+
+
+def fallback_solver(solver: str) -> str:
+    """The solver "auto" re-solves with when `solver`'s point is unusable."""
+    return "clarabel" if solver_name(solver) != "clarabel" else "ipm"
+
+
+def resolve(solver: str, problem: cp.Problem) -> str:
+    """`solver`, or (for "auto") `auto_choice` on the size of `problem`."""
+    s = solver_name(solver)
+    return auto_choice(n_variables(problem)) if s == AUTO else s
 
 
 def options(solver: str, overrides: dict | None = None) -> dict:
@@ -66,7 +112,11 @@ class SolverOutcome:
 
     `solution_present`: the status is in cvxpy.settings.SOLUTION_PRESENT (a point was
     returned); `optimal`: the status is exactly "optimal" (the solver's own accuracy claim,
-    recorded, not part of the certificate). `note`: e.g. a back-off re-solve."""
+    recorded, not part of the certificate). `note`: e.g. a back-off re-solve, or what
+    solver="auto" did. `requested`: the `solver=` asked for ("auto", or "" when it was
+    `solver` itself); `attempts`: with "auto", one record per solve tried, in order
+    ({solver, status, verified, reasons} or {solver, status, error}); the last or the
+    chosen one produced this point. Files written before these fields read them as empty."""
 
     solver: str
     status: str
@@ -74,6 +124,13 @@ class SolverOutcome:
     solve_seconds: float = 0.0
     wall_seconds: float = 0.0
     note: str = ""
+    requested: str = ""
+    attempts: tuple[dict, ...] = ()
+
+    @property
+    def fell_back(self) -> bool:
+        """solver="auto" tried another solver before (or besides) the one recorded."""
+        return len(self.attempts) > 1
 
     @property
     def solution_present(self) -> bool:
@@ -86,13 +143,21 @@ class SolverOutcome:
     def to_dict(self) -> dict:
         return {"solver": self.solver, "status": self.status, "iterations": self.iterations,
                 "solve_seconds": self.solve_seconds, "wall_seconds": self.wall_seconds,
-                "note": self.note}
+                "note": self.note, "requested": self.requested, "attempts": [dict(a) for a in self.attempts]}
 
     @classmethod
     def from_dict(cls, d: dict) -> SolverOutcome:
         return cls(solver=str(d.get("solver", "")), status=str(d.get("status", "")),
                    iterations=d.get("iterations"), solve_seconds=float(d.get("solve_seconds") or 0.0),
-                   wall_seconds=float(d.get("wall_seconds") or 0.0), note=str(d.get("note", "")))
+                   wall_seconds=float(d.get("wall_seconds") or 0.0), note=str(d.get("note", "")),
+                   requested=str(d.get("requested") or ""),
+                   attempts=tuple(dict(a) for a in d.get("attempts") or ()))
+
+
+def annotate(outcome: SolverOutcome, attempts, note: str) -> SolverOutcome:
+    """`outcome` marked as produced by solver="auto" after `attempts`, with `note` added."""
+    full = "; ".join(v for v in (note, outcome.note) if v)
+    return dataclasses.replace(outcome, requested=AUTO, attempts=tuple(attempts), note=full)
 
 
 def run(problem: cp.Problem, solver: str, what: str, variables: Iterable = (),
@@ -103,8 +168,25 @@ def run(problem: cp.Problem, solver: str, what: str, variables: Iterable = (),
     variables: cvxpy Variables that must hold values for the point to count as present.
     Raises DesignError (status attribute: the cvxpy status, or "solver_error: ...") when no
     point is present; its message starts with "infeasible", "unbounded" or "no solution".
+    solver "auto": `resolve` on the size of `problem`; a solve with no point is re-solved
+    with `fallback_solver` (DesignError only when neither returns one, naming both).
     """
     solver = solver_name(solver)
+    if solver == AUTO:
+        first = resolve(AUTO, problem)
+        why = f"auto: {first} ({n_variables(problem)} scalar variables, ipm from {AUTO_IPM_MIN_VARIABLES})"
+        try:
+            out = run(problem, first, what, variables, solver_opts)
+            return annotate(out, ({"solver": first, "status": out.status},), why)
+        except DesignError as e1:
+            second = fallback_solver(first)
+            a1 = {"solver": first, "status": e1.status, "error": str(e1)}
+            try:
+                out = run(problem, second, what, variables, solver_opts)
+            except DesignError as e2:
+                raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=what) from None
+            return annotate(out, (a1, {"solver": second, "status": out.status}),
+                            f"{why} returned no point ({e1.status}); fell back to {second}")
     t0 = time.perf_counter()
     try:
         problem.solve(solver=SOLVERS[solver], **options(solver, solver_opts))

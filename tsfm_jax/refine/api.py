@@ -97,7 +97,7 @@ def summarize(mt: dict, costs, names) -> dict:
 def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
            sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
            simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
-           solver: str = "clarabel", progress: bool = True, callback=None, **legacy) -> RefineResult:
+           solver: str = "auto", progress: bool = True, callback=None, **legacy) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object

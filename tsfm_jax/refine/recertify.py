@@ -32,13 +32,13 @@ def design_bounds(design: Design) -> dict:
     return dict(design.spec.bounds)
 
 
-def certify_fixed(model, K, design: Design, *, solver: str = "clarabel"):
+def certify_fixed(model, K, design: Design, *, solver: str = "auto"):
     """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam."""
     return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or design.spec.channels,
                          lam=design.lam, bounds=design_bounds(design), solver=solver)
 
 
-def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "clarabel",
+def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "auto",
                    extra_spec: dict | None = None) -> Design:
     """A `Design` for the refined gains: S_j from the exact left eigenspaces (section 6),
     the certificate of the analysis LMI with K fixed (bounds and Lemma 3 as clauses)."""
