@@ -1,0 +1,169 @@
+"""solver="auto" (design/solver.py, design/algorithm.py): the size rule, the fallback to the
+other solver when a point does not verify or no point is returned, what is recorded, and
+every offered solver route on Example 1 and Example 2.
+
+References: the a-posteriori certificate (true H2 norms, LMI margins, Lemma 3) of each
+returned point; Example 1 at lam = -5 with the cheap-control objective "z" alone, where
+ipm's point fails the Lemma 3 multiplicity clause and Clarabel's passes (measured)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from tsfm_jax.cli import build_parser
+from tsfm_jax.design import DesignError, DesignProblem, algorithm as _algorithm, design, design_sweep
+from tsfm_jax.design._result import Design
+from tsfm_jax.design.certify import certify_gains
+from tsfm_jax.design.solver import AUTO_IPM_MIN_VARIABLES, SolverOutcome, auto_choice
+from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+
+EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
+
+
+@pytest.mark.parametrize("plant,spec,expected", [
+    (MassSpring(), (("z",), {"effort": 1.0}), "clarabel"),
+    (InvertedPendulum(), (("angle",), {"effort": 1.0}), "clarabel"),
+    (HalfCar(), (("ride", "constraint"), {}), "ipm"),
+], ids=["example1", "pendulum", "example2"])
+def test_auto_choice_by_problem_size(plant, spec, expected):
+    prob = DesignProblem(plant.ts_model(), *spec)
+    assert prob.auto_solver == expected
+    assert (prob.n_variables >= AUTO_IPM_MIN_VARIABLES) == (expected == "ipm")
+    assert auto_choice(AUTO_IPM_MIN_VARIABLES - 1) == "clarabel" and auto_choice(AUTO_IPM_MIN_VARIABLES) == "ipm"
+
+
+def test_auto_is_the_default_and_records_clarabel_on_example1():
+    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    out = d.certificate.solver
+    assert d.verified, d.reasons
+    assert d.solver == "clarabel" and out.requested == "auto" and not out.fell_back
+    assert [a["solver"] for a in out.attempts] == ["clarabel"] and out.note.startswith("auto: clarabel")
+
+
+def test_auto_records_ipm_on_example2():
+    d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, with_sliding_lmi=False, n_random=8)
+    out = d.certificate.solver
+    assert d.verified, d.reasons
+    assert d.solver == "ipm" and out.requested == "auto" and not out.fell_back
+
+
+def test_unverified_first_point_falls_back_and_is_recorded(tmp_path):
+    # Example 1, objective z alone (cheap control: the gains grow without bound along the
+    # minimizing sequence), lam = -5: ipm's point fails Lemma 3's multiplicity clause
+    ms = MassSpring().ts_model()
+    prob = DesignProblem(ms, ("z",))
+    prob.auto_solver = "ipm"  # force the first attempt onto ipm
+    d = design(ms, -5.0, "z", problem=prob, with_sliding_lmi=False, n_random=8)
+    out = d.certificate.solver
+    assert d.verified, d.reasons
+    assert d.solver == "clarabel" and out.requested == "auto" and out.fell_back
+    first, second = out.attempts
+    assert first["solver"] == "ipm" and first["verified"] is False
+    assert any(r.startswith("Lemma 3") for r in first["reasons"])
+    assert second == {"solver": "clarabel", "status": d.status, "verified": True, "reasons": []}
+    assert "fell back to clarabel" in out.note
+    # recorded in design.json (format 2) and read back
+    p = tmp_path / "d.json"
+    d.to_json(p)
+    e = Design.from_json(p)
+    assert e.certificate.solver == out and e.verified
+
+
+def test_no_point_from_the_first_solver_falls_back(monkeypatch):
+    real = DesignProblem.solve
+
+    def failing(self, lam=None, *, solver="auto", **kw):
+        if solver == "clarabel":
+            raise DesignError("no solution: forced (test)", status="solver_error: forced")
+        return real(self, lam, solver=solver, **kw)
+
+    monkeypatch.setattr(DesignProblem, "solve", failing)
+    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    out = d.certificate.solver
+    assert d.verified and d.solver == "ipm" and out.fell_back
+    assert out.attempts[0] == {"solver": "clarabel", "status": "solver_error: forced",
+                               "error": "no solution: forced (test)"}
+    assert out.attempts[1]["solver"] == "ipm" and out.attempts[1]["verified"]
+
+
+def test_neither_verifies_returns_the_first_unverified_with_both_reasons(monkeypatch):
+    real = _algorithm.certify_design
+
+    def spoiled(*a, **kw):
+        return dataclasses.replace(real(*a, **kw), note="spoiled by the test")
+
+    monkeypatch.setattr(_algorithm, "certify_design", spoiled)
+    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    out = d.certificate.solver
+    assert not d.verified and d.solver == "clarabel"  # tie in failed clauses: the first attempt
+    assert [a["solver"] for a in out.attempts] == ["clarabel", "ipm"]
+    assert all(a["verified"] is False and a["reasons"] for a in out.attempts)
+    assert "not verified either" in out.note
+
+
+def test_neither_returns_a_point_raises_naming_both(monkeypatch):
+    def failing(self, lam=None, *, solver="auto", **kw):
+        raise DesignError(f"no solution: forced {solver}", status="solver_error")
+
+    monkeypatch.setattr(DesignProblem, "solve", failing)
+    with pytest.raises(DesignError, match="forced ipm.*auto: clarabel first: no solution: forced clarabel"):
+        design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False)
+
+
+def test_sweep_with_fallbacks_compiles_once_per_solver():
+    ms = MassSpring().ts_model()
+    prob = DesignProblem(ms, ("z",))
+    prob.auto_solver = "ipm"  # ipm verifies at -10, not at -5 and -2 (Lemma 3): fallbacks
+    ds = design_sweep(ms, [-10.0, -5.0, -2.0, -10.0], "z", problem=prob, with_sliding_lmi=False, n_random=8)
+    assert all(d.verified for d in ds), [d.reasons for d in ds]
+    assert [d.solver for d in ds] == ["ipm", "clarabel", "clarabel", "ipm"]
+    assert [d.certificate.solver.fell_back for d in ds] == [False, True, True, False]
+    # one compiled program per solver, reused across the sweep (not one per switch)
+    assert prob.compiles == 2
+
+
+def test_certify_gains_auto_records_its_solver():
+    ms = MassSpring()
+    d = design(ms, -10.0, EX1["channels"], EX1["bounds"], solver="clarabel", with_sliding_lmi=False, n_random=8)
+    c = certify_gains(ms, d.K, "z", lam=-10.0, bounds={"effort": 1.0}, n_random=8)
+    assert c.verified, c.reasons
+    assert c.solver.solver == "clarabel" and c.solver.requested == "auto" and not c.solver.fell_back
+
+
+def test_old_outcomes_read_without_the_new_fields():
+    old = {"solver": "clarabel", "status": "optimal", "iterations": 12, "solve_seconds": 0.1,
+           "wall_seconds": 0.2, "note": ""}
+    o = SolverOutcome.from_dict(old)
+    assert o.requested == "" and o.attempts == () and not o.fell_back
+    assert SolverOutcome.from_dict(o.to_dict()) == o
+
+
+def test_cli_design_solver_defaults_to_auto():
+    args = build_parser().parse_args(["design", "mass_spring"])
+    assert args.solver == "auto"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["design", "mass_spring", "--solver", "nope"])
+
+
+SCS_EX1 = ("SCS (eps 1e-7, measured 149 s on a loaded machine) returns optimal_inaccurate points whose "
+           "LMI blocks miss definiteness by ~1e-5 and whose effort gamma is 1.00007 > its bound 1")
+
+
+@pytest.mark.parametrize("solver", ["auto", "clarabel", "ipm", pytest.param(
+    "scs", marks=[pytest.mark.slow, pytest.mark.xfail(reason=SCS_EX1, strict=False)])])
+def test_every_route_certifies_example1(solver):
+    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], solver=solver, n_random=8)
+    assert d.verified, d.reasons
+    assert d.certificate.solver.requested == ("auto" if solver == "auto" else "")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["clarabel"])
+def test_every_route_certifies_example2(solver):
+    # auto: test_auto_records_ipm_on_example2; ipm: test_design_ipm.py; scs does not verify
+    # Example 2 (README: SCS stops at its time limit without a certified point)
+    d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, solver=solver, with_sliding_lmi=False, n_random=8)
+    assert d.verified, d.reasons
+    assert d.solver == solver
