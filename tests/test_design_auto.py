@@ -16,7 +16,7 @@ from tsfm_jax.cli import build_parser
 from tsfm_jax.design import DesignError, DesignProblem, algorithm as _algorithm, design, design_sweep
 from tsfm_jax.design._result import Design
 from tsfm_jax.design.certify import certify_gains
-from tsfm_jax.design.solver import AUTO_IPM_MIN_VARIABLES, SolverOutcome, auto_choice
+from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, SolverOutcome, auto_choice
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
 EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
@@ -30,8 +30,8 @@ EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
 def test_auto_choice_by_problem_size(plant, spec, expected):
     prob = DesignProblem(plant.ts_model(), *spec)
     assert prob.auto_solver == expected
-    assert (prob.n_variables >= AUTO_IPM_MIN_VARIABLES) == (expected == "ipm")
-    assert auto_choice(AUTO_IPM_MIN_VARIABLES - 1) == "clarabel" and auto_choice(AUTO_IPM_MIN_VARIABLES) == "ipm"
+    assert (prob.conic_dimension >= AUTO_IPM_MIN_CONIC_DIM) == (expected == "ipm")
+    assert auto_choice(AUTO_IPM_MIN_CONIC_DIM - 1) == "clarabel" and auto_choice(AUTO_IPM_MIN_CONIC_DIM) == "ipm"
 
 
 def test_auto_is_the_default_and_records_clarabel_on_example1():
@@ -47,6 +47,10 @@ def test_auto_records_ipm_on_example2():
     out = d.certificate.solver
     assert d.verified, d.reasons
     assert d.solver == "ipm" and out.requested == "auto" and not out.fell_back
+    # its fixed-gain analysis SDPs (64 pair blocks per channel) are above the size rule too
+    c = certify_gains(HalfCar(), d.K, ["ride", "constraint"], lam=-30.0, n_random=8)
+    assert c.verified, c.reasons
+    assert c.solver.solver == "ipm" and c.solver.requested == "auto"
 
 
 def test_unverified_first_point_falls_back_and_is_recorded(tmp_path):
@@ -163,7 +167,7 @@ def test_every_route_certifies_example1(solver):
 @pytest.mark.parametrize("solver", ["clarabel"])
 def test_every_route_certifies_example2(solver):
     # auto: test_auto_records_ipm_on_example2; ipm: test_design_ipm.py; scs does not verify
-    # Example 2 (README: SCS stops at its time limit without a certified point)
+    # Example 2 (README)
     d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, solver=solver, with_sliding_lmi=False, n_random=8)
     assert d.verified, d.reasons
     assert d.solver == solver

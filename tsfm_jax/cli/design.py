@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..design.solver import AUTO_IPM_MIN_VARIABLES, solver_choices
+from ..design.solver import AUTO_IPM_MIN_CONIC_DIM, solver_choices
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
 
@@ -42,9 +42,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
     p.add_argument("--solver", choices=solver_choices(), default="auto",
-                   help=f"SDP solver (auto, the default: ipm for SDPs of >= {AUTO_IPM_MIN_VARIABLES} scalar "
-                        "variables (the half-car and larger), clarabel below (Example 1, the pendulum), and a "
-                        "re-solve with the other one when the first point is not verified or no point is "
+                   help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
+                        f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
+                        "the pendulum), and a re-solve with the other one when the first point is not verified or no point is "
                         "returned; the design file records which solver produced the point; clarabel: the "
                         "general-purpose conic solver; ipm: the structure-exploiting interior-point route, "
                         "about 5x faster on Example 2; scs: first-order, slow)")

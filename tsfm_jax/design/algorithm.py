@@ -29,7 +29,7 @@ from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
 from .sliding import sliding_lmi, surfaces_from_gains
-from .solver import AUTO, AUTO_IPM_MIN_VARIABLES, annotate, fallback_solver, solver_name
+from .solver import AUTO, annotate, auto_reason, fallback_solver, solver_name
 
 
 def default_channels(sys, channels, bounds):
@@ -90,8 +90,8 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     records the latter). `Design.reasons` names every failed check.
 
     solver: "auto" (default), "clarabel", "ipm" or "scs". "auto" solves with
-    `problem.auto_solver` (ipm for SDPs of at least solver.AUTO_IPM_MIN_VARIABLES scalar
-    variables, Clarabel below) and, when that solve raises DesignError or its point is not
+    `problem.auto_solver` (ipm for SDPs of PSD cone dimension at least
+    solver.AUTO_IPM_MIN_CONIC_DIM, Clarabel below) and, when that solve raises DesignError or its point is not
     verified, re-solves with the other solver and returns that design if it verifies. If
     neither verifies, the design with fewer failed clauses is returned (the first on a tie),
     unverified; if neither returns a point, DesignError names both. The certificate's
@@ -125,7 +125,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
         return _solve_certify(*args, solver, solver)
     first = problem.auto_solver
     second = fallback_solver(first)
-    why = f"auto: {first} ({problem.n_variables} scalar variables, ipm from {AUTO_IPM_MIN_VARIABLES})"
+    why = auto_reason(first, problem.conic_dimension)
     try:
         d1 = _solve_certify(*args, first, AUTO)
     except DesignError as e1:

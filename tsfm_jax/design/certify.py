@@ -261,7 +261,8 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     Raises DesignError if an analysis SDP returns no point (e.g. a pair loop is unstable).
 
     solver "auto": each channel's SDP (a common X: n(n+1)/2 + p(p+1)/2 + 1 scalar
-    variables) is solved by solver.auto_choice (Clarabel for every model here); when the
+    variables) is solved by solver.auto_choice on the largest channel's PSD cone dimension
+    (Example 1: Clarabel; Example 2: ipm, measured 2-3x faster there); when the
     certificate does not verify, the whole analysis is re-solved with the other solver and
     its certificate returned if it verifies (else the one with fewer failed clauses, the
     first on a tie). The outcome records `requested="auto"` and both attempts.
@@ -271,10 +272,17 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     if solver == _solver.AUTO:
         kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
                   n_random=n_random, **solver_opts)
-        n, p = sys.n, max(sys.channel(c)[0].shape[2] for c in sys.channels)
-        first = _solver.auto_choice(n * n + p * p + 1)
+        n, r = sys.n, sys.r
+        npairs = r * (r + 1) // 2 if relaxed else r * r
+        dims = []
+        chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
+        for c in chs + tuple(bounds or ()):
+            B2c, Cc, _ = sys.channel(c)
+            k, kg = n + Cc.shape[1], n + B2c.shape[2]
+            dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
+        first = _solver.auto_choice(max(dims))  # the largest per-channel analysis SDP
         second = _solver.fallback_solver(first)
-        why = f"auto: {first} (analysis SDPs of <= {n * n + p * p + 1} scalar variables)"
+        why = _solver.auto_reason(first, max(dims))
 
         def attempt(c):
             return {"solver": c.solver.solver, "status": c.solver.status, "verified": c.verified,

@@ -91,7 +91,7 @@ class DesignProblem:
         #: how many times cvxpy ran its reduction chain (1 per solver used in a DPP sweep)
         self.compiles = 0
         #: the solver solver="auto" starts with (solver.auto_choice on this problem's size)
-        self.auto_solver = _solver.auto_choice(self.n_variables)
+        self.auto_solver = _solver.auto_choice(self.conic_dimension)
 
     # ------------------------------------------------------------------------------
     def _build(self):
@@ -180,9 +180,9 @@ class DesignProblem:
         self._base_cons, self._bound_vars, self._phase1 = cons, bound_cons, None
 
     @property
-    def n_variables(self) -> int:
-        """Scalar variables of the SDP (what solver="auto" decides on)."""
-        return _solver.n_variables(self.problem)
+    def conic_dimension(self) -> int:
+        """PSD cone dimension of the SDP (what solver="auto" decides on)."""
+        return _solver.conic_dimension(self.problem)
 
     def _problem_for(self, solver: str) -> cp.Problem:
         if solver not in self._problems:
@@ -225,8 +225,7 @@ class DesignProblem:
         solver = solver_name(solver)
         if solver == _solver.AUTO:
             first = self.auto_solver
-            why = (f"auto: {first} ({self.n_variables} scalar variables, ipm from "
-                   f"{_solver.AUTO_IPM_MIN_VARIABLES})")
+            why = _solver.auto_reason(first, self.conic_dimension)
             try:
                 out = self.solve(lam, solver=first, bounds=bounds, **solver_opts)
                 out["outcome"] = _solver.annotate(out["outcome"], ({"solver": first, "status": out["status"]},), why)

@@ -66,9 +66,9 @@ def sliding_lmi(A, B1, K, lam: float, solver: str = "auto",
                 **solver_opts) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """eq. (58) with the normalization B1_j' P_j B1_j = I (see module docstring).
     Returns (S "r m n", residual "r", statuses). Raises DesignError when the SDP of a rule
-    returns no point. solver "auto": each rule's SDP (n(n+1)/2 + 1 scalar variables) goes
-    to Clarabel below solver.AUTO_IPM_MIN_VARIABLES, i.e. for every n <= 21, with ipm as
-    the fallback when it returns no point."""
+    returns no point. solver "auto": each rule's SDP (PSD cone dimension n(n+1)/2 + (n+m)(n+m+1)/2, 91 for
+    the half-car) goes to Clarabel below solver.AUTO_IPM_MIN_CONIC_DIM (measured faster
+    there), with ipm as the fallback when it returns no point."""
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
     solver = _solver.solver_name(solver)
     r, n, m = B1.shape

@@ -9,8 +9,8 @@ is usable is then decided by the a-posteriori certificate (certify.py), never by
 status alone: "optimal_inaccurate" points are kept and checked, "optimal" points are checked
 too.
 
-solver="auto" (the default everywhere): `auto_choice` picks "ipm" for SDPs with at least
-AUTO_IPM_MIN_VARIABLES scalar variables and "clarabel" below; a solve that returns no
+solver="auto" (the default everywhere): `auto_choice` picks "ipm" for SDPs whose PSD cone
+dimension is at least AUTO_IPM_MIN_CONIC_DIM and "clarabel" below; a solve that returns no
 point is re-solved with the other one (`run`), and `design` / `certify_gains` also re-solve
 with the other one when the first point does not verify. The returned `SolverOutcome`
 records the request ("auto"), the solver that produced the point and every attempt.
@@ -54,14 +54,18 @@ register_solver("ipm", _ipm.IPM())
 #: the default `solver=`: choose by size, fall back to the other solver (module docstring)
 AUTO = "auto"
 
-#: auto picks "ipm" at or above this many scalar variables (the dimension of the IPM's
-#: Schur complement), "clarabel" below. Measured (experiments/benchmarks/design.py, model
-#: to certified design, same run): Example 1 (112 variables) and the inverted pendulum (32)
-#: take 0.2-0.4 s with either solver; the half-car-size models, 442 (4 rules) and 746
-#: (8 rules, Example 2) variables, take 0.6 / 2.7 s with ipm against 4.4 / 15 s with
-#: Clarabel. Small problems go to Clarabel: no time to gain, and on Example 1's cheap-control
-#: specification Clarabel's point is the one that passes Lemma 3 (docs/READING.md).
-AUTO_IPM_MIN_VARIABLES = 256
+#: auto picks "ipm" when the SDP's PSD cone dimension (sum over its PSD blocks of
+#: k(k+1)/2, what a conic solver's KKT system carries per block; `conic_dimension`) is at
+#: least this, "clarabel" below. Measured (experiments/benchmarks/design.py, model to
+#: certified design, same run, 2 shared cores): below, the two take the same time or
+#: Clarabel is faster -- Example 1 (dimension 1630): 0.39 s Clarabel, 0.25-0.36 s ipm; the
+#: pendulum (492): 0.31 / 0.19 s; its analysis SDPs (<= 396): ~0.5 s both; the sliding-surface
+#: SDPs (<= 91 per rule): Clarabel 0.15 s, ipm 0.26-0.40 s for 8 rules -- and on Example 1's
+#: cheap-control objective Clarabel's point is the one that passes Lemma 3 (tests, README).
+#: Above, ipm is 2-6x faster: Example 2's analysis SDPs (3960, 7160) 1.5-2.1 s against
+#: 3.8-4.9 s; the 4-rule half-car-size model (6894) 0.64 s against 4.4 s; Example 2 (27246)
+#: 2.7 s against 15 s. 2500 is about the geometric mean of the two nearest measured sizes.
+AUTO_IPM_MIN_CONIC_DIM = 2500
 
 
 def solver_choices() -> tuple[str, ...]:
@@ -78,14 +82,19 @@ def solver_name(solver: str, arg: str = "solver") -> str:
     return s
 
 
-def n_variables(problem: cp.Problem) -> int:
-    """Scalar variables of a cvxpy problem (symmetric matrices counted in full)."""
-    return int(sum(v.size for v in problem.variables()))
+def conic_dimension(problem: cp.Problem) -> int:
+    """Sum over the PSD constraints of `problem` of k(k+1)/2 (k x k blocks)."""
+    return int(sum(c.args[0].shape[0] * (c.args[0].shape[0] + 1) // 2 for c in problem.constraints
+                   if isinstance(c, cp.constraints.PSD)))
 
 
-def auto_choice(n_vars: int) -> str:
-    """The solver "auto" starts with for an SDP of `n_vars` scalar variables."""
-    return "ipm" if int(n_vars) >= AUTO_IPM_MIN_VARIABLES else "clarabel"
+def auto_choice(conic_dim: int) -> str:
+    """The solver "auto" starts with for an SDP of PSD cone dimension `conic_dim`."""
+    return "ipm" if int(conic_dim) >= AUTO_IPM_MIN_CONIC_DIM else "clarabel"
+
+
+def auto_reason(solver: str, conic_dim: int) -> str:
+    return f"auto: {solver} (PSD cone dimension {int(conic_dim)}; ipm from {AUTO_IPM_MIN_CONIC_DIM})"
 
 
 def fallback_solver(solver: str) -> str:
@@ -96,7 +105,7 @@ def fallback_solver(solver: str) -> str:
 def resolve(solver: str, problem: cp.Problem) -> str:
     """`solver`, or (for "auto") `auto_choice` on the size of `problem`."""
     s = solver_name(solver)
-    return auto_choice(n_variables(problem)) if s == AUTO else s
+    return auto_choice(conic_dimension(problem)) if s == AUTO else s
 
 
 def options(solver: str, overrides: dict | None = None) -> dict:
@@ -174,7 +183,7 @@ def run(problem: cp.Problem, solver: str, what: str, variables: Iterable = (),
     solver = solver_name(solver)
     if solver == AUTO:
         first = resolve(AUTO, problem)
-        why = f"auto: {first} ({n_variables(problem)} scalar variables, ipm from {AUTO_IPM_MIN_VARIABLES})"
+        why = auto_reason(first, conic_dimension(problem))
         try:
             out = run(problem, first, what, variables, solver_opts)
             return annotate(out, ({"solver": first, "status": out.status},), why)
