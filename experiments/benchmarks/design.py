@@ -13,11 +13,17 @@
    each a sector of two vertices; deterministic), per solver, with status and verified;
    the growth factor t(r) / t(8).
 5. Example 1 gammas next to the paper's.
+6. solver="auto" (the default): which solver it chose and whether it fell back, on every
+   design above (`solver_used`, `fell_back`, `note` of each run), plus the small models
+   it decides on: the inverted pendulum (its design_spec, lam = -4) and Example 1's
+   cheap-control lambda sweep (objective z alone, lam = -10, -5, -2) per solver, where
+   ipm's points at -5 and -2 fail Lemma 3's multiplicity clause; and the sliding-surface
+   (eq. (58)) and fixed-gain analysis (certify_gains) SDPs on Example 2's gains per solver.
 
-Run: python experiments/benchmarks/design.py [--quick] [--solvers ipm clarabel scs]
+Run: python experiments/benchmarks/design.py [--quick] [--solvers auto ipm clarabel scs]
 (quick: one repeat, no SCS, Clarabel settings reduced to default/qdldl, scaling up to 8
-rules for Clarabel and 16 for ipm, 4 sweep values; full: Clarabel up to 16 rules (32 would
-take tens of minutes), ipm up to 32).
+rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
+(32 would take tens of minutes), ipm and auto up to 32).
 """
 
 from __future__ import annotations
@@ -32,8 +38,10 @@ import numpy as np
 
 from tsfm_jax._io import write_json
 from tsfm_jax.design import DesignError, DesignProblem, design
+from tsfm_jax.design.certify import certify_gains
+from tsfm_jax.design.sliding import sliding_lmi
 from tsfm_jax.fuzzy import TSModel
-from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS
 
 LAM2 = -30.0
@@ -49,8 +57,10 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
     except DesignError as e:
         return {"seconds": time.perf_counter() - t0, "status": e.status, "verified": False,
                 "error": str(e)[:300]}
+    out = d.certificate.solver
     return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
-            "gamma": dict(d.gamma), "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
+            "solver_used": d.solver, "fell_back": out.fell_back, "note": out.note,
+            "reasons": list(d.reasons), "gamma": dict(d.gamma), "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
                                                    for c, v in d.checks["h2"].items()},
             "breakdown": dict(d.seconds), "iterations": d.spec.extra.get("iterations")}
 
@@ -69,6 +79,7 @@ def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
 def _size(prob: DesignProblem) -> dict:
     p = prob.problem
     return {"n_psd_blocks": prob.n_psd, "n_scalar_variables": int(sum(v.size for v in p.variables())),
+            "psd_cone_dimension": prob.conic_dimension, "auto_solver": prob.auto_solver,
             "n_constraints": len(p.constraints),
             "psd_block_sizes": sorted({int(c.args[0].shape[0]) for c in p.constraints
                                        if c.__class__.__name__ == "PSD"})}
@@ -105,11 +116,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats (default 3, quick 1)")
     ap.add_argument("--solvers", nargs="+", default=None,
-                    help="Example 2 solvers (default: ipm clarabel scs; quick: ipm clarabel)")
+                    help="Example 2 solvers (default: auto ipm clarabel scs; quick: auto ipm clarabel)")
     ap.add_argument("--out", default="results/benchmarks/design.json")
     args = ap.parse_args(argv)
     reps = args.repeats or (1 if args.quick else 3)
-    solvers = args.solvers or (["ipm", "clarabel"] if args.quick else ["ipm", "clarabel", "scs"])
+    solvers = args.solvers or (["auto", "ipm", "clarabel"] if args.quick else ["auto", "ipm", "clarabel", "scs"])
     t_all = time.perf_counter()
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor()},
            "quick": bool(args.quick),
@@ -131,7 +142,8 @@ def main(argv=None) -> int:
             runs[solver].append(r)
             probs[solver] = prob
             print(f"example 2 {solver:9s} {r['seconds']:8.2f} s  {r['status']:20s} verified={r['verified']} "
-                  f"gamma={r.get('gamma')} iterations={r.get('iterations')}", flush=True)
+                  f"used={r.get('solver_used')} fell_back={r.get('fell_back')} gamma={r.get('gamma')} "
+                  f"iterations={r.get('iterations')}", flush=True)
     summary = {}
     for s, rs in runs.items():
         summary[s] = {"median_seconds": statistics.median(r["seconds"] for r in rs),
@@ -142,7 +154,7 @@ def main(argv=None) -> int:
             summary[s]["ratio_to_clarabel"] = summary[s]["median_seconds"] / summary["clarabel"]["median_seconds"]
     out["example2"]["solvers"] = summary
     out["example2"]["size"] = _size(next(iter(probs.values())))
-    ok = {s: v["median_seconds"] for s, v in summary.items() if v["verified"]}
+    ok = {s: v["median_seconds"] for s, v in summary.items() if v["verified"] and s != "auto"}
     out["example2"]["fastest_certified"] = min(ok, key=ok.get) if ok else None
 
     # 2. Clarabel settings on the compiled problem (solve only)
@@ -174,7 +186,8 @@ def main(argv=None) -> int:
                                     "compiles": prob.compiles}
 
     # 4. scaling in the number of rules
-    caps = {"ipm": 16 if args.quick else 32, "clarabel": 8 if args.quick else 16, "scs": 8}
+    caps = {"auto": 16 if args.quick else 32, "ipm": 16 if args.quick else 32, "clarabel": 8 if args.quick else 16,
+            "scs": 8}
     scal = {}
     for solver in [s for s in solvers if s != "scs"]:
         scal[solver] = {}
@@ -187,7 +200,7 @@ def main(argv=None) -> int:
             r["size"] = _size(prob)
             scal[solver][str(r_)] = r
             print(f"scaling {solver:9s} r={r_:2d} {r['seconds']:8.2f} s {r['status']:20s} verified={r['verified']} "
-                  f"blocks={prob.n_psd}", flush=True)
+                  f"blocks={prob.n_psd} used={r.get('solver_used')} fell_back={r.get('fell_back')}", flush=True)
         base = scal[solver].get("8", {}).get("seconds")
         scal[solver]["growth_vs_8"] = {k: v["seconds"] / base for k, v in scal[solver].items()
                                        if isinstance(v, dict) and "seconds" in v and base}
@@ -204,8 +217,43 @@ def main(argv=None) -> int:
             r["paper"] = paper
             ex1[f"{solver}:{key}"] = r
             print(f"example 1 {solver} {key:14s} gamma={r.get('gamma')} verified={r['verified']} "
-                  f"(paper {paper}) {r['seconds']:.2f} s", flush=True)
+                  f"used={r.get('solver_used')} (paper {paper}) {r['seconds']:.2f} s", flush=True)
     out["example1"] = {"lam": -10.0, "designs": ex1}
+
+    # 6. what solver="auto" decides on: small models, Example 1's cheap-control sweep, small SDPs
+    small = [s for s in solvers if s != "scs"]
+    auto = {"small_models": {}, "example1_cheap_sweep": {}, "small_sdps": {}}
+    pend = InvertedPendulum()
+    for name, model, lam, (ch, b) in (("pendulum", pend.ts_model(), pend.default_lam(), (["angle"], {"effort": 1.0})),
+                                     ("example1", ms.ts_model(), -10.0, (["z"], {"effort": 1.0}))):
+        auto["small_models"][name] = {"lam": lam, "objective": ch, "bounds": b}
+        for solver in small:
+            r, prob = _fresh(model, solver, ch, b, lam)
+            r["size"] = _size(prob)
+            auto["small_models"][name][solver] = r
+            print(f"small {name:9s} {solver:9s} {r['seconds']:6.2f} s verified={r['verified']} "
+                  f"used={r.get('solver_used')} dim={prob.conic_dimension}", flush=True)
+    msm = ms.ts_model()
+    for solver in small:
+        prob = DesignProblem(msm, ("z",))
+        rows = [{"lam": lam, **_run(msm, lam, ["z"], {}, solver, problem=prob)} for lam in (-10.0, -5.0, -2.0)]
+        auto["example1_cheap_sweep"][solver] = {"designs": rows, "compiles": prob.compiles}
+        print(f"ex1 cheap sweep {solver:9s} verified={[r['verified'] for r in rows]} "
+              f"used={[r.get('solver_used') for r in rows]} compiles={prob.compiles}", flush=True)
+    d2 = design(hc, LAM2, *SPEC2, solver="ipm", with_sliding_lmi=False, n_random=8)
+    sysm = as_system(hc)
+    for solver in small:
+        t0 = time.perf_counter()
+        _, res, _ = sliding_lmi(sysm.A, sysm.B1, d2.K, LAM2, solver=solver)
+        t1 = time.perf_counter()
+        c = certify_gains(hc, d2.K, SPEC2[0], lam=LAM2, solver=solver, n_random=8)
+        t2 = time.perf_counter()
+        auto["small_sdps"][solver] = {"sliding_lmi_seconds": t1 - t0, "sliding_max_residual": float(res.max()),
+                                      "certify_gains_seconds": t2 - t1, "certify_gains_verified": c.verified,
+                                      "certify_gains_solver": c.solver.solver, "certify_gains_gamma": c.gamma}
+        print(f"example 2 gains {solver:9s} sliding_lmi {t1 - t0:.2f} s, certify_gains {t2 - t1:.2f} s "
+              f"({c.solver.solver}, verified={c.verified})", flush=True)
+    out["auto"] = auto
     out["total_seconds"] = time.perf_counter() - t_all
     write_json(args.out, out)
     print(f"written {args.out} ({out['total_seconds']:.0f} s)")
