@@ -21,7 +21,7 @@
    (eq. (58)) and fixed-gain analysis (certify_gains) SDPs on Example 2's gains per solver.
 
 Run: python experiments/benchmarks/design.py [--quick] [--solvers auto ipm clarabel scs]
-(quick: one repeat, no SCS, Clarabel settings reduced to default/qdldl, scaling up to 8
+(quick: one repeat, no SCS, Clarabel settings reduced to the default, scaling up to 8
 rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
 (32 would take tens of minutes), ipm and auto up to 32).
 """
@@ -132,6 +132,14 @@ def main(argv=None) -> int:
     from tsfm_jax.design.certify import h2_checks
     pas = h2_checks(as_system(hc), np.zeros((hc.r, hc.m, hc.n)), {"ride": 1.0, "constraint": 1.0}, 0)
     out["example2"]["passive_h2sq"] = {c: v["worst_pair"] for c, v in pas.items()}
+    # warm-up (untimed): the first solve in a process pays one-time costs (imports, cvxpy's
+    # first canonicalization, the models' first evaluation), which would otherwise fall on
+    # whichever solver is timed first
+    ms = MassSpring()
+    msm = ms.ts_model()
+    for solver in [s for s in solvers if s != "scs"]:
+        _run(msm, -10.0, ["z"], {"effort": 1.0}, solver)
+        _fresh(rules_model(4), solver)
     runs = {s: [] for s in solvers}
     probs = {}
     for _ in range(reps):
@@ -163,7 +171,7 @@ def main(argv=None) -> int:
                     "no_chordal": {"chordal_decomposition_enable": False},
                     "no_equilibration": {"equilibrate_enable": False}}
         if args.quick:
-            variants = {k: variants[k] for k in ("default", "qdldl")}
+            variants = {k: variants[k] for k in ("default",)}
         out["example2"]["clarabel_variants"] = {}
         for name, o in variants.items():
             r = _run(hc, LAM2, *SPEC2, "clarabel", problem=probs["clarabel"], **o)
@@ -209,11 +217,10 @@ def main(argv=None) -> int:
                       "solvers": scal}
 
     # 5. Example 1 next to the paper
-    ms = MassSpring()
     ex1 = {}
     for solver in [s for s in solvers if s != "scs"] + (["scs"] if "scs" in solvers else []):
         for key, ch, b, paper in (("z", "z", {}, 13.4741), ("z1|z2<=2.5891", "z1", {"z2": 2.5891}, 2.7982)):
-            r = _run(ms, -10.0, ch, b, solver)
+            r = _run(msm, -10.0, ch, b, solver)
             r["paper"] = paper
             ex1[f"{solver}:{key}"] = r
             print(f"example 1 {solver} {key:14s} gamma={r.get('gamma')} verified={r['verified']} "
@@ -225,7 +232,7 @@ def main(argv=None) -> int:
     auto = {"small_models": {}, "example1_cheap_sweep": {}, "small_sdps": {}}
     pend = InvertedPendulum()
     for name, model, lam, (ch, b) in (("pendulum", pend.ts_model(), pend.default_lam(), (["angle"], {"effort": 1.0})),
-                                     ("example1", ms.ts_model(), -10.0, (["z"], {"effort": 1.0}))):
+                                     ("example1", msm, -10.0, (["z"], {"effort": 1.0}))):
         auto["small_models"][name] = {"lam": lam, "objective": ch, "bounds": b}
         for solver in small:
             r, prob = _fresh(model, solver, ch, b, lam)
@@ -233,7 +240,6 @@ def main(argv=None) -> int:
             auto["small_models"][name][solver] = r
             print(f"small {name:9s} {solver:9s} {r['seconds']:6.2f} s verified={r['verified']} "
                   f"used={r.get('solver_used')} dim={prob.conic_dimension}", flush=True)
-    msm = ms.ts_model()
     for solver in small:
         prob = DesignProblem(msm, ("z",))
         rows = [{"lam": lam, **_run(msm, lam, ["z"], {}, solver, problem=prob)} for lam in (-10.0, -5.0, -2.0)]
