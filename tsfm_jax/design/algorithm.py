@@ -97,7 +97,8 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     unverified; if neither returns a point, DesignError names both. The certificate's
     `solver` outcome records who produced the point (`.solver`), `requested="auto"`,
     `attempts` (each solve: solver, status, verified, reasons or error), `fell_back`, and
-    a `note` saying what happened; `seconds["total"]` includes every attempt.
+    a `note` saying what happened; `seconds["total"]` includes every attempt. With "auto",
+    `solver_opts` go to whichever solver runs: name the solver for solver-specific options.
     """
     t0 = time.perf_counter()
     from .._progress import Stages, enabled
