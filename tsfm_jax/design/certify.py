@@ -16,6 +16,8 @@ K = Y G^-1 introduced is inside the check.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cvxpy as cp
 import numpy as np
 import scipy.linalg
@@ -244,7 +246,7 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
-                  solver: str = "clarabel", relaxed: bool = False, scaling="auto",
+                  solver: str = "auto", relaxed: bool = False, scaling="auto",
                   eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
@@ -257,9 +259,58 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
     Raises DesignError if an analysis SDP returns no point (e.g. a pair loop is unstable).
+
+    solver "auto": each channel's SDP (a common X: n(n+1)/2 + p(p+1)/2 + 1 scalar
+    variables) is solved by solver.auto_choice on the largest channel's PSD cone dimension
+    (Example 1: Clarabel; Example 2: ipm, measured 2-3x faster there); when the
+    certificate does not verify, the whole analysis is re-solved with the other solver and
+    its certificate returned if it verifies (else the one with fewer failed clauses, the
+    first on a tie). The outcome records `requested="auto"` and both attempts.
     """
     sys = as_system(model)
     solver = _solver.solver_name(solver)
+    if solver == _solver.AUTO:
+        kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
+                  n_random=n_random, **solver_opts)
+        n, r = sys.n, sys.r
+        npairs = r * (r + 1) // 2 if relaxed else r * r
+        dims = []
+        chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
+        for c in chs + tuple(bounds or ()):
+            B2c, Cc, _ = sys.channel(c)
+            k, kg = n + Cc.shape[1], n + B2c.shape[2]
+            dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
+        first = _solver.auto_choice(max(dims))  # the largest per-channel analysis SDP
+        second = _solver.fallback_solver(first)
+        why = _solver.auto_reason(first, max(dims))
+
+        def attempt(c):
+            return {"solver": c.solver.solver, "status": c.solver.status, "verified": c.verified,
+                    "reasons": list(c.reasons)}
+
+        try:
+            c1 = certify_gains(model, K, solver=first, **kw)
+        except DesignError as e1:
+            try:
+                c2 = certify_gains(model, K, solver=second, **kw)
+            except DesignError as e2:
+                raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
+            return dataclasses.replace(c2, solver=_solver.annotate(
+                c2.solver, ({"solver": first, "status": e1.status, "error": str(e1)}, attempt(c2)),
+                f"{why} returned no point ({e1.status}); fell back to {second}"))
+        if c1.verified:
+            return dataclasses.replace(c1, solver=_solver.annotate(c1.solver, (attempt(c1),), why))
+        try:
+            c2 = certify_gains(model, K, solver=second, **kw)
+        except DesignError as e2:
+            return dataclasses.replace(c1, solver=_solver.annotate(
+                c1.solver, (attempt(c1), {"solver": second, "status": e2.status, "error": str(e2)}),
+                f"{why} not verified; {second} returned no point; returned {first}'s, unverified"))
+        best = c2 if c2.verified or len(c2.reasons) < len(c1.reasons) else c1
+        return dataclasses.replace(best, solver=_solver.annotate(
+            best.solver, (attempt(c1), attempt(c2)),
+            f"{why} not verified; fell back to {second}: " + ("verified" if c2.verified else
+                                                              f"not verified either; returned {best.solver.solver}'s")))
     K = check_rule_gains(sys, K)
     if lam is not None:
         lam = check_lam(lam)
