@@ -25,6 +25,7 @@ from jax.sharding import PartitionSpec
 from ..control import AbstractLaw
 from ..plants import AbstractPlant
 from .config import SimConfig, make_config
+from .fixed import fixed_status, rk4_solve
 from .result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
 from .sharding import case_mesh, put_cases
 
@@ -56,10 +57,17 @@ def _diverged(t, y, args, **kwargs):
 
 
 def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> SimResult:
-    """One closed-loop case from t0 to t1, saved at cfg.ts (see `SimResult`)."""
+    """One closed-loop case from t0 to t1, saved at cfg.ts (see `SimResult`): diffrax, or
+    the fixed-step RK4 integrator when cfg.steps is set (`sim.fixed`)."""
     x0 = plant.initial_state() if x0 is None else jnp.asarray(x0, dtype=float)
     bound = law.bind(plant)
     aux0 = bound.init_aux(cfg.t0, x0)
+    args = (_field(plant), bound)
+    if cfg.steps is not None:
+        xs, auxs = rk4_solve(lambda t, y: _rhs(t, y, args), (x0, aux0), cfg)
+        status = fixed_status(xs, cfg.x_max)
+        n_steps = jnp.asarray(cfg.steps, dtype=jnp.int32)
+        return _result(plant, bound, cfg.ts, xs, auxs, status, n_steps)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, a: _rhs(t, y, a[:2])),
         cfg.solver,
@@ -67,7 +75,7 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
         t1=cfg.t1,
         dt0=cfg.dt0,
         y0=(x0, aux0),
-        args=(_field(plant), bound, cfg.x_max),
+        args=args + (cfg.x_max,),
         saveat=diffrax.SaveAt(ts=cfg.ts),
         stepsize_controller=cfg.step_controller(),
         adjoint=cfg.adjoint,
@@ -76,10 +84,6 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
         throw=False,
     )
     xs, auxs = sol.ys
-    out = jax.vmap(bound)(sol.ts, xs, auxs)
-    z = jax.vmap(plant.outputs)(xs, out.u)
-    h = jax.vmap(plant.memberships)(xs)
-    inreg = jax.vmap(lambda x: jnp.broadcast_to(plant.in_region(x), ()))(xs)
     finite = jnp.all(jnp.isfinite(xs))
     res = sol.result
     status = jnp.where(
@@ -88,13 +92,23 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
         jnp.where(res == diffrax.RESULTS.event_occurred, DIVERGED,
                   jnp.where(res == diffrax.RESULTS.max_steps_reached, MAX_STEPS, FAILED)),
     )
+    return _result(plant, bound, sol.ts, xs, auxs, status, sol.stats["num_accepted_steps"])
+
+
+def _result(plant, bound, ts, xs, auxs, status, n_steps) -> SimResult:
+    """The saved fields of one case from its saved states (law output, outputs, memberships,
+    region flags)."""
+    out = jax.vmap(bound)(ts, xs, auxs)
+    z = jax.vmap(plant.outputs)(xs, out.u)
+    h = jax.vmap(plant.memberships)(xs)
+    inreg = jax.vmap(lambda x: jnp.broadcast_to(plant.in_region(x), ()))(xs)
     fin_t = jnp.all(jnp.isfinite(xs), axis=-1)
     return SimResult(
-        t=sol.ts, x=xs, u=out.u, sigma=out.sigma, z=z, x_d=out.x_d, h=h,
+        t=ts, x=xs, u=out.u, sigma=out.sigma, z=z, x_d=out.x_d, h=h,
         in_region=inreg,
-        status=status.astype(jnp.int32),
+        status=jnp.asarray(status).astype(jnp.int32),
         left_region=jnp.any(fin_t & ~inreg),
-        n_steps=jnp.asarray(sol.stats["num_accepted_steps"], dtype=jnp.int32),
+        n_steps=jnp.asarray(n_steps, dtype=jnp.int32),
     )
 
 
@@ -223,12 +237,13 @@ def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
     (`jax.shard_map`), padded to a multiple of the device count by repeating the last case
     and cut off again; unbatched leaves and cfg are replicated.
 
-    Differentiable: the reverse pass is the vector-Jacobian product of the same cases solved
-    on one device (a custom VJP). Reverse-mode differentiation of diffrax's checkpointed
-    loop inside `shard_map` is refused by equinox 0.13 (a closure-conversion check that
-    compares sharding metadata), so gradients run on one core, after a split forward pass;
-    `batch_rollout(..., split=False)` skips that forward pass where only the gradient is
-    wanted (refinement does)."""
+    Differentiable. The fixed-step integrator (cfg.steps, `sim.fixed`) is differentiated
+    through `shard_map` directly, every device doing its part of the reverse pass. For
+    diffrax, reverse-mode differentiation of its checkpointed loop inside `shard_map` is
+    refused by equinox 0.13 (a closure-conversion check that compares sharding metadata), so
+    the reverse pass is a custom VJP: the vector-Jacobian product of the same cases solved
+    as one batch (XLA may still partition it, as its inputs arrive split), after the split
+    forward pass."""
     k = len(devices)
     per = -(-B // k)
     trees = tuple(pad_cases(tree, ax, per * k) for tree, ax in zip((plant, law, x0), axes, strict=True))
@@ -245,6 +260,10 @@ def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
 
     split = jax.shard_map(solve(per), mesh=case_mesh(devices), in_specs=(PartitionSpec("cases"), PartitionSpec()),
                           out_specs=PartitionSpec("cases"), check_vma=False)
+
+    if cfg.steps is not None:  # the fixed-step integrator is plain lax.scan: differentiated directly
+        res = split(tuple(batched), shared)
+        return res if per * k == B else jax.tree_util.tree_map(lambda a: a[:B], res)
 
     @jax.custom_vjp
     def run(batched, shared):
@@ -269,8 +288,7 @@ def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=Non
     (`split_devices`; on CPU one device per core, see `tsfm_jax._cores`), one solve per
     device in parallel. On each device more than `CHUNK` cases run as equal chunks in
     sequence. Each case's solution is the same either way (the cases of a vmapped solve do
-    not interact). Gradients are correct either way; with split=True they cost one extra
-    (split) forward pass, see `_split`."""
+    not interact). Gradients are correct either way (how they are split: `_split`)."""
     B = batch_size(plant, law, x0)
     if B is None:
         return rollout(plant, law, cfg, x0)
@@ -313,17 +331,21 @@ def validate(plant, law, x0=None) -> int | None:
 def simulate(plant: AbstractPlant, law: AbstractLaw, *, t1: float, ts=None, n_save: int = 101, x0=None,
              t0: float = 0.0, rtol: float = 1e-6, atol: float = 1e-9, max_steps: int = 16384,
              solver=None, dt0: float | None = None, controller=None, adjoint=None, x_max: float = 1e6,
-             shard: bool = False) -> SimResult:
+             shard: bool = False, steps: int | None = None) -> SimResult:
     """Simulate the closed loop (nonlinear plant, its disturbance / road, the law, the
-    desired state) from t0 to t1 with diffrax (Tsit5 + PID step control by default).
+    desired state) from t0 to t1 with diffrax (Tsit5 + PID step control by default), or
+    with `steps` fixed RK4 steps (`sim.fixed`, the training integrator).
 
     Batched inputs (load cases from `as_batch`, stacks of designs, x0 "B n") give a result
     with a leading case axis; each case has its own status, so a failing case does not spoil
-    the others. shard=True splits the case axis over all JAX devices (`sim.sharding`).
+    the others. The cases are divided over this process's devices (one per CPU core, see
+    `batch_rollout`); shard=True instead lets XLA partition one solve over all JAX devices
+    (`sim.sharding`, e.g. across `jax.distributed` processes).
     """
     B = validate(plant, law, x0)
     cfg = make_config(t1, ts=ts, n_save=n_save, t0=t0, rtol=rtol, atol=atol, max_steps=max_steps,
-                      solver=solver, dt0=dt0, controller=controller, adjoint=adjoint, x_max=x_max)
+                      solver=solver, dt0=dt0, controller=controller, adjoint=adjoint, x_max=x_max,
+                      steps=steps)
     if x0 is not None:
         x0 = jnp.asarray(x0, dtype=float)
     if shard and B is not None:

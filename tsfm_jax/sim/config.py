@@ -16,6 +16,8 @@ class SimConfig(eqx.Module):
     "diverged" (a terminating event, so a blown-up case does not burn max_steps).
     controller: None -> diffrax.PIDController(rtol, atol); pass
     diffrax.ConstantStepSize() (with dt0) for a fixed step.
+    steps: None (diffrax, the fields above) or the number of fixed RK4 steps of the
+    training integrator (`sim.fixed`; rtol, atol, solver, controller, adjoint unused).
     """
 
     ts: Float[Array, " T"]
@@ -29,6 +31,12 @@ class SimConfig(eqx.Module):
     solver: diffrax.AbstractSolver = diffrax.Tsit5()
     controller: diffrax.AbstractStepSizeController | None = None
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
+    steps: int | None = eqx.field(static=True, default=None)
+
+    @property
+    def save_every(self) -> int:
+        """Fixed steps between saved points (steps / (n_save - 1)); fixed-step configs only."""
+        return self.steps // max(int(self.ts.shape[0]) - 1, 1)
 
     def step_controller(self):
         if self.controller is not None:
@@ -38,9 +46,13 @@ class SimConfig(eqx.Module):
 
 def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol: float = 1e-6,
                 atol: float = 1e-9, max_steps: int = 16384, solver=None, dt0: float | None = None,
-                controller=None, adjoint=None, x_max: float = 1e6) -> SimConfig:
+                controller=None, adjoint=None, x_max: float = 1e6, steps: int | None = None) -> SimConfig:
     """Validated SimConfig (ValueError naming the argument). ts: saved times in [t0, t1]
-    (default: n_save equally spaced, both ends included)."""
+    (default: n_save equally spaced, both ends included).
+
+    steps: run the fixed-step RK4 training integrator (`sim.fixed`) with this many steps
+    instead of diffrax; the saved times must then be equally spaced from t0 to t1 with
+    (n_save - 1) dividing steps, and solver / controller / dt0 / adjoint are refused."""
     t0, t1 = float(t0), float(t1)
     if not (np.isfinite(t1) and np.isfinite(t0) and t1 > t0):
         raise ValueError(f"t1: must be finite and > t0 = {t0}, got {t1}")
@@ -62,7 +74,24 @@ def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol:
         raise ValueError("dt0: required with a constant step size")
     if not (x_max > 0):
         raise ValueError(f"x_max: must be > 0, got {x_max}")
+    if steps is not None:
+        _check_fixed(steps, ts, t0, t1, solver=solver, controller=controller, dt0=dt0, adjoint=adjoint)
+        steps = int(steps)
     return SimConfig(ts=jnp.asarray(ts), t0=t0, t1=t1, rtol=float(rtol), atol=float(atol),
                      max_steps=int(max_steps), dt0=None if dt0 is None else float(dt0), x_max=float(x_max),
                      solver=diffrax.Tsit5() if solver is None else solver, controller=controller,
-                     adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint)
+                     adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+                     steps=steps)
+
+
+def _check_fixed(steps, ts, t0, t1, **diffrax_only) -> None:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps: must be a whole number >= 1 (fixed RK4 steps), got {steps!r}")
+    given = [k for k, v in diffrax_only.items() if v is not None]
+    if given:
+        raise ValueError(f"steps: the fixed-step RK4 integrator takes no {', '.join(given)} (diffrax options)")
+    n = ts.size - 1
+    grid = np.linspace(t0, t1, n + 1)
+    if n < 1 or steps % n or not np.allclose(ts, grid, rtol=0, atol=1e-12 * max(1.0, abs(t1))):
+        raise ValueError(f"steps: the saved times must be {n + 1} equally spaced points from t0 to t1 "
+                         f"with n_save - 1 = {n} dividing steps = {steps} (they lie on the step grid)")
