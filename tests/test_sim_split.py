@@ -37,16 +37,18 @@ SPLIT_SCRIPT = textwrap.dedent("""
         np.testing.assert_allclose(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), rtol=1e-12, atol=0)
     assert float(np.max(np.abs(np.asarray(a.x)))) > 1e-3  # a real trajectory, not zeros
 
-    def cost(K, x, split):
+    def cost(K, x, split, c):
         lw = law.__class__(**{**law.__dict__, "K": K})
-        r = batch_rollout(plant, lw, cfg, x, split=split)
+        r = batch_rollout(plant, lw, c, x, split=split)
         return jnp.mean(r.x[:, :, 0] ** 2 + 0.1 * r.u[..., 0] ** 2)
 
-    gs = jax.jit(jax.grad(lambda K, x: cost(K, x, True), argnums=(0, 1)))(law.K, x0)
-    gu = jax.jit(jax.grad(lambda K, x: cost(K, x, False), argnums=(0, 1)))(law.K, x0)
-    for s, u in zip(gs, gu):
-        assert float(np.max(np.abs(np.asarray(u)))) > 0
-        np.testing.assert_allclose(np.asarray(s), np.asarray(u), rtol=1e-10, atol=1e-14)
+    # adaptive (custom VJP) and fixed-step (shard_map differentiated directly)
+    for c in (cfg, make_config(0.5, n_save=11, steps=50)):
+        gs = jax.jit(jax.grad(lambda K, x: cost(K, x, True, c), argnums=(0, 1)))(law.K, x0)
+        gu = jax.jit(jax.grad(lambda K, x: cost(K, x, False, c), argnums=(0, 1)))(law.K, x0)
+        for s, u in zip(gs, gu):
+            assert float(np.max(np.abs(np.asarray(u)))) > 0
+            np.testing.assert_allclose(np.asarray(s), np.asarray(u), rtol=1e-10, atol=1e-14)
 
     # inside the caller's own shard_map the batch is not split again
     mesh = Mesh(np.asarray(jax.devices()), ("c",))
