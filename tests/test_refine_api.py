@@ -118,3 +118,25 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert json.loads(out2.read_text())["history"] == raw["history"]
     assert main([*argv[:-1], str(tmp_path / "other.json"), "--lr", "0.05"]) == 2
     assert "another run" in capsys.readouterr().err
+
+
+def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
+    """Simulation(train_steps=N): the training cost goes through N fixed RK4 steps (close to,
+    but not the same number as, the adaptive one), while the held-out "before" summary is
+    the adaptive solve's, identical with and without the option."""
+    from tsfm_jax.design import design as make_design
+    from tsfm_jax.plants import MassSpring
+    from tsfm_jax.refine import Adam, Sampling, Simulation
+
+    plant = MassSpring()
+    d = make_design(plant, -10.0, **plant.design_spec())
+    runs = {ts: refine(plant, d, Adam(steps=1), sampling=Sampling(cases=2, heldout_cases=2),
+                       simulation=Simulation(n_save=101, train_steps=ts), certify=False, progress=False)
+            for ts in (None, 1000)}
+    a, f = runs[None], runs[1000]
+    assert f.config["train_steps"] == 1000 and a.config["train_steps"] is None
+    assert f.heldout["before"] == a.heldout["before"]
+    h_a, h_f = float(a.history[0]), float(f.history[0])
+    assert h_a != h_f and abs(h_f - h_a) <= 1e-3 * abs(h_a)
+    with pytest.raises(ValueError, match="train_steps: n_save - 1 = 100 must divide it"):
+        Simulation(n_save=101, train_steps=1001)

@@ -37,6 +37,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--agg", choices=("mean", "cvar", "max"), default="mean",
                    help="aggregate of the per-case cost over the training cases")
     p.add_argument("--h2-weight", type=float, default=0.0, help="weight of the pair-loop H2 term")
+    p.add_argument("--train-steps", type=int, default=None,
+                   help="train through this many fixed RK4 steps (several times cheaper gradients; the reported "
+                        "before/after figures still use the adaptive solver). n_save - 1 = 400 must divide it "
+                        "(default: none, train through the adaptive solve)")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists (default: none)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="steps between checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
@@ -60,6 +64,8 @@ def run(args) -> int:
                         ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
         if v < lo:
             raise UserError(f"{name}: must be >= {lo}, got {v}")
+    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % 400):
+        raise UserError(f"--train-steps: must be a positive multiple of 400 (n_save - 1), got {args.train_steps}")
     if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
     law = args.law if args.law is not None else plant.default_law()
@@ -68,7 +74,7 @@ def run(args) -> int:
     r = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
                lr=args.lr, schedule=args.schedule, agg=args.agg, h2_weight=args.h2_weight,
                checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
-               law=law, t1=args.horizon, progress=not (args.no_progress or args.quiet))
+               law=law, t1=args.horizon, train_steps=args.train_steps, progress=not (args.no_progress or args.quiet))
     r.to_json(args.out)
     print(summary(r, args.out))
     return 0

@@ -133,6 +133,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     cost, agg, cvar_alpha, batch_size, h2_weight = obj.cost, obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
     cond_max, stab_margin, bound_weight = grd.cond_max, grd.stab_margin, grd.bound_weight
     t1, n_save, rtol, atol, max_steps = sim_cfg.t1, sim_cfg.n_save, sim_cfg.rtol, sim_cfg.atol, sim_cfg.max_steps
+    train_steps = sim_cfg.train_steps
     law, form, eps, margin = lw.kind, lw.form, lw.eps, lw.margin
     t_start = time.perf_counter()
     if not isinstance(plant, AbstractPlant):
@@ -152,10 +153,12 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     param = Parametrization.from_design(design, *_scaling(design, model))
     law_fn = make_law_fn(plant, design.lam, law, eps, margin, form)
     cfg = make_config(t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
+    # the training cost's integrator: the adaptive solve, or fixed RK4 steps (Simulation.train_steps)
+    cfg_train = cfg if train_steps is None else make_config(t1, n_save=n_save, steps=train_steps)
     train, held, heldout_seed = train_and_heldout(plant, cases, seed, heldout_cases, heldout_seed)
 
-    def case_metrics(K, S, case: Cases):
-        res = rollout(case.plant, law_fn(K, S), cfg, case.x0)
+    def case_metrics(K, S, case: Cases, c=cfg):
+        res = rollout(case.plant, law_fn(K, S), c, case.x0)
         return cost.metrics(res, case.plant)
 
     batch_metrics = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0)))
@@ -167,7 +170,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     cost = cost.normalized(mt0)
 
     def case_cost(K, S, case):
-        return cost.from_metrics(case_metrics(K, S, case))
+        return cost.from_metrics(case_metrics(K, S, case, cfg_train))
 
     bounds = design_bounds(design)
     h2_channels = tuple(c for c in design.gamma if c not in bounds)
@@ -179,12 +182,13 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
               "heldout_seed": heldout_seed, "lr": float(lr), "schedule": schedule, "warmup": int(warmup),
               "agg": agg, "cvar_alpha": float(cvar_alpha), "batch_size": batch_size,
               "h2_weight": float(h2_weight), "law": law, "t1": float(t1), "n_save": int(n_save),
-              "rtol": rtol, "atol": atol, "cond_max": cond_max, "stab_margin": stab_margin,
+              "rtol": rtol, "atol": atol, "train_steps": train_steps, "cond_max": cond_max, "stab_margin": stab_margin,
               "bound_weight": bound_weight, "eps": eps, "margin": margin, "form": form, "plant": type(plant).__name__,
               "cost": {k: float(v) if isinstance(v, (int, float)) else str(v)
                        for k, v in dataclasses.asdict(cost).items()} if dataclasses.is_dataclass(cost)
               else repr(cost)}
-    fingerprint = {k: v for k, v in config.items() if k not in ("heldout_cases", "heldout_seed")}
+    fingerprint = {k: v for k, v in config.items() if k not in ("heldout_cases", "heldout_seed")
+                   and not (k == "train_steps" and v is None)}  # checkpoints from before the option
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     t_train = time.perf_counter()
     res = adam_loop(loss, param.init(), steps=steps, lr=lr, schedule=schedule, warmup=warmup, seed=seed,

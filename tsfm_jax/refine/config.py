@@ -108,13 +108,20 @@ class Guards:
 @dataclasses.dataclass(frozen=True)
 class Simulation:
     """The rollouts of the cost: horizon t1 (default: the plant's `default_horizon()`),
-    n_save saved points, diffrax tolerances rtol / atol, max_steps."""
+    n_save saved points, diffrax tolerances rtol / atol, max_steps.
+
+    train_steps: None (train through the adaptive diffrax solve) or a number of fixed RK4
+    steps for the training cost and its gradient (`sim.fixed`: several times cheaper to
+    compile and to differentiate); n_save - 1 must divide it. The start check, the cost
+    normalization and the before / after summaries on the training and held-out cases
+    always use the adaptive solve, so the reported figures do not depend on it."""
 
     t1: float | None = None
     n_save: int = 401
     rtol: float = 1e-5
     atol: float = 1e-8
     max_steps: int = 16384
+    train_steps: int | None = None
 
     def __post_init__(self):
         if self.t1 is not None:
@@ -123,6 +130,11 @@ class Simulation:
         _pos("rtol", self.rtol)
         _pos("atol", self.atol)
         _pos("max_steps", self.max_steps, integer=True)
+        if self.train_steps is not None:
+            _pos("train_steps", self.train_steps, integer=True)
+            if self.train_steps % (self.n_save - 1):
+                raise ValueError(f"train_steps: n_save - 1 = {self.n_save - 1} must divide it (the saved "
+                                 f"points lie on the step grid), got {self.train_steps}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,6 +171,7 @@ LEGACY = {
     "bound_weight": ("guards", "bound_weight"),
     "t1": ("simulation", "t1"), "n_save": ("simulation", "n_save"), "rtol": ("simulation", "rtol"),
     "atol": ("simulation", "atol"), "max_steps": ("simulation", "max_steps"),
+    "train_steps": ("simulation", "train_steps"),
     "law": ("law", "kind"), "form": ("law", "form"), "eps": ("law", "eps"), "margin": ("law", "margin"),
 }
 RECORDS = {"optimiser": Adam, "sampling": Sampling, "objective": Objective, "guards": Guards,
