@@ -1,23 +1,24 @@
 """Benchmark of gradients through the closed loop -> results/benchmarks/grad.json.
 
 The cost of simulate.py's gradient figure: mean over `--cases` (256) half-car load cases
-of rms_heave^2 + rms_pitch^2, 3 s bump road, rtol 1e-6 / atol 1e-9, 301 saved points,
-gradient w.r.t. the rule gains K. For each adjoint / solver setting:
-forward_s (warm), grad_s (warm), grad_compile_s, grad_over_forward, and the agreement of
-the directional derivative <grad, v> with a central finite difference of the SAME cost
-(step 1e-4 relative to |K|, random direction v), fd_rel_err.
+of rms_heave^2 + rms_pitch^2, 3 s bump road, 301 saved points, gradient w.r.t. the rule
+gains K. For each setting: forward_s (warm), grad_s (warm), grad_compile_s,
+grad_over_forward (the same setting's forward), grad_over_default_forward (over the
+default adaptive forward on the same devices), cost_rel_dev (the setting's cost against the
+default adaptive cost: a training integrator's own error) and the agreement of the
+directional derivative <grad, v> with a central finite difference of the SAME cost (step
+1e-4 relative to |K|, random direction v), fd_rel_err.
 
-Settings:
-- "default": RecursiveCheckpointAdjoint() (checkpoints = O(sqrt(max_steps)) = 180 for
-  max_steps 16384: online binomial checkpointing, steps beyond that are recomputed).
-- "checkpoints=N": as many checkpoints as the solve takes steps (N = 1.25 x the largest
-  number of accepted steps seen in the forward pass, rounded up to 64): no recomputation.
-- "fixed_tsit5" (training option): diffrax.ConstantStepSize with dt0 = T / steps (steps as
-  the adaptive solve), checkpoints = steps; its cost differs from the adaptive one by the
-  integrator's error, reported as cost_rel_dev.
-- "n_save=31" (training option): the cost from 31 saved points instead of 301.
-- "fixed_tsit5+n_save=31": both training options.
-grad_over_default_forward: each setting's gradient time over the default forward time.
+Settings (all on one device, `batch_rollout(split=False)`, unless named "split"):
+- "default": diffrax Tsit5, PID rtol 1e-6 / atol 1e-9, RecursiveCheckpointAdjoint().
+- "fixed_tsit5": diffrax Tsit5 with ConstantStepSize (as many steps as the adaptive solve),
+  checkpoints = steps.
+- "rk4_steps=300": the fixed-step RK4 training integrator (`make_config(steps=300)`,
+  sim/fixed.py: lax.scan, no interpolation, plain reverse mode).
+- "rk4_steps=300+n_save=31": the same with 31 saved points.
+- "default split" / "rk4_steps=300 split": the batch divided over this process's devices
+  (one per CPU core, `tsfm_jax._cores`), as `simulate` and sweeps run it; their
+  grad_over_default_forward is over the split default forward.
 
 Run: python experiments/benchmarks/grad.py [--quick] [--cases 256] (quick: 64 cases).
 """
@@ -25,7 +26,6 @@ Run: python experiments/benchmarks/grad.py [--quick] [--cases 256] (quick: 64 ca
 from __future__ import annotations
 
 import argparse
-import math
 import platform
 import time
 
@@ -44,10 +44,10 @@ from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 
 
-def measure(law, pg, cfg, reps=3, fd=True):
+def measure(law, pg, cfg, reps=3, fd=True, split=False):
     def cost(K, p):
         lw = law.__class__(**{**law.__dict__, "K": K})
-        m = metrics(batch_rollout(p, lw, cfg), p)
+        m = metrics(batch_rollout(p, lw, cfg, split=split), p)
         return jnp.mean(m["rms_heave"] ** 2 + m["rms_pitch"] ** 2)
 
     fcost = jax.jit(cost)
@@ -91,32 +91,31 @@ def main(argv=None) -> int:
     law = make_law("smc", d, switch="boundary", eps=EPS)
     pg = sample_load_cases(plant, n, seed=1)
     base = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
-    steps = int(np.max(np.asarray(jax.jit(lambda p: batch_rollout(p, law, base).n_steps)(pg))))
-    ck = int(math.ceil(1.25 * steps / 64) * 64)
-    out = {"device": str(jax.devices()[0]), "platform": platform.platform(), "cases": n, "t1": T1,
-           "rtol": RTOL, "atol": ATOL, "n_save": NSAVE, "max_accepted_steps": steps, "settings": {}}
+    steps = int(np.max(np.asarray(jax.jit(lambda p: batch_rollout(p, law, base, split=False).n_steps)(pg))))
+    out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
+           "cases": n, "t1": T1, "rtol": RTOL, "atol": ATOL, "n_save": NSAVE, "max_accepted_steps": steps,
+           "settings": {}}
+    rk4 = make_config(T1, n_save=NSAVE, steps=300)
     settings = {
-        "default": base,
-        f"checkpoints={ck}": make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL,
-                                         adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=ck)),
-        "fixed_tsit5": make_config(T1, n_save=NSAVE, dt0=T1 / steps, solver=diffrax.Tsit5(),
-                                 controller=diffrax.ConstantStepSize(), max_steps=steps + 8,
-                                 adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps + 8)),
-        "n_save=31": make_config(T1, n_save=31, rtol=RTOL, atol=ATOL,
-                                 adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=ck)),
-        "fixed_tsit5+n_save=31": make_config(T1, n_save=31, dt0=T1 / steps, solver=diffrax.Tsit5(),
-                                             controller=diffrax.ConstantStepSize(), max_steps=steps + 8,
-                                             adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps + 8)),
+        "default": (base, False),
+        "fixed_tsit5": (make_config(T1, n_save=NSAVE, dt0=T1 / steps, solver=diffrax.Tsit5(),
+                                    controller=diffrax.ConstantStepSize(), max_steps=steps + 8,
+                                    adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps + 8)), False),
+        "rk4_steps=300": (rk4, False),
+        "rk4_steps=300+n_save=31": (make_config(T1, n_save=31, steps=300), False),
+        "default split": (base, True),
+        "rk4_steps=300 split": (rk4, True),
     }
-    for name, cfg in settings.items():
-        r = measure(law, pg, cfg, reps=2 if a.quick else 3)
+    for name, (cfg, split) in settings.items():
+        r = measure(law, pg, cfg, reps=2 if a.quick else 3, split=split)
+        r["split"] = split
         out["settings"][name] = r
         print(name, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     c_ref = out["settings"]["default"]["cost"]
-    f_ref = out["settings"]["default"]["forward_s"]
     for r in out["settings"].values():
         r["cost_rel_dev"] = abs(r["cost"] - c_ref) / abs(c_ref)
-        # a training gradient against the evaluation (default, adaptive) forward pass
+        # a training gradient against the evaluation (default, adaptive) forward pass on the same devices
+        f_ref = out["settings"]["default split" if r["split"] else "default"]["forward_s"]
         r["grad_over_default_forward"] = r["grad_s"] / f_ref
     write_json(a.out, out)
     print("->", a.out)

@@ -13,6 +13,9 @@ atol 1e-9, 301 saved points, `--cases` (4096) load cases:
 3. Variants timed in the same run, interleaved: the default; without the divergence
    event; the per-chunk batch size CHUNK (128, 256, 512, one solve of all cases).
 
+All on one device (`batch_rollout(split=False)`): the profile of one core's solve; simulate.py
+times the cases divided over all cores.
+
 Run: python experiments/benchmarks/profile_simulate.py [--quick] (quick: 1024 cases).
 """
 
@@ -61,7 +64,7 @@ def main(argv=None) -> int:
     p = sample_load_cases(plant, n, seed=0)
     out = {"device": str(jax.devices()[0]), "platform": platform.platform(), "cases": n}
 
-    fwd = jax.jit(lambda p: batch_rollout(p, law, cfg))
+    fwd = jax.jit(lambda p: batch_rollout(p, law, cfg, split=False))
     comp = fwd.lower(p).compile()
     ca = comp.cost_analysis()
     ca = ca[0] if isinstance(ca, (list, tuple)) else ca
@@ -102,7 +105,7 @@ def main(argv=None) -> int:
         orig = diffrax.Event
         try:
             diffrax.Event = lambda *a_, **k_: None  # diffeqsolve(event=None)
-            return batch_rollout(pl, lw, c, x0)
+            return batch_rollout(pl, lw, c, x0, split=False)
         finally:
             diffrax.Event = orig
 
@@ -112,7 +115,7 @@ def main(argv=None) -> int:
     orig_chunk = closed_loop.CHUNK
     for ch in (128, 512, n):
         closed_loop.CHUNK = ch
-        variants[f"CHUNK={ch}"] = jax.jit(lambda p: batch_rollout(p, law, cfg)).lower(p).compile()
+        variants[f"CHUNK={ch}"] = jax.jit(lambda p: batch_rollout(p, law, cfg, split=False)).lower(p).compile()
     closed_loop.CHUNK = orig_chunk
     times = {k: [] for k in variants}
     for f in variants.values():

@@ -1,13 +1,16 @@
 """Benchmark: half-car, sliding-mode law (boundary layer), bump road, 3 s, rtol 1e-6, atol 1e-9.
 
-For 1, 256 and 4096 load cases: compile_s, warm_s, per_case_ms (JAX, this machine's devices);
+For 1, 256 and 4096 load cases: compile_s, warm_s, per_case_ms (JAX, the cases divided over
+this process's devices: one per CPU core, `tsfm_jax._cores`, as `simulate` runs them) and
+one_device_per_case_ms / split_speedup (the same cases on one device, split=False, timed
+interleaved with the split run);
 the same cases with scipy solve_ivp (RK45, same tolerances, NumPy right-hand side) looped
 over `--scipy-cases` cases: scipy_per_case_ms, speedup_vs_scipy (timed at the same tolerances),
 max_abs_dev (JAX vs that same-tolerance SciPy run: the difference of two rtol-1e-6 integrators),
 max_abs_dev_vs_ref (JAX vs a tight SciPy DOP853 reference, rtol 1e-10 / atol 1e-13: the JAX
 solution's own error) and scipy_dev_vs_ref (the same-tolerance SciPy run's own error), all over
 the states at the saved times; grad_over_forward: time of jax.grad of the mean cost over 256 cases divided
-by the forward time. Writes results/benchmarks/simulate.json. Usage:
+by the forward time, both on one device (grad.py has the other settings). Writes results/benchmarks/simulate.json. Usage:
     python experiments/benchmarks/simulate.py [--quick] [--sizes 1 256 4096] [--scipy-cases 8]
 (quick: sizes 1 256 1024, 4 SciPy cases, gradient over 64 cases).
 """
@@ -87,6 +90,7 @@ def main(argv=None):
     law = make_law("smc", d, switch="boundary", eps=EPS)
     cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
     fwd = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
+    fwd1 = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg, split=False).x)
     out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
            "design": source, "law": "smc blended, boundary layer eps=1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
            "n_save": NSAVE,
@@ -103,9 +107,17 @@ def main(argv=None):
         t0 = time.perf_counter()
         x = fwd(p, law).block_until_ready()
         compile_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        x = fwd(p, law).block_until_ready()
-        warm = time.perf_counter() - t0
+        x1 = fwd1(p, law).block_until_ready()
+        warms, warms1 = [], []
+        for _ in range(3):  # interleaved: split (all devices) / one device
+            t0 = time.perf_counter()
+            x = fwd(p, law).block_until_ready()
+            warms.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            fwd1(p, law).block_until_ready()
+            warms1.append(time.perf_counter() - t0)
+        warm, warm1 = float(np.median(warms)), float(np.median(warms1))
+        split_dev = float(np.max(np.abs(np.asarray(x) - np.asarray(x1))))
         x = np.asarray(x).reshape(-1 if n > 1 else 1, NSAVE, 8)
         k = min(a.scipy_cases, n)
         ts = np.asarray(cfg.ts)
@@ -125,6 +137,8 @@ def main(argv=None):
         refs, tight = np.stack(refs), np.stack(tight)
         dev = float(np.max(np.abs(x[:k] - refs)))
         out["sizes"][str(n)] = {"compile_s": compile_s, "warm_s": warm, "per_case_ms": 1e3 * warm / n,
+                                "one_device_per_case_ms": 1e3 * warm1 / n, "split_speedup": warm1 / warm,
+                                "split_vs_one_device_max_abs_dev": split_dev,
                                 "scipy_cases": k, "scipy_per_case_ms": 1e3 * sc,
                                 "speedup_vs_scipy": sc / (warm / n), "max_abs_dev": dev,
                                 "max_abs_dev_vs_ref": float(np.max(np.abs(x[:k] - tight))),
@@ -135,7 +149,7 @@ def main(argv=None):
     ng = a.grad_cases
     pg = sample_load_cases(plant, ng, seed=1)
 
-    g = measure(law, pg, cfg, fd=False)  # grad.py's measurement (interleaved, medians)
+    g = measure(law, pg, cfg, fd=False, split=False)  # grad.py's measurement (interleaved, medians)
     out["grad"] = {"cases": ng, **{k: g[k] for k in ("forward_s", "grad_s", "grad_compile_s",
                                                      "grad_over_forward", "grad_finite")}}
     print(out["grad"], flush=True)
