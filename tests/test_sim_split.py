@@ -101,3 +101,26 @@ def test_bad_device_count_is_a_clear_error(bad):
     r = _run(COUNT, TSFM_JAX_CPU_DEVICES=bad)
     assert r.returncode != 0
     assert "TSFM_JAX_CPU_DEVICES" in r.stderr and repr(bad) in r.stderr
+
+
+def test_differentiation_is_detected_for_the_adaptive_path():
+    """Under differentiation the adaptive solve is not split (cheaper: see _split); the
+    check sees JAX's differentiation tracers and nothing else."""
+    import jax
+    import jax.numpy as jnp
+
+    from tsfm_jax.sim.closed_loop import _differentiated
+
+    seen = []
+
+    def f(x):
+        seen.append(_differentiated({"a": x, "b": None}))
+        return jnp.sum(x ** 2)
+
+    x = jnp.ones(3)
+    f(x)
+    jax.jit(f)(x)
+    jax.grad(f)(x)
+    jax.jit(jax.grad(f))(x)
+    jax.jvp(f, (x,), (x,))
+    assert seen == [False, False, True, True, True]

@@ -232,6 +232,13 @@ def split_devices(B: int) -> tuple | None:
     return tuple(devs[: min(len(devs), B)])
 
 
+def _differentiated(tree) -> bool:
+    """Some leaf of `tree` is traced by forward- or reverse-mode differentiation (JAX's JVP
+    and linearize tracers). A miss (e.g. under vmap of grad) only costs speed."""
+    return any(isinstance(leaf, jax.core.Tracer) and type(leaf).__name__ in ("JVPTracer", "LinearizeTracer")
+               for leaf in jax.tree_util.tree_leaves(tree))
+
+
 def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
     """The B cases split evenly over `devices`: one `_chunked` solve per device
     (`jax.shard_map`), padded to a multiple of the device count by repeating the last case
@@ -241,9 +248,8 @@ def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
     through `shard_map` directly, every device doing its part of the reverse pass. For
     diffrax, reverse-mode differentiation of its checkpointed loop inside `shard_map` is
     refused by equinox 0.13 (a closure-conversion check that compares sharding metadata), so
-    the reverse pass is a custom VJP: the vector-Jacobian product of the same cases solved
-    as one batch (XLA may still partition it, as its inputs arrive split), after the split
-    forward pass."""
+    under differentiation (a custom VJP) the cases are solved and differentiated as one
+    batch, exactly as with split=False; only the undifferentiated forward pass is split."""
     k = len(devices)
     per = -(-B // k)
     trees = tuple(pad_cases(tree, ax, per * k) for tree, ax in zip((plant, law, x0), axes, strict=True))
@@ -269,11 +275,11 @@ def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
     def run(batched, shared):
         return split(batched, shared)
 
-    def run_fwd(batched, shared):
-        return split(batched, shared), (batched, shared)
+    def run_fwd(batched, shared):  # under differentiation: one batch, its own reverse pass
+        return jax.vjp(solve(per * k), batched, shared)
 
-    def run_bwd(inputs, ct):
-        return jax.vjp(solve(per * k), *inputs)[1](ct)
+    def run_bwd(vjp, ct):
+        return vjp(ct)
 
     run.defvjp(run_fwd, run_bwd)
     res = run(tuple(batched), shared)
@@ -294,7 +300,10 @@ def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=Non
         return rollout(plant, law, cfg, x0)
     x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
     axes = (plant_axes(plant), law_axes(law), x_ax)
-    devices = split_devices(B) if split else None
+    # diffrax under differentiation: one batch (the split's custom VJP would also differentiate
+    # every unused output); the detection only decides speed, the custom VJP stays correct
+    adaptive_ad = cfg.steps is None and _differentiated((plant, law, x0))
+    devices = split_devices(B) if split and not adaptive_ad else None
     if devices is None:
         return _chunked(plant, law, cfg, x0, axes, B)
     return _split(plant, law, cfg, x0, axes, B, devices)
