@@ -17,6 +17,7 @@ from __future__ import annotations
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -78,7 +79,7 @@ class AbstractLaw(eqx.Module):
         """Attach the controller plant (default: `plant`), decide whether its memberships
         depend on x, and build the rule tables (once per case, outside the ODE)."""
         ctrl = self.ctrl_plant if self.ctrl_plant is not None else plant
-        n = ctrl.ts_model().A.shape[-1]
+        n = jax.eval_shape(ctrl.initial_state).shape[-1]  # the state dimension, nothing traced
         frozen = not memberships_depend_on_state(ctrl, n)
         h0 = ctrl.memberships(jnp.zeros(n)) if frozen else None
         return BoundLaw(law=self, ctrl=ctrl, tab=self.tables(ctrl, h0), h0=h0)
