@@ -64,3 +64,25 @@ def test_moved_gains_that_break_a_bound_are_not_verified(base):
     r = refined_design(model, d, K, G, Y, H, L, F)
     assert not r.verified
     assert r.gamma["effort"] >= ref.true_worst_h2(model, K, "effort") * (1 - 1e-6)
+
+
+def test_refined_gains_without_an_analysis_point_come_back_unverified(monkeypatch):
+    """When the analysis LMI of the refined gains has no point (infeasible), refinement
+    returns the gains with an unverified certificate that says so, instead of failing."""
+    import tsfm_jax.refine.recertify as rc
+    from tsfm_jax.design import DesignError, design
+    from tsfm_jax.plants import MassSpring
+
+    plant = MassSpring()
+    d = design(plant, -10.0, **plant.design_spec())
+    assert d.verified
+
+    def no_point(*a, **k):
+        raise DesignError("infeasible: analysis of fixed gains, channel z (test)")
+
+    monkeypatch.setattr(rc, "certify_fixed", no_point)
+    new = rc.refined_design(plant.ts_model(), d, d.K, d.G, d.Y, d.H, d.L, d.F)
+    assert not new.verified
+    assert any("found no point" in r and "infeasible" in r for r in new.reasons)
+    assert not any(r.startswith("stability") for r in new.reasons)  # the loops themselves are stable
+    np.testing.assert_array_equal(new.K, d.K)

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._io import write_json
 from ..control import make_law
-from ..design import Certificate, Design, Gains, as_system, compute_scaling
+from ..design import Certificate, Design, DesignError, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant
 from ..sim import make_config, rollout
 from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
@@ -213,7 +213,10 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(steps), "seed": int(seed)}}
     t_cert = time.perf_counter()
     if certify:
-        cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
+        try:
+            cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
+        except DesignError as e:
+            cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
         new = refined_design(model, design, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
         after = new.certificate
         certificate = {

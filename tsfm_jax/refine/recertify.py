@@ -16,12 +16,14 @@ import time
 import numpy as np
 
 from ..design import (
+    Certificate,
     Design,
     DesignError,
     Gains,
     SurfaceCheck,
     as_system,
     certify_gains,
+    pair_abscissa,
     sliding_lmi,
     surfaces_from_gains,
 )
@@ -41,7 +43,9 @@ def certify_fixed(model, K, design: Design, *, solver: str = "auto"):
 def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "auto",
                    extra_spec: dict | None = None) -> Design:
     """A `Design` for the refined gains: S_j from the exact left eigenspaces (section 6),
-    the certificate of the analysis LMI with K fixed (bounds and Lemma 3 as clauses)."""
+    the certificate of the analysis LMI with K fixed (bounds and Lemma 3 as clauses). When
+    that LMI has no point (infeasible for these gains), the design is returned unverified,
+    its certificate naming the solver's answer."""
     t0 = time.perf_counter()
     sys = as_system(model)
     K = np.asarray(K, float)
@@ -50,7 +54,12 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "au
         S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, design.lam, solver=solver)
     except DesignError as e:
         S_lmi, res_lmi, st_lmi = None, None, (f"no surface: {e}",)
-    cert = certify_fixed(model, K, design, solver=solver)
+    try:
+        cert = certify_fixed(model, K, design, solver=solver)
+    except DesignError as e:  # no point: the refined gains are returned, not certified
+        cert = dataclasses.replace(
+            Certificate.uncertified(f"re-certification of the refined gains found no point: {e}"),
+            abscissa=float(pair_abscissa(sys, K).max()))
     cert = dataclasses.replace(
         cert, surfaces=SurfaceCheck(tuple(float(x) for x in res), (),
                                     None if res_lmi is None else tuple(float(x) for x in res_lmi), tuple(st_lmi)),
