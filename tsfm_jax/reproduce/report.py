@@ -182,13 +182,19 @@ def render(s: dict) -> str:
             def ver(c):
                 return "certified" if c.get("verified") else "UNVERIFIED"
 
-            L += [f"{r['steps']} Adam steps on {r['cases']} training load cases; {r['heldout_cases']} held-out cases.",
+            guard = f" every pair loop kept left of -{r['stab_margin']:g}." if r.get("stab_margin") else ""
+            L += [f"{r['steps']} Adam steps on {r['cases']} training load cases; {r['heldout_cases']} held-out "
+                  f"cases;{guard}",
                   "", _table(["", "held-out mean cost", "certified gamma (analysis LMI, K fixed)", "certificate"],
                              [["LMI design", r.get("heldout_before"), gam(r.get("gamma_before")),
                                ver(cert.get("before", {}))],
                               ["refined", r.get("heldout_after"), gam(r.get("gamma_after")),
                                ver(cert.get("after", {}))]]),
                   "", r.get("note", "")]
+            after = cert.get("after") or {}
+            if not after.get("verified"):
+                L += ["", "The refined gains are NOT certified: " + "; ".join(after.get("reasons") or ["not checked"])
+                      + ". They are reported as refined, not as certified."]
             gb, ga = r.get("gamma_before") or {}, r.get("gamma_after") or {}
             worse = [f"{c} from {_f(gb[c])} to {_f(ga[c])}" for c in ga if c in gb and ga[c] > gb[c]]
             if worse:

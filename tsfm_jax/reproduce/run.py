@@ -27,18 +27,25 @@ def _versions() -> dict:
     return out
 
 
+#: the refinement's stability guard (refine.Guards.stab_margin) in `reproduce`
+STAB_MARGIN = 0.5
+
+
 def _refined(out: Path, quick: bool, progress) -> dict:
     """Gradient refinement of Example 2's free entries (issue 4), on held-out load cases."""
     from ..control import make_law
     from ..design import Design
     from ..plants import HalfCar
-    from ..refine import refine
+    from ..refine import Guards, refine
 
     d = Design.from_json(out / "example2" / "design.json")
     steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)
     progress(f"refinement: {steps} steps on {cases} load cases")
     plant = HalfCar()
-    r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False)
+    # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 steps end with a
+    # pair loop at -0.017 whose common-X analysis LMI has no point: refined but not certified)
+    r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False,
+               guards=Guards(stab_margin=STAB_MARGIN))
     r.to_json(out / "example2" / "refined.json")
     from . import figures
 
@@ -47,7 +54,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     cert = r.certificate
     bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary", form=SMC_FORM), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
-    return {"steps": steps, "cases": cases, "heldout_cases": held, "file": "example2/refined.json",
+    return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, "file": "example2/refined.json",
             "heldout": r.heldout, "certificate": cert,
             "heldout_before": r.heldout.get("before", {}).get("cost"),
             "heldout_after": r.heldout.get("after", {}).get("cost"),
