@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Iterable
 
 import cvxpy as cp
@@ -198,7 +199,11 @@ def run(problem: cp.Problem, solver: str, what: str, variables: Iterable = (),
                             f"{why} returned no point ({e1.status}); fell back to {second}")
     t0 = time.perf_counter()
     try:
-        problem.solve(solver=SOLVERS[solver], **options(solver, solver_opts))
+        with warnings.catch_warnings():
+            # cvxpy warns on "optimal_inaccurate"; the status is recorded in the outcome and the
+            # point is judged by the certificate, so the warning adds nothing
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            problem.solve(solver=SOLVERS[solver], **options(solver, solver_opts))
         status = str(problem.status)
     except cp.error.SolverError as e:
         status = f"solver_error: {e}"
