@@ -14,7 +14,11 @@ from __future__ import annotations
 
 import argparse
 
+from ..refine.config import Simulation
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
+
+#: saved intervals of refinement's rollouts (n_save - 1 of the default `refine.Simulation`)
+_INTERVALS = Simulation().n_save - 1
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -39,8 +43,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--h2-weight", type=float, default=0.0, help="weight of the pair-loop H2 term")
     p.add_argument("--train-steps", type=int, default=None,
                    help="train through this many fixed RK4 steps (several times cheaper gradients; the reported "
-                        "before/after figures still use the adaptive solver). n_save - 1 = 400 must divide it "
-                        "(default: none, train through the adaptive solve)")
+                        f"before/after figures still use the adaptive solver). n_save - 1 = {_INTERVALS} must "
+                        "divide it (default: none, train through the adaptive solve)")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists (default: none)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="steps between checkpoints")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
@@ -64,8 +68,9 @@ def run(args) -> int:
                         ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
         if v < lo:
             raise UserError(f"{name}: must be >= {lo}, got {v}")
-    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % 400):
-        raise UserError(f"--train-steps: must be a positive multiple of 400 (n_save - 1), got {args.train_steps}")
+    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % _INTERVALS):
+        raise UserError(f"--train-steps: must be a positive multiple of {_INTERVALS} (n_save - 1), "
+                        f"got {args.train_steps}")
     if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
     law = args.law if args.law is not None else plant.default_law()

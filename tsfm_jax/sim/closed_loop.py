@@ -134,6 +134,11 @@ def law_axes(law: AbstractLaw):
     return axes
 
 
+def case_axes(plant, law, x0) -> tuple:
+    """vmap in_axes of (plant, law, x0): `plant_axes`, `law_axes`, and 0 for x0 "B n"."""
+    return plant_axes(plant), law_axes(law), 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+
+
 def batch_size(plant, law, x0) -> int | None:
     """The common batch length of the batched inputs (None when nothing is batched)."""
     def lead(tree):
@@ -188,8 +193,7 @@ def _vmap_rollout(plant, law, cfg, x0, axes):
 def _unchunked(plant, law, cfg, x0=None) -> SimResult:
     if batch_size(plant, law, x0) is None:
         return rollout(plant, law, cfg, x0)
-    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
-    return _vmap_rollout(plant, law, cfg, x0, (plant_axes(plant), law_axes(law), x_ax))
+    return _vmap_rollout(plant, law, cfg, x0, case_axes(plant, law, x0))
 
 
 def _chunked(plant, law, cfg, x0, axes, B: int) -> SimResult:
@@ -267,21 +271,11 @@ def _split(plant, law, cfg, x0, axes, B: int, devices: tuple) -> SimResult:
     split = jax.shard_map(solve(per), mesh=case_mesh(devices), in_specs=(PartitionSpec("cases"), PartitionSpec()),
                           out_specs=PartitionSpec("cases"), check_vma=False)
 
-    if cfg.steps is not None:  # the fixed-step integrator is plain lax.scan: differentiated directly
-        res = split(tuple(batched), shared)
-        return res if per * k == B else jax.tree_util.tree_map(lambda a: a[:B], res)
-
-    @jax.custom_vjp
-    def run(batched, shared):
-        return split(batched, shared)
-
-    def run_fwd(batched, shared):  # under differentiation: one batch, its own reverse pass
-        return jax.vjp(solve(per * k), batched, shared)
-
-    def run_bwd(vjp, ct):
-        return vjp(ct)
-
-    run.defvjp(run_fwd, run_bwd)
+    run = split
+    if cfg.steps is None:  # diffrax: see above (the fixed-step lax.scan is differentiated directly)
+        run = jax.custom_vjp(split)
+        # under differentiation: one batch, its own reverse pass
+        run.defvjp(lambda batched, shared: jax.vjp(solve(per * k), batched, shared), lambda vjp, ct: vjp(ct))
     res = run(tuple(batched), shared)
     return res if per * k == B else jax.tree_util.tree_map(lambda a: a[:B], res)
 
@@ -298,8 +292,7 @@ def batch_rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=Non
     B = batch_size(plant, law, x0)
     if B is None:
         return rollout(plant, law, cfg, x0)
-    x_ax = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
-    axes = (plant_axes(plant), law_axes(law), x_ax)
+    axes = case_axes(plant, law, x0)
     # diffrax under differentiation: one batch (the split's custom VJP would also differentiate
     # every unused output); the detection only decides speed, the custom VJP stays correct
     adaptive_ad = cfg.steps is None and _differentiated((plant, law, x0))

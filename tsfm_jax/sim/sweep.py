@@ -22,7 +22,7 @@ import numpy as np
 from .._io import save_npz_atomic, write_json
 from .._progress import bar as progress_bar
 from ..plants import AbstractPlant
-from .closed_loop import batch_rollout, batch_size, law_axes, pad_cases, plant_axes
+from .closed_loop import batch_rollout, batch_size, case_axes, pad_cases
 from .config import SimConfig
 from .metrics import metrics as _metrics
 
@@ -115,8 +115,7 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         mesh = case_mesh()
         k = mesh.devices.size
         chunk = -(-chunk // k) * k
-    pa, la = plant_axes(plant), law_axes(law)
-    xa = 0 if (x0 is not None and jnp.ndim(x0) == 2) else None
+    pa, la, xa = case_axes(plant, law, x0)
     n_chunks = -(-B // chunk)
     d = None
     if directory is not None:
