@@ -44,6 +44,16 @@ from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 
 
+def benchmark_law(plant):
+    """(law, design) shared by the simulation benchmarks: the design layer's structured H2
+    design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
+    ipm, checked verified; the sliding-mode law with boundary layer eps = EPS."""
+    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
+    if not d.verified:
+        raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
+    return make_law("smc", d, switch="boundary", eps=EPS), d
+
+
 def measure(law, pg, cfg, reps=3, fd=True, split=False):
     def cost(K, p):
         lw = law.__class__(**{**law.__dict__, "K": K})
@@ -87,8 +97,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     n = a.cases or (64 if a.quick else 256)
     plant = HalfCar()
-    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
-    law = make_law("smc", d, switch="boundary", eps=EPS)
+    law, _ = benchmark_law(plant)
     pg = sample_load_cases(plant, n, seed=1)
     base = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
     steps = int(np.max(np.asarray(jax.jit(lambda p: batch_rollout(p, law, base, split=False).n_steps)(pg))))

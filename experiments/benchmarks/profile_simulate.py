@@ -29,11 +29,10 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from grad import benchmark_law  # the sibling benchmark script (run from this folder or by path)
 
 import tsfm_jax  # noqa: F401
 from tsfm_jax._io import write_json
-from tsfm_jax.control import make_law
-from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, closed_loop, make_config, sample_load_cases
 
@@ -58,8 +57,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     n = a.cases or (1024 if a.quick else 4096)
     plant = HalfCar()
-    d = design(plant, -10.0, **plant.design_spec(), solver="ipm")
-    law = make_law("smc", d, switch="boundary", eps=1e-2)
+    law, _ = benchmark_law(plant)
     cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
     p = sample_load_cases(plant, n, seed=0)
     out = {"device": str(jax.devices()[0]), "platform": platform.platform(), "cases": n}

@@ -24,29 +24,16 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from grad import measure  # the sibling benchmark script (run from this folder or by path)
+from grad import benchmark_law, measure  # the sibling benchmark script (run from this folder or by path)
 from scipy.integrate import solve_ivp
 
 import tsfm_jax  # noqa: F401  (float64)
 from tsfm_jax._io import write_json
-from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, sample_load_cases
 
-T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
+T1, RTOL, ATOL, NSAVE = 3.0, 1e-6, 1e-9, 301
 REF_RTOL, REF_ATOL = 1e-10, 1e-13  # the accuracy reference (not timed)
-
-
-def get_design(plant):
-    """The design layer's structured H2 design with the half-car's default specification
-    (minimize gamma_ride + gamma_constraint, `HalfCar.design_spec()`), verified (solver
-    ipm: the fast route for this size, see design.py)."""
-    from tsfm_jax.design import design
-
-    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
-    if not d.verified:
-        raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
-    return {"K": d.K, "S": d.S, "lam": d.lam}, f"tsfm_jax.design.design ({d.spec['text']})"
 
 
 def numpy_rhs(plant1, law):
@@ -86,8 +73,8 @@ def main(argv=None):
     a.scipy_cases = a.scipy_cases or (4 if a.quick else 8)
     a.grad_cases = a.grad_cases or (64 if a.quick else 256)
     plant = HalfCar()
-    d, source = get_design(plant)
-    law = make_law("smc", d, switch="boundary", eps=EPS)
+    law, d = benchmark_law(plant)  # the half-car's default specification, verified
+    source = f"tsfm_jax.design.design ({d.spec['text']})"
     cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
     fwd = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
     fwd1 = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg, split=False).x)

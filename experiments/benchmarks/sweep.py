@@ -26,11 +26,10 @@ import time
 from pathlib import Path
 
 import jax
+from grad import benchmark_law  # the sibling benchmark script (run from this folder or by path)
 
 import tsfm_jax  # noqa: F401  (float64)
 from tsfm_jax._io import write_json
-from tsfm_jax.control import make_law
-from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import make_config, sweep_cases
 
@@ -78,10 +77,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     n_scale = a.cases or (131_072 if a.quick else 1_000_000)
     plant = HalfCar()
-    d = design(plant, -10.0, **plant.design_spec(), solver="ipm")
-    if not d.verified:
-        raise RuntimeError("benchmark design is not verified")
-    law = make_law("smc", d, switch="boundary", eps=1e-2)
+    law, _ = benchmark_law(plant)
     cfg = make_config(a.t1, n_save=11, rtol=1e-6, atol=1e-9)
     out = {"platform": platform.platform(), "cpu_devices": [str(x) for x in jax.devices("cpu")],
            "t1": a.t1, "n_save": 11, "rtol": 1e-6, "atol": 1e-9, "quick": a.quick,
