@@ -1,0 +1,55 @@
+"""The one table of renamed keywords and values (issue: records all the way down).
+
+Every old spelling the package still accepts is a row of `ALIASES`: where it is accepted,
+the new spelling, and the release that removes it. `renamed` warns once per call with a
+`DeprecationWarning` naming all three, and returns the new name, so callers map the old
+spelling to the new one in one line and behave exactly as with the new one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+#: the release in which every alias below is removed
+REMOVAL = "0.3.0"
+
+
+@dataclasses.dataclass(frozen=True)
+class Alias:
+    """`old` accepted by `where` means `new`; it goes away in `removal`."""
+
+    where: str
+    old: str
+    new: str
+    removal: str = REMOVAL
+
+
+#: (where, old) -> Alias. One row per old keyword or value; add rows here, nowhere else.
+ALIASES: dict[tuple[str, str], Alias] = {}
+
+
+def _add(where: str, old: str, new: str, removal: str = REMOVAL) -> None:
+    ALIASES[(where, old)] = Alias(where, old, new, removal)
+
+
+def renamed(where: str, old: str, *, stacklevel: int = 3) -> str:
+    """The new spelling of `old` in `where`, with a DeprecationWarning; KeyError if `old`
+    is not an alias of `where` (a programming error of the package, not a user's)."""
+    a = ALIASES[(where, old)]
+    warnings.warn(f"{where}: {a.old!r} is deprecated, use {a.new!r} (removed in {a.removal})",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return a.new
+
+
+def remap(where: str, kwargs: dict, *, stacklevel: int = 4) -> dict:
+    """A copy of `kwargs` with every old keyword of `where` renamed (each one warns).
+    TypeError if both the old and the new spelling are given."""
+    out = dict(kwargs)
+    for (w, old), a in ALIASES.items():
+        if w == where and old in out:
+            if a.new in out:
+                raise TypeError(f"{where}: got both {old!r} (deprecated) and {a.new!r}")
+            out[a.new] = out.pop(old)
+            renamed(where, old, stacklevel=stacklevel)
+    return out
