@@ -22,10 +22,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tsfm_jax.control import make_law  # noqa: E402
+from tsfm_jax.core import STATUS_NAMES  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
 from tsfm_jax.refine import refine  # noqa: E402
-from tsfm_jax.sim import STATUS_NAMES, make_config, simulate, sweep  # noqa: E402
+from tsfm_jax.sim import make_config, simulate, sweep  # noqa: E402
 
 
 def independent_checks(model, d) -> dict:

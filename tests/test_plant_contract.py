@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from tsfm_jax.core import OK, CallableCost, HalfCarCost, SimResult, TrackingCost, case_metrics, resolve_cost
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring, Parameter
-from tsfm_jax.refine import CallableCost, TrackingCost, resolve_cost, sample_cases, train_and_heldout
-from tsfm_jax.refine.costs import HalfCarCost
-from tsfm_jax.sim import OK, SimResult, case_metrics, sample_load_cases
+from tsfm_jax.refine import sample_cases, train_and_heldout
+from tsfm_jax.sim import sample_load_cases
 
 ROOT = Path(__file__).resolve().parents[1] / "tsfm_jax"
 CONCRETE = {"HalfCar", "MassSpring", "InvertedPendulum"}

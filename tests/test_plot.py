@@ -15,9 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import PolyCollection, QuadMesh  # noqa: E402
 
 from tsfm_jax import plot  # noqa: E402
+from tsfm_jax.core import DIVERGED, OK, SimResult  # noqa: E402
 from tsfm_jax.design import FailedDesign, design_sweep  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
-from tsfm_jax.sim.result import DIVERGED, OK, SimResult  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

@@ -1,4 +1,4 @@
-"""The refinement's per-case costs (refine/costs.py) against their formulas by hand:
+"""The refinement's per-case costs (core/costs.py) against their formulas by hand:
 Example 2, J = (rms_heave / ref_heave + rms_pitch / ref_pitch) / 2
 + w sum_k relu(ratio_k - target)^2; Example 1, J = ise / ref_ise + w_e energy / ref_energy;
 a case that did not finish costs NaN; `normalized` sets the references to batch means."""
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsfm_jax.refine import HalfCarCost, TrackingCost
+from tsfm_jax.core import HalfCarCost, TrackingCost
 
 
 def test_half_car_cost_by_hand():

@@ -9,8 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tsfm_jax.control import make_law
+from tsfm_jax.core import DIVERGED, OK
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
-from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
+from tsfm_jax.sim import make_config, metrics, rollout, simulate
 
 EPS, MARGIN, ETA = 1e-2, 0.1, 0.05
 

@@ -11,8 +11,9 @@ import pytest
 from test_sim_closed_loop import EPS, ETA, MARGIN, np_law
 
 from tsfm_jax.control import make_law
+from tsfm_jax.core import DIVERGED, OK
 from tsfm_jax.plants import HalfCar, MassSpring
-from tsfm_jax.sim import DIVERGED, OK, make_config, rollout, simulate
+from tsfm_jax.sim import make_config, rollout, simulate
 
 
 def numpy_rk4(f, y0, t1, steps, every):

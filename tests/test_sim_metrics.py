@@ -1,4 +1,4 @@
-"""Metric formulas (sim/metrics.py) against NumPy written from their definitions, on a
+"""Metric formulas (core/metrics.py, core/signals.py) against NumPy written from their definitions, on a
 hand-made trajectory with an uneven time grid and on simulated half-car load cases; the
 half-car outputs (accelerations, stroke, tire-load and force ratios) against the equations of
 motion by hand."""
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from tsfm_jax.control import make_law
+from tsfm_jax.core import SimResult
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
-from tsfm_jax.sim import SimResult, metrics, simulate
+from tsfm_jax.sim import metrics, simulate
 
 G0 = 9.81
 

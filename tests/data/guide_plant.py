@@ -10,7 +10,7 @@ Premises: z1 = sin(theta)/theta (state), z2 = 1/m (parameter only).
 import equinox as eqx
 import jax.numpy as jnp
 
-from tsfm_jax.control import ChainGenerator, Sinusoid
+from tsfm_jax.core import ChainGenerator, Sinusoid
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
 from tsfm_jax.plants import AbstractPlant, Parameter
 

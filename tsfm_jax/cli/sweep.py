@@ -65,8 +65,8 @@ def run(args) -> int:
     if args.cases == 1:
         batch = as_batch(plant, 1)
     from .._io import jsonable, save_npz_atomic, write_json
+    from ..core.result import STATUS_NAMES
     from ..sim import make_config, sweep
-    from ..sim.result import STATUS_NAMES
 
     t1 = horizon(args, plant)
     cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)

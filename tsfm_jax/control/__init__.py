@@ -1,7 +1,6 @@
 """Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25)),
 output tracking (eqs. (60)-(75)); `make_law` builds them from a Design."""
 
-from ._algebra import safe_norm as safe_norm
 from ._inspect import memberships_depend_on_state as memberships_depend_on_state
 from ._interface import (
     AbstractLaw as AbstractLaw,
@@ -20,11 +19,6 @@ from .eigenstructure import (
 from .make import KINDS as KINDS, design_arrays as design_arrays, make_law as make_law
 from .pdc import PDC as PDC
 from .placement import placement_design as placement_design
-from .reference import Sinusoid as Sinusoid, example1_reference as example1_reference
 from .smc import FORMS as FORMS, SlidingMode as SlidingMode
 from .switch import SWITCHES as SWITCHES, sliding_gain as sliding_gain, unit_switch as unit_switch
-from .tracking import (
-    ChainGenerator as ChainGenerator,
-    Tracking as Tracking,
-    example1_generator as example1_generator,
-)
+from .tracking import Tracking as Tracking

@@ -1,4 +1,5 @@
-"""Small dense algebra for the laws, written out (unrolled) with custom derivatives.
+"""Small dense algebra for the laws, written out (unrolled) with custom derivatives
+(`sum_sq` and the safe norms are in `tsfm_jax.core.signals`).
 
 Inside the vmapped ODE step every operand is tiny ("m n" with m, n <= 8) and carries the
 case axis. XLA on CPU runs each batched dot / reduction over such axes as a separate,
@@ -47,37 +48,9 @@ def _matvec_jvp(primals, tangents):
 matvec.defjvp(_matvec_jvp, symbolic_zeros=True)
 
 
-@jax.custom_jvp
-def sum_sq(v: Float[Array, "*b m"]) -> Float[Array, "*b"]:
-    """sum(v**2, axis=-1) for a small static last axis (unrolled)."""
-    acc = v[..., 0] ** 2
-    for k in range(1, v.shape[-1]):
-        acc = acc + v[..., k] ** 2
-    return acc
-
-
-@sum_sq.defjvp
-def _sum_sq_jvp(primals, tangents):
-    (v,), (dv,) = primals, tangents
-    return sum_sq(v), 2.0 * jnp.sum(v * dv, axis=-1)
-
-
 def max_first(v: Float[Array, "r ..."]) -> Array:
     """max over the leading (small, static) axis (unrolled)."""
     acc = v[0]
     for i in range(1, v.shape[0]):
         acc = jnp.maximum(acc, v[i])
     return acc
-
-
-def safe_sqrt(sq):
-    """sqrt with a zero (finite) derivative at 0."""
-    pos = sq > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-
-
-def safe_norm(v: Float[Array, "*b m"]) -> Float[Array, "*b"]:
-    """||v|| over the last axis with a finite (zero) derivative at v = 0."""
-    sq = sum_sq(v)
-    pos = sq > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)

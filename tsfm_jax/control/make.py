@@ -8,11 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.reference import ChainGenerator, example1_generator
 from ._interface import AbstractLaw
 from .pdc import PDC
 from .smc import FORMS, SlidingMode
 from .switch import SWITCHES
-from .tracking import ChainGenerator, Tracking, example1_generator
+from .tracking import Tracking
 
 KINDS = ("pdc", "smc", "tracking")
 

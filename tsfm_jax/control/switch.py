@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._algebra import matvec, max_first, safe_sqrt, sum_sq
+from ..core.signals import safe_sqrt, sum_sq
+from ._algebra import matvec, max_first
 
 if TYPE_CHECKING:
     from ._interface import BoundLaw

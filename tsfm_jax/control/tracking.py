@@ -11,7 +11,7 @@ permuted order (X1, X3, X4 | X2): top rows = all but X2, bottom row = X2):
 
 with A(x) = sum_i h_i(x) A_i at the plant state and rho as in Lemma 1.
 
-`ChainGenerator` solves eqs. (71)-(72) when the tracked state y has derivative state v
+`ChainGenerator` (in `tsfm_jax.core.reference`, where the plants take it from) solves eqs. (71)-(72) when the tracked state y has derivative state v
 (row y of every A_i is e_v, v an input row): x_d[y] = r, x_d[v] = r' (the row-y equation of
 (71)), x_d,bottom' = r'', and the other top components of x_d are the ODE state
 integrated beside the plant. That is Example 1 (y = X1, v = X2).
@@ -21,69 +21,12 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
+from ..core.reference import ChainGenerator
 from ..plants import AbstractPlant
 from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
-from .reference import Sinusoid, example1_reference
 from .switch import SWITCHES, sliding_gain, unit_switch
-
-
-class ChainGenerator(eqx.Module):
-    """Desired state of eqs. (71)-(72) for a tracked state y with derivative state v.
-
-    n: number of states; y_index: tracked state; v_index: its derivative state, which must
-    be the (single) input row; reference: r(t) -> (r, r', r''). aux = x_d at the free
-    indices (all but y and v), started at the plant's initial values there.
-    """
-
-    reference: Sinusoid
-    n: int = eqx.field(static=True)
-    y_index: int = eqx.field(static=True, default=0)
-    v_index: int = eqx.field(static=True, default=1)
-
-    @property
-    def free(self) -> tuple[int, ...]:
-        return tuple(i for i in range(self.n) if i not in (self.y_index, self.v_index))
-
-    @property
-    def input_rows(self) -> tuple[int, ...]:
-        return (self.v_index,)
-
-    def desired(self, t, aux) -> tuple[Float[Array, " n"], Float[Array, " m"]]:
-        """(x_d, x_d,bottom') at t."""
-        r, dr, ddr = self.reference(t)
-        xd = jnp.zeros(self.n, dtype=aux.dtype).at[self.y_index].set(r).at[self.v_index].set(dr)
-        xd = xd.at[jnp.array(self.free, dtype=int)].set(aux)
-        return xd, jnp.reshape(ddr, (1,))
-
-    def init(self, t0, x0):
-        return x0[jnp.array(self.free, dtype=int)]
-
-    def rhs(self, t, aux, A_x: Float[Array, "n n"]):
-        xd, _ = self.desired(t, aux)
-        return A_x[jnp.array(self.free, dtype=int)] @ xd  # eq. (71), free top rows
-
-    def check(self, model) -> None:
-        A, B1 = np.asarray(model.A), np.asarray(model.B1)
-        r, n, m = B1.shape
-        if n != self.n or m != 1:
-            raise ValueError(f"ChainGenerator: needs n={self.n}, m=1; the model has n={n}, m={m}")
-        other = [i for i in range(n) if i != self.v_index]
-        if np.any(B1[:, other, :] != 0) or np.any(np.abs(B1[:, self.v_index, 0]) == 0):
-            raise ValueError(f"ChainGenerator: the input must enter state {self.v_index} only "
-                             f"(eq. (68)); B1 rows are {B1[0, :, 0].tolist()}")
-        e = np.eye(n)[self.v_index]
-        if not np.all(A[:, self.y_index, :] == e):
-            raise ValueError(f"ChainGenerator: state {self.v_index} must be the derivative of state "
-                             f"{self.y_index} in every rule")
-
-
-def example1_generator() -> ChainGenerator:
-    """Example 1: track X1 (index 0) with the reference of `reference.example1_reference`;
-    X2 = X1' is the input row; x_d at (X3, X4) is integrated by eq. (71)."""
-    return ChainGenerator(reference=example1_reference(), n=4, y_index=0, v_index=1)
 
 
 class Tracking(AbstractLaw):

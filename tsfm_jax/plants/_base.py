@@ -20,6 +20,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._types import Disturbance, Input, Memberships, Output, State
+from ..core.costs import TrackingCost
 from ..fuzzy import SectorModel, SectorSpec, TSModel
 from ..fuzzy.sector import premise_bounds_of
 
@@ -294,12 +295,12 @@ class AbstractPlant(eqx.Module):
 
     def tracking_generator(self):
         """The desired-state generator of the tracking law (eqs. (71)-(72)), e.g.
-        `tsfm_jax.control.ChainGenerator(reference, n, y_index, v_index)`; None: this plant
+        `tsfm_jax.core.ChainGenerator(reference, n, y_index, v_index)`; None: this plant
         has no tracking task."""
         return None
 
     def named_metrics(self, res, generic: dict) -> dict:
-        """Plant-specific metrics of ONE case (added to `sim.metrics`): res a SimResult of one
+        """Plant-specific metrics of ONE case (added to `core.metrics.case_metrics`): res a SimResult of one
         case, generic the package's metrics of it (control_energy, z_rms "q", ...). Pure JAX,
         each value a scalar. Default none."""
         return {}
@@ -313,10 +314,8 @@ class AbstractPlant(eqx.Module):
         return [(str(nm), None) for nm in names] if names else None
 
     def default_cost(self, law: str):
-        """The default per-case refinement cost for `law` (a tsfm_jax.refine cost object).
+        """The default per-case refinement cost for `law` (a tsfm_jax.core.costs cost object).
         Default: tracking ISE + 0.1 x control energy (normalized), for any law."""
-        from ..refine.costs import TrackingCost
-
         return TrackingCost()
 
     def rho_bound(self, x: State, S: Float[Array, "r m n"]) -> Float[Array, ""]:

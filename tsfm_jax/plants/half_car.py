@@ -36,6 +36,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.costs import HalfCarCost
 from ..fuzzy import Channel, Premise, SectorSpec, TSModel
 from ._base import AbstractPlant, Parameter
 from .road import bump_velocity
@@ -254,8 +255,6 @@ class HalfCar(AbstractPlant):
 
     def default_cost(self, law):
         """HalfCarCost (normalized RMS accelerations + constraint-ratio penalties)."""
-        from ..refine.costs import HalfCarCost
-
         return HalfCarCost()
 
 

@@ -48,6 +48,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.reference import ChainGenerator, Sinusoid
+from ..core.signals import reaching_time
 from ..fuzzy import Channel, Premise, SectorSpec
 from ._base import AbstractPlant, Parameter
 
@@ -154,15 +156,11 @@ class InvertedPendulum(AbstractPlant):
 
     def tracking_generator(self):
         """Track theta (state 0, derivative state 1 = the input row) with 0.2 sin(t)."""
-        from ..control import ChainGenerator, Sinusoid
-
         return ChainGenerator(reference=Sinusoid(amplitude=0.2, omega=1.0), n=2, y_index=0, v_index=1)
 
     def named_metrics(self, res, generic):
         """max_abs_theta (rad), max_force (N), settle_time: the first saved time from which
         |theta - theta_d| stays below 0.01 rad (inf if never)."""
-        from ..sim.metrics import reaching_time
-
         err = (res.x[:, 0] - res.x_d[:, 0])[:, None]
         return {"max_abs_theta": jnp.max(jnp.abs(res.x[:, 0])),
                 "max_force": jnp.max(jnp.abs(res.u[:, 0])),

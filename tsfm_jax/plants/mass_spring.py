@@ -33,6 +33,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.reference import example1_generator
+from ..core.signals import safe_norm, trapezoid
 from ..fuzzy import Channel, Premise, SectorSpec, TSModel, default_rules
 from ._base import AbstractPlant
 
@@ -145,9 +147,7 @@ class MassSpring(AbstractPlant):
         return "tracking"
 
     def tracking_generator(self):
-        """Track X1 with X1_ref(t) = 0.3 sin(0.5 t) (control.example1_generator)."""
-        from ..control import example1_generator
-
+        """Track X1 with X1_ref(t) = 0.3 sin(0.5 t) (core.example1_generator)."""
         return example1_generator()
 
     def sample_initial_states(self, rng, n):
@@ -168,9 +168,6 @@ class MassSpring(AbstractPlant):
     def named_metrics(self, res, generic):
         """ise_X1 = int (X1 - X1_d)^2 dt (the tracked output), final_error = ||x - x_d|| at
         the last saved time."""
-        from ..control import safe_norm
-        from ..sim.metrics import trapezoid
-
         e = res.x - res.x_d
         return {"ise_X1": trapezoid(e[:, 0] ** 2, res.t), "final_error": safe_norm(e[-1])}
 

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..sim.result import OK
+from ..core.result import OK
 from .time import batch as _batch, time_panels
 
 

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..sim.result import OK, SimResult
+from ..core.result import OK, SimResult
 from ._style import LIMIT_STYLE, as_np, signal_info, style
 
 _KINDS = ("x", "z", "u", "sigma")

@@ -12,14 +12,6 @@ from .config import (
     Sampling as Sampling,
     Simulation as Simulation,
 )
-from .costs import (
-    CallableCost as CallableCost,
-    HalfCarCost as HalfCarCost,
-    TrackingCost as TrackingCost,
-    half_car_metrics as half_car_metrics,
-    resolve_cost as resolve_cost,
-    tracking_metrics as tracking_metrics,
-)
 from .guards import (
     abscissa as abscissa,
     cond_numbers as cond_numbers,

@@ -15,12 +15,12 @@ import numpy as np
 
 from .._io import write_json
 from ..control import make_law
+from ..core.costs import resolve_cost
 from ..design import Certificate, Design, DesignError, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant
 from ..sim import make_config, rollout
 from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
 from .config import Adam, Guards, Law, Objective, Sampling, Simulation, resolve
-from .costs import resolve_cost
 from .loop import adam_loop
 from .objective import make_objective
 from .params import FreeEntries, Parametrization

@@ -8,8 +8,7 @@ different seeds (`heldout_seed`).
 
 from __future__ import annotations
 
-from ..plants import AbstractPlant
-from ..plants._base import Cases as Cases
+from ..plants import AbstractPlant, Cases
 
 #: offset between the training and the default held-out seed
 HELDOUT_SEED_OFFSET = 1_000_003

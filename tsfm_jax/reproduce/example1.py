@@ -20,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..baselines import hinf_pdc
-from ..control import example1_reference, make_law
+from ..control import make_law
+from ..core.reference import example1_reference
 from ..design import design, pdc_h2
 from ..plants import MassSpring
 from . import figures, paper

@@ -17,9 +17,10 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
+from ..core.result import OK
 from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
-from ..sim import OK, metrics, sample_load_cases, simulate
+from ..sim import metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
     SMC_FORM,

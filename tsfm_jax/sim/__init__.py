@@ -10,15 +10,7 @@ from .closed_loop import (
     validate as validate,
 )
 from .config import SimConfig as SimConfig, make_config as make_config
-from .metrics import case_metrics as case_metrics, metrics as metrics, reaching_time as reaching_time
-from .result import (
-    DIVERGED as DIVERGED,
-    FAILED as FAILED,
-    MAX_STEPS as MAX_STEPS,
-    OK as OK,
-    STATUS_NAMES as STATUS_NAMES,
-    SimResult as SimResult,
-)
+from .metrics import metrics as metrics
 from .sweep import (
     chunk_cases as chunk_cases,
     parameter_boxes as parameter_boxes,

@@ -23,10 +23,10 @@ import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
 from ..control import AbstractLaw
+from ..core.result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
 from ..plants import AbstractPlant
 from .config import SimConfig, make_config
 from .fixed import fixed_status, rk4_solve
-from .result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
 from .sharding import case_mesh, put_cases
 
 

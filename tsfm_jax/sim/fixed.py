@@ -21,8 +21,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..core.result import DIVERGED, OK
 from .config import SimConfig
-from .result import DIVERGED, OK
 
 
 def _axpy(y, k, c):

@@ -15,7 +15,7 @@ or a user callable cost(res: SimResult, plant) -> scalar, wrapped by `CallableCo
 (normalized by its mean over the LMI design's training cases). `resolve_cost` picks.
 
 A case whose rollout does not finish (diverged, max_steps) costs NaN, which the loop
-rejects (loop.py). Peaks are taken over the saved grid.
+rejects (refine/loop.py). Peaks are taken over the saved grid.
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..sim import OK, SimResult
-from ..sim.metrics import case_metrics
+from .metrics import case_metrics
+from .result import OK, SimResult
 
 
 def half_car_metrics(res: SimResult, plant) -> dict:
     """rms_heave (m/s^2), rms_pitch (rad/s^2) and the peak constraint ratios of one half-car
-    case, as `sim.metrics.case_metrics` defines them (strokes / stroke_max, tire loads /
+    case, as `core.metrics.case_metrics` defines them (strokes / stroke_max, tire loads /
     static loads, forces / force_max; each the max over front and rear)."""
     m = case_metrics(res, plant)
     return {"rms_heave": m["rms_heave"], "rms_pitch": m["rms_pitch"],
@@ -40,7 +40,7 @@ def half_car_metrics(res: SimResult, plant) -> dict:
 
 def tracking_metrics(res: SimResult, plant) -> dict:
     """tracking_ise = int ||x - x_d||^2 dt and control_energy = int ||u||^2 dt of one case
-    (`sim.metrics.case_metrics`)."""
+    (`core.metrics.case_metrics`)."""
     m = case_metrics(res, plant)
     return {"tracking_ise": m["tracking_ise"], "control_energy": m["control_energy"], "ok": res.status == OK}
 

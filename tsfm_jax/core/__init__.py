@@ -1,0 +1,40 @@
+"""The bottom layer: signals and records shared by every layer above it (fuzzy, plants,
+design, control, sim, refine, the applications). It imports nothing from them.
+
+- signals: safe norms, the trapezoid rule, the reaching time;
+- reference: reference signals and desired-state generators for tracking (eqs. (71)-(72));
+- result: the simulation record `SimResult` and its per-case status;
+- metrics: the per-case metrics of a SimResult;
+- costs: the refinement costs built on those metrics (plants name their default one).
+"""
+
+from .costs import (
+    CallableCost as CallableCost,
+    HalfCarCost as HalfCarCost,
+    TrackingCost as TrackingCost,
+    half_car_metrics as half_car_metrics,
+    resolve_cost as resolve_cost,
+    tracking_metrics as tracking_metrics,
+)
+from .metrics import case_metrics as case_metrics
+from .reference import (
+    ChainGenerator as ChainGenerator,
+    Sinusoid as Sinusoid,
+    example1_generator as example1_generator,
+    example1_reference as example1_reference,
+)
+from .result import (
+    DIVERGED as DIVERGED,
+    FAILED as FAILED,
+    MAX_STEPS as MAX_STEPS,
+    OK as OK,
+    STATUS_NAMES as STATUS_NAMES,
+    SimResult as SimResult,
+)
+from .signals import (
+    reaching_time as reaching_time,
+    safe_norm as safe_norm,
+    safe_sqrt as safe_sqrt,
+    sum_sq as sum_sq,
+    trapezoid as trapezoid,
+)
