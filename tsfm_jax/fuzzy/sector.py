@@ -129,27 +129,32 @@ class SectorModel:
     theta values may be traced); `validate` and the constructor run eagerly.
     """
 
-    def __init__(self, spec: SectorSpec, bounds: tuple[PremiseBounds, ...]):
+    def __init__(self, spec: SectorSpec, bounds: tuple[PremiseBounds, ...], guard: Callable | None = None):
         self.spec = spec
         self.bounds = tuple(bounds)
+        # tree -> tree applied to every traced output (a plant's check that its bounds are not
+        # stale, see plants/_bounds.py); the identity by default
+        self._guard = guard if guard is not None else (lambda tree: tree)
         self.rules = _rules(spec)
         self._lo = np.array([b.lo for b in self.bounds])
         self._hi = np.array([b.hi for b in self.bounds])
         self._ts = None
 
     @classmethod
-    def from_bounds(cls, spec: SectorSpec, bounds: tuple[PremiseBounds, ...]) -> SectorModel:
+    def from_bounds(cls, spec: SectorSpec, bounds: tuple[PremiseBounds, ...],
+                    guard: Callable | None = None) -> SectorModel:
         """The model of `spec` with premise bounds already known (traceable: the matrices
-        may depend on traced plant fields)."""
+        may depend on traced plant fields). guard: tree -> tree, applied to the premises and
+        the rule matrices (e.g. an `equinox.error_if` that the bounds belong to the fields)."""
         if len(bounds) != len(spec.premises):
             raise ValueError(f"bounds: {len(bounds)} premise bounds for {len(spec.premises)} premises")
-        return cls(spec, bounds)
+        return cls(spec, bounds, guard)
 
     @property
     def ts(self) -> TSModel:
         """The TSModel of the vertex rules (built on first use; pure JAX in the matrices)."""
         if self._ts is None:
-            self._ts = _vertex_model(self.spec, self.bounds, self.rules)
+            self._ts = self._guard(_vertex_model(self.spec, self.bounds, self.rules))
         return self._ts
 
     @property
@@ -160,7 +165,7 @@ class SectorModel:
         """z "p" at state x "n" and parameters theta (dict)."""
         if not self.spec.premises:
             return jnp.zeros((0,))
-        return jnp.stack([jnp.asarray(pr.fn(x, theta), dtype=float) for pr in self.spec.premises])
+        return self._guard(jnp.stack([jnp.asarray(pr.fn(x, theta), dtype=float) for pr in self.spec.premises]))
 
     def memberships(self, x, theta) -> jax.Array:
         """h "r" by product inference of the sector weights (eqs. (4)-(5))."""

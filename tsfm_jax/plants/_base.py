@@ -21,7 +21,8 @@ from jaxtyping import Array, Bool, Float
 
 from .._types import Disturbance, Input, Memberships, Output, State
 from ..fuzzy import SectorModel, SectorSpec, TSModel
-from ..fuzzy.sector import premise_bounds_of
+from . import _bounds
+from ._bounds import BoundsRecord
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,10 +54,6 @@ class Cases(eqx.Module):
         return int(self.x0.shape[0])
 
 
-#: premise bounds per plant structure (they are computed eagerly, once; see `sector_model`)
-_BOUNDS_CACHE: dict = {}
-
-
 class AbstractPlant(eqx.Module):
     """A nonlinear plant x' = A(x) x + B1(x) (u + g(x)) + B2(x) w, z = C(x) x + D(x) u
     (eq. (1)), with a T-S model that is exact on a region.
@@ -71,7 +68,30 @@ class AbstractPlant(eqx.Module):
     Physical parameters are array leaves, so a batch of load cases is a plant PyTree with
     a leading batch axis on those leaves (`as_batch`, `sample`). Everything static (boxes,
     limits) is an `eqx.field(static=True)`.
+
+    Building a plant (its constructor, or `with_parameters` of a fixed field) computes the
+    premise bounds of `sector()` once, eagerly, and checks the model; they are stored in the
+    static field `premise_bounds` (a `BoundsRecord`, with the fixed-field values they were
+    computed for) and travel with the plant into jit / vmap / grad (plants/_bounds.py).
     """
+
+    #: the premise bounds of `sector()` and the fixed-field values they belong to; set when
+    #: the plant is built (None for a plant without `sector()`); not an __init__ argument
+    premise_bounds: BoundsRecord | None = eqx.field(static=True, default=None, init=False, repr=False)
+
+    def __check_init__(self):
+        # Runs after every subclass's own __check_init__ (equinox calls them along the MRO),
+        # for the dataclass __init__ and a custom one alike: the one place every
+        # construction passes. The record is written into the new, not yet shared, object.
+        object.__setattr__(self, _bounds.FIELD, self._build_record())
+
+    def _build_record(self) -> BoundsRecord | None:
+        """The BoundsRecord of this plant (eager), or None without `sector()` or when built
+        with traced fields (inside jit; `sector_model` then says so)."""
+        if type(self).sector is AbstractPlant.sector or not _bounds.is_concrete(self):
+            return None
+        return _bounds.record_of(self, lambda p: p._complete(p.sector()),
+                                 lambda sm: self._validate(sm, n_points=2000, seed=0))
 
     # --- the nonlinear plant (must implement; pure JAX) -------------------------------------
     @abc.abstractmethod
@@ -111,31 +131,40 @@ class AbstractPlant(eqx.Module):
             f"memberships() and in_region()")
 
     def sector_model(self) -> SectorModel:
-        """The SectorModel of `sector()`. Premise bounds are computed eagerly the first time
-        (dense grid + local optimiser, or the declared bounds checked), the model is checked
-        against the plant at 2000 random points (ValueError if not exact), and the bounds are
-        cached per plant
-        structure and fixed-parameter values; under jit/vmap the cached bounds are used and
-        the vertex matrices are rebuilt from the (possibly traced) fields."""
+        """The SectorModel of `sector()` with this plant's premise bounds (`premise_bounds`,
+        computed when the plant was built: dense grid + local optimiser, or the declared
+        bounds checked; the model checked against the plant at 2000 random points). Under
+        jit / vmap / grad the recorded bounds are used and the vertex matrices are rebuilt
+        from the (possibly traced) fields; if a fixed field the bounds depend on differs
+        from its recorded value, eagerly the bounds are recomputed, under a trace the
+        outputs raise (`equinox.error_if`)."""
+        rec = self.premise_bounds
         spec = self._complete(self.sector())
-        key_struct = jax.tree_util.tree_structure(self)
-        fixed = self._fixed_key()
-        if fixed is not None:
-            key = (key_struct, fixed)
-            if key not in _BOUNDS_CACHE:
-                bounds = premise_bounds_of(spec)
-                # a quick exactness check before anything uses the model (the full 1e4-point
-                # figures: check_model); raises ValueError naming the entry that is not affine
-                self._validate(SectorModel.from_bounds(spec, bounds), n_points=2000, seed=0)
-                _BOUNDS_CACHE[key] = bounds
-            bounds = _BOUNDS_CACHE[key]
-            _BOUNDS_CACHE[key_struct] = bounds
-        elif key_struct in _BOUNDS_CACHE:
-            bounds = _BOUNDS_CACHE[key_struct]
-        else:
-            raise ValueError(f"{type(self).__name__}: the premise bounds are computed eagerly; call "
-                             f"plant.sector_model() (or ts_model()) once outside jit/vmap first")
-        return SectorModel.from_bounds(spec, bounds)
+        if _bounds.is_concrete(self):
+            if rec is None or not _bounds.matches(rec, self):
+                rec = self._checked_record(rec)
+            return SectorModel.from_bounds(spec, rec.bounds)
+        if rec is None:
+            raise ValueError(f"{type(self).__name__}: no premise bounds: this plant was built inside "
+                             f"jit/vmap/grad (traced fields); build it outside and pass it in")
+        return SectorModel.from_bounds(spec, rec.bounds, guard=_bounds.guard(rec, self))
+
+    def _checked_record(self, rec: BoundsRecord | None) -> BoundsRecord:
+        """Eager recomputation for a plant whose record is missing or stale; a field batched
+        with values other than the recorded ones cannot have one set of bounds."""
+        if rec is not None:
+            for name in _bounds.stale_fields(rec, self):
+                a = np.asarray(_bounds._values(self, "." + name))
+                if a.ndim and not np.all(a == a.ravel()[0]):
+                    raise ValueError(f"{type(self).__name__}: field {name!r} is batched with different values "
+                                     f"{a.ravel()[:4].tolist()}..., but the premise bounds depend on it "
+                                     f"(computed for {rec.describe()}); declare {name!r} an uncertain "
+                                     f"parameter (parameters()) or build one plant per value")
+        new = self._build_record()
+        if new is None:
+            raise ValueError(f"{type(self).__name__}: define sector() (automatic T-S model) or override "
+                             f"ts_model(), memberships() and in_region()")
+        return new
 
     def _complete(self, spec: SectorSpec) -> SectorSpec:
         """Fill SectorSpec.parameters / nominal from `parameters()` where not given; refuse a
@@ -158,21 +187,6 @@ class AbstractPlant(eqx.Module):
             spec = dataclasses.replace(spec, nominal={p.name: float(p.nominal) for p in params
                                                       if p.name in spec.parameters})
         return spec
-
-    def _fixed_key(self):
-        """Hashable values of the non-uncertain leaves, or None if any is traced."""
-        unc = {p.name for p in self.parameters()}
-        out = []
-        for f in dataclasses.fields(self):
-            if f.name in unc or f.metadata.get("static", False):
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, jax.core.Tracer):
-                return None
-            if eqx.is_array_like(v):
-                a = np.asarray(v, dtype=float)
-                out.append((f.name, float(a.ravel()[0]) if a.size and np.all(a == a.ravel()[0]) else a.tobytes()))
-        return tuple(out)
 
     def ts_model(self) -> TSModel:
         """The r stacked rule matrices A (r,n,n), B1 (r,n,m), B2 (r,n,p), C (r,q,n), D (r,q,m)
@@ -231,8 +245,14 @@ class AbstractPlant(eqx.Module):
         if not values:
             return self
         names = list(values)
-        return eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
-                           [jnp.asarray(values[k], dtype=float) for k in names])
+        new = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
+                          [jnp.asarray(values[k], dtype=float) for k in names])
+        rec = new.premise_bounds
+        if rec is not None and _bounds.is_concrete(new) and not _bounds.matches(rec, new):
+            # a fixed field the premise bounds depend on changed: this copy gets its own
+            # (a fresh object, not yet shared)
+            object.__setattr__(new, _bounds.FIELD, new._checked_record(rec))
+        return new
 
     def sample_initial_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, n_states) initial states of n sampled cases, drawn with `rng` after the
