@@ -8,7 +8,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsfm_jax.core import OK, CallableCost, HalfCarCost, SimResult, TrackingCost, case_metrics, resolve_cost
+from tsfm_jax.core import (
+    CallableCost,
+    HalfCarCost,
+    SimResult,
+    Status,
+    TrackingCost,
+    case_metrics,
+    resolve_cost,
+)
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring, Parameter
 from tsfm_jax.refine import sample_cases, train_and_heldout
 from tsfm_jax.sim import sample_load_cases
@@ -97,7 +105,7 @@ def _fake_result(plant, T=11):
     z = jax.vmap(plant.outputs)(x, u)
     return SimResult(t=t, x=x, u=u, sigma=jnp.zeros((T, m)), z=z, x_d=jnp.zeros((T, n)),
                      h=jnp.zeros((T, plant.ts_model().r)), in_region=jnp.ones(T, bool),
-                     status=jnp.asarray(OK), left_region=jnp.asarray(False), n_steps=jnp.asarray(5))
+                     status=Status.ok, left_region=jnp.asarray(False), n_steps=jnp.asarray(5))
 
 
 def test_named_metrics_come_from_the_plant():

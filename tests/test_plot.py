@@ -15,7 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import PolyCollection, QuadMesh  # noqa: E402
 
 from tsfm_jax import plot  # noqa: E402
-from tsfm_jax.core import DIVERGED, OK, SimResult  # noqa: E402
+from tsfm_jax.core import STATUS_NAMES, SimResult, status_from_code  # noqa: E402
+
+DIVERGED = STATUS_NAMES.index("diverged")
 from tsfm_jax.design import FailedDesign, design_sweep  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 
@@ -35,7 +37,7 @@ def fake_result(B=None, T=50, n=8, m=2, q=8, r=8, seed=0, sigma=True):
     f = lambda *s: jnp.asarray(rng.normal(size=lead + s))  # noqa: E731
     return SimResult(t=jnp.asarray(t), x=f(T, n), u=f(T, m), sigma=f(T, m) if sigma else jnp.zeros(lead + (T, m)),
                      z=f(T, q), x_d=jnp.zeros(lead + (T, n)), h=jnp.full(lead + (T, r), 1.0 / r),
-                     in_region=jnp.ones(lead + (T,), bool), status=jnp.zeros(lead, int),
+                     in_region=jnp.ones(lead + (T,), bool), status=status_from_code(jnp.zeros(lead, int)),
                      left_region=jnp.zeros(lead, bool), n_steps=jnp.zeros(lead, int))
 
 
@@ -98,10 +100,10 @@ def test_batch_median_band_worst_and_excluded_cases():
 
     st = np.zeros(B, int)
     st[7] = DIVERGED
-    res = eqx.tree_at(lambda s: (s.z, s.status), res, (jnp.asarray(z), jnp.asarray(st)))
+    res = eqx.tree_at(lambda s: (s.z, s.status), res, (jnp.asarray(z), status_from_code(st)))
     fig = plot.batch(res, HalfCar(), signals=[("z", 0)], band=(10, 90))
     (ax,) = fig.axes
-    ok = st == OK
+    ok = st == 0
     med, worst = ax.lines[0], ax.lines[1]
     np.testing.assert_allclose(med.get_ydata(), np.median(z[ok, :, 0], axis=0))
     np.testing.assert_array_equal(worst.get_ydata(), z[4, :, 0])

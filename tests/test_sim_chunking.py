@@ -21,6 +21,6 @@ def test_chunked_batch_equals_unchunked(monkeypatch, hc_placement):
     monkeypatch.setattr(cl, "CHUNK", 3)
     got = cl.batch_rollout(cases, law, cfg, x0)
     assert got.x.shape == ref.x.shape == (B, 21, 8)
-    np.testing.assert_array_equal(np.asarray(got.status), np.asarray(ref.status))
+    np.testing.assert_array_equal(np.asarray(got.status_code), np.asarray(ref.status_code))
     np.testing.assert_allclose(np.asarray(got.x), np.asarray(ref.x), rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(np.asarray(got.u), np.asarray(ref.u), rtol=1e-6, atol=1e-6)

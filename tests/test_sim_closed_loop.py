@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tsfm_jax.control import make_law
-from tsfm_jax.core import DIVERGED, OK
+from tsfm_jax.core import Status
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import make_config, metrics, rollout, simulate
 
@@ -63,7 +63,7 @@ def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
     ts = np.linspace(0.0, t1, 21)
     law = make_law(kind, d, eps=EPS, margin=MARGIN, eta=ETA)
     res = simulate(plant, law, t1=t1, ts=ts, rtol=1e-10, atol=1e-12, max_steps=200000)
-    assert int(res.status) == OK
+    assert res.status_names() == "ok" and bool(res.status == Status.ok)
     if example == "mass-spring":
         nl = np_law(kind, d, B1, lambda x: np.array([0.1 * x[0]]), A)
 
@@ -125,8 +125,8 @@ def test_blow_up_is_flagged_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
     stack = make_law("smc", [ms_placement, bad, ms_placement])
     res = simulate(plant, stack, t1=5.0, n_save=11, x_max=1e3)
-    st = np.asarray(res.status)
-    assert st[0] == OK and st[2] == OK and st[1] == DIVERGED
+    assert res.status_names() == ["ok", "diverged", "ok"]
+    assert np.asarray(res.status == Status.diverged).tolist() == [False, True, False] and res.ok.tolist() == [True, False, True]
     single = simulate(plant, make_law("smc", ms_placement), t1=5.0, n_save=11, x_max=1e3)
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
@@ -162,7 +162,7 @@ def test_lemma1_finite_time_reaching(ms_placement):
     law = make_law("smc", ms_placement, switch="exact", eta=0.2)
     res = simulate(plant, law, t1=3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4,
                    max_steps=40000)
-    assert int(res.status) == OK
+    assert res.status_names() == "ok" and bool(res.status == Status.ok)
     sn = np.linalg.norm(np.asarray(res.sigma), axis=-1)
     tol = 5e-3
     m = metrics(res, plant, sigma_tol=tol)
@@ -175,7 +175,7 @@ def test_lemma1_finite_time_reaching(ms_placement):
 def test_example1_tracking_error_converges(ms_placement):
     plant = MassSpring()
     res = simulate(plant, make_law("tracking", ms_placement), t1=15.0, n_save=151)
-    assert int(res.status) == OK and not bool(res.left_region)
+    assert bool(res.ok) and not bool(res.left_region)
     e = np.linalg.norm(np.asarray(res.x - res.x_d), axis=-1)
     assert e[0] > 0.1
     assert np.max(e[-30:]) < 5e-3  # the mismatched w (0 <= X1 <= 0.1) keeps it from 0

@@ -11,7 +11,6 @@ import pytest
 from test_sim_closed_loop import EPS, ETA, MARGIN, np_law
 
 from tsfm_jax.control import make_law
-from tsfm_jax.core import DIVERGED, OK
 from tsfm_jax.plants import HalfCar, MassSpring
 from tsfm_jax.sim import make_config, rollout, simulate
 
@@ -35,7 +34,7 @@ def test_equals_numpy_rk4_on_the_half_car(hc_placement):
     B1 = np.asarray(plant.ts_model().B1)
     law = make_law("smc", hc_placement, eps=EPS, margin=MARGIN, eta=ETA)
     res = simulate(plant, law, t1=1.0, n_save=21, steps=200)
-    assert int(res.status) == OK and int(res.n_steps) == 200
+    assert res.status_names() == "ok" and int(res.n_steps) == 200
     nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
     h = ref.half_car_h()
     want = numpy_rk4(lambda t, y: ref.half_car_rhs(t, y, nl(t, y, None, h)), np.zeros(8), 1.0, 200, 10)
@@ -78,7 +77,7 @@ def test_a_blown_up_case_is_flagged_the_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
     stack = make_law("smc", [ms_placement, bad, ms_placement])
     res = simulate(MassSpring(), stack, t1=5.0, n_save=11, x_max=1e3, steps=1000)
-    assert list(np.asarray(res.status)) == [OK, DIVERGED, OK]
+    assert res.status_names() == ["ok", "diverged", "ok"]
     one = simulate(MassSpring(), make_law("smc", ms_placement), t1=5.0, n_save=11, steps=1000)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(one.x), rtol=1e-12, atol=1e-15)
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax.control import make_law
-from tsfm_jax.core import SimResult
+from tsfm_jax.core import SimResult, Status
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import metrics, simulate
 
@@ -24,7 +24,7 @@ def _result(t, x, u, z, sigma, x_d=None):
     x_d = np.zeros_like(x) if x_d is None else x_d
     return SimResult(t=jnp.asarray(t), x=jnp.asarray(x), u=jnp.asarray(u), sigma=jnp.asarray(sigma),
                      z=jnp.asarray(z), x_d=jnp.asarray(x_d), h=jnp.full((T, 8), 1 / 8),
-                     in_region=jnp.ones(T, bool), status=jnp.asarray(0), left_region=jnp.asarray(False),
+                     in_region=jnp.ones(T, bool), status=Status.ok, left_region=jnp.asarray(False),
                      n_steps=jnp.asarray(10))
 
 

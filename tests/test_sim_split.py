@@ -33,7 +33,7 @@ SPLIT_SCRIPT = textwrap.dedent("""
     b = batch_rollout(plant, law, cfg, x0, split=False)
     assert a.x.shape == b.x.shape == (B, 11, 4), a.x.shape
     assert len(a.x.sharding.device_set) == 3 and len(b.x.sharding.device_set) == 1
-    for name in ("x", "u", "sigma", "status", "n_steps"):
+    for name in ("x", "u", "sigma", "status_code", "n_steps"):
         np.testing.assert_allclose(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), rtol=1e-12, atol=0)
     assert float(np.max(np.abs(np.asarray(a.x)))) > 1e-3  # a real trajectory, not zeros
 

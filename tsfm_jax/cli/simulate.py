@@ -150,7 +150,8 @@ def run(args) -> int:
               for p in plant.parameters()}
     traj = npz_path(args.out)
     arrays = {k: np.asarray(getattr(res, k)) for k in ("x", "u", "sigma", "z", "x_d", "h", "in_region",
-                                                        "status", "left_region", "n_steps")}
+                                                        "left_region", "n_steps")}
+    arrays["status"] = np.asarray(res.status_code)  # indices into tsfm_jax.core.STATUS_NAMES
     arrays["t"] = np.asarray(res.t[0])
     arrays.update({f"param_{k}": v for k, v in params.items()})
     save_npz_atomic(traj, arrays)

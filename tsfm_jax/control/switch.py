@@ -33,9 +33,9 @@ def unit_switch(sigma: Float[Array, "*b m"], switch: str, eps) -> Float[Array, "
 def sliding_gain(bound: BoundLaw, x, margin, eta):
     """rho(x) = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1: rho >= ||S_i B1_i fbar_i||).
 
-    The same number as `AbstractPlant.rho_bound(x, S)` of the controller plant (margin 0,
-    eta 0), from the precomputed S_i B1_i. `eta > 0` turns V' <= lambda ||sigma||^2 into
-    finite-time reaching: d||sigma||/dt <= lambda ||sigma|| - eta (away from sigma = 0).
+    g(x) is the controller plant's `actuator_term`; S_i B1_i is precomputed. `eta > 0` turns
+    V' <= lambda ||sigma||^2 into finite-time reaching: d||sigma||/dt <= lambda ||sigma|| - eta
+    (away from sigma = 0).
     """
     g = bound.ctrl.actuator_term(x)
     v = matvec(bound.tab["SB1"], g)  # (r, m): S_i B1_i g(x)

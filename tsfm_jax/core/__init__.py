@@ -24,12 +24,11 @@ from .reference import (
     example1_reference as example1_reference,
 )
 from .result import (
-    DIVERGED as DIVERGED,
-    FAILED as FAILED,
-    MAX_STEPS as MAX_STEPS,
-    OK as OK,
     STATUS_NAMES as STATUS_NAMES,
     SimResult as SimResult,
+    Status as Status,
+    status_code as status_code,
+    status_from_code as status_from_code,
 )
 from .signals import (
     reaching_time as reaching_time,

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from .metrics import case_metrics
-from .result import OK, SimResult
+from .result import SimResult
 
 
 def half_car_metrics(res: SimResult, plant) -> dict:
@@ -35,14 +35,14 @@ def half_car_metrics(res: SimResult, plant) -> dict:
     m = case_metrics(res, plant)
     return {"rms_heave": m["rms_heave"], "rms_pitch": m["rms_pitch"],
             "stroke_ratio": m["max_stroke_ratio"], "tire_load_ratio": m["max_tire_load_ratio"],
-            "force_ratio": m["max_force_ratio"], "ok": res.status == OK}
+            "force_ratio": m["max_force_ratio"], "ok": res.ok}
 
 
 def tracking_metrics(res: SimResult, plant) -> dict:
     """tracking_ise = int ||x - x_d||^2 dt and control_energy = int ||u||^2 dt of one case
     (`core.metrics.case_metrics`)."""
     m = case_metrics(res, plant)
-    return {"tracking_ise": m["tracking_ise"], "control_energy": m["control_energy"], "ok": res.status == OK}
+    return {"tracking_ise": m["tracking_ise"], "control_energy": m["control_energy"], "ok": res.ok}
 
 
 class HalfCarCost(eqx.Module):
@@ -97,7 +97,7 @@ class CallableCost(eqx.Module):
     names = ("cost",)
 
     def metrics(self, res: SimResult, plant) -> dict:
-        return {"cost": jnp.asarray(self.fn(res, plant), dtype=float).reshape(()), "ok": res.status == OK}
+        return {"cost": jnp.asarray(self.fn(res, plant), dtype=float).reshape(()), "ok": res.ok}
 
     def from_metrics(self, mt: dict) -> jax.Array:
         return jnp.where(mt["ok"], mt["cost"] / self.ref, jnp.nan)

@@ -1,5 +1,5 @@
 """A primal-dual interior-point method for LMI problems with many small PSD blocks,
-offered to cvxpy as a custom solver (`IPM`, registered in h2 as solver "ipm").
+offered to cvxpy as a custom solver (`IPM`).
 
 The conic form cvxpy hands a solver is min c'x s.t. A_e x = b_e, h - G x in K, with K a
 product of nonnegative rays and PSD cones. Every cone is treated as a PSD block (a ray is
@@ -541,7 +541,7 @@ _STATUS = {"optimal": _s.OPTIMAL, "optimal_inaccurate": _s.OPTIMAL_INACCURATE,
 
 class IPM(_ConicSolver):
     """cvxpy custom solver wrapping `solve_lmi` (use ONE instance: cvxpy caches the compiled
-    problem per solver object). Options: tol (1e-8), max_iter (100), verbose, threads
+    problem per solver object). Options: tol (1e-7, as `solve_lmi`), max_iter (100), verbose, threads
     (OpenBLAS threads during the solve, default 1, see `blas_threads`; None: unchanged)."""
 
     MIP_CAPABLE = False

@@ -83,7 +83,7 @@ def blended_loop(sys: System, K, h, channel: str) -> tuple[np.ndarray, np.ndarra
 def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
     """True squared H2 norm of every frozen pair (i, j) closed loop
     (A_i + B1_i K_j, B2_i, C_i + D_i K_j) and of the blended loop on membership_grid,
-    per channel, against gamma[channel]."""
+    per channel, beside gamma[channel] (the verdict on them is `ChannelCertificate.reasons`)."""
     r = sys.r
     out = {}
     grid = membership_grid(r, n_random)
@@ -95,11 +95,9 @@ def h2_checks(sys: System, K, gamma: dict, n_random: int = 32) -> dict:
                 pair[i, j] = h2_squared(sys.A[i] + sys.B1[i] @ K[j], B2c[i], Cc[i] + Dc[i] @ K[j])
         blend = [h2_squared(*blended_loop(sys, K, h, c)) for h in grid]
         worst_pair, worst_blend = float(pair.max()), float(max(blend))
-        worst = max(worst_pair, worst_blend)
         out[c] = {
             "gamma": float(g), "worst_pair": worst_pair, "worst_blend": worst_blend,
             "pair_h2sq": pair.tolist(), "n_grid": len(grid),
-            "ok": bool(np.isfinite(worst) and worst <= g * (1 + H2_RTOL)),
         }
     return out
 

@@ -318,12 +318,6 @@ class AbstractPlant(eqx.Module):
         Default: tracking ISE + 0.1 x control energy (normalized), for any law."""
         return TrackingCost()
 
-    def rho_bound(self, x: State, S: Float[Array, "r m n"]) -> Float[Array, ""]:
-        """max_i ||S_i B1_i g(x)||: the smallest sliding gain Lemma 1 admits at x."""
-        B1 = self.ts_model().B1
-        v = jnp.einsum("rmn,rnk,k->rm", S, B1, self.actuator_term(x))
-        return jnp.max(jnp.linalg.norm(v, axis=-1))
-
 
 def as_batch(plant: AbstractPlant, n: int | None = None) -> AbstractPlant:
     """Broadcast every parameter leaf of `plant` to a leading batch axis of length n.

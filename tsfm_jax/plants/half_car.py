@@ -175,9 +175,6 @@ class HalfCar(AbstractPlant):
         return z.at[4].multiply(scale_f).at[5].multiply(scale_r)
 
     # the T-S model ----------------------------------------------------------------------------
-    def premises(self, x=None):
-        return jnp.stack([1.0 / self.ms, 1.0 / self.muf, 1.0 / self.mur])
-
     def _premise_bounds(self):
         return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (self.ms_box, self.muf_box, self.mur_box))
 

@@ -111,9 +111,6 @@ class MassSpring(AbstractPlant):
         return {"channels": ("z",), "bounds": {"effort": 1.0}}
 
     # the T-S model ------------------------------------------------------------------------
-    def premises(self, x):
-        return jnp.stack([x[0] ** 2, x[2] ** 2])
-
     def sector(self) -> SectorSpec:
         """theta1 = X1^2 in [0, X1_bound^2], theta2 = X3^2 in [0, X3_bound^2] (bounds given:
         they are exact), A affine in (theta1, theta2); rules in the default order."""

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..core.result import OK
 from .time import batch as _batch, time_panels
 
 
@@ -123,10 +122,10 @@ class Explorer:
 
     def _title(self, d, res, params) -> str:
         g = ", ".join(f"gamma_{c} = {v:.4g}" for c, v in d.gamma.items())
-        ok = int(np.sum(np.asarray(res.status) == OK))
+        ok = int(np.sum(np.asarray(res.ok)))
         pv = ", ".join(f"{k} = {v:g}" for k, v in self.values(**params).items())
         return (f"lambda = {d.lam:g} ({'verified' if d.verified else 'NOT verified'}; {g})\n"
-                f"{pv}{'; ' if pv else ''}{ok}/{np.size(res.status)} cases ok")
+                f"{pv}{'; ' if pv else ''}{ok}/{np.size(res.ok)} cases ok")
 
     def update(self, lam: float, **params):
         """Solve (or reuse) the design at lam, simulate the batch, draw it (a Figure)."""
@@ -143,7 +142,7 @@ class Explorer:
         for kind, i in self.signals:
             curves = {}
             for lam, res in runs.items():
-                ok = np.asarray(res.status) == OK
+                ok = np.asarray(res.ok)
                 y = np.asarray(getattr(res, kind))[..., i][ok]
                 curves[f"lambda = {lam:g} (median of {ok.sum()})"] = (np.asarray(res.t)[0], np.median(y, axis=0))
             size = np.shape(getattr(next(iter(runs.values())), kind))[-1]
@@ -154,7 +153,7 @@ class Explorer:
         fig = time_panels(panels, limits=lims, title=f"batch medians for {len(runs)} values of lambda" + (f" ({pv})" if pv else ""))
         for ax, (kind, i) in zip(fig.axes, self.signals, strict=True):
             for k, res in enumerate(runs.values()):
-                ok = np.asarray(res.status) == OK
+                ok = np.asarray(res.ok)
                 y = np.asarray(getattr(res, kind))[..., i][ok]
                 ax.fill_between(np.asarray(res.t)[0], np.percentile(y, 5, axis=0), np.percentile(y, 95, axis=0),
                                 color=f"C{k}", alpha=0.15, lw=0)

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..core.result import OK, SimResult
+from ..core.result import SimResult
 from ._style import LIMIT_STYLE, as_np, signal_info, style
 
 _KINDS = ("x", "z", "u", "sigma")
@@ -136,11 +136,11 @@ def batch(res: SimResult, plant=None, *, signals: Sequence[tuple[str, int]] = ((
           band: tuple[float, float] = (5.0, 95.0), worst: str = "peak", limits: bool = True,
           title: str = ""):
     """A batch of cases (leading case axis) as the median over the cases that finished
-    (status OK), a shaded percentile band, and the single worst case, per signal.
+    (status ok), a shaded percentile band, and the single worst case, per signal.
 
     signals: (kind, index) pairs, kind in x / z / u / sigma. band: lower and upper
     percentiles. worst: "peak" (largest max |y|) or "rms". The legend says how many cases
-    are drawn and how many were left out (not OK). Returns the Figure.
+    are drawn and how many were left out (status not ok). Returns the Figure.
     """
     if not isinstance(res, SimResult) or np.ndim(res.t) != 2:
         raise ValueError("res: expected a batched SimResult (t of shape (cases, T))")
@@ -149,7 +149,7 @@ def batch(res: SimResult, plant=None, *, signals: Sequence[tuple[str, int]] = ((
     lo, hi = float(band[0]), float(band[1])
     if not 0.0 <= lo < hi <= 100.0:
         raise ValueError(f"band: need 0 <= lower < upper <= 100, got {band}")
-    ok = np.asarray(res.status) == OK
+    ok = np.asarray(res.ok)
     if not ok.any():
         raise ValueError("res: no case finished with status ok; nothing to summarize")
     t = as_np(res.t)[int(np.argmax(ok))]

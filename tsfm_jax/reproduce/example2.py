@@ -17,7 +17,6 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
-from ..core.result import OK
 from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import metrics, sample_load_cases, simulate
@@ -214,13 +213,13 @@ def run(out: Path, quick: bool, progress) -> dict:
     for name, law in laws.items():
         r = simulate(grid, law, t1=t1, n_save=n_save, max_steps=200_000)
         met = metrics(r, grid)
-        wr = np.where(np.asarray(r.status) == OK, worst_ratio(met), np.nan)
-        rh = np.where(np.asarray(r.status) == OK, np.asarray(met["rms_heave"]), np.nan)
+        wr = np.where(np.asarray(r.ok), worst_ratio(met), np.nan)
+        rh = np.where(np.asarray(r.ok), np.asarray(met["rms_heave"]), np.nan)
         heat_rms[name] = rh.reshape(n_muf, n_ms)
         heat_ratio[name] = wr.reshape(n_muf, n_ms)
         load[name] = {"rms_heave_mean": float(np.nanmean(rh)), "rms_heave_max": float(np.nanmax(rh)),
                       "worst_constraint_ratio_max": float(np.nanmax(wr)),
-                      "cases": int(rh.size), "failed_cases": int(np.sum(np.asarray(r.status) != OK)),
+                      "cases": int(rh.size), "failed_cases": int(np.sum(~np.asarray(r.ok))),
                       "left_region_cases": int(np.sum(np.asarray(r.left_region)))}
     res["load_grid"] = {"ms": ms_axis.tolist(), "muf": muf_axis.tolist(), "mur": float(plant.mur), "summary": load}
     figs.append("example2/" + figures.heatmap(fdir / "load_sweep_rms_heave.png", "RMS heave acceleration over the mass box",
@@ -235,7 +234,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     cases = sample_load_cases(plant, n_uni, seed=0)
     r = simulate(cases, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save, max_steps=200_000)
     met = metrics(r, cases)
-    okm = np.asarray(r.status) == OK
+    okm = np.asarray(r.ok)
     wr = worst_ratio(met)[okm]
     res["load_uniform"] = {"cases": n_uni, "seed": 0, "ok_cases": int(okm.sum()),
                            "rms_heave_mean": float(np.mean(np.asarray(met["rms_heave"])[okm])),

@@ -20,10 +20,11 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.interpreters import ad as _ad
 from jax.sharding import PartitionSpec
 
 from ..control import AbstractLaw
-from ..core.result import DIVERGED, FAILED, MAX_STEPS, OK, SimResult
+from ..core.result import SimResult, Status
 from ..plants import AbstractPlant
 from .config import SimConfig, make_config
 from .fixed import fixed_status, rk4_solve
@@ -86,11 +87,12 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
     xs, auxs = sol.ys
     finite = jnp.all(jnp.isfinite(xs))
     res = sol.result
-    status = jnp.where(
+    status = Status.where(
         res == diffrax.RESULTS.successful,
-        jnp.where(finite, OK, DIVERGED),
-        jnp.where(res == diffrax.RESULTS.event_occurred, DIVERGED,
-                  jnp.where(res == diffrax.RESULTS.max_steps_reached, MAX_STEPS, FAILED)),
+        Status.where(finite, Status.ok, Status.diverged),
+        Status.where(res == diffrax.RESULTS.event_occurred, Status.diverged,
+                     Status.where(res == diffrax.RESULTS.max_steps_reached, Status.max_steps,
+                                  Status.solver_failed)),
     )
     return _result(plant, bound, sol.ts, xs, auxs, status, sol.stats["num_accepted_steps"])
 
@@ -106,7 +108,7 @@ def _result(plant, bound, ts, xs, auxs, status, n_steps) -> SimResult:
     return SimResult(
         t=ts, x=xs, u=out.u, sigma=out.sigma, z=z, x_d=out.x_d, h=h,
         in_region=inreg,
-        status=jnp.asarray(status).astype(jnp.int32),
+        status=status,
         left_region=jnp.any(fin_t & ~inreg),
         n_steps=jnp.asarray(n_steps, dtype=jnp.int32),
     )
@@ -237,9 +239,11 @@ def split_devices(B: int) -> tuple | None:
 
 
 def _differentiated(tree) -> bool:
-    """Some leaf of `tree` is traced by forward- or reverse-mode differentiation (JAX's JVP
-    and linearize tracers). A miss (e.g. under vmap of grad) only costs speed."""
-    return any(isinstance(leaf, jax.core.Tracer) and type(leaf).__name__ in ("JVPTracer", "LinearizeTracer")
+    """Some leaf of `tree` is traced by forward- or reverse-mode differentiation: a
+    `jax.interpreters.ad.JVPTracer` (jax.jvp), or the tracer of jax.grad / jax.vjp, which
+    JAX does not export by name and which, like the JVP tracer, carries a `tangent`. A miss
+    (e.g. under vmap of grad) only costs speed."""
+    return any(isinstance(leaf, jax.core.Tracer) and (isinstance(leaf, _ad.JVPTracer) or hasattr(leaf, "tangent"))
                for leaf in jax.tree_util.tree_leaves(tree))
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..core.result import DIVERGED, OK
+from ..core.result import Status
 from .config import SimConfig
 
 
@@ -55,7 +55,7 @@ def rk4_solve(f, y0, cfg: SimConfig):
     return jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a]), y0, ys)
 
 
-def fixed_status(xs, x_max: float):
-    """OK, or DIVERGED when some saved state is non-finite or beyond x_max."""
+def fixed_status(xs, x_max: float) -> Status:
+    """Status.ok, or Status.diverged when some saved state is non-finite or beyond x_max."""
     bad = ~jnp.all(jnp.abs(xs) <= x_max)  # NaN fails every comparison
-    return jnp.where(bad, DIVERGED, OK)
+    return Status.where(bad, Status.diverged, Status.ok)

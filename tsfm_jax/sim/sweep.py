@@ -63,7 +63,7 @@ def fingerprint(*trees) -> str:
 def _chunk_fn(plant, law, cfg, x0, sigma_tol):
     res = batch_rollout(plant, law, cfg, x0)
     m = _metrics(res, plant, sigma_tol=sigma_tol)
-    return m, res.status, res.left_region, res.n_steps
+    return m, res.status_code, res.left_region, res.n_steps
 
 
 
