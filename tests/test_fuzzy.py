@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from tsfm_jax import Channel, TSModel, normalized_memberships, sector_weights
+from tsfm_jax.fuzzy import Channel, TSModel, normalized_memberships, sector_weights
 
 
 @given(st.floats(-3, 3), st.floats(-2, 0), st.floats(0.1, 2))

@@ -2,13 +2,18 @@
 JAX ones are differentiable, for refinement; the NumPy ones feed the certificate). Both are
 also checked against a hand-derived property, so agreeing on a wrong answer would fail."""
 
+import importlib
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
 
-from tsfm_jax import control, design as D
+from tsfm_jax import control
 from tsfm_jax.refine import guards
+
+# the design package (the name tsfm_jax.design at the top level is the function tj.design)
+D = importlib.import_module("tsfm_jax.design")
 
 R, N_, M_, LAM = 3, 4, 2, -2.0
 

@@ -1,0 +1,72 @@
+"""The flat public face: `tsfm_jax.__all__` is exactly the list of docs/API.md, every name
+resolves to the object of its layer, and `import tsfm_jax` stays light."""
+
+import importlib
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import tsfm_jax as tj
+
+API = Path(__file__).resolve().parents[1] / "docs" / "API.md"
+
+
+def documented() -> list[str]:
+    return re.findall(r"^- `tj\.(\w+)`", API.read_text(), flags=re.M)
+
+
+def test_all_is_exactly_the_documented_list():
+    names = documented()
+    assert len(names) == len(set(names)) and len(tj.__all__) == len(set(tj.__all__))
+    assert set(tj.__all__) == set(names), (set(tj.__all__) ^ set(names))
+    assert {"design", "simulate", "sweep", "refine", "Design", "Specification", "SimConfig",
+            "AbstractPlant", "Parameter", "Premise", "SectorSpec", "Channel"} <= set(names)
+
+
+# where each name is defined (an independent statement of the layers, not read from tsfm_jax)
+HOMES = {
+    "design": "tsfm_jax.design.algorithm", "Design": "tsfm_jax.design._result",
+    "Specification": "tsfm_jax.design._specification", "simulate": "tsfm_jax.sim.closed_loop",
+    "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "refine": "tsfm_jax.refine.api",
+    "SimResult": "tsfm_jax.core.result", "Status": "tsfm_jax.core.result",
+    "ChainGenerator": "tsfm_jax.core.reference", "Sinusoid": "tsfm_jax.core.reference",
+    "AbstractPlant": "tsfm_jax.plants._base", "Parameter": "tsfm_jax.plants._base",
+    "Premise": "tsfm_jax.fuzzy.sector", "SectorSpec": "tsfm_jax.fuzzy.sector", "Channel": "tsfm_jax.fuzzy._model",
+    "TSModel": "tsfm_jax.fuzzy._model", "HalfCar": "tsfm_jax.plants.half_car",
+    "MassSpring": "tsfm_jax.plants.mass_spring", "InvertedPendulum": "tsfm_jax.plants.inverted_pendulum",
+}
+
+
+@pytest.mark.parametrize("name", sorted(tj.__all__))
+def test_every_name_resolves_to_its_layer(name):
+    obj = getattr(tj, name)
+    assert name in dir(tj)
+    if name in HOMES:
+        assert obj is getattr(importlib.import_module(HOMES[name]), name)
+    else:  # a name added later (solver and law classes): defined inside the package
+        assert getattr(obj, "__module__", "").startswith("tsfm_jax."), obj
+
+
+def test_function_names_survive_importing_their_packages():
+    """tsfm_jax.design / tsfm_jax.refine are packages too; importing them (or any module in
+    them) keeps the top-level names bound to the functions."""
+    import tsfm_jax.design.certify  # noqa: F401
+    import tsfm_jax.refine.recertify  # noqa: F401
+    from tsfm_jax.design import Design, design
+    from tsfm_jax.refine import refine
+
+    assert tj.design is design and tj.refine is refine and tj.Design is Design
+    assert callable(tj.design) and not isinstance(tj.design, type(sys))
+    with pytest.raises(AttributeError, match="no_such_name"):
+        tj.no_such_name  # noqa: B018
+
+
+def test_import_is_light_and_configures_float64():
+    code = ("import sys, tsfm_jax, jax; heavy = [m for m in ('cvxpy', 'diffrax', 'optax', 'scipy.optimize') "
+            "if m in sys.modules]; print(heavy, jax.config.jax_enable_x64)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    assert out == "[] True", out
