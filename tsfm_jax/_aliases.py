@@ -53,3 +53,14 @@ def remap(where: str, kwargs: dict, *, stacklevel: int = 4) -> dict:
             out[a.new] = out.pop(old)
             renamed(where, old, stacklevel=stacklevel)
     return out
+
+
+# --- solver objects (design/solver.py): the Python API takes solver objects; the old
+# string values of solver= and the keyword solver options give the same result, warned
+_add("solver", "auto", "Auto()")
+_add("solver", "clarabel", "Clarabel()")
+_add("solver", "scs", "SCS()")
+_add("solver", "ipm", "IPM()")
+for _where in ("design", "DesignProblem.solve", "certify_gains", "sliding_lmi"):
+    _add(_where, "**solver_opts", "options as fields of the solver object, e.g. solver=Clarabel(max_iter=...)")
+del _where

@@ -29,15 +29,16 @@ import cvxpy as cp
 import numpy as np
 
 from ..design import (
+    AbstractSDPSolver,
+    Auto,
     Certificate,
     DesignError,
+    as_solver,
     as_system,
     certificate,
     check_channels,
     compute_scaling,
     definiteness_margin,
-    solver as _solver,
-    solver_name,
 )
 
 
@@ -126,10 +127,13 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float = 1e-9) ->
 
 
 def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
-             solver: str = "auto", scaling="auto", n_check: int = 64,
+             solver: AbstractSDPSolver = Auto(), scaling="auto", n_check: int = 64,
              pole_radius: float | None = None) -> HinfDesign:
     """Minimize the H-infinity bound of channel `objective` with `bounds` (channel ->
     H-infinity level) on the others. Raises `DesignError` when infeasible.
+
+    solver: an `AbstractSDPSolver` (default `Auto()`: by the SDP's PSD cone dimension, the
+    other solver when the first returns no point).
 
     pole_radius: if given, also place the poles of every blended loop in the disk |s| < R
     (Chilali-Gahinet disk region with the same common X: [[-R X, A X + B1 Y], [., -R X]] < 0,
@@ -141,7 +145,7 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
         raise ValueError(f"pole_radius: must be finite and > 0, got {pole_radius}")
     sys = as_system(model)
     channels, bounds = check_channels(sys, (objective,), bounds or {})
-    solver = solver_name(solver)
+    solver = as_solver(solver)
     sc = compute_scaling(sys, scaling)
     s = sc.apply(sys)
     r, n, m = s.r, s.n, s.m
@@ -186,7 +190,7 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
                 cons.append(0.5 * (M + M.T) << -1e-7 * np.eye(2 * n))
     spec = f"minimize channel {objective}" + "".join(f", channel {k} bounded by {v}" for k, v in bounds.items())
     prob = cp.Problem(cp.Minimize(g[objective]), cons)
-    outcome = _solver.run(prob, solver, f"H-infinity PDC design, {spec}", [X, *Y, *g.values()])
+    outcome = solver.solve(prob, f"H-infinity PDC design, {spec}", [X, *Y, *g.values()])
     Xs = X.value
     Ks = np.stack([Yj.value @ np.linalg.inv(Xs) for Yj in Y])
     K = Ks * sc.tu[None, :, None] / sc.t[None, None, :]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..design.solver import AUTO_IPM_MIN_CONIC_DIM, solver_choices
+from ..design.solver import AUTO_IPM_MIN_CONIC_DIM, CLI_SOLVERS
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
 
@@ -41,7 +41,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
-    p.add_argument("--solver", choices=solver_choices(), default="auto",
+    p.add_argument("--solver", choices=tuple(CLI_SOLVERS), default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
                         f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
                         "the pendulum), and a re-solve with the other one when the first point is not verified or no point is "
@@ -59,6 +59,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from ..design import design
+    from ..design.solver import from_name
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam
@@ -72,7 +73,7 @@ def run(args) -> int:
     if channels is None and not bounds and plant is not None:
         spec = plant.design_spec()
         channels, bounds = list(spec["channels"]), dict(spec["bounds"])
-    d = design(model, lam, channels, bounds, solver=args.solver, structured=not args.unstructured,
+    d = design(model, lam, channels, bounds, solver=from_name(args.solver, "--solver"), structured=not args.unstructured,
                progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
     print(summary(d, args.out))

@@ -3,7 +3,8 @@ assignment (Lemma 2, Lemma 3, eqs. (33)-(59)) and a-posteriori certificates.
 
 A `Design` holds a `Specification`, the `Gains` and a `Certificate` whose `verified` is
 derived from the checked numbers; `certify_design`, `certify_gains` and `certificate` are
-the one certify path (design, refinement, baselines); solver.py is the one solver module."""
+the one certify path (design, refinement, baselines); solver.py is the one solver module
+(solver objects: `Auto`, `Clarabel`, `SCS`, `IPM`, or a subclass of `AbstractSDPSolver`)."""
 
 from ._certificate import (
     H2_RTOL as H2_RTOL,
@@ -49,9 +50,15 @@ from .sliding import (
     surfaces_from_gains as surfaces_from_gains,
 )
 from .solver import (
-    SOLVER_OPTIONS as SOLVER_OPTIONS,
-    SOLVERS as SOLVERS,
+    AUTO_IPM_MIN_CONIC_DIM as AUTO_IPM_MIN_CONIC_DIM,
+    IPM as IPM,
+    SCS as SCS,
+    AbstractCvxpySolver as AbstractCvxpySolver,
+    AbstractSDPSolver as AbstractSDPSolver,
+    Auto as Auto,
+    Clarabel as Clarabel,
     SolverOutcome as SolverOutcome,
-    register_solver as register_solver,
-    solver_name as solver_name,
+    as_solver as as_solver,
+    check_point as check_point,
+    conic_dimension as conic_dimension,
 )

@@ -1,5 +1,6 @@
 """A primal-dual interior-point method for LMI problems with many small PSD blocks,
-offered to cvxpy as a custom solver (`IPM`, registered in h2 as solver "ipm").
+offered to cvxpy as a custom solver (`CvxpyIPM`; the design layer's solver object is
+`solver.IPM`, whose fields are `solve_lmi`'s options).
 
 The conic form cvxpy hands a solver is min c'x s.t. A_e x = b_e, h - G x in K, with K a
 product of nonnegative rays and PSD cones. Every cone is treated as a PSD block (a ray is
@@ -38,7 +39,7 @@ from cvxpy.reductions.solution import Solution as _Solution, failure_solution as
 from cvxpy.reductions.solvers import utilities as _util
 from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _ConicSolver
 
-__all__ = ["IPM", "blas_threads", "solve_lmi"]
+__all__ = ["SOLVER", "CvxpyIPM", "blas_threads", "solve_lmi"]
 
 _BLAS_SETTERS: list | None = None
 
@@ -539,10 +540,11 @@ _STATUS = {"optimal": _s.OPTIMAL, "optimal_inaccurate": _s.OPTIMAL_INACCURATE,
            "infeasible": _s.INFEASIBLE, "unbounded": _s.UNBOUNDED, "solver_error": _s.SOLVER_ERROR}
 
 
-class IPM(_ConicSolver):
-    """cvxpy custom solver wrapping `solve_lmi` (use ONE instance: cvxpy caches the compiled
-    problem per solver object). Options: tol (1e-8), max_iter (100), verbose, threads
-    (OpenBLAS threads during the solve, default 1, see `blas_threads`; None: unchanged)."""
+class CvxpyIPM(_ConicSolver):
+    """cvxpy custom solver wrapping `solve_lmi` (use ONE instance, `SOLVER`: cvxpy caches
+    the compiled problem per solver object). Options: those of `solve_lmi` (tol 1e-7,
+    max_iter 100, reg, equilibrate), verbose, threads (OpenBLAS threads during the solve,
+    default 1, see `blas_threads`; None: unchanged)."""
 
     MIP_CAPABLE = False
     SUPPORTED_CONSTRAINTS = [_Zero, _NonNeg, _PSD]
@@ -584,3 +586,7 @@ class IPM(_ConicSolver):
             return _Solution(status, opt, {inverse_data[_ConicSolver.VAR_ID]: solution["x"]},
                              eq | ineq, attr)
         return _failure(status, attr)
+
+
+#: the one instance the design layer hands to cvxpy (`solver.IPM.cvxpy_solver`)
+SOLVER = CvxpyIPM()

@@ -29,7 +29,7 @@ from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
 from .sliding import sliding_lmi, surfaces_from_gains
-from .solver import AUTO, annotate, auto_reason, fallback_solver, solver_name
+from .solver import AbstractSDPSolver, Auto, as_solver, deprecated_options
 
 
 def default_channels(sys, channels, bounds):
@@ -60,7 +60,7 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
                          f"{problem.structured}, not form={form!r}, structured={structured}")
 
 
-def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form: str = "dilated",
+def design(model, lam, channels=None, bounds=None, *, solver: AbstractSDPSolver = Auto(), form: str = "dilated",
            structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
            n_random: int = 32, with_sliding_lmi: bool = True, eps: float | None = None,
            progress: bool | None = False, **solver_opts) -> Design:
@@ -80,7 +80,7 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     times. False (the default, for library use): never; None: on a terminal outside CI
     only (what `tsfm-jax design` passes); True: on a terminal or not (silent only where the
     CI or TSFM_QUIET environment variable is set), with the solver's own iteration
-    log (cvxpy's verbose=True, unless solver_opts set verbose).
+    log (the solver object's verbose=True, where it has that option).
 
     Raises ValueError on bad input (before any solver runs) and DesignError when the
     solver returns no point (message "infeasible: <specification> ..." etc.). A point
@@ -89,25 +89,30 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     returned point, not the solver's own accuracy claim; `certificate.solver.optimal`
     records the latter). `Design.reasons` names every failed check.
 
-    solver: "auto" (default), "clarabel", "ipm" or "scs". "auto" solves with
-    `problem.auto_solver` (ipm for SDPs of PSD cone dimension at least
-    solver.AUTO_IPM_MIN_CONIC_DIM, Clarabel below) and, when that solve raises DesignError or its point is not
-    verified, re-solves with the other solver and returns that design if it verifies. If
-    neither verifies, the design with fewer failed clauses is returned (the first on a tie),
+    solver: an `AbstractSDPSolver` (solver.py): `Auto()` (default), `Clarabel()`, `IPM()`,
+    `SCS()`, or a subclass of your own. `Auto` solves with its `small` solver (Clarabel)
+    below its `threshold` of PSD cone dimension (`problem.conic_dimension`), `large` (IPM)
+    from it, and, when that solve raises DesignError or its point is not verified,
+    re-solves with the other solver and returns that design if it verifies. If neither
+    verifies, the design with fewer failed clauses is returned (the first on a tie),
     unverified; if neither returns a point, DesignError names both. The certificate's
     `solver` outcome records who produced the point (`.solver`), `requested="auto"`,
     `attempts` (each solve: solver, status, verified, reasons or error), `fell_back`, and
-    a `note` saying what happened; `seconds["total"]` includes every attempt. With "auto",
-    `solver_opts` go to whichever solver runs: name the solver for solver-specific options.
+    a `note` saying what happened; `seconds["total"]` includes every attempt. The sliding
+    surfaces of eq. (58) are solved with the same solver object. solver_opts: deprecated
+    (set the options on the solver object); with `Auto` they go to both solvers.
     """
     t0 = time.perf_counter()
     from .._progress import Stages, enabled
 
     st = Stages(quiet=not enabled(None if progress is None else not progress), prefix="design: ")
+    solver = deprecated_options(as_solver(solver), "design", solver_opts)
     if progress is True:
-        solver_opts.setdefault("verbose", True)
+        try:
+            solver = solver.with_options(verbose=True)
+        except TypeError:  # a solver of the user's own without a verbose option
+            pass
     sys = as_system(model)
-    solver = solver_name(solver)
     lam = check_lam(lam, sys)
     channels = default_channels(sys, channels, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
@@ -120,63 +125,22 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     else:
         _check_problem(problem, sys, channels, bounds, form, structured)
         build = 0.0
-    args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
-            solver_opts)
-    if solver != AUTO:
-        return _solve_certify(*args, solver, solver)
-    first = problem.auto_solver
-    second = fallback_solver(first)
-    why = auto_reason(first, problem.conic_dimension)
-    try:
-        d1 = _solve_certify(*args, first, AUTO)
-    except DesignError as e1:
-        st.say(f"{first} returned no point ({e1.status}); re-solving with {second}")
-        try:
-            d2 = _solve_certify(*args, second, AUTO)
-        except DesignError as e2:
-            raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
-        att = ({"solver": first, "status": e1.status, "error": str(e1)}, _attempt(d2))
-        return _with_outcome(d2, att, f"{why} returned no point ({e1.status}); fell back to {second}"
-                             + ("" if d2.verified else ", whose point is not verified either"), t0)
-    if d1.verified:
-        return _with_outcome(d1, (_attempt(d1),), why, t0)
-    st.say(f"{first}'s point is not verified; re-solving with {second}")
-    try:
-        d2 = _solve_certify(*args, second, AUTO)
-    except DesignError as e2:
-        att = (_attempt(d1), {"solver": second, "status": e2.status, "error": str(e2)})
-        return _with_outcome(d1, att, f"{why} not verified; {second} returned no point ({e2.status}); "
-                                      f"returned {first}'s point, unverified", t0)
-    att = (_attempt(d1), _attempt(d2))
-    if d2.verified:
-        return _with_outcome(d2, att, f"{why} not verified ({'; '.join(d1.reasons)}); fell back to {second}: "
-                                      f"verified", t0)
-    best, other = (d2, d1) if len(d2.reasons) < len(d1.reasons) else (d1, d2)
-    return _with_outcome(best, att, f"{why} not verified; {second} not verified either; returned "
-                                    f"{best.solver}'s point (fewer failed clauses: {len(best.reasons)} vs "
-                                    f"{len(other.reasons)}), unverified", t0)
-
-
-def _attempt(d: Design) -> dict:
-    return {"solver": d.solver, "status": d.status, "verified": bool(d.verified), "reasons": list(d.reasons)}
-
-
-def _with_outcome(d: Design, attempts, note: str, t0: float) -> Design:
-    """`d` with its certificate's outcome marked as solver="auto"'s (and total seconds of all
-    attempts)."""
-    out = annotate(d.certificate.solver, attempts, note)
-    cert = dataclasses.replace(d.certificate, solver=out)
-    seconds = {**d.seconds, "total": time.perf_counter() - t0, "attempts": len(attempts)}
+    args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build, solver)
+    d, outcome = solver.run(lambda s: (x := _solve_certify(*args, s), x.certificate.solver, x.reasons),
+                            problem.conic_dimension, say=st.say)
+    if outcome is d.certificate.solver:
+        return d
+    cert = dataclasses.replace(d.certificate, solver=outcome)
+    seconds = {**d.seconds, "total": time.perf_counter() - t0, "attempts": len(outcome.attempts)}
     return d.replace(certificate=cert, seconds=seconds)
 
 
 def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
-                   solver_opts, solver, sliding_solver) -> Design:
-    """Steps 2-8 with one concrete solver on a built `problem` (eq. (58) with
-    `sliding_solver`: "auto" sends those tiny SDPs to Clarabel)."""
-    solver_opts = dict(solver_opts)
-    with st(f"solve at lambda = {lam:g} ({solver}, {problem.n_psd} PSD blocks)"):
-        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **solver_opts)
+                   sliding_solver: AbstractSDPSolver, solver: AbstractSDPSolver) -> Design:
+    """Steps 2-8 with one solver on a built `problem` (eq. (58) with `sliding_solver`, the
+    caller's: `Auto` sends those tiny SDPs to its small solver)."""
+    with st(f"solve at lambda = {lam:g} ({solver.name}, {problem.n_psd} PSD blocks)"):
+        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None)
     sc = problem.scaling
     G, Y = sc.unscale_gy(out["G"], out["Y"])
     X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
@@ -234,6 +198,8 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
     sys = as_system(model)
     channels = default_channels(sys, channels, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
+    if "solver" in kwargs:  # once here, not once per lambda
+        kwargs["solver"] = as_solver(kwargs["solver"])
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
     for v in lams:
         check_lam(v)  # sign/finiteness up front; mode checks per lam below

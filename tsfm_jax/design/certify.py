@@ -22,7 +22,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from . import lmi, solver as _solver
+from . import lmi
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
@@ -34,7 +34,7 @@ from ._errors import DesignError
 from ._system import System, as_system, check_channels, check_lam, check_rule_gains
 from .h2 import EPS
 from .scaling import balance, compute_scaling
-from .solver import SolverOutcome
+from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver, deprecated_options
 
 #: relative increase of a fixed-gain gamma (certify_gains) when its minimizer misses the
 #: LMI margins: the point is re-solved as a feasibility problem at gamma (1 + BACKOFF)
@@ -246,7 +246,7 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
-                  solver: str = "auto", relaxed: bool = False, scaling="auto",
+                  solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
                   eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
@@ -260,57 +260,38 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
     Raises DesignError if an analysis SDP returns no point (e.g. a pair loop is unstable).
 
-    solver "auto": each channel's SDP (a common X: n(n+1)/2 + p(p+1)/2 + 1 scalar
-    variables) is solved by solver.auto_choice on the largest channel's PSD cone dimension
-    (Example 1: Clarabel; Example 2: ipm, measured 2-3x faster there); when the
-    certificate does not verify, the whole analysis is re-solved with the other solver and
-    its certificate returned if it verifies (else the one with fewer failed clauses, the
-    first on a tie). The outcome records `requested="auto"` and both attempts.
+    solver: an `AbstractSDPSolver` (default `Auto()`). `Auto` decides on the largest
+    channel's PSD cone dimension (each channel's SDP has a common X: n(n+1)/2 + p(p+1)/2 + 1
+    scalar variables; Example 1: Clarabel; Example 2: ipm, measured 2-3x faster there);
+    when the certificate does not verify, the whole analysis is re-solved with the other
+    solver and its certificate returned if it verifies (else the one with fewer failed
+    clauses, the first on a tie). The outcome records `requested="auto"` and both
+    attempts. solver_opts: deprecated (set the options on the solver object).
     """
     sys = as_system(model)
-    solver = _solver.solver_name(solver)
-    if solver == _solver.AUTO:
-        kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
-                  n_random=n_random, **solver_opts)
-        n, r = sys.n, sys.r
-        npairs = r * (r + 1) // 2 if relaxed else r * r
-        dims = []
-        chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
-        for c in chs + tuple(bounds or ()):
-            B2c, Cc, _ = sys.channel(c)
-            k, kg = n + Cc.shape[1], n + B2c.shape[2]
-            dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
-        first = _solver.auto_choice(max(dims))  # the largest per-channel analysis SDP
-        second = _solver.fallback_solver(first)
-        why = _solver.auto_reason(first, max(dims))
+    solver = deprecated_options(as_solver(solver), "certify_gains", solver_opts)
+    n, r = sys.n, sys.r
+    npairs = r * (r + 1) // 2 if relaxed else r * r
+    dims = [0]
+    chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
+    for c in chs + tuple(bounds or ()):
+        if c not in sys.channels:  # named in the ValueError of _certify_gains_with
+            continue
+        B2c, Cc, _ = sys.channel(c)
+        k, kg = n + Cc.shape[1], n + B2c.shape[2]
+        dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
+    kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
+              n_random=n_random)
+    cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
+                               max(dims))  # the largest per-channel analysis SDP
+    return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
 
-        def attempt(c):
-            return {"solver": c.solver.solver, "status": c.solver.status, "verified": c.verified,
-                    "reasons": list(c.reasons)}
 
-        try:
-            c1 = certify_gains(model, K, solver=first, **kw)
-        except DesignError as e1:
-            try:
-                c2 = certify_gains(model, K, solver=second, **kw)
-            except DesignError as e2:
-                raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
-            return dataclasses.replace(c2, solver=_solver.annotate(
-                c2.solver, ({"solver": first, "status": e1.status, "error": str(e1)}, attempt(c2)),
-                f"{why} returned no point ({e1.status}); fell back to {second}"))
-        if c1.verified:
-            return dataclasses.replace(c1, solver=_solver.annotate(c1.solver, (attempt(c1),), why))
-        try:
-            c2 = certify_gains(model, K, solver=second, **kw)
-        except DesignError as e2:
-            return dataclasses.replace(c1, solver=_solver.annotate(
-                c1.solver, (attempt(c1), {"solver": second, "status": e2.status, "error": str(e2)}),
-                f"{why} not verified; {second} returned no point; returned {first}'s, unverified"))
-        best = c2 if c2.verified or len(c2.reasons) < len(c1.reasons) else c1
-        return dataclasses.replace(best, solver=_solver.annotate(
-            best.solver, (attempt(c1), attempt(c2)),
-            f"{why} not verified; fell back to {second}: " + ("verified" if c2.verified else
-                                                              f"not verified either; returned {best.solver.solver}'s")))
+def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxed,
+                        scaling, eps, n_random) -> Certificate:
+    """`certify_gains` with one solver: each channel's analysis SDP (eqs. (29)-(31)) is
+    built and solved here (its constraints `cons`, hence their duals, are local to the
+    channel loop)."""
     K = check_rule_gains(sys, K)
     if lam is not None:
         lam = check_lam(lam)
@@ -356,7 +337,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
                     blk = lmi.analysis_expr(Acl, Ccl, Xv, g)
                 cons.append(-blk - eps * np.eye(n + qc) >> 0)
         prob = cp.Problem(cp.Minimize(g), cons)
-        out = _solver.run(prob, solver, f"analysis of fixed gains, channel {c}", [g, Xv, Zv], solver_opts)
+        out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, Xv, Zv])
         statuses.append(out.status)
         iters += out.iterations or 0
         tsolve += out.solve_seconds
@@ -371,7 +352,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
             g_back = gamma[c] * (1 + BACKOFF)
             back = cp.Problem(cp.Minimize(0), cons + [g == g_back])
             try:
-                ob = _solver.run(back, solver, f"back-off of channel {c}", [Xv, Zv], solver_opts)
+                ob = solver.solve(back, f"back-off of channel {c}", [Xv, Zv])
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {ob.status}")
                 gamma[c] = g_back
                 X[c] = sc.unscale_x(np.asarray(Xv.value))
@@ -379,7 +360,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
             except DesignError as e:
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {e.status}")
     worst = next((st for st in statuses if st != "optimal"), "optimal")
-    outcome = SolverOutcome(solver=solver, status=worst, iterations=iters, solve_seconds=tsolve,
+    outcome = SolverOutcome(solver=solver.name, status=worst, iterations=iters, solve_seconds=tsolve,
                             wall_seconds=twall, note="; ".join(notes))
     margins = analysis_margins(sys, K, X, Z, gamma, relaxed)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,

@@ -27,7 +27,7 @@ from ._errors import DesignError
 from ._system import System, as_system, check_channels, check_lam
 from .eigenstructure import annihilators
 from .scaling import compute_scaling
-from .solver import SOLVER_OPTIONS as SOLVER_OPTIONS, solver_name as solver_name
+from .solver import AbstractSDPSolver, Auto, as_solver, deprecated_options
 
 #: Strictness margin of every "< 0" / "> 0" LMI, in the scaled data (-Phi >= EPS I). With
 #: 1e-7 Clarabel's returned points on Example 2 violated blocks by up to ~6e-7 (relative,
@@ -84,14 +84,12 @@ class DesignProblem:
         t0 = time.perf_counter()
         self._build()
         self.build_seconds = time.perf_counter() - t0
-        #: one cvxpy Problem per solver used (same variables, constraints and objective):
-        #: cvxpy caches one parametrized program per Problem object, so a sweep that falls
-        #: back from one solver to the other and back compiles each only once
+        #: one cvxpy Problem per solver name used (same variables, constraints and
+        #: objective): cvxpy caches one parametrized program per Problem object, so a sweep
+        #: that falls back from one solver to the other and back compiles each only once
         self._problems: dict[str, cp.Problem] = {}
         #: how many times cvxpy ran its reduction chain (1 per solver used in a DPP sweep)
         self.compiles = 0
-        #: the solver solver="auto" starts with (solver.auto_choice on this problem's size)
-        self.auto_solver = _solver.auto_choice(self.conic_dimension)
 
     # ------------------------------------------------------------------------------
     def _build(self):
@@ -181,7 +179,7 @@ class DesignProblem:
 
     @property
     def conic_dimension(self) -> int:
-        """PSD cone dimension of the SDP (what solver="auto" decides on)."""
+        """PSD cone dimension of the SDP (what `Auto` decides on)."""
         return _solver.conic_dimension(self.problem)
 
     def _problem_for(self, solver: str) -> cp.Problem:
@@ -198,7 +196,7 @@ class DesignProblem:
         return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "")
                 + f"; lam={lam:g}; form={self.form}{' relaxed' if self.relaxed else ''}; {st}")
 
-    def _phase_one(self, solver, opts):
+    def _phase_one(self, solver: AbstractSDPSolver):
         """min t s.t. the LMIs and gamma_theta <= t b_theta: (t*, gammas) or (None, {})."""
         if self._phase1 is None:
             t = cp.Variable(name="t")
@@ -206,41 +204,31 @@ class DesignProblem:
             self._phase1 = (cp.Problem(cp.Minimize(t), cons), t)
         prob, t = self._phase1
         try:
-            _solver.run(prob, solver, "phase one of the bounds", [t], opts)
+            solver.solve(prob, "phase one of the bounds", [t])
         except DesignError:
             return None, {}
         return float(t.value), {c: float(g.value) for c, g in self._bound_vars}
 
-    def solve(self, lam: float | None = None, *, solver: str = "auto", bounds=None,
+    def solve(self, lam: float | None = None, *, solver: AbstractSDPSolver = Auto(), bounds=None,
               **solver_opts) -> dict:
         """Solve at `lam` (required when structured) and optional new `bounds` values.
 
         Returns the scaled solution dict {status, gamma, X, Z, G, Y, V, L, F, seconds
-        {compile, solve}, lam, solver, iterations}. Raises `DesignError` if the status is
-        infeasible/unbounded or no solution is present; an "optimal_inaccurate" point is
-        returned with its status (the certificate decides whether it is usable).
-        solver "auto": `auto_solver`, re-solved with the other solver when it returns no
-        point (the verification fallback is `design`'s: it needs the certificate).
+        {compile, solve}, lam, solver, iterations, outcome}. Raises `DesignError` if the
+        status is infeasible/unbounded or no solution is present; an "optimal_inaccurate"
+        point is returned with its status (the certificate decides whether it is usable).
+        solver: an `AbstractSDPSolver` (default `Auto()`: by `conic_dimension`, re-solved
+        with the other solver when it returns no point; the verification fallback is
+        `design`'s: it needs the certificate). solver_opts: deprecated, set the options on
+        the solver object.
         """
-        solver = solver_name(solver)
-        if solver == _solver.AUTO:
-            first = self.auto_solver
-            why = _solver.auto_reason(first, self.conic_dimension)
-            try:
-                out = self.solve(lam, solver=first, bounds=bounds, **solver_opts)
-                out["outcome"] = _solver.annotate(out["outcome"], ({"solver": first, "status": out["status"]},), why)
-                return out
-            except DesignError as e1:
-                second = _solver.fallback_solver(first)
-                try:
-                    out = self.solve(lam, solver=second, bounds=bounds, **solver_opts)
-                except DesignError as e2:
-                    raise DesignError(f"{e2} (auto: {first} first: {e1})", status=e2.status, spec=e2.spec) from None
-                out["outcome"] = _solver.annotate(
-                    out["outcome"], ({"solver": first, "status": e1.status, "error": str(e1)},
-                                     {"solver": second, "status": out["status"]}),
-                    f"{why} returned no point ({e1.status}); fell back to {second}")
-                return out
+        solver = deprecated_options(as_solver(solver), "DesignProblem.solve", solver_opts)
+        out, outcome = solver.run(lambda s: (o := self._solve_once(lam, s, bounds), o["outcome"], None),
+                                  self.conic_dimension)
+        return {**out, "outcome": outcome}
+
+    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds) -> dict:
+        """`solve` with one solver (no fallback)."""
         if self.structured:
             if lam is None:
                 raise ValueError("lam: required for a structured design")
@@ -261,10 +249,10 @@ class DesignProblem:
         spec = self.spec_text(lam if lam is not None else float("nan"))
         # a DPP problem is compiled on its first solve and whenever the solver changes (cvxpy
         # caches one parametrized program, for the last solver); the other solves re-use it
-        first = solver not in self._problems
+        first = solver.name not in self._problems
         variables = list(self.gamma.values())
         try:
-            outcome = _solver.run(self._problem_for(solver), solver, spec, variables, solver_opts)
+            outcome = solver.solve(self._problem_for(solver.name), spec, variables)
         except DesignError as e:
             why = ""
             kind = str(e).split(":", 1)[0]
@@ -272,13 +260,13 @@ class DesignProblem:
                 kind = ("no solution (the solver stopped on a numerical error; an infeasible or "
                         "nearly infeasible specification is the usual cause)")
             if self.bounds and kind != "unbounded":
-                t, gam = self._phase_one(solver, solver_opts)
+                t, gam = self._phase_one(solver)
                 if t is not None and t > 1:
                     kind = "infeasible"
                     why = (f"; the bounds cannot all hold: the smallest achievable max over bounded "
                            f"channels of gamma/bound is {t:.4g} > 1 (at gamma "
                            + ", ".join(f"{c}={v:.4g}" for c, v in gam.items()) + ")")
-            raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver})",
+            raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver.name})",
                               status=e.status, spec=spec) from None
         finally:
             self.compiles += int(first)
@@ -287,7 +275,7 @@ class DesignProblem:
         status = outcome.status
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
         out = {
-            "status": str(status), "lam": lam, "solver": solver,
+            "status": str(status), "lam": lam, "solver": solver.name,
             "gamma": {c: float(g.value) for c, g in self.gamma.items()},
             "Z": {c: val(z) for c, z in self.Z.items()},
             "seconds": {"compile": tcomp, "solve": tsolve, "wall": wall,

@@ -26,8 +26,8 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from . import solver as _solver
 from .scaling import balance
+from .solver import AbstractSDPSolver, Auto, as_solver, deprecated_options
 
 
 def _closed(A, B1, K):
@@ -62,15 +62,16 @@ def surfaces_from_gains(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
 sliding_exact = surfaces_from_gains
 
 
-def sliding_lmi(A, B1, K, lam: float, solver: str = "auto",
+def sliding_lmi(A, B1, K, lam: float, solver: AbstractSDPSolver = Auto(),
                 **solver_opts) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """eq. (58) with the normalization B1_j' P_j B1_j = I (see module docstring).
     Returns (S "r m n", residual "r", statuses). Raises DesignError when the SDP of a rule
-    returns no point. solver "auto": each rule's SDP (PSD cone dimension n(n+1)/2 + (n+m)(n+m+1)/2, 91 for
-    the half-car) goes to Clarabel below solver.AUTO_IPM_MIN_CONIC_DIM (measured faster
-    there), with ipm as the fallback when it returns no point."""
+    returns no point. solver: an `AbstractSDPSolver`; `Auto()` (default) sends each rule's
+    SDP (PSD cone dimension n(n+1)/2 + (n+m)(n+m+1)/2, 91 for the half-car) to its small
+    solver, Clarabel, below its threshold (measured faster there), with IPM as the
+    fallback when it returns no point. solver_opts: deprecated (set them on the object)."""
+    solver = deprecated_options(as_solver(solver), "sliding_lmi", solver_opts)
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
-    solver = _solver.solver_name(solver)
     r, n, m = B1.shape
     S = np.zeros((r, m, n))
     statuses = []
@@ -85,8 +86,7 @@ def sliding_lmi(A, B1, K, lam: float, solver: str = "auto",
                 cp.bmat([[delta * np.eye(m), np.zeros((m, n))], [2 * R.T, delta * np.eye(n)]])
                 >> 0]
         prob = cp.Problem(cp.Minimize(delta), cons)
-        out = _solver.run(prob, solver, f"sliding surface LMI (eq. (58)) of rule {j}", [Pt, delta],
-                          solver_opts)
+        out = solver.solve(prob, f"sliding surface LMI (eq. (58)) of rule {j}", [Pt, delta])
         statuses.append(out.status)
         P = np.asarray(Pt.value) / d[:, None] / d[None, :]
         S[j] = B1[j].T @ P

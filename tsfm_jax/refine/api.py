@@ -15,7 +15,17 @@ import numpy as np
 
 from .._io import write_json
 from ..control import make_law
-from ..design import Certificate, Design, DesignError, Gains, as_system, compute_scaling
+from ..design import (
+    AbstractSDPSolver,
+    Auto,
+    Certificate,
+    Design,
+    DesignError,
+    Gains,
+    as_solver,
+    as_system,
+    compute_scaling,
+)
 from ..plants import AbstractPlant
 from ..sim import make_config, rollout
 from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
@@ -97,7 +107,7 @@ def summarize(mt: dict, costs, names) -> dict:
 def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
            sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
            simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
-           solver: str = "auto", progress: bool = True, callback=None, **legacy) -> RefineResult:
+           solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None, **legacy) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
@@ -119,8 +129,10 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     (objective.py). Result: the best accepted point, with new S_j and (if `certify`) the
     certificate of the analysis LMI with K fixed, Lemma 3 and the design's bounds as
     clauses (the LMI design's gains are certified the same way for the "before" column);
-    held-out comparison on cases drawn with another seed.
+    held-out comparison on cases drawn with another seed. solver: the `AbstractSDPSolver`
+    of the re-certification (default `Auto()`).
     """
+    solver = as_solver(solver)
     if isinstance(law, str):
         legacy["law"] = law
         law = None

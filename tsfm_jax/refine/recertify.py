@@ -16,11 +16,14 @@ import time
 import numpy as np
 
 from ..design import (
+    AbstractSDPSolver,
+    Auto,
     Certificate,
     Design,
     DesignError,
     Gains,
     SurfaceCheck,
+    as_solver,
     as_system,
     certify_gains,
     pair_abscissa,
@@ -34,19 +37,22 @@ def design_bounds(design: Design) -> dict:
     return dict(design.spec.bounds)
 
 
-def certify_fixed(model, K, design: Design, *, solver: str = "auto"):
-    """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam."""
+def certify_fixed(model, K, design: Design, *, solver: AbstractSDPSolver = Auto()):
+    """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam
+    (solver: an `AbstractSDPSolver`, default `Auto()`)."""
+    solver = as_solver(solver)
     return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or design.spec.channels,
                          lam=design.lam, bounds=design_bounds(design), solver=solver)
 
 
-def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: str = "auto",
+def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractSDPSolver = Auto(),
                    extra_spec: dict | None = None) -> Design:
     """A `Design` for the refined gains: S_j from the exact left eigenspaces (section 6),
     the certificate of the analysis LMI with K fixed (bounds and Lemma 3 as clauses). When
     that LMI has no point (infeasible for these gains), the design is returned unverified,
     its certificate naming the solver's answer."""
     t0 = time.perf_counter()
+    solver = as_solver(solver)
     sys = as_system(model)
     K = np.asarray(K, float)
     S, res = surfaces_from_gains(sys.A, sys.B1, K, design.lam)
