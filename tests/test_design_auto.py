@@ -1,4 +1,4 @@
-"""solver="auto" (design/solver.py, design/algorithm.py): the size rule, the fallback to the
+"""Auto() (design/solver.py, design/algorithm.py): the size rule, the fallback to the
 other solver when a point does not verify or no point is returned, what is recorded, and
 every offered solver route on Example 1 and Example 2.
 
@@ -13,10 +13,21 @@ import dataclasses
 import pytest
 
 from tsfm_jax.cli import build_parser
-from tsfm_jax.design import DesignError, DesignProblem, algorithm as _algorithm, design, design_sweep
+from tsfm_jax.design import (
+    AUTO_IPM_MIN_CONIC_DIM,
+    IPM,
+    SCS,
+    Auto,
+    Clarabel,
+    DesignError,
+    DesignProblem,
+    SolverOutcome,
+    algorithm as _algorithm,
+    design,
+    design_sweep,
+)
 from tsfm_jax.design._result import Design
 from tsfm_jax.design.certify import certify_gains
-from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, SolverOutcome, auto_choice
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
 EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
@@ -29,9 +40,12 @@ EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
 ], ids=["example1", "pendulum", "example2"])
 def test_auto_choice_by_problem_size(plant, spec, expected):
     prob = DesignProblem(plant.ts_model(), *spec)
-    assert prob.auto_solver == expected
+    assert Auto().choose(prob.conic_dimension).name == expected
     assert (prob.conic_dimension >= AUTO_IPM_MIN_CONIC_DIM) == (expected == "ipm")
-    assert auto_choice(AUTO_IPM_MIN_CONIC_DIM - 1) == "clarabel" and auto_choice(AUTO_IPM_MIN_CONIC_DIM) == "ipm"
+    auto = Auto()
+    assert auto.threshold == AUTO_IPM_MIN_CONIC_DIM
+    assert auto.choose(AUTO_IPM_MIN_CONIC_DIM - 1) is auto.small and auto.choose(AUTO_IPM_MIN_CONIC_DIM) is auto.large
+    assert isinstance(auto.small, Clarabel) and isinstance(auto.large, IPM)
 
 
 def test_auto_is_the_default_and_records_clarabel_on_example1():
@@ -57,9 +71,8 @@ def test_unverified_first_point_falls_back_and_is_recorded(tmp_path):
     # Example 1, objective z alone (cheap control: the gains grow without bound along the
     # minimizing sequence), lam = -5: ipm's point fails Lemma 3's multiplicity clause
     ms = MassSpring().ts_model()
-    prob = DesignProblem(ms, ("z",))
-    prob.auto_solver = "ipm"  # force the first attempt onto ipm
-    d = design(ms, -5.0, "z", problem=prob, with_sliding_lmi=False, n_random=8)
+    # threshold 0: the first attempt goes to ipm
+    d = design(ms, -5.0, "z", solver=Auto(threshold=0), with_sliding_lmi=False, n_random=8)
     out = d.certificate.solver
     assert d.verified, d.reasons
     assert d.solver == "clarabel" and out.requested == "auto" and out.fell_back
@@ -78,8 +91,8 @@ def test_unverified_first_point_falls_back_and_is_recorded(tmp_path):
 def test_no_point_from_the_first_solver_falls_back(monkeypatch):
     real = DesignProblem.solve
 
-    def failing(self, lam=None, *, solver="auto", **kw):
-        if solver == "clarabel":
+    def failing(self, lam=None, *, solver=Auto(), **kw):
+        if solver.name == "clarabel":
             raise DesignError("no solution: forced (test)", status="solver_error: forced")
         return real(self, lam, solver=solver, **kw)
 
@@ -108,8 +121,8 @@ def test_neither_verifies_returns_the_first_unverified_with_both_reasons(monkeyp
 
 
 def test_neither_returns_a_point_raises_naming_both(monkeypatch):
-    def failing(self, lam=None, *, solver="auto", **kw):
-        raise DesignError(f"no solution: forced {solver}", status="solver_error")
+    def failing(self, lam=None, *, solver=Auto(), **kw):
+        raise DesignError(f"no solution: forced {solver.name}", status="solver_error")
 
     monkeypatch.setattr(DesignProblem, "solve", failing)
     with pytest.raises(DesignError, match="forced ipm.*auto: clarabel first: no solution: forced clarabel"):
@@ -119,8 +132,9 @@ def test_neither_returns_a_point_raises_naming_both(monkeypatch):
 def test_sweep_with_fallbacks_compiles_once_per_solver():
     ms = MassSpring().ts_model()
     prob = DesignProblem(ms, ("z",))
-    prob.auto_solver = "ipm"  # ipm verifies at -10, not at -5 and -2 (Lemma 3): fallbacks
-    ds = design_sweep(ms, [-10.0, -5.0, -2.0, -10.0], "z", problem=prob, with_sliding_lmi=False, n_random=8)
+    # ipm first (threshold 0): it verifies at -10, not at -5 and -2 (Lemma 3): fallbacks
+    ds = design_sweep(ms, [-10.0, -5.0, -2.0, -10.0], "z", problem=prob, solver=Auto(threshold=0),
+                      with_sliding_lmi=False, n_random=8)
     assert all(d.verified for d in ds), [d.reasons for d in ds]
     assert [d.solver for d in ds] == ["ipm", "clarabel", "clarabel", "ipm"]
     assert [d.certificate.solver.fell_back for d in ds] == [False, True, True, False]
@@ -130,7 +144,7 @@ def test_sweep_with_fallbacks_compiles_once_per_solver():
 
 def test_certify_gains_auto_records_its_solver():
     ms = MassSpring()
-    d = design(ms, -10.0, EX1["channels"], EX1["bounds"], solver="clarabel", with_sliding_lmi=False, n_random=8)
+    d = design(ms, -10.0, EX1["channels"], EX1["bounds"], solver=Clarabel(), with_sliding_lmi=False, n_random=8)
     c = certify_gains(ms, d.K, "z", lam=-10.0, bounds={"effort": 1.0}, n_random=8)
     assert c.verified, c.reasons
     assert c.solver.solver == "clarabel" and c.solver.requested == "auto" and not c.solver.fell_back
@@ -155,19 +169,19 @@ SCS_EX1 = ("SCS (eps 1e-7, measured 149 s on a loaded machine) returns optimal_i
            "LMI blocks miss definiteness by ~1e-5 and whose effort gamma is 1.00007 > its bound 1")
 
 
-@pytest.mark.parametrize("solver", ["auto", "clarabel", "ipm", pytest.param(
-    "scs", marks=[pytest.mark.slow, pytest.mark.xfail(reason=SCS_EX1, strict=False)])])
+@pytest.mark.parametrize("solver", [Auto(), Clarabel(), IPM(), pytest.param(
+    SCS(), marks=[pytest.mark.slow, pytest.mark.xfail(reason=SCS_EX1, strict=False)])], ids=lambda s: s.name)
 def test_every_route_certifies_example1(solver):
     d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], solver=solver, n_random=8)
     assert d.verified, d.reasons
-    assert d.certificate.solver.requested == ("auto" if solver == "auto" else "")
+    assert d.certificate.solver.requested == ("auto" if isinstance(solver, Auto) else "")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ["clarabel"])
+@pytest.mark.parametrize("solver", [Clarabel()], ids=lambda s: s.name)
 def test_every_route_certifies_example2(solver):
     # auto: test_auto_records_ipm_on_example2; ipm: test_design_ipm.py; scs does not verify
     # Example 2 (README)
     d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, solver=solver, with_sliding_lmi=False, n_random=8)
     assert d.verified, d.reasons
-    assert d.solver == solver
+    assert d.solver == solver.name

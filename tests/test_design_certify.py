@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax.design import (
+    Clarabel,
     DesignError,
     SolverOutcome,
     as_system,
@@ -16,7 +17,6 @@ from tsfm_jax.design import (
     closed_loop_statespace,
     design,
     membership_grid,
-    solver,
 )
 from tsfm_jax.plants import MassSpring
 
@@ -208,7 +208,7 @@ def test_clause_solver_status_without_solution(bounded):
 
     x = cp.Variable()
     with pytest.raises(DesignError, match="^infeasible: toy") as e:
-        solver.run(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "clarabel", "toy", [x])
+        Clarabel().solve(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "toy", [x])
     assert e.value.status in cp.settings.INF_OR_UNB
 
 

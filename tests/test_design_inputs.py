@@ -66,8 +66,10 @@ def test_channels():
 
 
 def test_options_and_problem_mismatch():
-    with pytest.raises(ValueError, match="solver: expected one of"):
+    with pytest.raises(ValueError, match="solver: expected a solver object .* unknown name 'mosek'"):
         design(_sys(), -1.0, solver="mosek")
+    with pytest.raises(ValueError, match="solver: expected a solver object .* got int"):
+        design(_sys(), -1.0, solver=3)
     with pytest.raises(ValueError, match="form: expected"):
         design(_sys(), -1.0, form="other")
     with pytest.raises(ValueError, match="structured: the eigenstructure"):

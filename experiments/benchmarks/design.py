@@ -13,7 +13,7 @@
    each a sector of two vertices; deterministic), per solver, with status and verified;
    the growth factor t(r) / t(8).
 5. Example 1 gammas next to the paper's.
-6. solver="auto" (the default): which solver it chose and whether it fell back, on every
+6. Auto() (the default solver): which solver it chose and whether it fell back, on every
    design above (`solver_used`, `fell_back`, `note` of each run), plus the small models
    it decides on: the inverted pendulum (its design_spec, lam = -4) and Example 1's
    cheap-control lambda sweep (objective z alone, lam = -10, -5, -2) per solver, where
@@ -37,9 +37,10 @@ import time
 import numpy as np
 
 from tsfm_jax._io import write_json
-from tsfm_jax.design import DesignError, DesignProblem, design
+from tsfm_jax.design import IPM, Auto, DesignError, DesignProblem, design
 from tsfm_jax.design.certify import certify_gains
 from tsfm_jax.design.sliding import sliding_lmi
+from tsfm_jax.design.solver import from_name
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS
@@ -50,10 +51,11 @@ SWEEP = [-30.0, -20.0, -15.0, -10.0, -7.0, -5.0, -3.0, -2.0]
 
 
 def _run(model, lam, channels, bounds, solver, problem=None, **opts):
+    """`design` with the solver named `solver` (as on the command line) and options `opts`."""
     t0 = time.perf_counter()
     try:
-        d = design(model, lam, channels, bounds, solver=solver, problem=problem, with_sliding_lmi=False,
-                   n_random=16, **opts)
+        d = design(model, lam, channels, bounds, solver=from_name(solver).with_options(**opts), problem=problem,
+                   with_sliding_lmi=False, n_random=16)
     except DesignError as e:
         return {"seconds": time.perf_counter() - t0, "status": e.status, "verified": False,
                 "error": str(e)[:300]}
@@ -79,7 +81,7 @@ def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
 def _size(prob: DesignProblem) -> dict:
     p = prob.problem
     return {"n_psd_blocks": prob.n_psd, "n_scalar_variables": int(sum(v.size for v in p.variables())),
-            "psd_cone_dimension": prob.conic_dimension, "auto_solver": prob.auto_solver,
+            "psd_cone_dimension": prob.conic_dimension, "auto_solver": Auto().choose(prob.conic_dimension).name,
             "n_constraints": len(p.constraints),
             "psd_block_sizes": sorted({int(c.args[0].shape[0]) for c in p.constraints
                                        if c.__class__.__name__ == "PSD"})}
@@ -227,7 +229,7 @@ def main(argv=None) -> int:
                   f"used={r.get('solver_used')} (paper {paper}) {r['seconds']:.2f} s", flush=True)
     out["example1"] = {"lam": -10.0, "designs": ex1}
 
-    # 6. what solver="auto" decides on: small models, Example 1's cheap-control sweep, small SDPs
+    # 6. what Auto() decides on: small models, Example 1's cheap-control sweep, small SDPs
     small = [s for s in solvers if s != "scs"]
     auto = {"small_models": {}, "example1_cheap_sweep": {}, "small_sdps": {}}
     pend = InvertedPendulum()
@@ -246,13 +248,13 @@ def main(argv=None) -> int:
         auto["example1_cheap_sweep"][solver] = {"designs": rows, "compiles": prob.compiles}
         print(f"ex1 cheap sweep {solver:9s} verified={[r['verified'] for r in rows]} "
               f"used={[r.get('solver_used') for r in rows]} compiles={prob.compiles}", flush=True)
-    d2 = design(hc, LAM2, *SPEC2, solver="ipm", with_sliding_lmi=False, n_random=8)
+    d2 = design(hc, LAM2, *SPEC2, solver=IPM(), with_sliding_lmi=False, n_random=8)
     sysm = as_system(hc)
     for solver in small:
         t0 = time.perf_counter()
-        _, res, _ = sliding_lmi(sysm.A, sysm.B1, d2.K, LAM2, solver=solver)
+        _, res, _ = sliding_lmi(sysm.A, sysm.B1, d2.K, LAM2, solver=from_name(solver))
         t1 = time.perf_counter()
-        c = certify_gains(hc, d2.K, SPEC2[0], lam=LAM2, solver=solver, n_random=8)
+        c = certify_gains(hc, d2.K, SPEC2[0], lam=LAM2, solver=from_name(solver), n_random=8)
         t2 = time.perf_counter()
         auto["small_sdps"][solver] = {"sliding_lmi_seconds": t1 - t0, "sliding_max_residual": float(res.max()),
                                       "certify_gains_seconds": t2 - t1, "certify_gains_verified": c.verified,

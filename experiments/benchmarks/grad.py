@@ -37,7 +37,7 @@ import numpy as np
 import tsfm_jax  # noqa: F401  (float64)
 from tsfm_jax._io import write_json
 from tsfm_jax.control import make_law
-from tsfm_jax.design import design
+from tsfm_jax.design import IPM, design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 
@@ -48,7 +48,7 @@ def benchmark_law(plant):
     """(law, design) shared by the simulation benchmarks: the design layer's structured H2
     design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
     ipm, checked verified; the sliding-mode law with boundary layer eps = EPS."""
-    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
+    d = design(plant, LAM, **plant.design_spec(), solver=IPM())
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
     return make_law("smc", d, switch="boundary", eps=EPS), d
