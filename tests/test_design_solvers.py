@@ -205,7 +205,7 @@ class Counting(AbstractSDPSolver):
 
 def test_own_cvxpy_solver_through_design_is_recorded_and_round_trips(tmp_path):
     ms = MassSpring()
-    d = design(ms, -10.0, *EX1, solver=TightClarabel(), n_random=8)
+    d = design(ms, -10.0, *EX1, solver=TightClarabel(), with_sliding_lmi=False, n_random=8)
     assert d.verified, d.reasons
     assert d.solver == "tight_clarabel" and d.certificate.solver.requested == ""
     # a true bound (SciPy Lyapunov, independent of certify.py), and the same optimum as Clarabel
@@ -224,7 +224,9 @@ def test_own_solver_settings_reach_the_backend():
     prob = DesignProblem(ms, *EX1)
     out = prob.solve(-10.0, solver=TightClarabel(max_iter=3))
     direct = cp.Problem(prob.problem.objective, prob.problem.constraints)
-    direct.solve(solver=cp.CLARABEL, max_iter=3, tol_gap_abs=1e-10, tol_gap_rel=1e-10)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+        direct.solve(solver=cp.CLARABEL, max_iter=3, tol_gap_abs=1e-10, tol_gap_rel=1e-10)
     assert out["iterations"] == direct.solver_stats.num_iters == 3
     assert out["status"] == str(direct.status) != "optimal"
     assert out["outcome"].solver == "tight_clarabel"
