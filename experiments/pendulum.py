@@ -72,7 +72,7 @@ def main(argv=None) -> dict:
     # 2. uncertain cases: status, region, reaching time
     t0 = time.perf_counter()
     cases = plant.sample(n_cases, seed=0)
-    law = make_law("smc", d, form="rule")  # eq. (24), the paper's per-rule switch
+    law = make_law("smc", d)  # eq. (24), the paper's per-rule switch (the default)
     cfg = make_config(plant.default_horizon(), n_save=1001)
     r = sweep(cases.plant, law, cfg, x0=cases.x0, chunk=512, progress=False)
     st = np.asarray(r["status"])
@@ -98,7 +98,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     res_smc = simulate(plant, law, t1=plant.default_horizon(), n_save=501)
     gen = plant.tracking_generator()
-    res_tr = simulate(plant, make_law("tracking", d, generator=gen), t1=10.0, n_save=1001)
+    res_tr = simulate(plant, make_law("tracking", d)  # the plant's generator, t1=10.0, n_save=1001)
     ref = np.asarray(gen.reference(res_tr.t)[0])
     err = np.asarray(res_tr.x[:, 0]) - ref
     s["tracking"] = {"status": res_tr.status_names(), "left_region": bool(res_tr.left_region),

@@ -53,3 +53,13 @@ def remap(where: str, kwargs: dict, *, stacklevel: int = 4) -> dict:
             out[a.new] = out.pop(old)
             renamed(where, old, stacklevel=stacklevel)
     return out
+
+
+# ---- laws (control.make_law): the parts of a sliding-mode law are objects --------------------
+_add("make_law", "switch='boundary'", "switch=BoundaryLayer(eps)")
+_add("make_law", "switch='exact'", "switch=ExactSwitch()")
+_add("make_law", "form='rule'", "form=PerRule()")
+_add("make_law", "form='blended'", "form=Blended()")
+_add("make_law", "eps", "switch=BoundaryLayer(eps)")
+_add("make_law", "margin", "gain=LemmaOneGain(margin=...)")
+_add("make_law", "eta", "gain=LemmaOneGain(floor=...)")

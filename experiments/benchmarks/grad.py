@@ -36,7 +36,7 @@ import numpy as np
 
 import tsfm_jax  # noqa: F401  (float64)
 from tsfm_jax._io import write_json
-from tsfm_jax.control import make_law
+from tsfm_jax.control import Blended, BoundaryLayer, SlidingMode
 from tsfm_jax.design import design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
@@ -47,11 +47,12 @@ T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 def benchmark_law(plant):
     """(law, design) shared by the simulation benchmarks: the design layer's structured H2
     design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
-    ipm, checked verified; the sliding-mode law with boundary layer eps = EPS."""
+    ipm, checked verified; the sliding-mode law with boundary layer eps = EPS in the blended
+    form (the law these benchmarks have always timed; simulate.py's NumPy reference is it)."""
     d = design(plant, LAM, **plant.design_spec(), solver="ipm")
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
-    return make_law("smc", d, switch="boundary", eps=EPS), d
+    return SlidingMode.from_design(d, switch=BoundaryLayer(EPS), form=Blended()), d
 
 
 def measure(law, pg, cfg, reps=3, fd=True, split=False):

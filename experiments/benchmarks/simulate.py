@@ -44,7 +44,7 @@ def numpy_rhs(plant1, law):
     K, S = np.asarray(law.K), np.asarray(law.S)
     Kb, Sb = np.einsum("r,rmn->mn", h, K), np.einsum("r,rmn->mn", h, S)
     SB1 = S @ np.asarray(m.B1)
-    fg, margin, eta, eps = float(plant1.fault_gain), float(law.margin), float(law.eta), float(law.eps)
+    fg, margin, eta, eps = float(plant1.fault_gain), float(law.gain.margin), float(law.gain.floor), float(law.switch.eps)
     V, L, H = float(plant1.speed), float(plant1.bump_length), float(plant1.bump_height)
     om, delay = 2 * np.pi * V / L, (float(plant1.l1) + float(plant1.l2)) / V
 

@@ -22,7 +22,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..control import SWITCHES, AbstractLaw, BoundLaw, LawOutput, blend, check_gains, unit_switch
+from ..control import AbstractLaw, AbstractSwitch, BoundaryLayer, BoundLaw, LawOutput, blend, check_gains
 from ..plants import AbstractPlant
 
 
@@ -33,14 +33,14 @@ class IntegralAdaptiveSMC(AbstractLaw):
     lam: Float[Array, "*B"]
     adapt: Float[Array, ""] | float = 1.0
     eta: Float[Array, ""] | float = 1e-3
-    eps: Float[Array, ""] | float = 1e-2
-    switch: str = eqx.field(static=True, default="boundary")
+    switch: AbstractSwitch = eqx.field(default_factory=BoundaryLayer)
     ctrl_plant: AbstractPlant | None = None
 
     def __check_init__(self):
         check_gains(self.K, None, self.lam, "IntegralAdaptiveSMC")
-        if self.switch not in SWITCHES:
-            raise ValueError(f"switch: must be one of {SWITCHES}, got {self.switch!r}")
+        if not isinstance(self.switch, AbstractSwitch):
+            raise ValueError(f"switch: must be an AbstractSwitch (BoundaryLayer(eps) or ExactSwitch()), "
+                             f"got {self.switch!r}")
 
     def tables(self, ctrl, h0):
         model = ctrl.ts_model()
@@ -59,10 +59,6 @@ class IntegralAdaptiveSMC(AbstractLaw):
             return tab["G"], tab["Kb"], tab["Ab"], tab["B1b"]
         h = bound.memberships(x)
         return blend(h, tab["Gi"]), blend(h, self.K), blend(h, tab["A"]), blend(h, tab["B1"])
-
-    def n_aux(self, n: int) -> int:
-        m = self.K.shape[-2]
-        return m + 1
 
     def init_aux(self, bound: BoundLaw, t0, x0):
         G, _, _, _ = self._blended(bound, x0)
@@ -84,5 +80,5 @@ class IntegralAdaptiveSMC(AbstractLaw):
         sigma, _, Kb, _, _ = self._sigma(bound, x, aux)
         m = Kb.shape[0]
         rho = aux[m] + self.eta
-        u = Kb @ x - rho * unit_switch(sigma, self.switch, self.eps)
+        u = Kb @ x - rho * self.switch(sigma)
         return LawOutput(u=u, sigma=sigma, x_d=jnp.zeros_like(x))

@@ -31,7 +31,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--cases", type=int, default=16, help="training cases (the plant's sampler, --seed)")
     p.add_argument("--heldout-cases", type=int, default=32, help="held-out cases (the plant's sampler, another seed)")
     p.add_argument("--seed", type=int, default=0, help="training seed (held-out: seed + 1000003)")
-    p.add_argument("--law", choices=("smc", "tracking"), default=None,
+    from ..control import SLIDING_LAW_KINDS
+
+    p.add_argument("--law", choices=SLIDING_LAW_KINDS, default=None,
                    help="law of the simulated cost (default: the plant's default_law())")
     p.add_argument("--horizon", type=float, default=None,
                    help="final time in s (default: the plant's default_horizon())")

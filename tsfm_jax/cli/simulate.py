@@ -16,17 +16,20 @@ import numpy as np
 
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
-LAWS = ("pdc", "smc", "tracking")
-
 
 def add_common(p: argparse.ArgumentParser) -> None:
+    from ..control import FORM_NAMES, LAW_KINDS, SWITCH_NAMES
+
     add_plant_args(p)
-    p.add_argument("--law", choices=LAWS, default=None,
+    p.add_argument("--law", choices=LAW_KINDS, default=None,
                    help="control law: pdc (eq. (6)), smc (eqs. (22)-(25)), tracking (eqs. (60)-(75)) "
                         "(default: the plant's default_law())")
-    p.add_argument("--switch", choices=("exact", "boundary"), default="boundary",
+    p.add_argument("--switch", choices=tuple(SWITCH_NAMES), default="boundary",
                    help="unit-vector switch: exact or boundary layer")
     p.add_argument("--eps", type=float, default=1e-2, help="boundary-layer width")
+    p.add_argument("--form", choices=tuple(FORM_NAMES), default="rule",
+                   help="sliding-mode form (smc): rule = eq. (24), the paper's per-rule switch; blended = "
+                        "one blended surface")
     p.add_argument("--cases", type=int, default=1,
                    help="number of cases (1: the plant as given; more: drawn by the plant's sampler)")
     p.add_argument("--seed", type=int, default=0, help="seed of the case draw")
@@ -58,17 +61,20 @@ def law_kind(args, plant) -> str:
     return args.law if args.law is not None else plant.default_law()
 
 
-def law_from_file(path, arg: str, kind: str, switch: str, eps: float, plant=None):
-    from ..control import make_law
+def law_from_file(path, arg: str, kind: str, switch: str, eps: float, plant=None, form: str = "rule"):
+    """The law of kind `kind` for the design file `path`, its parts parsed from the command
+    line's strings (--switch, --eps, --form; the defaults are eq. (24)'s law). A tracking
+    law takes the plant's generator."""
+    from ..control import form_named, make_law, switch_named
 
     d = read_json(path, arg)
-    gen = None
-    if kind == "tracking":
-        gen = plant.tracking_generator() if plant is not None else None
-        if gen is None:
-            raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
+    if kind == "tracking" and (plant is None or plant.tracking_generator() is None):
+        raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
+    parts = {"switch": switch_named(switch, eps)}
+    if kind == "smc":
+        parts["form"] = form_named(form)
     try:
-        return make_law(kind, d, switch=switch, eps=eps, form="rule", generator=gen)  # eq. (24), the paper's law
+        return make_law(kind, d, **parts) if kind != "pdc" else make_law(kind, d)
     except ValueError as e:
         raise UserError(f"{arg}: {path}: {e}") from None
 
@@ -128,7 +134,7 @@ def run(args) -> int:
     check_common(args)
     plant = load_plant(args.model, args.params)
     kind = law_kind(args, plant)
-    law = law_from_file(args.design, "--design", kind, args.switch, args.eps, plant)
+    law = law_from_file(args.design, "--design", kind, args.switch, args.eps, plant, args.form)
     try:
         law.check(plant)
     except ValueError as e:
@@ -156,6 +162,7 @@ def run(args) -> int:
     save_npz_atomic(traj, arrays)
     out = {
         "model": args.model, "plant": type(plant).__name__, "law": kind, "switch": args.switch, "eps": args.eps,
+        "form": args.form if kind == "smc" else None,
         "cases": args.cases, "seed": args.seed, "horizon": t1, "n_save": args.n_save,
         "trajectories": traj.name,
         "summary": summary_of(m),

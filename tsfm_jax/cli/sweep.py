@@ -53,7 +53,7 @@ def run(args) -> int:
         raise UserError(f"--chunk: must be >= 1, got {args.chunk}")
     plant = load_plant(args.model, args.params)
     kind = law_kind(args, plant)
-    laws = [law_from_file(f, "--design", kind, args.switch, args.eps, plant) for f in args.designs]
+    laws = [law_from_file(f, "--design", kind, args.switch, args.eps, plant, args.form) for f in args.designs]
     for f, law in zip(args.designs, laws, strict=True):
         try:
             law.check(plant)

@@ -1,7 +1,9 @@
-"""Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25)),
-output tracking (eqs. (60)-(75)); `make_law` builds them from a Design."""
+"""Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25))
+built from its parts (switch, gain, form), output tracking (eqs. (60)-(75)); `make_law`
+builds them from a Design by kind name."""
 
 from ._algebra import safe_norm as safe_norm
+from ._design import design_arrays as design_arrays
 from ._inspect import memberships_depend_on_state as memberships_depend_on_state
 from ._interface import (
     AbstractLaw as AbstractLaw,
@@ -17,12 +19,31 @@ from .eigenstructure import (
     surface_residual as surface_residual,
     surfaces_from_gains as surfaces_from_gains,
 )
-from .make import KINDS as KINDS, design_arrays as design_arrays, make_law as make_law
+from .form import (
+    FORM_NAMES as FORM_NAMES,
+    AbstractForm as AbstractForm,
+    Blended as Blended,
+    PerRule as PerRule,
+    form_named as form_named,
+)
+from .gain import AbstractGain as AbstractGain, LemmaOneGain as LemmaOneGain
+from .make import (
+    LAW_KINDS as LAW_KINDS,
+    LAWS as LAWS,
+    SLIDING_LAW_KINDS as SLIDING_LAW_KINDS,
+    make_law as make_law,
+)
 from .pdc import PDC as PDC
 from .placement import placement_design as placement_design
 from .reference import Sinusoid as Sinusoid, example1_reference as example1_reference
-from .smc import FORMS as FORMS, SlidingMode as SlidingMode
-from .switch import SWITCHES as SWITCHES, sliding_gain as sliding_gain, unit_switch as unit_switch
+from .smc import AbstractSlidingLaw as AbstractSlidingLaw, SlidingMode as SlidingMode
+from .switch import (
+    SWITCH_NAMES as SWITCH_NAMES,
+    AbstractSwitch as AbstractSwitch,
+    BoundaryLayer as BoundaryLayer,
+    ExactSwitch as ExactSwitch,
+    switch_named as switch_named,
+)
 from .tracking import (
     ChainGenerator as ChainGenerator,
     Tracking as Tracking,

@@ -10,15 +10,17 @@ plant while the simulated one varies models premise mis-estimation.
 (inverses, products) and, when the memberships do not depend on the state (the half-car:
 the premises are the masses), evaluates them once and blends the gains once. The bound
 law is what the vector field calls.
-"""
 
-from __future__ import annotations
+No `from __future__ import annotations` here: equinox reads the `AbstractVar` annotations
+at class creation.
+"""
 
 import abc
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from equinox import AbstractVar
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
@@ -35,14 +37,18 @@ class LawOutput(eqx.Module):
 
 
 class AbstractLaw(eqx.Module):
-    """A state-feedback law. Subclasses define `K`, `lam`, `ctrl_plant` and implement
-    `tables` and `evaluate`; laws with an internal ODE state (the tracking law's desired
-    state generator) also override `n_aux`, `init_aux` and `aux_rhs`.
+    """A state-feedback law. Subclasses define the fields `K`, `lam`, `ctrl_plant` and
+    implement `tables` and `evaluate`; laws with an internal ODE state (the tracking law's
+    desired state generator) also override `init_aux` and `aux_rhs`.
 
     `rule_leaves` names the fields stacked per rule ("r m n"); they carry a batch axis iff
     their ndim is 4. Every other array leaf is batched iff its ndim >= 1 (so keep
     scalar parameters scalar).
     """
+
+    K: AbstractVar[Float[Array, "*B r m n"]]
+    lam: AbstractVar[Float[Array, "*B"]]
+    ctrl_plant: AbstractVar[AbstractPlant | None]
 
     rule_leaves = ("K",)
 
@@ -52,17 +58,15 @@ class AbstractLaw(eqx.Module):
         frozen memberships (None when they depend on the state)."""
 
     @abc.abstractmethod
-    def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
+    def evaluate(self, bound: "BoundLaw", t, x, aux) -> LawOutput:
         """u, sigma and x_d at (t, x, aux)."""
 
-    def n_aux(self, n: int) -> int:
-        """Number of extra ODE states the law integrates beside the plant."""
-        return 0
-
-    def init_aux(self, bound: BoundLaw, t0, x0):
+    def init_aux(self, bound: "BoundLaw", t0, x0):
+        """The law's extra ODE state at t0 (none by default)."""
         return jnp.zeros((0,), dtype=x0.dtype)
 
-    def aux_rhs(self, bound: BoundLaw, t, x, aux):
+    def aux_rhs(self, bound: "BoundLaw", t, x, aux):
+        """Its time derivative (none by default)."""
         return jnp.zeros((0,), dtype=x.dtype)
 
     def check(self, plant: AbstractPlant) -> None:
@@ -75,7 +79,7 @@ class AbstractLaw(eqx.Module):
                 raise ValueError(f"{type(self).__name__}: {name} must be (r, m, n) = {(r, m, n)} for "
                                  f"this plant, got {tuple(v.shape)}")
 
-    def bind(self, plant: AbstractPlant) -> BoundLaw:
+    def bind(self, plant: AbstractPlant) -> "BoundLaw":
         """Attach the controller plant (default: `plant`), decide whether its memberships
         depend on x, and build the rule tables (once per case, outside the ODE)."""
         ctrl = self.ctrl_plant if self.ctrl_plant is not None else plant

@@ -1,92 +1,103 @@
-"""`make_law`: a law from a Design (or a dict with K, S, lam), and stacks of designs."""
+"""`make_law`: a law from a Design by the name of its kind, and the one table of law kinds.
+
+The kind names ("pdc", "smc", "tracking") are what plants return from `default_law()`
+and what the command line's --law takes; everything else is an object:
+
+    make_law("smc", d)                                   # SlidingMode.from_design(d): eq. (24)
+    make_law("smc", d, switch=ExactSwitch(), form=Blended())
+    make_law("tracking", d)                              # the plant's tracking generator
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
-import jax
-import jax.numpy as jnp
-import numpy as np
-
+from .. import _aliases
 from ._interface import AbstractLaw
+from .form import AbstractForm, form_named
+from .gain import AbstractGain, LemmaOneGain
 from .pdc import PDC
-from .smc import FORMS, SlidingMode
-from .switch import SWITCHES
-from .tracking import ChainGenerator, Tracking, example1_generator
+from .smc import AbstractSlidingLaw, SlidingMode
+from .switch import AbstractSwitch, switch_named
+from .tracking import ChainGenerator, Tracking
 
-KINDS = ("pdc", "smc", "tracking")
+#: the law kinds by name: the one table (plants' `default_law()`, `make_law`, the CLI's --law)
+LAWS: dict[str, type[AbstractLaw]] = {"pdc": PDC, "smc": SlidingMode, "tracking": Tracking}
+#: every kind name
+LAW_KINDS: tuple[str, ...] = tuple(LAWS)
+#: the kinds with sliding surfaces S (what `refine` trains through)
+SLIDING_LAW_KINDS: tuple[str, ...] = tuple(k for k, c in LAWS.items() if issubclass(c, AbstractSlidingLaw))
 
-
-def _get(design, name, required=True):
-    if isinstance(design, dict):
-        v = design.get(name)
-    else:
-        v = getattr(design, name, None)
-    if v is None and required:
-        raise ValueError(f"design: missing {name!r} (needs K, S, lam)")
-    return v
+_MISSING = object()
 
 
-def design_arrays(design) -> tuple[jnp.ndarray, jnp.ndarray | None, jnp.ndarray]:
-    """(K, S, lam) as float64 JAX arrays from a Design, a dict or a list of either (stacked
-    along a leading design axis: K "B r m n", S "B r m n", lam "B")."""
-    if isinstance(design, Sequence) and not isinstance(design, (dict, str)):
-        if len(design) == 0:
-            raise ValueError("design: empty list of designs")
-        parts = [design_arrays(d) for d in design]
-        shapes = {tuple(p[0].shape) for p in parts}
-        if len(shapes) > 1:
-            raise ValueError(f"design: designs in a stack must have equal K shapes, got {sorted(shapes)}")
-        K = jnp.stack([p[0] for p in parts])
-        S = None if any(p[1] is None for p in parts) else jnp.stack([p[1] for p in parts])
-        return K, S, jnp.stack([p[2] for p in parts])
-    K, S, lam = _as_array(_get(design, "K")), _as_array(_get(design, "S", required=False)), \
-        _as_array(_get(design, "lam"))
-    concrete = [v for v in (K, S) if v is not None and not isinstance(v, jax.core.Tracer)]
-    if not all(bool(np.all(np.isfinite(np.asarray(v)))) for v in concrete):
-        raise ValueError("design: K and S must be finite")
-    return K, S, lam
+def _legacy_parts(switch, form, gain, eps, margin, eta):
+    """Parts from the earlier keywords (switch / form strings, eps, margin, eta), each one
+    warning through the alias table; the same law as the old spelling."""
+    where = "make_law"
+    if eps is not _MISSING:
+        _aliases.renamed(where, "eps", stacklevel=4)
+        if isinstance(switch, AbstractSwitch):
+            raise TypeError("make_law: got both eps= (deprecated) and a switch object; set eps in BoundaryLayer(eps)")
+    if isinstance(switch, str):
+        if switch not in ("boundary", "exact"):
+            switch_named(switch)  # the ValueError naming `switch`
+        _aliases.renamed(where, f"switch={switch!r}", stacklevel=4)
+        switch = switch_named(switch, *(() if eps is _MISSING else (eps,)))
+    elif switch is None and eps is not _MISSING:
+        switch = switch_named("boundary", eps)
+    if isinstance(form, str):
+        if form not in ("rule", "blended"):
+            form_named(form)  # the ValueError naming `form`
+        _aliases.renamed(where, f"form={form!r}", stacklevel=4)
+        form = form_named(form)
+    if margin is not _MISSING or eta is not _MISSING:
+        if gain is not None:
+            raise TypeError("make_law: got both margin= / eta= (deprecated) and gain=; set them in LemmaOneGain")
+        kw = {}
+        if margin is not _MISSING:
+            _aliases.renamed(where, "margin", stacklevel=4)
+            kw["margin"] = margin
+        if eta is not _MISSING:
+            _aliases.renamed(where, "eta", stacklevel=4)
+            kw["floor"] = eta
+        gain = LemmaOneGain(**kw)
+    return switch, form, gain
 
 
-def _as_array(v):
-    """float64 JAX array; JAX arrays (also traced ones, e.g. inside a refinement's jit) pass
-    through unchanged, so `make_law` can be called on traced gains."""
-    if v is None:
-        return None
-    if isinstance(v, jax.Array):
-        return v
-    return jnp.asarray(np.asarray(v, dtype=float))
-
-
-def make_law(kind: str, design, *, switch: str = "boundary", eps: float = 1e-2, ctrl_plant=None,
-             form: str = "blended", margin: float = 0.1, eta: float = 0.0,
-             generator: ChainGenerator | None = None) -> AbstractLaw:
-    """Build a law: kind "pdc" (eq. (6)), "smc" (eqs. (12)-(13), (22)-(25); `form` "rule" is
-    eq. (24), the paper's per-rule switch that the CLI and `reproduce` use; "blended" is the
-    switch -rho S(h)x / ||S(h)x||, the default here for code written against it) or
-    "tracking" (eqs. (60)-(75); `generator` defaults to Example 1's).
+def make_law(kind: str, design, *, switch: AbstractSwitch | None = None, gain: AbstractGain | None = None,
+             form: AbstractForm | None = None, generator: ChainGenerator | None = None, ctrl_plant=None,
+             eps=_MISSING, margin=_MISSING, eta=_MISSING) -> AbstractLaw:
+    """The law of kind `kind` for `design`: "pdc" (`PDC`, eq. (6)), "smc" (`SlidingMode`,
+    eqs. (12)-(13), (22)-(25)) or "tracking" (`Tracking`, eqs. (60)-(75)).
 
     design: a `Design`, a dict with K, S, lam (lists are fine), or a list of those (a stack
-    of designs: a leading batch axis, for lambda sweeps). eps: boundary-layer width
-    (switch="boundary"); margin, eta: rho = (1 + margin) max_i ||S_i B1_i g(x)|| + eta.
-    ctrl_plant: the plant the controller believes in (None: the simulated plant).
+    of designs: a leading batch axis, for lambda sweeps). switch, gain, form: the parts of
+    the sliding-mode laws; None takes the paper's defaults (`BoundaryLayer(0.01)`,
+    `LemmaOneGain(margin=0.1, floor=0)`, `PerRule()` = eq. (24)); `form` is for "smc" only
+    (the tracking law's eq. (75) is per rule). generator: the tracking law's desired-state
+    generator (None: the plant's `tracking_generator()`). ctrl_plant: the plant the
+    controller believes in (None: the simulated plant).
+
+    Deprecated (a DeprecationWarning naming the new spelling; the same law): switch /
+    form as strings ("boundary", "exact"; "rule", "blended"), eps= (BoundaryLayer(eps)),
+    margin= and eta= (LemmaOneGain(margin=, floor=)).
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
-    if switch not in SWITCHES:
-        raise ValueError(f"switch: must be one of {SWITCHES}, got {switch!r}")
-    if form not in FORMS:
-        raise ValueError(f"form: must be one of {FORMS}, got {form!r}")
-    for name, v in (("eps", eps), ("margin", margin), ("eta", eta)):
-        if not np.isfinite(v) or v < 0 or (name == "eps" and v == 0):
-            raise ValueError(f"{name}: must be finite and {'> 0' if name == 'eps' else '>= 0'}, got {v}")
-    K, S, lam = design_arrays(design)
+    if kind not in LAWS:
+        raise ValueError(f"kind: must be one of {LAW_KINDS}, got {kind!r}")
+    # parts given as objects that this kind has no place for are a mistake; the deprecated
+    # spellings keep their old meaning (ignored where the kind has no such part)
+    unused = {"pdc": ("switch", "gain", "form"), "smc": (), "tracking": ("form",)}[kind]
+    for name, v in (("switch", switch), ("gain", gain), ("form", form)):
+        if name in unused and v is not None and not isinstance(v, str):
+            raise ValueError(f"{name}: the {LAWS[kind].__name__} law has no {name}, got {v!r}")
+    if generator is not None and kind != "tracking":
+        raise ValueError(f"generator: only the tracking law has a desired-state generator (kind {kind!r})")
+    switch, form, gain = _legacy_parts(switch, form, gain, eps, margin, eta)
+    for name, v, cls in (("switch", switch, AbstractSwitch), ("gain", gain, AbstractGain),
+                         ("form", form, AbstractForm)):
+        if v is not None and not isinstance(v, cls):
+            raise ValueError(f"{name}: must be an {cls.__name__}, got {v!r}")
     if kind == "pdc":
-        return PDC(K=K, lam=lam, ctrl_plant=ctrl_plant)
-    if S is None:
-        raise ValueError(f"design: kind {kind!r} needs the sliding matrices S")
-    common = dict(K=K, S=S, lam=lam, eps=jnp.asarray(eps), margin=jnp.asarray(margin),
-                  eta=jnp.asarray(eta), switch=switch, ctrl_plant=ctrl_plant)
+        return PDC.from_design(design, ctrl_plant=ctrl_plant)
     if kind == "smc":
-        return SlidingMode(form=form, **common)
-    return Tracking(generator=example1_generator() if generator is None else generator, **common)
+        return SlidingMode.from_design(design, switch=switch, gain=gain, form=form, ctrl_plant=ctrl_plant)
+    return Tracking.from_design(design, generator=generator, switch=switch, gain=gain, ctrl_plant=ctrl_plant)

@@ -5,7 +5,6 @@ use `tsfm_jax.design` for the paper's designs."""
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 
 def placement_design(model, lam: float, poles=None) -> dict:
@@ -15,6 +14,8 @@ def placement_design(model, lam: float, poles=None) -> dict:
     poles: the other n - m closed-loop poles (default: the open-loop poles of rule 1 with
     real parts clipped to <= -1 and the m slowest replaced by lambda).
     """
+    import scipy.signal  # here, not at import: scipy.signal takes seconds to import
+
     A, B1 = np.asarray(model.A, float), np.asarray(model.B1, float)
     r, n, m = B1.shape
     if poles is None:

@@ -1,89 +1,88 @@
-"""Fuzzy sliding mode control (eqs. (8), (12)-(13), (21)-(25), Lemma 1).
+"""Fuzzy sliding mode control (eqs. (8), (12)-(13), (21)-(25), Lemma 1), built from its parts.
 
 Rule surfaces sigma_i = S_i x (eq. (8)) with S_i B1_i = I and S_i (A_i + B1_i K_i - lambda I)
 = 0 (section 6), so (S_i B1_i)^-1 S_i (lambda I - A_i) = K_i: the equivalent control of
-rule i is K_i x.
+rule i is K_i x. A sliding-mode law is the gains (K, S, lambda) and three parts, each an
+`equinox.Module`:
 
-form="blended" (the class's and `make_law`'s default, kept for code written against it;
-eqs. (22)-(25) read with S = sum_i h_i S_i):
-    u = sum_j h_j K_j x - rho(x) unit(sigma),   sigma = (sum_i h_i S_i) x.
-form="rule" (eq. (24): eqs. (12)-(13) per rule, blended by eq. (22); the paper's law and the
-default of `tsfm-jax reproduce`, `simulate`, `sweep` and `refine`, docs/READING.md #17):
-    u = sum_i h_i (S_i B1_i)^-1 [S_i (lambda I - A_i) x - rho(x) unit(S_i x)],
-    with the rule's own A_i (not K_i), so it differs from "blended" when the surfaces are
-    not exact.
-rho(x) = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1). unit() is the exact unit
-vector or the boundary layer sigma/(||sigma|| + eps) (`unit_switch`).
+- `switch`: unit(sigma), `BoundaryLayer(eps)` (default, eps = 0.01) or `ExactSwitch()`
+  (switch.py);
+- `gain`: rho(x), `LemmaOneGain(margin, floor)` (default margin 0.1, floor 0;
+  rho = (1 + margin) max_i ||S_i B1_i g(x)|| + floor, gain.py);
+- `form`: how the rules combine, `PerRule()` (eq. (24), the paper's law, default) or
+  `Blended()` (form.py).
+
+    law = SlidingMode.from_design(d)                                  # eq. (24), the defaults
+    law = SlidingMode.from_design(d, switch=ExactSwitch(), form=Blended(),
+                                  gain=LemmaOneGain(margin=0.2, floor=0.05))
+
+The defaults are those of the CLI (`tsfm-jax simulate`), `refine` and `reproduce`.
 """
-
-from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+from equinox import AbstractVar
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._algebra import matvec
-from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
-from .switch import SWITCHES, sliding_gain, unit_switch
+from ._design import sliding_arrays
+from ._interface import AbstractLaw, BoundLaw, LawOutput, check_gains
+from .form import AbstractForm, PerRule
+from .gain import AbstractGain, LemmaOneGain
+from .switch import AbstractSwitch, BoundaryLayer
 
-FORMS = ("blended", "rule")
 
+class AbstractSlidingLaw(AbstractLaw):
+    """A law with rule surfaces S_i (sigma_i = S_i x or S_i x~), a switch unit(sigma) and a
+    switching gain rho(x): the sliding-mode law and the tracking law."""
 
-class SlidingMode(AbstractLaw):
-    """Fuzzy sliding mode law (see the module docstring). Gains "r m n" or "B r m n"."""
-
-    K: Float[Array, "*B r m n"]
-    S: Float[Array, "*B r m n"]
-    lam: Float[Array, "*B"]
-    eps: Float[Array, ""] | float = 1e-2
-    margin: Float[Array, ""] | float = 0.1
-    eta: Float[Array, ""] | float = 0.0
-    switch: str = eqx.field(static=True, default="boundary")
-    form: str = eqx.field(static=True, default="blended")
-    ctrl_plant: AbstractPlant | None = None
+    S: AbstractVar[Float[Array, "*B r m n"]]
+    switch: AbstractVar[AbstractSwitch]
+    gain: AbstractVar[AbstractGain]
 
     rule_leaves = ("K", "S")
 
     def __check_init__(self):
-        check_gains(self.K, self.S, self.lam, "SlidingMode")
-        if self.switch not in SWITCHES:
-            raise ValueError(f"switch: must be one of {SWITCHES}, got {self.switch!r}")
-        if self.form not in FORMS:
-            raise ValueError(f"form: must be one of {FORMS}, got {self.form!r}")
+        check_gains(self.K, self.S, self.lam, type(self).__name__)
+        for name, cls in (("switch", AbstractSwitch), ("gain", AbstractGain)):
+            v = getattr(self, name)
+            if not isinstance(v, cls):
+                raise ValueError(f"{name}: must be an {cls.__name__} (e.g. "
+                                 f"{'BoundaryLayer(eps)' if name == 'switch' else 'LemmaOneGain()'}), "
+                                 f"got {v!r}")
+
+
+class SlidingMode(AbstractSlidingLaw):
+    """Fuzzy sliding mode law from its parts (see the module docstring). Gains "r m n" or
+    "B r m n" (a stack of designs); ctrl_plant: the plant the controller believes in (None:
+    the simulated plant)."""
+
+    K: Float[Array, "*B r m n"]
+    S: Float[Array, "*B r m n"]
+    lam: Float[Array, "*B"]
+    switch: AbstractSwitch = eqx.field(default_factory=BoundaryLayer)
+    gain: AbstractGain = eqx.field(default_factory=LemmaOneGain)
+    form: AbstractForm = eqx.field(default_factory=PerRule)
+    ctrl_plant: AbstractPlant | None = None
+
+    def __check_init__(self):
+        if not isinstance(self.form, AbstractForm):
+            raise ValueError(f"form: must be an AbstractForm (PerRule() or Blended()), got {self.form!r}")
+
+    @classmethod
+    def from_design(cls, design, *, switch: AbstractSwitch | None = None, gain: AbstractGain | None = None,
+                    form: AbstractForm | None = None, ctrl_plant: AbstractPlant | None = None) -> "SlidingMode":
+        """The law of `design` (a Design, a dict with K, S, lam, or a list of those: a stack
+        of designs); parts left None take their defaults (eq. (24))."""
+        K, S, lam = sliding_arrays(design, cls.__name__)
+        parts = {k: v for k, v in (("switch", switch), ("gain", gain), ("form", form)) if v is not None}
+        return cls(K=K, S=S, lam=lam, ctrl_plant=ctrl_plant, **parts)
 
     def tables(self, ctrl, h0):
         model = ctrl.ts_model()
-        n = model.A.shape[-1]
         SB1 = self.S @ model.B1  # (r, m, m)
-        tab = {"SB1": SB1}
-        if self.form == "rule":
-            W = jnp.linalg.inv(SB1)
-            tab["W"] = W
-            tab["E"] = W @ self.S @ (self.lam * jnp.eye(n) - model.A)
-            if h0 is not None:
-                tab["Eb"] = blend(h0, tab["E"])
-        elif h0 is not None:
-            tab["Kb"] = blend(h0, self.K)
-            tab["Sb"] = blend(h0, self.S)
-        return tab
+        return {"SB1": SB1, **self.form.tables(self, model, h0, SB1)}
 
     def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
-        tab = bound.tab
-        rho = sliding_gain(bound, x, self.margin, self.eta)
-        if self.form == "blended":
-            if "Kb" in tab:
-                Kb, Sb = tab["Kb"], tab["Sb"]
-            else:
-                h = bound.memberships(x)
-                Kb, Sb = blend(h, self.K), blend(h, self.S)
-            sigma = matvec(Sb, x)
-            u = matvec(Kb, x) - rho * unit_switch(sigma, self.switch, self.eps)
-        else:
-            h = bound.memberships(x)
-            sig_i = self.S @ x  # (r, m)
-            unit_i = unit_switch(sig_i, self.switch, self.eps)
-            Eb = tab["Eb"] if "Eb" in tab else blend(h, tab["E"])
-            u = Eb @ x - rho * blend(h, jnp.einsum("rmk,rk->rm", tab["W"], unit_i))
-            sigma = blend(h, sig_i)
+        u, sigma = self.form(self, bound, x, self.gain(bound, x))
         return LawOutput(u=u, sigma=sigma, x_d=jnp.zeros_like(x))

@@ -1,42 +1,71 @@
-"""The switching part of the sliding-mode laws: the unit vector of eqs. (13), (25), (75)
-(exact, or the boundary layer) and the gain rho(x) of Lemma 1."""
+"""The switching direction of the sliding-mode laws: unit(sigma) in eqs. (13), (25), (75).
+
+The exact unit vector sigma/||sigma|| is discontinuous at sigma = 0; the boundary layer
+sigma/(||sigma|| + eps) is continuous (docs/METHOD.md section 2). The boundary layer is the
+default everywhere (adaptive step sizes and gradients need a continuous right-hand side);
+the exact switch is for checking finite-time reaching with a small fixed step.
+
+A switch is an `equinox.Module` called on sigma "*b m" (one surface value, or one per rule
+"r m"); write another by subclassing `AbstractSwitch` and implementing `__call__`.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import abc
 
+import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._algebra import matvec, max_first, safe_sqrt, sum_sq
-
-if TYPE_CHECKING:
-    from ._interface import BoundLaw
-
-SWITCHES = ("exact", "boundary")
+from ._algebra import sum_sq
+from ._scalars import check_scalar, scalar
 
 
-def unit_switch(sigma: Float[Array, "*b m"], switch: str, eps) -> Float[Array, "*b m"]:
-    """The unit vector of eqs. (13), (25), (75): sigma/||sigma|| ("exact", 0 at sigma = 0)
-    or the boundary layer sigma/(||sigma|| + eps) ("boundary"; continuous, for adaptive
-    steps and gradients). Both are NaN-free, also in their derivatives, at sigma = 0."""
-    sq = sum_sq(sigma)[..., None]
-    safe = jnp.where(sq > 0, sq, 1.0)
-    if switch == "boundary":
-        return jnp.where(sq > 0, sigma / (jnp.sqrt(safe) + eps), sigma / eps)
-    if switch == "exact":
+class AbstractSwitch(eqx.Module):
+    """unit(sigma): the direction of the switching term -rho unit(sigma) (eqs. (13), (25),
+    (75)). Must be NaN-free, also in its derivatives, at sigma = 0."""
+
+    @abc.abstractmethod
+    def __call__(self, sigma: Float[Array, "*b m"]) -> Float[Array, "*b m"]:
+        """unit(sigma) over the last axis."""
+
+
+class ExactSwitch(AbstractSwitch):
+    """sigma/||sigma|| (the paper's, eq. (13)); 0 at sigma = 0. Discontinuous: use it with
+    a fixed small step (finite-time reaching), not for gradients."""
+
+    def __call__(self, sigma):
+        sq = sum_sq(sigma)[..., None]
+        safe = jnp.where(sq > 0, sq, 1.0)
         return jnp.where(sq > 0, sigma / jnp.sqrt(safe), 0.0)
-    raise ValueError(f"switch: must be one of {SWITCHES}, got {switch!r}")
 
 
-def sliding_gain(bound: BoundLaw, x, margin, eta):
-    """rho(x) = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1: rho >= ||S_i B1_i fbar_i||).
+class BoundaryLayer(AbstractSwitch):
+    """sigma/(||sigma|| + eps): the boundary layer of width `eps` > 0 (continuous; the
+    default of every law, the CLI and `refine`). Inside the layer the switch is the linear
+    gain sigma/eps, so the sliding variable settles where rho ||sigma|| / eps balances the
+    matched term instead of chattering."""
 
-    The same number as `AbstractPlant.rho_bound(x, S)` of the controller plant (margin 0,
-    eta 0), from the precomputed S_i B1_i. `eta > 0` turns V' <= lambda ||sigma||^2 into
-    finite-time reaching: d||sigma||/dt <= lambda ||sigma|| - eta (away from sigma = 0).
-    """
-    g = bound.ctrl.actuator_term(x)
-    v = matvec(bound.tab["SB1"], g)  # (r, m): S_i B1_i g(x)
-    # max_i ||v_i|| = sqrt(max_i ||v_i||^2) (sqrt is monotone and correctly rounded)
-    return (1.0 + margin) * safe_sqrt(max_first(sum_sq(v))) + eta
+    eps: Float[Array, "*B"] = eqx.field(default=1e-2, converter=scalar)
+
+    def __check_init__(self):
+        check_scalar("eps", self.eps, positive=True)
+
+    def __call__(self, sigma):
+        sq = sum_sq(sigma)[..., None]
+        safe = jnp.where(sq > 0, sq, 1.0)
+        return jnp.where(sq > 0, sigma / (jnp.sqrt(safe) + self.eps), sigma / self.eps)
+
+
+#: the switches by their command-line names (`tsfm-jax simulate --switch NAME`)
+SWITCH_NAMES: dict[str, type[AbstractSwitch]] = {"boundary": BoundaryLayer, "exact": ExactSwitch}
+
+
+def switch_named(name: str, eps: float = 1e-2) -> AbstractSwitch:
+    """The switch called `name` ("boundary": `BoundaryLayer(eps)`, "exact": `ExactSwitch()`);
+    ValueError naming `switch` for another name. For the command line and old spellings."""
+    if name == "boundary":
+        return BoundaryLayer(eps)
+    if name == "exact":
+        return ExactSwitch()
+    raise ValueError(f"switch: must be one of {tuple(SWITCH_NAMES)}, got {name!r}")

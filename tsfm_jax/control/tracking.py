@@ -15,6 +15,11 @@ with A(x) = sum_i h_i(x) A_i at the plant state and rho as in Lemma 1.
 (row y of every A_i is e_v, v an input row): x_d[y] = r, x_d[v] = r' (the row-y equation of
 (71)), x_d,bottom' = r'', and the other top components of x_d are the ODE state
 integrated beside the plant. That is Example 1 (y = X1, v = X2).
+
+The law is built from the same parts as `SlidingMode` (switch, gain; the form is eq. (75)'s
+per-rule switch). Its generator is the plant's: `generator=None` (the default) means the
+controller plant's `tracking_generator()`, resolved when the law is checked or bound; a
+plant without one is a ValueError naming it.
 """
 
 from __future__ import annotations
@@ -25,9 +30,12 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..plants import AbstractPlant
-from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
+from ._design import sliding_arrays
+from ._interface import BoundLaw, LawOutput, blend
+from .gain import AbstractGain, LemmaOneGain
 from .reference import Sinusoid, example1_reference
-from .switch import SWITCHES, sliding_gain, unit_switch
+from .smc import AbstractSlidingLaw
+from .switch import AbstractSwitch, BoundaryLayer
 
 
 class ChainGenerator(eqx.Module):
@@ -86,37 +94,61 @@ def example1_generator() -> ChainGenerator:
     return ChainGenerator(reference=example1_reference(), n=4, y_index=0, v_index=1)
 
 
-class Tracking(AbstractLaw):
-    """Practical input eq. (73) with tau from eqs. (74)-(75). Gains "r m n" or "B r m n"."""
+class Tracking(AbstractSlidingLaw):
+    """Practical input eq. (73) with tau from eqs. (74)-(75). Gains "r m n" or "B r m n".
+
+    generator: the desired-state generator of eqs. (71)-(72); None (default): the controller
+    plant's `tracking_generator()` (ValueError naming the plant when it has none).
+    switch, gain: as `SlidingMode` (defaults `BoundaryLayer(0.01)`, `LemmaOneGain()`)."""
 
     K: Float[Array, "*B r m n"]
     S: Float[Array, "*B r m n"]
     lam: Float[Array, "*B"]
-    generator: ChainGenerator
-    eps: Float[Array, ""] | float = 1e-2
-    margin: Float[Array, ""] | float = 0.1
-    eta: Float[Array, ""] | float = 0.0
-    switch: str = eqx.field(static=True, default="boundary")
+    generator: ChainGenerator | None = None
+    switch: AbstractSwitch = eqx.field(default_factory=BoundaryLayer)
+    gain: AbstractGain = eqx.field(default_factory=LemmaOneGain)
     ctrl_plant: AbstractPlant | None = None
 
-    rule_leaves = ("K", "S")
+    @classmethod
+    def from_design(cls, design, *, generator: ChainGenerator | None = None, switch: AbstractSwitch | None = None,
+                    gain: AbstractGain | None = None, ctrl_plant: AbstractPlant | None = None) -> Tracking:
+        """The tracking law of `design` (a Design, a dict with K, S, lam, or a list of those);
+        parts left None take their defaults, the generator the plant's."""
+        K, S, lam = sliding_arrays(design, cls.__name__)
+        parts = {k: v for k, v in (("switch", switch), ("gain", gain)) if v is not None}
+        return cls(K=K, S=S, lam=lam, generator=generator, ctrl_plant=ctrl_plant, **parts)
 
-    def __check_init__(self):
-        check_gains(self.K, self.S, self.lam, "Tracking")
-        if self.switch not in SWITCHES:
-            raise ValueError(f"switch: must be one of {SWITCHES}, got {self.switch!r}")
+    def generator_for(self, plant: AbstractPlant):
+        """The generator used with `plant` (the controller plant): the law's own, else the
+        plant's `tracking_generator()`; ValueError naming the plant when there is none."""
+        if self.generator is not None:
+            return self.generator
+        gen = plant.tracking_generator()
+        if gen is None:
+            raise ValueError(f"generator: the plant {type(plant).__name__} has no tracking task "
+                             f"({type(plant).__name__}.tracking_generator() returns None); pass "
+                             f"generator=ChainGenerator(reference, n, y_index, v_index) to the tracking law")
+        return gen
+
+    def _ctrl(self, plant):
+        return self.ctrl_plant if self.ctrl_plant is not None else plant
 
     def check(self, plant):
         super().check(plant)
-        self.generator.check((self.ctrl_plant if self.ctrl_plant is not None else plant).ts_model())
+        ctrl = self._ctrl(plant)
+        self.generator_for(ctrl).check(ctrl.ts_model())
+
+    def bind(self, plant) -> BoundLaw:
+        """As `AbstractLaw.bind`, with the generator resolved from the controller plant."""
+        if self.generator is None:
+            gen = self.generator_for(self._ctrl(plant))
+            return eqx.tree_at(lambda law: law.generator, self, gen, is_leaf=lambda v: v is None).bind(plant)
+        return super().bind(plant)
 
     def tables(self, ctrl, h0):
         model = ctrl.ts_model()
         SB1 = self.S @ model.B1
         return {"SB1": SB1, "W": jnp.linalg.inv(SB1), "A": model.A, "B1": model.B1}
-
-    def n_aux(self, n):
-        return len(self.generator.free)
 
     def init_aux(self, bound, t0, x0):
         return self.generator.init(t0, x0)
@@ -130,9 +162,9 @@ class Tracking(AbstractLaw):
         h = bound.memberships(x)
         xd, dxd_bot = self.generator.desired(t, aux)
         e = x - xd
-        rho = sliding_gain(bound, x, self.margin, self.eta)
+        rho = self.gain(bound, x)
         sig_i = self.S @ e  # (r, m), sigma_i = S_i x~
-        tau_n = -rho * blend(h, jnp.einsum("rmk,rk->rm", tab["W"], unit_switch(sig_i, self.switch, self.eps)))
+        tau_n = -rho * blend(h, jnp.einsum("rmk,rk->rm", tab["W"], self.switch(sig_i)))  # eq. (75)
         tau = blend(h, self.K) @ e + tau_n  # eq. (74)
         rows = jnp.array(self.generator.input_rows, dtype=int)
         A_x = blend(h, tab["A"])

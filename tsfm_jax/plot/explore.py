@@ -9,8 +9,10 @@ recompilation; solved lambdas are cached); the load sliders move a batch of simu
 
 The batch at a slider position: `cases` load cases drawn uniformly in a small box (a
 fraction `spread` of each parameter's range, clipped to the range) around the chosen
-values, simulated with the sliding-mode law of the current design (the controller knows
-the true masses), drawn as median, band and worst case (`plot.batch`). A plant without
+values, simulated with the sliding-mode law of the current design (`law`: a kind name for
+`control.make_law`, default "smc" = eq. (24) with the boundary layer eps = 0.01, the law of
+the CLI and `reproduce`; or a function design -> law; the controller knows the true
+masses), drawn as median, band and worst case (`plot.batch`). A plant without
 parameter boxes (`<name>_box` attributes) gets the lambda slider only, and its batch is
 a set of initial states around `initial_state()`.
 """
@@ -33,15 +35,21 @@ class Explorer:
     on the same specification (e.g. a `design_sweep`), put in the cache. problem: a
     DesignProblem to re-solve (built here if None). signals: what `update` draws
     ((kind, index) pairs, as `plot.batch`). t1, n_save: the simulation horizon and grid.
+    law: the simulated law, a kind name ("smc": `SlidingMode.from_design(d)`, eq. (24)) or
+    a function design -> law (e.g. `lambda d: SlidingMode.from_design(d, form=Blended())`).
     """
 
     def __init__(self, plant, *, designs: Sequence = (), problem=None, spec: dict | None = None,
                  cases: int = 16, spread: float = 0.05, seed: int = 0, t1: float = 3.0, n_save: int = 301,
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
-                 law: str = "smc"):
+                 law="smc"):
         from ..design import DesignProblem
         from ..sim.sweep import parameter_boxes
 
+        from ..control import LAW_KINDS
+
+        if not callable(law) and law not in LAW_KINDS:
+            raise ValueError(f"law: must be one of {LAW_KINDS} or a function design -> law, got {law!r}")
         if int(cases) < 1:
             raise ValueError(f"cases: must be >= 1, got {cases}")
         if not 0.0 <= float(spread) <= 1.0:
@@ -118,7 +126,8 @@ class Explorer:
 
         d = self.design(lam)
         p, x0 = self.batch_plant(**params)
-        res = simulate(p, make_law(self.law, d), t1=self.t1, n_save=self.n_save, x0=x0)
+        law = self.law(d) if callable(self.law) else make_law(self.law, d)
+        res = simulate(p, law, t1=self.t1, n_save=self.n_save, x0=x0)
         return d, res, p
 
     def _title(self, d, res, params) -> str:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._io import write_json
-from ..control import make_law
+from ..control import SLIDING_LAW_KINDS, BoundaryLayer, LemmaOneGain, form_named, make_law
 from ..design import Certificate, Design, DesignError, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant
 from ..sim import make_config, rollout
@@ -26,7 +26,7 @@ from .objective import make_objective
 from .params import FreeEntries, Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
 
-LAWS = ("smc", "tracking")
+LAWS = SLIDING_LAW_KINDS
 __all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
 
 
@@ -70,18 +70,19 @@ def _scaling(design: Design, model):
 
 def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: float,
                 form: str = "rule"):
-    """(K, S) -> law, traceable (`control.make_law` on the gains as JAX arrays)."""
+    """(K, S) -> law, traceable (`control.make_law` on the gains as JAX arrays): switch
+    `BoundaryLayer(eps)`, gain `LemmaOneGain(margin)`, form by name ("rule" = eq. (24)) for
+    "smc"; a tracking law takes the plant's generator."""
     if law not in LAWS:
         raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
     lam = jnp.asarray(lam)
-    gen = None
-    if law == "tracking":
-        gen = plant.tracking_generator()
-        if gen is None:
-            raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
-                             f"returns None")
-    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, eps=eps, margin=margin, form=form,
-                                 generator=gen)
+    if law == "tracking" and plant.tracking_generator() is None:
+        raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
+                         f"returns None")
+    parts = {"switch": BoundaryLayer(eps), "gain": LemmaOneGain(margin=margin)}
+    if law == "smc":
+        parts["form"] = form_named(form)
+    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, **parts)
 
 
 def summarize(mt: dict, costs, names) -> dict:

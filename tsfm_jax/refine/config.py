@@ -8,11 +8,11 @@ import dataclasses
 import math
 from pathlib import Path
 
+from ..control import FORM_NAMES, SLIDING_LAW_KINDS as LAW_KINDS
 from .loop import SCHEDULES
 from .objective import AGGREGATES
 
-LAW_KINDS = ("smc", "tracking")
-LAW_FORMS = ("rule", "blended")
+LAW_FORMS = tuple(FORM_NAMES)
 
 
 def _pos(name, v, integer=False, allow_zero=False):

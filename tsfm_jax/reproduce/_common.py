@@ -19,14 +19,19 @@ SMC_FORM = "rule"
 SWITCH_FORMS = {"rule": "eq. (24): per rule (default)", "blended": "blended: -rho S(h)x / ||S(h)x||"}
 
 
+def smc_law(d, form: str = SMC_FORM, **parts):
+    """The reproduction's sliding-mode law of design(s) d: form `form` by name (default
+    SMC_FORM), boundary layer eps = 0.01 and LemmaOneGain() unless `parts` say otherwise."""
+    from ..control import form_named, make_law
+
+    return make_law("smc", d, form=form_named(form), **parts)
+
+
 def switch_comparison(plant, d, *, t1: float, n_save: int, default_metrics: dict, extra=None) -> dict:
     """The default law's metrics beside those of the blended switch (same design, eps,
     horizon); `extra(metrics)` may add derived figures to the blended run's metrics."""
-    from ..control import make_law
-
     other = "blended" if SMC_FORM == "rule" else "rule"
-    m = scalar_metrics(run_sim(plant, make_law("smc", d, switch="boundary", form=other), t1=t1,
-                               n_save=n_save), plant)
+    m = scalar_metrics(run_sim(plant, smc_law(d, other), t1=t1, n_save=n_save), plant)
     if extra is not None:
         extra(m)
     return {SWITCH_FORMS[SMC_FORM]: default_metrics, SWITCH_FORMS[other]: m}

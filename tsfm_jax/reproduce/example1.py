@@ -20,12 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..baselines import hinf_pdc
-from ..control import example1_reference, make_law
+from ..control import ExactSwitch, example1_reference, make_law
 from ..design import design, pdc_h2
 from ..plants import MassSpring
 from . import figures, paper
 from ._common import (
-    SMC_FORM,
     Timer,
     attempt,
     baseline_runs,
@@ -34,6 +33,7 @@ from ._common import (
     ref30_record,
     run_sim,
     scalar_metrics,
+    smc_law,
     switch_comparison,
 )
 
@@ -107,9 +107,9 @@ def run(out: Path, quick: bool, progress) -> dict:
     # --- tracking (Figs. 2-8) -------------------------------------------------------------
     progress("example 1: tracking simulations")
     runs = {}
-    runs["ours"] = run_sim(plant, make_law("tracking", d, switch="boundary"), t1=t1, n_save=n_save)
+    runs["ours"] = run_sim(plant, make_law("tracking", d), t1=t1, n_save=n_save)
     runs["ours (exact switch)"] = attempt(
-        errors, "tracking_exact", run_sim, plant, make_law("tracking", d, switch="exact"), t1=t1,
+        errors, "tracking_exact", run_sim, plant, make_law("tracking", d, switch=ExactSwitch()), t1=t1,
         n_save=fine, exact=True, dt=1e-3)
     sims = res["simulations"]
     sims["tracking"] = {k: scalar_metrics(v, plant) for k, v in runs.items() if v is not None}
@@ -117,10 +117,10 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     # --- regulation from X(0): the comparison with [30] and the baselines -----------------
     progress("example 1: regulation comparison")
-    reg = {"ours": run_sim(plant, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save),
+    reg = {"ours": run_sim(plant, smc_law(d), t1=t1, n_save=n_save),
            "ours, PDC part only": run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)}
     reg["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant,
-                                         make_law("smc", d, switch="exact", form=SMC_FORM),
+                                         smc_law(d, switch=ExactSwitch()),
                                          t1=t1, n_save=fine, exact=True, dt=1e-3)
     reg.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
     reg = {k: v for k, v in reg.items() if v is not None}

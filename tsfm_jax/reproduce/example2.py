@@ -16,13 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
-from ..control import make_law
+from ..control import ExactSwitch, make_law
 from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import OK, metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
-    SMC_FORM,
     Timer,
     attempt,
     baseline_runs,
@@ -31,6 +30,7 @@ from ._common import (
     ref30_record,
     run_sim,
     scalar_metrics,
+    smc_law,
     switch_comparison,
 )
 
@@ -113,8 +113,8 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     # --- bump response (Figs. 10-20) ------------------------------------------------------
     progress("example 2: bump response")
-    runs = {"ours": run_sim(plant, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save)}
-    runs["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, make_law("smc", d, switch="exact", form=SMC_FORM),
+    runs = {"ours": run_sim(plant, smc_law(d), t1=t1, n_save=n_save)}
+    runs["ours (exact switch)"] = attempt(errors, "smc_exact", run_sim, plant, smc_law(d, switch=ExactSwitch()),
                                           t1=t1, n_save=fine, exact=True, dt=1e-4)
     runs["ours, PDC part only"] = run_sim(plant, make_law("pdc", d), t1=t1, n_save=n_save)
     runs.update(baseline_runs(plant, pd, h, lam, errors, t1=t1, n_save=n_save))
@@ -174,7 +174,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     rows = []
     rms = {}
     if ok:
-        law = make_law("smc", ok, switch="boundary", form=SMC_FORM)
+        law = smc_law(ok)
         r = simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000)
         met = metrics(r, plant)
         for i, dd in enumerate(ok):
@@ -206,8 +206,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     progress("example 2: load sweep")
     n_ms, n_muf = (5, 3) if quick else (15, 9)
     grid, ms_axis, muf_axis = _grid_plant(plant, n_ms, n_muf)
-    laws = {"ours, true premises": make_law("smc", d, switch="boundary", form=SMC_FORM),
-            "ours, nominal premises (mis-estimated)": make_law("smc", d, switch="boundary", form=SMC_FORM, ctrl_plant=HalfCar()),
+    laws = {"ours, true premises": smc_law(d),
+            "ours, nominal premises (mis-estimated)": smc_law(d, ctrl_plant=HalfCar()),
             "passive (u = 0)": passive_law(plant)}
     heat_rms, heat_ratio, load = {}, {}, {}
     for name, law in laws.items():
@@ -232,7 +232,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     # uniform draws over the whole 3-D box (ms, muf, mur)
     n_uni = 64 if quick else 1024
     cases = sample_load_cases(plant, n_uni, seed=0)
-    r = simulate(cases, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save, max_steps=200_000)
+    r = simulate(cases, smc_law(d), t1=t1, n_save=n_save, max_steps=200_000)
     met = metrics(r, cases)
     okm = np.asarray(r.status) == OK
     wr = worst_ratio(met)[okm]

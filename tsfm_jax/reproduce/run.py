@@ -14,7 +14,7 @@ import jax
 from .._io import write_json, write_text
 from .._progress import Stages
 from . import example1, example2, report
-from ._common import SMC_FORM, run_sim, scalar_metrics
+from ._common import run_sim, scalar_metrics, smc_law
 
 
 def _versions() -> dict:
@@ -33,7 +33,6 @@ STAB_MARGIN = 0.5
 
 def _refined(out: Path, quick: bool, progress) -> dict:
     """Gradient refinement of Example 2's free entries (issue 4), on held-out load cases."""
-    from ..control import make_law
     from ..design import Design
     from ..plants import HalfCar
     from ..refine import Guards, refine
@@ -52,7 +51,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     fig = "example2/" + figures.learning_plot(out / "example2" / "refine_learning_curve.png", r,
                                               f"refinement of Example 2: {steps} steps, {cases} load cases")
     cert = r.certificate
-    bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary", form=SMC_FORM), t1=example2.T1,
+    bump = scalar_metrics(run_sim(plant, smc_law(r.design), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
     return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, "file": "example2/refined.json",
             "heldout": r.heldout, "certificate": cert,
