@@ -98,7 +98,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     res_smc = simulate(plant, law, t1=plant.default_horizon(), n_save=501)
     gen = plant.tracking_generator()
-    res_tr = simulate(plant, make_law("tracking", d)  # the plant's generator, t1=10.0, n_save=1001)
+    res_tr = simulate(plant, make_law("tracking", d), t1=10.0, n_save=1001)  # the plant's generator
     ref = np.asarray(gen.reference(res_tr.t)[0])
     err = np.asarray(res_tr.x[:, 0]) - ref
     s["tracking"] = {"status": res_tr.status_names(), "left_region": bool(res_tr.left_region),

@@ -103,7 +103,7 @@ def test_simulate_npz_round_trip(tmp_path, ms_design):
     d = json.loads(out.read_text())
     assert d["trajectories"] == "s.npz" and len(d["metrics"]) == 3 and "summary" in d
     c = MassSpring().sample(3, 4)
-    law = make_law("smc", json.loads(ms_design.read_text()), form="rule")  # the CLI runs eq. (24)
+    law = make_law("smc", json.loads(ms_design.read_text()))  # the CLI runs eq. (24), the default
     res = simulate(c.plant, law, t1=1.0, n_save=21, x0=c.x0)
     with np.load(tmp_path / "s.npz") as f:
         for k in ("x", "u", "sigma", "z", "x_d", "status", "left_region"):

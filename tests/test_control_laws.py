@@ -1,6 +1,8 @@
-"""Control laws: switches, blending, the sliding identities (section 6), tracking eqs. (71)-(73)."""
+"""Control laws: the parts (switch, gain, form), blending, the sliding identities (section 6),
+tracking eqs. (71)-(73), the tracking generator from the plant."""
 
 import _reference as ref
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,25 +10,72 @@ import pytest
 
 from tsfm_jax.control import (
     PDC,
+    AbstractSwitch,
+    Blended,
+    BoundaryLayer,
+    ExactSwitch,
+    LemmaOneGain,
+    PerRule,
+    SlidingMode,
+    Tracking,
+    example1_generator,
     make_law,
     memberships_depend_on_state,
     surface_residual,
-    unit_switch,
 )
-from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
 
-def test_unit_switch_values_and_grad_at_zero():
+def test_switch_values_and_grad_at_zero():
     s = jnp.array([3.0, 4.0])
-    np.testing.assert_allclose(unit_switch(s, "exact", 0.1), [0.6, 0.8])
-    np.testing.assert_allclose(unit_switch(s, "boundary", 1.0), [0.5, 4 / 6])
+    np.testing.assert_allclose(ExactSwitch()(s), [0.6, 0.8])
+    np.testing.assert_allclose(BoundaryLayer(1.0)(s), [0.5, 4 / 6])
+    np.testing.assert_allclose(BoundaryLayer(0.5)(jnp.array([[3.0, 4.0], [0.0, 0.0]])), [[3 / 5.5, 4 / 5.5], [0, 0]])
     z = jnp.zeros(2)
-    assert np.all(unit_switch(z, "exact", 0.1) == 0)
-    for sw in ("exact", "boundary"):
-        g = jax.jacfwd(lambda v, sw=sw: unit_switch(v, sw, 0.1))(z)
+    assert np.all(ExactSwitch()(z) == 0)
+    for sw in (ExactSwitch(), BoundaryLayer(0.1)):
+        g = jax.jacfwd(sw)(z)
         assert np.all(np.isfinite(g))
-    with pytest.raises(ValueError, match="switch"):
-        unit_switch(s, "sign", 0.1)
+    # inside the boundary layer the switch is sigma / eps: its Jacobian at 0 is I / eps
+    np.testing.assert_allclose(jax.jacfwd(BoundaryLayer(0.1))(z), np.eye(2) / 0.1)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1e-3, np.inf, np.nan])
+def test_part_knobs_are_checked(bad):
+    with pytest.raises(ValueError, match="eps"):
+        BoundaryLayer(bad)
+    if not bad == 0.0:
+        with pytest.raises(ValueError, match="margin"):
+            LemmaOneGain(margin=bad)
+        with pytest.raises(ValueError, match="floor"):
+            LemmaOneGain(floor=bad)
+    LemmaOneGain(margin=0.0, floor=0.0)  # zero is allowed for both
+
+
+def test_parts_are_required_and_typed(ms_placement):
+    """switch and gain are AbstractVars of a sliding law: a subclass that leaves one out cannot
+    be built; a string where a part goes is a ValueError naming the field."""
+    from tsfm_jax.control import AbstractSlidingLaw
+
+    class NoGain(AbstractSlidingLaw):
+        K: jax.Array
+        S: jax.Array
+        lam: jax.Array
+        switch: AbstractSwitch
+        ctrl_plant: None = None
+
+        def tables(self, ctrl, h0):
+            return {}
+
+        def evaluate(self, bound, t, x, aux):
+            raise NotImplementedError
+
+    K, S = jnp.asarray(ms_placement["K"]), jnp.asarray(ms_placement["S"])
+    with pytest.raises(TypeError, match="gain"):
+        NoGain(K=K, S=S, lam=jnp.asarray(-10.0), switch=ExactSwitch())
+    for field in ("switch", "gain", "form"):
+        with pytest.raises(ValueError, match=field):
+            SlidingMode(K=K, S=S, lam=jnp.asarray(-10.0), **{field: "exact"})
 
 
 def test_placement_design_identities(ms_placement, hc_placement):
@@ -82,8 +131,8 @@ def _np_smc(form, K, S, lam, A, B1, h, g, x, switch, eps, margin, eta):
 @pytest.mark.parametrize("form", ["rule", "blended"])
 @pytest.mark.parametrize("plant_cls", [MassSpring, HalfCar])
 def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, hc_placement):
-    """Both sliding-mode forms with rho > 0 (margin, eta > 0, g(x) != 0) against an independent
-    NumPy law, on surfaces that are NOT exact (S perturbed, so S_i B1_i != I and the two forms
+    """A law built from its parts (switch, LemmaOneGain(margin, floor), form), both forms with
+    rho > 0 (margin, floor > 0, g(x) != 0), against an independent NumPy law of the paper, on surfaces that are NOT exact (S perturbed, so S_i B1_i != I and the two forms
     differ): a wrong sign, a dropped (S_i B1_i)^-1, the rule's A_i swapped for K_i, or a
     dropped margin all change u."""
     p = plant_cls()
@@ -93,8 +142,10 @@ def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, h
     S = np.asarray(d["S"]) * (1 + 0.3 * rng.standard_normal(np.shape(d["S"])))
     K = np.asarray(d["K"])
     eps, margin, eta = 0.05, 0.2, 0.3
-    law = make_law("smc", {"K": K, "S": S, "lam": d["lam"]}, form=form, switch=switch, eps=eps,
-                   margin=margin, eta=eta)
+    parts = {"switch": BoundaryLayer(eps) if switch == "boundary" else ExactSwitch(),
+             "gain": LemmaOneGain(margin=margin, floor=eta)}
+    law = SlidingMode(K=jnp.asarray(K), S=jnp.asarray(S), lam=jnp.asarray(d["lam"]),
+                      form=PerRule() if form == "rule" else Blended(), **parts)
     n = a["A"].shape[-1]
     X = 0.05 * rng.standard_normal((4, n))
     X[:, 0] = [0.3, -0.2, 0.1, 0.45]  # g(x) != 0 (g depends on the first state in both examples)
@@ -108,13 +159,12 @@ def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, h
         np.testing.assert_allclose(u[k], u_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(u_ref)))
         np.testing.assert_allclose(sigma[k], sig_ref, rtol=1e-10, atol=1e-14)
     # the two forms really differ here (so the comparison above is not of one number twice)
-    other = make_law("smc", {"K": K, "S": S, "lam": d["lam"]}, form="blended" if form == "rule" else "rule",
-                     switch=switch, eps=eps, margin=margin, eta=eta)
+    other = eqx.tree_at(lambda lw: lw.form, law, Blended() if form == "rule" else PerRule())
     assert np.max(np.abs(ref.law_at(p, other, X)[0] - u)) > 1e-3 * np.max(np.abs(u))
 
 
 def test_rule_form_is_eq24_by_hand(ms_placement):
-    """form "rule" is eq. (24): u = sum_i h_i (S_i B1_i)^-1 [S_i (lam I - A_i) x - rho sigma_i /
+    """The default form PerRule() is eq. (24): u = sum_i h_i (S_i B1_i)^-1 [S_i (lam I - A_i) x - rho sigma_i /
     (||sigma_i|| + eps)], checked by hand in NumPy with surfaces made inexact on purpose (so it
     differs from the blended switch)."""
     p = MassSpring()
@@ -133,8 +183,8 @@ def test_rule_form_is_eq24_by_hand(ms_placement):
         sig = S[i] @ x
         u += h[i] * np.linalg.solve(SB1[i], S[i] @ (lam * np.eye(4) - A[i]) @ x - rho * sig / (np.linalg.norm(sig) + eps))
     outs = {}
-    for form in ("rule", "blended"):
-        b = make_law("smc", d, form=form, eps=eps, margin=margin).bind(p)
+    for form, law in (("rule", SlidingMode.from_design(d)), ("blended", SlidingMode.from_design(d, form=Blended()))):
+        b = law.bind(p)  # the default parts: BoundaryLayer(1e-2), LemmaOneGain(margin=0.1, floor=0)
         outs[form] = np.asarray(b(0.0, jnp.asarray(x), b.init_aux(0.0, jnp.asarray(x))).u)
     np.testing.assert_allclose(outs["rule"], u, rtol=1e-10)
     assert abs(outs["blended"][0] - u[0]) > 1e-5 * abs(u[0])  # the two laws differ here
@@ -142,7 +192,7 @@ def test_rule_form_is_eq24_by_hand(ms_placement):
 
 def test_law_at_is_what_the_simulator_applies(hc_placement):
     """The cheap pointwise evaluation used above equals the simulator's saved u at t0."""
-    law = make_law("smc", hc_placement, form="rule", eta=0.2)
+    law = make_law("smc", hc_placement, gain=LemmaOneGain(floor=0.2))
     X = np.zeros((2, 8))
     X[:, 0], X[:, 5] = [0.02, -0.03], [0.1, -0.2]
     for a, b in zip(ref.law_at(HalfCar(), law, X), ref.law_at(HalfCar(), law, X, via_simulate=True), strict=True):
@@ -154,17 +204,19 @@ def test_smc_forms_share_the_equivalent_control_on_exact_surfaces(ms_placement):
     with g = 0 and eta = 0 (rho = 0) the per-rule law is the PDC law sum_j h_j K_j x."""
     p = MassSpring(fault_gain=0.0)
     X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.6, 0.2, 0.7, -0.3]])
-    u_rule = ref.law_at(p, make_law("smc", ms_placement, form="rule", eta=0.0), X)[0]
+    u_rule = ref.law_at(p, SlidingMode.from_design(ms_placement, gain=LemmaOneGain(floor=0.0)), X)[0]
     for k, x in enumerate(X):
         np.testing.assert_allclose(u_rule[k], np.einsum("r,rmn,n->m", ref.mass_spring_h(x), ms_placement["K"], x),
                                    rtol=1e-7)
 
 
-def test_smc_switch_term_sign_and_size(ms_placement):
+@pytest.mark.parametrize("form", [PerRule(), Blended()])
+def test_smc_switch_term_sign_and_size(ms_placement, form):
     """u - K x = -rho unit(sigma) with rho = 1.1 * 0.1 |X1| + 0.5 (S_i B1_i = 1): opposes sigma
-    (Lemma 1), with the exact size."""
+    (Lemma 1), with the exact size (m = 1: unit(S_i x) = sign(S_i x) = sign(sigma) per rule
+    on these exact surfaces, so both forms give it)."""
     p = MassSpring()
-    law = make_law("smc", ms_placement, switch="exact", eta=0.5)
+    law = SlidingMode.from_design(ms_placement, switch=ExactSwitch(), gain=LemmaOneGain(floor=0.5), form=form)
     X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.4, 0.3, -0.1, 0.0]])
     u, sigma, _ = ref.law_at(p, law, X)
     for k, x in enumerate(X):
@@ -183,7 +235,7 @@ def test_tracking_desired_state_equations(ms_placement):
     x = jnp.array([0.1, 0.0, 0.05, 0.0])
     aux = jnp.array([0.07, -0.02])
     t = 1.3
-    xd, dbot = law.generator.desired(t, aux)
+    xd, dbot = b.law.generator.desired(t, aux)
     r, dr, ddr = 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t), -0.075 * np.sin(0.5 * t)
     np.testing.assert_allclose(np.asarray(xd), [r, dr, 0.07, -0.02], rtol=1e-14)
     np.testing.assert_allclose(np.asarray(dbot), [ddr], rtol=1e-14)
@@ -198,7 +250,7 @@ def test_tracking_input_exact_value(ms_placement):
     e = x - x_d, x_d = (r, r', X3(t0), X4(t0)) at the start of a run."""
     p = MassSpring()
     eps = 0.05
-    law = make_law("tracking", ms_placement, eps=eps)
+    law = make_law("tracking", ms_placement, switch=BoundaryLayer(eps))
     t = 1.3
     X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.2, 0.4, -0.5, 0.1]])
     u, sigma, xd_got = ref.law_at(p, law, X, t=t)
@@ -225,8 +277,9 @@ def test_premise_mis_estimation_uses_the_controller_plant(hc_placement):
     X = np.zeros((2, 8))
     X[:, 0], X[:, 4], X[:, 6] = [0.02, -0.01], [0.3, 0.1], [-0.2, 0.4]
     for kind in ("pdc", "smc"):
-        nominal = ref.law_at(true, make_law(kind, hc_placement, ctrl_plant=HalfCar()), X)[0]
-        own = ref.law_at(true, make_law(kind, hc_placement), X)[0]
+        parts = {} if kind == "pdc" else {"form": Blended()}
+        nominal = ref.law_at(true, make_law(kind, hc_placement, ctrl_plant=HalfCar(), **parts), X)[0]
+        own = ref.law_at(true, make_law(kind, hc_placement, **parts), X)[0]
         for k, x in enumerate(X):
             for u, h in ((nominal[k], ref.half_car_h()), (own[k], ref.half_car_h(750.0, 40.3, 44.6))):
                 ueq = np.einsum("r,rmn,n->m", h, K, x)
@@ -243,13 +296,38 @@ def test_premise_mis_estimation_uses_the_controller_plant(hc_placement):
 def test_make_law_validation(ms_placement, hc_placement):
     with pytest.raises(ValueError, match="kind"):
         make_law("lqr", ms_placement)
-    with pytest.raises(ValueError, match="eps"):
-        make_law("smc", ms_placement, eps=0.0)
     with pytest.raises(ValueError, match="S"):
         make_law("smc", {"K": ms_placement["K"], "lam": -10.0})
     with pytest.raises(ValueError, match="lam"):
         make_law("pdc", {"K": ms_placement["K"]})
+    with pytest.raises(ValueError, match="form"):  # eq. (75) is per rule: the tracking law has no form
+        make_law("tracking", ms_placement, form=Blended())
+    with pytest.raises(ValueError, match="switch"):
+        make_law("pdc", ms_placement, switch=ExactSwitch())
+    with pytest.raises(ValueError, match="generator"):
+        make_law("smc", ms_placement, generator=example1_generator())
+    with pytest.raises(ValueError, match="gain"):
+        make_law("smc", ms_placement, gain=0.1)
     stack = make_law("smc", [ms_placement, ms_placement])
     assert stack.K.shape == (2, 4, 1, 4) and stack.lam.shape == (2,)
-    with pytest.raises(ValueError, match="ChainGenerator"):
-        make_law("tracking", hc_placement).check(HalfCar())
+    with pytest.raises(ValueError, match="ChainGenerator"):  # a generator that does not fit the plant
+        make_law("tracking", hc_placement, generator=example1_generator()).check(HalfCar())
+
+
+def test_tracking_generator_is_the_plants(ms_placement, hc_placement):
+    """No generator given: the (controller) plant's own, resolved at check / bind; a plant
+    without a tracking task is a ValueError naming it (not Example 1's reference)."""
+    law = Tracking.from_design(ms_placement)
+    assert law.generator is None
+    assert eqx.tree_equal(law.bind(MassSpring()).law.generator, example1_generator())
+    pend = InvertedPendulum()
+    K = np.zeros((4, 1, 2))
+    S = np.broadcast_to(np.linalg.pinv(np.asarray(pend.ts_model().B1)), (4, 1, 2))
+    gen = Tracking.from_design({"K": K, "S": S, "lam": -5.0}).bind(pend).law.generator
+    assert eqx.tree_equal(gen, pend.tracking_generator())
+    assert gen.n == 2 and float(gen.reference.amplitude) == 0.2  # the pendulum's 0.2 sin(t), not 0.3 sin(0.5 t)
+    half = make_law("tracking", hc_placement)
+    for call in (lambda: half.check(HalfCar()), lambda: half.bind(HalfCar())):
+        with pytest.raises(ValueError, match="HalfCar") as e:
+            call()
+        assert "tracking_generator" in str(e.value)

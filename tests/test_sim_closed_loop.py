@@ -1,5 +1,6 @@
 """Closed loop vs scipy.integrate.solve_ivp (DOP853) on an independent NumPy right-hand side
-(the nonlinear equations of docs/METHOD.md sections 8-9 and the laws written out in NumPy)."""
+(the nonlinear equations of docs/METHOD.md sections 8-9 and the laws written out in NumPy;
+the sliding-mode law is the default, eq. (24))."""
 
 import _reference as ref
 import jax
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsfm_jax.control import make_law
+from tsfm_jax.control import BoundaryLayer, ExactSwitch, LemmaOneGain, make_law
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
 
@@ -19,8 +20,10 @@ EPS, MARGIN, ETA = 1e-2, 0.1, 0.05
 ms_rhs, hc_rhs, ms_h, hc_h = ref.mass_spring_rhs, ref.half_car_rhs, ref.mass_spring_h, ref.half_car_h
 
 
-def np_law(kind, d, B1, g, A=None):
-    K, S = np.asarray(d["K"]), np.asarray(d["S"])
+def np_law(kind, d, B1, g, A):
+    """The laws in NumPy; "smc" is eq. (24) (the default form): u = sum_i h_i (S_i B1_i)^-1
+    [S_i (lam I - A_i) x - rho S_i x / (||S_i x|| + eps)]."""
+    K, S, lam = np.asarray(d["K"]), np.asarray(d["S"]), float(d["lam"])
     SB1 = S @ B1
 
     def rho(x):
@@ -30,8 +33,12 @@ def np_law(kind, d, B1, g, A=None):
         if kind == "pdc":
             return np.einsum("r,rmn,n->m", h, K, x)
         if kind == "smc":
-            sig = np.einsum("r,rmn,n->m", h, S, x)
-            return np.einsum("r,rmn,n->m", h, K, x) - rho(x) * sig / (np.linalg.norm(sig) + EPS)
+            u = np.zeros(S.shape[1])
+            for i in range(len(h)):
+                s_i = S[i] @ x
+                u += h[i] * np.linalg.solve(SB1[i], S[i] @ (lam * np.eye(len(x)) - A[i]) @ x
+                                            - rho(x) * s_i / (np.linalg.norm(s_i) + EPS))
+            return u
         r, dr, ddr = 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t), -0.075 * np.sin(0.5 * t)
         xd = np.array([r, dr, aux[0], aux[1]])
         e = x - xd
@@ -44,6 +51,13 @@ def np_law(kind, d, B1, g, A=None):
         return tau - (Ax[1] @ xd - ddr) / Bx, Ax[[2, 3]] @ xd
 
     return law
+
+
+def law_parts(kind) -> dict:
+    """The parts of the laws np_law writes out (boundary layer EPS, rho with MARGIN, ETA)."""
+    if kind == "pdc":
+        return {}
+    return {"switch": BoundaryLayer(EPS), "gain": LemmaOneGain(margin=MARGIN, floor=ETA)}
 
 
 CASES = [("mass-spring", "pdc"), ("mass-spring", "smc"), ("mass-spring", "tracking"),
@@ -60,7 +74,7 @@ def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
     B1, A = np.asarray(m.B1), np.asarray(m.A)
     x0 = np.asarray(plant.initial_state())
     ts = np.linspace(0.0, t1, 21)
-    law = make_law(kind, d, eps=EPS, margin=MARGIN, eta=ETA)
+    law = make_law(kind, d, **law_parts(kind))
     res = simulate(plant, law, t1=t1, ts=ts, rtol=1e-10, atol=1e-12, max_steps=200000)
     assert int(res.status) == OK
     if example == "mass-spring":
@@ -76,7 +90,7 @@ def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
 
         y0 = np.concatenate([x0, x0[2:]]) if kind == "tracking" else x0
     else:
-        nl = np_law(kind, d, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
+        nl = np_law(kind, d, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]), A)
         h = hc_h()
 
         def f(t, y):
@@ -158,7 +172,7 @@ def test_lemma1_finite_time_reaching(ms_placement):
     import diffrax
 
     plant = MassSpring()
-    law = make_law("smc", ms_placement, switch="exact", eta=0.2)
+    law = make_law("smc", ms_placement, switch=ExactSwitch(), gain=LemmaOneGain(floor=0.2))
     res = simulate(plant, law, t1=3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4,
                    max_steps=40000)
     assert int(res.status) == OK

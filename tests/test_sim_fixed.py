@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim_closed_loop import EPS, ETA, MARGIN, np_law
+from test_sim_closed_loop import law_parts, np_law
 
-from tsfm_jax.control import make_law
+from tsfm_jax.control import BoundaryLayer, LemmaOneGain, make_law
 from tsfm_jax.plants import HalfCar, MassSpring
 from tsfm_jax.sim import DIVERGED, OK, make_config, rollout, simulate
 
@@ -31,11 +31,11 @@ def numpy_rk4(f, y0, t1, steps, every):
 
 def test_equals_numpy_rk4_on_the_half_car(hc_placement):
     plant = HalfCar()
-    B1 = np.asarray(plant.ts_model().B1)
-    law = make_law("smc", hc_placement, eps=EPS, margin=MARGIN, eta=ETA)
+    B1, A = np.asarray(plant.ts_model().B1), np.asarray(plant.ts_model().A)
+    law = make_law("smc", hc_placement, **law_parts("smc"))
     res = simulate(plant, law, t1=1.0, n_save=21, steps=200)
     assert int(res.status) == OK and int(res.n_steps) == 200
-    nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
+    nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]), A)
     h = ref.half_car_h()
     want = numpy_rk4(lambda t, y: ref.half_car_rhs(t, y, nl(t, y, None, h)), np.zeros(8), 1.0, 200, 10)
     np.testing.assert_allclose(np.asarray(res.t), np.linspace(0, 1, 21), rtol=0, atol=1e-15)
@@ -56,7 +56,7 @@ def test_fourth_order_against_a_tight_adaptive_solve(ms_placement):
 
 def test_gradient_matches_finite_differences(ms_placement):
     plant = MassSpring(w_amplitude=0.0)
-    law = make_law("smc", ms_placement, switch="boundary", eps=0.05, eta=0.05)
+    law = make_law("smc", ms_placement, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05))
     cfg = make_config(1.0, n_save=11, steps=100)
     x0 = jnp.array([0.2, 0.0, 0.1, 0.0])
 

@@ -50,8 +50,6 @@ def _legacy_parts(switch, form, gain, eps, margin, eta):
         _aliases.renamed(where, f"form={form!r}", stacklevel=4)
         form = form_named(form)
     if margin is not _MISSING or eta is not _MISSING:
-        if gain is not None:
-            raise TypeError("make_law: got both margin= / eta= (deprecated) and gain=; set them in LemmaOneGain")
         kw = {}
         if margin is not _MISSING:
             _aliases.renamed(where, "margin", stacklevel=4)
@@ -59,6 +57,8 @@ def _legacy_parts(switch, form, gain, eps, margin, eta):
         if eta is not _MISSING:
             _aliases.renamed(where, "eta", stacklevel=4)
             kw["floor"] = eta
+        if gain is not None:
+            raise TypeError("make_law: got both margin= / eta= (deprecated) and gain=; set them in LemmaOneGain")
         gain = LemmaOneGain(**kw)
     return switch, form, gain
 

@@ -43,10 +43,9 @@ class Explorer:
                  cases: int = 16, spread: float = 0.05, seed: int = 0, t1: float = 3.0, n_save: int = 301,
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law="smc"):
+        from ..control import LAW_KINDS
         from ..design import DesignProblem
         from ..sim.sweep import parameter_boxes
-
-        from ..control import LAW_KINDS
 
         if not callable(law) and law not in LAW_KINDS:
             raise ValueError(f"law: must be one of {LAW_KINDS} or a function design -> law, got {law!r}")
@@ -119,15 +118,20 @@ class Explorer:
         p = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self.plant, draws)
         return as_batch(p, self.cases), None
 
+    def law_of(self, d):
+        """The law simulated for design d: `law(d)`, or `control.make_law(law, d)` for a kind
+        name (default "smc": eq. (24), the defaults of `SlidingMode`)."""
+        from ..control import make_law
+
+        return self.law(d) if callable(self.law) else make_law(self.law, d)
+
     def simulate(self, lam: float, **params):
         """(design, batched SimResult, plant batch) at lam and the chosen parameters."""
-        from ..control import make_law
         from ..sim import simulate
 
         d = self.design(lam)
         p, x0 = self.batch_plant(**params)
-        law = self.law(d) if callable(self.law) else make_law(self.law, d)
-        res = simulate(p, law, t1=self.t1, n_save=self.n_save, x0=x0)
+        res = simulate(p, self.law_of(d), t1=self.t1, n_save=self.n_save, x0=x0)
         return d, res, p
 
     def _title(self, d, res, params) -> str:
