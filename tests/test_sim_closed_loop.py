@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsfm_jax.control import BoundaryLayer, ExactSwitch, LemmaOneGain, make_law
+from tsfm_jax.control import Blended, BoundaryLayer, ExactSwitch, LemmaOneGain, make_law
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import DIVERGED, OK, make_config, metrics, rollout, simulate
 
@@ -111,7 +111,9 @@ def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
     cfg = make_config(0.5, n_save=6)
     eager = rollout(plant, law, cfg)
     jitted = jax.jit(rollout)(plant, law, cfg)
-    np.testing.assert_allclose(np.asarray(eager.x), np.asarray(jitted.x), rtol=1e-12, atol=1e-14)
+    # eq. (24)'s per-rule inverses and sums are reassociated by XLA's fusion under jit: the
+    # adaptive solve carries that rounding to ~1e-11 relative (measured 8.8e-12)
+    np.testing.assert_allclose(np.asarray(eager.x), np.asarray(jitted.x), rtol=1e-10, atol=1e-14)
     pb = as_batch(HalfCar(ms=jnp.array([630.0, 690.0, 750.0])))
     res = simulate(pb, law, t1=0.5, n_save=6)
     assert res.x.shape == (3, 6, 8) and res.u.shape == (3, 6, 2) and res.z.shape == (3, 6, 8)
@@ -136,11 +138,12 @@ def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
 def test_blow_up_is_flagged_others_intact(ms_placement):
     plant = MassSpring()
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
-    stack = make_law("smc", [ms_placement, bad, ms_placement])
+    # the blended form applies K itself (eq. (24) reads the gains only through S and lambda)
+    stack = make_law("smc", [ms_placement, bad, ms_placement], form=Blended())
     res = simulate(plant, stack, t1=5.0, n_save=11, x_max=1e3)
     st = np.asarray(res.status)
     assert st[0] == OK and st[2] == OK and st[1] == DIVERGED
-    single = simulate(plant, make_law("smc", ms_placement), t1=5.0, n_save=11, x_max=1e3)
+    single = simulate(plant, make_law("smc", ms_placement, form=Blended()), t1=5.0, n_save=11, x_max=1e3)
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(np.asarray(res.x[1])))

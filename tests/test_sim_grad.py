@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsfm_jax.control import BoundaryLayer, LemmaOneGain, gains_from_free, make_law, placement_design
+from tsfm_jax.control import Blended, BoundaryLayer, LemmaOneGain, gains_from_free, make_law, placement_design
 from tsfm_jax.design.eigenstructure import null_basis
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.sim import batch_rollout, make_config, metrics
@@ -20,7 +20,8 @@ def setup():
     # see the crossing-time sensitivity of that jump, finite differences do (about 3e-4 relative).
     plant = MassSpring(w_amplitude=0.0)
     d = placement_design(plant.ts_model(), -10.0)
-    law = make_law("smc", d, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05))
+    # the blended form: u applies K itself (eq. (24), the default, reads K only through S)
+    law = make_law("smc", d, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), form=Blended())
     x0 = jnp.array([[0.2, 0.0, 0.1, 0.0], [-0.1, 0.1, 0.0, 0.0]])
     return plant, d, law, x0
 

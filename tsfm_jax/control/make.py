@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from .. import _aliases
 from ._interface import AbstractLaw
-from .form import AbstractForm, form_named
+from .form import FORM_NAMES, AbstractForm, form_named
 from .gain import AbstractGain, LemmaOneGain
 from .pdc import PDC
 from .smc import AbstractSlidingLaw, SlidingMode
-from .switch import AbstractSwitch, switch_named
+from .switch import SWITCH_NAMES, AbstractSwitch, switch_named
 from .tracking import ChainGenerator, Tracking
 
 #: the law kinds by name: the one table (plants' `default_law()`, `make_law`, the CLI's --law)
@@ -38,14 +38,14 @@ def _legacy_parts(switch, form, gain, eps, margin, eta):
         if isinstance(switch, AbstractSwitch):
             raise TypeError("make_law: got both eps= (deprecated) and a switch object; set eps in BoundaryLayer(eps)")
     if isinstance(switch, str):
-        if switch not in ("boundary", "exact"):
+        if switch not in SWITCH_NAMES:
             switch_named(switch)  # the ValueError naming `switch`
         _aliases.renamed(where, f"switch={switch!r}", stacklevel=4)
         switch = switch_named(switch, *(() if eps is _MISSING else (eps,)))
     elif switch is None and eps is not _MISSING:
         switch = switch_named("boundary", eps)
     if isinstance(form, str):
-        if form not in ("rule", "blended"):
+        if form not in FORM_NAMES:
             form_named(form)  # the ValueError naming `form`
         _aliases.renamed(where, f"form={form!r}", stacklevel=4)
         form = form_named(form)
