@@ -32,19 +32,21 @@ from ._interface import blend
 
 if TYPE_CHECKING:
     from ._interface import BoundLaw
-    from .smc import AbstractSlidingLaw
+
+# `law` below is the sliding law being evaluated (an `AbstractSlidingLaw`: K, S, lam, switch);
+# not imported here, so that smc.py -> form.py stays the only direction between the two
 
 
 class AbstractForm(eqx.Module):
     """The combination of the rule laws in a sliding-mode law (see the module docstring)."""
 
     @abc.abstractmethod
-    def tables(self, law: AbstractSlidingLaw, model, h0: Array | None, SB1: Array) -> dict:
+    def tables(self, law, model, h0: Array | None, SB1: Array) -> dict:
         """Rule tables of this form from the controller plant's T-S model (SB1 = S_i B1_i
         "r m m"); h0: frozen memberships, or None when they depend on the state."""
 
     @abc.abstractmethod
-    def __call__(self, law: AbstractSlidingLaw, bound: BoundLaw, x: Float[Array, " n"],
+    def __call__(self, law, bound: BoundLaw, x: Float[Array, " n"],
                  rho: Float[Array, ""]) -> tuple[Float[Array, " m"], Float[Array, " m"]]:
         """(u, sigma) at x with switching gain rho; sigma is the blended surface value."""
 
