@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_sim_closed_loop import EPS, ETA, MARGIN, np_law
+from test_sim_closed_loop import law_parts, np_law
 
-from tsfm_jax.control import make_law
+from tsfm_jax.control import Blended, BoundaryLayer, LemmaOneGain, make_law
 from tsfm_jax.plants import HalfCar, MassSpring
 from tsfm_jax.sim import make_config, rollout, simulate
 
@@ -31,11 +31,11 @@ def numpy_rk4(f, y0, t1, steps, every):
 
 def test_equals_numpy_rk4_on_the_half_car(hc_placement):
     plant = HalfCar()
-    B1 = np.asarray(plant.ts_model().B1)
-    law = make_law("smc", hc_placement, eps=EPS, margin=MARGIN, eta=ETA)
+    B1, A = np.asarray(plant.ts_model().B1), np.asarray(plant.ts_model().A)
+    law = make_law("smc", hc_placement, **law_parts("smc"))
     res = simulate(plant, law, t1=1.0, n_save=21, steps=200)
     assert res.status_names() == "ok" and int(res.n_steps) == 200
-    nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
+    nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]), A)
     h = ref.half_car_h()
     want = numpy_rk4(lambda t, y: ref.half_car_rhs(t, y, nl(t, y, None, h)), np.zeros(8), 1.0, 200, 10)
     np.testing.assert_allclose(np.asarray(res.t), np.linspace(0, 1, 21), rtol=0, atol=1e-15)
@@ -56,7 +56,8 @@ def test_fourth_order_against_a_tight_adaptive_solve(ms_placement):
 
 def test_gradient_matches_finite_differences(ms_placement):
     plant = MassSpring(w_amplitude=0.0)
-    law = make_law("smc", ms_placement, switch="boundary", eps=0.05, eta=0.05)
+    # the blended form applies K itself (eq. (24) reads the gains only through S and lambda)
+    law = make_law("smc", ms_placement, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), form=Blended())
     cfg = make_config(1.0, n_save=11, steps=100)
     x0 = jnp.array([0.2, 0.0, 0.1, 0.0])
 
@@ -75,10 +76,10 @@ def test_gradient_matches_finite_differences(ms_placement):
 
 def test_a_blown_up_case_is_flagged_the_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
-    stack = make_law("smc", [ms_placement, bad, ms_placement])
+    stack = make_law("smc", [ms_placement, bad, ms_placement], form=Blended())  # K applied as such
     res = simulate(MassSpring(), stack, t1=5.0, n_save=11, x_max=1e3, steps=1000)
     assert res.status_names() == ["ok", "diverged", "ok"]
-    one = simulate(MassSpring(), make_law("smc", ms_placement), t1=5.0, n_save=11, steps=1000)
+    one = simulate(MassSpring(), make_law("smc", ms_placement, form=Blended()), t1=5.0, n_save=11, steps=1000)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(one.x), rtol=1e-12, atol=1e-15)
 
 

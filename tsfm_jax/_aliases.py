@@ -64,3 +64,12 @@ _add("solver", "ipm", "IPM()")
 for _where in ("design", "DesignProblem.solve", "certify_gains", "sliding_lmi"):
     _add(_where, "**solver_opts", "options as fields of the solver object, e.g. solver=Clarabel(max_iter=...)")
 del _where
+
+# ---- laws (control.make_law): the parts of a sliding-mode law are objects --------------------
+_add("make_law", "switch='boundary'", "switch=BoundaryLayer(eps)")
+_add("make_law", "switch='exact'", "switch=ExactSwitch()")
+_add("make_law", "form='rule'", "form=PerRule()")
+_add("make_law", "form='blended'", "form=Blended()")
+_add("make_law", "eps", "switch=BoundaryLayer(eps)")
+_add("make_law", "margin", "gain=LemmaOneGain(margin=...)")
+_add("make_law", "eta", "gain=LemmaOneGain(floor=...)")
