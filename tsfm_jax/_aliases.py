@@ -53,3 +53,32 @@ def remap(where: str, kwargs: dict, *, stacklevel: int = 4) -> dict:
             out[a.new] = out.pop(old)
             renamed(where, old, stacklevel=stacklevel)
     return out
+
+
+# ---- records all the way down (refine, adam_loop, simulate, design) -------------------------
+# refine(): the flat keywords of the earlier API, each a field of one of its six records
+# (refine/config.py); `law="smc"` (a string) is Law(kind="smc").
+for _rec, _cls, _fields in (
+        ("optimiser", "Adam", ("steps", "lr", "schedule", "warmup", "checkpoint", "checkpoint_every", "resume",
+                               "stop_after")),
+        ("sampling", "Sampling", ("cases", "heldout_cases", "seed", "heldout_seed")),
+        ("objective", "Objective", ("cost", "agg", "cvar_alpha", "batch_size", "h2_weight")),
+        ("guards", "Guards", ("cond_max", "stab_margin", "bound_weight")),
+        ("simulation", "Simulation", ("t1", "n_save", "rtol", "atol", "max_steps", "train_steps")),
+        ("law", "Law", ("law", "form", "eps", "margin"))):
+    for _f in _fields:
+        _add("refine", _f, f"{_rec}={_cls}({'kind' if _f == 'law' else _f}=...)")
+        if _rec == "optimiser":  # adam_loop(loss, theta0, optimiser): the same record
+            _add("adam_loop", _f, f"optimiser=Adam({_f}=...)")
+        if _rec in ("objective", "guards") and _f != "cost":  # make_objective(param, model, objective, guards)
+            _add("make_objective", _f, f"{_rec}={_cls}({_f}=...)")
+# simulate(plant, law, config): the keywords that built its SimConfig
+for _f in ("t1", "ts", "n_save", "t0", "rtol", "atol", "max_steps", "solver", "dt0", "controller", "adjoint",
+           "x_max", "steps"):
+    _add("simulate", _f, f"config=make_config(t1, {_f}=...)" if _f != "t1" else "config=make_config(t1)")
+# design(): `channels` meant the objective channels (Specification.channels is objective + bounded)
+_add("design", "channels", "objective")
+_add("design_sweep", "channels", "objective")
+# a specification as a {"channels", "bounds"} dict (design_spec() before it returned a record)
+_add("specification", "dict", "Specification(objective=..., bounds=...)")
+del _rec, _cls, _fields, _f

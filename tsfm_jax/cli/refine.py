@@ -56,7 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from ..design import Design
-    from ..refine import refine
+    from ..refine import Adam, Law, Objective, Sampling, Simulation, refine
 
     plant = load_plant(args.model, args.params)
     data = read_json(args.design, "--design")
@@ -76,27 +76,29 @@ def run(args) -> int:
     law = args.law if args.law is not None else plant.default_law()
     if law == "tracking" and plant.tracking_generator() is None:
         raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
-    r = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
-               lr=args.lr, schedule=args.schedule, agg=args.agg, h2_weight=args.h2_weight,
-               checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
-               law=law, t1=args.horizon, train_steps=args.train_steps, progress=not (args.no_progress or args.quiet))
+    r = refine(plant, d, Adam(steps=args.steps, lr=args.lr, schedule=args.schedule, checkpoint=args.checkpoint,
+                              checkpoint_every=args.checkpoint_every),
+               sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
+               objective=Objective(agg=args.agg, h2_weight=args.h2_weight), law=Law(kind=law),
+               simulation=Simulation(t1=args.horizon, train_steps=args.train_steps),
+               progress=not (args.no_progress or args.quiet))
     r.to_json(args.out)
     print(summary(r, args.out))
     return 0
 
 
 def summary(r, out: str | None = None) -> str:
-    hb, ha = r.heldout["before"], r.heldout["after"]
+    """The lines `tsfm-jax refine` prints for a RefineResult `r`."""
+    hb, ha, cfg = r.heldout.before, r.heldout.after, r.config
     c = r.certificate
-    lines = [f"refine: {r.config['steps']} steps on {r.config['cases']} cases (seed {r.config['seed']}); "
-             f"held-out {r.heldout['n']} cases (seed {r.heldout['seed']})",
-             f"  held-out mean cost: before {hb['cost']:.6g}, after {ha['cost']:.6g} "
-             f"({100 * (ha['cost'] / hb['cost'] - 1):+.1f}%)"]
-    if c.get("after") is not None:
-        for ch, g in c["after"]["gamma"].items():
-            lines.append(f"  certified gamma[{ch}] (analysis LMI, K fixed): before {c['before']['gamma'][ch]:.6g}, "
+    lines = [f"refine: {cfg.optimiser.steps} steps on {cfg.sampling.cases} cases (seed {cfg.sampling.seed}); "
+             f"held-out {r.heldout.n} cases (seed {r.heldout.seed})",
+             f"  held-out mean cost: before {hb.cost:.6g}, after {ha.cost:.6g} ({100 * r.heldout.change:+.1f}%)"]
+    if c.after is not None:
+        for ch, g in c.after.gamma.items():
+            lines.append(f"  certified gamma[{ch}] (analysis LMI, K fixed): before {c.before.gamma[ch]:.6g}, "
                          f"after {g:.6g}")
-        lines.append(f"  verified: before {c['before']['verified']}, after {c['after']['verified']}")
+        lines.append(f"  verified: before {c.before.verified}, after {c.after.verified}")
     if out:
         lines.append(f"written: {out}")
     return "\n".join(lines)

@@ -135,12 +135,12 @@ def run(args) -> int:
         raise UserError(f"--law {kind} / --design: {e}") from None
     batch, x0 = cases_of(plant, args.cases, args.seed)
     from .._io import jsonable, save_npz_atomic, write_json
-    from ..sim import metrics, simulate
+    from ..sim import make_config, metrics, simulate
 
     t1 = horizon(args, plant)
     if not args.quiet:
         print(f"simulate: {args.cases} case(s) of {type(plant).__name__}, law {kind}, horizon {t1:g} s ...")
-    res = simulate(batch, law, t1=t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol, x0=x0)
+    res = simulate(batch, law, make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol), x0=x0)
     if res.t.ndim == 1:  # one case: add the case axis
         import jax
 

@@ -114,11 +114,11 @@ class Explorer:
     def simulate(self, lam: float, **params):
         """(design, batched SimResult, plant batch) at lam and the chosen parameters."""
         from ..control import make_law
-        from ..sim import simulate
+        from ..sim import make_config, simulate
 
         d = self.design(lam)
         p, x0 = self.batch_plant(**params)
-        res = simulate(p, make_law(self.law, d), t1=self.t1, n_save=self.n_save, x0=x0)
+        res = simulate(p, make_law(self.law, d), make_config(self.t1, n_save=self.n_save), x0=x0)
         return d, res, p
 
     def _title(self, d, res, params) -> str:

@@ -27,6 +27,7 @@ def learning_curve(result, *, title: str = "", logy: bool | None = None):
         y0 = np.nanmin(hist) if np.isfinite(hist).any() else 0.0
         ax.plot(steps[rej], np.full(rej.sum(), y0), "x", color="r", ls="none", label="rejected step")
     held = getattr(result, "heldout", None)
+    held = held.to_dict() if hasattr(held, "to_dict") else held  # a refine.Comparison, or its dict
     if isinstance(held, dict):
         for key, ls in (("before", ":"), ("after", "-.")):
             v = held.get(key, {}).get("cost") if isinstance(held.get(key), dict) else None

@@ -2,7 +2,7 @@
 (eqs. (49)-(50)): K_j = Y_j G_j^-1 in JAX keeps Lemma 3 for every parameter value; optax
 Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
 
-from .api import RefineResult as RefineResult, refine as refine
+from .api import refine as refine
 from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
 from .config import (
     Adam as Adam,
@@ -34,3 +34,11 @@ from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedul
 from .objective import aggregate as aggregate, make_objective as make_objective
 from .params import FreeEntries as FreeEntries, Parametrization as Parametrization
 from .recertify import certify_fixed as certify_fixed, refined_design as refined_design
+from .result import (
+    CaseSummary as CaseSummary,
+    CertificateComparison as CertificateComparison,
+    Comparison as Comparison,
+    GainsCheck as GainsCheck,
+    RefineConfig as RefineConfig,
+    RefineResult as RefineResult,
+)

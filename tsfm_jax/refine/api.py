@@ -13,7 +13,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._io import write_json
 from ..control import make_law
 from ..design import Certificate, Design, DesignError, Gains, as_system, compute_scaling
 from ..plants import AbstractPlant
@@ -25,40 +24,10 @@ from .loop import adam_loop
 from .objective import make_objective
 from .params import FreeEntries, Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
+from .result import CaseSummary, CertificateComparison, Comparison, GainsCheck, RefineConfig, RefineResult
 
 LAWS = ("smc", "tracking")
 __all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
-
-
-@dataclasses.dataclass(frozen=True)
-class RefineResult:
-    """design: the refined, re-certified Design; initial: the LMI design it started from.
-    history "steps": training objective per step (NaN where a step was rejected).
-    heldout / train: {"before", "after"} summaries (mean cost, mean and max metrics).
-    certificate: {"before", "after"} analysis-LMI gamma and verified for the fixed gains."""
-
-    design: Design
-    initial: Design
-    history: np.ndarray
-    accepted: np.ndarray
-    heldout: dict
-    train: dict
-    certificate: dict
-    config: dict
-    seconds: dict
-    theta: FreeEntries
-
-    def to_dict(self) -> dict:
-        """A design file (Design.to_dict keys) plus heldout, history and refine."""
-        d = self.design.to_dict()
-        d["heldout"] = self.heldout
-        d["history"] = np.asarray(self.history, float)
-        d["refine"] = {"train": self.train, "certificate": self.certificate, "config": self.config,
-                       "accepted": [bool(a) for a in self.accepted], "seconds": self.seconds}
-        return d
-
-    def to_json(self, path) -> None:
-        write_json(path, self.to_dict())
 
 
 def _scaling(design: Design, model):
@@ -84,30 +53,28 @@ def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: 
                                  generator=gen)
 
 
-def summarize(mt: dict, costs, names) -> dict:
+def summarize(mt: dict, costs, names) -> CaseSummary:
     """Means (and maxima) over a batch of per-case metrics and costs."""
-    out = {"cost": float(jnp.mean(costs)), "cost_max": float(jnp.max(costs)),
-           "n_ok": int(jnp.sum(mt["ok"])), "n": int(costs.shape[0])}
-    for k in names:
-        out[k] = float(jnp.mean(mt[k]))
-        out[k + "_max"] = float(jnp.max(mt[k]))
-    return out
+    return CaseSummary(cost=float(jnp.mean(costs)), cost_max=float(jnp.max(costs)), n_ok=int(jnp.sum(mt["ok"])),
+                       n=int(costs.shape[0]), metrics={k: float(jnp.mean(mt[k])) for k in names},
+                       metrics_max={k: float(jnp.max(mt[k])) for k in names})
 
 
 def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
            sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
-           simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
-           solver: str = "auto", progress: bool = True, callback=None, **legacy) -> RefineResult:
+           simulation: Simulation | None = None, law: Law | None = None, certify: bool = True,
+           solver: str = "auto", progress: bool = True, callback=None, **flat) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
-    (`Adam`: steps, lr, schedule, warmup, checkpoint / resume), and a few typed records say
-    the rest (config.py): `sampling` (training / held-out load cases and seeds),
-    `objective` (per-case cost, aggregate mean / cvar / max, minibatch, H2 weight),
-    `guards` (cond(G_j), pair stability margin, bound penalty weight), `simulation`
-    (horizon, saved points, tolerances), `law` (kind "smc" / "tracking", form "rule" =
-    eq. (24) by default or "blended", eps, margin). The earlier flat keywords (steps=,
-    cases=, lr=, t1=, eps=, law="smc", ...) are still accepted and fill the same records.
+    (`Adam`: steps, lr, schedule, warmup, checkpoint / resume) that the loop itself takes
+    (loop.adam_loop), and a few typed records say the rest (config.py): `sampling`
+    (training / held-out load cases and seeds), `objective` (per-case cost, aggregate
+    mean / cvar / max, minibatch, H2 weight), `guards` (cond(G_j), pair stability margin,
+    bound penalty weight), `simulation` (horizon, saved points, tolerances), `law` (kind
+    "smc" / "tracking", form "rule" = eq. (24) by default or "blended", eps, margin). The
+    earlier flat keywords (steps=, cases=, lr=, t1=, eps=, law="smc", ...) are deprecated
+    aliases (tsfm_jax._aliases) that fill the same records.
     Unset, the law kind, the horizon and the cost are the plant's (`default_law()`,
     `default_horizon()`, `default_cost(law)`); the cost may also be a callable
     (SimResult of one case, plant) -> scalar (costs.resolve_cost). Training and held-out
@@ -116,25 +83,19 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     Training: the objective's aggregate of the per-case cost, normalized by the LMI design's
     training means; plus h2_weight times the worst pair
     squared H2 of the design's objective channels; plus the guards' penalties
-    (objective.py). Result: the best accepted point, with new S_j and (if `certify`) the
-    certificate of the analysis LMI with K fixed, Lemma 3 and the design's bounds as
-    clauses (the LMI design's gains are certified the same way for the "before" column);
-    held-out comparison on cases drawn with another seed.
+    (objective.py). Result (`RefineResult`, typed summaries in result.py): the best
+    accepted point, with new S_j and (if `certify`) the certificate of the analysis LMI
+    with K fixed, Lemma 3 and the design's bounds as clauses (the LMI design's gains are
+    certified the same way for the "before" column); held-out comparison on cases drawn
+    with another seed.
     """
     if isinstance(law, str):
-        legacy["law"] = law
+        flat["law"] = law
         law = None
-    cfgs = resolve({"optimiser": optimiser, "sampling": sampling, "objective": objective, "guards": guards,
-                    "simulation": simulation, "law": law}, legacy)
+    cfgs = resolve("refine", {"optimiser": optimiser, "sampling": sampling, "objective": objective,
+                              "guards": guards, "simulation": simulation, "law": law}, flat)
     opt, smp, obj, grd, sim_cfg, lw = (cfgs[k] for k in ("optimiser", "sampling", "objective", "guards",
                                                            "simulation", "law"))
-    steps, lr, schedule, warmup = opt.steps, opt.lr, opt.schedule, opt.warmup
-    cases, seed, heldout_cases, heldout_seed = smp.cases, smp.seed, smp.heldout_cases, smp.heldout_seed
-    cost, agg, cvar_alpha, batch_size, h2_weight = obj.cost, obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
-    cond_max, stab_margin, bound_weight = grd.cond_max, grd.stab_margin, grd.bound_weight
-    t1, n_save, rtol, atol, max_steps = sim_cfg.t1, sim_cfg.n_save, sim_cfg.rtol, sim_cfg.atol, sim_cfg.max_steps
-    train_steps = sim_cfg.train_steps
-    law, form, eps, margin = lw.kind, lw.form, lw.eps, lw.margin
     t_start = time.perf_counter()
     if not isinstance(plant, AbstractPlant):
         raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
@@ -142,20 +103,26 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
-    law = plant.default_law() if law is None else law
-    t1 = plant.default_horizon() if t1 is None else t1
-    cost = resolve_cost(cost, plant, law)
+    # what the plant decides, filled into the records that travel on
+    lw = lw if lw.kind is not None else dataclasses.replace(lw, kind=plant.default_law())
+    if sim_cfg.t1 is None:
+        sim_cfg = dataclasses.replace(sim_cfg, t1=float(plant.default_horizon()))
+    cost = resolve_cost(obj.cost, plant, lw.kind)
     model = plant.ts_model()
     A, B1 = model.A, model.B1
     if design.K.shape != (model.r, model.m, model.n):
         raise ValueError(f"design: K has shape {design.K.shape}, the plant's model needs "
                          f"{(model.r, model.m, model.n)}")
     param = Parametrization.from_design(design, *_scaling(design, model))
-    law_fn = make_law_fn(plant, design.lam, law, eps, margin, form)
-    cfg = make_config(t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
+    law_fn = make_law_fn(plant, design.lam, lw.kind, lw.eps, lw.margin, lw.form)
+    cfg = make_config(sim_cfg.t1, n_save=sim_cfg.n_save, rtol=sim_cfg.rtol, atol=sim_cfg.atol,
+                      max_steps=sim_cfg.max_steps)
     # the training cost's integrator: the adaptive solve, or fixed RK4 steps (Simulation.train_steps)
-    cfg_train = cfg if train_steps is None else make_config(t1, n_save=n_save, steps=train_steps)
-    train, held, heldout_seed = train_and_heldout(plant, cases, seed, heldout_cases, heldout_seed)
+    cfg_train = cfg if sim_cfg.train_steps is None else make_config(sim_cfg.t1, n_save=sim_cfg.n_save,
+                                                                    steps=sim_cfg.train_steps)
+    train, held, heldout_seed = train_and_heldout(plant, smp.cases, smp.seed, smp.heldout_cases,
+                                                  smp.heldout_seed)
+    smp = dataclasses.replace(smp, heldout_seed=heldout_seed)
 
     def case_metrics(K, S, case: Cases, c=cfg):
         res = rollout(case.plant, law_fn(K, S), c, case.x0)
@@ -174,43 +141,34 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
 
     bounds = design_bounds(design)
     h2_channels = tuple(c for c in design.gamma if c not in bounds)
-    loss = make_objective(param, model, case_cost=case_cost, cases=train, agg=agg, cvar_alpha=cvar_alpha,
-                          batch_size=batch_size, h2_weight=h2_weight, h2_channels=h2_channels,
-                          bounds=bounds, bound_weight=bound_weight, cond_max=cond_max,
-                          stab_margin=stab_margin)
-    config = {"steps": int(steps), "cases": int(cases), "seed": int(seed), "heldout_cases": int(heldout_cases),
-              "heldout_seed": heldout_seed, "lr": float(lr), "schedule": schedule, "warmup": int(warmup),
-              "agg": agg, "cvar_alpha": float(cvar_alpha), "batch_size": batch_size,
-              "h2_weight": float(h2_weight), "law": law, "t1": float(t1), "n_save": int(n_save),
-              "rtol": rtol, "atol": atol, "train_steps": train_steps, "cond_max": cond_max, "stab_margin": stab_margin,
-              "bound_weight": bound_weight, "eps": eps, "margin": margin, "form": form, "plant": type(plant).__name__,
-              "cost": {k: float(v) if isinstance(v, (int, float)) else str(v)
-                       for k, v in dataclasses.asdict(cost).items()} if dataclasses.is_dataclass(cost)
-              else repr(cost)}
-    fingerprint = {k: v for k, v in config.items() if k not in ("heldout_cases", "heldout_seed")
+    loss = make_objective(param, model, obj, grd, case_cost=case_cost, cases=train, h2_channels=h2_channels,
+                          bounds=bounds)
+    config = RefineConfig(optimiser=opt, sampling=smp, objective=obj, guards=grd, simulation=sim_cfg, law=lw,
+                          plant=type(plant).__name__, cost=RefineConfig.describe_cost(cost))
+    # a checkpoint belongs to the run of these settings (and these initial gains)
+    fingerprint = {k: v for k, v in config.to_dict().items() if k not in ("heldout_cases", "heldout_seed")
                    and not (k == "train_steps" and v is None)}  # checkpoints from before the option
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     t_train = time.perf_counter()
-    res = adam_loop(loss, param.init(), steps=steps, lr=lr, schedule=schedule, warmup=warmup, seed=seed,
-                    checkpoint=opt.checkpoint, checkpoint_every=opt.checkpoint_every, resume=opt.resume,
-                    fingerprint=fingerprint, progress=progress, stop_after=opt.stop_after, callback=callback)
+    res = adam_loop(loss, param.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
+                    callback=callback)
     t_trained = time.perf_counter()
     theta = res.best_theta
     K1, S1 = param.gains(theta), param.surfaces(theta, A, B1)
     G1, Y1 = param.slack(theta)
     H1, L1, F1 = param.free(theta)
 
-    def both(cs: Cases, before=None):
+    def both(cs: Cases, before=None, **where) -> Comparison:
         """before / after summaries on `cs`; `before`: its LMI-design metrics if known."""
         out = {}
         for tag, (K, S) in (("before", (K0, S0)), ("after", (K1, S1))):
             mt = before if tag == "before" and before is not None else batch_metrics(K, S, cs)
             out[tag] = summarize(mt, jax.vmap(cost.from_metrics)(mt), cost.names)
-        return out
+        return Comparison(**out, **where)
 
-    heldout, trainsum = both(held), both(train, before=mt0)
-    heldout.update(n=held.size, seed=heldout_seed)
-    extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(steps), "seed": int(seed)}}
+    heldout = both(held, n=held.size, seed=heldout_seed)
+    trainsum = both(train, before=mt0)
+    extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(opt.steps), "seed": int(smp.seed)}}
     t_cert = time.perf_counter()
     if certify:
         try:
@@ -219,20 +177,20 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
             cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
         new = refined_design(model, design, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
         after = new.certificate
-        certificate = {
-            "before": {"gamma": cert_before.gamma, "verified": cert_before.verified,
-                       "reasons": cert_before.reasons},
-            "after": {"gamma": dict(new.gamma), "verified": bool(new.verified), "reasons": new.reasons,
-                      "within_bounds": {c: ch.within_bound for c, ch in after.channels.items()
-                                        if ch.bound is not None}},
-            "design_lmi_gamma": dict(design.gamma), "design_verified": bool(design.verified)}
+        certificate = CertificateComparison(
+            before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified,
+                              reasons=tuple(cert_before.reasons)),
+            after=GainsCheck(gamma=dict(new.gamma), verified=bool(new.verified), reasons=tuple(new.reasons),
+                             within_bounds={c: ch.within_bound for c, ch in after.channels.items()
+                                            if ch.bound is not None}),
+            design_lmi_gamma=dict(design.gamma), design_verified=bool(design.verified))
     else:
         gains = Gains(lam=design.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
                       M=design.M, N=design.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
         spec = dataclasses.replace(design.spec, extra={**design.spec.extra, **extra})
         new = Design(spec=spec, gains=gains,
                      certificate=Certificate.uncertified("certify=False: the refined gains were not re-certified"))
-        certificate = {"before": None, "after": None}
+        certificate = CertificateComparison()
     t_end = time.perf_counter()
     seconds = {"setup": t_train - t_start, "train": t_trained - t_train, "evaluate": t_cert - t_trained,
                "certify": t_end - t_cert, "total": t_end - t_start}

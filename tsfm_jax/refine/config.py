@@ -8,9 +8,10 @@ import dataclasses
 import math
 from pathlib import Path
 
-from .loop import SCHEDULES
-from .objective import AGGREGATES
+from .._aliases import ALIASES, renamed
 
+SCHEDULES = ("cosine", "constant", "exponential")
+AGGREGATES = ("mean", "cvar", "max")
 LAW_KINDS = ("smc", "tracking")
 LAW_FORMS = ("rule", "blended")
 
@@ -157,43 +158,42 @@ class Law:
         _pos("margin", self.margin, allow_zero=True)
 
 
-#: the flat keyword arguments of the earlier refine(), and the record field each sets
-LEGACY = {
-    "steps": ("optimiser", "steps"), "lr": ("optimiser", "lr"), "schedule": ("optimiser", "schedule"),
-    "warmup": ("optimiser", "warmup"), "checkpoint": ("optimiser", "checkpoint"),
-    "checkpoint_every": ("optimiser", "checkpoint_every"), "resume": ("optimiser", "resume"),
-    "stop_after": ("optimiser", "stop_after"),
-    "cases": ("sampling", "cases"), "heldout_cases": ("sampling", "heldout_cases"), "seed": ("sampling", "seed"),
-    "heldout_seed": ("sampling", "heldout_seed"),
-    "cost": ("objective", "cost"), "agg": ("objective", "agg"), "cvar_alpha": ("objective", "cvar_alpha"),
-    "batch_size": ("objective", "batch_size"), "h2_weight": ("objective", "h2_weight"),
-    "cond_max": ("guards", "cond_max"), "stab_margin": ("guards", "stab_margin"),
-    "bound_weight": ("guards", "bound_weight"),
-    "t1": ("simulation", "t1"), "n_save": ("simulation", "n_save"), "rtol": ("simulation", "rtol"),
-    "atol": ("simulation", "atol"), "max_steps": ("simulation", "max_steps"),
-    "train_steps": ("simulation", "train_steps"),
-    "law": ("law", "kind"), "form": ("law", "form"), "eps": ("law", "eps"), "margin": ("law", "margin"),
-}
 RECORDS = {"optimiser": Adam, "sampling": Sampling, "objective": Objective, "guards": Guards,
            "simulation": Simulation, "law": Law}
 
+#: keyword -> (record, field) of the flat keywords the earlier refine() took: every field
+#: of the six records under its own name, except Law.kind, which was `law=`
+_FLAT = {("law" if (rec, f.name) == ("law", "kind") else f.name): (rec, f.name)
+         for rec, cls in RECORDS.items() for f in dataclasses.fields(cls)}
 
-def resolve(given: dict, legacy: dict) -> dict:
-    """The six records from the typed arguments `given` (name -> record or None) and the
-    flat keywords `legacy`; ValueError for an unknown keyword, or a keyword whose record was
-    also passed."""
-    unknown = sorted(set(legacy) - set(LEGACY))
+
+def flat_keyword_hint(rec: str, field: str) -> str:
+    """How a flat keyword is spelled now: `optimiser=Adam(steps=...)`."""
+    return f"{rec}={RECORDS[rec].__name__}({field}=...)"
+
+
+def resolve(where: str, given: dict, flat: dict, *, stacklevel: int = 4) -> dict:
+    """The records named in `given` (name -> record or None; names of RECORDS), with the
+    flat keywords `flat` of the earlier API folded in: each is a deprecated alias of
+    `where` (tsfm_jax._aliases, one DeprecationWarning naming its record field) and fills
+    that field of a record that was not given. TypeError for an unknown keyword (as
+    Python's own), ValueError for a keyword whose record was also given or a record of the
+    wrong type."""
+    unknown = sorted(k for k in flat if (where, k) not in ALIASES or k not in _FLAT)
     if unknown:
-        raise ValueError(f"refine: unknown keyword argument(s) {unknown}")
-    fields: dict[str, dict] = {k: {} for k in RECORDS}
-    for k, v in legacy.items():
-        rec, field = LEGACY[k]
-        if given.get(rec) is not None:
-            raise ValueError(f"refine: {k}= sets a field of `{rec}`, which was also given; set it there")
+        raise TypeError(f"{where}() got unexpected keyword argument(s) {unknown}")
+    fields: dict[str, dict] = {k: {} for k in given}
+    for k, v in flat.items():
+        rec, field = _FLAT[k]
+        if rec not in given:
+            raise TypeError(f"{where}() got an unexpected keyword argument {k!r}")
+        renamed(where, k, stacklevel=stacklevel)
+        if given[rec] is not None:
+            raise ValueError(f"{where}: {k}= sets a field of `{rec}`, which was also given; set it there")
         fields[rec][field] = v
     out = {}
-    for rec, cls in RECORDS.items():
-        obj = given.get(rec)
+    for rec, obj in given.items():
+        cls = RECORDS[rec]
         if obj is not None and not isinstance(obj, cls):
             raise ValueError(f"{rec}: expected a {cls.__name__}, got {type(obj).__name__}")
         out[rec] = obj if obj is not None else cls(**fields[rec])

@@ -23,8 +23,7 @@ import numpy as np
 import optax
 
 from . import checkpoint as ckpt
-
-SCHEDULES = ("cosine", "constant", "exponential")
+from .config import SCHEDULES, Adam, resolve
 
 
 def make_schedule(lr: float, steps: int, schedule: str = "cosine", warmup: int = 0) -> optax.Schedule:
@@ -70,24 +69,26 @@ class LoopResult:
     resumed_from: int | None
 
 
-def adam_loop(loss: Callable, theta0, *, steps: int, lr: float, schedule: str = "cosine",
-              warmup: int = 0, seed: int = 0, checkpoint=None, checkpoint_every: int = 10,
-              resume: bool = True, fingerprint: dict | None = None, progress: bool = True,
-              stop_after: int | None = None, callback: Callable | None = None,
-              desc: str = "refine") -> LoopResult:
-    """Minimize `loss(theta, key) -> (value, aux)` by optax Adam on `schedule` for `steps`.
+def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: int = 0,
+              fingerprint: dict | None = None, progress: bool = True, callback: Callable | None = None,
+              desc: str = "refine", **flat) -> LoopResult:
+    """Minimize `loss(theta, key) -> (value, aux)` by optax Adam as the `optimiser` record
+    says (default `Adam()`), the way optimistix's OptaxMinimiser carries its optax
+    configuration into the loop: `optimiser.steps` steps of rate `lr` on `schedule`
+    (make_schedule, with `warmup`).
 
-    checkpoint: path of an .npz file written every `checkpoint_every` steps and at the end;
-    with `resume`, an existing file whose fingerprint matches continues the run (a
-    mismatching one raises ValueError). stop_after: stop after this global step (to
-    simulate an interruption in tests). callback(step, theta, value, aux): called at every
-    accepted point (before its update). Returns a `LoopResult`.
+    optimiser.checkpoint: path of an .npz file written every `checkpoint_every` steps and
+    at the end; with `resume`, an existing file whose fingerprint matches continues the run
+    (a mismatching one raises ValueError). optimiser.stop_after: stop after this global
+    step (to simulate an interruption in tests). seed: of the per-step keys.
+    callback(step, theta, value, aux): called at every accepted point (before its update).
+    The record's fields as flat keywords (steps=, lr=, ...) are deprecated aliases
+    (tsfm_jax._aliases). Returns a `LoopResult`.
     """
-    steps = int(steps)
-    if steps < 0:
-        raise ValueError(f"steps: must be >= 0, got {steps}")
-    opt = optax.adam(make_schedule(lr, steps, schedule, warmup))
-    meta = {"steps": steps, "lr": float(lr), "schedule": schedule, "warmup": int(warmup),
+    opt_cfg = resolve("adam_loop", {"optimiser": optimiser}, flat)["optimiser"]
+    steps, checkpoint = int(opt_cfg.steps), opt_cfg.checkpoint
+    opt = optax.adam(make_schedule(opt_cfg.lr, steps, opt_cfg.schedule, opt_cfg.warmup))
+    meta = {"steps": steps, "lr": float(opt_cfg.lr), "schedule": opt_cfg.schedule, "warmup": int(opt_cfg.warmup),
             "seed": int(seed), **(fingerprint or {})}
     meta = {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v)) for k, v in meta.items()}
     theta0 = jax.tree_util.tree_map(jnp.asarray, theta0)
@@ -96,12 +97,12 @@ def adam_loop(loss: Callable, theta0, *, steps: int, lr: float, schedule: str = 
                       good_opt_state=opt0, scale=jnp.asarray(1.0), best_theta=theta0, best_value=jnp.asarray(jnp.inf),
                       history=jnp.full((steps,), jnp.nan), accepted=jnp.zeros((steps,), bool))
     resumed_from = None
-    if checkpoint is not None and resume and Path(checkpoint).exists():
+    if checkpoint is not None and opt_cfg.resume and Path(checkpoint).exists():
         state, got = ckpt.load(checkpoint, state)
         if got != meta:
             diff = {k: (got.get(k), meta.get(k)) for k in set(got) | set(meta) if got.get(k) != meta.get(k)}
             raise ValueError(f"checkpoint {str(checkpoint)!r} belongs to another run "
-                             f"(differs in {diff}); delete it or pass resume=False")
+                             f"(differs in {diff}); delete it or pass Adam(resume=False)")
         resumed_from = int(state.step)
 
     vg = eqx.filter_jit(jax.value_and_grad(loss, has_aux=True))
@@ -114,7 +115,7 @@ def adam_loop(loss: Callable, theta0, *, steps: int, lr: float, schedule: str = 
 
     key0 = jax.random.PRNGKey(seed)
     start = int(state.step)
-    end = steps if stop_after is None else min(steps, int(stop_after))
+    end = steps if opt_cfg.stop_after is None else min(steps, int(opt_cfg.stop_after))
     theta, opt_state, scale = state.theta, state.opt_state, state.scale
     best_theta, best_value = state.best_theta, state.best_value
     history, accepted = np.array(state.history), np.array(state.accepted)
@@ -151,7 +152,7 @@ def adam_loop(loss: Callable, theta0, *, steps: int, lr: float, schedule: str = 
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{float(value):.4g}", scale=f"{float(scale):.3g}")
-        if checkpoint is not None and ((k + 1) % max(int(checkpoint_every), 1) == 0 or k + 1 == end):
+        if checkpoint is not None and ((k + 1) % max(int(opt_cfg.checkpoint_every), 1) == 0 or k + 1 == end):
             ckpt.save(checkpoint, snapshot(k + 1), meta)
     if bar is not None:
         bar.close()

@@ -22,10 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import guards
+from . import guards as checks
+from .config import AGGREGATES, Guards, Objective, resolve
 from .params import FreeEntries, Parametrization
-
-AGGREGATES = ("mean", "cvar", "max")
 
 
 def aggregate(costs: jax.Array, how: str = "mean", alpha: float = 0.2) -> jax.Array:
@@ -45,24 +44,27 @@ def _channel(model, name):
     return jnp.asarray(B2), jnp.asarray(C), jnp.asarray(D)
 
 
-def make_objective(param: Parametrization, model, *, case_cost: Callable | None = None,
-                   cases=None, agg: str = "mean", cvar_alpha: float = 0.2,
-                   batch_size: int | None = None, h2_weight: float = 0.0,
+def make_objective(param: Parametrization, model, objective: Objective | None = None,
+                   guards: Guards | None = None, *, case_cost: Callable | None = None, cases=None,
                    h2_channels=(), h2_ref: dict | None = None, bounds: dict | None = None,
-                   bound_weight: float = 10.0, bound_margin: float = 0.02,
-                   cond_max: float = 1e6, cond_weight: float = 1.0,
-                   stab_margin: float = 1e-2, stab_weight: float = 1.0,
-                   cond_hard: float = 1e10) -> Callable:
+                   bound_margin: float = 0.02, cond_weight: float = 1.0, stab_weight: float = 1.0,
+                   cond_hard: float = 1e10, **flat) -> Callable:
     """loss(theta: FreeEntries, key) -> (J, aux) for `loop.adam_loop` (see module docstring).
 
-    case_cost(K "r m n", S "r m n", case) -> scalar: the simulated cost of one load case;
-    `cases` is a PyTree whose leaves have a leading batch axis (vmapped). batch_size: use a
-    random subset of that many cases per step (drawn from `key`). h2_ref: normalization of
-    the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every
-    cond(T^-1 G_j T^-1) <= cond_hard, every pair loop Hurwitz and J finite.
+    objective: the `Objective` record (aggregate `agg` with `cvar_alpha`, `batch_size`,
+    `h2_weight`; its `cost` is not read: `case_cost` is the resolved one); guards: the
+    `Guards` record (cond_max, stab_margin, bound_weight). Their fields as flat keywords
+    are deprecated aliases (tsfm_jax._aliases). case_cost(K "r m n", S "r m n", case) ->
+    scalar: the simulated cost of one load case; `cases` is a PyTree whose leaves have a
+    leading batch axis (vmapped). batch_size: use a random subset of that many cases per
+    step (drawn from `key`). h2_ref: normalization of the H2 term per channel (default: its
+    value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <= cond_hard, every
+    pair loop Hurwitz and J finite.
     """
-    if agg not in AGGREGATES:
-        raise ValueError(f"agg: expected one of {AGGREGATES}, got {agg!r}")
+    recs = resolve("make_objective", {"objective": objective, "guards": guards}, flat)
+    obj, grd = recs["objective"], recs["guards"]
+    agg, cvar_alpha, batch_size, h2_weight = obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
+    cond_max, stab_margin, bound_weight = grd.cond_max, grd.stab_margin, grd.bound_weight
     if case_cost is None and h2_weight == 0.0:
         raise ValueError("make_objective: give case_cost (with cases) or a positive h2_weight")
     if case_cost is not None and cases is None:
@@ -79,7 +81,7 @@ def make_objective(param: Parametrization, model, *, case_cost: Callable | None 
 
     def worst_h2(K, c):
         B2, C, D = chans[c]
-        return jnp.max(guards.pair_h2_squared(A, B1, B2, C, D, K))
+        return jnp.max(checks.pair_h2_squared(A, B1, B2, C, D, K))
 
     if h2_weight and h2_ref is None:
         K0 = param.gains(param.init())
@@ -108,9 +110,9 @@ def make_objective(param: Parametrization, model, *, case_cost: Callable | None 
                       for c, b in bounds.items())
             aux["bound_penalty"] = pen
             J = J + bound_weight * pen
-        alpha = guards.pair_abscissa(A, B1, K)
-        cond = guards.cond_numbers(G)
-        J = J + cond_weight * guards.cond_penalty(G, cond_max) + \
+        alpha = checks.pair_abscissa(A, B1, K)
+        cond = checks.cond_numbers(G)
+        J = J + cond_weight * checks.cond_penalty(G, cond_max) + \
             stab_weight * jnp.sum(jax.nn.relu((alpha + stab_margin) / stab_margin) ** 2)
         aux["alpha_max"] = jnp.max(alpha)
         aux["cond_max"] = jnp.max(cond)

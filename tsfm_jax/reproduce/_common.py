@@ -9,7 +9,7 @@ import diffrax
 import numpy as np
 
 from ..design import Design, as_system
-from ..sim import metrics, simulate
+from ..sim import make_config, metrics, simulate
 
 #: the sliding-mode law of the reproduction: eq. (24)'s per-rule switch
 #: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode form "rule"); the blended
@@ -83,9 +83,10 @@ def run_sim(plant, law, *, t1: float, n_save: int, exact: bool = False, dt: floa
     at every crossing of sigma = 0 and stall."""
     if exact:
         n_steps = int(np.ceil(t1 / dt))
-        return simulate(plant, law, t1=t1, n_save=n_save, solver=diffrax.Heun(), dt0=dt,
-                        controller=diffrax.ConstantStepSize(), max_steps=n_steps + 16, **kw)
-    return simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000, **kw)
+        return simulate(plant, law, make_config(t1, n_save=n_save, solver=diffrax.Heun(), dt0=dt,
+                                                controller=diffrax.ConstantStepSize(), max_steps=n_steps + 16,
+                                                **kw))
+    return simulate(plant, law, make_config(t1, n_save=n_save, max_steps=200_000, **kw))
 
 
 def ref30_record(h, text: str) -> dict:

@@ -19,7 +19,7 @@ from ..baselines import hinf_pdc, passive_law
 from ..control import make_law
 from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
-from ..sim import OK, metrics, sample_load_cases, simulate
+from ..sim import OK, make_config, metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
     SMC_FORM,
@@ -175,7 +175,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     rms = {}
     if ok:
         law = make_law("smc", ok, switch="boundary", form=SMC_FORM)
-        r = simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000)
+        r = simulate(plant, law, make_config(t1, n_save=n_save, max_steps=200_000))
         met = metrics(r, plant)
         for i, dd in enumerate(ok):
             rms[dd.lam] = {"rms_heave": float(met["rms_heave"][i]), "rms_pitch": float(met["rms_pitch"][i]),
@@ -211,7 +211,7 @@ def run(out: Path, quick: bool, progress) -> dict:
             "passive (u = 0)": passive_law(plant)}
     heat_rms, heat_ratio, load = {}, {}, {}
     for name, law in laws.items():
-        r = simulate(grid, law, t1=t1, n_save=n_save, max_steps=200_000)
+        r = simulate(grid, law, make_config(t1, n_save=n_save, max_steps=200_000))
         met = metrics(r, grid)
         wr = np.where(np.asarray(r.status) == OK, worst_ratio(met), np.nan)
         rh = np.where(np.asarray(r.status) == OK, np.asarray(met["rms_heave"]), np.nan)
@@ -232,7 +232,8 @@ def run(out: Path, quick: bool, progress) -> dict:
     # uniform draws over the whole 3-D box (ms, muf, mur)
     n_uni = 64 if quick else 1024
     cases = sample_load_cases(plant, n_uni, seed=0)
-    r = simulate(cases, make_law("smc", d, switch="boundary", form=SMC_FORM), t1=t1, n_save=n_save, max_steps=200_000)
+    r = simulate(cases, make_law("smc", d, switch="boundary", form=SMC_FORM),
+                 make_config(t1, n_save=n_save, max_steps=200_000))
     met = metrics(r, cases)
     okm = np.asarray(r.status) == OK
     wr = worst_ratio(met)[okm]

@@ -36,7 +36,7 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     from ..control import make_law
     from ..design import Design
     from ..plants import HalfCar
-    from ..refine import Guards, refine
+    from ..refine import Adam, Guards, Sampling, refine
 
     d = Design.from_json(out / "example2" / "design.json")
     steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)
@@ -44,20 +44,19 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     plant = HalfCar()
     # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 steps end with a
     # pair loop at -0.017 whose common-X analysis LMI has no point: refined but not certified)
-    r = refine(plant, d, steps=steps, cases=cases, heldout_cases=held, seed=0, progress=False,
-               guards=Guards(stab_margin=STAB_MARGIN))
+    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=held, seed=0),
+               guards=Guards(stab_margin=STAB_MARGIN), progress=False)
     r.to_json(out / "example2" / "refined.json")
     from . import figures
 
     fig = "example2/" + figures.learning_plot(out / "example2" / "refine_learning_curve.png", r,
                                               f"refinement of Example 2: {steps} steps, {cases} load cases")
-    cert = r.certificate
+    cert = r.certificate.to_dict()
     bump = scalar_metrics(run_sim(plant, make_law("smc", r.design, switch="boundary", form=SMC_FORM), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
     return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, "file": "example2/refined.json",
-            "heldout": r.heldout, "certificate": cert,
-            "heldout_before": r.heldout.get("before", {}).get("cost"),
-            "heldout_after": r.heldout.get("after", {}).get("cost"),
+            "heldout": r.heldout.to_dict(), "certificate": cert,
+            "heldout_before": r.heldout.before.cost, "heldout_after": r.heldout.after.cost,
             "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
             "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
             "history": r.history, "figures": [fig],

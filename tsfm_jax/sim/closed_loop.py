@@ -5,8 +5,8 @@ Functional API (pure; jit, vmap and grad work on each):
 - `batch_rollout(plant, law, cfg, x0=None) -> SimResult`: vmap over every batched input
   (plant parameter leaves with ndim >= 1, laws with K "B r m n", x0 "B n"); all batched
   inputs must share the length B.
-- `simulate(plant, law, *, t1, ...)`: validates eagerly (ValueError naming the argument),
-  builds the SimConfig, then runs the jitted `batch_rollout` (optionally sharded over all
+- `simulate(plant, law, config)`: validates eagerly (ValueError naming the argument),
+  then runs the jitted `batch_rollout` on the SimConfig (optionally sharded over all
   devices). A result has a leading case axis iff some input is batched.
 
 The ODE state is (x, aux): the plant state and the law's auxiliary state (the tracking
@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
+from .._aliases import ALIASES, renamed
 from ..control import AbstractLaw
 from ..plants import AbstractPlant
 from .config import SimConfig, make_config
@@ -330,29 +331,49 @@ def validate(plant, law, x0=None) -> int | None:
     return B
 
 
-def simulate(plant: AbstractPlant, law: AbstractLaw, *, t1: float, ts=None, n_save: int = 101, x0=None,
-             t0: float = 0.0, rtol: float = 1e-6, atol: float = 1e-9, max_steps: int = 16384,
-             solver=None, dt0: float | None = None, controller=None, adjoint=None, x_max: float = 1e6,
-             shard: bool = False, steps: int | None = None) -> SimResult:
+def simulate(plant: AbstractPlant, law: AbstractLaw, config: SimConfig | None = None, *, x0=None,
+             shard: bool = False, **flat) -> SimResult:
     """Simulate the closed loop (nonlinear plant, its disturbance / road, the law, the
-    desired state) from t0 to t1 with diffrax (Tsit5 + PID step control by default), or
-    with `steps` fixed RK4 steps (`sim.fixed`, the training integrator).
+    desired state) as `config` says (a `SimConfig`, built and checked by `make_config`):
+    from t0 to t1 with diffrax (Tsit5 + PID step control by default), or with
+    `config.steps` fixed RK4 steps (`sim.fixed`, the training integrator).
 
     Batched inputs (load cases from `as_batch`, stacks of designs, x0 "B n") give a result
     with a leading case axis; each case has its own status, so a failing case does not spoil
     the others. The cases are divided over this process's devices (one per CPU core, see
     `batch_rollout`); shard=True instead lets XLA partition one solve over all JAX devices
     (`sim.sharding`, e.g. across `jax.distributed` processes).
+
+    The keywords of `make_config` (t1=, rtol=, n_save=, ...) in place of `config` are
+    deprecated aliases (tsfm_jax._aliases): `simulate(plant, law, t1=5.0, rtol=1e-8)` is
+    `simulate(plant, law, make_config(5.0, rtol=1e-8))`.
     """
+    config = _config(config, flat)
     B = validate(plant, law, x0)
-    cfg = make_config(t1, ts=ts, n_save=n_save, t0=t0, rtol=rtol, atol=atol, max_steps=max_steps,
-                      solver=solver, dt0=dt0, controller=controller, adjoint=adjoint, x_max=x_max,
-                      steps=steps)
     if x0 is not None:
         x0 = jnp.asarray(x0, dtype=float)
     if shard and B is not None:
-        return sharded_rollout(plant, law, cfg, x0)
-    return _batch_rollout_jit(plant, law, cfg, x0)
+        return sharded_rollout(plant, law, config, x0)
+    return _batch_rollout_jit(plant, law, config, x0)
+
+
+def _config(config, flat: dict) -> SimConfig:
+    """`config`, or the SimConfig that the deprecated make_config keywords `flat` build."""
+    unknown = sorted(k for k in flat if ("simulate", k) not in ALIASES)
+    if unknown:
+        raise TypeError(f"simulate() got unexpected keyword argument(s) {unknown}")
+    for k in flat:
+        renamed("simulate", k, stacklevel=4)
+    if config is not None:
+        if flat:
+            raise ValueError(f"config: given together with the make_config keywords {sorted(flat)}; "
+                             f"build the SimConfig with them instead")
+        if not isinstance(config, SimConfig):
+            raise ValueError(f"config: expected a SimConfig (see make_config), got {type(config).__name__}")
+        return config
+    if "t1" not in flat:
+        raise ValueError("config: required (a SimConfig from make_config(t1, ...))")
+    return make_config(flat.pop("t1"), **flat)
 
 
 def sharded_rollout(plant, law, cfg, x0=None, mesh=None):

@@ -1,0 +1,229 @@
+"""What `refine` returns: the refined Design and typed summaries of the run (in the manner
+of diffrax's `Solution`), each with `to_dict` / `from_dict` for the refined design file.
+
+A refined design file is a design file (`Design.to_dict`) plus
+- "heldout": `Comparison.to_dict()` on the held-out cases, {"before", "after", "n", "seed"};
+- "history": the training objective per step (NaN where a step was rejected);
+- "refine": {"train": Comparison, "certificate": CertificateComparison, "config":
+  RefineConfig, "accepted": [bool per step], "seconds": {...}}.
+`from_dict(x.to_dict()) == x` for every record here, and the keys are those the flat
+dicts of earlier versions had, so files written before and after read the same.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._io import write_json
+from ..design import Design
+from .config import Adam, Guards, Law, Objective, Sampling, Simulation
+from .params import FreeEntries
+
+_COUNTS = ("cost", "cost_max", "n_ok", "n")
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseSummary:
+    """Means and maxima over a batch of load cases: the normalized cost (`cost`, `cost_max`),
+    how many cases finished (`n_ok` of `n`), and each metric of the cost (name -> mean in
+    `metrics`, name -> max in `metrics_max`)."""
+
+    cost: float
+    cost_max: float
+    n_ok: int
+    n: int
+    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
+    metrics_max: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        out = {"cost": self.cost, "cost_max": self.cost_max, "n_ok": self.n_ok, "n": self.n}
+        for k, v in self.metrics.items():
+            out[k] = v
+            out[k + "_max"] = self.metrics_max[k]
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CaseSummary:
+        names = [k for k in d if k not in _COUNTS and not (k.endswith("_max") and k[:-4] in d)]
+        return cls(cost=float(d["cost"]), cost_max=float(d["cost_max"]), n_ok=int(d["n_ok"]), n=int(d["n"]),
+                   metrics={k: float(d[k]) for k in names}, metrics_max={k: float(d[k + "_max"]) for k in names})
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """The LMI design (`before`) and the refined gains (`after`) on the same load cases;
+    `n` cases drawn with `seed` (held-out cases; None for the training cases)."""
+
+    before: CaseSummary
+    after: CaseSummary
+    n: int | None = None
+    seed: int | None = None
+
+    @property
+    def change(self) -> float:
+        """Relative change of the mean cost, after / before - 1."""
+        return self.after.cost / self.before.cost - 1
+
+    def to_dict(self) -> dict:
+        out = {"before": self.before.to_dict(), "after": self.after.to_dict()}
+        if self.n is not None:
+            out["n"] = self.n
+        if self.seed is not None:
+            out["seed"] = self.seed
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Comparison:
+        return cls(before=CaseSummary.from_dict(d["before"]), after=CaseSummary.from_dict(d["after"]),
+                   n=None if d.get("n") is None else int(d["n"]),
+                   seed=None if d.get("seed") is None else int(d["seed"]))
+
+
+@dataclasses.dataclass(frozen=True)
+class GainsCheck:
+    """The analysis LMI with the gains fixed (certify.certify_gains): certified gamma per
+    channel, the verdict and its failed clauses; `within_bounds` (bounded channel -> gamma
+    <= its bound) for the refined gains (None for the LMI design's)."""
+
+    gamma: dict[str, float]
+    verified: bool
+    reasons: tuple[str, ...] = ()
+    within_bounds: dict[str, bool] | None = None
+
+    def to_dict(self) -> dict:
+        out = {"gamma": dict(self.gamma), "verified": bool(self.verified), "reasons": list(self.reasons)}
+        if self.within_bounds is not None:
+            out["within_bounds"] = dict(self.within_bounds)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GainsCheck:
+        wb = d.get("within_bounds")
+        return cls(gamma={str(k): float(v) for k, v in d["gamma"].items()}, verified=bool(d["verified"]),
+                   reasons=tuple(str(r) for r in d.get("reasons") or ()),
+                   within_bounds=None if wb is None else {str(k): bool(v) for k, v in wb.items()})
+
+
+@dataclasses.dataclass(frozen=True)
+class CertificateComparison:
+    """`before`: the LMI design's gains, `after`: the refined gains, each certified by the
+    analysis LMI with K fixed (None when refine ran with certify=False); and the design
+    LMI's own gamma and verdict, for reference."""
+
+    before: GainsCheck | None = None
+    after: GainsCheck | None = None
+    design_lmi_gamma: dict[str, float] | None = None
+    design_verified: bool | None = None
+
+    def to_dict(self) -> dict:
+        out = {"before": None if self.before is None else self.before.to_dict(),
+               "after": None if self.after is None else self.after.to_dict()}
+        if self.design_lmi_gamma is not None:
+            out["design_lmi_gamma"] = dict(self.design_lmi_gamma)
+        if self.design_verified is not None:
+            out["design_verified"] = bool(self.design_verified)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CertificateComparison:
+        g = d.get("design_lmi_gamma")
+        return cls(before=None if d.get("before") is None else GainsCheck.from_dict(d["before"]),
+                   after=None if d.get("after") is None else GainsCheck.from_dict(d["after"]),
+                   design_lmi_gamma=None if g is None else {str(k): float(v) for k, v in g.items()},
+                   design_verified=None if d.get("design_verified") is None else bool(d["design_verified"]))
+
+
+# the flat "config" keys of a refined file, in order, and the record field each comes from
+_CONFIG_KEYS = (("steps", "optimiser", "steps"), ("cases", "sampling", "cases"), ("seed", "sampling", "seed"),
+                ("heldout_cases", "sampling", "heldout_cases"), ("heldout_seed", "sampling", "heldout_seed"),
+                ("lr", "optimiser", "lr"), ("schedule", "optimiser", "schedule"),
+                ("warmup", "optimiser", "warmup"), ("agg", "objective", "agg"),
+                ("cvar_alpha", "objective", "cvar_alpha"), ("batch_size", "objective", "batch_size"),
+                ("h2_weight", "objective", "h2_weight"), ("law", "law", "kind"), ("t1", "simulation", "t1"),
+                ("n_save", "simulation", "n_save"), ("rtol", "simulation", "rtol"),
+                ("atol", "simulation", "atol"), ("train_steps", "simulation", "train_steps"),
+                ("cond_max", "guards", "cond_max"), ("stab_margin", "guards", "stab_margin"),
+                ("bound_weight", "guards", "bound_weight"), ("eps", "law", "eps"), ("margin", "law", "margin"),
+                ("form", "law", "form"))
+_CASTS = {"steps": int, "cases": int, "seed": int, "heldout_cases": int, "lr": float, "warmup": int,
+          "cvar_alpha": float, "h2_weight": float, "t1": float, "n_save": int}
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """The records a refinement ran with, with what the plant decided filled in (the law
+    kind, the horizon t1, the held-out seed), the plant's class name, and `cost`: the
+    resolved per-case cost as JSON (its dataclass fields, e.g. the normalizing references,
+    or its repr). The optimiser's checkpoint settings are not part of it."""
+
+    optimiser: Adam
+    sampling: Sampling
+    objective: Objective
+    guards: Guards
+    simulation: Simulation
+    law: Law
+    plant: str
+    cost: dict | str
+
+    def to_dict(self) -> dict:
+        out = {k: getattr(getattr(self, rec), f) for k, rec, f in _CONFIG_KEYS}
+        out.update({k: cast(out[k]) for k, cast in _CASTS.items()})
+        out["plant"], out["cost"] = self.plant, self.cost
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RefineConfig:
+        fields: dict[str, dict] = {rec: {} for rec in ("optimiser", "sampling", "objective", "guards",
+                                                       "simulation", "law")}
+        for k, rec, f in _CONFIG_KEYS:
+            if k in d:
+                fields[rec][f] = d[k]
+        return cls(optimiser=Adam(**fields["optimiser"]), sampling=Sampling(**fields["sampling"]),
+                   objective=Objective(**fields["objective"]), guards=Guards(**fields["guards"]),
+                   simulation=Simulation(**fields["simulation"]), law=Law(**fields["law"]),
+                   plant=str(d.get("plant", "")), cost=d.get("cost", ""))
+
+    @staticmethod
+    def describe_cost(cost) -> dict | str:
+        """The JSON form of a resolved cost: numbers as floats, anything else as str."""
+        if dataclasses.is_dataclass(cost):
+            return {k: float(v) if isinstance(v, (int, float)) else str(v)
+                    for k, v in dataclasses.asdict(cost).items()}
+        return repr(cost)
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineResult:
+    """design: the refined, re-certified Design; initial: the LMI design it started from.
+    history: training objective per step (NaN where a step was rejected); accepted: which
+    steps were. heldout / train: `Comparison` of the LMI design and the refined gains.
+    certificate: `CertificateComparison` (analysis LMI with K fixed, before and after).
+    config: the `RefineConfig` it ran with. seconds: setup, train, evaluate, certify,
+    total. theta: the refined free entries."""
+
+    design: Design
+    initial: Design
+    history: np.ndarray
+    accepted: np.ndarray
+    heldout: Comparison
+    train: Comparison
+    certificate: CertificateComparison
+    config: RefineConfig
+    seconds: dict
+    theta: FreeEntries
+
+    def to_dict(self) -> dict:
+        """A design file (Design.to_dict keys) plus heldout, history and refine (see the
+        module docstring)."""
+        d = self.design.to_dict()
+        d["heldout"] = self.heldout.to_dict()
+        d["history"] = np.asarray(self.history, float)
+        d["refine"] = {"train": self.train.to_dict(), "certificate": self.certificate.to_dict(),
+                       "config": self.config.to_dict(), "accepted": [bool(a) for a in self.accepted],
+                       "seconds": dict(self.seconds)}
+        return d
+
+    def to_json(self, path) -> None:
+        write_json(path, self.to_dict())
