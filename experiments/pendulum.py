@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from tsfm_jax.control import make_law  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import refine  # noqa: E402
+from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
 from tsfm_jax.sim import STATUS_NAMES, make_config, simulate, sweep  # noqa: E402
 
 
@@ -96,9 +96,9 @@ def main(argv=None) -> dict:
 
     # 3. nominal regulation and tracking of theta_ref = 0.2 sin(t) (eqs. (60)-(75))
     t0 = time.perf_counter()
-    res_smc = simulate(plant, law, t1=plant.default_horizon(), n_save=501)
+    res_smc = simulate(plant, law, make_config(plant.default_horizon(), n_save=501))
     gen = plant.tracking_generator()
-    res_tr = simulate(plant, make_law("tracking", d, generator=gen), t1=10.0, n_save=1001)
+    res_tr = simulate(plant, make_law("tracking", d, generator=gen), make_config(10.0, n_save=1001))
     ref = np.asarray(gen.reference(res_tr.t)[0])
     err = np.asarray(res_tr.x[:, 0]) - ref
     s["tracking"] = {"status": res_tr.status_names(), "left_region": bool(res_tr.left_region),
@@ -123,17 +123,18 @@ def main(argv=None) -> dict:
 
     # 4. refinement against the plant's own cost, held-out check
     t0 = time.perf_counter()
-    rr = refine(plant, d, steps=steps, cases=train, heldout_cases=held, seed=0, progress=False)
+    rr = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=train, heldout_cases=held, seed=0),
+                progress=False)
     rr.to_json(out / "refined.json")
-    s["refine"] = {"steps": steps, "train_cases": train, "heldout": rr.heldout, "certificate": rr.certificate,
-                   "cost": rr.config["cost"]}
+    s["refine"] = {"steps": steps, "train_cases": train, "heldout": rr.heldout.to_dict(),
+                   "certificate": rr.certificate.to_dict(), "cost": rr.config.cost}
     secs["refine"] = time.perf_counter() - t0
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
     ax[0].plot(rr.history, ".-")
     ax[0].set(xlabel="step", ylabel="training objective", title="refinement")
-    hb, ha = rr.heldout["before"]["cost"], rr.heldout["after"]["cost"]
+    hb, ha = rr.heldout.before.cost, rr.heldout.after.cost
     ax[1].bar(["LMI design", "refined"], [hb, ha])
-    ax[1].set(ylabel="held-out mean cost", title=f"{rr.heldout['n']} held-out cases (seed {rr.heldout['seed']})")
+    ax[1].set(ylabel="held-out mean cost", title=f"{rr.heldout.n} held-out cases (seed {rr.heldout.seed})")
     fig.tight_layout()
     fig.savefig(out / "refine.png", dpi=120)
     plt.close(fig)
@@ -142,7 +143,7 @@ def main(argv=None) -> dict:
     s["figures"] = ["sweep_reaching_time.png", "tracking.png", "refine.png"]
     (out / "summary.json").write_text(json.dumps(s, indent=1, default=float))
     print(json.dumps({k: s[k] for k in ("design", "sweep", "tracking")}, indent=1, default=float))
-    print("held-out cost before / after:", hb, ha, "| certified after:", rr.certificate["after"]["verified"])
+    print("held-out cost before / after:", hb, ha, "| certified after:", rr.certificate.after.verified)
     return s
 
 

@@ -25,7 +25,7 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json, write_text  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
-from tsfm_jax.refine import refine  # noqa: E402
+from tsfm_jax.refine import Adam, Objective, Sampling, refine  # noqa: E402
 
 ROWS = (("rms_heave", "RMS heave acc (m/s^2), mean"), ("rms_pitch", "RMS pitch acc (rad/s^2), mean"),
         ("stroke_ratio_max", "max stroke ratio (worst case)"),
@@ -35,10 +35,10 @@ ROWS = (("rms_heave", "RMS heave acc (m/s^2), mean"), ("rms_pitch", "RMS pitch a
 
 
 def table_md(res, args, perf) -> str:
-    hb, ha = res.heldout["before"], res.heldout["after"]
-    c = res.certificate
-    lines = [f"# Half-car refinement (lam = {args.lam:g}, SMC law, {res.heldout['n']} held-out load cases, "
-             f"seed {res.heldout['seed']}; trained on {args.cases} cases, seed {args.seed}, {args.steps} steps)",
+    hb, ha = res.heldout.before.to_dict(), res.heldout.after.to_dict()
+    c = res.certificate.to_dict()
+    lines = [f"# Half-car refinement (lam = {args.lam:g}, SMC law, {res.heldout.n} held-out load cases, "
+             f"seed {res.heldout.seed}; trained on {args.cases} cases, seed {args.seed}, {args.steps} steps)",
              "", "| quantity | LMI design | refined | change |", "|---|---|---|---|"]
     for k, label in ROWS:
         lines.append(f"| {label} | {hb[k]:.4g} | {ha[k]:.4g} | {100 * (ha[k] / hb[k] - 1):+.1f}% |")
@@ -67,8 +67,8 @@ def learning_curve(res, path):
     k = np.arange(len(h))
     fig, ax = plt.subplots(figsize=(6, 3.6))
     ax.plot(k[np.isfinite(h)], h[np.isfinite(h)], ".-", label="training objective (accepted steps)")
-    ax.axhline(res.heldout["before"]["cost"], color="C1", ls="--", label="held-out mean cost, LMI design")
-    ax.axhline(res.heldout["after"]["cost"], color="C2", ls="--", label="held-out mean cost, refined")
+    ax.axhline(res.heldout.before.cost, color="C1", ls="--", label="held-out mean cost, LMI design")
+    ax.axhline(res.heldout.after.cost, color="C2", ls="--", label="held-out mean cost, refined")
     ax.set_yscale("log")
     ax.set_xlabel("Adam step")
     ax.set_ylabel("cost")
@@ -95,23 +95,25 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     plant = HalfCar()
-    d = design(plant, args.lam, **plant.design_spec())
+    d = design(plant, args.lam, plant.design_spec())
     t1 = time.perf_counter()
-    res = refine(plant, d, steps=args.steps, cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed,
-                 lr=args.lr, agg=args.agg, checkpoint=args.checkpoint)
-    hb, ha = res.heldout["before"], res.heldout["after"]
-    perf = {tag: 0.5 * (s["rms_heave"] / res.config["cost"]["ref_heave"]
-                        + s["rms_pitch"] / res.config["cost"]["ref_pitch"]) for tag, s in (("before", hb), ("after", ha))}
+    res = refine(plant, d, Adam(steps=args.steps, lr=args.lr, checkpoint=args.checkpoint),
+                 sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
+                 objective=Objective(agg=args.agg))
+    hb, ha = res.heldout.before.to_dict(), res.heldout.after.to_dict()
+    perf = {tag: 0.5 * (s["rms_heave"] / res.config.cost["ref_heave"]
+                        + s["rms_pitch"] / res.config.cost["ref_pitch"]) for tag, s in (("before", hb), ("after", ha))}
     ratios_ok = all(ha[k] <= 1.0 for k in ("stroke_ratio_max", "tire_load_ratio_max", "force_ratio_max"))
     reduction = 1 - ha["cost"] / hb["cost"]
     summary = {
-        "heldout": res.heldout, "train": res.train, "certificate": res.certificate, "config": res.config,
+        "heldout": res.heldout.to_dict(), "train": res.train.to_dict(), "certificate": res.certificate.to_dict(),
+        "config": res.config.to_dict(),
         "ride_part": perf, "history": res.history,
         "target": {"heldout_cost_reduction": reduction, "meets_15pct": bool(reduction >= 0.15),
                    "ratios_le_1_after": ratios_ok,
                    "ratios_le_1_before": all(hb[k] <= 1.0 for k in ("stroke_ratio_max", "tire_load_ratio_max",
                                                                       "force_ratio_max")),
-                   "recertified": bool(res.certificate["after"]["verified"])},
+                   "recertified": bool(res.certificate.after.verified)},
         "lemma3_after": [r.to_dict() for r in res.design.certificate.lemma3],
         "reasons_after": res.design.reasons,
         "seconds": {"design": t1 - t0, **res.seconds, "total": time.perf_counter() - t0},

@@ -25,7 +25,7 @@ from tsfm_jax.control import make_law  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 from tsfm_jax.reproduce import example1, example2  # noqa: E402
-from tsfm_jax.sim import metrics, simulate  # noqa: E402
+from tsfm_jax.sim import make_config, metrics, simulate  # noqa: E402
 
 KEYS = ("control_energy", "u_peak", "chattering", "rms_heave", "rms_pitch", "max_force_ratio", "final_error")
 
@@ -38,7 +38,7 @@ def scalar_metrics(res, plant) -> dict:
 
 def run_sim(plant, law, *, t1, n_save):
     """As `tsfm-jax reproduce` simulates (Tsit5, PID steps, max_steps 200000)."""
-    return simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000)
+    return simulate(plant, law, make_config(t1, n_save=n_save, max_steps=200_000))
 
 
 def runs(plant, d, h, lam, **sim):
@@ -57,7 +57,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = {}
     p1 = MassSpring()
-    d1 = design(p1, -10.0, channels=("z",), bounds={"effort": example1.EFFORT_BOUND}, with_sliding_lmi=False)
+    d1 = design(p1, -10.0, ("z",), {"effort": example1.EFFORT_BOUND}, with_sliding_lmi=False)
     h1 = hinf_pdc(p1.ts_model(), "z", bounds={"effort": example1.EFFORT_BOUND},
                   pole_radius=example1.REF30_POLE_RADIUS)
     res["example1_regulation"] = runs(p1, d1, h1, -10.0, t1=20.0, n_save=2001)
@@ -65,7 +65,7 @@ def main(argv=None):
     h2 = hinf_pdc(p2.ts_model(), "ride", bounds={"constraint": example2.REF30_CONSTRAINT_HINF},
                   pole_radius=example2.REF30_POLE_RADIUS)
     for lam in (-30.0, -5.0):
-        d2 = design(p2, lam, with_sliding_lmi=False, **p2.design_spec())
+        d2 = design(p2, lam, p2.design_spec(), with_sliding_lmi=False)
         res[f"example2_bump_lam{lam:g}"] = runs(p2, d2, h2, lam, t1=example2.T1, n_save=example2.N_SAVE[False])
         res[f"example2_bump_lam{lam:g}"]["verified"] = d2.verified
     res["seconds"] = time.perf_counter() - t0

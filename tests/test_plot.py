@@ -42,7 +42,7 @@ def fake_result(B=None, T=50, n=8, m=2, q=8, r=8, seed=0, sigma=True):
 @pytest.fixture(scope="module")
 def ms_designs():
     p = MassSpring()
-    return p, design_sweep(p, [-5.0, -10.0], **p.design_spec())
+    return p, design_sweep(p, [-5.0, -10.0], p.design_spec())
 
 
 # --- time histories ---------------------------------------------------------------------------

@@ -129,7 +129,7 @@ def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
     from tsfm_jax.refine import Adam, Sampling, Simulation
 
     plant = MassSpring()
-    d = make_design(plant, -10.0, **plant.design_spec())
+    d = make_design(plant, -10.0, plant.design_spec())
     runs = {ts: refine(plant, d, Adam(steps=1), sampling=Sampling(cases=2, heldout_cases=2),
                        simulation=Simulation(n_save=101, train_steps=ts), certify=False, progress=False)
             for ts in (None, 1000)}

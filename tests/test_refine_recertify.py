@@ -16,7 +16,7 @@ from tsfm_jax.refine import refined_design
 @pytest.fixture(scope="module")
 def base():
     plant = MassSpring()
-    return plant.ts_model(), design(plant, -10.0, **plant.design_spec())
+    return plant.ts_model(), design(plant, -10.0, plant.design_spec())
 
 
 def moved(d, dH=0.0, dL=0.0, dF=0.0, F_factor=1.0, seed=0):
@@ -74,7 +74,7 @@ def test_refined_gains_without_an_analysis_point_come_back_unverified(monkeypatc
     from tsfm_jax.plants import MassSpring
 
     plant = MassSpring()
-    d = design(plant, -10.0, **plant.design_spec())
+    d = design(plant, -10.0, plant.design_spec())
     assert d.verified
 
     def no_point(*a, **k):

@@ -79,6 +79,7 @@ for _f in ("t1", "ts", "n_save", "t0", "rtol", "atol", "max_steps", "solver", "d
 # design(): `channels` meant the objective channels (Specification.channels is objective + bounded)
 _add("design", "channels", "objective")
 _add("design_sweep", "channels", "objective")
+_add("pdc_h2", "channels", "objective")
 # a specification as a {"channels", "bounds"} dict (design_spec() before it returned a record)
 _add("specification", "dict", "Specification(objective=..., bounds=...)")
 del _rec, _cls, _fields, _f

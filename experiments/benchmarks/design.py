@@ -60,8 +60,9 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
     out = d.certificate.solver
     return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
             "solver_used": d.solver, "fell_back": out.fell_back, "note": out.note,
-            "reasons": list(d.reasons), "gamma": dict(d.gamma), "true_worst": {c: max(v["worst_pair"], v["worst_blend"])
-                                                   for c, v in d.checks["h2"].items()},
+            "reasons": list(d.reasons), "gamma": dict(d.gamma), "true_worst": {c: max(ch.worst_blend, ch.worst_blend if ch.worst_pair is None
+                                                                         else ch.worst_pair)
+                                                   for c, ch in d.certificate.channels.items()},
             "breakdown": dict(d.seconds), "iterations": d.spec.extra.get("iterations")}
 
 

@@ -48,7 +48,7 @@ def benchmark_law(plant):
     """(law, design) shared by the simulation benchmarks: the design layer's structured H2
     design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
     ipm, checked verified; the sliding-mode law with boundary layer eps = EPS."""
-    d = design(plant, LAM, **plant.design_spec(), solver="ipm")
+    d = design(plant, LAM, plant.design_spec(), solver="ipm")
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
     return make_law("smc", d, switch="boundary", eps=EPS), d

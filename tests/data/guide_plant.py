@@ -11,6 +11,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from tsfm_jax.control import ChainGenerator, Sinusoid
+from tsfm_jax.design import Specification
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
 from tsfm_jax.plants import AbstractPlant, Parameter
 
@@ -71,7 +72,7 @@ class TorquePendulum(AbstractPlant):
         return -3.0
 
     def design_spec(self):
-        return {"channels": ("angle",), "bounds": {"effort": 1.0}}
+        return Specification(objective=("angle",), bounds={"effort": 1.0})
 
     def default_horizon(self):
         return 4.0

@@ -58,7 +58,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from ..design import design
+    from ..design import Specification, design
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam
@@ -70,8 +70,8 @@ def run(args) -> int:
     bounds = parse_assignments(args.bounds, "--bound")
     channels = args.channels
     if channels is None and not bounds and plant is not None:
-        spec = plant.design_spec()
-        channels, bounds = list(spec["channels"]), dict(spec["bounds"])
+        spec = Specification.of(plant.design_spec(), f"{type(plant).__name__}.design_spec()")
+        channels, bounds = list(spec.objective), dict(spec.bounds)
     d = design(model, lam, channels, bounds, solver=args.solver, structured=not args.unstructured,
                progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
@@ -81,20 +81,22 @@ def run(args) -> int:
 
 def summary(d, out: str | None = None) -> str:
     """One screen: specification, gamma per channel vs true worst squared H2, checks."""
-    lines = [f"design: {d.spec['text']}",
+    cert = d.certificate
+    lines = [f"design: {d.spec.text}",
              f"solver {d.solver}: status {d.status}; verified: {d.verified}"]
     for c, g in d.gamma.items():
-        h = d.checks["h2"][c]
-        role = "objective" if c in d.spec["objective"] else f"bound {d.spec['bounds'].get(c, '')}"
+        ch = cert.channels[c]
+        worst_pair = ch.worst_pair if ch.worst_pair is not None else ch.worst_blend
+        role = "objective" if c in d.spec.objective else f"bound {d.spec.bounds.get(c, '')}"
         lines.append(f"  gamma[{c}] = {g:.6g}  ({role}; true worst squared H2: pairs "
-                     f"{h['worst_pair']:.6g}, blended {h['worst_blend']:.6g})")
-    if "eig" in d.checks:
+                     f"{worst_pair:.6g}, blended {ch.worst_blend:.6g})")
+    if cert.lemma3:
         lines.append(f"  Lemma 3 (lam={d.lam:g} multiplicity m on each A_j + B1_j K_j): "
-                     f"{d.checks['eig']['ok']}, max residual {d.checks['eig']['max_residual']:.2e}")
-    sl = d.checks.get("sliding", {})
-    if sl.get("exact_residual"):
-        lines.append(f"  sliding S residual: exact {max(sl['exact_residual']):.2e}"
-                     + (f", eq. (58) {max(sl['lmi_residual']):.2e}" if sl.get("lmi_residual") else ""))
+                     f"{cert.lemma3_ok}, max residual {max(r.residual for r in cert.lemma3):.2e}")
+    sl = cert.surfaces
+    if sl is not None and sl.exact_residual:
+        lines.append(f"  sliding S residual: exact {max(sl.exact_residual):.2e}"
+                     + (f", eq. (58) {max(sl.lmi_residual):.2e}" if sl.lmi_residual else ""))
     s = d.seconds
     lines.append(f"  seconds: total {s['total']:.2f} (compile {s['compile']:.2f}, solve {s['solve']:.2f}, "
                  f"certify {s['certify']:.2f})")

@@ -55,7 +55,8 @@ class ChannelCertificate:
     (A_i + B1_i K_j, ...) (None when the form does not certify pairs); pair "r r": those
     norms; worst_blend: largest over the blended loops of the membership grid (n_grid
     points). bound: the specification's bound on gamma (None: objective channel).
-    norm: "h2sq" (squared H2) or "hinf". X "n n", Z: the LMI witness (unscaled).
+    norm: "h2sq" (squared H2) or "hinf". X "n n", Z: the LMI witness (unscaled). rtol:
+    the relative tolerance of the norm and bound clauses (the Certificate's own, set by it).
     """
 
     name: str
@@ -72,13 +73,16 @@ class ChannelCertificate:
     norm: str = "h2sq"
     X: np.ndarray | None = None
     Z: np.ndarray | None = None
+    rtol: float = H2_RTOL
 
     @property
     def within_bound(self) -> bool:
-        return self.bound is None or self.gamma <= self.bound * (1 + H2_RTOL)
+        return self.bound is None or self.gamma <= self.bound * (1 + self.rtol)
 
-    def reasons(self, rtol: float = H2_RTOL) -> list[str]:
-        c, g, out = self.name, self.gamma, []
+    @property
+    def reasons(self) -> list[str]:
+        """One line per failed clause of this channel (empty iff they all hold)."""
+        c, g, out, rtol = self.name, self.gamma, [], self.rtol
         what = "squared H2 norm" if self.norm == "h2sq" else "H-infinity norm"
         if not self.lmi_margin > 0:
             out.append(f"channel {c}: an LMI block is not definite (margin {self.lmi_margin:.3g} <= 0)")
@@ -184,6 +188,11 @@ class Certificate:
     rtol: float = H2_RTOL
     lam_rtol: float = LAM_RTOL
 
+    def __post_init__(self):
+        # every channel judged with this certificate's tolerance
+        object.__setattr__(self, "channels", {c: ch if ch.rtol == self.rtol else dataclasses.replace(ch, rtol=self.rtol)
+                                              for c, ch in dict(self.channels).items()})
+
     # ---- derived -------------------------------------------------------------------------
     @property
     def lemma3_ok(self) -> bool:
@@ -200,7 +209,7 @@ class Certificate:
         if not self.channels:
             out.append("no channel was certified")
         for ch in self.channels.values():
-            out.extend(ch.reasons(self.rtol))
+            out.extend(ch.reasons)
         if self.lemma3_required:
             if not self.lemma3:
                 out.append("Lemma 3: not checked")

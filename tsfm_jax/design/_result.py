@@ -90,32 +90,6 @@ class Design:
     def r(self) -> int:
         return self.K.shape[0]
 
-    @property
-    def checks(self) -> dict:
-        """Read-only view of the certificate in the format-1 `checks` layout (for code
-        written against it; new code reads `certificate`)."""
-        c = self.certificate
-        out = {"verified": c.verified, "reasons": c.reasons,
-               "lmi": {k: {"main_margin": ch.lmi_margin, "gram_margin": ch.gram_margin, "trace_Z": ch.trace_Z,
-                           "lmi_gamma": ch.gamma,
-                           "ok": ch.lmi_margin > 0 and (ch.gram_margin is None or ch.gram_margin > 0)}
-                       for k, ch in c.channels.items()},
-               "h2": {k: {"gamma": ch.gamma, "worst_pair": ch.worst_pair if ch.worst_pair is not None
-                          else ch.worst_blend, "worst_blend": ch.worst_blend,
-                          "pair_h2sq": None if ch.pair is None else np.asarray(ch.pair).tolist(),
-                          "n_grid": ch.n_grid, "ok": not ch.reasons(c.rtol)}
-                      for k, ch in c.channels.items()},
-               "stability": {"max_real_part": c.abscissa, "ok": c.abscissa < 0},
-               "solver_status_ok": c.solver.optimal, "cond_G": list(c.cond_G)}
-        if c.lemma3:
-            out["eig"] = {"per_rule": [{**r.to_dict(), "ok": r.multiplicity == c.m} for r in c.lemma3],
-                          "max_residual": max(r.residual for r in c.lemma3),
-                          "min_gap": min(r.gap for r in c.lemma3), "ok": c.lemma3_ok,
-                          "required": c.lemma3_required}
-        if c.surfaces is not None:
-            out["sliding"] = c.surfaces.to_dict()
-        return out
-
     def replace(self, **kw) -> Design:
         return dataclasses.replace(self, **kw)
 

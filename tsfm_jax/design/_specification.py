@@ -1,80 +1,61 @@
-"""The specification a design (or an analysis of fixed gains) was solved for."""
+"""The specification a design (or an analysis of fixed gains) was solved for (the record
+lives in the bottom layer, core.specification, so plants can return one), and how a
+`design` call's arguments and an optional specification combine."""
 
 from __future__ import annotations
 
-import dataclasses
+from collections.abc import Mapping
 
 import numpy as np
 
-FORMS = ("dilated", "common", "analysis")
+from .._aliases import renamed
+from ..core.specification import FORMS, Specification
+
+__all__ = ["DESIGN_FORMS", "FORMS", "Specification", "design_inputs"]
+
+#: the forms `design` solves (an "analysis" specification records fixed gains' check)
+DESIGN_FORMS = ("dilated", "common")
 
 
-@dataclasses.dataclass(frozen=True)
-class Specification:
-    """What was asked: minimize sum of gamma over `objective` channels with `bounds`
-    {channel: bound on gamma} on others (eqs. (43)-(47), (51)).
+def design_inputs(where: str, objective, bounds, spec, options: dict, **keywords) -> tuple:
+    """The objective, bounds and `keywords` (form, structured, relaxed, eps; None: not
+    given) of a `design` call, from its own arguments and an optional `spec`
+    (Specification, or a deprecated dict; also accepted as the third positional argument
+    in place of `objective`). `options` (the call's other keywords) loses a deprecated
+    `channels=` (the objective channels; a DeprecationWarning). A spec's fields fill the
+    keywords not given; a keyword that disagrees with the spec is a ValueError naming it,
+    as is an objective or bounds given beside a spec, or a spec of form "analysis".
+    Returns (objective, bounds, {keyword: value})."""
+    if "channels" in options:
+        renamed(where, "channels", stacklevel=4)
+        if objective is not None:
+            raise TypeError(f"{where}: got both 'channels' (deprecated) and 'objective'")
+        objective = options.pop("channels")
+    if isinstance(objective, (Specification, Mapping)):
+        if spec is not None:
+            raise ValueError(f"{where}: got a specification both as the objective argument and as spec=")
+        objective, spec = None, objective
+    out = dict(keywords)
+    if spec is None:
+        return objective, bounds, out
+    spec = Specification.of(spec, "spec", stacklevel=5)
+    if objective is not None or bounds is not None:
+        raise ValueError("spec: given together with objective / bounds; put them in the Specification")
+    if spec.form not in DESIGN_FORMS:
+        raise ValueError(f"spec: form {spec.form!r} is not a design form ({DESIGN_FORMS}); an 'analysis' "
+                         f"specification records a check of fixed gains (certify.certify_gains)")
+    for k in ("form", "structured", "relaxed", "eps"):
+        if k not in out:
+            continue
+        mine = getattr(spec, k)
+        if out[k] is None:
+            out[k] = mine
+        elif mine is not None and not _same(out[k], mine):
+            raise ValueError(f"{k}: {out[k]!r} disagrees with the spec's {k} {mine!r}")
+    return (tuple(spec.objective) or None), dict(spec.bounds), out
 
-    form: "dilated" (Lemma 2 (c), eq. (33)), "common" (Lemma 2 (b)) or "analysis" (form
-    (b) with the gains fixed: certify.certify_gains). relaxed: Phi_ii, Phi_ij + Phi_ji
-    (form (b) only). structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs.
-    (49)-(50)). scaling: the power-of-two diagonals (t "n", tu "m") of scaling.py, as tuples. eps:
-    strictness margin of the LMIs (in the scaled data). text: a one-line statement.
-    extra: anything else worth recording (SDP size, refinement provenance, ...).
-    """
 
-    objective: tuple[str, ...]
-    bounds: dict[str, float]
-    form: str
-    structured: bool
-    relaxed: bool = False
-    scaling: tuple[tuple[float, ...], tuple[float, ...]] | None = None
-    eps: float | None = None
-    text: str = ""
-    extra: dict = dataclasses.field(default_factory=dict)
-
-    def __post_init__(self):
-        if self.form not in FORMS:
-            raise ValueError(f"form: expected one of {FORMS}, got {self.form!r}")
-        if self.scaling is not None:  # plain tuples: comparable, hashable, JSON-able
-            t, tu = self.scaling
-            object.__setattr__(self, "scaling", (tuple(float(v) for v in np.ravel(t)),
-                                                 tuple(float(v) for v in np.ravel(tu))))
-        object.__setattr__(self, "objective", tuple(self.objective))
-        object.__setattr__(self, "bounds", {str(k): float(v) for k, v in dict(self.bounds).items()})
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """Objective channels, then bounded ones."""
-        return tuple(self.objective) + tuple(c for c in self.bounds if c not in self.objective)
-
-    def to_dict(self) -> dict:
-        sc = None if self.scaling is None else {"t": list(self.scaling[0]), "tu": list(self.scaling[1])}
-        return {"objective": list(self.objective), "bounds": dict(self.bounds), "form": self.form,
-                "structured": self.structured, "relaxed": self.relaxed, "scaling": sc, "eps": self.eps,
-                "text": self.text, "extra": dict(self.extra)}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Specification:
-        sc = d.get("scaling")
-        scaling = None if not sc else (sc["t"], sc["tu"])
-        return cls(objective=tuple(d.get("objective") or ()),
-                   bounds={str(k): float(v) for k, v in (d.get("bounds") or {}).items()},
-                   form=str(d.get("form", "dilated")), structured=bool(d.get("structured", False)),
-                   relaxed=bool(d.get("relaxed", False)), scaling=scaling,
-                   eps=None if d.get("eps") is None else float(d["eps"]), text=str(d.get("text", "")),
-                   extra=dict(d.get("extra") or {}))
-
-    # read-only mapping view of the format-1 `spec` dict (code that reads spec["text"] etc.)
-    def __getitem__(self, key):
-        d = self.to_dict()
-        if key in d:
-            return d[key]
-        if key in self.extra:
-            return self.extra[key]
-        raise KeyError(key)
-
-    def get(self, key, default=None):
-        try:
-            return self[key]
-        except KeyError:
-            return default
+def _same(a, b) -> bool:
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(np.allclose(np.ravel(x), np.ravel(y)) for x, y in zip(a, b, strict=True))
+    return a == b

@@ -23,7 +23,7 @@ from ._certificate import SurfaceCheck
 from ._errors import DesignError
 from ._gains import Gains
 from ._result import Design, FailedDesign
-from ._specification import Specification
+from ._specification import Specification, design_inputs
 from ._system import as_system, check_channels, check_lam
 from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
@@ -60,18 +60,22 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
                          f"{problem.structured}, not form={form!r}, structured={structured}")
 
 
-def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form: str = "dilated",
-           structured: bool = True, relaxed: bool = False, scaling="auto", problem: DesignProblem | None = None,
-           n_random: int = 32, with_sliding_lmi: bool = True, eps: float | None = None,
-           progress: bool | None = False, **solver_opts) -> Design:
+def design(model, lam, objective=None, bounds=None, *, spec: Specification | None = None, solver: str = "auto",
+           form: str | None = None, structured: bool | None = None, relaxed: bool | None = None, scaling="auto",
+           problem: DesignProblem | None = None, n_random: int = 32, with_sliding_lmi: bool = True,
+           eps: float | None = None, progress: bool | None = False, **solver_opts) -> Design:
     """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
     lam: the sliding pole (< 0, a controllable mode of every (A_j, B1_j)).
-    channels: objective channel names (default: the model's only channel, or the only
-    channel not in `bounds`). bounds: {channel: bound on its gamma}.
-    form: "dilated" (Lemma 2 (c), eq. (33)) or "common" (Lemma 2 (b); unstructured only,
-    `relaxed` for Phi_ij + Phi_ji). structured=False is the plain PDC H2 baseline; lam
+    objective: objective channel names (default: the model's only channel, or the only
+    channel not in `bounds`). bounds: {channel: bound on its gamma}. spec: a
+    `Specification` (e.g. `plant.design_spec()`; also accepted in place of `objective`)
+    giving the objective, bounds, form, structured, relaxed and eps at once; a keyword
+    that disagrees with it is a ValueError. The keyword `channels=` (for `objective`) and a
+    {"channels", "bounds"} dict for `spec` are deprecated aliases (tsfm_jax._aliases).
+    form: "dilated" (Lemma 2 (c), eq. (33), the default) or "common" (Lemma 2 (b);
+    unstructured only, `relaxed` for Phi_ij + Phi_ji). structured=False is the plain PDC H2 baseline; lam
     then only enters the sliding gains, whose residual shows Lemma 3 does not hold.
     problem: a DesignProblem built with the same model and specification, re-solved at
     this lam (DPP: no recompilation); `bounds` values may differ from its build values.
@@ -106,10 +110,15 @@ def design(model, lam, channels=None, bounds=None, *, solver: str = "auto", form
     st = Stages(quiet=not enabled(None if progress is None else not progress), prefix="design: ")
     if progress is True:
         solver_opts.setdefault("verbose", True)
+    objective, bounds, kw = design_inputs("design", objective, bounds, spec, solver_opts, form=form,
+                                          structured=structured, relaxed=relaxed, eps=eps)
+    form, eps = kw["form"] or "dilated", kw["eps"]
+    structured = True if kw["structured"] is None else kw["structured"]
+    relaxed = bool(kw["relaxed"])
     sys = as_system(model)
     solver = solver_name(solver)
     lam = check_lam(lam, sys)
-    channels = default_channels(sys, channels, bounds)
+    channels = default_channels(sys, objective, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
     if problem is None:
         tb = time.perf_counter()
@@ -224,15 +233,21 @@ def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, wi
     return Design(spec=spec, gains=gains, certificate=cert, seconds=seconds)
 
 
-def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProblem | None = None,
-                 progress: bool | None = None, **kwargs) -> list[Design | FailedDesign]:
-    """`design` at each lam of `lams` on ONE compiled DesignProblem (DPP re-solves).
+def design_sweep(model, lams, objective=None, bounds=None, *, spec: Specification | None = None,
+                 problem: DesignProblem | None = None, progress: bool | None = None,
+                 **kwargs) -> list[Design | FailedDesign]:
+    """`design` at each lam of `lams` on ONE compiled DesignProblem (DPP re-solves);
+    objective, bounds, spec and the keywords as in `design`.
 
     A lam whose solve raises DesignError (or ValueError, e.g. an uncontrollable mode of
     one rule) gives a FailedDesign entry recording the error; the others are kept.
     progress: a bar over the lambdas (None: on a terminal outside CI; False: never)."""
+    objective, bounds, kw = design_inputs("design_sweep", objective, bounds, spec, kwargs,
+                                          **{k: kwargs.pop(k, None) for k in ("form", "structured", "relaxed",
+                                                                               "eps")})
+    kwargs.update({k: v for k, v in kw.items() if v is not None})
     sys = as_system(model)
-    channels = default_channels(sys, channels, bounds)
+    channels = default_channels(sys, objective, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
     for v in lams:
@@ -240,7 +255,8 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
     if problem is None:
         problem = DesignProblem(sys, channels, bounds, form=kwargs.get("form", "dilated"),
                                 structured=kwargs.get("structured", True),
-                                relaxed=kwargs.get("relaxed", False), scaling=kwargs.get("scaling", "auto"))
+                                relaxed=kwargs.get("relaxed", False), scaling=kwargs.get("scaling", "auto"),
+                                eps=EPS if kwargs.get("eps") is None else kwargs["eps"])
     out = []
     from .._progress import bar
 
@@ -252,7 +268,10 @@ def design_sweep(model, lams, channels=None, bounds=None, *, problem: DesignProb
     return out
 
 
-def pdc_h2(model, lam, channels=None, bounds=None, *, form: str = "common", **kwargs) -> Design:
+def pdc_h2(model, lam, objective=None, bounds=None, *, spec: Specification | None = None, form: str = "common",
+           **kwargs) -> Design:
     """The plain PDC H2 baseline (no eigenstructure): `design(..., structured=False)`.
-    form "common" (Lemma 2 (b)) or "dilated" (Lemma 2 (c)); lam only sets S."""
-    return design(model, lam, channels, bounds, form=form, structured=False, **kwargs)
+    form "common" (Lemma 2 (b)) or "dilated" (Lemma 2 (c)); lam only sets S. spec: as in
+    `design`, of which only the objective and bounds are used (the form is this one's)."""
+    objective, bounds, _ = design_inputs("pdc_h2", objective, bounds, spec, kwargs)
+    return design(model, lam, objective, bounds, form=form, structured=False, **kwargs)

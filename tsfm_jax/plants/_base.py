@@ -276,12 +276,14 @@ class AbstractPlant(eqx.Module):
         """The sliding pole lambda < 0 of `design` when --lam is not given (None: required)."""
         return None
 
-    def design_spec(self) -> dict:
-        """The default H2 specification: {"channels": objective channel names, "bounds":
-        {channel: bound on its squared H2 norm}} (docs/METHOD.md sections 4, 8, 9: a
-        one-channel problem with D = 0 is cheap control; bound an effort channel)."""
-        model = self.ts_model()
-        return {"channels": tuple(model.channel_names), "bounds": {}}
+    def design_spec(self):
+        """The default H2 specification, a `Specification` (objective channels, bounds
+        {channel: bound on its squared H2 norm}; default: every channel in the objective, no
+        bound) (docs/METHOD.md sections 4, 8, 9: a one-channel problem with D = 0 is cheap
+        control; bound an effort channel)."""
+        from ..core.specification import Specification
+
+        return Specification(objective=tuple(self.ts_model().channel_names))
 
     def default_horizon(self) -> float:
         """Final time (s) of `simulate`, `sweep` and `refine` when none is given."""

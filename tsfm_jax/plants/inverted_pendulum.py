@@ -144,7 +144,9 @@ class InvertedPendulum(AbstractPlant):
         return -4.0
 
     def design_spec(self):
-        return {"channels": ("angle",), "bounds": {"effort": 1.0}}
+        from ..core.specification import Specification
+
+        return Specification(objective=("angle",), bounds={"effort": 1.0})
 
     def default_horizon(self) -> float:
         return 5.0

@@ -106,7 +106,9 @@ class MassSpring(AbstractPlant):
         return jnp.concatenate([self.Cz @ x, u / self.u_max])
 
     def design_spec(self):
-        return {"channels": ("z",), "bounds": {"effort": 1.0}}
+        from ..core.specification import Specification
+
+        return Specification(objective=("z",), bounds={"effort": 1.0})
 
     # the T-S model ------------------------------------------------------------------------
     def premises(self, x):

@@ -19,15 +19,13 @@ def _system(model):
 
 def _channel_rows(design) -> list[tuple[str, float, float, float, float | None]]:
     """(name, gamma, worst pair, worst blend, bound) per channel, from the typed
-    `design.certificate` (or a format-1 `checks` dict)."""
+    `design.certificate`."""
     cert = getattr(design, "certificate", None)
     chans = getattr(cert, "channels", None)
-    if isinstance(chans, dict) and chans:
-        return [(c, float(ch.gamma), np.nan if ch.worst_pair is None else float(ch.worst_pair),
-                 float(ch.worst_blend), None if ch.bound is None else float(ch.bound)) for c, ch in chans.items()]
-    h2 = design.checks.get("h2", {}) if isinstance(getattr(design, "checks", None), dict) else {}
-    return [(c, float(design.gamma[c]), float(h2[c].get("worst_pair", np.nan)), float(h2[c].get("worst_blend", np.nan)),
-             None) for c in design.gamma if isinstance(h2.get(c), dict)]
+    if not isinstance(chans, dict):
+        return []
+    return [(c, float(ch.gamma), np.nan if ch.worst_pair is None else float(ch.worst_pair),
+             float(ch.worst_blend), None if ch.bound is None else float(ch.bound)) for c, ch in chans.items()]
 
 
 def certificate(design, *, title: str = ""):

@@ -35,11 +35,11 @@ class Explorer:
     ((kind, index) pairs, as `plot.batch`). t1, n_save: the simulation horizon and grid.
     """
 
-    def __init__(self, plant, *, designs: Sequence = (), problem=None, spec: dict | None = None,
+    def __init__(self, plant, *, designs: Sequence = (), problem=None, spec=None,
                  cases: int = 16, spread: float = 0.05, seed: int = 0, t1: float = 3.0, n_save: int = 301,
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law: str = "smc"):
-        from ..design import DesignProblem
+        from ..design import DesignProblem, Specification
         from ..sim.sweep import parameter_boxes
 
         if int(cases) < 1:
@@ -50,9 +50,9 @@ class Explorer:
         if not (lo < hi < 0):
             raise ValueError(f"lam_range: need lower < upper < 0, got {lam_range}")
         self.plant = plant
-        self.spec = dict(plant.design_spec() if spec is None else spec)
+        self.spec = Specification.of(plant.design_spec() if spec is None else spec)
         self.problem = problem if problem is not None else DesignProblem(
-            plant.ts_model(), self.spec.get("channels"), self.spec.get("bounds"))
+            plant.ts_model(), self.spec.objective, self.spec.bounds)
         self.cache = {round(float(d.lam), 6): d for d in designs if hasattr(d, "K")}
         self.boxes = parameter_boxes(plant)
         self.cases, self.spread, self.seed = int(cases), float(spread), int(seed)
@@ -69,7 +69,7 @@ class Explorer:
 
         key = round(float(lam), 6)
         if key not in self.cache:
-            self.cache[key] = design(self.plant, float(lam), problem=self.problem, **self.spec)
+            self.cache[key] = design(self.plant, float(lam), self.spec, problem=self.problem)
             self.solves += 1
         return self.cache[key]
 

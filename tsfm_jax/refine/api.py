@@ -22,7 +22,7 @@ from .config import Adam, Guards, Law, Objective, Sampling, Simulation, resolve
 from .costs import resolve_cost
 from .loop import adam_loop
 from .objective import make_objective
-from .params import FreeEntries, Parametrization
+from .params import Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
 from .result import CaseSummary, CertificateComparison, Comparison, GainsCheck, RefineConfig, RefineResult
 

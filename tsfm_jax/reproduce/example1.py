@@ -70,7 +70,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}
 
     progress("example 1: designs")
-    d = design(plant, lam, channels=("z",), bounds={"effort": EFFORT_BOUND})
+    d = design(plant, lam, ("z",), {"effort": EFFORT_BOUND})
     d.to_json(out / "example1" / "design.json")
     res["designs"]["ours"] = design_record(
         d, f"minimize gamma_z s.t. gamma_effort <= {EFFORT_BOUND} (u_max = {plant.u_max} N)",
@@ -79,21 +79,21 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["design_file"] = "example1/design.json"
 
     specs = {
-        "paper_spec": dict(channels=("z",), bounds=None,
+        "paper_spec": dict(objective=("z",), bounds=None,
                            text="minimize gamma_z (the paper's one-channel problem, no effort bound)"),
-        "two_channel": dict(channels=("z1",), bounds={"z2": paper.EX1_GAMMA_Z2_FIXED,
+        "two_channel": dict(objective=("z1",), bounds={"z2": paper.EX1_GAMMA_Z2_FIXED,
                                                       "effort": EFFORT_BOUND_TWO_CHANNEL},
                             text=f"minimize gamma_z1 s.t. gamma_z2 <= {paper.EX1_GAMMA_Z2_FIXED}, "
                                  f"gamma_effort <= {EFFORT_BOUND_TWO_CHANNEL}"),
-        "two_channel_paper_spec": dict(channels=("z1",), bounds={"z2": paper.EX1_GAMMA_Z2_FIXED},
+        "two_channel_paper_spec": dict(objective=("z1",), bounds={"z2": paper.EX1_GAMMA_Z2_FIXED},
                                        text=f"minimize gamma_z1 s.t. gamma_z2 <= {paper.EX1_GAMMA_Z2_FIXED} "
                                             "(the paper's second scenario, no effort bound)"),
     }
     for name, sp in specs.items():
-        dd = attempt(errors, name, design, plant, lam, channels=sp["channels"], bounds=sp["bounds"])
+        dd = attempt(errors, name, design, plant, lam, sp["objective"], sp["bounds"])
         if dd is not None:
             res["designs"][name] = design_record(dd, sp["text"])
-    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, channels=("z",), bounds={"effort": EFFORT_BOUND})
+    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, ("z",), {"effort": EFFORT_BOUND})
     if pd is not None:
         res["designs"]["pdc_h2"] = design_record(pd, f"plain PDC H2 (Lemma 2 (b), no eigenstructure), "
                                                      f"minimize gamma_z s.t. gamma_effort <= {EFFORT_BOUND}")

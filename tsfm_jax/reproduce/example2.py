@@ -88,13 +88,13 @@ def run(out: Path, quick: bool, progress) -> dict:
     #: the exact switch is saved at every fixed step, so its chattering is visible
     fine = int(round(t1 / 1e-4)) + 1
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}
-    spec_text = ("minimize " + " + ".join(f"gamma_{c}" for c in spec["channels"])
-                 + "".join(f" s.t. gamma_{c} <= {b}" for c, b in spec["bounds"].items()))
+    spec_text = ("minimize " + " + ".join(f"gamma_{c}" for c in spec.objective)
+                 + "".join(f" s.t. gamma_{c} <= {b}" for c, b in spec.bounds.items()))
 
     progress("example 2: designs")
     # one compiled SDP (DPP, lam a Parameter) serves this design and the lambda sweep below
-    problem = DesignProblem(model, spec["channels"], spec["bounds"])
-    d = design(plant, lam, problem=problem, **spec)
+    problem = DesignProblem(model, spec.objective, spec.bounds)
+    d = design(plant, lam, spec, problem=problem)
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
