@@ -1,6 +1,7 @@
 """refine() end to end on the half-car (slow) and the CLI's argument errors (fast)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ import scipy.linalg
 from tsfm_jax.cli import main
 from tsfm_jax.design import Design, design
 from tsfm_jax.plants import HalfCar
-from tsfm_jax.refine import lam_residuals, refine
+from tsfm_jax.refine import Adam, Sampling, lam_residuals, refine
 
 
 def test_cli_errors(tmp_path, capsys):
@@ -20,15 +21,24 @@ def test_cli_errors(tmp_path, capsys):
     assert main(["refine", "half-car", "--design", str(bad), "--steps", "-1"]) == 2
 
 
-def test_typed_configuration_and_legacy_keywords():
+def test_typed_configuration_and_deprecated_flat_keywords():
     """refine() is configured by typed records (checked when built); the earlier flat
-    keywords fill the same records; mixing a record with its keywords, or an unknown
-    keyword, is refused before anything is compiled."""
+    keywords are aliases (one DeprecationWarning each, naming the record field and the
+    removal release) that fill the same records; mixing a record with its keywords, or an
+    unknown keyword, is refused before anything is compiled."""
+    from tsfm_jax._aliases import REMOVAL
     from tsfm_jax.refine import Adam, Guards, Law, Objective, Sampling, Simulation
     from tsfm_jax.refine.config import resolve
 
-    got = resolve({}, {"steps": 3, "lr": 0.1, "cases": 4, "heldout_cases": 5, "t1": 1.5, "eps": 0.05,
-                       "law": "smc", "agg": "cvar", "cond_max": 1e5})
+    names = ("optimiser", "sampling", "objective", "guards", "simulation", "law")
+    flat = {"steps": 3, "lr": 0.1, "cases": 4, "heldout_cases": 5, "t1": 1.5, "eps": 0.05, "law": "smc",
+            "agg": "cvar", "cond_max": 1e5}
+    with pytest.warns(DeprecationWarning) as rec:
+        got = resolve("refine", dict.fromkeys(names), flat)
+    msgs = [str(w.message) for w in rec]
+    assert len(msgs) == len(flat) and all(f"removed in {REMOVAL}" in m for m in msgs)
+    assert "refine: 'steps' is deprecated, use 'optimiser=Adam(steps=...)'" in msgs[0]
+    assert any("'law' is deprecated, use 'law=Law(kind=...)'" in m for m in msgs)
     assert got["optimiser"] == Adam(steps=3, lr=0.1)
     assert got["sampling"] == Sampling(cases=4, heldout_cases=5)
     assert got["simulation"] == Simulation(t1=1.5) and got["law"] == Law(kind="smc", eps=0.05)
@@ -38,22 +48,80 @@ def test_typed_configuration_and_legacy_keywords():
                        (lambda: Adam(schedule="step"), "schedule: expected one of"),
                        (lambda: Sampling(seed=3, heldout_seed=3), "heldout_seed: must differ"),
                        (lambda: Law(form="mixed"), "form: expected one of"),
-                       (lambda: Objective(agg="median"), "agg: expected one of"),
-                       (lambda: resolve({"optimiser": Adam()}, {"steps": 3}), "steps= sets a field of `optimiser`"),
-                       (lambda: resolve({}, {"stepz": 3}), r"unknown keyword argument\(s\) \['stepz'\]")):
+                       (lambda: Objective(agg="median"), "agg: expected one of")):
         with pytest.raises(ValueError, match=match):
             bad()
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="steps= sets a field of `optimiser`"):
+        resolve("refine", {**dict.fromkeys(names), "optimiser": Adam()}, {"steps": 3})
+    with pytest.raises(TypeError, match=r"unexpected keyword argument\(s\) \['stepz'\]"):
+        resolve("refine", dict.fromkeys(names), {"stepz": 3})
     with pytest.raises(ValueError, match="design: expected a Design"):
         refine(HalfCar(), {"K": np.zeros((8, 2, 8))}, Adam(steps=1))
+
+
+def test_adam_loop_and_make_objective_flat_keywords_are_aliases():
+    """adam_loop(loss, theta0, Adam(...)) and make_objective(param, model, Objective(...),
+    Guards(...)): the earlier flat keywords warn (removal release named) and give the same
+    run and the same objective value."""
+    import jax.numpy as jnp
+    from test_refine_params import LAM, small_model
+
+    from tsfm_jax._aliases import REMOVAL
+    from tsfm_jax.refine import Adam, Guards, Objective, Parametrization, adam_loop, make_objective
+
+    def loss(x, key):
+        return jnp.sum((x - 2.0) ** 2), {"feasible": jnp.asarray(True)}
+
+    new = adam_loop(loss, jnp.zeros(2), Adam(steps=5, lr=0.1, schedule="constant"), progress=False)
+    with pytest.warns(DeprecationWarning, match=rf"adam_loop: 'lr' is deprecated, use 'optimiser=Adam\(lr=...\)' "
+                                                rf"\(removed in {REMOVAL}\)"):
+        old = adam_loop(loss, jnp.zeros(2), steps=5, lr=0.1, schedule="constant", progress=False)
+    np.testing.assert_array_equal(old.history, new.history)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        adam_loop(loss, jnp.zeros(2), cases=3)
+
+    model = small_model()
+    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    p = Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
+    f_new = make_objective(p, model, Objective(h2_weight=1.0), Guards(stab_margin=0.05), h2_channels=("z",))
+    with pytest.warns(DeprecationWarning, match="make_objective: 'stab_margin' is deprecated, use "
+                                                r"'guards=Guards\(stab_margin=...\)'"):
+        f_old = make_objective(p, model, h2_weight=1.0, stab_margin=0.05, h2_channels=("z",))
+    th = p.init()
+    assert float(f_old(th, None)[0]) == float(f_new(th, None)[0])
+
+
+def test_refined_file_round_trips_with_the_keys_of_before():
+    """A refined design file written before the typed summaries (tests/data, from the CLI:
+    mass-spring, lambda = -10, 2 steps, 2 + 2 cases) reads into the records and writes back
+    the same keys and numbers (heldout, refine.train / certificate / config)."""
+    from tsfm_jax.refine import CertificateComparison, Comparison, RefineConfig
+
+    raw = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
+    held = Comparison.from_dict(raw["heldout"])
+    assert held.to_dict() == raw["heldout"] and list(held.to_dict()) == list(raw["heldout"])
+    assert held.n == 2 and held.seed == 1000003 and held.before.metrics["tracking_ise"] > 0
+    assert held.change == pytest.approx(raw["heldout"]["after"]["cost"] / raw["heldout"]["before"]["cost"] - 1)
+    ref = raw["refine"]
+    for cls, key in ((Comparison, "train"), (CertificateComparison, "certificate"), (RefineConfig, "config")):
+        back = cls.from_dict(ref[key]).to_dict()
+        assert back == ref[key] and list(back) == list(ref[key]), key
+        assert json.loads(json.dumps(back)) == ref[key]
+    cfg = RefineConfig.from_dict(ref["config"])
+    assert cfg.optimiser.steps == 2 and cfg.law.kind == "tracking" and cfg.simulation.t1 == 10.0
+    cert = CertificateComparison.from_dict(ref["certificate"])
+    assert cert.after.verified and cert.after.within_bounds == {"effort": True}
+    assert Design.from_dict(raw).verified
 
 
 @pytest.mark.slow
 def test_refine_half_car_end_to_end(tmp_path):
     plant = HalfCar()
     d = design(plant.ts_model(), -30.0, ("ride", "constraint"), with_sliding_lmi=False)
-    r = refine(plant, d, steps=3, cases=2, heldout_cases=2, seed=0, lr=0.02, progress=False)
-    assert r.heldout["seed"] != r.config["seed"]
-    assert np.isfinite(r.history[0]) and r.heldout["after"]["n"] == 2
+    r = refine(plant, d, Adam(steps=3, lr=0.02), sampling=Sampling(cases=2, heldout_cases=2, seed=0),
+               progress=False)
+    assert r.heldout.seed != r.config.sampling.seed
+    assert np.isfinite(r.history[0]) and r.heldout.after.n == 2
     m = plant.ts_model()
     res, gap = lam_residuals(m.A, m.B1, r.design.K, d.lam, m.m)
     assert np.all(np.asarray(res) <= 1e-8) and np.all(np.asarray(gap) > 1e-6)
@@ -111,6 +179,16 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
         assert ref.analysis_lmi_certifies(model, r.K, r.X[c], g, c), c
     assert len(raw["history"]) == 2 and np.isfinite(raw["history"][0])
     assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"] and raw["heldout"]["n"] == 2
+    # the same run as the stored file written before the typed summaries: same keys, in the
+    # same order, everywhere; the same held-out and training figures (seconds aside)
+    before = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
+    assert key_tree(raw) == key_tree(before)
+    for part in (raw["heldout"], raw["refine"]["train"]):
+        other = before["heldout"] if part is raw["heldout"] else before["refine"]["train"]
+        for tag in ("before", "after"):
+            for k, v in part[tag].items():
+                assert v == pytest.approx(other[tag][k], rel=1e-6), (tag, k)
+    assert raw["refine"]["config"] == before["refine"]["config"]
     out2 = tmp_path / "again.json"
     assert main([*argv[:-1], str(out2)]) == 0
     capsys.readouterr()
@@ -118,6 +196,11 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert json.loads(out2.read_text())["history"] == raw["history"]
     assert main([*argv[:-1], str(tmp_path / "other.json"), "--lr", "0.05"]) == 2
     assert "another run" in capsys.readouterr().err
+
+
+def key_tree(d):
+    """The nested keys of a JSON object, in order (lists and numbers as leaves)."""
+    return [(k, key_tree(v)) for k, v in d.items()] if isinstance(d, dict) else None
 
 
 def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
@@ -134,8 +217,8 @@ def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
                        simulation=Simulation(n_save=101, train_steps=ts), certify=False, progress=False)
             for ts in (None, 1000)}
     a, f = runs[None], runs[1000]
-    assert f.config["train_steps"] == 1000 and a.config["train_steps"] is None
-    assert f.heldout["before"] == a.heldout["before"]
+    assert f.config.simulation.train_steps == 1000 and a.config.simulation.train_steps is None
+    assert f.heldout.before == a.heldout.before
     h_a, h_f = float(a.history[0]), float(f.history[0])
     assert h_a != h_f and abs(h_f - h_a) <= 1e-3 * abs(h_a)
     with pytest.raises(ValueError, match="train_steps: n_save - 1 = 100 must divide it"):

@@ -10,7 +10,16 @@ import pytest
 
 from tsfm_jax import TSModel
 from tsfm_jax.design import design, h2_squared
-from tsfm_jax.refine import FreeEntries, Parametrization, adam_loop, guards, lam_residuals, make_objective
+from tsfm_jax.refine import (
+    Adam,
+    FreeEntries,
+    Objective,
+    Parametrization,
+    adam_loop,
+    guards,
+    lam_residuals,
+    make_objective,
+)
 
 LAM = -2.0
 
@@ -31,7 +40,7 @@ def small_model(seed=0, r=2, n=4, m=2):
 def setup():
     model = small_model()
     d = design(model, LAM, ("z",), with_sliding_lmi=False)
-    return model, d, Parametrization.from_design(d, *[np.asarray(d.spec["scaling"][k]) for k in ("t", "tu")])
+    return model, d, Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
 
 
 def random_theta(p, key, size):
@@ -71,14 +80,14 @@ def test_lemma3_for_any_parameter(setup, size):
 
 def test_lemma3_after_every_step(setup):
     model, d, p = setup
-    loss = make_objective(p, model, h2_weight=1.0, h2_channels=("z",))
+    loss = make_objective(p, model, Objective(h2_weight=1.0), h2_channels=("z",))
     seen = []
 
     def cb(k, theta, value, aux):
         check_lemma3(model, p.gains(theta), model.m)
         seen.append(k)
 
-    res = adam_loop(loss, p.init(), steps=15, lr=0.05, progress=False, callback=cb)
+    res = adam_loop(loss, p.init(), Adam(steps=15, lr=0.05), progress=False, callback=cb)
     assert len(seen) == int(res.accepted.sum()) >= 10
     check_lemma3(model, p.gains(res.best_theta), model.m)
 
@@ -117,7 +126,7 @@ def test_abscissa_value_and_gradient():
 
 def test_gradient_matches_finite_differences(setup):
     model, d, p = setup
-    loss = make_objective(p, model, h2_weight=1.0, h2_channels=("z",), bounds={"z": 50.0})
+    loss = make_objective(p, model, Objective(h2_weight=1.0), h2_channels=("z",), bounds={"z": 50.0})
     th = random_theta(p, jax.random.PRNGKey(7), 0.1)
     f = lambda t: loss(t, None)[0]  # noqa: E731
     g = jax.grad(f)(th)
