@@ -63,9 +63,9 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     model = plant.ts_model()
     spec = plant.design_spec()
-    d = design(model, plant.default_lam(), **spec)
+    d = design(model, plant.default_lam(), spec)
     d.to_json(out / "design.json")
-    s["design"] = {"lam": d.lam, "spec": spec, "gamma": d.gamma, "verified": bool(d.verified),
+    s["design"] = {"lam": d.lam, "spec": {"channels": list(spec.objective), "bounds": spec.bounds}, "gamma": d.gamma, "verified": bool(d.verified),
                    "independent": independent_checks(model, d)}
     secs["design"] = time.perf_counter() - t0
 

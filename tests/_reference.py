@@ -161,9 +161,9 @@ def law_at(plant, law, X, t: float = 0.0, via_simulate: bool = False):
     are compared in test_control_laws)."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
     if via_simulate or not hasattr(law, "bind"):  # the public path, if the binding API changes
-        from tsfm_jax.sim import simulate
+        from tsfm_jax.sim import make_config, simulate
 
-        res = simulate(plant, law, t0=t, t1=t + 1e-6, ts=[t], x0=X)
+        res = simulate(plant, law, make_config(t + 1e-6, t0=t, ts=[t]), x0=X)
         return np.asarray(res.u)[:, 0], np.asarray(res.sigma)[:, 0], np.asarray(res.x_d)[:, 0]
     import jax.numpy as jnp
 

@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc, passive_law
 from tsfm_jax.plants import HalfCar, MassSpring
-from tsfm_jax.sim import simulate
+from tsfm_jax.sim import make_config, simulate
 
 
 def test_passive_law_gives_zero_input_and_the_open_loop():
@@ -16,7 +16,7 @@ def test_passive_law_gives_zero_input_and_the_open_loop():
     load case off the nominal masses."""
     for hc, masses in ((HalfCar(), (690.0, 40.0, 45.0)), (HalfCar(ms=740.0, muf=39.8, mur=45.3), (740.0, 39.8, 45.3))):
         ts = np.linspace(0.0, 1.0, 26)
-        res = simulate(hc, passive_law(hc), t1=1.0, ts=ts, rtol=1e-10, atol=1e-12, max_steps=100000)
+        res = simulate(hc, passive_law(hc), make_config(1.0, ts=ts, rtol=1e-10, atol=1e-12, max_steps=100000))
         assert np.all(np.asarray(res.u) == 0.0)
         assert res.status_names() == "ok"
         sol = solve_ivp(lambda t, x, m=masses: ref.half_car_rhs(t, x, np.zeros(2), *m), (0.0, 1.0), np.zeros(8),
@@ -31,7 +31,7 @@ def test_integral_smc_starts_on_the_surface_and_adapts_monotonically():
     h = hinf_pdc(ms.ts_model(), "z", bounds={"effort": 1.0}, pole_radius=50.0)
     assert h.verified
     law = IntegralAdaptiveSMC(K=jnp.asarray(h.K), lam=jnp.asarray(-1.0), adapt=5.0)
-    res = simulate(ms, law, t1=2.0, n_save=41)
+    res = simulate(ms, law, make_config(2.0, n_save=41))
     assert res.status_names() == "ok"
     sig = np.asarray(res.sigma)[:, 0]
     # integral-type surface: sigma(0) = G x(0) - q(0) = 0 (no reaching phase)

@@ -14,7 +14,7 @@ from tsfm_jax.cli import build_parser, main
 from tsfm_jax.cli._common import HelpFormatter, make_plant
 from tsfm_jax.control import make_law, placement_design
 from tsfm_jax.plants import InvertedPendulum, MassSpring
-from tsfm_jax.sim import simulate
+from tsfm_jax.sim import make_config, simulate
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,7 @@ def test_simulate_npz_round_trip(tmp_path, ms_design):
     assert d["trajectories"] == "s.npz" and len(d["metrics"]) == 3 and "summary" in d
     c = MassSpring().sample(3, 4)
     law = make_law("smc", json.loads(ms_design.read_text()), form="rule")  # the CLI runs eq. (24)
-    res = simulate(c.plant, law, t1=1.0, n_save=21, x0=c.x0)
+    res = simulate(c.plant, law, make_config(1.0, n_save=21), x0=c.x0)
     with np.load(tmp_path / "s.npz") as f:
         for k in ("x", "u", "sigma", "z", "x_d", "status", "left_region"):
             np.testing.assert_array_equal(f[k], np.asarray(getattr(res, k)), err_msg=k)

@@ -19,7 +19,7 @@ from tsfm_jax.design.certify import certify_gains
 from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, SolverOutcome, auto_choice
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
-EX1 = dict(channels="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
+EX1 = dict(objective="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
 
 
 @pytest.mark.parametrize("plant,spec,expected", [
@@ -35,7 +35,7 @@ def test_auto_choice_by_problem_size(plant, spec, expected):
 
 
 def test_auto_is_the_default_and_records_clarabel_on_example1():
-    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
     out = d.certificate.solver
     assert d.verified, d.reasons
     assert d.solver == "clarabel" and out.requested == "auto" and not out.fell_back
@@ -84,7 +84,7 @@ def test_no_point_from_the_first_solver_falls_back(monkeypatch):
         return real(self, lam, solver=solver, **kw)
 
     monkeypatch.setattr(DesignProblem, "solve", failing)
-    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
     out = d.certificate.solver
     assert d.verified and d.solver == "ipm" and out.fell_back
     assert out.attempts[0] == {"solver": "clarabel", "status": "solver_error: forced",
@@ -99,7 +99,7 @@ def test_neither_verifies_returns_the_first_unverified_with_both_reasons(monkeyp
         return dataclasses.replace(real(*a, **kw), note="spoiled by the test")
 
     monkeypatch.setattr(_algorithm, "certify_design", spoiled)
-    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
     out = d.certificate.solver
     assert not d.verified and d.solver == "clarabel"  # tie in failed clauses: the first attempt
     assert [a["solver"] for a in out.attempts] == ["clarabel", "ipm"]
@@ -113,7 +113,7 @@ def test_neither_returns_a_point_raises_naming_both(monkeypatch):
 
     monkeypatch.setattr(DesignProblem, "solve", failing)
     with pytest.raises(DesignError, match="forced ipm.*auto: clarabel first: no solution: forced clarabel"):
-        design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], with_sliding_lmi=False)
+        design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False)
 
 
 def test_sweep_with_fallbacks_compiles_once_per_solver():
@@ -130,7 +130,7 @@ def test_sweep_with_fallbacks_compiles_once_per_solver():
 
 def test_certify_gains_auto_records_its_solver():
     ms = MassSpring()
-    d = design(ms, -10.0, EX1["channels"], EX1["bounds"], solver="clarabel", with_sliding_lmi=False, n_random=8)
+    d = design(ms, -10.0, EX1["objective"], EX1["bounds"], solver="clarabel", with_sliding_lmi=False, n_random=8)
     c = certify_gains(ms, d.K, "z", lam=-10.0, bounds={"effort": 1.0}, n_random=8)
     assert c.verified, c.reasons
     assert c.solver.solver == "clarabel" and c.solver.requested == "auto" and not c.solver.fell_back
@@ -158,7 +158,7 @@ SCS_EX1 = ("SCS (eps 1e-7, measured 149 s on a loaded machine) returns optimal_i
 @pytest.mark.parametrize("solver", ["auto", "clarabel", "ipm", pytest.param(
     "scs", marks=[pytest.mark.slow, pytest.mark.xfail(reason=SCS_EX1, strict=False)])])
 def test_every_route_certifies_example1(solver):
-    d = design(MassSpring(), -10.0, EX1["channels"], EX1["bounds"], solver=solver, n_random=8)
+    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], solver=solver, n_random=8)
     assert d.verified, d.reasons
     assert d.certificate.solver.requested == ("auto" if solver == "auto" else "")
 

@@ -125,7 +125,7 @@ def test_pair_h2_matches_impulse_response():
 def bounded():
     """Example 1 with the effort channel bounded: a verified structured design."""
     model = MassSpring().ts_model()
-    d = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}, n_random=8)
+    d = design(model, -10.0, ("z",), {"effort": 1.0}, n_random=8)
     assert d.verified, d.reasons
     return model, as_system(model), d
 
@@ -252,7 +252,7 @@ def test_gains_that_are_not_lam_structured_fail_lemma3():
 
 def test_certify_gains_bound_clause():
     model = MassSpring().ts_model()
-    K = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}).K
+    K = design(model, -10.0, ("z",), {"effort": 1.0}).K
     c = certify_gains(model, K, ("z",), bounds={"effort": 1e-3})
     assert not c.verified and any("channel effort" in r and "above its bound" in r for r in c.reasons)
 
@@ -263,7 +263,7 @@ def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypat
     from tsfm_jax.design import certify as cert
 
     model = MassSpring().ts_model()
-    K = design(model, -10.0, channels=("z",), bounds={"effort": 1.0}).K
+    K = design(model, -10.0, ("z",), {"effort": 1.0}).K
     c0 = cert.certify_gains(model, K, ("z",))
     assert c0.verified
     real = cert.analysis_margins

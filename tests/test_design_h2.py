@@ -36,9 +36,9 @@ def test_single_rule_unstructured_equals_riccati(form, seed):
     s = _single_rule(seed)
     opt, K_opt = _riccati_optimum(s)
     d = pdc_h2(s, -1.0, form=form, with_sliding_lmi=False, eps=1e-8)  # margin << 1e-4 tolerance
-    assert d.verified, d.checks
+    assert d.verified, d.reasons
     assert d.gamma["z"] == pytest.approx(opt, rel=1e-4)
-    true = d.checks["h2"]["z"]["worst_pair"]
+    true = d.certificate.channels["z"].worst_pair
     assert opt * (1 - 1e-6) <= true <= d.gamma["z"] * (1 + 1e-6)
     np.testing.assert_allclose(d.K[0], K_opt, rtol=1e-2, atol=1e-3 * np.abs(K_opt).max())
 
@@ -49,7 +49,7 @@ def test_structured_single_rule_no_better_than_riccati():
     d = design(s, -2.0, with_sliding_lmi=False)
     assert d.verified
     assert d.gamma["z"] >= opt * (1 - 1e-6)
-    assert d.checks["eig"]["ok"]
+    assert d.certificate.lemma3_ok
 
 
 def test_dpp_sweep_does_not_recompile():

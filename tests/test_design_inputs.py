@@ -103,3 +103,30 @@ def test_one_system_type():
 
     with pytest.raises(ValueError, match="model: expected a TSModel, a plant or a mapping"):
         as_system(LooksLikeAPlant())
+
+
+def test_specification_arguments():
+    """design(model, lam, spec): the spec gives the objective, bounds, form, structured,
+    relaxed and eps; a keyword that disagrees with it, an objective / bounds beside it, an
+    analysis spec or a malformed dict is a ValueError naming the argument."""
+    from tsfm_jax.design import Specification
+
+    plant, spec = MassSpring(), MassSpring().design_spec()
+    for kw, match in (({"form": "common"}, "form: 'common' disagrees with the spec's form 'dilated'"),
+                      ({"structured": False}, "structured: False disagrees"),
+                      ({"bounds": {"effort": 2.0}}, "spec: given together with objective / bounds")):
+        with pytest.raises(ValueError, match=match):
+            design(plant, -10.0, spec, **kw)
+    with pytest.raises(ValueError, match="spec: form 'analysis' is not a design form"):
+        design(plant, -10.0, Specification(objective=("z",), form="analysis"))
+    with pytest.raises(ValueError, match="got a specification both as the objective argument and as spec="):
+        design(plant, -10.0, spec, spec=spec)
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match=r"spec: unknown key\(s\) \['bound'\]"):
+        design(plant, -10.0, {"channels": "z", "bound": {}})
+    with pytest.raises(ValueError, match="spec: expected a Specification, got int"):
+        design(plant, -10.0, spec=3)
+    with pytest.raises(TypeError, match="got both 'channels' \\(deprecated\\) and 'objective'"):
+        design(plant, -10.0, "z", channels="z")
+    # a spec's form and structure reach the problem (checked before any solve: bad lam)
+    with pytest.raises(ValueError, match="lam"):
+        design(plant, 1.0, Specification(objective=("z",), form="common", structured=False))

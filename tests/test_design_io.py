@@ -97,7 +97,7 @@ def test_cli_bound_and_errors(tmp_path, capsys):
     assert main(["design", "mass-spring", "--lam", "-10", "--channel", "z1", "--bound", "z2=2.5891",
                  "--out", str(out)]) == 0
     d = Design.from_json(out)
-    assert d.spec["bounds"] == {"z2": 2.5891} and d.gamma["z2"] <= 2.5891 * (1 + 1e-6)
+    assert d.spec.bounds == {"z2": 2.5891} and d.gamma["z2"] <= 2.5891 * (1 + 1e-6)
     capsys.readouterr()
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
@@ -169,3 +169,38 @@ def test_cli_solver_scs(tmp_path, capsys):
     # the same specification with Clarabel reaches the same optimum (to SCS's accuracy)
     assert main(["design", str(f), "--lam", "-1", "--out", str(tmp_path / "c.json")]) == 0
     assert d.gamma["z"] == pytest.approx(Design.from_json(tmp_path / "c.json").gamma["z"], rel=1e-3)
+
+
+def test_design_spec_is_a_specification_and_design_takes_one():
+    """A plant's design_spec() is a Specification (objective = the minimized channels,
+    channels = objective + bounded); design() takes it positionally or as spec=, and the old
+    spellings (channels= for the objective, a {"channels", "bounds"} dict) are aliases that
+    warn with the removal release and give the same design."""
+    from tsfm_jax._aliases import REMOVAL
+    from tsfm_jax.design import Specification, design_sweep, pdc_h2
+
+    plant = MassSpring()
+    spec = plant.design_spec()
+    assert isinstance(spec, Specification)
+    assert spec.objective == ("z",) and spec.bounds == {"effort": 1.0} and spec.channels == ("z", "effort")
+    kw = dict(with_sliding_lmi=False, n_random=8)
+    ref = design(plant, -10.0, ("z",), {"effort": 1.0}, **kw)
+    runs = {"positional": design(plant, -10.0, spec, **kw), "spec=": design(plant, -10.0, spec=spec, **kw)}
+    with pytest.warns(DeprecationWarning, match=rf"design: 'channels' is deprecated, use 'objective' "
+                                                rf"\(removed in {REMOVAL}\)"):
+        runs["channels="] = design(plant, -10.0, channels=("z",), bounds={"effort": 1.0}, **kw)
+    with pytest.warns(DeprecationWarning, match=r"specification: 'dict' is deprecated, use "
+                                                rf"'Specification\(objective=..., bounds=...\)' \(removed in {REMOVAL}\)"):
+        runs["dict"] = design(plant, -10.0, {"channels": ("z",), "bounds": {"effort": 1.0}}, **kw)
+    for name, d in runs.items():
+        np.testing.assert_array_equal(d.K, ref.K, err_msg=name)
+        assert d.gamma == ref.gamma and d.spec == ref.spec and d.verified == ref.verified, name
+    # design_sweep and pdc_h2: the same alias, the same designs
+    with pytest.warns(DeprecationWarning, match="design_sweep: 'channels' is deprecated"):
+        (sw,) = design_sweep(plant, [-10.0], channels=("z",), bounds={"effort": 1.0}, progress=False, **kw)
+    np.testing.assert_array_equal(sw.K, design_sweep(plant, [-10.0], spec, progress=False, **kw)[0].K)
+    p_new = pdc_h2(plant, -10.0, ("z",), {"effort": 1.0}, **kw)
+    with pytest.warns(DeprecationWarning, match="pdc_h2: 'channels' is deprecated"):
+        p_old = pdc_h2(plant, -10.0, channels=("z",), bounds={"effort": 1.0}, **kw)
+    np.testing.assert_array_equal(p_old.K, p_new.K)
+    assert p_new.gamma == pdc_h2(plant, -10.0, spec=spec, **kw).gamma

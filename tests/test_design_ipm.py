@@ -88,24 +88,24 @@ def test_example1_designs_certify_with_ipm(channels, bounds):
     ms = MassSpring()
     d = design(ms, -10.0, channels, bounds, solver="ipm")
     ref = design(ms, -10.0, channels, bounds, solver="clarabel")
-    assert d.verified, d.checks
+    assert d.verified, d.reasons
     for c, g in d.gamma.items():
         # both minimize the same SDP: the optima agree to the solvers' tolerances
         assert g == pytest.approx(ref.gamma[c], rel=2e-3)
         # and the certificate's Lyapunov H2 of every frozen loop is inside the returned gamma
-        h = d.checks["h2"][c]
-        assert max(h["worst_pair"], h["worst_blend"]) <= g * (1 + 1e-6)
+        h = d.certificate.channels[c]
+        assert max(h.worst_pair, h.worst_blend) <= g * (1 + 1e-6)
 
 
 def test_example2_design_certifies_with_ipm():
     hc = HalfCar()
     d = design(hc, -30.0, ["ride", "constraint"], {}, solver="ipm", with_sliding_lmi=False, n_random=8)
-    assert d.verified, d.checks
+    assert d.verified, d.reasons
     # Clarabel's optimum on the same problem (measured: ride 7463.745, constraint 860.322,
     # sum 8324.067); the objective is the sum, individual gammas may trade off
     assert sum(d.gamma.values()) == pytest.approx(8324.067, rel=1e-4)
     for c, g in d.gamma.items():
-        h = d.checks["h2"][c]
-        assert max(h["worst_pair"], h["worst_blend"]) <= g * (1 + 1e-6)
+        h = d.certificate.channels[c]
+        assert max(h.worst_pair, h.worst_blend) <= g * (1 + 1e-6)
     # Lemma 3 holds on each rule's loop (the equality constraints were kept exactly)
-    assert d.checks["eig"]["ok"]
+    assert d.certificate.lemma3_ok

@@ -59,6 +59,39 @@ def test_typed_configuration_and_deprecated_flat_keywords():
         refine(HalfCar(), {"K": np.zeros((8, 2, 8))}, Adam(steps=1))
 
 
+#: a valid value for each flat keyword of the earlier refine()
+FLAT_VALUES = {"steps": 7, "lr": 0.05, "schedule": "constant", "warmup": 2, "checkpoint": "ck.npz",
+               "checkpoint_every": 3, "resume": False, "stop_after": 4, "cases": 5, "heldout_cases": 6, "seed": 2,
+               "heldout_seed": 9, "cost": "a cost", "agg": "max", "cvar_alpha": 0.5, "batch_size": 2,
+               "h2_weight": 0.5, "cond_max": 1e4, "stab_margin": 0.2, "bound_weight": 3.0, "t1": 2.0,
+               "n_save": 51, "rtol": 1e-6, "atol": 1e-9, "max_steps": 999, "train_steps": 800, "law": "tracking",
+               "form": "blended", "eps": 0.02, "margin": 0.3}
+
+
+@pytest.mark.parametrize("old", sorted(FLAT_VALUES))
+def test_each_flat_keyword_of_refine_is_an_alias(old):
+    """Every row of the alias table for refine: a DeprecationWarning naming the record field
+    and the removal release, and the same record as the one built with the field."""
+    from tsfm_jax._aliases import ALIASES, REMOVAL
+    from tsfm_jax.refine.config import _FLAT, RECORDS, resolve
+
+    rec, field = _FLAT[old]
+    assert ("refine", old) in ALIASES
+    names = dict.fromkeys(RECORDS)
+    with pytest.warns(DeprecationWarning, match=rf"refine: '{old}' is deprecated, use "
+                                                rf"'{rec}={RECORDS[rec].__name__}\({field}=...\)' "
+                                                rf"\(removed in {REMOVAL}\)"):
+        got = resolve("refine", names, {old: FLAT_VALUES[old]})
+    assert got[rec] == RECORDS[rec](**{field: FLAT_VALUES[old]})
+    assert all(got[r] == cls() for r, cls in RECORDS.items() if r != rec)
+
+
+def test_flat_values_cover_the_alias_table():
+    from tsfm_jax._aliases import ALIASES
+
+    assert {old for (where, old) in ALIASES if where == "refine"} == set(FLAT_VALUES)
+
+
 def test_adam_loop_and_make_objective_flat_keywords_are_aliases():
     """adam_loop(loss, theta0, Adam(...)) and make_objective(param, model, Objective(...),
     Guards(...)): the earlier flat keywords warn (removal release named) and give the same

@@ -90,7 +90,7 @@ def check_summary_matches_the_design_it_came_from(out, s, example, plant):
         pairs = ref.true_worst_h2(model, d.K, c, n_random=0)
         assert rec["true_worst_h2sq"][c] == pytest.approx(pairs, rel=1e-6)
         assert ref.true_worst_h2(model, d.K, c) <= g * (1 + REL)
-    for c, b in d.spec["bounds"].items():
+    for c, b in d.spec.bounds.items():
         assert d.gamma[c] <= b * (1 + REL)
 
 

@@ -57,7 +57,7 @@ def test_sweep_two_designs_writes_metrics_and_resumes(tmp_path, capsys):
     run again on the same --dir it loads the chunks and writes the same numbers."""
     from tsfm_jax.control import make_law
     from tsfm_jax.plants import HalfCar
-    from tsfm_jax.sim import metrics, sample_load_cases, simulate
+    from tsfm_jax.sim import make_config, metrics, sample_load_cases, simulate
 
     files, designs = [], []
     for lam in (-10.0, -14.0):
@@ -76,7 +76,7 @@ def test_sweep_two_designs_writes_metrics_and_resumes(tmp_path, capsys):
     for r, d in zip(first["designs"], designs, strict=True):
         assert r["status"] == ["ok"] * 3
         # the CLI runs eq. (24), the per-rule switch (form "rule")
-        m = metrics(simulate(cases, make_law("smc", d, form="rule"), t1=0.5, n_save=26), cases)
+        m = metrics(simulate(cases, make_law("smc", d, form="rule"), make_config(0.5, n_save=26)), cases)
         for k in ("rms_heave", "rms_pitch", "max_force_ratio"):
             np.testing.assert_allclose(r["metrics"][k], np.asarray(m[k]), rtol=1e-6, err_msg=k)
             assert r["summary"][k]["max"] == pytest.approx(float(np.max(m[k])), rel=1e-6)

@@ -61,7 +61,7 @@ def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
     x0 = np.asarray(plant.initial_state())
     ts = np.linspace(0.0, t1, 21)
     law = make_law(kind, d, eps=EPS, margin=MARGIN, eta=ETA)
-    res = simulate(plant, law, t1=t1, ts=ts, rtol=1e-10, atol=1e-12, max_steps=200000)
+    res = simulate(plant, law, make_config(t1, ts=ts, rtol=1e-10, atol=1e-12, max_steps=200000))
     assert int(res.status) == OK
     if example == "mass-spring":
         nl = np_law(kind, d, B1, lambda x: np.array([0.1 * x[0]]), A)
@@ -99,22 +99,22 @@ def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
     jitted = jax.jit(rollout)(plant, law, cfg)
     np.testing.assert_allclose(np.asarray(eager.x), np.asarray(jitted.x), rtol=1e-12, atol=1e-14)
     pb = as_batch(HalfCar(ms=jnp.array([630.0, 690.0, 750.0])))
-    res = simulate(pb, law, t1=0.5, n_save=6)
+    res = simulate(pb, law, make_config(0.5, n_save=6))
     assert res.x.shape == (3, 6, 8) and res.u.shape == (3, 6, 2) and res.z.shape == (3, 6, 8)
     assert res.h.shape == (3, 6, 8) and res.status.shape == (3,)
     np.testing.assert_allclose(np.asarray(res.x[1]), np.asarray(eager.x), rtol=1e-9, atol=1e-12)
     # a stack of designs (lambda sweep) with one plant, and batched initial states
     stack = make_law("smc", [hc_placement, hc_placement])
-    assert simulate(HalfCar(), stack, t1=0.2, n_save=3).x.shape == (2, 3, 8)
+    assert simulate(HalfCar(), stack, make_config(0.2, n_save=3)).x.shape == (2, 3, 8)
     x0 = np.zeros((4, 8))
     x0[:, 4] = np.linspace(0, 0.1, 4)
-    assert simulate(HalfCar(), law, t1=0.2, n_save=3, x0=x0).x.shape == (4, 3, 8)
+    assert simulate(HalfCar(), law, make_config(0.2, n_save=3), x0=x0).x.shape == (4, 3, 8)
     with pytest.raises(ValueError, match="batch"):
-        simulate(pb, stack, t1=0.2, n_save=3)
+        simulate(pb, stack, make_config(0.2, n_save=3))
     with pytest.raises(ValueError, match="x0"):
-        simulate(HalfCar(), law, t1=0.2, x0=np.zeros(3))
+        simulate(HalfCar(), law, make_config(0.2), x0=np.zeros(3))
     with pytest.raises(ValueError, match="t1"):
-        simulate(HalfCar(), law, t1=-1.0)
+        simulate(HalfCar(), law, make_config(-1.0))
     d = res.to_dict()
     assert len(d["status"]) == 3 and d["status"][0] == "ok"
 
@@ -123,10 +123,10 @@ def test_blow_up_is_flagged_others_intact(ms_placement):
     plant = MassSpring()
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
     stack = make_law("smc", [ms_placement, bad, ms_placement])
-    res = simulate(plant, stack, t1=5.0, n_save=11, x_max=1e3)
+    res = simulate(plant, stack, make_config(5.0, n_save=11, x_max=1e3))
     st = np.asarray(res.status)
     assert st[0] == OK and st[2] == OK and st[1] == DIVERGED
-    single = simulate(plant, make_law("smc", ms_placement), t1=5.0, n_save=11, x_max=1e3)
+    single = simulate(plant, make_law("smc", ms_placement), make_config(5.0, n_save=11, x_max=1e3))
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(np.asarray(res.x[1])))
@@ -143,7 +143,7 @@ def test_left_region_flag():
     x0 = np.array([[0.1, 0.3, 0.0, 0.0],     # X1 overshoots 0.15 at t ~ 0.2 s, back by t ~ 2.2 s
                    [0.0, 0.0, 0.04, 0.2],    # X3 leaves |X3| <= 0.05
                    [0.01, 0.0, 0.0, 0.0]])    # stays inside
-    res = simulate(plant, passive_law(plant), t1=4.0, n_save=41, x0=x0)
+    res = simulate(plant, passive_law(plant), make_config(4.0, n_save=41), x0=x0)
     x = np.asarray(res.x)
     inside = (np.abs(x[..., 0]) <= 0.15) & (np.abs(x[..., 2]) <= 0.05)
     np.testing.assert_array_equal(np.asarray(res.in_region), inside)
@@ -159,8 +159,7 @@ def test_lemma1_finite_time_reaching(ms_placement):
 
     plant = MassSpring()
     law = make_law("smc", ms_placement, switch="exact", eta=0.2)
-    res = simulate(plant, law, t1=3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4,
-                   max_steps=40000)
+    res = simulate(plant, law, make_config(3.0, n_save=301, controller=diffrax.ConstantStepSize(), dt0=1e-4, max_steps=40000))
     assert int(res.status) == OK
     sn = np.linalg.norm(np.asarray(res.sigma), axis=-1)
     tol = 5e-3
@@ -173,10 +172,56 @@ def test_lemma1_finite_time_reaching(ms_placement):
 
 def test_example1_tracking_error_converges(ms_placement):
     plant = MassSpring()
-    res = simulate(plant, make_law("tracking", ms_placement), t1=15.0, n_save=151)
+    res = simulate(plant, make_law("tracking", ms_placement), make_config(15.0, n_save=151))
     assert int(res.status) == OK and not bool(res.left_region)
     e = np.linalg.norm(np.asarray(res.x - res.x_d), axis=-1)
     assert e[0] > 0.1
     assert np.max(e[-30:]) < 5e-3  # the mismatched w (0 <= X1 <= 0.1) keeps it from 0
     m = metrics(res, plant)
     assert float(m["final_error"]) < 5e-3 and float(m["ise_X1"]) > 0
+
+
+# ---- the deprecated keywords of simulate (tsfm_jax._aliases) -----------------------------------
+OLD_KEYWORDS = [{"ts": [0.0, 0.5, 1.0]}, {"n_save": 11}, {"t0": 0.25}, {"rtol": 1e-7}, {"atol": 1e-10},
+                {"max_steps": 999}, {"solver": "heun"}, {"dt0": 1e-3}, {"controller": "constant", "dt0": 1e-3},
+                {"adjoint": "direct"}, {"x_max": 10.0}, {"steps": 100}, {}]
+
+
+@pytest.mark.parametrize("kw", OLD_KEYWORDS, ids=lambda kw: "+".join(kw) or "t1")
+def test_make_config_keywords_of_simulate_are_aliases(kw, ms_placement, monkeypatch):
+    """simulate(plant, law, t1=..., <keyword>=...) warns once per keyword (naming make_config
+    and the removal release) and runs exactly the SimConfig that make_config builds."""
+    import diffrax
+    import equinox as eqx
+
+    from tsfm_jax._aliases import REMOVAL
+    from tsfm_jax.sim import closed_loop
+
+    objs = {"heun": diffrax.Heun(), "constant": diffrax.ConstantStepSize(), "direct": diffrax.DirectAdjoint()}
+    kw = {k: objs.get(v, v) if isinstance(v, str) else v for k, v in kw.items()}
+    monkeypatch.setattr(closed_loop, "_batch_rollout_jit", lambda plant, law, cfg, x0: cfg)
+    law = make_law("smc", ms_placement)
+    with pytest.warns(DeprecationWarning) as rec:
+        got = simulate(MassSpring(), law, t1=1.0, **kw)
+    msgs = sorted(str(w.message) for w in rec)
+    assert len(msgs) == len(kw) + 1 and all(f"(removed in {REMOVAL})" in m for m in msgs)
+    assert all(m.startswith("simulate: ") and "make_config(t1" in m for m in msgs)
+    assert rec[0].filename == __file__  # the warning points at the caller
+    assert eqx.tree_equal(got, make_config(1.0, **kw)) is True
+    with pytest.raises(ValueError, match="config: given together with the make_config keywords"):
+        simulate(MassSpring(), law, make_config(1.0), rtol=1e-3)
+
+
+def test_simulate_old_keywords_give_the_same_result(ms_placement):
+    """The end-to-end check of the alias path: the same numbers, bit for bit."""
+    law = make_law("smc", ms_placement)
+    new = simulate(MassSpring(), law, make_config(0.5, n_save=6, rtol=1e-7))
+    with pytest.warns(DeprecationWarning, match=r"simulate: 'rtol' is deprecated, use "
+                                                r"'config=make_config\(t1, rtol=...\)'"):
+        old = simulate(MassSpring(), law, t1=0.5, n_save=6, rtol=1e-7)
+    np.testing.assert_array_equal(np.asarray(old.x), np.asarray(new.x))
+    np.testing.assert_array_equal(np.asarray(old.u), np.asarray(new.u))
+    with pytest.raises(ValueError, match="config: expected a SimConfig"):
+        simulate(MassSpring(), law, {"t1": 0.5})
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        simulate(MassSpring(), law, make_config(0.5), horizon=1.0)

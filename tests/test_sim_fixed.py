@@ -33,7 +33,7 @@ def test_equals_numpy_rk4_on_the_half_car(hc_placement):
     plant = HalfCar()
     B1 = np.asarray(plant.ts_model().B1)
     law = make_law("smc", hc_placement, eps=EPS, margin=MARGIN, eta=ETA)
-    res = simulate(plant, law, t1=1.0, n_save=21, steps=200)
+    res = simulate(plant, law, make_config(1.0, n_save=21, steps=200))
     assert int(res.status) == OK and int(res.n_steps) == 200
     nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]))
     h = ref.half_car_h()
@@ -47,8 +47,8 @@ def test_equals_numpy_rk4_on_the_half_car(hc_placement):
 def test_fourth_order_against_a_tight_adaptive_solve(ms_placement):
     plant = MassSpring(w_amplitude=0.0)  # smooth right-hand side (no disturbance switch)
     law = make_law("pdc", ms_placement)
-    tight = simulate(plant, law, t1=2.0, n_save=11, rtol=1e-12, atol=1e-14, max_steps=100000)
-    errs = [float(np.max(np.abs(np.asarray(simulate(plant, law, t1=2.0, n_save=11, steps=n).x)
+    tight = simulate(plant, law, make_config(2.0, n_save=11, rtol=1e-12, atol=1e-14, max_steps=100000))
+    errs = [float(np.max(np.abs(np.asarray(simulate(plant, law, make_config(2.0, n_save=11, steps=n)).x)
                                 - np.asarray(tight.x)))) for n in (200, 400)]
     assert errs[1] < errs[0] < 1e-3
     assert 12.0 < errs[0] / errs[1] < 20.0  # 2^4 = 16
@@ -76,9 +76,9 @@ def test_gradient_matches_finite_differences(ms_placement):
 def test_a_blown_up_case_is_flagged_the_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
     stack = make_law("smc", [ms_placement, bad, ms_placement])
-    res = simulate(MassSpring(), stack, t1=5.0, n_save=11, x_max=1e3, steps=1000)
+    res = simulate(MassSpring(), stack, make_config(5.0, n_save=11, x_max=1e3, steps=1000))
     assert list(np.asarray(res.status)) == [OK, DIVERGED, OK]
-    one = simulate(MassSpring(), make_law("smc", ms_placement), t1=5.0, n_save=11, steps=1000)
+    one = simulate(MassSpring(), make_law("smc", ms_placement), make_config(5.0, n_save=11, steps=1000))
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(one.x), rtol=1e-12, atol=1e-15)
 
 

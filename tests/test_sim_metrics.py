@@ -9,7 +9,7 @@ import pytest
 
 from tsfm_jax.control import make_law
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
-from tsfm_jax.sim import SimResult, metrics, simulate
+from tsfm_jax.sim import SimResult, make_config, metrics, simulate
 
 G0 = 9.81
 
@@ -103,7 +103,7 @@ def test_metrics_of_simulated_load_cases(hc_placement):
     masses = np.array([[630.0, 39.7, 44.6], [750.0, 40.3, 45.4]])
     plants = as_batch(HalfCar(ms=jnp.asarray(masses[:, 0]), muf=jnp.asarray(masses[:, 1]),
                               mur=jnp.asarray(masses[:, 2])))
-    res = simulate(plants, make_law("smc", hc_placement), t1=1.5, n_save=76)
+    res = simulate(plants, make_law("smc", hc_placement), make_config(1.5, n_save=76))
     m = metrics(res, plants)
     t = np.asarray(res.t[0])
     for c in range(2):

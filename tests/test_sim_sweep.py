@@ -64,7 +64,7 @@ def test_interrupted_sweep_resumes(tmp_path, hc_law):
     done = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
     assert done["complete"] and done["chunks_loaded"] == 1 and done["chunks_run"] == 2
     assert done["status"].shape == (5,) and np.all(done["status"] == 0)
-    direct = metrics(simulate(plant, hc_law, t1=0.6, n_save=31), plant)
+    direct = metrics(simulate(plant, hc_law, make_config(0.6, n_save=31)), plant)
     np.testing.assert_allclose(done["metrics"]["rms_heave"], np.asarray(direct["rms_heave"]), rtol=1e-9)
     again = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
     assert again["chunks_run"] == 0 and again["chunks_loaded"] == 3
@@ -76,7 +76,7 @@ CFG_ARGS = (0.6, 31)  # horizon, saved points of the resume tests
 
 
 def _direct(plant, law):
-    return metrics(simulate(plant, law, t1=CFG_ARGS[0], n_save=CFG_ARGS[1]), plant)
+    return metrics(simulate(plant, law, make_config(CFG_ARGS[0], n_save=CFG_ARGS[1])), plant)
 
 
 def _assert_equals_direct(done, plant, law):
@@ -185,12 +185,12 @@ def test_sharded_over_two_host_devices():
         import tsfm_jax
         from tsfm_jax.control import make_law, placement_design
         from tsfm_jax.plants import HalfCar
-        from tsfm_jax.sim import sample_load_cases, simulate
+        from tsfm_jax.sim import make_config, sample_load_cases, simulate
         assert len(jax.devices()) == 2
         law = make_law("smc", placement_design(HalfCar().ts_model(), -10.0))
         p = sample_load_cases(HalfCar(), 3, seed=0)
-        a = simulate(p, law, t1=0.3, n_save=4, shard=True)
-        b = simulate(p, law, t1=0.3, n_save=4)
+        a = simulate(p, law, make_config(0.3, n_save=4), shard=True)
+        b = simulate(p, law, make_config(0.3, n_save=4))
         assert a.x.shape == (3, 4, 8)
         np.testing.assert_allclose(np.asarray(a.x), np.asarray(b.x), rtol=1e-10, atol=1e-14)
         print("OK")

@@ -28,7 +28,7 @@ def _direct(plant, law, n, chunk, seed):
     out = []
     for c in range(-(-n // chunk)):
         p, k = chunk_cases(plant, n, chunk, c, seed)
-        m = metrics(simulate(p, law, t1=T1, n_save=NSAVE), p)
+        m = metrics(simulate(p, law, make_config(T1, n_save=NSAVE)), p)
         out.append(np.asarray(m["rms_heave"])[:k])
     return np.concatenate(out)
 

@@ -99,7 +99,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
     res["designs"]["ours"]["lemma3"] = lemma3_record(d, model)
-    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, **spec)
+    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, spec=spec)
     if pd is not None:
         res["designs"]["pdc_h2"] = design_record(pd, "plain PDC H2 (Lemma 2 (b), no eigenstructure), " + spec_text)
     h = attempt(errors, "ref30", hinf_pdc, model, "ride", bounds={"constraint": REF30_CONSTRAINT_HINF},
@@ -168,7 +168,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     # --- lambda sweep -------------------------------------------------------------------------
     progress("example 2: lambda sweep")
     lams = [-5.0, -30.0] if quick else [-2.0, -5.0, -10.0, -20.0, -30.0, -50.0]
-    others = iter(design_sweep(plant, [v for v in lams if v != lam], problem=problem, **spec))
+    others = iter(design_sweep(plant, [v for v in lams if v != lam], spec, problem=problem))
     ds = [d if v == lam else next(others) for v in lams]
     ok = [dd for dd in ds if isinstance(dd, Design)]
     rows = []
