@@ -207,7 +207,7 @@ def test_make_config_keywords_of_simulate_are_aliases(kw, ms_placement, monkeypa
     assert len(msgs) == len(kw) + 1 and all(f"(removed in {REMOVAL})" in m for m in msgs)
     assert all(m.startswith("simulate: ") and "make_config(t1" in m for m in msgs)
     assert rec[0].filename == __file__  # the warning points at the caller
-    assert eqx.tree_equal(got, make_config(1.0, **kw)) is True
+    assert bool(eqx.tree_equal(got, make_config(1.0, **kw)))
     with pytest.raises(ValueError, match="config: given together with the make_config keywords"):
         simulate(MassSpring(), law, make_config(1.0), rtol=1e-3)
 
