@@ -33,7 +33,7 @@ def test_equals_numpy_rk4_on_the_half_car(hc_placement):
     plant = HalfCar()
     B1, A = np.asarray(plant.ts_model().B1), np.asarray(plant.ts_model().A)
     law = make_law("smc", hc_placement, **law_parts("smc"))
-    res = simulate(plant, law, t1=1.0, n_save=21, steps=200)
+    res = simulate(plant, law, make_config(1.0, n_save=21, steps=200))
     assert res.status_names() == "ok" and int(res.n_steps) == 200
     nl = np_law("smc", hc_placement, B1, lambda x: np.array([0.5 * x[0], 0.5 * x[0]]), A)
     h = ref.half_car_h()
@@ -47,8 +47,8 @@ def test_equals_numpy_rk4_on_the_half_car(hc_placement):
 def test_fourth_order_against_a_tight_adaptive_solve(ms_placement):
     plant = MassSpring(w_amplitude=0.0)  # smooth right-hand side (no disturbance switch)
     law = make_law("pdc", ms_placement)
-    tight = simulate(plant, law, t1=2.0, n_save=11, rtol=1e-12, atol=1e-14, max_steps=100000)
-    errs = [float(np.max(np.abs(np.asarray(simulate(plant, law, t1=2.0, n_save=11, steps=n).x)
+    tight = simulate(plant, law, make_config(2.0, n_save=11, rtol=1e-12, atol=1e-14, max_steps=100000))
+    errs = [float(np.max(np.abs(np.asarray(simulate(plant, law, make_config(2.0, n_save=11, steps=n)).x)
                                 - np.asarray(tight.x)))) for n in (200, 400)]
     assert errs[1] < errs[0] < 1e-3
     assert 12.0 < errs[0] / errs[1] < 20.0  # 2^4 = 16
@@ -77,9 +77,9 @@ def test_gradient_matches_finite_differences(ms_placement):
 def test_a_blown_up_case_is_flagged_the_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
     stack = make_law("smc", [ms_placement, bad, ms_placement], form=Blended())  # K applied as such
-    res = simulate(MassSpring(), stack, t1=5.0, n_save=11, x_max=1e3, steps=1000)
+    res = simulate(MassSpring(), stack, make_config(5.0, n_save=11, x_max=1e3, steps=1000))
     assert res.status_names() == ["ok", "diverged", "ok"]
-    one = simulate(MassSpring(), make_law("smc", ms_placement, form=Blended()), t1=5.0, n_save=11, steps=1000)
+    one = simulate(MassSpring(), make_law("smc", ms_placement, form=Blended()), make_config(5.0, n_save=11, steps=1000))
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(one.x), rtol=1e-12, atol=1e-15)
 
 

@@ -49,7 +49,7 @@ def benchmark_law(plant):
     design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
     ipm, checked verified; the sliding-mode law with boundary layer eps = EPS in the blended
     form (the law these benchmarks have always timed; simulate.py's NumPy reference is it)."""
-    d = design(plant, LAM, **plant.design_spec(), solver=IPM())
+    d = design(plant, LAM, plant.design_spec(), solver=IPM())
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
     return SlidingMode.from_design(d, switch=BoundaryLayer(EPS), form=Blended()), d

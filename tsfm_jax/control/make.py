@@ -11,13 +11,13 @@ and what the command line's --law takes; everything else is an object:
 from __future__ import annotations
 
 from .. import _aliases
+from ..core.reference import ChainGenerator
 from ._interface import AbstractLaw
 from .form import FORM_NAMES, AbstractForm, form_named
 from .gain import AbstractGain, LemmaOneGain
 from .pdc import PDC
 from .smc import AbstractSlidingLaw, SlidingMode
 from .switch import SWITCH_NAMES, AbstractSwitch, switch_named
-from ..core.reference import ChainGenerator
 from .tracking import Tracking
 
 #: the law kinds by name: the one table (plants' `default_law()`, `make_law`, the CLI's --law)

@@ -38,12 +38,12 @@ class Explorer:
     a function design -> law (e.g. `lambda d: SlidingMode.from_design(d, form=Blended())`).
     """
 
-    def __init__(self, plant, *, designs: Sequence = (), problem=None, spec: dict | None = None,
+    def __init__(self, plant, *, designs: Sequence = (), problem=None, spec=None,
                  cases: int = 16, spread: float = 0.05, seed: int = 0, t1: float = 3.0, n_save: int = 301,
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law="smc"):
         from ..control import LAW_KINDS
-        from ..design import DesignProblem
+        from ..design import DesignProblem, Specification
         from ..sim.sweep import parameter_boxes
 
         if not callable(law) and law not in LAW_KINDS:
@@ -56,9 +56,9 @@ class Explorer:
         if not (lo < hi < 0):
             raise ValueError(f"lam_range: need lower < upper < 0, got {lam_range}")
         self.plant = plant
-        self.spec = dict(plant.design_spec() if spec is None else spec)
+        self.spec = Specification.of(plant.design_spec() if spec is None else spec)
         self.problem = problem if problem is not None else DesignProblem(
-            plant.ts_model(), self.spec.get("channels"), self.spec.get("bounds"))
+            plant.ts_model(), self.spec.objective, self.spec.bounds)
         self.cache = {round(float(d.lam), 6): d for d in designs if hasattr(d, "K")}
         self.boxes = parameter_boxes(plant)
         self.cases, self.spread, self.seed = int(cases), float(spread), int(seed)
@@ -75,7 +75,7 @@ class Explorer:
 
         key = round(float(lam), 6)
         if key not in self.cache:
-            self.cache[key] = design(self.plant, float(lam), problem=self.problem, **self.spec)
+            self.cache[key] = design(self.plant, float(lam), self.spec, problem=self.problem)
             self.solves += 1
         return self.cache[key]
 
@@ -126,11 +126,11 @@ class Explorer:
 
     def simulate(self, lam: float, **params):
         """(design, batched SimResult, plant batch) at lam and the chosen parameters."""
-        from ..sim import simulate
+        from ..sim import make_config, simulate
 
         d = self.design(lam)
         p, x0 = self.batch_plant(**params)
-        res = simulate(p, self.law_of(d), t1=self.t1, n_save=self.n_save, x0=x0)
+        res = simulate(p, self.law_of(d), make_config(self.t1, n_save=self.n_save), x0=x0)
         return d, res, p
 
     def _title(self, d, res, params) -> str:

@@ -19,7 +19,7 @@ from ..baselines import hinf_pdc, passive_law
 from ..control import ExactSwitch, make_law
 from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
-from ..sim import metrics, sample_load_cases, simulate
+from ..sim import make_config, metrics, sample_load_cases, simulate
 from . import figures, paper
 from ._common import (
     Timer,
@@ -88,18 +88,18 @@ def run(out: Path, quick: bool, progress) -> dict:
     #: the exact switch is saved at every fixed step, so its chattering is visible
     fine = int(round(t1 / 1e-4)) + 1
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}
-    spec_text = ("minimize " + " + ".join(f"gamma_{c}" for c in spec["channels"])
-                 + "".join(f" s.t. gamma_{c} <= {b}" for c, b in spec["bounds"].items()))
+    spec_text = ("minimize " + " + ".join(f"gamma_{c}" for c in spec.objective)
+                 + "".join(f" s.t. gamma_{c} <= {b}" for c, b in spec.bounds.items()))
 
     progress("example 2: designs")
     # one compiled SDP (DPP, lam a Parameter) serves this design and the lambda sweep below
-    problem = DesignProblem(model, spec["channels"], spec["bounds"])
-    d = design(plant, lam, problem=problem, **spec)
+    problem = DesignProblem(model, spec.objective, spec.bounds)
+    d = design(plant, lam, spec, problem=problem)
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
     res["designs"]["ours"]["lemma3"] = lemma3_record(d, model)
-    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, **spec)
+    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, spec=spec)
     if pd is not None:
         res["designs"]["pdc_h2"] = design_record(pd, "plain PDC H2 (Lemma 2 (b), no eigenstructure), " + spec_text)
     h = attempt(errors, "ref30", hinf_pdc, model, "ride", bounds={"constraint": REF30_CONSTRAINT_HINF},
@@ -168,14 +168,14 @@ def run(out: Path, quick: bool, progress) -> dict:
     # --- lambda sweep -------------------------------------------------------------------------
     progress("example 2: lambda sweep")
     lams = [-5.0, -30.0] if quick else [-2.0, -5.0, -10.0, -20.0, -30.0, -50.0]
-    others = iter(design_sweep(plant, [v for v in lams if v != lam], problem=problem, **spec))
+    others = iter(design_sweep(plant, [v for v in lams if v != lam], spec, problem=problem))
     ds = [d if v == lam else next(others) for v in lams]
     ok = [dd for dd in ds if isinstance(dd, Design)]
     rows = []
     rms = {}
     if ok:
         law = smc_law(ok)
-        r = simulate(plant, law, t1=t1, n_save=n_save, max_steps=200_000)
+        r = simulate(plant, law, make_config(t1, n_save=n_save, max_steps=200_000))
         met = metrics(r, plant)
         for i, dd in enumerate(ok):
             rms[dd.lam] = {"rms_heave": float(met["rms_heave"][i]), "rms_pitch": float(met["rms_pitch"][i]),
@@ -211,7 +211,7 @@ def run(out: Path, quick: bool, progress) -> dict:
             "passive (u = 0)": passive_law(plant)}
     heat_rms, heat_ratio, load = {}, {}, {}
     for name, law in laws.items():
-        r = simulate(grid, law, t1=t1, n_save=n_save, max_steps=200_000)
+        r = simulate(grid, law, make_config(t1, n_save=n_save, max_steps=200_000))
         met = metrics(r, grid)
         wr = np.where(np.asarray(r.ok), worst_ratio(met), np.nan)
         rh = np.where(np.asarray(r.ok), np.asarray(met["rms_heave"]), np.nan)
@@ -232,7 +232,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     # uniform draws over the whole 3-D box (ms, muf, mur)
     n_uni = 64 if quick else 1024
     cases = sample_load_cases(plant, n_uni, seed=0)
-    r = simulate(cases, smc_law(d), t1=t1, n_save=n_save, max_steps=200_000)
+    r = simulate(cases, smc_law(d), make_config(t1, n_save=n_save, max_steps=200_000))
     met = metrics(r, cases)
     okm = np.asarray(r.ok)
     wr = worst_ratio(met)[okm]
