@@ -1,23 +1,54 @@
 """Atomic file writes (a temp file in the target directory, then `os.replace`), so a result,
 checkpoint or sweep chunk on disk is always complete: an interrupted run leaves either the
-old file or the new one, never half of one."""
+old file or the new one, never half of one.
+
+File modes are those `open(path, "w")` gives: a new file gets 0o666 less the umask (and a
+directory's default ACL, where it has one), as the kernel applies them to `os.open(...,
+0o666)`; a file that already exists keeps its permission bits. (`tempfile.mkstemp` would
+create 0o600 files, unreadable to the group of a shared results folder.)"""
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
+import stat
 from pathlib import Path
+
+#: the temp file beside `path`: "<name>.<random>.tmp" (sweep resumption skips these)
+_TMP = "{name}.{token}.tmp"
+
+
+def _create_temp(path: Path) -> tuple[int, str]:
+    """A new, empty temp file beside `path`, opened for writing: (fd, its path). Created by
+    `os.open(..., 0o666)` with O_EXCL, so the umask applies exactly as for `open()`."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    while True:
+        tmp = str(path.parent / _TMP.format(name=path.name, token=secrets.token_hex(4)))
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:  # another writer drew the same token: draw again
+            continue
 
 
 @contextlib.contextmanager
 def atomic_open(path, mode: str = "w"):
-    """Open a temp file beside `path` for writing; on success it replaces `path`."""
+    """Open a temp file beside `path` for writing; on success it replaces `path`. The new
+    file's mode is what `open(path, "w")` would leave (module docstring)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    fd, tmp = _create_temp(path)
     try:
-        with os.fdopen(fd, mode) as f:
+        try:
+            f = os.fdopen(fd, mode)
+        except BaseException:
+            os.close(fd)
+            raise
+        with f:
+            with contextlib.suppress(FileNotFoundError):
+                old = os.stat(path)
+                if stat.S_ISREG(old.st_mode):  # open() keeps an existing file's permissions
+                    os.chmod(tmp, stat.S_IMODE(old.st_mode))
             yield f
         os.replace(tmp, path)
     except BaseException:
