@@ -3,8 +3,9 @@
 XLA runs a vmapped diffrax solve on one core of its CPU device: the per-step work of a few
 hundred cases is too small for its intra-op thread pool. With one CPU device per core,
 `sim.batch_rollout` splits the case axis over the devices (`sim.closed_loop`), one solve
-per core. This module sets `jax_num_cpu_devices` once, at `import tsfm_jax`, before JAX
-starts its backends:
+per core. This module sets `jax_num_cpu_devices` once, when JAX is imported after
+`import tsfm_jax` (or at `import tsfm_jax` if JAX was imported first; `tsfm_jax._config`),
+before JAX starts its backends:
 
 - `TSFM_JAX_CPU_DEVICES=N` in the environment: N devices (1 turns the splitting off);
 - unset: the number of cores this process may run on (`os.sched_getaffinity`);
@@ -20,8 +21,6 @@ from __future__ import annotations
 
 import os
 
-import jax
-
 ENV = "TSFM_JAX_CPU_DEVICES"
 
 
@@ -33,27 +32,38 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def from_environment() -> int | None:
+    """$TSFM_JAX_CPU_DEVICES as a count (None when unset); ValueError naming the variable
+    when it is not a whole number >= 1. Needs no JAX: checked at `import tsfm_jax`."""
+    env = os.environ.get(ENV, "").strip()
+    if not env:
+        return None
+    try:
+        n = int(env)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"{ENV}: must be a whole number >= 1, got {env!r}")
+    return n
+
+
 def requested() -> int | None:
     """The device count to set: $TSFM_JAX_CPU_DEVICES, else the usable cores; None when the
     user already chose (config or XLA_FLAGS). ValueError naming the variable when bad."""
+    import jax
+
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return None
     if int(jax.config.jax_num_cpu_devices) != -1:
         return None
-    env = os.environ.get(ENV, "").strip()
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"{ENV}: must be a whole number >= 1, got {env!r}")
-        return n
-    return usable_cores()
+    n = from_environment()
+    return usable_cores() if n is None else n
 
 
 def configure() -> None:
     """Set `jax_num_cpu_devices` (see the module docstring); a no-op once backends run."""
+    import jax
+
     n = requested()
     if n is None:
         return

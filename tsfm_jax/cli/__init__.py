@@ -3,6 +3,10 @@
 One module per subcommand; each exposes `add_parser(subparsers)`, which registers its
 arguments and sets `func(args) -> int` as the handler. Errors a user can fix (bad
 argument, missing file, infeasible specification) print one line on stderr and exit 2.
+
+Building the parser and parsing import neither JAX nor cvxpy nor the package's heavy
+subpackages: the subcommand modules import those inside their handlers, so `tsfm-jax
+--help` answers at once (tests/test_cli_startup.py).
 """
 
 from __future__ import annotations
@@ -33,14 +37,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    from ..design import DesignError
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions printed as one line (exit 2). DesignError only where the design layer
+    was imported (an error of a module never imported cannot have been raised), so that
+    parsing and the commands that do not design never import cvxpy."""
     from ._common import UserError
 
+    errors: tuple[type[BaseException], ...] = (UserError, ValueError, FileNotFoundError)
+    design_errors = sys.modules.get("tsfm_jax.design._errors")
+    return errors + ((design_errors.DesignError,) if design_errors is not None else ())
+
+
+def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UserError, DesignError, ValueError, FileNotFoundError) as e:
+    except Exception as e:
+        if not isinstance(e, _user_errors()):
+            raise
         print(f"tsfm-jax {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -10,12 +10,15 @@ import inspect
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..fuzzy import TSModel
-from ..plants import AbstractPlant, HalfCar, InvertedPendulum, MassSpring
+if TYPE_CHECKING:
+    from ..fuzzy import TSModel
+    from ..plants import AbstractPlant
 
-#: built-in plants: name -> plant class (instantiated with its defaults)
-EXAMPLES = {"mass-spring": MassSpring, "half-car": HalfCar, "inverted-pendulum": InvertedPendulum}
+#: built-in plants: name -> plant class name in tsfm_jax.plants (instantiated with its
+#: defaults; imported when a command runs, not while arguments are parsed)
+EXAMPLES = {"mass-spring": "MassSpring", "half-car": "HalfCar", "inverted-pendulum": "InvertedPendulum"}
 
 PLANT_HELP = ("a built-in plant (" + " | ".join(EXAMPLES) + "), a class given as package.module:Class, "
               "or a plant file given as path/to/file.py:Class (instantiated with its defaults; "
@@ -96,8 +99,10 @@ def _import_file(path: Path, where: str):
 
 def plant_class(spec: str, where: str = "PLANT") -> type:
     """The plant class named by `spec` (built-in name, package.module:Class, file.py:Class)."""
+    from ..plants import AbstractPlant
+
     if spec in EXAMPLES:
-        return EXAMPLES[spec]
+        return getattr(importlib.import_module("..plants", __package__), EXAMPLES[spec])
     target, sep, cls_name = spec.rpartition(":")
     if not sep or not target or not cls_name:
         raise UserError(f"{where}: {spec!r} is neither a built-in plant {tuple(EXAMPLES)} nor of the form "
@@ -151,6 +156,8 @@ def load_model(spec: str, params=None) -> tuple[AbstractPlant | None, TSModel]:
                             f"package.module:Class / file.py:Class, nor an existing model file")
         if params:
             raise UserError("--param: a model file has no plant parameters")
+        from ..fuzzy import TSModel
+
         try:
             return None, TSModel.from_json(path)
         except ValueError as e:

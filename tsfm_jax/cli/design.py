@@ -24,8 +24,13 @@ from __future__ import annotations
 
 import argparse
 
-from ..design.solver import AUTO_IPM_MIN_CONIC_DIM, solver_choices
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
+
+#: the --solver values ("auto" and the solvers tsfm_jax.design.solver registers) and its
+#: AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
+#: (tests/test_cli_startup.py checks both against tsfm_jax.design.solver)
+SOLVER_CHOICES = ("auto", "clarabel", "scs", "ipm")
+AUTO_IPM_MIN_CONIC_DIM = 2500
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -41,7 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
-    p.add_argument("--solver", choices=solver_choices(), default="auto",
+    p.add_argument("--solver", choices=SOLVER_CHOICES, default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
                         f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
                         "the pendulum), and a re-solve with the other one when the first point is not verified or no point is "

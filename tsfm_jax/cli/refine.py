@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 
-from ..refine.config import Simulation
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
-#: saved intervals of refinement's rollouts (n_save - 1 of the default `refine.Simulation`)
-_INTERVALS = Simulation().n_save - 1
+#: saved intervals of refinement's rollouts (n_save - 1 of the default `refine.Simulation`),
+#: spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks it)
+_INTERVALS = 400
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -57,6 +57,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     from ..design import Design
     from ..refine import refine
+    from ..refine.config import Simulation
 
     plant = load_plant(args.model, args.params)
     data = read_json(args.design, "--design")
@@ -68,8 +69,9 @@ def run(args) -> int:
                         ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
         if v < lo:
             raise UserError(f"{name}: must be >= {lo}, got {v}")
-    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % _INTERVALS):
-        raise UserError(f"--train-steps: must be a positive multiple of {_INTERVALS} (n_save - 1), "
+    intervals = Simulation().n_save - 1
+    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % intervals):
+        raise UserError(f"--train-steps: must be a positive multiple of {intervals} (n_save - 1), "
                         f"got {args.train_steps}")
     if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")

@@ -1,0 +1,141 @@
+"""Startup of the `tsfm-jax` command and of the package: building the parser, parsing every
+subcommand's arguments and printing every --help import neither JAX nor cvxpy nor the
+package's heavy subpackages (fresh interpreters, sys.modules read afterwards); float64 and
+the CPU device count still hold whenever JAX is used, whoever imports it first; the values
+the parser spells out (solver names, the auto threshold, refinement's saved intervals) equal
+the design and refinement layers' own."""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import tsfm_jax
+
+ROOT = str(Path(tsfm_jax.__file__).resolve().parents[1])
+
+#: modules that parsing must not import (what made `tsfm-jax --help` take seconds)
+HEAVY = ("jax", "jaxlib", "cvxpy", "scipy", "equinox", "diffrax", "optax", "matplotlib", "control",
+         "tsfm_jax.fuzzy", "tsfm_jax.plants", "tsfm_jax.design", "tsfm_jax.sim", "tsfm_jax.control",
+         "tsfm_jax.refine", "tsfm_jax.reproduce", "tsfm_jax.plot", "tsfm_jax.baselines")
+
+
+def _python(code: str, **env) -> subprocess.CompletedProcess:
+    e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "TSFM_JAX_CPU_DEVICES")}
+    e.update(PYTHONPATH=os.pathsep.join([ROOT, e.get("PYTHONPATH", "")]), JAX_PLATFORMS="cpu", **env)
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=e, capture_output=True, text=True,
+                          timeout=300)
+
+
+PARSE_EVERYTHING = """
+    import contextlib, io, sys
+    import tsfm_jax.cli as cli
+
+    p = cli.build_parser()
+    for argv in (["design", "mass-spring", "--solver", "ipm", "--bound", "u=1", "--lam", "-3"],
+                 ["design", "model.json", "--channel", "z", "--unstructured"],
+                 ["simulate", "half-car", "--design", "d.json", "--cases", "4", "--law", "smc"],
+                 ["sweep", "pkg.mod:Plant", "--design", "a.json", "--design", "b.json", "--chunk", "8"],
+                 ["refine", "inverted-pendulum", "--design", "d.json", "--train-steps", "800"],
+                 ["reproduce", "--quick", "--out", "r"]):
+        assert p.parse_args(argv).command == argv[0]
+    for argv in ([], ["design"], ["simulate"], ["sweep"], ["refine"], ["reproduce"]):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+            cli.main([*argv, "--help"])
+        assert "usage: tsfm-jax" in out.getvalue(), argv
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.suppress(SystemExit):
+        p.parse_args(["design", "mass-spring", "--solver", "nope"])
+    print("LOADED", sorted(m for m in sys.modules if m.split(".")[0] in {HEAVY_TOP}
+                           or m in {HEAVY}))
+"""
+
+
+def test_parsing_and_help_import_no_jax_cvxpy_or_heavy_subpackages():
+    code = PARSE_EVERYTHING.replace("{HEAVY_TOP}", repr({m for m in HEAVY if "." not in m})).replace(
+        "{HEAVY}", repr(set(HEAVY)))
+    r = _python(code)
+    assert r.returncode == 0, r.stderr[-3000:]
+    loaded = r.stdout.split("LOADED", 1)[1].strip()
+    assert loaded == "[]", f"parsing imported {loaded}"
+
+
+def test_python_m_help_is_the_parsers_help_without_jax():
+    r = _python("""
+        import runpy, sys
+        sys.argv = ["tsfm-jax", "--help"]
+        try:
+            runpy.run_module("tsfm_jax", run_name="__main__")
+        except SystemExit as e:
+            assert e.code == 0
+        print("JAX" if "jax" in sys.modules else "NOJAX", "CVXPY" if "cvxpy" in sys.modules else "NOCVXPY")
+    """)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for cmd in ("design", "simulate", "sweep", "refine", "reproduce"):
+        assert cmd in r.stdout
+    assert r.stdout.split()[-2:] == ["NOJAX", "NOCVXPY"]
+
+
+@pytest.mark.parametrize("first", [
+    "import jax; import tsfm_jax",                       # JAX first (already imported)
+    "import tsfm_jax.cli; import jax.numpy",             # the package, then a JAX submodule
+    "from tsfm_jax.cli._common import plant_class; plant_class('mass-spring')",  # a subpackage imports JAX
+])
+def test_float64_and_device_count_hold_whenever_jax_is_used(first):
+    r = _python(first + """
+import jax, jax.numpy as jnp
+print("RESULT", jnp.ones(2).dtype, jnp.asarray(0.1).dtype, jax.local_device_count())
+""", TSFM_JAX_CPU_DEVICES="3")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split("RESULT")[1].split() == ["float64", "float64", "3"]
+
+
+def test_lazy_names_resolve_to_their_modules_objects():
+    from tsfm_jax.fuzzy import Channel, TSModel, normalized_memberships, sector_weights
+
+    assert tsfm_jax.TSModel is TSModel and tsfm_jax.Channel is Channel
+    assert tsfm_jax.normalized_memberships is normalized_memberships and tsfm_jax.sector_weights is sector_weights
+    assert set(tsfm_jax.__all__) <= set(dir(tsfm_jax))
+    with pytest.raises(AttributeError, match="no_such_name"):
+        tsfm_jax.no_such_name  # noqa: B018
+
+
+def test_a_bad_device_count_fails_at_import_before_jax():
+    r = _python("import sys\ntry:\n    import tsfm_jax\nexcept ValueError as e:\n    print('ERR', e, 'jax' in sys.modules)",
+                TSFM_JAX_CPU_DEVICES="two")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "TSFM_JAX_CPU_DEVICES" in r.stdout and "'two'" in r.stdout and r.stdout.split()[-1] == "False"
+
+
+def test_spelled_out_parser_values_equal_the_layers_own():
+    from tsfm_jax.cli import design as cli_design, refine as cli_refine
+    from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, solver_choices
+    from tsfm_jax.refine.config import Simulation
+
+    assert set(cli_design.SOLVER_CHOICES) == set(solver_choices())
+    assert cli_design.AUTO_IPM_MIN_CONIC_DIM == AUTO_IPM_MIN_CONIC_DIM
+    assert cli_refine._INTERVALS == Simulation().n_save - 1
+
+
+def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):
+    """main() prints a DesignError (raised by the design layer, imported by then) as one line."""
+    import json
+
+    import tsfm_jax.design as design_pkg
+    from tsfm_jax.cli import main
+    from tsfm_jax.design import DesignError
+
+    def infeasible(*a, **k):
+        raise DesignError("design SDP infeasible (channel z bounded by 0.001)", status="infeasible")
+
+    model = tmp_path / "model.json"
+    model.write_text(json.dumps({"A": [[[0.0, 1.0], [-1.0, -1.0]]], "B1": [[[0.0], [1.0]]], "B2": [[[0.0], [1.0]]],
+                                 "C": [[[1.0, 0.0]]], "D": [[[0.0]]]}))
+    monkeypatch.setattr(design_pkg, "design", infeasible)
+    assert main(["design", str(model), "--lam", "-3", "--out", str(tmp_path / "d.json"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["tsfm-jax design: error: design SDP infeasible (channel z bounded by 0.001)"]
+
