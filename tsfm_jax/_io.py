@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 import stat
 from pathlib import Path
@@ -98,3 +99,75 @@ def write_text(path, text: str) -> None:
     """`text` to `path`, atomically."""
     with atomic_open(path, "w") as f:
         f.write(text)
+
+
+# ---- reading JSON documents -----------------------------------------------------------------
+#: what a parser of an ill-formed document raises, besides its own ValueErrors
+_READ_ERRORS = (ValueError, KeyError, TypeError, AttributeError, IndexError)
+#: a message that already names what is wrong ("form: expected ...", "design: unknown ...")
+_NAMED = re.compile(r"^[A-Za-z_][\w.\[\]']*: ")
+
+
+class _Traced(dict):
+    """A JSON object that records, in a shared trail, the key path of every key read."""
+
+    __slots__ = ("_path", "_trail")
+
+    def __getitem__(self, key):
+        self._trail[0] = self._path + (key,)
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        self._trail[0] = self._path + (key,)
+        return super().get(key, default)
+
+    def items(self):  # each (key, value) pair read in turn
+        for key in dict.keys(self):
+            self._trail[0] = self._path + (key,)
+            yield key, dict.__getitem__(self, key)
+
+
+def _traced(x, path: tuple, trail: list):
+    if isinstance(x, dict):
+        d = _Traced({k: _traced(v, path + (k,), trail) for k, v in x.items()})
+        d._path, d._trail = path, trail
+        return d
+    if isinstance(x, list):
+        return [_traced(v, path + (i,), trail) for i, v in enumerate(x)]
+    return x
+
+
+def _key_text(path: tuple) -> str:
+    return "".join(f"[{k}]" if isinstance(k, int) else (f".{k}" if i else str(k)) for i, k in enumerate(path))
+
+
+def read_document(parse, data, where: str):
+    """`parse(data)` for a parsed JSON document `data`; whatever `parse` raises on an
+    ill-formed one (KeyError, TypeError, AttributeError, IndexError, ValueError) becomes ONE
+    ValueError line "{where}: key {path}: ..." naming the key path it was reading.
+
+    The path is found by parsing once more, on a copy whose objects record each key read
+    (only after a failure: a good document is parsed once, as plain dicts). A message that
+    already names its subject ("form: expected ...") is prefixed by the object it was in;
+    one that starts with `where` is the parser's own and is kept as it is."""
+    try:
+        return parse(data)
+    except _READ_ERRORS as first:
+        err, trail = first, [()]
+        try:
+            parse(_traced(data, (), trail))
+        except _READ_ERRORS as again:
+            err = again
+        path = trail[0]
+        if isinstance(err, KeyError):
+            msg = "missing" if path and path[-1] == err.args[0] else f"no entry {err.args[0]!r}"
+        else:
+            msg = " ".join(str(err).split()) or type(err).__name__
+        if isinstance(err, ValueError) and msg.startswith(where):
+            raise ValueError(msg) from None  # the parser's own message, naming the key already
+        if isinstance(err, ValueError) and _NAMED.match(msg):
+            path = path[:-1]  # the validator named the field; say which object it is in
+            while path and isinstance(path[-1], int):
+                path = path[:-1]
+        at = f"key {_key_text(path)}: " if path else ""
+        raise ValueError(f"{where}: {at}{msg}") from None

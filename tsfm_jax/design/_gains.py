@@ -43,5 +43,7 @@ class Gains:
 
     @classmethod
     def from_dict(cls, d: dict) -> Gains:
+        if d.get("K") is None:
+            raise ValueError("K: missing or null (the gains of a design are required)")
         kw = {k: (None if d.get(k) is None else np.asarray(d[k], dtype=float)) for k in ARRAYS}
         return cls(lam=float(d["lam"]), **kw)

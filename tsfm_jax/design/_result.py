@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import write_json
+from .._io import read_document, write_json
 from ._certificate import Certificate, ChannelCertificate, RuleLemma3, SurfaceCheck
-from ._gains import ARRAYS, Gains
+from ._gains import Gains
 from ._specification import Specification
 from .solver import SolverOutcome
 
@@ -132,20 +132,35 @@ class Design:
         write_json(path, self.to_dict())
 
     @classmethod
-    def from_dict(cls, d: dict) -> Design:
-        if not isinstance(d, dict):
-            raise ValueError(f"design: expected a JSON object, got {type(d).__name__}")
-        fmt = d.get("format", 1)
-        if fmt == 1:
-            return _from_format1(d)
-        if fmt != FORMAT:
-            raise ValueError(f"design: unknown design file format {fmt!r} (this version reads 1 and {FORMAT})")
-        return cls(spec=Specification.from_dict(d["spec"]), gains=Gains.from_dict(d["gains"]),
-                   certificate=Certificate.from_dict(d["certificate"]), seconds=dict(d.get("seconds") or {}))
+    def from_dict(cls, d: dict, where: str = "design") -> Design:
+        """A design.json document (either format). An ill-formed one raises ONE ValueError
+        line naming the key (`_io.read_document`)."""
+        return read_document(_from_document, d, where)
 
     @classmethod
     def from_json(cls, path) -> Design:
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        where = f"design file {str(path)!r}"
+        try:
+            data = json.loads(Path(path).read_bytes())
+        except (OSError, UnicodeDecodeError) as e:
+            if isinstance(e, FileNotFoundError):
+                raise
+            raise ValueError(f"{where}: cannot be read ({type(e).__name__}: {e})") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{where}: not valid JSON ({e})") from None
+        return cls.from_dict(data, where)
+
+
+def _from_document(d: dict) -> Design:
+    if not isinstance(d, dict):
+        raise ValueError(f"expected a JSON object, got {type(d).__name__}")
+    fmt = d.get("format", 1)
+    if fmt == 1:
+        return _from_format1(d)
+    if fmt != FORMAT:
+        raise ValueError(f"format: unknown design file format {fmt!r} (this version reads 1 and {FORMAT})")
+    return Design(spec=Specification.from_dict(d["spec"]), gains=Gains.from_dict(d["gains"]),
+                  certificate=Certificate.from_dict(d["certificate"]), seconds=dict(d.get("seconds") or {}))
 
 
 def _from_format1(d: dict) -> Design:
@@ -162,7 +177,7 @@ def _from_format1(d: dict) -> Design:
         structured=bool(d.get("structured", spec.get("structured", False))), relaxed=bool(spec.get("relaxed", False)),
         scaling=None if not sc else (np.asarray(sc["t"], float), np.asarray(sc["tu"], float)),
         eps=spec.get("eps"), text=str(spec.get("text", "")), extra={k: v for k, v in spec.items() if k not in known})
-    gains = Gains(lam=float(d["lam"]), **{k: None if d.get(k) is None else np.asarray(d[k], float) for k in ARRAYS})
+    gains = Gains.from_dict(d)  # the flat keys lam, K, S, ... are Gains.to_dict's
     ch = dict(d.get("checks") or {})
     X = {k: np.asarray(v, float) for k, v in (d.get("X") or {}).items()}
     status = str(d.get("status", ""))

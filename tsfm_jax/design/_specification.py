@@ -56,7 +56,7 @@ class Specification:
     @classmethod
     def from_dict(cls, d: dict) -> Specification:
         sc = d.get("scaling")
-        scaling = None if not sc else (sc["t"], sc["tu"])
+        scaling = None if not sc else (np.asarray(sc["t"], dtype=float), np.asarray(sc["tu"], dtype=float))
         return cls(objective=tuple(d.get("objective") or ()),
                    bounds={str(k): float(v) for k, v in (d.get("bounds") or {}).items()},
                    form=str(d.get("form", "dilated")), structured=bool(d.get("structured", False)),

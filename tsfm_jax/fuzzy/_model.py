@@ -13,7 +13,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .. import _system
-from .._io import write_text
+from .._io import read_document, write_text
 from .._types import Memberships, RuleA, RuleB1, RuleB2, RuleC, RuleD
 
 
@@ -135,7 +135,12 @@ class TSModel(eqx.Module):
     @classmethod
     def from_dict(cls, data: dict, where: str = "model") -> TSModel:
         """Inverse of `to_dict`; `channels` and the names are optional (default: one channel
-        "z" with every output and every disturbance column)."""
+        "z" with every output and every disturbance column). An ill-formed document raises
+        ONE ValueError line naming the key."""
+        return read_document(lambda d: cls._from_document(d, where), data, where)
+
+    @classmethod
+    def _from_document(cls, data: dict, where: str) -> TSModel:
         if not isinstance(data, dict):
             raise ValueError(f"{where}: expected a JSON object with keys A, B1, B2, C, D")
         missing = [k for k in ("A", "B1", "B2", "C", "D") if k not in data]
@@ -176,11 +181,13 @@ class TSModel(eqx.Module):
         disturbances) and `state_names`, `input_names`, `output_names`."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
+            data = json.loads(path.read_bytes())
         except FileNotFoundError:
             raise ValueError(f"model file {str(path)!r} does not exist") from None
         except json.JSONDecodeError as e:
             raise ValueError(f"model file {str(path)!r} is not valid JSON: {e}") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ValueError(f"model file {str(path)!r} cannot be read ({type(e).__name__}: {e})") from None
         return cls.from_dict(data, where=f"model file {str(path)!r}")
 
     def to_json(self, path: str | Path) -> None:
