@@ -51,7 +51,7 @@ WRITERS = {
 def test_the_writer_table_is_complete():
     public = {n for n, v in vars(_io).items() if callable(v) and not n.startswith("_")
               and getattr(v, "__module__", None) == _io.__name__}
-    assert public - {"jsonable"} == {"atomic_open", "save_npz_atomic", "write_json", "write_text"}
+    assert public - {"jsonable", "read_document"} == {"atomic_open", "save_npz_atomic", "write_json", "write_text"}
 
 
 @pytest.mark.parametrize("mask, expected", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664), (0o027, 0o640)])
