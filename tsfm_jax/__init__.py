@@ -3,29 +3,32 @@ generalized partial eigenstructure assignment (Soltanian et al., IEEE Access 12,
 
 `import tsfm_jax as tj` gives the user's vocabulary (the names of `__all__`, listed in
 docs/API.md): tj.design, tj.simulate, tj.sweep, tj.refine; the records tj.Design,
-tj.Specification, tj.SimConfig, tj.SimResult, tj.Status; the plant contract and the plants.
-The layers below (docs/ARCHITECTURE.md) stay importable by their paths
-(`from tsfm_jax.design import certify_gains`).
+tj.Specification, tj.SimConfig, tj.SimResult, tj.Status; the solver and law objects; the
+plant contract and the plants. The layers below (docs/ARCHITECTURE.md) stay importable by
+their paths (`from tsfm_jax.design import certify_gains`).
 
-float64 is enabled at import: the LMI certificates and the closed-loop comparisons
-against SciPy are meaningless in float32.
+float64 is enabled for JAX whenever tsfm_jax is imported: at once if JAX is already
+imported, else the moment JAX is (`tsfm_jax._config`): the LMI certificates and the
+closed-loop comparisons against SciPy are meaningless in float32. JAX gets one CPU device
+per usable core at the same moment (`TSFM_JAX_CPU_DEVICES=N` chooses N, 1 turns it off),
+so batched closed loops run on every core: see `tsfm_jax._cores`.
 
-JAX gets one CPU device per usable core at import (`TSFM_JAX_CPU_DEVICES=N` chooses N, 1
-turns it off), so batched closed loops run on every core: see `tsfm_jax._cores`.
-
-`import tsfm_jax` loads JAX and equinox only; the names that need cvxpy, diffrax or optax
-(design, simulate, sweep, refine and their records) are imported on first use.
+`import tsfm_jax` itself imports neither JAX nor cvxpy: every name below is loaded on first
+access (PEP 562), so that the `tsfm-jax` command parses its arguments without them.
 """
 
+from __future__ import annotations
+
+import importlib as _importlib
 import sys as _sys
 import types as _types
+from typing import TYPE_CHECKING
 
-import jax as _jax
+from . import _config
 
-from . import _cores
+_config.install()
 
-_jax.config.update("jax_enable_x64", True)
-_cores.configure()
+__version__ = "0.1.0"
 
 
 class _FlatFace(_types.ModuleType):
@@ -44,83 +47,106 @@ class _FlatFace(_types.ModuleType):
 _SHADOWED = frozenset({"design", "refine"})
 _sys.modules[__name__].__class__ = _FlatFace
 
-# ---- light names (JAX + equinox): explicit re-exports -------------------------------------
-from .core import (  # noqa: E402
-    ChainGenerator as ChainGenerator,
-    SimResult as SimResult,
-    Sinusoid as Sinusoid,
-    Status as Status,
-)
-from .fuzzy import (  # noqa: E402
-    Channel as Channel,
-    Premise as Premise,
-    SectorSpec as SectorSpec,
-    TSModel as TSModel,
-)
-from .plants import (  # noqa: E402
-    AbstractPlant as AbstractPlant,
-    HalfCar as HalfCar,
-    InvertedPendulum as InvertedPendulum,
-    MassSpring as MassSpring,
-    Parameter as Parameter,
-)
-
-# ---- heavy names (cvxpy, diffrax, optax): imported on first use --------------------------
-#: name -> (module, attribute)
-_LAZY = {
-    "design": ("tsfm_jax.design", "design"),
-    "Design": ("tsfm_jax.design", "Design"),
-    "Specification": ("tsfm_jax.design", "Specification"),
-    "simulate": ("tsfm_jax.sim", "simulate"),
-    "sweep": ("tsfm_jax.sim", "sweep"),
-    "SimConfig": ("tsfm_jax.sim", "SimConfig"),
-    "refine": ("tsfm_jax.refine", "refine"),
-    # ---- solver and law classes: the solver objects (design/solver.py) and the law objects
-    # (control/) join here, as "Name": ("tsfm_jax.design", "Name") rows, and in __all__ and
-    # docs/API.md ------------------------------------------------------------------------
+#: public name -> the module that defines it (loaded on first access)
+_EXPORTS: dict[str, str] = {
+    # functions
+    "design": "tsfm_jax.design",
+    "simulate": "tsfm_jax.sim",
+    "sweep": "tsfm_jax.sim",
+    "refine": "tsfm_jax.refine",
+    # records
+    "Design": "tsfm_jax.design",
+    "Specification": "tsfm_jax.design",
+    "SimConfig": "tsfm_jax.sim",
+    "SimResult": "tsfm_jax.core",
+    "Status": "tsfm_jax.core",
+    # solver objects (design/solver.py)
+    "AbstractSDPSolver": "tsfm_jax.design",
+    "Auto": "tsfm_jax.design",
+    "Clarabel": "tsfm_jax.design",
+    "SCS": "tsfm_jax.design",
+    "IPM": "tsfm_jax.design",
+    # law objects (control/)
+    "AbstractLaw": "tsfm_jax.control",
+    "PDC": "tsfm_jax.control",
+    "SlidingMode": "tsfm_jax.control",
+    "Tracking": "tsfm_jax.control",
+    "AbstractSwitch": "tsfm_jax.control",
+    "BoundaryLayer": "tsfm_jax.control",
+    "ExactSwitch": "tsfm_jax.control",
+    "AbstractGain": "tsfm_jax.control",
+    "LemmaOneGain": "tsfm_jax.control",
+    "AbstractForm": "tsfm_jax.control",
+    "PerRule": "tsfm_jax.control",
+    "Blended": "tsfm_jax.control",
+    # the plant contract (docs/OWN_PLANT.md) and the plants
+    "AbstractPlant": "tsfm_jax.plants",
+    "Parameter": "tsfm_jax.plants",
+    "Premise": "tsfm_jax.fuzzy",
+    "SectorSpec": "tsfm_jax.fuzzy",
+    "Channel": "tsfm_jax.fuzzy",
+    "TSModel": "tsfm_jax.fuzzy",
+    "ChainGenerator": "tsfm_jax.core",
+    "Sinusoid": "tsfm_jax.core",
+    "HalfCar": "tsfm_jax.plants",
+    "MassSpring": "tsfm_jax.plants",
+    "InvertedPendulum": "tsfm_jax.plants",
 }
 
-__all__ = [
-    # functions
-    "design",
-    "simulate",
-    "sweep",
-    "refine",
-    # records
-    "Design",
-    "Specification",
-    "SimConfig",
-    "SimResult",
-    "Status",
-    # the plant contract (docs/OWN_PLANT.md) and the plants
-    "AbstractPlant",
-    "Parameter",
-    "Premise",
-    "SectorSpec",
-    "Channel",
-    "TSModel",
-    "ChainGenerator",
-    "Sinusoid",
-    "HalfCar",
-    "MassSpring",
-    "InvertedPendulum",
-    # ---- solver and law classes (added with their lazy rows above) ----
-]
+__all__ = list(_EXPORTS)
+
+if TYPE_CHECKING:  # the same names, for type checkers and editors
+    from .control import (
+        PDC as PDC,
+        AbstractForm as AbstractForm,
+        AbstractGain as AbstractGain,
+        AbstractLaw as AbstractLaw,
+        AbstractSwitch as AbstractSwitch,
+        Blended as Blended,
+        BoundaryLayer as BoundaryLayer,
+        ExactSwitch as ExactSwitch,
+        LemmaOneGain as LemmaOneGain,
+        PerRule as PerRule,
+        SlidingMode as SlidingMode,
+        Tracking as Tracking,
+    )
+    from .core import (
+        ChainGenerator as ChainGenerator,
+        SimResult as SimResult,
+        Sinusoid as Sinusoid,
+        Status as Status,
+    )
+    from .design import (
+        IPM as IPM,
+        SCS as SCS,
+        AbstractSDPSolver as AbstractSDPSolver,
+        Auto as Auto,
+        Clarabel as Clarabel,
+        Design as Design,
+        Specification as Specification,
+        design as design,
+    )
+    from .fuzzy import Channel as Channel, Premise as Premise, SectorSpec as SectorSpec, TSModel as TSModel
+    from .plants import (
+        AbstractPlant as AbstractPlant,
+        HalfCar as HalfCar,
+        InvertedPendulum as InvertedPendulum,
+        MassSpring as MassSpring,
+        Parameter as Parameter,
+    )
+    from .refine import refine as refine
+    from .sim import SimConfig as SimConfig, simulate as simulate, sweep as sweep
 
 
 def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        module, attr = _LAZY[name]
-        value = getattr(importlib.import_module(module), attr)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'tsfm_jax' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value  # later accesses skip __getattr__
+    return value
 
 
-__version__ = "0.1.0"
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
