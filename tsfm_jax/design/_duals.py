@@ -1,0 +1,175 @@
+"""Reading an SDP's duals: the solvers and tolerances the sensitivities are solved with,
+cvxpy's sign conventions, and the envelope derivative of an optimal value with respect to a
+scalar cvxpy Parameter.
+
+cvxpy's Lagrangian (checked on one-line problems, tests/test_sensitivity.py): for a
+problem min f(x) with constraints of these kinds, each constraint object's `dual_value`
+y enters as
+- Inequality `lhs <= rhs`, NonPos `e <= 0`: expr = lhs - rhs, y >= 0, L += <y, expr>;
+- Equality `lhs == rhs`, Zero `e == 0`: expr = lhs - rhs, L += <y, expr>;
+- NonNeg `e >= 0`: L -= <y, expr>;
+- PSD `A >> B`: expr = A - B (constrained through its symmetric part), y = Y >= 0
+  symmetric, L -= <Y, expr> (= <Y, sym(expr)>).
+
+Envelope theorem: when the primal and dual optima are unique and vary smoothly, the
+optimal value p*(theta) of min f(x) s.t. the constraints (theta) has
+dp*/dtheta = dL/dtheta at the fixed optimal primal-dual point: only the explicit
+dependence of the constraint expressions on theta counts, the optimal point's own
+movement does not (it is a stationary point of L). A DPP problem's expressions are affine
+in each Parameter for fixed variable values, so dexpr/dtheta is read exactly (up to
+rounding) by a central difference of the expression's value with the variables held at
+the optimum.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import cvxpy as cp
+import numpy as np
+
+from ._errors import DesignError
+
+#: The solvers whose duals the sensitivities read, with their default options here.
+#: "ipm" (the default): the package's Schur-complement interior-point method (_ipm.py) at
+#: a relative tolerance of 1e-10. "clarabel": Clarabel with gap and feasibility
+#: tolerances of 1e-10 (its defaults are 1e-8). Measured on the pendulum's analysis SDPs
+#: (gains perturbed from the design): Clarabel stops "AlmostSolved" with its dual residual
+#: stalled near 2e-7, complementarity 4e-7 to 3e-6 relative, and a dual gradient off the
+#: central finite differences by up to 8e-3 (relative); ipm reaches complementarity
+#: 2e-8 and agrees with them to 2e-4 or better. The gradient is as accurate as the KKT point.
+DUAL_SOLVERS: dict[str, dict] = {
+    "ipm": {"tol": 1e-10, "max_iter": 200},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "tol_ktratio": 1e-8,
+                 "max_iter": 400},
+    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000},
+}
+
+
+def dual_solver(name: str, arg: str = "solver") -> str:
+    """The normalized name of a solver in DUAL_SOLVERS; ValueError naming `arg` otherwise."""
+    s = str(name).lower()
+    if s not in DUAL_SOLVERS:
+        raise ValueError(f"{arg}: the sensitivities read duals from {tuple(DUAL_SOLVERS)}, got {name!r}")
+    return s
+
+
+class DualSolve:
+    """Solves cvxpy problems with one solver of DUAL_SOLVERS and the status discipline of
+    the design layer (a point and every dual present, else DesignError). One instance
+    keeps one ipm solver object, so cvxpy's compiled (DPP) program is re-used."""
+
+    def __init__(self, solver: str = "ipm", **options):
+        self.name = dual_solver(solver)
+        self.options = {**DUAL_SOLVERS[self.name], **options}
+        self._ipm = None
+
+    def _cvxpy_solver(self):
+        if self.name == "ipm":
+            if self._ipm is None:
+                from ._ipm import IPM
+
+                self._ipm = IPM()
+            return self._ipm
+        return {"clarabel": cp.CLARABEL, "scs": cp.SCS}[self.name]
+
+    def solve(self, problem: cp.Problem, what: str) -> dict:
+        """Solve; {status, iterations, solve_seconds, wall_seconds}. Raises DesignError
+        (message "no point: <what> ...") when no primal-dual point is present."""
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                problem.solve(solver=self._cvxpy_solver(), **self.options)
+            status = str(problem.status)
+        except cp.error.SolverError as e:
+            status = f"solver_error: {e}"
+        wall = time.perf_counter() - t0
+        present = status in cp.settings.SOLUTION_PRESENT and all(v.value is not None for v in problem.variables()) \
+            and all(c.dual_value is not None for c in problem.constraints)
+        if not present:
+            raise DesignError(f"no point: {what} (cvxpy status {status!r}, solver {self.name})", status=status,
+                              spec=what)
+        st = problem.solver_stats
+        return {"status": status, "iterations": int(st.num_iters) if st is not None and st.num_iters else None,
+                "solve_seconds": float(st.solve_time) if st is not None and st.solve_time else wall,
+                "wall_seconds": wall}
+
+
+def _sign(con) -> float:
+    """+1 if the constraint's dual enters the Lagrangian as +<y, expr>, -1 if as -<y, expr>."""
+    if isinstance(con, (cp.constraints.Inequality, cp.constraints.NonPos, cp.constraints.Equality,
+                        cp.constraints.Zero)):
+        return 1.0
+    if isinstance(con, (cp.constraints.NonNeg, cp.constraints.PSD)):
+        return -1.0
+    raise ValueError(f"constraint: no sign convention for {type(con).__name__}")
+
+
+def _expr(con):
+    """The constraint's expression `expr` of the module docstring."""
+    if isinstance(con, (cp.constraints.Inequality, cp.constraints.Equality)):
+        return con.expr
+    return con.args[0]
+
+
+def expr_value(con) -> np.ndarray:
+    """The value of `con`'s expression at the current variable and parameter values."""
+    return np.asarray(_expr(con).value, dtype=float)
+
+
+def lagrangian_term(con) -> float:
+    """sign <y, expr> of one constraint at the current point (its complementarity term)."""
+    return _sign(con) * float(np.sum(np.asarray(con.dual_value, float) * expr_value(con)))
+
+
+def parameter_derivative(problem: cp.Problem, param: cp.Parameter, step: float | None = None) -> float:
+    """dp*/dparam of a solved DPP `problem` by the envelope theorem (module docstring):
+    sum over the constraints that contain `param` of sign <y, dexpr/dparam>, with
+    dexpr/dparam the central difference of the expression's value at the optimum
+    (exact for the parameter-affine expressions of DPP; `step` default 1e-3 max(|p|, 1)).
+    The objective must not contain `param`. `param` is restored afterwards."""
+    if not isinstance(param, cp.Parameter) or param.size != 1:
+        raise ValueError("param: expected a scalar cvxpy Parameter")
+    if any(p is param for p in problem.objective.parameters()):
+        raise ValueError("param: appears in the objective; only constraint parameters are supported")
+    p0 = float(np.asarray(param.value))
+    h = float(step) if step is not None else 1e-3 * max(abs(p0), 1.0)
+    cons = [c for c in problem.constraints if any(p is param for p in c.parameters())]
+    total = 0.0
+    try:
+        for con in cons:
+            param.value = p0 + h
+            up = expr_value(con)
+            param.value = p0 - h
+            dn = expr_value(con)
+            param.value = p0
+            total += _sign(con) * float(np.sum(np.asarray(con.dual_value, float) * (up - dn))) / (2 * h)
+    finally:
+        param.value = p0
+    return total
+
+
+def kkt_gap(problem: cp.Problem) -> float:
+    """sum over every constraint of |<y, expr>| at the returned point: the complementary
+    slackness residual (zero at an exact primal-dual optimum; its signed sum is the
+    duality gap). Constraints without a dual value are an error."""
+    total = 0.0
+    for con in problem.constraints:
+        if con.dual_value is None:
+            raise ValueError("problem: a constraint has no dual value (not solved?)")
+        total += abs(lagrangian_term(con))
+    return total
+
+
+def dual_psd_margin(problem: cp.Problem) -> float:
+    """min over the PSD constraints of lambda_min(Y) / max(lambda_max(Y), tiny): dual
+    feasibility (>= 0 up to the solver's tolerance)."""
+    out = np.inf
+    for con in problem.constraints:
+        if isinstance(con, cp.constraints.PSD):
+            Y = np.asarray(con.dual_value, float)
+            ev = np.linalg.eigvalsh(0.5 * (Y + Y.T))
+            out = min(out, float(ev[0] / max(abs(ev[-1]), 1e-300)))
+    return float(out)

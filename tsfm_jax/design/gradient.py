@@ -1,0 +1,235 @@
+"""Certified gamma as a differentiable function of the gains: the analysis SDP's optimal
+value gamma_psi(K) per channel and its gradient d gamma_psi / dK "r m n", from the SDP's
+duals (envelope theorem). NumPy + cvxpy (the JAX wrapper is tsfm_jax.refine.certified).
+
+The analysis SDP (form (b) with the gains fixed, eqs. (29)-(31); the one `certify_gains`
+solves, same scaling and strictness margin eps): for each channel psi,
+
+    gamma_psi(K) = min over X = X' , Z = Z', g of g   subject to
+      Phi_ij(X, g; K) = [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -g I]] <= -eps I,
+      Acl_ij = A_i + B1_i K_j,  Ccl_ij = C_i + D_i K_j,  for all ordered pairs (i, j);
+      [[X, B2_i], [B2_i', Z]] >= eps I  (eq. (34), erratum fixed);  trace(Z) <= 1.
+
+(`relaxed=True`: Phi_ii and Phi_ij + Phi_ji, i < j, with 2 g, instead of all pairs.)
+
+Which variables enter: Phi_ij is bilinear in (K, X) -- Acl_ij X is a product -- so the
+SDP is not jointly convex in (K, X). It does not need to be. For FIXED K the problem is a
+convex SDP in (X, Z, g) whose data depend smoothly (affinely) on K, and that is what the
+envelope theorem asks for. With duals Lambda_ij >= 0 (of -Phi_ij - eps I >= 0),
+W_i >= 0 (of eq. (34)) and nu >= 0 (of the trace), the Lagrangian is
+
+    L = g + sum_ij <Lambda_ij, Phi_ij(X, g; K) + eps I> - sum_i <W_i, [[X, B2_i], [B2_i', Z]] - eps I>
+          + nu (trace Z - 1),
+
+and at a primal-dual optimum with unique duals, d gamma/dK = dL/dK with (X, g, Lambda)
+held at the optimum (the optimum's own movement is second order: L is stationary in the
+primal variables). Only Phi_ij depends on K, through K_j alone. Partition Lambda_ij as
+[[L11 (n n), L21' ], [L21 (q n), L22]]; with X and L11 symmetric,
+
+    <Lambda, Phi> = 2 tr(L11 Acl X) + 2 tr(L21' Ccl X) - g tr L22,
+    d/dK_j tr(L11 B1_i K_j X) = B1_i' L11 X,   d/dK_j tr(L21' D_i K_j X) = D_i' L21 X,
+
+so  d gamma / dK_j = sum_i 2 (B1_i' L11^ij + D_i' L21^ij) X  (each pair whose block holds
+K_j; in the relaxed block Phi_ij + Phi_ji, K_j enters with (B1_i, D_i) and K_i with
+(B1_j, D_j)). The SDP is solved on the scaled data (scaling.py: Ks = Tu^-1 K T), so the
+gradient of the unscaled K is dgamma/dKs[a, b] t_b / tu_a.
+
+A posteriori, the returned point is checked as a KKT point (`ChannelGradient.kkt`): the
+complementary slackness sum_k |<y_k, slack_k>| relative to gamma (the duality gap),
+stationarity in g (1 = sum_ij c_ij tr L22^ij, c = 1, or 2 for relaxed blocks) and in X
+(sum_ij sym(2 Acl' L11 + 2 Ccl' L21) = sum_i W_i[:n, :n]), dual feasibility (smallest
+eigenvalue of each dual block), and the primal LMI margins (certify.analysis_margins on
+the unscaled point). The gradient is as good as these residuals; it is a gradient only
+where the dual is unique (away from points where the optimum switches between pair
+blocks with different K-dependence); elsewhere it is one element of the
+superdifferential's neighbourhood, as every dual method gives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from . import lmi
+from ._duals import DualSolve, dual_psd_margin
+from ._system import as_system, check_rule_gains
+from .certify import analysis_margins
+from .h2 import EPS
+from .scaling import compute_scaling
+
+
+@dataclasses.dataclass(frozen=True)
+class ChannelGradient:
+    """One channel's analysis-SDP value and its dual gradient.
+
+    gamma: the optimal value of the analysis SDP (certify_gains' `solver_gamma`; the
+    certificate's proved gamma is gamma * max(trace_Z, 1)). grad "r m n": d gamma / dK
+    (unscaled K). X "n n" (unscaled), Z "p p": the primal optimum. status, iterations,
+    solve_seconds: the solver's. kkt: {"complementarity": sum |<y, slack>| / gamma,
+    "stationarity_gamma": |1 - sum c tr L22|, "stationarity_X": relative residual of
+    dL/dX = 0, "dual_margin": min normalized eigenvalue of the dual blocks (>= -tol),
+    "lmi_margin", "gram_margin": primal margins (> 0)}."""
+
+    name: str
+    gamma: float
+    grad: np.ndarray
+    X: np.ndarray
+    Z: np.ndarray
+    trace_Z: float
+    status: str
+    iterations: int | None
+    solve_seconds: float
+    kkt: dict
+
+    @property
+    def kkt_ok(self) -> bool:
+        """Every KKT residual below 1e-6 and the primal margins positive."""
+        k = self.kkt
+        return (k["complementarity"] < 1e-6 and k["stationarity_gamma"] < 1e-6 and k["stationarity_X"] < 1e-6
+                and k["dual_margin"] > -1e-6 and k["lmi_margin"] > 0 and k["gram_margin"] > 0)
+
+
+class GammaAnalysis:
+    """The analysis SDP of every channel of `channels` compiled once, with the gains as
+    cvxpy Parameters (DPP): `.solve(K)` re-solves for new gains without recompiling.
+
+    model: a TSModel, a plant or a mapping (design._system.as_system). channels: names
+    (default: all the model's channels). relaxed, scaling, eps: as `certify_gains`.
+    solver: "ipm" (default), "clarabel" or "scs", at the tight tolerances of
+    _duals.DUAL_SOLVERS (which also says why ipm is the default); solver_opts override them.
+    """
+
+    def __init__(self, model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
+                 solver: str = "ipm", **solver_opts):
+        sys = as_system(model)
+        if channels is None:
+            channels = tuple(sys.channels)
+        elif isinstance(channels, str):
+            channels = (channels,)
+        channels = tuple(channels)
+        if not channels:
+            raise ValueError("channels: need at least one channel")
+        for c in channels:
+            if c not in sys.channels:
+                raise ValueError(f"channels: no channel named {c!r}; the model has {tuple(sys.channels)}")
+        if len(set(channels)) != len(channels):
+            raise ValueError(f"channels: duplicate names in {channels}")
+        eps = float(eps)
+        if not np.isfinite(eps) or eps < 0:
+            raise ValueError(f"eps: must be finite and >= 0, got {eps}")
+        self.sys, self.channels, self.relaxed, self.eps = sys, channels, bool(relaxed), eps
+        self.dual = DualSolve(solver, **solver_opts)
+        self.scaling = compute_scaling(sys, scaling)
+        self.ssys = self.scaling.apply(sys)
+        t0 = time.perf_counter()
+        self._build()
+        self.build_seconds = time.perf_counter() - t0
+        self.compiled = False
+
+    def _build(self):
+        s, r, n, m = self.ssys, self.sys.r, self.sys.n, self.sys.m
+        eps = self.eps
+        self.K = [cp.Parameter((m, n), name=f"K{j}", value=np.zeros((m, n))) for j in range(r)]
+        self._chan = {}
+        for c in self.channels:
+            B2c, Cc, Dc = s.channel(c)
+            pc, qc = B2c.shape[2], Cc.shape[1]
+            X = cp.Variable((n, n), symmetric=True, name=f"X_{c}")
+            Z = cp.Variable((pc, pc), symmetric=True, name=f"Z_{c}")
+            g = cp.Variable(name=f"gamma_{c}")
+            trace = cp.trace(Z) <= 1
+            grams = [lmi.gram_expr(X, B2c[i], Z) - eps * np.eye(n + pc) >> 0 for i in range(r)]
+            blocks = []  # (constraint, ((rule i of B1/D, gain j), ...), gamma coefficient)
+            for i in range(r):
+                for j in range(r):
+                    if self.relaxed and i > j:
+                        continue
+                    Acl = s.A[i] + s.B1[i] @ self.K[j]
+                    Ccl = Cc[i] + Dc[i] @ self.K[j]
+                    terms, coef = ((i, j),), 1.0
+                    if self.relaxed and i != j:
+                        Acl = Acl + s.A[j] + s.B1[j] @ self.K[i]
+                        Ccl = Ccl + Cc[j] + Dc[j] @ self.K[i]
+                        terms, coef = ((i, j), (j, i)), 2.0
+                    con = -lmi.analysis_expr(Acl, Ccl, X, coef * g) - eps * np.eye(n + qc) >> 0
+                    blocks.append((con, terms, coef))
+            prob = cp.Problem(cp.Minimize(g), [trace, *grams, *(b[0] for b in blocks)])
+            assert prob.is_dpp()
+            self._chan[c] = {"problem": prob, "X": X, "Z": Z, "g": g, "trace": trace, "grams": grams,
+                             "blocks": blocks, "B2": B2c, "C": Cc, "D": Dc}
+
+    def solve(self, K) -> dict[str, ChannelGradient]:
+        """{channel: ChannelGradient} at the gains K "r m n" (unscaled). Raises DesignError
+        when a channel's SDP returns no point (e.g. a pair loop A_i + B1_i K_j is not
+        Hurwitz: no X exists)."""
+        sys, sc = self.sys, self.scaling
+        K = check_rule_gains(sys, K)
+        Ks = K / sc.tu[None, :, None] * sc.t[None, None, :]
+        for j in range(sys.r):
+            self.K[j].value = Ks[j]
+        out = {}
+        for c in self.channels:
+            out[c] = self._solve_channel(c, K, Ks)
+        self.compiled = True
+        return out
+
+    def _solve_channel(self, c, K, Ks) -> ChannelGradient:
+        d = self._chan[c]
+        prob = d["problem"]
+        info = self.dual.solve(prob, f"analysis of fixed gains, channel {c}")
+        s, sc = self.ssys, self.scaling
+        n = self.sys.n
+        g = float(d["g"].value)
+        Xs = np.asarray(d["X"].value, float)
+        Xs = 0.5 * (Xs + Xs.T)
+        Zv = np.asarray(d["Z"].value, float)
+        B2c, Cc, Dc = d["B2"], d["C"], d["D"]
+        grad_s = np.zeros_like(Ks)
+        comp, st_g = 0.0, 1.0
+        dLdX = np.zeros((n, n))
+        for con, terms, coef in d["blocks"]:
+            Lam = np.asarray(con.dual_value, float)
+            Lam = 0.5 * (Lam + Lam.T)
+            L11, L21, L22 = Lam[:n, :n], Lam[n:, :n], Lam[n:, n:]
+            Acl = sum(s.A[i] + s.B1[i] @ Ks[j] for i, j in terms)
+            Ccl = sum(Cc[i] + Dc[i] @ Ks[j] for i, j in terms)
+            for i, j in terms:
+                grad_s[j] += 2.0 * (s.B1[i].T @ L11 + Dc[i].T @ L21) @ Xs
+            st_g -= coef * float(np.trace(L22))
+            M = 2.0 * (Acl.T @ L11 + Ccl.T @ L21)
+            dLdX += 0.5 * (M + M.T)
+            slack = -lmi.analysis_num(Acl, Ccl, Xs, coef * g) - self.eps * np.eye(Lam.shape[0])
+            comp += abs(float(np.sum(Lam * slack)))
+        Wsum = np.zeros((n, n))
+        for i, con in enumerate(d["grams"]):
+            W = np.asarray(con.dual_value, float)
+            Wsum += 0.5 * (W[:n, :n] + W[:n, :n].T)
+            slack = lmi.gram_num(Xs, B2c[i], Zv) - self.eps * np.eye(W.shape[0])
+            comp += abs(float(np.sum(W * slack)))
+        nu = float(np.asarray(d["trace"].dual_value))
+        comp += abs(nu * (1.0 - float(np.trace(Zv))))
+        st_X = float(np.linalg.norm(dLdX - Wsum) / max(np.linalg.norm(Wsum), np.linalg.norm(dLdX), 1e-300))
+        grad = grad_s * sc.t[None, None, :] / sc.tu[None, :, None]
+        X = sc.unscale_x(Xs)
+        main, gram, trz = analysis_margins(self.sys, K, {c: X}, {c: Zv}, {c: g}, self.relaxed)[c]
+        kkt = {"complementarity": comp / max(abs(g), 1e-300), "stationarity_gamma": abs(st_g),
+               "stationarity_X": st_X, "dual_margin": dual_psd_margin(prob), "lmi_margin": float(main),
+               "gram_margin": float(gram)}
+        return ChannelGradient(
+            name=c, gamma=g, grad=grad, X=X, Z=Zv, trace_Z=float(trz), status=info["status"],
+            iterations=info["iterations"], solve_seconds=info["solve_seconds"], kkt=kkt)
+
+
+def certified_gamma(model, K, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
+                    solver: str = "ipm", **solver_opts) -> dict[str, ChannelGradient]:
+    """Each channel's analysis-SDP gamma(K) and d gamma / dK "r m n" (module docstring).
+
+    K "r m n": the fixed PDC gains (unscaled). channels: default all of the model's.
+    Returns {channel: ChannelGradient} (`.gamma`, `.grad`, `.kkt`). For repeated calls on
+    one model (an optimizer, finite differences) build a `GammaAnalysis` once and call its
+    `solve`: the SDP is compiled once (DPP) and re-solved."""
+    return GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, eps=eps, solver=solver,
+                         **solver_opts).solve(K)
