@@ -130,7 +130,7 @@ def design_sensitivity(model, lam, channels=None, bounds=None, *, problem: Desig
     for c, b in bounds.items():
         problem.bound_params[c].value = b
     prob = problem.problem
-    info = dual.solve(prob, problem.spec_text(lam))
+    info = dual.solve(prob, f"design SDP at lam={lam:g}" + "".join(f", {c} <= {b:g}" for c, b in bounds.items()))
     gamma = {c: float(g.value) for c, g in problem.gamma.items()}
     value = float(sum(gamma[c] for c in channels))
     d_lam = parameter_derivative(prob, problem.lam) if problem.structured else 0.0

@@ -116,12 +116,18 @@ def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: 
 
 def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | None = None, *,
                     channels: Sequence[str] | None = None, metric_label: str = "", title: str = "",
-                    logy: bool = True):
+                    logy: bool = True, slopes=None):
     """Certified gamma per channel against lambda (log scale), and optionally simulated
     metrics on a twin axis (metrics: {name: one value per design}).
 
     designs: a `design_sweep` list (Design or FailedDesign entries). Verified designs are
     filled markers, unverified ones hollow, failed lambdas a grey x on the lambda axis.
+    slopes: the design SDP's d gamma*/d lambda from its duals, drawn as a tangent segment
+    at each lambda: a `design.sensitivity.sensitivity_sweep` list (DesignSensitivity
+    entries, each anchored at its own (lam, value); failed entries are skipped), or a
+    mapping {lam: slope} anchored at the designs' gamma* there (sum of gamma over the
+    objective channels, `Design.spec.objective`). With one objective channel the segments
+    lie on its curve; with several, a dotted "gamma* (objective sum)" curve is drawn for them.
     Returns the Figure.
     """
     designs = list(designs)
@@ -142,6 +148,8 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
         if (~ver).any():
             ax.plot(lam[order][~ver], g[~ver], "o", mfc="none", color=f"C{k}", ls="none",
                     label=f"gamma_{c}: not verified")
+    if slopes is not None:
+        _draw_slopes(ax, slopes, good, lam)
     if failed:
         for d in failed:
             ax.axvline(d.lam, color="0.6", lw=0.8, ls="--")
@@ -173,3 +181,48 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
     if title:
         ax.set_title(title, fontsize=10)
     return fig
+
+
+def _tangents(slopes, good) -> list[tuple[float, float, float, tuple[str, ...]]]:
+    """(lam, value, slope, objective channels) per drawable slope."""
+    out = []
+    if isinstance(slopes, Mapping):
+        for lam, sl in slopes.items():
+            match = [d for d in good if np.isclose(d.lam, float(lam), rtol=0, atol=1e-12)]
+            if not match:
+                raise ValueError(f"slopes: no design at lambda = {lam}")
+            d = match[0]
+            obj = tuple(getattr(getattr(d, "spec", None), "objective", ()) or tuple(d.gamma)[:1])
+            out.append((float(lam), float(sum(d.gamma[c] for c in obj)), float(sl), obj))
+        return out
+    for s in slopes:
+        if not hasattr(s, "d_lam"):
+            continue  # a failed lambda of sensitivity_sweep
+        out.append((float(s.lam), float(s.value), float(s.d_lam), tuple(s.objective)))
+    return out
+
+
+def _draw_slopes(ax, slopes, good, lam):
+    """Tangent segments lam +- w of gamma* + slope (lambda - lam), w = 0.3 x the smallest
+    lambda spacing (or 5% of |lam| for a single lambda), cut where they fall below gamma*/5."""
+    tang = _tangents(slopes, good)
+    if not tang:
+        return
+    pts = np.unique(np.concatenate([lam, [t[0] for t in tang]]))
+    w = 0.3 * float(np.min(np.diff(pts))) if len(pts) > 1 else 0.05 * abs(float(pts[0]))
+    objs = {t[3] for t in tang}
+    if any(len(o) > 1 for o in objs) and good:
+        for o in sorted(o for o in objs if len(o) > 1):
+            ds = sorted((d for d in good if all(c in d.gamma for c in o)), key=lambda d: d.lam)
+            ax.plot([d.lam for d in ds], [sum(d.gamma[c] for c in o) for d in ds], color="0.3", ls=":", lw=1.0,
+                    label=f"gamma* = {' + '.join(f'gamma_{c}' for c in o)} (objective sum)")
+    for k, (l0, v0, sl, _) in enumerate(tang):
+        x = np.array([l0 - w, l0 + w])
+        y = v0 + sl * (x - l0)
+        # keep the segment positive (a log axis drops what is not): end it where it reaches v0 / 5
+        low = y < 0.2 * v0
+        if low.any() and sl != 0:
+            x[low] = l0 + (0.2 * v0 - v0) / sl
+            y = v0 + sl * (x - l0)
+        ax.plot(x, y, color="k", lw=1.6, solid_capstyle="round",
+                label="d gamma*/d lambda (design SDP duals)" if k == 0 else "_slope")
