@@ -100,7 +100,8 @@ def test_gamma_gradient_pendulum_directional_fd(pendulum):
 
 
 def test_gamma_gradient_small_model_every_entry_fd():
-    """Every entry of d gamma/dK of a two-rule model against a central difference."""
+    """Every entry of d gamma/dK of a two-rule model against a central difference (step
+    1e-5 |K_ab|): relative 1e-4 in norm (measured 2e-6)."""
     model, K = _small_model()
     ga = GammaAnalysis(model)
     g = ga.solve(K)["z"].grad
@@ -146,8 +147,8 @@ def test_gamma_gradient_example2_directional_fd(hc_placement):
 
 def test_gamma_gradient_against_diffcp():
     """cvxpy's derivative (requires_grad: diffcp on SCS, an implicit differentiation of the
-    conic KKT system, not the envelope formula) on a two-rule model: relative 2e-3 (SCS
-    accuracy; measured 7e-4 on the pendulum)."""
+    conic KKT system, not the envelope formula) on a two-rule model: relative 1e-4
+    (measured 2e-6; on the pendulum, 7e-4, SCS's accuracy there)."""
     pytest.importorskip("diffcp")
     model, K = _small_model()
     ga = GammaAnalysis(model)
@@ -161,7 +162,7 @@ def test_gamma_gradient_against_diffcp():
     d["g"].gradient = 1.0
     prob.backward()
     ref = np.stack([p.gradient for p in ga.K]) * ga.scaling.t[None, None, :] / ga.scaling.tu[None, :, None]
-    assert np.linalg.norm(ours.grad - ref) / np.linalg.norm(ref) < 2e-3
+    assert np.linalg.norm(ours.grad - ref) / np.linalg.norm(ref) < 1e-4
     # and both against finite differences of the value
     D = ref / np.linalg.norm(ref) * np.linalg.norm(K)
     fd = _directional_fd(lambda k: ga.solve(k)["z"].gamma, K, D, 1e-5)
@@ -224,7 +225,7 @@ def test_gradient_bad_input():
 def test_design_sensitivity_small_model_fd():
     """Two-rule model, x1 objective, input channel bounded by 0.5 (active), lambda = -3:
     d gamma*/d lambda and d gamma*/d b against central differences (steps 1e-4 |lambda|,
-    1e-4 b): relative 1e-3."""
+    1e-4 b): relative 1e-3 (measured 3e-7 and 9e-6)."""
     model, _ = _small_model()
     model = {**model, "channels": {"x1": ((0,), (0,)), "u": ((1,), (0,))}}
     lam, b = -3.0, 0.5

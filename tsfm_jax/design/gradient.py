@@ -127,7 +127,6 @@ class GammaAnalysis:
         t0 = time.perf_counter()
         self._build()
         self.build_seconds = time.perf_counter() - t0
-        self.compiled = False
 
     def _build(self):
         s, r, n, m = self.ssys, self.sys.r, self.sys.n, self.sys.m
@@ -173,7 +172,6 @@ class GammaAnalysis:
         out = {}
         for c in self.channels:
             out[c] = self._solve_channel(c, K, Ks)
-        self.compiled = True
         return out
 
     def _solve_channel(self, c, K, Ks) -> ChannelGradient:

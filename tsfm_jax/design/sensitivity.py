@@ -51,7 +51,8 @@ class DesignSensitivity:
     """The design SDP's optimal value at one lambda and its slopes.
 
     value: gamma* = sum over `objective` of the channels' gammas (the SDP's optimal value,
-    squared H2 bound). gamma: every channel's gamma (objective and bounded). bounds: the
+    squared H2 bound). gamma: every channel's gamma (a bounded channel's is the solver's
+    point, any value <= its bound the LMIs allow, not a minimum). bounds: the
     bounds b_theta solved with. d_lam: d gamma*/d lambda. d_bound: {theta: d gamma*/d b_theta}
     (= -mu_theta <= 0). kkt: {"complementarity": sum |<y, slack>| / value, "dual_margin":
     smallest normalized eigenvalue of the PSD duals}. status, iterations, solve_seconds:
