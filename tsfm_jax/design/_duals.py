@@ -47,8 +47,14 @@ DUAL_SOLVERS: dict[str, dict] = {
 }
 
 
-def dual_solver(name: str, arg: str = "solver") -> str:
-    """The normalized name of a solver in DUAL_SOLVERS; ValueError naming `arg` otherwise."""
+def dual_solver(name, arg: str = "solver") -> str:
+    """The normalized name of a solver in DUAL_SOLVERS, from its name or from a solver
+    object of design/solver.py (`IPM()`, `Clarabel()`, `SCS()`; their own options are not
+    used: the duals need the tolerances above); ValueError naming `arg` otherwise."""
+    from .solver import AbstractSDPSolver
+
+    if isinstance(name, AbstractSDPSolver):
+        name = type(name).__name__
     s = str(name).lower()
     if s not in DUAL_SOLVERS:
         raise ValueError(f"{arg}: the sensitivities read duals from {tuple(DUAL_SOLVERS)}, got {name!r}")
@@ -68,9 +74,9 @@ class DualSolve:
     def _cvxpy_solver(self):
         if self.name == "ipm":
             if self._ipm is None:
-                from ._ipm import IPM
+                from ._ipm import CvxpyIPM
 
-                self._ipm = IPM()
+                self._ipm = CvxpyIPM()
             return self._ipm
         return {"clarabel": cp.CLARABEL, "scs": cp.SCS}[self.name]
 
