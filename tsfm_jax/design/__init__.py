@@ -39,10 +39,21 @@ from .eigenstructure import (
     structured_gy as structured_gy,
     structured_slack as structured_slack,
 )
+from .gradient import (
+    ChannelGradient as ChannelGradient,
+    GammaAnalysis as GammaAnalysis,
+    certified_gamma as certified_gamma,
+)
 from .h2 import DesignProblem as DesignProblem
 from .interop import closed_loop_statespace as closed_loop_statespace
 from .lmi import definiteness_margin as definiteness_margin
 from .scaling import Scaling as Scaling, compute_scaling as compute_scaling
+from .sensitivity import (
+    DesignSensitivity as DesignSensitivity,
+    FailedSensitivity as FailedSensitivity,
+    design_sensitivity as design_sensitivity,
+    sensitivity_sweep as sensitivity_sweep,
+)
 from .sliding import (
     sliding_exact as sliding_exact,
     sliding_lmi as sliding_lmi,

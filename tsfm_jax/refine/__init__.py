@@ -4,6 +4,7 @@ Adam on a simulated cost over load cases; new S_j, a new certificate, held-out c
 
 from .api import refine as refine
 from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
+from .certified import certified_gamma_fn as certified_gamma_fn
 from .config import (
     Adam as Adam,
     Guards as Guards,
