@@ -106,8 +106,9 @@ def test_simulate_npz_round_trip(tmp_path, ms_design):
     law = make_law("smc", json.loads(ms_design.read_text()), form="rule")  # the CLI runs eq. (24)
     res = simulate(c.plant, law, t1=1.0, n_save=21, x0=c.x0)
     with np.load(tmp_path / "s.npz") as f:
-        for k in ("x", "u", "sigma", "z", "x_d", "status", "left_region"):
+        for k in ("x", "u", "sigma", "z", "x_d", "left_region"):
             np.testing.assert_array_equal(f[k], np.asarray(getattr(res, k)), err_msg=k)
+        np.testing.assert_array_equal(f["status"], np.asarray(res.status_code))  # codes into STATUS_NAMES
         np.testing.assert_array_equal(f["t"], np.asarray(res.t[0]))
     assert d["summary"]["u_peak"]["max"] == pytest.approx(float(np.max(np.abs(np.asarray(res.u)))))
 

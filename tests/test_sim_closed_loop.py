@@ -102,7 +102,7 @@ def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
     pb = as_batch(HalfCar(ms=jnp.array([630.0, 690.0, 750.0])))
     res = simulate(pb, law, t1=0.5, n_save=6)
     assert res.x.shape == (3, 6, 8) and res.u.shape == (3, 6, 2) and res.z.shape == (3, 6, 8)
-    assert res.h.shape == (3, 6, 8) and res.status.shape == (3,)
+    assert res.h.shape == (3, 6, 8) and res.status_code.shape == (3,)
     np.testing.assert_allclose(np.asarray(res.x[1]), np.asarray(eager.x), rtol=1e-9, atol=1e-12)
     # a stack of designs (lambda sweep) with one plant, and batched initial states
     stack = make_law("smc", [hc_placement, hc_placement])
