@@ -14,7 +14,7 @@ def closed_loop_statespace(model, K, channel: str, i: int | None = None, j: int 
     and rule j for the gain).
 
     K "r m n". With i and j given: one StateSpace; with both None: a nested list
-    [i][j] of all r x r pairs. model: a TSModel, a plant (its ts_model()) or a mapping."""
+    `[i][j]` of all r x r pairs. model: a TSModel, a plant (its ts_model()) or a mapping."""
     sys = as_system(model)
     K = check_rule_gains(sys, K)
     if channel not in sys.channels:

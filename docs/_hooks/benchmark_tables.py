@@ -1,0 +1,261 @@
+"""mkdocs hook: the benchmark tables, generated from the benchmark scripts' JSON files.
+
+A page that contains `<!-- tsfm:benchmarks NAME -->` (NAME one of design, simulate,
+profile_simulate, grad, sweep) gets, in its place, the tables of
+`experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
+run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
+script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
+read from those files; none is typed by hand. A missing file, or one that cannot be read,
+is a warning (and so fails `mkdocs build --strict`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+LOCAL = ROOT / "results" / "benchmarks"
+COMMITTED = ROOT / "docs" / "benchmarks"
+MARKER = re.compile(r"<!-- tsfm:benchmarks (\w+) -->")
+log = logging.getLogger("mkdocs.hooks.benchmark_tables")
+
+
+# ---------------------------------------------------------------- formatting
+def num(x, digits: int = 3) -> str:
+    """A number with `digits` significant digits; '-' for a missing value."""
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, str):  # non-finite numbers are stored as strings ("inf", "nan")
+        return x
+    x = float(x)
+    if not math.isfinite(x):
+        return str(x)
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        return f"{x:.{digits}g}"
+    return f"{x:.{digits - 1}e}"
+
+
+def get(d, *keys, default=None):
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return default
+        d = d[k]
+    return d
+
+
+def table(header: list[str], rows: list[list]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def yes(v) -> str:
+    return "-" if v is None else ("yes" if v else "**no**")
+
+
+# ---------------------------------------------------------------- renderers
+def design(d: dict) -> str:
+    e2 = d.get("example2", {})
+    parts = []
+    rows = []
+    for s, v in get(e2, "solvers", default={}).items():
+        run = (v.get("runs") or [{}])[0]
+        gam = run.get("gamma") or {}
+        rows.append([f"`{s}`", num(v.get("median_seconds")), num(v.get("ratio_to_clarabel")),
+                     yes(v.get("verified")), run.get("solver_used", "-"), num(run.get("iterations")),
+                     num(gam.get("ride"), 5), num(gam.get("constraint"), 5)])
+    size = e2.get("size", {})
+    parts += [f"**Example 2, model to certified `Design`** (8 rules, lambda = {num(e2.get('lam'))}, "
+              f"objective {' + '.join(e2.get('objective', []))}; {size.get('n_psd_blocks', '-')} PSD blocks, "
+              f"PSD cone dimension {size.get('psd_cone_dimension', '-')}, "
+              f"{size.get('n_scalar_variables', '-')} scalar variables; median of "
+              f"{e2.get('repeats', '-')} interleaved repeat(s)):", "",
+              table(["solver", "seconds", "ratio to Clarabel", "verified", "solver used", "iterations",
+                     "gamma ride", "gamma constraint"], rows), ""]
+    sw = e2.get("lam_sweep")
+    if sw:
+        rows = [[num(r.get("lam")), num(r.get("seconds")), yes(r.get("verified"))] for r in sw.get("designs", [])]
+        parts += [f"**lambda sweep on one compiled problem** (solver `{sw.get('solver')}`, "
+                  f"{sw.get('compiles', '-')} compilation(s), {num(sw.get('seconds_per_value'))} s per value):",
+                  "", table(["lambda", "seconds", "verified"], rows), ""]
+    scal = get(d, "scaling", "solvers", default={})
+    if scal:
+        sizes = ["4", "8", "16", "32"]
+        rows = []
+        for s, v in scal.items():
+            cells = []
+            for r in sizes:
+                c = v.get(r, {})
+                if "seconds" in c:
+                    mark = "" if c.get("verified") else " (not verified)"
+                    cells.append(num(c["seconds"]) + mark)
+                else:
+                    cells.append("skipped" if "skipped" in c else "-")
+            g = v.get("growth_vs_8", {})
+            rows.append([f"`{s}`", *cells, num(g.get("16"))])
+        parts += ["**Scaling in the number of rules** (models of the half-car's size, n = 8, m = 2; "
+                  "seconds from the model to a certified design):", "",
+                  table(["solver", "4 rules", "8 rules", "16 rules", "32 rules", "16 rules / 8 rules"], rows), ""]
+    ex1 = get(d, "example1", "designs", default={})
+    if ex1:
+        rows = []
+        for key, r in ex1.items():
+            solver, _, spec = key.partition(":")
+            ch = spec.split("|")[0]
+            rows.append([f"`{solver}`", f"`{spec}`", num(get(r, "gamma", ch), 4), num(r.get("paper"), 6),
+                         yes(r.get("verified")), num(r.get("seconds"))])
+        parts += [f"**Example 1** (lambda = {num(get(d, 'example1', 'lam'))}; the paper's problems, "
+                  "see [Readings](READING.md) #10 for why ours differ):", "",
+                  table(["solver", "objective | bound", "gamma", "paper", "verified", "seconds"], rows), ""]
+    auto = d.get("auto", {})
+    small = auto.get("small_models", {})
+    if small:
+        rows = []
+        for name, v in small.items():
+            for s, r in v.items():
+                if isinstance(r, dict) and "seconds" in r:
+                    rows.append([name, f"`{s}`", num(r["seconds"]), yes(r.get("verified")), r.get("solver_used", "-"),
+                                 num(get(r, "size", "psd_cone_dimension"))])
+        parts += ["**Small models** (what `auto` chooses below its threshold):", "",
+                  table(["model", "solver", "seconds", "verified", "solver used", "PSD cone dimension"], rows), ""]
+    cheap = auto.get("example1_cheap_sweep", {})
+    if cheap:
+        rows = []
+        for s, v in cheap.items():
+            for r in v.get("designs", []):
+                rows.append([f"`{s}`", num(r.get("lam")), yes(r.get("verified")), r.get("solver_used", "-"),
+                             "; ".join(r.get("reasons", [])[:1]) or "-"])
+        parts += ["**Example 1, cheap-control objective (z alone) over lambda** (why `auto` re-solves "
+                  "with the other solver when a point does not verify):", "",
+                  table(["solver", "lambda", "verified", "solver used", "first failed check"], rows), ""]
+    sdps = auto.get("small_sdps", {})
+    if sdps:
+        rows = [[f"`{s}`", num(v.get("sliding_lmi_seconds")), num(v.get("sliding_max_residual")),
+                 num(v.get("certify_gains_seconds")), yes(v.get("certify_gains_verified")),
+                 v.get("certify_gains_solver", "-")] for s, v in sdps.items()]
+        parts += ["**Example 2's gains: the sliding-surface SDP (eq. (58)) and the fixed-gain analysis SDP**:", "",
+                  table(["solver", "sliding LMI s", "max residual", "certify_gains s", "verified", "solver used"],
+                        rows), ""]
+    parts.append(f"Total: {num(d.get('total_seconds'))} s; quick mode: {yes(d.get('quick'))}; "
+                 f"machine: `{get(d, 'machine', 'platform', default='-')}`.")
+    return "\n".join(parts)
+
+
+def simulate(d: dict) -> str:
+    rows = []
+    for n, v in d.get("sizes", {}).items():
+        rows.append([n, num(v.get("compile_s")), num(v.get("per_case_ms")), num(v.get("one_device_per_case_ms")),
+                     num(v.get("split_speedup")), num(v.get("speedup_vs_scipy")), num(v.get("max_abs_dev_vs_ref")),
+                     num(v.get("scipy_dev_vs_ref")), num(v.get("split_vs_one_device_max_abs_dev")),
+                     yes(v.get("all_finite"))])
+    g = d.get("grad", {})
+    return "\n".join([
+        f"Half-car, {d.get('law', '-')}, {num(d.get('t1'))} s, {d.get('n_save', '-')} saved points, "
+        f"rtol {num(d.get('rtol'))}, atol {num(d.get('atol'))}; design: {d.get('design', '-')}; "
+        f"{d.get('n_devices', '-')} JAX device(s) (`{d.get('device', '-')}`).", "",
+        table(["cases", "compile s", "ms / case (all devices)", "ms / case (one device)", "split speed-up",
+               "x SciPy RK45 loop", "error vs DOP853 reference", "SciPy's own error", "split vs one device",
+               "all finite"], rows), "",
+        f"Gradient of the mean cost over {g.get('cases', '-')} cases with respect to K, one device: "
+        f"{num(g.get('grad_over_forward'))} x the forward time (forward {num(g.get('forward_s'))} s, gradient "
+        f"{num(g.get('grad_s'))} s, gradient compilation {num(g.get('grad_compile_s'))} s).", "",
+        f"*{d.get('deviation_note', '')}*"])
+
+
+def profile_simulate(d: dict) -> str:
+    ca = d.get("xla_cost_analysis", {})
+    rhs = d.get("rhs", {})
+    steps = d.get("accepted_steps", {})
+    rows = [[f"`{k}`", num(v), num(get(d, "variants_ratio_to_default", k))]
+            for k, v in d.get("variants_s", {}).items()]
+    return "\n".join([
+        f"One device, {d.get('cases', '-')} cases: solve {num(d.get('solve_s'))} s "
+        f"({num(d.get('ms_per_case'))} ms per case), accepted steps mean {num(steps.get('mean'))}, "
+        f"max {steps.get('max', '-')}. XLA cost analysis: {num(ca.get('flops'))} flops, "
+        f"{num(ca.get('bytes accessed'))} bytes accessed. The right-hand side (plant + law) alone: "
+        f"{num(rhs.get('ns_per_case_eval'))} ns per case and evaluation, about "
+        f"{num(rhs.get('evaluations_per_case_est'))} evaluations per case, so an estimated "
+        f"{num(rhs.get('share_of_solve_est'))} of the solve; the rest is diffrax's per-step work.", "",
+        table(["variant", "seconds", "ratio to default"], rows)])
+
+
+def grad(d: dict) -> str:
+    rows = []
+    for name, r in d.get("settings", {}).items():
+        rows.append([f"`{name}`", num(r.get("forward_s")), num(r.get("grad_s")), num(r.get("grad_over_forward")),
+                     num(r.get("grad_over_default_forward")), num(r.get("grad_compile_s")),
+                     num(r.get("cost_rel_dev")), num(r.get("fd_rel_err"))])
+    return "\n".join([
+        f"Mean over {d.get('cases', '-')} half-car load cases of rms_heave^2 + rms_pitch^2 (3 s bump, "
+        f"{d.get('n_save', '-')} saved points), gradient with respect to K; the adaptive solve took at most "
+        f"{d.get('max_accepted_steps', '-')} steps; {d.get('n_devices', '-')} JAX device(s).", "",
+        table(["setting", "forward s", "gradient s", "gradient / its forward", "gradient / default forward",
+               "gradient compile s", "cost deviation from default", "finite-difference rel. error"], rows)])
+
+
+def sweep(d: dict) -> str:
+    cpu = d.get("throughput_cpu", {})
+    sc = d.get("scale", {})
+    res = sc.get("resume", {})
+    gpu = d.get("throughput_gpu")
+    gpu_text = (f"GPU `{d.get('gpu_device')}`: {num(get(gpu, 'cases_per_s'))} cases/s."
+                if isinstance(gpu, dict) else f"GPU: {gpu}.")
+    rows = [["throughput (CPU)", cpu.get("cases", "-"), num(cpu.get("first_chunk_s")), num(cpu.get("cases_per_s")),
+             num(cpu.get("ms_per_case")), "-", yes(cpu.get("complete"))],
+            ["streamed to disk", sc.get("cases", "-"), num(sc.get("first_chunk_s")), num(sc.get("cases_per_s")),
+             num(sc.get("ms_per_case")), num(sc.get("peak_rss_gib")), yes(sc.get("complete"))]]
+    return "\n".join([
+        f"Half-car, {d.get('law', '-')}; t1 = {num(d.get('t1'))} s, {d.get('n_save', '-')} saved points, chunks "
+        f"of {cpu.get('chunk', '-')} cases; quick mode: {yes(d.get('quick'))}.", "",
+        table(["run", "cases", "first chunk s (compiles)", "cases / s", "ms / case", "peak RSS GiB", "complete"],
+              rows), "",
+        f"Started again on the same folder: {res.get('chunks_loaded', '-')} chunks loaded, "
+        f"{res.get('chunks_run', '-')} run, {num(res.get('seconds'))} s. Status counts of the streamed run: "
+        f"{sc.get('status_counts', '-')}. {gpu_text}"])
+
+
+RENDER = {"design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
+          "sweep": sweep}
+
+
+# ---------------------------------------------------------------- the hook
+def provenance() -> dict:
+    p = COMMITTED / "runs.json"
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def block(name: str) -> str:
+    if name not in RENDER:
+        log.warning(f"benchmarks: unknown benchmark {name!r} (known: {', '.join(RENDER)})")
+        return ""
+    for path in (LOCAL / f"{name}.json", COMMITTED / f"{name}.json"):
+        if not path.exists():
+            continue
+        try:
+            body = RENDER[name](json.loads(path.read_text()))
+        except Exception as e:  # a file of another layout: say so, try the next one
+            log.warning(f"benchmarks: {path} could not be rendered ({type(e).__name__}: {e})")
+            continue
+        if path.parent == LOCAL:
+            src = (f"Source: `results/benchmarks/{name}.json`, a local run of "
+                   f"`experiments/benchmarks/{name}.py` (not the committed copy).")
+        else:
+            run = provenance().get(name, {})
+            src = (f"Source: `docs/benchmarks/{name}.json` ([raw](benchmarks/{name}.json)), "
+                   f"`{run.get('command', '?')}` at commit `{run.get('commit', '?')[:10]}`, "
+                   f"{run.get('date', '?')}, {run.get('wall_s', '?')} s wall; {run.get('conditions', '')}")
+        return f"{src}\n\n{body}"
+    log.warning(f"benchmarks: neither results/benchmarks/{name}.json nor docs/benchmarks/{name}.json exists")
+    return ""
+
+
+def on_page_markdown(markdown, page, config, files):
+    return MARKER.sub(lambda m: block(m.group(1)), markdown)

@@ -1,0 +1,151 @@
+"""The README and the documentation site (mkdocs.yml, docs/) agree with the code.
+
+Fast checks, so that a renamed or moved public name fails here even where the docs extra is
+not installed: the README's test command is .ci/run's; the README's Python example is the
+getting-started page's; every name imported in a Python block of the pages and every
+`::: tsfm_jax....` block of the API page exists; the command-line reference is generated
+from the parsers; the benchmark tables show the numbers of their JSON files. The examples
+themselves run under -m slow (docs/OWN_PLANT.md has its own test, test_own_plant_guide.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import logging
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+PAGES = [README, *sorted(p for p in DOCS.glob("*.md") if p.name != "OWN_PLANT.md")]
+
+
+def python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def load_hook(name: str):
+    spec = importlib.util.spec_from_file_location(f"_docs_hook_{name}", DOCS / "_hooks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_readme_test_command_is_ci():
+    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert ci.startswith("python -m pytest")
+    readme = README.read_text()
+    assert f'.venv/bin/pip install ".[test]" && .venv/bin/{ci}\n' in readme
+    assert ".venv/bin/pip install . && .venv/bin/tsfm-jax reproduce\n" in readme
+
+
+def test_readme_example_is_the_getting_started_example():
+    (readme,) = python_blocks(README)
+    assert readme in python_blocks(DOCS / "getting_started.md")
+
+
+def test_mkdocs_nav_pages_exist():
+    nav = re.findall(r":\s+(\S+\.(?:md|ipynb))\s*$", (ROOT / "mkdocs.yml").read_text(), flags=re.M)
+    assert "api.md" in nav and "notebooks/01_quickstart.ipynb" in nav
+    for page in nav:
+        where = ROOT / page if page.startswith("notebooks/") else DOCS / page
+        assert where.exists(), page
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_names_imported_in_examples_exist(page):
+    found = 0
+    for code in python_blocks(page):
+        for mod, names in re.findall(r"^from (tsfm_jax[\w.]*) import ([^\n(]+)$", code, flags=re.M):
+            m = importlib.import_module(mod)
+            for name in (n.strip().split(" as ")[0] for n in names.split(",")):
+                assert hasattr(m, name) or importlib.util.find_spec(f"{mod}.{name}"), f"{page.name}: {mod}.{name}"
+                found += 1
+    if page.name in ("README.md", "getting_started.md"):
+        assert found >= 5
+
+
+def test_api_page_names_exist():
+    refs = re.findall(r"^:::\s+(tsfm_jax[\w.]*)\s*$", (DOCS / "api.md").read_text(), flags=re.M)
+    assert len(refs) > 40
+    for ref in refs:
+        mod, _, name = ref.rpartition(".")
+        assert hasattr(importlib.import_module(mod), name), ref
+
+
+def test_api_page_covers_the_flat_face():
+    hook = load_hook("api_check")
+    import tsfm_jax
+
+    names = hook.flat_face()
+    assert "TSModel" in names and all(hasattr(tsfm_jax, n) for n in names)
+    assert not [n for n in names if n not in hook.documented((DOCS / "api.md").read_text())]
+    assert hook.documented("::: tsfm_jax.design\n::: tsfm_jax.design.design\n") == {"design"}
+
+
+def test_cli_reference_is_every_parsers_help():
+    from tsfm_jax.cli import build_parser
+
+    text = load_hook("cli_reference").render()
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) >= {"design", "simulate", "sweep", "refine", "reproduce"}
+    for name, parser in sub.choices.items():
+        assert f"### `tsfm-jax {name}`" in text
+        for action in parser._actions:
+            for opt in action.option_strings:
+                assert opt in text, (name, opt)
+
+
+def test_benchmark_number_format():
+    num = load_hook("benchmark_tables").num
+    assert [num(0.15312), num(731.4), num(2.0e-5), num(131072.0), num(None), num("inf"), num(True)] == \
+        ["0.153", "731", "2.00e-05", "1.31e+05", "-", "inf", "yes"]
+
+
+@pytest.mark.parametrize("name", ["design", "simulate", "profile_simulate", "grad", "sweep"])
+def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
+    hook = load_hook("benchmark_tables")
+    monkeypatch.setattr(hook, "LOCAL", DOCS / "no-such-folder")  # the committed copy, not a local run
+    data = json.loads((DOCS / "benchmarks" / f"{name}.json").read_text())
+    text = hook.block(name)
+    assert text.startswith(f"Source: `docs/benchmarks/{name}.json`")
+    assert name in json.loads((DOCS / "benchmarks" / "runs.json").read_text())
+    expect = {
+        "design": lambda d: [v["median_seconds"] for v in d["example2"]["solvers"].values()],
+        "simulate": lambda d: [v["per_case_ms"] for v in d["sizes"].values()] + [d["grad"]["grad_over_forward"]],
+        "profile_simulate": lambda d: [d["ms_per_case"], *d["variants_s"].values()],
+        "grad": lambda d: [v["grad_over_forward"] for v in d["settings"].values()],
+        "sweep": lambda d: [d["throughput_cpu"]["cases_per_s"], d["scale"]["peak_rss_gib"]],
+    }[name](data)
+    for v in expect:
+        assert hook.num(v) in text, (name, v)
+
+
+def test_benchmark_tables_warn_on_a_missing_or_unreadable_file(tmp_path, monkeypatch, caplog):
+    hook = load_hook("benchmark_tables")
+    monkeypatch.setattr(hook, "LOCAL", tmp_path)
+    monkeypatch.setattr(hook, "COMMITTED", tmp_path)
+    with caplog.at_level(logging.WARNING):
+        assert hook.block("grad") == ""
+    assert "neither" in caplog.text
+    (tmp_path / "grad.json").write_text('{"settings": 3}')
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert hook.block("grad") == ""
+    assert "could not be rendered" in caplog.text
+
+
+@pytest.mark.slow
+def test_getting_started_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {"__name__": "getting_started"}
+    for code in python_blocks(DOCS / "getting_started.md"):
+        exec(compile(code, "getting_started.md", "exec"), ns)  # noqa: S102 - the page's own code
+    assert ns["d"].verified and (tmp_path / "design.json").exists() and (tmp_path / "trajectory.png").exists()
+    assert set(ns["res"].status_names()) == {"ok"}
