@@ -104,8 +104,8 @@ def test_cli_reference_is_every_parsers_help():
 
 def test_benchmark_number_format():
     num = load_hook("benchmark_tables").num
-    assert [num(0.15312), num(731.4), num(2.0e-5), num(131072.0), num(None), num("inf"), num(True)] == \
-        ["0.153", "731", "2.00e-05", "1.31e+05", "-", "inf", "yes"]
+    got = [num(0.15312), num(731.4), num(2.0e-5), num(2478.3), num(3.2e7), num(1630), num(None), num("inf"), num(True)]
+    assert got == ["0.153", "731", "2.00e-05", "2478", "3.20e+07", "1630", "-", "inf", "yes"]
 
 
 @pytest.mark.parametrize("name", ["design", "simulate", "profile_simulate", "grad", "sweep"])

@@ -26,20 +26,25 @@ log = logging.getLogger("mkdocs.hooks.benchmark_tables")
 
 # ---------------------------------------------------------------- formatting
 def num(x, digits: int = 3) -> str:
-    """A number with `digits` significant digits; '-' for a missing value."""
+    """A number with `digits` significant digits (whole numbers below 1e6 in full); '-' for
+    a missing value."""
     if x is None:
         return "-"
     if isinstance(x, bool):
         return "yes" if x else "no"
     if isinstance(x, str):  # non-finite numbers are stored as strings ("inf", "nan")
         return x
+    if isinstance(x, int):
+        return str(x)
     x = float(x)
     if not math.isfinite(x):
         return str(x)
     if x == 0:
         return "0"
-    if 1e-3 <= abs(x) < 1e5:
+    if 1e-3 <= abs(x) < 10**digits:
         return f"{x:.{digits}g}"
+    if 10**digits <= abs(x) < 1e6:
+        return f"{x:.0f}"
     return f"{x:.{digits - 1}e}"
 
 
@@ -53,7 +58,7 @@ def get(d, *keys, default=None):
 
 def table(header: list[str], rows: list[list]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
     return "\n".join(out)
 
 
@@ -109,12 +114,12 @@ def design(d: dict) -> str:
         rows = []
         for key, r in ex1.items():
             solver, _, spec = key.partition(":")
-            ch = spec.split("|")[0]
-            rows.append([f"`{solver}`", f"`{spec}`", num(get(r, "gamma", ch), 4), num(r.get("paper"), 6),
+            ch, _, bound = spec.partition("|")
+            rows.append([f"`{solver}`", f"{ch}" + (f", bound {bound}" if bound else ""), num(get(r, "gamma", ch), 4), num(r.get("paper"), 6),
                          yes(r.get("verified")), num(r.get("seconds"))])
         parts += [f"**Example 1** (lambda = {num(get(d, 'example1', 'lam'))}; the paper's problems, "
                   "see [Readings](READING.md) #10 for why ours differ):", "",
-                  table(["solver", "objective | bound", "gamma", "paper", "verified", "seconds"], rows), ""]
+                  table(["solver", "objective, bound", "gamma", "paper", "verified", "seconds"], rows), ""]
     auto = d.get("auto", {})
     small = auto.get("small_models", {})
     if small:
