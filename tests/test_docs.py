@@ -108,14 +108,25 @@ def test_benchmark_number_format():
     assert got == ["0.153", "731", "2.00e-05", "2478", "3.20e+07", "1630", "-", "inf", "yes"]
 
 
-@pytest.mark.parametrize("name", ["design", "simulate", "profile_simulate", "grad", "sweep"])
+RUNS = json.loads((DOCS / "benchmarks" / "runs.json").read_text())
+
+
+def test_every_required_benchmark_table_has_a_committed_run():
+    marks = re.findall(r"<!-- tsfm:benchmarks (\w+)( optional)? -->", (DOCS / "benchmarks.md").read_text())
+    assert {"design", "simulate"} <= {n for n, _ in marks}
+    for name, optional in marks:
+        assert optional or name in RUNS, name
+    for name in RUNS:
+        assert (DOCS / "benchmarks" / f"{name}.json").exists(), name
+
+
+@pytest.mark.parametrize("name", sorted(RUNS))
 def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
     hook = load_hook("benchmark_tables")
     monkeypatch.setattr(hook, "LOCAL", DOCS / "no-such-folder")  # the committed copy, not a local run
     data = json.loads((DOCS / "benchmarks" / f"{name}.json").read_text())
     text = hook.block(name)
     assert text.startswith(f"Source: `docs/benchmarks/{name}.json`")
-    assert name in json.loads((DOCS / "benchmarks" / "runs.json").read_text())
     expect = {
         "design": lambda d: [v["median_seconds"] for v in d["example2"]["solvers"].values()],
         "simulate": lambda d: [v["per_case_ms"] for v in d["sizes"].values()] + [d["grad"]["grad_over_forward"]],
@@ -139,6 +150,10 @@ def test_benchmark_tables_warn_on_a_missing_or_unreadable_file(tmp_path, monkeyp
     with caplog.at_level(logging.WARNING):
         assert hook.block("grad") == ""
     assert "could not be rendered" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert hook.block("sweep", optional=True).startswith("No run of this benchmark is committed")
+    assert caplog.text == ""
 
 
 @pytest.mark.slow

@@ -6,7 +6,8 @@ profile_simulate, grad, sweep) gets, in its place, the tables of
 run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
 script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
 read from those files; none is typed by hand. A missing file, or one that cannot be read,
-is a warning (and so fails `mkdocs build --strict`).
+is a warning (and so fails `mkdocs build --strict`), except for a marker ending in
+` optional -->`, where a missing file gives a line saying how to produce it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 LOCAL = ROOT / "results" / "benchmarks"
 COMMITTED = ROOT / "docs" / "benchmarks"
-MARKER = re.compile(r"<!-- tsfm:benchmarks (\w+) -->")
+MARKER = re.compile(r"<!-- tsfm:benchmarks (\w+)( optional)? -->")
 log = logging.getLogger("mkdocs.hooks.benchmark_tables")
 
 
@@ -237,7 +238,7 @@ def provenance() -> dict:
     return json.loads(p.read_text()) if p.exists() else {}
 
 
-def block(name: str) -> str:
+def block(name: str, optional: bool = False) -> str:
     if name not in RENDER:
         log.warning(f"benchmarks: unknown benchmark {name!r} (known: {', '.join(RENDER)})")
         return ""
@@ -258,9 +259,12 @@ def block(name: str) -> str:
                    f"`{run.get('command', '?')}` at commit `{run.get('commit', '?')[:10]}`, "
                    f"{run.get('date', '?')}, {run.get('wall_s', '?')} s wall; {run.get('conditions', '')}")
         return f"{src}\n\n{body}"
+    if optional:
+        return (f"No run of this benchmark is committed. `python experiments/benchmarks/{name}.py [--quick]` "
+                f"writes `results/benchmarks/{name}.json`; building the site again renders it here.")
     log.warning(f"benchmarks: neither results/benchmarks/{name}.json nor docs/benchmarks/{name}.json exists")
     return ""
 
 
 def on_page_markdown(markdown, page, config, files):
-    return MARKER.sub(lambda m: block(m.group(1)), markdown)
+    return MARKER.sub(lambda m: block(m.group(1), optional=bool(m.group(2))), markdown)
