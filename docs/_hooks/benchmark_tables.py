@@ -211,6 +211,7 @@ def sweep(d: dict) -> str:
     cpu = d.get("throughput_cpu", {})
     sc = d.get("scale", {})
     res = sc.get("resume", {})
+    counts = ", ".join(f"{k}: {v}" for k, v in (sc.get("status_counts") or {}).items()) or "-"
     gpu = d.get("throughput_gpu")
     gpu_text = (f"GPU `{d.get('gpu_device')}`: {num(get(gpu, 'cases_per_s'))} cases/s."
                 if isinstance(gpu, dict) else f"GPU: {gpu}.")
@@ -224,8 +225,8 @@ def sweep(d: dict) -> str:
         table(["run", "cases", "first chunk s (compiles)", "cases / s", "ms / case", "peak RSS GiB", "complete"],
               rows), "",
         f"Started again on the same folder: {res.get('chunks_loaded', '-')} chunks loaded, "
-        f"{res.get('chunks_run', '-')} run, {num(res.get('seconds'))} s. Status counts of the streamed run: "
-        f"{sc.get('status_counts', '-')}. {gpu_text}"])
+        f"{res.get('chunks_run', '-')} run, {num(res.get('seconds'))} s. Cases per status code of the streamed "
+        f"run (0 is ok): {counts}. {gpu_text}"])
 
 
 RENDER = {"design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
