@@ -188,8 +188,8 @@ def profile_simulate(d: dict) -> str:
         f"max {steps.get('max', '-')}. XLA cost analysis: {num(ca.get('flops'))} flops, "
         f"{num(ca.get('bytes accessed'))} bytes accessed. The right-hand side (plant + law) alone: "
         f"{num(rhs.get('ns_per_case_eval'))} ns per case and evaluation, about "
-        f"{num(rhs.get('evaluations_per_case_est'))} evaluations per case, so an estimated "
-        f"{num(rhs.get('share_of_solve_est'))} of the solve; the rest is diffrax's per-step work.", "",
+        f"{num(rhs.get('evaluations_per_case_est'))} evaluations per case, so its estimated share of the solve "
+        f"is {num(rhs.get('share_of_solve_est'))} (what remains below 1 is diffrax's per-step work).", "",
         table(["variant", "seconds", "ratio to default"], rows)])
 
 
