@@ -24,15 +24,15 @@ nav:
   - Background:
       - Method: METHOD.md
       - Readings of the paper: READING.md
+      - Architecture: ARCHITECTURE.md
   - Using it:
       - Precision, cores, progress, plots: usage.md
+      - Solvers: SOLVERS.md
       - File formats: formats.md
       - Benchmarks: benchmarks.md
   - Reference:
       - Command line: cli.md
       - Python API: api.md
-  # docs/ARCHITECTURE.md (the layers and where to add a plant, solver, law, metric or cost)
-  # belongs under Background once it exists.
 
 exclude_docs: |
   /_hooks/

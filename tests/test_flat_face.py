@@ -1,4 +1,4 @@
-"""The flat public face: `tsfm_jax.__all__` is exactly the list of docs/API.md, every name
+"""The flat public face: `tsfm_jax.__all__` is exactly the list of docs/api.md, every name
 resolves to the object of its layer, and `import tsfm_jax` stays light."""
 
 import importlib
@@ -11,7 +11,7 @@ import pytest
 
 import tsfm_jax as tj
 
-API = Path(__file__).resolve().parents[1] / "docs" / "API.md"
+API = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
 
 def documented() -> list[str]:

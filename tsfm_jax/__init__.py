@@ -2,7 +2,7 @@
 generalized partial eigenstructure assignment (Soltanian et al., IEEE Access 12, 2024).
 
 `import tsfm_jax as tj` gives the user's vocabulary (the names of `__all__`, listed in
-docs/API.md): tj.design, tj.simulate, tj.sweep, tj.refine; the records tj.Design,
+docs/api.md): tj.design, tj.simulate, tj.sweep, tj.refine; the records tj.Design,
 tj.Specification, tj.SimConfig, tj.SimResult, tj.Status; the solver and law objects; the
 plant contract and the plants. The layers below (docs/ARCHITECTURE.md) stay importable by
 their paths (`from tsfm_jax.design import certify_gains`).

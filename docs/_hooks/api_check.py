@@ -1,8 +1,8 @@
 """mkdocs hook: every name of the flat public face is on the API page.
 
 The flat face is `tsfm_jax.__all__` when the package defines it, else every public
-non-module attribute of `tsfm_jax`. Each must appear on api.md as a `::: tsfm_jax.NAME`
-block; a missing one is a warning, which fails `mkdocs build --strict`. (A block naming
+non-module attribute of `tsfm_jax`. Each must appear on api.md as a `::: tsfm_jax.NAME` or
+`::: tsfm_jax.<layer>.NAME` block; a missing one is a warning, which fails `mkdocs build --strict`. (A block naming
 something that does not exist fails in mkdocstrings itself.)
 """
 
@@ -26,7 +26,9 @@ def flat_face() -> list[str]:
 
 
 def documented(markdown: str) -> set[str]:
-    return set(re.findall(r"^:::\s+tsfm_jax\.([A-Za-z_]\w*)\s*$", markdown, flags=re.M))
+    """The names with a `::: tsfm_jax.NAME` or `::: tsfm_jax.<layer>.NAME` block (a flat name
+    is documented where its layer defines it)."""
+    return set(re.findall(r"^:::\s+tsfm_jax\.(?:[a-z_]\w*\.)?([A-Za-z_]\w*)\s*$", markdown, flags=re.M))
 
 
 def on_page_markdown(markdown, page, config, files):
