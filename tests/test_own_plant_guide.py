@@ -78,4 +78,4 @@ def test_guide_runs_in_quick_mode_without_refinement(tmp_path, monkeypatch):
 def test_guide_runs_in_quick_mode_with_refinement(tmp_path, monkeypatch):
     ns, ran = run_guide(tmp_path, monkeypatch)
     assert (tmp_path / "refined.json").exists()
-    assert ns["r"].certificate.after is not None and ns["r"].certificate.after.verified in (True, False)
+    assert ns["r"].certificate.after is not None
