@@ -1,6 +1,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the premise-bounds disk cache (plants/_bounds.py) off: every test computes what it checks
+# (tests/test_premise_bounds.py turns it on in a temporary folder)
+os.environ.setdefault("TSFM_JAX_NO_CACHE", "1")
 
 import jax  # noqa: E402
 

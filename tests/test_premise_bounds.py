@@ -156,3 +156,50 @@ def test_the_memo_is_keyed_by_content_not_structure():
     a, b = InvertedPendulum(l=0.5), InvertedPendulum(l=1.0)
     assert len(_bounds._MEMO) == 2 and a.premise_bounds != b.premise_bounds
     assert InvertedPendulum(l=0.5).premise_bounds is a.premise_bounds  # identical content: memo hit
+
+
+def test_the_disk_cache_is_keyed_by_code_and_values_and_checked_on_load(tmp_path, monkeypatch):
+    import json
+
+    import tsfm_jax.plants._bounds as B
+
+    monkeypatch.setenv("TSFM_JAX_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("TSFM_JAX_NO_CACHE", raising=False)
+    B._MEMO.clear()
+    a = InvertedPendulum(l=0.45)
+    files = list((tmp_path / "premise_bounds").glob("*.json"))
+    assert len(files) == 1
+    calls = []
+    real = B.premise_bounds_of
+    monkeypatch.setattr(B, "premise_bounds_of", lambda spec: calls.append(1) or real(spec))
+    B._MEMO.clear()
+    assert InvertedPendulum(l=0.45).premise_bounds == a.premise_bounds and calls == []  # loaded, not computed
+    # another value of a field: another file
+    B._MEMO.clear()
+    InvertedPendulum(l=0.46)
+    assert len(list((tmp_path / "premise_bounds").glob("*.json"))) == 2 and len(calls) == 1
+    # a file whose probe values do not match the premises is not trusted: recomputed, rewritten
+    data = json.loads(files[0].read_text())
+    data["probes"]["z"][0][0] += 1e-6
+    files[0].write_text(json.dumps(data))
+    B._MEMO.clear()
+    assert InvertedPendulum(l=0.45).premise_bounds == a.premise_bounds and len(calls) == 2
+    # bounds edited in the file (probes inside them still): the record is recomputed
+    data = json.loads(files[0].read_text())
+    data["bounds"][0]["lo"] = data["bounds"][0]["grid_lo"] + 1.0
+    files[0].write_text(json.dumps(data))
+    B._MEMO.clear()
+    assert InvertedPendulum(l=0.45).premise_bounds == a.premise_bounds and len(calls) == 3
+    # the same class name, module and values, other code (x0^3 written as a product): another key
+    class Twin(_Cubic):
+        pass
+
+    class Other(_Cubic):
+        def vector_field(self, t, x, u):
+            return jnp.stack([x[1], -self.c * self.k * x[0] * x[0] * x[0] + u[0]])
+
+    Other.__qualname__ = Twin.__qualname__
+    keys = [B._disk_key(p, p._complete(p.sector()), B._memo_key(p)) for p in (Twin(2.0), Other(2.0))]
+    assert keys[0] is not None and keys[0] != keys[1]
+    monkeypatch.setenv("TSFM_JAX_NO_CACHE", "1")
+    assert B.cache_dir() is None

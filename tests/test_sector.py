@@ -167,10 +167,12 @@ def test_pendulum_premise_bounds_against_analytic_extremes():
 ])
 def test_rebuilt_models_equal_the_hand_written_ones(name, plant):
     """tests/data/handwritten_models.npz: the rule matrices of the hand-stacked models this
-    package had before the sector constructor (rule order included: the paper's for Ex. 2)."""
+    package had before the sector constructor (rule order included: the paper's for Ex. 2),
+    to the last bit (the vertex matrices come from one compiled call, whose fused arithmetic
+    may round a product differently: 1.8e-16 relative, measured)."""
     m = plant.ts_model().numpy()
     for k in ("A", "B1", "B2", "C", "D"):
-        np.testing.assert_array_equal(m[k], REF[f"{name}_{k}"], err_msg=f"{name} {k}")
+        np.testing.assert_allclose(m[k], REF[f"{name}_{k}"], rtol=1e-15, atol=0, err_msg=f"{name} {k}")
 
 
 def test_rebuilt_memberships_equal_the_hand_written_ones():

@@ -30,13 +30,18 @@ def validate_shapes(shapes: dict[str, tuple[int, ...]], channels, arg: str) -> N
     r, n, n2 = shapes["A"]
     if n != n2:
         raise ValueError(f"{arg}: A must be (r, n, n), got {tuple(shapes['A'])}")
-    m, p, q = shapes["B1"][2], shapes["B2"][2], shapes["C"][1]
-    want = {"B1": (r, n, m), "B2": (r, n, p), "C": (r, q, n), "D": (r, q, m)}
-    for k, shp in want.items():
+    # each size from the first matrix that is otherwise consistent with A's (r, n), so that one
+    # wrong matrix is the one named: m from B1 (else D), p from B2, q from C (else D)
+    B1, B2, C, D = (tuple(shapes[k]) for k in ("B1", "B2", "C", "D"))
+    m, m_from = (B1[2], "B1") if B1[:2] == (r, n) else (D[2], "D")
+    p, p_from = B2[2], "B2"
+    q, q_from = (C[1], "C") if (C[0], C[2]) == (r, n) else (D[1], "D")
+    sizes = f"r={r}, n={n} from A, m={m} from {m_from}, p={p} from {p_from}, q={q} from {q_from}"
+    want = {"B1": ("(r, n, m)", (r, n, m)), "B2": ("(r, n, p)", (r, n, p)), "C": ("(r, q, n)", (r, q, n)),
+            "D": ("(r, q, m)", (r, q, m))}
+    for k, (names, shp) in want.items():
         if tuple(shapes[k]) != shp:
-            raise ValueError(f"{arg}: {k} has shape {tuple(shapes[k])}, expected {shp} from "
-                             f"A {tuple(shapes['A'])}, B1 {tuple(shapes['B1'])}, B2 {tuple(shapes['B2'])}, "
-                             f"C {tuple(shapes['C'])}")
+            raise ValueError(f"{arg}: {k} has shape {tuple(shapes[k])}, expected {names} = {shp} ({sizes})")
     seen = set()
     for name, rows, cols in channels:
         if name in seen:

@@ -132,9 +132,13 @@ def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
     cls = plant_class(spec, where)
     try:
         plant = cls()
+    except ValueError as e:  # the plant's own checks (one line, naming the plant): as they are
+        raise UserError(f"{where}: {e}") from None
     except Exception as e:  # noqa: BLE001
         raise UserError(f"{where}: instantiating {cls.__name__}() failed: {type(e).__name__}: {e}") from None
     values = parse_params(params)
+    if not values:
+        return plant
     try:
         return plant.with_parameters(**values)
     except ValueError as e:

@@ -50,7 +50,8 @@ def check_rule_gains(sys: System, K, arg: str = "K") -> np.ndarray:
     if K.ndim == 2:
         K = K[None]
     if K.shape != (sys.r, sys.m, sys.n):
-        raise ValueError(f"{arg}: expected shape {(sys.r, sys.m, sys.n)}, got {K.shape}")
+        raise ValueError(f"{arg}: expected shape (r, m, n) = {(sys.r, sys.m, sys.n)} (rules, inputs, states of the "
+                         f"model), got {K.shape}")
     if not np.all(np.isfinite(K)):
         raise ValueError(f"{arg}: contains NaN or Inf entries")
     return K

@@ -12,9 +12,10 @@ The user declares
 - the box of each uncertain parameter, {name: (lo, hi)}.
 
 `sector_model` computes each premise's bounds [a_k, b_k] over region x parameter box (a
-dense grid, refined from the grid's extreme points by a bounded local optimiser, then
-widened outward by a recorded margin; or the bounds the user gives, which are checked to
-contain every grid value), and builds the 2^p vertex rules
+dense grid that holds the operating point, refined from the grid's extreme points by a
+pattern search inside the box, then widened outward by a recorded margin; or the bounds
+the user gives, which are checked to contain every grid value), all premises in one
+compiled function, and builds the 2^p vertex rules
 
     rule i  <->  vertex v_i in {0, 1}^p,  matrices_i = matrices(z = (a or b per v_ik)),
 
@@ -102,6 +103,9 @@ class SectorSpec:
     the premises do not depend on (default (-1, 1)), input_box the same for u.
     grid: grid points per dimension for the bounds (default: about 2e5 points in all).
     margin: relative outward margin of computed bounds (times max(hi - lo, |lo|, |hi|)).
+    operating_point: the state "n" the region must contain and where every premise must
+    be finite (default x = 0, the equilibrium the design regulates to); it is a point of
+    the bounds grid.
     """
 
     premises: tuple[Premise, ...]
@@ -119,6 +123,21 @@ class SectorSpec:
     input_box: tuple[float, float] = (-1.0, 1.0)
     grid: int | None = None
     margin: float = 1e-9
+    operating_point: Sequence[float] | None = None
+
+
+#: a premise whose range over region x box is narrower than this, relative to its
+#: magnitude, is refused: its rules would be duplicates (1e-6: far above rounding, far below
+#: any variation a design could use)
+MIN_RELATIVE_WIDTH = 1e-6
+
+
+class DegeneratePremiseError(ValueError):
+    """A premise (index `k`) that is constant on the region x parameter box."""
+
+    def __init__(self, msg: str, k: int):
+        super().__init__(msg)
+        self.k = k
 
 
 class SectorModel:
@@ -222,54 +241,69 @@ class SectorModel:
         x, theta = self.sample(int(n_points), seed)
         xs, ths = jnp.asarray(x), {k: jnp.asarray(v) for k, v in theta.items()}
         mats = self.spec.matrices
-        self.ts  # noqa: B018
+        ts_model = self.ts
+        rng = np.random.default_rng(int(seed) + 1)
+        u = jnp.asarray(rng.uniform(*self.spec.input_box, size=(n_points, ts_model.m)))
+        t = jnp.asarray(rng.uniform(0.0, 1.0, size=n_points))
 
         def at(xi, th):
             z = self.premises(xi, th)
             true = mats(z)
-            bl = self.ts.blend(self.memberships(xi, th))
+            bl = ts_model.blend(self.memberships(xi, th))
             return tuple(jnp.asarray(true[k], dtype=float) for k in MATRIX_KEYS), bl
 
-        true, bl = jax.vmap(at)(xs, ths)
+        def field(ti, xi, ui, th):
+            f, g, w = vector_field(ti, xi, ui, th)
+            A, B1, B2, _, _ = ts_model.blend(self.memberships(xi, th))
+            terms = (A @ xi, B1 @ (ui + g), B2 @ w)
+            ts = terms[0] + terms[1] + terms[2]
+            scale = sum(jnp.linalg.norm(v) for v in terms) + jnp.linalg.norm(f)
+            finite = jnp.stack([jnp.all(jnp.isfinite(f)), jnp.all(jnp.isfinite(g)), jnp.all(jnp.isfinite(w))])
+            return jnp.linalg.norm(ts - f) / jnp.where(scale > 0, scale, 1.0), finite
+
+        def run(t, xs, u, ths):  # one compiled function for every point
+            out = jax.vmap(at)(xs, ths)
+            return out + (jax.vmap(field)(t, xs, u, ths),) if vector_field is not None else out
+
+        res = jax.jit(run)(t, xs, u, ths)
+        true, bl = res[0], res[1]
+
+        def where(i):
+            return f"x={x[i].tolist()}, theta={ {k: float(v[i]) for k, v in theta.items()} }"
+
         out: dict = {"n_points": int(n_points), "seed": int(seed), "matrices": {}}
         worst = 0.0
         for k, T, B in zip(MATRIX_KEYS, true, bl, strict=True):
             T, B = np.asarray(T), np.asarray(B)
-            V = np.asarray(getattr(self.ts, k))
+            V = np.asarray(getattr(ts_model, k))
+            if raise_on_fail and not np.all(np.isfinite(T)):
+                i = int(np.argmax(~np.all(np.isfinite(T.reshape(len(T), -1)), axis=1)))
+                raise ValueError(f"matrices: {k} = matrices(z)[{k!r}] is not finite at {where(i)}")
             scale = np.maximum(np.max(np.abs(T), axis=0), np.max(np.abs(V), axis=0))
             err = np.max(np.abs(B - T), axis=0) / np.where(scale > 0, scale, 1.0)
             idx = np.unravel_index(int(np.argmax(err)), err.shape) if err.size else ()
             e = float(np.max(err)) if err.size else 0.0
             out["matrices"][k] = {"max_rel_error": e, "worst_entry": [int(i) for i in idx]}
             worst = max(worst, e)
-            if raise_on_fail and e > rtol_matrices:
+            if raise_on_fail and not e <= rtol_matrices:
                 ij = ",".join(str(int(i)) for i in idx)
                 raise ValueError(f"matrices: entry {k}[{ij}] is not (multi-)affine in the premises: blended "
                                  f"rule matrices differ from matrices(z) by relative {e:.3e} "
                                  f"(tolerance {rtol_matrices:g}) at {n_points} random points")
         out["matrices_max_rel_error"] = worst
         if vector_field is not None:
-            rng = np.random.default_rng(int(seed) + 1)
-            m = self.ts.m
-            u = jnp.asarray(rng.uniform(*self.spec.input_box, size=(n_points, m)))
-            t = jnp.asarray(rng.uniform(0.0, 1.0, size=n_points))
-
-            def field(ti, xi, ui, th):
-                f, g, w = vector_field(ti, xi, ui, th)
-                A, B1, B2, _, _ = self.ts.blend(self.memberships(xi, th))
-                terms = (A @ xi, B1 @ (ui + g), B2 @ w)
-                ts = terms[0] + terms[1] + terms[2]
-                scale = sum(jnp.linalg.norm(v) for v in terms) + jnp.linalg.norm(f)
-                return jnp.linalg.norm(ts - f) / jnp.where(scale > 0, scale, 1.0)
-
-            rel = np.asarray(jax.vmap(field)(t, xs, u, ths))
+            rel, finite = (np.asarray(a) for a in res[2])
+            if raise_on_fail and not np.all(finite):
+                i, j = (int(a[0]) for a in np.nonzero(~finite))
+                name = ("vector_field(t, x, u)", "actuator_term(x)", "disturbance(t, x)")[j]
+                raise ValueError(f"vector_field: the plant's {name} is not finite at t={float(t[i])}, "
+                                 f"u={np.asarray(u[i]).tolist()}, {where(i)}")
             e = float(np.max(rel))
             out["vector_field_max_rel_error"] = e
             if raise_on_fail and not e <= rtol_field:
                 i = int(np.nanargmax(np.where(np.isfinite(rel), rel, np.inf)))
                 raise ValueError(f"vector_field: the T-S vector field differs from the plant's by relative "
-                                 f"{e:.3e} (tolerance {rtol_field:g}), worst at x={x[i].tolist()}, "
-                                 f"theta={ {k: float(v[i]) for k, v in theta.items()} }")
+                                 f"{e:.3e} (tolerance {rtol_field:g}), worst at {where(i)}")
         return out
 
 
@@ -308,6 +342,17 @@ def _check_spec(spec: SectorSpec) -> None:
         raise ValueError(f"margin: must be finite and >= 0, got {spec.margin}")
     if spec.grid is not None and int(spec.grid) < 2:
         raise ValueError(f"grid: need >= 2 points per dimension, got {spec.grid}")
+    if spec.operating_point is not None:
+        op = np.asarray(spec.operating_point, dtype=float)
+        if op.shape != (spec.n,) or not np.all(np.isfinite(op)):
+            raise ValueError(f"operating_point: expected {spec.n} finite numbers, got {spec.operating_point!r}")
+    op = operating_point(spec)
+    for i, (lo, hi) in spec.region.items():
+        if not lo <= op[i] <= hi:
+            what = "the equilibrium x = 0" if spec.operating_point is None else "the operating point"
+            raise ValueError(f"region[{i}]: ({lo}, {hi}) does not contain {what} (x[{i}] = {op[i]}), where the "
+                             f"design regulates to; widen the region, or declare the plant's operating point "
+                             f"(AbstractPlant.operating_point) if it runs elsewhere")
 
 
 def _rules(spec: SectorSpec) -> np.ndarray:
@@ -328,17 +373,37 @@ def _nominal(spec: SectorSpec) -> dict[str, float]:
     return nom
 
 
-def _grid_points(spec: SectorSpec):
-    """Grid over (region states, parameters): x "N n" (free states 0), theta dict "N"."""
+def operating_point(spec: SectorSpec) -> np.ndarray:
+    """The operating point "n" of `spec` (default x = 0)."""
+    if spec.operating_point is None:
+        return np.zeros(spec.n)
+    return np.asarray(spec.operating_point, dtype=float).reshape(spec.n)
+
+
+def _axes(spec: SectorSpec):
+    """(region items, parameter items, grid axes): per dimension a linspace over its box,
+    with the operating point's coordinate (region) or the nominal (parameter) inserted."""
     region, params = list(spec.region.items()), list(spec.parameters.items())
     d = len(region) + len(params)
-    if d == 0:
-        return np.zeros((1, spec.n)), {}
-    per = int(spec.grid) if spec.grid is not None else max(3, int(round(2e5 ** (1.0 / d))))
+    per = int(spec.grid) if spec.grid is not None else max(3, int(round(2e5 ** (1.0 / max(d, 1)))))
     per = min(per, 2001)
-    axes = [np.linspace(lo, hi, per) for _, (lo, hi) in region + params]
-    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
-    x = np.zeros((mesh.shape[0], spec.n))
+    op, nom = operating_point(spec), _nominal(spec)
+    axes = []
+    for j, (lo, hi) in enumerate([b for _, b in region] + [b for _, b in params]):
+        special = op[region[j][0]] if j < len(region) else nom[params[j - len(region)][0]]
+        axes.append(np.unique(np.concatenate([np.linspace(lo, hi, per), [special]])))
+    return region, params, axes
+
+
+def _grid_points(spec: SectorSpec):
+    """Grid over (region states, parameters) that holds the operating point and the nominal:
+    x "N n" (free states at the operating point), theta dict "N"."""
+    region, params, axes = _axes(spec)
+    op = operating_point(spec)
+    if not axes:
+        return op[None, :].copy(), {}
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
+    x = np.broadcast_to(op, (mesh.shape[0], spec.n)).copy()
     for j, (i, _) in enumerate(region):
         x[:, i] = mesh[:, j]
     theta = {k: mesh[:, len(region) + j] for j, (k, _) in enumerate(params)}
@@ -346,109 +411,160 @@ def _grid_points(spec: SectorSpec):
 
 
 def _check_premise_output(spec: SectorSpec, k: int, pr: Premise, x0, th0) -> None:
+    """fn(x, theta) must run and return a scalar (checked on abstract values: no compute)."""
     try:
-        v = pr.fn(jnp.asarray(x0), {kk: jnp.asarray(vv) for kk, vv in th0.items()})
+        v = jax.eval_shape(lambda xx, th: pr.fn(xx, th), jnp.asarray(x0),
+                           {kk: jnp.asarray(vv, dtype=float) for kk, vv in th0.items()})
     except Exception as e:  # noqa: BLE001 - report the user's function failure with its name
         raise ValueError(f"premises[{k}] ({pr.name!r}): evaluating fn(x, theta) failed: "
                          f"{type(e).__name__}: {e}") from None
-    if jnp.shape(v) != ():
-        raise ValueError(f"premises[{k}] ({pr.name!r}): must return a scalar, got shape {jnp.shape(v)}")
-    # the premise may depend only on the states the region bounds
-    free = [i for i in range(spec.n) if i not in spec.region]
-    if free:
-        rng = np.random.default_rng(7)
-        for _ in range(3):
-            xr = np.array(x0, dtype=float)
-            xr[free] = rng.uniform(*spec.free_box, size=len(free))
-            gx = np.asarray(jax.grad(lambda xx: jnp.asarray(pr.fn(xx, th0), dtype=float))(jnp.asarray(xr)))
-            dep = [i for i in free if np.isfinite(gx[i]) and gx[i] != 0.0]
-            if dep:
-                raise ValueError(f"premises[{k}] ({pr.name!r}): depends on state(s) {dep}, which the region "
-                                 f"does not bound; add them to region")
+    if not hasattr(v, "shape") or tuple(v.shape) != ():
+        raise ValueError(f"premises[{k}] ({pr.name!r}): must return a scalar, got shape {getattr(v, 'shape', v)}")
 
 
-def _premise_bounds(spec: SectorSpec, k: int, pr: Premise, xg, thg) -> PremiseBounds:
-    vals = np.asarray(jax.vmap(lambda xi, th: jnp.asarray(pr.fn(xi, th), dtype=float))(
-        jnp.asarray(xg), {kk: jnp.asarray(v) for kk, v in thg.items()}))
+#: local refinement of the grid's extreme points: pattern-search iterations (the step halves
+#: each time: 45 halvings take a grid cell to ~1e-14 of itself) and the window of candidate
+#: offsets per start (a full c^d window up to this many points, else along the axes)
+_ZOOM_ITERS = 45
+_ZOOM_POINTS = 4096
+
+
+def _offsets(d: int) -> np.ndarray:
+    for c in (5, 3):
+        if c**d <= _ZOOM_POINTS:
+            g = np.linspace(-1.0, 1.0, c)
+            return np.stack(np.meshgrid(*([g] * d), indexing="ij"), axis=-1).reshape(-1, d)
+    axis = [np.zeros(d)] + [s * np.eye(d)[j] * f for j in range(d) for s in (-1.0, 1.0) for f in (0.5, 1.0)]
+    return np.stack(axis)
+
+
+def _survey(spec: SectorSpec, region, params, axes):
+    """One compiled function for every premise at once: the grid values, the Jacobians in x
+    at probe points (which states a premise reads), and the refined extrema."""
+    prems = spec.premises
+    r_idx = [i for i, _ in region]
+    names = [k for k, _ in params]
+    d = len(axes)
+    lo_box = np.array([a[0] for a in axes]) if d else np.zeros(0)
+    hi_box = np.array([a[-1] for a in axes]) if d else np.zeros(0)
+    step0 = np.array([np.max(np.diff(a)) if len(a) > 1 else 0.0 for a in axes])
+    offs = _offsets(d) if d else np.zeros((1, 0))
+    base = operating_point(spec)
+
+    def F(x, th):
+        return jnp.stack([jnp.asarray(pr.fn(x, th), dtype=float) for pr in prems])
+
+    def unpack(v):
+        x = jnp.asarray(base)
+        if r_idx:
+            x = x.at[jnp.asarray(r_idx)].set(v[:len(r_idx)])
+        th = {k: v[len(r_idx) + j] for j, k in enumerate(names)}
+        return x, th
+
+    def Fv(v):
+        return F(*unpack(v))
+
+    def run(V, xprobe, thprobe):
+        vals = jax.vmap(Fv)(V)  # (N, p)
+        jac = jax.vmap(lambda xx: jax.jacfwd(lambda y: F(y, thprobe))(xx))(xprobe)  # (probes, p, n)
+        if not d:
+            return vals, jac, jnp.min(vals, axis=0), jnp.max(vals, axis=0)
+        p = vals.shape[1]
+        safe = jnp.where(jnp.isfinite(vals), vals, jnp.nan)
+        # starts: per premise its grid argmin (sign +1: minimise) and argmax (sign -1)
+        sgn = jnp.concatenate([jnp.ones(p), -jnp.ones(p)])
+        col = jnp.concatenate([jnp.arange(p), jnp.arange(p)])
+        score = jnp.nan_to_num(sgn[None, :] * safe[:, col], nan=jnp.inf)  # (N, 2p)
+        v0 = V[jnp.argmin(score, axis=0)]  # (2p, d)
+
+        def body(_, carry):
+            v, h = carry
+            cand = jnp.clip(v[:, None, :] + jnp.asarray(offs)[None] * h, lo_box, hi_box)  # (2p, c, d)
+            fv = jax.vmap(jax.vmap(Fv))(cand)  # (2p, c, p)
+            sc = sgn[:, None] * jnp.take_along_axis(fv, col[:, None, None], axis=2)[..., 0]
+            sc = jnp.where(jnp.isfinite(sc), sc, jnp.inf)
+            best = jnp.argmin(sc, axis=1)
+            return cand[jnp.arange(2 * p), best], h * 0.5
+
+        v, _ = jax.lax.fori_loop(0, _ZOOM_ITERS, body, (v0, jnp.asarray(step0)))
+        fin = jax.vmap(Fv)(v)  # (2p, p)
+        ext = fin[jnp.arange(2 * p), col]
+        return vals, jac, ext[:p], ext[p:]
+
+    return jax.jit(run)
+
+
+def _premise_bounds(spec: SectorSpec, k: int, pr: Premise, xg, thg, vals, lo_ref, hi_ref) -> PremiseBounds:
+    op = operating_point(spec)
+
+    def where(i):
+        at_op = all(xg[i, j] == op[j] for j in range(spec.n))
+        return (f"x={xg[i].tolist()}{' (the operating point)' if at_op else ''}, "
+                f"theta={ {kk: float(v[i]) for kk, v in thg.items()} }")
+
     bad = ~np.isfinite(vals)
     if np.any(bad):
         i = int(np.argmax(bad))
-        raise ValueError(f"premises[{k}] ({pr.name!r}): not finite (value {vals[i]}) at x={xg[i].tolist()}, "
-                         f"theta={ {kk: float(v[i]) for kk, v in thg.items()} } on the region x parameter box")
+        raise ValueError(f"premises[{k}] ({pr.name!r}): not finite (value {vals[i]}) at {where(i)} on the region "
+                         f"x parameter box; write it in a form that is finite everywhere, e.g. sin(q)/q as "
+                         f"jnp.sinc(q / jnp.pi)")
     if np.max(np.abs(vals)) > UNBOUNDED:
         i = int(np.argmax(np.abs(vals)))
-        raise ValueError(f"premises[{k}] ({pr.name!r}): unbounded on the region (|z| = {abs(vals[i]):.3e} at "
-                         f"x={xg[i].tolist()}, theta={ {kk: float(v[i]) for kk, v in thg.items()} })")
+        raise ValueError(f"premises[{k}] ({pr.name!r}): unbounded on the region (abs(z) = {abs(vals[i]):.3e} at "
+                         f"{where(i)})")
     glo, ghi = float(np.min(vals)), float(np.max(vals))
+    scale = max(abs(glo), abs(ghi))
+    if ghi - glo <= MIN_RELATIVE_WIDTH * scale or scale == 0.0:
+        raise DegeneratePremiseError(
+            f"premises[{k}] ({pr.name!r}): constant on the region x parameter box (range [{glo:.10g}, "
+            f"{ghi:.10g}], relative width {(ghi - glo) / scale if scale else 0.0:.1e} < {MIN_RELATIVE_WIDTH:g}): "
+            f"its rules would be duplicates; make it read a state of the region or an uncertain parameter "
+            f"(theta), or move it into the matrices as a constant", k)
     if pr.bounds is not None:
         lo, hi = (float(b) for b in pr.bounds)
         tol = 1e-12 * max(1.0, abs(lo), abs(hi))
         if glo < lo - tol or ghi > hi + tol:
+            i = int(np.argmin(vals)) if glo < lo - tol else int(np.argmax(vals))
             raise ValueError(f"premises[{k}] ({pr.name!r}).bounds: ({lo}, {hi}) do not contain the premise's "
-                             f"range on the region, which reaches [{glo}, {ghi}]")
+                             f"range on the region, which reaches [{glo}, {ghi}] (at {where(i)})")
         return PremiseBounds(pr.name, lo, hi, "given", glo, ghi, 0.0)
-    lo, hi = glo, ghi
-    # local refinement from the grid's extreme points (bounded L-BFGS-B on the box)
-    lo, hi = _refine_extrema(spec, pr, xg, thg, vals, lo, hi)
+    lo = min(glo, lo_ref) if np.isfinite(lo_ref) else glo
+    hi = max(ghi, hi_ref) if np.isfinite(hi_ref) else ghi
     width = max(hi - lo, abs(lo), abs(hi), 1e-12)
     margin = spec.margin * width
-    if hi - lo < 1e-12 * max(1.0, abs(lo), abs(hi)):  # constant premise: give the sector a width
-        margin = max(margin, 1e-9 * max(1.0, abs(lo)))
     return PremiseBounds(pr.name, lo - margin, hi + margin, "computed", glo, ghi, margin)
 
 
-def _refine_extrema(spec, pr, xg, thg, vals, lo, hi):
-    import scipy.optimize as so
-
-    region, params = list(spec.region.items()), list(spec.parameters.items())
-    boxes = [b for _, b in region] + [b for _, b in params]
-    if not boxes:
-        return lo, hi
-
-    def unpack(v):
-        x = jnp.zeros(spec.n)
-        for j, (i, _) in enumerate(region):
-            x = x.at[i].set(v[j])
-        th = {k: v[len(region) + j] for j, (k, _) in enumerate(params)}
-        return x, th
-
-    f = jax.jit(jax.value_and_grad(lambda v: jnp.asarray(pr.fn(*unpack(v)), dtype=float)))
-
-    def start(i):
-        return np.array([xg[i, j] for j, _ in region] + [thg[k][i] for k, _ in params])
-
-    for sign, i0 in ((1.0, int(np.argmin(vals))), (-1.0, int(np.argmax(vals)))):
-        def obj(v, s=sign):
-            val, g = f(jnp.asarray(v))
-            return s * float(val), s * np.asarray(g, dtype=float)
-
-        try:
-            r = so.minimize(obj, start(i0), jac=True, method="L-BFGS-B", bounds=boxes)
-        except (ValueError, FloatingPointError):
-            continue
-        if np.isfinite(r.fun):
-            v = sign * float(r.fun)
-            lo, hi = (min(lo, v), hi) if sign > 0 else (lo, max(hi, v))
-    return lo, hi
+class _UserFunctionError(Exception):
+    """A message about the user's `matrices` function, raised from inside a trace."""
 
 
 def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
-    verts = []
-    for v in rules:
-        z = jnp.asarray([bounds[k].hi if v[k] else bounds[k].lo for k in range(len(bounds))], dtype=float)
+    """The TSModel of the vertex rules: matrices(z) at every vertex z of the bounds, by one
+    vmapped (and, eagerly, compiled) call."""
+    p = len(bounds)
+    Z = np.array([[bounds[k].hi if v[k] else bounds[k].lo for k in range(p)] for v in rules],
+                 dtype=float).reshape(len(rules), p)
+
+    def one(z):
         try:
             M = spec.matrices(z)
         except Exception as e:  # noqa: BLE001 - name the user's function
-            raise ValueError(f"matrices: evaluating matrices(z) failed: {type(e).__name__}: {e}") from None
+            raise _UserFunctionError(f"matrices: evaluating matrices(z) failed: {type(e).__name__}: {e}") from None
         if not isinstance(M, Mapping) or any(k not in M for k in MATRIX_KEYS):
-            raise ValueError(f"matrices: must return a dict with keys {MATRIX_KEYS}")
-        verts.append({k: jnp.asarray(M[k], dtype=float) for k in MATRIX_KEYS})
-    for k in MATRIX_KEYS:
-        if jnp.ndim(verts[0][k]) != 2:
-            raise ValueError(f"matrices: {k} must be a 2-D matrix, got shape {jnp.shape(verts[0][k])}")
-    if verts[0]["A"].shape != (spec.n, spec.n):
-        raise ValueError(f"matrices: A has shape {verts[0]['A'].shape}, but n = {spec.n}")
-    stacked = {k: jnp.stack([v[k] for v in verts]) for k in MATRIX_KEYS}
+            raise _UserFunctionError(f"matrices: must return a dict with keys {MATRIX_KEYS}")
+        return {k: jnp.asarray(M[k], dtype=float) for k in MATRIX_KEYS}
+
+    try:
+        shapes = jax.eval_shape(one, jnp.asarray(Z[0]))
+        for k in MATRIX_KEYS:
+            if len(shapes[k].shape) != 2:
+                raise _UserFunctionError(f"matrices: {k} must be a 2-D matrix, got shape {shapes[k].shape}")
+        if shapes["A"].shape != (spec.n, spec.n):
+            raise _UserFunctionError(f"matrices: A has shape {shapes['A'].shape}, but n = {spec.n}")
+        stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
+    except _UserFunctionError as e:
+        raise ValueError(str(e)) from None
     try:
         return TSModel(**stacked, channels=tuple(spec.channels), state_names=tuple(spec.state_names),
                        input_names=tuple(spec.input_names), output_names=tuple(spec.output_names))
@@ -457,19 +573,41 @@ def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
 
 
 def premise_bounds_of(spec: SectorSpec) -> tuple[PremiseBounds, ...]:
-    """Eager: check the declaration and compute (or check) every premise's bounds."""
+    """Eager: check the declaration and compute (or check) every premise's bounds.
+
+    All premises are evaluated by one compiled function (`_survey`): on the grid (which
+    holds the operating point), their Jacobians at probe points, and a pattern search from
+    the grid's extreme points (the step halves 45 times, inside the box)."""
     if not isinstance(spec, SectorSpec):
         raise ValueError(f"spec: expected a SectorSpec, got {type(spec).__name__}")
     _check_spec(spec)
     _rules(spec)
+    if not spec.premises:
+        return ()
     nominal = _nominal(spec)
-    x0 = np.zeros(spec.n)
-    for i, (lo, hi) in spec.region.items():
-        x0[i] = 0.5 * (lo + hi)
+    op = operating_point(spec)
     for k, pr in enumerate(spec.premises):
-        _check_premise_output(spec, k, pr, x0, nominal)
+        _check_premise_output(spec, k, pr, op, nominal)
+    region, params, axes = _axes(spec)
     xg, thg = _grid_points(spec)
-    return tuple(_premise_bounds(spec, k, pr, xg, thg) for k, pr in enumerate(spec.premises))
+    # probe points for "which states does a premise read": the free states drawn in free_box
+    free = [i for i in range(spec.n) if i not in spec.region]
+    rng = np.random.default_rng(7)
+    xprobe = np.broadcast_to(op, (3, spec.n)).copy()
+    if free:
+        xprobe[:, free] = rng.uniform(*spec.free_box, size=(3, len(free)))
+    V = np.concatenate([xg[:, [i for i, _ in region]]] + [thg[k][:, None] for k, _ in params], axis=1)
+    run = _survey(spec, region, params, axes)
+    vals, jac, lo_ref, hi_ref = (np.asarray(a) for a in run(
+        jnp.asarray(V), jnp.asarray(xprobe), {k: jnp.asarray(v, dtype=float) for k, v in nominal.items()}))
+    out = []
+    for k, pr in enumerate(spec.premises):
+        dep = sorted({i for i in free if np.any(np.isfinite(jac[:, k, i]) & (jac[:, k, i] != 0.0))})
+        if dep:
+            raise ValueError(f"premises[{k}] ({pr.name!r}): depends on state(s) {dep}, which the region "
+                             f"does not bound; add them to region")
+        out.append(_premise_bounds(spec, k, pr, xg, thg, vals[:, k], float(lo_ref[k]), float(hi_ref[k])))
+    return tuple(out)
 
 
 def sector_model(spec: SectorSpec) -> SectorModel:

@@ -9,6 +9,7 @@ from . import (
 )
 from ._base import (
     AbstractPlant as AbstractPlant,
+    BoundsRecord as BoundsRecord,
     Cases as Cases,
     Parameter as Parameter,
     as_batch as as_batch,

@@ -21,6 +21,7 @@ from jaxtyping import Array, Bool, Float
 
 from .._types import Disturbance, Input, Memberships, Output, State
 from ..fuzzy import SectorModel, SectorSpec, TSModel
+from ..fuzzy.sector import DegeneratePremiseError
 from . import _bounds
 from ._bounds import BoundsRecord
 
@@ -37,8 +38,12 @@ class Parameter:
 
     def __post_init__(self):
         lo, hi = self.box
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ValueError(f"Parameter {self.name!r}: box {self.box} is not finite")
+        if not lo < hi:
             raise ValueError(f"Parameter {self.name!r}: empty or inverted box, need lo < hi, got {self.box}")
+        if not math.isfinite(self.nominal):
+            raise ValueError(f"Parameter {self.name!r}: nominal {self.nominal} is not finite")
         if not lo <= self.nominal <= hi:
             raise ValueError(f"Parameter {self.name!r}: nominal {self.nominal} outside its box {self.box}")
 
@@ -86,12 +91,62 @@ class AbstractPlant(eqx.Module):
         object.__setattr__(self, _bounds.FIELD, self._build_record())
 
     def _build_record(self) -> BoundsRecord | None:
-        """The BoundsRecord of this plant (eager), or None without `sector()` or when built
-        with traced fields (inside jit; `sector_model` then says so)."""
-        if type(self).sector is AbstractPlant.sector or not _bounds.is_concrete(self):
+        """Check the plant (`_check_fields`) and compute its BoundsRecord (eager), or None
+        without `sector()` or when built with traced fields (inside jit; `sector_model` then
+        says so). Every error is one ValueError line starting with the class name."""
+        if not _bounds.is_concrete(self):
             return None
-        return _bounds.record_of(self, lambda p: p._complete(p.sector()),
-                                 lambda sm: self._validate(sm, n_points=2000, seed=0))
+        name = type(self).__name__
+        self._check_fields()
+        if type(self).sector is AbstractPlant.sector:
+            return None
+
+        def spec_of(p):
+            return p._complete(p.sector())
+
+        try:
+            return _bounds.record_of(self, spec_of, lambda sm: self._validate(sm, n_points=2000, seed=0))
+        except DegeneratePremiseError as e:
+            fields = [f.lstrip(".") for f in _bounds.dependencies(self, spec_of, premise=e.k, everything=True)]
+            unc = {p.name for p in self.parameters()}
+            hint = ""
+            if fields:
+                listed = ", ".join(repr(f) for f in fields)
+                declared = [f for f in fields if f in unc]
+                hint = (f"; it reads self.{declared[0]}, an uncertain parameter: read theta[{declared[0]!r}] "
+                        f"instead" if declared else
+                        f"; it reads the fixed field(s) {listed}: to let it vary, declare "
+                        f"{'it' if len(fields) == 1 else 'them'} uncertain (parameters()) and read the value "
+                        f"from theta")
+            raise ValueError(f"{name}: {e}{hint}") from None
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+
+    def _check_fields(self) -> None:
+        """Eager checks of the values: every field leaf finite, the uncertain parameters
+        declared as fields with finite nominals and boxes, their current values in the box."""
+        name = type(self).__name__
+        try:
+            params = self.parameters()
+        except ValueError as e:
+            raise ValueError(f"{name}: parameters(): {e}") from None
+        fields = {f.name for f in dataclasses.fields(self)}
+        flat, _ = jax.tree_util.tree_flatten_with_path(self)
+        for path, leaf in flat:
+            if eqx.is_array_like(leaf) and not np.all(np.isfinite(np.asarray(leaf, dtype=float))):
+                a = np.asarray(leaf, dtype=float)
+                shown = float(a) if a.ndim == 0 else a.ravel()[~np.isfinite(a.ravel())][0]
+                raise ValueError(f"{name}: field {jax.tree_util.keystr(path).lstrip('.')!r} = {shown} is not "
+                                 f"finite; every field must be a finite number (fix its default or the value passed)")
+        for p in params:
+            if p.name not in fields:
+                raise ValueError(f"{name}: parameters() names {p.name!r}, which is not a field of the plant")
+            a = np.asarray(getattr(self, p.name), dtype=float)
+            lo, hi = p.box
+            if not np.all((a >= lo) & (a <= hi)):
+                bad = float(a) if a.ndim == 0 else float(a.ravel()[~((a.ravel() >= lo) & (a.ravel() <= hi))][0])
+                raise ValueError(f"{name}: field {p.name!r} = {bad} is outside its box [{lo}, {hi}] (the T-S model "
+                                 f"is exact only inside it)")
 
     # --- the nonlinear plant (must implement; pure JAX) -------------------------------------
     @abc.abstractmethod
@@ -132,7 +187,7 @@ class AbstractPlant(eqx.Module):
 
     def sector_model(self) -> SectorModel:
         """The SectorModel of `sector()` with this plant's premise bounds (`premise_bounds`,
-        computed when the plant was built: dense grid + local optimiser, or the declared
+        computed when the plant was built: dense grid + pattern search, or the declared
         bounds checked; the model checked against the plant at 2000 random points). Under
         jit / vmap / grad the recorded bounds are used and the vertex matrices are rebuilt
         from the (possibly traced) fields; if a fixed field the bounds depend on differs
@@ -172,6 +227,9 @@ class AbstractPlant(eqx.Module):
         if not isinstance(spec, SectorSpec):
             raise ValueError(f"sector: {type(self).__name__}.sector() must return a SectorSpec, "
                              f"got {type(spec).__name__}")
+        if spec.operating_point is None and self.operating_point() is not None:
+            spec = dataclasses.replace(spec, operating_point=tuple(
+                float(v) for v in np.asarray(self.operating_point(), dtype=float).ravel()))
         params = self.parameters()
         if not params:
             return spec
@@ -219,6 +277,13 @@ class AbstractPlant(eqx.Module):
 
         return sm.validate(field, **kw)
 
+    def operating_point(self) -> State | None:
+        """The state the sector region must contain and where every premise must be finite
+        (checked when the plant is built). Default None: x = 0, the equilibrium the design
+        regulates to. Override it for a plant that runs elsewhere (e.g. a tracking task away
+        from 0); the region must still contain the returned state."""
+        return None
+
     # --- uncertain parameters and the one sampler -----------------------------------------------
     def parameters(self) -> tuple[Parameter, ...]:
         """The uncertain parameters (name = a dataclass field, nominal, box). Default none."""
@@ -230,20 +295,24 @@ class AbstractPlant(eqx.Module):
 
     def with_parameters(self, *, check: bool = True, **values) -> AbstractPlant:
         """A copy with fields replaced (scalars or "B" arrays). check=True: ValueError for a
-        name that is not a field, or an uncertain parameter outside its box."""
+        name that is not a field, a value that is not finite, or an uncertain parameter
+        outside its box. A fixed field the premise bounds depend on gets the copy its own
+        bounds (recomputed eagerly)."""
+        if not values:
+            return self
         fields = {f.name for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
         boxes = {p.name: p.box for p in self.parameters()}
         for k, v in values.items():
             if k not in fields:
                 raise ValueError(f"{type(self).__name__} has no parameter {k!r}; "
                                  f"its parameters are {sorted(fields)}")
+            if check and not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(v, dtype=float))):
+                raise ValueError(f"{k}={v} is not finite")
             if check and k in boxes and not isinstance(v, jax.core.Tracer):
                 a = np.asarray(v, dtype=float)
                 lo, hi = boxes[k]
                 if not np.all((a >= lo) & (a <= hi)):
                     raise ValueError(f"{k}={v} is outside its box [{lo}, {hi}]")
-        if not values:
-            return self
         names = list(values)
         new = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
                           [jnp.asarray(values[k], dtype=float) for k in names])

@@ -1,0 +1,125 @@
+"""Latency of the things a user waits for -> results/benchmarks/latency.json (issue 19 item 5).
+
+1. Model build: seconds to construct each plant (premise bounds, the exactness check at
+   2000 points, the rule matrices) in a FRESH interpreter with JAX already imported (so the
+   figure is the build, not the import), for the inverted pendulum, the half-car and the
+   mass-spring; and the same build repeated in that interpreter (memoized: nothing is
+   recomputed for an identical plant).
+2. `tsfm-jax design inverted-pendulum` wall time (a fresh process each time, import
+   included; targets: <= 2.5 s on the 2-core machine).
+3. `tsfm-jax --help` wall time (target <= 1 s).
+4. The half-car design from the command line with `--solver auto` (the default) and with
+   `--solver clarabel`, and their ratio (target auto <= 0.5 x clarabel).
+
+Each figure is the median of `--repeats` runs (interleaved where two are compared), with
+all runs listed, since the machine may be shared; `os.getloadavg()` is recorded before and
+after. Run: python experiments/benchmarks/latency.py [--quick] [--out ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from tsfm_jax._io import write_json
+
+BUILD = """
+import time, jax
+jax.config.update("jax_enable_x64", True)
+from tsfm_jax.plants import {cls}
+t0 = time.perf_counter(); {cls}(); t1 = time.perf_counter(); {cls}(); t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def _python() -> list[str]:
+    return [sys.executable]
+
+
+def _cli() -> list[str]:
+    return [sys.executable, "-m", "tsfm_jax"]
+
+
+def _wall(cmd: list[str], env=None) -> tuple[float, subprocess.CompletedProcess]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    return time.perf_counter() - t0, proc
+
+
+def _env():
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def model_build(cls: str, repeats: int) -> dict:
+    first, again = [], []
+    for _ in range(repeats):
+        _, proc = _wall(_python() + ["-c", BUILD.format(cls=cls)], env=_env())
+        if proc.returncode != 0:
+            raise RuntimeError(f"building {cls} failed: {proc.stderr[-2000:]}")
+        a, b = (float(v) for v in proc.stdout.split()[-2:])
+        first.append(a)
+        again.append(b)
+    return {"median_seconds": statistics.median(first), "all_seconds": first,
+            "again_median_seconds": statistics.median(again)}
+
+
+def command(argv: list[str], repeats: int) -> dict:
+    walls = []
+    for _ in range(repeats):
+        w, proc = _wall(_cli() + argv, env=_env())
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(argv)} failed: {proc.stderr[-2000:]}")
+        walls.append(w)
+    return {"argv": argv, "median_seconds": statistics.median(walls), "all_seconds": walls}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="one repeat each")
+    ap.add_argument("--repeats", type=int, default=None, help="runs per figure (default 3, quick 1)")
+    ap.add_argument("--out", default="results/benchmarks/latency.json")
+    args = ap.parse_args(argv)
+    reps = args.repeats or (1 if args.quick else 3)
+    out = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                       "cpus": os.cpu_count(), "loadavg_before": os.getloadavg()},
+           "repeats": reps, "targets": {"pendulum_build_seconds": 0.5, "design_pendulum_wall_seconds": 2.5,
+                                        "help_wall_seconds": 1.0, "half_car_auto_over_clarabel": 0.5}}
+    builds = {}
+    for cls in ("InvertedPendulum", "HalfCar", "MassSpring"):
+        builds[cls] = model_build(cls, reps)
+        print(f"model build {cls:16s} {builds[cls]['median_seconds']:6.2f} s  "
+              f"(again in the same process {builds[cls]['again_median_seconds']:.4f} s)", flush=True)
+    out["model_build"] = builds
+    with tempfile.TemporaryDirectory() as tmp:
+        out["design_pendulum"] = command(["design", "inverted-pendulum", "--out", f"{tmp}/p.json"], reps)
+        print(f"tsfm-jax design inverted-pendulum {out['design_pendulum']['median_seconds']:6.2f} s", flush=True)
+        out["help"] = command(["--help"], reps)
+        print(f"tsfm-jax --help {out['help']['median_seconds']:6.2f} s", flush=True)
+        runs = {"auto": [], "clarabel": []}
+        for _ in range(reps):  # interleaved
+            for s in runs:
+                r = command(["design", "half-car", "--solver", s, "--out", f"{tmp}/h_{s}.json"], 1)
+                runs[s].append(r["median_seconds"])
+        hc = {s: {"median_seconds": statistics.median(v), "all_seconds": v} for s, v in runs.items()}
+        hc["ratio_auto_over_clarabel"] = hc["auto"]["median_seconds"] / hc["clarabel"]["median_seconds"]
+        out["design_half_car"] = hc
+        print(f"tsfm-jax design half-car: auto {hc['auto']['median_seconds']:.2f} s, clarabel "
+              f"{hc['clarabel']['median_seconds']:.2f} s, ratio {hc['ratio_auto_over_clarabel']:.2f}", flush=True)
+    out["machine"]["loadavg_after"] = os.getloadavg()
+    write_json(args.out, out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
