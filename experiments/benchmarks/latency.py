@@ -1,10 +1,12 @@
 """Latency of the things a user waits for -> results/benchmarks/latency.json (issue 19 item 5).
 
 1. Model build: seconds to construct each plant (premise bounds, the exactness check at
-   2000 points, the rule matrices) in a FRESH interpreter with JAX already imported (so the
-   figure is the build, not the import), for the inverted pendulum, the half-car and the
-   mass-spring; and the same build repeated in that interpreter (memoized: nothing is
-   recomputed for an identical plant).
+   2000 points) in a FRESH interpreter with JAX already imported (so the figure is the
+   build, not the import), for the inverted pendulum, the half-car and the mass-spring:
+   "cold" with the disk cache off (TSFM_JAX_NO_CACHE=1: everything computed), "cached"
+   with a disk cache a previous process wrote (loaded and checked); and the same build
+   repeated in that interpreter (memoized: nothing is recomputed for an identical plant).
+   The commands below run with a disk cache that a first, untimed run filled.
 2. `tsfm-jax design inverted-pendulum` wall time (a fresh process each time, import
    included; targets: <= 2.5 s on the 2-core machine).
 3. `tsfm-jax --help` wall time (target <= 1 s).
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -53,28 +56,44 @@ def _wall(cmd: list[str], env=None) -> tuple[float, subprocess.CompletedProcess]
     return time.perf_counter() - t0, proc
 
 
-def _env():
+_CACHE = tempfile.mkdtemp(prefix="tsfm_jax_latency_cache_")
+
+
+def _env(cache: bool = True):
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("TSFM_JAX_NO_CACHE", None)
+    env["TSFM_JAX_CACHE_DIR"] = _CACHE
+    if not cache:
+        env["TSFM_JAX_NO_CACHE"] = "1"
     return env
 
 
+def _build(cls: str, cache: bool) -> tuple[float, float]:
+    _, proc = _wall(_python() + ["-c", BUILD.format(cls=cls)], env=_env(cache))
+    if proc.returncode != 0:
+        raise RuntimeError(f"building {cls} failed: {proc.stderr[-2000:]}")
+    a, b = (float(v) for v in proc.stdout.split()[-2:])
+    return a, b
+
+
 def model_build(cls: str, repeats: int) -> dict:
-    first, again = [], []
-    for _ in range(repeats):
-        _, proc = _wall(_python() + ["-c", BUILD.format(cls=cls)], env=_env())
-        if proc.returncode != 0:
-            raise RuntimeError(f"building {cls} failed: {proc.stderr[-2000:]}")
-        a, b = (float(v) for v in proc.stdout.split()[-2:])
-        first.append(a)
+    cold, cached, again = [], [], []
+    _build(cls, True)  # fills the disk cache (untimed)
+    for _ in range(repeats):  # interleaved
+        cold.append(_build(cls, False)[0])
+        a, b = _build(cls, True)
+        cached.append(a)
         again.append(b)
-    return {"median_seconds": statistics.median(first), "all_seconds": first,
+    return {"cold_median_seconds": statistics.median(cold), "cold_all_seconds": cold,
+            "cached_median_seconds": statistics.median(cached), "cached_all_seconds": cached,
             "again_median_seconds": statistics.median(again)}
 
 
 def command(argv: list[str], repeats: int) -> dict:
     walls = []
+    _wall(_cli() + argv, env=_env())  # fills the disk cache (untimed)
     for _ in range(repeats):
         w, proc = _wall(_cli() + argv, env=_env())
         if proc.returncode != 0:
@@ -97,8 +116,9 @@ def main(argv=None) -> int:
     builds = {}
     for cls in ("InvertedPendulum", "HalfCar", "MassSpring"):
         builds[cls] = model_build(cls, reps)
-        print(f"model build {cls:16s} {builds[cls]['median_seconds']:6.2f} s  "
-              f"(again in the same process {builds[cls]['again_median_seconds']:.4f} s)", flush=True)
+        b = builds[cls]
+        print(f"model build {cls:16s} cold {b['cold_median_seconds']:6.2f} s, cached {b['cached_median_seconds']:6.2f} "
+              f"s, again in the same process {b['again_median_seconds']:.4f} s", flush=True)
     out["model_build"] = builds
     with tempfile.TemporaryDirectory() as tmp:
         out["design_pendulum"] = command(["design", "inverted-pendulum", "--out", f"{tmp}/p.json"], reps)
@@ -106,16 +126,21 @@ def main(argv=None) -> int:
         out["help"] = command(["--help"], reps)
         print(f"tsfm-jax --help {out['help']['median_seconds']:6.2f} s", flush=True)
         runs = {"auto": [], "clarabel": []}
+        _wall(_cli() + ["design", "half-car", "--out", f"{tmp}/h.json"], env=_env())  # fills the cache
         for _ in range(reps):  # interleaved
             for s in runs:
-                r = command(["design", "half-car", "--solver", s, "--out", f"{tmp}/h_{s}.json"], 1)
-                runs[s].append(r["median_seconds"])
+                w, proc = _wall(_cli() + ["design", "half-car", "--solver", s, "--out", f"{tmp}/h_{s}.json"],
+                                env=_env())
+                if proc.returncode != 0:
+                    raise RuntimeError(f"design half-car --solver {s} failed: {proc.stderr[-2000:]}")
+                runs[s].append(w)
         hc = {s: {"median_seconds": statistics.median(v), "all_seconds": v} for s, v in runs.items()}
         hc["ratio_auto_over_clarabel"] = hc["auto"]["median_seconds"] / hc["clarabel"]["median_seconds"]
         out["design_half_car"] = hc
         print(f"tsfm-jax design half-car: auto {hc['auto']['median_seconds']:.2f} s, clarabel "
               f"{hc['clarabel']['median_seconds']:.2f} s, ratio {hc['ratio_auto_over_clarabel']:.2f}", flush=True)
     out["machine"]["loadavg_after"] = os.getloadavg()
+    shutil.rmtree(_CACHE, ignore_errors=True)
     write_json(args.out, out)
     print(f"wrote {args.out}")
     return 0
