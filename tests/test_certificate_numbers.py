@@ -25,7 +25,7 @@ import scipy.sparse as sparse
 from hypothesis import given, settings, strategies as st
 
 from tsfm_jax.design import SolverOutcome, as_system, certificate, certify_gains, design
-from tsfm_jax.design._ipm import IPM, solve_lmi
+from tsfm_jax.design._ipm import CvxpyIPM as IPM, solve_lmi
 from tsfm_jax.design.certify import analysis_margins
 from tsfm_jax.fuzzy import Premise, SectorSpec, sector_model
 

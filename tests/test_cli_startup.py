@@ -5,6 +5,7 @@ the CPU device count still hold whenever JAX is used, whoever imports it first; 
 the parser spells out (solver names, the auto threshold, refinement's saved intervals) equal
 the design and refinement layers' own."""
 
+import importlib
 import os
 import subprocess
 import sys
@@ -94,10 +95,10 @@ print("RESULT", jnp.ones(2).dtype, jnp.asarray(0.1).dtype, jax.local_device_coun
 
 
 def test_lazy_names_resolve_to_their_modules_objects():
-    from tsfm_jax.fuzzy import Channel, TSModel, normalized_memberships, sector_weights
+    from tsfm_jax.fuzzy import Channel, TSModel
+    from tsfm_jax.plants import HalfCar
 
-    assert tsfm_jax.TSModel is TSModel and tsfm_jax.Channel is Channel
-    assert tsfm_jax.normalized_memberships is normalized_memberships and tsfm_jax.sector_weights is sector_weights
+    assert tsfm_jax.TSModel is TSModel and tsfm_jax.Channel is Channel and tsfm_jax.HalfCar is HalfCar
     assert set(tsfm_jax.__all__) <= set(dir(tsfm_jax))
     with pytest.raises(AttributeError, match="no_such_name"):
         tsfm_jax.no_such_name  # noqa: B018
@@ -118,13 +119,20 @@ def test_spelled_out_parser_values_equal_the_layers_own():
     assert set(cli_design.SOLVER_CHOICES) == set(CLI_SOLVERS)
     assert cli_design.AUTO_IPM_MIN_CONIC_DIM == AUTO_IPM_MIN_CONIC_DIM
     assert cli_refine._INTERVALS == Simulation().n_save - 1
+    from tsfm_jax import control
+    from tsfm_jax.cli import simulate as cli_simulate
+
+    assert cli_simulate.LAW_KINDS == tuple(control.LAW_KINDS)
+    assert set(cli_simulate.SWITCH_NAMES) == set(control.SWITCH_NAMES)
+    assert set(cli_simulate.FORM_NAMES) == set(control.FORM_NAMES)
+    assert cli_refine.SLIDING_LAW_KINDS == tuple(control.SLIDING_LAW_KINDS)
 
 
 def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):
     """main() prints a DesignError (raised by the design layer, imported by then) as one line."""
     import json
 
-    import tsfm_jax.design as design_pkg
+    design_pkg = importlib.import_module("tsfm_jax.design")
     from tsfm_jax.cli import main
     from tsfm_jax.design import DesignError
 

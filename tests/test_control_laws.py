@@ -18,11 +18,11 @@ from tsfm_jax.control import (
     PerRule,
     SlidingMode,
     Tracking,
-    example1_generator,
     make_law,
     memberships_depend_on_state,
     surface_residual,
 )
+from tsfm_jax.core import example1_generator
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
 

@@ -16,10 +16,14 @@ import numpy as np
 
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
+#: the --law, --switch and --form names of tsfm_jax.control (LAW_KINDS, SWITCH_NAMES,
+#: FORM_NAMES), spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks them)
+LAW_KINDS = ("pdc", "smc", "tracking")
+SWITCH_NAMES = ("boundary", "exact")
+FORM_NAMES = ("rule", "blended")
+
 
 def add_common(p: argparse.ArgumentParser) -> None:
-    from ..control import FORM_NAMES, LAW_KINDS, SWITCH_NAMES
-
     add_plant_args(p)
     p.add_argument("--law", choices=LAW_KINDS, default=None,
                    help="control law: pdc (eq. (6)), smc (eqs. (22)-(25)), tracking (eqs. (60)-(75)) "
