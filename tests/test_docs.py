@@ -67,6 +67,12 @@ def test_names_imported_in_examples_exist(page):
             for name in (n.strip().split(" as ")[0] for n in names.split(",")):
                 assert hasattr(m, name) or importlib.util.find_spec(f"{mod}.{name}"), f"{page.name}: {mod}.{name}"
                 found += 1
+        if re.search(r"^import tsfm_jax as tj$", code, flags=re.M):  # names used through the flat face
+            import tsfm_jax
+
+            for name in set(re.findall(r"\btj\.(\w+)", code)):
+                assert hasattr(tsfm_jax, name), f"{page.name}: tj.{name}"
+                found += 1
     if page.name in ("README.md", "getting_started.md"):
         assert found >= 5
 

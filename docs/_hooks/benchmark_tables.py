@@ -229,7 +229,33 @@ def sweep(d: dict) -> str:
         f"run (0 is ok): {counts}. {gpu_text}"])
 
 
-RENDER = {"design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
+def latency(d: dict) -> str:
+    tg = d.get("targets", {})
+    rows = []
+    for cls, b in d.get("model_build", {}).items():
+        target = num(tg.get("pendulum_build_seconds")) if cls == "InvertedPendulum" else "-"
+        rows.append([f"build `{cls}()`, no disk cache", num(b.get("cold_median_seconds")), "-"])
+        rows.append([f"build `{cls}()`, disk cache of an earlier process", num(b.get("cached_median_seconds")),
+                     target])
+        rows.append([f"build `{cls}()` again in the same process", num(b.get("again_median_seconds")), "-"])
+    rows.append(["`tsfm-jax design inverted-pendulum` (fresh process, wall)",
+                 num(get(d, "design_pendulum", "median_seconds")), num(tg.get("design_pendulum_wall_seconds"))])
+    rows.append(["`tsfm-jax --help` (fresh process, wall)", num(get(d, "help", "median_seconds")),
+                 num(tg.get("help_wall_seconds"))])
+    hc = d.get("design_half_car", {})
+    rows.append(["`tsfm-jax design half-car`, `--solver auto`", num(get(hc, "auto", "median_seconds")), "-"])
+    rows.append(["`tsfm-jax design half-car`, `--solver clarabel`", num(get(hc, "clarabel", "median_seconds")), "-"])
+    rows.append(["ratio auto / clarabel", num(hc.get("ratio_auto_over_clarabel")),
+                 num(tg.get("half_car_auto_over_clarabel"))])
+    m = d.get("machine", {})
+    return "\n".join([
+        f"Median of {d.get('repeats', '-')} run(s) each; {m.get('cpus', '-')} CPUs, load average "
+        f"{num(get(m, 'loadavg_before', default=[None])[0])} before and "
+        f"{num(get(m, 'loadavg_after', default=[None])[0])} after.", "",
+        table(["what", "seconds (or ratio)", "target"], rows)])
+
+
+RENDER = {"latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
           "sweep": sweep}
 
 
