@@ -41,7 +41,8 @@ def test_readme_test_command_is_ci():
     ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
     assert ci.startswith("python -m pytest")
     readme = README.read_text()
-    assert f'.venv/bin/pip install ".[test]" && .venv/bin/{ci}\n' in readme
+    extras = re.search(r'pip install --quiet "\.\[([\w,]+)\]"', (ROOT / ".ci" / "run").read_text()).group(1)
+    assert f'.venv/bin/pip install ".[{extras}]" && .venv/bin/{ci}\n' in readme
     assert ".venv/bin/pip install . && .venv/bin/tsfm-jax reproduce\n" in readme
 
 
