@@ -1,8 +1,11 @@
-"""python-control views of the design closed loops (independent references in tests)."""
+"""python-control views of the design closed loops (independent references in tests).
+
+python-control is imported when `closed_loop_statespace` is first called: importing it
+costs about 2.7 s (it parses every docstring at import), which every `tsfm-jax design`
+paid before."""
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
 from ._system import as_system, check_rule_gains
@@ -15,6 +18,8 @@ def closed_loop_statespace(model, K, channel: str, i: int | None = None, j: int 
 
     K "r m n". With i and j given: one StateSpace; with both None: a nested list
     `[i][j]` of all r x r pairs. model: a TSModel, a plant (its ts_model()) or a mapping."""
+    import control
+
     sys = as_system(model)
     K = check_rule_gains(sys, K)
     if channel not in sys.channels:
