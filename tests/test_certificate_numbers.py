@@ -24,7 +24,15 @@ import pytest
 import scipy.sparse as sparse
 from hypothesis import given, settings, strategies as st
 
-from tsfm_jax.design import SolverOutcome, as_system, certificate, certify_gains, design
+from tsfm_jax.design import (
+    IPM as IPMSolver,
+    Clarabel,
+    SolverOutcome,
+    as_system,
+    certificate,
+    certify_gains,
+    design,
+)
 from tsfm_jax.design._ipm import CvxpyIPM as IPM, solve_lmi
 from tsfm_jax.design.certify import analysis_margins
 from tsfm_jax.fuzzy import Premise, SectorSpec, sector_model
@@ -261,7 +269,7 @@ def test_ipm_design_holds_the_eigenstructure_equalities_to_rounding():
     after the IPM's projection the residual (I - B1 B1^+) (A_j - lam I) V_j is at rounding
     level, and so is Lemma 3's m-th singular value (NumPy SVD)."""
     model, lam = _small_ts(0), -1.0
-    d = design(model, lam, solver="ipm", with_sliding_lmi=False, n_random=8)
+    d = design(model, lam, solver=IPMSolver(), with_sliding_lmi=False, n_random=8)
     assert d.solver == "ipm"
     n, m = model["A"].shape[1], model["B1"].shape[2]
     for j in range(model["A"].shape[0]):
@@ -303,7 +311,7 @@ def test_certificate_never_verifies_a_gamma_below_the_true_worst_norm(case, frac
     true_worst = ref.true_worst_h2(model, K, "z")
     true_pairs = max(ref.h2sq(sys.A[i] + sys.B1[i] @ K[j], sys.B2[i], sys.C[i] + sys.D[i] @ K[j])
                      for i in range(sys.r) for j in range(sys.r))
-    c = certify_gains(model, K, solver="clarabel", n_random=8)
+    c = certify_gains(model, K, solver=Clarabel(), n_random=8)
     if c.verified:
         assert c.gamma["z"] >= true_worst * (1 - 1e-6), (c.gamma, true_worst)
     # a gamma below the true worst pair is refused, whatever the LMI margins claim

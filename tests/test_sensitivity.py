@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from tsfm_jax import plot
-from tsfm_jax.design import certify_gains, design
-from tsfm_jax.design._duals import DualSolve, kkt_gap, parameter_derivative
+from tsfm_jax.design import Auto, Clarabel, certify_gains, design
+from tsfm_jax.design._duals import DUAL_CLARABEL, DualSolve, kkt_gap, parameter_derivative
 from tsfm_jax.design.gradient import GammaAnalysis, certified_gamma
 from tsfm_jax.design.h2 import DesignProblem
 from tsfm_jax.design.sensitivity import DesignSensitivity, design_sensitivity, sensitivity_sweep
@@ -60,13 +60,13 @@ def test_parameter_derivative_on_problems_solved_by_hand():
     x, p = cp.Variable(), cp.Parameter(value=2.0)
     for con in (x == p, x >= p):
         prob = cp.Problem(cp.Minimize(3 * x), [con])
-        DualSolve("clarabel").solve(prob, "eq")
+        DualSolve(DUAL_CLARABEL).solve(prob, "eq")
         assert parameter_derivative(prob, p) == pytest.approx(3.0, rel=1e-8)
         assert kkt_gap(prob) < 1e-8
     X = cp.Variable((2, 2), symmetric=True)
     P, C = np.array([[2.0, 1.0], [1.0, 3.0]]), np.array([[1.0, 0.2], [0.2, 0.5]])
     prob = cp.Problem(cp.Minimize(cp.trace(P @ X)), [X - p * C >> 0])
-    DualSolve("ipm").solve(prob, "psd")
+    DualSolve().solve(prob, "psd")
     assert prob.value == pytest.approx(2.0 * np.trace(P @ C), rel=1e-8)
     assert parameter_derivative(prob, p) == pytest.approx(np.trace(P @ C), rel=1e-7)
     with pytest.raises(ValueError, match="param"):
@@ -77,7 +77,7 @@ def test_parameter_derivative_on_problems_solved_by_hand():
 def test_gamma_is_certify_gains_solver_gamma_and_kkt_holds(pendulum):
     model, K = pendulum
     out = certified_gamma(model, K)
-    cert = certify_gains(model, K, solver="clarabel", n_random=0)
+    cert = certify_gains(model, K, solver=Clarabel(), n_random=0)
     for c, v in out.items():
         assert v.gamma == pytest.approx(cert.channels[c].solver_gamma, rel=1e-6)
         assert v.kkt_ok, v.kkt
@@ -212,6 +212,9 @@ def test_gradient_bad_input():
         GammaAnalysis(model, ("nope",))
     with pytest.raises(ValueError, match="solver"):
         GammaAnalysis(model, solver="mosek")
+    with pytest.raises(ValueError, match="solver: the sensitivities read duals from one backend"):
+        GammaAnalysis(model, solver=Auto())  # a strategy, not one backend: its duals are not one solve's
+
     with pytest.raises(ValueError, match="eps"):
         GammaAnalysis(model, eps=-1.0)
     ga = GammaAnalysis(model)
@@ -344,3 +347,16 @@ def test_lambda_tradeoff_draws_tangents_of_the_given_slopes():
     fig = plot.lambda_tradeoff(ds, slopes=[_sens(-5.0, 3.0, 10.0)])
     (seg,) = [ln for ln in fig.axes[0].lines if ln.get_label() == "d gamma*/d lambda (design SDP duals)"]
     assert min(seg.get_ydata()) == pytest.approx(0.6)
+
+
+def test_dual_solver_names_are_deprecated_aliases_of_tight_objects():
+    """The earlier string API still works, warns, and means the tight object."""
+    from tsfm_jax.design._duals import DUAL_IPM, dual_solver
+
+    assert dual_solver(None) is DUAL_IPM and DUAL_IPM.tol == 1e-10
+    with pytest.warns(DeprecationWarning, match="'ipm' is deprecated"):
+        assert dual_solver("ipm") is DUAL_IPM
+    with pytest.warns(DeprecationWarning, match="'clarabel' is deprecated"):
+        assert dual_solver("clarabel") is DUAL_CLARABEL
+    assert dual_solver(Clarabel(max_iter=7)).max_iter == 7  # an object is taken as given
+    assert dual_solver(None, tol=1e-9).tol == 1e-9

@@ -30,55 +30,60 @@ import cvxpy as cp
 import numpy as np
 
 from ._errors import DesignError
+from .solver import IPM, SCS, AbstractCvxpySolver, Clarabel
 
-#: The solvers whose duals the sensitivities read, with their default options here.
-#: "ipm" (the default): the package's Schur-complement interior-point method (_ipm.py) at
-#: a relative tolerance of 1e-10. "clarabel": Clarabel with gap and feasibility
-#: tolerances of 1e-10 (its defaults are 1e-8). Measured on the pendulum's analysis SDPs
-#: (gains perturbed from the design): Clarabel stops "AlmostSolved" with its dual residual
-#: stalled near 2e-7, complementarity 4e-7 to 3e-6 relative, and a dual gradient off the
-#: central finite differences by up to 8e-3 (relative); ipm reaches complementarity
-#: 2e-8 and agrees with them to 2e-4 or better. The gradient is as accurate as the KKT point.
-DUAL_SOLVERS: dict[str, dict] = {
-    "ipm": {"tol": 1e-10, "max_iter": 200},
-    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "tol_ktratio": 1e-8,
-                 "max_iter": 400},
-    "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000},
-}
+#: Reading a gradient from duals needs a tighter KKT point than a certificate does, so the
+#: sensitivities solve with these solver objects unless given others. IPM (the default):
+#: the package's Schur-complement interior-point method (_ipm.py) at a relative tolerance
+#: of 1e-10. Measured on the pendulum's analysis SDPs (gains perturbed from the design):
+#: Clarabel, even at gap and feasibility tolerances of 1e-10, stops "AlmostSolved" with
+#: its dual residual stalled near 2e-7, complementarity 4e-7 to 3e-6 relative, and a dual
+#: gradient off the central finite differences by up to 8e-3 (relative); IPM reaches
+#: complementarity 2e-8 and agrees with them to 2e-4 or better. The gradient is as
+#: accurate as the KKT point.
+DUAL_IPM = IPM(tol=1e-10, max_iter=200)
+DUAL_CLARABEL = Clarabel(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=400,
+                         options={"tol_ktratio": 1e-8})
+DUAL_SCS = SCS(eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
+#: the tight object each deprecated solver name of this API ("ipm", ...) stands for
+_TIGHT = {"ipm": DUAL_IPM, "clarabel": DUAL_CLARABEL, "scs": DUAL_SCS}
 
 
-def dual_solver(name, arg: str = "solver") -> str:
-    """The normalized name of a solver in DUAL_SOLVERS, from its name or from a solver
-    object of design/solver.py (`IPM()`, `Clarabel()`, `SCS()`; their own options are not
-    used: the duals need the tolerances above); ValueError naming `arg` otherwise."""
-    from .solver import AbstractSDPSolver
+def dual_solver(solver=None, arg: str = "solver", **options) -> AbstractCvxpySolver:
+    """The solver object the sensitivities solve with: `DUAL_IPM` for None; a solver object
+    of design/solver.py as given (its own tolerances: use tight ones, e.g. `DUAL_CLARABEL`);
+    a name of the earlier API ("ipm", "clarabel", "scs") gives the tight object above, with
+    the alias table's DeprecationWarning. `options` (deprecated keyword solver options) are
+    set on the object. ValueError naming `arg` for anything else, e.g. `Auto()` (the duals
+    come from one solve by one backend)."""
+    if solver is None:
+        obj = DUAL_IPM
+    elif isinstance(solver, str):
+        from .._aliases import ALIASES, renamed
 
-    if isinstance(name, AbstractSDPSolver):
-        name = type(name).__name__
-    s = str(name).lower()
-    if s not in DUAL_SOLVERS:
-        raise ValueError(f"{arg}: the sensitivities read duals from {tuple(DUAL_SOLVERS)}, got {name!r}")
-    return s
+        s = solver.lower()
+        if s not in _TIGHT or ("solver", s) not in ALIASES:
+            raise ValueError(f"{arg}: the sensitivities read duals from one backend solver object "
+                             f"(IPM(), Clarabel(), SCS() or a subclass of AbstractCvxpySolver), got {solver!r}")
+        renamed("solver", s, stacklevel=4)
+        obj = _TIGHT[s]
+    elif isinstance(solver, AbstractCvxpySolver):
+        obj = solver
+    else:
+        raise ValueError(f"{arg}: the sensitivities read duals from one backend solver object (IPM(), Clarabel(), "
+                         f"SCS() or a subclass of AbstractCvxpySolver), got {type(solver).__name__}")
+    return obj.with_options(**options) if options else obj
 
 
 class DualSolve:
-    """Solves cvxpy problems with one solver of DUAL_SOLVERS and the status discipline of
-    the design layer (a point and every dual present, else DesignError). One instance
-    keeps one ipm solver object, so cvxpy's compiled (DPP) program is re-used."""
+    """Solves cvxpy problems with one backend solver object (`dual_solver`) and the status
+    discipline of the design layer, tightened for duals: a point and every dual present,
+    else DesignError. IPM's cvxpy solver is one instance, so cvxpy's compiled (DPP) program
+    is re-used across solves."""
 
-    def __init__(self, solver: str = "ipm", **options):
-        self.name = dual_solver(solver)
-        self.options = {**DUAL_SOLVERS[self.name], **options}
-        self._ipm = None
-
-    def _cvxpy_solver(self):
-        if self.name == "ipm":
-            if self._ipm is None:
-                from ._ipm import CvxpyIPM
-
-                self._ipm = CvxpyIPM()
-            return self._ipm
-        return {"clarabel": cp.CLARABEL, "scs": cp.SCS}[self.name]
+    def __init__(self, solver=None, **options):
+        self.solver = dual_solver(solver, **options)
+        self.name = self.solver.name
 
     def solve(self, problem: cp.Problem, what: str) -> dict:
         """Solve; {status, iterations, solve_seconds, wall_seconds}. Raises DesignError
@@ -87,7 +92,8 @@ class DualSolve:
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-                problem.solve(solver=self._cvxpy_solver(), **self.options)
+                problem.solve(solver=self.solver.cvxpy_solver, verbose=bool(self.solver.verbose),
+                              **self.solver.solver_options())
             status = str(problem.status)
         except cp.error.SolverError as e:
             status = f"solver_error: {e}"

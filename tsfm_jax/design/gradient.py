@@ -98,12 +98,13 @@ class GammaAnalysis:
 
     model: a TSModel, a plant or a mapping (design._system.as_system). channels: names
     (default: all the model's channels). relaxed, scaling, eps: as `certify_gains`.
-    solver: "ipm" (default), "clarabel" or "scs", at the tight tolerances of
-    _duals.DUAL_SOLVERS (which also says why ipm is the default); solver_opts override them.
+    solver: a backend solver object; default `IPM(tol=1e-10)` (_duals.DUAL_IPM, whose
+    comment says why: duals need a tighter KKT point than a certificate); solver_opts are
+    set on it.
     """
 
     def __init__(self, model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                 solver: str = "ipm", **solver_opts):
+                 solver=None, **solver_opts):
         sys = as_system(model)
         if channels is None:
             channels = tuple(sys.channels)
@@ -222,7 +223,7 @@ class GammaAnalysis:
 
 
 def certified_gamma(model, K, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                    solver: str = "ipm", **solver_opts) -> dict[str, ChannelGradient]:
+                    solver=None, **solver_opts) -> dict[str, ChannelGradient]:
     """Each channel's analysis-SDP gamma(K) and d gamma / dK "r m n" (module docstring).
 
     K "r m n": the fixed PDC gains (unscaled). channels: default all of the model's.

@@ -104,15 +104,15 @@ def _check_problem(problem, sys, channels, bounds):
 
 def design_sensitivity(model, lam, channels=None, bounds=None, *, problem: DesignProblem | None = None,
                        form: str = "dilated", structured: bool = True, relaxed: bool = False, scaling="auto",
-                       eps: float = EPS, solver: str = "ipm", dual: DualSolve | None = None,
+                       eps: float = EPS, solver=None, dual: DualSolve | None = None,
                        **solver_opts) -> DesignSensitivity:
     """Solve the design SDP at `lam` (and `bounds`) and return gamma* with d gamma*/d lambda
     and d gamma*/d b_theta from the duals (module docstring).
 
     model, lam, channels, bounds, form, structured, relaxed, scaling, eps: as `design`.
     problem: a DesignProblem built for this model and specification, re-solved (DPP); its
-    bound values are replaced by `bounds`. solver: "ipm" (default), "clarabel" or "scs" at
-    the tight tolerances of _duals.DUAL_SOLVERS (solver_opts override them); dual: a
+    bound values are replaced by `bounds`. solver: a backend solver object, default
+    `IPM(tol=1e-10)` (_duals.DUAL_IPM; solver_opts are set on it); dual: a
     `DualSolve` to re-use (a sweep passes one, so ipm's compiled program is kept).
     Raises ValueError on bad input before any solve, DesignError when no point returns.
     structured=False: lambda does not enter the SDP and d_lam is 0.
@@ -153,7 +153,7 @@ class FailedSensitivity:
 
 def sensitivity_sweep(model, lams: Sequence[float], channels=None, bounds=None, *, form: str = "dilated",
                       structured: bool = True, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                      solver: str = "ipm", **solver_opts) -> list[DesignSensitivity | FailedSensitivity]:
+                      solver=None, **solver_opts) -> list[DesignSensitivity | FailedSensitivity]:
     """`design_sensitivity` at each lambda of `lams` on ONE compiled DesignProblem (DPP
     re-solves). A lambda whose solve raises DesignError, or ValueError (an uncontrollable
     mode of one rule), gives a FailedSensitivity; the others are kept."""

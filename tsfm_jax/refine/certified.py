@@ -23,7 +23,7 @@ from ..design.gradient import GammaAnalysis
 
 
 def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float | None = None,
-                       solver: str = "ipm", **solver_opts):
+                       solver=None, **solver_opts):
     """A function K "r m n" -> gamma "c" (one entry per channel, in `channels` order;
     default all of the model's) with the dual gradient as its VJP.
 
