@@ -32,8 +32,14 @@ def design_arrays(design) -> tuple[jnp.ndarray, jnp.ndarray | None, jnp.ndarray]
         K = jnp.stack([p[0] for p in parts])
         S = None if any(p[1] is None for p in parts) else jnp.stack([p[1] for p in parts])
         return K, S, jnp.stack([p[2] for p in parts])
-    K, S, lam = _as_array(_get(design, "K")), _as_array(_get(design, "S", required=False)), \
-        _as_array(_get(design, "lam"))
+    K, S, lam = _as_array(_get(design, "K"), "K"), _as_array(_get(design, "S", required=False), "S"), \
+        _as_array(_get(design, "lam"), "lam")
+    if K.ndim != 3:
+        raise ValueError(f"design: K must be a stack of rule gains \"r m n\", got shape {tuple(K.shape)}")
+    if S is not None and S.shape != K.shape:
+        raise ValueError(f"design: S must have K's shape {tuple(K.shape)} (r m n), got {tuple(S.shape)}")
+    if lam.ndim != 0:
+        raise ValueError(f"design: lam must be a scalar, got shape {tuple(lam.shape)}")
     concrete = [v for v in (K, S) if v is not None and not isinstance(v, jax.core.Tracer)]
     if not all(bool(np.all(np.isfinite(np.asarray(v)))) for v in concrete):
         raise ValueError("design: K and S must be finite")
@@ -48,11 +54,16 @@ def sliding_arrays(design, law: str):
     return K, S, lam
 
 
-def _as_array(v):
+def _as_array(v, name: str):
     """float64 JAX array; JAX arrays (also traced ones, e.g. inside a refinement's jit) pass
-    through unchanged, so a law can be built on traced gains."""
+    through unchanged, so a law can be built on traced gains. ValueError naming the key when
+    `v` is not a numeric array (a malformed design file)."""
     if v is None:
         return None
     if isinstance(v, jax.Array):
         return v
-    return jnp.asarray(np.asarray(v, dtype=float))
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"design: {name} is not a numeric array ({e})") from None
+    return jnp.asarray(a)
