@@ -1,9 +1,12 @@
 """`tsfm-jax simulate PLANT --design design.json ...`: closed-loop simulation of a design.
 
-Writes OUT (JSON: the summary, per-case metrics, status and left_region, parameter values)
-and the trajectories beside it as OUT with suffix .npz (arrays t "T", x "cases T n",
-u "cases T m", sigma, z, x_d, h, in_region "cases T", status, left_region, n_steps "cases",
-and one array per uncertain parameter). With --cases 1 the plant as given (nominal unless
+Writes OUT (JSON: the summary, per-case metrics, status, left_region and saturated,
+parameter values, the actuator limits) and the trajectories beside it as OUT with suffix
+.npz (arrays t "T", x "cases T n", u "cases T m" (the law's command), u_applied (what the
+plant received), sigma, z, x_d, h, in_region, at_limit "cases T", status, left_region,
+saturated, n_steps "cases", and one array per uncertain parameter). A plant with actuator
+limits (`actuator_limits()`) is simulated with its command saturated, unless
+--no-saturation. With --cases 1 the plant as given (nominal unless
 --param); with more, cases drawn by the plant's sampler (`AbstractPlant.sample`, --seed).
 """
 
@@ -42,6 +45,9 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-save", type=int, default=301, help="saved time points")
     p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance of the ODE solver")
     p.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance of the ODE solver")
+    p.add_argument("--no-saturation", dest="saturate", action="store_false",
+                   help="do not apply the plant's actuator limits (its actuator_limits()) in the loop; the "
+                        "command is still reported against them (saturated, saturated_fraction)")
     add_quiet(p)
 
 
@@ -118,6 +124,17 @@ def summary_of(metrics: dict) -> dict:
     return out
 
 
+def limits_info(plant, saturate: bool) -> dict:
+    """The "saturation" entry of the output files: the declared actuator limits (lo, hi per
+    input, null for none; infinite entries as "inf" / "-inf") and whether the loop applied them."""
+    from .._io import jsonable
+    from ..plants import checked_actuator_limits
+
+    lims = checked_actuator_limits(plant)
+    return {"limits": None if lims is None else {"lo": jsonable(lims[0]), "hi": jsonable(lims[1])},
+            "applied": bool(saturate and lims is not None)}
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("simulate", help="closed-loop simulation of a design", description=__doc__,
                               formatter_class=HelpFormatter)
@@ -150,7 +167,8 @@ def run(args) -> int:
     t1 = horizon(args, plant)
     if not args.quiet:
         print(f"simulate: {args.cases} case(s) of {type(plant).__name__}, law {kind}, horizon {t1:g} s ...")
-    res = simulate(batch, law, make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol), x0=x0)
+    cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol, saturate=args.saturate)
+    res = simulate(batch, law, cfg, x0=x0)
     if res.t.ndim == 1:  # one case: add the case axis
         import jax
 
@@ -159,8 +177,9 @@ def run(args) -> int:
     params = {p.name: np.broadcast_to(np.asarray(getattr(batch, p.name), dtype=float), (args.cases,))
               for p in plant.parameters()}
     traj = npz_path(args.out)
-    arrays = {k: np.asarray(getattr(res, k)) for k in ("x", "u", "sigma", "z", "x_d", "h", "in_region",
-                                                        "left_region", "n_steps")}
+    arrays = {k: np.asarray(getattr(res, k)) for k in ("x", "u", "u_applied", "sigma", "z", "x_d", "h",
+                                                        "in_region", "at_limit", "left_region", "saturated",
+                                                        "n_steps")}
     arrays["status"] = np.asarray(res.status_code)  # indices into tsfm_jax.core.STATUS_NAMES
     arrays["t"] = np.asarray(res.t[0])
     arrays.update({f"param_{k}": v for k, v in params.items()})
@@ -173,10 +192,21 @@ def run(args) -> int:
         "summary": summary_of(m),
         "metrics": _jsonable_metrics(m, args.cases), "status": res.status_names(),
         "left_region": jsonable(res.left_region),
+        "saturation": limits_info(plant, args.saturate),
+        "saturated": jsonable(res.saturated), "saturated_cases": int(np.sum(np.asarray(res.saturated))),
         "parameters": {k: jsonable(v) for k, v in params.items()},
     }
     write_json(args.out, out)
     n_ok = sum(s == "ok" for s in out["status"])
     n_left = int(np.sum(np.asarray(res.left_region)))
-    print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region -> {args.out} (+ {traj})")
+    sat = saturation_note(out["saturation"], out["saturated_cases"])
+    print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region{sat} -> {args.out} (+ {traj})")
     return 0
+
+
+def saturation_note(info: dict, n_sat) -> str:
+    """", k saturated" (or ", k beyond the actuator limits (not applied)"); "" without limits.
+    n_sat: the number of saturated cases (or a list of them, one per design)."""
+    if info["limits"] is None:
+        return ""
+    return f", {n_sat} saturated" if info["applied"] else f", {n_sat} beyond the actuator limits (not applied)"

@@ -3,10 +3,11 @@
 sweep (every design on every case). Cases are drawn by the plant's sampler
 (`AbstractPlant.sample`, --seed).
 
-Writes OUT (JSON: per design the summary {metric: mean, max}, status counts and the
-per-case metrics) and beside it OUT with suffix .npz: per design i the per-case arrays
-`d{i}_<metric>`, `d{i}_status`, `d{i}_left_region`, and one `param_<name>` array per
-uncertain parameter. (A sweep streams metrics chunk by chunk and keeps no trajectories;
+Writes OUT (JSON: per design the summary {metric: mean, max}, status counts, the number
+of saturated cases and the per-case metrics) and beside it OUT with suffix .npz: per
+design i the per-case arrays `d{i}_<metric>`, `d{i}_status`, `d{i}_left_region`,
+`d{i}_saturated`, and one `param_<name>` array per uncertain parameter. A plant with
+actuator limits is simulated with its command saturated, unless --no-saturation. (A sweep streams metrics chunk by chunk and keeps no trajectories;
 use `simulate` for trajectories.)
 """
 
@@ -24,7 +25,9 @@ from .simulate import (
     horizon,
     law_from_file,
     law_kind,
+    limits_info,
     npz_path,
+    saturation_note,
     summary_of,
 )
 
@@ -69,7 +72,8 @@ def run(args) -> int:
     from ..sim import make_config, sweep
 
     t1 = horizon(args, plant)
-    cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)
+    cfg = make_config(t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol, saturate=args.saturate)
+    saturation = limits_info(plant, args.saturate)
     results, arrays = [], {}
     for p in plant.parameters():
         arrays[f"param_{p.name}"] = np.broadcast_to(np.asarray(getattr(batch, p.name), dtype=float), (args.cases,))
@@ -83,17 +87,22 @@ def run(args) -> int:
             "summary": summary_of(r["metrics"]),
             "status_counts": {s: status.count(s) for s in STATUS_NAMES if s in status},
             "left_region_cases": int(np.sum(r["left_region"])),
+            "saturated_cases": int(np.sum(r["saturated"])),
             "metrics": {k: jsonable(v) for k, v in r["metrics"].items()},
             "status": status,
             "left_region": jsonable(r["left_region"]),
+            "saturated": jsonable(r["saturated"]),
         })
         arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r["metrics"].items()})
         arrays[f"d{i}_status"] = np.asarray(r["status"])
         arrays[f"d{i}_left_region"] = np.asarray(r["left_region"])
+        arrays[f"d{i}_saturated"] = np.asarray(r["saturated"])
     traj = npz_path(args.out)
     save_npz_atomic(traj, arrays)
     write_json(args.out, {"model": args.model, "plant": type(plant).__name__, "law": kind,
                                  "cases": args.cases, "seed": args.seed, "horizon": t1, "arrays": traj.name,
-                                 "designs": results})
-    print(f"sweep: {len(laws)} design(s) x {args.cases} case(s) -> {args.out} (+ {traj})")
+                                 "saturation": saturation, "designs": results})
+    counts = [r["saturated_cases"] for r in results]
+    sat = saturation_note(saturation, counts[0] if len(counts) == 1 else counts)
+    print(f"sweep: {len(laws)} design(s) x {args.cases} case(s){sat} -> {args.out} (+ {traj})")
     return 0

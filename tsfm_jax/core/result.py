@@ -56,6 +56,15 @@ class SimResult(eqx.Module):
     Status.diverged`, or `res.ok`), left_region "" (the state left the region where the
     T-S model is exact at some saved time), n_steps "" (accepted steps).
     After a stop (divergence, max_steps) the remaining saved values are inf/NaN.
+
+    Actuator limits (`AbstractPlant.actuator_limits`): u is the law's command;
+    u_applied "T m" the input the plant received (clip(u, lo, hi) when the loop saturates,
+    `SimConfig.saturate`; u itself otherwise, and without limits); z is computed from
+    u_applied. at_limit "T": some input's command is at or beyond a finite limit at that
+    saved time (against the declared limits, also when the loop does not apply them);
+    saturated "": at_limit at some saved time with a finite state. Saturation is a flag,
+    not a `Status`: a saturated case that reaches the end is ok. The three default to None
+    for a result built by hand (then read as u_applied = u, never at a limit).
     """
 
     t: Float[Array, "*B T"]
@@ -69,6 +78,9 @@ class SimResult(eqx.Module):
     status: Status
     left_region: Bool[Array, "*B"]
     n_steps: Int[Array, "*B"]
+    u_applied: Float[Array, "*B T m"] | None = None
+    at_limit: Bool[Array, "*B T"] | None = None
+    saturated: Bool[Array, "*B"] | None = None
 
     @property
     def ok(self) -> Bool[Array, "*B"]:
@@ -89,5 +101,8 @@ class SimResult(eqx.Module):
         """JSON-able dict; non-finite floats as "inf" / "-inf" / "nan", status as names."""
         d = {name: jsonable(getattr(self, name)) for name in
              ("t", "x", "u", "sigma", "z", "x_d", "h", "in_region", "left_region", "n_steps")}
+        for name in ("u_applied", "at_limit", "saturated"):
+            if getattr(self, name) is not None:
+                d[name] = jsonable(getattr(self, name))
         d["status"] = self.status_names()
         return d

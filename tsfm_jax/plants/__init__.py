@@ -14,6 +14,7 @@ from ._base import (
     Parameter as Parameter,
     as_batch as as_batch,
 )
+from ._limits import checked_actuator_limits as checked_actuator_limits
 from .half_car import HalfCar as HalfCar
 from .inverted_pendulum import InvertedPendulum as InvertedPendulum
 from .mass_spring import MassSpring as MassSpring

@@ -25,6 +25,7 @@ from ..fuzzy import SectorModel, SectorSpec, TSModel
 from ..fuzzy.sector import DegeneratePremiseError
 from . import _bounds
 from ._bounds import BoundsRecord
+from ._limits import checked_actuator_limits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,7 +70,7 @@ class AbstractPlant(eqx.Module):
     recommended) OR all three of `ts_model`, `memberships`, `in_region`.
     Should implement (the defaults say what they do): `parameters`, `default_lam`,
     `design_spec`, `default_horizon`, `default_law`, `tracking_generator`,
-    `named_metrics`, `default_cost`, `sample_initial_states`.
+    `named_metrics`, `default_cost`, `sample_initial_states`, `actuator_limits`.
 
     Physical parameters are array leaves, so a batch of load cases is a plant PyTree with
     a leading batch axis on those leaves (`as_batch`, `sample`). Everything static (boxes,
@@ -148,6 +149,7 @@ class AbstractPlant(eqx.Module):
                 bad = float(a) if a.ndim == 0 else float(a.ravel()[~((a.ravel() >= lo) & (a.ravel() <= hi))][0])
                 raise ValueError(f"{name}: field {p.name!r} = {bad} is outside its box [{lo}, {hi}] (the T-S model "
                                  f"is exact only inside it)")
+        checked_actuator_limits(self)  # the number of inputs is checked where it is known (sim.validate)
 
     # --- the nonlinear plant (must implement; pure JAX) -------------------------------------
     @abc.abstractmethod
@@ -169,11 +171,26 @@ class AbstractPlant(eqx.Module):
 
     @abc.abstractmethod
     def outputs(self, x: State, u: Input) -> Output:
-        """z "q": every performance output (all channels' rows), at the true parameters."""
+        """z "q": every performance output (all channels' rows), at the true parameters.
+        The simulator passes the input the plant receives (the saturated one, see
+        `actuator_limits`)."""
 
     @abc.abstractmethod
     def initial_state(self) -> State:
         """x(0) "n" of the default simulation."""
+
+    def actuator_limits(self) -> tuple[Float[np.ndarray, " m"], Float[np.ndarray, " m"]] | None:
+        """The actuator limits (lo "m", hi "m"), or None (default): no limits.
+
+        With limits, `simulate`, `sweep` and `refine` integrate x' = f(t, x, clip(u, lo, hi))
+        (the law's command u saturated inside the vector field; opt out with
+        `make_config(..., saturate=False)` or `--no-saturation`) and report per case the
+        peak |u| per input (commanded and applied), the fraction of the horizon at a limit
+        and a `saturated` flag. An infinite entry leaves that side of that input unlimited.
+        The limits are constants of the plant (numbers or static fields, not uncertain
+        parameters); they are checked eagerly (`checked_actuator_limits`: one ValueError
+        line for NaN, lo >= hi, or a length other than m)."""
+        return None
 
     # --- the T-S model ------------------------------------------------------------------------
     def sector(self) -> SectorSpec:

@@ -40,6 +40,10 @@ Choices (and why):
   D = 0 (cheap control: the infimum is approached by unbounded gains); the effort bound
   makes the problem well posed.
 - reference of the tracking law: theta_ref(t) = 0.2 sin(t) (|theta_ref| <= 0.2 rad).
+- force_limit (default None: no actuator limit, the figures of the docs): a cart force
+  limit |u| <= force_limit N, declared by `actuator_limits()`, so the simulation saturates
+  the command (docs/OWN_PLANT.md, "Actuator limits"). It is not u_max, the scale of the
+  effort channel of the design.
 """
 
 from __future__ import annotations
@@ -72,12 +76,15 @@ class InvertedPendulum(AbstractPlant):
     M_box: tuple[float, float] = eqx.field(static=True, default=(6.0, 10.0))
     u_max: float = eqx.field(static=True, default=200.0)
     theta0: float = eqx.field(static=True, default=0.3)
+    force_limit: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if not 0 < self.theta_max < np.pi / 2:
             raise ValueError(f"InvertedPendulum: theta_max must be in (0, pi/2), got {self.theta_max}")
         if not self.u_max > 0:
             raise ValueError(f"InvertedPendulum: u_max must be > 0, got {self.u_max}")
+        if self.force_limit is not None and not float(self.force_limit) > 0:  # NaN fails too
+            raise ValueError(f"InvertedPendulum: force_limit must be > 0 (N) or None, got {self.force_limit}")
 
     # the nonlinear plant -----------------------------------------------------------------------
     def _den(self, theta, m, M):
@@ -106,6 +113,13 @@ class InvertedPendulum(AbstractPlant):
 
     def initial_state(self):
         return jnp.array([self.theta0, 0.0])
+
+    def actuator_limits(self):
+        """|u| <= force_limit N on the cart force, or None (no limit, the default)."""
+        if self.force_limit is None:
+            return None
+        f = float(self.force_limit)
+        return np.array([-f]), np.array([f])
 
     # the T-S model -------------------------------------------------------------------------------
     def parameters(self):

@@ -129,10 +129,11 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     param = Parametrization.from_design(design, *_scaling(design, model))
     law_fn = make_law_fn(plant, design.lam, lw.kind, lw.eps, lw.margin, lw.form)
     cfg = make_config(sim_cfg.t1, n_save=sim_cfg.n_save, rtol=sim_cfg.rtol, atol=sim_cfg.atol,
-                      max_steps=sim_cfg.max_steps)
+                      max_steps=sim_cfg.max_steps, saturate=sim_cfg.saturate)
     # the training cost's integrator: the adaptive solve, or fixed RK4 steps (Simulation.train_steps)
     cfg_train = cfg if sim_cfg.train_steps is None else make_config(sim_cfg.t1, n_save=sim_cfg.n_save,
-                                                                    steps=sim_cfg.train_steps)
+                                                                    steps=sim_cfg.train_steps,
+                                                                    saturate=sim_cfg.saturate)
     train, held, heldout_seed = train_and_heldout(plant, smp.cases, smp.seed, smp.heldout_cases,
                                                   smp.heldout_seed)
     smp = dataclasses.replace(smp, heldout_seed=heldout_seed)

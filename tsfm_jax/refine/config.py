@@ -115,7 +115,9 @@ class Simulation:
     steps for the training cost and its gradient (`sim.fixed`: several times cheaper to
     compile and to differentiate); n_save - 1 must divide it. The start check, the cost
     normalization and the before / after summaries on the training and held-out cases
-    always use the adaptive solve, so the reported figures do not depend on it."""
+    always use the adaptive solve, so the reported figures do not depend on it.
+
+    saturate: apply the plant's actuator limits in every rollout (`sim.make_config`)."""
 
     t1: float | None = None
     n_save: int = 401
@@ -123,6 +125,7 @@ class Simulation:
     atol: float = 1e-8
     max_steps: int = 16384
     train_steps: int | None = None
+    saturate: bool = True
 
     def __post_init__(self):
         if self.t1 is not None:

@@ -12,6 +12,12 @@ Functional API (pure; jit, vmap and grad work on each):
 The ODE state is (x, aux): the plant state and the law's auxiliary state (the tracking
 law's desired state, eq. (71)). The right-hand side is `plant.vector_field(t, x, u)`, the
 NONLINEAR plant with its own disturbance / road input, not the T-S model.
+
+Actuator limits: when the plant declares them (`AbstractPlant.actuator_limits`) and
+`cfg.saturate` (the default), the right-hand side is `vector_field(t, x, clip(u, lo, hi))`:
+the law's command saturated inside the vector field, at every stage of every step (so
+differentiable where unsaturated: d clip / d u = 1 strictly inside the limits, 0 beyond).
+The result keeps the command u and adds u_applied, at_limit and saturated (`SimResult`).
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from jax.sharding import PartitionSpec
 from .._aliases import ALIASES, renamed
 from ..control import AbstractLaw
 from ..core.result import SimResult, Status
-from ..plants import AbstractPlant
+from ..plants import AbstractPlant, checked_actuator_limits
 from .config import SimConfig, make_config
 from .fixed import fixed_status, rk4_solve
 from .sharding import case_mesh, put_cases
@@ -47,6 +53,35 @@ def _field(plant: AbstractPlant):
     return make() if make is not None else plant.vector_field
 
 
+class Saturated(eqx.Module):
+    """The plant's vector field driven by the saturated input clip(u, lo, hi)."""
+
+    field: object
+    lo: jax.Array
+    hi: jax.Array
+
+    def __call__(self, t, x, u):
+        return self.field(t, x, jnp.clip(u, self.lo, self.hi))
+
+
+def _limits(plant: AbstractPlant):
+    """The plant's actuator limits (lo "m", hi "m") as arrays, or None (none declared)."""
+    lims = plant.actuator_limits()
+    if lims is None:
+        return None
+    return tuple(jnp.atleast_1d(jnp.asarray(v, dtype=float)) for v in lims)
+
+
+def at_limit(u, limits) -> jax.Array:
+    """"T" bool: at saved time k some input's command u[k, i] is at or beyond a finite
+    limit, u >= hi_i or u <= lo_i (all False without limits)."""
+    if limits is None:
+        return jnp.zeros(u.shape[:-1], dtype=bool)
+    lo, hi = limits
+    hit = ((u >= hi) & jnp.isfinite(hi)) | ((u <= lo) & jnp.isfinite(lo))
+    return jnp.any(hit, axis=-1)
+
+
 def _diverged(t, y, args, **kwargs):
     """Some |x_k| > x_max or non-finite (NaN fails every comparison). Written out over the
     few states: a reduction over them is a separate slow kernel per step on CPU."""
@@ -64,12 +99,15 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
     x0 = plant.initial_state() if x0 is None else jnp.asarray(x0, dtype=float)
     bound = law.bind(plant)
     aux0 = bound.init_aux(cfg.t0, x0)
-    args = (_field(plant), bound)
+    limits = _limits(plant)
+    clip = limits if cfg.saturate else None
+    field = _field(plant) if clip is None else Saturated(_field(plant), *clip)
+    args = (field, bound)
     if cfg.steps is not None:
         xs, auxs = rk4_solve(lambda t, y: _rhs(t, y, args), (x0, aux0), cfg)
         status = fixed_status(xs, cfg.x_max)
         n_steps = jnp.asarray(cfg.steps, dtype=jnp.int32)
-        return _result(plant, bound, cfg.ts, xs, auxs, status, n_steps)
+        return _result(plant, bound, cfg.ts, xs, auxs, status, n_steps, limits, clip)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, a: _rhs(t, y, a[:2])),
         cfg.solver,
@@ -95,23 +133,27 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
                      Status.where(res == diffrax.RESULTS.max_steps_reached, Status.max_steps,
                                   Status.solver_failed)),
     )
-    return _result(plant, bound, sol.ts, xs, auxs, status, sol.stats["num_accepted_steps"])
+    return _result(plant, bound, sol.ts, xs, auxs, status, sol.stats["num_accepted_steps"], limits, clip)
 
 
-def _result(plant, bound, ts, xs, auxs, status, n_steps) -> SimResult:
-    """The saved fields of one case from its saved states (law output, outputs, memberships,
-    region flags)."""
+def _result(plant, bound, ts, xs, auxs, status, n_steps, limits, clip) -> SimResult:
+    """The saved fields of one case from its saved states (law output, the applied input,
+    outputs, memberships, region and limit flags). limits: the declared actuator limits or
+    None; clip: the limits the loop applied (None: none applied)."""
     out = jax.vmap(bound)(ts, xs, auxs)
-    z = jax.vmap(plant.outputs)(xs, out.u)
+    u_applied = out.u if clip is None else jnp.clip(out.u, *clip)
+    z = jax.vmap(plant.outputs)(xs, u_applied)
     h = jax.vmap(plant.memberships)(xs)
     inreg = jax.vmap(lambda x: jnp.broadcast_to(plant.in_region(x), ()))(xs)
     fin_t = jnp.all(jnp.isfinite(xs), axis=-1)
+    hit = at_limit(out.u, limits)
     return SimResult(
         t=ts, x=xs, u=out.u, sigma=out.sigma, z=z, x_d=out.x_d, h=h,
         in_region=inreg,
         status=status,
         left_region=jnp.any(fin_t & ~inreg),
         n_steps=jnp.asarray(n_steps, dtype=jnp.int32),
+        u_applied=u_applied, at_limit=hit, saturated=jnp.any(fin_t & hit),
     )
 
 
@@ -318,7 +360,8 @@ def _first_case(tree, axes):
 
 
 def validate(plant, law, x0=None) -> int | None:
-    """Eager checks before any JIT; returns the batch size (None: one case)."""
+    """Eager checks before any JIT (the plant, the law, x0, the plant's actuator limits
+    against its number of inputs); returns the batch size (None: one case)."""
     if not isinstance(plant, AbstractPlant):
         raise ValueError(f"plant: must be an AbstractPlant, got {type(plant).__name__}")
     if not isinstance(law, AbstractLaw):
@@ -326,7 +369,9 @@ def validate(plant, law, x0=None) -> int | None:
     B = batch_size(plant, law, x0)
     p1 = jax.tree_util.tree_map(lambda leaf, ax: leaf if ax is None else leaf[0], plant, plant_axes(plant),
                                 is_leaf=lambda x: x is None)
-    n = p1.ts_model().A.shape[-1]
+    model = p1.ts_model()
+    n = model.A.shape[-1]
+    checked_actuator_limits(p1, model.B1.shape[-1])
     if x0 is not None:
         x0 = jnp.asarray(x0)
         if x0.ndim not in (1, 2) or x0.shape[-1] != n:

@@ -18,6 +18,9 @@ class SimConfig(eqx.Module):
     diffrax.ConstantStepSize() (with dt0) for a fixed step.
     steps: None (diffrax, the fields above) or the number of fixed RK4 steps of the
     training integrator (`sim.fixed`; rtol, atol, solver, controller, adjoint unused).
+    saturate: apply the plant's actuator limits (`AbstractPlant.actuator_limits`), u_applied
+    = clip(u, lo, hi) inside the vector field (default); False integrates the law's command
+    as it is (the results are then those of a plant without limits, bit for bit).
     """
 
     ts: Float[Array, " T"]
@@ -32,6 +35,7 @@ class SimConfig(eqx.Module):
     controller: diffrax.AbstractStepSizeController | None = None
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
     steps: int | None = eqx.field(static=True, default=None)
+    saturate: bool = eqx.field(static=True, default=True)
 
     @property
     def save_every(self) -> int:
@@ -46,13 +50,17 @@ class SimConfig(eqx.Module):
 
 def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol: float = 1e-6,
                 atol: float = 1e-9, max_steps: int = 16384, solver=None, dt0: float | None = None,
-                controller=None, adjoint=None, x_max: float = 1e6, steps: int | None = None) -> SimConfig:
+                controller=None, adjoint=None, x_max: float = 1e6, steps: int | None = None,
+                saturate: bool = True) -> SimConfig:
     """Validated SimConfig (ValueError naming the argument). ts: saved times in [t0, t1]
     (default: n_save equally spaced, both ends included).
 
     steps: run the fixed-step RK4 training integrator (`sim.fixed`) with this many steps
     instead of diffrax; the saved times must then be equally spaced from t0 to t1 with
-    (n_save - 1) dividing steps, and solver / controller / dt0 / adjoint are refused."""
+    (n_save - 1) dividing steps, and solver / controller / dt0 / adjoint are refused.
+
+    saturate: apply the plant's actuator limits in the loop (True, default) or not (False:
+    the command u drives the plant unclipped; the limits are still reported against)."""
     t0, t1 = float(t0), float(t1)
     if not (np.isfinite(t1) and np.isfinite(t0) and t1 > t0):
         raise ValueError(f"t1: must be finite and > t0 = {t0}, got {t1}")
@@ -74,6 +82,8 @@ def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol:
         raise ValueError("dt0: required with a constant step size")
     if not (x_max > 0):
         raise ValueError(f"x_max: must be > 0, got {x_max}")
+    if not isinstance(saturate, (bool, np.bool_)):
+        raise ValueError(f"saturate: must be True or False, got {saturate!r}")
     if steps is not None:
         _check_fixed(steps, ts, t0, t1, solver=solver, controller=controller, dt0=dt0, adjoint=adjoint)
         steps = int(steps)
@@ -81,7 +91,7 @@ def make_config(t1: float, *, ts=None, n_save: int = 101, t0: float = 0.0, rtol:
                      max_steps=int(max_steps), dt0=None if dt0 is None else float(dt0), x_max=float(x_max),
                      solver=diffrax.Tsit5() if solver is None else solver, controller=controller,
                      adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-                     steps=steps)
+                     steps=steps, saturate=bool(saturate))
 
 
 def _check_fixed(steps, ts, t0, t1, **diffrax_only) -> None:

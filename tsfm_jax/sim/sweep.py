@@ -21,7 +21,7 @@ import numpy as np
 
 from .._io import save_npz_atomic, write_json
 from .._progress import bar as progress_bar
-from ..plants import AbstractPlant
+from ..plants import AbstractPlant, checked_actuator_limits
 from .closed_loop import batch_rollout, batch_size, case_axes, pad_cases
 from .config import SimConfig
 from .metrics import metrics as _metrics
@@ -47,6 +47,14 @@ def _slice(tree, axes, lo, hi, size):
     return pad_cases(part, axes, size)
 
 
+def _check_limits(plant: AbstractPlant) -> None:
+    """The plant's actuator limits against its number of inputs (eager, before any JIT)."""
+    if plant.actuator_limits() is None:
+        return
+    p1 = jax.tree_util.tree_map(lambda leaf: leaf[0] if eqx.is_array(leaf) and jnp.ndim(leaf) >= 1 else leaf, plant)
+    checked_actuator_limits(p1, p1.ts_model().B1.shape[-1])
+
+
 def fingerprint(*trees) -> str:
     """sha256 over the array bytes and the static structure of the inputs."""
     hsh = hashlib.sha256()
@@ -63,7 +71,16 @@ def fingerprint(*trees) -> str:
 def _chunk_fn(plant, law, cfg, x0, sigma_tol):
     res = batch_rollout(plant, law, cfg, x0)
     m = _metrics(res, plant, sigma_tol=sigma_tol)
-    return m, res.status_code, res.left_region, res.n_steps
+    return m, res.status_code, res.left_region, res.n_steps, res.saturated
+
+
+def _chunk_data(out, n_real: int) -> dict:
+    """The per-case arrays of a chunk's `_chunk_fn` output, cut to its n_real real cases."""
+    m, st, lr, ns, sat = out
+    data = {f"m_{k}": np.asarray(v)[:n_real] for k, v in m.items()}
+    data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
+                n_steps=np.asarray(ns)[:n_real], saturated=np.asarray(sat)[:n_real])
+    return data
 
 
 
@@ -96,7 +113,9 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
           progress: bool = True, sigma_tol: float = 1e-2, shard: bool = False, max_chunks: int | None = None
           ) -> dict:
     """Run every case in chunks; returns {"metrics": {name: "B ..."}, "status": "B",
-    "left_region": "B", "n_steps": "B", "chunks_run": int, "chunks_loaded": int}.
+    "left_region": "B", "n_steps": "B", "saturated": "B", "chunks_run": int,
+    "chunks_loaded": int}. saturated: the case's command reached an actuator limit
+    (`SimResult.saturated`; the metrics hold saturated_fraction and the peaks per input).
 
     directory: where finished chunks are kept (None: nothing is written, no resume).
     shard: split each chunk over all JAX devices (chunk is rounded up to a multiple of the
@@ -105,6 +124,7 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
     B = batch_size(plant, law, x0)
     if B is None:
         raise ValueError("sweep: nothing is batched (use sample_load_cases, a stack of designs or x0 'B n')")
+    _check_limits(plant)
     if int(chunk) < 1:
         raise ValueError(f"chunk: must be >= 1, got {chunk}")
     chunk = min(int(chunk), B)
@@ -145,11 +165,8 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
             p_c, l_c = put_cases(p_c, pa, mesh), put_cases(l_c, la, mesh)
             if xa == 0:
                 x_c = put_cases(x_c, 0, mesh)
-        m, st, lr, ns = _chunk_fn(p_c, l_c, cfg, x_c, sigma_tol)
         n_real = hi - lo
-        data = {f"m_{k}": np.asarray(v)[:n_real] for k, v in m.items()}
-        data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
-                    n_steps=np.asarray(ns)[:n_real])
+        data = _chunk_data(_chunk_fn(p_c, l_c, cfg, x_c, sigma_tol), n_real)
         if path is not None:
             save_npz_atomic(path, data)
         parts.append(data)
@@ -161,6 +178,7 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
     return {
         "metrics": {k[2:]: v for k, v in cat.items() if k.startswith("m_")},
         "status": cat.get("status"), "left_region": cat.get("left_region"), "n_steps": cat.get("n_steps"),
+        "saturated": cat.get("saturated"),
         "cases": int(sum(len(p["status"]) for p in parts)), "chunks_run": run, "chunks_loaded": loaded,
         "complete": len(parts) == n_chunks,
     }
@@ -211,7 +229,8 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
     """n uniform load cases of `plant` (one unbatched `law`) in chunks with bounded memory.
 
     Each chunk's cases are drawn on the fly (`chunk_cases`), run with `batch_rollout` +
-    `metrics` (only per-case metrics, status, left_region and n_steps leave the device) and,
+    `metrics` (only per-case metrics, status, left_region, n_steps and saturated leave the
+    device) and,
     with `directory`, written to `directory/chunk_XXXXX.npz` atomically; a rerun with the
     same inputs skips finished chunks (resume). Across processes: with `jax.distributed`
     initialized (or explicit process_index / process_count), process p runs the chunks
@@ -219,8 +238,8 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
     every process can read the whole result from `directory` (required when count > 1).
 
     Returns {"cases", "chunks", "chunks_run", "chunks_loaded", "complete", "seconds_run",
-    "cases_run", "status_counts", and with collect=True "metrics" {name: "n"}, "status",
-    "left_region", "n_steps"}. collect=False keeps only the counts, so memory does not grow
+    "cases_run", "status_counts", "saturated_cases", and with collect=True "metrics"
+    {name: "n"}, "status", "left_region", "n_steps", "saturated"}. collect=False keeps only the counts, so memory does not grow
     with n. max_chunks: stop after running this many new chunks (to test resuming).
     """
     import time
@@ -232,6 +251,7 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
         raise ValueError(f"chunk: must be >= 1, got {chunk}")
     if batch_size(plant, law, None) is not None:
         raise ValueError("plant, law: sweep_cases draws the cases itself; pass an unbatched plant and law")
+    _check_limits(plant)
     pi, pc = _processes(process_index, process_count)
     if pc > 1 and directory is None:
         raise ValueError("directory: required when the sweep is shared by several processes")
@@ -246,12 +266,13 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
                                "kind": "sweep_cases"})
     run = loaded = cases_run = 0
     t_run = 0.0
-    parts, counts = [], {}
+    parts, counts, n_sat = [], {}, [0]
     bar = progress_bar(total=n, desc=f"sweep p{pi}", unit="case", quiet=True if not progress else None)
 
     def record(data):
         for s, k in zip(*np.unique(data["status"], return_counts=True), strict=True):
             counts[int(s)] = counts.get(int(s), 0) + int(k)
+        n_sat[0] += int(np.sum(data["saturated"])) if "saturated" in data else 0
         if collect:
             parts.append(data)
 
@@ -268,10 +289,7 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
             break
         t0 = time.perf_counter()
         p_c, n_real = chunk_cases(plant, n, chunk, c, seed)
-        m, st, lr, ns = _chunk_fn(p_c, law, cfg, None, sigma_tol)
-        data = {f"m_{k}": np.asarray(v)[:n_real] for k, v in m.items()}
-        data.update(status=np.asarray(st)[:n_real], left_region=np.asarray(lr)[:n_real],
-                    n_steps=np.asarray(ns)[:n_real])
+        data = _chunk_data(_chunk_fn(p_c, law, cfg, None, sigma_tol), n_real)
         t_run += time.perf_counter() - t0
         if path is not None:
             save_npz_atomic(path, data)
@@ -286,7 +304,7 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
 
         multihost_utils.sync_global_devices(f"tsfm_jax sweep_cases {d}")
         # read every chunk that exists, in order (the other processes wrote theirs)
-        parts, counts = [], {}
+        parts, counts, n_sat[0] = [], {}, 0
         for c in range(n_chunks):
             path = d / f"chunk_{c:05d}.npz"
             if path.exists():
@@ -296,10 +314,10 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
         if d is not None else run
     out = {"cases": n, "chunks": n_chunks, "chunks_run": run, "chunks_loaded": loaded,
            "complete": have == n_chunks, "seconds_run": t_run, "cases_run": cases_run,
-           "status_counts": dict(sorted(counts.items()))}
+           "status_counts": dict(sorted(counts.items())), "saturated_cases": n_sat[0]}
     if collect and parts:
         keys = parts[0].keys()
         cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
         out.update(metrics={k[2:]: v for k, v in cat.items() if k.startswith("m_")}, status=cat["status"],
-                   left_region=cat["left_region"], n_steps=cat["n_steps"])
+                   left_region=cat["left_region"], n_steps=cat["n_steps"], saturated=cat.get("saturated"))
     return out
