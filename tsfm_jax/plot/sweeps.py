@@ -12,11 +12,13 @@ from ._style import as_np
 
 
 def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str, cbar: str,
-            title: str = "", mark: tuple[float, float] | None = None, fmt: str | None = None):
+            title: str = "", mark: tuple[float, float] | None = None, fmt: str | None = None,
+            hatch: Mapping[str, np.ndarray] | None = None, hatch_label: str = "marked"):
     """Side-by-side heatmaps on one shared colour scale: one per entry of `values`, each
     "len(y) len(x)" (NaN cells, e.g. failed cases, stay blank). mark: one (x, y) point
     drawn on every panel (e.g. the nominal parameters). fmt: also print each cell's value
-    (e.g. "{:.2f}"; only sensible on coarse grids). Returns the Figure."""
+    (e.g. "{:.2f}"; only sensible on coarse grids). hatch: {panel name: "len(y) len(x)"
+    bool} cells drawn hatched on that panel (legend entry `hatch_label`). Returns the Figure."""
     vals = {k: as_np(v) for k, v in values.items()}
     if not vals:
         raise ValueError("values: need at least one heatmap")
@@ -24,6 +26,10 @@ def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str,
     for k, v in vals.items():
         if v.shape != (len(y), len(x)):
             raise ValueError(f"values[{k!r}]: shape {v.shape}, expected (len(y), len(x)) = {(len(y), len(x))}")
+    hatch = {k: np.asarray(v, dtype=bool) for k, v in (hatch or {}).items()}
+    for k, v in hatch.items():
+        if k not in vals or v.shape != (len(y), len(x)):
+            raise ValueError(f"hatch[{k!r}]: must name a panel of values and have shape {(len(y), len(x))}")
     finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()])
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     fig, axes = plt.subplots(1, len(vals), figsize=(4.2 * len(vals) + 1.2, 3.8), squeeze=False,
@@ -39,6 +45,10 @@ def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str,
             ax.plot([mark[0]], [mark[1]], marker="+", color="w", ms=10, mew=2, ls="none", label="nominal")
             if k == 0:
                 ax.legend(fontsize=7, loc="upper right", facecolor="0.5", labelcolor="w", framealpha=0.6)
+        if name in hatch and hatch[name].any():
+            _hatch(ax, x, y, hatch[name], hatch_label if k == 0 else "_hatch")
+            if k == 0:
+                ax.legend(fontsize=7, loc="lower right", facecolor="0.5", labelcolor="w", framealpha=0.6)
         if fmt is not None:
             for iy, yy in enumerate(y):
                 for ix, xx in enumerate(x):
@@ -48,6 +58,26 @@ def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str,
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges of centres c (midpoints; the end cells as wide as their neighbours)."""
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def _hatch(ax, x, y, mask: np.ndarray, label: str) -> None:
+    """Hatch the cells of `mask` ("len(y) len(x)") of a pcolormesh with shading="nearest"."""
+    from matplotlib.patches import Rectangle
+
+    ex, ey = _edges(x), _edges(y)
+    first = True
+    for iy, ix in zip(*np.nonzero(mask), strict=True):
+        ax.add_patch(Rectangle((ex[ix], ey[iy]), ex[ix + 1] - ex[ix], ey[iy + 1] - ey[iy], fill=False,
+                               hatch="///", edgecolor="w", lw=0.0, label=label if first else "_hatch"))
+        first = False
 
 
 def _params(cases, names: Sequence[str]) -> dict[str, np.ndarray]:
@@ -84,7 +114,8 @@ def binned(px: np.ndarray, py: np.ndarray, v: np.ndarray, bins: int | None = Non
 def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: str, x: str, y: str,
                   bins: int | None = None, agg: str = "max", xlabel: str | None = None,
                   ylabel: str | None = None, cbar: str | None = None, title: str = "",
-                  mark: tuple[float, float] | None = None, fmt: str | None = None):
+                  mark: tuple[float, float] | None = None, fmt: str | None = None,
+                  hatch_saturated: bool = False):
     """A metric of a load sweep over two plant parameters.
 
     summaries: the dict `tsfm_jax.sim.sweep` returns ({"metrics": {...}, "status": ...}),
@@ -92,11 +123,15 @@ def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: 
     plant the sweep ran (e.g. `sample_load_cases`) or a dict {parameter: "B"}. Cases whose
     status is not OK are left out. Scattered cases are binned (bins x bins cells, `agg` per
     cell); a full grid is drawn as it is. Returns the Figure.
+
+    Actuator limits: metric="saturated_fraction" draws the fraction of the horizon some
+    input spends at a limit (`core.metrics`); hatch_saturated=True hatches, on any metric's
+    panels, the cells holding a case that reached a limit (the sweep's "saturated" flags).
     """
     if "metrics" in summaries:
         summaries = {"": summaries}
     p = _params(cases, (x, y))
-    vals = {}
+    vals, hatch = {}, {}
     xc = yc = None
     for name, s in summaries.items():
         if metric not in s["metrics"]:
@@ -110,8 +145,17 @@ def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: 
             bad = (st != 0) if st.dtype.kind in "iu" else (st != "ok")
             v[bad] = np.nan
         xc, yc, vals[name or metric] = binned(p[x], p[y], v, bins, agg)
-    return heatmap(xc, yc, vals, xlabel=xlabel or x, ylabel=ylabel or y, cbar=cbar or f"{agg} {metric}",
-                   title=title, mark=mark, fmt=fmt)
+        if hatch_saturated:
+            sat = s.get("saturated")
+            if sat is None:
+                raise ValueError(f"hatch_saturated: the sweep {name!r} has no 'saturated' flags (an older sweep)")
+            sat = np.asarray(sat, dtype=float)
+            _, _, cells = binned(p[x], p[y], sat, bins, "max")
+            hatch[name or metric] = cells > 0
+    default_cbar = (f"{agg} fraction of the horizon at an actuator limit" if metric == "saturated_fraction"
+                    else f"{agg} {metric}")
+    return heatmap(xc, yc, vals, xlabel=xlabel or x, ylabel=ylabel or y, cbar=cbar or default_cbar,
+                   title=title, mark=mark, fmt=fmt, hatch=hatch, hatch_label="a case saturates")
 
 
 def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | None = None, *,
