@@ -370,3 +370,9 @@ def test_refine_passes_the_opt_out_to_its_rollouts(monkeypatch):
                    simulation=Simulation(t1=1.0, n_save=11, train_steps=100, saturate=flag))
         assert seen == [flag, flag]
     assert Simulation().saturate is True
+
+
+def test_signal_info_gives_the_force_limit_to_the_time_plots():
+    assert InvertedPendulum().signal_info("u") is None  # unchanged without a limit
+    assert InvertedPendulum(force_limit=40.0).signal_info("u") == [("u cart force", 40.0)]
+    assert Lin2().signal_info("u") == [("u1", 2.0), ("u2", None)]  # input 1 is not symmetric

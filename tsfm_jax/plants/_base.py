@@ -416,8 +416,17 @@ class AbstractPlant(eqx.Module):
     def signal_info(self, kind: str) -> list[tuple[str, float | None]] | None:
         """Plot labels of the entries of x ("x"), z ("z") or u ("u"): [(label with unit,
         |limit| or None)], or None for index labels. Default: the T-S model's state / output
-        names, no limits. Plain Python, not under jit."""
+        names, no limits; for "u", with actuator limits declared, the input names (u1, u2,
+        ... without) with the limit where `actuator_limits()` gives a finite one symmetric
+        about 0 (None without limits). Plain Python, not under jit."""
         model = self.ts_model()
+        if kind == "u":
+            lims = checked_actuator_limits(self)
+            if lims is None:
+                return None
+            labels = model.input_names or tuple(f"u{i + 1}" for i in range(model.m))
+            sym = [float(h) if np.isfinite(h) and lo == -h else None for lo, h in zip(*lims, strict=True)]
+            return [(str(nm), lim) for nm, lim in zip(labels, sym, strict=True)]
         names = {"x": model.state_names, "z": model.output_names}.get(kind)
         return [(str(nm), None) for nm in names] if names else None
 
