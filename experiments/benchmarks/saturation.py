@@ -6,12 +6,15 @@ road, 3 s, rtol 1e-6, atol 1e-9, 301 saved points), run as `tsfm_jax.sim.sweep` 
 interleaved in the same process (median of `--reps` warm runs each):
 
 - "no_limits": `HalfCar()` (no `actuator_limits()`: today's loop, the baseline);
-- "limits_off": actuator limits declared, `make_config(..., saturate=False)` (the opt-out);
+- "limits_off": actuator limits declared, `make_config(..., saturate=False)` (the opt-out:
+  the same computation as the baseline, so its ratio shows the timing noise);
 - "limits_inactive": limits +-force_max (2000 N) applied; the clip runs in every stage;
 - "limits_binding": limits at `--binding` x the largest commanded peak of the baseline,
   applied, so the cases do saturate (the dynamics change: the step count may change too).
 
-Per variant: warm_s, per_case_ms, ratio (its warm time over the baseline's), compile_s,
+Per variant: warm_s (median; the rounds rotate the order of the variants), per_case_ms,
+ratio (its warm time over the baseline's), ratio_min (the same with the fastest run of each:
+less sensitive to other load on the machine), compile_s,
 mean accepted steps, saturated cases, mean saturated_fraction. Writes
 results/benchmarks/saturation.json. Usage:
     python experiments/benchmarks/saturation.py [--cases 256] [--reps 3] [--binding 0.5]
@@ -85,8 +88,10 @@ def main(argv=None):
         outs[name] = jax.block_until_ready(fn(p, law, c))
         compile_s[name] = time.perf_counter() - t0
     warm = {k: [] for k in variants}
-    for _ in range(a.reps):  # interleaved: every variant once per round
-        for name, (p, c) in variants.items():
+    names = list(variants)
+    for r in range(a.reps):  # interleaved: every variant once per round, the order rotated each round
+        for name in names[r % len(names):] + names[:r % len(names)]:
+            p, c = variants[name]
             t0 = time.perf_counter()
             jax.block_until_ready(fn(p, law, c))
             warm[name].append(time.perf_counter() - t0)
@@ -98,7 +103,8 @@ def main(argv=None):
     for name in variants:
         _, frac, sat, steps, status = (np.asarray(v) for v in outs[name])
         res["variants"][name] = {"warm_s": med[name], "per_case_ms": 1e3 * med[name] / a.cases,
-                                 "ratio": med[name] / med["no_limits"], "compile_s": compile_s[name],
+                                 "ratio": med[name] / med["no_limits"],
+                                 "ratio_min": min(warm[name]) / min(warm["no_limits"]), "compile_s": compile_s[name],
                                  "warm_runs_s": warm[name], "mean_steps": float(np.mean(steps)),
                                  "saturated_cases": int(np.sum(sat)),
                                  "mean_saturated_fraction": float(np.mean(frac)),
