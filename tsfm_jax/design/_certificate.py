@@ -10,10 +10,14 @@ Clauses (docs/METHOD.md sections 3-6; docs/READING.md #4, #16):
   (1 + H2_RTOL); a bounded channel's gamma is <= its bound (1 + H2_RTOL);
 - Lemma 3 (when required): lam is an eigenvalue of each rule's own loop A_j + B1_j K_j of
   geometric multiplicity m (singular values, relative tolerance LAM_RTOL);
-- stability: every checked loop (pairs, or the blended grid) has spectral abscissa < 0.
+- stability: every checked loop (pairs, or the blended grid) has spectral abscissa < 0;
+- peak channels (norm "peak"): the energy-to-peak Lyapunov inequality on the returned X
+  and K for every pair, and the Gramian gains of the pairs and the grid <= gamma;
+- the input bound (when specified): `InputBoundCertificate`.
 
-`gamma` of a channel is the bound the LMIs prove: the solver's gamma times
-max(trace Z, 1). The LMIs (eqs. (31)/(33), (34)) are jointly homogeneous in (X, G, Y,
+`gamma` of an H2 channel is the bound the LMIs prove: the solver's gamma times
+max(trace Z, 1). Of a peak channel: the gain itself (not its square),
+sqrt(max(solver gamma^2, max over pairs and rows of (C_ij X C_ij')_kk)). The LMIs (eqs. (31)/(33), (34)) are jointly homogeneous in (X, G, Y,
 gamma) and [[X, B2], [B2', Z]] > 0 is kept by X -> t X, Z -> Z / t, so a point with
 trace Z = t > 1 is a point with trace 1 and gamma t.
 """
@@ -33,7 +37,9 @@ H2_RTOL = 1e-6
 #: relative singular-value tolerance of the Lemma 3 clause
 LAM_RTOL = 1e-7
 
-NORMS = ("h2sq", "hinf")
+NORMS = ("h2sq", "hinf", "peak")
+
+_WHAT = {"h2sq": "squared H2 norm", "hinf": "H-infinity norm", "peak": "energy-to-peak gain"}
 
 
 def _f(x):
@@ -49,14 +55,17 @@ class ChannelCertificate:
     """The checks of one channel.
 
     gamma: the bound proved by the LMIs (solver_gamma * max(trace_Z, 1); for "hinf" the
-    H-infinity level itself). lmi_margin: smallest definiteness margin of the main LMI
-    blocks (> 0 required); gram_margin: of eq. (34) (None when the form has none);
+    H-infinity level itself; for "peak" the energy-to-peak gain, not squared:
+    sqrt(max(solver_gamma^2, max_ijk (C_ij X C_ij')_kk))). lmi_margin: smallest
+    definiteness margin of the main LMI blocks (> 0 required; for "peak": of the
+    Lyapunov inequality A_ij X + X A_ij' + B2_i B2_i' < 0 evaluated on X and K directly); gram_margin: of eq. (34) (None when the form has none);
     trace_Z: trace of Z (eq. (35)). worst_pair: largest true norm over the frozen pair loops
     (A_i + B1_i K_j, ...) (None when the form does not certify pairs); pair "r r": those
     norms; worst_blend: largest over the blended loops of the membership grid (n_grid
     points). bound: the specification's bound on gamma (None: objective channel).
-    norm: "h2sq" (squared H2) or "hinf". X "n n", Z: the LMI witness (unscaled). rtol:
-    the relative tolerance of the norm and bound clauses (the Certificate's own, set by it).
+    norm: "h2sq" (squared H2), "hinf" or "peak" (component-wise energy-to-peak gain,
+    sup_t |z_k(t)| / ||w||_2 from x(0) = 0, largest over the rows k; Gramian:
+    peak.peak_rows). X "n n", Z: the LMI witness (unscaled). rtol: the relative tolerance of the norm and bound clauses (the Certificate's own, set by it).
     """
 
     name: str
@@ -83,9 +92,13 @@ class ChannelCertificate:
     def reasons(self) -> list[str]:
         """One line per failed clause of this channel (empty iff they all hold)."""
         c, g, out, rtol = self.name, self.gamma, [], self.rtol
-        what = "squared H2 norm" if self.norm == "h2sq" else "H-infinity norm"
+        what = _WHAT.get(self.norm, self.norm)
         if not self.lmi_margin > 0:
-            out.append(f"channel {c}: an LMI block is not definite (margin {self.lmi_margin:.3g} <= 0)")
+            if self.norm == "peak":
+                out.append(f"channel {c}: the energy-to-peak Lyapunov inequality A_ij X + X A_ij' + B2_i B2_i' < 0 "
+                           f"does not hold on the returned X and K (margin {self.lmi_margin:.3g} <= 0)")
+            else:
+                out.append(f"channel {c}: an LMI block is not definite (margin {self.lmi_margin:.3g} <= 0)")
         if self.gram_margin is not None and not self.gram_margin > 0:
             out.append(f"channel {c}: a [[X, B2_i], [B2_i', Z]] block (eq. (34)) is not positive "
                        f"definite (margin {self.gram_margin:.3g} <= 0)")
@@ -119,6 +132,64 @@ class ChannelCertificate:
                    worst_blend=float(d["worst_blend"]), pair=_arr(d.get("pair")), n_grid=int(d["n_grid"]),
                    bound=_f(d.get("bound")), norm=str(d.get("norm", "h2sq")), X=_arr(d.get("X")),
                    Z=_arr(d.get("Z")))
+
+
+@dataclasses.dataclass(frozen=True)
+class InputBoundCertificate:
+    """The peak input bound from a set of initial states (docs/METHOD.md section 12),
+    checked on the returned X_input and K alone: the decrease A_ij X + X A_ij' < 0 of every
+    pair loop (w = 0; `decay_margin` > 0 required, `decay_pair` the worst (i, j)), the
+    initial set inside x' X^-1 x <= 1 (`set_values`: v' X^-1 v per vertex, or for an
+    ellipsoid the one value max x' X^-1 x; each <= 1 (1 + rtol)), and
+    `mu` "m": sqrt(max_j (K_j X K_j')_kk), the certified bound on |u_k(t)| for
+    u = sum_j h_j K_j x, each <= u_max_k (1 + rtol). vertices "k n": the set's vertices
+    (None for an ellipsoid)."""
+
+    u_max: tuple[float, ...]
+    mu: tuple[float, ...]
+    decay_margin: float
+    decay_pair: tuple[int, int]
+    set_kind: str
+    set_values: tuple[float, ...]
+    vertices: np.ndarray | None = None
+    X: np.ndarray | None = None
+    rtol: float = H2_RTOL
+
+    @property
+    def reasons(self) -> list[str]:
+        out, rtol = [], self.rtol
+        if not self.decay_margin > 0:
+            i, j = self.decay_pair
+            out.append(f"input bound: the decrease A_ij X + X A_ij' < 0 (w = 0) fails at pair loop ({i}, {j}) "
+                       f"(margin {self.decay_margin:.3g} <= 0)")
+        for k, (mu, um) in enumerate(zip(self.mu, self.u_max, strict=True)):
+            if not (math.isfinite(mu) and mu <= um * (1 + rtol)):
+                out.append(f"input bound: input {k}: K_j X K_j' certifies |u_{k}| <= {mu:.6g}, above u_max {um:.6g}")
+        for v, val in enumerate(self.set_values):
+            if not (math.isfinite(val) and val <= 1 + rtol):
+                if self.set_kind == "vertices":
+                    x0 = "" if self.vertices is None else \
+                        " (x0 = [" + ", ".join(f"{a:.4g}" for a in np.asarray(self.vertices)[v]) + "])"
+                    out.append(f"input bound: initial-set vertex {v}{x0} has x0' X^-1 x0 = {val:.6g} > 1")
+                else:
+                    out.append(f"input bound: the initial ellipsoid is not inside x' X^-1 x <= 1 "
+                               f"(max x' X^-1 x = {val:.6g} > 1)")
+        return out
+
+    def to_dict(self) -> dict:
+        return {"u_max": list(self.u_max), "mu": list(self.mu), "decay_margin": self.decay_margin,
+                "decay_pair": list(self.decay_pair), "set_kind": self.set_kind, "set_values": list(self.set_values),
+                "vertices": None if self.vertices is None else np.asarray(self.vertices).tolist(),
+                "X": None if self.X is None else np.asarray(self.X).tolist(), "within_bound": not self.reasons}
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> InputBoundCertificate | None:
+        if not d:
+            return None
+        return cls(u_max=tuple(float(v) for v in d["u_max"]), mu=tuple(float(v) for v in d["mu"]),
+                   decay_margin=float(d["decay_margin"]), decay_pair=tuple(int(v) for v in d["decay_pair"]),
+                   set_kind=str(d["set_kind"]), set_values=tuple(float(v) for v in d["set_values"]),
+                   vertices=_arr(d.get("vertices")), X=_arr(d.get("X")))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,11 +258,14 @@ class Certificate:
     note: str = ""
     rtol: float = H2_RTOL
     lam_rtol: float = LAM_RTOL
+    input_bound: InputBoundCertificate | None = None
 
     def __post_init__(self):
         # every channel judged with this certificate's tolerance
         object.__setattr__(self, "channels", {c: ch if ch.rtol == self.rtol else dataclasses.replace(ch, rtol=self.rtol)
                                               for c, ch in dict(self.channels).items()})
+        if self.input_bound is not None and self.input_bound.rtol != self.rtol:
+            object.__setattr__(self, "input_bound", dataclasses.replace(self.input_bound, rtol=self.rtol))
 
     # ---- derived -------------------------------------------------------------------------
     @property
@@ -210,6 +284,8 @@ class Certificate:
             out.append("no channel was certified")
         for ch in self.channels.values():
             out.extend(ch.reasons)
+        if self.input_bound is not None:
+            out.extend(self.input_bound.reasons)
         if self.lemma3_required:
             if not self.lemma3:
                 out.append("Lemma 3: not checked")
@@ -253,7 +329,8 @@ class Certificate:
                 "lemma3": [r.to_dict() for r in self.lemma3], "lemma3_required": self.lemma3_required,
                 "abscissa": self.abscissa, "stability_over": self.stability_over,
                 "surfaces": None if self.surfaces is None else self.surfaces.to_dict(),
-                "cond_G": list(self.cond_G), "note": self.note, "rtol": self.rtol, "lam_rtol": self.lam_rtol}
+                "cond_G": list(self.cond_G), "note": self.note, "rtol": self.rtol, "lam_rtol": self.lam_rtol,
+                "input_bound": None if self.input_bound is None else self.input_bound.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Certificate:
@@ -267,4 +344,5 @@ class Certificate:
                    stability_over=str(d.get("stability_over", "pairs")),
                    surfaces=SurfaceCheck.from_dict(d.get("surfaces")),
                    cond_G=tuple(float(v) for v in d.get("cond_G") or ()), note=str(d.get("note", "")),
-                   rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)))
+                   rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)),
+                   input_bound=InputBoundCertificate.from_dict(d.get("input_bound")))

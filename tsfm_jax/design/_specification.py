@@ -9,6 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .._aliases import renamed
+from ..core.initial_set import InitialSet
 from ..core.specification import FORMS, Specification
 
 __all__ = ["DESIGN_FORMS", "FORMS", "Specification", "design_inputs"]
@@ -18,8 +19,8 @@ DESIGN_FORMS = ("dilated", "common")
 
 
 def design_inputs(where: str, objective, bounds, spec, options: dict, **keywords) -> tuple:
-    """The objective, bounds and `keywords` (form, structured, relaxed, eps; None: not
-    given) of a `design` call, from its own arguments and an optional `spec`
+    """The objective, bounds and `keywords` (form, structured, relaxed, eps, peak,
+    input_bound, initial_set; None: not given) of a `design` call, from its own arguments and an optional `spec`
     (Specification, or a deprecated dict; also accepted as the third positional argument
     in place of `objective`). `options` (the call's other keywords) loses a deprecated
     `channels=` (the objective channels; a DeprecationWarning). A spec's fields fill the
@@ -52,7 +53,26 @@ def design_inputs(where: str, objective, bounds, spec, options: dict, **keywords
             out[k] = mine
         elif mine is not None and not _same(out[k], mine):
             raise ValueError(f"{k}: {out[k]!r} disagrees with the spec's {k} {mine!r}")
+    # the peak specification: the spec's where the call gives none; both given: must agree
+    for k in ("peak", "input_bound", "initial_set"):
+        if k not in out:
+            continue
+        mine = getattr(spec, k)
+        if k == "peak":
+            mine = tuple(mine) or None
+        if out[k] is None:
+            out[k] = mine
+        elif mine is not None and _peak_key(k, out[k]) != _peak_key(k, mine):
+            raise ValueError(f"{k}: {out[k]!r} disagrees with the spec's {k} {mine!r}")
     return (tuple(spec.objective) or None), dict(spec.bounds), out
+
+
+def _peak_key(k, v):
+    if k == "peak":
+        return (v,) if isinstance(v, str) else tuple(v)
+    if k == "input_bound":
+        return tuple(float(x) for x in np.ravel(v))
+    return repr(InitialSet.from_dict(v).to_dict())
 
 
 def _same(a, b) -> bool:

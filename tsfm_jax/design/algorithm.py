@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
 from ._certificate import SurfaceCheck
 from ._errors import DesignError
 from ._gains import Gains
+from ._peak_spec import check_peak_spec
 from ._result import Design, FailedDesign
 from ._specification import Specification, design_inputs
 from ._system import as_system, check_channels, check_lam
@@ -46,7 +48,38 @@ def default_channels(sys, channels, bounds):
                      f"choose the objective channel(s) (and optionally bounds for others)")
 
 
-def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structured):
+def model_peak_marks(model) -> tuple[str, ...]:
+    """The channels a model marks as peak channels: a plant's or TSModel's channels with
+    `peak=True` (a model file's "peak": true), a mapping's "peak" list; () otherwise."""
+    if isinstance(model, Mapping):
+        v = model.get("peak") or ()
+        return (v,) if isinstance(v, str) else tuple(v)
+    ts = getattr(model, "ts_model", None)
+    if callable(ts):
+        model = ts()
+    chans = getattr(model, "all_channels", None)
+    if not callable(chans):
+        return ()
+    return tuple(ch.name for ch in chans() if getattr(ch, "peak", False))
+
+
+def peak_inputs(model, sys, channels, bounds, kw, relaxed) -> tuple:
+    """(peak names, u_max | None, InitialSet | None) of a design call: `kw`'s (call and
+    spec), else the model's peak marks among the specified channels; the initial set
+    defaults to a plant's `initial_set()` when an input bound is asked for."""
+    peak = kw.get("peak")
+    if peak is None:
+        used = set(channels) | set(bounds)
+        peak = tuple(c for c in model_peak_marks(model) if c in used)
+    input_bound, iset = kw.get("input_bound"), kw.get("initial_set")
+    if input_bound is not None and iset is None:
+        hook = getattr(model, "initial_set", None)
+        if callable(hook):
+            iset = hook()
+    return check_peak_spec(sys, channels, bounds, peak, input_bound, iset, relaxed)
+
+
+def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structured, peak=(), input_bound=None):
     if not isinstance(problem, DesignProblem):
         raise ValueError(f"problem: expected a DesignProblem, got {type(problem).__name__}")
     same = all(np.array_equal(getattr(problem.sys, k), getattr(sys, k)) for k in ("A", "B1", "B2", "C", "D"))
@@ -58,13 +91,17 @@ def _check_problem(problem: DesignProblem, sys, channels, bounds, form, structur
     if problem.form != form or problem.structured != bool(structured):
         raise ValueError(f"problem: was built for form={problem.form!r}, structured="
                          f"{problem.structured}, not form={form!r}, structured={structured}")
+    if set(problem.peak) != set(peak) or problem.input_bound != input_bound:
+        raise ValueError(f"problem: was built for peak channels {problem.peak} and input bound "
+                         f"{problem.input_bound}, not {tuple(peak)} and {input_bound}")
 
 
 def design(model, lam, objective=None, bounds=None, *, spec: Specification | None = None,
            solver: AbstractSDPSolver = Auto(),
            form: str | None = None, structured: bool | None = None, relaxed: bool | None = None, scaling="auto",
            problem: DesignProblem | None = None, n_random: int = 32, with_sliding_lmi: bool = True,
-           eps: float | None = None, progress: bool | None = False, **solver_opts) -> Design:
+           eps: float | None = None, progress: bool | None = False, peak=None, input_bound=None,
+           initial_set=None, peak_beta: float | None = None, **solver_opts) -> Design:
     """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
@@ -81,6 +118,16 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
     problem: a DesignProblem built with the same model and specification, re-solved at
     this lam (DPP: no recompilation); `bounds` values may differ from its build values.
     eps: strictness margin of the LMIs (default h2.EPS).
+    peak: channel names (objective or bounded) measured by their component-wise
+    energy-to-peak gain sup_t |z_k(t)| / ||w||_2 (x(0) = 0) instead of the squared H2
+    norm; their gamma and bound are the gain itself (docs/METHOD.md section 12). Default:
+    the spec's, else the channels the model marks `peak` (()) to turn the marks off).
+    input_bound: u_max (one number, or one per input): certify |u_k(t)| <= u_max_k for
+    the PDC law u = sum_j h_j K_j x from every state of `initial_set` (an
+    `core.initial_set.InitialSet`; default: the plant's `initial_set()`), w = 0.
+    peak_beta: the constant beta of the form (c) row blocks of the peak channels and the
+    input bound, beta (G_j + G_j') - beta^2 X <= G_j' X^-1 G_j (docs/METHOD.md section
+    12); default 1 / (1 + |lam|), exact where G_j = beta X (ignored by form (b)).
     progress: one line per stage (build, solve, surfaces and certificate) with elapsed
     times. False (the default, for library use): never; None: on a terminal outside CI
     only (what `tsfm-jax design` passes); True: on a terminal or not (silent only where the
@@ -112,7 +159,8 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
 
     st = Stages(quiet=not enabled(None if progress is None else not progress), prefix="design: ")
     objective, bounds, kw = design_inputs("design", objective, bounds, spec, solver_opts, form=form,
-                                          structured=structured, relaxed=relaxed, eps=eps)
+                                          structured=structured, relaxed=relaxed, eps=eps, peak=peak,
+                                          input_bound=input_bound, initial_set=initial_set)
     solver = deprecated_options(as_solver(solver), "design", solver_opts)
     if progress is True:
         try:
@@ -126,16 +174,23 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
     lam = check_lam(lam, sys)
     channels = default_channels(sys, objective, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
+    peak, input_bound, initial_set = peak_inputs(model, sys, channels, bounds, kw, relaxed)
     if problem is None:
         tb = time.perf_counter()
         with st("build the LMIs"):
             problem = DesignProblem(sys, channels, bounds, form=form, structured=structured,
-                                    relaxed=relaxed, scaling=scaling, eps=EPS if eps is None else eps)
+                                    relaxed=relaxed, scaling=scaling, eps=EPS if eps is None else eps,
+                                    peak=peak, input_bound=input_bound, initial_set=initial_set)
         build = time.perf_counter() - tb
     else:
-        _check_problem(problem, sys, channels, bounds, form, structured)
+        _check_problem(problem, sys, channels, bounds, form, structured, peak, input_bound)
         build = 0.0
-    args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build, solver)
+    if peak_beta is None:
+        peak_beta = 1.0 / (1.0 + abs(lam))
+    elif not (np.isfinite(float(peak_beta)) and float(peak_beta) > 0):
+        raise ValueError(f"peak_beta: must be finite and > 0, got {peak_beta}")
+    args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build, solver,
+            float(peak_beta))
     d, outcome = solver.run(lambda s: (x := _solve_certify(*args, s), x.certificate.solver, x.reasons),
                             problem.conic_dimension, say=st.say)
     if outcome is d.certificate.solver:
@@ -146,15 +201,16 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
 
 
 def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
-                   sliding_solver: AbstractSDPSolver, solver: AbstractSDPSolver) -> Design:
+                   sliding_solver: AbstractSDPSolver, peak_beta: float, solver: AbstractSDPSolver) -> Design:
     """Steps 2-8 with one solver on a built `problem` (eq. (58) with `sliding_solver`, the
     caller's: `Auto` sends those tiny SDPs to its small solver)."""
     with st(f"solve at lambda = {lam:g} ({solver.name}, {problem.n_psd} PSD blocks)"):
-        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None)
+        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, beta=peak_beta)
     sc = problem.scaling
     G, Y = sc.unscale_gy(out["G"], out["Y"])
     X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
     Z = out["Z"]
+    X_input = sc.unscale_x(out["X_input"]) if "X_input" in out else None
     K = gains_from_slack(G, Y)
     m = sys.m
     if structured:
@@ -178,10 +234,11 @@ def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, wi
         exact_residual=tuple(float(v) for v in res),
         exact_residual_rel=tuple(float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)),
         lmi_residual=None if res_lmi is None else tuple(float(v) for v in res_lmi), lmi_status=tuple(st_lmi))
-    bound_values = {c: float(problem.bound_params[c].value) for c in problem.bounds}
+    bound_values = {c: problem.bound_value(c) for c in problem.bounds}
     cert = certify_design(sys, problem.form, K, G, X, Z, out["gamma"], lam, out["outcome"],
                           structured=structured, relaxed=problem.relaxed, bounds=bound_values,
-                          n_random=n_random, surfaces=surfaces)
+                          n_random=n_random, surfaces=surfaces, peak=problem.peak, X_input=X_input,
+                          input_bound=problem.input_bound, initial_set=problem.initial_set)
     tcert = time.perf_counter() - tc
     st.say(f"certificate done in {tcert:.1f} s: "
            + ("verified" if cert.verified else "NOT verified: " + "; ".join(cert.reasons)))
@@ -193,7 +250,12 @@ def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, wi
         objective=tuple(channels), bounds=bound_values, form=problem.form, structured=bool(structured),
         relaxed=problem.relaxed, scaling=(sc.t, sc.tu), eps=problem.eps, text=problem.spec_text(lam),
         extra={"n_psd": problem.n_psd, "iterations": out["iterations"],
-               "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"})
+               **({"peak_beta": peak_beta} if problem.form == "dilated" and (problem.peak or problem.input_bound)
+                  else {}),
+               "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"
+               + ("; for the peak channels the energy-to-peak gain sup_t |z_k(t)| / ||w||_2 itself (not squared), "
+                  "every row k" if problem.peak else "")},
+        peak=problem.peak, input_bound=problem.input_bound, initial_set=problem.initial_set)
     gains = Gains(lam=lam, K=K, S=S, S_lmi=S_lmi, G=G, Y=Y, M=M, N=N, H=H, L=L, F=F)
     return Design(spec=spec, gains=gains, certificate=cert, seconds=seconds)
 
@@ -209,11 +271,14 @@ def design_sweep(model, lams, objective=None, bounds=None, *, spec: Specificatio
     progress: a bar over the lambdas (None: on a terminal outside CI; False: never)."""
     objective, bounds, kw = design_inputs("design_sweep", objective, bounds, spec, kwargs,
                                           **{k: kwargs.pop(k, None) for k in ("form", "structured", "relaxed",
-                                                                               "eps")})
+                                                                               "eps", "peak", "input_bound",
+                                                                               "initial_set")})
     kwargs.update({k: v for k, v in kw.items() if v is not None})
     sys = as_system(model)
     channels = default_channels(sys, objective, bounds)
     channels, bounds = check_channels(sys, channels, bounds)
+    peak, input_bound, initial_set = peak_inputs(model, sys, channels, bounds, kw, bool(kwargs.get("relaxed")))
+    kwargs.update(peak=peak, input_bound=input_bound, initial_set=initial_set)
     if "solver" in kwargs:  # once here, not once per lambda
         kwargs["solver"] = as_solver(kwargs["solver"])
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
@@ -223,7 +288,8 @@ def design_sweep(model, lams, objective=None, bounds=None, *, spec: Specificatio
         problem = DesignProblem(sys, channels, bounds, form=kwargs.get("form", "dilated"),
                                 structured=kwargs.get("structured", True),
                                 relaxed=kwargs.get("relaxed", False), scaling=kwargs.get("scaling", "auto"),
-                                eps=EPS if kwargs.get("eps") is None else kwargs["eps"])
+                                eps=EPS if kwargs.get("eps") is None else kwargs["eps"], peak=peak,
+                                input_bound=input_bound, initial_set=initial_set)
     out = []
     from .._progress import bar
 

@@ -22,12 +22,13 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from . import lmi
+from . import lmi, peak as _peak
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
     Certificate,
     ChannelCertificate,
+    InputBoundCertificate,
     RuleLemma3,
 )
 from ._errors import DesignError
@@ -140,6 +141,8 @@ def design_margins(sys: System, form: str, G, K, X: dict, Z: dict, gamma: dict,
     r = sys.r
     out = {}
     for c, g in gamma.items():
+        if c not in Z:  # a peak channel (no Z): checked by peak_channel_check
+            continue
         B2c, Cc, Dc = sys.channel(c)
         Xc, Zc = X[c], Z[c]
         m_main = np.inf
@@ -185,10 +188,61 @@ def analysis_margins(sys: System, K, X: dict, Z: dict, gamma: dict,
     return out
 
 
+def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bound: float | None = None
+                       ) -> ChannelCertificate:
+    """The checks of energy-to-peak channel c on the returned X "n n" and K "r m n" alone
+    (docs/METHOD.md section 12): the Lyapunov inequality A_ij X + X A_ij' + B2_i B2_i' < 0
+    for every pair (its margin), the proved gain sqrt(max(solver_gamma^2,
+    max_ijk (C_ij X C_ij')_kk)), and, independently, the Gramian energy-to-peak gain of
+    every pair loop and of the blended loops of `grid` (peak.peak_gain)."""
+    K = np.asarray(K, float)
+    X = np.asarray(X, float)
+    B2c, Cc, Dc = sys.channel(c)
+    r = sys.r
+    margin, rows = np.inf, 0.0
+    pair = np.zeros((r, r))
+    for i in range(r):
+        for j in range(r):
+            Acl, Ccl = sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j]
+            margin = min(margin, _peak.decay_margin(Acl, X, B2c[i]))
+            rows = max(rows, float(np.max(_peak.row_values(Ccl, X))))
+            pair[i, j] = _peak.peak_gain(Acl, B2c[i], Ccl)
+    blend = max(_peak.peak_gain(*blended_loop(sys, K, h, c)) for h in grid)
+    proved = float(np.sqrt(max(float(solver_gamma) ** 2, rows)))
+    return ChannelCertificate(name=c, gamma=proved, solver_gamma=float(solver_gamma), lmi_margin=float(margin),
+                              gram_margin=None, trace_Z=None, worst_pair=float(pair.max()), worst_blend=float(blend),
+                              pair=pair, n_grid=len(grid), bound=bound, norm="peak", X=X, Z=None)
+
+
+def input_bound_check(sys: System, K, X, u_max, initial_set) -> InputBoundCertificate:
+    """The peak input bound on the returned X_input "n n" and K "r m n" alone
+    (docs/METHOD.md section 12): the decrease A_ij X + X A_ij' < 0 of every pair loop,
+    x0' X^-1 x0 <= 1 at every vertex of `initial_set` (an ellipsoid: E <= X), and
+    mu_k = sqrt(max_j (K_j X K_j')_kk) against u_max_k."""
+    K = np.asarray(K, float)
+    X = np.asarray(X, float)
+    margin, worst = np.inf, (0, 0)
+    for i in range(sys.r):
+        for j in range(sys.r):
+            mg = _peak.decay_margin(sys.A[i] + sys.B1[i] @ K[j], X)
+            if mg < margin:
+                margin, worst = mg, (i, j)
+    rows = np.max([_peak.row_values(K[j], X) for j in range(sys.r)], axis=0)
+    mu = tuple(float(v) for v in np.sqrt(np.maximum(rows, 0.0)))
+    if initial_set.kind == "vertices":
+        vals = tuple(float(v) for v in _peak.vertex_values(initial_set.vertices, X))
+        V = initial_set.vertices
+    else:
+        vals, V = (_peak.ellipsoid_value(initial_set.E, X),), None
+    return InputBoundCertificate(u_max=tuple(float(v) for v in u_max), mu=mu, decay_margin=float(margin),
+                                 decay_pair=worst, set_kind=initial_set.kind, set_values=vals, vertices=V, X=X)
+
+
 def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: SolverOutcome, *,
                 lam: float | None = None, lemma3_required: bool = False, bounds: dict | None = None,
                 X: dict | None = None, Z: dict | None = None, pairs: bool = True, norm: str = "h2sq",
-                norm_fn=None, n_random: int = 32, surfaces=None, cond_G=()) -> Certificate:
+                norm_fn=None, n_random: int = 32, surfaces=None, cond_G=(), peak=(),
+                input_bound: InputBoundCertificate | None = None) -> Certificate:
     """The one assembly of a `Certificate` from an LMI point's margins and the gains K "r m n".
 
     solver_gamma: channel -> the solver's gamma; margins: channel -> (main, gram | None,
@@ -198,6 +252,8 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     relaxation, which certifies blends only): the pairs' true norms and abscissae are then
     checked, else the blended grid's abscissae. norm_fn(Acl, B2, Ccl) -> true norm
     (default h2_squared; baselines pass their H-infinity norm with norm="hinf").
+    peak: the energy-to-peak channels (peak_channel_check; they need X, no margins).
+    input_bound: the input bound's checks (input_bound_check), a clause when given.
     """
     K = np.asarray(K, float)
     bounds = dict(bounds or {})
@@ -205,6 +261,9 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     grid = membership_grid(sys.r, n_random)
     chans = {}
     for c, g in solver_gamma.items():
+        if c in peak:
+            chans[c] = peak_channel_check(sys, K, c, X[c], g, grid, bounds.get(c))
+            continue
         main, gram, tr = margins[c]
         proved = float(g) * max(tr, 1.0) if tr is not None else float(g)
         B2c, Cc, Dc = sys.channel(c)
@@ -228,19 +287,24 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     return Certificate(channels=chans, solver=outcome, lam=None if lam is None else float(lam), m=sys.m,
                        lemma3=lem, lemma3_required=bool(lemma3_required), abscissa=absc,
                        stability_over="pairs" if pairs else "grid", surfaces=surfaces,
-                       cond_G=tuple(float(v) for v in cond_G))
+                       cond_G=tuple(float(v) for v in cond_G), input_bound=input_bound)
 
 
 def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, lam, outcome: SolverOutcome,
                    *, structured: bool = True, relaxed: bool = False, bounds: dict | None = None,
-                   n_random: int = 32, surfaces=None) -> Certificate:
+                   n_random: int = 32, surfaces=None, peak=(), X_input=None, input_bound=None,
+                   initial_set=None) -> Certificate:
     """The certificate of a design point (unscaled K, G, X, Z; the solver's gamma): eq. (33)
     with Y_j := K_j G_j or form (b), eq. (34), true H2 of pairs and grid blends, stability,
-    bounds, and Lemma 3 (a clause when `structured`; recorded otherwise)."""
+    bounds, and Lemma 3 (a clause when `structured`; recorded otherwise). peak: the
+    energy-to-peak channels (peak_channel_check); input_bound (u_max), initial_set and
+    X_input: the peak input bound (input_bound_check)."""
     margins = design_margins(sys, form, G, K, X, Z, gamma, relaxed)
     cond = [float(np.linalg.cond(G[j])) for j in range(sys.r)] if G is not None else ()
+    ib = None if input_bound is None else input_bound_check(sys, K, X_input, input_bound, initial_set)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=structured, bounds=bounds,
-                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond)
+                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond,
+                       peak=tuple(peak), input_bound=ib)
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,

@@ -22,8 +22,9 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from . import lmi, solver as _solver
+from . import lmi, peak, solver as _solver
 from ._errors import DesignError
+from ._peak_spec import check_peak_spec
 from ._system import System, as_system, check_channels, check_lam
 from .eigenstructure import annihilators
 from .scaling import compute_scaling
@@ -50,6 +51,10 @@ def _key(*arrs):
     return b"".join(np.ascontiguousarray(a).tobytes() for a in arrs)
 
 
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{x:.4g}" for x in v) + ")" if isinstance(v, tuple) else f"{v:.4g}"
+
+
 class DesignProblem:
     """A compiled H2 design SDP for one model and specification; `.solve(lam)` re-solves.
 
@@ -63,7 +68,7 @@ class DesignProblem:
 
     def __init__(self, model, channels=("z",), bounds=None, *, form: str = "dilated",
                  structured: bool = True, relaxed: bool = False, scaling="auto",
-                 eps: float = EPS):
+                 eps: float = EPS, peak=(), input_bound=None, initial_set=None):
         sys = as_system(model)
         if form not in ("dilated", "common"):
             raise ValueError(f"form: expected 'dilated' (Lemma 2 (c)) or 'common' "
@@ -75,6 +80,8 @@ class DesignProblem:
             raise ValueError("relaxed: the Phi_ij + Phi_ji relaxation is valid for form "
                              "'common' (Lemma 2 (b)) only, not for the dilated form")
         self.channels, self.bounds = check_channels(sys, channels, bounds)
+        self.peak, self.input_bound, self.initial_set = check_peak_spec(
+            sys, self.channels, self.bounds, peak, input_bound, initial_set, relaxed)
         self.sys = sys
         self.form, self.structured, self.relaxed, self.eps = form, bool(structured), \
             bool(relaxed), float(eps)
@@ -97,6 +104,9 @@ class DesignProblem:
         r, n, m = s.r, s.n, s.m
         eps = self.eps
         self.lam = cp.Parameter(name="lam", value=-1.0)
+        #: the constant of the form (c) peak rows (peak.rows_dilated_expr) and its square
+        self.beta = cp.Parameter(pos=True, name="beta", value=1.0)
+        self.beta2 = cp.Parameter(pos=True, name="beta2", value=1.0)
         names = list(self.channels) + list(self.bounds)
         self.bound_params = {c: cp.Parameter(nonneg=True, name=f"bound_{c}", value=b)
                              for c, b in self.bounds.items()}
@@ -128,7 +138,14 @@ class DesignProblem:
             self.Y = [cp.Variable((m, n), name=f"Y{j}") for j in range(r)]
         self.X, self.Z, self.gamma = {}, {}, {}
         self.n_psd = 0
+        self.bound_params.update({c: cp.Parameter(nonneg=True, name=f"bound_{c}", value=b * b)
+                                  for c, b in self.bounds.items() if c in self.peak})
         for c in names:
+            if c in self.peak:
+                cons.extend(self._peak_channel(c))
+                if c in self.bound_params:
+                    bound_cons.append((c, self.gamma[c]))
+                continue
             B2c, Cc, Dc = s.channel(c)
             pc, qc = B2c.shape[2], Cc.shape[1]
             X = cp.Variable((n, n), symmetric=True, name=f"X_{c}") if self.form == "dilated" \
@@ -169,13 +186,90 @@ class DesignProblem:
                         self.n_psd += 1
             if c in self.bound_params:
                 bound_cons.append((c, g))
+        self.X_input, input_cons = None, []
+        if self.input_bound is not None:
+            cons.extend(self._input_blocks())
+            input_cons = [cp.diag(Q) <= u2 for Q, u2 in self._input_rows]
         obj = cp.sum(cp.hstack([self.gamma[c] for c in self.channels])) if self.channels \
             else cp.Constant(0.0)
-        self.problem = cp.Problem(cp.Minimize(obj), cons + [g <= self.bound_params[c] for c, g in bound_cons])
+        self.problem = cp.Problem(cp.Minimize(obj), cons + input_cons
+                                  + [g <= self.bound_params[c] for c, g in bound_cons])
         assert self.problem.is_dpp()
         # phase one for bounded specifications (built lazily, on a failed solve only):
         # minimize t s.t. gamma_theta <= t b_theta; t* > 1 proves the bounds infeasible at lam.
         self._base_cons, self._bound_vars, self._phase1 = cons, bound_cons, None
+
+    def _pairs(self, keys_of_i):
+        """(i, j) over all ordered pairs, i restricted to distinct rule data `keys_of_i`."""
+        uniq = _unique([keys_of_i(i) for i in range(self.ssys.r)])
+        return [(i, j) for j in range(self.ssys.r) for i in uniq]
+
+    def _decay(self, i, j, X, B2i):
+        s = self.ssys
+        if self.form == "dilated":
+            return peak.decay_dilated_expr(s.A[i], s.B1[i], self.G[j], self.Y[j], X, B2i)
+        return peak.decay_common_expr(s.A[i], s.B1[i], self.Y[j], X, B2i)
+
+    def _rows(self, W, j, X, Q):
+        if self.form == "dilated":
+            return peak.rows_dilated_expr(W, self.G[j], X, Q, self.beta, self.beta2)
+        return peak.rows_common_expr(W, X, Q)
+
+    def _peak_channel(self, c) -> list:
+        """Energy-to-peak channel c (peak.py): its own X (form (c); form (b): the common X),
+        gamma^2 as the variable, the Lyapunov blocks with B2_i and the row blocks per pair."""
+        s, n, eps = self.ssys, self.ssys.n, self.eps
+        B2c, Cc, Dc = s.channel(c)
+        pc, qc = B2c.shape[2], Cc.shape[1]
+        X = cp.Variable((n, n), symmetric=True, name=f"X_{c}") if self.form == "dilated" else self.Xc
+        g2 = cp.Variable(name=f"gamma2_{c}")
+        self.X[c], self.Z[c], self.gamma[c] = X, None, g2
+        cons = []
+        dim = (2 * n if self.form == "dilated" else n) + pc
+        for i, j in self._pairs(lambda i: _key(s.A[i], s.B1[i], B2c[i])):
+            cons.append(-self._decay(i, j, X, B2c[i]) - eps * np.eye(dim) >> 0)
+            self.n_psd += 1
+        for i, j in self._pairs(lambda i: _key(Cc[i], Dc[i])):
+            W = Cc[i] @ (self.G[j] if self.form == "dilated" else X) + Dc[i] @ self.Y[j]
+            Q, qcons = peak.row_bound_matrix(g2, qc, f"Q_{c}_{i}_{j}")
+            cons += qcons
+            cons.append(self._rows(W, j, X, Q) - eps * np.eye(n + qc) >> 0)
+            self.n_psd += 1
+        return cons
+
+    def _input_blocks(self) -> list:
+        """The peak input bound (peak.py): X_input (form (c): its own; form (b): the common
+        X), the decrease blocks for w = 0, the initial set and the rows of K_j X K_j'. Sets
+        self._input_rows = [(Q_j, u_max_s^2)]."""
+        s, n, m, eps = self.ssys, self.ssys.n, self.ssys.m, self.eps
+        sc = self.scaling
+        X = cp.Variable((n, n), symmetric=True, name="X_input") if self.form == "dilated" else self.Xc
+        self.X_input = X
+        cons = []
+        dim = 2 * n if self.form == "dilated" else n
+        for i, j in self._pairs(lambda i: _key(s.A[i], s.B1[i])):
+            cons.append(-self._decay(i, j, X, None) - eps * np.eye(dim) >> 0)
+            self.n_psd += 1
+        iset = self.initial_set
+        if iset.kind == "vertices":
+            V = iset.vertices / sc.t[None, :]
+            keep = _unique([_key(v * np.sign(v[np.flatnonzero(v)[0]]) if np.any(v) else v) for v in V])
+            for k in keep:
+                if np.any(V[k]):
+                    cons.append(peak.vertex_expr(V[k], X) - eps * np.eye(n + 1) >> 0)
+                    self.n_psd += 1
+        else:
+            Es = iset.E / sc.t[:, None] / sc.t[None, :]
+            cons.append(X - Es - eps * np.eye(n) >> 0)
+            self.n_psd += 1
+        u2 = (np.asarray(self.input_bound) / sc.tu) ** 2
+        self._input_rows = []
+        for j in range(s.r):
+            Q = cp.Variable((m, m), symmetric=True, name=f"Q_input_{j}")
+            self._input_rows.append((Q, u2))
+            cons.append(self._rows(self.Y[j], j, X, Q) - eps * np.eye(n + m) >> 0)
+            self.n_psd += 1
+        return cons
 
     @property
     def conic_dimension(self) -> int:
@@ -189,11 +283,22 @@ class DesignProblem:
         return self._problems[solver]
 
     # ------------------------------------------------------------------------------
+    def bound_value(self, c: str) -> float:
+        """The current bound on channel c's gamma (a peak channel's parameter holds its square)."""
+        v = float(self.bound_params[c].value)
+        return float(np.sqrt(v)) if c in self.peak else v
+
     def spec_text(self, lam) -> str:
-        obj = " + ".join(f"gamma[{c}]" for c in self.channels) or "0 (feasibility)"
-        bnd = ", ".join(f"channel {c} bounded by {b:g}" for c, b in self.bounds.items())
+        obj = " + ".join(f"gamma[{c}]^2" if c in self.peak else f"gamma[{c}]" for c in self.channels) \
+            or "0 (feasibility)"
+        bnd = ", ".join(f"channel {c} bounded by {self.bound_value(c):g}" + (" (peak)" if c in self.peak else "")
+                        for c in self.bounds)
+        if self.input_bound is not None:
+            ub = "|u| <= (" + ", ".join(f"{v:g}" for v in self.input_bound) + ") from the initial set"
+            bnd = f"{bnd}, {ub}" if bnd else ub
+        pk = f"; peak (energy-to-peak) channels {', '.join(self.peak)}" if self.peak else ""
         st = "structured (eqs. (49)-(50))" if self.structured else "unstructured PDC"
-        return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "")
+        return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "") + pk
                 + f"; lam={lam:g}; form={self.form}{' relaxed' if self.relaxed else ''}; {st}")
 
     def _phase_one(self, solver: AbstractSDPSolver):
@@ -201,16 +306,24 @@ class DesignProblem:
         if self._phase1 is None:
             t = cp.Variable(name="t")
             cons = self._base_cons + [g <= t * self.bound_params[c] for c, g in self._bound_vars]
+            if self.input_bound is not None:
+                cons += [cp.diag(Q) <= t * u2 for Q, u2 in self._input_rows]
             self._phase1 = (cp.Problem(cp.Minimize(t), cons), t)
         prob, t = self._phase1
         try:
             solver.solve(prob, "phase one of the bounds", [t])
         except DesignError:
             return None, {}
-        return float(t.value), {c: float(g.value) for c, g in self._bound_vars}
+        gam = {c: (float(np.sqrt(max(g.value, 0.0))) if c in self.peak else float(g.value))
+               for c, g in self._bound_vars}
+        if self.input_bound is not None:
+            tu = self.scaling.tu
+            gam["|u|"] = tuple(float(np.sqrt(max(np.max([Q.value[k, k] for Q, _ in self._input_rows]), 0.0)) * tu[k])
+                               for k in range(self.ssys.m))
+        return float(t.value), gam
 
     def solve(self, lam: float | None = None, *, solver: AbstractSDPSolver = Auto(), bounds=None,
-              **solver_opts) -> dict:
+              beta: float | None = None, **solver_opts) -> dict:
         """Solve at `lam` (required when structured) and optional new `bounds` values.
 
         Returns the scaled solution dict {status, gamma, X, Z, G, Y, V, L, F, seconds
@@ -223,11 +336,11 @@ class DesignProblem:
         the solver object.
         """
         solver = deprecated_options(as_solver(solver), "DesignProblem.solve", solver_opts)
-        out, outcome = solver.run(lambda s: (o := self._solve_once(lam, s, bounds), o["outcome"], None),
+        out, outcome = solver.run(lambda s: (o := self._solve_once(lam, s, bounds, beta), o["outcome"], None),
                                   self.conic_dimension)
         return {**out, "outcome": outcome}
 
-    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds) -> dict:
+    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None) -> dict:
         """`solve` with one solver (no fallback)."""
         if self.structured:
             if lam is None:
@@ -237,6 +350,11 @@ class DesignProblem:
             lam = check_lam(lam)
         if lam is not None:
             self.lam.value = lam
+        if beta is not None:
+            beta = float(beta)
+            if not (np.isfinite(beta) and beta > 0):
+                raise ValueError(f"beta: must be finite and > 0, got {beta}")
+            self.beta.value, self.beta2.value = beta, beta * beta
         if bounds is not None:
             for c, b in bounds.items():
                 if c not in self.bound_params:
@@ -245,7 +363,7 @@ class DesignProblem:
                 b = float(b)
                 if not np.isfinite(b) or b <= 0:
                     raise ValueError(f"bounds: bound for {c!r} must be finite and > 0")
-                self.bound_params[c].value = b
+                self.bound_params[c].value = b * b if c in self.peak else b
         spec = self.spec_text(lam if lam is not None else float("nan"))
         # a DPP problem is compiled on its first solve and whenever the solver changes (cvxpy
         # caches one parametrized program, for the last solver); the other solves re-use it
@@ -259,13 +377,15 @@ class DesignProblem:
             if kind == "no solution":
                 kind = ("no solution (the solver stopped on a numerical error; an infeasible or "
                         "nearly infeasible specification is the usual cause)")
-            if self.bounds and kind != "unbounded":
+            if (self.bounds or self.input_bound is not None) and kind != "unbounded":
                 t, gam = self._phase_one(solver)
                 if t is not None and t > 1:
                     kind = "infeasible"
+                    sq = " (its square for peak channels and the input bound)" \
+                        if self.peak or self.input_bound is not None else ""
                     why = (f"; the bounds cannot all hold: the smallest achievable max over bounded "
-                           f"channels of gamma/bound is {t:.4g} > 1 (at gamma "
-                           + ", ".join(f"{c}={v:.4g}" for c, v in gam.items()) + ")")
+                           f"channels of gamma/bound{sq} is {t:.4g} > 1 (at gamma "
+                           + ", ".join(f"{c}={_fmt(v)}" for c, v in gam.items()) + ")")
             raise DesignError(f"{kind}: {spec}{why} (cvxpy status {e.status!r}, solver {solver.name})",
                               status=e.status, spec=spec) from None
         finally:
@@ -276,8 +396,9 @@ class DesignProblem:
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
         out = {
             "status": str(status), "lam": lam, "solver": solver.name,
-            "gamma": {c: float(g.value) for c, g in self.gamma.items()},
-            "Z": {c: val(z) for c, z in self.Z.items()},
+            "gamma": {c: (float(np.sqrt(max(g.value, 0.0))) if c in self.peak else float(g.value))
+                      for c, g in self.gamma.items()},
+            "Z": {c: val(z) for c, z in self.Z.items() if z is not None},
             "seconds": {"compile": tcomp, "solve": tsolve, "wall": wall,
                         "first_solve": first},
             "iterations": outcome.iterations, "outcome": outcome,
@@ -291,6 +412,8 @@ class DesignProblem:
             out["X"] = {c: Xc for c in self.X}
             out["G"] = np.stack([Xc] * self.ssys.r)
             out["Y"] = np.stack([val(y) for y in self.Y])
+        if self.input_bound is not None:
+            out["X_input"] = val(self.X_input)
         if self.structured:
             out["V"] = np.stack([val(v) for v in self.V])
             n, m = self.ssys.n, self.ssys.m
