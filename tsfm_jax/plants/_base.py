@@ -375,6 +375,13 @@ class AbstractPlant(eqx.Module):
 
         return Specification(objective=tuple(self.ts_model().channel_names))
 
+    def initial_set(self):
+        """The set of initial states the design's peak input bound is certified for
+        (`design(..., input_bound=u_max)`; docs/METHOD.md section 12): a
+        `tsfm_jax.core.initial_set.InitialSet` (box vertices, vertices, or an ellipsoid,
+        containing the equilibrium x = 0), or None (the default: none declared)."""
+        return None
+
     def default_horizon(self) -> float:
         """Final time (s) of `simulate`, `sweep` and `refine` when none is given."""
         return 10.0
