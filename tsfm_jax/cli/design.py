@@ -18,6 +18,14 @@ Default specification (used when no --channel/--bound is given): the plant's
 - inverted-pendulum: minimize gamma_angle with the effort channel u / 200 N bounded by 1.
 A model file carries its channels; with one channel it is the default objective, with
 several give --channel (and --bound).
+
+Peak limits (docs/METHOD.md section 12): --peak NAME=BOUND bounds channel NAME's
+energy-to-peak gain sup_t |z_k(t)| / ||w||_2 (every row k, from x(0) = 0; the gain itself,
+not squared) by BOUND; without --channel the rest of the plant's design_spec() is kept
+(e.g. `tsfm-jax design inverted-pendulum --peak effort=1`). A model file's channels may be
+marked "peak": true. --input-bound U certifies |u_k(t)| <= U_k for the PDC law from every
+state of the initial set (--initial-box, else the plant's initial_set() or the model
+file's "initial_set"), with w = 0.
 """
 
 from __future__ import annotations
@@ -46,6 +54,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", dest="bounds", metavar="NAME=VALUE",
                    help="bound a channel's gamma (squared H2) by VALUE (repeatable) (default: the plant's "
                         "design_spec() when no --channel is given)")
+    p.add_argument("--peak", action="append", dest="peaks", metavar="NAME=BOUND",
+                   help="bound channel NAME's energy-to-peak gain (not squared) by BOUND (repeatable) "
+                        "(default: none; a model file's channels marked peak are peak channels)")
+    p.add_argument("--input-bound", dest="input_bound", metavar="U[,U...]", default=None,
+                   help="certify |u_k| <= U_k for the PDC law from the initial set (one value, or one per "
+                        "input) (default: no input bound)")
+    p.add_argument("--initial-box", dest="initial_box", metavar="LO:HI[,LO:HI...]", default=None,
+                   help="the initial set of --input-bound: a box, one LO:HI per state, written --initial-box=LO:HI,... "
+                        "(a value starting with - needs the =) (default: the plant's "
+                        "initial_set(), or the model file's \"initial_set\")")
     p.add_argument("--solver", choices=SOLVER_CHOICES, default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
                         f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
@@ -74,15 +92,98 @@ def run(args) -> int:
             raise UserError("--lam: required (the " + ("model file" if plant is None else
                             f"plant {type(plant).__name__} has no default_lam()") + ")")
     bounds = parse_assignments(args.bounds, "--bound")
+    peaks = parse_peaks(args.peaks, bounds, model)
+    input_bound, initial_set = parse_input_bound(args, plant, model)
     channels = args.channels
+    peak = None
     if channels is None and not bounds and plant is not None:
         spec = Specification.of(plant.design_spec(), f"{type(plant).__name__}.design_spec()")
         channels, bounds = list(spec.objective), dict(spec.bounds)
+        peak = list(spec.peak) or None
+        if peaks:  # --peak NAME=BOUND replaces NAME's role in the plant's specification
+            channels = [c for c in channels if c not in peaks]
+            bounds = {c: b for c, b in bounds.items() if c not in peaks}
+            if not channels and not bounds:
+                channels = None
+    if peaks:
+        bounds = {**bounds, **peaks}
+        used = set(channels or ()) | set(bounds)
+        marks = [c for c in (peak or _marks(model)) if c in used and c not in peaks]
+        peak = marks + list(peaks)
     d = design(model, lam, channels, bounds, solver=from_name(args.solver, "--solver"), structured=not args.unstructured,
-               progress=False if args.quiet else (True if args.verbose else None))
+               progress=False if args.quiet else (True if args.verbose else None), peak=peak,
+               input_bound=input_bound, initial_set=initial_set)
     d.to_json(args.out)
     print(summary(d, args.out))
     return 0
+
+
+def _marks(model) -> list[str]:
+    return [ch.name for ch in model.all_channels() if ch.peak]
+
+
+def parse_peaks(items, bounds: dict, model) -> dict[str, float]:
+    """--peak NAME=BOUND items -> {NAME: BOUND}; UserError (one line, before any solve) on a
+    bound that is not finite and > 0, an unknown channel, or a name also given to --bound."""
+    import math
+
+    peaks = parse_assignments(items, "--peak")
+    names = model.channel_names
+    for c, b in peaks.items():
+        if c not in names:
+            raise UserError(f"--peak: no channel named {c!r}; the model has {tuple(names)}")
+        if not (math.isfinite(b) and b > 0):
+            raise UserError(f"--peak: the bound of {c!r} must be finite and > 0, got {b}")
+        if c in bounds:
+            raise UserError(f"--peak: channel {c!r} is also given to --bound (a channel is either an H2 or a peak "
+                            f"bound)")
+    return peaks
+
+
+def parse_input_bound(args, plant, model):
+    """(u_max tuple | None, InitialSet | None) from --input-bound / --initial-box, the plant's
+    initial_set() or a model file's "initial_set" and "input_bound"; UserError on bad input."""
+    from ..core.initial_set import InitialSet
+    from ..core.specification import check_input_bound
+
+    doc = {}
+    if plant is None:  # a model file: its optional "initial_set" and "input_bound"
+        import json
+        from pathlib import Path
+
+        doc = json.loads(Path(args.model).read_bytes())
+    u = args.input_bound
+    try:
+        if u is not None:
+            u = check_input_bound([float(v) for v in u.split(",")], model.m, "--input-bound")
+        elif doc.get("input_bound") is not None:
+            u = check_input_bound(doc["input_bound"], model.m, "MODEL: input_bound")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    iset = None
+    if args.initial_box is not None:
+        try:
+            pairs = [it.split(":") for it in args.initial_box.split(",")]
+            lo, hi = [float(a) for a, _ in pairs], [float(b) for _, b in pairs]
+            iset = InitialSet.box(lo, hi).check_states(model.n, "--initial-box")
+        except ValueError as e:
+            msg = str(e).removeprefix("initial_set: ").removeprefix("--initial-box: ")
+            raise UserError(f"--initial-box: {msg} (expected LO:HI per state, e.g. --initial-box=-0.3:0.3,-1:1)") \
+                from None
+    elif doc.get("initial_set") is not None:
+        try:
+            iset = InitialSet.from_dict(doc["initial_set"], "MODEL: initial_set").check_states(model.n,
+                                                                                            "MODEL: initial_set")
+        except ValueError as e:
+            raise UserError(str(e)) from None
+    elif plant is not None and u is not None:
+        iset = plant.initial_set()
+    if u is not None and iset is None:
+        raise UserError("--input-bound: needs an initial set: --initial-box, the plant's initial_set() or the "
+                        "model file's \"initial_set\"")
+    if iset is not None and u is None:
+        raise UserError("--initial-box: the initial set is only used with --input-bound")
+    return u, iset
 
 
 def summary(d, out: str | None = None) -> str:
@@ -94,8 +195,13 @@ def summary(d, out: str | None = None) -> str:
         ch = cert.channels[c]
         worst_pair = ch.worst_pair if ch.worst_pair is not None else ch.worst_blend
         role = "objective" if c in d.spec.objective else f"bound {d.spec.bounds.get(c, '')}"
-        lines.append(f"  gamma[{c}] = {g:.6g}  ({role}; true worst squared H2: pairs "
+        what = "energy-to-peak gain (not squared)" if ch.norm == "peak" else "squared H2"
+        lines.append(f"  gamma[{c}] = {g:.6g}  ({role}; true worst {what}: pairs "
                      f"{worst_pair:.6g}, blended {ch.worst_blend:.6g})")
+    ib = cert.input_bound
+    if ib is not None:
+        lines.append("  input bound from the initial set: |u| <= (" + ", ".join(f"{v:.6g}" for v in ib.mu)
+                     + ") certified, u_max (" + ", ".join(f"{v:g}" for v in ib.u_max) + ")")
     if cert.lemma3:
         lines.append(f"  Lemma 3 (lam={d.lam:g} multiplicity m on each A_j + B1_j K_j): "
                      f"{cert.lemma3_ok}, max residual {max(r.residual for r in cert.lemma3):.2e}")

@@ -20,12 +20,15 @@ from .._types import Memberships, RuleA, RuleB1, RuleB2, RuleC, RuleD
 @dataclasses.dataclass(frozen=True)
 class Channel:
     """A performance channel psi (eq. (43)): the rows of z = C x + D u it weighs and the
-    columns of w (the disturbance inputs, columns of B2) it is driven by."""
+    columns of w (the disturbance inputs, columns of B2) it is driven by. `peak`: the
+    channel is designed by its energy-to-peak gain sup_t |z_k(t)| / ||w||_2 (every row k)
+    instead of its squared H2 norm (the default of `design`; docs/METHOD.md section 12)."""
 
     name: str
     z_rows: tuple[int, ...]
     w_cols: tuple[int, ...]
     description: str = ""
+    peak: bool = False
 
 
 def _is_concrete(x) -> bool:
@@ -126,7 +129,8 @@ class TSModel(eqx.Module):
         and the names lists (empty lists where unset)."""
         d = {k: v.tolist() for k, v in self.numpy().items()}
         d["channels"] = [{"name": c.name, "z_rows": list(c.z_rows), "w_cols": list(c.w_cols),
-                          "description": c.description} for c in self.all_channels()]
+                          "description": c.description, **({"peak": True} if c.peak else {})}
+                         for c in self.all_channels()]
         d["state_names"] = list(self.state_names)
         d["input_names"] = list(self.input_names)
         d["output_names"] = list(self.output_names)
@@ -156,9 +160,12 @@ class TSModel(eqx.Module):
         for j, c in enumerate(data.get("channels") or ()):
             if not isinstance(c, dict) or not {"name", "z_rows", "w_cols"} <= set(c):
                 raise ValueError(f"{where}: channels[{j}] must be an object with name, z_rows, w_cols")
+            pk = c.get("peak", False)
+            if not isinstance(pk, bool):
+                raise ValueError(f"{where}: channels[{j}] ({c.get('name')!r}): peak must be true or false, got {pk!r}")
             try:
                 chans.append(Channel(str(c["name"]), tuple(int(i) for i in c["z_rows"]),
-                                     tuple(int(i) for i in c["w_cols"]), str(c.get("description", ""))))
+                                     tuple(int(i) for i in c["w_cols"]), str(c.get("description", "")), pk))
             except (TypeError, ValueError) as e:
                 raise ValueError(f"{where}: channels[{j}] ({c.get('name')!r}): z_rows / w_cols must be "
                                  f"lists of integers ({e})") from None
@@ -177,7 +184,7 @@ class TSModel(eqx.Module):
     def from_json(cls, path: str | Path) -> TSModel:
         """Read a model file: JSON with keys A, B1, B2, C, D as nested lists of shapes
         (r,n,n), (r,n,m), (r,n,p), (r,q,n), (r,q,m); optional `channels` (list of {name,
-        z_rows, w_cols, description}; default one channel "z": all outputs, all
+        z_rows, w_cols, description, peak}; default one channel "z": all outputs, all
         disturbances) and `state_names`, `input_names`, `output_names`."""
         path = Path(path)
         try:
