@@ -101,7 +101,8 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
            form: str | None = None, structured: bool | None = None, relaxed: bool | None = None, scaling="auto",
            problem: DesignProblem | None = None, n_random: int = 32, with_sliding_lmi: bool = True,
            eps: float | None = None, progress: bool | None = False, peak=None, input_bound=None,
-           initial_set=None, peak_beta: float | None = None, **solver_opts) -> Design:
+           initial_set=None, peak_beta: float | None = None, peak_dilation=None, peak_steps: int = 3,
+           **solver_opts) -> Design:
     """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
@@ -125,9 +126,12 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
     input_bound: u_max (one number, or one per input): certify |u_k(t)| <= u_max_k for
     the PDC law u = sum_j h_j K_j x from every state of `initial_set` (an
     `core.initial_set.InitialSet`; default: the plant's `initial_set()`), w = 0.
-    peak_beta: the constant beta of the form (c) row blocks of the peak channels and the
-    input bound, beta (G_j + G_j') - beta^2 X <= G_j' X^-1 G_j (docs/METHOD.md section
-    12); default 1 / (1 + |lam|), exact where G_j = beta X (ignored by form (b)).
+    peak_beta, peak_steps, peak_dilation (form (c) only; docs/METHOD.md section 12): the
+    row blocks of the peak channels and the input bound use F' G_j + G_j' F - F' X F <=
+    G_j' X^-1 G_j with F = peak_beta I (default 1 / (1 + |lam|)) and then up to
+    `peak_steps` re-solves with F = X^-1 G_j of the last point (each re-solve keeps the
+    last point feasible); their decay blocks use the dilation time scale s, the first of
+    `peak_dilation` (a number or a sequence; default (|lam|/2, |lam|/8, 1)) that gives a point.
     progress: one line per stage (build, solve, surfaces and certificate) with elapsed
     times. False (the default, for library use): never; None: on a terminal outside CI
     only (what `tsfm-jax design` passes); True: on a terminal or not (silent only where the
@@ -189,8 +193,11 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
         peak_beta = 1.0 / (1.0 + abs(lam))
     elif not (np.isfinite(float(peak_beta)) and float(peak_beta) > 0):
         raise ValueError(f"peak_beta: must be finite and > 0, got {peak_beta}")
+    if peak_dilation is None:
+        peak_dilation = tuple(dict.fromkeys((abs(lam) / 2, abs(lam) / 8, 1.0)))
+    peak_opts = {"beta": float(peak_beta), "tangent_steps": int(peak_steps), "dilation": peak_dilation}
     args = (sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build, solver,
-            float(peak_beta))
+            peak_opts)
     d, outcome = solver.run(lambda s: (x := _solve_certify(*args, s), x.certificate.solver, x.reasons),
                             problem.conic_dimension, say=st.say)
     if outcome is d.certificate.solver:
@@ -201,11 +208,11 @@ def design(model, lam, objective=None, bounds=None, *, spec: Specification | Non
 
 
 def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, with_sliding_lmi, st, t0, build,
-                   sliding_solver: AbstractSDPSolver, peak_beta: float, solver: AbstractSDPSolver) -> Design:
+                   sliding_solver: AbstractSDPSolver, peak_opts: dict, solver: AbstractSDPSolver) -> Design:
     """Steps 2-8 with one solver on a built `problem` (eq. (58) with `sliding_solver`, the
     caller's: `Auto` sends those tiny SDPs to its small solver)."""
     with st(f"solve at lambda = {lam:g} ({solver.name}, {problem.n_psd} PSD blocks)"):
-        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, beta=peak_beta)
+        out = problem.solve(lam if structured else None, solver=solver, bounds=bounds or None, **peak_opts)
     sc = problem.scaling
     G, Y = sc.unscale_gy(out["G"], out["Y"])
     X = {c: sc.unscale_x(x) for c, x in out["X"].items()}
@@ -250,8 +257,9 @@ def _solve_certify(sys, problem, lam, channels, bounds, structured, n_random, wi
         objective=tuple(channels), bounds=bound_values, form=problem.form, structured=bool(structured),
         relaxed=problem.relaxed, scaling=(sc.t, sc.tu), eps=problem.eps, text=problem.spec_text(lam),
         extra={"n_psd": problem.n_psd, "iterations": out["iterations"],
-               **({"peak_beta": peak_beta} if problem.form == "dilated" and (problem.peak or problem.input_bound)
-                  else {}),
+               **({"peak_beta": peak_opts["beta"], "peak_dilation": out.get("dilation"),
+                   "peak_solves": out.get("tangent_solves", 1)}
+                  if problem.form == "dilated" and (problem.peak or problem.input_bound) else {}),
                "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"
                + ("; for the peak channels the energy-to-peak gain sup_t |z_k(t)| / ||w||_2 itself (not squared), "
                   "every row k" if problem.peak else "")},

@@ -104,9 +104,11 @@ class DesignProblem:
         r, n, m = s.r, s.n, s.m
         eps = self.eps
         self.lam = cp.Parameter(name="lam", value=-1.0)
-        #: the constant of the form (c) peak rows (peak.rows_dilated_expr) and its square
-        self.beta = cp.Parameter(pos=True, name="beta", value=1.0)
-        self.beta2 = cp.Parameter(pos=True, name="beta2", value=1.0)
+        #: the tangent matrices F of the form (c) peak rows (peak.rows_dilated_expr), one per
+        #: (channel or "input", rule j); set by `solve(beta=)` and `set_tangents`
+        self.F: dict[tuple[str, int], cp.Parameter] = {}
+        #: the time scale s of the form (c) peak and input decay blocks (peak.decay_dilated_expr)
+        self.sdil = cp.Parameter(pos=True, name="s_dilation", value=1.0)
         names = list(self.channels) + list(self.bounds)
         self.bound_params = {c: cp.Parameter(nonneg=True, name=f"bound_{c}", value=b)
                              for c, b in self.bounds.items()}
@@ -207,13 +209,27 @@ class DesignProblem:
     def _decay(self, i, j, X, B2i):
         s = self.ssys
         if self.form == "dilated":
-            return peak.decay_dilated_expr(s.A[i], s.B1[i], self.G[j], self.Y[j], X, B2i)
+            return peak.decay_dilated_expr(s.A[i], s.B1[i], self.G[j], self.Y[j], X, B2i, self.sdil)
         return peak.decay_common_expr(s.A[i], s.B1[i], self.Y[j], X, B2i)
 
-    def _rows(self, W, j, X, Q):
+    def _rows(self, W, j, X, Q, key):
         if self.form == "dilated":
-            return peak.rows_dilated_expr(W, self.G[j], X, Q, self.beta, self.beta2)
+            if (key, j) not in self.F:
+                n = self.ssys.n
+                self.F[(key, j)] = cp.Parameter((n, n), name=f"F_{key}_{j}", value=np.eye(n))
+            return peak.rows_dilated_expr(W, self.G[j], X, Q, self.F[(key, j)])
         return peak.rows_common_expr(W, X, Q)
+
+    def set_tangents(self, out: dict | None = None, beta: float | None = None) -> None:
+        """Set every tangent F of the form (c) row blocks: beta I, or (from a solution `out`
+        of `solve`, scaled) F_(c,j) = X_c^-1 G_j, which makes the row bound exact at that point
+        (so that point stays feasible and a re-solve cannot do worse)."""
+        for (key, j), F in self.F.items():
+            if out is None:
+                F.value = float(beta) * np.eye(self.ssys.n)
+            else:
+                X = out["X_input"] if key == "input" else out["X"][key]
+                F.value = np.linalg.solve(0.5 * (X + X.T), out["G"][j])
 
     def _peak_channel(self, c) -> list:
         """Energy-to-peak channel c (peak.py): its own X (form (c); form (b): the common X),
@@ -233,7 +249,8 @@ class DesignProblem:
             W = Cc[i] @ (self.G[j] if self.form == "dilated" else X) + Dc[i] @ self.Y[j]
             Q, qcons = peak.row_bound_matrix(g2, qc, f"Q_{c}_{i}_{j}")
             cons += qcons
-            cons.append(self._rows(W, j, X, Q) - eps * np.eye(n + qc) >> 0)
+            cons.append(self._rows(W, j, X, Q, c) - eps * np.eye(n + qc + (n if self.form == "dilated" else 0))
+                        >> 0)
             self.n_psd += 1
         return cons
 
@@ -267,7 +284,8 @@ class DesignProblem:
         for j in range(s.r):
             Q = cp.Variable((m, m), symmetric=True, name=f"Q_input_{j}")
             self._input_rows.append((Q, u2))
-            cons.append(self._rows(self.Y[j], j, X, Q) - eps * np.eye(n + m) >> 0)
+            cons.append(self._rows(self.Y[j], j, X, Q, "input")
+                        - eps * np.eye(n + m + (n if self.form == "dilated" else 0)) >> 0)
             self.n_psd += 1
         return cons
 
@@ -323,7 +341,7 @@ class DesignProblem:
         return float(t.value), gam
 
     def solve(self, lam: float | None = None, *, solver: AbstractSDPSolver = Auto(), bounds=None,
-              beta: float | None = None, **solver_opts) -> dict:
+              beta: float | None = None, tangent_steps: int = 0, dilation=None, **solver_opts) -> dict:
         """Solve at `lam` (required when structured) and optional new `bounds` values.
 
         Returns the scaled solution dict {status, gamma, X, Z, G, Y, V, L, F, seconds
@@ -333,15 +351,108 @@ class DesignProblem:
         solver: an `AbstractSDPSolver` (default `Auto()`: by `conic_dimension`, re-solved
         with the other solver when it returns no point; the verification fallback is
         `design`'s: it needs the certificate). solver_opts: deprecated, set the options on
-        the solver object.
+        the solver object. beta, tangent_steps: the tangents F of the form (c) peak rows
+        (peak.rows_dilated_expr): F = beta I first, then up to `tangent_steps` re-solves with
+        F = X^-1 G of the last point (`set_tangents`); out["tangent_solves"] counts the solves.
+        dilation: the time scale s of the form (c) peak decay blocks (peak.decay_dilated_expr),
+        a number or a sequence tried in order until one gives a point (out["dilation"]).
         """
         solver = deprecated_options(as_solver(solver), "DesignProblem.solve", solver_opts)
-        out, outcome = solver.run(lambda s: (o := self._solve_once(lam, s, bounds, beta), o["outcome"], None),
+        out, outcome = solver.run(lambda s: (o := self._solve_dilations(lam, s, bounds, beta, tangent_steps,
+                                                                        dilation), o["outcome"], None),
                                   self.conic_dimension)
         return {**out, "outcome": outcome}
 
-    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None) -> dict:
-        """`solve` with one solver (no fallback)."""
+    def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> dict:
+        """`_solve_once` at each dilation s of `dilation` in turn, until one returns a point."""
+        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None)):
+            return self._solve_once(lam, solver, bounds, beta, steps)
+        cands = [float(v) for v in np.atleast_1d(np.asarray(dilation, dtype=float))]
+        if not cands or not all(np.isfinite(v) and v > 0 for v in cands):
+            raise ValueError(f"dilation: every time scale must be finite and > 0, got {cands}")
+        errs = []
+        for v in cands:
+            self.sdil.value = v
+            try:
+                out = self._solve_once(lam, solver, bounds, beta, steps)
+            except DesignError as e:
+                errs.append((v, e))
+                continue
+            out["dilation"] = v
+            return out
+        # the attempt whose phase one came closest to the bounds (else the last one)
+        v, err = min(errs, key=lambda ve: getattr(ve[1], "phase_one", None) or np.inf) \
+            if any(getattr(e, "phase_one", None) for _, e in errs) else errs[-1]
+        raise DesignError(f"{err} (form (c) dilation s = {v:g}; tried s = {', '.join(f'{c:g}' for c in cands)})",
+                          status=err.status, spec=err.spec) from None
+
+    def _point(self) -> dict:
+        """The current (scaled) X per channel, X_input and G of the variables."""
+        val = lambda v: None if v.value is None else np.asarray(v.value, dtype=float)  # noqa: E731
+        return {"X": {c: val(x) for c, x in self.X.items()}, "G": [val(g) for g in self.G],
+                "X_input": None if self.X_input is None else val(self.X_input)}
+
+    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None, steps: int = 0) -> dict:
+        """`_solve_single`, then (form (c) with peak rows, steps > 0) up to `steps` re-solves
+        with the tangents F moved to the last point (set_tangents): each re-solve keeps the
+        last point feasible, so the objective cannot increase; a first solve that is
+        infeasible moves the tangents to the phase-one point and tries again."""
+        if not (steps > 0 and self.form == "dilated" and self.F):
+            return self._solve_single(lam, solver, bounds, beta)
+        n_solves = 1
+        try:
+            out = self._solve_single(lam, solver, bounds, beta)
+        except DesignError as e:
+            err, out, best = e, None, None
+            if self.bounds or self.input_bound is not None:
+                # move the tangents along phase one (its point is in the variables) until the
+                # bounds can hold, then solve the specification itself
+                for _ in range(steps):
+                    pt = self._point()
+                    if any(x is None for x in pt["X"].values()) or any(g is None for g in pt["G"]):
+                        break
+                    self.set_tangents(pt)
+                    t, _ = self._phase_one(solver)
+                    n_solves += 1
+                    if t is None:
+                        break
+                    best = t if best is None else min(best, t)
+                    if t <= 1:
+                        try:
+                            out = self._solve_single(lam, solver, bounds, None)
+                            n_solves += 1
+                        except DesignError as e2:
+                            err = e2
+                        break
+            if out is None:
+                if best is not None:
+                    err = DesignError(f"{err}; with the form (c) tangents moved {n_solves - 1} times, phase one "
+                                      f"reached {best:.4g}", status=err.status, spec=err.spec)
+                err.phase_one = best
+                raise err from None
+            steps = 0  # the tangents were spent on reaching feasibility
+        objective = lambda o: sum(o["gamma"][c] ** 2 if c in self.peak else o["gamma"][c]  # noqa: E731
+                                  for c in self.channels)
+        tsum, wsum = out["seconds"]["solve"], out["seconds"]["wall"]
+        for _ in range(steps):
+            self.set_tangents(out)
+            n_solves += 1
+            try:
+                new = self._solve_single(lam, solver, bounds, None)
+            except DesignError:
+                break
+            tsum, wsum = tsum + new["seconds"]["solve"], wsum + new["seconds"]["wall"]
+            better = objective(new) < objective(out) * (1 - 1e-3)
+            if objective(new) <= objective(out):
+                out = new
+            if not better:
+                break
+        out["seconds"] = {**out["seconds"], "solve": tsum, "wall": wsum}
+        out["tangent_solves"] = n_solves
+        return out
+
+    def _solve_single(self, lam, solver: AbstractSDPSolver, bounds, beta=None) -> dict:
+        """`solve` with one solver (no fallback), one SDP solve."""
         if self.structured:
             if lam is None:
                 raise ValueError("lam: required for a structured design")
@@ -354,7 +465,7 @@ class DesignProblem:
             beta = float(beta)
             if not (np.isfinite(beta) and beta > 0):
                 raise ValueError(f"beta: must be finite and > 0, got {beta}")
-            self.beta.value, self.beta2.value = beta, beta * beta
+            self.set_tangents(beta=beta)
         if bounds is not None:
             for c, b in bounds.items():
                 if c not in self.bound_params:

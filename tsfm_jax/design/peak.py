@@ -56,31 +56,34 @@ def rows_common_expr(W, X, Q):
 # ---------------------------------------------------------------------------------------
 # form (c): the slack G_j (eq. (33)'s dilation)
 # ---------------------------------------------------------------------------------------
-def decay_dilated_expr(Ai, B1i, G, Y, X, B2i=None):
-    """Symmetric part [[-(G_j + G_j'), *, *], [A_i G_j + B1_i Y_j + X + G_j, -2X, *],
-    [0, B2_i', -I]] (< 0). With N = [[A+I, I, 0], [0, 0, I]] (A = A_i + B1_i K_j,
-    Y_j = K_j G_j), N (.) N' = [[A X + X A', B2], [B2', -I]]: the form (b) block above
-    (docs/METHOD.md section 12). B2i None: the first two block rows only (w = 0)."""
+def decay_dilated_expr(Ai, B1i, G, Y, X, B2i=None, s=1.0):
+    """Symmetric part [[-(G_j + G_j'), *, *], [A_i G_j + B1_i Y_j + s G_j + X, -2 s X, *],
+    [0, B2_i', -I]] (< 0), s > 0 a constant or a cvxpy Parameter (the dilation's time
+    scale; s = 1 is eq. (33)'s). With N = [[A + s I, I, 0], [0, 0, I]] (A = A_i + B1_i K_j,
+    Y_j = K_j G_j) the G_j terms cancel and N (.) N' = [[A X + X A', B2], [B2', -I]]: the
+    form (b) block above (docs/METHOD.md section 12). B2i None: the first two block rows
+    only (w = 0)."""
     n = Ai.shape[0]
-    T21 = Ai @ G + B1i @ Y + X + G
+    T21 = Ai @ G + B1i @ Y + s * G + X
     if B2i is None:
-        return cp.bmat([[-2 * G, _z(n, n)], [2 * T21, -2 * X]])
+        return cp.bmat([[-2 * G, _z(n, n)], [2 * T21, -2 * s * X]])
     p = B2i.shape[1]
-    return cp.bmat([[-2 * G, _z(n, n), _z(n, p)], [2 * T21, -2 * X, _z(n, p)],
+    return cp.bmat([[-2 * G, _z(n, n), _z(n, p)], [2 * T21, -2 * s * X, _z(n, p)],
                     [_z(p, n), 2 * B2i.T, -np.eye(p)]])
 
 
-def rows_dilated_expr(W, G, X, Q, beta=1.0, beta2=None):
-    """Symmetric part [[beta (G_j + G_j') - beta^2 X, W'], [W, Q]] (>= 0), beta > 0 a
-    constant or a cvxpy Parameter (then beta2 the Parameter holding beta^2: DPP). Since
-    G' X^-1 G >= beta (G + G') - beta^2 X ((G - beta X)' X^-1 (G - beta X) >= 0), it implies
-    [[G' X^-1 G, W'], [W, Q]] >= 0, hence Q >= (W G^-1) X (W G^-1)': with W = C_i G_j + D_i Y_j
-    the rows of C_ij X C_ij' are bounded by diag Q (W = Y_j: those of K_j X K_j'). beta = 1
-    is the bound G + G' - X <= G' X^-1 G; the bound is exact where G = beta X."""
+def rows_dilated_expr(W, G, X, Q, F):
+    """Symmetric part [[F' G_j + G_j' F, W', F' X], [W, Q, 0], [X F, 0, X]] (>= 0), F "n n"
+    a constant or a cvxpy Parameter (DPP: F multiplies variables only). Its Schur complement
+    in the last block is [[F' G + G' F - F' X F, W'], [W, Q]] >= 0, and since
+    G' X^-1 G >= F' G + G' F - F' X F ((G - X F)' X^-1 (G - X F) >= 0) it implies
+    [[G' X^-1 G, W'], [W, Q]] >= 0, hence Q >= (W G^-1) X (W G^-1)': with
+    W = C_i G_j + D_i Y_j the rows of C_ij X C_ij' are bounded by diag Q (W = Y_j: those of
+    K_j X K_j'). F = I is the bound G + G' - X <= G' X^-1 G; F = beta I gives
+    beta (G + G') - beta^2 X; F = X^-1 G makes it exact (docs/METHOD.md section 12)."""
     n = X.shape[0]
     q = W.shape[0]
-    b2 = beta * beta if beta2 is None else beta2
-    return cp.bmat([[2 * beta * G - b2 * X, _z(n, q)], [2 * W, Q]])
+    return cp.bmat([[2 * F.T @ G, _z(n, q), _z(n, n)], [2 * W, Q, _z(q, n)], [2 * X @ F, _z(n, q), X]])
 
 
 def vertex_expr(v, X):
