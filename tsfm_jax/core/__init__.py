@@ -5,7 +5,8 @@ design, control, sim, refine, the applications). It imports nothing from them.
 - reference: reference signals and desired-state generators for tracking (eqs. (71)-(72));
 - result: the simulation record `SimResult` and its per-case status;
 - metrics: the per-case metrics of a SimResult;
-- costs: the refinement costs built on those metrics (plants name their default one).
+- costs: the refinement costs built on those metrics (plants name their default one);
+- initial_set: the set of initial states a peak input bound is certified for.
 """
 
 from .costs import (
@@ -16,6 +17,7 @@ from .costs import (
     resolve_cost as resolve_cost,
     tracking_metrics as tracking_metrics,
 )
+from .initial_set import InitialSet as InitialSet
 from .metrics import case_metrics as case_metrics
 from .reference import (
     ChainGenerator as ChainGenerator,

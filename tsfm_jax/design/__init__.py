@@ -1,5 +1,6 @@
 """The offline design layer (NumPy + cvxpy): H2 LMIs with generalized partial eigenstructure
-assignment (Lemma 2, Lemma 3, eqs. (33)-(59)) and a-posteriori certificates.
+assignment (Lemma 2, Lemma 3, eqs. (33)-(59)), energy-to-peak channels and the peak input
+bound (peak.py, docs/METHOD.md section 12), and a-posteriori certificates.
 
 A `Design` holds a `Specification`, the `Gains` and a `Certificate` whose `verified` is
 derived from the checked numbers; `certify_design`, `certify_gains` and `certificate` are
@@ -11,6 +12,7 @@ from ._certificate import (
     LAM_RTOL as LAM_RTOL,
     Certificate as Certificate,
     ChannelCertificate as ChannelCertificate,
+    InputBoundCertificate as InputBoundCertificate,
     RuleLemma3 as RuleLemma3,
     SurfaceCheck as SurfaceCheck,
 )
@@ -26,9 +28,11 @@ from .certify import (
     certify_design as certify_design,
     certify_gains as certify_gains,
     h2_squared as h2_squared,
+    input_bound_check as input_bound_check,
     lam_residuals as lam_residuals,
     membership_grid as membership_grid,
     pair_abscissa as pair_abscissa,
+    peak_channel_check as peak_channel_check,
 )
 from .eigenstructure import (
     gains as gains,
@@ -47,6 +51,7 @@ from .gradient import (
 from .h2 import DesignProblem as DesignProblem
 from .interop import closed_loop_statespace as closed_loop_statespace
 from .lmi import definiteness_margin as definiteness_margin
+from .peak import peak_gain as peak_gain, peak_rows as peak_rows
 from .scaling import Scaling as Scaling, compute_scaling as compute_scaling
 from .sensitivity import (
     DesignSensitivity as DesignSensitivity,

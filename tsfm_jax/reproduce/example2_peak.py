@@ -1,0 +1,111 @@
+"""Example 2 with hard constraints (beyond the paper; docs/METHOD.md section 12): the
+suspension strokes, tire loads and actuator forces of the constraint channel (strokes /
+0.1 m, tire loads / static load, forces / 2000 N) as ONE peak channel, every row bounded,
+beside the ride channel's squared H2 norm as the objective, at the paper's lambda = -30.
+
+The bound: the certified energy-to-peak gain gamma gives |z_k(t)| <= gamma ||w||_2 for every
+constrained output k from rest. The road input of the bump (both wheels' road velocities,
+the rear one delayed) has energy ||w||_2 = W, so gamma <= 1 / W makes every constraint ratio
+<= 1 on the bump: certified for the PDC law on the T-S model (w the bump, matched term
+g = 0); the sliding-mode law adds its switching term and the plant its matched term
+0.5 x1, which the certificate does not cover, so both laws are simulated over the bump on
+the mass box and their ratios reported beside the certified bound.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..control import make_law
+from ..design import DesignError, design
+from ..plants import HalfCar
+from ..sim import make_config, metrics, sample_load_cases, simulate
+from . import paper
+from ._common import design_record, smc_law
+from .example2 import T1, worst_ratio
+
+#: mass-box cases of the bump simulation (quick, full)
+CASES = {True: 64, False: 4096}
+#: saved points of the bump simulations (the ratios are maxima over the saved times)
+N_SAVE = {True: 301, False: 601}
+
+
+def road_energy(plant: HalfCar, t1: float = T1, n: int = 30001) -> float:
+    """||w||_2 of the bump on [0, t1]: sqrt(int |w(t)|^2 dt), trapezoid rule on n points
+    (the road does not depend on the state)."""
+    import jax
+    import jax.numpy as jnp
+
+    ts = jnp.linspace(0.0, t1, n)
+    x = jnp.zeros(8)
+    w = np.asarray(jax.vmap(lambda t: plant.disturbance(t, x))(ts))
+    return float(np.sqrt(np.trapezoid(np.sum(w**2, axis=1), np.asarray(ts))))
+
+
+def _ratios(plant_batch, law, t1, n_save) -> dict:
+    r = simulate(plant_batch, law, make_config(t1, n_save=n_save, max_steps=200_000))
+    met = metrics(r, plant_batch)
+    ok = np.asarray(r.ok)
+    out = {"cases": int(ok.size), "ok_cases": int(ok.sum()),
+           "left_region_cases": int(np.sum(np.asarray(r.left_region)))}
+    for k in ("max_stroke_ratio", "max_tire_load_ratio", "max_force_ratio"):
+        out[k] = float(np.max(np.asarray(met[k])[ok])) if ok.any() else float("nan")
+    wr = worst_ratio(met)[ok]
+    out["worst_constraint_ratio"] = float(np.max(wr)) if ok.any() else float("nan")
+    out["fraction_violating"] = float(np.mean(wr > 1.0)) if ok.any() else float("nan")
+    return out
+
+
+def run(out: Path, quick: bool, progress) -> dict:
+    """The peak-constrained Example 2 design, its certificate and the bump over the mass box.
+    Returns the summary dict (`bound`, `road_energy`, `design`, `certified_gain`,
+    `bound_on_bump`, `simulations` per law, `design_seconds` against today's Example 2
+    design, `holds`); a peak specification that cannot hold is reported with the solver's
+    smallest achievable bound (`error`)."""
+    out = Path(out)
+    fdir = out / "example2_peak"
+    fdir.mkdir(parents=True, exist_ok=True)
+    plant = HalfCar()
+    lam = paper.EX2_LAM
+    wn = road_energy(plant)
+    bound = 1.0 / wn
+    res: dict = {"lam": lam, "road_energy": wn, "bound": bound,
+                 "spec": f"minimize gamma_ride (squared H2) s.t. the energy-to-peak gain of every row of the "
+                         f"constraint channel <= 1 / ||w_bump||_2 = {bound:.4g}"}
+    progress("example 2 (peak): today's H2 design, for the time ratio")
+    t0 = time.perf_counter()
+    d_h2 = design(plant, lam, plant.design_spec())
+    t_h2 = time.perf_counter() - t0
+    progress("example 2 (peak): the peak-constrained design")
+    t0 = time.perf_counter()
+    try:
+        d = design(plant, lam, ("ride",), {"constraint": bound}, peak=("constraint",))
+    except DesignError as e:
+        res["error"] = str(e)
+        res["design_seconds"] = {"h2": t_h2, "peak": time.perf_counter() - t0}
+        res["holds"] = False
+        return res
+    t_pk = time.perf_counter() - t0
+    d.to_json(fdir / "design.json")
+    res["design_file"] = "example2_peak/design.json"
+    res["design"] = design_record(d, res["spec"], res["design_file"])
+    ch = d.certificate.channels["constraint"]
+    res["certified_gain"] = ch.gamma
+    res["true_worst_gain"] = max(ch.worst_pair, ch.worst_blend)
+    res["bound_on_bump"] = ch.gamma * wn  # the certified bound on every constraint ratio over the bump
+    res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
+
+    progress("example 2 (peak): the bump over the mass box")
+    n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]
+    cases = sample_load_cases(plant, n, seed=0)
+    sims = {"peak design, sliding mode": _ratios(cases, smc_law(d), T1, n_save),
+            "peak design, PDC": _ratios(cases, make_law("pdc", d), T1, n_save),
+            "H2 design (today's), sliding mode": _ratios(cases, smc_law(d_h2), T1, n_save)}
+    res["simulations"] = sims
+    res["cases"], res["seed"] = n, 0
+    sm = sims["peak design, sliding mode"]
+    res["holds"] = bool(d.verified and sm["worst_constraint_ratio"] <= 1.0 and sm["ok_cases"] == n)
+    return res
