@@ -122,6 +122,7 @@ def test_multi_rule_peak_and_h2_certified_against_gramians(form):
     assert ch.gamma <= 3.0 * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_form_c_is_certified_on_the_pendulum_and_its_constants_matter():
     p = InvertedPendulum()
     prob = DesignProblem(p, ("effort",), {}, form="dilated", structured=True, peak=("effort",))
@@ -164,6 +165,7 @@ def _fixed_k_peak(sys, K, c):
     return float(np.sqrt(g.value))
 
 
+@pytest.mark.slow
 def test_example1_effort_as_peak_channel():
     ms = MassSpring()
     d = design(ms, -10.0, ("effort",), peak=("effort",), solver=CLA)

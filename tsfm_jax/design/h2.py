@@ -371,20 +371,20 @@ class DesignProblem:
         if not cands or not all(np.isfinite(v) and v > 0 for v in cands):
             raise ValueError(f"dilation: every time scale must be finite and > 0, got {cands}")
         errs = []
-        for v in cands:
+        for k, v in enumerate(cands):
             self.sdil.value = v
             try:
-                out = self._solve_once(lam, solver, bounds, beta, steps)
+                # the first time scale with phase one (the smallest achievable bounds, reported
+                # when every one fails); the others one plain attempt each
+                out = self._solve_once(lam, solver, bounds, beta, steps, phase_one=k == 0)
             except DesignError as e:
                 errs.append((v, e))
                 continue
             out["dilation"] = v
             return out
-        # the attempt whose phase one came closest to the bounds (else the last one)
-        v, err = min(errs, key=lambda ve: getattr(ve[1], "phase_one", None) or np.inf) \
-            if any(getattr(e, "phase_one", None) for _, e in errs) else errs[-1]
-        raise DesignError(f"{err} (form (c) dilation s = {v:g}; tried s = {', '.join(f'{c:g}' for c in cands)})",
-                          status=err.status, spec=err.spec) from None
+        v, err = errs[0]
+        raise DesignError(f"{err} (form (c) dilation s = {v:g}; also tried s = {', '.join(f'{c:g}' for c in cands[1:])})"
+                          if len(cands) > 1 else str(err), status=err.status, spec=err.spec) from None
 
     def _point(self) -> dict:
         """The current (scaled) X per channel, X_input and G of the variables."""
@@ -392,19 +392,20 @@ class DesignProblem:
         return {"X": {c: val(x) for c, x in self.X.items()}, "G": [val(g) for g in self.G],
                 "X_input": None if self.X_input is None else val(self.X_input)}
 
-    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None, steps: int = 0) -> dict:
+    def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None, steps: int = 0,
+                    phase_one: bool = True) -> dict:
         """`_solve_single`, then (form (c) with peak rows, steps > 0) up to `steps` re-solves
         with the tangents F moved to the last point (set_tangents): each re-solve keeps the
         last point feasible, so the objective cannot increase; a first solve that is
         infeasible moves the tangents to the phase-one point and tries again."""
         if not (steps > 0 and self.form == "dilated" and self.F):
-            return self._solve_single(lam, solver, bounds, beta)
+            return self._solve_single(lam, solver, bounds, beta, phase_one)
         n_solves = 1
         try:
-            out = self._solve_single(lam, solver, bounds, beta)
+            out = self._solve_single(lam, solver, bounds, beta, phase_one)
         except DesignError as e:
             err, out, best = e, None, None
-            if self.bounds or self.input_bound is not None:
+            if phase_one and (self.bounds or self.input_bound is not None):
                 # move the tangents along phase one (its point is in the variables) until the
                 # bounds can hold, then solve the specification itself
                 for _ in range(steps):
@@ -428,7 +429,6 @@ class DesignProblem:
                 if best is not None:
                     err = DesignError(f"{err}; with the form (c) tangents moved {n_solves - 1} times, phase one "
                                       f"reached {best:.4g}", status=err.status, spec=err.spec)
-                err.phase_one = best
                 raise err from None
             steps = 0  # the tangents were spent on reaching feasibility
         objective = lambda o: sum(o["gamma"][c] ** 2 if c in self.peak else o["gamma"][c]  # noqa: E731
@@ -451,8 +451,9 @@ class DesignProblem:
         out["tangent_solves"] = n_solves
         return out
 
-    def _solve_single(self, lam, solver: AbstractSDPSolver, bounds, beta=None) -> dict:
-        """`solve` with one solver (no fallback), one SDP solve."""
+    def _solve_single(self, lam, solver: AbstractSDPSolver, bounds, beta=None, phase_one: bool = True) -> dict:
+        """`solve` with one solver (no fallback), one SDP solve (and, when it fails on a
+        bounded specification and `phase_one`, the phase one that says by how much)."""
         if self.structured:
             if lam is None:
                 raise ValueError("lam: required for a structured design")
@@ -488,7 +489,7 @@ class DesignProblem:
             if kind == "no solution":
                 kind = ("no solution (the solver stopped on a numerical error; an infeasible or "
                         "nearly infeasible specification is the usual cause)")
-            if (self.bounds or self.input_bound is not None) and kind != "unbounded":
+            if phase_one and (self.bounds or self.input_bound is not None) and kind != "unbounded":
                 t, gam = self._phase_one(solver)
                 if t is not None and t > 1:
                     kind = "infeasible"

@@ -9,7 +9,10 @@ the rear one delayed) has energy ||w||_2 = W, so gamma <= 1 / W makes every cons
 <= 1 on the bump: certified for the PDC law on the T-S model (w the bump, matched term
 g = 0); the sliding-mode law adds its switching term and the plant its matched term
 0.5 x1, which the certificate does not cover, so both laws are simulated over the bump on
-the mass box and their ratios reported beside the certified bound.
+the mass box and their ratios reported beside the certified bound. The energy-to-peak bound
+holds for the worst road input of the bump's energy, not only for the bump, so it can be
+far above the bump's own ratios; when 1 / W is below the smallest certifiable gain, the
+design is made at 1.05 x that gain and the report says by how much the bump bound exceeds 1.
 """
 
 from __future__ import annotations
@@ -61,10 +64,15 @@ def _ratios(plant_batch, law, t1, n_save) -> dict:
 
 def run(out: Path, quick: bool, progress) -> dict:
     """The peak-constrained Example 2 design, its certificate and the bump over the mass box.
-    Returns the summary dict (`bound`, `road_energy`, `design`, `certified_gain`,
-    `bound_on_bump`, `simulations` per law, `design_seconds` against today's Example 2
-    design, `holds`); a peak specification that cannot hold is reported with the solver's
-    smallest achievable bound (`error`)."""
+
+    First the smallest certifiable peak gain of the constraint rows (the constraint channel
+    as the peak objective); then minimize the ride channel with the constraint gain bounded
+    by 1 / W (W the bump's road energy) when that can hold, else by 1.05 x the smallest.
+    Returns the summary dict (`bound` = 1 / W, `bound_used`, `road_energy`,
+    `smallest_certified_gain`, `design`, `certified_gain`, `bound_on_bump` = certified gain x W,
+    the certified bound on every constraint ratio over the bump, `simulations` per law,
+    `design_seconds` against today's Example 2 design, `holds`); a solve that fails is
+    reported with its message (`error`)."""
     out = Path(out)
     fdir = out / "example2_peak"
     fdir.mkdir(parents=True, exist_ok=True)
@@ -79,13 +87,24 @@ def run(out: Path, quick: bool, progress) -> dict:
     t0 = time.perf_counter()
     d_h2 = design(plant, lam, plant.design_spec())
     t_h2 = time.perf_counter() - t0
+    progress("example 2 (peak): the smallest certifiable peak gain of the constraint rows")
+    t0 = time.perf_counter()
+    d_min = design(plant, lam, ("constraint",), peak=("constraint",))
+    t_min = time.perf_counter() - t0
+    g_min = d_min.certificate.channels["constraint"].gamma
+    res["smallest_certified_gain"] = g_min
+    res["smallest_bound_on_bump"] = g_min * wn
+    # the specification: the bump's bound 1 / W when it can hold; else 5 % above the smallest
+    # certifiable gain (the report says by how much the bump bound then exceeds 1, and why)
+    target = bound if g_min < bound else 1.05 * g_min
+    res["bound_used"] = target
     progress("example 2 (peak): the peak-constrained design")
     t0 = time.perf_counter()
     try:
-        d = design(plant, lam, ("ride",), {"constraint": bound}, peak=("constraint",))
+        d = design(plant, lam, ("ride",), {"constraint": target}, peak=("constraint",))
     except DesignError as e:
         res["error"] = str(e)
-        res["design_seconds"] = {"h2": t_h2, "peak": time.perf_counter() - t0}
+        res["design_seconds"] = {"h2": t_h2, "smallest": t_min, "peak": time.perf_counter() - t0}
         res["holds"] = False
         return res
     t_pk = time.perf_counter() - t0
@@ -96,7 +115,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["certified_gain"] = ch.gamma
     res["true_worst_gain"] = max(ch.worst_pair, ch.worst_blend)
     res["bound_on_bump"] = ch.gamma * wn  # the certified bound on every constraint ratio over the bump
-    res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
+    res["design_seconds"] = {"h2": t_h2, "smallest": t_min, "peak": t_pk, "ratio": t_pk / t_h2}
 
     progress("example 2 (peak): the bump over the mass box")
     n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]
