@@ -373,3 +373,20 @@ def test_cli_bad_peak_input_one_line(argv, match, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0]
     assert not (tmp_path / "d.json").exists()
+
+
+def test_certify_gains_keeps_peak_channels_peak():
+    from tsfm_jax.design import certify_gains
+
+    p = InvertedPendulum()
+    sys = p.ts_model().to_system()
+    d = design(sys, -4.0, ("angle",), {"effort": 1.0}, peak=("effort",), form="common", structured=False,
+               solver=CLA, with_sliding_lmi=False)
+    cert = certify_gains(sys, d.K, ("angle", "effort"), bounds={"effort": 1.0}, peak=("effort",), solver=CLA)
+    assert cert.verified, cert.reasons
+    ch = cert.channels["effort"]
+    assert ch.norm == "peak" and cert.channels["angle"].norm == "h2sq"
+    assert ch.gamma == pytest.approx(_fixed_k_peak(sys, d.K, "effort"), rel=5e-3)  # the eps margin of the decay
+    assert ch.worst_pair <= ch.gamma <= d.gamma["effort"] * (1 + 1e-4)
+    with pytest.raises(ValueError, match="peak: channel"):
+        certify_gains(sys, d.K, ("angle",), peak=("effort",), solver=CLA)

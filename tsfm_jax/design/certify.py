@@ -309,7 +309,7 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
                   solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
+                  eps: float = EPS, n_random: int = 32, peak=(), **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels, plus those of `bounds`),
@@ -317,6 +317,10 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     (i, j), [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
     Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[X, B2_i], [B2_i', Z]] > 0,
     trace(Z) <= 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
+
+    peak: channels certified by their energy-to-peak gain instead (common X for every pair,
+    peak_channel_check on the result; gamma and bounds are the gain itself, not squared);
+    refinement passes a design's `spec.peak` so that its peak bounds stay checked.
 
     Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
@@ -343,14 +347,36 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
         k, kg = n + Cc.shape[1], n + B2c.shape[2]
         dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
     kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
-              n_random=n_random)
+              n_random=n_random, peak=peak)
     cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
                                max(dims))  # the largest per-channel analysis SDP
     return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
 
 
+def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float):
+    """min gamma^2 over a common X of the energy-to-peak LMIs of channel c with the (scaled)
+    gains Ks fixed: [[A_ij X + X A_ij', B2_i], [B2_i', -I]] < 0 and
+    [[X, X C_ij'], [C_ij X, Q_ij]] >= 0, diag(Q_ij) <= gamma^2, every pair (peak.py).
+    -> (gamma, X scaled, outcome)."""
+    B2c, Cc, Dc = ss.channel(c)
+    n, pc, qc = ss.n, B2c.shape[2], Cc.shape[1]
+    Xv, g2 = cp.Variable((n, n), symmetric=True), cp.Variable()
+    cons = []
+    for i in range(ss.r):
+        for j in range(ss.r):
+            Acl, Ccl = ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j]
+            cons.append(-_peak.decay_common_expr(Acl, np.zeros((n, 0)), np.zeros((0, n)), Xv, B2c[i])
+                        - eps * np.eye(n + pc) >> 0)
+            Q, qcons = _peak.row_bound_matrix(g2, qc, f"Q_{i}_{j}")
+            cons += qcons
+            cons.append(_peak.rows_common_expr(Ccl @ Xv, Xv, Q) >> 0)  # non-strict: gamma re-derived from X
+    prob = cp.Problem(cp.Minimize(g2), cons)
+    out = solver.solve(prob, f"energy-to-peak analysis of fixed gains, channel {c}", [g2, Xv])
+    return float(np.sqrt(max(float(g2.value), 0.0))), np.asarray(Xv.value), out
+
+
 def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxed,
-                        scaling, eps, n_random) -> Certificate:
+                        scaling, eps, n_random, peak=()) -> Certificate:
     """`certify_gains` with one solver: each channel's analysis SDP (eqs. (29)-(31)) is
     built and solved here (its constraints `cons`, hence their duals, are local to the
     channel loop)."""
@@ -375,7 +401,21 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     gamma, X, Z, notes = {}, {}, {}, []
     statuses, iters, tsolve, twall = [], 0, 0.0, 0.0
     n, r = sys.n, sys.r
+    peak = (peak,) if isinstance(peak, str) else tuple(peak)
+    unknown = [c for c in peak if c not in channels]
+    if unknown:
+        raise ValueError(f"peak: channel(s) {unknown} are not among the certified channels {channels}")
+    if peak and relaxed:
+        raise ValueError("relaxed: peak channels need every pair (i, j); the relaxation is not supported for them")
     for c in channels:
+        if c in peak:
+            gamma[c], Xs, out = _peak_analysis(ss, Ks, c, solver, eps)
+            X[c] = sc.unscale_x(Xs)
+            statuses.append(out.status)
+            iters += out.iterations or 0
+            tsolve += out.solve_seconds
+            twall += out.wall_seconds
+            continue
         B2c, Cc, Dc = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
         Xv = cp.Variable((n, n), symmetric=True)
@@ -424,6 +464,6 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     worst = next((st for st in statuses if st != "optimal"), "optimal")
     outcome = SolverOutcome(solver=solver.name, status=worst, iterations=iters, solve_seconds=tsolve,
                             wall_seconds=twall, note="; ".join(notes))
-    margins = analysis_margins(sys, K, X, Z, gamma, relaxed)
+    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxed)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
-                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random)
+                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak)

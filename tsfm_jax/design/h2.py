@@ -249,8 +249,7 @@ class DesignProblem:
             W = Cc[i] @ (self.G[j] if self.form == "dilated" else X) + Dc[i] @ self.Y[j]
             Q, qcons = peak.row_bound_matrix(g2, qc, f"Q_{c}_{i}_{j}")
             cons += qcons
-            cons.append(self._rows(W, j, X, Q, c) - eps * np.eye(n + qc + (n if self.form == "dilated" else 0))
-                        >> 0)
+            cons.append(self._rows(W, j, X, Q, c) >> 0)  # non-strict: gamma is re-derived from X
             self.n_psd += 1
         return cons
 
@@ -273,19 +272,18 @@ class DesignProblem:
             keep = _unique([_key(v * np.sign(v[np.flatnonzero(v)[0]]) if np.any(v) else v) for v in V])
             for k in keep:
                 if np.any(V[k]):
-                    cons.append(peak.vertex_expr(V[k], X) - eps * np.eye(n + 1) >> 0)
+                    cons.append(peak.vertex_expr(V[k], X) >> 0)  # non-strict: checked with rtol
                     self.n_psd += 1
         else:
             Es = iset.E / sc.t[:, None] / sc.t[None, :]
-            cons.append(X - Es - eps * np.eye(n) >> 0)
+            cons.append(X - Es >> 0)
             self.n_psd += 1
         u2 = (np.asarray(self.input_bound) / sc.tu) ** 2
         self._input_rows = []
         for j in range(s.r):
             Q = cp.Variable((m, m), symmetric=True, name=f"Q_input_{j}")
             self._input_rows.append((Q, u2))
-            cons.append(self._rows(self.Y[j], j, X, Q, "input")
-                        - eps * np.eye(n + m + (n if self.form == "dilated" else 0)) >> 0)
+            cons.append(self._rows(self.Y[j], j, X, Q, "input") >> 0)
             self.n_psd += 1
         return cons
 
