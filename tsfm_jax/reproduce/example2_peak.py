@@ -1,18 +1,17 @@
 """Example 2 with hard constraints (beyond the paper; docs/METHOD.md section 12): the
 suspension strokes, tire loads and actuator forces of the constraint channel (strokes /
 0.1 m, tire loads / static load, forces / 2000 N) as ONE peak channel, every row bounded,
-beside the ride channel's squared H2 norm as the objective, at the paper's lambda = -30.
+at the paper's lambda = -30.
 
 The bound: the certified energy-to-peak gain gamma gives |z_k(t)| <= gamma ||w||_2 for every
 constrained output k from rest. The road input of the bump (both wheels' road velocities,
-the rear one delayed) has energy ||w||_2 = W, so gamma <= 1 / W makes every constraint ratio
-<= 1 on the bump: certified for the PDC law on the T-S model (w the bump, matched term
+the rear one delayed) has energy ||w||_2 = W, so gamma <= 1 / W would make every constraint
+ratio <= 1 on the bump: certified for the PDC law on the T-S model (w the bump, matched term
 g = 0); the sliding-mode law adds its switching term and the plant its matched term
 0.5 x1, which the certificate does not cover, so both laws are simulated over the bump on
 the mass box and their ratios reported beside the certified bound. The energy-to-peak bound
-holds for the worst road input of the bump's energy, not only for the bump, so it can be
-far above the bump's own ratios; when 1 / W is below the smallest certifiable gain, the
-design is made at 1.05 x that gain and the report says by how much the bump bound exceeds 1.
+holds for the worst road input of the bump's energy, not only for the bump, so it can lie
+far above the bump's own ratios.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import make_law
-from ..design import DesignError, design
+from ..design import DesignError, as_system, blended_loop, design, h2_squared, membership_grid
 from ..plants import HalfCar
 from ..sim import make_config, metrics, sample_load_cases, simulate
 from . import paper
@@ -63,16 +62,17 @@ def _ratios(plant_batch, law, t1, n_save) -> dict:
 
 
 def run(out: Path, quick: bool, progress) -> dict:
-    """The peak-constrained Example 2 design, its certificate and the bump over the mass box.
+    """The peak design of Example 2, its certificate and the bump over the mass box.
 
-    First the smallest certifiable peak gain of the constraint rows (the constraint channel
-    as the peak objective); then minimize the ride channel with the constraint gain bounded
-    by 1 / W (W the bump's road energy) when that can hold, else by 1.05 x the smallest.
-    Returns the summary dict (`bound` = 1 / W, `bound_used`, `road_energy`,
-    `smallest_certified_gain`, `design`, `certified_gain`, `bound_on_bump` = certified gain x W,
-    the certified bound on every constraint ratio over the bump, `simulations` per law,
-    `design_seconds` against today's Example 2 design, `holds`); a solve that fails is
-    reported with its message (`error`)."""
+    The constraint channel (every row) as the peak objective: the smallest certifiable
+    energy-to-peak gain gamma, so gamma x W (W the bump's road energy) is the certified bound
+    on every constraint ratio over the bump; it holds as a ratio <= 1 when gamma <= 1 / W.
+    Returns the summary dict (`bound` = 1 / W, `road_energy`, `design`, `certified_gain`,
+    `true_worst_gain` (Gramians), `bound_on_bump`, `bound_holds`, `ride_true_worst_h2sq`,
+    `simulations` per law, `design_seconds` against today's Example 2 design, `holds`).
+    Measured (not run here, 6 min): minimizing gamma_ride with the constraint gain bounded,
+    even by 1.5 x the smallest, is infeasible: the ride channel's eq. (33) blocks (s = 1) and
+    the peak blocks share G_j."""
     out = Path(out)
     fdir = out / "example2_peak"
     fdir.mkdir(parents=True, exist_ok=True)
@@ -81,30 +81,19 @@ def run(out: Path, quick: bool, progress) -> dict:
     wn = road_energy(plant)
     bound = 1.0 / wn
     res: dict = {"lam": lam, "road_energy": wn, "bound": bound,
-                 "spec": f"minimize gamma_ride (squared H2) s.t. the energy-to-peak gain of every row of the "
-                         f"constraint channel <= 1 / ||w_bump||_2 = {bound:.4g}"}
+                 "spec": "minimize the energy-to-peak gain of every row of the constraint channel (strokes, tire "
+                         f"loads, forces; 1 / ||w_bump||_2 = {bound:.4g} would make every bump ratio <= 1)"}
     progress("example 2 (peak): today's H2 design, for the time ratio")
     t0 = time.perf_counter()
     d_h2 = design(plant, lam, plant.design_spec())
     t_h2 = time.perf_counter() - t0
-    progress("example 2 (peak): the smallest certifiable peak gain of the constraint rows")
-    t0 = time.perf_counter()
-    d_min = design(plant, lam, ("constraint",), peak=("constraint",))
-    t_min = time.perf_counter() - t0
-    g_min = d_min.certificate.channels["constraint"].gamma
-    res["smallest_certified_gain"] = g_min
-    res["smallest_bound_on_bump"] = g_min * wn
-    # the specification: the bump's bound 1 / W when it can hold; else 5 % above the smallest
-    # certifiable gain (the report says by how much the bump bound then exceeds 1, and why)
-    target = bound if g_min < bound else 1.05 * g_min
-    res["bound_used"] = target
-    progress("example 2 (peak): the peak-constrained design")
+    progress("example 2 (peak): the constraint rows' peak gain minimized")
     t0 = time.perf_counter()
     try:
-        d = design(plant, lam, ("ride",), {"constraint": target}, peak=("constraint",))
+        d = design(plant, lam, ("constraint",), peak=("constraint",))
     except DesignError as e:
         res["error"] = str(e)
-        res["design_seconds"] = {"h2": t_h2, "smallest": t_min, "peak": time.perf_counter() - t0}
+        res["design_seconds"] = {"h2": t_h2, "peak": time.perf_counter() - t0}
         res["holds"] = False
         return res
     t_pk = time.perf_counter() - t0
@@ -114,8 +103,13 @@ def run(out: Path, quick: bool, progress) -> dict:
     ch = d.certificate.channels["constraint"]
     res["certified_gain"] = ch.gamma
     res["true_worst_gain"] = max(ch.worst_pair, ch.worst_blend)
-    res["bound_on_bump"] = ch.gamma * wn  # the certified bound on every constraint ratio over the bump
-    res["design_seconds"] = {"h2": t_h2, "smallest": t_min, "peak": t_pk, "ratio": t_pk / t_h2}
+    # the certified bound on every constraint ratio over the bump (PDC, T-S model, from rest)
+    res["bound_on_bump"] = ch.gamma * wn
+    res["bound_holds"] = bool(d.verified and ch.gamma <= bound)
+    sys = as_system(plant)
+    res["ride_true_worst_h2sq"] = float(max(h2_squared(*blended_loop(sys, d.K, h, "ride"))
+                                            for h in membership_grid(sys.r, 0)))
+    res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
 
     progress("example 2 (peak): the bump over the mass box")
     n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]
@@ -126,5 +120,5 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["simulations"] = sims
     res["cases"], res["seed"] = n, 0
     sm = sims["peak design, sliding mode"]
-    res["holds"] = bool(d.verified and sm["worst_constraint_ratio"] <= 1.0 and sm["ok_cases"] == n)
+    res["holds"] = bool(res["bound_holds"] and sm["worst_constraint_ratio"] <= 1.0 and sm["ok_cases"] == n)
     return res
