@@ -22,12 +22,13 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from . import lmi
+from . import lmi, peak as _peak
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
     Certificate,
     ChannelCertificate,
+    InputBoundCertificate,
     RuleLemma3,
 )
 from ._errors import DesignError
@@ -140,6 +141,8 @@ def design_margins(sys: System, form: str, G, K, X: dict, Z: dict, gamma: dict,
     r = sys.r
     out = {}
     for c, g in gamma.items():
+        if c not in Z:  # a peak channel (no Z): checked by peak_channel_check
+            continue
         B2c, Cc, Dc = sys.channel(c)
         Xc, Zc = X[c], Z[c]
         m_main = np.inf
@@ -185,10 +188,61 @@ def analysis_margins(sys: System, K, X: dict, Z: dict, gamma: dict,
     return out
 
 
+def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bound: float | None = None
+                       ) -> ChannelCertificate:
+    """The checks of energy-to-peak channel c on the returned X "n n" and K "r m n" alone
+    (docs/METHOD.md section 12): the Lyapunov inequality A_ij X + X A_ij' + B2_i B2_i' < 0
+    for every pair (its margin), the proved gain sqrt(max(solver_gamma^2,
+    max_ijk (C_ij X C_ij')_kk)), and, independently, the Gramian energy-to-peak gain of
+    every pair loop and of the blended loops of `grid` (peak.peak_gain)."""
+    K = np.asarray(K, float)
+    X = np.asarray(X, float)
+    B2c, Cc, Dc = sys.channel(c)
+    r = sys.r
+    margin, rows = np.inf, 0.0
+    pair = np.zeros((r, r))
+    for i in range(r):
+        for j in range(r):
+            Acl, Ccl = sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j]
+            margin = min(margin, _peak.decay_margin(Acl, X, B2c[i]))
+            rows = max(rows, float(np.max(_peak.row_values(Ccl, X))))
+            pair[i, j] = _peak.peak_gain(Acl, B2c[i], Ccl)
+    blend = max(_peak.peak_gain(*blended_loop(sys, K, h, c)) for h in grid)
+    proved = float(np.sqrt(max(float(solver_gamma) ** 2, rows)))
+    return ChannelCertificate(name=c, gamma=proved, solver_gamma=float(solver_gamma), lmi_margin=float(margin),
+                              gram_margin=None, trace_Z=None, worst_pair=float(pair.max()), worst_blend=float(blend),
+                              pair=pair, n_grid=len(grid), bound=bound, norm="peak", X=X, Z=None)
+
+
+def input_bound_check(sys: System, K, X, u_max, initial_set) -> InputBoundCertificate:
+    """The peak input bound on the returned X_input "n n" and K "r m n" alone
+    (docs/METHOD.md section 12): the decrease A_ij X + X A_ij' < 0 of every pair loop,
+    x0' X^-1 x0 <= 1 at every vertex of `initial_set` (an ellipsoid: E <= X), and
+    mu_k = sqrt(max_j (K_j X K_j')_kk) against u_max_k."""
+    K = np.asarray(K, float)
+    X = np.asarray(X, float)
+    margin, worst = np.inf, (0, 0)
+    for i in range(sys.r):
+        for j in range(sys.r):
+            mg = _peak.decay_margin(sys.A[i] + sys.B1[i] @ K[j], X)
+            if mg < margin:
+                margin, worst = mg, (i, j)
+    rows = np.max([_peak.row_values(K[j], X) for j in range(sys.r)], axis=0)
+    mu = tuple(float(v) for v in np.sqrt(np.maximum(rows, 0.0)))
+    if initial_set.kind == "vertices":
+        vals = tuple(float(v) for v in _peak.vertex_values(initial_set.vertices, X))
+        V = initial_set.vertices
+    else:
+        vals, V = (_peak.ellipsoid_value(initial_set.E, X),), None
+    return InputBoundCertificate(u_max=tuple(float(v) for v in u_max), mu=mu, decay_margin=float(margin),
+                                 decay_pair=worst, set_kind=initial_set.kind, set_values=vals, vertices=V, X=X)
+
+
 def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: SolverOutcome, *,
                 lam: float | None = None, lemma3_required: bool = False, bounds: dict | None = None,
                 X: dict | None = None, Z: dict | None = None, pairs: bool = True, norm: str = "h2sq",
-                norm_fn=None, n_random: int = 32, surfaces=None, cond_G=()) -> Certificate:
+                norm_fn=None, n_random: int = 32, surfaces=None, cond_G=(), peak=(),
+                input_bound: InputBoundCertificate | None = None) -> Certificate:
     """The one assembly of a `Certificate` from an LMI point's margins and the gains K "r m n".
 
     solver_gamma: channel -> the solver's gamma; margins: channel -> (main, gram | None,
@@ -198,6 +252,8 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     relaxation, which certifies blends only): the pairs' true norms and abscissae are then
     checked, else the blended grid's abscissae. norm_fn(Acl, B2, Ccl) -> true norm
     (default h2_squared; baselines pass their H-infinity norm with norm="hinf").
+    peak: the energy-to-peak channels (peak_channel_check; they need X, no margins).
+    input_bound: the input bound's checks (input_bound_check), a clause when given.
     """
     K = np.asarray(K, float)
     bounds = dict(bounds or {})
@@ -205,6 +261,9 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     grid = membership_grid(sys.r, n_random)
     chans = {}
     for c, g in solver_gamma.items():
+        if c in peak:
+            chans[c] = peak_channel_check(sys, K, c, X[c], g, grid, bounds.get(c))
+            continue
         main, gram, tr = margins[c]
         proved = float(g) * max(tr, 1.0) if tr is not None else float(g)
         B2c, Cc, Dc = sys.channel(c)
@@ -228,24 +287,29 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     return Certificate(channels=chans, solver=outcome, lam=None if lam is None else float(lam), m=sys.m,
                        lemma3=lem, lemma3_required=bool(lemma3_required), abscissa=absc,
                        stability_over="pairs" if pairs else "grid", surfaces=surfaces,
-                       cond_G=tuple(float(v) for v in cond_G))
+                       cond_G=tuple(float(v) for v in cond_G), input_bound=input_bound)
 
 
 def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, lam, outcome: SolverOutcome,
                    *, structured: bool = True, relaxed: bool = False, bounds: dict | None = None,
-                   n_random: int = 32, surfaces=None) -> Certificate:
+                   n_random: int = 32, surfaces=None, peak=(), X_input=None, input_bound=None,
+                   initial_set=None) -> Certificate:
     """The certificate of a design point (unscaled K, G, X, Z; the solver's gamma): eq. (33)
     with Y_j := K_j G_j or form (b), eq. (34), true H2 of pairs and grid blends, stability,
-    bounds, and Lemma 3 (a clause when `structured`; recorded otherwise)."""
+    bounds, and Lemma 3 (a clause when `structured`; recorded otherwise). peak: the
+    energy-to-peak channels (peak_channel_check); input_bound (u_max), initial_set and
+    X_input: the peak input bound (input_bound_check)."""
     margins = design_margins(sys, form, G, K, X, Z, gamma, relaxed)
     cond = [float(np.linalg.cond(G[j])) for j in range(sys.r)] if G is not None else ()
+    ib = None if input_bound is None else input_bound_check(sys, K, X_input, input_bound, initial_set)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=structured, bounds=bounds,
-                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond)
+                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond,
+                       peak=tuple(peak), input_bound=ib)
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
                   solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, **solver_opts) -> Certificate:
+                  eps: float = EPS, n_random: int = 32, peak=(), **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels, plus those of `bounds`),
@@ -253,6 +317,10 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     (i, j), [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
     Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[X, B2_i], [B2_i', Z]] > 0,
     trace(Z) <= 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
+
+    peak: channels certified by their energy-to-peak gain instead (common X for every pair,
+    peak_channel_check on the result; gamma and bounds are the gain itself, not squared);
+    refinement passes a design's `spec.peak` so that its peak bounds stay checked.
 
     Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
@@ -279,14 +347,36 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
         k, kg = n + Cc.shape[1], n + B2c.shape[2]
         dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
     kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
-              n_random=n_random)
+              n_random=n_random, peak=peak)
     cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
                                max(dims))  # the largest per-channel analysis SDP
     return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
 
 
+def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float):
+    """min gamma^2 over a common X of the energy-to-peak LMIs of channel c with the (scaled)
+    gains Ks fixed: [[A_ij X + X A_ij', B2_i], [B2_i', -I]] < 0 and
+    [[X, X C_ij'], [C_ij X, Q_ij]] >= 0, diag(Q_ij) <= gamma^2, every pair (peak.py).
+    -> (gamma, X scaled, outcome)."""
+    B2c, Cc, Dc = ss.channel(c)
+    n, pc, qc = ss.n, B2c.shape[2], Cc.shape[1]
+    Xv, g2 = cp.Variable((n, n), symmetric=True), cp.Variable()
+    cons = []
+    for i in range(ss.r):
+        for j in range(ss.r):
+            Acl, Ccl = ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j]
+            cons.append(-_peak.decay_common_expr(Acl, np.zeros((n, 0)), np.zeros((0, n)), Xv, B2c[i])
+                        - eps * np.eye(n + pc) >> 0)
+            Q, qcons = _peak.row_bound_matrix(g2, qc, f"Q_{i}_{j}")
+            cons += qcons
+            cons.append(_peak.rows_common_expr(Ccl @ Xv, Xv, Q) >> 0)  # non-strict: gamma re-derived from X
+    prob = cp.Problem(cp.Minimize(g2), cons)
+    out = solver.solve(prob, f"energy-to-peak analysis of fixed gains, channel {c}", [g2, Xv])
+    return float(np.sqrt(max(float(g2.value), 0.0))), np.asarray(Xv.value), out
+
+
 def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxed,
-                        scaling, eps, n_random) -> Certificate:
+                        scaling, eps, n_random, peak=()) -> Certificate:
     """`certify_gains` with one solver: each channel's analysis SDP (eqs. (29)-(31)) is
     built and solved here (its constraints `cons`, hence their duals, are local to the
     channel loop)."""
@@ -311,7 +401,21 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     gamma, X, Z, notes = {}, {}, {}, []
     statuses, iters, tsolve, twall = [], 0, 0.0, 0.0
     n, r = sys.n, sys.r
+    peak = (peak,) if isinstance(peak, str) else tuple(peak)
+    unknown = [c for c in peak if c not in channels]
+    if unknown:
+        raise ValueError(f"peak: channel(s) {unknown} are not among the certified channels {channels}")
+    if peak and relaxed:
+        raise ValueError("relaxed: peak channels need every pair (i, j); the relaxation is not supported for them")
     for c in channels:
+        if c in peak:
+            gamma[c], Xs, out = _peak_analysis(ss, Ks, c, solver, eps)
+            X[c] = sc.unscale_x(Xs)
+            statuses.append(out.status)
+            iters += out.iterations or 0
+            tsolve += out.solve_seconds
+            twall += out.wall_seconds
+            continue
         B2c, Cc, Dc = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
         Xv = cp.Variable((n, n), symmetric=True)
@@ -360,6 +464,6 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     worst = next((st for st in statuses if st != "optimal"), "optimal")
     outcome = SolverOutcome(solver=solver.name, status=worst, iterations=iters, solve_seconds=tsolve,
                             wall_seconds=twall, note="; ".join(notes))
-    margins = analysis_margins(sys, K, X, Z, gamma, relaxed)
+    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxed)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
-                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random)
+                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak)
