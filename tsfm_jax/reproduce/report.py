@@ -105,6 +105,32 @@ def render(s: dict) -> str:
         for k, c in e.get("claims", {}).items():
             rows.append([ex, paper.CLAIMS.get(k, k.replace("_", " ")), c.get("holds"), c.get("evidence", "")])
     L.append(_table(["example", "claim", "holds here", "evidence"], rows))
+    pk = s.get("example2_peak")
+    if pk:
+        L += ["### Example 2's constraint claim with hard (peak) limits", ""]
+        if pk.get("error") and not pk.get("simulations"):
+            L += [f"The peak design failed: {pk['error']}", ""]
+        else:
+            sims = pk.get("simulations", {})
+            L += [f"Beside the paper's H2 design: {pk.get('spec', '')}. The bump's road energy is "
+                  f"||w||_2 = {_f(pk.get('road_energy'))}; a certified energy-to-peak gain gamma bounds every "
+                  f"constraint ratio on the bump by gamma ||w||_2 (PDC law, T-S model, from rest).", "",
+                  _table(["design", "certified gain", "certified bound on the bump ratios", "bound <= 1",
+                          "design s"],
+                         [["peak (constraint rows)", pk.get("certified_gain"), pk.get("bound_on_bump"),
+                           pk.get("bound_holds"), (pk.get("design_seconds") or {}).get("peak")],
+                          ["H2 (today's)", None, None, None, (pk.get("design_seconds") or {}).get("h2")]]), "",
+                  _table(["simulated over the bump", "cases", "finished", "max stroke", "max tire load",
+                          "max force", "worst ratio"],
+                         [[k, v.get("cases"), v.get("ok_cases"), v.get("max_stroke_ratio"),
+                           v.get("max_tire_load_ratio"), v.get("max_force_ratio"), v.get("worst_constraint_ratio")]
+                          for k, v in sims.items()]), ""]
+            if not pk.get("bound_holds"):
+                L += [f"The certified bound does not reach 1: the smallest certifiable gain is "
+                      f"{_f(pk.get('certified_gain'))} against the {_f(pk.get('bound'))} that ratio <= 1 on "
+                      "the bump needs. It bounds the worst road input of the bump's energy, not only the bump. "
+                      "The sliding-mode law's switching term and the plant's matched term are not covered by "
+                      "it (docs/METHOD.md, 'Peak limits').", ""]
     L += ["", "Comparisons with [30] use our reconstruction of it (`baselines/`): an H-infinity PDC LMI "
           "with an integral-type adaptive sliding mode term. The paper gives neither [30]'s matrices nor "
           "its LMIs, so a 'no' there is about that reconstruction.", ""]

@@ -13,7 +13,7 @@ import jax
 
 from .._io import write_json, write_text
 from .._progress import Stages
-from . import example1, example2, report
+from . import example1, example2, example2_peak, report
 from ._common import run_sim, scalar_metrics, smc_law
 
 
@@ -88,6 +88,11 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         s["example1"] = example1.run(out, quick, say)
     with st("example 2"):
         s["example2"] = example2.run(out, quick, say)
+    with st("example 2 (peak)"):
+        try:
+            s["example2_peak"] = example2_peak.run(out, quick, say)
+        except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+            s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
     if refine:
         with st("refinement"):
             try:
@@ -96,6 +101,8 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
                 s["refined"] = {"error": f"{type(e).__name__}: {e}"}
     s["figures"] = s["example1"]["figures"] + s["example2"]["figures"] + s.get("refined", {}).get("figures", [])
     s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
+    if "example 2 (peak)" in st.seconds:
+        s["timings"]["example2_peak"] = st.seconds["example 2 (peak)"]
     if "refinement" in st.seconds:
         s["timings"]["refinement"] = st.seconds["refinement"]
     s["seconds"] = time.perf_counter() - t0
