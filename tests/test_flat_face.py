@@ -33,6 +33,7 @@ HOMES = {
     "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "refine": "tsfm_jax.refine.api",
     "SimResult": "tsfm_jax.core.result", "Status": "tsfm_jax.core.result",
     "ChainGenerator": "tsfm_jax.core.reference", "Sinusoid": "tsfm_jax.core.reference",
+    "InitialSet": "tsfm_jax.core.initial_set",
     "AbstractPlant": "tsfm_jax.plants._base", "Parameter": "tsfm_jax.plants._base",
     "Premise": "tsfm_jax.fuzzy.sector", "SectorSpec": "tsfm_jax.fuzzy.sector", "Channel": "tsfm_jax.fuzzy._model",
     "TSModel": "tsfm_jax.fuzzy._model", "HalfCar": "tsfm_jax.plants.half_car",

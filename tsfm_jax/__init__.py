@@ -88,6 +88,7 @@ _EXPORTS: dict[str, str] = {
     "TSModel": "tsfm_jax.fuzzy",
     "ChainGenerator": "tsfm_jax.core",
     "Sinusoid": "tsfm_jax.core",
+    "InitialSet": "tsfm_jax.core",
     "HalfCar": "tsfm_jax.plants",
     "MassSpring": "tsfm_jax.plants",
     "InvertedPendulum": "tsfm_jax.plants",
@@ -112,6 +113,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
     )
     from .core import (
         ChainGenerator as ChainGenerator,
+        InitialSet as InitialSet,
         SimResult as SimResult,
         Sinusoid as Sinusoid,
         Status as Status,
