@@ -255,7 +255,25 @@ def latency(d: dict) -> str:
         table(["what", "seconds (or ratio)", "target"], rows)])
 
 
-RENDER = {"latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
+def saturation(d: dict) -> str:
+    names = {"no_limits": "no limits declared (baseline)",
+             "limits_off": "limits declared, `saturate=False` (the baseline's computation: a noise control)",
+             "limits_inactive": "limits declared, never reached", "limits_binding": "limits binding (half the peak force)"}
+    rows = []
+    for k, v in d.get("variants", {}).items():
+        rows.append([names.get(k, f"`{k}`"), num(v.get("per_case_ms")), num(v.get("ratio")), num(v.get("ratio_min")),
+                     num(v.get("mean_steps")), f"{v.get('saturated_cases', '-')} / {d.get('cases', '-')}",
+                     num(v.get("mean_saturated_fraction"))])
+    return "\n".join([
+        f"{d.get('cases', '-')} half-car cases over the bump ({d.get('t1', '-')} s, {d.get('n_save', '-')} saved "
+        f"points), {d.get('reps', '-')} interleaved rounds; the binding limit is half the baseline's peak force "
+        f"({num(d.get('binding_limit_N'))} of {num(d.get('baseline_peak_force_N'))} N). Ratios are of the median "
+        "warm time to the baseline's in the same run.", "",
+        table(["variant", "ms / case", "ratio (median)", "ratio (min)", "mean accepted steps", "saturated cases",
+               "mean saturated fraction"], rows)])
+
+
+RENDER = {"saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
           "sweep": sweep}
 
 
