@@ -3,10 +3,12 @@
 Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
 
 from .api import refine as refine
+from .capped import CertifiedEntries as CertifiedEntries, CertifiedParametrization as CertifiedParametrization
 from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
 from .certified import certified_gamma_fn as certified_gamma_fn
 from .config import (
     Adam as Adam,
+    Certified as Certified,
     Guards as Guards,
     Law as Law,
     Objective as Objective,
@@ -23,13 +25,21 @@ from .guards import (
     pair_h2_squared as pair_h2_squared,
     pair_h2sq as pair_h2sq,
 )
-from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedule as make_schedule
+from .loop import (
+    REASONS as REASONS,
+    LoopResult as LoopResult,
+    adam_loop as adam_loop,
+    make_schedule as make_schedule,
+)
 from .objective import aggregate as aggregate, make_objective as make_objective
 from .params import FreeEntries as FreeEntries, Parametrization as Parametrization
 from .recertify import certify_fixed as certify_fixed, refined_design as refined_design
 from .result import (
+    ANALYSIS_LMI as ANALYSIS_LMI,
+    DESIGN_LMI as DESIGN_LMI,
     CaseSummary as CaseSummary,
     CertificateComparison as CertificateComparison,
+    CertifiedRun as CertifiedRun,
     Comparison as Comparison,
     GainsCheck as GainsCheck,
     RefineConfig as RefineConfig,

@@ -28,13 +28,28 @@ from ..design import (
 )
 from ..plants import AbstractPlant
 from ..sim import make_config, rollout
+from .capped import (
+    certified_objective,
+    certified_parametrization,
+    check_caps_given,
+    check_carried,
+    resolve_caps,
+)
 from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
-from .config import Adam, Guards, Law, Objective, Sampling, Simulation, resolve
+from .config import Adam, Certified, Guards, Law, Objective, Sampling, Simulation, resolve
 from .loop import adam_loop
 from .objective import make_objective
 from .params import Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
-from .result import CaseSummary, CertificateComparison, Comparison, GainsCheck, RefineConfig, RefineResult
+from .result import (
+    CaseSummary,
+    CertificateComparison,
+    CertifiedRun,
+    Comparison,
+    GainsCheck,
+    RefineConfig,
+    RefineResult,
+)
 
 LAWS = SLIDING_LAW_KINDS
 __all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
@@ -74,7 +89,8 @@ def summarize(mt: dict, costs, names) -> CaseSummary:
 def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
            sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
            simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
-           solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None, **flat) -> RefineResult:
+           solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None,
+           certified: bool | Certified = True, caps=None, **flat) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
@@ -100,6 +116,14 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     certified the same way for the "before" column); held-out comparison on cases drawn
     with another seed. solver: the `AbstractSDPSolver` of the re-certification (default
     `Auto()`).
+
+    certified (default True, or a `Certified` record with the barrier weight): every
+    accepted iterate carries its own certificate, each capped channel's analysis LMI
+    (gains fixed) with its gamma below its cap (capped.py, barrier.py); the returned
+    design is the best such iterate, re-certified by the analysis SDP and its carried
+    certificate checked in NumPy. caps: None (each channel's certified gamma at the start:
+    no channel gets worse), "spec" (the specification's bounds) or {channel: value}.
+    certified=False: the uncapped refinement (the certificate is only redone at the end).
     """
     solver = as_solver(solver)
     if isinstance(law, str):
@@ -116,6 +140,13 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
+    cert_cfg = Certified() if certified is True else certified
+    if cert_cfg is not False and not isinstance(cert_cfg, Certified):
+        raise ValueError(f"certified: expected a bool or a Certified record, got {type(certified).__name__}")
+    if cert_cfg is False and caps is not None:
+        raise ValueError("caps: only a certified refinement has caps (certified=False was given)")
+    if cert_cfg is not False:
+        check_caps_given(caps, tuple(design.gamma) or design.spec.channels)
     # what the plant decides, filled into the records that travel on
     lw = lw if lw.kind is not None else dataclasses.replace(lw, kind=plant.default_law())
     if sim_cfg.t1 is None:
@@ -143,6 +174,19 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
 
     batch_metrics = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0)))
     K0, S0 = param.gains(param.init()), param.surfaces(param.init(), A, B1)
+    cparam = None
+    notes: list[str] = []
+    if cert_cfg is not False:  # the start's certificate (an SDP) before anything is compiled
+        try:
+            cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
+        except DesignError as e:
+            raise ValueError(f"design: the starting gains have no certificate of the analysis LMI (gains "
+                             f"fixed): {e}; a certified refinement needs one (certified=False: uncapped)") from None
+        cap_of = resolve_caps(caps, cert_before, design.spec)
+        cparam = certified_parametrization(param, model, cert_before, cap_of, compute_scaling(as_system(model),
+                                                                                               "auto"))
+        if not bool(cparam.feasible(cparam.init())):
+            notes.append("the start's analysis point is not strictly inside the barrier's set")
     mt0 = batch_metrics(K0, S0, train)
     if not bool(jnp.all(mt0["ok"])):
         raise ValueError("design: the LMI design's closed loop does not finish on every training case "
@@ -154,8 +198,10 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
 
     bounds = design_bounds(design)
     h2_channels = tuple(c for c in design.gamma if c not in bounds)
-    loss = make_objective(param, model, obj, grd, case_cost=case_cost, cases=train, h2_channels=h2_channels,
-                          bounds=bounds)
+    loss = make_objective(param if cparam is None else cparam, model, obj, grd, case_cost=case_cost, cases=train,
+                          h2_channels=h2_channels, bounds=bounds)
+    if cparam is not None:
+        loss = certified_objective(cparam, loss, cert_cfg.mu)
     config = RefineConfig(optimiser=opt, sampling=smp, objective=obj, guards=grd, simulation=sim_cfg, law=lw,
                           plant=type(plant).__name__, cost=RefineConfig.describe_cost(cost))
     # a checkpoint belongs to the run of these settings (and these initial gains)
@@ -163,13 +209,31 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                    and not (k == "train_steps" and v is None)}  # checkpoints from before the option
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     t_train = time.perf_counter()
-    res = adam_loop(loss, param.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
-                    callback=callback)
+    if cparam is None:
+        res = adam_loop(loss, param.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
+                        callback=callback)
+        p_used = param
+    else:
+        fingerprint.update({"certified_mu": float(cert_cfg.mu),
+                            "caps": ",".join(f"{c}={v!r}" for c, v in zip(cparam.channels, cparam.caps(), strict=True))})
+        res = adam_loop(loss, cparam.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
+                        callback=callback, feasible=cparam.feasible, record=("gamma", "barrier"), rank="objective",
+                        max_halvings=cert_cfg.max_halvings, center=cparam.center)
+        p_used = cparam
     t_trained = time.perf_counter()
     theta = res.best_theta
-    K1, S1 = param.gains(theta), param.surfaces(theta, A, B1)
-    G1, Y1 = param.slack(theta)
-    H1, L1, F1 = param.free(theta)
+    K1, S1 = p_used.gains(theta), p_used.surfaces(theta, A, B1)
+    G1, Y1 = p_used.slack(theta)
+    H1, L1, F1 = p_used.free(theta)
+    rejected = res.rejected()
+    if res.stopped:
+        notes.append(f"stopped early: {res.stopped}")
+    improved = res.best_step is not None and res.best_step > 0
+    if res.best_step is None:
+        notes.append("no step could be certified: returning the starting design"
+                     if cparam is not None else "no step was accepted: returning the starting design")
+    elif not improved:
+        notes.append("no step improved the training objective: returning the starting design")
 
     def both(cs: Cases, before=None, **where) -> Comparison:
         """before / after summaries on `cs`; `before`: its LMI-design metrics if known."""
@@ -184,11 +248,15 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(opt.steps), "seed": int(smp.seed)}}
     t_cert = time.perf_counter()
     if certify:
-        try:
-            cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
-        except DesignError as e:
-            cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
+        if cparam is None:
+            try:
+                cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
+            except DesignError as e:
+                cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
         new = refined_design(model, design, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
+        crun = None
+        if cparam is not None:
+            new, crun = _certified_after(model, design, new, cparam, theta, res, cert_cfg, notes)
         after = new.certificate
         certificate = CertificateComparison(
             before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified,
@@ -207,6 +275,57 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     t_end = time.perf_counter()
     seconds = {"setup": t_train - t_start, "train": t_trained - t_train, "evaluate": t_cert - t_trained,
                "certify": t_end - t_cert, "total": t_end - t_start}
+    if progress and (rejected or notes):
+        print(f"refine: {sum(rejected.values())} rejected step(s)"
+              + "".join(f", {k} {v}" for k, v in rejected.items()) + "".join(f"; {n}" for n in notes))
     return RefineResult(design=new, initial=design, history=res.history, accepted=res.accepted,
                         heldout=heldout, train=trainsum, certificate=certificate, config=config,
-                        seconds=seconds, theta=theta)
+                        seconds=seconds, theta=theta, reasons=np.asarray(res.reasons), rejected=rejected,
+                        improved=improved, notes=tuple(notes), certified=crun)
+
+
+def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg: Certified, notes: list):
+    """The returned design of a certified run and its `CertifiedRun`: the carried
+    certificate checked in NumPy on the returned gains; the analysis SDP's certificate
+    kept when it verifies within every cap, else the carried one (when it verifies)."""
+    K = np.asarray(new.K)
+    carried = check_carried(model, K, cparam, theta)
+    caps = dict(zip(cparam.channels, (float(v) for v in cparam.caps()), strict=True))
+    sdp = new.certificate
+    sdp_ok = bool(new.verified) and all(c in sdp.gamma and sdp.gamma[c] <= caps[c] for c in caps)
+    source = "analysis SDP (gains fixed)"
+    if not sdp_ok:
+        over = {c: sdp.gamma.get(c) for c in caps if c not in sdp.gamma or sdp.gamma[c] > caps[c]}
+        msg = (f"the analysis SDP's re-certification is not within the caps ({over}; verified "
+               f"{bool(new.verified)})")
+        if all(v["ok"] for v in carried.values()):
+            cert = _carried_certificate(model, design, K, carried, cparam, theta, sdp)
+            if cert.verified:
+                new = dataclasses.replace(new, certificate=cert)
+                source = "carried (X, Z) of the certified refinement, checked in NumPy"
+                msg += "; the returned design carries the refinement's own certificate instead"
+        notes.append(msg)
+    g = np.asarray(res.recorded)[:, :len(caps)]
+    run = CertifiedRun(caps=caps, mu=float(cfg.mu), gamma={c: g[:, k].tolist() for k, c in enumerate(caps)},
+                       barrier=np.asarray(res.recorded)[:, len(caps)].tolist(), final=carried, source=source)
+    return new, run
+
+
+def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta, sdp: Certificate) -> Certificate:
+    """The certificate assembled from the carried (X, Z, gamma) of the capped channels (and
+    the SDP's point for the others), by the design layer's one assembly (design.certificate)."""
+    from ..design import SolverOutcome, certificate
+    from ..design.certify import analysis_margins
+
+    sys = as_system(model)
+    X, Z = cparam.points(theta)
+    gam = {c: v["gamma"] for c, v in carried.items()}
+    for c, ch in sdp.channels.items():
+        if c not in gam and ch.X is not None:
+            X[c], Z[c], gam[c] = ch.X, ch.Z, ch.solver_gamma
+    margins = analysis_margins(sys, K, X, Z, gam)
+    out = SolverOutcome(solver="certified refinement (carried point)", status="optimal", iterations=0,
+                        solve_seconds=0.0, wall_seconds=0.0, note="no SDP: the refinement's own (X, Z) at these gains")
+    cert = certificate(sys, K, gam, margins, out, lam=design.lam, lemma3_required=True,
+                       bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=True)
+    return dataclasses.replace(cert, surfaces=sdp.surfaces, cond_G=sdp.cond_G)

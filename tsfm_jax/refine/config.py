@@ -158,6 +158,22 @@ class Law:
         _pos("margin", self.margin, allow_zero=True)
 
 
+@dataclasses.dataclass(frozen=True)
+class Certified:
+    """Certified refinement (capped.py, barrier.py): the barrier weight `mu` (the barrier
+    is a sum of -log det over every analysis LMI block of the capped channels; mu sets how
+    far from the cap the iterates stay, the smaller the closer) and the line search's
+    `max_halvings` (a step with no certified candidate after that many halvings ends the
+    run)."""
+
+    mu: float = 1e-3
+    max_halvings: int = 40
+
+    def __post_init__(self):
+        _pos("mu", self.mu)
+        _pos("max_halvings", self.max_halvings, integer=True)
+
+
 RECORDS = {"optimiser": Adam, "sampling": Sampling, "objective": Objective, "guards": Guards,
            "simulation": Simulation, "law": Law}
 

@@ -55,7 +55,8 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
     `h2_weight`; its `cost` is not read: `case_cost` is the resolved one); guards: the
     `Guards` record (cond_max, stab_margin, bound_weight). Their fields as flat keywords
     are deprecated aliases (tsfm_jax._aliases). case_cost(K "r m n", S "r m n", case) ->
-    scalar: the simulated cost of one load case; `cases` is a PyTree whose leaves have a
+    scalar: the simulated cost of one load case (a parametrization with `law_extra(theta)`,
+    e.g. a trained lambda, passes those values after the case); `cases` is a PyTree whose leaves have a
     leading batch axis (vmapped). batch_size: use a random subset of that many cases per
     step (drawn from `key`). h2_ref: normalization of the H2 term per channel (default: its
     value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <= cond_hard, every
@@ -98,7 +99,8 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
             if batch_size is not None and batch_size < n_cases:
                 idx = jax.random.choice(key, n_cases, (batch_size,), replace=False)
                 sel = jax.tree_util.tree_map(lambda x: x[idx], cases)
-            costs = jax.vmap(lambda case: case_cost(K, S, case))(sel)
+            extra = param.law_extra(theta) if hasattr(param, "law_extra") else ()  # e.g. a trained lambda
+            costs = jax.vmap(lambda case: case_cost(K, S, case, *extra))(sel)
             aux["sim"] = aggregate(costs, agg, cvar_alpha)
             J = J + aux["sim"]
         if h2_weight:

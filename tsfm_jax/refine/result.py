@@ -5,7 +5,9 @@ A refined design file is a design file (`Design.to_dict`) plus
 - "heldout": `Comparison.to_dict()` on the held-out cases, {"before", "after", "n", "seed"};
 - "history": the training objective per step (NaN where a step was rejected);
 - "refine": {"train": Comparison, "certificate": CertificateComparison, "config":
-  RefineConfig, "accepted": [bool per step], "seconds": {...}}.
+  RefineConfig, "accepted": [bool per step], "seconds": {...}, "mode" ("certified" /
+  "uncapped"), "rejected" ({reason: count}), "improved", "notes", "reasons" (loop.REASONS
+  code per step) and, for a certified run, "certified" (CertifiedRun)}.
 `from_dict(x.to_dict()) == x` for every record here, and the keys are those the flat
 dicts of earlier versions had, so files written before and after read the same.
 """
@@ -135,6 +137,47 @@ class CertificateComparison:
                    design_verified=None if d.get("design_verified") is None else bool(d["design_verified"]))
 
 
+#: the problem each gamma comes from, as every output labels it
+DESIGN_LMI = "design LMI (structured slack)"
+ANALYSIS_LMI = "analysis LMI (gains fixed)"
+
+
+@dataclasses.dataclass(frozen=True)
+class CertifiedRun:
+    """What a certified refinement carried (capped.py): the caps per channel, the barrier
+    weight mu, each capped channel's carried certified gamma per step (`gamma`, NaN where
+    a step was rejected; every accepted entry is below its cap), the barrier per step, the
+    NumPy check of the carried certificate on the returned gains (`final`: channel ->
+    {gamma, cap, lmi_margin, gram_margin, trace_Z, ok}) and which certificate the
+    returned design holds (`source`)."""
+
+    caps: dict[str, float]
+    mu: float
+    gamma: dict[str, list]
+    barrier: list
+    final: dict
+    source: str
+
+    def max_over_caps(self) -> float:
+        """max over accepted steps and channels of carried gamma / cap (< 1 when every
+        accepted iterate was certified within its cap)."""
+        vals = [np.nanmax(np.asarray(g, float) / self.caps[c]) for c, g in self.gamma.items()
+                if np.any(np.isfinite(np.asarray(g, float)))]
+        return float(max(vals)) if vals else float("nan")
+
+    def to_dict(self) -> dict:
+        return {"caps": dict(self.caps), "mu": self.mu, "gamma": {c: list(v) for c, v in self.gamma.items()},
+                "barrier": list(self.barrier), "final": {c: dict(v) for c, v in self.final.items()},
+                "source": self.source, "gamma_source": ANALYSIS_LMI}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CertifiedRun:
+        return cls(caps={str(k): float(v) for k, v in d["caps"].items()}, mu=float(d["mu"]),
+                   gamma={str(k): [float(x) for x in v] for k, v in d["gamma"].items()},
+                   barrier=[float(x) for x in d["barrier"]], final={str(k): dict(v) for k, v in d["final"].items()},
+                   source=str(d["source"]))
+
+
 # the flat "config" keys of a refined file, in order, and the record field each comes from
 _CONFIG_KEYS = (("steps", "optimiser", "steps"), ("cases", "sampling", "cases"), ("seed", "sampling", "seed"),
                 ("heldout_cases", "sampling", "heldout_cases"), ("heldout_seed", "sampling", "heldout_seed"),
@@ -213,6 +256,11 @@ class RefineResult:
     config: RefineConfig
     seconds: dict
     theta: FreeEntries
+    reasons: np.ndarray | None = None  # per step: loop.REASONS code (0 accepted, -1 not run)
+    rejected: dict = dataclasses.field(default_factory=dict)  # {reason: count}
+    improved: bool = True  # some accepted step had a lower training objective than the start
+    notes: tuple = ()  # why the run returned what it did (no step improved, stopped early, ...)
+    certified: CertifiedRun | None = None  # the certified refinement's record (None: uncapped)
 
     def to_dict(self) -> dict:
         """A design file (Design.to_dict keys) plus heldout, history and refine (see the
@@ -222,7 +270,14 @@ class RefineResult:
         d["history"] = np.asarray(self.history, float)
         d["refine"] = {"train": self.train.to_dict(), "certificate": self.certificate.to_dict(),
                        "config": self.config.to_dict(), "accepted": [bool(a) for a in self.accepted],
-                       "seconds": dict(self.seconds)}
+                       "seconds": dict(self.seconds), "mode": "uncapped" if self.certified is None else "certified",
+                       "rejected": dict(self.rejected), "improved": bool(self.improved), "notes": list(self.notes),
+                       "gamma_sources": {"certificate": ANALYSIS_LMI, "design_lmi_gamma": DESIGN_LMI,
+                                         "gamma": ANALYSIS_LMI}}
+        if self.reasons is not None:
+            d["refine"]["reasons"] = [int(x) for x in self.reasons]
+        if self.certified is not None:
+            d["refine"]["certified"] = self.certified.to_dict()
         return d
 
     def to_json(self, path) -> None:

@@ -1,0 +1,220 @@
+"""Certified refinement: the free entries (and, when tuned, lambda) and each capped
+channel's analysis variables (X_c, Z_c) trained together under a log-det barrier
+(barrier.py), so that every accepted iterate carries a certificate gamma_c < cap_c.
+
+    J_cert(theta, X, Z) = J(theta) + mu * sum_c barrier_c(K(theta), X_c, Z_c)
+
+J is the uncapped objective (objective.py). Adam moves the free entries; after each move
+the (X_c, Z_c) are re-centred by Newton steps at the new gains (barrier.py says why). The
+loop (loop.adam_loop with `feasible` and `center`) only evaluates candidates inside the
+barrier's set; the best accepted point is chosen by
+J alone (the barrier is the means, not the goal). At the end the carried (X_c, Z_c) are
+checked in NumPy (design.certify.analysis_margins) on the returned gains, and the gains
+are re-certified by the analysis SDP (recertify.refined_design).
+
+Caps (`resolve_caps`): by default each channel's certified gamma at the start (analysis
+LMI, gains fixed), so no channel gets worse; "spec": the specification's bounds (only the
+bounded channels are capped); or {channel: value} (the others keep the default).
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..design import Certificate, as_system
+from ..design.certify import analysis_margins
+from .barrier import CertificateVars, ChannelBarrier, channel_barrier
+
+#: relative slack on the carried gamma of the a-posteriori check (Phi(X, g) < 0 needs g > g_min)
+CARRIED_SLACK = 1e-7
+
+
+class CertifiedEntries(eqx.Module):
+    """The trained PyTree of a certified refinement: `free` (the inner parametrization's
+    entries: FreeEntries, or TunedEntries with lambda) and one CertificateVars per capped
+    channel (`cert`, in the order of CertifiedParametrization.channels)."""
+
+    free: object
+    cert: tuple
+
+
+class CertifiedParametrization(eqx.Module):
+    """An inner parametrization (params.Parametrization or lam.TunedParametrization: its
+    gains, surfaces, slack and law inputs) and each capped channel's barrier."""
+
+    inner: object
+    barriers: tuple
+    channels: tuple = eqx.field(static=True)
+
+    def init(self) -> CertifiedEntries:
+        return CertifiedEntries(self.inner.init(), tuple(b.init() for b in self.barriers))
+
+    def gains(self, theta: CertifiedEntries):
+        return self.inner.gains(theta.free)
+
+    def surfaces(self, theta: CertifiedEntries, A, B1):
+        return self.inner.surfaces(theta.free, A, B1)
+
+    def slack(self, theta: CertifiedEntries):
+        return self.inner.slack(theta.free)
+
+    def scaled_slack(self, theta: CertifiedEntries):
+        return self.inner.scaled_slack(theta.free)
+
+    def free(self, theta: CertifiedEntries):
+        return self.inner.free(theta.free)
+
+    def law_extra(self, theta: CertifiedEntries) -> tuple:
+        f = getattr(self.inner, "law_extra", None)
+        return () if f is None else f(theta.free)
+
+    def barrier(self, theta: CertifiedEntries) -> jax.Array:
+        K = self.gains(theta)
+        return sum(b.barrier(K, v) for b, v in zip(self.barriers, theta.cert, strict=True))
+
+    def feasible(self, theta: CertifiedEntries) -> jax.Array:
+        K = self.gains(theta)
+        ok = jnp.all(jnp.isfinite(K))
+        for b, v in zip(self.barriers, theta.cert, strict=True):
+            ok = ok & b.feasible(K, v)
+        return ok
+
+    def center(self, theta: CertifiedEntries, iters: int = 8) -> CertifiedEntries:
+        """theta with each channel's (Xs, Z) moved by `iters` damped Newton steps of its
+        barrier at the gains of theta (barrier.ChannelBarrier.newton_step); feasible in,
+        feasible out."""
+        K = self.gains(theta)
+        out = []
+        for b, v in zip(self.barriers, theta.cert, strict=True):
+            v = jax.lax.fori_loop(0, iters, lambda _, w, b=b: b.newton_step(K, w)[0], v)
+            out.append(v)
+        return CertifiedEntries(theta.free, tuple(out))
+
+    def carried(self, theta: CertifiedEntries) -> jax.Array:
+        """The certified gamma "c" each capped channel's carried (X, Z) proves at theta."""
+        K = self.gains(theta)
+        return jnp.stack([b.carried_gamma(K, v) for b, v in zip(self.barriers, theta.cert, strict=True)])
+
+    def caps(self) -> np.ndarray:
+        return np.array([float(b.cap) for b in self.barriers])
+
+    def points(self, theta: CertifiedEntries) -> tuple[dict, dict]:
+        """({channel: X unscaled}, {channel: Z}) of the carried certificate, NumPy."""
+        X, Z = {}, {}
+        for c, b, v in zip(self.channels, self.barriers, theta.cert, strict=True):
+            X[c], Z[c] = b.unscaled(v)
+        return X, Z
+
+
+def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
+    """{channel: cap} from `caps` (None: every certified channel at its start gamma; "spec":
+    the specification's bounded channels at their bounds; a mapping {channel: value}, the
+    other channels at their start gamma). ValueError naming `caps` for an unknown channel,
+    a cap that is not a positive finite number or one below the start's certified gamma."""
+    start_gamma = dict(start.gamma)
+    if caps is None:
+        return start_gamma
+    if isinstance(caps, str):
+        if caps != "spec":
+            raise ValueError(f"caps: expected None, 'spec' or {{channel: value}}, got {caps!r}")
+        bounds = dict(spec.bounds)
+        if not bounds:
+            raise ValueError("caps: 'spec' caps the specification's bounded channels, and it bounds none")
+        out = {c: float(b) for c, b in bounds.items()}
+    else:
+        try:
+            out = {str(c): float(v) for c, v in dict(caps).items()}
+        except (TypeError, ValueError):
+            raise ValueError(f"caps: expected None, 'spec' or {{channel: value}}, got {caps!r}") from None
+        for c in out:
+            if c not in start_gamma:
+                raise ValueError(f"caps: no channel named {c!r}; the design certifies {tuple(start_gamma)}")
+        out = {**start_gamma, **out}
+    for c, v in out.items():
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"caps: channel {c!r}: must be a positive finite number, got {v!r}")
+        if c not in start_gamma:
+            raise ValueError(f"caps: channel {c!r} has no certificate at the start")
+        if v < start_gamma[c]:
+            raise ValueError(f"caps: channel {c!r}: cap {v:.6g} is below what the starting design certifies "
+                             f"({start_gamma[c]:.6g}, analysis LMI (gains fixed))")
+    return out
+
+
+def check_caps_given(caps, channels) -> None:
+    """The checks of `caps` that need no solve (ValueError naming `caps`): its type, its
+    channel names (of `channels`) and its values."""
+    if caps is None or caps == "spec":
+        return
+    if isinstance(caps, str) or not hasattr(caps, "items"):
+        raise ValueError(f"caps: expected None, 'spec' or {{channel: value}}, got {caps!r}")
+    for c, v in caps.items():
+        if c not in channels:
+            raise ValueError(f"caps: no channel named {c!r}; the design certifies {tuple(channels)}")
+        try:
+            ok = math.isfinite(float(v)) and float(v) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ValueError(f"caps: channel {c!r}: must be a positive finite number, got {v!r}")
+
+
+def certified_parametrization(inner, model, start: Certificate, caps: dict[str, float],
+                              scaling) -> CertifiedParametrization:
+    """The barriers of the capped channels around the start certificate's (X, Z) (the
+    analysis SDP's point at the start gains, in `scaling`: the one the SDP was solved in)."""
+    sys = as_system(model)
+    barriers = []
+    for c, cap in caps.items():
+        ch = start.channels[c]
+        if ch.X is None or ch.Z is None:
+            raise ValueError(f"design: the start certificate of channel {c!r} carries no (X, Z)")
+        barriers.append(channel_barrier(sys, scaling, c, ch.X, ch.Z, cap))
+    return CertifiedParametrization(inner, tuple(barriers), tuple(caps))
+
+
+def certified_objective(cparam: CertifiedParametrization, base_loss, mu: float):
+    """loss(theta: CertifiedEntries, key) -> (J + mu * barrier, aux) with aux["objective"]
+    (J alone), aux["barrier"], aux["gamma"] (the carried gammas "c", no gradient) and
+    aux["feasible_cert"] (every barrier block positive definite)."""
+
+    def loss(theta, key):
+        J, aux = base_loss(theta, key)
+        # (X, Z) are re-centred by Newton steps, not trained: no gradient reaches them
+        theta = CertifiedEntries(theta.free, jax.lax.stop_gradient(theta.cert))
+        B = cparam.barrier(theta)
+        feas = cparam.feasible(theta) & jnp.isfinite(B)
+        aux = {**aux, "objective": J, "barrier": B, "feasible_cert": feas,
+               "gamma": jax.lax.stop_gradient(cparam.carried(theta))}
+        aux["feasible"] = aux["feasible"] & feas
+        return J + mu * B, aux
+
+    return loss
+
+
+def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bool = False) -> dict:
+    """The a-posteriori NumPy check of the carried certificate on the returned gains K:
+    {channel: {"gamma", "cap", "lmi_margin", "gram_margin", "trace_Z", "ok"}} with gamma the
+    carried gamma times (1 + CARRIED_SLACK) (design.certify.analysis_margins: all pairs)."""
+    sys = as_system(model)
+    K = np.asarray(K, float)
+    X, Z = cparam.points(theta)
+    g = np.asarray(cparam.carried(theta), float)
+    out = {}
+    for k, c in enumerate(cparam.channels):
+        gc = float(g[k]) * (1 + CARRIED_SLACK)
+        main, gram, tr = analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gc}, relaxed)[c]
+        cap = float(cparam.barriers[k].cap)
+        out[c] = {"gamma": gc, "cap": cap, "lmi_margin": float(main), "gram_margin": float(gram),
+                  "trace_Z": float(tr), "ok": bool(main > 0 and gram > 0 and tr <= 1 and gc <= cap)}
+    return out
+
+
+__all__ = ["CARRIED_SLACK", "CertificateVars", "CertifiedEntries", "CertifiedParametrization", "ChannelBarrier",
+           "certified_objective", "certified_parametrization", "check_caps_given", "check_carried",
+           "resolve_caps"]
