@@ -4,10 +4,21 @@ a structured design on the simulated closed loop of a plant (tsfm_jax.refine), a
 the plant's default cost (`default_cost`), its default law and horizon unless given.
 Training and held-out cases come from the plant's sampler with different seeds.
 
+Certified by default: every accepted step carries its own certificate (the analysis LMI
+with the gains fixed, one common X per channel), each channel's certified gamma at or
+below its cap, so the written design is certified. Caps: by default each channel's
+certified gamma at the start (no channel gets worse); `--cap NAME=VALUE` (repeatable) sets
+one channel's; `--cap spec` caps the specification's bounded channels at their bounds. A
+cap below what the start certifies is refused. `--uncapped`: the earlier refinement,
+certificate redone only at the end (it may be lost). A run in which no step could be
+certified, or none improved, writes the starting gains and says why.
+
 The output is a design file (the keys of design.json, loadable by Design.from_json) with
 K, S, gamma, verified, checks re-computed for the refined gains (gamma from the analysis
 LMI with K fixed), plus `heldout` ({before, after} on held-out load cases drawn with a
-different seed) and `history` (training objective per step).
+different seed) and `history` (training objective per step). Printed: the held-out cost
+before and after, each gamma labelled by the problem that produced it ("design LMI
+(structured slack)" or "analysis LMI (gains fixed)"), and the rejected steps by reason.
 """
 
 from __future__ import annotations
@@ -50,6 +61,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "divide it (default: none, train through the adaptive solve)")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists (default: none)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="steps between checkpoints")
+    p.add_argument("--uncapped", action="store_true",
+                   help="uncapped refinement: no certificate during training, re-certified only at the end")
+    p.add_argument("--cap", action="append", default=None, metavar="NAME=VALUE",
+                   help="cap of channel NAME's certified gamma (analysis LMI, gains fixed); repeatable; "
+                        "'--cap spec': the specification's bounds (default: each channel's gamma at the start)")
+    p.add_argument("--mu", type=float, default=None,
+                   help="barrier weight of the certified refinement (default: refine.Certified().mu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
     add_quiet(p)
     p.add_argument("--out", default="refined.json", help="output design JSON")
@@ -77,6 +95,11 @@ def run(args) -> int:
                         f"got {args.train_steps}")
     if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
+    caps = parse_caps(args.cap, tuple(d.gamma) or tuple(d.spec.channels))
+    if args.uncapped and (caps is not None or args.mu is not None):
+        raise UserError("--uncapped: --cap and --mu belong to the certified refinement")
+    if args.mu is not None and not (args.mu > 0 and args.mu < float("inf")):
+        raise UserError(f"--mu: must be finite and > 0, got {args.mu}")
     law = args.law if args.law is not None else plant.default_law()
     if law == "tracking" and plant.tracking_generator() is None:
         raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
@@ -85,10 +108,47 @@ def run(args) -> int:
                sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
                objective=Objective(agg=args.agg, h2_weight=args.h2_weight), law=Law(kind=law),
                simulation=Simulation(t1=args.horizon, train_steps=args.train_steps),
-               progress=not (args.no_progress or args.quiet))
+               progress=not (args.no_progress or args.quiet), certified=certified_arg(args), caps=caps)
     r.to_json(args.out)
     print(summary(r, args.out))
     return 0
+
+
+def parse_caps(given, channels) -> dict | str | None:
+    """--cap values -> refine's `caps`: None, "spec" or {channel: value} (UserError naming
+    --cap for a malformed entry or an unknown channel)."""
+    if not given:
+        return None
+    if "spec" in given:
+        if len(given) > 1:
+            raise UserError("--cap: 'spec' cannot be combined with NAME=VALUE caps")
+        return "spec"
+    out = {}
+    for item in given:
+        name, sep, val = item.partition("=")
+        if not sep or not name:
+            raise UserError(f"--cap: expected NAME=VALUE or 'spec', got {item!r}")
+        if name not in channels:
+            raise UserError(f"--cap: no channel named {name!r}; the design has {tuple(channels)}")
+        try:
+            v = float(val)
+        except ValueError:
+            raise UserError(f"--cap: {name}: not a number: {val!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise UserError(f"--cap: {name}: must be finite and > 0, got {val}")
+        out[name] = v
+    return out
+
+
+def certified_arg(args):
+    """refine's `certified` from --uncapped / --mu."""
+    if args.uncapped:
+        return False
+    if args.mu is None:
+        return True
+    from ..refine import Certified
+
+    return Certified(mu=args.mu)
 
 
 def summary(r, out: str | None = None) -> str:
@@ -98,11 +158,23 @@ def summary(r, out: str | None = None) -> str:
     lines = [f"refine: {cfg.optimiser.steps} steps on {cfg.sampling.cases} cases (seed {cfg.sampling.seed}); "
              f"held-out {r.heldout.n} cases (seed {r.heldout.seed})",
              f"  held-out mean cost: before {hb.cost:.6g}, after {ha.cost:.6g} ({100 * r.heldout.change:+.1f}%)"]
+    mode = "uncapped" if r.certified is None else "certified"
+    lines.insert(1, f"  mode: {mode}" + ("" if r.certified is None else ", caps (analysis LMI (gains fixed)): "
+                                          + ", ".join(f"{k} {v:.6g}" for k, v in r.certified.caps.items())))
     if c.after is not None:
+        if c.design_lmi_gamma:
+            lines.append("  start gamma (design LMI (structured slack)): "
+                         + ", ".join(f"{k} {v:.6g}" for k, v in c.design_lmi_gamma.items()))
         for ch, g in c.after.gamma.items():
-            lines.append(f"  certified gamma[{ch}] (analysis LMI, K fixed): before {c.before.gamma[ch]:.6g}, "
-                         f"after {g:.6g}")
+            before = c.before.gamma.get(ch, float("nan"))
+            lines.append(f"  certified gamma[{ch}] (analysis LMI (gains fixed)): before {before:.6g}, after {g:.6g}")
         lines.append(f"  verified: before {c.before.verified}, after {c.after.verified}")
+    rej = getattr(r, "rejected", {}) or {}
+    n_rej = sum(rej.values())
+    lines.append(f"  rejected steps: {n_rej}" + (" (" + ", ".join(f"{k} {v}" for k, v in rej.items()) + ")"
+                                                  if n_rej else ""))
+    for note in getattr(r, "notes", ()):
+        lines.append(f"  note: {note}")
     if out:
         lines.append(f"written: {out}")
     return "\n".join(lines)

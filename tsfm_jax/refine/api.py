@@ -37,6 +37,7 @@ from .capped import (
 )
 from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
 from .config import Adam, Certified, Guards, Law, Objective, Sampling, Simulation, resolve
+from .lam import TunedParametrization, rederive
 from .loop import adam_loop
 from .objective import make_objective
 from .params import Parametrization
@@ -64,7 +65,7 @@ def _scaling(design: Design, model):
 
 def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: float,
                 form: str = "rule"):
-    """(K, S) -> law, traceable (`control.make_law` on the gains as JAX arrays): switch
+    """(K, S[, lam]) -> law, traceable (`control.make_law` on the gains as JAX arrays): switch
     `BoundaryLayer(eps)`, gain `LemmaOneGain(margin)`, form by name ("rule" = eq. (24)) for
     "smc"; a tracking law takes the plant's generator."""
     if law not in LAWS:
@@ -76,7 +77,7 @@ def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: 
     parts = {"switch": BoundaryLayer(eps), "gain": LemmaOneGain(margin=margin)}
     if law == "smc":
         parts["form"] = form_named(form)
-    return lambda K, S: make_law(law, {"K": K, "S": S, "lam": lam}, **parts)
+    return lambda K, S, lam_=None: make_law(law, {"K": K, "S": S, "lam": lam if lam_ is None else lam_}, **parts)
 
 
 def summarize(mt: dict, costs, names) -> CaseSummary:
@@ -90,7 +91,8 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
            sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
            simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
            solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None,
-           certified: bool | Certified = True, caps=None, **flat) -> RefineResult:
+           certified: bool | Certified = True, caps=None, train_lam: bool = False, lam_box=None,
+           **flat) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
     Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
@@ -124,6 +126,11 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     certificate checked in NumPy. caps: None (each channel's certified gamma at the start:
     no channel gets worse), "spec" (the specification's bounds) or {channel: value}.
     certified=False: the uncapped refinement (the certificate is only redone at the end).
+
+    train_lam: lambda is trained too (lam.py: the null-space bases follow it in JAX, Lemma 3
+    holds for every value), inside `lam_box` (lo, hi) (default lam.default_box: a factor of
+    four either way); the returned design is re-derived at the trained lambda by the design
+    layer's NumPy maps (null_basis, gains_from_free) and certified there.
     """
     solver = as_solver(solver)
     if isinstance(law, str):
@@ -157,7 +164,12 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     if design.K.shape != (model.r, model.m, model.n):
         raise ValueError(f"design: K has shape {design.K.shape}, the plant's model needs "
                          f"{(model.r, model.m, model.n)}")
-    param = Parametrization.from_design(design, *_scaling(design, model))
+    if lam_box is not None and not train_lam:
+        raise ValueError("lam_box: only with train_lam=True")
+    if train_lam:
+        param = TunedParametrization.from_design(design, model, *_scaling(design, model), box=lam_box)
+    else:
+        param = Parametrization.from_design(design, *_scaling(design, model))
     law_fn = make_law_fn(plant, design.lam, lw.kind, lw.eps, lw.margin, lw.form)
     cfg = make_config(sim_cfg.t1, n_save=sim_cfg.n_save, rtol=sim_cfg.rtol, atol=sim_cfg.atol,
                       max_steps=sim_cfg.max_steps)
@@ -168,11 +180,18 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                                                   smp.heldout_seed)
     smp = dataclasses.replace(smp, heldout_seed=heldout_seed)
 
-    def case_metrics(K, S, case: Cases, c=cfg):
-        res = rollout(case.plant, law_fn(K, S), c, case.x0)
+    def case_metrics(K, S, case: Cases, c=cfg, lam=None):
+        res = rollout(case.plant, law_fn(K, S) if lam is None else law_fn(K, S, lam), c, case.x0)
         return cost.metrics(res, case.plant)
 
-    batch_metrics = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0)))
+    if train_lam:  # lambda is an argument of the law (the trained one)
+        _bm = jax.jit(jax.vmap(lambda K, S, case, lam: case_metrics(K, S, case, cfg, lam),
+                               in_axes=(None, None, 0, None)))
+
+        def batch_metrics(K, S, cs, lam=None):
+            return _bm(K, S, cs, jnp.asarray(design.lam if lam is None else lam))
+    else:
+        batch_metrics = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0)))
     K0, S0 = param.gains(param.init()), param.surfaces(param.init(), A, B1)
     cparam = None
     notes: list[str] = []
@@ -193,8 +212,8 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                          "(diverged or max_steps); refinement needs a working start")
     cost = cost.normalized(mt0)
 
-    def case_cost(K, S, case):
-        return cost.from_metrics(case_metrics(K, S, case, cfg_train))
+    def case_cost(K, S, case, lam=None):
+        return cost.from_metrics(case_metrics(K, S, case, cfg_train, lam))
 
     bounds = design_bounds(design)
     h2_channels = tuple(c for c in design.gamma if c not in bounds)
@@ -218,13 +237,20 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                             "caps": ",".join(f"{c}={v!r}" for c, v in zip(cparam.channels, cparam.caps(), strict=True))})
         res = adam_loop(loss, cparam.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
                         callback=callback, feasible=cparam.feasible, record=("gamma", "barrier"), rank="objective",
-                        max_halvings=cert_cfg.max_halvings, center=cparam.center)
+                        max_halvings=cert_cfg.max_halvings, center=cparam.center,
+                        predict=cparam.predict)
         p_used = cparam
     t_trained = time.perf_counter()
     theta = res.best_theta
     K1, S1 = p_used.gains(theta), p_used.surfaces(theta, A, B1)
     G1, Y1 = p_used.slack(theta)
     H1, L1, F1 = p_used.free(theta)
+    lam1 = None
+    if train_lam:
+        inner = p_used.inner if cparam is not None else p_used
+        th_free = theta.free if cparam is not None else theta
+        lam1 = float(inner.lam(th_free))
+        M_jax, N0 = inner.bases(th_free)
     rejected = res.rejected()
     if res.stopped:
         notes.append(f"stopped early: {res.stopped}")
@@ -239,13 +265,29 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         """before / after summaries on `cs`; `before`: its LMI-design metrics if known."""
         out = {}
         for tag, (K, S) in (("before", (K0, S0)), ("after", (K1, S1))):
-            mt = before if tag == "before" and before is not None else batch_metrics(K, S, cs)
+            if tag == "before" and before is not None:
+                mt = before
+            elif train_lam:
+                mt = batch_metrics(K, S, cs, design.lam if tag == "before" else lam1)
+            else:
+                mt = batch_metrics(K, S, cs)
             out[tag] = summarize(mt, jax.vmap(cost.from_metrics)(mt), cost.names)
         return Comparison(**out, **where)
 
     heldout = both(held, n=held.size, seed=heldout_seed)
     trainsum = both(train, before=mt0)
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(opt.steps), "seed": int(smp.seed)}}
+    d_at = design  # the design whose lambda, M, N the refined gains use
+    if train_lam:
+        M1n, N1n, H1n, K1n, G1n, Y1n, err = rederive(design, model, lam1, H1, L1, F1, M_jax, N0)
+        kdiff = float(np.max(np.abs(K1n - np.asarray(K1))) / max(np.max(np.abs(K1n)), 1e-300))
+        if not (err <= 1e-8 and kdiff <= 1e-8):
+            notes.append(f"lambda re-derivation: the NumPy maps differ from the JAX ones (M H {err:.1e}, "
+                         f"K {kdiff:.1e}, relative)")
+        extra["refine"].update({"lam_from": float(design.lam), "lam": lam1, "lam_box": [inner.lo, inner.hi],
+                                "rederive_rel_diff": max(err, kdiff)})
+        d_at = dataclasses.replace(design, gains=dataclasses.replace(design.gains, lam=lam1, M=M1n, N=N1n))
+        K1, G1, Y1, H1 = K1n, G1n, Y1n, H1n
     t_cert = time.perf_counter()
     if certify:
         if cparam is None:
@@ -253,10 +295,10 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                 cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
             except DesignError as e:
                 cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
-        new = refined_design(model, design, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
+        new = refined_design(model, d_at, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
         crun = None
         if cparam is not None:
-            new, crun = _certified_after(model, design, new, cparam, theta, res, cert_cfg, notes)
+            new, crun = _certified_after(model, d_at, new, cparam, theta, res, cert_cfg, notes)
         after = new.certificate
         certificate = CertificateComparison(
             before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified,
@@ -266,8 +308,8 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                                             if ch.bound is not None}),
             design_lmi_gamma=dict(design.gamma), design_verified=bool(design.verified))
     else:
-        gains = Gains(lam=design.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
-                      M=design.M, N=design.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
+        gains = Gains(lam=d_at.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
+                      M=d_at.M, N=d_at.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
         spec = dataclasses.replace(design.spec, extra={**design.spec.extra, **extra})
         new = Design(spec=spec, gains=gains,
                      certificate=Certificate.uncertified("certify=False: the refined gains were not re-certified"))
@@ -281,7 +323,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     return RefineResult(design=new, initial=design, history=res.history, accepted=res.accepted,
                         heldout=heldout, train=trainsum, certificate=certificate, config=config,
                         seconds=seconds, theta=theta, reasons=np.asarray(res.reasons), rejected=rejected,
-                        improved=improved, notes=tuple(notes), certified=crun)
+                        improved=improved, notes=tuple(notes), certified=crun, scales=res.scales)
 
 
 def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg: Certified, notes: list):

@@ -110,6 +110,19 @@ class ChannelBarrier(eqx.Module):
         Z = jnp.zeros((p, p)).at[ib, jb].set(x[k:])
         return CertificateVars(X + jnp.triu(X, 1).T, Z + jnp.triu(Z, 1).T)
 
+    def predict(self, K0, K1, v: CertificateVars) -> CertificateVars:
+        """The centre's first-order move when the gains go K0 -> K1 (predictor): dx = -H^-1
+        (d/dK grad_x barrier) . (K1 - K0), H the barrier's Hessian in (Xs, Z) at (K0, v)
+        (implicit function theorem on grad_x barrier = 0)."""
+        K0, K1 = jax.lax.stop_gradient(K0), jax.lax.stop_gradient(K1)
+        x0 = self._pack(v)
+        gx = lambda x, K: jax.grad(lambda y: self.barrier(K, self._unpack(y)))(x)  # noqa: E731
+        H = jax.jacfwd(gx, argnums=0)(x0, K0)
+        _, dg = jax.jvp(lambda K: gx(x0, K), (K0,), (K1 - K0,))
+        dx = -jnp.linalg.solve(H + 1e-12 * jnp.trace(H) / H.shape[0] * jnp.eye(H.shape[0]), dg)
+        dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+        return self._unpack(x0 + dx)
+
     def newton_step(self, K, v: CertificateVars, n_ls: int = 40):
         """One damped Newton step of the barrier in (Xs, Z) at fixed gains K (convex there: each
         block is affine in (Xs, Z)), with a backtracking line search that keeps every block

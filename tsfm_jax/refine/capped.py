@@ -95,6 +95,13 @@ class CertifiedParametrization(eqx.Module):
             out.append(v)
         return CertifiedEntries(theta.free, tuple(out))
 
+    def predict(self, base: CertifiedEntries, cand: CertifiedEntries) -> CertifiedEntries:
+        """cand with each channel's (Xs, Z) moved from base's by the centre's first-order
+        change for the gains' move base -> cand (barrier.ChannelBarrier.predict)."""
+        K0, K1 = self.gains(base), self.gains(cand)
+        return CertifiedEntries(cand.free, tuple(b.predict(K0, K1, v)
+                                                 for b, v in zip(self.barriers, base.cert, strict=True)))
+
     def carried(self, theta: CertifiedEntries) -> jax.Array:
         """The certified gamma "c" each capped channel's carried (X, Z) proves at theta."""
         K = self.gains(theta)

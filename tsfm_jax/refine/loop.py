@@ -89,6 +89,7 @@ class LoopResult:
     recorded: np.ndarray | None = None  # (steps, k): aux[record[i]] per step (nan where rejected)
     best_step: int | None = None  # the step whose point is best_theta (None: no accepted step)
     stopped: str | None = None  # why the loop ended before its last step (certified line search)
+    scales: np.ndarray | None = None  # (steps run,) the step scale after each step (this call's steps)
 
     def rejected(self) -> dict[str, int]:
         """{reason: count} of the rejected steps (those run)."""
@@ -100,7 +101,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
               fingerprint: dict | None = None, progress: bool = True, callback: Callable | None = None,
               desc: str = "refine", feasible: Callable | None = None, record: tuple[str, ...] = (),
               rank: str | None = None, max_halvings: int = 40, center: Callable | None = None,
-              **flat) -> LoopResult:
+              predict: Callable | None = None, **flat) -> LoopResult:
     """Minimize `loss(theta, key) -> (value, aux)` by optax Adam as the `optimiser` record
     says (default `Adam()`), the way optimistix's OptaxMinimiser carries its optax
     configuration into the loop: `optimiser.steps` steps of rate `lr` on `schedule`
@@ -118,7 +119,8 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
     rank: an aux entry that chooses the best accepted point (default: the loss value) and
     goes into `history` in its place. center(theta) -> theta: applied to the start and to
     every candidate that passed `feasible` (e.g. Newton re-centring of variables the
-    gradient does not move; capped.py).
+    gradient does not move; capped.py). predict(base, candidate) -> candidate: applied to
+    each candidate before the `feasible` test (e.g. the centre's first-order move).
     """
     opt_cfg = resolve("adam_loop", {"optimiser": optimiser}, flat)["optimiser"]
     steps, checkpoint = int(opt_cfg.steps), opt_cfg.checkpoint
@@ -166,11 +168,12 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
 
     feas = None if feasible is None else eqx.filter_jit(feasible)
     centre = (lambda th: th) if center is None else eqx.filter_jit(center)
+    pred = (lambda b, th: th) if predict is None else eqx.filter_jit(predict)
 
     def search(base, updates, s):
         """(candidate, scale): halve s until base + s updates passes `feasible` (None: none did)."""
         for _ in range(int(max_halvings) + 1):
-            cand = move(base, updates, s)
+            cand = pred(base, move(base, updates, s))
             if bool(feas(cand)):
                 return centre(cand), s
             s = s * 0.5
@@ -203,6 +206,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
                          best_step=jnp.asarray(best_step))
 
     k_done = start
+    scales = []
     for k in range(start, end):
         (value, aux), grads = vg(theta, jax.random.fold_in(key0, k))
         finite = bool(jnp.isfinite(value)) and all(
@@ -244,6 +248,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
                 theta = good[0]
                 break
             theta = cand
+        scales.append(float(scale))
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{float(value):.4g}", scale=f"{float(scale):.3g}")
@@ -256,4 +261,5 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
     return LoopResult(last_theta=good[0], best_theta=best_theta, best_value=float(best_value),
                       history=history, accepted=accepted, steps_run=k_done - start,
                       resumed_from=resumed_from, reasons=reasons, recorded=recorded,
-                      best_step=None if best_step < 0 else best_step, stopped=stopped)
+                      best_step=None if best_step < 0 else best_step, stopped=stopped,
+                      scales=np.asarray(scales, float))

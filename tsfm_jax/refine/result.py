@@ -261,6 +261,7 @@ class RefineResult:
     improved: bool = True  # some accepted step had a lower training objective than the start
     notes: tuple = ()  # why the run returned what it did (no step improved, stopped early, ...)
     certified: CertifiedRun | None = None  # the certified refinement's record (None: uncapped)
+    scales: np.ndarray | None = None  # the loop's step scale after each step run
 
     def to_dict(self) -> dict:
         """A design file (Design.to_dict keys) plus heldout, history and refine (see the
@@ -274,6 +275,8 @@ class RefineResult:
                        "rejected": dict(self.rejected), "improved": bool(self.improved), "notes": list(self.notes),
                        "gamma_sources": {"certificate": ANALYSIS_LMI, "design_lmi_gamma": DESIGN_LMI,
                                          "gamma": ANALYSIS_LMI}}
+        if self.scales is not None:
+            d["refine"]["scales"] = [float(x) for x in self.scales]
         if self.reasons is not None:
             d["refine"]["reasons"] = [int(x) for x in self.reasons]
         if self.certified is not None:
