@@ -13,7 +13,16 @@ import pytest
 from test_refine_params import LAM, small_model
 
 from tsfm_jax.design import as_system, compute_scaling, design
-from tsfm_jax.refine import REASONS, Adam, Objective, Parametrization, adam_loop, certify_fixed, guards, make_objective
+from tsfm_jax.refine import (
+    REASONS,
+    Adam,
+    Objective,
+    Parametrization,
+    adam_loop,
+    certify_fixed,
+    guards,
+    make_objective,
+)
 from tsfm_jax.refine.capped import (
     certified_objective,
     certified_parametrization,

@@ -1,6 +1,8 @@
 """Gradient refinement of the free eigenstructure entries (H_j, L_j, F_j) of an LMI design
 (eqs. (49)-(50)): K_j = Y_j G_j^-1 in JAX keeps Lemma 3 for every parameter value; optax
-Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
+Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison.
+Certified by default (capped.py, barrier.py: every accepted iterate carries its analysis-LMI
+certificate within the caps); lambda trainable (lam.py); `tune` against the dense route."""
 
 from .api import refine as refine
 from .capped import CertifiedEntries as CertifiedEntries, CertifiedParametrization as CertifiedParametrization
@@ -25,6 +27,7 @@ from .guards import (
     pair_h2_squared as pair_h2_squared,
     pair_h2sq as pair_h2sq,
 )
+from .lam import TunedEntries as TunedEntries, TunedParametrization as TunedParametrization
 from .loop import (
     REASONS as REASONS,
     LoopResult as LoopResult,
@@ -45,3 +48,4 @@ from .result import (
     RefineConfig as RefineConfig,
     RefineResult as RefineResult,
 )
+from .tuning import TuneResult as TuneResult, tune as tune

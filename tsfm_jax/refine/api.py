@@ -296,6 +296,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
             except DesignError as e:
                 cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
         new = refined_design(model, d_at, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
+        n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
         crun = None
         if cparam is not None:
             new, crun = _certified_after(model, d_at, new, cparam, theta, res, cert_cfg, notes)
@@ -308,6 +309,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                                             if ch.bound is not None}),
             design_lmi_gamma=dict(design.gamma), design_verified=bool(design.verified))
     else:
+        n_sdp = sdp_solves(cert_before) if cparam is not None else 0
         gains = Gains(lam=d_at.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
                       M=d_at.M, N=d_at.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
         spec = dataclasses.replace(design.spec, extra={**design.spec.extra, **extra})
@@ -323,7 +325,17 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
     return RefineResult(design=new, initial=design, history=res.history, accepted=res.accepted,
                         heldout=heldout, train=trainsum, certificate=certificate, config=config,
                         seconds=seconds, theta=theta, reasons=np.asarray(res.reasons), rejected=rejected,
-                        improved=improved, notes=tuple(notes), certified=crun, scales=res.scales)
+                        improved=improved, notes=tuple(notes), certified=crun, scales=res.scales,
+                        sdp_solves=n_sdp)
+
+
+def sdp_solves(cert: Certificate) -> int:
+    """SDP solves behind a fixed-gain certificate (design.certify_gains): one per channel per
+    solver attempt (`Auto` may try two), plus each back-off re-solve its note records."""
+    out = cert.solver
+    if out is None or not cert.channels:
+        return 0
+    return len(cert.channels) * max(1, len(getattr(out, "attempts", ()) or ())) + str(out.note or "").count("backoff")
 
 
 def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg: Certified, notes: list):

@@ -14,7 +14,8 @@ lambda = -exp(a + (b - a) sigmoid(u)) with a = log(-hi), b = log(-lo): the box (
 holds by construction, and a unit step in u is a relative change of lambda (it sets a
 time constant of the sliding dynamics, a scale quantity).
 
-Default box: (4 lambda0, lambda0 / 4), a factor of four either way (the range in which a
+Default box: (8 lambda0, lambda0 / 8), a factor of eight either way (about an order of
+magnitude in the sliding motion's time constant 1/|lambda|: the range in which a
 hand sweep of lambda looks for its optimum; the design's free-entry scales, set at
 lambda0, stay meaningful), shrunk on a side that would reach a rule's real open-loop
 eigenvalue to halfway between lambda0 and that eigenvalue.
@@ -34,7 +35,7 @@ from ..control.eigenstructure import gains_from_free, structured_slack, surfaces
 from .params import FreeEntries, Parametrization
 
 #: the default box is (BOX_FACTOR lambda0, lambda0 / BOX_FACTOR)
-BOX_FACTOR = 4.0
+BOX_FACTOR = 8.0
 
 
 class TunedEntries(eqx.Module):

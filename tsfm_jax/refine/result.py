@@ -262,6 +262,7 @@ class RefineResult:
     notes: tuple = ()  # why the run returned what it did (no step improved, stopped early, ...)
     certified: CertifiedRun | None = None  # the certified refinement's record (None: uncapped)
     scales: np.ndarray | None = None  # the loop's step scale after each step run
+    sdp_solves: int | None = None  # SDP solves of the run (start and final certificates)
 
     def to_dict(self) -> dict:
         """A design file (Design.to_dict keys) plus heldout, history and refine (see the
@@ -275,6 +276,8 @@ class RefineResult:
                        "rejected": dict(self.rejected), "improved": bool(self.improved), "notes": list(self.notes),
                        "gamma_sources": {"certificate": ANALYSIS_LMI, "design_lmi_gamma": DESIGN_LMI,
                                          "gamma": ANALYSIS_LMI}}
+        if self.sdp_solves is not None:
+            d["refine"]["sdp_solves"] = int(self.sdp_solves)
         if self.scales is not None:
             d["refine"]["scales"] = [float(x) for x in self.scales]
         if self.reasons is not None:

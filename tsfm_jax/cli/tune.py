@@ -1,0 +1,114 @@
+"""`tsfm-jax tune PLANT [--steps N] [--cases M] [--lam-box LO HI] [--cap NAME=VALUE] --out DIR`:
+choose lambda and the free eigenstructure entries by gradient against the plant's cost,
+under certified caps (tsfm_jax.refine.tune).
+
+From the plant's default lambda and specification: one design SDP, then a certified
+refinement with lambda trainable (every accepted step carries its certificate, the analysis
+LMI with the gains fixed; Lemma 3 holds for every lambda of the box). Compared with the
+dense route: --n-dense lambdas log-spaced over the same box, each designed, the best (lowest
+training cost) refined the same way. Both routes' held-out costs use one normalization.
+
+Writes into --out: tuned.json (the certified design, a refined design file), table.json and
+table.md (both routes: lambda, held-out cost, certified gammas, SDP solves) and
+learning_curve.png. Prints the table, the rejected steps by reason, and notes (e.g. no step
+improved). `--quick`: tiny settings for a smoke test.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant
+from .refine import parse_caps
+
+#: the defaults of refine.Adam / Sampling, spelled out so that parsing imports no JAX
+_STEPS, _CASES, _HELD = 100, 16, 32
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "tune", help="choose lambda and the free entries by gradient under certified caps; vs the dense sweep",
+        description=__doc__, formatter_class=HelpFormatter)
+    add_plant_args(p)
+    p.add_argument("--steps", type=int, default=None, help=f"Adam steps of each refinement (default: {_STEPS})")
+    p.add_argument("--cases", type=int, default=None, help=f"training cases (default: {_CASES})")
+    p.add_argument("--heldout-cases", type=int, default=None, help=f"held-out cases (default: {_HELD})")
+    p.add_argument("--seed", type=int, default=0, help="training seed (held-out: seed + 1000003)")
+    p.add_argument("--lr", type=float, default=0.02, help="Adam learning rate")
+    p.add_argument("--train-steps", type=int, default=None,
+                   help="train through this many fixed RK4 steps (a multiple of n_save - 1; default: adaptive)")
+    p.add_argument("--lam-box", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="box of the trained lambda, LO < HI < 0, free of the rules' open-loop eigenvalues "
+                        "(default: 8x and 1/8x the plant's lambda, shrunk away from open-loop eigenvalues)")
+    p.add_argument("--cap", action="append", default=None, metavar="NAME=VALUE",
+                   help="cap of a channel's certified gamma (repeatable; 'spec': the specification's bounds; "
+                        "default: each channel's gamma at the start)")
+    p.add_argument("--n-dense", type=int, default=12, help="lambdas of the dense route's sweep")
+    p.add_argument("--no-dense", action="store_true", help="skip the dense route")
+    p.add_argument("--quick", action="store_true", help="tiny settings (2 steps, 2 cases, 3 dense lambdas)")
+    add_quiet(p)
+    p.add_argument("--out", default="tuned", help="output folder")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    plant = load_plant(args.model, args.params)
+    for name, v, lo in (("--steps", args.steps, 0), ("--cases", args.cases, 1),
+                        ("--heldout-cases", args.heldout_cases, 1), ("--n-dense", args.n_dense, 2)):
+        if v is not None and v < lo:
+            raise UserError(f"{name}: must be >= {lo}, got {v}")
+    if not (args.lr > 0 and args.lr < float("inf")):
+        raise UserError(f"--lr: must be finite and > 0, got {args.lr}")
+    model_channels = tuple(c.name for c in plant.ts_model().channels)
+    caps = parse_caps(args.cap, model_channels)
+    if plant.default_lam() is None:
+        raise UserError(f"PLANT: {type(plant).__name__}.default_lam() is None; tune starts from the plant's lambda")
+    if args.lam_box is not None:
+        import numpy as np
+
+        from ..refine.lam import check_box
+
+        try:
+            check_box(args.lam_box, np.asarray(plant.ts_model().A), float(plant.default_lam()))
+        except ValueError as e:
+            raise UserError(f"--lam-box: {str(e).removeprefix('lam_box: ')}") from None
+    from ..plot import learning_curve
+    from ..refine import Adam, Sampling, Simulation, tune
+
+    opt = sm = None
+    if args.steps is not None or args.lr != 0.02 or not args.quick:
+        opt = Adam(steps=args.steps if args.steps is not None else (2 if args.quick else _STEPS), lr=args.lr)
+    smp = None
+    if args.cases is not None or args.heldout_cases is not None or args.seed or not args.quick:
+        smp = Sampling(cases=args.cases or (2 if args.quick else _CASES),
+                       heldout_cases=args.heldout_cases or (2 if args.quick else _HELD), seed=args.seed)
+    if args.train_steps is not None:
+        intervals = Simulation().n_save - 1
+        if args.train_steps < 1 or args.train_steps % intervals:
+            raise UserError(f"--train-steps: must be a positive multiple of {intervals}, got {args.train_steps}")
+        sm = Simulation(train_steps=args.train_steps)
+    res = tune(plant, opt, sampling=smp, simulation=sm, caps=caps,
+               lam_box=None if args.lam_box is None else tuple(args.lam_box), n_dense=args.n_dense,
+               dense=not args.no_dense, quick=args.quick, progress=not args.quiet)
+    paths = res.write(args.out)
+    fig = learning_curve(res.gradient, title=f"tune {type(plant).__name__}: certified, lambda trained")
+    from pathlib import Path
+
+    png = Path(args.out) / "learning_curve.png"
+    fig.savefig(png, dpi=110)
+    print(summary(res, [*paths.values(), str(png)]))
+    return 0
+
+
+def summary(res, written=()) -> str:
+    """The lines `tsfm-jax tune` prints for a TuneResult."""
+    g = res.gradient
+    rej = g.rejected
+    lines = [f"tune: lambda {res.start.lam:.4g} -> {res.design.lam:.4g} (box {res.box[0]:.4g} .. {res.box[1]:.4g}); "
+             f"verified {res.design.verified}", res.table_md().rstrip(),
+             f"  rejected steps: {sum(rej.values())}" + (" (" + ", ".join(f"{k} {v}" for k, v in rej.items()) + ")"
+                                                         if rej else "")]
+    lines += [f"  note: {n}" for n in g.notes]
+    lines += [f"written: {w}" for w in written]
+    return "\n".join(lines)

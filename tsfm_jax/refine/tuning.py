@@ -1,0 +1,205 @@
+"""`tune`: choose lambda and the free entries (H_j, L_j, F_j) by gradient against the plant's
+cost under certified caps, and compare with the dense route.
+
+Gradient route: the plant's default lambda and specification -> one design SDP -> a
+certified refinement with lambda trainable (refine(train_lam=True, certified=...): every
+accepted iterate carries its certificate, Lemma 3 holds for every lambda of the box).
+
+Dense route: `n_dense` lambdas log-spaced over the same box, each designed (one SDP each,
+on one compiled DesignProblem), the one with the lowest training cost refined (certified,
+lambda fixed) with the same optimiser.
+
+Both routes' designs are evaluated on the same held-out cases with ONE cost normalization
+(the start design's training means), so their held-out costs compare like with like; the
+SDP solves of each route are counted (design SDPs, and the certificates' analysis SDPs,
+one per channel and solver attempt).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._io import write_json, write_text
+from ..core.costs import resolve_cost
+from ..design import AbstractSDPSolver, Auto, Design, design, design_sweep
+from ..plants import AbstractPlant
+from ..sim import make_config, rollout
+from .api import make_law_fn, refine
+from .cases import train_and_heldout
+from .config import Adam, Certified, Guards, Law, Objective, Sampling, Simulation
+from .lam import TunedParametrization
+from .result import ANALYSIS_LMI, DESIGN_LMI, RefineResult
+
+#: the quick mode's settings (tests, CI): tiny steps, cases and horizon resolution
+QUICK = {"steps": 2, "cases": 2, "heldout_cases": 2, "n_dense": 3, "n_save": 41}
+
+
+def _design_solves(d) -> int:
+    out = getattr(getattr(d, "certificate", None), "solver", None)
+    return max(1, len(getattr(out, "attempts", ()) or ())) if out is not None else 1
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """design: the tuned, certified Design (gradient route); gradient: its RefineResult;
+    start: the design at the plant's default lambda; dense: one row per swept lambda
+    ({lam, train_cost, gamma, verified} or {lam, error}); dense_refined: the refinement of
+    the dense route's best point (None if no point designed); heldout: mean held-out cost
+    (one normalization) of "start", "tuned", "dense_best", "dense_refined"; gamma: the
+    certified gamma (analysis LMI (gains fixed)) of each of those; sdp_solves: per route;
+    box: the lambda box; seconds: per route."""
+
+    design: Design
+    gradient: RefineResult
+    start: Design
+    dense: list
+    dense_refined: RefineResult | None
+    heldout: dict
+    gamma: dict
+    sdp_solves: dict
+    box: tuple
+    seconds: dict
+
+    def to_dict(self) -> dict:
+        return {"lam_start": float(self.start.lam), "lam_tuned": float(self.design.lam), "box": list(self.box),
+                "heldout": dict(self.heldout), "gamma": {k: dict(v) for k, v in self.gamma.items()},
+                "gamma_source": ANALYSIS_LMI, "start_design_lmi_gamma": dict(self.start.gamma),
+                "start_design_lmi_gamma_source": DESIGN_LMI,
+                "dense": list(self.dense), "sdp_solves": dict(self.sdp_solves), "seconds": dict(self.seconds),
+                "verified": {"tuned": bool(self.design.verified),
+                             "dense_refined": None if self.dense_refined is None
+                             else bool(self.dense_refined.design.verified)},
+                "lam_dense_best": None if self.dense_refined is None else float(self.dense_refined.design.lam),
+                "rejected": dict(self.gradient.rejected), "notes": list(self.gradient.notes)}
+
+    def table_md(self) -> str:
+        """The comparison of the two routes as a Markdown table."""
+        h, g, n = self.heldout, self.gamma, self.sdp_solves
+        chans = list(g.get("tuned", {}))
+        head = "| route | lambda | held-out cost | " + " | ".join(f"gamma[{c}] ({ANALYSIS_LMI})" for c in chans) \
+            + " | SDP solves |"
+        lines = [head, "|" + "---|" * (4 + len(chans))]
+
+        def row(name, lam, key, solves):
+            gs = " | ".join(f"{g.get(key, {}).get(c, float('nan')):.4g}" for c in chans)
+            lines.append(f"| {name} | {lam:.4g} | {h.get(key, float('nan')):.4g} | {gs} | {solves} |")
+
+        row("start (plant's default lambda, design SDP)", self.start.lam, "start", 1)
+        row("gradient: certified refinement, lambda trained", self.design.lam, "tuned", n["tuned"])
+        if self.dense_refined is not None:
+            best = self.dense_refined.initial
+            row(f"dense: best of {len(self.dense)} designs", best.lam, "dense_best", len(self.dense))
+            row("dense: best point refined (certified)", best.lam, "dense_refined", n["dense"])
+        return "\n".join(lines) + "\n"
+
+    def write(self, out) -> dict:
+        """tuned.json (the design file of the tuned design, RefineResult.to_json), table.json
+        and table.md under the folder `out`; returns {name: path}."""
+        from pathlib import Path
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        self.gradient.to_json(out / "tuned.json")
+        write_json(out / "table.json", self.to_dict())
+        write_text(out / "table.md", self.table_md())
+        return {"design": str(out / "tuned.json"), "table": str(out / "table.json"), "table_md": str(out / "table.md")}
+
+
+def tune(plant: AbstractPlant, optimiser: Adam | None = None, *, sampling: Sampling | None = None,
+         objective: Objective | None = None, guards: Guards | None = None, simulation: Simulation | None = None,
+         law: Law | None = None, certified: Certified | bool = True, caps=None, lam_box=None, n_dense: int = 12,
+         dense: bool = True, quick: bool = False, solver: AbstractSDPSolver = Auto(),
+         progress: bool = False) -> TuneResult:
+    """Gradient route vs dense route on `plant` (module docstring). The records are those of
+    `refine` (defaults: refine's; `quick`: QUICK's steps, cases and saved points, unless the
+    records are given). lam_box: the lambda box (default lam.default_box around the plant's
+    default lambda); caps: refine's. dense=False skips the dense route. ValueError (naming
+    the argument) for a bad box or n_dense < 2, before any solve."""
+    if not isinstance(plant, AbstractPlant):
+        raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
+    if not isinstance(n_dense, int) or isinstance(n_dense, bool) or n_dense < 2:
+        raise ValueError(f"n_dense: must be an integer >= 2, got {n_dense!r}")
+    lam0 = plant.default_lam()
+    if lam0 is None:
+        raise ValueError(f"plant: {type(plant).__name__}.default_lam() is None; tune starts from the plant's lambda")
+    lam0 = float(lam0)
+    model = plant.ts_model()
+    from .lam import check_box, default_box
+
+    box = default_box(np.asarray(model.A), lam0) if lam_box is None else check_box(lam_box, np.asarray(model.A), lam0)
+    if quick:
+        optimiser = optimiser or Adam(steps=QUICK["steps"])
+        sampling = sampling or Sampling(cases=QUICK["cases"], heldout_cases=QUICK["heldout_cases"])
+        simulation = simulation or Simulation(n_save=QUICK["n_save"])
+        n_dense = min(n_dense, QUICK["n_dense"])
+    optimiser, sampling = optimiser or Adam(), sampling or Sampling()
+    spec = plant.design_spec()
+    kw = dict(sampling=sampling, objective=objective, guards=guards, simulation=simulation, law=law,
+              certified=certified, caps=caps, solver=solver, progress=progress)
+    t0 = time.perf_counter()
+    d0 = design(plant, lam0, spec, solver=solver)
+    g = refine(plant, d0, optimiser, train_lam=True, lam_box=box, **kw)
+    t1 = time.perf_counter()
+    solves = {"tuned": _design_solves(d0) + int(g.sdp_solves or 0)}
+    seconds = {"tuned": t1 - t0}
+
+    # one evaluator for every design: the law's lambda is an argument, one normalization
+    cfg_r = g.config
+    cost = resolve_cost(cfg_r.objective.cost, plant, cfg_r.law.kind)
+    lw, sm = cfg_r.law, cfg_r.simulation
+    law_fn = make_law_fn(plant, lam0, lw.kind, lw.eps, lw.margin, lw.form)
+    cfg = make_config(sm.t1, n_save=sm.n_save, rtol=sm.rtol, atol=sm.atol, max_steps=sm.max_steps)
+
+    def case_metrics(K, S, case, lam):
+        return cost.metrics(rollout(case.plant, law_fn(K, S, lam), cfg, case.x0), case.plant)
+
+    bm = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0, None)))
+    train, held, _ = train_and_heldout(plant, sampling.cases, sampling.seed, sampling.heldout_cases,
+                                       cfg_r.sampling.heldout_seed)
+
+    def metrics_of(d, cs):
+        return bm(jnp.asarray(d.K), jnp.asarray(d.S), cs, jnp.asarray(float(d.lam)))
+
+    norm = cost.normalized(metrics_of(d0, train))
+
+    def mean_cost(d, cs):
+        mt = metrics_of(d, cs)
+        return float(jnp.mean(jax.vmap(norm.from_metrics)(mt))) if bool(jnp.all(mt["ok"])) else float("inf")
+
+    heldout = {"start": mean_cost(d0, held), "tuned": mean_cost(g.design, held)}
+    gamma = {"start": dict(g.certificate.before.gamma) if g.certificate.before else {},
+             "tuned": dict(g.design.gamma)}
+    rows, dref = [], None
+    if dense:
+        t2 = time.perf_counter()
+        lams = -np.geomspace(-box[1], -box[0], n_dense)[::-1]
+        ds = design_sweep(plant, lams, spec=spec, solver=solver, progress=False)
+        solves["dense"] = sum(_design_solves(d) if isinstance(d, Design) else 1 for d in ds)
+        best, best_cost = None, float("inf")
+        for lm, d in zip(lams, ds, strict=True):
+            if not isinstance(d, Design):
+                rows.append({"lam": float(lm), "error": str(getattr(d, "error", d))})
+                continue
+            c = mean_cost(d, train)
+            rows.append({"lam": float(lm), "train_cost": c, "gamma": dict(d.gamma), "gamma_source": DESIGN_LMI,
+                         "verified": bool(d.verified)})
+            if d.verified and c < best_cost:
+                best, best_cost = d, c
+        if best is not None:
+            dref = refine(plant, best, optimiser, **kw)
+            solves["dense"] += int(dref.sdp_solves or 0)
+            heldout["dense_best"] = mean_cost(best, held)
+            heldout["dense_refined"] = mean_cost(dref.design, held)
+            gamma["dense_best"] = dict(dref.certificate.before.gamma) if dref.certificate.before else {}
+            gamma["dense_refined"] = dict(dref.design.gamma)
+        seconds["dense"] = time.perf_counter() - t2
+    return TuneResult(design=g.design, gradient=g, start=d0, dense=rows, dense_refined=dref, heldout=heldout,
+                      gamma=gamma, sdp_solves=solves, box=(float(box[0]), float(box[1])), seconds=seconds)
+
+
+__all__ = ["QUICK", "TuneResult", "TunedParametrization", "tune"]
