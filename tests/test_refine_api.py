@@ -182,7 +182,7 @@ def test_refine_half_car_end_to_end(tmp_path):
 
 
 def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys):
-    """The fast path through refinement (CI): `design` then `refine` (2 Adam steps through
+    """The fast path through refinement (CI), uncapped as before: `design` then `refine --uncapped` (2 Adam steps through
     the simulated tracking loop of Example 1, 2 training and 2 held-out cases) with a
     checkpoint. The refined file is checked independently (Lemma 3 and the surfaces by NumPy,
     squared H2 norms by SciPy, the analysis LMI re-derived on its X, the effort bound); the
@@ -197,7 +197,7 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert main(["design", "mass-spring", "--lam", "-10", "--out", str(d0)]) == 0
     ck, out = tmp_path / "ck.npz", tmp_path / "refined.json"
     argv = ["refine", "mass-spring", "--design", str(d0), "--steps", "2", "--cases", "2", "--heldout-cases", "2",
-            "--checkpoint", str(ck), "--checkpoint-every", "1", "--no-progress", "--out", str(out)]
+            "--checkpoint", str(ck), "--checkpoint-every", "1", "--no-progress", "--uncapped", "--out", str(out)]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "verified: before True, after True" in text
@@ -215,7 +215,11 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     # the same run as the stored file written before the typed summaries: same keys, in the
     # same order, everywhere; the same held-out and training figures (seconds aside)
     before = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
-    assert key_tree(raw) == key_tree(before)
+    # (the keys added since: the run's mode, its rejected steps, notes and labels)
+    new_keys = {"mode", "rejected", "improved", "notes", "gamma_sources", "reasons", "scales", "sdp_solves"}
+    assert new_keys <= set(raw["refine"]) and raw["refine"]["mode"] == "uncapped"
+    assert key_tree({**raw, "refine": {k: v for k, v in raw["refine"].items() if k not in new_keys}}) \
+        == key_tree(before)
     for part in (raw["heldout"], raw["refine"]["train"]):
         other = before["heldout"] if part is raw["heldout"] else before["refine"]["train"]
         for tag in ("before", "after"):

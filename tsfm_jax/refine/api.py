@@ -238,7 +238,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         res = adam_loop(loss, cparam.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
                         callback=callback, feasible=cparam.feasible, record=("gamma", "barrier"), rank="objective",
                         max_halvings=cert_cfg.max_halvings, center=cparam.center,
-                        predict=cparam.predict)
+                        predict=cparam.predict, project=cparam.project if cert_cfg.project else None)
         p_used = cparam
     t_trained = time.perf_counter()
     theta = res.best_theta

@@ -102,6 +102,30 @@ class CertifiedParametrization(eqx.Module):
         return CertifiedEntries(cand.free, tuple(b.predict(K0, K1, v)
                                                  for b, v in zip(self.barriers, base.cert, strict=True)))
 
+    def project(self, theta: CertifiedEntries, updates: CertifiedEntries) -> CertifiedEntries:
+        """The optimizer's update with its component towards each channel's certified-set
+        boundary removed: n_c = d barrier_c / d free entries at theta (the outward normal,
+        with (X, Z) held), u <- u - relu(<u, n_c>) n_c / |n_c|^2, over the channels twice.
+        Moves along the boundary pass, moves into it do not (the barrier's own inward
+        push, part of the gradient, is kept)."""
+        cert = jax.lax.stop_gradient(theta.cert)
+        leaves_u, tdef = jax.tree_util.tree_flatten(updates.free)
+        u = jnp.concatenate([jnp.ravel(x) for x in leaves_u])
+        normals = []
+        for k, b in enumerate(self.barriers):
+            g = jax.grad(lambda f, k=k, b=b: b.barrier(self.inner.gains(f), cert[k]))(theta.free)
+            normals.append(jnp.concatenate([jnp.ravel(x) for x in jax.tree_util.tree_leaves(g)]))
+        for _ in range(2):
+            for nv in normals:
+                nn = jnp.dot(nv, nv)
+                ok = jnp.isfinite(nn) & (nn > 0)
+                u = u - jnp.where(ok, jax.nn.relu(jnp.dot(u, nv)) / jnp.where(ok, nn, 1.0), 0.0) * jnp.where(ok, nv, 0.0)
+        out, i = [], 0
+        for x in leaves_u:
+            out.append(u[i:i + x.size].reshape(x.shape))
+            i += x.size
+        return CertifiedEntries(jax.tree_util.tree_unflatten(tdef, out), updates.cert)
+
     def carried(self, theta: CertifiedEntries) -> jax.Array:
         """The certified gamma "c" each capped channel's carried (X, Z) proves at theta."""
         K = self.gains(theta)

@@ -164,10 +164,13 @@ class Certified:
     is a sum of -log det over every analysis LMI block of the capped channels; mu sets how
     far from the cap the iterates stay, the smaller the closer) and the line search's
     `max_halvings` (a step with no certified candidate after that many halvings ends the
-    run)."""
+    run); `project`: remove from each step its component into the certified set's
+    boundary (capped.CertifiedParametrization.project), so that steps along the boundary
+    are not cut short by the line search."""
 
-    mu: float = 1e-3
+    mu: float = 1e-5
     max_halvings: int = 40
+    project: bool = True
 
     def __post_init__(self):
         _pos("mu", self.mu)

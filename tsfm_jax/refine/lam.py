@@ -113,7 +113,7 @@ class TunedParametrization(eqx.Module):
         a, b = math.log(-hi), math.log(-lo)
         s = (math.log(-lam0) - a) / (b - a)
         s = min(max(s, 1e-6), 1 - 1e-6)
-        return cls(base, jnp.asarray(A), jnp.asarray(B1), lo, hi, math.log(s / (1 - s)))
+        return cls(base, jnp.asarray(A), jnp.asarray(B1), float(lo), float(hi), float(math.log(s / (1 - s))))
 
     def init(self) -> TunedEntries:
         return TunedEntries(self.base.init(), jnp.asarray(self.u0))

@@ -101,7 +101,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
               fingerprint: dict | None = None, progress: bool = True, callback: Callable | None = None,
               desc: str = "refine", feasible: Callable | None = None, record: tuple[str, ...] = (),
               rank: str | None = None, max_halvings: int = 40, center: Callable | None = None,
-              predict: Callable | None = None, **flat) -> LoopResult:
+              predict: Callable | None = None, project: Callable | None = None, **flat) -> LoopResult:
     """Minimize `loss(theta, key) -> (value, aux)` by optax Adam as the `optimiser` record
     says (default `Adam()`), the way optimistix's OptaxMinimiser carries its optax
     configuration into the loop: `optimiser.steps` steps of rate `lr` on `schedule`
@@ -121,6 +121,8 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
     every candidate that passed `feasible` (e.g. Newton re-centring of variables the
     gradient does not move; capped.py). predict(base, candidate) -> candidate: applied to
     each candidate before the `feasible` test (e.g. the centre's first-order move).
+    project(theta, updates) -> updates: applied to the optimizer's update before the line
+    search (e.g. removing the component into the certified set's boundary).
     """
     opt_cfg = resolve("adam_loop", {"optimiser": optimiser}, flat)["optimiser"]
     steps, checkpoint = int(opt_cfg.steps), opt_cfg.checkpoint
@@ -169,6 +171,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
     feas = None if feasible is None else eqx.filter_jit(feasible)
     centre = (lambda th: th) if center is None else eqx.filter_jit(center)
     pred = (lambda b, th: th) if predict is None else eqx.filter_jit(predict)
+    proj = None if project is None else eqx.filter_jit(project)
 
     def search(base, updates, s):
         """(candidate, scale): halve s until base + s updates passes `feasible` (None: none did)."""
@@ -229,6 +232,8 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
                 theta, opt_state = apply(theta, opt_state, grads, scale)
             else:  # grow back, then the line search inside the certified set
                 updates, opt_new = direction(theta, opt_state, grads)
+                if proj is not None:
+                    updates = proj(theta, updates)
                 cand, scale = search(theta, updates, jnp.minimum(2.0 * scale, 1.0))
                 if cand is None:
                     stopped = (f"step {k + 1}: no certified candidate after {int(max_halvings)} halvings "

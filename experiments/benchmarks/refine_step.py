@@ -1,0 +1,68 @@
+"""Cost of one certified refinement step against one uncapped step, on Example 2 (the
+half-car at the paper's lambda = -30, its design specification).
+
+One run per mode (refine's certified default, and certified=False), `--steps` steps on
+`--cases` training cases; a step's time is the wall time between consecutive accepted
+points (refine's callback), so the first step's compilation is excluded; the median over
+the steps is reported, and their ratio. A certified step is an uncapped one plus the
+barrier's value and gradient (Cholesky of every analysis LMI block), the line search's
+feasibility tests and a few Newton steps that re-centre the carried (X, Z).
+
+    python experiments/benchmarks/refine_step.py [--steps 6 --cases 8]
+
+Prints the figures and writes results/benchmarks/refine_step.json and
+docs/benchmarks/refine_step.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np  # noqa: E402
+
+import tsfm_jax  # noqa: E402,F401  (float64)
+from tsfm_jax._io import write_json  # noqa: E402
+from tsfm_jax.design import design  # noqa: E402
+from tsfm_jax.plants import HalfCar  # noqa: E402
+from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def step_times(plant, d, certified, steps, cases) -> dict:
+    stamps = []
+    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=2), progress=False,
+               certified=certified, callback=lambda *a: stamps.append(time.perf_counter()))
+    dt = np.diff(np.asarray(stamps))
+    return {"median_step_s": float(np.median(dt)) if dt.size else float("nan"), "steps_s": dt.tolist(),
+            "accepted": int(np.sum(r.accepted)), "rejected": dict(r.rejected), "train_s": r.seconds["train"]}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=6, help="steps per run (the first is not timed)")
+    ap.add_argument("--cases", type=int, default=8, help="training cases")
+    args = ap.parse_args(argv)
+    plant = HalfCar()
+    d = design(plant, plant.default_lam(), plant.design_spec())
+    out = {"plant": "HalfCar", "lam": float(d.lam), "steps": args.steps, "cases": args.cases,
+           "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()}}
+    out["uncapped"] = step_times(plant, d, False, args.steps, args.cases)
+    out["certified"] = step_times(plant, d, True, args.steps, args.cases)
+    out["ratio"] = out["certified"]["median_step_s"] / out["uncapped"]["median_step_s"]
+    print(f"one step on Example 2 ({args.cases} cases): uncapped {out['uncapped']['median_step_s']:.3f} s, "
+          f"certified {out['certified']['median_step_s']:.3f} s, ratio {out['ratio']:.2f}")
+    for p in (ROOT / "results" / "benchmarks" / "refine_step.json", ROOT / "docs" / "benchmarks" / "refine_step.json"):
+        write_json(p, out)
+        print(f"written: {p}")
+    return out
+
+
+if __name__ == "__main__":
+    main()
