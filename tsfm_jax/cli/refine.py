@@ -8,8 +8,8 @@ Certified by default: every accepted step carries its own certificate (the analy
 with the gains fixed, one common X per channel), each channel's certified gamma at or
 below its cap, so the written design is certified. Caps: by default each channel's
 certified gamma at the start (no channel gets worse); `--cap NAME=VALUE` (repeatable) sets
-one channel's; `--cap spec` caps the specification's bounded channels at their bounds. A
-cap below what the start certifies is refused. `--uncapped`: the earlier refinement,
+one channel's; `--cap spec` caps the specification's bounded channels at their bounds (the
+others at the start's gamma). A cap below what the start certifies is refused. `--uncapped`: the earlier refinement,
 certificate redone only at the end (it may be lost). A run in which no step could be
 certified, or none improved, writes the starting gains and says why.
 
@@ -65,7 +65,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="uncapped refinement: no certificate during training, re-certified only at the end")
     p.add_argument("--cap", action="append", default=None, metavar="NAME=VALUE",
                    help="cap of channel NAME's certified gamma (analysis LMI, gains fixed); repeatable; "
-                        "'--cap spec': the specification's bounds (default: each channel's gamma at the start)")
+                        "'--cap spec': the specification's bounds for its bounded channels, the start's gamma "
+                        "for the others (default: each channel's gamma at the start)")
     p.add_argument("--mu", type=float, default=None,
                    help="barrier weight of the certified refinement (default: refine.Certified().mu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")

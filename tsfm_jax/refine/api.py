@@ -289,6 +289,7 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
         d_at = dataclasses.replace(design, gains=dataclasses.replace(design.gains, lam=lam1, M=M1n, N=N1n))
         K1, G1, Y1, H1 = K1n, G1n, Y1n, H1n
     t_cert = time.perf_counter()
+    crun = None
     if certify:
         if cparam is None:
             try:
@@ -297,7 +298,6 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                 cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
         new = refined_design(model, d_at, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
         n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
-        crun = None
         if cparam is not None:
             new, crun = _certified_after(model, d_at, new, cparam, theta, res, cert_cfg, notes)
         after = new.certificate

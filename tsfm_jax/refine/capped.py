@@ -13,8 +13,9 @@ checked in NumPy (design.certify.analysis_margins) on the returned gains, and th
 are re-certified by the analysis SDP (recertify.refined_design).
 
 Caps (`resolve_caps`): by default each channel's certified gamma at the start (analysis
-LMI, gains fixed), so no channel gets worse; "spec": the specification's bounds (only the
-bounded channels are capped); or {channel: value} (the others keep the default).
+LMI, gains fixed), so no channel gets worse; "spec": the specification's bounds (the
+bounded channels at their bounds, the others at their start gamma); or {channel: value}
+(the others keep the default).
 """
 
 from __future__ import annotations
@@ -144,8 +145,8 @@ class CertifiedParametrization(eqx.Module):
 
 def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
     """{channel: cap} from `caps` (None: every certified channel at its start gamma; "spec":
-    the specification's bounded channels at their bounds; a mapping {channel: value}, the
-    other channels at their start gamma). ValueError naming `caps` for an unknown channel,
+    the specification's bounded channels at their bounds, the others at their start gamma;
+    a mapping {channel: value}, the other channels at their start gamma). ValueError naming `caps` for an unknown channel,
     a cap that is not a positive finite number or one below the start's certified gamma."""
     start_gamma = dict(start.gamma)
     if caps is None:
@@ -156,7 +157,7 @@ def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
         bounds = dict(spec.bounds)
         if not bounds:
             raise ValueError("caps: 'spec' caps the specification's bounded channels, and it bounds none")
-        out = {c: float(b) for c, b in bounds.items()}
+        out = {**start_gamma, **{c: float(b) for c, b in bounds.items()}}
     else:
         try:
             out = {str(c): float(v) for c, v in dict(caps).items()}

@@ -165,12 +165,13 @@ class Certified:
     far from the cap the iterates stay, the smaller the closer) and the line search's
     `max_halvings` (a step with no certified candidate after that many halvings ends the
     run); `project`: remove from each step its component into the certified set's
-    boundary (capped.CertifiedParametrization.project), so that steps along the boundary
-    are not cut short by the line search."""
+    boundary (capped.CertifiedParametrization.project). Off by default: on the pendulum
+    (40 steps) it gave a smoother but slower descent than the plain step with the line
+    search (training objective 1.0947 vs 1.0923 from 1.100)."""
 
     mu: float = 1e-5
     max_halvings: int = 40
-    project: bool = True
+    project: bool = False
 
     def __post_init__(self):
         _pos("mu", self.mu)
