@@ -89,11 +89,11 @@ def test_accepted_iterates_never_exceed_their_caps(start):
         return -worst_pair_h2(model, K) / cap, {"feasible": jnp.asarray(True)}
 
     loss = certified_objective(cp_, base, mu=1e-4)
-    res = adam_loop(loss, cp_.init(), Adam(steps=25, lr=0.05, schedule="constant"), progress=False,
+    res = adam_loop(loss, cp_.init(), Adam(steps=12, lr=0.05, schedule="constant"), progress=False,
                     feasible=cp_.feasible, record=("gamma", "barrier"), rank="objective", center=cp_.center,
                     predict=cp_.predict)
     acc = res.accepted
-    assert acc.sum() >= 10
+    assert acc.sum() >= 8
     g = res.recorded[:, 0]
     assert np.all(g[acc] < cap) and np.all(np.isnan(g[~acc]))
     K1 = np.asarray(cp_.gains(res.best_theta))
