@@ -92,3 +92,24 @@ def test_bad_boxes():
     lo, hi = default_box(A, -4.0)  # -4 lies between the rules' eigenvalues -4.34 and -3.90
     assert lo < -4.0 < hi and not np.any((eig >= lo) & (eig <= hi))
     assert check_box((lo, hi), A, -4.0) == (lo, hi)
+
+
+def test_refine_refuses_a_bad_box_before_any_solve():
+    """refine(train_lam=True, lam_box=...) checks the box first (ValueError naming lam_box),
+    and lam_box without train_lam is refused."""
+    from tsfm_jax.design import Certificate, Design, Gains, Specification
+    from tsfm_jax.refine import refine
+
+    plant = InvertedPendulum()
+    m = plant.ts_model()
+    r, n, k = m.r, m.n, m.m
+    z = np.zeros
+    M, N = null_basis(np.asarray(m.A), np.asarray(m.B1), -4.0)
+    H, L, F = np.tile(np.eye(k), (r, 1, 1)), np.ones((r, n, n - k)), z((r, k, n - k))
+    G = np.concatenate([M @ H, L], axis=-1)  # a consistent structure (the gains need not be good)
+    gains = Gains(lam=-4.0, K=z((r, k, n)), S=z((r, k, n)), G=G, Y=z((r, k, n)), M=M, N=N, H=H, L=L, F=F)
+    d = Design(spec=Specification(objective=("angle",)), gains=gains, certificate=Certificate.uncertified("test"))
+    with pytest.raises(ValueError, match="lam_box: only with train_lam=True"):
+        refine(plant, d, lam_box=(-4.2, -3.95), progress=False)
+    with pytest.raises(ValueError, match="lam_box: .* contains the open-loop eigenvalue"):
+        refine(plant, d, train_lam=True, lam_box=(-10.0, -1.0), progress=False)
