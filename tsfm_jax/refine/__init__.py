@@ -1,12 +1,16 @@
 """Gradient refinement of the free eigenstructure entries (H_j, L_j, F_j) of an LMI design
 (eqs. (49)-(50)): K_j = Y_j G_j^-1 in JAX keeps Lemma 3 for every parameter value; optax
-Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison."""
+Adam on a simulated cost over load cases; new S_j, a new certificate, held-out comparison.
+Certified by default (capped.py, barrier.py: every accepted iterate carries its analysis-LMI
+certificate within the caps); lambda trainable (lam.py); `tune` against the dense route."""
 
 from .api import refine as refine
+from .capped import CertifiedEntries as CertifiedEntries, CertifiedParametrization as CertifiedParametrization
 from .cases import Cases as Cases, sample_cases as sample_cases, train_and_heldout as train_and_heldout
 from .certified import certified_gamma_fn as certified_gamma_fn
 from .config import (
     Adam as Adam,
+    Certified as Certified,
     Guards as Guards,
     Law as Law,
     Objective as Objective,
@@ -23,15 +27,25 @@ from .guards import (
     pair_h2_squared as pair_h2_squared,
     pair_h2sq as pair_h2sq,
 )
-from .loop import LoopResult as LoopResult, adam_loop as adam_loop, make_schedule as make_schedule
+from .lam import TunedEntries as TunedEntries, TunedParametrization as TunedParametrization
+from .loop import (
+    REASONS as REASONS,
+    LoopResult as LoopResult,
+    adam_loop as adam_loop,
+    make_schedule as make_schedule,
+)
 from .objective import aggregate as aggregate, make_objective as make_objective
 from .params import FreeEntries as FreeEntries, Parametrization as Parametrization
 from .recertify import certify_fixed as certify_fixed, refined_design as refined_design
 from .result import (
+    ANALYSIS_LMI as ANALYSIS_LMI,
+    DESIGN_LMI as DESIGN_LMI,
     CaseSummary as CaseSummary,
     CertificateComparison as CertificateComparison,
+    CertifiedRun as CertifiedRun,
     Comparison as Comparison,
     GainsCheck as GainsCheck,
     RefineConfig as RefineConfig,
     RefineResult as RefineResult,
 )
+from .tuning import TuneResult as TuneResult, tune as tune
