@@ -73,3 +73,17 @@ def test_old_and_new_spelling_together_is_an_error(ms_placement):
         make_law("smc", ms_placement, switch="sign")
     with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="eps"):  # the value is checked as before
         make_law("smc", ms_placement, eps=0.0)
+
+
+@pytest.mark.parametrize("where, old", [("tsfm_jax.control", "gains_from_free"), ("tsfm_jax.control", "surface_residual"),
+                                        ("tsfm_jax.refine", "lam_residuals"), ("tsfm_jax.refine", "pair_h2sq")])
+def test_jax_twins_old_names_warn_and_are_the_jax_functions(where, old):
+    """One name, one meaning: the JAX twins are *_jax; their old names warn and give them."""
+    import importlib
+
+    mod = importlib.import_module(where)
+    new = {"pair_h2sq": "pair_h2_squared_jax"}.get(old, f"{old}_jax")
+    with pytest.warns(DeprecationWarning, match=f"{old!r} is deprecated, use {new!r}"):
+        got = getattr(mod, old)
+    assert got is getattr(mod, new)
+    assert not hasattr(mod, "no_such_name")  # other names still raise AttributeError

@@ -20,7 +20,7 @@ from tsfm_jax.control import (
     Tracking,
     make_law,
     memberships_depend_on_state,
-    surface_residual,
+    surface_residual_jax,
 )
 from tsfm_jax.core import example1_generator
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
@@ -81,7 +81,7 @@ def test_parts_are_required_and_typed(ms_placement):
 def test_placement_design_identities(ms_placement, hc_placement):
     for plant, d in ((MassSpring(), ms_placement), (HalfCar(), hc_placement)):
         m = plant.ts_model()
-        assert np.max(np.asarray(surface_residual(m.A, m.B1, d["K"], d["S"], d["lam"]))) < 1e-6
+        assert np.max(np.asarray(surface_residual_jax(m.A, m.B1, d["K"], d["S"], d["lam"]))) < 1e-6
         np.testing.assert_allclose(d["S"] @ np.asarray(m.B1), np.broadcast_to(np.eye(m.B1.shape[-1]),
                                    d["S"].shape[:1] + (m.B1.shape[-1],) * 2), atol=1e-9)
         for j in range(m.A.shape[0]):

@@ -10,7 +10,7 @@ import scipy.linalg
 from tsfm_jax.cli import main
 from tsfm_jax.design import Design, design
 from tsfm_jax.plants import HalfCar
-from tsfm_jax.refine import Adam, Sampling, lam_residuals, refine
+from tsfm_jax.refine import Adam, Sampling, lam_residuals_jax, refine
 
 
 def test_cli_errors(tmp_path, capsys):
@@ -156,7 +156,7 @@ def test_refine_half_car_end_to_end(tmp_path):
     assert r.heldout.seed != r.config.sampling.seed
     assert np.isfinite(r.history[0]) and r.heldout.after.n == 2
     m = plant.ts_model()
-    res, gap = lam_residuals(m.A, m.B1, r.design.K, d.lam, m.m)
+    res, gap = lam_residuals_jax(m.A, m.B1, r.design.K, d.lam, m.m)
     assert np.all(np.asarray(res) <= 1e-8) and np.all(np.asarray(gap) > 1e-6)
     # verified is the certificate's verdict (derived), Lemma 3 and the bounds are clauses
     cert = r.design.certificate

@@ -50,7 +50,7 @@ def cparam_of(start, caps=None):
 
 def worst_pair_h2(model, K):
     B2, C, D = (jnp.asarray(x) for x in model.channel("z"))
-    return jnp.max(guards.pair_h2_squared(jnp.asarray(model.A), jnp.asarray(model.B1), B2, C, D, K))
+    return jnp.max(guards.pair_h2_squared_jax(jnp.asarray(model.A), jnp.asarray(model.B1), B2, C, D, K))
 
 
 def test_start_point_is_strictly_feasible(start):

@@ -17,7 +17,7 @@ from tsfm_jax.refine import (
     Parametrization,
     adam_loop,
     guards,
-    lam_residuals,
+    lam_residuals_jax,
     make_objective,
 )
 
@@ -51,7 +51,7 @@ def random_theta(p, key, size):
 
 
 def check_lemma3(model, K, m, tol=1e-8):
-    res, gap = lam_residuals(model.A, model.B1, K, LAM, m)
+    res, gap = lam_residuals_jax(model.A, model.B1, K, LAM, m)
     assert np.all(np.asarray(res) <= tol), res
     assert np.all(np.asarray(gap) > 1e3 * tol), gap  # multiplicity exactly m, not more
 
@@ -96,7 +96,7 @@ def test_pair_h2_matches_scipy(setup):
     model, d, p = setup
     K = p.gains(random_theta(p, jax.random.PRNGKey(3), 0.05))
     B2, C, D = model.channel("z")
-    got = np.asarray(guards.pair_h2sq(model.A, model.B1, B2, C, D, K))
+    got = np.asarray(guards.pair_h2_squared_jax(model.A, model.B1, B2, C, D, K))
     A, B1, B2, C, D, K = (np.asarray(x) for x in (model.A, model.B1, B2, C, D, K))
     for i in range(2):
         for j in range(2):

@@ -6,7 +6,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsfm_jax.control import Blended, BoundaryLayer, LemmaOneGain, gains_from_free, make_law, placement_design
+from tsfm_jax.control import (
+    Blended,
+    BoundaryLayer,
+    LemmaOneGain,
+    gains_from_free_jax,
+    make_law,
+    placement_design,
+)
 from tsfm_jax.design.eigenstructure import null_basis
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.sim import batch_rollout, make_config, metrics
@@ -87,10 +94,10 @@ def test_grad_wrt_free_entries_matches_fd(setup):
     H = jnp.ones((r, m, m))
     L = jnp.asarray(rng.standard_normal((r, n, n - m)))
     F = jnp.asarray(d["K"]) @ L
-    np.testing.assert_allclose(np.asarray(gains_from_free(M, N, H, L, F)), d["K"], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(gains_from_free_jax(M, N, H, L, F)), d["K"], rtol=1e-6, atol=1e-8)
 
     def f(free):
-        K = gains_from_free(M, N, *free)
+        K = gains_from_free_jax(M, N, *free)
         return cost_of(plant, law.__class__(**{**law.__dict__, "K": K}), x0)
 
     free = (H, L, F)

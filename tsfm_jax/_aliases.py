@@ -102,3 +102,11 @@ _add("pdc_h2", "channels", "objective")
 # a specification as a {"channels", "bounds"} dict (design_spec() before it returned a record)
 _add("specification", "dict", "Specification(objective=..., bounds=...)")
 del _rec, _cls, _fields, _f
+
+# --- one name, one meaning: the JAX twins of the design layer's NumPy functions carry _jax
+for _n in ("structured_slack", "gains_from_slack", "gains_from_free", "surfaces_from_gains", "surface_residual"):
+    _add("tsfm_jax.control", _n, f"{_n}_jax")
+for _n in ("h2_squared", "pair_h2_squared", "lam_residuals", "pair_abscissa"):
+    _add("tsfm_jax.refine", _n, f"{_n}_jax")
+_add("tsfm_jax.refine", "h2sq", "h2_squared_jax")
+_add("tsfm_jax.refine", "pair_h2sq", "pair_h2_squared_jax")

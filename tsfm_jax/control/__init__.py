@@ -12,11 +12,11 @@ from ._interface import (
     check_gains as check_gains,
 )
 from .eigenstructure import (
-    gains_from_free as gains_from_free,
-    gains_from_slack as gains_from_slack,
-    structured_slack as structured_slack,
-    surface_residual as surface_residual,
-    surfaces_from_gains as surfaces_from_gains,
+    gains_from_free_jax as gains_from_free_jax,
+    gains_from_slack_jax as gains_from_slack_jax,
+    structured_slack_jax as structured_slack_jax,
+    surface_residual_jax as surface_residual_jax,
+    surfaces_from_gains_jax as surfaces_from_gains_jax,
 )
 from .form import (
     FORM_NAMES as FORM_NAMES,
@@ -43,3 +43,13 @@ from .switch import (
     switch_named as switch_named,
 )
 from .tracking import Tracking as Tracking
+
+
+def __getattr__(name: str):
+    """The JAX eigenstructure maps' earlier names (one name, one meaning: the NumPy twins
+    of tsfm_jax.design keep the plain names), warned through the alias table."""
+    from .. import _aliases
+
+    if ("tsfm_jax.control", name) in _aliases.ALIASES:
+        return globals()[_aliases.renamed("tsfm_jax.control", name)]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

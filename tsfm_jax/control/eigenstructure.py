@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
-def structured_slack(
+def structured_slack_jax(
     M: Float[Array, "r n m"],
     N: Float[Array, "r m m"],
     H: Float[Array, "r m m"],
@@ -29,13 +29,13 @@ def structured_slack(
     return G, Y
 
 
-def gains_from_slack(G: Float[Array, "r n n"], Y: Float[Array, "r m n"]) -> Float[Array, "r m n"]:
+def gains_from_slack_jax(G: Float[Array, "r n n"], Y: Float[Array, "r m n"]) -> Float[Array, "r m n"]:
     """K_j = Y_j G_j^{-1} (eq. (51)), as a linear solve (K_j G_j = Y_j), not an inverse."""
     # K G = Y  <=>  G^T K^T = Y^T
     return jnp.swapaxes(jnp.linalg.solve(jnp.swapaxes(G, -1, -2), jnp.swapaxes(Y, -1, -2)), -1, -2)
 
 
-def gains_from_free(
+def gains_from_free_jax(
     M: Float[Array, "r n m"],
     N: Float[Array, "r m m"],
     H: Float[Array, "r m m"],
@@ -48,10 +48,10 @@ def gains_from_free(
     lambda M_j H_j whenever G_j is invertible (Lemma 3). Works on one rule (no leading r
     axis) as well as on stacks. Computed as a linear solve (K_j G_j = Y_j), not an inverse.
     """
-    return gains_from_slack(*structured_slack(M, N, H, L, F))
+    return gains_from_slack_jax(*structured_slack_jax(M, N, H, L, F))
 
 
-def surfaces_from_gains(
+def surfaces_from_gains_jax(
     A: Float[Array, "r n n"],
     B1: Float[Array, "r n m"],
     K: Float[Array, "r m n"],
@@ -62,7 +62,7 @@ def surfaces_from_gains(
 
     Solves S_j [A_j + B1_j K_j - lambda I, B1_j] = [0, I_m] in the least-squares sense
     (exact when the left eigenspace of A_j + B1_j K_j at lambda has dimension m, e.g. for
-    gains from `gains_from_free`). Check the residual with `surface_residual`.
+    gains from `gains_from_free_jax`). Check the residual with `surface_residual_jax`.
     """
     n = A.shape[-1]
     m = B1.shape[-1]
@@ -76,7 +76,7 @@ def surfaces_from_gains(
     return jnp.swapaxes(ST, -1, -2)
 
 
-def surface_residual(A, B1, K, S, lam) -> Float[Array, " r"]:
+def surface_residual_jax(A, B1, K, S, lam) -> Float[Array, " r"]:
     """||S_j (A_j + B1_j K_j - lambda I)||_2 per rule (0 when u_eq,j = K_j x exactly, eq. (57))."""
     n = A.shape[-1]
     R = S @ (A + B1 @ K - lam * jnp.eye(n))

@@ -20,12 +20,11 @@ from .config import (
 from .guards import (
     abscissa as abscissa,
     cond_numbers as cond_numbers,
-    h2_squared as h2_squared,
-    lam_residuals as lam_residuals,
+    h2_squared_jax as h2_squared_jax,
+    lam_residuals_jax as lam_residuals_jax,
     lyapunov as lyapunov,
-    pair_abscissa as pair_abscissa,
-    pair_h2_squared as pair_h2_squared,
-    pair_h2sq as pair_h2sq,
+    pair_abscissa_jax as pair_abscissa_jax,
+    pair_h2_squared_jax as pair_h2_squared_jax,
 )
 from .lam import TunedEntries as TunedEntries, TunedParametrization as TunedParametrization
 from .loop import (
@@ -49,3 +48,13 @@ from .result import (
     RefineResult as RefineResult,
 )
 from .tuning import TuneResult as TuneResult, tune as tune
+
+
+def __getattr__(name: str):
+    """The JAX guards' earlier names (the NumPy twins of tsfm_jax.design keep the plain
+    names), warned through the alias table."""
+    from .. import _aliases
+
+    if ("tsfm_jax.refine", name) in _aliases.ALIASES:
+        return globals()[_aliases.renamed("tsfm_jax.refine", name)]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -52,7 +52,7 @@ def _abscissa_jvp(primals, tangents):
     return jnp.real(w[k]), jnp.real(dlam)
 
 
-def pair_abscissa(A, B1, K) -> Float[Array, "r r"]:
+def pair_abscissa_jax(A, B1, K) -> Float[Array, "r r"]:
     """Spectral abscissa max Re eig(A_i + B1_i K_j) of every pair loop (index [i, j])."""
     Acl = pair_closed_loops(A, B1, K)
     return jax.vmap(jax.vmap(abscissa))(Acl)
@@ -61,7 +61,7 @@ def pair_abscissa(A, B1, K) -> Float[Array, "r r"]:
 def stability_penalty(A, B1, K, margin: float) -> Float[Array, ""]:
     """sum_ij relu((alpha_ij + margin) / margin)^2, alpha_ij the pair abscissa: zero while
     every pair loop has its eigenvalues left of -margin."""
-    return jnp.sum(jax.nn.relu((pair_abscissa(A, B1, K) + margin) / margin) ** 2)
+    return jnp.sum(jax.nn.relu((pair_abscissa_jax(A, B1, K) + margin) / margin) ** 2)
 
 
 def lyapunov(A: Float[Array, "n n"], Q: Float[Array, "n n"]) -> Float[Array, "n n"]:
@@ -74,7 +74,7 @@ def lyapunov(A: Float[Array, "n n"], Q: Float[Array, "n n"]) -> Float[Array, "n 
     return 0.5 * (P + P.T)
 
 
-def h2_squared(Acl: Float[Array, "n n"], B2: Float[Array, "n p"], Ccl: Float[Array, "q n"]) -> Float[Array, ""]:
+def h2_squared_jax(Acl: Float[Array, "n n"], B2: Float[Array, "n p"], Ccl: Float[Array, "q n"]) -> Float[Array, ""]:
     """Squared H2 norm trace(Ccl Wc Ccl') with Acl Wc + Wc Acl' + B2 B2' = 0 (no feedthrough);
     JAX twin of design.h2_squared (meaningful for Hurwitz Acl; the NumPy twin returns inf
     otherwise)."""
@@ -82,22 +82,19 @@ def h2_squared(Acl: Float[Array, "n n"], B2: Float[Array, "n p"], Ccl: Float[Arr
     return jnp.trace(Ccl @ W @ Ccl.T)
 
 
-def pair_h2_squared(A, B1, B2, C, D, K) -> Float[Array, "r r"]:
+def pair_h2_squared_jax(A, B1, B2, C, D, K) -> Float[Array, "r r"]:
     """Squared H2 norm of every frozen pair loop (A_i + B1_i K_j, B2_i, C_i + D_i K_j)
     (index [i, j]); the analysis LMI's gamma (eqs. (29)-(31)) bounds their maximum.
     B2 "r n p", C "r q n", D "r q m": one channel's rows and columns (eq. (43))."""
     Acl = pair_closed_loops(A, B1, K)
     Ccl = C[:, None] + jnp.einsum("iqm,jmn->ijqn", D, K)
     B2b = jnp.broadcast_to(B2[:, None], Acl.shape[:2] + B2.shape[1:])
-    return jax.vmap(jax.vmap(h2_squared))(Acl, B2b, Ccl)
+    return jax.vmap(jax.vmap(h2_squared_jax))(Acl, B2b, Ccl)
 
 
-#: earlier names
-h2sq = h2_squared
-pair_h2sq = pair_h2_squared
 
 
-def lam_residuals(A, B1, K, lam: float, m: int) -> tuple[Float[Array, " r"], Float[Array, " r"]]:
+def lam_residuals_jax(A, B1, K, lam: float, m: int) -> tuple[Float[Array, " r"], Float[Array, " r"]]:
     """Lemma 3 test per rule (JAX twin of design.lam_residuals): (m-th smallest, (m+1)-th smallest) singular value of
     A_j + B1_j K_j - lam I, both relative to max(||.||_2, 1). Multiplicity m <=> the first
     is ~0 (rounding) and the second is not."""

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..control.eigenstructure import gains_from_free, structured_slack, surfaces_from_gains
+from ..control.eigenstructure import gains_from_free_jax, structured_slack_jax, surfaces_from_gains_jax
 from .params import FreeEntries, Parametrization
 
 #: the default box is (BOX_FACTOR lambda0, lambda0 / BOX_FACTOR)
@@ -133,17 +133,17 @@ class TunedParametrization(eqx.Module):
         return self.base.free(theta.free)
 
     def slack(self, theta: TunedEntries):
-        return structured_slack(*self.bases(theta), *self.free(theta))
+        return structured_slack_jax(*self.bases(theta), *self.free(theta))
 
     def scaled_slack(self, theta: TunedEntries):
         G, _ = self.slack(theta)
         return G / self.base.t[:, None] / self.base.t[None, :]
 
     def gains(self, theta: TunedEntries):
-        return gains_from_free(*self.bases(theta), *self.free(theta))
+        return gains_from_free_jax(*self.bases(theta), *self.free(theta))
 
     def surfaces(self, theta: TunedEntries, A, B1):
-        return surfaces_from_gains(A, B1, self.gains(theta), self.lam(theta))
+        return surfaces_from_gains_jax(A, B1, self.gains(theta), self.lam(theta))
 
     def law_extra(self, theta: TunedEntries) -> tuple:
         """(lambda,): the sliding law's pole follows the trained one."""

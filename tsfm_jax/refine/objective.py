@@ -82,7 +82,7 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
 
     def worst_h2(K, c):
         B2, C, D = chans[c]
-        return jnp.max(checks.pair_h2_squared(A, B1, B2, C, D, K))
+        return jnp.max(checks.pair_h2_squared_jax(A, B1, B2, C, D, K))
 
     if h2_weight and h2_ref is None:
         K0 = param.gains(param.init())
@@ -112,7 +112,7 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
                       for c, b in bounds.items())
             aux["bound_penalty"] = pen
             J = J + bound_weight * pen
-        alpha = checks.pair_abscissa(A, B1, K)
+        alpha = checks.pair_abscissa_jax(A, B1, K)
         cond = checks.cond_numbers(G)
         J = J + cond_weight * checks.cond_penalty(G, cond_max) + \
             stab_weight * jnp.sum(jax.nn.relu((alpha + stab_margin) / stab_margin) ** 2)

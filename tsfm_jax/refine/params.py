@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..control.eigenstructure import gains_from_free, structured_slack, surfaces_from_gains
+from ..control.eigenstructure import gains_from_free_jax, structured_slack_jax, surfaces_from_gains_jax
 
 
 class FreeEntries(eqx.Module):
@@ -103,7 +103,7 @@ class Parametrization(eqx.Module):
 
     def slack(self, theta: FreeEntries) -> tuple[Float[Array, "r n n"], Float[Array, "r m n"]]:
         """G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eq. (50))."""
-        return structured_slack(self.M, self.N, *self.free(theta))
+        return structured_slack_jax(self.M, self.N, *self.free(theta))
 
     def scaled_slack(self, theta: FreeEntries) -> Float[Array, "r n n"]:
         """T^-1 G_j T^-1 (design/scaling.py): where cond(G_j) is meaningful in size."""
@@ -112,9 +112,9 @@ class Parametrization(eqx.Module):
 
     def gains(self, theta: FreeEntries) -> Float[Array, "r m n"]:
         """K_j = Y_j G_j^-1 (eqs. (50), (55)); Lemma 3 holds for any theta with G_j invertible."""
-        return gains_from_free(self.M, self.N, *self.free(theta))
+        return gains_from_free_jax(self.M, self.N, *self.free(theta))
 
     def surfaces(self, theta: FreeEntries, A: Float[Array, "r n n"],
                  B1: Float[Array, "r n m"]) -> Float[Array, "r m n"]:
         """S_j with S_j (A_j + B1_j K_j - lam I) = 0, S_j B1_j = I (eqs. (56)-(59))."""
-        return surfaces_from_gains(A, B1, self.gains(theta), self.lam)
+        return surfaces_from_gains_jax(A, B1, self.gains(theta), self.lam)

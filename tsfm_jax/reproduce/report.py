@@ -209,24 +209,35 @@ def render(s: dict) -> str:
                 return "certified" if c.get("verified") else "UNVERIFIED"
 
             guard = f" every pair loop kept left of -{r['stab_margin']:g}." if r.get("stab_margin") else ""
+            unc = r.get("uncapped") or {}
+            rows = [["LMI design", r.get("heldout_before"), gam(r.get("gamma_before")), ver(cert.get("before", {}))],
+                    [f"refined, {r.get('mode', 'certified')}", r.get("heldout_after"), gam(r.get("gamma_after")),
+                     ver(cert.get("after", {}))]]
+            if unc and "error" not in unc:
+                rows.append(["refined, uncapped (for comparison)", unc.get("heldout_after"),
+                             gam(unc.get("gamma_after")), ver((unc.get("certificate") or {}).get("after", {}))])
             L += [f"{r['steps']} Adam steps on {r['cases']} training load cases; {r['heldout_cases']} held-out "
-                  f"cases;{guard}",
+                  f"cases;{guard} The certified run keeps every channel's analysis-LMI gamma at or below its "
+                  f"cap (caps: {gam(r.get('caps'))}) at every accepted step; the uncapped run does not.",
                   "", _table(["", "held-out mean cost", "certified gamma (analysis LMI, K fixed)", "certificate"],
-                             [["LMI design", r.get("heldout_before"), gam(r.get("gamma_before")),
-                               ver(cert.get("before", {}))],
-                              ["refined", r.get("heldout_after"), gam(r.get("gamma_after")),
-                               ver(cert.get("after", {}))]]),
-                  "", r.get("note", "")]
+                             rows), ""]
+            rej = r.get("rejected") or {}
+            if rej:
+                L += ["Rejected steps of the certified run: " + ", ".join(f"{k} {v}" for k, v in rej.items()) + "."]
+            if r.get("notes"):
+                L += ["Notes: " + "; ".join(r["notes"]) + "."]
+            if unc.get("error"):
+                L += [f"The uncapped comparison failed: {unc['error']}"]
+            L += ["", r.get("note", "")]
             after = cert.get("after") or {}
             if not after.get("verified"):
                 L += ["", "The refined gains are NOT certified: " + "; ".join(after.get("reasons") or ["not checked"])
                       + ". They are reported as refined, not as certified."]
             gb, ga = r.get("gamma_before") or {}, r.get("gamma_after") or {}
-            worse = [f"{c} from {_f(gb[c])} to {_f(ga[c])}" for c in ga if c in gb and ga[c] > gb[c]]
+            worse = [f"{c} from {_f(gb[c])} to {_f(ga[c])}" for c in ga if c in gb and ga[c] > gb[c] * (1 + 1e-6)]
             if worse:
-                L += ["", "The refinement cost is the bump response; the certified bound grew for "
-                      + "; ".join(worse) + " (no channel is bounded in this specification: pass "
-                      "`h2_weight` or bound the channel to hold it)."]
+                L += ["", "The certified bound grew for " + "; ".join(worse) + ": the caps did not hold, which "
+                      "a certified run must not do (an error of the package, please report it)."]
             if r.get("bump"):
                 b = r["bump"]
                 L += ["", "Nominal bump response of the refined gains (same law, eps, horizon as above): "

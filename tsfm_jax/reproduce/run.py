@@ -31,36 +31,54 @@ def _versions() -> dict:
 STAB_MARGIN = 0.5
 
 
+def _one_refinement(plant, d, out: Path, tag: str, steps, cases, held, certified: bool) -> tuple[dict, object]:
+    from ..refine import Adam, Guards, Sampling, refine
+
+    # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 uncapped steps end
+    # with a pair loop at -0.017 whose common-X analysis LMI has no point: refined, not certified)
+    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=held, seed=0),
+               guards=Guards(stab_margin=STAB_MARGIN), certified=certified, progress=False)
+    r.to_json(out / "example2" / f"{tag}.json")
+    cert = r.certificate.to_dict()
+    rec = {"file": f"example2/{tag}.json", "mode": "certified" if certified else "uncapped",
+           "heldout": r.heldout.to_dict(), "certificate": cert,
+           "heldout_before": r.heldout.before.cost, "heldout_after": r.heldout.after.cost,
+           "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
+           "verified_after": cert.get("after", {}).get("verified"), "history": r.history,
+           "rejected": dict(r.rejected), "improved": bool(r.improved), "notes": list(r.notes),
+           "caps": dict(r.certified.caps) if r.certified is not None else None,
+           "seconds": dict(r.seconds)}
+    return rec, r
+
+
 def _refined(out: Path, quick: bool, progress) -> dict:
-    """Gradient refinement of Example 2's free entries (issue 4), on held-out load cases."""
+    """Gradient refinement of Example 2's free entries on held-out load cases: certified
+    (every accepted iterate keeps each channel's analysis-LMI gamma at or below the start's:
+    refine's default, docs/METHOD.md section 13) and, for comparison, uncapped."""
     from ..design import Design
     from ..plants import HalfCar
-    from ..refine import Adam, Guards, Sampling, refine
 
     d = Design.from_json(out / "example2" / "design.json")
     steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)
-    progress(f"refinement: {steps} steps on {cases} load cases")
     plant = HalfCar()
-    # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 steps end with a
-    # pair loop at -0.017 whose common-X analysis LMI has no point: refined but not certified)
-    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=held, seed=0),
-               guards=Guards(stab_margin=STAB_MARGIN), progress=False)
-    r.to_json(out / "example2" / "refined.json")
+    progress(f"refinement (certified): {steps} steps on {cases} load cases")
+    rec, r = _one_refinement(plant, d, out, "refined", steps, cases, held, certified=True)
+    progress(f"refinement (uncapped, for comparison): {steps} steps on {cases} load cases")
+    try:
+        unc, _ = _one_refinement(plant, d, out, "refined_uncapped", steps, cases, held, certified=False)
+    except Exception as e:  # noqa: BLE001 - recorded, the certified result stands
+        unc = {"error": f"{type(e).__name__}: {e}"}
     from . import figures
 
     fig = "example2/" + figures.learning_plot(out / "example2" / "refine_learning_curve.png", r,
-                                              f"refinement of Example 2: {steps} steps, {cases} load cases")
-    cert = r.certificate.to_dict()
+                                              f"certified refinement of Example 2: {steps} steps, {cases} load cases")
     bump = scalar_metrics(run_sim(plant, smc_law(r.design), t1=example2.T1,
                                   n_save=example2.N_SAVE[bool(quick)]), plant)
-    return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, "file": "example2/refined.json",
-            "heldout": r.heldout.to_dict(), "certificate": cert,
-            "heldout_before": r.heldout.before.cost, "heldout_after": r.heldout.after.cost,
-            "gamma_before": cert.get("before", {}).get("gamma"), "gamma_after": cert.get("after", {}).get("gamma"),
-            "verified_after": cert.get("after", {}).get("verified"), "bump": bump,
-            "history": r.history, "figures": [fig],
-            "note": "held-out load cases are drawn with a different seed from the training cases; the "
-                    "certified gamma of both rows is the analysis LMI with the gains fixed."}
+    return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, **rec,
+            "uncapped": unc, "bump": bump, "figures": [fig],
+            "note": "held-out load cases are drawn with a different seed from the training cases; every gamma "
+                    "here is the analysis LMI's with the gains fixed (the start's design-LMI gamma is in the "
+                    "design file)."}
 
 
 def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
