@@ -30,7 +30,7 @@ def test_all_is_exactly_the_documented_list():
 HOMES = {
     "design": "tsfm_jax.design.algorithm", "Design": "tsfm_jax.design._result",
     "Specification": "tsfm_jax.design._specification", "simulate": "tsfm_jax.sim.closed_loop",
-    "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "refine": "tsfm_jax.refine.api",
+    "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "refine": "tsfm_jax.refine.api", "tune": "tsfm_jax.refine.tuning",
     "SimResult": "tsfm_jax.core.result", "Status": "tsfm_jax.core.result",
     "ChainGenerator": "tsfm_jax.core.reference", "Sinusoid": "tsfm_jax.core.reference",
     "InitialSet": "tsfm_jax.core.initial_set",

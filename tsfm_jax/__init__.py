@@ -54,6 +54,7 @@ _EXPORTS: dict[str, str] = {
     "simulate": "tsfm_jax.sim",
     "sweep": "tsfm_jax.sim",
     "refine": "tsfm_jax.refine",
+    "tune": "tsfm_jax.refine",
     # records
     "Design": "tsfm_jax.design",
     "Specification": "tsfm_jax.design",
@@ -136,7 +137,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
         MassSpring as MassSpring,
         Parameter as Parameter,
     )
-    from .refine import refine as refine
+    from .refine import refine as refine, tune as tune
     from .sim import SimConfig as SimConfig, simulate as simulate, sweep as sweep
 
 
