@@ -27,6 +27,7 @@ from hypothesis import given, settings, strategies as st
 from tsfm_jax.design import (
     IPM as IPMSolver,
     Clarabel,
+    DesignError,
     SolverOutcome,
     as_system,
     certificate,
@@ -311,8 +312,11 @@ def test_certificate_never_verifies_a_gamma_below_the_true_worst_norm(case, frac
     true_worst = ref.true_worst_h2(model, K, "z")
     true_pairs = max(ref.h2sq(sys.A[i] + sys.B1[i] @ K[j], sys.B2[i], sys.C[i] + sys.D[i] @ K[j])
                      for i in range(sys.r) for j in range(sys.r))
-    c = certify_gains(model, K, solver=Clarabel(), n_random=8)
-    if c.verified:
+    try:
+        c = certify_gains(model, K, solver=Clarabel(), n_random=8)
+    except DesignError:  # stable pair loops without a common X: no certificate, so nothing is claimed
+        c = None
+    if c is not None and c.verified:
         assert c.gamma["z"] >= true_worst * (1 - 1e-6), (c.gamma, true_worst)
     # a gamma below the true worst pair is refused, whatever the LMI margins claim
     low = certificate(sys, K, {"z": frac * true_pairs}, {"z": (1.0, 1.0, 1.0)}, OK, n_random=8)

@@ -197,8 +197,14 @@ def render(s: dict) -> str:
     if s.get("refined"):
         r = s["refined"]
         L += ["### Refined gains (gradient refinement of the free H/L/F entries)", ""]
+        unc0 = r.get("uncapped") or {}
         if "error" in r:
-            L.append(f"Refinement failed: {r['error']}")
+            L.append(f"The certified refinement failed: {r['error']}")
+            if unc0 and "error" not in unc0:
+                L += ["", f"The uncapped refinement (for comparison, not certified by construction): held-out cost "
+                      f"{_f(unc0.get('heldout_before'))} -> {_f(unc0.get('heldout_after'))}; analysis-LMI gammas "
+                      f"{unc0.get('gamma_before')} -> {unc0.get('gamma_after')}; certificate of the refined gains: "
+                      f"{'verified' if unc0.get('verified_after') else 'UNVERIFIED'}."]
         else:
             cert = r.get("certificate", {})
 
