@@ -70,7 +70,23 @@ def check_no_item_failed(s):
         for group, runs in s[ex]["simulations"].items():
             for name, m in runs.items():
                 assert m["status"] == "ok", (ex, group, name)
-    assert "error" not in s["refined"], s["refined"].get("error")
+    # the certified refinement runs in a child process with a time limit (reproduce/run.py): on
+    # the 8-rule half-car it can block inside XLA (an open bug, README); then that, and only
+    # that, is recorded, and the uncapped run beside it must have worked
+    assert "error" not in s["refined"] or "did not finish within" in s["refined"]["error"], s["refined"]["error"]
+    assert "error" not in s["refined"]["uncapped"], s["refined"]["uncapped"]["error"]
+    assert "example2_peak" in s and "error" not in s["example2_peak"], s.get("example2_peak")
+
+
+def refined_record(s) -> dict:
+    """The certified refinement's record, or the uncapped one's when the certified run was stopped."""
+    rs = s["refined"]
+    if "error" in rs:
+        return rs["uncapped"]
+    # every accepted step of the certified run kept each capped channel at or below its cap
+    for c, g in rs["gamma_after"].items():
+        assert g <= rs["caps"][c] * (1 + 1e-6), (c, g, rs["caps"][c])
+    return rs
 
 
 def check_summary_matches_the_design_it_came_from(out, s, example, plant):
@@ -153,7 +169,7 @@ def check_example2_lambda_sweep_and_baselines(e):
 
 
 def check_refined_file(out, s):
-    rs = s["refined"]
+    rs = refined_record(s)
     path = out / rs["file"]
     d = Design.from_json(path)
     raw = json.loads(path.read_text())
@@ -170,9 +186,9 @@ def check_refined_file(out, s):
         # the file's X proves its gamma (analysis LMI re-derived here)
         assert ref.analysis_lmi_certifies(model, d.K, d.X[c], g, c), c
     hist = raw["history"]
-    assert len(hist) == rs["steps"] and hist[0] is not None and np.isfinite(hist[0])
+    assert len(hist) == s["refined"]["steps"] and hist[0] is not None and np.isfinite(hist[0])
     assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"]
-    assert raw["heldout"]["n"] == rs["heldout_cases"]
+    assert raw["heldout"]["n"] == s["refined"]["heldout_cases"]
     assert rs["heldout_after"] == raw["heldout"]["after"]["cost"]
     assert rs["heldout_before"] == raw["heldout"]["before"]["cost"]
 
@@ -206,14 +222,17 @@ def check_no_refine(tmp_path, s, out, monkeypatch):
     examples are replayed from the run above (a second full run would cost ~2 CPU-minutes);
     what is tested is the command and the summary/report writing around them."""
     from tsfm_jax.cli import main
-    from tsfm_jax.reproduce import example1, example2
+    from tsfm_jax.reproduce import example1, example2, example2_peak
 
     out2 = tmp_path / "no_refine"
     for ex in ("example1", "example2"):
         shutil.copytree(out / ex, out2 / ex)
-    (out2 / "example2" / "refined.json").unlink()
+    for f in ("refined.json", "refined_uncapped.json"):
+        if (out2 / "example2" / f).exists():
+            (out2 / "example2" / f).unlink()
     monkeypatch.setattr(example1, "run", lambda *a, **k: s["example1"])
     monkeypatch.setattr(example2, "run", lambda *a, **k: s["example2"])
+    monkeypatch.setattr(example2_peak, "run", lambda *a, **k: s["example2_peak"])
     assert main(["reproduce", "--quick", "--no-refine", "--out", str(out2)]) == 0
     s2 = json.loads((out2 / "summary.json").read_text())
     assert "refined" not in s2

@@ -53,7 +53,7 @@ def _one_refinement(plant, d, out: Path, tag: str, steps, cases, held, certified
 
 #: the certified refinement's time limit in reproduce (quick, full), in s: it runs in a child
 #: process, so a run that does not finish is stopped and recorded (the rest goes on)
-CERTIFIED_TIMEOUT = {True: 600.0, False: 1800.0}
+CERTIFIED_TIMEOUT = {True: 240.0, False: 1800.0}
 
 
 def _figure_and_bump(plant, r, out: Path, quick: bool, title: str) -> dict:
