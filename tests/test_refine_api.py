@@ -219,8 +219,18 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     # (the keys added since: the run's mode, its rejected steps, notes and labels)
     new_keys = {"mode", "rejected", "improved", "notes", "gamma_sources", "reasons", "scales", "sdp_solves"}
     assert new_keys <= set(raw["refine"]) and raw["refine"]["mode"] == "uncapped"
-    assert key_tree({**raw, "refine": {k: v for k, v in raw["refine"].items() if k not in new_keys}}) \
-        == key_tree(before)
+    # (and the peak-limit fields, issue 17: the specification's peak, input_bound, initial_set and
+    # each certificate channel's norm)
+    peak_keys = {"peak", "input_bound", "initial_set", "norm"}
+
+    def prune(d):
+        if isinstance(d, dict):
+            return {k: prune(v) for k, v in d.items() if k not in peak_keys}
+        return [prune(v) for v in d] if isinstance(d, list) else d
+
+    assert {"peak", "input_bound", "initial_set"} <= set(raw["spec"])
+    assert key_tree(prune({**raw, "refine": {k: v for k, v in raw["refine"].items() if k not in new_keys}})) \
+        == key_tree(prune(before))
     for part in (raw["heldout"], raw["refine"]["train"]):
         other = before["heldout"] if part is raw["heldout"] else before["refine"]["train"]
         for tag in ("before", "after"):
