@@ -70,19 +70,14 @@ def check_no_item_failed(s):
         for group, runs in s[ex]["simulations"].items():
             for name, m in runs.items():
                 assert m["status"] == "ok", (ex, group, name)
-    # the certified refinement runs in a child process with a time limit (reproduce/run.py): on
-    # the 8-rule half-car it can block inside XLA (an open bug, README); then that, and only
-    # that, is recorded, and the uncapped run beside it must have worked
-    assert "error" not in s["refined"] or "did not finish within" in s["refined"]["error"], s["refined"]["error"]
+    assert "error" not in s["refined"], s["refined"]["error"]
     assert "error" not in s["refined"]["uncapped"], s["refined"]["uncapped"]["error"]
     assert "example2_peak" in s and "error" not in s["example2_peak"], s.get("example2_peak")
 
 
 def refined_record(s) -> dict:
-    """The certified refinement's record, or the uncapped one's when the certified run was stopped."""
+    """The certified refinement's record (its caps checked)."""
     rs = s["refined"]
-    if "error" in rs:
-        return rs["uncapped"]
     # every accepted step of the certified run kept each capped channel at or below its cap
     for c, g in rs["gamma_after"].items():
         assert g <= rs["caps"][c] * (1 + 1e-6), (c, g, rs["caps"][c])

@@ -44,6 +44,7 @@ from jaxtyping import Array, Float
 
 from ..design import Scaling
 from ..design.h2 import EPS
+from . import smallchol
 
 #: the barrier's own strictness margin (scaled coordinates); below the SDP's EPS so that
 #: the SDP's optimum is strictly inside, above float64 rounding so that the NumPy check
@@ -70,9 +71,9 @@ def _vech_index(k: int):
 
 
 def _logdet_chol(M):
-    """log det M by Cholesky (NaN when M is not positive definite)."""
-    Lc = jnp.linalg.cholesky(M)
-    return 2.0 * jnp.sum(jnp.log(jnp.diagonal(Lc, axis1=-2, axis2=-1)), axis=-1)
+    """log det M by Cholesky (NaN when M is not positive definite); smallchol's plain-op
+    factor, not LAPACK's (smallchol says why: a deadlock of batched LAPACK calls in loops)."""
+    return smallchol.logdet(M)
 
 
 class ChannelBarrier(eqx.Module):
@@ -110,36 +111,118 @@ class ChannelBarrier(eqx.Module):
         Z = jnp.zeros((p, p)).at[ib, jb].set(x[k:])
         return CertificateVars(X + jnp.triu(X, 1).T, Z + jnp.triu(Z, 1).T)
 
+    def _dup(self) -> np.ndarray:
+        """The duplication matrix "n*n nX" of the packed Xs: vec(Xs) = D x[:nX] (row-major vec)."""
+        n = self.Xs0.shape[0]
+        ia, ja = _vech_index(n)
+        D = np.zeros((n * n, len(ia)))
+        for a, (i, j) in enumerate(zip(ia, ja, strict=True)):
+            D[i * n + j, a] = 1.0
+            D[j * n + i, a] = 1.0
+        return D
+
+    def _phi_factors(self, K, x):
+        """(A1, A2, A3) "r r n n" of the Phi blocks at x: with -Phi_ij - margin I = F = L L',
+        P = [I; 0] "k n" and R = [Acl; Ccl] "k n", dF along a symmetric direction E of Xs is
+        -(P E R' + R E P'); A1 = Lp' Lp, A2 = Lr' Lr, A3 = Lp' Lr with Lp = L^-1 P, Lr = L^-1 R."""
+        negphi, _, _, _, _ = self.blocks(K, self._unpack(x))
+        n = self.Xs0.shape[0]
+        Ks = self.scaled_gains(K)
+        Acl = self.As[:, None] + jnp.einsum("ina,jab->ijnb", self.B1s, Ks)
+        Ccl = self.Cs[:, None] + jnp.einsum("iqa,jab->ijqb", self.Ds, Ks)
+        R = jnp.concatenate([Acl, Ccl], axis=-2)
+        Li = smallchol.inverse_lower(smallchol.cholesky(negphi))
+        Lp, Lr = Li[..., :, :n], Li @ R
+        tr = lambda M: jnp.swapaxes(M, -1, -2)  # noqa: E731
+        return tr(Lp) @ Lp, tr(Lr) @ Lr, tr(Lp) @ Lr
+
+    def _rest(self, K, x):
+        """The Gram blocks and the trace slack at x, and their derivatives in x (forward
+        differentiation; they are small): ((gram, slack), (d gram "r l l N", d slack "N"))."""
+
+        def fam(y):
+            _, gram, slack, _, _ = self.blocks(K, self._unpack(y))
+            return gram, slack
+
+        return fam(x), jax.jacfwd(fam)(x)
+
+    def _grad(self, K, x):
+        """The barrier's gradient "N" in the packed (Xs, Z) x at gains K, in closed form:
+        d/dx_a (-logdet F) = -<F^-1, F_a> (F_a = dF/dx_a); for the Phi blocks this is
+        2 tr(E_a A3) (`_phi_factors`); t_a / s for -log s, s = 1 - tr Z."""
+        n = self.Xs0.shape[0]
+        D = jnp.asarray(self._dup())
+        _, _, A3 = self._phi_factors(K, x)
+        g_phi = D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+        (gram, slack), (dG, ds) = self._rest(K, x)
+        Li = smallchol.inverse_lower(smallchol.cholesky(gram))
+        Fi = jnp.swapaxes(Li, -1, -2) @ Li
+        g = -ds / slack - jnp.einsum("...ij,...ija->a", Fi, dG)
+        return g.at[:D.shape[1]].add(g_phi)
+
+    def _grad_hess(self, K, x):
+        """(gradient "N", Hessian "N N") of the barrier in the packed (Xs, Z) x "N" at gains K, in
+        closed form. For -logdet F with F affine, F = L L' and G_a = L^-1 F_a L^-T:
+        d/dx_a = -tr G_a and d2/dx_a dx_b = <G_a, G_b>. For the Phi blocks
+        G_a = -(Lp E_a Lr' + Lr E_a Lp') (`_phi_factors`), so
+        <G_a, G_b> = tr(E_a (A3' E_b A3' + A2 E_b A1 + A1 E_b A2 + A3 E_b A3)): one "n n n n"
+        operator summed over the rule pairs, mapped to the packed coordinates by the
+        duplication matrix (the Schur-complement form of SDP interior-point solvers). The Gram
+        blocks use G_a directly; -log(1 - tr Z) adds t_a / s and t_a t_b / s^2 (t_a = d tr Z /
+        dx_a). The closed form keeps the compiled program small (no second derivative of a
+        factorization) and uses smallchol's plain-op factors."""
+        n = self.Xs0.shape[0]
+        D = jnp.asarray(self._dup())
+        A1, A2, A3 = self._phi_factors(K, x)
+        A3t = jnp.swapaxes(A3, -1, -2)
+        op = (jnp.einsum("...ai,...jb->abij", A3t, A3t) + jnp.einsum("...ai,...jb->abij", A2, A1)
+              + jnp.einsum("...ai,...jb->abij", A1, A2) + jnp.einsum("...ai,...jb->abij", A3, A3))
+        op = jnp.sum(op, axis=tuple(range(op.ndim - 4))).reshape(n * n, n * n)
+        nx = D.shape[1]
+        g_phi = D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+        H_phi = D.T @ op @ D
+        (gram, slack), (dG, ds) = self._rest(K, x)
+        Li = smallchol.inverse_lower(smallchol.cholesky(gram))
+        Ga = jnp.einsum("...ij,...jla,...ml->...aim", Li, dG, Li)  # L^-1 F_a L^-T
+        g = -ds / slack - jnp.sum(jnp.trace(Ga, axis1=-2, axis2=-1), axis=tuple(range(Ga.ndim - 3)))
+        H = jnp.outer(ds, ds) / slack ** 2 + jnp.einsum("...aij,...bij->ab", Ga, Ga)
+        return g.at[:nx].add(g_phi), H.at[:nx, :nx].add(H_phi)
+
+    @staticmethod
+    def _newton_direction(g, H):
+        return -jnp.linalg.solve(H + 1e-12 * jnp.trace(H) / H.shape[0] * jnp.eye(H.shape[0]), g)
+
     def predict(self, K0, K1, v: CertificateVars) -> CertificateVars:
         """The centre's first-order move when the gains go K0 -> K1 (predictor): dx = -H^-1
         (d/dK grad_x barrier) . (K1 - K0), H the barrier's Hessian in (Xs, Z) at (K0, v)
-        (implicit function theorem on grad_x barrier = 0)."""
+        (implicit function theorem on grad_x barrier = 0; `_grad_hess`)."""
         K0, K1 = jax.lax.stop_gradient(K0), jax.lax.stop_gradient(K1)
         x0 = self._pack(v)
-        gx = lambda x, K: jax.grad(lambda y: self.barrier(K, self._unpack(y)))(x)  # noqa: E731
-        H = jax.jacfwd(gx, argnums=0)(x0, K0)
-        _, dg = jax.jvp(lambda K: gx(x0, K), (K0,), (K1 - K0,))
-        dx = -jnp.linalg.solve(H + 1e-12 * jnp.trace(H) / H.shape[0] * jnp.eye(H.shape[0]), dg)
+        _, H = self._grad_hess(K0, x0)
+        _, dg = jax.jvp(lambda K: self._grad(K, x0), (K0,), (K1 - K0,))
+        dx = self._newton_direction(dg, H)
         dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
         return self._unpack(x0 + dx)
 
-    def newton_step(self, K, v: CertificateVars, n_ls: int = 40):
-        """One damped Newton step of the barrier in (Xs, Z) at fixed gains K (convex there: each
-        block is affine in (Xs, Z)), with a backtracking line search that keeps every block
-        positive definite and satisfies Armijo's condition. Returns (v_new, Newton decrement^2)."""
+    def newton_step(self, K, v: CertificateVars):
+        """One damped Newton step of the barrier in (Xs, Z) at fixed gains K. The barrier is a sum
+        of -log det of affine matrix functions of (Xs, Z) (and one -log of an affine scalar), so it
+        is self-concordant: with the Newton decrement lam = sqrt(g' H^-1 g), the step
+        x + d / (1 + lam) stays strictly inside the barrier's set and lowers it by at least
+        lam - log(1 + lam); the full step (lam < 1/4) converges quadratically (Nesterov and
+        Nemirovskii; Boyd and Vandenberghe section 9.6). No line search is needed; a step whose
+        barrier is not finite (rounding at the boundary) is not taken. Returns (v_new, lam^2)."""
         K = jax.lax.stop_gradient(K)
-        f = lambda x: self.barrier(K, self._unpack(x))  # noqa: E731
         x0 = self._pack(v)
-        f0, g = jax.value_and_grad(f)(x0)
-        H = jax.hessian(f)(x0)
-        d = -jnp.linalg.solve(H + 1e-12 * jnp.trace(H) / H.shape[0] * jnp.eye(H.shape[0]), g)
+        g, H = self._grad_hess(K, x0)
+        d = self._newton_direction(g, H)
         dec = -jnp.dot(g, d)
-        ts = 0.5 ** jnp.arange(n_ls)
-        fs = jax.vmap(lambda t: f(x0 + t * d))(ts)
-        ok = jnp.isfinite(fs) & (fs <= f0 - 0.25 * ts * dec)
-        k = jnp.argmax(ok)
-        t = jnp.where(jnp.any(ok) & jnp.isfinite(dec), ts[k], 0.0)
-        return self._unpack(x0 + t * d), dec
+        lam = jnp.sqrt(jnp.maximum(dec, 0.0))
+        t = jnp.where(lam < 0.25, 1.0, 1.0 / (1.0 + lam))
+        x1 = x0 + t * d
+        f0, f1 = self.barrier(K, self._unpack(x0)), self.barrier(K, self._unpack(x1))
+        ok = jnp.isfinite(dec) & jnp.isfinite(f1) & (f1 <= f0)
+        return self._unpack(jnp.where(ok, x1, x0)), jnp.where(ok, dec, 0.0)
 
     def scaled_gains(self, K: Float[Array, "r m n"]) -> Float[Array, "r m n"]:
         return K / self.tu[None, :, None] * self.t[None, None, :]
@@ -175,14 +258,15 @@ class ChannelBarrier(eqx.Module):
     def feasible(self, K, v: CertificateVars) -> jax.Array:
         """Every block positive definite (Cholesky finite) and trace Z < 1."""
         negphi, gram, slack, _, _ = self.blocks(K, v)
-        ok = jnp.all(jnp.isfinite(jnp.linalg.cholesky(negphi))) & jnp.all(jnp.isfinite(jnp.linalg.cholesky(gram)))
+        ok = jnp.all(jnp.isfinite(smallchol.cholesky(negphi))) & jnp.all(jnp.isfinite(smallchol.cholesky(gram)))
         return ok & (slack > 0)
 
     def carried_gamma(self, K, v: CertificateVars) -> Float[Array, ""]:
         """The smallest gamma the carried Xs proves: max_ij lambda_max(Ccl Xs Q^-1 Xs Ccl')
         (Schur complement of Phi_ij), times max(trace Z, 1) (the certificate's proved gamma)."""
         _, _, slack, Q, XC = self.blocks(K, v)
-        S = jnp.swapaxes(XC, -1, -2) @ jnp.linalg.solve(Q, XC)
+        W = smallchol.solve_lower(smallchol.cholesky(Q), XC)  # S = XC' Q^-1 XC = W' W
+        S = jnp.swapaxes(W, -1, -2) @ W
         g = jnp.max(jnp.linalg.eigvalsh(0.5 * (S + jnp.swapaxes(S, -1, -2)))[..., -1])
         return g * jnp.maximum(1.0 - slack, 1.0)
 

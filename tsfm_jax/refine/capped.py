@@ -31,6 +31,9 @@ from ..design import Certificate, as_system
 from ..design.certify import analysis_margins
 from .barrier import CertificateVars, ChannelBarrier, channel_barrier
 
+#: Newton centring stops once the decrement^2 of a step is below this (the barrier is then
+#: within about CENTER_TOL / 2 of its minimum in (X, Z) at the current gains)
+CENTER_TOL = 1e-6
 #: relative slack on the carried gamma of the a-posteriori check (Phi(X, g) < 0 needs g > g_min)
 CARRIED_SLACK = 1e-7
 
@@ -85,14 +88,24 @@ class CertifiedParametrization(eqx.Module):
             ok = ok & b.feasible(K, v)
         return ok
 
-    def center(self, theta: CertifiedEntries, iters: int = 8) -> CertifiedEntries:
-        """theta with each channel's (Xs, Z) moved by `iters` damped Newton steps of its
-        barrier at the gains of theta (barrier.ChannelBarrier.newton_step); feasible in,
-        feasible out."""
+    def center(self, theta: CertifiedEntries, iters: int = 8, tol: float = CENTER_TOL) -> CertifiedEntries:
+        """theta with each channel's (Xs, Z) moved by damped Newton steps of its barrier at the
+        gains of theta (barrier.ChannelBarrier.newton_step), at most `iters`, stopping once
+        the Newton decrement^2 of the last step is below `tol` (centred to about tol / 2 in
+        barrier value); feasible in, feasible out."""
         K = self.gains(theta)
         out = []
         for b, v in zip(self.barriers, theta.cert, strict=True):
-            v = jax.lax.fori_loop(0, iters, lambda _, w, b=b: b.newton_step(K, w)[0], v)
+            def body(c, b=b):
+                i, w, _ = c
+                w, dec = b.newton_step(K, w)
+                return i + 1, w, dec
+
+            def cond(c):
+                i, _, dec = c
+                return (i < iters) & ~(dec < tol)
+
+            _, v, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), v, jnp.asarray(jnp.inf, v.Xs.dtype)))
             out.append(v)
         return CertifiedEntries(theta.free, tuple(out))
 
@@ -247,6 +260,6 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bo
     return out
 
 
-__all__ = ["CARRIED_SLACK", "CertificateVars", "CertifiedEntries", "CertifiedParametrization", "ChannelBarrier",
+__all__ = ["CARRIED_SLACK", "CENTER_TOL", "CertificateVars", "CertifiedEntries", "CertifiedParametrization", "ChannelBarrier",
            "certified_objective", "certified_parametrization", "check_caps_given", "check_carried",
            "resolve_caps"]

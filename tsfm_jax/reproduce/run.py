@@ -51,11 +51,6 @@ def _one_refinement(plant, d, out: Path, tag: str, steps, cases, held, certified
     return rec, r
 
 
-#: the certified refinement's time limit in reproduce (quick, full), in s: it runs in a child
-#: process, so a run that does not finish is stopped and recorded (the rest goes on)
-CERTIFIED_TIMEOUT = {True: 240.0, False: 1800.0}
-
-
 def _figure_and_bump(plant, r, out: Path, quick: bool, title: str) -> dict:
     from . import figures
 
@@ -63,42 +58,6 @@ def _figure_and_bump(plant, r, out: Path, quick: bool, title: str) -> dict:
     bump = scalar_metrics(run_sim(plant, smc_law(r.design), t1=example2.T1, n_save=example2.N_SAVE[bool(quick)]),
                           plant)
     return {"figures": [fig], "bump": bump}
-
-
-def _certified_child(out: str, quick: bool, steps: int, cases: int, held: int, queue) -> None:
-    from ..design import Design
-    from ..plants import HalfCar
-
-    try:
-        d = Design.from_json(Path(out) / "example2" / "design.json")
-        plant = HalfCar()
-        rec, r = _one_refinement(plant, d, Path(out), "refined", steps, cases, held, certified=True)
-        rec.update(_figure_and_bump(plant, r, Path(out), quick, f"certified refinement of Example 2: {steps} steps, "
-                                    f"{cases} load cases"))
-        queue.put(json.loads(json.dumps(rec, default=float)))
-    except Exception as e:  # noqa: BLE001 - reported to the parent
-        queue.put({"error": f"{type(e).__name__}: {e}"})
-
-
-def _certified_in_child(out: Path, quick: bool, steps: int, cases: int, held: int, timeout: float) -> dict:
-    """The certified refinement in a spawned process, stopped after `timeout` s."""
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    proc = ctx.Process(target=_certified_child, args=(str(out), quick, steps, cases, held, q), daemon=True)
-    proc.start()
-    try:
-        rec = q.get(timeout=timeout)
-    except Exception:  # noqa: BLE001 - queue.Empty: no result in time
-        rec = {"error": f"the certified refinement did not finish within {timeout:.0f} s and was stopped "
-                        "(on the 8-rule half-car the first barrier centring has been seen to block inside XLA "
-                        "on this package's CPU setup; the pendulum and small models finish)"}
-    proc.join(timeout=5)
-    if proc.is_alive():
-        proc.kill()
-        proc.join()
-    return rec
 
 
 def _refined(out: Path, quick: bool, progress) -> dict:
@@ -116,15 +75,17 @@ def _refined(out: Path, quick: bool, progress) -> dict:
         unc, r_unc = _one_refinement(plant, d, out, "refined_uncapped", steps, cases, held, certified=False)
     except Exception as e:  # noqa: BLE001 - recorded, the certified result is still tried
         unc, r_unc = {"error": f"{type(e).__name__}: {e}"}, None
-    limit = CERTIFIED_TIMEOUT[bool(quick)]
-    progress(f"refinement (certified): {steps} steps on {cases} load cases (stopped after {limit:.0f} s)")
-    rec = _certified_in_child(out, quick, steps, cases, held, limit)
-    if "error" in rec:
+    progress(f"refinement (certified): {steps} steps on {cases} load cases")
+    try:
+        rec, r = _one_refinement(plant, d, out, "refined", steps, cases, held, certified=True)
+        rec.update(_figure_and_bump(plant, r, out, quick, f"certified refinement of Example 2: {steps} steps, "
+                                    f"{cases} load cases"))
+    except Exception as e:  # noqa: BLE001 - recorded with the uncapped result, the rest goes on
         extra = {} if r_unc is None else _figure_and_bump(plant, r_unc, out, quick, "uncapped refinement of "
-                                                          f"Example 2 (the certified run did not finish): {steps} "
+                                                          f"Example 2 (the certified run failed): {steps} "
                                                           f"steps, {cases} load cases")
         return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN,
-                "error": rec["error"], "uncapped": unc, "figures": extra.get("figures", []),
+                "error": f"{type(e).__name__}: {e}", "uncapped": unc, "figures": extra.get("figures", []),
                 "bump": extra.get("bump")}
     return {"steps": steps, "cases": cases, "heldout_cases": held, "stab_margin": STAB_MARGIN, **rec,
             "uncapped": unc,

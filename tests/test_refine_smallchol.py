@@ -1,0 +1,55 @@
+"""refine/smallchol.py (plain-op Cholesky, log-det and forward substitution, used by the
+barrier instead of LAPACK's batched kernels, which can deadlock inside compiled loops) against
+NumPy/SciPy, and the barrier's closed-form gradient and Hessian in (Xs, Z)
+(barrier.ChannelBarrier._grad_hess) against JAX's automatic ones."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+from hypothesis import given, settings, strategies as st
+from test_refine_certified import cparam_of, start  # noqa: F401  (fixture)
+
+from tsfm_jax.refine import smallchol
+
+
+@settings(max_examples=20, deadline=None)
+@given(k=st.integers(1, 9), b=st.integers(1, 4), seed=st.integers(0, 10_000))
+def test_cholesky_logdet_solve_match_numpy(k, b, seed):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(b, k, k))
+    M = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(k)
+    L = np.asarray(smallchol.cholesky(jnp.asarray(M)))
+    np.testing.assert_allclose(L, np.linalg.cholesky(M), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(smallchol.logdet(jnp.asarray(M))), np.linalg.slogdet(M)[1], rtol=1e-10)
+    B = rng.normal(size=(b, k, 3))
+    W = np.asarray(smallchol.solve_lower(jnp.asarray(L), jnp.asarray(B)))
+    for i in range(b):
+        np.testing.assert_allclose(W[i], scipy.linalg.solve_triangular(L[i], B[i], lower=True), rtol=1e-8, atol=1e-10)
+
+
+def test_cholesky_is_nan_where_not_positive_definite():
+    M = jnp.array([[[2.0, 0.0], [0.0, 1.0]], [[1.0, 2.0], [2.0, 1.0]]])  # the second is indefinite
+    L = smallchol.cholesky(M)
+    assert bool(jnp.all(jnp.isfinite(L[0]))) and not bool(jnp.all(jnp.isfinite(L[1])))
+    assert not bool(jnp.isfinite(smallchol.logdet(M)[1]))
+
+
+def test_barrier_closed_form_grad_hess_match_autodiff(start):  # noqa: F811
+    cp_ = cparam_of(start)
+    th = cp_.center(cp_.init())
+    K = cp_.gains(th)
+    for b, v in zip(cp_.barriers, th.cert, strict=True):
+        x = b._pack(v)
+        g, H = eqx.filter_jit(b._grad_hess)(K, x)
+        f = lambda y, b=b: b.barrier(K, b._unpack(y))  # noqa: E731
+        np.testing.assert_allclose(np.asarray(g), np.asarray(jax.grad(f)(x)), rtol=1e-7, atol=1e-9 * float(jnp.max(jnp.abs(g))))
+        Hr = np.asarray(jax.jit(jax.hessian(f))(x))
+        assert np.linalg.norm(np.asarray(H) - Hr) <= 1e-8 * np.linalg.norm(Hr)
+        # the predictor's direction: d/dK of the gradient along a gain move, against JAX's own
+        dK = 1e-3 * K
+        _, dg = jax.jvp(lambda KK, b=b, x=x: b._grad(KK, x), (K,), (dK,))
+        _, fd = jax.jvp(lambda KK, b=b, x=x: jax.grad(lambda y: b.barrier(KK, b._unpack(y)))(x), (K,), (dK,))
+        fd = np.asarray(fd)
+        assert np.linalg.norm(np.asarray(dg) - fd) <= 1e-7 * np.linalg.norm(fd)
