@@ -38,7 +38,7 @@ def test_cholesky_is_nan_where_not_positive_definite():
 
 def test_barrier_closed_form_grad_hess_match_autodiff(start):  # noqa: F811
     cp_ = cparam_of(start)
-    th = cp_.center(cp_.init())
+    th = cp_.init()  # the SDP's point, not the centre: a gradient far from zero
     K = cp_.gains(th)
     for b, v in zip(cp_.barriers, th.cert, strict=True):
         x = b._pack(v)

@@ -59,6 +59,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="train through this many fixed RK4 steps (several times cheaper gradients; the reported "
                         f"before/after figures still use the adaptive solver). n_save - 1 = {_INTERVALS} must "
                         "divide it (default: none, train through the adaptive solve)")
+    p.add_argument("--no-saturation", dest="saturate", action="store_false",
+                   help="do not clip the command at the plant's actuator limits (actuator_limits()) in the "
+                        "rollouts; by default a plant that declares limits is refined with them applied")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (.npz); resumes if it exists (default: none)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="steps between checkpoints")
     p.add_argument("--uncapped", action="store_true",
@@ -108,7 +111,7 @@ def run(args) -> int:
                               checkpoint_every=args.checkpoint_every),
                sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
                objective=Objective(agg=args.agg, h2_weight=args.h2_weight), law=Law(kind=law),
-               simulation=Simulation(t1=args.horizon, train_steps=args.train_steps),
+               simulation=Simulation(t1=args.horizon, train_steps=args.train_steps, saturate=args.saturate),
                progress=not (args.no_progress or args.quiet), certified=certified_arg(args), caps=caps)
     r.to_json(args.out)
     print(summary(r, args.out))

@@ -226,7 +226,8 @@ def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, 
                           plant=type(plant).__name__, cost=RefineConfig.describe_cost(cost))
     # a checkpoint belongs to the run of these settings (and these initial gains)
     fingerprint = {k: v for k, v in config.to_dict().items() if k not in ("heldout_cases", "heldout_seed")
-                   and not (k == "train_steps" and v is None)}  # checkpoints from before the option
+                   and not (k == "train_steps" and v is None)  # checkpoints from before the option
+                   and not (k == "saturate" and v is True)}
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     t_train = time.perf_counter()
     if cparam is None:

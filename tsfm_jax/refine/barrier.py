@@ -210,18 +210,26 @@ class ChannelBarrier(eqx.Module):
         is self-concordant: with the Newton decrement lam = sqrt(g' H^-1 g), the step
         x + d / (1 + lam) stays strictly inside the barrier's set and lowers it by at least
         lam - log(1 + lam); the full step (lam < 1/4) converges quadratically (Nesterov and
-        Nemirovskii; Boyd and Vandenberghe section 9.6). No line search is needed; a step whose
-        barrier is not finite (rounding at the boundary) is not taken. Returns (v_new, lam^2)."""
+        Nemirovskii; Boyd and Vandenberghe section 9.6). Longer steps (1, 1/2, 1/4) are tried
+        first and taken when they pass Armijo's test; a step whose barrier is not finite
+        (rounding at the boundary) is not taken. Returns (v_new, lam^2; 0 when no step was taken)."""
         K = jax.lax.stop_gradient(K)
         x0 = self._pack(v)
         g, H = self._grad_hess(K, x0)
         d = self._newton_direction(g, H)
         dec = -jnp.dot(g, d)
         lam = jnp.sqrt(jnp.maximum(dec, 0.0))
-        t = jnp.where(lam < 0.25, 1.0, 1.0 / (1.0 + lam))
-        x1 = x0 + t * d
-        f0, f1 = self.barrier(K, self._unpack(x0)), self.barrier(K, self._unpack(x1))
-        ok = jnp.isfinite(dec) & jnp.isfinite(f1) & (f1 <= f0)
+        # the guaranteed damped step, and the longer steps 1, 1/2, 1/4 (far from the centre the
+        # damped step is short; the first of them that is finite and satisfies Armijo's
+        # condition is taken, the damped one otherwise)
+        ts = jnp.stack([jnp.asarray(1.0), jnp.asarray(0.5), jnp.asarray(0.25), 1.0 / (1.0 + lam)])
+        f0 = self.barrier(K, self._unpack(x0))
+        fs = jax.vmap(lambda t: self.barrier(K, self._unpack(x0 + t * d)))(ts)
+        good = jnp.isfinite(fs) & (fs <= f0 - 0.25 * ts * dec)
+        good = good.at[3].set(jnp.isfinite(fs[3]) & (fs[3] <= f0))
+        k = jnp.argmax(good)
+        ok = jnp.any(good) & jnp.isfinite(dec)
+        x1 = x0 + ts[k] * d
         return self._unpack(jnp.where(ok, x1, x0)), jnp.where(ok, dec, 0.0)
 
     def scaled_gains(self, K: Float[Array, "r m n"]) -> Float[Array, "r m n"]:

@@ -88,7 +88,7 @@ class CertifiedParametrization(eqx.Module):
             ok = ok & b.feasible(K, v)
         return ok
 
-    def center(self, theta: CertifiedEntries, iters: int = 8, tol: float = CENTER_TOL) -> CertifiedEntries:
+    def center(self, theta: CertifiedEntries, iters: int = 30, tol: float = CENTER_TOL) -> CertifiedEntries:
         """theta with each channel's (Xs, Z) moved by damped Newton steps of its barrier at the
         gains of theta (barrier.ChannelBarrier.newton_step), at most `iters`, stopping once
         the Newton decrement^2 of the last step is below `tol` (centred to about tol / 2 in

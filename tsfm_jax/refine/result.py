@@ -189,7 +189,7 @@ _CONFIG_KEYS = (("steps", "optimiser", "steps"), ("cases", "sampling", "cases"),
                 ("atol", "simulation", "atol"), ("train_steps", "simulation", "train_steps"),
                 ("cond_max", "guards", "cond_max"), ("stab_margin", "guards", "stab_margin"),
                 ("bound_weight", "guards", "bound_weight"), ("eps", "law", "eps"), ("margin", "law", "margin"),
-                ("form", "law", "form"))
+                ("form", "law", "form"), ("saturate", "simulation", "saturate"))
 _CASTS = {"steps": int, "cases": int, "seed": int, "heldout_cases": int, "lr": float, "warmup": int,
           "cvar_alpha": float, "h2_weight": float, "t1": float, "n_save": int}
 
