@@ -141,6 +141,7 @@ def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
         "grad": lambda d: [v["grad_over_forward"] for v in d["settings"].values()],
         "sweep": lambda d: [d["throughput_cpu"]["cases_per_s"], d["scale"]["peak_rss_gib"]],
         "saturation": lambda d: [v["ratio"] for v in d["variants"].values()] + [d["binding_limit_N"]],
+        "refine_step": lambda d: [d["uncapped"]["median_step_s"], d["certified"]["median_step_s"], d["ratio"]],
         "latency": lambda d: [d["model_build"]["InvertedPendulum"]["cached_median_seconds"],
                               d["design_pendulum"]["median_seconds"], d["help"]["median_seconds"],
                               d["design_half_car"]["ratio_auto_over_clarabel"]],

@@ -122,3 +122,15 @@ def test_notebook_runs_in_quick_mode_and_its_numbers_hold(path, tmp_path, monkey
         if s["verified_after"]:
             for c, g in s["gamma_after"].items():
                 assert worst_pair(model, Kr, c) <= g * (1 + 1e-6)
+        # the certified run (the default): every accepted step's carried gamma at or below its cap
+        assert s["max_over_caps"] <= 1.0
+        for c, g in s["carried_gamma"].items():
+            g = np.asarray(g, float)
+            assert np.all(g[np.isfinite(g)] <= s["caps"][c])
+        assert s["verified_after"] and all(s["gamma_after"][c] <= s["caps"][c] * (1 + 1e-6) for c in s["caps"])
+        # lambda trained: Lemma 3 at the trained value, the certificate's bound against Lyapunov solves
+        Kl = np.asarray(s["K_lam"])
+        assert lemma3(model, Kl, s["lam_trained"]) <= 1e-7
+        if s["lam_verified"]:
+            for c, g in s["lam_gamma"].items():
+                assert worst_pair(model, Kl, c) <= g * (1 + 1e-6)

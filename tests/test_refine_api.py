@@ -151,9 +151,10 @@ def test_refined_file_round_trips_with_the_keys_of_before():
 def test_refine_half_car_end_to_end(tmp_path):
     plant = HalfCar()
     d = design(plant.ts_model(), -30.0, ("ride", "constraint"), with_sliding_lmi=False)
-    # uncapped: the certified run blocks on the 8-rule half-car (open bug, experiments/certified_half_car_hang.py)
     r = refine(plant, d, Adam(steps=3, lr=0.02), sampling=Sampling(cases=2, heldout_cases=2, seed=0),
-               certified=False, progress=False)
+               progress=False)  # certified (the default): every accepted step within the start's gammas
+    assert r.certified is not None
+    assert r.certified.max_over_caps() <= 1.0
     assert r.heldout.seed != r.config.sampling.seed
     assert np.isfinite(r.history[0]) and r.heldout.after.n == 2
     m = plant.ts_model()

@@ -23,6 +23,15 @@ def test_cholesky_logdet_solve_match_numpy(k, b, seed):
     L = np.asarray(smallchol.cholesky(jnp.asarray(M)))
     np.testing.assert_allclose(L, np.linalg.cholesky(M), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(smallchol.logdet(jnp.asarray(M))), np.linalg.slogdet(M)[1], rtol=1e-10)
+    # the closed-form derivative (custom JVP): d log det M / dM = M^-1, in reverse and forward mode
+    G = np.asarray(jax.grad(lambda X: jnp.sum(smallchol.logdet(X)))(jnp.asarray(M)))
+    np.testing.assert_allclose(G, np.linalg.inv(M), rtol=1e-7, atol=1e-9 * np.abs(np.linalg.inv(M)).max())
+    dM = rng.normal(size=M.shape)
+    dM = dM + np.swapaxes(dM, -1, -2)
+    _, tan = jax.jvp(smallchol.logdet, (jnp.asarray(M),), (jnp.asarray(dM),))
+    h = 1e-6
+    fd = (np.linalg.slogdet(M + h * dM)[1] - np.linalg.slogdet(M - h * dM)[1]) / (2 * h)
+    np.testing.assert_allclose(np.asarray(tan), fd, rtol=1e-5, atol=1e-7)
     B = rng.normal(size=(b, k, 3))
     W = np.asarray(smallchol.solve_lower(jnp.asarray(L), jnp.asarray(B)))
     for i in range(b):

@@ -273,7 +273,20 @@ def saturation(d: dict) -> str:
                "mean saturated fraction"], rows)])
 
 
-RENDER = {"saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
+def refine_step(d: dict) -> str:
+    rows = []
+    for k, label in (("uncapped", "uncapped step (`certified=False`)"), ("certified", "certified step (the default)")):
+        v = d.get(k, {})
+        rows.append([label, num(v.get("median_step_s")), str(v.get("accepted", "-")), str(v.get("rejected", "-"))])
+    rows.append(["ratio certified / uncapped", num(d.get("ratio")), "-", "-"])
+    return "\n".join([
+        f"{d.get('plant', '-')} at lambda = {num(d.get('lam'))}, {d.get('steps', '-')} steps on {d.get('cases', '-')} "
+        "training cases per mode; a step is the wall time between consecutive accepted points (the first step, "
+        "which compiles, is left out), median over the steps.", "",
+        table(["mode", "seconds per step (median)", "accepted steps", "rejected (reason: count)"], rows)])
+
+
+RENDER = {"refine_step": refine_step, "saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
           "sweep": sweep}
 
 

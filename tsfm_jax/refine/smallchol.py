@@ -17,6 +17,7 @@ non-positive pivot), as `jnp.linalg.cholesky` does, so a failed factor reads as 
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -37,11 +38,24 @@ def cholesky(M: Float[Array, "*batch k k"]) -> Float[Array, "*batch k k"]:
     return jnp.stack(cols, axis=-1)
 
 
+@jax.custom_jvp
 def logdet(M: Float[Array, "*batch k k"]) -> Float[Array, "*batch"]:
     """log det M of each positive definite "k k" matrix (by `cholesky`); NaN where M is not
-    positive definite."""
+    positive definite. Its derivative is given in closed form, d log det M = <M^-1, dM>
+    (M^-1 = L^-T L^-1), so reverse-mode gradients do not run back through the unrolled
+    factorization (a much smaller compiled program)."""
     L = cholesky(M)
     return 2.0 * jnp.sum(jnp.log(jnp.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+
+
+@logdet.defjvp
+def _logdet_jvp(primals, tangents):
+    (M,), (dM,) = primals, tangents
+    L = cholesky(M)
+    out = 2.0 * jnp.sum(jnp.log(jnp.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    Li = inverse_lower(L)
+    Mi = jnp.swapaxes(Li, -1, -2) @ Li
+    return out, jnp.sum(Mi * dM, axis=(-2, -1))
 
 
 def solve_lower(L: Float[Array, "*batch k k"], B: Float[Array, "*batch k c"]) -> Float[Array, "*batch k c"]:
