@@ -309,7 +309,8 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
                   solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, peak=(), **solver_opts) -> Certificate:
+                  eps: float = EPS, n_random: int = 32, peak=(), input_bound=None, initial_set=None,
+                  **solver_opts) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels, plus those of `bounds`),
@@ -321,6 +322,9 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     peak: channels certified by their energy-to-peak gain instead (common X for every pair,
     peak_channel_check on the result; gamma and bounds are the gain itself, not squared);
     refinement passes a design's `spec.peak` so that its peak bounds stay checked.
+    input_bound u_max "m" with initial_set (an InitialSet): the peak input bound of the PDC
+    law for these gains is re-derived (its own X_input: `_input_bound_analysis`) and checked
+    (input_bound_check): mu_k <= u_max_k is a clause of `verified`.
 
     Returns a `Certificate` (`.gamma`, `.verified`, `.reasons`, `.X`); lam given: Lemma 3
     on each rule's own loop is a clause; bounds {channel: b}: gamma <= b is a clause.
@@ -346,8 +350,10 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
         B2c, Cc, _ = sys.channel(c)
         k, kg = n + Cc.shape[1], n + B2c.shape[2]
         dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
+    if (input_bound is None) != (initial_set is None):
+        raise ValueError("input_bound: needs initial_set, and initial_set needs input_bound")
     kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
-              n_random=n_random, peak=peak)
+              n_random=n_random, peak=peak, input_bound=input_bound, initial_set=initial_set)
     cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
                                max(dims))  # the largest per-channel analysis SDP
     return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
@@ -375,8 +381,35 @@ def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float
     return float(np.sqrt(max(float(g2.value), 0.0))), np.asarray(Xv.value), out
 
 
+def _input_bound_analysis(ss: System, sc, Ks, u_max, initial_set, solver: AbstractSDPSolver, eps: float):
+    """min t over X_input of the peak input bound of the (scaled) gains Ks fixed (docs/METHOD.md
+    section 12): A_ij X + X A_ij' < 0 for every pair, the initial set inside
+    {x : x' X^-1 x <= 1} ([[1, v'], [v, X]] >= 0 at every vertex v, or X >= E), and
+    (K_j X K_j')_kk <= t (u_max_k / tu_k)^2 for every rule j and input k. -> (X unscaled, outcome);
+    the bound itself is read off X afterwards (input_bound_check)."""
+    n = ss.n
+    Xv, t = cp.Variable((n, n), symmetric=True), cp.Variable()
+    cons = []
+    for i in range(ss.r):
+        for j in range(ss.r):
+            Acl = ss.A[i] + ss.B1[i] @ Ks[j]
+            cons.append(-(Acl @ Xv + Xv @ Acl.T) - eps * np.eye(n) >> 0)
+    if initial_set.kind == "vertices":
+        for v in initial_set.vertices / sc.t[None, :]:
+            if np.any(v):
+                cons.append(_peak.vertex_expr(v, Xv) >> 0)
+    else:
+        cons.append(Xv - initial_set.E / sc.t[:, None] / sc.t[None, :] >> 0)
+    u2 = (np.asarray(u_max, float) / sc.tu) ** 2
+    for j in range(ss.r):
+        cons.append(cp.diag(Ks[j] @ Xv @ Ks[j].T) <= t * u2)
+    prob = cp.Problem(cp.Minimize(t), cons)
+    out = solver.solve(prob, "peak input bound of fixed gains", [t, Xv])
+    return sc.unscale_x(np.asarray(Xv.value)), out
+
+
 def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxed,
-                        scaling, eps, n_random, peak=()) -> Certificate:
+                        scaling, eps, n_random, peak=(), input_bound=None, initial_set=None) -> Certificate:
     """`certify_gains` with one solver: each channel's analysis SDP (eqs. (29)-(31)) is
     built and solved here (its constraints `cons`, hence their duals, are local to the
     channel loop)."""
@@ -461,9 +494,17 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
                 Z[c] = np.asarray(Zv.value)
             except DesignError as e:
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {e.status}")
+    ib = None
+    if input_bound is not None:
+        X_in, out = _input_bound_analysis(ss, sc, Ks, input_bound, initial_set, solver, eps)
+        statuses.append(out.status)
+        iters += out.iterations or 0
+        tsolve += out.solve_seconds
+        twall += out.wall_seconds
+        ib = input_bound_check(sys, K, X_in, input_bound, initial_set)
     worst = next((st for st in statuses if st != "optimal"), "optimal")
     outcome = SolverOutcome(solver=solver.name, status=worst, iterations=iters, solve_seconds=tsolve,
                             wall_seconds=twall, note="; ".join(notes))
     margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxed)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
-                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak)
+                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak, input_bound=ib)

@@ -369,19 +369,24 @@ def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg
 
 def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta, sdp: Certificate) -> Certificate:
     """The certificate assembled from the carried (X, Z, gamma) of the capped channels (and
-    the SDP's point for the others), by the design layer's one assembly (design.certificate)."""
+    the SDP's point for the others: peak channels and the input bound as the SDP certified
+    them), by the design layer's one assembly (design.certificate)."""
     from ..design import SolverOutcome, certificate
     from ..design.certify import analysis_margins
 
     sys = as_system(model)
     X, Z = cparam.points(theta)
     gam = {c: v["gamma"] for c, v in carried.items()}
+    peak = tuple(getattr(design.spec, "peak", ()) or ())
     for c, ch in sdp.channels.items():
         if c not in gam and ch.X is not None:
-            X[c], Z[c], gam[c] = ch.X, ch.Z, ch.solver_gamma
-    margins = analysis_margins(sys, K, X, Z, gam)
+            X[c], gam[c] = ch.X, ch.solver_gamma
+            if c not in peak:
+                Z[c] = ch.Z
+    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gam.items() if c not in peak})
     out = SolverOutcome(solver="certified refinement (carried point)", status="optimal", iterations=0,
                         solve_seconds=0.0, wall_seconds=0.0, note="no SDP: the refinement's own (X, Z) at these gains")
     cert = certificate(sys, K, gam, margins, out, lam=design.lam, lemma3_required=True,
-                       bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=True)
+                       bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=True, peak=peak,
+                       input_bound=sdp.input_bound)
     return dataclasses.replace(cert, surfaces=sdp.surfaces, cond_G=sdp.cond_G)

@@ -157,17 +157,25 @@ class CertifiedParametrization(eqx.Module):
 
 
 def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
-    """{channel: cap} from `caps` (None: every certified channel at its start gamma; "spec":
+    """{channel: cap} from `caps` (None: every certified H2 channel at its start gamma; "spec":
     the specification's bounded channels at their bounds, the others at their start gamma;
-    a mapping {channel: value}, the other channels at their start gamma). ValueError naming `caps` for an unknown channel,
+    a mapping {channel: value}, the other channels at their start gamma). Peak channels
+    (spec.peak) get no cap: the barrier holds the H2 analysis LMIs only; their gains and the
+    input bound are re-certified at the end (recertify.certify_fixed), their bounds as
+    clauses of `verified`. ValueError naming `caps` for an unknown channel, a peak channel,
     a cap that is not a positive finite number or one below the start's certified gamma."""
-    start_gamma = dict(start.gamma)
+    peak = tuple(getattr(spec, "peak", ()) or ())
+    start_gamma = {c: g for c, g in start.gamma.items() if c not in peak}
+    for c in (caps if isinstance(caps, dict) else {}):
+        if c in peak:
+            raise ValueError(f"caps: channel {c!r} is a peak (energy-to-peak) channel; the barrier caps H2 "
+                             "channels only, and a peak channel's bound is re-certified at the end")
     if caps is None:
         return start_gamma
     if isinstance(caps, str):
         if caps != "spec":
             raise ValueError(f"caps: expected None, 'spec' or {{channel: value}}, got {caps!r}")
-        bounds = dict(spec.bounds)
+        bounds = {c: b for c, b in dict(spec.bounds).items() if c not in peak}
         if not bounds:
             raise ValueError("caps: 'spec' caps the specification's bounded channels, and it bounds none")
         out = {**start_gamma, **{c: float(b) for c, b in bounds.items()}}

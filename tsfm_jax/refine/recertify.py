@@ -38,11 +38,16 @@ def design_bounds(design: Design) -> dict:
 
 
 def certify_fixed(model, K, design: Design, *, solver: AbstractSDPSolver = Auto()):
-    """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam
+    """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam, its
+    peak channels by their energy-to-peak gain and its peak input bound re-derived for K
     (solver: an `AbstractSDPSolver`, default `Auto()`)."""
     solver = as_solver(solver)
-    return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or design.spec.channels,
-                         lam=design.lam, bounds=design_bounds(design), solver=solver)
+    spec = design.spec
+    ib = getattr(spec, "input_bound", None)
+    return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or spec.channels,
+                         lam=design.lam, bounds=design_bounds(design), solver=solver,
+                         peak=tuple(getattr(spec, "peak", ()) or ()), input_bound=ib,
+                         initial_set=getattr(spec, "initial_set", None) if ib is not None else None)
 
 
 def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractSDPSolver = Auto(),

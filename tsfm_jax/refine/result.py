@@ -213,6 +213,8 @@ class RefineConfig:
     def to_dict(self) -> dict:
         out = {k: getattr(getattr(self, rec), f) for k, rec, f in _CONFIG_KEYS}
         out.update({k: cast(out[k]) for k, cast in _CASTS.items()})
+        if out["saturate"] is True:  # written only when the actuator limits were not applied
+            del out["saturate"]
         out["plant"], out["cost"] = self.plant, self.cost
         return out
 
