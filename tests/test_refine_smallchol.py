@@ -14,8 +14,8 @@ from test_refine_certified import cparam_of, start  # noqa: F401  (fixture)
 from tsfm_jax.refine import smallchol
 
 
-@settings(max_examples=20, deadline=None)
-@given(k=st.integers(1, 9), b=st.integers(1, 4), seed=st.integers(0, 10_000))
+@settings(max_examples=8, deadline=None)  # each new (k, b) compiles: kept few
+@given(k=st.integers(1, 9), b=st.integers(1, 3), seed=st.integers(0, 10_000))
 def test_cholesky_logdet_solve_match_numpy(k, b, seed):
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(b, k, k))
