@@ -45,6 +45,7 @@ from jaxtyping import Array, Float
 from ..design import Scaling
 from ..design.h2 import EPS
 from . import smallchol
+from .guards import pair_closed_loops
 
 #: the barrier's own strictness margin (scaled coordinates); below the SDP's EPS so that
 #: the SDP's optimum is strictly inside, above float64 rounding so that the NumPy check
@@ -127,10 +128,7 @@ class ChannelBarrier(eqx.Module):
         -(P E R' + R E P'); A1 = Lp' Lp, A2 = Lr' Lr, A3 = Lp' Lr with Lp = L^-1 P, Lr = L^-1 R."""
         negphi, _, _, _, _ = self.blocks(K, self._unpack(x))
         n = self.Xs0.shape[0]
-        Ks = self.scaled_gains(K)
-        Acl = self.As[:, None] + jnp.einsum("ina,jab->ijnb", self.B1s, Ks)
-        Ccl = self.Cs[:, None] + jnp.einsum("iqa,jab->ijqb", self.Ds, Ks)
-        R = jnp.concatenate([Acl, Ccl], axis=-2)
+        R = jnp.concatenate(self.closed_loops(K), axis=-2)
         Li = smallchol.inverse_lower(smallchol.cholesky(negphi))
         Lp, Lr = Li[..., :, :n], Li @ R
         tr = lambda M: jnp.swapaxes(M, -1, -2)  # noqa: E731
@@ -155,8 +153,7 @@ class ChannelBarrier(eqx.Module):
         _, _, A3 = self._phi_factors(K, x)
         g_phi = D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
         (gram, slack), (dG, ds) = self._rest(K, x)
-        Li = smallchol.inverse_lower(smallchol.cholesky(gram))
-        Fi = jnp.swapaxes(Li, -1, -2) @ Li
+        Fi = smallchol.inverse_spd(smallchol.cholesky(gram))
         g = -ds / slack - jnp.einsum("...ij,...ija->a", Fi, dG)
         return g.at[:D.shape[1]].add(g_phi)
 
@@ -235,12 +232,16 @@ class ChannelBarrier(eqx.Module):
     def scaled_gains(self, K: Float[Array, "r m n"]) -> Float[Array, "r m n"]:
         return K / self.tu[None, :, None] * self.t[None, None, :]
 
+    def closed_loops(self, K):
+        """(Acl_ij "r r n n", Ccl_ij "r r q n") of every ordered rule pair, scaled coordinates
+        (guards.pair_closed_loops: X_i + Y_i K_j)."""
+        Ks = self.scaled_gains(K)
+        return pair_closed_loops(self.As, self.B1s, Ks), pair_closed_loops(self.Cs, self.Ds, Ks)
+
     def blocks(self, K, v: CertificateVars):
         """(-Phi_ij - margin I "r r k k", Gram_i - margin I "r l l", 1 - trace Z, Q_ij, Xs Ccl_ij')."""
         Xs, Z = self.point(v)
-        Ks = self.scaled_gains(K)
-        Acl = self.As[:, None] + jnp.einsum("ina,jab->ijnb", self.B1s, Ks)
-        Ccl = self.Cs[:, None] + jnp.einsum("iqa,jab->ijqb", self.Ds, Ks)
+        Acl, Ccl = self.closed_loops(K)
         AX = Acl @ Xs
         Q = -(AX + jnp.swapaxes(AX, -1, -2))
         XC = jnp.einsum("ab,ijqb->ijaq", Xs, Ccl)

@@ -8,8 +8,8 @@ itself runs on that pool) the wait can deadlock: the process sits at 0% CPU in
 `--xla_cpu_multi_thread_eigen=false`). The barrier's Newton centring (a Hessian of 64
 rule-pair Choleskies, a vectorized line search, a `fori_loop`) builds exactly such batches
 on the 8-rule half-car. These loops are unrolled over the (small) matrix size, so every
-operation is an ordinary fused XLA op with no custom call; for the k <= ~30 blocks of the
-analysis LMIs they cost about as much as the LAPACK calls.
+operation is an ordinary XLA op with no custom call. They are meant for the small blocks of
+the analysis LMIs (k up to a few tens): the unrolled program grows with k.
 
 `cholesky(M)` returns NaN entries where M is not positive definite (the square root of a
 non-positive pivot), as `jnp.linalg.cholesky` does, so a failed factor reads as infeasible.
@@ -44,7 +44,10 @@ def logdet(M: Float[Array, "*batch k k"]) -> Float[Array, "*batch"]:
     positive definite. Its derivative is given in closed form, d log det M = <M^-1, dM>
     (M^-1 = L^-T L^-1), so reverse-mode gradients do not run back through the unrolled
     factorization (a much smaller compiled program)."""
-    L = cholesky(M)
+    return _logdet_of_factor(cholesky(M))
+
+
+def _logdet_of_factor(L):
     return 2.0 * jnp.sum(jnp.log(jnp.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
 
 
@@ -52,10 +55,7 @@ def logdet(M: Float[Array, "*batch k k"]) -> Float[Array, "*batch"]:
 def _logdet_jvp(primals, tangents):
     (M,), (dM,) = primals, tangents
     L = cholesky(M)
-    out = 2.0 * jnp.sum(jnp.log(jnp.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
-    Li = inverse_lower(L)
-    Mi = jnp.swapaxes(Li, -1, -2) @ Li
-    return out, jnp.sum(Mi * dM, axis=(-2, -1))
+    return _logdet_of_factor(L), jnp.sum(inverse_spd(L) * dM, axis=(-2, -1))
 
 
 def solve_lower(L: Float[Array, "*batch k k"], B: Float[Array, "*batch k c"]) -> Float[Array, "*batch k c"]:
@@ -77,4 +77,10 @@ def inverse_lower(L: Float[Array, "*batch k k"]) -> Float[Array, "*batch k k"]:
     return solve_lower(L, jnp.broadcast_to(jnp.eye(k, dtype=L.dtype), L.shape))
 
 
-__all__ = ["cholesky", "inverse_lower", "logdet", "solve_lower"]
+def inverse_spd(L: Float[Array, "*batch k k"]) -> Float[Array, "*batch k k"]:
+    """M^-1 = L^-T L^-1 of M = L L' from its lower Cholesky factor L."""
+    Li = inverse_lower(L)
+    return jnp.swapaxes(Li, -1, -2) @ Li
+
+
+__all__ = ["cholesky", "inverse_lower", "inverse_spd", "logdet", "solve_lower"]
