@@ -60,16 +60,32 @@ def test_plant_specs():
     assert float(p.m) == 2.2 and float(p.gust) == 0.5
 
 
+def test_param_sets_a_static_setting_through_the_constructor():
+    """--param force_limit=80 (a static setting, not a parameter): the plant declares the limit,
+    the parameters still apply, and a setting the premise bounds depend on gets fresh bounds."""
+    p = make_plant("inverted-pendulum", ["force_limit=80", "m=2.2"])
+    assert p.force_limit == 80.0 and float(p.m) == 2.2
+    lo, hi = (np.asarray(v) for v in p.actuator_limits())
+    np.testing.assert_array_equal(lo, [-80.0])
+    np.testing.assert_array_equal(hi, [80.0])
+    wide = make_plant("inverted-pendulum", ["theta_max=0.8"])
+    assert wide.theta_max == 0.8
+    assert wide.sector_model().report() != InvertedPendulum().sector_model().report()
+
+
 @pytest.mark.parametrize("spec,params,match", [
     ("nope/plant.py:Foo", None, "plant file 'nope/plant.py' does not exist"),
     ("tsfm_jax.plants:Nope", None, "has no class 'Nope'"),
     ("tsfm_jax.fuzzy:Channel", None, "is not a plant"),
     ("no_such_module_xyz:Foo", None, "cannot import module"),
     ("tsfm_jax.plants:AbstractPlant", None, "does not implement"),
-    ("inverted-pendulum", ["mass=2"], "--param: .*no parameter 'mass'"),
+    ("inverted-pendulum", ["mass=2"], "--param: .*no parameter or setting 'mass'"),
     ("inverted-pendulum", ["m=9"], r"--param: .*m=9.0 is outside its box \[1.5, 2.5\]"),
     ("inverted-pendulum", ["m"], "--param: expected NAME=VALUE"),
     ("inverted-pendulum", ["m=abc"], "--param: value of 'm' is not a number"),
+    ("inverted-pendulum", ["force_limit=-5"], "--param: InvertedPendulum: force_limit must be > 0"),
+    ("inverted-pendulum", ["premise_bounds=1"], "--param: .*no parameter or setting 'premise_bounds'.*settings "
+                                                r"\['force_limit'"),
 ])
 def test_bad_plants_and_params_give_one_line(tmp_path, capsys, spec, params, match):
     argv = ["design", spec, "--out", str(tmp_path / "d.json")]

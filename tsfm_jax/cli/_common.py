@@ -4,6 +4,7 @@ reading and writing JSON."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import importlib.util
 import inspect
@@ -47,8 +48,8 @@ def add_plant_args(p: argparse.ArgumentParser, *, model_file: bool = False) -> N
     p.add_argument("model", metavar="PLANT", help=PLANT_HELP + ("; or the path of a model JSON file "
                    "(design only: a T-S model without a nonlinear plant)" if model_file else ""))
     p.add_argument("--param", action="append", dest="params", metavar="NAME=VALUE", default=None,
-                   help="override a plant parameter (repeatable); an uncertain parameter must stay in its "
-                        "box (default: none, the plant's defaults)")
+                   help="override a plant parameter or a scalar setting such as force_limit (repeatable); an "
+                        "uncertain parameter must stay in its box (default: none, the plant's defaults)")
 
 
 def add_quiet(p: argparse.ArgumentParser) -> None:
@@ -132,18 +133,42 @@ def plant_class(spec: str, where: str = "PLANT") -> type:
     return cls
 
 
+def static_settings(cls) -> tuple[str, ...]:
+    """The plant's scalar settings: static constructor fields whose default is a number or
+    None (force_limit, u_max, theta_max, ...). --param sets them through the constructor, so
+    the plant's own checks and its premise bounds see the new value."""
+    out = []
+    for f in dataclasses.fields(cls):
+        if not (f.init and f.metadata.get("static", False)):
+            continue
+        d = f.default
+        if d is None or (isinstance(d, (int, float)) and not isinstance(d, bool)):
+            out.append(f.name)
+    return tuple(out)
+
+
 def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
-    """Instantiate the plant of `spec` with its defaults, then apply --param overrides."""
+    """Instantiate the plant of `spec`, then apply --param overrides: a scalar setting
+    (`static_settings`) goes to the constructor, a parameter to `with_parameters`."""
     cls = plant_class(spec, where)
-    try:
-        plant = cls()
-    except ValueError as e:  # the plant's own checks (one line, naming the plant): as they are
-        raise UserError(f"{where}: {e}") from None
-    except Exception as e:  # noqa: BLE001
-        raise UserError(f"{where}: instantiating {cls.__name__}() failed: {type(e).__name__}: {e}") from None
     values = parse_params(params)
+    settings = static_settings(cls)
+    given = {k: v for k, v in values.items() if k in settings}
+    values = {k: v for k, v in values.items() if k not in settings}
+    try:
+        plant = cls(**given)
+    except ValueError as e:  # the plant's own checks (one line, naming the plant): as they are
+        raise UserError(f"{'--param' if given else where}: {e}") from None
+    except Exception as e:  # noqa: BLE001
+        args = ", ".join(f"{k}={v!r}" for k, v in given.items())
+        raise UserError(f"{where}: instantiating {cls.__name__}({args}) failed: {type(e).__name__}: {e}") from None
     if not values:
         return plant
+    fields = {f.name for f in dataclasses.fields(plant) if not f.metadata.get("static", False)}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise UserError(f"--param: {cls.__name__} has no parameter or setting {unknown[0]!r}; its parameters "
+                        f"are {sorted(fields)}, its settings {sorted(settings)}")
     try:
         return plant.with_parameters(**values)
     except ValueError as e:
