@@ -432,7 +432,7 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     ss = sc.apply(sys)
     Ks = K / sc.tu[None, :, None] * sc.t[None, None, :]
     gamma, X, Z, notes = {}, {}, {}, []
-    statuses, iters, tsolve, twall = [], 0, 0.0, 0.0
+    outs = []  # every SDP's SolverOutcome, summed into one at the end
     n, r = sys.n, sys.r
     peak = (peak,) if isinstance(peak, str) else tuple(peak)
     unknown = [c for c in peak if c not in channels]
@@ -444,10 +444,7 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
         if c in peak:
             gamma[c], Xs, out = _peak_analysis(ss, Ks, c, solver, eps)
             X[c] = sc.unscale_x(Xs)
-            statuses.append(out.status)
-            iters += out.iterations or 0
-            tsolve += out.solve_seconds
-            twall += out.wall_seconds
+            outs.append(out)
             continue
         B2c, Cc, Dc = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
@@ -473,10 +470,7 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
                 cons.append(-blk - eps * np.eye(n + qc) >> 0)
         prob = cp.Problem(cp.Minimize(g), cons)
         out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, Xv, Zv])
-        statuses.append(out.status)
-        iters += out.iterations or 0
-        tsolve += out.solve_seconds
-        twall += out.wall_seconds
+        outs.append(out)
         gamma[c] = float(g.value)
         X[c] = sc.unscale_x(np.asarray(Xv.value))
         Z[c] = np.asarray(Zv.value)
@@ -497,14 +491,12 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     ib = None
     if input_bound is not None:
         X_in, out = _input_bound_analysis(ss, sc, Ks, input_bound, initial_set, solver, eps)
-        statuses.append(out.status)
-        iters += out.iterations or 0
-        tsolve += out.solve_seconds
-        twall += out.wall_seconds
+        outs.append(out)
         ib = input_bound_check(sys, K, X_in, input_bound, initial_set)
-    worst = next((st for st in statuses if st != "optimal"), "optimal")
-    outcome = SolverOutcome(solver=solver.name, status=worst, iterations=iters, solve_seconds=tsolve,
-                            wall_seconds=twall, note="; ".join(notes))
+    worst = next((o.status for o in outs if o.status != "optimal"), "optimal")
+    outcome = SolverOutcome(solver=solver.name, status=worst, iterations=sum(o.iterations or 0 for o in outs),
+                            solve_seconds=sum(o.solve_seconds for o in outs),
+                            wall_seconds=sum(o.wall_seconds for o in outs), note="; ".join(notes))
     margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxed)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
                        bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak, input_bound=ib)

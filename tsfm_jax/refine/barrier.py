@@ -134,6 +134,13 @@ class ChannelBarrier(eqx.Module):
         tr = lambda M: jnp.swapaxes(M, -1, -2)  # noqa: E731
         return tr(Lp) @ Lp, tr(Lr) @ Lr, tr(Lp) @ Lr
 
+    @staticmethod
+    def _phi_gradient(D, A3):
+        """The Phi blocks' part of the gradient in the packed Xs: 2 tr(E_a A3) summed over
+        the pairs, mapped by the duplication matrix D."""
+        n = A3.shape[-1]
+        return D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+
     def _rest(self, K, x):
         """The Gram blocks and the trace slack at x, and their derivatives in x (forward
         differentiation; they are small): ((gram, slack), (d gram "r l l N", d slack "N"))."""
@@ -148,10 +155,9 @@ class ChannelBarrier(eqx.Module):
         """The barrier's gradient "N" in the packed (Xs, Z) x at gains K, in closed form:
         d/dx_a (-logdet F) = -<F^-1, F_a> (F_a = dF/dx_a); for the Phi blocks this is
         2 tr(E_a A3) (`_phi_factors`); t_a / s for -log s, s = 1 - tr Z."""
-        n = self.Xs0.shape[0]
         D = jnp.asarray(self._dup())
         _, _, A3 = self._phi_factors(K, x)
-        g_phi = D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+        g_phi = self._phi_gradient(D, A3)
         (gram, slack), (dG, ds) = self._rest(K, x)
         Fi = smallchol.inverse_spd(smallchol.cholesky(gram))
         g = -ds / slack - jnp.einsum("...ij,...ija->a", Fi, dG)
@@ -176,7 +182,7 @@ class ChannelBarrier(eqx.Module):
               + jnp.einsum("...ai,...jb->abij", A1, A2) + jnp.einsum("...ai,...jb->abij", A3, A3))
         op = jnp.sum(op, axis=tuple(range(op.ndim - 4))).reshape(n * n, n * n)
         nx = D.shape[1]
-        g_phi = D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+        g_phi = self._phi_gradient(D, A3)
         H_phi = D.T @ op @ D
         (gram, slack), (dG, ds) = self._rest(K, x)
         Li = smallchol.inverse_lower(smallchol.cholesky(gram))

@@ -1,7 +1,11 @@
 """Example 2 with hard constraints (beyond the paper; docs/METHOD.md section 12): the
 suspension strokes, tire loads and actuator forces of the constraint channel (strokes /
-0.1 m, tire loads / static load, forces / 2000 N) as ONE peak channel, every row bounded,
-at the paper's lambda = -30.
+0.1 m, tire loads / static load, forces / 2000 N) as ONE peak channel, every row bounded.
+
+Lambda: the paper's -30 is chosen for its H2 design. The peak design takes PEAK_LAM = -15,
+the lambda of LAM_SCAN whose design has the smallest true worst energy-to-peak gain (the
+Gramian gains of its rule pairs and blended loops, computed a posteriori, not from a
+simulation); full mode re-runs that scan and reports it, with the lambda it would pick.
 
 The bound: the certified energy-to-peak gain gamma gives |z_k(t)| <= gamma ||w||_2 for every
 constrained output k from rest. The road input of the bump (both wheels' road velocities,
@@ -31,6 +35,11 @@ from .example2 import T1, worst_ratio
 
 #: mass-box cases of the bump simulation (quick, full)
 CASES = {True: 64, False: 4096}
+#: the peak design's lambda: LAM_SCAN's smallest true worst gain (measured: 8.46 at -15;
+#: -5: 21.3, -10: 10.4, -20: 8.57, -30: 9.47, -50: 9.33)
+PEAK_LAM = -15.0
+#: the lambdas of the full-mode scan
+LAM_SCAN = (-5.0, -10.0, -15.0, -20.0, -30.0, -50.0)
 #: saved points of the bump simulations (the ratios are maxima over the saved times)
 N_SAVE = {True: 301, False: 601}
 
@@ -61,6 +70,30 @@ def _ratios(plant_batch, law, t1, n_save) -> dict:
     return out
 
 
+def _true_worst(ch) -> float:
+    return max(ch.worst_pair, ch.worst_blend)
+
+
+def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None) -> list[dict]:
+    """One peak design per lambda: its certified gain, its true worst gain (Gramians of the
+    rule pairs and the blended grid), `verified` and the design seconds; a failed design is
+    a row with its error (the other rows are kept)."""
+    rows = []
+    for lam in lams:
+        if progress is not None:
+            progress(f"example 2 (peak): lambda scan, lambda = {lam:g}")
+        t0 = time.perf_counter()
+        try:
+            d = design(plant, lam, ("constraint",), peak=("constraint",))
+        except DesignError as e:
+            rows.append({"lam": lam, "error": str(e), "seconds": time.perf_counter() - t0})
+            continue
+        ch = d.certificate.channels["constraint"]
+        rows.append({"lam": lam, "certified_gain": ch.gamma, "true_worst_gain": _true_worst(ch),
+                     "verified": bool(d.verified), "seconds": time.perf_counter() - t0})
+    return rows
+
+
 def run(out: Path, quick: bool, progress) -> dict:
     """The peak design of Example 2, its certificate and the bump over the mass box.
 
@@ -70,22 +103,24 @@ def run(out: Path, quick: bool, progress) -> dict:
     Returns the summary dict (`bound` = 1 / W, `road_energy`, `design`, `certified_gain`,
     `true_worst_gain` (Gramians), `bound_on_bump`, `bound_holds`, `ride_true_worst_h2sq`,
     `simulations` per law, `design_seconds` against today's Example 2 design, `holds`).
-    Measured (not run here, 6 min): minimizing gamma_ride with the constraint gain bounded,
+    Full mode adds `lambda_scan` (one peak design per LAM_SCAN lambda) and
+    `lambda_scan_pick` (its smallest true worst gain). Measured at lambda = -30 (not run
+    here, 6 min): minimizing gamma_ride with the constraint gain bounded,
     even by 1.5 x the smallest, is infeasible: the ride channel's eq. (33) blocks (s = 1) and
     the peak blocks share G_j."""
     out = Path(out)
     fdir = out / "example2_peak"
     fdir.mkdir(parents=True, exist_ok=True)
     plant = HalfCar()
-    lam = paper.EX2_LAM
+    lam = PEAK_LAM
     wn = road_energy(plant)
     bound = 1.0 / wn
-    res: dict = {"lam": lam, "road_energy": wn, "bound": bound,
+    res: dict = {"lam": lam, "h2_lam": paper.EX2_LAM, "road_energy": wn, "bound": bound,
                  "spec": "minimize the energy-to-peak gain of every row of the constraint channel (strokes, tire "
                          f"loads, forces; 1 / ||w_bump||_2 = {bound:.4g} would make every bump ratio <= 1)"}
     progress("example 2 (peak): today's H2 design, for the time ratio")
     t0 = time.perf_counter()
-    d_h2 = design(plant, lam, plant.design_spec())
+    d_h2 = design(plant, paper.EX2_LAM, plant.design_spec())
     t_h2 = time.perf_counter() - t0
     progress("example 2 (peak): the constraint rows' peak gain minimized")
     t0 = time.perf_counter()
@@ -102,7 +137,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["design"] = design_record(d, res["spec"], res["design_file"])
     ch = d.certificate.channels["constraint"]
     res["certified_gain"] = ch.gamma
-    res["true_worst_gain"] = max(ch.worst_pair, ch.worst_blend)
+    res["true_worst_gain"] = _true_worst(ch)
     # the certified bound on every constraint ratio over the bump (PDC, T-S model, from rest)
     res["bound_on_bump"] = ch.gamma * wn
     res["bound_holds"] = bool(d.verified and ch.gamma <= bound)
@@ -110,6 +145,11 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["ride_true_worst_h2sq"] = float(max(h2_squared(*blended_loop(sys, d.K, h, "ride"))
                                             for h in membership_grid(sys.r, 0)))
     res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
+    if not quick:
+        scan = lambda_scan(plant, progress=progress)
+        ok = [r for r in scan if "error" not in r]
+        res["lambda_scan"] = scan
+        res["lambda_scan_pick"] = min(ok, key=lambda r: r["true_worst_gain"])["lam"] if ok else None
 
     progress("example 2 (peak): the bump over the mass box")
     n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]

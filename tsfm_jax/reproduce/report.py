@@ -112,7 +112,8 @@ def render(s: dict) -> str:
             L += [f"The peak design failed: {pk['error']}", ""]
         else:
             sims = pk.get("simulations", {})
-            L += [f"Beside the paper's H2 design: {pk.get('spec', '')}. The bump's road energy is "
+            L += [f"Beside the paper's H2 design (lambda = {_f(pk.get('h2_lam'))}): {pk.get('spec', '')}, at "
+                  f"lambda = {_f(pk.get('lam'))}. The bump's road energy is "
                   f"||w||_2 = {_f(pk.get('road_energy'))}; a certified energy-to-peak gain gamma bounds every "
                   f"constraint ratio on the bump by gamma ||w||_2 (PDC law, T-S model, from rest).", "",
                   _table(["design", "certified gain", "certified bound on the bump ratios", "bound <= 1",
@@ -125,10 +126,21 @@ def render(s: dict) -> str:
                          [[k, v.get("cases"), v.get("ok_cases"), v.get("max_stroke_ratio"),
                            v.get("max_tire_load_ratio"), v.get("max_force_ratio"), v.get("worst_constraint_ratio")]
                           for k, v in sims.items()]), ""]
+            scan = pk.get("lambda_scan")
+            if scan:
+                L += [f"The peak design's lambda: the scan below, one peak design per lambda; the smallest true "
+                      f"worst gain (Gramians of the rule pairs and the blended loops) is at lambda = "
+                      f"{_f(pk.get('lambda_scan_pick'))}.", "",
+                      _table(["lambda", "certified gain", "true worst gain", "verified", "design s"],
+                             [[r["lam"], r.get("certified_gain"), r.get("true_worst_gain"),
+                               r.get("verified", r.get("error")), r.get("seconds")] for r in scan]), ""]
             if not pk.get("bound_holds"):
                 L += [f"The certified bound does not reach 1: the smallest certifiable gain is "
                       f"{_f(pk.get('certified_gain'))} against the {_f(pk.get('bound'))} that ratio <= 1 on "
-                      "the bump needs. It bounds the worst road input of the bump's energy, not only the bump. "
+                      "the bump needs, and the design's own loops (true worst gain "
+                      f"{_f(pk.get('true_worst_gain'))}) are above it too, so no certificate of this kind can "
+                      "reach it for this design. It bounds the worst road input of the bump's energy, not only "
+                      "the bump. "
                       "The sliding-mode law's switching term and the plant's matched term are not covered by "
                       "it (docs/METHOD.md, 'Peak limits').", ""]
     L += ["", "Comparisons with [30] use our reconstruction of it (`baselines/`): an H-infinity PDC LMI "
