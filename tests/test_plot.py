@@ -253,9 +253,8 @@ def test_learning_curve_history_rejections_and_heldout():
     np.testing.assert_array_equal(by["training objective"].get_ydata(), hist)
     np.testing.assert_array_equal(by["best so far"].get_ydata(), [1.0, 0.8, 0.8, 0.6, 0.6])
     np.testing.assert_array_equal(by["rejected step"].get_xdata(), [2])
-    # the held-out costs on the objective's scale (1 = the LMI design's): before at 1, after at 0.5 / 1.1
-    assert by["held-out cost before (1.1): 1"].get_ydata()[0] == 1.0
-    assert by["held-out cost after (0.5): 0.455"].get_ydata()[0] == pytest.approx(0.5 / 1.1)
+    assert by["held-out cost before (1.1)"].get_ydata()[0] == 1.1
+    assert by["held-out cost after (0.5)"].get_ydata()[0] == 0.5
     with pytest.raises(ValueError, match="empty"):
         plot.learning_curve(np.array([]))
 

@@ -10,11 +10,9 @@ def learning_curve(result, *, title: str = "", logy: bool | None = None):
     """Training objective per step (rejected steps, NaN in the history, as red x on the
     axis), the best-so-far curve, and, if `result` is a RefineResult, the held-out cost
     before and after as horizontal lines (the number that says whether refinement helped
-    on cases it never saw). The training objective is normalized by the LMI design's
-    training cost (1 at the start, plus penalties), so the held-out lines are drawn on the
-    same scale: before at 1, after at after / before (the labels give the costs
-    themselves). result: a RefineResult or a 1-D history. logy: log scale (default: when
-    the finite values are positive and span more than a factor 20). Returns the Figure."""
+    on cases it never saw). result: a RefineResult or a 1-D history. logy: log scale
+    (default: when the finite values are positive and span more than a factor 20).
+    Returns the Figure."""
     hist = np.asarray(getattr(result, "history", result), dtype=float).ravel()
     if hist.size == 0:
         raise ValueError("result: empty history")
@@ -31,21 +29,17 @@ def learning_curve(result, *, title: str = "", logy: bool | None = None):
     held = getattr(result, "heldout", None)
     held = held.to_dict() if hasattr(held, "to_dict") else held  # a refine.Comparison, or its dict
     if isinstance(held, dict):
-        cost = {k: held[k].get("cost") if isinstance(held.get(k), dict) else None for k in ("before", "after")}
-        ref = cost["before"]
-        if ref is not None and np.isfinite(ref) and ref > 0:
-            for key, ls in (("before", ":"), ("after", "-.")):
-                v = cost[key]
-                if v is not None and np.isfinite(v):
-                    ax.axhline(float(v) / ref, color="C3", lw=1.0, ls=ls,
-                               label=f"held-out cost {key} ({float(v):.3g}): {float(v) / ref:.3g}")
+        for key, ls in (("before", ":"), ("after", "-.")):
+            v = held.get(key, {}).get("cost") if isinstance(held.get(key), dict) else None
+            if v is not None and np.isfinite(v):
+                ax.axhline(float(v), color="C3", lw=1.0, ls=ls, label=f"held-out cost {key} ({float(v):.3g})")
     fin = hist[np.isfinite(hist)]
     if logy is None:
         logy = bool(fin.size and fin.min() > 0 and fin.max() / fin.min() > 20)
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("step")
-    ax.set_ylabel("objective, held-out cost\n(1 = the LMI design's; + penalties)")
+    ax.set_ylabel("objective (ride 1 = LMI design,\n+ constraint penalties)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best", framealpha=0.85)
     ax.set_title(title or "refinement: learning curve", fontsize=10)
