@@ -39,7 +39,7 @@ def learning_curve(result, *, title: str = "", logy: bool | None = None):
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("step")
-    ax.set_ylabel("objective (ride 1 = LMI design,\n+ constraint penalties)")
+    ax.set_ylabel("objective (cost terms normalized\nby the LMI design's, + penalties)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best", framealpha=0.85)
     ax.set_title(title or "refinement: learning curve", fontsize=10)
