@@ -19,3 +19,34 @@ def test_road_energy_is_the_cosine_bumps_closed_form():
     # a slower car meets the same bump with less road-velocity energy (V^(1/2))
     slow = dataclasses.replace(p, speed=V / 4)
     assert road_energy(slow, t1=6.0) == pytest.approx(np.sqrt(2 * per_wheel) / 2, rel=1e-5)
+
+
+def test_lambda_scan_keeps_every_row_and_the_pick_is_the_smallest_true_gain(monkeypatch):
+    """lambda_scan: one row per lambda with the certified gain and the true worst gain (max of
+    the pairs' and the blended grid's), a failed design a row with its error, the others kept;
+    PEAK_LAM is among the scanned lambdas. The design is replaced by a stand-in (the scan's
+    bookkeeping is tested here; the real designs run in reproduce's full mode)."""
+    import types
+
+    from tsfm_jax.design import DesignError
+    from tsfm_jax.reproduce import example2_peak as ep
+
+    gains = {-5.0: (40.0, 20.0, 21.0), -15.0: (15.0, 8.0, 8.5), -30.0: (13.0, 9.5, 9.2)}
+
+    def fake_design(plant, lam, objective, peak):
+        assert objective == ("constraint",) and peak == ("constraint",)
+        if lam == -10.0:
+            raise DesignError("infeasible at -10")
+        g, pair, blend = gains[lam]
+        ch = types.SimpleNamespace(gamma=g, worst_pair=pair, worst_blend=blend)
+        return types.SimpleNamespace(certificate=types.SimpleNamespace(channels={"constraint": ch}), verified=True)
+
+    monkeypatch.setattr(ep, "design", fake_design)
+    rows = ep.lambda_scan(HalfCar(), lams=(-5.0, -10.0, -15.0, -30.0))
+    assert [r["lam"] for r in rows] == [-5.0, -10.0, -15.0, -30.0]
+    assert "infeasible at -10" in rows[1]["error"] and "certified_gain" not in rows[1]
+    assert [r["true_worst_gain"] for r in rows if "error" not in r] == [21.0, 8.5, 9.5]
+    assert rows[2]["certified_gain"] == 15.0 and rows[2]["verified"] is True
+    assert ep.scan_pick(rows) == -15.0
+    assert ep.scan_pick([rows[1]]) is None
+    assert ep.PEAK_LAM in ep.LAM_SCAN

@@ -94,6 +94,12 @@ def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None) -> list[dict]:
     return rows
 
 
+def scan_pick(rows: list[dict]) -> float | None:
+    """The lambda of the scan's smallest true worst gain (None if every design failed)."""
+    ok = [r for r in rows if "error" not in r]
+    return min(ok, key=lambda r: r["true_worst_gain"])["lam"] if ok else None
+
+
 def run(out: Path, quick: bool, progress) -> dict:
     """The peak design of Example 2, its certificate and the bump over the mass box.
 
@@ -146,10 +152,8 @@ def run(out: Path, quick: bool, progress) -> dict:
                                             for h in membership_grid(sys.r, 0)))
     res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
     if not quick:
-        scan = lambda_scan(plant, progress=progress)
-        ok = [r for r in scan if "error" not in r]
-        res["lambda_scan"] = scan
-        res["lambda_scan_pick"] = min(ok, key=lambda r: r["true_worst_gain"])["lam"] if ok else None
+        res["lambda_scan"] = scan = lambda_scan(plant, progress=progress)
+        res["lambda_scan_pick"] = scan_pick(scan)
 
     progress("example 2 (peak): the bump over the mass box")
     n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]
