@@ -68,6 +68,7 @@ def test_param_sets_a_static_setting_through_the_constructor():
     lo, hi = (np.asarray(v) for v in p.actuator_limits())
     np.testing.assert_array_equal(lo, [-80.0])
     np.testing.assert_array_equal(hi, [80.0])
+    assert isinstance(p.force_limit, float)
     wide = make_plant("inverted-pendulum", ["theta_max=0.8"])
     assert wide.theta_max == 0.8
     assert wide.sector_model().report() != InvertedPendulum().sector_model().report()
@@ -180,3 +181,20 @@ def test_plant_file_may_import_its_sibling_module(tmp_path):
     f.write_text("from helpers import THETA_MAX\n" + src.replace("default=0.8)", "default=THETA_MAX)"))
     p = make_plant(f"{f}:TorquePendulum")
     assert p.theta_max == 0.6
+
+
+def test_param_keeps_an_integer_setting_an_integer(tmp_path):
+    """A plant file's integer setting (static field with an int default) gets an int from
+    --param, and a fractional value for it is refused in one line naming --param."""
+    f = tmp_path / "gridplant.py"
+    f.write_text(
+        "import equinox as eqx\n"
+        "from tsfm_jax.plants import MassSpring\n\n"
+        "class GridSpring(MassSpring):\n"
+        "    n_grid: int = eqx.field(static=True, default=3)\n")
+    p = make_plant(f"{f}:GridSpring", ["n_grid=5"])
+    assert p.n_grid == 5 and isinstance(p.n_grid, int)
+    from tsfm_jax.cli._common import UserError
+
+    with pytest.raises(UserError, match=r"--param: setting 'n_grid' is an integer \(default 3\), got 2.5"):
+        make_plant(f"{f}:GridSpring", ["n_grid=2.5"])

@@ -133,18 +133,27 @@ def plant_class(spec: str, where: str = "PLANT") -> type:
     return cls
 
 
-def static_settings(cls) -> tuple[str, ...]:
-    """The plant's scalar settings: static constructor fields whose default is a number or
-    None (force_limit, u_max, theta_max, ...). --param sets them through the constructor, so
-    the plant's own checks and its premise bounds see the new value."""
-    out = []
+def static_settings(cls) -> dict[str, object]:
+    """The plant's scalar settings {name: default}: static constructor fields whose default
+    is a number or None (force_limit, u_max, theta_max, ...). --param sets them through the
+    constructor, so the plant's own checks and its premise bounds see the new value."""
+    out = {}
     for f in dataclasses.fields(cls):
         if not (f.init and f.metadata.get("static", False)):
             continue
         d = f.default
         if d is None or (isinstance(d, (int, float)) and not isinstance(d, bool)):
-            out.append(f.name)
-    return tuple(out)
+            out[f.name] = d
+    return out
+
+
+def _setting_value(name: str, default, value: float):
+    """An integer setting gets an int (UserError for a fractional value), the others the float."""
+    if isinstance(default, int):
+        if not float(value).is_integer():
+            raise UserError(f"--param: setting {name!r} is an integer (default {default}), got {value!r}")
+        return int(value)
+    return value
 
 
 def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
@@ -153,7 +162,7 @@ def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
     cls = plant_class(spec, where)
     values = parse_params(params)
     settings = static_settings(cls)
-    given = {k: v for k, v in values.items() if k in settings}
+    given = {k: _setting_value(k, settings[k], v) for k, v in values.items() if k in settings}
     values = {k: v for k, v in values.items() if k not in settings}
     try:
         plant = cls(**given)
