@@ -92,3 +92,27 @@ def test_tune_quick_on_the_pendulum(tmp_path, capsys):
     for c, g in d.gamma.items():
         assert g <= t["gamma"]["start"][c] * (1 + 1e-12)
         assert ref.true_worst_h2(model, d.K, c) <= g * (1 + 1e-6), c
+
+
+def test_tune_table_says_which_route_kept_the_start_gammas():
+    """TuneResult.within_start / table_md: a route whose certified gamma exceeds the start's on
+    any channel is marked "no" (the dense route's points have their own certificates), the
+    gradient route's gammas at or below the start's "yes"; table.json carries the flags."""
+    import types
+
+    from tsfm_jax.refine.tuning import TuneResult
+
+    gam = {"start": {"a": 1.0, "b": 2.0}, "tuned": {"a": 1.0, "b": 1.5},
+           "dense_best": {"a": 1.04, "b": 1.0}, "dense_refined": {"a": 0.9, "b": 2.1}}
+    res = TuneResult(design=types.SimpleNamespace(lam=-3.0, verified=True),
+                     gradient=types.SimpleNamespace(rejected={}, notes=()), start=types.SimpleNamespace(lam=-4.0, gamma={}),
+                     dense=[{}, {}, {}], dense_refined=types.SimpleNamespace(initial=types.SimpleNamespace(lam=-2.0),
+                                                                               design=types.SimpleNamespace(lam=-2.0, verified=True)),
+                     heldout={"start": 1.0, "tuned": 0.9, "dense_best": 0.8, "dense_refined": 0.7}, gamma=gam,
+                     sdp_solves={"tuned": 5, "dense": 16}, box=(-8.0, -2.0), seconds={})
+    assert res.within_start() == {"start": True, "tuned": True, "dense_best": False, "dense_refined": False}
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in res.table_md().splitlines()[2:]}
+    assert rows["gradient: certified refinement, lambda trained"].endswith("| yes | 5 |")
+    assert rows["dense: best of 3 designs"].endswith("| no | 3 |")
+    assert rows["dense: best point refined (certified)"].endswith("| no | 16 |")
+    assert res.to_dict()["within_start_gammas"]["dense_refined"] is False

@@ -9,7 +9,8 @@ dense route: --n-dense lambdas log-spaced over the same box, each designed, the 
 training cost) refined the same way. Both routes' held-out costs use one normalization.
 
 Writes into --out: tuned.json (the certified design, a refined design file), table.json and
-table.md (both routes: lambda, held-out cost, certified gammas, SDP solves) and
+table.md (both routes: lambda, held-out cost, certified gammas, whether every gamma is at or
+below the start's, SDP solves) and
 learning_curve.png. Prints the table, the rejected steps by reason, and notes (e.g. no step
 improved). `--quick`: tiny settings for a smoke test.
 """

@@ -52,7 +52,9 @@ class TuneResult:
     the dense route's best point (None if no point designed); heldout: mean held-out cost
     (one normalization) of "start", "tuned", "dense_best", "dense_refined"; gamma: the
     certified gamma (analysis LMI (gains fixed)) of each of those; sdp_solves: per route;
-    box: the lambda box; seconds: per route."""
+    box: the lambda box; seconds: per route. The table and table.json say for each route
+    whether every certified gamma is at or below the start's (`within_start`): the routes'
+    costs compare fairly only where both are."""
 
     design: Design
     gradient: RefineResult
@@ -65,8 +67,17 @@ class TuneResult:
     box: tuple
     seconds: dict
 
+    def within_start(self) -> dict[str, bool]:
+        """{route key: every certified gamma at or below the start's (relative 1e-9)}: the
+        gradient route keeps the caps (the start's gammas by default); the dense route's
+        points have their own certificates and need not."""
+        g0 = self.gamma.get("start", {})
+        return {k: all(c in g0 and v <= g0[c] * (1 + 1e-9) for c, v in gs.items()) for k, gs in self.gamma.items()
+                if gs}
+
     def to_dict(self) -> dict:
         return {"lam_start": float(self.start.lam), "lam_tuned": float(self.design.lam), "box": list(self.box),
+                "within_start_gammas": self.within_start(),
                 "heldout": dict(self.heldout), "gamma": {k: dict(v) for k, v in self.gamma.items()},
                 "gamma_source": ANALYSIS_LMI, "start_design_lmi_gamma": dict(self.start.gamma),
                 "start_design_lmi_gamma_source": DESIGN_LMI,
@@ -81,13 +92,15 @@ class TuneResult:
         """The comparison of the two routes as a Markdown table."""
         h, g, n = self.heldout, self.gamma, self.sdp_solves
         chans = list(g.get("tuned", {}))
+        within = self.within_start()
         head = "| route | lambda | held-out cost | " + " | ".join(f"gamma[{c}] ({ANALYSIS_LMI})" for c in chans) \
-            + " | SDP solves |"
-        lines = [head, "|" + "---|" * (4 + len(chans))]
+            + " | every gamma <= start's | SDP solves |"
+        lines = [head, "|" + "---|" * (5 + len(chans))]
 
         def row(name, lam, key, solves):
             gs = " | ".join(f"{g.get(key, {}).get(c, float('nan')):.4g}" for c in chans)
-            lines.append(f"| {name} | {lam:.4g} | {h.get(key, float('nan')):.4g} | {gs} | {solves} |")
+            ok = {True: "yes", False: "no"}.get(within.get(key), "n/a")
+            lines.append(f"| {name} | {lam:.4g} | {h.get(key, float('nan')):.4g} | {gs} | {ok} | {solves} |")
 
         row("start (plant's default lambda, design SDP)", self.start.lam, "start", 1)
         row("gradient: certified refinement, lambda trained", self.design.lam, "tuned", n["tuned"])
