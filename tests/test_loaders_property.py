@@ -166,6 +166,17 @@ def test_design_loader_on_a_mutated_file(fmt, data, value, delete):
         assert isinstance(obj, Design)
 
 
+@pytest.mark.parametrize("fmt", sorted(DESIGNS))
+@pytest.mark.parametrize("value", [[], [1.0, 2.0], [[[]]]])
+def test_design_loader_names_k_for_a_gain_array_of_the_wrong_shape(fmt, value):
+    """K = [] in a format-1 file once raised "checks.eig.per_rule[3].multiplicity: tuple index
+    out of range" (a later key read K's missing axis); found by the property test above. Every
+    shape that is not (r, m, n) with r, m, n >= 1 is refused naming K."""
+    path = ("K",) if fmt == "format 1" else ("gains", "K")
+    obj, msg = _one_line_value_error(Design.from_dict, _mutate(DESIGNS[fmt], path, value, False))
+    assert obj is None and re.search(r"(?<![\w])K(?![\w])", msg), msg
+
+
 def test_design_loader_names_the_key_for_each_kind_of_mistake():
     """Hand-picked cases (the reference: the key each one breaks)."""
     d = DESIGNS["format 2"]

@@ -45,5 +45,23 @@ class Gains:
     def from_dict(cls, d: dict) -> Gains:
         if d.get("K") is None:
             raise ValueError("K: missing or null (the gains of a design are required)")
-        kw = {k: (None if d.get(k) is None else np.asarray(d[k], dtype=float)) for k in ARRAYS}
+        kw = {}
+        for k in ARRAYS:
+            if d.get(k) is None:
+                kw[k] = None
+                continue
+            try:
+                kw[k] = np.asarray(d[k], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{k}: expected a numeric array (r, ., .), got {d[k]!r:.80}") from None
+            if kw[k].ndim != 3:
+                raise ValueError(f"{k}: expected a 3-d array (one matrix per rule), got shape {kw[k].shape}")
+        K = kw["K"]
+        if min(K.shape) < 1:
+            raise ValueError(f"K: expected shape (r, m, n) with r, m, n >= 1, got {K.shape}")
+        for k in ARRAYS[1:]:
+            if kw[k] is not None and kw[k].shape[0] != K.shape[0]:
+                raise ValueError(f"{k}: {kw[k].shape[0]} rule(s), but K has {K.shape[0]}")
+        if kw["S"] is not None and kw["S"].shape != K.shape:
+            raise ValueError(f"S: expected the shape of K {K.shape}, got {kw['S'].shape}")
         return cls(lam=float(d["lam"]), **kw)
