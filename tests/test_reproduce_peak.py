@@ -47,6 +47,22 @@ def test_lambda_scan_keeps_every_row_and_the_pick_is_the_smallest_true_gain(monk
     assert "infeasible at -10" in rows[1]["error"] and "certified_gain" not in rows[1]
     assert [r["true_worst_gain"] for r in rows if "error" not in r] == [21.0, 8.5, 9.5]
     assert rows[2]["certified_gain"] == 15.0 and rows[2]["verified"] is True
+    # a lambda already designed is not designed again (fake_design would give (40, 20, 21))
+    again = ep.lambda_scan(HalfCar(), lams=(-5.0,), done={-5.0: (fake_design(None, -15.0, ("constraint",),
+                                                                        ("constraint",)), 1.5)})
+    assert again == [{"lam": -5.0, "certified_gain": 15.0, "true_worst_gain": 8.5, "verified": True, "seconds": 1.5}]
     assert ep.scan_pick(rows) == -15.0
     assert ep.scan_pick([rows[1]]) is None
     assert ep.PEAK_LAM in ep.LAM_SCAN
+
+
+def test_report_says_no_certificate_can_reach_the_bound_only_when_the_true_gain_is_above_it():
+    from tsfm_jax.reproduce import report
+
+    base = {"quick": True, "date": "d", "seconds": 1.0, "platform": "p", "versions": {}}
+    pk = {"lam": -15.0, "h2_lam": -30.0, "road_energy": 0.468, "bound": 2.135, "certified_gain": 15.1,
+          "bound_on_bump": 7.07, "bound_holds": False, "simulations": {}}
+    above = report.render({**base, "example2_peak": {**pk, "true_worst_gain": 8.46}})
+    below = report.render({**base, "example2_peak": {**pk, "true_worst_gain": 1.9}})
+    assert "no certificate of this kind can reach it" in above
+    assert "no certificate of this kind can reach it" not in below and "does not reach 1" in below

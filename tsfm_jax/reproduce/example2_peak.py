@@ -74,12 +74,22 @@ def _true_worst(ch) -> float:
     return max(ch.worst_pair, ch.worst_blend)
 
 
-def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None) -> list[dict]:
+def _scan_row(lam: float, d, seconds: float) -> dict:
+    ch = d.certificate.channels["constraint"]
+    return {"lam": lam, "certified_gain": ch.gamma, "true_worst_gain": _true_worst(ch),
+            "verified": bool(d.verified), "seconds": seconds}
+
+
+def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None, done=None) -> list[dict]:
     """One peak design per lambda: its certified gain, its true worst gain (Gramians of the
     rule pairs and the blended grid), `verified` and the design seconds; a failed design is
-    a row with its error (the other rows are kept)."""
+    a row with its error (the other rows are kept). done: {lam: (design, seconds)} already
+    designed (not designed again)."""
     rows = []
     for lam in lams:
+        if done and lam in done:
+            rows.append(_scan_row(lam, *done[lam]))
+            continue
         if progress is not None:
             progress(f"example 2 (peak): lambda scan, lambda = {lam:g}")
         t0 = time.perf_counter()
@@ -88,9 +98,7 @@ def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None) -> list[dict]:
         except DesignError as e:
             rows.append({"lam": lam, "error": str(e), "seconds": time.perf_counter() - t0})
             continue
-        ch = d.certificate.channels["constraint"]
-        rows.append({"lam": lam, "certified_gain": ch.gamma, "true_worst_gain": _true_worst(ch),
-                     "verified": bool(d.verified), "seconds": time.perf_counter() - t0})
+        rows.append(_scan_row(lam, d, time.perf_counter() - t0))
     return rows
 
 
@@ -152,7 +160,7 @@ def run(out: Path, quick: bool, progress) -> dict:
                                             for h in membership_grid(sys.r, 0)))
     res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
     if not quick:
-        res["lambda_scan"] = scan = lambda_scan(plant, progress=progress)
+        res["lambda_scan"] = scan = lambda_scan(plant, progress=progress, done={lam: (d, t_pk)})
         res["lambda_scan_pick"] = scan_pick(scan)
 
     progress("example 2 (peak): the bump over the mass box")

@@ -135,11 +135,13 @@ def render(s: dict) -> str:
                              [[r["lam"], r.get("certified_gain"), r.get("true_worst_gain"),
                                r.get("verified", r.get("error")), r.get("seconds")] for r in scan]), ""]
             if not pk.get("bound_holds"):
+                tw, b = pk.get("true_worst_gain"), pk.get("bound")
+                own = (f", and the design's own loops (true worst gain {_f(tw)}) are above it too, so no "
+                       "certificate of this kind can reach it for this design"
+                       if isinstance(tw, float) and isinstance(b, float) and tw > b else "")
                 L += [f"The certified bound does not reach 1: the smallest certifiable gain is "
-                      f"{_f(pk.get('certified_gain'))} against the {_f(pk.get('bound'))} that ratio <= 1 on "
-                      "the bump needs, and the design's own loops (true worst gain "
-                      f"{_f(pk.get('true_worst_gain'))}) are above it too, so no certificate of this kind can "
-                      "reach it for this design. It bounds the worst road input of the bump's energy, not only "
+                      f"{_f(pk.get('certified_gain'))} against the {_f(b)} that ratio <= 1 on "
+                      f"the bump needs{own}. It bounds the worst road input of the bump's energy, not only "
                       "the bump. "
                       "The sliding-mode law's switching term and the plant's matched term are not covered by "
                       "it (docs/METHOD.md, 'Peak limits').", ""]
