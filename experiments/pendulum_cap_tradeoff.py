@@ -33,6 +33,7 @@ from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
 from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
+from tsfm_jax.refine.recertify import certify_fixed  # noqa: E402
 
 
 def one(plant, d, s, caps) -> dict:
@@ -63,19 +64,13 @@ def main(argv=None) -> dict:
         s["steps"] = args.steps
     d = design(plant, plant.default_lam(), plant.design_spec())
     effort_bound = float(plant.design_spec().bounds["effort"])
+    # the start's certified angle gamma, as refine computes it (analysis LMI, gains fixed)
+    g0 = float(certify_fixed(plant.ts_model(), d.K, d).gamma["angle"])
     rows = []
-    g0 = None
     for f in factors + [None]:
-        if f is None:
-            row = one(plant, d, s, None)
-        else:
-            if g0 is None:  # the start's analysis gamma, from the first certified run
-                row = one(plant, d, s, "spec")
-                g0 = row["gamma_before"]["angle"]
-                if f != 1.0:
-                    row = one(plant, d, s, {"angle": f * g0, "effort": effort_bound})
-            else:
-                row = one(plant, d, s, {"angle": f * g0, "effort": effort_bound})
+        # c = 1: caps "spec" (angle at the start's own gamma, effort at its bound)
+        caps = None if f is None else "spec" if f == 1.0 else {"angle": f * g0, "effort": effort_bound}
+        row = one(plant, d, s, caps)
         row["factor"] = f
         rows.append(row)
         print(f"cap factor {f}: held-out {row['heldout_before']:.4g} -> {row['heldout_after']:.4g} "
