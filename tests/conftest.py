@@ -26,3 +26,11 @@ def ms_placement():
 def hc_placement():
     """Example 2 gains with lam = -10 assigned by pole placement (no cvxpy; exact surfaces)."""
     return placement_design(HalfCar().ts_model(), -10.0)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Slow tests (`-m slow`) get a longer hang timeout than the fast set's (pyproject.toml:
+    timeout = 900 s) unless they set their own with @pytest.mark.timeout."""
+    for item in items:
+        if item.get_closest_marker("slow") is not None and item.get_closest_marker("timeout") is None:
+            item.add_marker(pytest.mark.timeout(3600))

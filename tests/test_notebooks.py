@@ -51,10 +51,35 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     nb.cells.append(nbformat.v4.new_code_cell(
         "import json, pathlib\n"
         f"pathlib.Path({str(out)!r}).write_text(json.dumps(summary) if 'summary' in globals() else '{{}}')"))
-    NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    client = NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
+                            resources={"metadata": {"path": str(tmp_path)}})
+    try:
+        client.execute()
+    finally:  # the per-cell times, printed on success and failure (pytest shows them for a failure)
+        times = cell_seconds(nb)
+        print(f"{path.stem}: per-cell seconds " + ", ".join(f"[{i}] {t:.1f}" for i, t in times.items()))
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
     return json.loads(out.read_text())
+
+
+#: one cell of a quick run may take this long (seconds) before nbclient stops it with a
+#: CellTimeoutError naming the cell: a hang fails here, not at CI's limit
+CELL_TIMEOUT = 240
+
+
+def cell_seconds(nb) -> dict[int, float]:
+    """Seconds each executed code cell took (nbclient's execution timestamps), by cell index."""
+    from datetime import datetime
+
+    out = {}
+    for i, c in enumerate(nb.cells):
+        ex = c.get("metadata", {}).get("execution", {})
+        a, b = ex.get("iopub.execute_input"), ex.get("shell.execute_reply")
+        if c.cell_type == "code" and a and b:
+            out[i] = (datetime.fromisoformat(b.replace("Z", "+00:00"))
+                      - datetime.fromisoformat(a.replace("Z", "+00:00"))).total_seconds()
+    return out
 
 
 def h2sq(A, B, C) -> float:
