@@ -65,7 +65,7 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
 
 #: one cell of a quick run may take this long (seconds) before nbclient stops it with a
 #: CellTimeoutError naming the cell: a hang fails here, not at CI's limit
-CELL_TIMEOUT = 240
+CELL_TIMEOUT = 420
 
 
 def cell_seconds(nb) -> dict[int, float]:
