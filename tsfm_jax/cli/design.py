@@ -34,11 +34,22 @@ import argparse
 
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
-#: the --solver values ("auto" and the solvers tsfm_jax.design.solver registers) and its
-#: AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
-#: (tests/test_cli_startup.py checks both against tsfm_jax.design.solver)
-SOLVER_CHOICES = ("auto", "clarabel", "scs", "ipm")
+#: the --solver values -> the solver class of tsfm_jax.design.solver each one builds (with its
+#: defaults), and Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
+#: (tests/test_cli_startup.py checks both against tsfm_jax.design.solver). The Python API
+#: takes the objects themselves.
+SOLVERS = {"auto": "Auto", "clarabel": "Clarabel", "scs": "SCS", "ipm": "IPM"}
+SOLVER_CHOICES = tuple(SOLVERS)
 AUTO_IPM_MIN_CONIC_DIM = 2500
+
+
+def solver_from_name(name: str):
+    """The solver object a --solver NAME means: `Auto()`, `Clarabel()`, `SCS()` or `IPM()`."""
+    from ..design import solver
+
+    if name not in SOLVERS:
+        raise UserError(f"--solver: expected one of {SOLVER_CHOICES}, got {name!r}")
+    return getattr(solver, SOLVERS[name])()
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -81,8 +92,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    import dataclasses
+
     from ..design import Specification, design
-    from ..design.solver import from_name
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam
@@ -95,11 +107,14 @@ def run(args) -> int:
     peaks = parse_peaks(args.peaks, bounds, model)
     input_bound, initial_set = parse_input_bound(args, plant, model)
     channels = args.channels
-    peak = None
+    base, peak = Specification(), None
     if channels is None and not bounds and plant is not None:
-        spec = Specification.of(plant.design_spec(), f"{type(plant).__name__}.design_spec()")
-        channels, bounds = list(spec.objective), dict(spec.bounds)
-        peak = list(spec.peak) or None
+        base = plant.design_spec()
+        if not isinstance(base, Specification):
+            raise UserError(f"{type(plant).__name__}.design_spec(): expected a Specification, got "
+                            f"{type(base).__name__}")
+        channels, bounds = list(base.objective), dict(base.bounds)
+        peak = base.peak
         if peaks:  # --peak NAME=BOUND replaces NAME's role in the plant's specification
             channels = [c for c in channels if c not in peaks]
             bounds = {c: b for c, b in bounds.items() if c not in peaks}
@@ -108,11 +123,12 @@ def run(args) -> int:
     if peaks:
         bounds = {**bounds, **peaks}
         used = set(channels or ()) | set(bounds)
-        marks = [c for c in (peak or _marks(model)) if c in used and c not in peaks]
-        peak = marks + list(peaks)
-    d = design(model, lam, channels, bounds, solver=from_name(args.solver, "--solver"), structured=not args.unstructured,
-               progress=False if args.quiet else (True if args.verbose else None), peak=peak,
-               input_bound=input_bound, initial_set=initial_set)
+        marks = [c for c in (_marks(model) if peak is None else peak) if c in used and c not in peaks]
+        peak = (*marks, *peaks)
+    spec = dataclasses.replace(base, objective=tuple(channels or ()), bounds=bounds, peak=peak,
+                               structured=not args.unstructured, input_bound=input_bound, initial_set=initial_set)
+    d = design(model, lam, spec, solver=solver_from_name(args.solver),
+               progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
     print(summary(d, args.out))
     return 0
@@ -190,7 +206,7 @@ def summary(d, out: str | None = None) -> str:
     """One screen: specification, gamma per channel vs true worst squared H2, checks."""
     cert = d.certificate
     lines = [f"design: {d.spec.text}",
-             f"solver {d.solver}: status {d.status}; verified: {d.verified}"]
+             f"solver {d.solver_name}: status {d.status}; verified: {d.verified}"]
     for c, g in d.gamma.items():
         ch = cert.channels[c]
         worst_pair = ch.worst_pair if ch.worst_pair is not None else ch.worst_blend

@@ -1,16 +1,17 @@
-"""The specification of an H2 design: which channels are minimized, which are bounded, and
-how the LMIs are posed (eqs. (33), (43)-(47), (49)-(51)). A record of the bottom layer: a
-plant's `design_spec()` returns one, `design` solves one, a `Design` carries the one it was
-solved for."""
+"""The specification of an H2 design: which channels are minimized, which are bounded, how
+the LMIs are posed (eqs. (33), (43)-(47), (49)-(51)), the peak limits (docs/METHOD.md
+section 12) and how the result is certified. A record of the bottom layer: a plant's
+`design_spec()` returns one, `design` solves one, a `Design` carries the one it was solved
+for (with `text` and `extra` filled in)."""
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Mapping
 
 import numpy as np
 
-from .._aliases import renamed
 from .initial_set import InitialSet
 
 #: "dilated" (Lemma 2 (c)), "common" (Lemma 2 (b)), "analysis" (fixed gains, form (b))
@@ -19,28 +20,65 @@ FORMS = ("dilated", "common", "analysis")
 
 @dataclasses.dataclass(frozen=True)
 class Specification:
-    """What was asked: minimize sum of gamma over the `objective` channels with `bounds`
-    {channel: bound on gamma} on others (eqs. (43)-(47), (51)). `channels` are both, the
-    objective first. A plant's default (`design_spec()`) is one of these, and `design`
-    takes one: `design(plant, lam, Specification(objective=("z",), bounds={"effort": 1.0}))`.
+    """What a design is asked: minimize the sum of gamma over the `objective` channels
+    with `bounds` {channel: bound on gamma} on others (eqs. (43)-(47), (51)), and how.
+    `design(plant, lam, Specification(objective=("z",), bounds={"effort": 1.0}))`; every
+    field has a default, and `Specification()` asks for the model's only channel.
 
-    form: "dilated" (Lemma 2 (c), eq. (33)), "common" (Lemma 2 (b)) or "analysis" (form
-    (b) with the gains fixed: certify.certify_gains). relaxed: Phi_ii, Phi_ij + Phi_ji
-    (form (b) only). structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs.
-    (49)-(50)). scaling: the power-of-two diagonals (t "n", tu "m") of scaling.py, as tuples. eps:
-    strictness margin of the LMIs (in the scaled data). text: a one-line statement.
-    extra: anything else worth recording (SDP size, refinement provenance, ...).
+    Channels:
+    - objective: the channels whose gammas are summed and minimized (eq. (51)); () (the
+      default): the model's only channel, or its only channel not in `bounds`.
+    - bounds: {channel: b}: gamma_channel <= b (eq. (47)); a channel is either an objective
+      or a bounded one. `channels` is both, the objective first.
 
-    peak: the channels (each an objective or a bounded one) measured by their
-    energy-to-peak gain, sup_t |z_k(t)| / ||w||_2 from x(0) = 0, row by row (the largest
-    over the channel's rows k), instead of the squared H2 norm; their gamma and bound are
-    that gain itself, not its square (docs/METHOD.md section 12).
-    input_bound: u_max "m" (or None): certify |u_k(t)| <= u_max_k for the PDC law from
-    every initial state of `initial_set` with w = 0 (Tanaka & Wang ch. 3; an
-    `InitialSet`, required with input_bound).
+    The LMIs:
+    - form: "dilated" (Lemma 2 (c), eq. (33), the default), "common" (Lemma 2 (b)) or
+      "analysis" (form (b) with the gains fixed: the record of certify.certify_gains, not a
+      design form).
+    - structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (49)-(50); form
+      "dilated" only); False is the plain PDC H2 baseline, whose lam only enters the
+      sliding gains.
+    - relaxed: Phi_ii < 0 and Phi_ij + Phi_ji < 0, i < j, instead of every ordered pair
+      (form "common" only).
+    - eps: strictness margin of every "< 0" LMI, in the scaled data (-Phi >= eps I); None:
+      design.h2.EPS.
+    - scaling: the power-of-two diagonals (t "n", tu "m") of design/scaling.py, as tuples;
+      None: computed from the model (`compute_scaling(sys, "auto")`). A `Design` records
+      the ones it used.
+
+    Peak limits (docs/METHOD.md section 12):
+    - peak: the channels (each an objective or a bounded one) measured by their
+      energy-to-peak gain sup_t |z_k(t)| / ||w||_2 from x(0) = 0, row by row (the largest
+      over the channel's rows k), instead of the squared H2 norm; their gamma and bound are
+      that gain itself, not its square. None (the default): the channels the model marks
+      `peak` among the objective and bounded ones; (): none.
+    - input_bound: u_max "m" (one number: the same for every input) or None: certify
+      |u_k(t)| <= u_max_k for the PDC law u = sum_j h_j K_j x from every initial state of
+      `initial_set`, w = 0 (Tanaka & Wang ch. 3).
+    - initial_set: an `InitialSet`; None with an input bound: the plant's `initial_set()`.
+    - peak_beta, peak_steps (form (c) only): the row blocks of the peak channels and the
+      input bound use F' G_j + G_j' F - F' X F <= G_j' X^-1 G_j with F = peak_beta I
+      (None: 1 / (1 + |lam|)), then up to `peak_steps` re-solves with F = X^-1 G_j of the
+      last point (each keeps the last point feasible, so the objective cannot increase).
+    - peak_dilation (form (c) only): the time scales s of the peak and input decay blocks,
+      tried in order until one gives a point (None: (|lam|/2, |lam|/8, 1)).
+
+    The certificate (design.certify):
+    - blend_samples: how many random memberships (Dirichlet(1), fixed seed) join the
+      vertices, pair midpoints and centroid at which the true H2 norm of the blended loop
+      is checked (certify.membership_grid).
+    - lmi_surfaces: also solve the sliding gains of eq. (58) (B1_j' P_j B1_j = I), recorded
+      beside the exact ones for comparison with the paper (not a clause).
+
+    Records (filled in by `design`): text, a one-line statement; extra, anything else worth
+    recording (SDP size, iterations, the peak tangents used, refinement provenance, ...).
+
+    Each field is checked here (ValueError naming it); what needs the model (channel names,
+    one u_max per input, the initial set's dimension) is checked by `design` before any
+    solver runs.
     """
 
-    objective: tuple[str, ...]
+    objective: tuple[str, ...] = ()
     bounds: dict[str, float] = dataclasses.field(default_factory=dict)
     form: str = "dilated"
     structured: bool = True
@@ -49,30 +87,77 @@ class Specification:
     eps: float | None = None
     text: str = ""
     extra: dict = dataclasses.field(default_factory=dict)
-    peak: tuple[str, ...] = ()
+    peak: tuple[str, ...] | None = None
     input_bound: tuple[float, ...] | None = None
     initial_set: InitialSet | None = None
+    peak_beta: float | None = None
+    peak_dilation: tuple[float, ...] | None = None
+    peak_steps: int = 3
+    blend_samples: int = 32
+    lmi_surfaces: bool = True
 
     def __post_init__(self):
+        put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        put("objective", _names(self.objective, "objective"))
+        if not isinstance(self.bounds, Mapping):
+            raise ValueError(f"bounds: expected a mapping {{channel: bound}}, got {type(self.bounds).__name__}")
+        put("bounds", {_name(k, "bounds"): _positive(v, "bounds", f"bound for {k!r}") for k, v in self.bounds.items()})
+        both = sorted(set(self.objective) & set(self.bounds))
+        if both:
+            raise ValueError(f"bounds: {both} are both objective and bounded")
         if self.form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {self.form!r}")
-        object.__setattr__(self, "peak", (self.peak,) if isinstance(self.peak, str) else tuple(self.peak or ()))
+        for k in ("structured", "relaxed", "lmi_surfaces"):
+            put(k, _flag(getattr(self, k), k))
+        if self.structured and self.form == "common":
+            raise ValueError("structured: the eigenstructure (eqs. (49)-(50)) needs the free X of form "
+                             "'dilated'; use structured=False with form='common'")
+        if self.relaxed and self.form == "dilated":
+            raise ValueError("relaxed: the Phi_ij + Phi_ji relaxation is valid for form 'common' (Lemma 2 (b)) "
+                             "only, not for the dilated form")
+        if self.scaling is not None:  # plain tuples: comparable, JSON-able
+            try:
+                t, tu = self.scaling
+                t, tu = (tuple(float(v) for v in np.ravel(x)) for x in (t, tu))
+            except (TypeError, ValueError):
+                raise ValueError(f"scaling: expected (t, tu), two sequences of positive numbers, "
+                                 f"got {self.scaling!r}") from None
+            if not all(np.isfinite(v) and v > 0 for v in t + tu):
+                raise ValueError("scaling: every diagonal entry must be finite and > 0")
+            put("scaling", (t, tu))
+        if self.eps is not None:
+            put("eps", _positive(self.eps, "eps", zero=True))
+        if not isinstance(self.text, str):
+            raise ValueError(f"text: expected a string, got {type(self.text).__name__}")
+        if not isinstance(self.extra, Mapping):
+            raise ValueError(f"extra: expected a mapping, got {type(self.extra).__name__}")
+        put("extra", dict(self.extra))
+        if self.peak is not None:
+            put("peak", _names(self.peak, "peak"))
+            unknown = [c for c in self.peak if c not in self.objective and c not in self.bounds]
+            if unknown and self.objective:
+                raise ValueError(f"peak: channel(s) {unknown} are neither objective nor bounded "
+                                 f"(objective {self.objective}, bounded {tuple(self.bounds)})")
         if self.input_bound is not None:
-            object.__setattr__(self, "input_bound", check_input_bound(self.input_bound))
+            put("input_bound", check_input_bound(self.input_bound))
         if self.initial_set is not None:
-            object.__setattr__(self, "initial_set", InitialSet.from_dict(self.initial_set))
-        if self.scaling is not None:  # plain tuples: comparable, hashable, JSON-able
-            t, tu = self.scaling
-            object.__setattr__(self, "scaling", (tuple(float(v) for v in np.ravel(t)),
-                                                 tuple(float(v) for v in np.ravel(tu))))
-        object.__setattr__(self, "objective", (self.objective,) if isinstance(self.objective, str)
-                           else tuple(self.objective))
-        object.__setattr__(self, "bounds", {str(k): float(v) for k, v in dict(self.bounds).items()})
-        names = set(self.objective) | set(self.bounds)
-        unknown = [c for c in self.peak if c not in names]
-        if unknown and names:
-            raise ValueError(f"peak: channel(s) {unknown} are neither objective nor bounded "
-                             f"(objective {self.objective}, bounded {tuple(self.bounds)})")
+            put("initial_set", InitialSet.from_dict(self.initial_set))
+        if self.relaxed and (self.peak or self.input_bound is not None):
+            raise ValueError("relaxed: peak channels and the input bound need every pair (i, j) of form (b); "
+                             "the Phi_ij + Phi_ji relaxation is not supported for them")
+        if self.peak_beta is not None:
+            put("peak_beta", _positive(self.peak_beta, "peak_beta"))
+        if self.peak_dilation is not None:
+            try:
+                dil = np.atleast_1d(np.asarray(self.peak_dilation, dtype=float))
+            except (TypeError, ValueError):
+                raise ValueError(f"peak_dilation: expected a number or a sequence of numbers, "
+                                 f"got {self.peak_dilation!r}") from None
+            if dil.ndim != 1 or dil.size == 0 or not np.all(np.isfinite(dil)) or np.any(dil <= 0):
+                raise ValueError(f"peak_dilation: every time scale must be finite and > 0, got {dil.tolist()}")
+            put("peak_dilation", tuple(float(v) for v in dil))
+        put("peak_steps", _count(self.peak_steps, "peak_steps"))
+        put("blend_samples", _count(self.blend_samples, "blend_samples"))
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -83,39 +168,73 @@ class Specification:
         sc = None if self.scaling is None else {"t": list(self.scaling[0]), "tu": list(self.scaling[1])}
         return {"objective": list(self.objective), "bounds": dict(self.bounds), "form": self.form,
                 "structured": self.structured, "relaxed": self.relaxed, "scaling": sc, "eps": self.eps,
-                "text": self.text, "extra": dict(self.extra), "peak": list(self.peak),
+                "text": self.text, "extra": dict(self.extra),
+                "peak": None if self.peak is None else list(self.peak),
                 "input_bound": None if self.input_bound is None else list(self.input_bound),
-                "initial_set": None if self.initial_set is None else self.initial_set.to_dict()}
+                "initial_set": None if self.initial_set is None else self.initial_set.to_dict(),
+                "peak_beta": self.peak_beta,
+                "peak_dilation": None if self.peak_dilation is None else list(self.peak_dilation),
+                "peak_steps": self.peak_steps, "blend_samples": self.blend_samples,
+                "lmi_surfaces": self.lmi_surfaces}
 
     @classmethod
     def from_dict(cls, d: dict) -> Specification:
+        """`to_dict`'s document; a key it lacks takes the field's default (a file without
+        "peak" has no peak channels; without "structured", an unstructured design)."""
         sc = d.get("scaling")
         scaling = None if not sc else (np.asarray(sc["t"], dtype=float), np.asarray(sc["tu"], dtype=float))
+        opt = lambda k, f: None if d.get(k) is None else f(d[k])  # noqa: E731
         return cls(objective=tuple(d.get("objective") or ()),
                    bounds={str(k): float(v) for k, v in (d.get("bounds") or {}).items()},
                    form=str(d.get("form", "dilated")), structured=bool(d.get("structured", False)),
-                   relaxed=bool(d.get("relaxed", False)), scaling=scaling,
-                   eps=None if d.get("eps") is None else float(d["eps"]), text=str(d.get("text", "")),
-                   extra=dict(d.get("extra") or {}), peak=tuple(d.get("peak") or ()),
-                   input_bound=None if d.get("input_bound") is None else tuple(d["input_bound"]),
-                   initial_set=None if d.get("initial_set") is None else InitialSet.from_dict(d["initial_set"]))
+                   relaxed=bool(d.get("relaxed", False)), scaling=scaling, eps=opt("eps", float),
+                   text=str(d.get("text", "")), extra=dict(d.get("extra") or {}),
+                   peak=() if "peak" not in d else opt("peak", tuple),
+                   input_bound=opt("input_bound", tuple), initial_set=opt("initial_set", InitialSet.from_dict),
+                   peak_beta=opt("peak_beta", float), peak_dilation=opt("peak_dilation", tuple),
+                   peak_steps=int(d.get("peak_steps", 3)), blend_samples=int(d.get("blend_samples", 32)),
+                   lmi_surfaces=bool(d.get("lmi_surfaces", True)))
 
-    @classmethod
-    def of(cls, spec, where: str = "spec", *, stacklevel: int = 3) -> Specification:
-        """`spec` as a Specification: a Specification as it is; a {"channels" (the
-        objective channels), "bounds"} mapping, the form `design_spec()` returned before,
-        with a DeprecationWarning (tsfm_jax._aliases); anything else: ValueError naming
-        `where`."""
-        if isinstance(spec, Specification):
-            return spec
-        if isinstance(spec, Mapping):
-            renamed("specification", "dict", stacklevel=stacklevel)
-            unknown = sorted(set(spec) - {"channels", "objective", "bounds"})
-            if unknown:
-                raise ValueError(f"{where}: unknown key(s) {unknown} (a specification dict has channels, bounds)")
-            obj = spec.get("objective", spec.get("channels"))
-            return cls(objective=() if obj is None else obj, bounds=dict(spec.get("bounds") or {}))
-        raise ValueError(f"{where}: expected a Specification, got {type(spec).__name__}")
+
+def _name(c, arg: str) -> str:
+    if not isinstance(c, str) or not c:
+        raise ValueError(f"{arg}: channel names are non-empty strings, got {c!r}")
+    return c
+
+
+def _names(v, arg: str) -> tuple[str, ...]:
+    """A channel name or a sequence of them as a tuple without duplicates."""
+    if isinstance(v, str):
+        v = (v,)
+    try:
+        out = tuple(_name(c, arg) for c in v)
+    except TypeError:
+        raise ValueError(f"{arg}: expected channel names, got {v!r}") from None
+    if len(set(out)) != len(out):
+        raise ValueError(f"{arg}: duplicate names in {out}")
+    return out
+
+
+def _positive(v, arg: str, label: str = "", zero: bool = False) -> float:
+    """v as a finite float > 0 (>= 0 with `zero`); ValueError "arg: [label] ..." otherwise."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise ValueError(f"{arg}: {label} is not a number: {v!r}" if label else f"{arg}: expected a number, got {v!r}")
+    v = float(v)
+    if not np.isfinite(v) or v < 0 or (v == 0 and not zero):
+        raise ValueError(f"{arg}: {label + ' ' if label else ''}must be finite and {'>=' if zero else '>'} 0, got {v}")
+    return v
+
+
+def _flag(v, arg: str) -> bool:
+    if not isinstance(v, bool | np.bool_):
+        raise ValueError(f"{arg}: expected True or False, got {v!r}")
+    return bool(v)
+
+
+def _count(v, arg: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 0:
+        raise ValueError(f"{arg}: expected an integer >= 0, got {v!r}")
+    return int(v)
 
 
 def check_input_bound(u_max, m: int | None = None, arg: str = "input_bound") -> tuple[float, ...]:

@@ -35,12 +35,10 @@ from .certify import (
     peak_channel_check as peak_channel_check,
 )
 from .eigenstructure import (
-    gains as gains,
     gains_from_free as gains_from_free,
     gains_from_slack as gains_from_slack,
     lam_multiplicity as lam_multiplicity,
     null_basis as null_basis,
-    structured_gy as structured_gy,
     structured_slack as structured_slack,
 )
 from .gradient import (
@@ -48,7 +46,7 @@ from .gradient import (
     GammaAnalysis as GammaAnalysis,
     certified_gamma as certified_gamma,
 )
-from .h2 import DesignProblem as DesignProblem
+from .h2 import DesignProblem as DesignProblem, SDPSolution as SDPSolution
 from .interop import closed_loop_statespace as closed_loop_statespace
 from .lmi import definiteness_margin as definiteness_margin
 from .peak import peak_gain as peak_gain, peak_rows as peak_rows
@@ -60,7 +58,6 @@ from .sensitivity import (
     sensitivity_sweep as sensitivity_sweep,
 )
 from .sliding import (
-    sliding_exact as sliding_exact,
     sliding_lmi as sliding_lmi,
     surface_residual as surface_residual,
     surfaces_from_gains as surfaces_from_gains,

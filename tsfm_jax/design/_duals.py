@@ -45,34 +45,18 @@ DUAL_IPM = IPM(tol=1e-10, max_iter=200)
 DUAL_CLARABEL = Clarabel(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=400,
                          options={"tol_ktratio": 1e-8})
 DUAL_SCS = SCS(eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
-#: the tight object each deprecated solver name of this API ("ipm", ...) stands for
-_TIGHT = {"ipm": DUAL_IPM, "clarabel": DUAL_CLARABEL, "scs": DUAL_SCS}
-
-
-def dual_solver(solver=None, arg: str = "solver", **options) -> AbstractCvxpySolver:
-    """The solver object the sensitivities solve with: `DUAL_IPM` for None; a solver object
-    of design/solver.py as given (its own tolerances: use tight ones, e.g. `DUAL_CLARABEL`);
-    a name of the earlier API ("ipm", "clarabel", "scs") gives the tight object above, with
-    the alias table's DeprecationWarning. `options` (deprecated keyword solver options) are
-    set on the object. ValueError naming `arg` for anything else, e.g. `Auto()` (the duals
-    come from one solve by one backend)."""
+def dual_solver(solver=None, arg: str = "solver") -> AbstractCvxpySolver:
+    """The solver object the sensitivities solve with: `DUAL_IPM` for None; a backend
+    solver object of design/solver.py as given (its own tolerances: use tight ones, e.g.
+    `DUAL_CLARABEL`, `DUAL_SCS`). ValueError naming `arg` for anything else, e.g. `Auto()`
+    (the duals come from one solve by one backend) or a name such as "ipm"."""
     if solver is None:
-        obj = DUAL_IPM
-    elif isinstance(solver, str):
-        from .._aliases import ALIASES, renamed
-
-        s = solver.lower()
-        if s not in _TIGHT or ("solver", s) not in ALIASES:
-            raise ValueError(f"{arg}: the sensitivities read duals from one backend solver object "
-                             f"(IPM(), Clarabel(), SCS() or a subclass of AbstractCvxpySolver), got {solver!r}")
-        renamed("solver", s, stacklevel=4)
-        obj = _TIGHT[s]
-    elif isinstance(solver, AbstractCvxpySolver):
-        obj = solver
-    else:
-        raise ValueError(f"{arg}: the sensitivities read duals from one backend solver object (IPM(), Clarabel(), "
-                         f"SCS() or a subclass of AbstractCvxpySolver), got {type(solver).__name__}")
-    return obj.with_options(**options) if options else obj
+        return DUAL_IPM
+    if isinstance(solver, AbstractCvxpySolver):
+        return solver
+    got = repr(solver) if isinstance(solver, str) else type(solver).__name__
+    raise ValueError(f"{arg}: the sensitivities read duals from one backend solver object (IPM(), Clarabel(), "
+                     f"SCS() or a subclass of AbstractCvxpySolver, e.g. DUAL_CLARABEL), got {got}")
 
 
 class DualSolve:
@@ -81,8 +65,8 @@ class DualSolve:
     else DesignError. IPM's cvxpy solver is one instance, so cvxpy's compiled (DPP) program
     is re-used across solves."""
 
-    def __init__(self, solver=None, **options):
-        self.solver = dual_solver(solver, **options)
+    def __init__(self, solver=None):
+        self.solver = dual_solver(solver)
         self.name = self.solver.name
 
     def solve(self, problem: cp.Problem, what: str) -> dict:

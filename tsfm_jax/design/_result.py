@@ -2,11 +2,11 @@
 offline design layer and the rest; and its file format (design.json).
 
 design.json, format 2: {"format": 2, "spec": Specification.to_dict(), "gains":
-Gains.to_dict(), "certificate": Certificate.to_dict(), "seconds": {...}} plus, for readers
-of format 1, the flat keys "lam", "K", "S", "gamma", "verified" (written from the records;
-never read back). Non-finite numbers are the strings "inf", "-inf", "nan" (_io.py).
-Files without "format" are format 1 (the flat layout with a `checks` dict) and are
-converted on load (`from_dict`).
+Gains.to_dict(), "certificate": Certificate.to_dict(), "seconds": {...}} plus the flat keys
+"lam", "K", "S", "gamma", "verified" for a quick look with other tools (written from the
+records; never read back). Non-finite numbers are the strings "inf", "-inf", "nan"
+(_io.py). A file without "format" is of the older format 1, which is not read: loading one
+raises one ValueError line saying to re-run the design.
 """
 
 from __future__ import annotations
@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from .._io import read_document, write_json
-from ._certificate import Certificate, ChannelCertificate, RuleLemma3, SurfaceCheck
+from ._certificate import Certificate
 from ._gains import Gains
 from ._specification import Specification
-from .solver import SolverOutcome
 
 FORMAT = 2
 
@@ -36,7 +35,7 @@ class Design:
 
     Shortcuts: lam, K "r m n", S "r m n", S_lmi, G, Y, M, N, H, L, F (from gains); gamma
     (channel -> the bound the LMIs prove), X (channel -> "n n"), verified, reasons (from the
-    certificate); structured, solver, status. A gamma with verified False is a solver's
+    certificate); structured, solver_name (who produced the point), status. A gamma with verified False is a solver's
     claim, not a certificate.
     """
 
@@ -79,7 +78,8 @@ class Design:
         return self.certificate.reasons
 
     @property
-    def solver(self) -> str:
+    def solver_name(self) -> str:
+        """The name of the solver that produced the point (`certificate.solver.solver`)."""
         return self.certificate.solver.solver
 
     @property
@@ -107,8 +107,8 @@ class Design:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "design") -> Design:
-        """A design.json document (either format). An ill-formed one raises ONE ValueError
-        line naming the key (`_io.read_document`)."""
+        """A design.json document. An ill-formed one, or one of format 1, raises ONE
+        ValueError line naming the key (`_io.read_document`)."""
         return read_document(_from_document, d, where)
 
     @classmethod
@@ -130,71 +130,13 @@ def _from_document(d: dict) -> Design:
         raise ValueError(f"expected a JSON object, got {type(d).__name__}")
     fmt = d.get("format", 1)
     if fmt == 1:
-        return _from_format1(d)
+        raise ValueError(f"format: an old design file (format 1, no \"format\" key); this version reads format "
+                         f"{FORMAT} only: re-run the design (`tsfm-jax design PLANT --out FILE`, or `design(...)` "
+                         f"and `Design.to_json`) to write the current format")
     if fmt != FORMAT:
-        raise ValueError(f"format: unknown design file format {fmt!r} (this version reads 1 and {FORMAT})")
+        raise ValueError(f"format: unknown design file format {fmt!r} (this version reads {FORMAT})")
     return Design(spec=Specification.from_dict(d["spec"]), gains=Gains.from_dict(d["gains"]),
                   certificate=Certificate.from_dict(d["certificate"]), seconds=dict(d.get("seconds") or {}))
-
-
-def _from_format1(d: dict) -> Design:
-    """A format-1 file (flat arrays, `spec` dict, `checks` dict) as typed records."""
-    spec = dict(d.get("spec") or {})
-    sc = spec.get("scaling")
-    known = ("objective", "bounds", "form", "structured", "relaxed", "scaling", "eps", "text")
-    form = spec.get("form", "dilated")
-    if spec.get("refined") or spec.get("gamma_source"):
-        form = "analysis"
-    specification = Specification(
-        objective=tuple(spec.get("objective") or tuple(d.get("gamma") or ())),
-        bounds={str(k): float(v) for k, v in (spec.get("bounds") or {}).items()}, form=form,
-        structured=bool(d.get("structured", spec.get("structured", False))), relaxed=bool(spec.get("relaxed", False)),
-        scaling=None if not sc else (np.asarray(sc["t"], float), np.asarray(sc["tu"], float)),
-        eps=spec.get("eps"), text=str(spec.get("text", "")), extra={k: v for k, v in spec.items() if k not in known})
-    gains = Gains.from_dict(d)  # the flat keys lam, K, S, ... are Gains.to_dict's
-    ch = dict(d.get("checks") or {})
-    X = {k: np.asarray(v, float) for k, v in (d.get("X") or {}).items()}
-    status = str(d.get("status", ""))
-    per = ch.get("status")
-    if isinstance(per, dict) and per:  # analysis LMI (refined): one status per channel
-        sts = [str(v).split(";")[0] for v in per.values()]
-        status = next((s for s in sts if s != "optimal"), "optimal")
-    elif status == "refined_uncertified":
-        status = "not_solved"
-    outcome = SolverOutcome(solver=str(d.get("solver", "")), status=status,
-                            iterations=spec.get("iterations"))
-    if not ch.get("lmi") or not ch.get("h2"):
-        return Design(spec=specification, gains=gains,
-                      certificate=Certificate.uncertified(str(ch.get("note") or "format-1 file without checks"),
-                                                          outcome), seconds=dict(d.get("seconds") or {}))
-    bounds = specification.bounds
-    chans = {}
-    for c, h in ch["h2"].items():
-        lm = ch["lmi"].get(c, {})
-        pair = None if h.get("pair_h2sq") is None else np.asarray(h["pair_h2sq"], float)
-        chans[c] = ChannelCertificate(
-            name=c, gamma=float(lm.get("lmi_gamma", h["gamma"])), solver_gamma=float(h["gamma"]),
-            lmi_margin=float(lm.get("main_margin", float("nan"))),
-            gram_margin=None if lm.get("gram_margin") is None else float(lm["gram_margin"]),
-            trace_Z=None if lm.get("trace_Z") is None else float(lm["trace_Z"]),
-            worst_pair=float(h["worst_pair"]), worst_blend=float(h["worst_blend"]), pair=pair,
-            n_grid=int(h.get("n_grid", 0)), bound=bounds.get(c), X=X.get(c))
-    eig = ch.get("eig") or {}
-    lem = tuple(RuleLemma3(float(p["residual"]), float(p["gap"]), int(p["multiplicity"]))
-                for p in eig.get("per_rule") or ())
-    m = gains.K.shape[1]
-    sl = ch.get("sliding")
-    surfaces = SurfaceCheck.from_dict(sl) if sl else None
-    if surfaces is None and ch.get("surface_residual") is not None:
-        lr = ch.get("surface_residual_lmi")
-        surfaces = SurfaceCheck(tuple(float(v) for v in ch["surface_residual"]), (),
-                                None if lr is None else tuple(float(v) for v in lr))
-    cert = Certificate(channels=chans, solver=outcome, lam=gains.lam, m=m, lemma3=lem,
-                       lemma3_required=bool(lem) and eig.get("required", True) is not False,
-                       abscissa=float(ch.get("stability", {}).get("max_real_part", float("nan"))),
-                       stability_over="grid" if specification.relaxed else "pairs", surfaces=surfaces,
-                       cond_G=tuple(float(v) for v in ch.get("cond_G") or ()))
-    return Design(spec=specification, gains=gains, certificate=cert, seconds=dict(d.get("seconds") or {}))
 
 
 @dataclasses.dataclass(frozen=True)

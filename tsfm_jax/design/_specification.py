@@ -1,81 +1,88 @@
-"""The specification a design (or an analysis of fixed gains) was solved for (the record
-lives in the bottom layer, core.specification, so plants can return one), and how a
-`design` call's arguments and an optional specification combine."""
+"""The specification a design is solved for (the record lives in the bottom layer,
+core.specification, so plants can return one) and how it meets its model: `resolve` fills
+in what the model decides (its default specification, the default objective, its peak
+marks and initial set) and checks what needs the model, before any solver runs."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
-import numpy as np
-
-from .._aliases import renamed
-from ..core.initial_set import InitialSet
 from ..core.specification import FORMS, Specification
+from ._peak_spec import check_peak_spec
+from ._system import System, check_channels
 
-__all__ = ["DESIGN_FORMS", "FORMS", "Specification", "design_inputs"]
+__all__ = ["DESIGN_FORMS", "FORMS", "Specification", "resolve"]
 
 #: the forms `design` solves (an "analysis" specification records fixed gains' check)
 DESIGN_FORMS = ("dilated", "common")
 
 
-def design_inputs(where: str, objective, bounds, spec, options: dict, **keywords) -> tuple:
-    """The objective, bounds and `keywords` (form, structured, relaxed, eps, peak,
-    input_bound, initial_set; None: not given) of a `design` call, from its own arguments and an optional `spec`
-    (Specification, or a deprecated dict; also accepted as the third positional argument
-    in place of `objective`). `options` (the call's other keywords) loses a deprecated
-    `channels=` (the objective channels; a DeprecationWarning). A spec's fields fill the
-    keywords not given; a keyword that disagrees with the spec is a ValueError naming it,
-    as is an objective or bounds given beside a spec, or a spec of form "analysis".
-    Returns (objective, bounds, {keyword: value})."""
-    if "channels" in options:
-        renamed(where, "channels", stacklevel=4)
-        if objective is not None:
-            raise TypeError(f"{where}: got both 'channels' (deprecated) and 'objective'")
-        objective = options.pop("channels")
-    if isinstance(objective, (Specification, Mapping)):
-        if spec is not None:
-            raise ValueError(f"{where}: got a specification both as the objective argument and as spec=")
-        objective, spec = None, objective
-    out = dict(keywords)
+def default_spec(model) -> Specification:
+    """The specification of a call without one: the plant's `design_spec()` when the model
+    has one, else `Specification()` (the model's only channel)."""
+    hook = getattr(model, "design_spec", None)
+    if not callable(hook):
+        return Specification()
+    spec = hook()
+    if not isinstance(spec, Specification):
+        raise ValueError(f"{type(model).__name__}.design_spec(): expected a Specification, got {type(spec).__name__}")
+    return spec
+
+
+def default_objective(sys: System, objective: tuple[str, ...], bounds) -> tuple[str, ...]:
+    """The objective channels: as given, else the model's only channel or its only channel
+    not in `bounds`; else ValueError."""
+    if objective:
+        return tuple(objective)
+    if bounds:
+        free = tuple(c for c in sys.channels if c not in bounds)
+        if len(free) == 1:
+            return free
+    if len(sys.channels) == 1:
+        return tuple(sys.channels)
+    raise ValueError(f"objective: the model has several channels {tuple(sys.channels)}; choose the objective "
+                     f"channel(s) (and optionally bounds for others) in the Specification")
+
+
+def model_peak_marks(model) -> tuple[str, ...]:
+    """The channels a model marks as peak channels: a plant's or TSModel's channels with
+    `peak=True` (a model file's "peak": true), a mapping's "peak" list; () otherwise."""
+    if isinstance(model, Mapping):
+        v = model.get("peak") or ()
+        return (v,) if isinstance(v, str) else tuple(v)
+    ts = getattr(model, "ts_model", None)
+    if callable(ts):
+        model = ts()
+    chans = getattr(model, "all_channels", None)
+    if not callable(chans):
+        return ()
+    return tuple(ch.name for ch in chans() if getattr(ch, "peak", False))
+
+
+def resolve(model, sys: System, spec: Specification | None) -> Specification:
+    """`spec` (None: `default_spec(model)`) with the objective, the peak channels (None:
+    the model's marks among the specified channels) and the initial set (None with an input
+    bound: the plant's `initial_set()`) filled in, and checked against `sys` (the model's
+    `as_system`): ValueError naming the field."""
     if spec is None:
-        return objective, bounds, out
-    spec = Specification.of(spec, "spec", stacklevel=5)
-    if objective is not None or bounds is not None:
-        raise ValueError("spec: given together with objective / bounds; put them in the Specification")
+        spec = default_spec(model)
+    if not isinstance(spec, Specification):
+        raise ValueError(f"spec: expected a Specification, got {type(spec).__name__}")
     if spec.form not in DESIGN_FORMS:
         raise ValueError(f"spec: form {spec.form!r} is not a design form ({DESIGN_FORMS}); an 'analysis' "
                          f"specification records a check of fixed gains (certify.certify_gains)")
-    for k in ("form", "structured", "relaxed", "eps"):
-        if k not in out:
-            continue
-        mine = getattr(spec, k)
-        if out[k] is None:
-            out[k] = mine
-        elif mine is not None and not _same(out[k], mine):
-            raise ValueError(f"{k}: {out[k]!r} disagrees with the spec's {k} {mine!r}")
-    # the peak specification: the spec's where the call gives none; both given: must agree
-    for k in ("peak", "input_bound", "initial_set"):
-        if k not in out:
-            continue
-        mine = getattr(spec, k)
-        if k == "peak":
-            mine = tuple(mine) or None
-        if out[k] is None:
-            out[k] = mine
-        elif mine is not None and _peak_key(k, out[k]) != _peak_key(k, mine):
-            raise ValueError(f"{k}: {out[k]!r} disagrees with the spec's {k} {mine!r}")
-    return (tuple(spec.objective) or None), dict(spec.bounds), out
-
-
-def _peak_key(k, v):
-    if k == "peak":
-        return (v,) if isinstance(v, str) else tuple(v)
-    if k == "input_bound":
-        return tuple(float(x) for x in np.ravel(v))
-    return repr(InitialSet.from_dict(v).to_dict())
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
-        return len(a) == len(b) and all(np.allclose(np.ravel(x), np.ravel(y)) for x, y in zip(a, b, strict=True))
-    return a == b
+    objective = default_objective(sys, spec.objective, spec.bounds)
+    objective, bounds = check_channels(sys, objective, spec.bounds, "objective")
+    peak = spec.peak
+    if peak is None:
+        used = set(objective) | set(bounds)
+        peak = tuple(c for c in model_peak_marks(model) if c in used)
+    iset = spec.initial_set
+    if spec.input_bound is not None and iset is None:
+        hook = getattr(model, "initial_set", None)
+        if callable(hook):
+            iset = hook()
+    peak, input_bound, iset = check_peak_spec(sys, objective, bounds, peak, spec.input_bound, iset, spec.relaxed)
+    return dataclasses.replace(spec, objective=objective, bounds=bounds, peak=peak, input_bound=input_bound,
+                               initial_set=iset)

@@ -79,15 +79,15 @@ def check_lam(lam, sys: System | None = None, arg: str = "lam") -> float:
     return lam
 
 
-def check_channels(sys: System, channels, bounds) -> tuple[tuple[str, ...], dict[str, float]]:
-    """Validate objective `channels` (names) and `bounds` {name: gamma_max}."""
+def check_channels(sys: System, channels, bounds, arg: str = "channels") -> tuple[tuple[str, ...], dict[str, float]]:
+    """Validate objective `channels` (names; `arg` in the messages) and `bounds` {name: gamma_max}."""
     if isinstance(channels, str):
         channels = (channels,)
     channels = tuple(channels) if channels is not None else ()
     bounds = dict(bounds or {})
     for c in channels:
         if c not in sys.channels:
-            raise ValueError(f"channels: no channel named {c!r}; the model has "
+            raise ValueError(f"{arg}: no channel named {c!r}; the model has "
                              f"{tuple(sys.channels)}")
     for c, b in bounds.items():
         if c not in sys.channels:
@@ -102,9 +102,9 @@ def check_channels(sys: System, channels, bounds) -> tuple[tuple[str, ...], dict
         bounds[c] = b
     both = set(channels) & set(bounds)
     if both:
-        raise ValueError(f"channels/bounds: {sorted(both)} are both objective and bounded")
+        raise ValueError(f"{arg}/bounds: {sorted(both)} are both objective and bounded")
     if not channels and not bounds:
-        raise ValueError("channels: need at least one objective or bounded channel")
+        raise ValueError(f"{arg}: need at least one objective or bounded channel")
     if len(set(channels)) != len(channels):
-        raise ValueError(f"channels: duplicate names in {channels}")
+        raise ValueError(f"{arg}: duplicate names in {channels}")
     return channels, bounds

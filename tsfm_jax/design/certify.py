@@ -35,7 +35,7 @@ from ._errors import DesignError
 from ._system import System, as_system, check_channels, check_lam, check_rule_gains
 from .h2 import EPS
 from .scaling import balance, compute_scaling
-from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver, deprecated_options
+from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver
 
 #: relative increase of a fixed-gain gamma (certify_gains) when its minimizer misses the
 #: LMI margins: the point is re-solved as a feasibility problem at gamma (1 + BACKOFF)
@@ -309,8 +309,8 @@ def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
                   solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
-                  eps: float = EPS, n_random: int = 32, peak=(), input_bound=None, initial_set=None,
-                  **solver_opts) -> Certificate:
+                  eps: float = EPS, n_random: int = 32, peak=(), input_bound=None,
+                  initial_set=None) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels, plus those of `bounds`),
@@ -336,10 +336,10 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     when the certificate does not verify, the whole analysis is re-solved with the other
     solver and its certificate returned if it verifies (else the one with fewer failed
     clauses, the first on a tie). The outcome records `requested="auto"` and both
-    attempts. solver_opts: deprecated (set the options on the solver object).
+    attempts. Its options are the solver object's fields.
     """
     sys = as_system(model)
-    solver = deprecated_options(as_solver(solver), "certify_gains", solver_opts)
+    solver = as_solver(solver)
     n, r = sys.n, sys.r
     npairs = r * (r + 1) // 2 if relaxed else r * r
     dims = [0]

@@ -55,11 +55,6 @@ def gains_from_free(M, N, H, L, F) -> np.ndarray:
     return gains_from_slack(*structured_slack(M, N, H, L, F))
 
 
-#: format-1 names
-structured_gy = structured_slack
-gains = gains_from_slack
-
-
 def lam_multiplicity(Acl, lam: float, m: int, rtol: float = 1e-7) -> dict:
     """Singular-value test that lam is an eigenvalue of Acl "n n" of geometric
     multiplicity m (Lemma 3): the m smallest singular values of Acl - lam I are <= rtol *

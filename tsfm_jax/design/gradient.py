@@ -99,12 +99,11 @@ class GammaAnalysis:
     model: a TSModel, a plant or a mapping (design._system.as_system). channels: names
     (default: all the model's channels). relaxed, scaling, eps: as `certify_gains`.
     solver: a backend solver object; default `IPM(tol=1e-10)` (_duals.DUAL_IPM, whose
-    comment says why: duals need a tighter KKT point than a certificate); solver_opts are
-    set on it.
+    comment says why: duals need a tighter KKT point than a certificate).
     """
 
     def __init__(self, model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                 solver=None, **solver_opts):
+                 solver=None):
         sys = as_system(model)
         if channels is None:
             channels = tuple(sys.channels)
@@ -122,7 +121,7 @@ class GammaAnalysis:
         if not np.isfinite(eps) or eps < 0:
             raise ValueError(f"eps: must be finite and >= 0, got {eps}")
         self.sys, self.channels, self.relaxed, self.eps = sys, channels, bool(relaxed), eps
-        self.dual = DualSolve(solver, **solver_opts)
+        self.dual = DualSolve(solver)
         self.scaling = compute_scaling(sys, scaling)
         self.ssys = self.scaling.apply(sys)
         t0 = time.perf_counter()
@@ -223,12 +222,11 @@ class GammaAnalysis:
 
 
 def certified_gamma(model, K, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                    solver=None, **solver_opts) -> dict[str, ChannelGradient]:
+                    solver=None) -> dict[str, ChannelGradient]:
     """Each channel's analysis-SDP gamma(K) and d gamma / dK "r m n" (module docstring).
 
     K "r m n": the fixed PDC gains (unscaled). channels: default all of the model's.
     Returns {channel: ChannelGradient} (`.gamma`, `.grad`, `.kkt`). For repeated calls on
     one model (an optimizer, finite differences) build a `GammaAnalysis` once and call its
     `solve`: the SDP is compiled once (DPP) and re-solved."""
-    return GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, eps=eps, solver=solver,
-                         **solver_opts).solve(K)
+    return GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, eps=eps, solver=solver).solve(K)

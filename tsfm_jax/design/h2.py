@@ -17,6 +17,7 @@ H_j = M_j^+ V_j.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import cvxpy as cp
@@ -24,11 +25,11 @@ import numpy as np
 
 from . import lmi, peak, solver as _solver
 from ._errors import DesignError
-from ._peak_spec import check_peak_spec
-from ._system import System, as_system, check_channels, check_lam
+from ._specification import Specification, resolve
+from ._system import System, as_system, check_lam
 from .eigenstructure import annihilators
 from .scaling import compute_scaling
-from .solver import AbstractSDPSolver, Auto, as_solver, deprecated_options
+from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver
 
 #: Strictness margin of every "< 0" / "> 0" LMI, in the scaled data (-Phi >= EPS I). With
 #: 1e-7 Clarabel's returned points on Example 2 violated blocks by up to ~6e-7 (relative,
@@ -55,37 +56,74 @@ def _fmt(v) -> str:
     return "(" + ", ".join(f"{x:.4g}" for x in v) + ")" if isinstance(v, tuple) else f"{v:.4g}"
 
 
-class DesignProblem:
-    """A compiled H2 design SDP for one model and specification; `.solve(lam)` re-solves.
+@dataclasses.dataclass(frozen=True)
+class SDPSolution:
+    """One solve of a `DesignProblem`, in the scaled data (`problem.scaling` unscales it).
 
-    form: "dilated" (Lemma 2 (c), eq. (33), all ordered pairs (i, j)) or "common"
-    (Lemma 2 (b), common X, Y_j = K_j X; `relaxed=True` uses Phi_ii < 0 and
-    Phi_ij + Phi_ji < 0, i < j). structured: impose G_j = [M_j H_j, L_j],
-    Y_j = [N_j H_j, F_j] (eqs. (49)-(50); form "dilated" only). The problem is built on
-    the scaled data (see scaling.py); `solve` returns scaled values.
+    lam: the sliding pole solved at (None: unstructured, no lam given). gamma: channel ->
+    its gamma (a peak channel's: the gain itself, not its square). X: channel -> "n n"
+    (form (b): the common X for every channel); Z: H2 channel -> "p p"; G "r n n" (form
+    (b): X per rule), Y "r m n"; X_input "n n": the input bound's X (None without one);
+    V "r n m", L "r n n-m", F "r m n-m": the free variables of eqs. (49)-(50) (structured
+    only). outcome: the `SolverOutcome` (with `Auto`: of the solver that produced the
+    point, every attempt recorded). seconds: compile, solve, wall, first_solve (whether
+    cvxpy compiled the problem for this solver in this call). iterations: the solver's.
+    dilation: the form (c) time scale s that gave the point (None: not tried).
+    tangent_solves: SDP solves spent on the form (c) tangents (1: none moved)."""
+
+    lam: float | None
+    gamma: dict[str, float]
+    X: dict[str, np.ndarray]
+    Z: dict[str, np.ndarray]
+    G: np.ndarray
+    Y: np.ndarray
+    outcome: SolverOutcome
+    seconds: dict
+    iterations: int | None = None
+    X_input: np.ndarray | None = None
+    V: np.ndarray | None = None
+    L: np.ndarray | None = None
+    F: np.ndarray | None = None
+    dilation: float | None = None
+    tangent_solves: int = 1
+
+    @property
+    def status(self) -> str:
+        return self.outcome.status
+
+    @property
+    def solver(self) -> str:
+        """The name of the solver that produced the point."""
+        return self.outcome.solver
+
+
+class DesignProblem:
+    """The H2 design SDP of one model and `Specification`, compiled once; `.solve(lam)`
+    re-solves it (DPP: lam, the bound values and the form (c) tangents are Parameters).
+
+    model: a TSModel, an AbstractPlant or a mapping A, B1, B2, C, D. spec: the
+    `Specification` (None: the plant's `design_spec()`, else the model's only channel),
+    resolved against the model as `design` does (default objective, peak marks, the
+    plant's initial set; `.spec` holds the result) and checked before anything is built.
+    The spec's form, structured, relaxed, eps, scaling, peak and input bound shape the
+    SDP: form "dilated" (Lemma 2 (c), eq. (33), all ordered pairs (i, j)) or "common"
+    (Lemma 2 (b), common X, Y_j = K_j X; relaxed: Phi_ii < 0 and Phi_ij + Phi_ji < 0,
+    i < j); structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (49)-(50)). The
+    problem is built on the scaled data (see scaling.py); `solve` returns scaled values.
     Pairs (i, j) with identical rule data i are generated once (redundant LMIs).
     """
 
-    def __init__(self, model, channels=("z",), bounds=None, *, form: str = "dilated",
-                 structured: bool = True, relaxed: bool = False, scaling="auto",
-                 eps: float = EPS, peak=(), input_bound=None, initial_set=None):
+    def __init__(self, model, spec: Specification | None = None):
         sys = as_system(model)
-        if form not in ("dilated", "common"):
-            raise ValueError(f"form: expected 'dilated' (Lemma 2 (c)) or 'common' "
-                             f"(Lemma 2 (b)), got {form!r}")
-        if structured and form != "dilated":
-            raise ValueError("structured: the eigenstructure (eqs. (49)-(50)) needs the free X "
-                             "of form='dilated'; use structured=False with form='common'")
-        if relaxed and form != "common":
-            raise ValueError("relaxed: the Phi_ij + Phi_ji relaxation is valid for form "
-                             "'common' (Lemma 2 (b)) only, not for the dilated form")
-        self.channels, self.bounds = check_channels(sys, channels, bounds)
-        self.peak, self.input_bound, self.initial_set = check_peak_spec(
-            sys, self.channels, self.bounds, peak, input_bound, initial_set, relaxed)
+        spec = resolve(model, sys, spec)
+        #: the resolved specification (objective, peak channels and initial set filled in)
+        self.spec = spec
+        self.channels, self.bounds = tuple(spec.objective), dict(spec.bounds)
+        self.peak, self.input_bound, self.initial_set = tuple(spec.peak), spec.input_bound, spec.initial_set
         self.sys = sys
-        self.form, self.structured, self.relaxed, self.eps = form, bool(structured), \
-            bool(relaxed), float(eps)
-        self.scaling = compute_scaling(sys, scaling)
+        self.form, self.structured, self.relaxed = spec.form, spec.structured, spec.relaxed
+        self.eps = EPS if spec.eps is None else float(spec.eps)
+        self.scaling = compute_scaling(sys, "auto" if spec.scaling is None else spec.scaling)
         self.ssys = self.scaling.apply(sys)
         self._solved_lams: list[float] = []
         t0 = time.perf_counter()
@@ -220,16 +258,17 @@ class DesignProblem:
             return peak.rows_dilated_expr(W, self.G[j], X, Q, self.F[(key, j)])
         return peak.rows_common_expr(W, X, Q)
 
-    def set_tangents(self, out: dict | None = None, beta: float | None = None) -> None:
-        """Set every tangent F of the form (c) row blocks: beta I, or (from a solution `out`
-        of `solve`, scaled) F_(c,j) = X_c^-1 G_j, which makes the row bound exact at that point
-        (so that point stays feasible and a re-solve cannot do worse)."""
+    def set_tangents(self, point: SDPSolution | None = None, beta: float | None = None) -> None:
+        """Set every tangent F of the form (c) row blocks: beta I, or (at a `point`, an
+        `SDPSolution` of `solve` or `_point()`, scaled) F_(c,j) = X_c^-1 G_j, which makes
+        the row bound exact at that point (so that point stays feasible and a re-solve
+        cannot do worse)."""
         for (key, j), F in self.F.items():
-            if out is None:
+            if point is None:
                 F.value = float(beta) * np.eye(self.ssys.n)
             else:
-                X = out["X_input"] if key == "input" else out["X"][key]
-                F.value = np.linalg.solve(0.5 * (X + X.T), out["G"][j])
+                X = point.X_input if key == "input" else point.X[key]
+                F.value = np.linalg.solve(0.5 * (X + X.T), point.G[j])
 
     def _peak_channel(self, c) -> list:
         """Energy-to-peak channel c (peak.py): its own X (form (c); form (b): the common X),
@@ -339,29 +378,29 @@ class DesignProblem:
         return float(t.value), gam
 
     def solve(self, lam: float | None = None, *, solver: AbstractSDPSolver = Auto(), bounds=None,
-              beta: float | None = None, tangent_steps: int = 0, dilation=None, **solver_opts) -> dict:
-        """Solve at `lam` (required when structured) and optional new `bounds` values.
+              beta: float | None = None, tangent_steps: int = 0, dilation=None) -> SDPSolution:
+        """Solve at `lam` (required when structured) and optional new `bounds` values
+        {bounded channel: value}.
 
-        Returns the scaled solution dict {status, gamma, X, Z, G, Y, V, L, F, seconds
-        {compile, solve}, lam, solver, iterations, outcome}. Raises `DesignError` if the
-        status is infeasible/unbounded or no solution is present; an "optimal_inaccurate"
-        point is returned with its status (the certificate decides whether it is usable).
+        Returns the scaled `SDPSolution`. Raises `DesignError` if the status is
+        infeasible/unbounded or no solution is present; an "optimal_inaccurate" point is
+        returned with its status (the certificate decides whether it is usable).
         solver: an `AbstractSDPSolver` (default `Auto()`: by `conic_dimension`, re-solved
         with the other solver when it returns no point; the verification fallback is
-        `design`'s: it needs the certificate). solver_opts: deprecated, set the options on
-        the solver object. beta, tangent_steps: the tangents F of the form (c) peak rows
-        (peak.rows_dilated_expr): F = beta I first, then up to `tangent_steps` re-solves with
-        F = X^-1 G of the last point (`set_tangents`); out["tangent_solves"] counts the solves.
-        dilation: the time scale s of the form (c) peak decay blocks (peak.decay_dilated_expr),
-        a number or a sequence tried in order until one gives a point (out["dilation"]).
+        `design`'s: it needs the certificate). beta, tangent_steps: the tangents F of the
+        form (c) peak rows (peak.rows_dilated_expr): F = beta I first, then up to
+        `tangent_steps` re-solves with F = X^-1 G of the last point (`set_tangents`);
+        `.tangent_solves` counts the solves. dilation: the time scale s of the form (c) peak
+        decay blocks (peak.decay_dilated_expr), a number or a sequence tried in order until
+        one gives a point (`.dilation`).
         """
-        solver = deprecated_options(as_solver(solver), "DesignProblem.solve", solver_opts)
+        solver = as_solver(solver)
         out, outcome = solver.run(lambda s: (o := self._solve_dilations(lam, s, bounds, beta, tangent_steps,
-                                                                        dilation), o["outcome"], None),
+                                                                        dilation), o.outcome, None),
                                   self.conic_dimension)
-        return {**out, "outcome": outcome}
+        return dataclasses.replace(out, outcome=outcome)
 
-    def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> dict:
+    def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> SDPSolution:
         """`_solve_once` at each dilation s of `dilation` in turn, until one returns a point."""
         if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None)):
             return self._solve_once(lam, solver, bounds, beta, steps)
@@ -378,20 +417,24 @@ class DesignProblem:
             except DesignError as e:
                 errs.append((v, e))
                 continue
-            out["dilation"] = v
-            return out
+            return dataclasses.replace(out, dilation=v)
         v, err = errs[0]
         raise DesignError(f"{err} (form (c) dilation s = {v:g}; also tried s = {', '.join(f'{c:g}' for c in cands[1:])})"
                           if len(cands) > 1 else str(err), status=err.status, spec=err.spec) from None
 
-    def _point(self) -> dict:
-        """The current (scaled) X per channel, X_input and G of the variables."""
+    def _point(self) -> SDPSolution | None:
+        """The current (scaled) X per channel, X_input and G of the variables (the rest of
+        the record empty); None while some of them hold no value."""
         val = lambda v: None if v.value is None else np.asarray(v.value, dtype=float)  # noqa: E731
-        return {"X": {c: val(x) for c, x in self.X.items()}, "G": [val(g) for g in self.G],
-                "X_input": None if self.X_input is None else val(self.X_input)}
+        X, G = {c: val(x) for c, x in self.X.items()}, [val(g) for g in self.G]
+        if any(x is None for x in X.values()) or any(g is None for g in G):
+            return None
+        return SDPSolution(lam=None, gamma={}, X=X, Z={}, G=np.stack(G), Y=np.zeros((0,)),
+                           outcome=SolverOutcome(solver="", status=""), seconds={},
+                           X_input=None if self.X_input is None else val(self.X_input))
 
     def _solve_once(self, lam, solver: AbstractSDPSolver, bounds, beta=None, steps: int = 0,
-                    phase_one: bool = True) -> dict:
+                    phase_one: bool = True) -> SDPSolution:
         """`_solve_single`, then (form (c) with peak rows, steps > 0) up to `steps` re-solves
         with the tangents F moved to the last point (set_tangents): each re-solve keeps the
         last point feasible, so the objective cannot increase; a first solve that is
@@ -408,7 +451,7 @@ class DesignProblem:
                 # bounds can hold, then solve the specification itself
                 for _ in range(steps):
                     pt = self._point()
-                    if any(x is None for x in pt["X"].values()) or any(g is None for g in pt["G"]):
+                    if pt is None:
                         break
                     self.set_tangents(pt)
                     t, _ = self._phase_one(solver)
@@ -429,9 +472,9 @@ class DesignProblem:
                                       f"reached {best:.4g}", status=err.status, spec=err.spec)
                 raise err from None
             steps = 0  # the tangents were spent on reaching feasibility
-        objective = lambda o: sum(o["gamma"][c] ** 2 if c in self.peak else o["gamma"][c]  # noqa: E731
+        objective = lambda o: sum(o.gamma[c] ** 2 if c in self.peak else o.gamma[c]  # noqa: E731
                                   for c in self.channels)
-        tsum, wsum = out["seconds"]["solve"], out["seconds"]["wall"]
+        tsum, wsum = out.seconds["solve"], out.seconds["wall"]
         for _ in range(steps):
             self.set_tangents(out)
             n_solves += 1
@@ -439,17 +482,16 @@ class DesignProblem:
                 new = self._solve_single(lam, solver, bounds, None)
             except DesignError:
                 break
-            tsum, wsum = tsum + new["seconds"]["solve"], wsum + new["seconds"]["wall"]
+            tsum, wsum = tsum + new.seconds["solve"], wsum + new.seconds["wall"]
             better = objective(new) < objective(out) * (1 - 1e-3)
             if objective(new) <= objective(out):
                 out = new
             if not better:
                 break
-        out["seconds"] = {**out["seconds"], "solve": tsum, "wall": wsum}
-        out["tangent_solves"] = n_solves
-        return out
+        return dataclasses.replace(out, seconds={**out.seconds, "solve": tsum, "wall": wsum},
+                                   tangent_solves=n_solves)
 
-    def _solve_single(self, lam, solver: AbstractSDPSolver, bounds, beta=None, phase_one: bool = True) -> dict:
+    def _solve_single(self, lam, solver: AbstractSDPSolver, bounds, beta=None, phase_one: bool = True) -> SDPSolution:
         """`solve` with one solver (no fallback), one SDP solve (and, when it fails on a
         bounded specification and `phase_one`, the phase one that says by how much)."""
         if self.structured:
@@ -502,32 +544,25 @@ class DesignProblem:
             self.compiles += int(first)
         wall, tsolve = outcome.wall_seconds, outcome.solve_seconds
         tcomp = max(wall - tsolve, 0.0) if first else 0.0
-        status = outcome.status
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
-        out = {
-            "status": str(status), "lam": lam, "solver": solver.name,
-            "gamma": {c: (float(np.sqrt(max(g.value, 0.0))) if c in self.peak else float(g.value))
-                      for c, g in self.gamma.items()},
-            "Z": {c: val(z) for c, z in self.Z.items() if z is not None},
-            "seconds": {"compile": tcomp, "solve": tsolve, "wall": wall,
-                        "first_solve": first},
-            "iterations": outcome.iterations, "outcome": outcome,
-        }
         if self.form == "dilated":
-            out["X"] = {c: val(x) for c, x in self.X.items()}
-            out["G"] = np.stack([val(g) for g in self.G])
-            out["Y"] = np.stack([val(y) for y in self.Y])
+            X = {c: val(x) for c, x in self.X.items()}
+            G = np.stack([val(g) for g in self.G])
         else:
             Xc = val(self.Xc)
-            out["X"] = {c: Xc for c in self.X}
-            out["G"] = np.stack([Xc] * self.ssys.r)
-            out["Y"] = np.stack([val(y) for y in self.Y])
-        if self.input_bound is not None:
-            out["X_input"] = val(self.X_input)
+            X = {c: Xc for c in self.X}
+            G = np.stack([Xc] * self.ssys.r)
+        V = L = F = None
         if self.structured:
-            out["V"] = np.stack([val(v) for v in self.V])
-            n, m = self.ssys.n, self.ssys.m
-            r = self.ssys.r
-            out["L"] = np.stack([val(v) for v in self.Lv]) if n > m else np.zeros((r, n, 0))
-            out["F"] = np.stack([val(v) for v in self.Fv]) if n > m else np.zeros((r, m, 0))
-        return out
+            n, m, r = self.ssys.n, self.ssys.m, self.ssys.r
+            V = np.stack([val(v) for v in self.V])
+            L = np.stack([val(v) for v in self.Lv]) if n > m else np.zeros((r, n, 0))
+            F = np.stack([val(v) for v in self.Fv]) if n > m else np.zeros((r, m, 0))
+        return SDPSolution(
+            lam=lam, gamma={c: (float(np.sqrt(max(g.value, 0.0))) if c in self.peak else float(g.value))
+                            for c, g in self.gamma.items()},
+            X=X, Z={c: val(z) for c, z in self.Z.items() if z is not None}, G=G,
+            Y=np.stack([val(y) for y in self.Y]), outcome=outcome,
+            seconds={"compile": tcomp, "solve": tsolve, "wall": wall, "first_solve": first},
+            iterations=outcome.iterations, X_input=None if self.input_bound is None else val(self.X_input),
+            V=V, L=L, F=F)

@@ -42,8 +42,10 @@ import numpy as np
 
 from ._duals import DualSolve, dual_psd_margin, kkt_gap, parameter_derivative
 from ._errors import DesignError
-from ._system import as_system, check_channels, check_lam
-from .h2 import EPS, DesignProblem
+from ._specification import Specification, default_spec, resolve
+from ._system import as_system, check_lam
+from .algorithm import _check_problem
+from .h2 import DesignProblem
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,56 +79,43 @@ class DesignSensitivity:
                 "solve_seconds": self.solve_seconds}
 
 
-def _objective_channels(sys, channels, bounds):
-    if channels is None:
-        free = tuple(c for c in sys.channels if c not in (bounds or {}))
-        if len(free) != 1:
-            raise ValueError(f"channels: the model has channels {tuple(sys.channels)}; name the objective "
-                             f"channel(s) (the sensitivities are those of their summed gamma)")
-        channels = free
-    channels, bounds = check_channels(sys, channels, bounds)
-    if not channels:
-        raise ValueError("channels: the sensitivities are those of the objective (sum of gamma over the "
-                         "objective channels); need at least one objective channel")
-    return channels, bounds
+def _resolve(model, sys, spec: Specification | None) -> Specification:
+    """The design spec of the sensitivities: `design`'s resolution with no peak channels
+    unless asked (the H2 SDP's optimal value), which are then a ValueError."""
+    spec = default_spec(model) if spec is None else spec
+    if isinstance(spec, Specification) and spec.peak is None:
+        spec = dataclasses.replace(spec, peak=())
+    spec = resolve(model, sys, spec)
+    if spec.peak or spec.input_bound is not None:
+        raise ValueError("spec: the sensitivities are those of the H2 design SDP; peak channels and the input "
+                         "bound are not supported")
+    return spec
 
 
-def _check_problem(problem, sys, channels, bounds):
-    if not isinstance(problem, DesignProblem):
-        raise ValueError(f"problem: expected a DesignProblem, got {type(problem).__name__}")
-    same = all(np.array_equal(getattr(problem.sys, k), getattr(sys, k)) for k in ("A", "B1", "B2", "C", "D"))
-    if not same or problem.sys.channels != sys.channels:
-        raise ValueError("problem: was built for a different model")
-    if tuple(problem.channels) != tuple(channels) or set(problem.bounds) != set(bounds):
-        raise ValueError(f"problem: was built for objective {tuple(problem.channels)} and bounded "
-                         f"{tuple(problem.bounds)}, not {tuple(channels)} and {tuple(bounds)}")
+def design_sensitivity(model, lam, spec: Specification | None = None, *, problem: DesignProblem | None = None,
+                       solver=None, dual: DualSolve | None = None) -> DesignSensitivity:
+    """Solve the design SDP at `lam` (and the spec's bounds) and return gamma* with
+    d gamma*/d lambda and d gamma*/d b_theta from the duals (module docstring).
 
-
-def design_sensitivity(model, lam, channels=None, bounds=None, *, problem: DesignProblem | None = None,
-                       form: str = "dilated", structured: bool = True, relaxed: bool = False, scaling="auto",
-                       eps: float = EPS, solver=None, dual: DualSolve | None = None,
-                       **solver_opts) -> DesignSensitivity:
-    """Solve the design SDP at `lam` (and `bounds`) and return gamma* with d gamma*/d lambda
-    and d gamma*/d b_theta from the duals (module docstring).
-
-    model, lam, channels, bounds, form, structured, relaxed, scaling, eps: as `design`.
-    problem: a DesignProblem built for this model and specification, re-solved (DPP); its
-    bound values are replaced by `bounds`. solver: a backend solver object, default
-    `IPM(tol=1e-10)` (_duals.DUAL_IPM; solver_opts are set on it); dual: a
-    `DualSolve` to re-use (a sweep passes one, so ipm's compiled program is kept).
-    Raises ValueError on bad input before any solve, DesignError when no point returns.
-    structured=False: lambda does not enter the SDP and d_lam is 0.
+    model, lam, spec: as `design` (the spec's objective, bounds, form, structured,
+    relaxed, eps and scaling; no peak channels, no input bound). problem: a DesignProblem
+    built for this model and the spec's structure, re-solved (DPP); its bound values are
+    replaced by the spec's. solver: a backend solver object, default `IPM(tol=1e-10)`
+    (_duals.DUAL_IPM); dual: a `DualSolve` to re-use (a sweep passes one, so ipm's
+    compiled program is kept). Raises ValueError on bad input before any solve,
+    DesignError when no point returns. structured=False: lambda does not enter the SDP and
+    d_lam is 0.
     """
     sys = as_system(model)
-    channels, bounds = _objective_channels(sys, channels, bounds)
-    lam = check_lam(lam, sys if structured else None)
+    spec = _resolve(model, sys, spec)
+    channels, bounds = spec.objective, spec.bounds
+    lam = check_lam(lam, sys if spec.structured else None)
     if problem is None:
-        problem = DesignProblem(sys, channels, bounds, form=form, structured=structured, relaxed=relaxed,
-                                scaling=scaling, eps=eps)
+        problem = DesignProblem(sys, spec)
     else:
-        _check_problem(problem, sys, channels, bounds)
+        _check_problem(problem, sys, spec)
     if dual is None:
-        dual = DualSolve(solver, **solver_opts)
+        dual = DualSolve(solver)
     problem.lam.value = lam
     for c, b in bounds.items():
         problem.bound_params[c].value = b
@@ -142,6 +131,8 @@ def design_sensitivity(model, lam, channels=None, bounds=None, *, problem: Desig
                              iterations=info["iterations"], solve_seconds=info["solve_seconds"])
 
 
+
+
 @dataclasses.dataclass(frozen=True)
 class FailedSensitivity:
     """A lambda of `sensitivity_sweep` whose solve failed: the error and the cvxpy status."""
@@ -151,27 +142,24 @@ class FailedSensitivity:
     status: str
 
 
-def sensitivity_sweep(model, lams: Sequence[float], channels=None, bounds=None, *, form: str = "dilated",
-                      structured: bool = True, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                      solver=None, **solver_opts) -> list[DesignSensitivity | FailedSensitivity]:
+def sensitivity_sweep(model, lams: Sequence[float], spec: Specification | None = None, *,
+                      solver=None) -> list[DesignSensitivity | FailedSensitivity]:
     """`design_sensitivity` at each lambda of `lams` on ONE compiled DesignProblem (DPP
     re-solves). A lambda whose solve raises DesignError, or ValueError (an uncontrollable
     mode of one rule), gives a FailedSensitivity; the others are kept."""
     sys = as_system(model)
-    channels, bounds = _objective_channels(sys, channels, bounds)
+    spec = _resolve(model, sys, spec)
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
     if not lams:
         raise ValueError("lams: empty")
     for v in lams:
         check_lam(v)
-    problem = DesignProblem(sys, channels, bounds, form=form, structured=structured, relaxed=relaxed,
-                            scaling=scaling, eps=eps)
-    dual = DualSolve(solver, **solver_opts)
+    problem = DesignProblem(sys, spec)
+    dual = DualSolve(solver)
     out = []
     for v in lams:
         try:
-            out.append(design_sensitivity(sys, v, channels, bounds, problem=problem, structured=structured,
-                                          dual=dual))
+            out.append(design_sensitivity(sys, v, spec, problem=problem, dual=dual))
         except (DesignError, ValueError) as e:
             out.append(FailedSensitivity(lam=v, error=str(e), status=getattr(e, "status", "value_error")))
     return out

@@ -5,7 +5,7 @@ the rows of S_j span the left eigenspace of A_j + B1_j K_j at lam (section 6).
 
 Two solutions, both normalized S_j B1_j = I_m, both reported with the residual
 ||S_j (A_j + B1_j K_j - lam I)||_2:
-- `sliding_exact`: left singular vectors of A_cl - lam I for its m smallest singular
+- `surfaces_from_gains`: left singular vectors of A_cl - lam I for its m smallest singular
   values (the left eigenspace when lam has geometric multiplicity m), W -> (W B1)^-1 W.
   W B1 is invertible: a left eigenvector v with v' B1 = 0 would make lam an
   uncontrollable mode of (A_j, B1_j), excluded by the input checks.
@@ -27,7 +27,7 @@ import cvxpy as cp
 import numpy as np
 
 from .scaling import balance
-from .solver import AbstractSDPSolver, Auto, as_solver, deprecated_options
+from .solver import AbstractSDPSolver, Auto, as_solver
 
 
 def _closed(A, B1, K):
@@ -58,19 +58,15 @@ def surfaces_from_gains(A, B1, K, lam: float) -> tuple[np.ndarray, np.ndarray]:
     return S, surface_residual(A, B1, K, S, lam)
 
 
-#: format-1 name
-sliding_exact = surfaces_from_gains
-
-
-def sliding_lmi(A, B1, K, lam: float, solver: AbstractSDPSolver = Auto(),
-                **solver_opts) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+def sliding_lmi(A, B1, K, lam: float, solver: AbstractSDPSolver = Auto()
+                ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """eq. (58) with the normalization B1_j' P_j B1_j = I (see module docstring).
     Returns (S "r m n", residual "r", statuses). Raises DesignError when the SDP of a rule
     returns no point. solver: an `AbstractSDPSolver`; `Auto()` (default) sends each rule's
     SDP (PSD cone dimension n(n+1)/2 + (n+m)(n+m+1)/2, 91 for the half-car) to its small
     solver, Clarabel, below its threshold (measured faster there), with IPM as the
-    fallback when it returns no point. solver_opts: deprecated (set them on the object)."""
-    solver = deprecated_options(as_solver(solver), "sliding_lmi", solver_opts)
+    fallback when it returns no point."""
+    solver = as_solver(solver)
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
     r, n, m = B1.shape
     S = np.zeros((r, m, n))

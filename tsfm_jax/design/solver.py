@@ -363,48 +363,13 @@ class Auto(AbstractSDPSolver):
                                    large=self.large.with_options(**options))
 
 
-#: the command line's solver names (`--solver`) -> the solver object each one means
-CLI_SOLVERS: Mapping[str, Callable[[], AbstractSDPSolver]] = types.MappingProxyType(
-    {"auto": Auto, "clarabel": Clarabel, "scs": SCS, "ipm": IPM})
-
-
-def from_name(name: str, arg: str = "solver") -> AbstractSDPSolver:
-    """The solver object a command-line name means ("auto" -> Auto(), "clarabel" ->
-    Clarabel(), ...); ValueError naming `arg` when unknown. For the CLI only: the Python
-    API takes objects."""
-    s = str(name).lower()
-    if s not in CLI_SOLVERS:
-        raise ValueError(f"{arg}: expected one of {tuple(CLI_SOLVERS)}, got {name!r}")
-    return CLI_SOLVERS[s]()
-
-
-def as_solver(solver, arg: str = "solver", *, stacklevel: int = 4) -> AbstractSDPSolver:
-    """`solver` as an AbstractSDPSolver: an object is returned as is; a string of the old
-    API ("auto", "clarabel", "scs", "ipm") goes through the alias table (DeprecationWarning
-    naming the object that replaces it) and gives that object. ValueError naming `arg` for
-    anything else, before any solver runs."""
+def as_solver(solver, arg: str = "solver") -> AbstractSDPSolver:
+    """`solver` as an AbstractSDPSolver: an object is returned as is; anything else (a
+    name such as "clarabel" included) is a ValueError naming `arg`, before any solver runs."""
     if isinstance(solver, AbstractSDPSolver):
         return solver
     if isinstance(solver, str):
-        from .._aliases import ALIASES, renamed
-
-        s = solver.lower()
-        if ("solver", s) in ALIASES:
-            renamed("solver", s, stacklevel=stacklevel)
-            return from_name(s, arg)
-        raise ValueError(f"{arg}: expected a solver object (Auto(), Clarabel(), SCS(), IPM(), or a subclass "
-                         f"of AbstractSDPSolver), got the unknown name {solver!r}")
+        same = [c.__name__ for c in (Auto, Clarabel, SCS, IPM) if c.name == solver.lower()]
+        raise ValueError(f"{arg}: pass an object such as {(same or ['Clarabel'])[0]}(), got {solver!r}")
     raise ValueError(f"{arg}: expected a solver object (Auto(), Clarabel(), SCS(), IPM(), or a subclass of "
                      f"AbstractSDPSolver), got {type(solver).__name__}")
-
-
-def deprecated_options(solver: AbstractSDPSolver, where: str, solver_opts: dict, *,
-                       stacklevel: int = 4) -> AbstractSDPSolver:
-    """`solver` with keyword solver options of the old API (`**solver_opts`) set on it,
-    with the alias table's DeprecationWarning (options are fields of the solver object)."""
-    if not solver_opts:
-        return solver
-    from .._aliases import renamed
-
-    renamed(where, "**solver_opts", stacklevel=stacklevel)
-    return solver.with_options(**solver_opts)

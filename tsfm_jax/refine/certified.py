@@ -23,7 +23,7 @@ from ..design.gradient import GammaAnalysis
 
 
 def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float | None = None,
-                       solver=None, **solver_opts):
+                       solver=None):
     """A function K "r m n" -> gamma "c" (one entry per channel, in `channels` order;
     default all of the model's) with the dual gradient as its VJP.
 
@@ -31,8 +31,7 @@ def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="
     `fn.channels` names the output entries) and re-solved at each call. Raises (from the
     callback) DesignError when some pair loop has no certificate at K."""
     kw = {} if eps is None else {"eps": eps}
-    analysis = GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, solver=solver, **kw,
-                             **solver_opts)
+    analysis = GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, solver=solver, **kw)
     names = analysis.channels
     r, m, n = analysis.sys.r, analysis.sys.m, analysis.sys.n
     nc = len(names)
