@@ -4,8 +4,16 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tsfm_jax.design import DesignProblem, design
-from tsfm_jax.plants import MassSpring
+from tsfm_jax.design import (
+    DesignProblem,
+    Specification,
+    certify_gains,
+    design,
+    design_sweep,
+    pdc_h2,
+    sliding_lmi,
+)
+from tsfm_jax.plants import InvertedPendulum, MassSpring
 
 
 @pytest.fixture(autouse=True)
@@ -53,34 +61,45 @@ def test_uncontrollable_lam():
 
 
 def test_channels():
-    with pytest.raises(ValueError, match="channels: no channel named 'w'"):
-        design(MassSpring(), -10.0, "w")
+    ms = MassSpring()
+    with pytest.raises(ValueError, match="objective: no channel named 'w'"):
+        design(ms, -10.0, Specification(objective="w"))
     with pytest.raises(ValueError, match="bounds: no channel named 'q'"):
-        design(MassSpring(), -10.0, "z1", {"q": 1.0})
-    with pytest.raises(ValueError, match="bounds: bound for 'z2' must be finite and > 0"):
-        design(MassSpring(), -10.0, "z1", {"z2": -1.0})
-    with pytest.raises(ValueError, match="channels: the model has several channels"):
-        design(MassSpring(), -10.0)
-    with pytest.raises(ValueError, match="both objective and bounded"):
-        design(MassSpring(), -10.0, "z1", {"z1": 1.0})
+        design(ms, -10.0, Specification(objective="z1", bounds={"q": 1.0}))
+    with pytest.raises(ValueError, match="objective: the model has several channels"):
+        design(ms.ts_model(), -10.0)  # a TSModel has no design_spec(): the only channel, of several
+    with pytest.raises(ValueError, match="peak: no channel named 'nope'"):  # objective "angle", from the model
+        design(InvertedPendulum(), -4.0, Specification(bounds={"effort": 1.0}, peak=("nope",)))
+    with pytest.raises(ValueError, match="input_bound: expected 1 values"):
+        design(ms, -10.0, Specification(objective="z", input_bound=(1.0, 2.0)))
 
 
-def test_options_and_problem_mismatch():
-    with pytest.raises(ValueError, match="solver: expected a solver object .* unknown name 'mosek'"):
-        design(_sys(), -1.0, solver="mosek")
+def test_solver_objects_only():
+    """The Python API takes solver objects; a name is a ValueError saying which object to pass."""
+    for name, obj in (("clarabel", "Clarabel"), ("auto", "Auto"), ("IPM", "IPM"), ("mosek", "Clarabel")):
+        with pytest.raises(ValueError, match=rf"^solver: pass an object such as {obj}\(\), got '{name}'$"):
+            design(_sys(), -1.0, solver=name)
     with pytest.raises(ValueError, match="solver: expected a solver object .* got int"):
         design(_sys(), -1.0, solver=3)
-    with pytest.raises(ValueError, match="form: expected"):
-        design(_sys(), -1.0, form="other")
-    with pytest.raises(ValueError, match="structured: the eigenstructure"):
-        design(_sys(), -1.0, form="common")
-    with pytest.raises(ValueError, match="relaxed:"):
-        design(_sys(), -1.0, relaxed=True)
-    prob = DesignProblem(MassSpring().ts_model(), ("z",))
+    with pytest.raises(ValueError, match="solver: pass an object"):
+        design_sweep(_sys(), [-1.0], solver="scs")
+    with pytest.raises(ValueError, match="solver: pass an object"):
+        certify_gains(_sys(), np.zeros((2, 1, 2)), solver="ipm")
+    with pytest.raises(ValueError, match="solver: pass an object"):
+        sliding_lmi(_sys()["A"], _sys()["B1"], np.zeros((2, 1, 2)), -1.0, solver="clarabel")
+
+
+def test_problem_mismatch():
+    prob = DesignProblem(MassSpring().ts_model(), Specification(objective=("z",)))
+    assert prob.spec.objective == ("z",) and prob.spec.peak == () and prob.eps == 1e-5
     with pytest.raises(ValueError, match="problem: was built for objective"):
-        design(MassSpring(), -10.0, "z1", problem=prob)
+        design_sweep(MassSpring(), [-10.0], Specification(objective="z1"), problem=prob)
+    with pytest.raises(ValueError, match="problem: was built for form='dilated', structured=True"):
+        design_sweep(MassSpring(), [-10.0], Specification(objective="z", structured=False), problem=prob)
     with pytest.raises(ValueError, match="problem: was built for a different model"):
-        design(_sys(), -1.0, problem=prob)
+        design_sweep(_sys(), [-1.0], problem=prob)
+    with pytest.raises(ValueError, match="problem: expected a DesignProblem, got object"):
+        design_sweep(_sys(), [-1.0], problem=object())
 
 
 def test_one_system_type():
@@ -107,28 +126,68 @@ def test_one_system_type():
         as_system(LooksLikeAPlant())
 
 
-def test_specification_arguments():
-    """design(model, lam, spec): the spec gives the objective, bounds, form, structured,
-    relaxed and eps; a keyword that disagrees with it, an objective / bounds beside it, an
-    analysis spec or a malformed dict is a ValueError naming the argument."""
-    from tsfm_jax.design import Specification
+@pytest.mark.parametrize("field, value, match", [
+    ("objective", ("z", "z"), "objective: duplicate names"),
+    ("objective", (3,), "objective: channel names are non-empty strings"),
+    ("bounds", [("effort", 1.0)], "bounds: expected a mapping"),
+    ("bounds", {"effort": -1.0}, r"bounds: bound for 'effort' must be finite and > 0"),
+    ("bounds", {"effort": "x"}, r"bounds: bound for 'effort' is not a number"),
+    ("bounds", {"z": 1.0}, "bounds: \\['z'\\] are both objective and bounded"),
+    ("form", "other", "form: expected one of"),
+    ("structured", "yes", "structured: expected True or False"),
+    ("relaxed", True, "relaxed: the Phi_ij"),
+    ("scaling", "auto", r"scaling: expected \(t, tu\)"),
+    ("scaling", ((1.0, -1.0), (1.0,)), "scaling: every diagonal entry"),
+    ("eps", -1e-5, "eps: must be finite and >= 0"),
+    ("eps", float("nan"), "eps: must be finite"),
+    ("peak", ("q",), r"peak: channel\(s\) \['q'\] are neither objective nor bounded"),
+    ("peak", ("z", "z"), "peak: duplicate names"),
+    ("input_bound", -1.0, "input_bound: every u_max must be finite and > 0"),
+    ("input_bound", "x", "input_bound: expected a number"),
+    ("initial_set", {"kind": "cube"}, "initial_set: expected one of the keys"),
+    ("peak_beta", 0.0, "peak_beta: must be finite and > 0"),
+    ("peak_dilation", (), "peak_dilation: every time scale must be finite and > 0"),
+    ("peak_dilation", (1.0, -2.0), "peak_dilation: every time scale"),
+    ("peak_steps", -1, "peak_steps: expected an integer >= 0"),
+    ("peak_steps", 1.5, "peak_steps: expected an integer >= 0"),
+    ("blend_samples", True, "blend_samples: expected an integer >= 0"),
+    ("lmi_surfaces", 1, "lmi_surfaces: expected True or False"),
+    ("text", 3, "text: expected a string"),
+    ("extra", [1], "extra: expected a mapping"),
+])
+def test_specification_fields(field, value, match):
+    """Every field is checked when the Specification is made, naming it."""
+    with pytest.raises(ValueError, match=match):
+        Specification(**{"objective": ("z",), field: value})
 
-    plant, spec = MassSpring(), MassSpring().design_spec()
-    for kw, match in (({"form": "common"}, "form: 'common' disagrees with the spec's form 'dilated'"),
-                      ({"structured": False}, "structured: False disagrees"),
-                      ({"bounds": {"effort": 2.0}}, "spec: given together with objective / bounds")):
-        with pytest.raises(ValueError, match=match):
-            design(plant, -10.0, spec, **kw)
+
+def test_specification_pairs():
+    with pytest.raises(ValueError, match="structured: the eigenstructure"):
+        Specification(form="common")
+    with pytest.raises(ValueError, match="relaxed: peak channels and the input bound"):
+        Specification(form="common", structured=False, relaxed=True, input_bound=1.0)
+    s = Specification(form="common", structured=False, relaxed=True, objective="z", bounds={"effort": 2},
+                      peak_dilation=3, scaling=([1, 2], [4]))
+    assert s.objective == ("z",) and s.bounds == {"effort": 2.0} and s.peak_dilation == (3.0,)
+    assert s.scaling == ((1.0, 2.0), (4.0,)) and s.peak is None and s.channels == ("z", "effort")
+    # a peak channel the model may make the objective (objective left to the model) is not refused here
+    assert Specification(bounds={"effort": 1.0}, peak=("angle",)).peak == ("angle",)
+
+
+def test_specification_arguments():
+    """design(model, lam, spec): an analysis spec, a dict or another object for spec is a
+    ValueError naming it; the spec's form and structure reach the problem (checked before
+    any solve: bad lam)."""
+    plant = MassSpring()
     with pytest.raises(ValueError, match="spec: form 'analysis' is not a design form"):
         design(plant, -10.0, Specification(objective=("z",), form="analysis"))
-    with pytest.raises(ValueError, match="got a specification both as the objective argument and as spec="):
-        design(plant, -10.0, spec, spec=spec)
-    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match=r"spec: unknown key\(s\) \['bound'\]"):
-        design(plant, -10.0, {"channels": "z", "bound": {}})
+    with pytest.raises(ValueError, match="spec: expected a Specification, got dict"):
+        design(plant, -10.0, {"objective": ("z",), "bounds": {}})
     with pytest.raises(ValueError, match="spec: expected a Specification, got int"):
-        design(plant, -10.0, spec=3)
-    with pytest.raises(TypeError, match="got both 'channels' \\(deprecated\\) and 'objective'"):
-        design(plant, -10.0, "z", channels="z")
-    # a spec's form and structure reach the problem (checked before any solve: bad lam)
+        design(plant, -10.0, 3)
+    with pytest.raises(ValueError, match="spec: expected a Specification, got tuple"):
+        pdc_h2(plant, -10.0, ("z",))
     with pytest.raises(ValueError, match="lam"):
         design(plant, 1.0, Specification(objective=("z",), form="common", structured=False))
+    with pytest.raises(TypeError):
+        design(plant, -10.0, Specification(objective=("z",)), structured=False)  # options live in the spec

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from tsfm_jax.cli import main
-from tsfm_jax.design import Design, design
+from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import MassSpring
 
 
 @pytest.fixture(scope="module")
 def ms_design():
-    return design(MassSpring(), -10.0, "z")
+    return design(MassSpring(), -10.0, Specification(objective="z"))
 
 
 DATA = Path(__file__).parent / "data"
@@ -50,23 +50,16 @@ def _refuse(token):
     raise ValueError(f"non-strict JSON token {token}")
 
 
-@pytest.mark.parametrize("name", ["design_v1_mass_spring_cheap", "design_v1_mass_spring", "design_v1_pdc_h2",
-                                  "design_v1_refined", "design_v1_uncertified"])
-def test_format1_files_still_load(name):
-    """design.json files written by the format-1 writer (tests/data, kept from that version)."""
-    raw = json.loads((DATA / f"{name}.json").read_text())
-    d = Design.from_json(DATA / f"{name}.json")
-    np.testing.assert_array_equal(d.K, np.asarray(raw["K"]))
-    np.testing.assert_array_equal(d.S, np.asarray(raw["S"]))
-    assert d.lam == raw["lam"] and d.verified == raw["verified"]
-    if raw["verified"]:
-        # format 1 kept the LMI-proved gamma in checks; format 2 reports it as gamma
-        for c, v in raw["checks"]["lmi"].items():
-            assert d.gamma[c] == v["lmi_gamma"] >= raw["gamma"][c]
-        assert d.reasons == []
-    else:
-        assert d.reasons and d.reasons[0].startswith("not certified")
-    assert d.spec.bounds == {k: float(v) for k, v in (raw["spec"].get("bounds") or {}).items()}
+def test_format1_file_is_refused_in_one_line(tmp_path):
+    """A design.json of the older format 1 (no "format" key; tests/data keeps one written
+    by that version) is not read: one ValueError line saying how to get the current format."""
+    with pytest.raises(ValueError) as e:
+        Design.from_json(DATA / "design_v1_mass_spring.json")
+    msg = str(e.value)
+    assert "\n" not in msg and "old design file (format 1" in msg and "re-run the design" in msg
+    assert msg.startswith("design file ") and "tsfm-jax design PLANT --out FILE" in msg
+    with pytest.raises(ValueError, match="format: unknown design file format 3"):
+        Design.from_dict({"format": 3})
 
 
 def test_design_fields(ms_design):
@@ -160,7 +153,7 @@ def test_cli_solver_scs(tmp_path, capsys):
     assert main(["design", str(f), "--lam", "-1", "--solver", "scs", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     d = Design.from_json(out)
-    assert d.solver == "scs" and "solver scs" in text
+    assert d.solver_name == "scs" and "solver scs" in text
     assert ref.lemma3_holds(s, d.K, -1.0, rtol=1e-6)
     if d.verified:
         assert ref.true_worst_h2(s, d.K, "z") <= d.gamma["z"] * (1 + 1e-6)
@@ -173,34 +166,34 @@ def test_cli_solver_scs(tmp_path, capsys):
 
 def test_design_spec_is_a_specification_and_design_takes_one():
     """A plant's design_spec() is a Specification (objective = the minimized channels,
-    channels = objective + bounded); design() takes it positionally or as spec=, and the old
-    spellings (channels= for the objective, a {"channels", "bounds"} dict) are aliases that
-    warn with the removal release and give the same design."""
-    from tsfm_jax._aliases import REMOVAL
-    from tsfm_jax.design import Specification, design_sweep, pdc_h2
+    channels = objective + bounded); design(), design_sweep() and pdc_h2() take it, and
+    without one use it (the plant's default), giving the same design."""
+    import dataclasses
+
+    from tsfm_jax.design import design_sweep, pdc_h2
 
     plant = MassSpring()
     spec = plant.design_spec()
     assert isinstance(spec, Specification)
     assert spec.objective == ("z",) and spec.bounds == {"effort": 1.0} and spec.channels == ("z", "effort")
-    kw = dict(with_sliding_lmi=False, n_random=8)
-    ref = design(plant, -10.0, ("z",), {"effort": 1.0}, **kw)
-    runs = {"positional": design(plant, -10.0, spec, **kw), "spec=": design(plant, -10.0, spec=spec, **kw)}
-    with pytest.warns(DeprecationWarning, match=rf"design: 'channels' is deprecated, use 'objective' "
-                                                rf"\(removed in {REMOVAL}\)"):
-        runs["channels="] = design(plant, -10.0, channels=("z",), bounds={"effort": 1.0}, **kw)
-    with pytest.warns(DeprecationWarning, match=r"specification: 'dict' is deprecated, use "
-                                                rf"'Specification\(objective=..., bounds=...\)' \(removed in {REMOVAL}\)"):
-        runs["dict"] = design(plant, -10.0, {"channels": ("z",), "bounds": {"effort": 1.0}}, **kw)
+    quick = dict(lmi_surfaces=False, blend_samples=8)
+    mine = Specification(objective=("z",), bounds={"effort": 1.0}, **quick)
+    ref = design(plant, -10.0, mine)
+    assert ref.spec.lmi_surfaces is False and ref.spec.blend_samples == 8 and ref.S_lmi is None
+    runs = {"plant's": design(plant, -10.0, dataclasses.replace(spec, **quick)),
+            "sweep": design_sweep(plant, [-10.0], mine, progress=False)[0]}
     for name, d in runs.items():
         np.testing.assert_array_equal(d.K, ref.K, err_msg=name)
         assert d.gamma == ref.gamma and d.spec == ref.spec and d.verified == ref.verified, name
-    # design_sweep and pdc_h2: the same alias, the same designs
-    with pytest.warns(DeprecationWarning, match="design_sweep: 'channels' is deprecated"):
-        (sw,) = design_sweep(plant, [-10.0], channels=("z",), bounds={"effort": 1.0}, progress=False, **kw)
-    np.testing.assert_array_equal(sw.K, design_sweep(plant, [-10.0], spec, progress=False, **kw)[0].K)
-    p_new = pdc_h2(plant, -10.0, ("z",), {"effort": 1.0}, **kw)
-    with pytest.warns(DeprecationWarning, match="pdc_h2: 'channels' is deprecated"):
-        p_old = pdc_h2(plant, -10.0, channels=("z",), bounds={"effort": 1.0}, **kw)
-    np.testing.assert_array_equal(p_old.K, p_new.K)
-    assert p_new.gamma == pdc_h2(plant, -10.0, spec=spec, **kw).gamma
+    # without a spec: the plant's design_spec() (the defaults: eq. (58) surfaces solved)
+    d0 = design(plant, -10.0)
+    np.testing.assert_array_equal(d0.K, ref.K)
+    assert d0.S_lmi is not None and d0.spec.blend_samples == 32
+    # the blended grid: 4 vertices, 6 pair midpoints, the centroid and blend_samples random memberships
+    assert ref.certificate.channels["z"].n_grid == 11 + 8 and d0.certificate.channels["z"].n_grid == 11 + 32
+    # pdc_h2: form "common" and structured=False forced, whatever the spec says
+    p = pdc_h2(plant, -10.0, mine)
+    assert p.spec.form == "common" and not p.structured
+    u = design(plant, -10.0, dataclasses.replace(mine, form="common", structured=False))
+    np.testing.assert_array_equal(p.K, u.K)
+    np.testing.assert_array_equal(pdc_h2(plant, -10.0).K, u.K)  # the plant's spec

@@ -38,11 +38,13 @@ def _valid_model() -> dict:
 
 
 def _design_docs() -> dict[str, dict]:
-    fmt1 = json.loads((DATA / "design_v1_mass_spring.json").read_text())
+    """The design file of tests/data (written before the spec's certificate and peak-tangent
+    keys existed) and the same design written now."""
+    old = json.loads((DATA / "design_v2_mass_spring.json").read_text())
     from tsfm_jax._io import jsonable
 
-    fmt2 = json.loads(json.dumps(jsonable(Design.from_dict(copy.deepcopy(fmt1)).to_dict())))
-    return {"format 1": fmt1, "format 2": fmt2}
+    new = json.loads(json.dumps(jsonable(Design.from_dict(copy.deepcopy(old)).to_dict())))
+    return {"format 2": new, "format 2, older keys": old}
 
 
 MODEL = _valid_model()
@@ -169,10 +171,10 @@ def test_design_loader_on_a_mutated_file(fmt, data, value, delete):
 @pytest.mark.parametrize("fmt", sorted(DESIGNS))
 @pytest.mark.parametrize("value", [[], [1.0, 2.0], [[[]]]])
 def test_design_loader_names_k_for_a_gain_array_of_the_wrong_shape(fmt, value):
-    """K = [] in a format-1 file once raised "checks.eig.per_rule[3].multiplicity: tuple index
+    """K = [] in a design file once raised "checks.eig.per_rule[3].multiplicity: tuple index
     out of range" (a later key read K's missing axis); found by the property test above. Every
     shape that is not (r, m, n) with r, m, n >= 1 is refused naming K."""
-    path = ("K",) if fmt == "format 1" else ("gains", "K")
+    path = ("gains", "K")
     obj, msg = _one_line_value_error(Design.from_dict, _mutate(DESIGNS[fmt], path, value, False))
     assert obj is None and re.search(r"(?<![\w])K(?![\w])", msg), msg
 

@@ -362,7 +362,7 @@ def test_refine_passes_the_opt_out_to_its_rollouts(monkeypatch):
         return cfg
 
     monkeypatch.setattr(api, "make_config", spy)
-    d = Design.from_json(Path(__file__).parent / "data" / "design_v1_mass_spring.json")
+    d = Design.from_json(Path(__file__).parent / "data" / "design_v2_mass_spring.json")
     for flag in (False, True):
         seen.clear()
         with pytest.raises(Stop):

@@ -43,7 +43,7 @@ class Explorer:
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law="smc"):
         from ..control import LAW_KINDS
-        from ..design import DesignProblem, Specification
+        from ..design import DesignProblem
         from ..sim.sweep import parameter_boxes
 
         if not callable(law) and law not in LAW_KINDS:
@@ -56,9 +56,8 @@ class Explorer:
         if not (lo < hi < 0):
             raise ValueError(f"lam_range: need lower < upper < 0, got {lam_range}")
         self.plant = plant
-        self.spec = Specification.of(plant.design_spec() if spec is None else spec)
-        self.problem = problem if problem is not None else DesignProblem(
-            plant.ts_model(), self.spec.objective, self.spec.bounds)
+        self.spec = plant.design_spec() if spec is None else spec
+        self.problem = problem if problem is not None else DesignProblem(plant, self.spec)
         self.cache = {round(float(d.lam), 6): d for d in designs if hasattr(d, "K")}
         self.boxes = parameter_boxes(plant)
         self.cases, self.spread, self.seed = int(cases), float(spread), int(seed)
@@ -71,11 +70,14 @@ class Explorer:
     # ----------------------------------------------------------------------------------
     def design(self, lam: float):
         """The design at lam: from the cache, or one re-solve of the compiled problem."""
-        from ..design import design
+        from ..design import Design, DesignError, design_sweep
 
         key = round(float(lam), 6)
         if key not in self.cache:
-            self.cache[key] = design(self.plant, float(lam), self.spec, problem=self.problem)
+            (d,) = design_sweep(self.plant, [float(lam)], self.spec, problem=self.problem, progress=False)
+            if not isinstance(d, Design):
+                raise DesignError(d.error, status=d.status)
+            self.cache[key] = d
             self.solves += 1
         return self.cache[key]
 

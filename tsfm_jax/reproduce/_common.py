@@ -47,7 +47,7 @@ def design_record(d: Design, spec: str, file: str | None = None) -> dict:
         "verified": bool(d.verified),
         "reasons": d.reasons,
         "status": d.status,
-        "solver": d.solver,
+        "solver": d.solver_name,
         "structured": bool(d.structured),
         "seconds": {k: v for k, v in d.seconds.items() if isinstance(v, (int, float))},
         "max_abs_K": float(np.max(np.abs(d.K))),

@@ -22,7 +22,7 @@ import numpy as np
 from ..baselines import hinf_pdc
 from ..control import ExactSwitch, make_law
 from ..core.reference import example1_reference
-from ..design import design, pdc_h2
+from ..design import Specification, design, pdc_h2
 from ..plants import MassSpring
 from . import figures, paper
 from ._common import (
@@ -71,7 +71,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res: dict = {"lam": lam, "horizon_s": t1, "designs": {}, "simulations": {}, "figures": [], "errors": errors}
 
     progress("example 1: designs")
-    d = design(plant, lam, ("z",), {"effort": EFFORT_BOUND})
+    d = design(plant, lam, Specification(objective=("z",), bounds={"effort": EFFORT_BOUND}))
     d.to_json(out / "example1" / "design.json")
     res["designs"]["ours"] = design_record(
         d, f"minimize gamma_z s.t. gamma_effort <= {EFFORT_BOUND} (u_max = {plant.u_max} N)",
@@ -80,7 +80,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     res["design_file"] = "example1/design.json"
 
     specs = {
-        "paper_spec": dict(objective=("z",), bounds=None,
+        "paper_spec": dict(objective=("z",), bounds={},
                            text="minimize gamma_z (the paper's one-channel problem, no effort bound)"),
         "two_channel": dict(objective=("z1",), bounds={"z2": paper.EX1_GAMMA_Z2_FIXED,
                                                       "effort": EFFORT_BOUND_TWO_CHANNEL},
@@ -91,10 +91,10 @@ def run(out: Path, quick: bool, progress) -> dict:
                                             "(the paper's second scenario, no effort bound)"),
     }
     for name, sp in specs.items():
-        dd = attempt(errors, name, design, plant, lam, sp["objective"], sp["bounds"])
+        dd = attempt(errors, name, design, plant, lam, Specification(objective=sp["objective"], bounds=sp["bounds"]))
         if dd is not None:
             res["designs"][name] = design_record(dd, sp["text"])
-    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, ("z",), {"effort": EFFORT_BOUND})
+    pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, Specification(objective=("z",), bounds={"effort": EFFORT_BOUND}))
     if pd is not None:
         res["designs"]["pdc_h2"] = design_record(pd, f"plain PDC H2 (Lemma 2 (b), no eigenstructure), "
                                                      f"minimize gamma_z s.t. gamma_effort <= {EFFORT_BOUND}")

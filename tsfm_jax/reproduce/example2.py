@@ -17,7 +17,7 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import ExactSwitch, make_law
-from ..design import Design, DesignProblem, as_system, design, design_sweep, pdc_h2
+from ..design import Design, DesignError, DesignProblem, as_system, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import make_config, metrics, sample_load_cases, simulate
 from . import figures, paper
@@ -93,8 +93,10 @@ def run(out: Path, quick: bool, progress) -> dict:
 
     progress("example 2: designs")
     # one compiled SDP (DPP, lam a Parameter) serves this design and the lambda sweep below
-    problem = DesignProblem(model, spec.objective, spec.bounds)
-    d = design(plant, lam, spec, problem=problem)
+    problem = DesignProblem(model, spec)
+    (d,) = design_sweep(plant, [lam], spec, problem=problem, progress=False)
+    if not isinstance(d, Design):
+        raise DesignError(d.error, status=d.status)
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import make_law
-from ..design import DesignError, as_system, blended_loop, design, h2_squared, membership_grid
+from ..design import DesignError, Specification, as_system, blended_loop, design, h2_squared, membership_grid
 from ..plants import HalfCar
 from ..sim import make_config, metrics, sample_load_cases, simulate
 from . import paper
@@ -40,6 +40,8 @@ CASES = {True: 64, False: 4096}
 PEAK_LAM = -15.0
 #: the lambdas of the full-mode scan
 LAM_SCAN = (-5.0, -10.0, -15.0, -20.0, -30.0, -50.0)
+#: the peak design: the energy-to-peak gain of every row of the constraint channel minimized
+PEAK_SPEC = Specification(objective=("constraint",), peak=("constraint",))
 #: saved points of the bump simulations (the ratios are maxima over the saved times)
 N_SAVE = {True: 301, False: 601}
 
@@ -94,7 +96,7 @@ def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None, done=None) -> list
             progress(f"example 2 (peak): lambda scan, lambda = {lam:g}")
         t0 = time.perf_counter()
         try:
-            d = design(plant, lam, ("constraint",), peak=("constraint",))
+            d = design(plant, lam, PEAK_SPEC)
         except DesignError as e:
             rows.append({"lam": lam, "error": str(e), "seconds": time.perf_counter() - t0})
             continue
@@ -139,7 +141,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     progress("example 2 (peak): the constraint rows' peak gain minimized")
     t0 = time.perf_counter()
     try:
-        d = design(plant, lam, ("constraint",), peak=("constraint",))
+        d = design(plant, lam, PEAK_SPEC)
     except DesignError as e:
         res["error"] = str(e)
         res["design_seconds"] = {"h2": t_h2, "peak": time.perf_counter() - t0}
