@@ -22,6 +22,7 @@ from tsfm_jax.design import (
     DesignError,
     DesignProblem,
     SolverOutcome,
+    Specification,
     algorithm as _algorithm,
     design,
     design_sweep,
@@ -30,16 +31,20 @@ from tsfm_jax.design._result import Design
 from tsfm_jax.design.certify import certify_gains
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 
-EX1 = dict(objective="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
+EX1 = Specification(objective="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
+#: without the eq. (58) surfaces, 8 random blends in the certificate
+QUICK = dict(lmi_surfaces=False, blend_samples=8)
+EX1Q = dataclasses.replace(EX1, **QUICK)
+EX2Q = Specification(objective=("ride", "constraint"), **QUICK)
 
 
 @pytest.mark.parametrize("plant,spec,expected", [
-    (MassSpring(), (("z",), {"effort": 1.0}), "clarabel"),
-    (InvertedPendulum(), (("angle",), {"effort": 1.0}), "clarabel"),
-    (HalfCar(), (("ride", "constraint"), {}), "ipm"),
+    (MassSpring(), EX1, "clarabel"),
+    (InvertedPendulum(), Specification(objective="angle", bounds={"effort": 1.0}), "clarabel"),
+    (HalfCar(), Specification(objective=("ride", "constraint")), "ipm"),
 ], ids=["example1", "pendulum", "example2"])
 def test_auto_choice_by_problem_size(plant, spec, expected):
-    prob = DesignProblem(plant.ts_model(), *spec)
+    prob = DesignProblem(plant.ts_model(), spec)
     assert Auto().choose(prob.conic_dimension).name == expected
     assert (prob.conic_dimension >= AUTO_IPM_MIN_CONIC_DIM) == (expected == "ipm")
     auto = Auto()
@@ -49,18 +54,18 @@ def test_auto_choice_by_problem_size(plant, spec, expected):
 
 
 def test_auto_is_the_default_and_records_clarabel_on_example1():
-    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1Q)
     out = d.certificate.solver
     assert d.verified, d.reasons
-    assert d.solver == "clarabel" and out.requested == "auto" and not out.fell_back
+    assert d.solver_name == "clarabel" and out.requested == "auto" and not out.fell_back
     assert [a["solver"] for a in out.attempts] == ["clarabel"] and out.note.startswith("auto: clarabel")
 
 
 def test_auto_records_ipm_on_example2():
-    d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, with_sliding_lmi=False, n_random=8)
+    d = design(HalfCar(), -30.0, EX2Q)
     out = d.certificate.solver
     assert d.verified, d.reasons
-    assert d.solver == "ipm" and out.requested == "auto" and not out.fell_back
+    assert d.solver_name == "ipm" and out.requested == "auto" and not out.fell_back
     # its fixed-gain analysis SDPs (64 pair blocks per channel) are above the size rule too
     c = certify_gains(HalfCar(), d.K, ["ride", "constraint"], lam=-30.0, n_random=8)
     assert c.verified, c.reasons
@@ -72,10 +77,10 @@ def test_unverified_first_point_falls_back_and_is_recorded(tmp_path):
     # minimizing sequence), lam = -5: ipm's point fails Lemma 3's multiplicity clause
     ms = MassSpring().ts_model()
     # threshold 0: the first attempt goes to ipm
-    d = design(ms, -5.0, "z", solver=Auto(threshold=0), with_sliding_lmi=False, n_random=8)
+    d = design(ms, -5.0, Specification(objective="z", **QUICK), solver=Auto(threshold=0))
     out = d.certificate.solver
     assert d.verified, d.reasons
-    assert d.solver == "clarabel" and out.requested == "auto" and out.fell_back
+    assert d.solver_name == "clarabel" and out.requested == "auto" and out.fell_back
     first, second = out.attempts
     assert first["solver"] == "ipm" and first["verified"] is False
     assert any(r.startswith("Lemma 3") for r in first["reasons"])
@@ -97,9 +102,9 @@ def test_no_point_from_the_first_solver_falls_back(monkeypatch):
         return real(self, lam, solver=solver, **kw)
 
     monkeypatch.setattr(DesignProblem, "solve", failing)
-    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1Q)
     out = d.certificate.solver
-    assert d.verified and d.solver == "ipm" and out.fell_back
+    assert d.verified and d.solver_name == "ipm" and out.fell_back
     assert out.attempts[0] == {"solver": "clarabel", "status": "solver_error: forced",
                                "error": "no solution: forced (test)"}
     assert out.attempts[1]["solver"] == "ipm" and out.attempts[1]["verified"]
@@ -112,9 +117,9 @@ def test_neither_verifies_returns_the_first_unverified_with_both_reasons(monkeyp
         return dataclasses.replace(real(*a, **kw), note="spoiled by the test")
 
     monkeypatch.setattr(_algorithm, "certify_design", spoiled)
-    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False, n_random=8)
+    d = design(MassSpring(), -10.0, EX1Q)
     out = d.certificate.solver
-    assert not d.verified and d.solver == "clarabel"  # tie in failed clauses: the first attempt
+    assert not d.verified and d.solver_name == "clarabel"  # tie in failed clauses: the first attempt
     assert [a["solver"] for a in out.attempts] == ["clarabel", "ipm"]
     assert all(a["verified"] is False and a["reasons"] for a in out.attempts)
     assert "not verified either" in out.note
@@ -126,17 +131,17 @@ def test_neither_returns_a_point_raises_naming_both(monkeypatch):
 
     monkeypatch.setattr(DesignProblem, "solve", failing)
     with pytest.raises(DesignError, match="forced ipm.*auto: clarabel first: no solution: forced clarabel"):
-        design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], with_sliding_lmi=False)
+        design(MassSpring(), -10.0, dataclasses.replace(EX1, lmi_surfaces=False))
 
 
 def test_sweep_with_fallbacks_compiles_once_per_solver():
     ms = MassSpring().ts_model()
-    prob = DesignProblem(ms, ("z",))
+    spec = Specification(objective="z", **QUICK)
+    prob = DesignProblem(ms, spec)
     # ipm first (threshold 0): it verifies at -10, not at -5 and -2 (Lemma 3): fallbacks
-    ds = design_sweep(ms, [-10.0, -5.0, -2.0, -10.0], "z", problem=prob, solver=Auto(threshold=0),
-                      with_sliding_lmi=False, n_random=8)
+    ds = design_sweep(ms, [-10.0, -5.0, -2.0, -10.0], spec, problem=prob, solver=Auto(threshold=0))
     assert all(d.verified for d in ds), [d.reasons for d in ds]
-    assert [d.solver for d in ds] == ["ipm", "clarabel", "clarabel", "ipm"]
+    assert [d.solver_name for d in ds] == ["ipm", "clarabel", "clarabel", "ipm"]
     assert [d.certificate.solver.fell_back for d in ds] == [False, True, True, False]
     # one compiled program per solver, reused across the sweep (not one per switch)
     assert prob.compiles == 2
@@ -144,7 +149,7 @@ def test_sweep_with_fallbacks_compiles_once_per_solver():
 
 def test_certify_gains_auto_records_its_solver():
     ms = MassSpring()
-    d = design(ms, -10.0, EX1["objective"], EX1["bounds"], solver=Clarabel(), with_sliding_lmi=False, n_random=8)
+    d = design(ms, -10.0, EX1Q, solver=Clarabel())
     c = certify_gains(ms, d.K, "z", lam=-10.0, bounds={"effort": 1.0}, n_random=8)
     assert c.verified, c.reasons
     assert c.solver.solver == "clarabel" and c.solver.requested == "auto" and not c.solver.fell_back
@@ -172,7 +177,7 @@ SCS_EX1 = ("SCS (eps 1e-7, measured 149 s on a loaded machine) returns optimal_i
 @pytest.mark.parametrize("solver", [Auto(), Clarabel(), IPM(), pytest.param(
     SCS(), marks=[pytest.mark.slow, pytest.mark.xfail(reason=SCS_EX1, strict=False)])], ids=lambda s: s.name)
 def test_every_route_certifies_example1(solver):
-    d = design(MassSpring(), -10.0, EX1["objective"], EX1["bounds"], solver=solver, n_random=8)
+    d = design(MassSpring(), -10.0, dataclasses.replace(EX1, blend_samples=8), solver=solver)
     assert d.verified, d.reasons
     assert d.certificate.solver.requested == ("auto" if isinstance(solver, Auto) else "")
 
@@ -182,6 +187,6 @@ def test_every_route_certifies_example1(solver):
 def test_every_route_certifies_example2(solver):
     # auto: test_auto_records_ipm_on_example2; ipm: test_design_ipm.py; scs does not verify
     # Example 2 (README)
-    d = design(HalfCar(), -30.0, ["ride", "constraint"], {}, solver=solver, with_sliding_lmi=False, n_random=8)
+    d = design(HalfCar(), -30.0, EX2Q, solver=solver)
     assert d.verified, d.reasons
-    assert d.solver == solver.name
+    assert d.solver_name == solver.name

@@ -11,6 +11,7 @@ from tsfm_jax.design import (
     Clarabel,
     DesignError,
     SolverOutcome,
+    Specification,
     as_system,
     certify_design,
     certify_gains,
@@ -19,6 +20,10 @@ from tsfm_jax.design import (
     membership_grid,
 )
 from tsfm_jax.plants import MassSpring
+
+#: no eq. (58) surfaces, 8 random blends in the certificate
+QUICK_KW = dict(lmi_surfaces=False, blend_samples=8)
+QUICK = Specification(**QUICK_KW)  # the model's only channel
 
 
 def _h2sq_control(ss) -> float:
@@ -90,7 +95,7 @@ def test_verified_gamma_bounds_true_h2(seed, lam, shape):
     """Every returned design verifies, and its gamma bounds the true squared H2 norm of every
     frozen pair and blend (python-control); Lemma 3 and the exact surfaces hold (NumPy)."""
     s = _case(seed, shape)
-    d = design(s, lam, with_sliding_lmi=False, n_random=8)
+    d = design(s, lam, QUICK)
     assert d.verified, (d.status, d.gamma)
     worst = _true_worst(s, d.K)
     assert worst <= d.gamma["z"] * (1 + 1e-6)
@@ -101,7 +106,7 @@ def test_verified_gamma_bounds_true_h2(seed, lam, shape):
 @pytest.mark.parametrize("seed,lam,shape", CASES[:4])
 def test_a_gamma_below_the_true_norm_is_never_verified(seed, lam, shape):
     s = _case(seed, shape)
-    d = design(s, lam, with_sliding_lmi=False, n_random=8)
+    d = design(s, lam, QUICK)
     worst = _true_worst(s, d.K)
     c = d.certificate
     low = {k: (0.999 * worst if k == "z" else ch.solver_gamma) for k, ch in c.channels.items()}
@@ -113,7 +118,7 @@ def test_a_gamma_below_the_true_norm_is_never_verified(seed, lam, shape):
 
 
 def test_pair_h2_matches_impulse_response():
-    d = design(MassSpring(), -10.0, "z", with_sliding_lmi=False)
+    d = design(MassSpring(), -10.0, Specification(objective="z", lmi_surfaces=False))
     ss = closed_loop_statespace(MassSpring(), d.K, "z", 1, 2)
     assert _h2sq_impulse(ss) == pytest.approx(_h2sq_control(ss), rel=1e-3)
     assert d.certificate.channels["z"].pair[1][2] == pytest.approx(_h2sq_control(ss), rel=1e-8)
@@ -125,7 +130,7 @@ def test_pair_h2_matches_impulse_response():
 def bounded():
     """Example 1 with the effort channel bounded: a verified structured design."""
     model = MassSpring().ts_model()
-    d = design(model, -10.0, ("z",), {"effort": 1.0}, n_random=8)
+    d = design(model, -10.0, Specification(objective="z", bounds={"effort": 1.0}, blend_samples=8))
     assert d.verified, d.reasons
     return model, as_system(model), d
 
@@ -225,7 +230,7 @@ def test_certify_gains_on_design_gains():
     # a random system with D'D > 0 (Example 1 has D = 0: its design gains are ~1e6, see
     # test_design_examples, and an analysis LMI on them is ill-conditioned)
     model = _random_ts(4)
-    d = design(model, -1.0, with_sliding_lmi=False)
+    d = design(model, -1.0, Specification(lmi_surfaces=False))
     c = certify_gains(model, d.K, lam=-1.0)
     assert c.verified, c.reasons
     worst = _true_worst(model, d.K)
@@ -244,7 +249,7 @@ def test_certify_gains_rejects_destabilizing_gains():
 
 def test_gains_that_are_not_lam_structured_fail_lemma3():
     model = _random_ts(4)
-    d = design(model, -1.0, with_sliding_lmi=False)
+    d = design(model, -1.0, Specification(lmi_surfaces=False))
     c = certify_gains(model, d.K, lam=-4.0)
     assert not c.verified and not c.lemma3_ok
     assert all(r.startswith("Lemma 3: rule") for r in c.reasons)
@@ -252,7 +257,7 @@ def test_gains_that_are_not_lam_structured_fail_lemma3():
 
 def test_certify_gains_bound_clause():
     model = MassSpring().ts_model()
-    K = design(model, -10.0, ("z",), {"effort": 1.0}).K
+    K = design(model, -10.0, Specification(objective="z", bounds={"effort": 1.0})).K
     c = certify_gains(model, K, ("z",), bounds={"effort": 1e-3})
     assert not c.verified and any("channel effort" in r and "above its bound" in r for r in c.reasons)
 
@@ -263,7 +268,7 @@ def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypat
     from tsfm_jax.design import certify as cert
 
     model = MassSpring().ts_model()
-    K = design(model, -10.0, ("z",), {"effort": 1.0}).K
+    K = design(model, -10.0, Specification(objective="z", bounds={"effort": 1.0})).K
     c0 = cert.certify_gains(model, K, ("z",))
     assert c0.verified
     real = cert.analysis_margins
@@ -290,7 +295,7 @@ def test_relaxed_form_certifies_blends_not_pairs():
     from tsfm_jax.design import pdc_h2
 
     s = _random_ts(3)
-    d = pdc_h2(s, -1.0, relaxed=True, with_sliding_lmi=False, n_random=8)
+    d = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxed=True, **QUICK_KW))
     c = d.certificate.channels["z"]
     assert d.certificate.stability_over == "grid" and c.worst_pair is None and c.pair is None
     assert d.verified, d.reasons

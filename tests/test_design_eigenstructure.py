@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from tsfm_jax.design import gains, lam_multiplicity, null_basis, structured_gy
+from tsfm_jax.design import gains_from_slack, lam_multiplicity, null_basis, structured_slack
 
 
 @settings(max_examples=60, deadline=None)
@@ -22,10 +22,10 @@ def test_lemma3_random(seed, n, m, lam):
     H = rng.normal(size=(m, m))
     L = rng.normal(size=(n, n - m))
     F = rng.normal(size=(m, n - m))
-    G, Y = structured_gy(M, N, H, L, F)
+    G, Y = structured_slack(M, N, H, L, F)
     if np.linalg.cond(G) > 1e6:  # Lemma 3 needs G invertible
         return
-    K = gains(G, Y)
+    K = gains_from_slack(G, Y)
     np.testing.assert_allclose(K @ G, Y, atol=1e-8 * (1 + np.abs(Y).max()))
     Acl = A + B1 @ K
     np.testing.assert_allclose(Acl @ M @ H, lam * M @ H, atol=1e-7 * (1 + np.abs(Acl).max()) * np.abs(H).max())

@@ -9,7 +9,7 @@ import _reference as ref
 import numpy as np
 import pytest
 
-from tsfm_jax.design import design, design_sweep
+from tsfm_jax.design import Specification, design, design_sweep
 from tsfm_jax.plants import HalfCar, MassSpring
 
 
@@ -24,7 +24,7 @@ def _check(d, model, lam):
 
 def test_example1_one_channel():
     model = MassSpring().ts_model()
-    d = design(MassSpring(), -10.0, "z")
+    d = design(MassSpring(), -10.0, Specification(objective="z"))
     _check(d, model, -10.0)
     # D = 0 in Example 1 (no input weight): the H2 problem is a cheap-control one, so
     # the optimizer drives the n - m free poles far left; the gains are large
@@ -33,7 +33,7 @@ def test_example1_one_channel():
 
 def test_example1_bounded_channel():
     model = MassSpring().ts_model()
-    d = design(MassSpring(), -10.0, "z1", {"z2": 2.5891})
+    d = design(MassSpring(), -10.0, Specification(objective="z1", bounds={"z2": 2.5891}))
     _check(d, model, -10.0)
     assert set(d.gamma) == {"z1", "z2"} and d.gamma["z2"] <= 2.5891 * (1 + 1e-6)
 
@@ -43,7 +43,8 @@ def test_example1_lambda_trades_off():
     forces effort into the loop): gamma_z(-10) > gamma_z(-2), measured 7.09 vs 1.18; each
     design places its own lambda (the sweep does not return one design twice)."""
     model = MassSpring().ts_model()
-    ds = design_sweep(MassSpring(), [-10.0, -2.0], "z", {"effort": 1.0}, with_sliding_lmi=False)
+    ds = design_sweep(MassSpring(), [-10.0, -2.0], Specification(objective="z", bounds={"effort": 1.0},
+                                                                  lmi_surfaces=False))
     for d, lam in zip(ds, [-10.0, -2.0], strict=True):
         _check(d, model, lam)
         assert d.gamma["effort"] <= 1.0 * (1 + 1e-6)
@@ -56,5 +57,5 @@ def test_example1_lambda_trades_off():
 @pytest.mark.slow
 def test_example2_ride_and_constraint():
     model = HalfCar().ts_model()
-    d = design(HalfCar(), -30.0, ["ride", "constraint"], with_sliding_lmi=False, n_random=8)
+    d = design(HalfCar(), -30.0, Specification(objective=("ride", "constraint"), lmi_surfaces=False, blend_samples=8))
     _check(d, model, -30.0)

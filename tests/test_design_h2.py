@@ -5,8 +5,18 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from tsfm_jax.design import DesignError, DesignProblem, FailedDesign, design, design_sweep, pdc_h2
+from tsfm_jax.design import (
+    DesignError,
+    DesignProblem,
+    FailedDesign,
+    Specification,
+    design,
+    design_sweep,
+    pdc_h2,
+)
 from tsfm_jax.plants import MassSpring
+
+NO_LMI = Specification(lmi_surfaces=False)  # the model's only channel; no eq. (58) surfaces
 
 
 def _single_rule(seed=0, n=3, m=1, p=2):
@@ -35,7 +45,8 @@ def _riccati_optimum(s):
 def test_single_rule_unstructured_equals_riccati(form, seed):
     s = _single_rule(seed)
     opt, K_opt = _riccati_optimum(s)
-    d = pdc_h2(s, -1.0, form=form, with_sliding_lmi=False, eps=1e-8)  # margin << 1e-4 tolerance
+    spec = Specification(form=form, structured=False, lmi_surfaces=False, eps=1e-8)  # margin << 1e-4 tolerance
+    d = pdc_h2(s, -1.0, spec) if form == "common" else design(s, -1.0, spec)
     assert d.verified, d.reasons
     assert d.gamma["z"] == pytest.approx(opt, rel=1e-4)
     true = d.certificate.channels["z"].worst_pair
@@ -46,7 +57,7 @@ def test_single_rule_unstructured_equals_riccati(form, seed):
 def test_structured_single_rule_no_better_than_riccati():
     s = _single_rule(3)
     opt, _ = _riccati_optimum(s)
-    d = design(s, -2.0, with_sliding_lmi=False)
+    d = design(s, -2.0, NO_LMI)
     assert d.verified
     assert d.gamma["z"] >= opt * (1 - 1e-6)
     assert d.certificate.lemma3_ok
@@ -54,15 +65,16 @@ def test_structured_single_rule_no_better_than_riccati():
 
 def test_dpp_sweep_does_not_recompile():
     model = MassSpring().ts_model()
-    prob = DesignProblem(model, ("z",))
-    ds = design_sweep(model, [-10.0, -5.0, -2.0], "z", problem=prob, with_sliding_lmi=False)
+    spec = Specification(objective=("z",), lmi_surfaces=False)
+    prob = DesignProblem(model, spec)
+    ds = design_sweep(model, [-10.0, -5.0, -2.0], spec, problem=prob)
     assert prob.compiles == 1
     assert [d.seconds["recompiled"] for d in ds] == [True, False, False]
     assert all(d.verified for d in ds)
     assert ds[1].seconds["compile"] < ds[0].seconds["compile"]
-    # same problem object passed to design() re-solves without recompiling
-    d = design(model, -7.0, "z", problem=prob, with_sliding_lmi=False)
-    assert prob.compiles == 1 and d.verified and d.lam == -7.0
+    # the same problem object in a second sweep (its spec by default) re-solves without recompiling
+    (d,) = design_sweep(model, [-7.0], problem=prob)
+    assert prob.compiles == 1 and d.verified and d.lam == -7.0 and d.spec.lmi_surfaces is False
 
 
 def test_sweep_keeps_the_others_when_one_lam_fails():
@@ -71,7 +83,7 @@ def test_sweep_keeps_the_others_when_one_lam_fails():
     B1 = np.stack([np.array([[1.0], [0.0]]), np.array([[1.0], [0.2]])])
     s = {"A": A, "B1": B1, "B2": np.ones((2, 2, 1)), "C": np.stack([np.eye(2)] * 2),
          "D": np.zeros((2, 2, 1))}
-    out = design_sweep(s, [-1.0, -3.0, -2.5], with_sliding_lmi=False)
+    out = design_sweep(s, [-1.0, -3.0, -2.5], NO_LMI)
     assert isinstance(out[1], FailedDesign) and "uncontrollable" in out[1].error
     assert not isinstance(out[0], FailedDesign) and not isinstance(out[2], FailedDesign)
     assert out[0].lam == -1.0 and out[2].lam == -2.5
@@ -85,19 +97,19 @@ def test_infeasible_bound_says_infeasible_and_which_spec():
     s["channels"] = {"a": (rows, (0, 1)), "b": (rows, (0, 1))}
     bound = 0.5 * opt
     with pytest.raises(DesignError, match=r"^infeasible") as e:
-        pdc_h2(s, -1.0, "a", {"b": bound}, form="dilated", with_sliding_lmi=False)
+        design(s, -1.0, Specification(objective="a", bounds={"b": bound}, structured=False, lmi_surfaces=False))
     assert f"channel b bounded by {bound:g}" in str(e.value)
     assert "unstructured PDC" in e.value.spec and "is 2 > 1" in str(e.value)
 
 
 def test_bound_is_respected_and_relaxed_common_form():
-    d = design(MassSpring(), -10.0, "z1", {"z2": 0.5}, with_sliding_lmi=False)
+    d = design(MassSpring(), -10.0, Specification(objective="z1", bounds={"z2": 0.5}, lmi_surfaces=False))
     assert d.verified and d.gamma["z2"] <= 0.5 * (1 + 1e-6)
     # Example 1 has D = 0 (cheap control): its unstructured H2 problem has no minimizer,
     # so the relaxation is compared on a two-rule system with D'D > 0
     a, b = _single_rule(4), _single_rule(5)
     s = {k: np.stack([a[k], a[k] + 0.3 * (b[k] - a[k])]) for k in a}
-    d2 = pdc_h2(s, -1.0, relaxed=True, with_sliding_lmi=False)
-    d3 = pdc_h2(s, -1.0, with_sliding_lmi=False)
+    d2 = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxed=True, lmi_surfaces=False))
+    d3 = pdc_h2(s, -1.0, NO_LMI)
     assert d2.verified and d3.verified
     assert d2.gamma["z"] <= d3.gamma["z"] * (1 + 1e-5)  # the relaxation is less conservative

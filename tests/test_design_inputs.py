@@ -140,7 +140,7 @@ def test_one_system_type():
     ("scaling", ((1.0, -1.0), (1.0,)), "scaling: every diagonal entry"),
     ("eps", -1e-5, "eps: must be finite and >= 0"),
     ("eps", float("nan"), "eps: must be finite"),
-    ("peak", ("q",), r"peak: channel\(s\) \['q'\] are neither objective nor bounded"),
+    ("peak", ("q",), r"peak: channel\(s\) \['q'\] are neither an objective nor a bounded channel"),
     ("peak", ("z", "z"), "peak: duplicate names"),
     ("input_bound", -1.0, "input_bound: every u_max must be finite and > 0"),
     ("input_bound", "x", "input_bound: expected a number"),

@@ -10,7 +10,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tsfm_jax.design import IPM, Clarabel, design
+from tsfm_jax.design import IPM, Clarabel, Specification, design
 from tsfm_jax.design._ipm import SOLVER, solve_lmi
 from tsfm_jax.plants import HalfCar, MassSpring
 
@@ -84,8 +84,9 @@ def test_solve_lmi_rejects_nothing_silently_on_a_plain_lp():
 @pytest.mark.parametrize("channels,bounds", [("z", {}), ("z1", {"z2": 2.5891})])
 def test_example1_designs_certify_with_ipm(channels, bounds):
     ms = MassSpring()
-    d = design(ms, -10.0, channels, bounds, solver=IPM())
-    ref = design(ms, -10.0, channels, bounds, solver=Clarabel())
+    spec = Specification(objective=channels, bounds=bounds)
+    d = design(ms, -10.0, spec, solver=IPM())
+    ref = design(ms, -10.0, spec, solver=Clarabel())
     assert d.verified, d.reasons
     for c, g in d.gamma.items():
         # both minimize the same SDP: the optima agree to the solvers' tolerances
@@ -97,7 +98,8 @@ def test_example1_designs_certify_with_ipm(channels, bounds):
 
 def test_example2_design_certifies_with_ipm():
     hc = HalfCar()
-    d = design(hc, -30.0, ["ride", "constraint"], {}, solver=IPM(), with_sliding_lmi=False, n_random=8)
+    d = design(hc, -30.0, Specification(objective=("ride", "constraint"), lmi_surfaces=False, blend_samples=8),
+               solver=IPM())
     assert d.verified, d.reasons
     # Clarabel's optimum on the same problem (measured: ride 7463.745, constraint 860.322,
     # sum 8324.067); the objective is the sum, individual gammas may trade off

@@ -3,6 +3,8 @@ initial states (design/peak.py, docs/METHOD.md section 12), against independent 
 Gramians by a Kronecker solve in NumPy, worst-case inputs simulated by quadrature, and the
 closed loop simulated from sampled initial states."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -80,12 +82,11 @@ def test_peak_gain_of_unstable_loop_is_inf():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_form_b_single_rule_is_tight_and_componentwise(seed):
     s = _multi_rule(seed, r=1)
-    d = design(s, -1.0, (), {"pk": 5.0}, peak=("pk",), form="common", structured=False, eps=1e-8,
-               with_sliding_lmi=False, solver=CLA, n_random=0)
+    pdc = dict(form="common", structured=False, eps=1e-8, lmi_surfaces=False, blend_samples=0)
+    d = design(s, -1.0, Specification(objective=(), bounds={"pk": 5.0}, peak=("pk",), **pdc), solver=CLA)
     # feasibility only (no objective): the bound is met; now minimize the peak gain alone
-    assert d.verified, d.reasons
-    d = design(s, -1.0, ("pk",), peak=("pk",), form="common", structured=False, eps=1e-8,
-               with_sliding_lmi=False, solver=CLA, n_random=0)
+    assert d.verified, d.reasons and d.spec.objective == ()
+    d = design(s, -1.0, Specification(objective="pk", peak=("pk",), **pdc), solver=CLA)
     assert d.verified, d.reasons
     ch = d.certificate.channels["pk"]
     assert ch.norm == "peak"
@@ -104,8 +105,8 @@ def test_form_b_single_rule_is_tight_and_componentwise(seed):
 @pytest.mark.parametrize("form", ["common", "dilated"])
 def test_multi_rule_peak_and_h2_certified_against_gramians(form):
     s = _multi_rule(4, r=2)
-    d = design(s, -1.0, ("h2",), {"pk": 3.0}, peak=("pk",), form=form, structured=False, solver=CLA,
-               with_sliding_lmi=False, peak_beta=1.0)
+    d = design(s, -1.0, Specification(objective="h2", bounds={"pk": 3.0}, peak=("pk",), form=form, structured=False,
+                                      lmi_surfaces=False, peak_beta=1.0), solver=CLA)
     assert d.verified, d.reasons
     ch = d.certificate.channels["pk"]
     assert d.certificate.channels["h2"].norm == "h2sq"
@@ -125,23 +126,23 @@ def test_multi_rule_peak_and_h2_certified_against_gramians(form):
 @pytest.mark.slow
 def test_form_c_is_certified_on_the_pendulum_and_its_constants_matter():
     p = InvertedPendulum()
-    prob = DesignProblem(p, ("effort",), {}, form="dilated", structured=True, peak=("effort",))
-    g = {b: prob.solve(-4.0, solver=CLA, beta=b)["gamma"]["effort"] for b in (0.5, 0.2)}
+    prob = DesignProblem(p, Specification(objective="effort", form="dilated", structured=True, peak=("effort",)))
+    g = {b: prob.solve(-4.0, solver=CLA, beta=b).gamma["effort"] for b in (0.5, 0.2)}
     assert g[0.2] < g[0.5]  # beta = 1/(1 + |lam|) = 0.2 is the default and the better one here
     # the tangent re-solves never do worse than the point they start from
     it = prob.solve(-4.0, solver=CLA, beta=0.2, tangent_steps=3)
-    assert it["gamma"]["effort"] <= g[0.2] * (1 + 1e-6) and it["tangent_solves"] >= 2
-    d = design(p, -4.0, ("effort",), peak=("effort",), solver=CLA)
+    assert it.gamma["effort"] <= g[0.2] * (1 + 1e-6) and it.tangent_solves >= 2
+    d = design(p, -4.0, Specification(objective="effort", peak=("effort",)), solver=CLA)
     assert d.verified, d.reasons
     ch = d.certificate.channels["effort"]
     assert d.spec.extra["peak_dilation"] == pytest.approx(2.0)  # |lam| / 2, the first tried
-    assert ch.gamma < it["gamma"]["effort"]  # the dilation s = 2 beats eq. (33)'s s = 1 here
+    assert ch.gamma < it.gamma["effort"]  # the dilation s = 2 beats eq. (33)'s s = 1 here
     assert ch.worst_pair <= ch.gamma and ch.worst_blend <= ch.gamma
     # the default design's K, analysed with a common X (form (b), fixed K): the certified
     # form (c) gamma is within 50 % of that common-Lyapunov bound here
     sys = p.ts_model().to_system()
-    ana = design(sys, -4.0, ("effort",), peak=("effort",), form="common", structured=False, solver=CLA,
-                 with_sliding_lmi=False)
+    ana = design(sys, -4.0, Specification(objective="effort", peak=("effort",), form="common", structured=False,
+                                          lmi_surfaces=False), solver=CLA)
     assert ana.gamma["effort"] <= ch.gamma <= 1.5 * _fixed_k_peak(sys, d.K, "effort")
 
 
@@ -168,7 +169,7 @@ def _fixed_k_peak(sys, K, c):
 @pytest.mark.slow
 def test_example1_effort_as_peak_channel():
     ms = MassSpring()
-    d = design(ms, -10.0, ("effort",), peak=("effort",), solver=CLA)
+    d = design(ms, -10.0, Specification(objective="effort", peak=("effort",)), solver=CLA)
     assert d.verified, d.reasons
     ch = d.certificate.channels["effort"]
     assert ch.norm == "peak" and ch.gamma <= 1.0
@@ -183,7 +184,8 @@ def test_example1_effort_as_peak_channel():
 
 def test_peak_check_fails_and_names_the_channel():
     s = _multi_rule(4, r=2)
-    d = design(s, -1.0, ("pk",), peak=("pk",), form="common", structured=False, solver=CLA, with_sliding_lmi=False)
+    d = design(s, -1.0, Specification(objective="pk", peak=("pk",), form="common", structured=False,
+                                      lmi_surfaces=False), solver=CLA)
     from tsfm_jax.design import as_system
 
     sys = as_system(s)
@@ -234,8 +236,8 @@ def _simulate_pdc(p, K, x0, T=4.0, dt=2e-3):
 def test_pendulum_input_bound_holds_in_simulation():
     p = InvertedPendulum()
     iset = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
-    d = design(p, -4.0, spec=Specification(objective=("angle",), bounds={"effort": 1.0}, input_bound=(120.0,),
-                                           initial_set=iset), solver=CLA)
+    d = design(p, -4.0, Specification(objective=("angle",), bounds={"effort": 1.0}, input_bound=(120.0,),
+                                      initial_set=iset), solver=CLA)
     assert d.verified, d.reasons
     ib = d.certificate.input_bound
     mu = ib.mu[0]
@@ -255,7 +257,8 @@ def test_input_bound_check_names_the_vertex_and_input():
     p = InvertedPendulum()
     sys = p.ts_model().to_system()
     iset = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
-    d = design(p, -4.0, "angle", {"effort": 1.0}, input_bound=200.0, initial_set=iset, solver=CLA)
+    d = design(p, -4.0, Specification(objective="angle", bounds={"effort": 1.0}, input_bound=200.0, initial_set=iset),
+               solver=CLA)
     ib = d.certificate.input_bound
     assert not ib.reasons
     bad = input_bound_check(sys, d.K, 0.5 * ib.X, (0.5 * ib.mu[0],), iset)
@@ -275,8 +278,8 @@ def test_infeasible_input_bound_reports_smallest_achievable():
     p = InvertedPendulum()
     iset = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
     with pytest.raises(DesignError, match=r"smallest achievable .* \|u\|=\("):
-        design(p, -4.0, "angle", {"effort": 1.0}, input_bound=20.0, initial_set=iset, solver=CLA, peak_dilation=2.0,
-               peak_steps=1)
+        design(p, -4.0, Specification(objective="angle", bounds={"effort": 1.0}, input_bound=20.0, initial_set=iset,
+                                      peak_dilation=2.0, peak_steps=1), solver=CLA)
 
 
 # ---- specification, model file, bad input -----------------------------------------------------
@@ -287,14 +290,20 @@ def test_specification_and_design_file_round_trip(tmp_path):
     back = Specification.from_dict(spec.to_dict())
     assert back.peak == ("effort",) and back.input_bound == (200.0,)
     np.testing.assert_array_equal(back.initial_set.vertices, iset.vertices)
-    d = design(InvertedPendulum(), -4.0, spec=spec, solver=CLA)
+    # every field round-trips, the new ones and the None ("the model decides") of the defaults too
+    full = Specification(objective=None, bounds={"effort": 1.0}, peak=None, peak_beta=0.25, peak_dilation=(2.0, 1.0),
+                         peak_steps=1, blend_samples=5, lmi_surfaces=False, eps=1e-6, scaling=((1.0, 2.0), (4.0,)))
+    assert Specification.from_dict(full.to_dict()) == full
+    assert Specification.from_dict(Specification().to_dict()) == Specification()
+    d = design(InvertedPendulum(), -4.0, spec, solver=CLA)
     d.to_json(tmp_path / "d.json")
     from tsfm_jax.design import Design
 
     e = Design.from_json(tmp_path / "d.json")
     assert e.verified and e.certificate.channels["effort"].norm == "peak"
     assert e.certificate.input_bound.mu == d.certificate.input_bound.mu
-    assert e.gamma == d.gamma
+    assert e.gamma == d.gamma and e.spec.to_dict() == d.spec.to_dict()
+    assert e.spec.peak_steps == 3 and e.spec.peak_beta is None and e.spec.lmi_surfaces is True
 
 
 def test_model_file_peak_marks_are_the_default(tmp_path):
@@ -305,9 +314,10 @@ def test_model_file_peak_marks_are_the_default(tmp_path):
     marked.to_json(path)
     back = TSModel.from_json(path)
     assert [c.peak for c in back.channels] == [False, True]
-    d = design(back, -4.0, "angle", {"effort": 1.0}, solver=CLA, with_sliding_lmi=False)
+    spec = Specification(objective="angle", bounds={"effort": 1.0}, lmi_surfaces=False)
+    d = design(back, -4.0, spec, solver=CLA)
     assert d.spec.peak == ("effort",) and d.certificate.channels["effort"].norm == "peak"
-    d2 = design(back, -4.0, "angle", {"effort": 1.0}, peak=(), solver=CLA, with_sliding_lmi=False)
+    d2 = design(back, -4.0, dataclasses.replace(spec, peak=()), solver=CLA)
     assert d2.certificate.channels["effort"].norm == "h2sq"
     doc = marked.to_dict()
     doc["channels"][1]["peak"] = "yes"
@@ -316,7 +326,7 @@ def test_model_file_peak_marks_are_the_default(tmp_path):
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"peak": ("nope",)}, "peak: no channel named 'nope'"),
+    ({"peak": ("nope",), "objective": None}, "peak: no channel named 'nope'"),  # objective: the model's
     ({"peak": ("angle",), "objective": (), "bounds": {"effort": 1.0}}, "neither an objective nor a bounded"),
     ({"bounds": {"effort": float("nan")}, "peak": ("effort",)}, "bounds: bound for 'effort' must be finite"),
     ({"bounds": {"effort": -1.0}, "peak": ("effort",)}, "bounds: bound for 'effort' must be finite"),
@@ -330,7 +340,7 @@ def test_bad_peak_input_is_refused_before_any_solve(kw, match, monkeypatch):
     monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
     kw = {"objective": ("angle",), "bounds": {"effort": 1.0}, **kw}
     with pytest.raises(ValueError, match=match):
-        design(InvertedPendulum(), -4.0, kw.pop("objective"), kw.pop("bounds"), **kw)
+        design(InvertedPendulum(), -4.0, Specification(**kw))
 
 
 @pytest.mark.parametrize("make, match", [
@@ -380,8 +390,8 @@ def test_certify_gains_keeps_peak_channels_peak():
 
     p = InvertedPendulum()
     sys = p.ts_model().to_system()
-    d = design(sys, -4.0, ("angle",), {"effort": 1.0}, peak=("effort",), form="common", structured=False,
-               solver=CLA, with_sliding_lmi=False)
+    d = design(sys, -4.0, Specification(objective="angle", bounds={"effort": 1.0}, peak=("effort",), form="common",
+                                        structured=False, lmi_surfaces=False), solver=CLA)
     cert = certify_gains(sys, d.K, ("angle", "effort"), bounds={"effort": 1.0}, peak=("effort",), solver=CLA)
     assert cert.verified, cert.reasons
     ch = cert.channels["effort"]

@@ -1,8 +1,7 @@
 """Solver objects (design/solver.py): the one try-and-fall-back (`Auto.run`) on scripted
 attempts, a user's own solver through `design` (recorded by name, its settings reaching the
-backend), the defaults, the command line's names, and the alias table's old strings and
-keyword options (one test per alias: it warns naming the replacement and the removal
-version, and gives the same result as the object).
+backend), the defaults, the command line's names, and no keyword solver options anywhere
+(the options are the solver object's fields).
 
 References: scripted attempts with known outcomes (the fallback rule, by hand); cvxpy's own
 Clarabel call with the same settings (iterations, status); python-control-free SciPy
@@ -19,7 +18,6 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tsfm_jax._aliases import ALIASES, REMOVAL
 from tsfm_jax.baselines.hinf import hinf_pdc
 from tsfm_jax.cli import build_parser
 from tsfm_jax.design import (
@@ -32,18 +30,25 @@ from tsfm_jax.design import (
     Design,
     DesignError,
     DesignProblem,
+    GammaAnalysis,
     SolverOutcome,
+    Specification,
+    certified_gamma,
     certify_gains,
     check_point,
     design,
+    design_sensitivity,
+    design_sweep,
+    pdc_h2,
+    sensitivity_sweep,
     sliding_lmi,
 )
-from tsfm_jax.design.solver import as_solver, from_name
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.refine import refine
 from tsfm_jax.refine.recertify import certify_fixed, refined_design
 
-EX1 = ("z", {"effort": 1.0})  # MassSpring().design_spec()
+EX1 = Specification(objective=("z",), bounds={"effort": 1.0})  # MassSpring().design_spec()
+QUICK = dataclasses.replace(EX1, lmi_surfaces=False, blend_samples=8)
 
 
 # ---------------------------------------------------------------------------------------
@@ -205,116 +210,101 @@ class Counting(AbstractSDPSolver):
 
 def test_own_cvxpy_solver_through_design_is_recorded_and_round_trips(tmp_path):
     ms = MassSpring()
-    d = design(ms, -10.0, *EX1, solver=TightClarabel(), with_sliding_lmi=False, n_random=8)
+    d = design(ms, -10.0, QUICK, solver=TightClarabel())
     assert d.verified, d.reasons
-    assert d.solver == "tight_clarabel" and d.certificate.solver.requested == ""
+    assert d.solver_name == "tight_clarabel" and d.certificate.solver.requested == ""
     # a true bound (SciPy Lyapunov, independent of certify.py), and the same optimum as Clarabel
     for c, g in d.gamma.items():
         assert ref.true_worst_h2(ms.ts_model(), d.K, c) <= g * (1 + 1e-6)
-    base = design(ms, -10.0, *EX1, solver=Clarabel(), with_sliding_lmi=False, n_random=8)
+    base = design(ms, -10.0, QUICK, solver=Clarabel())
     assert d.gamma["z"] == pytest.approx(base.gamma["z"], rel=1e-5)
     d.to_json(tmp_path / "d.json")
     e = Design.from_json(tmp_path / "d.json")
-    assert e.solver == "tight_clarabel" and e.certificate.solver == d.certificate.solver
+    assert e.solver_name == "tight_clarabel" and e.certificate.solver == d.certificate.solver
 
 
 def test_own_solver_settings_reach_the_backend():
     # max_iter=3 stops Clarabel after 3 iterations, as cvxpy's own call with the same setting
     ms = MassSpring().ts_model()
-    prob = DesignProblem(ms, *EX1)
+    prob = DesignProblem(ms, EX1)
     out = prob.solve(-10.0, solver=TightClarabel(max_iter=3))
     direct = cp.Problem(prob.problem.objective, prob.problem.constraints)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
         direct.solve(solver=cp.CLARABEL, max_iter=3, tol_gap_abs=1e-10, tol_gap_rel=1e-10)
-    assert out["iterations"] == direct.solver_stats.num_iters == 3
-    assert out["status"] == str(direct.status) != "optimal"
-    assert out["outcome"].solver == "tight_clarabel"
+    assert out.iterations == direct.solver_stats.num_iters == 3
+    assert out.status == out.outcome.status == str(direct.status) != "optimal"
+    assert out.solver == out.outcome.solver == "tight_clarabel"
 
 
 def test_tiny_own_solver_inside_auto_is_chosen_and_recorded():
     ms = MassSpring()
     own = Counting()
-    d = design(ms, -10.0, *EX1, solver=Auto(small=own), n_random=8)
+    d = design(ms, -10.0, dataclasses.replace(EX1, blend_samples=8), solver=Auto(small=own))
     out = d.certificate.solver
-    assert d.verified and d.solver == "counting" and out.requested == "auto" and not out.fell_back
+    assert d.verified and d.solver_name == "counting" and out.requested == "auto" and not out.fell_back
     assert out.note.startswith("auto: counting (PSD cone dimension 1630; ipm from 2500)")
     # the design SDP and the 4 rules' sliding-surface SDPs (eq. (58)) went to it
     assert len(own.calls) == 1 + 4 and sum("eq. (58)" in w for w in own.calls) == 4
-    c = certify_gains(ms, d.K, "z", lam=-10.0, bounds=EX1[1], solver=own, n_random=8)
+    c = certify_gains(ms, d.K, "z", lam=-10.0, bounds=EX1.bounds, solver=own, n_random=8)
     assert c.verified and c.solver.solver == "counting"
 
 
 def test_defaults_are_auto_everywhere():
-    fns = [design, certify_gains, sliding_lmi, DesignProblem.solve, hinf_pdc, refine, certify_fixed, refined_design]
+    fns = [design, design_sweep, pdc_h2, certify_gains, sliding_lmi, DesignProblem.solve, hinf_pdc, refine,
+           certify_fixed, refined_design]
     for fn in fns:
         default = inspect.signature(fn).parameters["solver"].default
         assert isinstance(default, Auto) and default == Auto(), fn.__name__
 
 
 def test_cli_names_parse_into_objects():
-    assert from_name("auto") == Auto() and from_name("Clarabel") == Clarabel()
-    assert from_name("scs") == SCS() and from_name("IPM") == IPM()
-    with pytest.raises(ValueError, match="--solver: expected one of"):
-        from_name("mosek", "--solver")
+    from tsfm_jax.cli._common import UserError
+    from tsfm_jax.cli.design import SOLVER_CHOICES, solver_from_name
+
+    assert solver_from_name("auto") == Auto() and solver_from_name("clarabel") == Clarabel()
+    assert solver_from_name("scs") == SCS() and solver_from_name("ipm") == IPM()
+    assert SOLVER_CHOICES == ("auto", "clarabel", "scs", "ipm")
+    with pytest.raises(UserError, match="--solver: expected one of"):
+        solver_from_name("mosek")
     assert build_parser().parse_args(["design", "mass_spring", "--solver", "ipm"]).solver == "ipm"
 
 
 # ---------------------------------------------------------------------------------------
-# the alias table: one test per alias
+# no keyword solver options: the options are the solver object's fields
 def _tiny():
     from test_design_certify import _random_ts
 
     return _random_ts(0)
 
 
-SOLVER_ALIASES = sorted(old for (w, old) in ALIASES if w == "solver")
-OPTION_ALIASES = sorted(w for (w, old) in ALIASES if old == "**solver_opts")
+NO_KWARGS = [design, design_sweep, pdc_h2, DesignProblem.__init__, DesignProblem.solve, certify_gains, sliding_lmi,
+             design_sensitivity, sensitivity_sweep, GammaAnalysis.__init__, certified_gamma]
 
 
-def test_every_solver_alias_is_tested():
-    assert SOLVER_ALIASES == ["auto", "clarabel", "ipm", "scs"]
-    assert OPTION_ALIASES == ["DesignProblem.solve", "certify_gains", "design", "sliding_lmi"]
+@pytest.mark.parametrize("fn", NO_KWARGS, ids=lambda f: f.__qualname__)
+def test_no_keyword_options(fn):
+    kinds = [p.kind for p in inspect.signature(fn).parameters.values()]
+    assert inspect.Parameter.VAR_KEYWORD not in kinds and inspect.Parameter.VAR_POSITIONAL not in kinds
 
 
-@pytest.mark.parametrize("old", SOLVER_ALIASES)
-def test_solver_string_alias_warns_and_gives_the_same_design(old):
+def test_solver_options_are_fields_and_take_effect():
+    """A solver option given as the object's field reaches the backend; given as a keyword
+    of the call it is a TypeError before any solve."""
     s = _tiny()
-    new = from_name(old)
-    with pytest.warns(DeprecationWarning, match=rf"solver: '{old}' is deprecated, use '{type(new).__name__}\(\)' "
-                                                rf"\(removed in {REMOVAL}\)") as rec:
-        d_old = design(s, -1.0, "z", solver=old.upper() if old == "ipm" else old, n_random=8)
-    assert rec[0].filename == __file__  # attributed to the caller's line
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", DeprecationWarning)
-        d_new = design(s, -1.0, "z", solver=new, n_random=8)
-    assert d_old.solver == d_new.solver and d_old.certificate.solver.requested == d_new.certificate.solver.requested
-    np.testing.assert_array_equal(d_old.K, d_new.K)
-    assert d_old.gamma == d_new.gamma and d_old.verified == d_new.verified
-    assert as_solver(new) is new
-
-
-def _opts_call(where, s, K, **kw):
-    if where == "design":
-        return design(s, -1.0, "z", n_random=8, with_sliding_lmi=False, **kw).gamma
-    if where == "DesignProblem.solve":
-        return DesignProblem(s, "z").solve(-1.0, **kw)["gamma"]
-    if where == "certify_gains":
-        return certify_gains(s, K, "z", n_random=8, **kw).gamma
-    return sliding_lmi(s["A"], s["B1"], K, -1.0, **kw)[1]
-
-
-@pytest.mark.parametrize("where", OPTION_ALIASES)
-def test_keyword_solver_options_alias_warns_and_gives_the_same_result(where):
-    s = _tiny()
-    K = design(s, -1.0, "z", solver=Clarabel(), n_random=8, with_sliding_lmi=False).K
-    with pytest.warns(DeprecationWarning, match=rf"{where}: '\*\*solver_opts' is deprecated, use 'options as fields "
-                                                rf"of the solver object.*removed in {REMOVAL}"):
-        got = _opts_call(where, s, K, solver=Clarabel(), max_iter=4)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", DeprecationWarning)
-        want = _opts_call(where, s, K, solver=Clarabel(max_iter=4))
-        full = _opts_call(where, s, K, solver=Clarabel())
-    assert (got == want) if isinstance(got, dict) else np.array_equal(got, want)
-    # the option took effect: 4 iterations stop short of the optimum Clarabel reaches
-    assert (got != full) if isinstance(got, dict) else not np.array_equal(got, full)
+    spec = Specification(objective=("z",), lmi_surfaces=False, blend_samples=8)
+    K = design(s, -1.0, spec, solver=Clarabel()).K
+    calls = {
+        "design": lambda sv: design(s, -1.0, spec, solver=sv).gamma,
+        "DesignProblem.solve": lambda sv: DesignProblem(s, spec).solve(-1.0, solver=sv).gamma,
+        "certify_gains": lambda sv: certify_gains(s, K, "z", n_random=8, solver=sv).gamma,
+        "sliding_lmi": lambda sv: sliding_lmi(s["A"], s["B1"], K, -1.0, solver=sv)[1],
+    }
+    for where, call in calls.items():
+        short, full = call(Clarabel(max_iter=4)), call(Clarabel())
+        # 4 iterations stop short of the optimum Clarabel reaches
+        assert (short != full) if isinstance(short, dict) else not np.array_equal(short, full), where
+    with pytest.raises(TypeError):
+        design(s, -1.0, spec, solver=Clarabel(), max_iter=4)
+    with pytest.raises(TypeError):
+        certify_gains(s, K, "z", solver=Clarabel(), max_iter=4)

@@ -113,10 +113,10 @@ def run(args) -> int:
         if not isinstance(base, Specification):
             raise UserError(f"{type(plant).__name__}.design_spec(): expected a Specification, got "
                             f"{type(base).__name__}")
-        channels, bounds = list(base.objective), dict(base.bounds)
+        channels, bounds = None if base.objective is None else list(base.objective), dict(base.bounds)
         peak = base.peak
         if peaks:  # --peak NAME=BOUND replaces NAME's role in the plant's specification
-            channels = [c for c in channels if c not in peaks]
+            channels = None if channels is None else [c for c in channels if c not in peaks]
             bounds = {c: b for c, b in bounds.items() if c not in peaks}
             if not channels and not bounds:
                 channels = None
@@ -125,8 +125,9 @@ def run(args) -> int:
         used = set(channels or ()) | set(bounds)
         marks = [c for c in (_marks(model) if peak is None else peak) if c in used and c not in peaks]
         peak = (*marks, *peaks)
-    spec = dataclasses.replace(base, objective=tuple(channels or ()), bounds=bounds, peak=peak,
-                               structured=not args.unstructured, input_bound=input_bound, initial_set=initial_set)
+    spec = dataclasses.replace(base, objective=None if channels is None else tuple(channels), bounds=bounds,
+                               peak=peak, structured=not args.unstructured, input_bound=input_bound,
+                               initial_set=initial_set)
     d = design(model, lam, spec, solver=solver_from_name(args.solver),
                progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)

@@ -26,8 +26,9 @@ class Specification:
     field has a default, and `Specification()` asks for the model's only channel.
 
     Channels:
-    - objective: the channels whose gammas are summed and minimized (eq. (51)); () (the
-      default): the model's only channel, or its only channel not in `bounds`.
+    - objective: the channels whose gammas are summed and minimized (eq. (51)); None (the
+      default): the model's only channel, or its only channel not in `bounds`; (): none
+      (a feasibility problem: the bounds alone).
     - bounds: {channel: b}: gamma_channel <= b (eq. (47)); a channel is either an objective
       or a bounded one. `channels` is both, the objective first.
 
@@ -78,7 +79,7 @@ class Specification:
     solver runs.
     """
 
-    objective: tuple[str, ...] = ()
+    objective: tuple[str, ...] | None = None
     bounds: dict[str, float] = dataclasses.field(default_factory=dict)
     form: str = "dilated"
     structured: bool = True
@@ -98,11 +99,12 @@ class Specification:
 
     def __post_init__(self):
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        put("objective", _names(self.objective, "objective"))
+        if self.objective is not None:
+            put("objective", _names(self.objective, "objective"))
         if not isinstance(self.bounds, Mapping):
             raise ValueError(f"bounds: expected a mapping {{channel: bound}}, got {type(self.bounds).__name__}")
         put("bounds", {_name(k, "bounds"): _positive(v, "bounds", f"bound for {k!r}") for k, v in self.bounds.items()})
-        both = sorted(set(self.objective) & set(self.bounds))
+        both = sorted(set(self.objective or ()) & set(self.bounds))
         if both:
             raise ValueError(f"bounds: {both} are both objective and bounded")
         if self.form not in FORMS:
@@ -134,9 +136,10 @@ class Specification:
         put("extra", dict(self.extra))
         if self.peak is not None:
             put("peak", _names(self.peak, "peak"))
-            unknown = [c for c in self.peak if c not in self.objective and c not in self.bounds]
-            if unknown and self.objective:
-                raise ValueError(f"peak: channel(s) {unknown} are neither objective nor bounded "
+            names = set(self.objective or ()) | set(self.bounds)
+            unknown = [c for c in self.peak if c not in names]
+            if unknown and self.objective is not None and names:
+                raise ValueError(f"peak: channel(s) {unknown} are neither an objective nor a bounded channel "
                                  f"(objective {self.objective}, bounded {tuple(self.bounds)})")
         if self.input_bound is not None:
             put("input_bound", check_input_bound(self.input_bound))
@@ -162,12 +165,13 @@ class Specification:
     @property
     def channels(self) -> tuple[str, ...]:
         """Objective channels, then bounded ones."""
-        return tuple(self.objective) + tuple(c for c in self.bounds if c not in self.objective)
+        objective = tuple(self.objective or ())
+        return objective + tuple(c for c in self.bounds if c not in objective)
 
     def to_dict(self) -> dict:
         sc = None if self.scaling is None else {"t": list(self.scaling[0]), "tu": list(self.scaling[1])}
-        return {"objective": list(self.objective), "bounds": dict(self.bounds), "form": self.form,
-                "structured": self.structured, "relaxed": self.relaxed, "scaling": sc, "eps": self.eps,
+        return {"objective": None if self.objective is None else list(self.objective), "bounds": dict(self.bounds),
+                "form": self.form, "structured": self.structured, "relaxed": self.relaxed, "scaling": sc, "eps": self.eps,
                 "text": self.text, "extra": dict(self.extra),
                 "peak": None if self.peak is None else list(self.peak),
                 "input_bound": None if self.input_bound is None else list(self.input_bound),
@@ -184,7 +188,7 @@ class Specification:
         sc = d.get("scaling")
         scaling = None if not sc else (np.asarray(sc["t"], dtype=float), np.asarray(sc["tu"], dtype=float))
         opt = lambda k, f: None if d.get(k) is None else f(d[k])  # noqa: E731
-        return cls(objective=tuple(d.get("objective") or ()),
+        return cls(objective=opt("objective", tuple),
                    bounds={str(k): float(v) for k, v in (d.get("bounds") or {}).items()},
                    form=str(d.get("form", "dilated")), structured=bool(d.get("structured", False)),
                    relaxed=bool(d.get("relaxed", False)), scaling=scaling, eps=opt("eps", float),

@@ -30,10 +30,10 @@ def default_spec(model) -> Specification:
     return spec
 
 
-def default_objective(sys: System, objective: tuple[str, ...], bounds) -> tuple[str, ...]:
-    """The objective channels: as given, else the model's only channel or its only channel
-    not in `bounds`; else ValueError."""
-    if objective:
+def default_objective(sys: System, objective: tuple[str, ...] | None, bounds) -> tuple[str, ...]:
+    """The objective channels: as given (() too: a feasibility problem), else (None) the
+    model's only channel or its only channel not in `bounds`; else ValueError."""
+    if objective is not None:
         return tuple(objective)
     if bounds:
         free = tuple(c for c in sys.channels if c not in bounds)

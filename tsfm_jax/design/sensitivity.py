@@ -86,6 +86,9 @@ def _resolve(model, sys, spec: Specification | None) -> Specification:
     if isinstance(spec, Specification) and spec.peak is None:
         spec = dataclasses.replace(spec, peak=())
     spec = resolve(model, sys, spec)
+    if not spec.objective:
+        raise ValueError("objective: the sensitivities are those of the objective (sum of gamma over the "
+                         "objective channels); need at least one objective channel")
     if spec.peak or spec.input_bound is not None:
         raise ValueError("spec: the sensitivities are those of the H2 design SDP; peak channels and the input "
                          "bound are not supported")
