@@ -29,6 +29,7 @@ from tsfm_jax.design import (
     Clarabel,
     DesignError,
     SolverOutcome,
+    Specification,
     as_system,
     certificate,
     certify_gains,
@@ -270,8 +271,8 @@ def test_ipm_design_holds_the_eigenstructure_equalities_to_rounding():
     after the IPM's projection the residual (I - B1 B1^+) (A_j - lam I) V_j is at rounding
     level, and so is Lemma 3's m-th singular value (NumPy SVD)."""
     model, lam = _small_ts(0), -1.0
-    d = design(model, lam, solver=IPMSolver(), with_sliding_lmi=False, n_random=8)
-    assert d.solver == "ipm"
+    d = design(model, lam, Specification(lmi_surfaces=False, blend_samples=8), solver=IPMSolver())
+    assert d.solver_name == "ipm"
     n, m = model["A"].shape[1], model["B1"].shape[2]
     for j in range(model["A"].shape[0]):
         A, B1 = model["A"][j], model["B1"][j]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax._io import atomic_open, save_npz_atomic
-from tsfm_jax.design import Design, design
+from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import MassSpring
 
 
@@ -57,7 +57,7 @@ def test_npz_write_interrupted_by_a_bad_array(tmp_path):
 
 def test_design_to_json_interrupted_mid_write(tmp_path, monkeypatch):
     """The JSON encoder fails after writing part of the file: the old design file stays."""
-    d = design(MassSpring(), -10.0, "z", with_sliding_lmi=False)
+    d = design(MassSpring(), -10.0, Specification(objective="z", lmi_surfaces=False))
     path = tmp_path / "design.json"
     d.to_json(path)
     stamp = path.read_text()

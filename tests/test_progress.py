@@ -66,7 +66,7 @@ def test_stages_report_elapsed_and_durations():
 def test_design_reports_its_stages_only_when_asked(tty, capsys):
     import numpy as np
 
-    from tsfm_jax.design import design
+    from tsfm_jax.design import Specification, design
 
     # one rule, a double integrator: cheap to solve, certified
     model = {"A": np.array([[[0.0, 1.0], [0.0, 0.0]]]), "B1": np.array([[[0.0], [1.0]]]),
@@ -78,7 +78,7 @@ def test_design_reports_its_stages_only_when_asked(tty, capsys):
     design(model, -2.0, progress=None)  # terminal only: not a terminal here
     assert capsys.readouterr().out == ""
     tty(True)
-    design(model, -2.0, progress=None, with_sliding_lmi=False)
+    design(model, -2.0, Specification(lmi_surfaces=False), progress=None)
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln.startswith("[")]
     assert any("design: build the LMIs" in ln for ln in lines)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax import plot
-from tsfm_jax.design import Auto, Clarabel, certify_gains, design
+from tsfm_jax.design import Auto, Clarabel, Specification, certify_gains, design
 from tsfm_jax.design._duals import DUAL_CLARABEL, DualSolve, kkt_gap, parameter_derivative
 from tsfm_jax.design.gradient import GammaAnalysis, certified_gamma
 from tsfm_jax.design.h2 import DesignProblem
@@ -34,7 +34,7 @@ def _perturbed(K, seed=5, rel=0.05):
 @pytest.fixture(scope="module")
 def pendulum():
     p = InvertedPendulum()
-    d = design(p, -4.0, "angle", {"effort": 1.0}, with_sliding_lmi=False, n_random=0)
+    d = design(p, -4.0, Specification(objective="angle", bounds={"effort": 1.0}, lmi_surfaces=False, blend_samples=0))
     return p.ts_model(), _perturbed(d.K)
 
 
@@ -232,12 +232,13 @@ def test_design_sensitivity_small_model_fd():
     model, _ = _small_model()
     model = {**model, "channels": {"x1": ((0,), (0,)), "u": ((1,), (0,))}}
     lam, b = -3.0, 0.5
-    dp, dual = DesignProblem(model, ("x1",), {"u": b}), DualSolve()
+    spec = lambda b_: Specification(objective="x1", bounds={"u": b_})  # noqa: E731
+    dp, dual = DesignProblem(model, spec(b)), DualSolve()
 
     def value(lam_, b_):
-        return design_sensitivity(model, lam_, "x1", {"u": b_}, problem=dp, dual=dual).value
+        return design_sensitivity(model, lam_, spec(b_), problem=dp, dual=dual).value
 
-    s = design_sensitivity(model, lam, "x1", {"u": b}, problem=dp, dual=dual)
+    s = design_sensitivity(model, lam, spec(b), problem=dp, dual=dual)
     assert s.kkt["complementarity"] < 1e-6 and s.kkt["dual_margin"] > -1e-8
     assert s.d_bound["u"] < -1.0 * s.value  # active: loosening the bound pays
     h = 1e-4 * abs(lam)
@@ -252,12 +253,13 @@ def test_design_sensitivity_pendulum_lambda_fd_and_inactive_bound():
     1e-4 |lambda|); the bound's dual and its central difference are both zero."""
     model = InvertedPendulum().ts_model()
     lam = -4.0
-    dp, dual = DesignProblem(model, ("angle",), {"effort": 1.0}), DualSolve()
+    spec = lambda b_: Specification(objective="angle", bounds={"effort": b_})  # noqa: E731
+    dp, dual = DesignProblem(model, spec(1.0)), DualSolve()
 
     def value(lam_, b_):
-        return design_sensitivity(model, lam_, "angle", {"effort": b_}, problem=dp, dual=dual).value
+        return design_sensitivity(model, lam_, spec(b_), problem=dp, dual=dual).value
 
-    s = design_sensitivity(model, lam, "angle", {"effort": 1.0}, problem=dp, dual=dual)
+    s = design_sensitivity(model, lam, spec(1.0), problem=dp, dual=dual)
     h = 1e-4 * abs(lam)
     assert s.d_lam == pytest.approx((value(lam + h, 1.0) - value(lam - h, 1.0)) / (2 * h), rel=1e-3)
     assert abs(s.d_bound["effort"]) < 1e-6 * s.value
@@ -268,8 +270,8 @@ def test_unstructured_design_has_no_lambda_slope():
     """Without the eigenstructure, lambda does not enter the SDP: slope 0, and the optimum
     is never worse than the structured one."""
     model, _ = _small_model()
-    s = design_sensitivity(model, -3.0, "z")
-    u = design_sensitivity(model, -3.0, "z", structured=False, form="common")
+    s = design_sensitivity(model, -3.0, Specification(objective="z"))
+    u = design_sensitivity(model, -3.0, Specification(objective="z", structured=False, form="common"))
     assert u.d_lam == 0.0 and u.value <= s.value * (1 + 1e-6) and s.d_lam != 0.0
 
 
@@ -279,13 +281,14 @@ def test_design_sensitivity_example1_fd():
     of the dual slopes against central differences: lambda 2e-6, bound 3e-8 (~30 s)."""
     model = MassSpring().ts_model()
     lam, b = -10.0, {"effort": 1.0}
-    dp = DesignProblem(model, ("z",), b)
+    spec = lambda b_: Specification(objective="z", bounds=b_)  # noqa: E731
+    dp = DesignProblem(model, spec(b))
     dual = DualSolve()
 
     def value(lam_, b_):
-        return design_sensitivity(model, lam_, "z", b_, problem=dp, dual=dual).value
+        return design_sensitivity(model, lam_, spec(b_), problem=dp, dual=dual).value
 
-    s = design_sensitivity(model, lam, "z", b, problem=dp, dual=dual)
+    s = design_sensitivity(model, lam, spec(b), problem=dp, dual=dual)
     h = 1e-4 * abs(lam)
     assert s.d_lam == pytest.approx((value(lam + h, b) - value(lam - h, b)) / (2 * h), rel=1e-4)
     fd_b = (value(lam, {"effort": 1 + 1e-4}) - value(lam, {"effort": 1 - 1e-4})) / 2e-4
@@ -294,19 +297,22 @@ def test_design_sensitivity_example1_fd():
 
 def test_sensitivity_bad_input():
     model = InvertedPendulum().ts_model()
-    with pytest.raises(ValueError, match="channels"):
-        design_sensitivity(model, -4.0)  # two channels, none named
-    with pytest.raises(ValueError, match="objective"):
-        design_sensitivity(model, -4.0, (), {"angle": 1.0, "effort": 1.0})
+    angle = Specification(objective="angle")
+    with pytest.raises(ValueError, match="objective: the model has several channels"):
+        design_sensitivity(model, -4.0)  # a TSModel: two channels, none named
+    with pytest.raises(ValueError, match="objective: the sensitivities are those of the objective"):
+        design_sensitivity(model, -4.0, Specification(objective=(), bounds={"angle": 1.0, "effort": 1.0}))
     with pytest.raises(ValueError, match="lam"):
-        design_sensitivity(model, 1.0, "angle")
+        design_sensitivity(model, 1.0, angle)
     with pytest.raises(ValueError, match="solver"):
-        design_sensitivity(model, -4.0, "angle", solver="nope")
-    dp = DesignProblem(model, ("angle",), {"effort": 1.0})
+        design_sensitivity(model, -4.0, angle, solver="nope")
+    with pytest.raises(ValueError, match="spec: the sensitivities are those of the H2 design SDP"):
+        design_sensitivity(model, -4.0, Specification(objective="angle", bounds={"effort": 1.0}, peak=("effort",)))
+    dp = DesignProblem(model, Specification(objective="angle", bounds={"effort": 1.0}))
     with pytest.raises(ValueError, match="problem"):
-        design_sensitivity(model, -4.0, "angle", problem=dp)
+        design_sensitivity(model, -4.0, angle, problem=dp)
     with pytest.raises(ValueError, match="lams"):
-        sensitivity_sweep(model, [], "angle")
+        sensitivity_sweep(model, [], angle)
 
 
 # --- plot.lambda_tradeoff's slopes ----------------------------------------------------------
@@ -349,14 +355,13 @@ def test_lambda_tradeoff_draws_tangents_of_the_given_slopes():
     assert min(seg.get_ydata()) == pytest.approx(0.6)
 
 
-def test_dual_solver_names_are_deprecated_aliases_of_tight_objects():
-    """The earlier string API still works, warns, and means the tight object."""
+def test_dual_solver_takes_backend_objects_only():
+    """None means the tight IPM; an object is taken as given; a name or a strategy is refused."""
     from tsfm_jax.design._duals import DUAL_IPM, dual_solver
 
     assert dual_solver(None) is DUAL_IPM and DUAL_IPM.tol == 1e-10
-    with pytest.warns(DeprecationWarning, match="'ipm' is deprecated"):
-        assert dual_solver("ipm") is DUAL_IPM
-    with pytest.warns(DeprecationWarning, match="'clarabel' is deprecated"):
-        assert dual_solver("clarabel") is DUAL_CLARABEL
+    assert dual_solver(DUAL_CLARABEL) is DUAL_CLARABEL
     assert dual_solver(Clarabel(max_iter=7)).max_iter == 7  # an object is taken as given
-    assert dual_solver(None, tol=1e-9).tol == 1e-9
+    for bad in ("ipm", "clarabel", Auto()):
+        with pytest.raises(ValueError, match="solver: the sensitivities read duals from one backend"):
+            dual_solver(bad)
