@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg
 
 from tsfm_jax.cli import main
-from tsfm_jax.design import Design, design
+from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.refine import Adam, Sampling, lam_residuals_jax, refine
 
@@ -114,7 +114,7 @@ def test_adam_loop_and_make_objective_flat_keywords_are_aliases():
         adam_loop(loss, jnp.zeros(2), cases=3)
 
     model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    d = design(model, LAM, Specification(objective="z", lmi_surfaces=False))
     p = Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
     f_new = make_objective(p, model, Objective(h2_weight=1.0), Guards(stab_margin=0.05), h2_channels=("z",))
     with pytest.warns(DeprecationWarning, match="make_objective: 'stab_margin' is deprecated, use "
@@ -150,7 +150,7 @@ def test_refined_file_round_trips_with_the_keys_of_before():
 @pytest.mark.slow
 def test_refine_half_car_end_to_end(tmp_path):
     plant = HalfCar()
-    d = design(plant.ts_model(), -30.0, ("ride", "constraint"), with_sliding_lmi=False)
+    d = design(plant.ts_model(), -30.0, Specification(objective=("ride", "constraint"), lmi_surfaces=False))
     r = refine(plant, d, Adam(steps=3, lr=0.02), sampling=Sampling(cases=2, heldout_cases=2, seed=0),
                progress=False)  # certified (the default): every accepted step within the start's gammas
     assert r.certified is not None

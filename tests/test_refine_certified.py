@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import as_system, compute_scaling, design
+from tsfm_jax.design import Specification, as_system, compute_scaling, design
 from tsfm_jax.refine import (
     REASONS,
     Adam,
@@ -35,7 +35,7 @@ from tsfm_jax.refine.capped import (
 @pytest.fixture(scope="module")
 def start():
     model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    d = design(model, LAM, Specification(objective="z", lmi_surfaces=False))
     p = Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
     cert = certify_fixed(model, np.asarray(p.gains(p.init())), d)
     assert cert.verified

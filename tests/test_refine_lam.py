@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import design, null_basis
+from tsfm_jax.design import Specification, design, null_basis
 from tsfm_jax.plants import InvertedPendulum
 from tsfm_jax.refine import FreeEntries, TunedEntries, TunedParametrization
 from tsfm_jax.refine.lam import check_box, default_box, open_loop_real_eigenvalues, rederive
@@ -17,7 +17,7 @@ from tsfm_jax.refine.lam import check_box, default_box, open_loop_real_eigenvalu
 @pytest.fixture(scope="module")
 def setup():
     model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    d = design(model, LAM, Specification(objective="z", lmi_surfaces=False))
     return model, d, TunedParametrization.from_design(d, model, *[np.asarray(v) for v in d.spec.scaling])
 
 

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import design
+from tsfm_jax.design import Specification, design
 from tsfm_jax.refine import Adam, Objective, Parametrization, adam_loop, aggregate, make_objective
 
 
 @pytest.fixture(scope="module")
 def problem():
     model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    d = design(model, LAM, Specification(objective="z", lmi_surfaces=False))
     p = Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
     return p, make_objective(p, model, Objective(h2_weight=1.0), h2_channels=("z",))
 

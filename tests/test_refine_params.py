@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax import TSModel
-from tsfm_jax.design import design, h2_squared
+from tsfm_jax.design import Specification, design, h2_squared
 from tsfm_jax.refine import (
     Adam,
     FreeEntries,
@@ -39,7 +39,7 @@ def small_model(seed=0, r=2, n=4, m=2):
 @pytest.fixture(scope="module")
 def setup():
     model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
+    d = design(model, LAM, Specification(objective="z", lmi_surfaces=False))
     return model, d, Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
 
 

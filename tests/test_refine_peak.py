@@ -4,6 +4,7 @@ their energy-to-peak gain and the peak input bound for the moved gains, against 
 numbers (Gramian peak gains of every pair, simulated peaks from the initial set); the barrier
 caps H2 channels only and refuses a cap on a peak channel."""
 
+import dataclasses
 import importlib
 
 import numpy as np
@@ -29,8 +30,8 @@ class BoxPendulum(InvertedPendulum):
 @pytest.fixture(scope="module")
 def peak_design():
     plant = BoxPendulum()
-    d = design(plant, plant.default_lam(), plant.design_spec(), peak=("effort",), input_bound=100.0,
-               solver=Clarabel())
+    spec = dataclasses.replace(plant.design_spec(), peak=("effort",), input_bound=100.0)
+    d = design(plant, plant.default_lam(), spec, solver=Clarabel())
     assert d.verified, d.reasons
     return plant, d
 

@@ -33,8 +33,8 @@ def test_lambda_scan_keeps_every_row_and_the_pick_is_the_smallest_true_gain(monk
 
     gains = {-5.0: (40.0, 20.0, 21.0), -15.0: (15.0, 8.0, 8.5), -30.0: (13.0, 9.5, 9.2)}
 
-    def fake_design(plant, lam, objective, peak):
-        assert objective == ("constraint",) and peak == ("constraint",)
+    def fake_design(plant, lam, spec):
+        assert spec.objective == ("constraint",) and spec.peak == ("constraint",)
         if lam == -10.0:
             raise DesignError("infeasible at -10")
         g, pair, blend = gains[lam]
@@ -48,8 +48,7 @@ def test_lambda_scan_keeps_every_row_and_the_pick_is_the_smallest_true_gain(monk
     assert [r["true_worst_gain"] for r in rows if "error" not in r] == [21.0, 8.5, 9.5]
     assert rows[2]["certified_gain"] == 15.0 and rows[2]["verified"] is True
     # a lambda already designed is not designed again (fake_design would give (40, 20, 21))
-    again = ep.lambda_scan(HalfCar(), lams=(-5.0,), done={-5.0: (fake_design(None, -15.0, ("constraint",),
-                                                                        ("constraint",)), 1.5)})
+    again = ep.lambda_scan(HalfCar(), lams=(-5.0,), done={-5.0: (fake_design(None, -15.0, ep.PEAK_SPEC), 1.5)})
     assert again == [{"lam": -5.0, "certified_gain": 15.0, "true_worst_gain": 8.5, "verified": True, "seconds": 1.5}]
     assert ep.scan_pick(rows) == -15.0
     assert ep.scan_pick([rows[1]]) is None
