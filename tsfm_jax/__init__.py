@@ -77,7 +77,7 @@ _EXPORTS: dict[str, str] = {
     "ExactSwitch": "tsfm_jax.control",
     "AbstractGain": "tsfm_jax.control",
     "LemmaOneGain": "tsfm_jax.control",
-    "AbstractForm": "tsfm_jax.control",
+    "AbstractMixing": "tsfm_jax.control",
     "PerRule": "tsfm_jax.control",
     "Blended": "tsfm_jax.control",
     # the plant contract (docs/OWN_PLANT.md) and the plants
@@ -100,9 +100,9 @@ __all__ = list(_EXPORTS)
 if TYPE_CHECKING:  # the same names, for type checkers and editors
     from .control import (
         PDC as PDC,
-        AbstractForm as AbstractForm,
         AbstractGain as AbstractGain,
         AbstractLaw as AbstractLaw,
+        AbstractMixing as AbstractMixing,
         AbstractSwitch as AbstractSwitch,
         Blended as Blended,
         BoundaryLayer as BoundaryLayer,

@@ -4,4 +4,7 @@
 
 from .hinf import HinfDesign as HinfDesign, hinf_norm as hinf_norm, hinf_pdc as hinf_pdc
 from .passive import passive_law as passive_law
-from .ref30_smc import IntegralAdaptiveSMC as IntegralAdaptiveSMC
+from .ref30_smc import (
+    IntegralAdaptiveSMC as IntegralAdaptiveSMC,
+    IntegralAdaptiveTables as IntegralAdaptiveTables,
+)

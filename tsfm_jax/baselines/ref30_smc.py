@@ -22,8 +22,30 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..control import AbstractLaw, AbstractSwitch, BoundaryLayer, BoundLaw, LawOutput, blend, check_gains
+from ..control import (
+    AbstractLaw,
+    AbstractSwitch,
+    BoundaryLayer,
+    BoundLaw,
+    LawOutput,
+    blend,
+    check_gains,
+    design_arrays,
+)
 from ..plants import AbstractPlant
+
+
+class IntegralAdaptiveTables(eqx.Module):
+    """The tables of `IntegralAdaptiveSMC`: the rules' B1_i^+ (Gi), A_i and B1_i and, with
+    frozen memberships, their blends G, Ab, B1b and the blended gain Kb (else None)."""
+
+    Gi: Float[Array, "r m n"]
+    A: Float[Array, "r n n"]
+    B1: Float[Array, "r n m"]
+    G: Float[Array, "m n"] | None
+    Kb: Float[Array, "m n"] | None
+    Ab: Float[Array, "n n"] | None
+    B1b: Float[Array, "n m"] | None
 
 
 class IntegralAdaptiveSMC(AbstractLaw):
@@ -39,26 +61,32 @@ class IntegralAdaptiveSMC(AbstractLaw):
     def __check_init__(self):
         check_gains(self.K, None, self.lam, "IntegralAdaptiveSMC")
         if not isinstance(self.switch, AbstractSwitch):
-            raise ValueError(f"switch: must be an AbstractSwitch (BoundaryLayer(eps) or ExactSwitch()), "
+            raise ValueError(f"switch: must be an AbstractSwitch (BoundaryLayer(width) or ExactSwitch()), "
                              f"got {self.switch!r}")
 
-    def tables(self, ctrl, h0):
+    @classmethod
+    def from_design(cls, design, *, switch: AbstractSwitch | None = None,
+                    ctrl_plant: AbstractPlant | None = None) -> IntegralAdaptiveSMC:
+        """The law on the gains K and lam of `design` (e.g. `hinf_pdc`'s), adapt and eta at
+        their defaults; switch None: `BoundaryLayer()`."""
+        K, _, lam = design_arrays(design)
+        return cls(K=K, lam=lam, ctrl_plant=ctrl_plant, **({} if switch is None else {"switch": switch}))
+
+    def tables(self, ctrl, h0) -> IntegralAdaptiveTables:
         model = ctrl.ts_model()
         Gi = jnp.linalg.pinv(model.B1)  # (r, m, n)
-        tab = {"Gi": Gi, "A": model.A, "B1": model.B1}
-        if h0 is not None:
-            tab["G"] = blend(h0, Gi)
-            tab["Kb"] = blend(h0, self.K)
-            tab["Ab"] = blend(h0, model.A)
-            tab["B1b"] = blend(h0, model.B1)
-        return tab
+        frozen = h0 is not None
+        return IntegralAdaptiveTables(
+            Gi=Gi, A=model.A, B1=model.B1,
+            G=blend(h0, Gi) if frozen else None, Kb=blend(h0, self.K) if frozen else None,
+            Ab=blend(h0, model.A) if frozen else None, B1b=blend(h0, model.B1) if frozen else None)
 
     def _blended(self, bound: BoundLaw, x):
         tab = bound.tab
-        if "G" in tab:
-            return tab["G"], tab["Kb"], tab["Ab"], tab["B1b"]
+        if tab.G is not None:
+            return tab.G, tab.Kb, tab.Ab, tab.B1b
         h = bound.memberships(x)
-        return blend(h, tab["Gi"]), blend(h, self.K), blend(h, tab["A"]), blend(h, tab["B1"])
+        return blend(h, tab.Gi), blend(h, self.K), blend(h, tab.A), blend(h, tab.B1)
 
     def init_aux(self, bound: BoundLaw, t0, x0):
         G, _, _, _ = self._blended(bound, x0)

@@ -13,17 +13,21 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .. import registry
+
 if TYPE_CHECKING:
     from ..fuzzy import TSModel
     from ..plants import AbstractPlant
 
-#: built-in plants: name -> plant class name in tsfm_jax.plants (instantiated with its
-#: defaults; imported when a command runs, not while arguments are parsed)
-EXAMPLES = {"mass-spring": "MassSpring", "half-car": "HalfCar", "inverted-pendulum": "InvertedPendulum"}
 
-PLANT_HELP = ("a built-in plant (" + " | ".join(EXAMPLES) + "), a class given as package.module:Class, "
-              "or a plant file given as path/to/file.py:Class (instantiated with its defaults; "
-              "see docs/OWN_PLANT.md)")
+
+def plant_help() -> str:
+    """What PLANT may be: a plant name of the registry (`tsfm_jax.registry`, kind "plant":
+    the built-in plants and any registered one, imported when a command runs, not while
+    arguments are parsed), package.module:Class or path/to/file.py:Class."""
+    return ("a built-in plant (" + " | ".join(registry.names("plant")) + "), a class given as "
+            "package.module:Class, or a plant file given as path/to/file.py:Class (instantiated with its "
+            "defaults; see docs/OWN_PLANT.md)")
 
 
 class UserError(Exception):
@@ -45,7 +49,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 def add_plant_args(p: argparse.ArgumentParser, *, model_file: bool = False) -> None:
     """PLANT positional and --param (every command that takes a plant)."""
-    p.add_argument("model", metavar="PLANT", help=PLANT_HELP + ("; or the path of a model JSON file "
+    p.add_argument("model", metavar="PLANT", help=plant_help() + ("; or the path of a model JSON file "
                    "(design only: a T-S model without a nonlinear plant)" if model_file else ""))
     p.add_argument("--param", action="append", dest="params", metavar="NAME=VALUE", default=None,
                    help="override a plant parameter or a scalar setting such as force_limit (repeatable); an "
@@ -102,12 +106,17 @@ def plant_class(spec: str, where: str = "PLANT") -> type:
     """The plant class named by `spec` (built-in name, package.module:Class, file.py:Class)."""
     from ..plants import AbstractPlant
 
-    if spec in EXAMPLES:
-        return getattr(importlib.import_module("..plants", __package__), EXAMPLES[spec])
+    if spec in registry.names("plant"):
+        try:
+            cls = registry.load("plant", spec, where)
+        except ValueError as e:
+            raise UserError(str(e)) from None
+        cls_name = getattr(cls, "__name__", spec)
+        return _checked_plant_class(cls, spec, cls_name, where)
     target, sep, cls_name = spec.rpartition(":")
     if not sep or not target or not cls_name:
-        raise UserError(f"{where}: {spec!r} is neither a built-in plant {tuple(EXAMPLES)} nor of the form "
-                        f"package.module:Class or path/to/file.py:Class")
+        raise UserError(f"{where}: {spec!r} is neither a built-in plant {registry.names('plant')} nor of the "
+                        f"form package.module:Class or path/to/file.py:Class")
     if target.endswith(".py") or "/" in target or "\\" in target:
         path = Path(target)
         if not path.is_file():
@@ -125,6 +134,13 @@ def plant_class(spec: str, where: str = "PLANT") -> type:
         found = sorted(k for k, v in vars(mod).items() if inspect.isclass(v) and issubclass(v, AbstractPlant)
                        and v.__module__ == mod.__name__)
         raise UserError(f"{where}: {target!r} has no class {cls_name!r} (plants defined there: {found or 'none'})")
+    return _checked_plant_class(cls, spec, cls_name, where)
+
+
+def _checked_plant_class(cls, spec: str, cls_name: str, where: str) -> type:
+    """`cls` if it is a concrete AbstractPlant subclass, else a UserError naming `where`."""
+    from ..plants import AbstractPlant
+
     if not (inspect.isclass(cls) and issubclass(cls, AbstractPlant)):
         raise UserError(f"{where}: {spec!r} is not a plant (a subclass of tsfm_jax.plants.AbstractPlant)")
     if inspect.isabstract(cls):
@@ -187,10 +203,10 @@ def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
 def load_model(spec: str, params=None) -> tuple[AbstractPlant | None, TSModel]:
     """PLANT / MODEL argument -> (plant or None, T-S model). A path to an existing .json file
     is a model file (no nonlinear plant: it can be designed, not simulated)."""
-    if spec not in EXAMPLES and ":" not in spec:
+    if spec not in registry.names("plant") and ":" not in spec:
         path = Path(spec)
         if not path.exists():
-            raise UserError(f"MODEL: {spec!r} is neither a built-in plant {tuple(EXAMPLES)}, nor "
+            raise UserError(f"MODEL: {spec!r} is neither a built-in plant {registry.names('plant')}, nor "
                             f"package.module:Class / file.py:Class, nor an existing model file")
         if params:
             raise UserError("--param: a model file has no plant parameters")
@@ -212,7 +228,7 @@ def load_plant(spec: str, params=None) -> AbstractPlant:
     plant, _ = load_model(spec, params)
     if plant is None:
         raise UserError(f"PLANT: {spec!r} is a model file; simulation needs a plant "
-                        f"({PLANT_HELP})")
+                        f"({plant_help()})")
     return plant
 
 

@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import argparse
 
+from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
-#: the --solver values ("auto" and the solvers tsfm_jax.design.solver registers) and its
-#: AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
-#: (tests/test_cli_startup.py checks both against tsfm_jax.design.solver)
-SOLVER_CHOICES = ("auto", "clarabel", "scs", "ipm")
+#: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
+#: (tests/test_cli_startup.py checks it against tsfm_jax.design.solver); the --solver
+#: values are the registry's solver names (`tsfm_jax.registry`)
 AUTO_IPM_MIN_CONIC_DIM = 2500
 
 
@@ -64,7 +64,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the initial set of --input-bound: a box, one LO:HI per state, written --initial-box=LO:HI,... "
                         "(a value starting with - needs the =) (default: the plant's "
                         "initial_set(), or the model file's \"initial_set\")")
-    p.add_argument("--solver", choices=SOLVER_CHOICES, default="auto",
+    p.add_argument("--solver", choices=registry.names("solver"), default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
                         f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
                         "the pendulum), and a re-solve with the other one when the first point is not verified or no point is "

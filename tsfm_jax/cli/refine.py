@@ -25,14 +25,12 @@ from __future__ import annotations
 
 import argparse
 
+from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
 #: saved intervals of refinement's rollouts (n_save - 1 of the default `refine.Simulation`),
 #: spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks it)
 _INTERVALS = 400
-#: the sliding law kinds refine trains through (tsfm_jax.control.SLIDING_LAW_KINDS), spelled out
-#: for the same reason
-SLIDING_LAW_KINDS = ("smc", "tracking")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -45,7 +43,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--cases", type=int, default=16, help="training cases (the plant's sampler, --seed)")
     p.add_argument("--heldout-cases", type=int, default=32, help="held-out cases (the plant's sampler, another seed)")
     p.add_argument("--seed", type=int, default=0, help="training seed (held-out: seed + 1000003)")
-    p.add_argument("--law", choices=SLIDING_LAW_KINDS, default=None,
+    p.add_argument("--law", choices=registry.names("law", tag="sliding"), default=None,
                    help="law of the simulated cost (default: the plant's default_law())")
     p.add_argument("--horizon", type=float, default=None,
                    help="final time in s (default: the plant's default_horizon())")

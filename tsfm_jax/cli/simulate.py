@@ -17,26 +17,23 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
-
-#: the --law, --switch and --form names of tsfm_jax.control (LAW_KINDS, SWITCH_NAMES,
-#: FORM_NAMES), spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks them)
-LAW_KINDS = ("pdc", "smc", "tracking")
-SWITCH_NAMES = ("boundary", "exact")
-FORM_NAMES = ("rule", "blended")
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
+    """The arguments simulate and sweep share; the --law, --switch and --mixing choices are
+    the registry's names (`tsfm_jax.registry`, read without importing JAX)."""
     add_plant_args(p)
-    p.add_argument("--law", choices=LAW_KINDS, default=None,
+    p.add_argument("--law", choices=registry.names("law"), default=None,
                    help="control law: pdc (eq. (6)), smc (eqs. (22)-(25)), tracking (eqs. (60)-(75)) "
                         "(default: the plant's default_law())")
-    p.add_argument("--switch", choices=tuple(SWITCH_NAMES), default="boundary",
+    p.add_argument("--switch", choices=registry.names("switch"), default="boundary",
                    help="unit-vector switch: exact or boundary layer")
-    p.add_argument("--eps", type=float, default=1e-2, help="boundary-layer width")
-    p.add_argument("--form", choices=tuple(FORM_NAMES), default="rule",
-                   help="sliding-mode form (smc): rule = eq. (24), the paper's per-rule switch; blended = "
-                        "one blended surface")
+    p.add_argument("--width", type=float, default=1e-2, help="boundary-layer width")
+    p.add_argument("--mixing", choices=registry.names("mixing"), default="rule",
+                   help="how the sliding-mode law (smc) mixes its rules: rule = eq. (24), the paper's per-rule "
+                        "switch; blended = one blended surface")
     p.add_argument("--cases", type=int, default=1,
                    help="number of cases (1: the plant as given; more: drawn by the plant's sampler)")
     p.add_argument("--seed", type=int, default=0, help="seed of the case draw")
@@ -55,8 +52,8 @@ def check_common(args) -> None:
     """Argument checks before any JIT (UserError naming the argument)."""
     if args.cases < 1:
         raise UserError(f"--cases: must be >= 1, got {args.cases}")
-    if not (np.isfinite(args.eps) and args.eps > 0):
-        raise UserError(f"--eps: must be finite and > 0, got {args.eps}")
+    if not (np.isfinite(args.width) and args.width > 0):
+        raise UserError(f"--width: must be finite and > 0, got {args.width}")
     if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
     if args.n_save < 2:
@@ -71,20 +68,22 @@ def law_kind(args, plant) -> str:
     return args.law if args.law is not None else plant.default_law()
 
 
-def law_from_file(path, arg: str, kind: str, switch: str, eps: float, plant=None, form: str = "rule"):
+def law_from_file(path, arg: str, kind: str, switch: str, width: float, plant=None, mixing: str = "rule"):
     """The law of kind `kind` for the design file `path`, its parts parsed from the command
-    line's strings (--switch, --eps, --form; the defaults are eq. (24)'s law). A tracking
-    law takes the plant's generator."""
-    from ..control import form_named, make_law, switch_named
+    line's strings (--switch, --width, --mixing; the defaults are eq. (24)'s law), each
+    given to the law only where its `from_design` takes it. A tracking law takes the
+    plant's generator."""
+    import inspect
+
+    from ..control import law_class, make_law, mixing_named, switch_named
 
     d = read_json(path, arg)
     if kind == "tracking" and (plant is None or plant.tracking_generator() is None):
         raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
-    parts = {"switch": switch_named(switch, eps)}
-    if kind == "smc":
-        parts["form"] = form_named(form)
+    takes = inspect.signature(law_class(kind).from_design).parameters
+    parts = {"switch": switch_named(switch, width), "mixing": mixing_named(mixing)}
     try:
-        return make_law(kind, d, **parts) if kind != "pdc" else make_law(kind, d)
+        return make_law(kind, d, **{k: v for k, v in parts.items() if k in takes})
     except ValueError as e:
         raise UserError(f"{arg}: {path}: {e}") from None
 
@@ -155,7 +154,7 @@ def run(args) -> int:
     check_common(args)
     plant = load_plant(args.model, args.params)
     kind = law_kind(args, plant)
-    law = law_from_file(args.design, "--design", kind, args.switch, args.eps, plant, args.form)
+    law = law_from_file(args.design, "--design", kind, args.switch, args.width, plant, args.mixing)
     try:
         law.check(plant)
     except ValueError as e:
@@ -185,8 +184,8 @@ def run(args) -> int:
     arrays.update({f"param_{k}": v for k, v in params.items()})
     save_npz_atomic(traj, arrays)
     out = {
-        "model": args.model, "plant": type(plant).__name__, "law": kind, "switch": args.switch, "eps": args.eps,
-        "form": args.form if kind == "smc" else None,
+        "model": args.model, "plant": type(plant).__name__, "law": kind, "switch": args.switch,
+        "width": args.width, "mixing": args.mixing if kind == "smc" else None,
         "cases": args.cases, "seed": args.seed, "horizon": t1, "n_save": args.n_save,
         "trajectories": traj.name,
         "summary": summary_of(m),

@@ -56,7 +56,7 @@ def run(args) -> int:
         raise UserError(f"--chunk: must be >= 1, got {args.chunk}")
     plant = load_plant(args.model, args.params)
     kind = law_kind(args, plant)
-    laws = [law_from_file(f, "--design", kind, args.switch, args.eps, plant, args.form) for f in args.designs]
+    laws = [law_from_file(f, "--design", kind, args.switch, args.width, plant, args.mixing) for f in args.designs]
     for f, law in zip(args.designs, laws, strict=True):
         try:
             law.check(plant)
@@ -81,22 +81,22 @@ def run(args) -> int:
         d = None if args.dir is None else f"{args.dir}/design_{i:03d}"
         r = sweep(batch, law, cfg, x0=x0, chunk=args.chunk, directory=d, shard=args.shard,
                   progress=not args.quiet)
-        status = [STATUS_NAMES[int(s)] for s in r["status"]]
+        status = [STATUS_NAMES[int(s)] for s in r.status]
         results.append({
             "design": f, "lam": float(np.asarray(law.lam)),
-            "summary": summary_of(r["metrics"]),
+            "summary": summary_of(r.metrics),
             "status_counts": {s: status.count(s) for s in STATUS_NAMES if s in status},
-            "left_region_cases": int(np.sum(r["left_region"])),
-            "saturated_cases": int(np.sum(r["saturated"])),
-            "metrics": {k: jsonable(v) for k, v in r["metrics"].items()},
+            "left_region_cases": int(np.sum(r.left_region)),
+            "saturated_cases": int(np.sum(r.saturated)),
+            "metrics": {k: jsonable(v) for k, v in r.metrics.items()},
             "status": status,
-            "left_region": jsonable(r["left_region"]),
-            "saturated": jsonable(r["saturated"]),
+            "left_region": jsonable(r.left_region),
+            "saturated": jsonable(r.saturated),
         })
-        arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r["metrics"].items()})
-        arrays[f"d{i}_status"] = np.asarray(r["status"])
-        arrays[f"d{i}_left_region"] = np.asarray(r["left_region"])
-        arrays[f"d{i}_saturated"] = np.asarray(r["saturated"])
+        arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r.metrics.items()})
+        arrays[f"d{i}_status"] = np.asarray(r.status)
+        arrays[f"d{i}_left_region"] = np.asarray(r.left_region)
+        arrays[f"d{i}_saturated"] = np.asarray(r.saturated)
     traj = npz_path(args.out)
     save_npz_atomic(traj, arrays)
     write_json(args.out, {"model": args.model, "plant": type(plant).__name__, "law": kind,

@@ -1,11 +1,12 @@
 """Control laws in pure JAX: PDC (eq. (6)), fuzzy sliding mode (eqs. (12)-(13), (22)-(25))
-built from its parts (switch, gain, form), output tracking (eqs. (60)-(75)); `make_law`
-builds them from a Design by kind name."""
+built from its parts (switch, gain, mixing), output tracking (eqs. (60)-(75)); `make_law`
+builds them from a Design by kind name (the names: `tsfm_jax.registry`)."""
 
 from ._design import design_arrays as design_arrays
 from ._inspect import memberships_depend_on_state as memberships_depend_on_state
 from ._interface import (
     AbstractLaw as AbstractLaw,
+    AbstractSlidingTables as AbstractSlidingTables,
     BoundLaw as BoundLaw,
     LawOutput as LawOutput,
     blend as blend,
@@ -18,23 +19,29 @@ from .eigenstructure import (
     surface_residual_jax as surface_residual_jax,
     surfaces_from_gains_jax as surfaces_from_gains_jax,
 )
-from .form import (
-    FORM_NAMES as FORM_NAMES,
-    AbstractForm as AbstractForm,
-    Blended as Blended,
-    PerRule as PerRule,
-    form_named as form_named,
-)
 from .gain import AbstractGain as AbstractGain, LemmaOneGain as LemmaOneGain
 from .make import (
-    LAW_KINDS as LAW_KINDS,
     LAWS as LAWS,
-    SLIDING_LAW_KINDS as SLIDING_LAW_KINDS,
+    SLIDING_LAWS as SLIDING_LAWS,
+    law_class as law_class,
     make_law as make_law,
 )
-from .pdc import PDC as PDC
+from .mixing import (
+    MIXING_NAMES as MIXING_NAMES,
+    AbstractMixing as AbstractMixing,
+    Blended as Blended,
+    BlendedTables as BlendedTables,
+    PerRule as PerRule,
+    PerRuleTables as PerRuleTables,
+    mixing_named as mixing_named,
+)
+from .pdc import PDC as PDC, PDCTables as PDCTables
 from .placement import placement_design as placement_design
-from .smc import AbstractSlidingLaw as AbstractSlidingLaw, SlidingMode as SlidingMode
+from .smc import (
+    AbstractSlidingLaw as AbstractSlidingLaw,
+    SlidingMode as SlidingMode,
+    SlidingModeTables as SlidingModeTables,
+)
 from .switch import (
     SWITCH_NAMES as SWITCH_NAMES,
     AbstractSwitch as AbstractSwitch,
@@ -42,14 +49,4 @@ from .switch import (
     ExactSwitch as ExactSwitch,
     switch_named as switch_named,
 )
-from .tracking import Tracking as Tracking
-
-
-def __getattr__(name: str):
-    """The JAX eigenstructure maps' earlier names (one name, one meaning: the NumPy twins
-    of tsfm_jax.design keep the plain names), warned through the alias table."""
-    from .. import _aliases
-
-    if ("tsfm_jax.control", name) in _aliases.ALIASES:
-        return globals()[_aliases.renamed("tsfm_jax.control", name)]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+from .tracking import Tracking as Tracking, TrackingTables as TrackingTables

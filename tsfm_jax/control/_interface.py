@@ -6,10 +6,10 @@ lambda sweep. A law may carry a *controller plant*: the plant whose T-S model an
 memberships the controller uses. `None` means "the simulated plant itself"; a nominal
 plant while the simulated one varies models premise mis-estimation.
 
-`bind(plant)` is called once per case, outside the ODE: it builds the rule tables
-(inverses, products) and, when the memberships do not depend on the state (the half-car:
-the premises are the masses), evaluates them once and blends the gains once. The bound
-law is what the vector field calls.
+`bind(plant)` is called once per case, outside the ODE: it builds the law's tables (a
+record, an `equinox.Module`, of rule inverses and products) and, when the memberships do
+not depend on the state (the half-car: the premises are the masses), evaluates them once
+and blends the gains once. The bound law is what the vector field calls.
 
 No `from __future__ import annotations` here: equinox reads the `AbstractVar` annotations
 at class creation.
@@ -36,10 +36,17 @@ class LawOutput(eqx.Module):
     x_d: Float[Array, " n"]
 
 
+class AbstractSlidingTables(eqx.Module):
+    """The tables of a law with sliding surfaces: at least SB1 = S_i B1_i "r m m" (what the
+    switching gain reads, `LemmaOneGain`)."""
+
+    SB1: AbstractVar[Float[Array, "r m m"]]
+
+
 class AbstractLaw(eqx.Module):
     """A state-feedback law. Subclasses define the fields `K`, `lam`, `ctrl_plant` and
-    implement `tables` and `evaluate`; laws with an internal ODE state (the tracking law's
-    desired state generator) also override `init_aux` and `aux_rhs`.
+    implement `from_design`, `tables` and `evaluate`; laws with an internal ODE state (the
+    tracking law's desired state generator) also override `init_aux` and `aux_rhs`.
 
     `rule_leaves` names the fields stacked per rule ("r m n"); they carry a batch axis iff
     their ndim is 4. Every other array leaf is batched iff its ndim >= 1 (so keep
@@ -52,10 +59,19 @@ class AbstractLaw(eqx.Module):
 
     rule_leaves = ("K",)
 
+    @classmethod
     @abc.abstractmethod
-    def tables(self, ctrl: AbstractPlant, h0: Array | None) -> dict:
-        """Rule tables built once per case from the controller plant's T-S model; h0 are the
-        frozen memberships (None when they depend on the state)."""
+    def from_design(cls, design, *, ctrl_plant: AbstractPlant | None = None, **parts) -> "AbstractLaw":
+        """The law of `design` (a Design, a dict with K, S, lam, or a list of those: a stack
+        of designs; `design_arrays` reads them), with the parts this law has (keywords; None:
+        the default). What `make_law(name, design, ...)` calls: it passes `ctrl_plant` and
+        only the parts given, and refuses a part this signature does not name."""
+
+    @abc.abstractmethod
+    def tables(self, ctrl: AbstractPlant, h0: Array | None) -> eqx.Module:
+        """The law's tables, a record (an `equinox.Module` of arrays), built once per case
+        from the controller plant's T-S model; h0 are the frozen memberships (None when they
+        depend on the state)."""
 
     @abc.abstractmethod
     def evaluate(self, bound: "BoundLaw", t, x, aux) -> LawOutput:
@@ -86,15 +102,20 @@ class AbstractLaw(eqx.Module):
         n = jax.eval_shape(ctrl.initial_state).shape[-1]  # the state dimension, nothing traced
         frozen = not memberships_depend_on_state(ctrl, n)
         h0 = ctrl.memberships(jnp.zeros(n)) if frozen else None
-        return BoundLaw(law=self, ctrl=ctrl, tab=self.tables(ctrl, h0), h0=h0)
+        tab = self.tables(ctrl, h0)
+        if not isinstance(tab, eqx.Module):
+            raise TypeError(f"{type(self).__name__}.tables: must return a record (an equinox.Module), "
+                            f"got {type(tab).__name__}")
+        return BoundLaw(law=self, ctrl=ctrl, tab=tab, h0=h0)
 
 
 class BoundLaw(eqx.Module):
-    """A law bound to one case: controller plant, rule tables, optional frozen h."""
+    """A law bound to one case: controller plant, the law's tables (the record its
+    `tables` returned), optional frozen h."""
 
     law: AbstractLaw
     ctrl: AbstractPlant
-    tab: dict
+    tab: eqx.Module
     h0: Array | None
 
     def memberships(self, x):

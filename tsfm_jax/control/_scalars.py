@@ -1,4 +1,4 @@
-"""Scalar knobs of the law parts (eps, margin, floor): stored as float arrays, checked when
+"""Scalar knobs of the law parts (width, margin, floor): stored as float arrays, checked when
 concrete.
 
 Array leaves (not Python floats) so that a new value does not recompile a jitted

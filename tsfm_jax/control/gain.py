@@ -6,8 +6,8 @@ controller plant's actuator term fbar = g(x) (`AbstractPlant.actuator_term`), so
 smallest admissible gain at x is max_i ||S_i B1_i g(x)||.
 
 A gain is an `equinox.Module` called with the bound law (controller plant `bound.ctrl`,
-its rule tables `bound.tab`, with `bound.tab["SB1"]` = S_i B1_i "r m m") and the state;
-write another by subclassing `AbstractGain` and implementing `__call__`.
+its tables `bound.tab`, an `AbstractSlidingTables` with `bound.tab.SB1` = S_i B1_i "r m m")
+and the state; write another by subclassing `AbstractGain` and implementing `__call__`.
 """
 
 from __future__ import annotations
@@ -54,6 +54,6 @@ class LemmaOneGain(AbstractGain):
 
     def __call__(self, bound, x):
         g = bound.ctrl.actuator_term(x)
-        v = matvec(bound.tab["SB1"], g)  # (r, m): S_i B1_i g(x)
+        v = matvec(bound.tab.SB1, g)  # (r, m): S_i B1_i g(x)
         # max_i ||v_i|| = sqrt(max_i ||v_i||^2) (sqrt is monotone and correctly rounded)
         return (1.0 + self.margin) * safe_sqrt(max_first(sum_sq(v))) + self.floor

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -9,6 +10,13 @@ from ..plants import AbstractPlant
 from ._algebra import matvec
 from ._design import design_arrays
 from ._interface import AbstractLaw, BoundLaw, LawOutput, blend, check_gains
+
+
+class PDCTables(eqx.Module):
+    """The tables of `PDC`: with frozen memberships the blended gain Kb = sum_j h_j K_j,
+    else None (blended at each x)."""
+
+    Kb: Float[Array, "m n"] | None
 
 
 class PDC(AbstractLaw):
@@ -27,10 +35,10 @@ class PDC(AbstractLaw):
         K, _, lam = design_arrays(design)
         return cls(K=K, lam=lam, ctrl_plant=ctrl_plant)
 
-    def tables(self, ctrl, h0):
-        return {} if h0 is None else {"Kb": blend(h0, self.K)}
+    def tables(self, ctrl, h0) -> PDCTables:
+        return PDCTables(Kb=None if h0 is None else blend(h0, self.K))
 
     def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
-        Kb = bound.tab["Kb"] if "Kb" in bound.tab else blend(bound.memberships(x), self.K)
+        Kb = bound.tab.Kb if bound.tab.Kb is not None else blend(bound.memberships(x), self.K)
         u = matvec(Kb, x)
         return LawOutput(u=u, sigma=jnp.zeros_like(u), x_d=jnp.zeros_like(x))

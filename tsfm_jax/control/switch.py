@@ -1,7 +1,7 @@
 """The switching direction of the sliding-mode laws: unit(sigma) in eqs. (13), (25), (75).
 
 The exact unit vector sigma/||sigma|| is discontinuous at sigma = 0; the boundary layer
-sigma/(||sigma|| + eps) is continuous (docs/METHOD.md section 2). The boundary layer is the
+sigma/(||sigma|| + width) is continuous (docs/METHOD.md section 2). The boundary layer is the
 default everywhere (adaptive step sizes and gradients need a continuous right-hand side);
 the exact switch is for checking finite-time reaching with a small fixed step.
 
@@ -12,11 +12,14 @@ A switch is an `equinox.Module` called on sigma "*b m" (one surface value, or on
 from __future__ import annotations
 
 import abc
+import dataclasses
+from collections.abc import Mapping
 
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .. import registry
 from ..core.signals import sum_sq
 from ._scalars import check_scalar, scalar
 
@@ -41,31 +44,36 @@ class ExactSwitch(AbstractSwitch):
 
 
 class BoundaryLayer(AbstractSwitch):
-    """sigma/(||sigma|| + eps): the boundary layer of width `eps` > 0 (continuous; the
+    """sigma/(||sigma|| + width): the boundary layer of width `width` > 0 (continuous; the
     default of every law, the CLI and `refine`). Inside the layer the switch is the linear
-    gain sigma/eps, so the sliding variable settles where rho ||sigma|| / eps balances the
-    matched term instead of chattering."""
+    gain sigma/width, so the sliding variable settles where rho ||sigma|| / width balances
+    the matched term instead of chattering."""
 
-    eps: Float[Array, "*B"] = eqx.field(default=1e-2, converter=scalar)
+    width: Float[Array, "*B"] = eqx.field(default=1e-2, converter=scalar)
 
     def __check_init__(self):
-        check_scalar("eps", self.eps, positive=True)
+        check_scalar("width", self.width, positive=True)
 
     def __call__(self, sigma):
         sq = sum_sq(sigma)[..., None]
         safe = jnp.where(sq > 0, sq, 1.0)
-        return jnp.where(sq > 0, sigma / (jnp.sqrt(safe) + self.eps), sigma / self.eps)
+        return jnp.where(sq > 0, sigma / (jnp.sqrt(safe) + self.width), sigma / self.width)
 
 
-#: the switches by their command-line names (`tsfm-jax simulate --switch NAME`)
-SWITCH_NAMES: dict[str, type[AbstractSwitch]] = {"boundary": BoundaryLayer, "exact": ExactSwitch}
+#: the switches by name (`tsfm-jax simulate --switch NAME`): a live view of the registry's
+#: kind "switch" (`tsfm_jax.registry`), so a switch registered later is listed too
+SWITCH_NAMES: Mapping[str, type[AbstractSwitch]] = registry.Table("switch")
 
 
-def switch_named(name: str, eps: float = 1e-2) -> AbstractSwitch:
-    """The switch called `name` ("boundary": `BoundaryLayer(eps)`, "exact": `ExactSwitch()`);
-    ValueError naming `switch` for another name. For the command line and old spellings."""
-    if name == "boundary":
-        return BoundaryLayer(eps)
-    if name == "exact":
-        return ExactSwitch()
-    raise ValueError(f"switch: must be one of {tuple(SWITCH_NAMES)}, got {name!r}")
+def switch_named(name: str, width: float = 1e-2) -> AbstractSwitch:
+    """The switch called `name` in the registry ("boundary": `BoundaryLayer(width)`,
+    "exact": `ExactSwitch()`): a switch class with a `width` field gets `width`, any other
+    is built with its defaults. ValueError naming `switch` for an unknown name or a row that
+    is not an AbstractSwitch. For the command line: the Python API takes objects."""
+    cls = registry.load("switch", name, "switch")
+    if not (isinstance(cls, type) and issubclass(cls, AbstractSwitch)):
+        raise ValueError(f"switch: {name!r} is registered as {registry.entry('switch', name).target!r}, "
+                         f"which is not an AbstractSwitch subclass")
+    if "width" in {f.name for f in dataclasses.fields(cls)}:
+        return cls(width=width)
+    return cls()

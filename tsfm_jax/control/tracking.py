@@ -16,7 +16,7 @@ with A(x) = sum_i h_i(x) A_i at the plant state and rho as in Lemma 1.
 (71)), x_d,bottom' = r'', and the other top components of x_d are the ODE state
 integrated beside the plant. That is Example 1 (y = X1, v = X2).
 
-The law is built from the same parts as `SlidingMode` (switch, gain; the form is eq. (75)'s
+The law is built from the same parts as `SlidingMode` (switch, gain; its mixing is eq. (75)'s
 per-rule switch). Its generator is the plant's: `generator=None` (the default) means the
 controller plant's `tracking_generator()`, resolved when the law is checked or bound; a
 plant without one is a ValueError naming it.
@@ -31,10 +31,20 @@ from jaxtyping import Array, Float
 from ..core.reference import ChainGenerator
 from ..plants import AbstractPlant
 from ._design import sliding_arrays
-from ._interface import BoundLaw, LawOutput, blend
+from ._interface import AbstractSlidingTables, BoundLaw, LawOutput, blend
 from .gain import AbstractGain, LemmaOneGain
 from .smc import AbstractSlidingLaw
 from .switch import AbstractSwitch, BoundaryLayer
+
+
+class TrackingTables(AbstractSlidingTables):
+    """The tables of `Tracking`: SB1 = S_i B1_i, W = (S_i B1_i)^-1 and the controller plant's
+    rule matrices A_i, B1_i (blended at each x, eqs. (68), (71), (73))."""
+
+    SB1: Float[Array, "r m m"]
+    W: Float[Array, "r m m"]
+    A: Float[Array, "r n n"]
+    B1: Float[Array, "r n m"]
 
 
 class Tracking(AbstractSlidingLaw):
@@ -88,16 +98,16 @@ class Tracking(AbstractSlidingLaw):
             return eqx.tree_at(lambda law: law.generator, self, gen, is_leaf=lambda v: v is None).bind(plant)
         return super().bind(plant)
 
-    def tables(self, ctrl, h0):
+    def tables(self, ctrl, h0) -> TrackingTables:
         model = ctrl.ts_model()
         SB1 = self.S @ model.B1
-        return {"SB1": SB1, "W": jnp.linalg.inv(SB1), "A": model.A, "B1": model.B1}
+        return TrackingTables(SB1=SB1, W=jnp.linalg.inv(SB1), A=model.A, B1=model.B1)
 
     def init_aux(self, bound, t0, x0):
         return self.generator.init(t0, x0)
 
     def aux_rhs(self, bound, t, x, aux):
-        A_x = blend(bound.memberships(x), bound.tab["A"])
+        A_x = blend(bound.memberships(x), bound.tab.A)
         return self.generator.rhs(t, aux, A_x)
 
     def evaluate(self, bound: BoundLaw, t, x, aux) -> LawOutput:
@@ -107,10 +117,10 @@ class Tracking(AbstractSlidingLaw):
         e = x - xd
         rho = self.gain(bound, x)
         sig_i = self.S @ e  # (r, m), sigma_i = S_i x~
-        tau_n = -rho * blend(h, jnp.einsum("rmk,rk->rm", tab["W"], self.switch(sig_i)))  # eq. (75)
+        tau_n = -rho * blend(h, jnp.einsum("rmk,rk->rm", tab.W, self.switch(sig_i)))  # eq. (75)
         tau = blend(h, self.K) @ e + tau_n  # eq. (74)
         rows = jnp.array(self.generator.input_rows, dtype=int)
-        A_x = blend(h, tab["A"])
-        B_x = blend(h, tab["B1"])[rows]  # B(x) of eq. (68), (m, m)
+        A_x = blend(h, tab.A)
+        B_x = blend(h, tab.B1)[rows]  # B(x) of eq. (68), (m, m)
         u = tau - jnp.linalg.solve(B_x, A_x[rows] @ xd - dxd_bot)  # eq. (73)
         return LawOutput(u=u, sigma=blend(h, sig_i), x_d=xd)

@@ -10,6 +10,7 @@ design, control, sim, refine, the applications). It imports nothing from them.
 """
 
 from .costs import (
+    AbstractCost as AbstractCost,
     CallableCost as CallableCost,
     HalfCarCost as HalfCarCost,
     TrackingCost as TrackingCost,

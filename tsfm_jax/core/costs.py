@@ -14,15 +14,22 @@ Any plant: the plant's `default_cost(law)` (TrackingCost unless the plant says o
 or a user callable cost(res: SimResult, plant) -> scalar, wrapped by `CallableCost`
 (normalized by its mean over the LMI design's training cases). `resolve_cost` picks.
 
+A cost is an `AbstractCost` (`names`, `metrics`, `from_metrics`, `normalized`); the costs
+here are its final subclasses. A named cost of your own is one subclass.
+
 A case whose rollout does not finish (diverged, max_steps) costs NaN, which the loop
 rejects (refine/loop.py). Peaks are taken over the saved grid.
+
+No `from __future__ import annotations` here: equinox reads the `AbstractClassVar`
+annotation at class creation.
 """
 
-from __future__ import annotations
+import abc
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from equinox import AbstractClassVar
 
 from .metrics import case_metrics
 from .result import SimResult
@@ -45,7 +52,28 @@ def tracking_metrics(res: SimResult, plant) -> dict:
     return {"tracking_ise": m["tracking_ise"], "control_energy": m["control_energy"], "ok": res.ok}
 
 
-class HalfCarCost(eqx.Module):
+class AbstractCost(eqx.Module):
+    """A per-case refinement cost: the metrics of one case (`metrics`), the cost from them
+    (`from_metrics`, NaN for a case that did not finish), and the same cost normalized on a
+    batch of metrics (`normalized`, e.g. by the LMI design's training means). `names`: the
+    metrics reported beside the cost (keys of `metrics`, besides "ok")."""
+
+    names: AbstractClassVar[tuple[str, ...]]
+
+    @abc.abstractmethod
+    def metrics(self, res: SimResult, plant) -> dict:
+        """{name: scalar} of one case (a `SimResult` without a case axis), with "ok"."""
+
+    @abc.abstractmethod
+    def from_metrics(self, mt: dict) -> jax.Array:
+        """The cost of one case from its `metrics` (NaN where not mt["ok"])."""
+
+    @abc.abstractmethod
+    def normalized(self, mt: dict) -> "AbstractCost":
+        """The same cost with its references set from batched metrics `mt`."""
+
+
+class HalfCarCost(AbstractCost):
     """Example 2 cost (module docstring) from `half_car_metrics`."""
 
     ref_heave: float = 1.0
@@ -53,8 +81,10 @@ class HalfCarCost(eqx.Module):
     ratio_weight: float = 100.0
     ratio_target: float = 0.97
 
-    metrics = staticmethod(half_car_metrics)
     names = ("rms_heave", "rms_pitch", "stroke_ratio", "tire_load_ratio", "force_ratio")
+
+    def metrics(self, res: SimResult, plant) -> dict:
+        return half_car_metrics(res, plant)
 
     def from_metrics(self, mt: dict) -> jax.Array:
         perf = 0.5 * (mt["rms_heave"] / self.ref_heave + mt["rms_pitch"] / self.ref_pitch)
@@ -62,32 +92,33 @@ class HalfCarCost(eqx.Module):
                   for k in ("stroke_ratio", "tire_load_ratio", "force_ratio"))
         return jnp.where(mt["ok"], perf + self.ratio_weight * pen, jnp.nan)
 
-    def normalized(self, mt: dict) -> HalfCarCost:
+    def normalized(self, mt: dict) -> "HalfCarCost":
         """The same cost with ref_* set to the means of the given (batched) metrics."""
         return eqx.tree_at(lambda c: (c.ref_heave, c.ref_pitch), self,
                            (float(jnp.mean(mt["rms_heave"])), float(jnp.mean(mt["rms_pitch"]))))
 
 
-class TrackingCost(eqx.Module):
+class TrackingCost(AbstractCost):
     """Example 1 cost (module docstring) from `tracking_metrics`."""
 
     ref_ise: float = 1.0
     ref_energy: float = 1.0
     energy_weight: float = 0.1
 
-    metrics = staticmethod(tracking_metrics)
     names = ("tracking_ise", "control_energy")
 
+    def metrics(self, res: SimResult, plant) -> dict:
+        return tracking_metrics(res, plant)
     def from_metrics(self, mt: dict) -> jax.Array:
         J = mt["tracking_ise"] / self.ref_ise + self.energy_weight * mt["control_energy"] / self.ref_energy
         return jnp.where(mt["ok"], J, jnp.nan)
 
-    def normalized(self, mt: dict) -> TrackingCost:
+    def normalized(self, mt: dict) -> "TrackingCost":
         return eqx.tree_at(lambda c: (c.ref_ise, c.ref_energy), self,
                            (float(jnp.mean(mt["tracking_ise"])), float(jnp.mean(mt["control_energy"]))))
 
 
-class CallableCost(eqx.Module):
+class CallableCost(AbstractCost):
     """A user cost fn(res: SimResult of one case, plant) -> scalar (pure JAX, differentiable
     in the trajectory), divided by `ref` (its training mean for the LMI design)."""
 
@@ -102,19 +133,19 @@ class CallableCost(eqx.Module):
     def from_metrics(self, mt: dict) -> jax.Array:
         return jnp.where(mt["ok"], mt["cost"] / self.ref, jnp.nan)
 
-    def normalized(self, mt: dict) -> CallableCost:
+    def normalized(self, mt: dict) -> "CallableCost":
         ref = float(jnp.mean(jnp.abs(mt["cost"])))
         return eqx.tree_at(lambda c: c.ref, self, ref if ref > 0 and jnp.isfinite(ref) else 1.0)
 
 
-def resolve_cost(cost, plant, law: str):
-    """The refinement cost: None -> plant.default_cost(law); a cost object (metrics,
-    from_metrics, normalized, names) as is; any other callable -> CallableCost(cost)."""
+def resolve_cost(cost, plant, law: str) -> AbstractCost:
+    """The refinement cost: None -> plant.default_cost(law); an `AbstractCost` as is; any
+    other callable -> CallableCost(cost)."""
     if cost is None:
         return plant.default_cost(law)
-    if all(hasattr(cost, a) for a in ("metrics", "from_metrics", "normalized", "names")):
+    if isinstance(cost, AbstractCost):
         return cost
     if callable(cost):
         return CallableCost(fn=cost)
-    raise ValueError(f"cost: expected None, a cost object or a callable (SimResult, plant) -> scalar, "
+    raise ValueError(f"cost: expected None, an AbstractCost or a callable (SimResult, plant) -> scalar, "
                      f"got {type(cost).__name__}")

@@ -36,6 +36,7 @@ from typing import Any, TypeVar
 
 import cvxpy as cp
 
+from .. import registry
 from . import _ipm
 from ._errors import DesignError
 
@@ -363,19 +364,17 @@ class Auto(AbstractSDPSolver):
                                    large=self.large.with_options(**options))
 
 
-#: the command line's solver names (`--solver`) -> the solver object each one means
-CLI_SOLVERS: Mapping[str, Callable[[], AbstractSDPSolver]] = types.MappingProxyType(
-    {"auto": Auto, "clarabel": Clarabel, "scs": SCS, "ipm": IPM})
-
-
 def from_name(name: str, arg: str = "solver") -> AbstractSDPSolver:
-    """The solver object a command-line name means ("auto" -> Auto(), "clarabel" ->
-    Clarabel(), ...); ValueError naming `arg` when unknown. For the CLI only: the Python
-    API takes objects."""
+    """The solver object a registered name means (`tsfm_jax.registry`, kind "solver":
+    "auto" -> Auto(), "clarabel" -> Clarabel(), ..., and any solver registered there), built
+    with its defaults; ValueError naming `arg` when unknown or not an AbstractSDPSolver.
+    For the command line: the Python API takes objects."""
     s = str(name).lower()
-    if s not in CLI_SOLVERS:
-        raise ValueError(f"{arg}: expected one of {tuple(CLI_SOLVERS)}, got {name!r}")
-    return CLI_SOLVERS[s]()
+    cls = registry.load("solver", s, arg)
+    if not (isinstance(cls, type) and issubclass(cls, AbstractSDPSolver)):
+        raise ValueError(f"{arg}: {s!r} is registered as {registry.entry('solver', s).target!r}, which is not "
+                         f"an AbstractSDPSolver subclass")
+    return cls()
 
 
 def as_solver(solver, arg: str = "solver", *, stacklevel: int = 4) -> AbstractSDPSolver:

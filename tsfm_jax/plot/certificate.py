@@ -102,8 +102,10 @@ def eigenvalues_vs_lambda(designs: Sequence, model, *, title: str = "", clip: fl
     """Real parts of every rule's closed-loop eigenvalues for each design of a lambda sweep,
     against the design's lambda; the diagonal real part = lambda is where Lemma 3 puts one
     eigenvalue per input. clip: hide real parts below this value. Returns the Figure."""
+    from ..design import Design
+
     sys = _system(model)
-    good = [d for d in designs if hasattr(d, "K")]
+    good = [d for d in designs if isinstance(d, Design)]
     if not good:
         raise ValueError("designs: no design with gains (all failed?)")
     fig, ax = plt.subplots(figsize=(6.4, 3.8), layout="constrained")

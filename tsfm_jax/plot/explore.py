@@ -10,7 +10,7 @@ recompilation; solved lambdas are cached); the load sliders move a batch of simu
 The batch at a slider position: `cases` load cases drawn uniformly in a small box (a
 fraction `spread` of each parameter's range, clipped to the range) around the chosen
 values, simulated with the sliding-mode law of the current design (`law`: a kind name for
-`control.make_law`, default "smc" = eq. (24) with the boundary layer eps = 0.01, the law of
+`control.make_law`, default "smc" = eq. (24) with the boundary layer of width 0.01, the law of
 the CLI and `reproduce`; or a function design -> law; the controller knows the true
 masses), drawn as median, band and worst case (`plot.batch`). A plant without
 parameter boxes (`<name>_box` attributes) gets the lambda slider only, and its batch is
@@ -35,19 +35,19 @@ class Explorer:
     DesignProblem to re-solve (built here if None). signals: what `update` draws
     ((kind, index) pairs, as `plot.batch`). t1, n_save: the simulation horizon and grid.
     law: the simulated law, a kind name ("smc": `SlidingMode.from_design(d)`, eq. (24)) or
-    a function design -> law (e.g. `lambda d: SlidingMode.from_design(d, form=Blended())`).
+    a function design -> law (e.g. `lambda d: SlidingMode.from_design(d, mixing=Blended())`).
     """
 
     def __init__(self, plant, *, designs: Sequence = (), problem=None, spec=None,
                  cases: int = 16, spread: float = 0.05, seed: int = 0, t1: float = 3.0, n_save: int = 301,
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law="smc"):
-        from ..control import LAW_KINDS
-        from ..design import DesignProblem, Specification
+        from ..control import LAWS
+        from ..design import Design, DesignProblem, Specification
         from ..sim.sweep import parameter_boxes
 
-        if not callable(law) and law not in LAW_KINDS:
-            raise ValueError(f"law: must be one of {LAW_KINDS} or a function design -> law, got {law!r}")
+        if not callable(law) and law not in LAWS:
+            raise ValueError(f"law: must be one of {tuple(LAWS)} or a function design -> law, got {law!r}")
         if int(cases) < 1:
             raise ValueError(f"cases: must be >= 1, got {cases}")
         if not 0.0 <= float(spread) <= 1.0:
@@ -59,7 +59,7 @@ class Explorer:
         self.spec = Specification.of(plant.design_spec() if spec is None else spec)
         self.problem = problem if problem is not None else DesignProblem(
             plant.ts_model(), self.spec.objective, self.spec.bounds)
-        self.cache = {round(float(d.lam), 6): d for d in designs if hasattr(d, "K")}
+        self.cache = {round(float(d.lam), 6): d for d in designs if isinstance(d, Design)}
         self.boxes = parameter_boxes(plant)
         self.cases, self.spread, self.seed = int(cases), float(spread), int(seed)
         self.t1, self.n_save, self.law = float(t1), int(n_save), law

@@ -111,45 +111,49 @@ def binned(px: np.ndarray, py: np.ndarray, v: np.ndarray, bins: int | None = Non
     return xc, yc, out
 
 
-def sweep_heatmap(summaries: Mapping[str, Mapping] | Mapping, cases, *, metric: str, x: str, y: str,
+def sweep_heatmap(summaries, cases, *, metric: str, x: str, y: str,
                   bins: int | None = None, agg: str = "max", xlabel: str | None = None,
                   ylabel: str | None = None, cbar: str | None = None, title: str = "",
                   mark: tuple[float, float] | None = None, fmt: str | None = None,
                   hatch_saturated: bool = False):
     """A metric of a load sweep over two plant parameters.
 
-    summaries: the dict `tsfm_jax.sim.sweep` returns ({"metrics": {...}, "status": ...}),
-    or {label: such a dict} for side-by-side panels on one colour scale. cases: the batched
-    plant the sweep ran (e.g. `sample_load_cases`) or a dict {parameter: "B"}. Cases whose
-    status is not OK are left out. Scattered cases are binned (bins x bins cells, `agg` per
-    cell); a full grid is drawn as it is. Returns the Figure.
+    summaries: what `tsfm_jax.sim.sweep` or `sweep_cases` returns (a `SweepArrays`: its
+    per-case metrics, status and saturated flags), or {label: such a record} for
+    side-by-side panels on one colour scale (a derived metric: `dataclasses.replace(s,
+    metrics={...})`). cases: the batched plant the sweep ran (e.g. `sample_load_cases`) or
+    a dict {parameter: "B"}. Cases whose status is not OK are left out. Scattered cases are
+    binned (bins x bins cells, `agg` per cell); a full grid is drawn as it is. Returns the
+    Figure.
 
     Actuator limits: metric="saturated_fraction" draws the fraction of the horizon some
     input spends at a limit (`core.metrics`); hatch_saturated=True hatches, on any metric's
     panels, the cells holding a case that reached a limit (the sweep's "saturated" flags).
     """
-    if "metrics" in summaries:
+    from ..sim import SweepArrays
+
+    if isinstance(summaries, SweepArrays):
         summaries = {"": summaries}
+    if not (isinstance(summaries, Mapping) and summaries
+            and all(isinstance(s, SweepArrays) for s in summaries.values())):
+        raise ValueError(f"summaries: expected a sweep result (sim.SweepArrays, as sweep returns) or a "
+                         f"non-empty {{label: sweep result}}, got {type(summaries).__name__}")
     p = _params(cases, (x, y))
     vals, hatch = {}, {}
     xc = yc = None
     for name, s in summaries.items():
-        if metric not in s["metrics"]:
-            raise ValueError(f"metric: {metric!r} not in the sweep's metrics {sorted(s['metrics'])}")
-        v = as_np(s["metrics"][metric]).copy()
+        if s.metrics is None or metric not in s.metrics:
+            raise ValueError(f"metric: {metric!r} not in the sweep's metrics {sorted(s.metrics or ())}")
+        v = as_np(s.metrics[metric]).copy()
         if v.shape != p[x].shape:
             raise ValueError(f"cases: {p[x].shape[0]} cases, the sweep {name!r} has {v.shape[0]}")
-        st = s.get("status")
-        if st is not None:
-            st = np.asarray(st)
-            bad = (st != 0) if st.dtype.kind in "iu" else (st != "ok")
-            v[bad] = np.nan
+        if s.status is not None:
+            v[np.asarray(s.status) != 0] = np.nan
         xc, yc, vals[name or metric] = binned(p[x], p[y], v, bins, agg)
         if hatch_saturated:
-            sat = s.get("saturated")
-            if sat is None:
-                raise ValueError(f"hatch_saturated: the sweep {name!r} has no 'saturated' flags (an older sweep)")
-            sat = np.asarray(sat, dtype=float)
+            if s.saturated is None:
+                raise ValueError(f"hatch_saturated: the sweep {name!r} has no 'saturated' flags")
+            sat = np.asarray(s.saturated, dtype=float)
             _, _, cells = binned(p[x], p[y], sat, bins, "max")
             hatch[name or metric] = cells > 0
     default_cbar = (f"{agg} fraction of the horizon at an actuator limit" if metric == "saturated_fraction"
@@ -174,10 +178,12 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
     lie on its curve; with several, a dotted "gamma* (objective sum)" curve is drawn for them.
     Returns the Figure.
     """
+    from ..design import Design
+
     designs = list(designs)
     if not designs:
         raise ValueError("designs: empty")
-    good = [d for d in designs if hasattr(d, "gamma") and hasattr(d, "K")]
+    good = [d for d in designs if isinstance(d, Design)]
     failed = [d for d in designs if not any(d is g for g in good)]
     if channels is None:
         channels = list(good[0].gamma) if good else []
@@ -229,6 +235,8 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
 
 def _tangents(slopes, good) -> list[tuple[float, float, float, tuple[str, ...]]]:
     """(lam, value, slope, objective channels) per drawable slope."""
+    from ..design import DesignSensitivity
+
     out = []
     if isinstance(slopes, Mapping):
         for lam, sl in slopes.items():
@@ -240,7 +248,7 @@ def _tangents(slopes, good) -> list[tuple[float, float, float, tuple[str, ...]]]
             out.append((float(lam), float(sum(d.gamma[c] for c in obj)), float(sl), obj))
         return out
     for s in slopes:
-        if not hasattr(s, "d_lam"):
+        if not isinstance(s, DesignSensitivity):
             continue  # a failed lambda of sensitivity_sweep
         out.append((float(s.lam), float(s.value), float(s.d_lam), tuple(s.objective)))
     return out

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..control import SLIDING_LAW_KINDS, BoundaryLayer, LemmaOneGain, form_named, make_law
+from ..control import SLIDING_LAWS, BoundaryLayer, LemmaOneGain, make_law, mixing_named
 from ..core.costs import resolve_cost
 from ..design import (
     AbstractSDPSolver,
@@ -52,8 +52,7 @@ from .result import (
     RefineResult,
 )
 
-LAWS = SLIDING_LAW_KINDS
-__all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
+__all__ = ["HELDOUT_SEED_OFFSET", "RefineResult", "make_law_fn", "refine", "summarize"]
 
 
 def _scaling(design: Design, model):
@@ -68,15 +67,15 @@ def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: 
     """(K, S[, lam]) -> law, traceable (`control.make_law` on the gains as JAX arrays): switch
     `BoundaryLayer(eps)`, gain `LemmaOneGain(margin)`, form by name ("rule" = eq. (24)) for
     "smc"; a tracking law takes the plant's generator."""
-    if law not in LAWS:
-        raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
+    if law not in SLIDING_LAWS:
+        raise ValueError(f"law: expected one of {tuple(SLIDING_LAWS)}, got {law!r}")
     lam = jnp.asarray(lam)
     if law == "tracking" and plant.tracking_generator() is None:
         raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
                          f"returns None")
     parts = {"switch": BoundaryLayer(eps), "gain": LemmaOneGain(margin=margin)}
     if law == "smc":
-        parts["form"] = form_named(form)
+        parts["mixing"] = mixing_named(form)
     return lambda K, S, lam_=None: make_law(law, {"K": K, "S": S, "lam": lam if lam_ is None else lam_}, **parts)
 
 

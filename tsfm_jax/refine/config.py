@@ -9,11 +9,11 @@ import math
 from pathlib import Path
 
 from .._aliases import ALIASES, renamed
-from ..control import FORM_NAMES, SLIDING_LAW_KINDS as LAW_KINDS
+from ..control import MIXING_NAMES, SLIDING_LAWS
 
 SCHEDULES = ("cosine", "constant", "exponential")
 AGGREGATES = ("mean", "cvar", "max")
-LAW_FORMS = tuple(FORM_NAMES)
+LAW_FORMS = tuple(MIXING_NAMES)
 
 
 def _pos(name, v, integer=False, allow_zero=False):
@@ -153,8 +153,8 @@ class Law:
     margin: float = 0.1
 
     def __post_init__(self):
-        if self.kind is not None and self.kind not in LAW_KINDS:
-            raise ValueError(f"law: expected one of {LAW_KINDS}, got {self.kind!r}")
+        if self.kind is not None and self.kind not in SLIDING_LAWS:
+            raise ValueError(f"law: expected one of {tuple(SLIDING_LAWS)}, got {self.kind!r}")
         if self.form not in LAW_FORMS:
             raise ValueError(f"form: expected one of {LAW_FORMS}, got {self.form!r}")
         _pos("eps", self.eps)

@@ -12,29 +12,29 @@ from ..design import Design, as_system
 from ..sim import make_config, metrics, simulate
 
 #: the sliding-mode law of the reproduction: eq. (24)'s per-rule switch
-#: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode form "rule"); the blended
-#: switch -rho S(h) x / ||S(h) x|| (form "blended") is run beside it for the comparison row
+#: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode mixing "rule"); the blended
+#: switch -rho S(h) x / ||S(h) x|| (mixing "blended") is run beside it for the comparison row
 #: of REPORT.md (docs/READING.md #17)
-SMC_FORM = "rule"
-SWITCH_FORMS = {"rule": "eq. (24): per rule (default)", "blended": "blended: -rho S(h)x / ||S(h)x||"}
+SMC_MIXING = "rule"
+MIXING_LABELS = {"rule": "eq. (24): per rule (default)", "blended": "blended: -rho S(h)x / ||S(h)x||"}
 
 
-def smc_law(d, form: str = SMC_FORM, **parts):
-    """The reproduction's sliding-mode law of design(s) d: form `form` by name (default
-    SMC_FORM), boundary layer eps = 0.01 and LemmaOneGain() unless `parts` say otherwise."""
-    from ..control import form_named, make_law
+def smc_law(d, mixing: str = SMC_MIXING, **parts):
+    """The reproduction's sliding-mode law of design(s) d: mixing `mixing` by name (default
+    SMC_MIXING), boundary layer of width 0.01 and LemmaOneGain() unless `parts` say otherwise."""
+    from ..control import make_law, mixing_named
 
-    return make_law("smc", d, form=form_named(form), **parts)
+    return make_law("smc", d, mixing=mixing_named(mixing), **parts)
 
 
 def switch_comparison(plant, d, *, t1: float, n_save: int, default_metrics: dict, extra=None) -> dict:
-    """The default law's metrics beside those of the blended switch (same design, eps,
+    """The default law's metrics beside those of the blended switch (same design, width,
     horizon); `extra(metrics)` may add derived figures to the blended run's metrics."""
-    other = "blended" if SMC_FORM == "rule" else "rule"
+    other = "blended" if SMC_MIXING == "rule" else "rule"
     m = scalar_metrics(run_sim(plant, smc_law(d, other), t1=t1, n_save=n_save), plant)
     if extra is not None:
         extra(m)
-    return {SWITCH_FORMS[SMC_FORM]: default_metrics, SWITCH_FORMS[other]: m}
+    return {MIXING_LABELS[SMC_MIXING]: default_metrics, MIXING_LABELS[other]: m}
 
 
 def design_record(d: Design, spec: str, file: str | None = None) -> dict:

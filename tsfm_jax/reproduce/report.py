@@ -167,7 +167,7 @@ def render(s: dict) -> str:
 
         (n1, n2) = next(iter(sw))[1].keys()
         L += [f"### Switching law: {n1} against {n2}", "",
-              "Same design, boundary layer eps and horizon; each cell is default / blended "
+              "Same design, boundary-layer width and horizon; each cell is default / blended "
               "(docs/READING.md #17).", "",
               _table(["example", "control_energy", "u_peak", "chattering", "reaching_time", "main figure",
                       "status"],
@@ -260,7 +260,7 @@ def render(s: dict) -> str:
                       "a certified run must not do (an error of the package, please report it)."]
             if r.get("bump"):
                 b = r["bump"]
-                L += ["", "Nominal bump response of the refined gains (same law, eps, horizon as above): "
+                L += ["", "Nominal bump response of the refined gains (same law, width, horizon as above): "
                       f"RMS heave {_f(b['rms_heave'])}, RMS pitch {_f(b['rms_pitch'])}, stroke "
                       f"{_f(b['max_stroke_ratio'])}, tire load {_f(b['max_tire_load_ratio'])}, force "
                       f"{_f(b['max_force_ratio'])}, status {b['status']}."]

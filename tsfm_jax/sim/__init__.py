@@ -12,6 +12,9 @@ from .closed_loop import (
 from .config import SimConfig as SimConfig, make_config as make_config
 from .metrics import metrics as metrics
 from .sweep import (
+    SweepArrays as SweepArrays,
+    SweepCasesResult as SweepCasesResult,
+    SweepResult as SweepResult,
     chunk_cases as chunk_cases,
     parameter_boxes as parameter_boxes,
     sample_load_cases as sample_load_cases,

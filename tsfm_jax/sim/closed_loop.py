@@ -29,11 +29,10 @@ import jax.numpy as jnp
 from jax.interpreters import ad as _ad
 from jax.sharding import PartitionSpec
 
-from .._aliases import ALIASES, renamed
 from ..control import AbstractLaw
 from ..core.result import SimResult, Status
 from ..plants import AbstractPlant, checked_actuator_limits
-from .config import SimConfig, make_config
+from .config import SimConfig
 from .fixed import fixed_status, rk4_solve
 from .sharding import case_mesh, put_cases
 
@@ -380,8 +379,8 @@ def validate(plant, law, x0=None) -> int | None:
     return B
 
 
-def simulate(plant: AbstractPlant, law: AbstractLaw, config: SimConfig | None = None, *, x0=None,
-             shard: bool = False, **flat) -> SimResult:
+def simulate(plant: AbstractPlant, law: AbstractLaw, config: SimConfig, *, x0=None,
+             shard: bool = False) -> SimResult:
     """Simulate the closed loop (nonlinear plant, its disturbance / road, the law, the
     desired state) as `config` says (a `SimConfig`, built and checked by `make_config`):
     from t0 to t1 with diffrax (Tsit5 + PID step control by default), or with
@@ -392,37 +391,15 @@ def simulate(plant: AbstractPlant, law: AbstractLaw, config: SimConfig | None = 
     the others. The cases are divided over this process's devices (one per CPU core, see
     `batch_rollout`); shard=True instead lets XLA partition one solve over all JAX devices
     (`sim.sharding`, e.g. across `jax.distributed` processes).
-
-    The keywords of `make_config` (t1=, rtol=, n_save=, ...) in place of `config` are
-    deprecated aliases (tsfm_jax._aliases): `simulate(plant, law, t1=5.0, rtol=1e-8)` is
-    `simulate(plant, law, make_config(5.0, rtol=1e-8))`.
     """
-    config = _config(config, flat)
+    if not isinstance(config, SimConfig):
+        raise ValueError(f"config: expected a SimConfig (see make_config), got {type(config).__name__}")
     B = validate(plant, law, x0)
     if x0 is not None:
         x0 = jnp.asarray(x0, dtype=float)
     if shard and B is not None:
         return sharded_rollout(plant, law, config, x0)
     return _batch_rollout_jit(plant, law, config, x0)
-
-
-def _config(config, flat: dict) -> SimConfig:
-    """`config`, or the SimConfig that the deprecated make_config keywords `flat` build."""
-    unknown = sorted(k for k in flat if ("simulate", k) not in ALIASES)
-    if unknown:
-        raise TypeError(f"simulate() got unexpected keyword argument(s) {unknown}")
-    for k in flat:
-        renamed("simulate", k, stacklevel=4)
-    if config is not None:
-        if flat:
-            raise ValueError(f"config: given together with the make_config keywords {sorted(flat)}; "
-                             f"build the SimConfig with them instead")
-        if not isinstance(config, SimConfig):
-            raise ValueError(f"config: expected a SimConfig (see make_config), got {type(config).__name__}")
-        return config
-    if "t1" not in flat:
-        raise ValueError("config: required (a SimConfig from make_config(t1, ...))")
-    return make_config(flat.pop("t1"), **flat)
 
 
 def sharded_rollout(plant, law, cfg, x0=None, mesh=None):

@@ -6,12 +6,16 @@ parameters (`plant.parameters()`, through the plant's one sampler `plant.sample`
 each finished chunk is written to `directory/chunk_XXXXX.npz` (atomically), so an
 interrupted sweep started again with the same inputs skips the finished chunks. A
 manifest with a fingerprint of the inputs guards against mixing different sweeps.
+`sweep` returns a `SweepResult`, `sweep_cases` a `SweepCasesResult`; both carry the
+per-case arrays of `SweepArrays`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import equinox as eqx
@@ -25,6 +29,62 @@ from ..plants import AbstractPlant, checked_actuator_limits
 from .closed_loop import batch_rollout, batch_size, case_axes, pad_cases
 from .config import SimConfig
 from .metrics import metrics as _metrics
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepArrays:
+    """The per-case arrays of a sweep, one entry per case ("B"), None where not collected:
+    metrics {name: "B ..."} (`sim.metrics`), status (codes into `core.STATUS_NAMES`, 0 =
+    ok), left_region (the case left the model's region), n_steps (accepted solver steps)
+    and saturated (the command reached an actuator limit, `SimResult.saturated`; the
+    metrics hold saturated_fraction and the peaks per input). What `plot.sweep_heatmap`
+    draws."""
+
+    metrics: Mapping[str, np.ndarray] | None = None
+    status: np.ndarray | None = None
+    left_region: np.ndarray | None = None
+    n_steps: np.ndarray | None = None
+    saturated: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SweepResult(SweepArrays):
+    """What `sweep` returns: the per-case arrays of the finished chunks (`SweepArrays`;
+    None when no chunk finished), their number of cases, the chunks run and loaded from
+    `directory` in this call, and whether every chunk is done."""
+
+    cases: int
+    chunks_run: int
+    chunks_loaded: int
+    complete: bool
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SweepCasesResult(SweepArrays):
+    """What `sweep_cases` returns: the per-case arrays (`SweepArrays`, with collect=True and
+    some chunk finished; else None) and the counts: cases (n, the stream's length), chunks,
+    chunks_run / chunks_loaded (by this process in this call), complete (every chunk is on
+    disk, or run here), seconds_run and cases_run (the chunks run here), status_counts
+    {status code: cases}, saturated_cases."""
+
+    cases: int
+    chunks: int
+    chunks_run: int
+    chunks_loaded: int
+    complete: bool
+    seconds_run: float
+    cases_run: int
+    status_counts: Mapping[int, int]
+    saturated_cases: int
+
+
+def _arrays(parts: list[dict]) -> dict:
+    """The `SweepArrays` fields from the chunks' per-case arrays, concatenated in order."""
+    if not parts:
+        return {}
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0].keys()}
+    return {"metrics": {k[2:]: v for k, v in cat.items() if k.startswith("m_")}, "status": cat["status"],
+            "left_region": cat["left_region"], "n_steps": cat["n_steps"], "saturated": cat.get("saturated")}
 
 
 def parameter_boxes(plant: AbstractPlant) -> dict[str, tuple[float, float]]:
@@ -111,11 +171,9 @@ def _open_chunk_dir(d: Path, fp: str, meta: dict) -> None:
 
 def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 256, directory=None,
           progress: bool = True, sigma_tol: float = 1e-2, shard: bool = False, max_chunks: int | None = None
-          ) -> dict:
-    """Run every case in chunks; returns {"metrics": {name: "B ..."}, "status": "B",
-    "left_region": "B", "n_steps": "B", "saturated": "B", "chunks_run": int,
-    "chunks_loaded": int}. saturated: the case's command reached an actuator limit
-    (`SimResult.saturated`; the metrics hold saturated_fraction and the peaks per input).
+          ) -> SweepResult:
+    """Run every case in chunks; returns a `SweepResult` (the per-case metrics, status,
+    left_region, n_steps and saturated of the finished chunks, and the chunk counts).
 
     directory: where finished chunks are kept (None: nothing is written, no resume).
     shard: split each chunk over all JAX devices (chunk is rounded up to a multiple of the
@@ -173,15 +231,8 @@ def sweep(plant: AbstractPlant, law, cfg: SimConfig, *, x0=None, chunk: int = 25
         run += 1
         bar.update(n_real)
     bar.close()
-    keys = parts[0].keys() if parts else []
-    cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
-    return {
-        "metrics": {k[2:]: v for k, v in cat.items() if k.startswith("m_")},
-        "status": cat.get("status"), "left_region": cat.get("left_region"), "n_steps": cat.get("n_steps"),
-        "saturated": cat.get("saturated"),
-        "cases": int(sum(len(p["status"]) for p in parts)), "chunks_run": run, "chunks_loaded": loaded,
-        "complete": len(parts) == n_chunks,
-    }
+    return SweepResult(**_arrays(parts), cases=int(sum(len(p["status"]) for p in parts)), chunks_run=run,
+                       chunks_loaded=loaded, complete=len(parts) == n_chunks)
 
 
 # ---- streaming sweeps: cases drawn per chunk, chunks on disk, shared over processes --------
@@ -225,7 +276,7 @@ def _processes(process_index, process_count) -> tuple[int, int]:
 def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int = 0, chunk: int = 4096,
                 directory=None, sigma_tol: float = 1e-2, progress: bool = False, collect: bool = True,
                 max_chunks: int | None = None, process_index: int | None = None,
-                process_count: int | None = None) -> dict:
+                process_count: int | None = None) -> SweepCasesResult:
     """n uniform load cases of `plant` (one unbatched `law`) in chunks with bounded memory.
 
     Each chunk's cases are drawn on the fly (`chunk_cases`), run with `batch_rollout` +
@@ -237,10 +288,10 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
     c = p (mod count), waits for the others (`multihost_utils.sync_global_devices`) and then
     every process can read the whole result from `directory` (required when count > 1).
 
-    Returns {"cases", "chunks", "chunks_run", "chunks_loaded", "complete", "seconds_run",
-    "cases_run", "status_counts", "saturated_cases", and with collect=True "metrics"
-    {name: "n"}, "status", "left_region", "n_steps", "saturated"}. collect=False keeps only the counts, so memory does not grow
-    with n. max_chunks: stop after running this many new chunks (to test resuming).
+    Returns a `SweepCasesResult`: the counts, and with collect=True the per-case arrays
+    (metrics {name: "n"}, status, left_region, n_steps, saturated). collect=False keeps
+    only the counts, so memory does not grow with n. max_chunks: stop after running this
+    many new chunks (to test resuming).
     """
     import time
 
@@ -312,12 +363,6 @@ def sweep_cases(plant: AbstractPlant, law, cfg: SimConfig, n: int, *, seed: int 
                     record({k: f[k] for k in f.files})
     have = sum(1 for c in range(n_chunks) if d is not None and (d / f"chunk_{c:05d}.npz").exists()) \
         if d is not None else run
-    out = {"cases": n, "chunks": n_chunks, "chunks_run": run, "chunks_loaded": loaded,
-           "complete": have == n_chunks, "seconds_run": t_run, "cases_run": cases_run,
-           "status_counts": dict(sorted(counts.items())), "saturated_cases": n_sat[0]}
-    if collect and parts:
-        keys = parts[0].keys()
-        cat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
-        out.update(metrics={k[2:]: v for k, v in cat.items() if k.startswith("m_")}, status=cat["status"],
-                   left_region=cat["left_region"], n_steps=cat["n_steps"], saturated=cat.get("saturated"))
-    return out
+    return SweepCasesResult(**_arrays(parts), cases=n, chunks=n_chunks, chunks_run=run,
+                            chunks_loaded=loaded, complete=have == n_chunks, seconds_run=t_run, cases_run=cases_run,
+                            status_counts=dict(sorted(counts.items())), saturated_cases=n_sat[0])
