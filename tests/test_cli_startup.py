@@ -2,8 +2,8 @@
 subcommand's arguments and printing every --help import neither JAX nor cvxpy nor the
 package's heavy subpackages (fresh interpreters, sys.modules read afterwards); float64 and
 the CPU device count still hold whenever JAX is used, whoever imports it first; the values
-the parser spells out (solver names, the auto threshold, refinement's saved intervals) equal
-the design and refinement layers' own."""
+the parser spells out (the auto threshold, refinement's saved intervals) equal the design and
+refinement layers' own, and its names are the registry's."""
 
 import importlib
 import os
@@ -113,19 +113,34 @@ def test_a_bad_device_count_fails_at_import_before_jax():
 
 def test_spelled_out_parser_values_equal_the_layers_own():
     from tsfm_jax.cli import design as cli_design, refine as cli_refine
-    from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, CLI_SOLVERS
+    from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM
     from tsfm_jax.refine.config import Simulation
 
-    assert set(cli_design.SOLVER_CHOICES) == set(CLI_SOLVERS)
     assert cli_design.AUTO_IPM_MIN_CONIC_DIM == AUTO_IPM_MIN_CONIC_DIM
     assert cli_refine._INTERVALS == Simulation().n_save - 1
-    from tsfm_jax import control
-    from tsfm_jax.cli import simulate as cli_simulate
 
-    assert cli_simulate.LAW_KINDS == tuple(control.LAW_KINDS)
-    assert set(cli_simulate.SWITCH_NAMES) == set(control.SWITCH_NAMES)
-    assert set(cli_simulate.FORM_NAMES) == set(control.FORM_NAMES)
-    assert cli_refine.SLIDING_LAW_KINDS == tuple(control.SLIDING_LAW_KINDS)
+
+def test_the_parsers_names_are_the_registrys():
+    """--law, --switch, --mixing, --solver and the built-in PLANT names are the registry's
+    (`tsfm_jax.registry`), and each name loads the object the Python side uses."""
+    from tsfm_jax import control, registry
+    from tsfm_jax.cli import _common, build_parser
+    from tsfm_jax.design import solver
+    from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+
+    def choices(command, dest):
+        sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
+        return tuple(next(a for a in sub._actions if a.dest == dest).choices)
+
+    assert choices("simulate", "law") == choices("sweep", "law") == tuple(control.LAWS) == ("pdc", "smc", "tracking")
+    assert choices("refine", "law") == tuple(control.SLIDING_LAWS) == ("smc", "tracking")
+    assert choices("simulate", "switch") == tuple(control.SWITCH_NAMES) == ("boundary", "exact")
+    assert choices("sweep", "mixing") == tuple(control.MIXING_NAMES) == ("rule", "blended")
+    assert choices("design", "solver") == registry.names("solver") == ("auto", "clarabel", "scs", "ipm")
+    assert [type(solver.from_name(n)) for n in registry.names("solver")] == [solver.Auto, solver.Clarabel,
+                                                                             solver.SCS, solver.IPM]
+    assert control.LAWS["smc"] is control.SlidingMode and control.MIXING_NAMES["blended"] is control.Blended
+    assert [_common.plant_class(n) for n in registry.names("plant")] == [MassSpring, HalfCar, InvertedPendulum]
 
 
 def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):

@@ -1,4 +1,4 @@
-"""Control laws: the parts (switch, gain, form), blending, the sliding identities (section 6),
+"""Control laws: the parts (switch, gain, mixing), blending, the sliding identities (section 6),
 tracking eqs. (71)-(73), the tracking generator from the plant."""
 
 import _reference as ref
@@ -36,13 +36,13 @@ def test_switch_values_and_grad_at_zero():
     for sw in (ExactSwitch(), BoundaryLayer(0.1)):
         g = jax.jacfwd(sw)(z)
         assert np.all(np.isfinite(g))
-    # inside the boundary layer the switch is sigma / eps: its Jacobian at 0 is I / eps
+    # inside the boundary layer the switch is sigma / width: its Jacobian at 0 is I / width
     np.testing.assert_allclose(jax.jacfwd(BoundaryLayer(0.1))(z), np.eye(2) / 0.1)
 
 
 @pytest.mark.parametrize("bad", [0.0, -1e-3, np.inf, np.nan])
 def test_part_knobs_are_checked(bad):
-    with pytest.raises(ValueError, match="eps"):
+    with pytest.raises(ValueError, match="width"):
         BoundaryLayer(bad)
     if not bad == 0.0:
         with pytest.raises(ValueError, match="margin"):
@@ -64,8 +64,12 @@ def test_parts_are_required_and_typed(ms_placement):
         switch: AbstractSwitch
         ctrl_plant: None = None
 
+        @classmethod
+        def from_design(cls, design, *, ctrl_plant=None):
+            raise NotImplementedError
+
         def tables(self, ctrl, h0):
-            return {}
+            raise NotImplementedError
 
         def evaluate(self, bound, t, x, aux):
             raise NotImplementedError
@@ -73,9 +77,39 @@ def test_parts_are_required_and_typed(ms_placement):
     K, S = jnp.asarray(ms_placement["K"]), jnp.asarray(ms_placement["S"])
     with pytest.raises(TypeError, match="gain"):
         NoGain(K=K, S=S, lam=jnp.asarray(-10.0), switch=ExactSwitch())
-    for field in ("switch", "gain", "form"):
+    for field in ("switch", "gain", "mixing"):
         with pytest.raises(ValueError, match=field):
             SlidingMode(K=K, S=S, lam=jnp.asarray(-10.0), **{field: "exact"})
+
+
+def test_law_tables_are_typed_records(ms_placement, hc_placement):
+    """`bind` keeps the law's tables as its record: the blended gains are there exactly when
+    the memberships are frozen (the half-car), None when they depend on x (mass-spring); a
+    law whose `tables` returns anything but an equinox.Module is refused at bind."""
+    from tsfm_jax.control import PDCTables, PerRuleTables, SlidingModeTables, TrackingTables
+
+    ms, hc = MassSpring(), HalfCar()
+    b = make_law("pdc", ms_placement).bind(ms)
+    assert isinstance(b.tab, PDCTables) and b.tab.Kb is None
+    b = make_law("pdc", hc_placement).bind(hc)
+    np.testing.assert_allclose(b.tab.Kb, np.einsum("r,rmn->mn", hc.memberships(jnp.zeros(8)), hc_placement["K"]))
+    b = make_law("smc", hc_placement).bind(hc)
+    assert isinstance(b.tab, SlidingModeTables) and isinstance(b.tab.mixing, PerRuleTables)
+    assert b.tab.mixing.Eb is not None and b.tab.SB1.shape == (8, 2, 2)
+    assert make_law("smc", ms_placement).bind(ms).tab.mixing.Eb is None
+    b = make_law("smc", hc_placement, mixing=Blended()).bind(hc)
+    np.testing.assert_allclose(b.tab.mixing.Sb, np.einsum("r,rmn->mn", hc.memberships(jnp.zeros(8)),
+                                                          hc_placement["S"]))
+    tr = make_law("tracking", ms_placement).bind(ms).tab
+    assert isinstance(tr, TrackingTables)
+    np.testing.assert_allclose(tr.W @ tr.SB1, np.broadcast_to(np.eye(1), tr.SB1.shape), atol=1e-12)
+
+    class DictTables(PDC):
+        def tables(self, ctrl, h0):
+            return {"Kb": None}
+
+    with pytest.raises(TypeError, match="DictTables.tables: must return a record"):
+        DictTables(K=jnp.asarray(ms_placement["K"]), lam=jnp.asarray(-10.0)).bind(ms)
 
 
 def test_placement_design_identities(ms_placement, hc_placement):
@@ -103,36 +137,36 @@ def test_pdc_is_blended_gain(ms_placement):
     np.testing.assert_allclose(b(0.0, x, b.init_aux(0.0, x)).u, np.einsum("r,rmn,n->m", h, ms_placement["K"], x))
 
 
-def _np_unit(s, switch, eps):
+def _np_unit(s, switch, width):
     n = np.linalg.norm(s, axis=-1, keepdims=True)
     if switch == "exact":
         return np.where(n > 0, s / np.where(n > 0, n, 1.0), 0.0)
-    return s / (n + eps)
+    return s / (n + width)
 
 
-def _np_smc(form, K, S, lam, A, B1, h, g, x, switch, eps, margin, eta):
+def _np_smc(mixing, K, S, lam, A, B1, h, g, x, switch, width, margin, eta):
     """eqs. (12)-(13) per rule, blended by eq. (22) ("rule"), or eqs. (22)-(25) ("blended"),
     with rho = (1 + margin) max_i ||S_i B1_i g(x)|| + eta (Lemma 1), written out in NumPy."""
     n = x.shape[0]
     SB1 = S @ B1
     rho = (1 + margin) * np.max(np.linalg.norm(SB1 @ g, axis=-1)) + eta
-    if form == "blended":
+    if mixing == "blended":
         sig = np.einsum("r,rmn,n->m", h, S, x)
-        return np.einsum("r,rmn,n->m", h, K, x) - rho * _np_unit(sig, switch, eps), sig
+        return np.einsum("r,rmn,n->m", h, K, x) - rho * _np_unit(sig, switch, width), sig
     u = np.zeros(S.shape[1])
     for i in range(len(h)):
         W = np.linalg.inv(SB1[i])
         s_i = S[i] @ x
-        u += h[i] * W @ (S[i] @ (lam * np.eye(n) - A[i]) @ x - rho * _np_unit(s_i, switch, eps))
+        u += h[i] * W @ (S[i] @ (lam * np.eye(n) - A[i]) @ x - rho * _np_unit(s_i, switch, width))
     return u, np.einsum("r,rmn,n->m", h, S, x)
 
 
 @pytest.mark.parametrize("switch", ["boundary", "exact"])
-@pytest.mark.parametrize("form", ["rule", "blended"])
+@pytest.mark.parametrize("mixing", ["rule", "blended"])
 @pytest.mark.parametrize("plant_cls", [MassSpring, HalfCar])
-def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, hc_placement):
-    """A law built from its parts (switch, LemmaOneGain(margin, floor), form), both forms with
-    rho > 0 (margin, floor > 0, g(x) != 0), against an independent NumPy law of the paper, on surfaces that are NOT exact (S perturbed, so S_i B1_i != I and the two forms
+def test_smc_law_with_rho_matches_numpy(plant_cls, mixing, switch, ms_placement, hc_placement):
+    """A law built from its parts (switch, LemmaOneGain(margin, floor), mixing), both mixings with
+    rho > 0 (margin, floor > 0, g(x) != 0), against an independent NumPy law of the paper, on surfaces that are NOT exact (S perturbed, so S_i B1_i != I and the two mixings
     differ): a wrong sign, a dropped (S_i B1_i)^-1, the rule's A_i swapped for K_i, or a
     dropped margin all change u."""
     p = plant_cls()
@@ -141,11 +175,11 @@ def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, h
     rng = np.random.default_rng(5)
     S = np.asarray(d["S"]) * (1 + 0.3 * rng.standard_normal(np.shape(d["S"])))
     K = np.asarray(d["K"])
-    eps, margin, eta = 0.05, 0.2, 0.3
-    parts = {"switch": BoundaryLayer(eps) if switch == "boundary" else ExactSwitch(),
+    width, margin, eta = 0.05, 0.2, 0.3
+    parts = {"switch": BoundaryLayer(width) if switch == "boundary" else ExactSwitch(),
              "gain": LemmaOneGain(margin=margin, floor=eta)}
     law = SlidingMode(K=jnp.asarray(K), S=jnp.asarray(S), lam=jnp.asarray(d["lam"]),
-                      form=PerRule() if form == "rule" else Blended(), **parts)
+                      mixing=PerRule() if mixing == "rule" else Blended(), **parts)
     n = a["A"].shape[-1]
     X = 0.05 * rng.standard_normal((4, n))
     X[:, 0] = [0.3, -0.2, 0.1, 0.45]  # g(x) != 0 (g depends on the first state in both examples)
@@ -155,24 +189,24 @@ def test_smc_law_with_rho_matches_numpy(plant_cls, form, switch, ms_placement, h
             h, g = ref.mass_spring_h(x), np.array([0.1 * x[0]])
         else:
             h, g = ref.half_car_h(), np.array([0.5 * x[0], 0.5 * x[0]])
-        u_ref, sig_ref = _np_smc(form, K, S, d["lam"], a["A"], a["B1"], h, g, x, switch, eps, margin, eta)
+        u_ref, sig_ref = _np_smc(mixing, K, S, d["lam"], a["A"], a["B1"], h, g, x, switch, width, margin, eta)
         np.testing.assert_allclose(u[k], u_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(u_ref)))
         np.testing.assert_allclose(sigma[k], sig_ref, rtol=1e-10, atol=1e-14)
-    # the two forms really differ here (so the comparison above is not of one number twice)
-    other = eqx.tree_at(lambda lw: lw.form, law, Blended() if form == "rule" else PerRule())
+    # the two mixings really differ here (so the comparison above is not of one number twice)
+    other = eqx.tree_at(lambda lw: lw.mixing, law, Blended() if mixing == "rule" else PerRule())
     assert np.max(np.abs(ref.law_at(p, other, X)[0] - u)) > 1e-3 * np.max(np.abs(u))
 
 
-def test_rule_form_is_eq24_by_hand(ms_placement):
-    """The default form PerRule() is eq. (24): u = sum_i h_i (S_i B1_i)^-1 [S_i (lam I - A_i) x - rho sigma_i /
-    (||sigma_i|| + eps)], checked by hand in NumPy with surfaces made inexact on purpose (so it
+def test_rule_mixing_is_eq24_by_hand(ms_placement):
+    """The default mixing PerRule() is eq. (24): u = sum_i h_i (S_i B1_i)^-1 [S_i (lam I - A_i) x - rho sigma_i /
+    (||sigma_i|| + width)], checked by hand in NumPy with surfaces made inexact on purpose (so it
     differs from the blended switch)."""
     p = MassSpring()
     m = p.ts_model()
     A, B1 = np.asarray(m.A), np.asarray(m.B1)
     S = np.asarray(ms_placement["S"]) + 0.05 * np.array([[[0.3, 0.0, -0.2, 0.1]]])
     d = {**ms_placement, "S": S}
-    lam, eps, margin = ms_placement["lam"], 1e-2, 0.1
+    lam, width, margin = ms_placement["lam"], 1e-2, 0.1
     x = np.array([0.3, -0.1, 0.2, 0.05])
     h = np.asarray(p.memberships(jnp.asarray(x)))
     g = np.asarray(p.actuator_term(jnp.asarray(x)))
@@ -181,11 +215,11 @@ def test_rule_form_is_eq24_by_hand(ms_placement):
     u = np.zeros(1)
     for i in range(4):
         sig = S[i] @ x
-        u += h[i] * np.linalg.solve(SB1[i], S[i] @ (lam * np.eye(4) - A[i]) @ x - rho * sig / (np.linalg.norm(sig) + eps))
+        u += h[i] * np.linalg.solve(SB1[i], S[i] @ (lam * np.eye(4) - A[i]) @ x - rho * sig / (np.linalg.norm(sig) + width))
     outs = {}
-    for form, law in (("rule", SlidingMode.from_design(d)), ("blended", SlidingMode.from_design(d, form=Blended()))):
+    for mixing, law in (("rule", SlidingMode.from_design(d)), ("blended", SlidingMode.from_design(d, mixing=Blended()))):
         b = law.bind(p)  # the default parts: BoundaryLayer(1e-2), LemmaOneGain(margin=0.1, floor=0)
-        outs[form] = np.asarray(b(0.0, jnp.asarray(x), b.init_aux(0.0, jnp.asarray(x))).u)
+        outs[mixing] = np.asarray(b(0.0, jnp.asarray(x), b.init_aux(0.0, jnp.asarray(x))).u)
     np.testing.assert_allclose(outs["rule"], u, rtol=1e-10)
     assert abs(outs["blended"][0] - u[0]) > 1e-5 * abs(u[0])  # the two laws differ here
 
@@ -199,7 +233,7 @@ def test_law_at_is_what_the_simulator_applies(hc_placement):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
 
 
-def test_smc_forms_share_the_equivalent_control_on_exact_surfaces(ms_placement):
+def test_smc_mixings_share_the_equivalent_control_on_exact_surfaces(ms_placement):
     """With S_i (A_i + B1_i K_i - lam I) = 0 and S_i B1_i = I, (S_i B1_i)^-1 S_i (lam I - A_i) = K_i:
     with g = 0 and eta = 0 (rho = 0) the per-rule law is the PDC law sum_j h_j K_j x."""
     p = MassSpring(fault_gain=0.0)
@@ -210,13 +244,13 @@ def test_smc_forms_share_the_equivalent_control_on_exact_surfaces(ms_placement):
                                    rtol=1e-7)
 
 
-@pytest.mark.parametrize("form", [PerRule(), Blended()])
-def test_smc_switch_term_sign_and_size(ms_placement, form):
+@pytest.mark.parametrize("mixing", [PerRule(), Blended()])
+def test_smc_switch_term_sign_and_size(ms_placement, mixing):
     """u - K x = -rho unit(sigma) with rho = 1.1 * 0.1 |X1| + 0.5 (S_i B1_i = 1): opposes sigma
     (Lemma 1), with the exact size (m = 1: unit(S_i x) = sign(S_i x) = sign(sigma) per rule
-    on these exact surfaces, so both forms give it)."""
+    on these exact surfaces, so both mixings give it)."""
     p = MassSpring()
-    law = SlidingMode.from_design(ms_placement, switch=ExactSwitch(), gain=LemmaOneGain(floor=0.5), form=form)
+    law = SlidingMode.from_design(ms_placement, switch=ExactSwitch(), gain=LemmaOneGain(floor=0.5), mixing=mixing)
     X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.4, 0.3, -0.1, 0.0]])
     u, sigma, _ = ref.law_at(p, law, X)
     for k, x in enumerate(X):
@@ -249,8 +283,8 @@ def test_tracking_input_exact_value(ms_placement):
     u = sum_i h_i K_i e - rho sum_i h_i unit(S_i e) - (A(x)_X2 x_d - r''), rho = 1.1 * 0.1 |X1|,
     e = x - x_d, x_d = (r, r', X3(t0), X4(t0)) at the start of a run."""
     p = MassSpring()
-    eps = 0.05
-    law = make_law("tracking", ms_placement, switch=BoundaryLayer(eps))
+    width = 0.05
+    law = make_law("tracking", ms_placement, switch=BoundaryLayer(width))
     t = 1.3
     X = np.array([[0.3, -0.1, 0.2, 0.05], [-0.2, 0.4, -0.5, 0.1]])
     u, sigma, xd_got = ref.law_at(p, law, X, t=t)
@@ -263,7 +297,7 @@ def test_tracking_input_exact_value(ms_placement):
         e = x - xd
         s_i = S @ e  # (r, 1)
         rho = 1.1 * 0.1 * abs(x[0])
-        tau = np.einsum("r,rmn,n->m", h, K, e) - rho * np.einsum("r,rm->m", h, s_i / (np.abs(s_i) + eps))
+        tau = np.einsum("r,rmn,n->m", h, K, e) - rho * np.einsum("r,rm->m", h, s_i / (np.abs(s_i) + width))
         Ax = np.einsum("r,rij->ij", h, A)
         np.testing.assert_allclose(u[k], tau - (Ax[1] @ xd - ddr), rtol=1e-10)
         np.testing.assert_allclose(sigma[k], np.einsum("r,rm->m", h, s_i), rtol=1e-10, atol=1e-15)
@@ -277,7 +311,7 @@ def test_premise_mis_estimation_uses_the_controller_plant(hc_placement):
     X = np.zeros((2, 8))
     X[:, 0], X[:, 4], X[:, 6] = [0.02, -0.01], [0.3, 0.1], [-0.2, 0.4]
     for kind in ("pdc", "smc"):
-        parts = {} if kind == "pdc" else {"form": Blended()}
+        parts = {} if kind == "pdc" else {"mixing": Blended()}
         nominal = ref.law_at(true, make_law(kind, hc_placement, ctrl_plant=HalfCar(), **parts), X)[0]
         own = ref.law_at(true, make_law(kind, hc_placement, **parts), X)[0]
         for k, x in enumerate(X):
@@ -300,8 +334,8 @@ def test_make_law_validation(ms_placement, hc_placement):
         make_law("smc", {"K": ms_placement["K"], "lam": -10.0})
     with pytest.raises(ValueError, match="lam"):
         make_law("pdc", {"K": ms_placement["K"]})
-    with pytest.raises(ValueError, match="form"):  # eq. (75) is per rule: the tracking law has no form
-        make_law("tracking", ms_placement, form=Blended())
+    with pytest.raises(ValueError, match="mixing"):  # eq. (75) is per rule: the tracking law has no mixing
+        make_law("tracking", ms_placement, mixing=Blended())
     with pytest.raises(ValueError, match="switch"):
         make_law("pdc", ms_placement, switch=ExactSwitch())
     with pytest.raises(ValueError, match="generator"):

@@ -2,6 +2,7 @@
 numbers they should (checked against independent computations: NumPy percentiles, SciPy
 Lyapunov solves, eigenvalues), not only "no error"."""
 
+import dataclasses
 import types
 
 import jax.numpy as jnp
@@ -20,6 +21,7 @@ from tsfm_jax.core import STATUS_NAMES, SimResult, status_from_code  # noqa: E40
 DIVERGED = STATUS_NAMES.index("diverged")
 from tsfm_jax.design import FailedDesign, design_sweep  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
+from tsfm_jax.sim import SweepArrays  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -132,7 +134,7 @@ def test_sweep_heatmap_on_a_grid_is_the_per_cell_value():
     v = (MS / 700 + MUF).ravel()
     st = np.zeros(v.size, int)
     st[5] = DIVERGED
-    fig = plot.sweep_heatmap({"metrics": {"rms_heave": v}, "status": st}, {"ms": MS.ravel(), "muf": MUF.ravel()},
+    fig = plot.sweep_heatmap(SweepArrays(metrics={"rms_heave": v}, status=st), {"ms": MS.ravel(), "muf": MUF.ravel()},
                              metric="rms_heave", x="ms", y="muf", cbar="RMS heave [m/s²]")
     mesh = [c for c in fig.axes[0].collections if isinstance(c, QuadMesh)][0]
     arr = np.ma.filled(mesh.get_array(), np.nan).reshape(3, 4)
@@ -145,7 +147,7 @@ def test_sweep_heatmap_on_a_grid_is_the_per_cell_value():
 def test_sweep_heatmap_bins_scattered_cases_with_the_max():
     rng = np.random.default_rng(0)
     px, py, v = rng.uniform(0, 1, 300), rng.uniform(0, 1, 300), rng.normal(size=300)
-    s = {"metrics": {"m": v}, "status": ["ok"] * 300}
+    s = SweepArrays(metrics={"m": v}, status=np.zeros(300, int))
     fig = plot.sweep_heatmap({"a": s, "b": s}, {"x": px, "y": py}, metric="m", x="x", y="y", bins=3)
     assert [a.get_title() for a in fig.axes[:2]] == ["a", "b"]
     arr = np.ma.filled([c for c in fig.axes[0].collections if isinstance(c, QuadMesh)][0].get_array(), np.nan)
@@ -154,6 +156,8 @@ def test_sweep_heatmap_bins_scattered_cases_with_the_max():
     np.testing.assert_allclose(arr.reshape(3, 3), want)
     with pytest.raises(ValueError, match="metric"):
         plot.sweep_heatmap(s, {"x": px, "y": py}, metric="nope", x="x", y="y")
+    with pytest.raises(ValueError, match="summaries: expected a sweep result"):  # a dict is not a sweep result
+        plot.sweep_heatmap({"metrics": {"m": v}}, {"x": px, "y": py}, metric="m", x="x", y="y")
 
 
 def test_heatmap_shape_check_and_nominal_mark():
@@ -167,7 +171,8 @@ def test_heatmap_shape_check_and_nominal_mark():
 def test_lambda_tradeoff_marks_verified_unverified_and_failed(ms_designs):
     _, ds = ms_designs
     d5, d10 = ds
-    unver = types.SimpleNamespace(lam=d5.lam, K=d5.K, gamma=d5.gamma, verified=False)
+    unver = dataclasses.replace(d5, certificate=dataclasses.replace(d5.certificate, note="not verified on purpose"))
+    assert not unver.verified and unver.gamma == d5.gamma
     failed = FailedDesign(lam=-3.0, error="infeasible", status="infeasible")
     fig = plot.lambda_tradeoff([d10, unver, failed], {"ISE": [2.0, 1.0]}, metric_label="ISE [m² s]")
     ax, ax2 = fig.axes

@@ -32,7 +32,7 @@ def test_simulate_writes_json(tmp_path, design_file):
 
 
 @pytest.mark.parametrize("argv,name", [
-    (["--eps", "0"], "--eps"), (["--cases", "0"], "--cases"), (["--horizon", "-1"], "--horizon"),
+    (["--width", "0"], "--width"), (["--cases", "0"], "--cases"), (["--horizon", "-1"], "--horizon"),
     (["--n-save", "1"], "--n-save"), (["--param", "k"], "--param"), (["--param", "nope=1"], "--param"),
 ])
 def test_simulate_validates(tmp_path, design_file, capsys, argv, name):
@@ -75,7 +75,7 @@ def test_sweep_two_designs_writes_metrics_and_resumes(tmp_path, capsys):
     cases = sample_load_cases(HalfCar(), 3, seed=4)
     for r, d in zip(first["designs"], designs, strict=True):
         assert r["status"] == ["ok"] * 3
-        # the CLI runs eq. (24), the per-rule switch (form "rule")
+        # the CLI runs eq. (24), the per-rule switch (mixing "rule")
         m = metrics(simulate(cases, make_law("smc", d), make_config(0.5, n_save=26)), cases)
         for k in ("rms_heave", "rms_pitch", "max_force_ratio"):
             np.testing.assert_allclose(r["metrics"][k], np.asarray(m[k]), rtol=1e-6, err_msg=k)

@@ -22,7 +22,7 @@ ms_rhs, hc_rhs, ms_h, hc_h = ref.mass_spring_rhs, ref.half_car_rhs, ref.mass_spr
 
 
 def np_law(kind, d, B1, g, A):
-    """The laws in NumPy; "smc" is eq. (24) (the default form): u = sum_i h_i (S_i B1_i)^-1
+    """The laws in NumPy; "smc" is eq. (24) (the default mixing): u = sum_i h_i (S_i B1_i)^-1
     [S_i (lam I - A_i) x - rho S_i x / (||S_i x|| + eps)]."""
     K, S, lam = np.asarray(d["K"]), np.asarray(d["S"]), float(d["lam"])
     SB1 = S @ B1
@@ -139,12 +139,12 @@ def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
 def test_blow_up_is_flagged_others_intact(ms_placement):
     plant = MassSpring()
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
-    # the blended form applies K itself (eq. (24) reads the gains only through S and lambda)
-    stack = make_law("smc", [ms_placement, bad, ms_placement], form=Blended())
+    # the blended mixing applies K itself (eq. (24) reads the gains only through S and lambda)
+    stack = make_law("smc", [ms_placement, bad, ms_placement], mixing=Blended())
     res = simulate(plant, stack, make_config(5.0, n_save=11, x_max=1e3))
     assert res.status_names() == ["ok", "diverged", "ok"]
     assert np.asarray(res.status == Status.diverged).tolist() == [False, True, False] and res.ok.tolist() == [True, False, True]
-    single = simulate(plant, make_law("smc", ms_placement, form=Blended()), make_config(5.0, n_save=11, x_max=1e3))
+    single = simulate(plant, make_law("smc", ms_placement, mixing=Blended()), make_config(5.0, n_save=11, x_max=1e3))
     np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(single.x), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(np.asarray(res.x[1])))
@@ -200,47 +200,15 @@ def test_example1_tracking_error_converges(ms_placement):
     assert float(m["final_error"]) < 5e-3 and float(m["ise_X1"]) > 0
 
 
-# ---- the deprecated keywords of simulate (tsfm_jax._aliases) -----------------------------------
-OLD_KEYWORDS = [{"ts": [0.0, 0.5, 1.0]}, {"n_save": 11}, {"t0": 0.25}, {"rtol": 1e-7}, {"atol": 1e-10},
-                {"max_steps": 999}, {"solver": "heun"}, {"dt0": 1e-3}, {"controller": "constant", "dt0": 1e-3},
-                {"adjoint": "direct"}, {"x_max": 10.0}, {"steps": 100}, {}]
-
-
-@pytest.mark.parametrize("kw", OLD_KEYWORDS, ids=lambda kw: "+".join(kw) or "t1")
-def test_make_config_keywords_of_simulate_are_aliases(kw, ms_placement, monkeypatch):
-    """simulate(plant, law, t1=..., <keyword>=...) warns once per keyword (naming make_config
-    and the removal release) and runs exactly the SimConfig that make_config builds."""
-    import diffrax
-    import equinox as eqx
-
-    from tsfm_jax._aliases import REMOVAL
-    from tsfm_jax.sim import closed_loop
-
-    objs = {"heun": diffrax.Heun(), "constant": diffrax.ConstantStepSize(), "direct": diffrax.DirectAdjoint()}
-    kw = {k: objs.get(v, v) if isinstance(v, str) else v for k, v in kw.items()}
-    monkeypatch.setattr(closed_loop, "_batch_rollout_jit", lambda plant, law, cfg, x0: cfg)
+# ---- simulate(plant, law, config): the one spelling ------------------------------------------
+def test_simulate_takes_a_sim_config_and_no_make_config_keywords(ms_placement):
+    """The SimConfig is required and checked before any JIT; the keywords of make_config are
+    not keywords of simulate."""
     law = make_law("smc", ms_placement)
-    with pytest.warns(DeprecationWarning) as rec:
-        got = simulate(MassSpring(), law, t1=1.0, **kw)
-    msgs = sorted(str(w.message) for w in rec)
-    assert len(msgs) == len(kw) + 1 and all(f"(removed in {REMOVAL})" in m for m in msgs)
-    assert all(m.startswith("simulate: ") and "make_config(t1" in m for m in msgs)
-    assert rec[0].filename == __file__  # the warning points at the caller
-    assert bool(eqx.tree_equal(got, make_config(1.0, **kw)))
-    with pytest.raises(ValueError, match="config: given together with the make_config keywords"):
-        simulate(MassSpring(), law, make_config(1.0), rtol=1e-3)
-
-
-def test_simulate_old_keywords_give_the_same_result(ms_placement):
-    """The end-to-end check of the alias path: the same numbers, bit for bit."""
-    law = make_law("smc", ms_placement)
-    new = simulate(MassSpring(), law, make_config(0.5, n_save=6, rtol=1e-7))
-    with pytest.warns(DeprecationWarning, match=r"simulate: 'rtol' is deprecated, use "
-                                                r"'config=make_config\(t1, rtol=...\)'"):
-        old = simulate(MassSpring(), law, t1=0.5, n_save=6, rtol=1e-7)
-    np.testing.assert_array_equal(np.asarray(old.x), np.asarray(new.x))
-    np.testing.assert_array_equal(np.asarray(old.u), np.asarray(new.u))
     with pytest.raises(ValueError, match="config: expected a SimConfig"):
         simulate(MassSpring(), law, {"t1": 0.5})
-    with pytest.raises(TypeError, match="unexpected keyword"):
-        simulate(MassSpring(), law, make_config(0.5), horizon=1.0)
+    with pytest.raises(TypeError):
+        simulate(MassSpring(), law)  # no config
+    for kw in ({"t1": 0.5}, {"rtol": 1e-7}, {"horizon": 1.0}):
+        with pytest.raises(TypeError, match="unexpected keyword"):
+            simulate(MassSpring(), law, make_config(0.5), **kw)

@@ -56,8 +56,8 @@ def test_fourth_order_against_a_tight_adaptive_solve(ms_placement):
 
 def test_gradient_matches_finite_differences(ms_placement):
     plant = MassSpring(w_amplitude=0.0)
-    # the blended form applies K itself (eq. (24) reads the gains only through S and lambda)
-    law = make_law("smc", ms_placement, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), form=Blended())
+    # the blended mixing applies K itself (eq. (24) reads the gains only through S and lambda)
+    law = make_law("smc", ms_placement, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), mixing=Blended())
     cfg = make_config(1.0, n_save=11, steps=100)
     x0 = jnp.array([0.2, 0.0, 0.1, 0.0])
 
@@ -76,10 +76,10 @@ def test_gradient_matches_finite_differences(ms_placement):
 
 def test_a_blown_up_case_is_flagged_the_others_intact(ms_placement):
     bad = dict(ms_placement, K=-20.0 * np.asarray(ms_placement["K"]))
-    stack = make_law("smc", [ms_placement, bad, ms_placement], form=Blended())  # K applied as such
+    stack = make_law("smc", [ms_placement, bad, ms_placement], mixing=Blended())  # K applied as such
     res = simulate(MassSpring(), stack, make_config(5.0, n_save=11, x_max=1e3, steps=1000))
     assert res.status_names() == ["ok", "diverged", "ok"]
-    one = simulate(MassSpring(), make_law("smc", ms_placement, form=Blended()), make_config(5.0, n_save=11, steps=1000))
+    one = simulate(MassSpring(), make_law("smc", ms_placement, mixing=Blended()), make_config(5.0, n_save=11, steps=1000))
     np.testing.assert_allclose(np.asarray(res.x[2]), np.asarray(one.x), rtol=1e-12, atol=1e-15)
 
 

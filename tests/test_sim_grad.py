@@ -28,7 +28,7 @@ def setup():
     plant = MassSpring(w_amplitude=0.0)
     d = placement_design(plant.ts_model(), -10.0)
     # the blended form: u applies K itself (eq. (24), the default, reads K only through S)
-    law = make_law("smc", d, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), form=Blended())
+    law = make_law("smc", d, switch=BoundaryLayer(0.05), gain=LemmaOneGain(floor=0.05), mixing=Blended())
     x0 = jnp.array([[0.2, 0.0, 0.1, 0.0], [-0.1, 0.1, 0.0, 0.0]])
     return plant, d, law, x0
 

@@ -231,11 +231,11 @@ def test_opt_out_is_todays_loop_bit_for_bit(pend_law):
 def test_sweep_reports_the_flag_and_the_fraction():
     r = sweep(Lin2(), LAW, FIXED, x0=jnp.asarray(X0), chunk=3, progress=False)  # two chunks, one padded
     refs = [numpy_loop(x0) for x0 in X0]
-    assert r["saturated"].tolist() == [bool(f["at_limit"].any()) for f in refs] == [True, False, True, False]
-    np.testing.assert_allclose(r["metrics"]["saturated_fraction"], [f["fraction"] for f in refs], atol=1e-14)
-    np.testing.assert_allclose(r["metrics"]["u_peak_commanded"], [f["peak_cmd"] for f in refs], rtol=1e-12)
-    np.testing.assert_allclose(r["metrics"]["u_peak_applied"], [f["peak_app"] for f in refs], rtol=1e-12)
-    assert r["status"].tolist() == [0] * 4  # saturation is not a failure
+    assert r.saturated.tolist() == [bool(f["at_limit"].any()) for f in refs] == [True, False, True, False]
+    np.testing.assert_allclose(r.metrics["saturated_fraction"], [f["fraction"] for f in refs], atol=1e-14)
+    np.testing.assert_allclose(r.metrics["u_peak_commanded"], [f["peak_cmd"] for f in refs], rtol=1e-12)
+    np.testing.assert_allclose(r.metrics["u_peak_applied"], [f["peak_app"] for f in refs], rtol=1e-12)
+    assert r.status.tolist() == [0] * 4  # saturation is not a failure
 
 
 # ---- bad input: one line, before any JIT ---------------------------------------------------------
@@ -316,12 +316,13 @@ def test_heatmap_of_the_saturated_fraction_hatches_saturated_cells():
     from matplotlib.patches import Rectangle
 
     from tsfm_jax.plot import sweep_heatmap
+    from tsfm_jax.sim import SweepArrays
 
     a, b = np.meshgrid([1.0, 2.0, 3.0], [10.0, 20.0], indexing="ij")
     a, b = a.ravel(), b.ravel()
     frac = np.array([0.0, 0.1, 0.0, 0.4, 0.0, 0.25])
-    summary = {"metrics": {"saturated_fraction": frac, "u_peak": 10 * frac + 1}, "status": np.zeros(6, int),
-               "saturated": frac > 0}
+    summary = SweepArrays(metrics={"saturated_fraction": frac, "u_peak": 10 * frac + 1}, status=np.zeros(6, int),
+                          saturated=frac > 0)
     fig = sweep_heatmap(summary, {"a": a, "b": b}, metric="saturated_fraction", x="a", y="b",
                         hatch_saturated=True)
     ax = fig.axes[0]
@@ -334,7 +335,7 @@ def test_heatmap_of_the_saturated_fraction_hatches_saturated_cells():
     assert "actuator limit" in fig.axes[-1].get_ylabel()
     plt.close(fig)
     with pytest.raises(ValueError, match="hatch_saturated: the sweep '' has no 'saturated' flags"):
-        sweep_heatmap({"metrics": summary["metrics"]}, {"a": a, "b": b}, metric="u_peak", x="a", y="b",
+        sweep_heatmap(SweepArrays(metrics=summary.metrics), {"a": a, "b": b}, metric="u_peak", x="a", y="b",
                       hatch_saturated=True)
 
 

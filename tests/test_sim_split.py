@@ -22,10 +22,10 @@ SPLIT_SCRIPT = textwrap.dedent("""
 
     assert jax.local_device_count() == 3, jax.local_devices()
     plant = MassSpring(w_amplitude=0.0)
-    # the blended form applies K itself (eq. (24) reads the gains only through S and lambda,
+    # the blended mixing applies K itself (eq. (24) reads the gains only through S and lambda,
     # so its u has no gradient with respect to K)
     law = make_law("smc", placement_design(plant.ts_model(), -10.0), switch=BoundaryLayer(0.05),
-                   gain=LemmaOneGain(floor=0.05), form=Blended())
+                   gain=LemmaOneGain(floor=0.05), mixing=Blended())
     B = 7
     x0 = jnp.asarray(np.random.default_rng(0).normal(scale=0.1, size=(B, 4)))
     cfg = make_config(0.5, n_save=11, rtol=1e-9, atol=1e-12)

@@ -12,7 +12,7 @@ import pytest
 
 from tsfm_jax.control import make_law, placement_design
 from tsfm_jax.plants import HalfCar, MassSpring
-from tsfm_jax.sim import make_config, metrics, sample_load_cases, simulate, sweep
+from tsfm_jax.sim import SweepResult, make_config, metrics, sample_load_cases, simulate, sweep
 
 
 @pytest.fixture(scope="module")
@@ -60,14 +60,15 @@ def test_interrupted_sweep_resumes(tmp_path, hc_law):
     plant = sample_load_cases(HalfCar(), 5, seed=0)
     cfg = make_config(0.6, n_save=31)
     first = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False, max_chunks=1)
-    assert not first["complete"] and first["chunks_run"] == 1
+    assert isinstance(first, SweepResult) and not first.complete and first.chunks_run == 1
+    assert first.cases == 2 and first.status.shape == (2,)  # the finished chunk's cases only
     done = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
-    assert done["complete"] and done["chunks_loaded"] == 1 and done["chunks_run"] == 2
-    assert done["status"].shape == (5,) and np.all(done["status"] == 0)
+    assert done.complete and done.chunks_loaded == 1 and done.chunks_run == 2 and done.cases == 5
+    assert done.status.shape == (5,) and np.all(done.status == 0)
     direct = metrics(simulate(plant, hc_law, make_config(0.6, n_save=31)), plant)
-    np.testing.assert_allclose(done["metrics"]["rms_heave"], np.asarray(direct["rms_heave"]), rtol=1e-9)
+    np.testing.assert_allclose(done.metrics["rms_heave"], np.asarray(direct["rms_heave"]), rtol=1e-9)
     again = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
-    assert again["chunks_run"] == 0 and again["chunks_loaded"] == 3
+    assert again.chunks_run == 0 and again.chunks_loaded == 3
     with pytest.raises(ValueError, match="directory"):
         sweep(sample_load_cases(HalfCar(), 5, seed=1), hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
 
@@ -80,11 +81,11 @@ def _direct(plant, law):
 
 
 def _assert_equals_direct(done, plant, law):
-    assert done["complete"] and done["status"].shape == (plant.ms.shape[0],)
+    assert done.complete and done.status.shape == (plant.ms.shape[0],)
     direct = _direct(plant, law)
     for k in ("rms_heave", "max_tire_load_ratio", "control_energy"):
         # same cases, solver tolerance rtol 1e-6 (another chunk width may take other steps)
-        np.testing.assert_allclose(done["metrics"][k], np.asarray(direct[k]), rtol=1e-6, err_msg=k)
+        np.testing.assert_allclose(done.metrics[k], np.asarray(direct[k]), rtol=1e-6, err_msg=k)
 
 
 def test_resume_ignores_leftover_temp_files(tmp_path, hc_law):
@@ -97,7 +98,7 @@ def test_resume_ignores_leftover_temp_files(tmp_path, hc_law):
     (tmp_path / "chunk_00002.npz.x9q1.tmp").write_bytes(b"")
     (tmp_path / "manifest.json.a1b2.tmp").write_text('{"fingerp')
     done = sweep(plant, hc_law, cfg, chunk=2, directory=tmp_path, progress=False)
-    assert done["chunks_loaded"] == 1 and done["chunks_run"] == 2
+    assert done.chunks_loaded == 1 and done.chunks_run == 2
     _assert_equals_direct(done, plant, hc_law)
 
 
@@ -174,7 +175,7 @@ def test_resume_after_the_process_is_killed(tmp_path, hc_law):
     assert 2 <= n_done < B
     plant = sample_load_cases(HalfCar(), B, seed=7)
     done = sweep(plant, hc_law, make_config(0.6, n_save=31), chunk=1, directory=tmp_path, progress=False)
-    assert done["chunks_loaded"] == n_done and done["chunks_run"] == B - n_done
+    assert done.chunks_loaded == n_done and done.chunks_run == B - n_done
     _assert_equals_direct(done, plant, hc_law)
 
 
@@ -223,4 +224,4 @@ def test_streamed_sweep_never_mixes_in_chunks_without_a_manifest(tmp_path, hc_la
             continue
         want = np.concatenate([np.asarray(_direct(chunk_cases(HalfCar(), 4, 2, c, 0)[0], hc_law)["rms_heave"])[:2]
                                for c in range(2)])
-        np.testing.assert_allclose(done["metrics"]["rms_heave"], want, rtol=1e-6)
+        np.testing.assert_allclose(done.metrics["rms_heave"], want, rtol=1e-6)

@@ -13,7 +13,7 @@ import pytest
 
 from tsfm_jax.control import make_law, placement_design
 from tsfm_jax.plants import HalfCar, MassSpring
-from tsfm_jax.sim import chunk_cases, make_config, metrics, simulate, sweep_cases
+from tsfm_jax.sim import SweepCasesResult, chunk_cases, make_config, metrics, simulate, sweep_cases
 
 T1, NSAVE = 0.3, 7
 
@@ -53,13 +53,14 @@ def test_sweep_cases_resumes_and_matches_direct(tmp_path, hc_law):
     cfg = make_config(T1, n_save=NSAVE)
     plant = HalfCar()
     first = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=tmp_path, max_chunks=1)
-    assert not first["complete"] and first["chunks_run"] == 1
+    assert not first.complete and first.chunks_run == 1
     done = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=tmp_path)
-    assert done["complete"] and done["chunks_loaded"] == 1 and done["chunks_run"] == 2
-    assert done["status"].shape == (5,) and done["status_counts"] == {0: 5}
-    np.testing.assert_allclose(done["metrics"]["rms_heave"], _direct(plant, hc_law, 5, 2, 0), rtol=1e-9)
+    assert isinstance(done, SweepCasesResult) and done.cases == 5 and done.chunks == 3
+    assert done.complete and done.chunks_loaded == 1 and done.chunks_run == 2 and done.cases_run == 3
+    assert done.status.shape == (5,) and done.status_counts == {0: 5}
+    np.testing.assert_allclose(done.metrics["rms_heave"], _direct(plant, hc_law, 5, 2, 0), rtol=1e-9)
     lean = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=tmp_path, collect=False)
-    assert lean["chunks_run"] == 0 and "metrics" not in lean and lean["status_counts"] == {0: 5}
+    assert lean.chunks_run == 0 and lean.metrics is None and lean.status is None and lean.status_counts == {0: 5}
     with pytest.raises(ValueError, match="directory"):
         sweep_cases(plant, hc_law, cfg, 5, chunk=2, seed=1, directory=tmp_path)
     with pytest.raises(ValueError, match="process_index"):
@@ -74,13 +75,13 @@ def test_processes_split_chunks_and_together_equal_one(tmp_path, hc_law):
     shared, alone = tmp_path / "shared", tmp_path / "alone"
     p1 = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=shared, process_index=1, process_count=2,
                      collect=False)
-    assert p1["chunks_run"] == 1  # chunk 1 only
+    assert p1.chunks_run == 1  # chunk 1 only
     ref = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=alone)
     both = sweep_cases(plant, hc_law, cfg, 5, chunk=2, directory=shared)  # runs 0 and 2, loads 1
-    assert both["chunks_run"] == 2 and both["chunks_loaded"] == 1
-    for k, v in ref["metrics"].items():
-        np.testing.assert_array_equal(both["metrics"][k], v)
-    np.testing.assert_array_equal(both["status"], ref["status"])
+    assert both.chunks_run == 2 and both.chunks_loaded == 1
+    for k, v in ref.metrics.items():
+        np.testing.assert_array_equal(both.metrics[k], v)
+    np.testing.assert_array_equal(both.status, ref.status)
 
 
 @pytest.mark.slow
@@ -99,11 +100,11 @@ def test_two_jax_distributed_processes_equal_single_process(tmp_path):
         from tsfm_jax.sim import make_config, sweep_cases
         law = make_law("smc", placement_design(HalfCar().ts_model(), -10.0))
         out = sweep_cases(HalfCar(), law, make_config(0.3, n_save=7), 6, chunk=2, directory=d)
-        assert jax.process_count() == 2 and out["chunks_run"] in (1, 2) and out["complete"]
+        assert jax.process_count() == 2 and out.chunks_run in (1, 2) and out.complete
         if pid == 0:
-            np.savez(d + "/collected.npz", status=out["status"], **out["metrics"])
+            np.savez(d + "/collected.npz", status=out.status, **out.metrics)
         jax.distributed.shutdown()
-        print("OK", pid, out["chunks_run"])
+        print("OK", pid, out.chunks_run)
     """)
     import socket
 
@@ -121,7 +122,7 @@ def test_two_jax_distributed_processes_equal_single_process(tmp_path):
     law = make_law("smc", placement_design(HalfCar().ts_model(), -10.0))
     ref = sweep_cases(HalfCar(), law, make_config(0.3, n_save=7), 6, chunk=2, directory=tmp_path / "one")
     with np.load(d + "/collected.npz") as f:
-        np.testing.assert_array_equal(f["status"], ref["status"])
-        for k, v in ref["metrics"].items():
+        np.testing.assert_array_equal(f["status"], ref.status)
+        for k, v in ref.metrics.items():
             np.testing.assert_allclose(f[k], v, rtol=1e-12, atol=0)
     assert jax.process_count() == 1
