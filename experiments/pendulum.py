@@ -76,14 +76,14 @@ def main(argv=None) -> dict:
     law = make_law("smc", d)  # eq. (24), the paper's per-rule switch (the default)
     cfg = make_config(plant.default_horizon(), n_save=1001)
     r = sweep(cases.plant, law, cfg, x0=cases.x0, chunk=512, progress=False)
-    st = np.asarray(r["status"])
-    rt = np.asarray(r["metrics"]["reaching_time"])
+    st = np.asarray(r.status)
+    rt = np.asarray(r.metrics["reaching_time"])
     s["sweep"] = {"cases": n_cases, "seed": 0, "status": {STATUS_NAMES[k]: int(np.sum(st == k)) for k in np.unique(st)},
-                  "left_region_cases": int(np.sum(r["left_region"])),
+                  "left_region_cases": int(np.sum(r.left_region)),
                   "reaching_time": {"mean": float(np.mean(rt)), "max": float(np.max(rt)),
                                     "finite": int(np.sum(np.isfinite(rt)))},
-                  "max_abs_theta_max": float(np.max(r["metrics"]["max_abs_theta"])),
-                  "max_force_max": float(np.max(r["metrics"]["max_force"]))}
+                  "max_abs_theta_max": float(np.max(r.metrics["max_abs_theta"])),
+                  "max_force_max": float(np.max(r.metrics["max_force"]))}
     secs["sweep"] = time.perf_counter() - t0
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
     ax[0].hist(rt[np.isfinite(rt)], bins=40)

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc  # noqa: E402
-from tsfm_jax.control import SlidingMode, form_named  # noqa: E402
+from tsfm_jax.control import SlidingMode, mixing_named  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 from tsfm_jax.reproduce import example1, example2  # noqa: E402
@@ -43,8 +43,9 @@ def run_sim(plant, law, *, t1, n_save):
 
 def runs(plant, d, h, lam, **sim):
     out = {}
-    for form in ("rule", "blended"):
-        out[form] = scalar_metrics(run_sim(plant, SlidingMode.from_design(d, form=form_named(form)), **sim), plant)
+    for mixing in ("rule", "blended"):
+        law = SlidingMode.from_design(d, mixing=mixing_named(mixing))
+        out[mixing] = scalar_metrics(run_sim(plant, law, **sim), plant)
     law30 = IntegralAdaptiveSMC(K=jnp.asarray(h.K), lam=jnp.asarray(lam))
     out["[30] (reconstruction)"] = scalar_metrics(run_sim(plant, law30, **sim), plant)
     return out

@@ -29,7 +29,10 @@ no file of the package edited:
     design(model, lam, spec, solver=registry.load("solver", "logged")())
 
 A name is lowercase letters, digits, "-" and "_" (what a command line spells). The
-built-in rows cannot be replaced or removed; `unregister` removes a row of your own.
+built-in rows cannot be replaced or removed; `unregister` removes a row of your own. A row
+registered in Python lives in that process: `tsfm_jax.cli.main([...])` called after
+`register` offers it as a choice; the `tsfm-jax` command, a new process, sees the built-in
+rows (its PLANT also takes path/to/file.py:Class).
 """
 
 from __future__ import annotations

@@ -41,18 +41,18 @@ from tsfm_jax.design import IPM, design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 
-T1, RTOL, ATOL, NSAVE, LAM, EPS = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
+T1, RTOL, ATOL, NSAVE, LAM, WIDTH = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 
 
 def benchmark_law(plant):
     """(law, design) shared by the simulation benchmarks: the design layer's structured H2
     design of `plant` with its default specification (`design_spec()`) at lambda = LAM, solver
-    ipm, checked verified; the sliding-mode law with boundary layer eps = EPS in the blended
-    form (the law these benchmarks have always timed; simulate.py's NumPy reference is it)."""
+    ipm, checked verified; the sliding-mode law with boundary layer width WIDTH in the blended
+    mixing (the law these benchmarks have always timed; simulate.py's NumPy reference is it)."""
     d = design(plant, LAM, plant.design_spec(), solver=IPM())
     if not d.verified:
         raise RuntimeError(f"benchmark design at lam={LAM} is not verified: {d.status}")
-    return SlidingMode.from_design(d, switch=BoundaryLayer(EPS), form=Blended()), d
+    return SlidingMode.from_design(d, switch=BoundaryLayer(WIDTH), mixing=Blended()), d
 
 
 def measure(law, pg, cfg, reps=3, fd=True, split=False):

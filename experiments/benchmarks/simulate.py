@@ -44,7 +44,7 @@ def numpy_rhs(plant1, law):
     K, S = np.asarray(law.K), np.asarray(law.S)
     Kb, Sb = np.einsum("r,rmn->mn", h, K), np.einsum("r,rmn->mn", h, S)
     SB1 = S @ np.asarray(m.B1)
-    fg, margin, eta, eps = float(plant1.fault_gain), float(law.gain.margin), float(law.gain.floor), float(law.switch.eps)
+    fg, margin, eta, width = float(plant1.fault_gain), float(law.gain.margin), float(law.gain.floor), float(law.switch.width)
     V, L, H = float(plant1.speed), float(plant1.bump_length), float(plant1.bump_height)
     om, delay = 2 * np.pi * V / L, (float(plant1.l1) + float(plant1.l2)) / V
 
@@ -55,7 +55,7 @@ def numpy_rhs(plant1, law):
         g = fg * np.array([x[0], x[0]])
         rho = (1 + margin) * np.max(np.linalg.norm(SB1 @ g, axis=-1)) + eta
         sig = Sb @ x
-        u = Kb @ x - rho * sig / (np.linalg.norm(sig) + eps)
+        u = Kb @ x - rho * sig / (np.linalg.norm(sig) + width)
         return A @ x + B1 @ (u + g) + B2 @ np.array([bump(t), bump(t - delay)])
 
     return f
@@ -79,7 +79,7 @@ def main(argv=None):
     fwd = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
     fwd1 = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg, split=False).x)
     out = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
-           "design": source, "law": "smc blended, boundary layer eps=1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
+           "design": source, "law": "smc blended, boundary layer width 1e-2", "t1": T1, "rtol": RTOL, "atol": ATOL,
            "n_save": NSAVE,
            "deviation_note": ("speedup_vs_scipy times SciPy RK45 at the same rtol/atol as JAX. max_abs_dev "
                               "is JAX minus that same-tolerance SciPy run, i.e. the difference of two "

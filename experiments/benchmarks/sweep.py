@@ -49,12 +49,12 @@ def timed_sweep(plant, law, cfg, n, chunk, directory, device=None):
         t0 = time.perf_counter()
         rest = sweep_cases(plant, law, cfg, n, chunk=chunk, directory=directory, collect=False)
         t_rest = time.perf_counter() - t0
-    warm_cases = rest["cases_run"]
+    warm_cases = rest.cases_run
     return {"cases": n, "chunk": chunk, "first_chunk_s": t_first, "rest_s": t_rest,
             "cases_per_s": warm_cases / t_rest if t_rest > 0 else None,
             "ms_per_case": 1e3 * t_rest / warm_cases if warm_cases else None,
-            "status_counts": {str(k): v for k, v in rest["status_counts"].items()},
-            "complete": rest["complete"], "first_chunk_cases": first["cases_run"]}
+            "status_counts": {str(k): v for k, v in rest.status_counts.items()},
+            "complete": rest.complete, "first_chunk_cases": first.cases_run}
 
 
 class _null:
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     cfg = make_config(a.t1, n_save=11, rtol=1e-6, atol=1e-9)
     out = {"platform": platform.platform(), "cpu_devices": [str(x) for x in jax.devices("cpu")],
            "t1": a.t1, "n_save": 11, "rtol": 1e-6, "atol": 1e-9, "quick": a.quick,
-           "law": "smc blended, boundary layer eps=1e-2; design lam=-10 (ipm), half-car default spec"}
+           "law": "smc blended, boundary layer width 1e-2; design lam=-10 (ipm), half-car default spec"}
     base = Path(a.dir)
     print(f"throughput: {a.throughput_cases} cases on CPU", flush=True)
     out["throughput_cpu"] = timed_sweep(plant, law, cfg, a.throughput_cases, a.chunk, base / "cpu",
@@ -108,8 +108,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     with jax.default_device(cpu):
         again = sweep_cases(plant, law, cfg, n_scale, chunk=a.chunk, directory=base / "scale", collect=False)
-    sc["resume"] = {"seconds": time.perf_counter() - t0, "chunks_run": again["chunks_run"],
-                    "chunks_loaded": again["chunks_loaded"], "complete": again["complete"]}
+    sc["resume"] = {"seconds": time.perf_counter() - t0, "chunks_run": again.chunks_run,
+                    "chunks_loaded": again.chunks_loaded, "complete": again.complete}
     out["scale"] = sc
     out["peak_rss_gib"] = rss_gib()
     print(sc, flush=True)
