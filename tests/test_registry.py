@@ -164,7 +164,7 @@ def test_register_checks_its_arguments_and_keeps_the_built_ins():
         registry.register("law", "smc", "my_laws:Other")
     with pytest.raises(ValueError, match="name: law 'smc' is built in"):
         registry.unregister("law", "smc")
-    with pytest.raises(ValueError, match="kind: must be one of"):
+    with pytest.raises(ValueError, match=r"kind: expected one of \('pdc', 'smc', 'tracking'\), got 'lqr'"):
         registry.load("law", "lqr", "kind")
     registry.register("law", "smc", "tsfm_jax.control.smc:SlidingMode", tags=("sliding",))  # the same row: a no-op
     assert registry.names("law") == ("pdc", "smc", "tracking")

@@ -10,7 +10,7 @@ import pytest
 from tsfm_jax.control import make_law
 from tsfm_jax.core import STATUS_NAMES, SimResult, Status, status_code, status_from_code
 from tsfm_jax.plants import MassSpring
-from tsfm_jax.sim import simulate
+from tsfm_jax.sim import make_config, simulate
 
 
 def test_names_are_the_results_strings_and_every_status_has_a_message():
@@ -62,5 +62,5 @@ def test_result_reports_names_ok_and_json_strings():
 def test_max_steps_is_reached(ms_placement):
     """The step budget: 3 accepted steps cannot cover 5 s (ok and diverged are reached in
     test_sim_closed_loop / test_sim_fixed)."""
-    res = simulate(MassSpring(), make_law("smc", ms_placement), t1=5.0, n_save=5, max_steps=3)
+    res = simulate(MassSpring(), make_law("smc", ms_placement), make_config(5.0, n_save=5, max_steps=3))
     assert res.status_names() == "max_steps" and bool(res.status == Status.max_steps)

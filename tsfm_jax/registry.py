@@ -153,7 +153,7 @@ def entry(kind: str, name: str, arg: str | None = None) -> Entry:
     when there is none."""
     rows = _kind(kind)
     if name not in rows:
-        raise ValueError(f"{arg or kind}: must be one of {names(kind)}, got {name!r}")
+        raise ValueError(f"{arg or kind}: expected one of {names(kind)}, got {name!r}")
     return rows[name]
 
 
