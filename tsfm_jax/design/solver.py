@@ -36,6 +36,7 @@ from typing import Any, TypeVar
 
 import cvxpy as cp
 
+from .. import registry
 from . import _ipm
 from ._errors import DesignError
 
@@ -361,6 +362,19 @@ class Auto(AbstractSDPSolver):
     def with_options(self, **options: Any) -> Auto:
         return dataclasses.replace(self, small=self.small.with_options(**options),
                                    large=self.large.with_options(**options))
+
+
+def from_name(name: str, arg: str = "solver") -> AbstractSDPSolver:
+    """The solver object a registered name means (`tsfm_jax.registry`, kind "solver":
+    "auto" -> Auto(), "clarabel" -> Clarabel(), ..., and any solver registered there), built
+    with its defaults; ValueError naming `arg` when unknown or not an AbstractSDPSolver.
+    For the command line: the Python API takes objects."""
+    s = str(name).lower()
+    cls = registry.load("solver", s, arg)
+    if not (isinstance(cls, type) and issubclass(cls, AbstractSDPSolver)):
+        raise ValueError(f"{arg}: {s!r} is registered as {registry.entry('solver', s).target!r}, which is not "
+                         f"an AbstractSDPSolver subclass")
+    return cls()
 
 
 def as_solver(solver, arg: str = "solver") -> AbstractSDPSolver:
