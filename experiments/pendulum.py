@@ -25,7 +25,7 @@ from tsfm_jax.control import make_law  # noqa: E402
 from tsfm_jax.core import STATUS_NAMES  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
+from tsfm_jax.refine import Optimizer, Sampling, refine  # noqa: E402
 from tsfm_jax.sim import make_config, simulate, sweep  # noqa: E402
 
 
@@ -124,7 +124,7 @@ def main(argv=None) -> dict:
 
     # 4. refinement against the plant's own cost, held-out check
     t0 = time.perf_counter()
-    rr = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=train, heldout_cases=held, seed=0),
+    rr = refine(plant, d, optimizer=Optimizer.adam(steps=steps), cases=Sampling(train=train, heldout=held, seed=0),
                 progress=False)
     rr.to_json(out / "refined.json")
     s["refine"] = {"steps": steps, "train_cases": train, "heldout": rr.heldout.to_dict(),

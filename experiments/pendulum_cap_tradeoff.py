@@ -4,7 +4,7 @@ much held-out cost certified refinement buys for each cap on gamma_angle.
 From the LMI design at lambda = -4 (objective: the angle channel; effort bounded by 1), the
 certified refinement runs with the angle channel capped at c times the start's certified
 gamma (analysis LMI (gains fixed)) for each factor c, and effort at its bound; then the
-uncapped refinement. Same optimiser, cases and seeds as experiments/refine_certified.py
+uncapped refinement. Same optimizer, cases and seeds as experiments/refine_certified.py
 (40 steps, 16 training and 128 held-out cases). Every certified run's returned design gets
 the independent Lyapunov check of that script (SciPy, every rule pair below the certified
 gamma).
@@ -32,14 +32,15 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
+from tsfm_jax.refine import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
 from tsfm_jax.refine.recertify import certify_fixed  # noqa: E402
 
 
 def one(plant, d, s, caps) -> dict:
     t0 = time.perf_counter()
-    r = refine(plant, d, Adam(steps=s["steps"]), sampling=Sampling(cases=s["cases"], heldout_cases=s["heldout_cases"]),
-               certified=caps is not None, caps=caps, progress=False)
+    r = refine(plant, d, optimizer=Optimizer.adam(steps=s["steps"]),
+               cases=Sampling(train=s["cases"], heldout=s["heldout_cases"]),
+               certification=Uncapped() if caps is None else Certified(caps=caps), progress=False)
     return {"caps": caps, "seconds": time.perf_counter() - t0, "heldout_before": r.heldout.before.cost,
             "heldout_after": r.heldout.after.cost, "heldout_change": r.heldout.change,
             "gamma_source": "analysis LMI (gains fixed)", "gamma_before": dict(r.certificate.before.gamma),

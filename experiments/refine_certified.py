@@ -10,7 +10,7 @@ squared H2 norm of (A_i + B1_i K_j, B2_i, C_i + D_i K_j) from scipy.linalg.
 solve_continuous_lyapunov, which must lie below the certified gamma.
 
 Settings: the half-car as `reproduce` refines Example 2 (60 steps, 32 training and 64
-held-out cases, Guards(stab_margin=0.5)); the pendulum as experiments/pendulum.py (40 steps,
+held-out cases, Objective(stab_margin=0.5)); the pendulum as experiments/pendulum.py (40 steps,
 16 and 128 cases). --steps / --cases / --heldout-cases override both (a shorter run).
 
     python experiments/refine_certified.py --out results/refine_certified [--plant pendulum]
@@ -34,11 +34,11 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar, InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Adam, Guards, Sampling, refine  # noqa: E402
+from tsfm_jax.refine import Certified, Objective, Optimizer, Sampling, Uncapped, refine  # noqa: E402
 
-SETTINGS = {"half-car": {"steps": 60, "cases": 32, "heldout_cases": 64, "guards": Guards(stab_margin=0.5),
+SETTINGS = {"half-car": {"steps": 60, "cases": 32, "heldout_cases": 64, "objective": Objective(stab_margin=0.5),
                          "caps": None},
-            "pendulum": {"steps": 40, "cases": 16, "heldout_cases": 128, "guards": None, "caps": "spec"}}
+            "pendulum": {"steps": 40, "cases": 16, "heldout_cases": 128, "objective": Objective(), "caps": "spec"}}
 
 
 def lyapunov_check(model, d) -> dict:
@@ -64,8 +64,9 @@ def lyapunov_check(model, d) -> dict:
 def run(name, plant, s, certified) -> dict:
     d = design(plant, plant.default_lam(), plant.design_spec())
     t0 = time.perf_counter()
-    r = refine(plant, d, Adam(steps=s["steps"]), sampling=Sampling(cases=s["cases"], heldout_cases=s["heldout_cases"]),
-               guards=s["guards"], certified=certified, caps=s["caps"] if certified else None, progress=False)
+    r = refine(plant, d, optimizer=Optimizer.adam(steps=s["steps"]),
+               cases=Sampling(train=s["cases"], heldout=s["heldout_cases"]), objective=s["objective"],
+               certification=Certified(caps=s["caps"]) if certified else Uncapped(), progress=False)
     c = r.certificate
     return {"plant": name, "mode": "certified" if certified else "uncapped", "seconds": time.perf_counter() - t0,
             "heldout_before": r.heldout.before.cost, "heldout_after": r.heldout.after.cost,

@@ -25,7 +25,7 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json, write_text  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
-from tsfm_jax.refine import Adam, Objective, Sampling, refine  # noqa: E402
+from tsfm_jax.refine import Checkpoint, Objective, Optimizer, Sampling, refine  # noqa: E402
 
 ROWS = (("rms_heave", "RMS heave acc (m/s^2), mean"), ("rms_pitch", "RMS pitch acc (rad/s^2), mean"),
         ("stroke_ratio_max", "max stroke ratio (worst case)"),
@@ -97,8 +97,9 @@ def main(argv=None) -> int:
     plant = HalfCar()
     d = design(plant, args.lam, plant.design_spec())
     t1 = time.perf_counter()
-    res = refine(plant, d, Adam(steps=args.steps, lr=args.lr, checkpoint=args.checkpoint),
-                 sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
+    ck = None if args.checkpoint is None else Checkpoint(args.checkpoint)
+    res = refine(plant, d, optimizer=Optimizer.adam(steps=args.steps, lr=args.lr, checkpoint=ck),
+                 cases=Sampling(train=args.cases, heldout=args.heldout_cases, seed=args.seed),
                  objective=Objective(agg=args.agg))
     hb, ha = res.heldout.before.to_dict(), res.heldout.after.to_dict()
     perf = {tag: 0.5 * (s["rms_heave"] / res.config.cost["ref_heave"]

@@ -1,7 +1,7 @@
 """Cost of one certified refinement step against one uncapped step, on Example 2 (the
 half-car at the paper's lambda = -30, its design specification).
 
-One run per mode (refine's certified default, and certified=False), `--steps` steps on
+One run per mode (refine's certified default, and Uncapped()), `--steps` steps on
 `--cases` training cases; a step's time is the wall time between consecutive accepted
 points (refine's callback), so the first step's compilation is excluded; the median over
 the steps is reported, and their ratio. A certified step is an uncapped one plus the
@@ -30,15 +30,16 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
-from tsfm_jax.refine import Adam, Sampling, refine  # noqa: E402
+from tsfm_jax.refine import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def step_times(plant, d, certified, steps, cases) -> dict:
     stamps = []
-    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=2), progress=False,
-               certified=certified, callback=lambda *a: stamps.append(time.perf_counter()))
+    r = refine(plant, d, optimizer=Optimizer.adam(steps=steps), cases=Sampling(train=cases, heldout=2), progress=False,
+               certification=Certified() if certified else Uncapped(),
+               callback=lambda *a: stamps.append(time.perf_counter()))
     dt = np.diff(np.asarray(stamps))
     return {"median_step_s": float(np.median(dt)) if dt.size else float("nan"), "steps_s": dt.tolist(),
             "accepted": int(np.sum(r.accepted)), "rejected": dict(r.rejected), "train_s": r.seconds["train"]}

@@ -27,8 +27,8 @@ import argparse
 
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
-#: saved intervals of refinement's rollouts (n_save - 1 of the default `refine.Simulation`),
-#: spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks it)
+#: saved intervals of refinement's rollouts (n_save - 1 of `refine.SIMULATION`, the default
+#: simulation), spelled out so that parsing imports no JAX (tests/test_cli_startup.py checks it)
 _INTERVALS = 400
 #: the sliding law kinds refine trains through (tsfm_jax.control.SLIDING_LAW_KINDS), spelled out
 #: for the same reason
@@ -71,7 +71,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "'--cap spec': the specification's bounds for its bounded channels, the start's gamma "
                         "for the others (default: each channel's gamma at the start)")
     p.add_argument("--mu", type=float, default=None,
-                   help="barrier weight of the certified refinement (default: refine.Certified().mu)")
+                   help="barrier weight of the certified refinement (default: refine.Certified().mu = 1e-5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
     add_quiet(p)
     p.add_argument("--out", default="refined.json", help="output design JSON")
@@ -80,8 +80,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    from ..control import make_law
     from ..design import Design
-    from ..refine import Adam, Law, Objective, Sampling, Simulation, refine
+    from ..refine import Checkpoint, Objective, Optimizer, Sampling, default_simulation, refine
 
     plant = load_plant(args.model, args.params)
     data = read_json(args.design, "--design")
@@ -93,9 +94,8 @@ def run(args) -> int:
                         ("--heldout-cases", args.heldout_cases, 1), ("--checkpoint-every", args.checkpoint_every, 1)):
         if v < lo:
             raise UserError(f"{name}: must be >= {lo}, got {v}")
-    intervals = Simulation().n_save - 1
-    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % intervals):
-        raise UserError(f"--train-steps: must be a positive multiple of {intervals} (n_save - 1), "
+    if args.train_steps is not None and (args.train_steps < 1 or args.train_steps % _INTERVALS):
+        raise UserError(f"--train-steps: must be a positive multiple of {_INTERVALS} (n_save - 1), "
                         f"got {args.train_steps}")
     if args.horizon is not None and not (args.horizon > 0 and args.horizon < float("inf")):
         raise UserError(f"--horizon: must be finite and > 0, got {args.horizon}")
@@ -107,12 +107,13 @@ def run(args) -> int:
     law = args.law if args.law is not None else plant.default_law()
     if law == "tracking" and plant.tracking_generator() is None:
         raise UserError(f"--law tracking: the plant {type(plant).__name__} has no tracking_generator()")
-    r = refine(plant, d, Adam(steps=args.steps, lr=args.lr, schedule=args.schedule, checkpoint=args.checkpoint,
-                              checkpoint_every=args.checkpoint_every),
-               sampling=Sampling(cases=args.cases, heldout_cases=args.heldout_cases, seed=args.seed),
-               objective=Objective(agg=args.agg, h2_weight=args.h2_weight), law=Law(kind=law),
-               simulation=Simulation(t1=args.horizon, train_steps=args.train_steps, saturate=args.saturate),
-               progress=not (args.no_progress or args.quiet), certified=certified_arg(args), caps=caps)
+    ck = None if args.checkpoint is None else Checkpoint(args.checkpoint, every=args.checkpoint_every)
+    r = refine(plant, d, optimizer=Optimizer.adam(args.steps, args.lr, args.schedule, checkpoint=ck),
+               cases=Sampling(train=args.cases, heldout=args.heldout_cases, seed=args.seed),
+               simulation=default_simulation(plant, args.horizon, saturate=args.saturate),
+               objective=Objective(agg=args.agg, h2_weight=args.h2_weight, train_steps=args.train_steps),
+               certification=certification_arg(args, caps), law=make_law(law, d),
+               progress=not (args.no_progress or args.quiet))
     r.to_json(args.out)
     print(summary(r, args.out))
     return 0
@@ -144,22 +145,23 @@ def parse_caps(given, channels) -> dict | str | None:
     return out
 
 
-def certified_arg(args):
-    """refine's `certified` from --uncapped / --mu."""
-    if args.uncapped:
-        return False
-    if args.mu is None:
-        return True
-    from ..refine import Certified
+def certification_arg(args, caps):
+    """refine's `certification` from --uncapped / --cap / --mu."""
+    import dataclasses
 
-    return Certified(mu=args.mu)
+    from ..refine import Certified, Uncapped
+
+    if args.uncapped:
+        return Uncapped()
+    c = Certified(caps=caps)
+    return c if args.mu is None else dataclasses.replace(c, mu=args.mu)
 
 
 def summary(r, out: str | None = None) -> str:
     """The lines `tsfm-jax refine` prints for a RefineResult `r`."""
     hb, ha, cfg = r.heldout.before, r.heldout.after, r.config
     c = r.certificate
-    lines = [f"refine: {cfg.optimiser.steps} steps on {cfg.sampling.cases} cases (seed {cfg.sampling.seed}); "
+    lines = [f"refine: {cfg.optimizer['steps']} steps on {cfg.cases.train} cases (seed {cfg.cases.seed}); "
              f"held-out {r.heldout.n} cases (seed {r.heldout.seed})",
              f"  held-out mean cost: before {hb.cost:.6g}, after {ha.cost:.6g} ({100 * r.heldout.change:+.1f}%)"]
     mode = "uncapped" if r.certified is None else "certified"

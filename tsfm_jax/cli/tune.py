@@ -22,7 +22,7 @@ import argparse
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant
 from .refine import parse_caps
 
-#: the defaults of refine.Adam / Sampling, spelled out so that parsing imports no JAX
+#: the defaults of refine.Optimizer.adam / Sampling, spelled out so that parsing imports no JAX
 _STEPS, _CASES, _HELD = 100, 16, 32
 
 
@@ -73,25 +73,34 @@ def run(args) -> int:
         try:
             check_box(args.lam_box, np.asarray(plant.ts_model().A), float(plant.default_lam()))
         except ValueError as e:
-            raise UserError(f"--lam-box: {str(e).removeprefix('lam_box: ')}") from None
+            raise UserError(f"--lam-box: {str(e).removeprefix('box: ')}") from None
     from ..plot import learning_curve
-    from ..refine import Adam, Sampling, Simulation, tune
+    from ..refine import (
+        SIMULATION,
+        Certified,
+        Objective,
+        Optimizer,
+        Sampling,
+        TrainLam,
+        default_simulation,
+        tune,
+    )
+    from ..refine.tuning import QUICK
 
-    opt = sm = None
-    if args.steps is not None or args.lr != 0.02 or not args.quick:
-        opt = Adam(steps=args.steps if args.steps is not None else (2 if args.quick else _STEPS), lr=args.lr)
-    smp = None
-    if args.cases is not None or args.heldout_cases is not None or args.seed or not args.quick:
-        smp = Sampling(cases=args.cases or (2 if args.quick else _CASES),
-                       heldout_cases=args.heldout_cases or (2 if args.quick else _HELD), seed=args.seed)
+    q = args.quick
+    opt = Optimizer.adam(args.steps if args.steps is not None else (QUICK["steps"] if q else _STEPS), args.lr)
+    smp = Sampling(train=args.cases or (QUICK["cases"] if q else _CASES),
+                   heldout=args.heldout_cases or (QUICK["heldout_cases"] if q else _HELD), seed=args.seed)
+    sim = default_simulation(plant, n_save=QUICK["n_save"]) if q and args.train_steps is None else None
     if args.train_steps is not None:
-        intervals = Simulation().n_save - 1
+        intervals = SIMULATION["n_save"] - 1
         if args.train_steps < 1 or args.train_steps % intervals:
             raise UserError(f"--train-steps: must be a positive multiple of {intervals}, got {args.train_steps}")
-        sm = Simulation(train_steps=args.train_steps)
-    res = tune(plant, opt, sampling=smp, simulation=sm, caps=caps,
-               lam_box=None if args.lam_box is None else tuple(args.lam_box), n_dense=args.n_dense,
-               dense=not args.no_dense, quick=args.quick, progress=not args.quiet)
+    res = tune(plant, optimizer=opt, cases=smp, simulation=sim, objective=Objective(train_steps=args.train_steps),
+               certification=Certified(caps=caps), lam=TrainLam(box=None if args.lam_box is None else
+                                                                tuple(args.lam_box)),
+               n_dense=min(args.n_dense, QUICK["n_dense"]) if q else args.n_dense, dense=not args.no_dense,
+               progress=not args.quiet)
     paths = res.write(args.out)
     fig = learning_curve(res.gradient, title=f"tune {type(plant).__name__}: certified, lambda trained")
     from pathlib import Path

@@ -2,18 +2,24 @@
 (Algorithm 1's free (H_j, L_j, F_j), eqs. (49)-(50)) on a simulated cost, followed by
 new surfaces S_j (eqs. (56)-(59)), a new certificate (analysis LMI with K fixed) and a
 before/after comparison on held-out load cases drawn with a different seed.
+
+Four steps, one function each: `_setup` (every argument checked, what the plant decides
+filled in; nothing solved or compiled), `_problem` (the start's certificate, the
+parametrization, the normalized cost and the loss), `_solve` (the optimizer loop) and
+`_recertify` (the refined design and its certificate); `_trained` and `_compare` read the
+trained point and the before / after summaries between them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..control import SLIDING_LAW_KINDS, BoundaryLayer, LemmaOneGain, form_named, make_law
 from ..core.costs import resolve_cost
 from ..design import (
     AbstractSDPSolver,
@@ -21,26 +27,28 @@ from ..design import (
     Certificate,
     Design,
     DesignError,
-    Gains,
     as_solver,
     as_system,
     compute_scaling,
 )
-from ..plants import AbstractPlant
-from ..sim import make_config, rollout
+from ..plants import AbstractPlant, Cases
+from ..sim import SimConfig, make_config, rollout
 from .capped import (
+    CertifiedSteps,
     certified_objective,
     certified_parametrization,
     check_caps_given,
     check_carried,
     resolve_caps,
 )
-from .cases import HELDOUT_SEED_OFFSET, Cases, train_and_heldout
-from .config import Adam, Certified, Guards, Law, Objective, Sampling, Simulation, resolve
-from .lam import TunedParametrization, rederive
-from .loop import adam_loop
+from .cases import train_and_heldout
+from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation
+from .lam import TunedParametrization, check_box, rederive
+from .law import describe as describe_law, law_kind, training_law, with_gains
+from .loop import LoopResult, StepControl, adam_loop
 from .objective import make_objective
-from .params import Parametrization
+from .optimizer import Optimizer
+from .params import AbstractParametrization, Parametrization
 from .recertify import certify_fixed, design_bounds, refined_design
 from .result import (
     CaseSummary,
@@ -50,34 +58,11 @@ from .result import (
     GainsCheck,
     RefineConfig,
     RefineResult,
+    describe_cost,
+    describe_simulation,
 )
 
-LAWS = SLIDING_LAW_KINDS
-__all__ = ["HELDOUT_SEED_OFFSET", "LAWS", "RefineResult", "make_law_fn", "refine", "summarize"]
-
-
-def _scaling(design: Design, model):
-    if design.spec.scaling is not None:
-        return tuple(np.asarray(v, float) for v in design.spec.scaling)
-    s = compute_scaling(as_system(model), "auto")
-    return s.t, s.tu
-
-
-def make_law_fn(plant: AbstractPlant, lam: float, law: str, eps: float, margin: float,
-                form: str = "rule"):
-    """(K, S[, lam]) -> law, traceable (`control.make_law` on the gains as JAX arrays): switch
-    `BoundaryLayer(eps)`, gain `LemmaOneGain(margin)`, form by name ("rule" = eq. (24)) for
-    "smc"; a tracking law takes the plant's generator."""
-    if law not in LAWS:
-        raise ValueError(f"law: expected one of {LAWS}, got {law!r}")
-    lam = jnp.asarray(lam)
-    if law == "tracking" and plant.tracking_generator() is None:
-        raise ValueError(f"law: 'tracking' needs a reference; {type(plant).__name__}.tracking_generator() "
-                         f"returns None")
-    parts = {"switch": BoundaryLayer(eps), "gain": LemmaOneGain(margin=margin)}
-    if law == "smc":
-        parts["form"] = form_named(form)
-    return lambda K, S, lam_=None: make_law(law, {"K": K, "S": S, "lam": lam if lam_ is None else lam_}, **parts)
+__all__ = ["RefineResult", "refine", "summarize"]
 
 
 def summarize(mt: dict, costs, names) -> CaseSummary:
@@ -87,248 +72,345 @@ def summarize(mt: dict, costs, names) -> CaseSummary:
                        metrics_max={k: float(jnp.max(mt[k])) for k in names})
 
 
-def refine(plant: AbstractPlant, design: Design, optimiser: Adam | None = None, *,
-           sampling: Sampling | None = None, objective: Objective | None = None, guards: Guards | None = None,
-           simulation: Simulation | None = None, law: Law | str | None = None, certify: bool = True,
-           solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None,
-           certified: bool | Certified = True, caps=None, train_lam: bool = False, lam_box=None,
-           **flat) -> RefineResult:
+def refine(plant: AbstractPlant, design: Design, *, optimizer: Optimizer = Optimizer.adam(),
+           cases: Sampling = Sampling(), simulation: SimConfig | None = None, objective: Objective = Objective(),
+           certification: AbstractCertification = Certified(), law=None, lam: TrainLam | None = None,
+           solver: AbstractSDPSolver = Auto(), progress: bool = True, callback=None) -> RefineResult:
     """Refine `design` (structured, with M, N, H, L, F) on `plant`'s simulated cost.
 
-    Configured like optimistix's `minimise(fn, solver, y0, ...)`: the optimiser is an object
-    (`Adam`: steps, lr, schedule, warmup, checkpoint / resume) that the loop itself takes
-    (loop.adam_loop), and a few typed records say the rest (config.py): `sampling`
-    (training / held-out load cases and seeds), `objective` (per-case cost, aggregate
-    mean / cvar / max, minibatch, H2 weight), `guards` (cond(G_j), pair stability margin,
-    bound penalty weight), `simulation` (horizon, saved points, tolerances), `law` (kind
-    "smc" / "tracking", form "rule" = eq. (24) by default or "blended", eps, margin). The
-    earlier flat keywords (steps=, cases=, lr=, t1=, eps=, law="smc", ...) are deprecated
-    aliases (tsfm_jax._aliases) that fill the same records.
-    Unset, the law kind, the horizon and the cost are the plant's (`default_law()`,
-    `default_horizon()`, `default_cost(law)`); the cost may also be a callable
-    (SimResult of one case, plant) -> scalar (costs.resolve_cost). Training and held-out
-    cases come from the plant's sampler (`plant.sample`) with different seeds.
+    Configured in the manner of optimistix's `minimise(fn, solver, y0, ...)` and diffrax's
+    `diffeqsolve(terms, solver, ..., saveat=, stepsize_controller=)`: every option is an
+    object.
+    - optimizer: an `Optimizer` (an optax transform and its step count, checkpoint and
+      resume; default `Optimizer.adam()`: Adam, lr 0.02, cosine schedule, 100 steps).
+    - cases: a `Sampling` (training / held-out load cases from the plant's sampler
+      `plant.sample`, with different seeds).
+    - simulation: the rollouts' `sim.SimConfig` (None: `config.default_simulation(plant)`,
+      make_config over the plant's `default_horizon()` with 401 saved points, rtol 1e-5,
+      atol 1e-8; config.SIMULATION says why these differ from make_config's defaults).
+    - objective: an `Objective` (per-case cost, default the plant's `default_cost(kind)`;
+      aggregate mean / cvar / max, minibatch, H2 weight; the guards; `train_steps`, fixed
+      RK4 steps of the training cost).
+    - certification: `Certified(caps=..., mu=...)` (the default: every accepted iterate
+      carries its own certificate within the caps; capped.py, barrier.py) or `Uncapped()`
+      (the certificate is only redone at the end).
+    - law: an `AbstractSlidingLaw` template whose parts (switch, gain, form, generator) the
+      training keeps while K, S and lambda are the trained ones (law.py), e.g.
+      `SlidingMode.from_design(design, switch=BoundaryLayer(0.05))`; None: the plant's
+      `default_law()` kind with the package's default parts (eq. (24)).
+    - lam: None (lambda fixed at the design's) or `TrainLam(box=...)`: lambda trained
+      inside the box (lam.py; Lemma 3 holds for every value), the returned design
+      re-derived at the trained lambda by the design layer's NumPy maps and certified there.
+    - solver: the `AbstractSDPSolver` of the certificates (default `Auto()`).
+    progress: a progress bar and a line on rejected steps; callback(step, theta, value,
+    aux): called at every accepted point (loop.adam_loop).
 
     Training: the objective's aggregate of the per-case cost, normalized by the LMI design's
-    training means; plus h2_weight times the worst pair
-    squared H2 of the design's objective channels; plus the guards' penalties
-    (objective.py). Result (`RefineResult`, typed summaries in result.py): the best
-    accepted point, with new S_j and (if `certify`) the certificate of the analysis LMI
-    with K fixed, Lemma 3 and the design's bounds as clauses (the LMI design's gains are
-    certified the same way for the "before" column); held-out comparison on cases drawn
-    with another seed. solver: the `AbstractSDPSolver` of the re-certification (default
-    `Auto()`).
-
-    certified (default True, or a `Certified` record with the barrier weight): every
-    accepted iterate carries its own certificate, each capped channel's analysis LMI
-    (gains fixed) with its gamma below its cap (capped.py, barrier.py); the returned
-    design is the best such iterate, re-certified by the analysis SDP and its carried
-    certificate checked in NumPy. caps: None (each channel's certified gamma at the start:
-    no channel gets worse), "spec" (the specification's bounds) or {channel: value}.
-    certified=False: the uncapped refinement (the certificate is only redone at the end).
-
-    train_lam: lambda is trained too (lam.py: the null-space bases follow it in JAX, Lemma 3
-    holds for every value), inside `lam_box` (lo, hi) (default lam.default_box: a factor of
-    four either way); the returned design is re-derived at the trained lambda by the design
-    layer's NumPy maps (null_basis, gains_from_free) and certified there.
+    training means; plus h2_weight times the worst pair squared H2 of the design's objective
+    channels; plus the guards' penalties (objective.py). Result (`RefineResult`, typed
+    summaries in result.py): the best accepted point, with new S_j and the certificate of
+    the analysis LMI with K fixed, Lemma 3 and the design's bounds as clauses (the LMI
+    design's gains are certified the same way for the "before" column); held-out comparison
+    on cases drawn with another seed. A certified run returns the best certified iterate,
+    re-certified by the analysis SDP and its carried certificate checked in NumPy.
+    Bad input is a ValueError naming the argument, raised before any solve or compile.
     """
-    solver = as_solver(solver)
-    if isinstance(law, str):
-        flat["law"] = law
-        law = None
-    cfgs = resolve("refine", {"optimiser": optimiser, "sampling": sampling, "objective": objective,
-                              "guards": guards, "simulation": simulation, "law": law}, flat)
-    opt, smp, obj, grd, sim_cfg, lw = (cfgs[k] for k in ("optimiser", "sampling", "objective", "guards",
-                                                           "simulation", "law"))
     t_start = time.perf_counter()
-    if not isinstance(plant, AbstractPlant):
-        raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
-    if not isinstance(design, Design):
-        raise ValueError(f"design: expected a Design, got {type(design).__name__}")
+    s = _setup(plant, design, optimizer, cases, simulation, objective, certification, law, lam, solver)
+    notes: list[str] = []
+    p = _problem(s, notes)
+    t_train = time.perf_counter()
+    res = _solve(s, p, progress, callback)
+    t_trained = time.perf_counter()
+    tr = _trained(s, p, res, notes)
+    heldout, trainsum = _compare(s, p, tr, s.held, n=s.held.size, seed=s.cases.heldout_seed), \
+        _compare(s, p, tr, s.train, before=p.mt0)
+    t_cert = time.perf_counter()
+    new, certificate, crun, n_sdp = _recertify(s, p, tr, res, notes)
+    t_end = time.perf_counter()
+    seconds = {"setup": t_train - t_start, "train": t_trained - t_train, "evaluate": t_cert - t_trained,
+               "certify": t_end - t_cert, "total": t_end - t_start}
+    rejected = res.rejected()
+    if progress and (rejected or notes):
+        print(f"refine: {sum(rejected.values())} rejected step(s)"
+              + "".join(f", {k} {v}" for k, v in rejected.items()) + "".join(f"; {n}" for n in notes))
+    return RefineResult(design=new, initial=s.design, history=res.history, accepted=res.accepted,
+                        heldout=heldout, train=trainsum, certificate=certificate, config=p.config,
+                        seconds=seconds, theta=res.best_theta, reasons=np.asarray(res.reasons), rejected=rejected,
+                        improved=tr.improved, notes=tuple(notes), certified=crun, scales=res.scales,
+                        sdp_solves=n_sdp)
+
+
+class _Setup(NamedTuple):
+    """The checked arguments and what the plant decided: the law template and its kind,
+    the rollouts' configs (adaptive; the training cost's, fixed-step when asked), the
+    resolved (not yet normalized) cost, the sampled cases (`cases` with its held-out seed)."""
+
+    plant: AbstractPlant
+    design: Design
+    model: object
+    optimizer: Optimizer
+    cases: Sampling
+    objective: Objective
+    certification: AbstractCertification
+    law: object
+    lam: TrainLam | None
+    solver: AbstractSDPSolver
+    simulation: SimConfig
+    training: SimConfig
+    cost: object
+    train: Cases
+    held: Cases
+
+
+def _setup(plant, design, optimizer, cases, simulation, objective, certification, law, lam, solver) -> _Setup:
+    """Every argument checked (ValueError naming it) before anything is solved or compiled."""
+    solver = as_solver(solver)
+    for name, v, cls in (("plant", plant, AbstractPlant), ("design", design, Design),
+                         ("optimizer", optimizer, Optimizer), ("cases", cases, Sampling),
+                         ("objective", objective, Objective), ("certification", certification, AbstractCertification)):
+        if not isinstance(v, cls):
+            raise ValueError(f"{name}: expected a {cls.__name__}, got {type(v).__name__}")
+    for name, v, cls in (("simulation", simulation, SimConfig), ("lam", lam, TrainLam)):
+        if v is not None and not isinstance(v, cls):
+            raise ValueError(f"{name}: expected None or a {cls.__name__}, got {type(v).__name__}")
     if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
-    cert_cfg = Certified() if certified is True else certified
-    if cert_cfg is not False and not isinstance(cert_cfg, Certified):
-        raise ValueError(f"certified: expected a bool or a Certified record, got {type(certified).__name__}")
-    if cert_cfg is False and caps is not None:
-        raise ValueError("caps: only a certified refinement has caps (certified=False was given)")
-    if cert_cfg is not False:
-        check_caps_given(caps, tuple(design.gamma) or design.spec.channels)
-    # what the plant decides, filled into the records that travel on
-    lw = lw if lw.kind is not None else dataclasses.replace(lw, kind=plant.default_law())
-    if sim_cfg.t1 is None:
-        sim_cfg = dataclasses.replace(sim_cfg, t1=float(plant.default_horizon()))
-    cost = resolve_cost(obj.cost, plant, lw.kind)
     model = plant.ts_model()
-    A, B1 = model.A, model.B1
     if design.K.shape != (model.r, model.m, model.n):
         raise ValueError(f"design: K has shape {design.K.shape}, the plant's model needs "
                          f"{(model.r, model.m, model.n)}")
-    if lam_box is not None and not train_lam:
-        raise ValueError("lam_box: only with train_lam=True")
-    if train_lam:
-        param = TunedParametrization.from_design(design, model, *_scaling(design, model), box=lam_box)
-    else:
-        param = Parametrization.from_design(design, *_scaling(design, model))
-    law_fn = make_law_fn(plant, design.lam, lw.kind, lw.eps, lw.margin, lw.form)
-    cfg = make_config(sim_cfg.t1, n_save=sim_cfg.n_save, rtol=sim_cfg.rtol, atol=sim_cfg.atol,
-                      max_steps=sim_cfg.max_steps, saturate=sim_cfg.saturate)
-    # the training cost's integrator: the adaptive solve, or fixed RK4 steps (Simulation.train_steps)
-    cfg_train = cfg if sim_cfg.train_steps is None else make_config(sim_cfg.t1, n_save=sim_cfg.n_save,
-                                                                    steps=sim_cfg.train_steps,
-                                                                    saturate=sim_cfg.saturate)
-    train, held, heldout_seed = train_and_heldout(plant, smp.cases, smp.seed, smp.heldout_cases,
-                                                  smp.heldout_seed)
-    smp = dataclasses.replace(smp, heldout_seed=heldout_seed)
+    if isinstance(certification, Certified):
+        check_caps_given(certification.caps, tuple(design.gamma) or design.spec.channels)
+    if lam is not None and lam.box is not None:
+        check_box(lam.box, np.asarray(model.A, float), float(design.lam))
+    law = training_law(plant, design, law)
+    kind = law_kind(law)
+    if objective.cost is None and kind is None:
+        raise ValueError(f"objective: the law {type(law).__name__} is none of the built-in kinds, so the plant's "
+                         f"default_cost(kind) does not apply; give objective.cost")
+    sim = default_simulation(plant) if simulation is None else simulation
+    training = sim
+    if objective.train_steps is not None:  # the training cost's integrator: fixed RK4 steps
+        n = int(sim.ts.shape[0]) - 1
+        if objective.train_steps % max(n, 1):
+            raise ValueError(f"objective: train_steps {objective.train_steps}: the simulation's n_save - 1 = {n} "
+                             f"must divide it (the saved points lie on the step grid)")
+        training = make_config(sim.t1, ts=np.asarray(sim.ts), t0=sim.t0, x_max=sim.x_max,
+                               steps=objective.train_steps, saturate=sim.saturate)
+    cost = resolve_cost(objective.cost, plant, kind)
+    train, held, heldout_seed = train_and_heldout(plant, cases.train, cases.seed, cases.heldout, cases.heldout_seed)
+    return _Setup(plant, design, model, optimizer, dataclasses.replace(cases, heldout_seed=heldout_seed), objective,
+                  certification, law, lam, solver, sim, training, cost, train, held)
 
-    def case_metrics(K, S, case: Cases, c=cfg, lam=None):
-        res = rollout(case.plant, law_fn(K, S) if lam is None else law_fn(K, S, lam), c, case.x0)
-        return cost.metrics(res, case.plant)
 
-    if train_lam:  # lambda is an argument of the law (the trained one)
-        _bm = jax.jit(jax.vmap(lambda K, S, case, lam: case_metrics(K, S, case, cfg, lam),
-                               in_axes=(None, None, 0, None)))
+class _Problem(NamedTuple):
+    """The trained parametrization (`param`; `inner`: without the certificate variables),
+    the loss and the loop's control, the metrics of a batch, the normalized cost, the
+    start's gains, training metrics and (certified) certificate, and the run's config and
+    checkpoint fingerprint."""
 
-        def batch_metrics(K, S, cs, lam=None):
-            return _bm(K, S, cs, jnp.asarray(design.lam if lam is None else lam))
-    else:
-        batch_metrics = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0)))
-    K0, S0 = param.gains(param.init()), param.surfaces(param.init(), A, B1)
-    cparam = None
-    notes: list[str] = []
-    if cert_cfg is not False:  # the start's certificate (an SDP) before anything is compiled
+    param: AbstractParametrization
+    inner: AbstractParametrization
+    loss: object
+    control: StepControl
+    batch_metrics: object
+    cost: object
+    K0: jax.Array
+    S0: jax.Array
+    mt0: dict
+    cert_before: Certificate | None
+    config: RefineConfig
+    fingerprint: dict
+
+
+def _scaling(design: Design, model):
+    if design.spec.scaling is not None:
+        return tuple(np.asarray(v, float) for v in design.spec.scaling)
+    s = compute_scaling(as_system(model), "auto")
+    return s.t, s.tu
+
+
+def _problem(s: _Setup, notes: list) -> _Problem:
+    """The start's certificate (an SDP, before anything is compiled), the parametrization,
+    the start's training metrics (which must all finish), the cost normalized by them, the
+    loss (certified: with the barrier) and the config the run records."""
+    design, model = s.design, s.model
+    A, B1 = model.A, model.B1
+    t, tu = _scaling(design, model)
+    inner = (Parametrization.from_design(design, t, tu) if s.lam is None
+             else TunedParametrization.from_design(design, model, t, tu, box=s.lam.box))
+    batch_metrics, case_metrics = _metrics(s)
+    K0, S0 = inner.gains(inner.init()), inner.surfaces(inner.init(), A, B1)
+    param, control, cert_before = inner, StepControl(), None
+    if isinstance(s.certification, Certified):
         try:
-            cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
+            cert_before = certify_fixed(model, np.asarray(K0), design, solver=s.solver)
         except DesignError as e:
-            raise ValueError(f"design: the starting gains have no certificate of the analysis LMI (gains "
-                             f"fixed): {e}; a certified refinement needs one (certified=False: uncapped)") from None
-        cap_of = resolve_caps(caps, cert_before, design.spec)
-        cparam = certified_parametrization(param, model, cert_before, cap_of, compute_scaling(as_system(model),
-                                                                                               "auto"))
-        if not bool(cparam.feasible(cparam.init())):
+            raise ValueError(f"design: the starting gains have no certificate of the analysis LMI (gains fixed): "
+                             f"{e}; a certified refinement needs one (certification=Uncapped())") from None
+        caps = resolve_caps(s.certification.caps, cert_before, design.spec)
+        param = certified_parametrization(inner, model, cert_before, caps, compute_scaling(as_system(model), "auto"))
+        if not bool(param.feasible(param.init())):
             notes.append("the start's analysis point is not strictly inside the barrier's set")
-    mt0 = batch_metrics(K0, S0, train)
+        control = CertifiedSteps(param, project_updates=s.certification.project,
+                                 max_halvings=s.certification.max_halvings)
+    mt0 = batch_metrics(K0, S0, s.train)
     if not bool(jnp.all(mt0["ok"])):
         raise ValueError("design: the LMI design's closed loop does not finish on every training case "
                          "(diverged or max_steps); refinement needs a working start")
-    cost = cost.normalized(mt0)
+    cost = s.cost.normalized(mt0)
 
     def case_cost(K, S, case, lam=None):
-        return cost.from_metrics(case_metrics(K, S, case, cfg_train, lam))
+        return cost.from_metrics(case_metrics(K, S, case, s.training, lam))
 
     bounds = design_bounds(design)
-    h2_channels = tuple(c for c in design.gamma if c not in bounds)
-    loss = make_objective(param if cparam is None else cparam, model, obj, grd, case_cost=case_cost, cases=train,
-                          h2_channels=h2_channels, bounds=bounds)
-    if cparam is not None:
-        loss = certified_objective(cparam, loss, cert_cfg.mu)
-    config = RefineConfig(optimiser=opt, sampling=smp, objective=obj, guards=grd, simulation=sim_cfg, law=lw,
-                          plant=type(plant).__name__, cost=RefineConfig.describe_cost(cost))
-    # a checkpoint belongs to the run of these settings (and these initial gains)
-    fingerprint = {k: v for k, v in config.to_dict().items() if k not in ("heldout_cases", "heldout_seed")
-                   and not (k == "train_steps" and v is None)  # checkpoints from before the option
-                   and not (k == "saturate" and v is True)}
+    loss = make_objective(param, model, s.objective, case_cost=case_cost, cases=s.train,
+                          h2_channels=tuple(c for c in design.gamma if c not in bounds), bounds=bounds)
+    if param is not inner:
+        loss = certified_objective(param, loss, s.certification.mu)
+    config = RefineConfig(optimizer=s.optimizer.describe(), cases=s.cases, simulation=describe_simulation(s.simulation),
+                          objective=s.objective, certification=s.certification, law=describe_law(s.law),
+                          lam=None if s.lam is None else TrainLam(box=(inner.lo, inner.hi)),
+                          plant=type(s.plant).__name__, cost=describe_cost(cost))
+    # a checkpoint belongs to the run of these settings (and these initial gains and caps)
+    fingerprint = {k: v for k, v in _flat(config.to_dict()).items() if k not in ("cases.heldout", "cases.heldout_seed")}
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
-    t_train = time.perf_counter()
-    if cparam is None:
-        res = adam_loop(loss, param.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
-                        callback=callback)
-        p_used = param
-    else:
-        fingerprint.update({"certified_mu": float(cert_cfg.mu),
-                            "caps": ",".join(f"{c}={v!r}" for c, v in zip(cparam.channels, cparam.caps(), strict=True))})
-        res = adam_loop(loss, cparam.init(), opt, seed=smp.seed, fingerprint=fingerprint, progress=progress,
-                        callback=callback, feasible=cparam.feasible, record=("gamma", "barrier"), rank="objective",
-                        max_halvings=cert_cfg.max_halvings, center=cparam.center,
-                        predict=cparam.predict, project=cparam.project if cert_cfg.project else None)
-        p_used = cparam
-    t_trained = time.perf_counter()
-    theta = res.best_theta
-    K1, S1 = p_used.gains(theta), p_used.surfaces(theta, A, B1)
-    G1, Y1 = p_used.slack(theta)
-    H1, L1, F1 = p_used.free(theta)
-    lam1 = None
-    if train_lam:
-        inner = p_used.inner if cparam is not None else p_used
-        th_free = theta.free if cparam is not None else theta
-        lam1 = float(inner.lam(th_free))
-        M_jax, N0 = inner.bases(th_free)
-    rejected = res.rejected()
+    if param is not inner:
+        fingerprint["caps"] = ",".join(f"{c}={v!r}" for c, v in zip(param.channels, param.caps(), strict=True))
+    return _Problem(param, inner, loss, control, batch_metrics, cost, K0, S0, mt0, cert_before, config, fingerprint)
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """{"a.b": leaf} of a nested dict."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _metrics(s: _Setup):
+    """(batch_metrics(K, S, cases[, lam]), case_metrics(K, S, case, config, lam=None)): the
+    cost's metrics of the law at gains (K, S) (and lambda: None, the design's) on one case,
+    and jitted over a batch on the adaptive solve. A trained lambda is an argument of the
+    batch's compiled function; a fixed one is a constant of it."""
+    lam0 = jnp.asarray(s.design.lam)
+
+    def case_metrics(K, S, case: Cases, c=s.simulation, lam=None):
+        res = rollout(case.plant, with_gains(s.law, K, S, lam0 if lam is None else lam), c, case.x0)
+        return s.cost.metrics(res, case.plant)
+
+    if s.lam is None:
+        return jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0))), case_metrics
+    _bm = jax.jit(jax.vmap(lambda K, S, case, lam: case_metrics(K, S, case, s.simulation, lam),
+                           in_axes=(None, None, 0, None)))
+
+    def batch_metrics(K, S, cs, lam=None):
+        return _bm(K, S, cs, jnp.asarray(s.design.lam if lam is None else lam))
+
+    return batch_metrics, case_metrics
+
+
+def _solve(s: _Setup, p: _Problem, progress: bool, callback) -> LoopResult:
+    """The optimizer loop (loop.adam_loop) from the start, with the problem's control."""
+    return adam_loop(p.loss, p.param.init(), s.optimizer, seed=s.cases.seed, fingerprint=p.fingerprint,
+                     progress=progress, callback=callback, control=p.control)
+
+
+class _Trained(NamedTuple):
+    """The returned point: gains, surfaces, slack, free entries (re-derived at a trained
+    lambda), the lambda the law used (None: the design's), the design whose lambda, M, N
+    the gains use, the refined design's spec extras, whether a step improved, and the gains
+    as the JAX maps gave them (what the law ran with, K_jax; K is re-derived at a trained
+    lambda)."""
+
+    K: object
+    S: object
+    G: object
+    Y: object
+    H: object
+    L: object
+    F: object
+    lam: float | None
+    at: Design
+    extra: dict
+    improved: bool
+    K_jax: object
+
+
+def _trained(s: _Setup, p: _Problem, res: LoopResult, notes: list) -> _Trained:
+    """What the loop returned, read by the parametrization, with the notes on why."""
+    design, param, theta = s.design, p.param, res.best_theta
+    A, B1 = s.model.A, s.model.B1
+    K1, S1 = param.gains(theta), param.surfaces(theta, A, B1)
+    G1, Y1 = param.slack(theta)
+    H1, L1, F1 = param.free(theta)
     if res.stopped:
         notes.append(f"stopped early: {res.stopped}")
     improved = res.best_step is not None and res.best_step > 0
     if res.best_step is None:
         notes.append("no step could be certified: returning the starting design"
-                     if cparam is not None else "no step was accepted: returning the starting design")
+                     if param is not p.inner else "no step was accepted: returning the starting design")
     elif not improved:
         notes.append("no step improved the training objective: returning the starting design")
+    extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(s.optimizer.steps), "seed": int(s.cases.seed)}}
+    if s.lam is None:
+        return _Trained(K1, S1, G1, Y1, H1, L1, F1, None, design, extra, improved, K1)
+    th_free = theta if param is p.inner else theta.free
+    lam1 = float(p.inner.lam(th_free))
+    M_jax, N0 = p.inner.bases(th_free)
+    M1n, N1n, H1n, K1n, G1n, Y1n, err = rederive(design, s.model, lam1, H1, L1, F1, M_jax, N0)
+    kdiff = float(np.max(np.abs(K1n - np.asarray(K1))) / max(np.max(np.abs(K1n)), 1e-300))
+    if not (err <= 1e-8 and kdiff <= 1e-8):
+        notes.append(f"lambda re-derivation: the NumPy maps differ from the JAX ones (M H {err:.1e}, "
+                     f"K {kdiff:.1e}, relative)")
+    extra["refine"].update({"lam_from": float(design.lam), "lam": lam1, "lam_box": [p.inner.lo, p.inner.hi],
+                            "rederive_rel_diff": max(err, kdiff)})
+    at = dataclasses.replace(design, gains=dataclasses.replace(design.gains, lam=lam1, M=M1n, N=N1n))
+    return _Trained(K1n, S1, G1n, Y1n, H1n, L1, F1, lam1, at, extra, improved, K1)
 
-    def both(cs: Cases, before=None, **where) -> Comparison:
-        """before / after summaries on `cs`; `before`: its LMI-design metrics if known."""
-        out = {}
-        for tag, (K, S) in (("before", (K0, S0)), ("after", (K1, S1))):
-            if tag == "before" and before is not None:
-                mt = before
-            elif train_lam:
-                mt = batch_metrics(K, S, cs, design.lam if tag == "before" else lam1)
-            else:
-                mt = batch_metrics(K, S, cs)
-            out[tag] = summarize(mt, jax.vmap(cost.from_metrics)(mt), cost.names)
-        return Comparison(**out, **where)
 
-    heldout = both(held, n=held.size, seed=heldout_seed)
-    trainsum = both(train, before=mt0)
-    extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(opt.steps), "seed": int(smp.seed)}}
-    d_at = design  # the design whose lambda, M, N the refined gains use
-    if train_lam:
-        M1n, N1n, H1n, K1n, G1n, Y1n, err = rederive(design, model, lam1, H1, L1, F1, M_jax, N0)
-        kdiff = float(np.max(np.abs(K1n - np.asarray(K1))) / max(np.max(np.abs(K1n)), 1e-300))
-        if not (err <= 1e-8 and kdiff <= 1e-8):
-            notes.append(f"lambda re-derivation: the NumPy maps differ from the JAX ones (M H {err:.1e}, "
-                         f"K {kdiff:.1e}, relative)")
-        extra["refine"].update({"lam_from": float(design.lam), "lam": lam1, "lam_box": [inner.lo, inner.hi],
-                                "rederive_rel_diff": max(err, kdiff)})
-        d_at = dataclasses.replace(design, gains=dataclasses.replace(design.gains, lam=lam1, M=M1n, N=N1n))
-        K1, G1, Y1, H1 = K1n, G1n, Y1n, H1n
-    t_cert = time.perf_counter()
+def _compare(s: _Setup, p: _Problem, tr: _Trained, cs: Cases, before=None, **where) -> Comparison:
+    """Before / after summaries on `cs` (the adaptive solve); `before`: the LMI design's
+    metrics on them if known."""
+    out = {}
+    for tag, (K, S) in (("before", (p.K0, p.S0)), ("after", (tr.K_jax, tr.S))):
+        if tag == "before" and before is not None:
+            mt = before
+        elif s.lam is not None:
+            mt = p.batch_metrics(K, S, cs, s.design.lam if tag == "before" else tr.lam)
+        else:
+            mt = p.batch_metrics(K, S, cs)
+        out[tag] = summarize(mt, jax.vmap(p.cost.from_metrics)(mt), p.cost.names)
+    return Comparison(**out, **where)
+
+
+def _recertify(s: _Setup, p: _Problem, tr: _Trained, res: LoopResult, notes: list):
+    """(refined design, CertificateComparison, CertifiedRun or None, SDP solves): the refined
+    gains certified by the analysis SDP (recertify.refined_design); a certified run's
+    carried certificate checked in NumPy and kept where the SDP's is above a cap."""
+    design, model = s.design, s.model
+    cert_before = p.cert_before
+    if cert_before is None:
+        try:
+            cert_before = certify_fixed(model, np.asarray(p.K0), design, solver=s.solver)
+        except DesignError as e:
+            cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
+    new = refined_design(model, tr.at, tr.K, tr.G, tr.Y, tr.H, tr.L, tr.F, solver=s.solver, extra_spec=tr.extra)
+    n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
     crun = None
-    if certify:
-        if cparam is None:
-            try:
-                cert_before = certify_fixed(model, np.asarray(K0), design, solver=solver)
-            except DesignError as e:
-                cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
-        new = refined_design(model, d_at, K1, G1, Y1, H1, L1, F1, solver=solver, extra_spec=extra)
-        n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
-        if cparam is not None:
-            new, crun = _certified_after(model, d_at, new, cparam, theta, res, cert_cfg, notes)
-        after = new.certificate
-        certificate = CertificateComparison(
-            before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified,
-                              reasons=tuple(cert_before.reasons)),
-            after=GainsCheck(gamma=dict(new.gamma), verified=bool(new.verified), reasons=tuple(new.reasons),
-                             within_bounds={c: ch.within_bound for c, ch in after.channels.items()
-                                            if ch.bound is not None}),
-            design_lmi_gamma=dict(design.gamma), design_verified=bool(design.verified))
-    else:
-        n_sdp = sdp_solves(cert_before) if cparam is not None else 0
-        gains = Gains(lam=d_at.lam, K=np.asarray(K1), S=np.asarray(S1), G=np.asarray(G1), Y=np.asarray(Y1),
-                      M=d_at.M, N=d_at.N, H=np.asarray(H1), L=np.asarray(L1), F=np.asarray(F1))
-        spec = dataclasses.replace(design.spec, extra={**design.spec.extra, **extra})
-        new = Design(spec=spec, gains=gains,
-                     certificate=Certificate.uncertified("certify=False: the refined gains were not re-certified"))
-        certificate = CertificateComparison()
-    t_end = time.perf_counter()
-    seconds = {"setup": t_train - t_start, "train": t_trained - t_train, "evaluate": t_cert - t_trained,
-               "certify": t_end - t_cert, "total": t_end - t_start}
-    if progress and (rejected or notes):
-        print(f"refine: {sum(rejected.values())} rejected step(s)"
-              + "".join(f", {k} {v}" for k, v in rejected.items()) + "".join(f"; {n}" for n in notes))
-    return RefineResult(design=new, initial=design, history=res.history, accepted=res.accepted,
-                        heldout=heldout, train=trainsum, certificate=certificate, config=config,
-                        seconds=seconds, theta=theta, reasons=np.asarray(res.reasons), rejected=rejected,
-                        improved=improved, notes=tuple(notes), certified=crun, scales=res.scales,
-                        sdp_solves=n_sdp)
+    if p.param is not p.inner:
+        new, crun = _certified_after(model, tr.at, new, p.param, res.best_theta, res, s.certification, notes)
+    after = new.certificate
+    certificate = CertificateComparison(
+        before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified, reasons=tuple(cert_before.reasons)),
+        after=GainsCheck(gamma=dict(new.gamma), verified=bool(new.verified), reasons=tuple(new.reasons),
+                         within_bounds={c: ch.within_bound for c, ch in after.channels.items() if ch.bound is not None}),
+        design_lmi_gamma=dict(design.gamma), design_verified=bool(design.verified))
+    return new, certificate, crun, n_sdp
 
 
 def sdp_solves(cert: Certificate) -> int:

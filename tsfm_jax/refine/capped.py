@@ -4,11 +4,11 @@ channel's analysis variables (X_c, Z_c) trained together under a log-det barrier
 
     J_cert(theta, X, Z) = J(theta) + mu * sum_c barrier_c(K(theta), X_c, Z_c)
 
-J is the uncapped objective (objective.py). Adam moves the free entries; after each move
-the (X_c, Z_c) are re-centred by Newton steps at the new gains (barrier.py says why). The
-loop (loop.adam_loop with `feasible` and `center`) only evaluates candidates inside the
-barrier's set; the best accepted point is chosen by
-J alone (the barrier is the means, not the goal). At the end the carried (X_c, Z_c) are
+J is the uncapped objective (objective.py). The optimizer moves the free entries; after
+each move the (X_c, Z_c) are re-centred by Newton steps at the new gains (barrier.py says
+why). The loop (loop.adam_loop with the `CertifiedSteps` control: its line search) only
+evaluates candidates inside the barrier's set; the best accepted point is chosen by J
+alone (the barrier is the means, not the goal). At the end the carried (X_c, Z_c) are
 checked in NumPy (design.certify.analysis_margins) on the returned gains, and the gains
 are re-certified by the analysis SDP (recertify.refined_design).
 
@@ -30,6 +30,8 @@ import numpy as np
 from ..design import Certificate, as_system
 from ..design.certify import analysis_margins
 from .barrier import CertificateVars, ChannelBarrier, channel_barrier
+from .loop import StepControl
+from .params import AbstractParametrization
 
 #: Newton centring stops once the decrement^2 of a step is below this (the barrier is then
 #: within about CENTER_TOL / 2 of its minimum in (X, Z) at the current gains)
@@ -47,11 +49,11 @@ class CertifiedEntries(eqx.Module):
     cert: tuple
 
 
-class CertifiedParametrization(eqx.Module):
+class CertifiedParametrization(AbstractParametrization):
     """An inner parametrization (params.Parametrization or lam.TunedParametrization: its
-    gains, surfaces, slack and law inputs) and each capped channel's barrier."""
+    gains, surfaces, slack and law's lambda) and each capped channel's barrier."""
 
-    inner: object
+    inner: AbstractParametrization
     barriers: tuple
     channels: tuple = eqx.field(static=True)
 
@@ -73,9 +75,8 @@ class CertifiedParametrization(eqx.Module):
     def free(self, theta: CertifiedEntries):
         return self.inner.free(theta.free)
 
-    def law_extra(self, theta: CertifiedEntries) -> tuple:
-        f = getattr(self.inner, "law_extra", None)
-        return () if f is None else f(theta.free)
+    def law_lam(self, theta: CertifiedEntries):
+        return self.inner.law_lam(theta.free)
 
     def barrier(self, theta: CertifiedEntries) -> jax.Array:
         K = self.gains(theta)
@@ -154,6 +155,33 @@ class CertifiedParametrization(eqx.Module):
         for c, b, v in zip(self.channels, self.barriers, theta.cert, strict=True):
             X[c], Z[c] = b.unscaled(v)
         return X, Z
+
+
+class CertifiedSteps(StepControl):
+    """The loop's control of a certified refinement: the line search inside the barrier's
+    set of `param` (`feasible`, Newton `center`, first-order `predict`, and `project` when
+    `project_updates`), recording each step's carried gammas and barrier, ranking by the
+    objective J alone (certified_objective's aux)."""
+
+    param: CertifiedParametrization
+    project_updates: bool = eqx.field(static=True, default=False)
+    record: tuple[str, ...] = eqx.field(static=True, kw_only=True, default=("gamma", "barrier"))
+    rank: str | None = eqx.field(static=True, kw_only=True, default="objective")
+    max_halvings: int = eqx.field(static=True, kw_only=True, default=40)
+
+    line_search = True
+
+    def feasible(self, theta):
+        return self.param.feasible(theta)
+
+    def center(self, theta):
+        return self.param.center(theta)
+
+    def predict(self, base, candidate):
+        return self.param.predict(base, candidate)
+
+    def project(self, theta, updates):
+        return self.param.project(theta, updates) if self.project_updates else updates
 
 
 def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
@@ -268,6 +296,7 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bo
     return out
 
 
-__all__ = ["CARRIED_SLACK", "CENTER_TOL", "CertificateVars", "CertifiedEntries", "CertifiedParametrization", "ChannelBarrier",
+__all__ = ["CARRIED_SLACK", "CENTER_TOL", "CertificateVars", "CertifiedEntries", "CertifiedParametrization",
+           "CertifiedSteps", "ChannelBarrier",
            "certified_objective", "certified_parametrization", "check_caps_given", "check_carried",
            "resolve_caps"]

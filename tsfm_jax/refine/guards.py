@@ -58,10 +58,10 @@ def pair_abscissa_jax(A, B1, K) -> Float[Array, "r r"]:
     return jax.vmap(jax.vmap(abscissa))(Acl)
 
 
-def stability_penalty(A, B1, K, margin: float) -> Float[Array, ""]:
-    """sum_ij relu((alpha_ij + margin) / margin)^2, alpha_ij the pair abscissa: zero while
-    every pair loop has its eigenvalues left of -margin."""
-    return jnp.sum(jax.nn.relu((pair_abscissa_jax(A, B1, K) + margin) / margin) ** 2)
+def stability_penalty(alpha: Float[Array, "r r"], margin: float) -> Float[Array, ""]:
+    """sum_ij relu((alpha_ij + margin) / margin)^2, alpha_ij the pair abscissa
+    (`pair_abscissa_jax`): zero while every pair loop has its eigenvalues left of -margin."""
+    return jnp.sum(jax.nn.relu((alpha + margin) / margin) ** 2)
 
 
 def lyapunov(A: Float[Array, "n n"], Q: Float[Array, "n n"]) -> Float[Array, "n n"]:

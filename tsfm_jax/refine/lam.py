@@ -32,7 +32,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..control.eigenstructure import gains_from_free_jax, structured_slack_jax, surfaces_from_gains_jax
-from .params import FreeEntries, Parametrization
+from .params import AbstractParametrization, FreeEntries, Parametrization
 
 #: the default box is (BOX_FACTOR lambda0, lambda0 / BOX_FACTOR)
 BOX_FACTOR = 8.0
@@ -52,20 +52,20 @@ def open_loop_real_eigenvalues(A) -> np.ndarray:
 
 
 def check_box(box, A, lam0: float) -> tuple[float, float]:
-    """(lo, hi) of a lambda box (ValueError naming `lam_box`): lo < hi < 0 finite, lambda0
-    inside, and no rule's real open-loop eigenvalue in [lo, hi]."""
+    """(lo, hi) of a lambda box (ValueError naming `box`, the field of config.TrainLam): lo <
+    hi < 0 finite, lambda0 inside, and no rule's real open-loop eigenvalue in [lo, hi]."""
     try:
         lo, hi = (float(v) for v in box)
     except (TypeError, ValueError):
-        raise ValueError(f"lam_box: expected (lo, hi), got {box!r}") from None
+        raise ValueError(f"box: expected (lo, hi), got {box!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi < 0):
-        raise ValueError(f"lam_box: need finite lo < hi < 0 (the sliding pole is negative), got ({lo:g}, {hi:g})")
+        raise ValueError(f"box: need finite lo < hi < 0 (the sliding pole is negative), got ({lo:g}, {hi:g})")
     if not lo <= lam0 <= hi:
-        raise ValueError(f"lam_box: ({lo:g}, {hi:g}) does not contain the design's lambda {lam0:g}")
+        raise ValueError(f"box: ({lo:g}, {hi:g}) does not contain the design's lambda {lam0:g}")
     eig = open_loop_real_eigenvalues(A)
     inside = eig[(eig >= lo) & (eig <= hi)]
     if inside.size:
-        raise ValueError(f"lam_box: ({lo:g}, {hi:g}) contains the open-loop eigenvalue {inside[0]:.6g} of a rule "
+        raise ValueError(f"box: ({lo:g}, {hi:g}) contains the open-loop eigenvalue {inside[0]:.6g} of a rule "
                          f"(there M_j(lambda) = -(A_j - lambda I)^-1 B1_j N_j does not exist)")
     return lo, hi
 
@@ -84,7 +84,7 @@ def default_box(A, lam0: float) -> tuple[float, float]:
     return lo, hi
 
 
-class TunedParametrization(eqx.Module):
+class TunedParametrization(AbstractParametrization):
     """The map (free-entry offsets, u) -> (lambda, M(lambda), G, Y, K, S) (module docstring);
     `base` is the fixed-lambda Parametrization of the same design (its H0, L0, F0 and scales)."""
 
@@ -145,9 +145,9 @@ class TunedParametrization(eqx.Module):
     def surfaces(self, theta: TunedEntries, A, B1):
         return surfaces_from_gains_jax(A, B1, self.gains(theta), self.lam(theta))
 
-    def law_extra(self, theta: TunedEntries) -> tuple:
-        """(lambda,): the sliding law's pole follows the trained one."""
-        return (self.lam(theta),)
+    def law_lam(self, theta: TunedEntries) -> Float[Array, ""]:
+        """The trained lambda: the sliding law's pole follows it."""
+        return self.lam(theta)
 
 
 def rederive(design, model, lam: float, H, L, F, M_jax, N0):

@@ -1,5 +1,5 @@
-"""Adam over a PyTree of parameters with a learning-rate schedule, guarded steps, a
-progress bar and exact checkpoint / resume.
+"""The optimizer loop of a refinement: an optax transform over a PyTree of parameters,
+guarded steps, a progress bar and exact checkpoint / resume.
 
 Determinism: the only randomness is the per-step key fold_in(PRNGKey(seed), step) passed
 to the loss (e.g. to pick a minibatch of load cases); it depends on the step number alone,
@@ -12,13 +12,14 @@ step's outcome is recorded (`LoopResult.reasons`, codes of REASONS): accepted, i
 certificate (aux["feasible_cert"] False), non-finite value or gradient, or a guard
 (aux["feasible"] False otherwise).
 
-Certified mode (`feasible` given, a cheap test of a candidate point, e.g. the barrier's
-Cholesky factorizations in barrier.py): an interior-point line search. After an accepted
-point the step scale first doubles (up to 1), then halves until the candidate passes
+What the loop does around each update is ONE object, a `StepControl`: the aux entries it
+records and ranks by, and (a subclass with `line_search = True`, e.g. the certified
+refinement's capped.CertifiedSteps) an interior-point line search. After an accepted point
+the step scale first doubles (up to 1), then halves until the candidate passes
 `feasible` (at most `max_halvings` times; no feasible candidate ends the run), so every
 evaluated point is inside the certified set and the scale recovers after the thin start.
 A rejected candidate is replaced by the midpoint between it and the last accepted point
-(the same Adam update at half the scale), without re-evaluating the accepted point.
+(the same update at half the scale), without re-evaluating the accepted point.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -34,24 +36,46 @@ import numpy as np
 import optax
 
 from . import checkpoint as ckpt
-from .config import SCHEDULES, Adam, resolve
+from .optimizer import Optimizer
 
 
-def make_schedule(lr: float, steps: int, schedule: str = "cosine", warmup: int = 0) -> optax.Schedule:
-    """`cosine`: linear warmup then cosine decay to lr/10; `constant`; `exponential`: decay to
-    lr/10 over `steps`."""
-    if schedule not in SCHEDULES:
-        raise ValueError(f"schedule: expected one of {SCHEDULES}, got {schedule!r}")
-    if not (np.isfinite(lr) and lr > 0):
-        raise ValueError(f"lr: must be finite and > 0, got {lr}")
-    steps = max(int(steps), 1)
-    if schedule == "constant":
-        return optax.constant_schedule(lr)
-    if schedule == "exponential":
-        return optax.exponential_decay(lr, transition_steps=steps, decay_rate=0.1)
-    warmup = min(int(warmup), steps - 1)
-    return optax.warmup_cosine_decay_schedule(0.0 if warmup else lr, lr, max(warmup, 0),
-                                              steps, end_value=lr / 10)
+class StepControl(eqx.Module):
+    """What `adam_loop` does around each update. This class is the plain guarded step (its
+    methods are the documented no-ops); a subclass that sets `line_search = True` and
+    overrides `feasible` (and any of `center`, `predict`, `project`) turns on the
+    interior-point line search of the module docstring.
+
+    record: aux entries (scalars or vectors, flattened) kept per step in
+    `LoopResult.recorded`. rank: an aux entry that chooses the best accepted point (None:
+    the loss value) and goes into `history` in its place. max_halvings: the line search's
+    halvings of a step before the run ends."""
+
+    record: tuple[str, ...] = eqx.field(static=True, kw_only=True, default=())
+    rank: str | None = eqx.field(static=True, kw_only=True, default=None)
+    max_halvings: int = eqx.field(static=True, kw_only=True, default=40)
+
+    #: True: every candidate must pass `feasible` (the line search); False: the plain step
+    line_search: ClassVar[bool] = False
+
+    def feasible(self, theta) -> jax.Array:
+        """A cheap test of a candidate point (e.g. the barrier's Cholesky factorizations);
+        the plain step: every point."""
+        return jnp.asarray(True)
+
+    def center(self, theta):
+        """Applied to the start and to every candidate that passed `feasible` (e.g. Newton
+        re-centring of variables the gradient does not move); the plain step: theta."""
+        return theta
+
+    def predict(self, base, candidate):
+        """Applied to each candidate before the `feasible` test (e.g. the centre's
+        first-order move from `base`); the plain step: the candidate."""
+        return candidate
+
+    def project(self, theta, updates):
+        """Applied to the optimizer's update before the line search (e.g. removing its
+        component into the certified set's boundary); the plain step: the update."""
+        return updates
 
 
 class LoopState(eqx.Module):
@@ -97,42 +121,34 @@ class LoopResult:
         return {name: int(np.sum(codes == k)) for k, name in enumerate(REASONS) if k > 0 and np.any(codes == k)}
 
 
-def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: int = 0,
-              fingerprint: dict | None = None, progress: bool = True, callback: Callable | None = None,
-              desc: str = "refine", feasible: Callable | None = None, record: tuple[str, ...] = (),
-              rank: str | None = None, max_halvings: int = 40, center: Callable | None = None,
-              predict: Callable | None = None, project: Callable | None = None, **flat) -> LoopResult:
-    """Minimize `loss(theta, key) -> (value, aux)` by optax Adam as the `optimiser` record
-    says (default `Adam()`), the way optimistix's OptaxMinimiser carries its optax
-    configuration into the loop: `optimiser.steps` steps of rate `lr` on `schedule`
-    (make_schedule, with `warmup`).
+def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fingerprint: dict | None = None,
+              progress: bool = True, callback: Callable | None = None, desc: str = "refine",
+              control: StepControl = StepControl()) -> LoopResult:
+    """Minimize `loss(theta, key) -> (value, aux)` by `optimizer.steps` steps of
+    `optimizer.transform` (an optax GradientTransformation; `Optimizer.adam()` is refine's),
+    the way optimistix's OptaxMinimiser carries its optax transform into the loop.
 
-    optimiser.checkpoint: path of an .npz file written every `checkpoint_every` steps and
-    at the end; with `resume`, an existing file whose fingerprint matches continues the run
-    (a mismatching one raises ValueError). optimiser.stop_after: stop after this global
-    step (to simulate an interruption in tests). seed: of the per-step keys.
+    optimizer.checkpoint: a `Checkpoint`, an .npz file written every `every` steps and at
+    the end; with `resume`, an existing file whose fingerprint matches continues the run (a
+    mismatching one raises ValueError). The fingerprint is `optimizer.describe()` (steps and
+    the transform's settings), `seed` and `fingerprint` (the caller's configuration).
+    optimizer.stop_after: stop after this global step. seed: of the per-step keys.
     callback(step, theta, value, aux): called at every accepted point (before its update).
-    The record's fields as flat keywords (steps=, lr=, ...) are deprecated aliases
-    (tsfm_jax._aliases). Returns a `LoopResult`.
-    feasible(theta) -> bool: the certified mode's line search (module docstring); record:
-    aux entries (scalars or vectors, flattened) kept per step in `LoopResult.recorded`;
-    rank: an aux entry that chooses the best accepted point (default: the loss value) and
-    goes into `history` in its place. center(theta) -> theta: applied to the start and to
-    every candidate that passed `feasible` (e.g. Newton re-centring of variables the
-    gradient does not move; capped.py). predict(base, candidate) -> candidate: applied to
-    each candidate before the `feasible` test (e.g. the centre's first-order move).
-    project(theta, updates) -> updates: applied to the optimizer's update before the line
-    search (e.g. removing the component into the certified set's boundary).
+    control: a `StepControl` (the module docstring; default the plain guarded step).
+    Returns a `LoopResult`.
     """
-    opt_cfg = resolve("adam_loop", {"optimiser": optimiser}, flat)["optimiser"]
-    steps, checkpoint = int(opt_cfg.steps), opt_cfg.checkpoint
-    opt = optax.adam(make_schedule(opt_cfg.lr, steps, opt_cfg.schedule, opt_cfg.warmup))
-    meta = {"steps": steps, "lr": float(opt_cfg.lr), "schedule": opt_cfg.schedule, "warmup": int(opt_cfg.warmup),
-            "seed": int(seed), **(fingerprint or {})}
+    if not isinstance(optimizer, Optimizer):
+        raise ValueError(f"optimizer: expected an Optimizer (e.g. Optimizer.adam()), got {type(optimizer).__name__}")
+    if not isinstance(control, StepControl):
+        raise ValueError(f"control: expected a StepControl, got {type(control).__name__}")
+    steps, ck = int(optimizer.steps), optimizer.checkpoint
+    checkpoint = None if ck is None else ck.path
+    opt = optimizer.transform
+    meta = {**optimizer.describe(), "seed": int(seed), **(fingerprint or {})}
     meta = {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v)) for k, v in meta.items()}
     theta0 = jax.tree_util.tree_map(jnp.asarray, theta0)
     opt0 = opt.init(theta0)
-    record = tuple(record)
+    record, rank, max_halvings = tuple(control.record), control.rank, int(control.max_halvings)
     sizes = [1] * len(record)
     if record:  # the recorded aux entries' sizes, from the loss's shapes (nothing computed)
         _, aux_shape = eqx.filter_eval_shape(loss, theta0, jax.random.PRNGKey(0))
@@ -144,12 +160,12 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
                       reasons=jnp.full((steps,), -1), recorded=jnp.full((steps, width), jnp.nan),
                       best_step=jnp.asarray(-1))
     resumed_from = None
-    if checkpoint is not None and opt_cfg.resume and Path(checkpoint).exists():
+    if checkpoint is not None and ck.resume and Path(checkpoint).exists():
         state, got = ckpt.load(checkpoint, state)
         if got != meta:
             diff = {k: (got.get(k), meta.get(k)) for k in set(got) | set(meta) if got.get(k) != meta.get(k)}
             raise ValueError(f"checkpoint {str(checkpoint)!r} belongs to another run "
-                             f"(differs in {diff}); delete it or pass Adam(resume=False)")
+                             f"(differs in {diff}); delete it or pass Checkpoint(..., resume=False)")
         resumed_from = int(state.step)
 
     vg = eqx.filter_jit(jax.value_and_grad(loss, has_aux=True))
@@ -168,10 +184,9 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
     def move(theta, updates, s):
         return jax.tree_util.tree_map(lambda x, u: x + s * u, theta, updates)
 
-    feas = None if feasible is None else eqx.filter_jit(feasible)
-    centre = (lambda th: th) if center is None else eqx.filter_jit(center)
-    pred = (lambda b, th: th) if predict is None else eqx.filter_jit(predict)
-    proj = None if project is None else eqx.filter_jit(project)
+    searching = control.line_search
+    feas, centre, pred, proj = (eqx.filter_jit(f) for f in (control.feasible, control.center, control.predict,
+                                                             control.project))
 
     def search(base, updates, s):
         """(candidate, scale): halve s until base + s updates passes `feasible` (None: none did)."""
@@ -184,9 +199,9 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
 
     key0 = jax.random.PRNGKey(seed)
     start = int(state.step)
-    end = steps if opt_cfg.stop_after is None else min(steps, int(opt_cfg.stop_after))
+    end = steps if optimizer.stop_after is None else min(steps, int(optimizer.stop_after))
     theta, opt_state, scale = state.theta, state.opt_state, state.scale
-    if center is not None and start == 0:
+    if searching and start == 0:
         theta = centre(theta)
     best_theta, best_value = state.best_theta, state.best_value
     history, accepted = np.array(state.history), np.array(state.accepted)
@@ -228,12 +243,11 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
             good = (theta, opt_state)
             if callback is not None:
                 callback(k, theta, value, aux)
-            if feas is None:
+            if not searching:
                 theta, opt_state = apply(theta, opt_state, grads, scale)
             else:  # grow back, then the line search inside the certified set
                 updates, opt_new = direction(theta, opt_state, grads)
-                if proj is not None:
-                    updates = proj(theta, updates)
+                updates = proj(theta, updates)
                 cand, scale = search(theta, updates, jnp.minimum(2.0 * scale, 1.0))
                 if cand is None:
                     stopped = (f"step {k + 1}: no certified candidate after {int(max_halvings)} halvings "
@@ -241,7 +255,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
                     theta = good[0]
                     break
                 theta, opt_state = cand, opt_new
-        elif feas is None:
+        elif not searching:
             theta, opt_state = good
             scale = scale * 0.5
         else:  # the same update from the accepted point at half the scale (no re-evaluation)
@@ -257,7 +271,7 @@ def adam_loop(loss: Callable, theta0, optimiser: Adam | None = None, *, seed: in
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{float(value):.4g}", scale=f"{float(scale):.3g}")
-        if checkpoint is not None and ((k + 1) % max(int(opt_cfg.checkpoint_every), 1) == 0 or k + 1 == end):
+        if checkpoint is not None and ((k + 1) % ck.every == 0 or k + 1 == end):
             ckpt.save(checkpoint, snapshot(k + 1), meta)
     if bar is not None:
         bar.close()

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import guards as checks
-from .config import AGGREGATES, Guards, Objective, resolve
-from .params import FreeEntries, Parametrization
+from .config import AGGREGATES, Objective
+from .params import AbstractParametrization
 
 
 def aggregate(costs: jax.Array, how: str = "mean", alpha: float = 0.2) -> jax.Array:
@@ -44,28 +44,29 @@ def _channel(model, name):
     return jnp.asarray(B2), jnp.asarray(C), jnp.asarray(D)
 
 
-def make_objective(param: Parametrization, model, objective: Objective | None = None,
-                   guards: Guards | None = None, *, case_cost: Callable | None = None, cases=None,
-                   h2_channels=(), h2_ref: dict | None = None, bounds: dict | None = None,
-                   bound_margin: float = 0.02, cond_weight: float = 1.0, stab_weight: float = 1.0,
-                   cond_hard: float = 1e10, **flat) -> Callable:
-    """loss(theta: FreeEntries, key) -> (J, aux) for `loop.adam_loop` (see module docstring).
+def make_objective(param: AbstractParametrization, model, objective: Objective = Objective(), *,
+                   case_cost: Callable | None = None, cases=None, h2_channels=(), h2_ref: dict | None = None,
+                   bounds: dict | None = None, bound_margin: float = 0.02, cond_weight: float = 1.0,
+                   stab_weight: float = 1.0, cond_hard: float = 1e10) -> Callable:
+    """loss(theta, key) -> (J, aux) for `loop.adam_loop` (see module docstring).
 
     objective: the `Objective` record (aggregate `agg` with `cvar_alpha`, `batch_size`,
-    `h2_weight`; its `cost` is not read: `case_cost` is the resolved one); guards: the
-    `Guards` record (cond_max, stab_margin, bound_weight). Their fields as flat keywords
-    are deprecated aliases (tsfm_jax._aliases). case_cost(K "r m n", S "r m n", case) ->
-    scalar: the simulated cost of one load case (a parametrization with `law_extra(theta)`,
-    e.g. a trained lambda, passes those values after the case); `cases` is a PyTree whose leaves have a
-    leading batch axis (vmapped). batch_size: use a random subset of that many cases per
-    step (drawn from `key`). h2_ref: normalization of the H2 term per channel (default: its
-    value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <= cond_hard, every
-    pair loop Hurwitz and J finite.
+    `h2_weight`, and the guards cond_max, stab_margin, bound_weight; its `cost` and
+    `train_steps` are not read: `case_cost` is the resolved cost on the training
+    integrator). case_cost(K "r m n", S "r m n", case, lam) -> scalar: the simulated cost of
+    one load case, lam the parametrization's `law_lam(theta)` (None: the design's lambda);
+    `cases` is a PyTree whose leaves have a leading batch axis (vmapped). batch_size: use a
+    random subset of that many cases per step (drawn from `key`). h2_ref: normalization of
+    the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every
+    cond(T^-1 G_j T^-1) <= cond_hard, every pair loop Hurwitz and J finite.
     """
-    recs = resolve("make_objective", {"objective": objective, "guards": guards}, flat)
-    obj, grd = recs["objective"], recs["guards"]
+    if not isinstance(param, AbstractParametrization):
+        raise ValueError(f"param: expected an AbstractParametrization, got {type(param).__name__}")
+    if not isinstance(objective, Objective):
+        raise ValueError(f"objective: expected an Objective, got {type(objective).__name__}")
+    obj = objective
     agg, cvar_alpha, batch_size, h2_weight = obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
-    cond_max, stab_margin, bound_weight = grd.cond_max, grd.stab_margin, grd.bound_weight
+    cond_max, stab_margin, bound_weight = obj.cond_max, obj.stab_margin, obj.bound_weight
     if case_cost is None and h2_weight == 0.0:
         raise ValueError("make_objective: give case_cost (with cases) or a positive h2_weight")
     if case_cost is not None and cases is None:
@@ -88,7 +89,7 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
         K0 = param.gains(param.init())
         h2_ref = {c: float(worst_h2(K0, c)) for c in h2_channels}
 
-    def loss(theta: FreeEntries, key):
+    def loss(theta, key):
         G = param.scaled_slack(theta)
         K = param.gains(theta)
         aux = {}
@@ -99,8 +100,8 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
             if batch_size is not None and batch_size < n_cases:
                 idx = jax.random.choice(key, n_cases, (batch_size,), replace=False)
                 sel = jax.tree_util.tree_map(lambda x: x[idx], cases)
-            extra = param.law_extra(theta) if hasattr(param, "law_extra") else ()  # e.g. a trained lambda
-            costs = jax.vmap(lambda case: case_cost(K, S, case, *extra))(sel)
+            lam = param.law_lam(theta)  # None: the design's; else e.g. a trained lambda
+            costs = jax.vmap(lambda case: case_cost(K, S, case, lam))(sel)
             aux["sim"] = aggregate(costs, agg, cvar_alpha)
             J = J + aux["sim"]
         if h2_weight:
@@ -115,7 +116,7 @@ def make_objective(param: Parametrization, model, objective: Objective | None = 
         alpha = checks.pair_abscissa_jax(A, B1, K)
         cond = checks.cond_numbers(G)
         J = J + cond_weight * checks.cond_penalty(G, cond_max) + \
-            stab_weight * jnp.sum(jax.nn.relu((alpha + stab_margin) / stab_margin) ** 2)
+            stab_weight * checks.stability_penalty(alpha, stab_margin)
         aux["alpha_max"] = jnp.max(alpha)
         aux["cond_max"] = jnp.max(cond)
         aux["feasible"] = (jnp.max(cond) <= cond_hard) & (jnp.max(alpha) < 0) & jnp.isfinite(J)

@@ -14,7 +14,10 @@ is then a comparable relative change, which is what Adam's per-coordinate step a
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -37,7 +40,44 @@ def _rms(x: np.ndarray) -> float:
     return v if v > 0 and np.isfinite(v) else 1.0
 
 
-class Parametrization(eqx.Module):
+class AbstractParametrization(eqx.Module):
+    """The map trained entries theta -> free entries (H_j, L_j, F_j) -> slack (G_j, Y_j) ->
+    gains K_j, surfaces S_j and the sliding law's lambda (eqs. (49)-(50), (55)-(59)); what
+    the objective (objective.py) and refine read. Final subclasses: `Parametrization` (the
+    free entries at the design's lambda), lam.TunedParametrization (lambda trained too) and
+    capped.CertifiedParametrization (either of those with each capped channel's analysis
+    variables)."""
+
+    @abc.abstractmethod
+    def init(self):
+        """theta at the start (the LMI design itself)."""
+
+    @abc.abstractmethod
+    def free(self, theta):
+        """(H "r m m", L "r n n-m", F "r m n-m")."""
+
+    @abc.abstractmethod
+    def slack(self, theta) -> tuple[Float[Array, "r n n"], Float[Array, "r m n"]]:
+        """(G_j, Y_j) of eq. (50)."""
+
+    @abc.abstractmethod
+    def scaled_slack(self, theta) -> Float[Array, "r n n"]:
+        """T^-1 G_j T^-1 (design/scaling.py): where cond(G_j) is meaningful in size."""
+
+    @abc.abstractmethod
+    def gains(self, theta) -> Float[Array, "r m n"]:
+        """K_j = Y_j G_j^-1 (eqs. (50), (55)); Lemma 3 holds for any theta with G_j invertible."""
+
+    @abc.abstractmethod
+    def surfaces(self, theta, A: Float[Array, "r n n"], B1: Float[Array, "r n m"]) -> Float[Array, "r m n"]:
+        """S_j with S_j (A_j + B1_j K_j - lam I) = 0, S_j B1_j = I (eqs. (56)-(59))."""
+
+    def law_lam(self, theta) -> jax.Array | None:
+        """The sliding law's lambda at theta; None (this default): the design's, fixed."""
+        return None
+
+
+class Parametrization(AbstractParametrization):
     """Fixed data of the map free entries -> gains for one structured design.
 
     M "r n m", N "r m m": null-space bases (eq. (48)); H0, L0, F0: the design's free

@@ -8,8 +8,7 @@ A refined design file is a design file (`Design.to_dict`) plus
   RefineConfig, "accepted": [bool per step], "seconds": {...}, "mode" ("certified" /
   "uncapped"), "rejected" ({reason: count}), "improved", "notes", "reasons" (loop.REASONS
   code per step) and, for a certified run, "certified" (CertifiedRun)}.
-`from_dict(x.to_dict()) == x` for every record here, and the keys are those the flat
-dicts of earlier versions had, so files written before and after read the same.
+`from_dict(x.to_dict()) == x` for every record here.
 """
 
 from __future__ import annotations
@@ -20,8 +19,7 @@ import numpy as np
 
 from .._io import write_json
 from ..design import Design
-from .config import Adam, Guards, Law, Objective, Sampling, Simulation
-from .params import FreeEntries
+from .config import AbstractCertification, Objective, Sampling, TrainLam, certification_from_dict
 
 _COUNTS = ("cost", "cost_max", "n_ok", "n")
 
@@ -111,8 +109,8 @@ class GainsCheck:
 @dataclasses.dataclass(frozen=True)
 class CertificateComparison:
     """`before`: the LMI design's gains, `after`: the refined gains, each certified by the
-    analysis LMI with K fixed (None when refine ran with certify=False); and the design
-    LMI's own gamma and verdict, for reference."""
+    analysis LMI with K fixed (None: not certified); and the design LMI's own gamma and
+    verdict, for reference."""
 
     before: GainsCheck | None = None
     after: GainsCheck | None = None
@@ -178,65 +176,76 @@ class CertifiedRun:
                    source=str(d["source"]))
 
 
-# the flat "config" keys of a refined file, in order, and the record field each comes from
-_CONFIG_KEYS = (("steps", "optimiser", "steps"), ("cases", "sampling", "cases"), ("seed", "sampling", "seed"),
-                ("heldout_cases", "sampling", "heldout_cases"), ("heldout_seed", "sampling", "heldout_seed"),
-                ("lr", "optimiser", "lr"), ("schedule", "optimiser", "schedule"),
-                ("warmup", "optimiser", "warmup"), ("agg", "objective", "agg"),
-                ("cvar_alpha", "objective", "cvar_alpha"), ("batch_size", "objective", "batch_size"),
-                ("h2_weight", "objective", "h2_weight"), ("law", "law", "kind"), ("t1", "simulation", "t1"),
-                ("n_save", "simulation", "n_save"), ("rtol", "simulation", "rtol"),
-                ("atol", "simulation", "atol"), ("train_steps", "simulation", "train_steps"),
-                ("cond_max", "guards", "cond_max"), ("stab_margin", "guards", "stab_margin"),
-                ("bound_weight", "guards", "bound_weight"), ("eps", "law", "eps"), ("margin", "law", "margin"),
-                ("form", "law", "form"), ("saturate", "simulation", "saturate"))
-_CASTS = {"steps": int, "cases": int, "seed": int, "heldout_cases": int, "lr": float, "warmup": int,
-          "cvar_alpha": float, "h2_weight": float, "t1": float, "n_save": int}
+def describe_simulation(cfg) -> dict:
+    """The JSON form of a `sim.SimConfig`: its static settings, the number of saved times
+    (and the times themselves when they are not equally spaced from t0 to t1), and the
+    diffrax solver, step-size controller and adjoint by class name (None: the PID controller
+    of rtol / atol)."""
+    ts = np.asarray(cfg.ts, float)
+    out = {"t0": cfg.t0, "t1": cfg.t1, "n_save": int(ts.size), "rtol": cfg.rtol, "atol": cfg.atol,
+           "max_steps": cfg.max_steps, "dt0": cfg.dt0, "x_max": cfg.x_max, "steps": cfg.steps,
+           "saturate": bool(cfg.saturate), "solver": type(cfg.solver).__name__,
+           "controller": None if cfg.controller is None else type(cfg.controller).__name__,
+           "adjoint": type(cfg.adjoint).__name__}
+    if not np.array_equal(ts, np.linspace(cfg.t0, cfg.t1, ts.size)):
+        out["ts"] = ts.tolist()
+    return out
+
+
+def describe_cost(cost) -> dict | str:
+    """The JSON form of a resolved cost: numbers as floats, anything else as str."""
+    if dataclasses.is_dataclass(cost):
+        return {k: float(v) if isinstance(v, (int, float)) else str(v) for k, v in dataclasses.asdict(cost).items()}
+    return repr(cost)
+
+
+#: the keys of a refined file's "config", in order
+CONFIG_KEYS = ("optimizer", "cases", "simulation", "objective", "certification", "law", "lam", "plant", "cost")
 
 
 @dataclasses.dataclass(frozen=True)
 class RefineConfig:
-    """The records a refinement ran with, with what the plant decided filled in (the law
-    kind, the horizon t1, the held-out seed), the plant's class name, and `cost`: the
-    resolved per-case cost as JSON (its dataclass fields, e.g. the normalizing references,
-    or its repr). The optimiser's checkpoint settings are not part of it."""
+    """What a refinement ran with, as the refined file records it. The records `cases`,
+    `objective`, `certification` and `lam` (None: lambda fixed) with what the run decided
+    filled in (the held-out seed, the lambda box); and JSON descriptions of the objects no
+    file can hold: `optimizer` (`Optimizer.describe()`: steps and the transform's
+    settings), `simulation` (`describe_simulation` of the SimConfig), `law` (law.describe
+    of the template: its class and parts), `plant` (the class name) and `cost` (the
+    resolved, normalized per-case cost, `describe_cost`). The objective's own `cost` field
+    is not written (None when read back). The checkpoint settings are not part of it."""
 
-    optimiser: Adam
-    sampling: Sampling
+    optimizer: dict
+    cases: Sampling
+    simulation: dict
     objective: Objective
-    guards: Guards
-    simulation: Simulation
-    law: Law
+    certification: AbstractCertification
+    law: dict
+    lam: TrainLam | None
     plant: str
     cost: dict | str
 
     def to_dict(self) -> dict:
-        out = {k: getattr(getattr(self, rec), f) for k, rec, f in _CONFIG_KEYS}
-        out.update({k: cast(out[k]) for k, cast in _CASTS.items()})
-        if out["saturate"] is True:  # written only when the actuator limits were not applied
-            del out["saturate"]
-        out["plant"], out["cost"] = self.plant, self.cost
-        return out
+        return {"optimizer": dict(self.optimizer), "cases": dataclasses.asdict(self.cases),
+                "simulation": dict(self.simulation), "objective": self.objective.to_dict(),
+                "certification": self.certification.to_dict(), "law": dict(self.law),
+                "lam": None if self.lam is None else self.lam.to_dict(), "plant": self.plant, "cost": self.cost}
 
     @classmethod
     def from_dict(cls, d: dict) -> RefineConfig:
-        fields: dict[str, dict] = {rec: {} for rec in ("optimiser", "sampling", "objective", "guards",
-                                                       "simulation", "law")}
-        for k, rec, f in _CONFIG_KEYS:
-            if k in d:
-                fields[rec][f] = d[k]
-        return cls(optimiser=Adam(**fields["optimiser"]), sampling=Sampling(**fields["sampling"]),
-                   objective=Objective(**fields["objective"]), guards=Guards(**fields["guards"]),
-                   simulation=Simulation(**fields["simulation"]), law=Law(**fields["law"]),
-                   plant=str(d.get("plant", "")), cost=d.get("cost", ""))
-
-    @staticmethod
-    def describe_cost(cost) -> dict | str:
-        """The JSON form of a resolved cost: numbers as floats, anything else as str."""
-        if dataclasses.is_dataclass(cost):
-            return {k: float(v) if isinstance(v, (int, float)) else str(v)
-                    for k, v in dataclasses.asdict(cost).items()}
-        return repr(cost)
+        """The record `to_dict` wrote; ValueError naming the key for anything else (e.g. a
+        file of an earlier format: refine the design again to get one of this format)."""
+        missing = [k for k in CONFIG_KEYS if k not in d] if isinstance(d, dict) else list(CONFIG_KEYS)
+        if missing:
+            raise ValueError(f"config: missing {missing} (not a refined file of this format; refine the design "
+                             f"again to write one)")
+        try:
+            lam = None if d["lam"] is None else TrainLam(box=None if d["lam"]["box"] is None else
+                                                         tuple(float(v) for v in d["lam"]["box"]))
+            return cls(optimizer=dict(d["optimizer"]), cases=Sampling(**d["cases"]), simulation=dict(d["simulation"]),
+                       objective=Objective(**d["objective"]), certification=certification_from_dict(d["certification"]),
+                       law=dict(d["law"]), lam=lam, plant=str(d["plant"]), cost=d["cost"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"config: not a refined file's config of this format ({type(e).__name__}: {e})") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,7 +255,8 @@ class RefineResult:
     steps were. heldout / train: `Comparison` of the LMI design and the refined gains.
     certificate: `CertificateComparison` (analysis LMI with K fixed, before and after).
     config: the `RefineConfig` it ran with. seconds: setup, train, evaluate, certify,
-    total. theta: the refined free entries."""
+    total. theta: the trained PyTree at the returned point (params.FreeEntries, or the
+    TunedEntries / CertifiedEntries of the parametrization that was trained)."""
 
     design: Design
     initial: Design
@@ -257,7 +267,7 @@ class RefineResult:
     certificate: CertificateComparison
     config: RefineConfig
     seconds: dict
-    theta: FreeEntries
+    theta: object
     reasons: np.ndarray | None = None  # per step: loop.REASONS code (0 accepted, -1 not run)
     rejected: dict = dataclasses.field(default_factory=dict)  # {reason: count}
     improved: bool = True  # some accepted step had a lower training objective than the start

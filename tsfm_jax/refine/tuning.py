@@ -2,12 +2,12 @@
 cost under certified caps, and compare with the dense route.
 
 Gradient route: the plant's default lambda and specification -> one design SDP -> a
-certified refinement with lambda trainable (refine(train_lam=True, certified=...): every
-accepted iterate carries its certificate, Lemma 3 holds for every lambda of the box).
+certified refinement with lambda trainable (refine(lam=TrainLam(box), certification=...):
+every accepted iterate carries its certificate, Lemma 3 holds for every lambda of the box).
 
 Dense route: `n_dense` lambdas log-spaced over the same box, each designed (one SDP each,
 on one compiled DesignProblem), the one with the lowest training cost refined (certified,
-lambda fixed) with the same optimiser.
+lambda fixed) with the same optimizer.
 
 Both routes' designs are evaluated on the same held-out cases with ONE cost normalization
 (the start design's training means), so their held-out costs compare like with like; the
@@ -28,14 +28,17 @@ from .._io import write_json, write_text
 from ..core.costs import resolve_cost
 from ..design import AbstractSDPSolver, Auto, Design, design, design_sweep
 from ..plants import AbstractPlant
-from ..sim import make_config, rollout
-from .api import make_law_fn, refine
+from ..sim import SimConfig, rollout
+from .api import refine
 from .cases import train_and_heldout
-from .config import Adam, Certified, Guards, Law, Objective, Sampling, Simulation
-from .lam import TunedParametrization
+from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation
+from .lam import check_box, default_box
+from .law import law_kind, training_law, with_gains
+from .optimizer import Optimizer
 from .result import ANALYSIS_LMI, DESIGN_LMI, RefineResult
 
-#: the quick mode's settings (tests, CI): tiny steps, cases and horizon resolution
+#: the quick mode's settings (`tsfm-jax tune --quick`: tests, CI): tiny steps, cases and
+#: horizon resolution
 QUICK = {"steps": 2, "cases": 2, "heldout_cases": 2, "n_dense": 3, "n_save": 41}
 
 
@@ -123,58 +126,50 @@ class TuneResult:
         return {"design": str(out / "tuned.json"), "table": str(out / "table.json"), "table_md": str(out / "table.md")}
 
 
-def tune(plant: AbstractPlant, optimiser: Adam | None = None, *, sampling: Sampling | None = None,
-         objective: Objective | None = None, guards: Guards | None = None, simulation: Simulation | None = None,
-         law: Law | None = None, certified: Certified | bool = True, caps=None, lam_box=None, n_dense: int = 12,
-         dense: bool = True, quick: bool = False, solver: AbstractSDPSolver = Auto(),
+def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases: Sampling = Sampling(),
+         simulation: SimConfig | None = None, objective: Objective = Objective(),
+         certification: AbstractCertification = Certified(), law=None, lam: TrainLam = TrainLam(),
+         n_dense: int = 12, dense: bool = True, solver: AbstractSDPSolver = Auto(),
          progress: bool = False) -> TuneResult:
     """Gradient route vs dense route on `plant` (module docstring). The records are those of
-    `refine` (defaults: refine's; `quick`: QUICK's steps, cases and saved points, unless the
-    records are given). lam_box: the lambda box (default lam.default_box around the plant's
-    default lambda); caps: refine's. dense=False skips the dense route. ValueError (naming
-    the argument) for a bad box or n_dense < 2, before any solve."""
+    `refine` (and its defaults); both routes' refinements use them. law: refine's template
+    (None: the plant's default kind); its gains are replaced by each design's. lam: the
+    `TrainLam` of the gradient route, whose box (None: lam.default_box around the plant's
+    default lambda) the dense route sweeps too. dense=False skips the dense route.
+    ValueError (naming the argument) for a bad box or n_dense < 2, before any solve."""
     if not isinstance(plant, AbstractPlant):
         raise ValueError(f"plant: expected an AbstractPlant, got {type(plant).__name__}")
     if not isinstance(n_dense, int) or isinstance(n_dense, bool) or n_dense < 2:
         raise ValueError(f"n_dense: must be an integer >= 2, got {n_dense!r}")
+    if not isinstance(lam, TrainLam):
+        raise ValueError(f"lam: expected a TrainLam (tune trains lambda), got {type(lam).__name__}")
     lam0 = plant.default_lam()
     if lam0 is None:
         raise ValueError(f"plant: {type(plant).__name__}.default_lam() is None; tune starts from the plant's lambda")
     lam0 = float(lam0)
     model = plant.ts_model()
-    from .lam import check_box, default_box
-
-    box = default_box(np.asarray(model.A), lam0) if lam_box is None else check_box(lam_box, np.asarray(model.A), lam0)
-    if quick:
-        optimiser = optimiser or Adam(steps=QUICK["steps"])
-        sampling = sampling or Sampling(cases=QUICK["cases"], heldout_cases=QUICK["heldout_cases"])
-        simulation = simulation or Simulation(n_save=QUICK["n_save"])
-        n_dense = min(n_dense, QUICK["n_dense"])
-    optimiser, sampling = optimiser or Adam(), sampling or Sampling()
+    A = np.asarray(model.A)
+    box = default_box(A, lam0) if lam.box is None else check_box(lam.box, A, lam0)
+    simulation = default_simulation(plant) if simulation is None else simulation
     spec = plant.design_spec()
-    kw = dict(sampling=sampling, objective=objective, guards=guards, simulation=simulation, law=law,
-              certified=certified, caps=caps, solver=solver, progress=progress)
     t0 = time.perf_counter()
     d0 = design(plant, lam0, spec, solver=solver)
-    g = refine(plant, d0, optimiser, train_lam=True, lam_box=box, **kw)
+    law = training_law(plant, d0, law)
+    kw = dict(optimizer=optimizer, cases=cases, simulation=simulation, objective=objective,
+              certification=certification, law=law, solver=solver, progress=progress)
+    g = refine(plant, d0, lam=TrainLam(box=box), **kw)
     t1 = time.perf_counter()
     solves = {"tuned": _design_solves(d0) + int(g.sdp_solves or 0)}
     seconds = {"tuned": t1 - t0}
 
     # one evaluator for every design: the law's lambda is an argument, one normalization
-    cfg_r = g.config
-    cost = resolve_cost(cfg_r.objective.cost, plant, cfg_r.law.kind)
-    lw, sm = cfg_r.law, cfg_r.simulation
-    law_fn = make_law_fn(plant, lam0, lw.kind, lw.eps, lw.margin, lw.form)
-    cfg = make_config(sm.t1, n_save=sm.n_save, rtol=sm.rtol, atol=sm.atol, max_steps=sm.max_steps)
+    cost = resolve_cost(objective.cost, plant, law_kind(law))
 
-    def case_metrics(K, S, case, lam):
-        return cost.metrics(rollout(case.plant, law_fn(K, S, lam), cfg, case.x0), case.plant)
+    def case_metrics(K, S, case, lam_):
+        return cost.metrics(rollout(case.plant, with_gains(law, K, S, lam_), simulation, case.x0), case.plant)
 
     bm = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0, None)))
-    train, held, _ = train_and_heldout(plant, sampling.cases, sampling.seed, sampling.heldout_cases,
-                                       cfg_r.sampling.heldout_seed)
-
+    train, held, _ = train_and_heldout(plant, cases.train, cases.seed, cases.heldout, g.config.cases.heldout_seed)
     def metrics_of(d, cs):
         return bm(jnp.asarray(d.K), jnp.asarray(d.S), cs, jnp.asarray(float(d.lam)))
 
@@ -204,7 +199,7 @@ def tune(plant: AbstractPlant, optimiser: Adam | None = None, *, sampling: Sampl
             if d.verified and c < best_cost:
                 best, best_cost = d, c
         if best is not None:
-            dref = refine(plant, best, optimiser, **kw)
+            dref = refine(plant, best, **kw)
             solves["dense"] += int(dref.sdp_solves or 0)
             heldout["dense_best"] = mean_cost(best, held)
             heldout["dense_refined"] = mean_cost(dref.design, held)
@@ -215,4 +210,4 @@ def tune(plant: AbstractPlant, optimiser: Adam | None = None, *, sampling: Sampl
                       gamma=gamma, sdp_solves=solves, box=(float(box[0]), float(box[1])), seconds=seconds)
 
 
-__all__ = ["QUICK", "TuneResult", "TunedParametrization", "tune"]
+__all__ = ["QUICK", "TuneResult", "tune"]

@@ -27,17 +27,18 @@ def _versions() -> dict:
     return out
 
 
-#: the refinement's stability guard (refine.Guards.stab_margin) in `reproduce`
+#: the refinement's stability guard (refine.Objective.stab_margin) in `reproduce`
 STAB_MARGIN = 0.5
 
 
 def _one_refinement(plant, d, out: Path, tag: str, steps, cases, held, certified: bool) -> tuple[dict, object]:
-    from ..refine import Adam, Guards, Sampling, refine
+    from ..refine import Certified, Objective, Optimizer, Sampling, Uncapped, refine
 
     # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 uncapped steps end
     # with a pair loop at -0.017 whose common-X analysis LMI has no point: refined, not certified)
-    r = refine(plant, d, Adam(steps=steps), sampling=Sampling(cases=cases, heldout_cases=held, seed=0),
-               guards=Guards(stab_margin=STAB_MARGIN), certified=certified, progress=False)
+    r = refine(plant, d, optimizer=Optimizer.adam(steps=steps), cases=Sampling(train=cases, heldout=held, seed=0),
+               objective=Objective(stab_margin=STAB_MARGIN), certification=Certified() if certified else Uncapped(),
+               progress=False)
     r.to_json(out / "example2" / f"{tag}.json")
     cert = r.certificate.to_dict()
     rec = {"file": f"example2/{tag}.json", "mode": "certified" if certified else "uncapped",
