@@ -114,11 +114,11 @@ def test_a_bad_device_count_fails_at_import_before_jax():
 def test_spelled_out_parser_values_equal_the_layers_own():
     from tsfm_jax.cli import design as cli_design, refine as cli_refine
     from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM, CLI_SOLVERS
-    from tsfm_jax.refine.config import Simulation
+    from tsfm_jax.refine.config import SIMULATION
 
     assert set(cli_design.SOLVER_CHOICES) == set(CLI_SOLVERS)
     assert cli_design.AUTO_IPM_MIN_CONIC_DIM == AUTO_IPM_MIN_CONIC_DIM
-    assert cli_refine._INTERVALS == Simulation().n_save - 1
+    assert cli_refine._INTERVALS == SIMULATION["n_save"] - 1
     from tsfm_jax import control
     from tsfm_jax.cli import simulate as cli_simulate
 

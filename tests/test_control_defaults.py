@@ -1,6 +1,6 @@
 """The paper's law (eq. (24): per-rule switch, boundary layer eps = 0.01, rho of Lemma 1 with
 margin 0.1 and floor 0) is the default everywhere: the law classes, `make_law`, the CLI's
-`simulate` / `sweep`, `refine`'s default Law record, `reproduce` and `plot.Explorer` build
+`simulate` / `sweep`, `refine`'s default law, `reproduce` and `plot.Explorer` build
 the same law (compared leaf by leaf); and the law kinds have one definition."""
 
 import json
@@ -65,14 +65,21 @@ def test_cli_defaults_are_the_class_defaults(tmp_path, ms_placement):
 
 
 @pytest.mark.parametrize("kind", SLIDING_LAW_KINDS)
-def test_refine_default_law_record_is_the_class_default(kind, ms_placement):
-    from tsfm_jax.refine.api import make_law_fn
-    from tsfm_jax.refine.config import Law
+def test_refine_trains_through_the_class_default(kind, ms_placement):
+    """refine's law (a template whose gains the training replaces; law=None: the plant's
+    default kind from make_law) at the design's gains is make_law's."""
+    from types import SimpleNamespace
 
-    rec = Law()
-    law = make_law_fn(MassSpring(), ms_placement["lam"], kind, rec.eps, rec.margin, rec.form)(
-        ms_placement["K"], ms_placement["S"])
+    import jax.numpy as jnp
+
+    from tsfm_jax.refine.law import training_law, with_gains
+
+    d = SimpleNamespace(**ms_placement)
+    template = training_law(MassSpring(), d, make_law(kind, d))
+    law = with_gains(template, jnp.asarray(d.K), jnp.asarray(d.S), jnp.asarray(d.lam))
     assert _same(law, make_law(kind, ms_placement))
+    if kind == MassSpring().default_law():
+        assert _same(training_law(MassSpring(), d), make_law(kind, ms_placement))
 
 
 def test_reproduce_and_explorer_use_the_default(ms_placement):
@@ -101,4 +108,4 @@ def test_one_table_of_law_kinds():
     assert LAW_KINDS == ("pdc", "smc", "tracking") and SLIDING_LAW_KINDS == ("smc", "tracking")
     assert law_choices("simulate") == law_choices("sweep") == LAW_KINDS
     assert law_choices("refine") == SLIDING_LAW_KINDS
-    assert config.LAW_KINDS is SLIDING_LAW_KINDS and api.LAWS is SLIDING_LAW_KINDS
+    assert not hasattr(config, "LAW_KINDS") and not hasattr(api, "LAWS")  # one set of names: control's

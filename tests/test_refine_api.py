@@ -10,7 +10,7 @@ import scipy.linalg
 from tsfm_jax.cli import main
 from tsfm_jax.design import Design, design
 from tsfm_jax.plants import HalfCar
-from tsfm_jax.refine import Adam, Sampling, lam_residuals_jax, refine
+from tsfm_jax.refine import Optimizer, Sampling, lam_residuals_jax, refine
 
 
 def test_cli_errors(tmp_path, capsys):
@@ -21,113 +21,81 @@ def test_cli_errors(tmp_path, capsys):
     assert main(["refine", "half-car", "--design", str(bad), "--steps", "-1"]) == 2
 
 
-def test_typed_configuration_and_deprecated_flat_keywords():
-    """refine() is configured by typed records (checked when built); the earlier flat
-    keywords are aliases (one DeprecationWarning each, naming the record field and the
-    removal release) that fill the same records; mixing a record with its keywords, or an
-    unknown keyword, is refused before anything is compiled."""
-    from tsfm_jax._aliases import REMOVAL
-    from tsfm_jax.refine import Adam, Guards, Law, Objective, Sampling, Simulation
-    from tsfm_jax.refine.config import resolve
+def test_typed_configuration():
+    """refine() is configured by typed records, each checked when built (ValueError naming
+    the field); a record of the wrong type, an unknown keyword or a positional record is
+    refused before anything is compiled."""
+    import optax
 
-    names = ("optimiser", "sampling", "objective", "guards", "simulation", "law")
-    flat = {"steps": 3, "lr": 0.1, "cases": 4, "heldout_cases": 5, "t1": 1.5, "eps": 0.05, "law": "smc",
-            "agg": "cvar", "cond_max": 1e5}
-    with pytest.warns(DeprecationWarning) as rec:
-        got = resolve("refine", dict.fromkeys(names), flat)
-    msgs = [str(w.message) for w in rec]
-    assert len(msgs) == len(flat) and all(f"removed in {REMOVAL}" in m for m in msgs)
-    assert "refine: 'steps' is deprecated, use 'optimiser=Adam(steps=...)'" in msgs[0]
-    assert any("'law' is deprecated, use 'law=Law(kind=...)'" in m for m in msgs)
-    assert got["optimiser"] == Adam(steps=3, lr=0.1)
-    assert got["sampling"] == Sampling(cases=4, heldout_cases=5)
-    assert got["simulation"] == Simulation(t1=1.5) and got["law"] == Law(kind="smc", eps=0.05)
-    assert got["objective"] == Objective(agg="cvar") and got["guards"] == Guards(cond_max=1e5)
-    assert Law().form == "rule"  # eq. (24) by default
-    for bad, match in ((lambda: Adam(lr=-1.0), "lr: must be a positive"),
-                       (lambda: Adam(schedule="step"), "schedule: expected one of"),
+    from tsfm_jax.control import SlidingMode
+    from tsfm_jax.refine import (
+        Certified,
+        Checkpoint,
+        Objective,
+        Optimizer,
+        Sampling,
+        TrainLam,
+        Uncapped,
+        default_simulation,
+    )
+
+    adam = Optimizer.adam()
+    assert (adam.steps, dict(adam.settings)) == (100, {"name": "adam", "lr": 0.02, "schedule": "cosine", "warmup": 0})
+    assert adam.describe() == {"steps": 100, "name": "adam", "lr": 0.02, "schedule": "cosine", "warmup": 0}
+    own = Optimizer(optax.sgd(0.1), 5, {"name": "sgd", "lr": 0.1})
+    assert own.describe() == {"steps": 5, "name": "sgd", "lr": 0.1}
+    sim = default_simulation(HalfCar())
+    assert (sim.t1, sim.ts.shape, sim.rtol, sim.atol, sim.max_steps, sim.saturate) == \
+        (HalfCar().default_horizon(), (401,), 1e-5, 1e-8, 16384, True)
+    assert Certified().caps is None and Certified().mu == 1e-5 and Uncapped() == Uncapped()
+    for bad, match in ((lambda: Optimizer.adam(lr=-1.0), "lr: must be a positive"),
+                       (lambda: Optimizer.adam(schedule="step"), "schedule: expected one of"),
+                       (lambda: Optimizer("adam", 3), "transform: expected an optax GradientTransformation"),
+                       (lambda: Optimizer(optax.sgd(0.1), 3, checkpoint=Checkpoint("ck.npz")),
+                        "settings: a checkpointed run needs settings"),
+                       (lambda: Checkpoint("ck.npz", every=0), "every: must be a positive integer"),
                        (lambda: Sampling(seed=3, heldout_seed=3), "heldout_seed: must differ"),
-                       (lambda: Law(form="mixed"), "form: expected one of"),
-                       (lambda: Objective(agg="median"), "agg: expected one of")):
+                       (lambda: Sampling(train=0), "train: must be a positive integer"),
+                       (lambda: Objective(agg="median"), "agg: expected one of"),
+                       (lambda: Objective(stab_margin=0.0), "stab_margin: must be a positive"),
+                       (lambda: Objective(train_steps=0), "train_steps: must be a positive integer"),
+                       (lambda: Certified(caps="all"), "caps: expected None, 'spec'"),
+                       (lambda: Certified(caps={"ride": -1.0}), "caps: channel 'ride': must be a positive"),
+                       (lambda: Certified(mu=0.0), "mu: must be a positive"),
+                       (lambda: TrainLam(box=(-1.0, -2.0)), "box: need finite lo < hi < 0")):
         with pytest.raises(ValueError, match=match):
             bad()
-    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="steps= sets a field of `optimiser`"):
-        resolve("refine", {**dict.fromkeys(names), "optimiser": Adam()}, {"steps": 3})
-    with pytest.raises(TypeError, match=r"unexpected keyword argument\(s\) \['stepz'\]"):
-        resolve("refine", dict.fromkeys(names), {"stepz": 3})
+    from tsfm_jax.plants import MassSpring
+
+    plant = MassSpring()
+    d = Design.from_dict(json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text()))
     with pytest.raises(ValueError, match="design: expected a Design"):
-        refine(HalfCar(), {"K": np.zeros((8, 2, 8))}, Adam(steps=1))
-
-
-#: a valid value for each flat keyword of the earlier refine()
-FLAT_VALUES = {"steps": 7, "lr": 0.05, "schedule": "constant", "warmup": 2, "checkpoint": "ck.npz",
-               "checkpoint_every": 3, "resume": False, "stop_after": 4, "cases": 5, "heldout_cases": 6, "seed": 2,
-               "heldout_seed": 9, "cost": "a cost", "agg": "max", "cvar_alpha": 0.5, "batch_size": 2,
-               "h2_weight": 0.5, "cond_max": 1e4, "stab_margin": 0.2, "bound_weight": 3.0, "t1": 2.0,
-               "n_save": 51, "rtol": 1e-6, "atol": 1e-9, "max_steps": 999, "train_steps": 800, "law": "tracking",
-               "form": "blended", "eps": 0.02, "margin": 0.3}
-
-
-@pytest.mark.parametrize("old", sorted(FLAT_VALUES))
-def test_each_flat_keyword_of_refine_is_an_alias(old):
-    """Every row of the alias table for refine: a DeprecationWarning naming the record field
-    and the removal release, and the same record as the one built with the field."""
-    from tsfm_jax._aliases import ALIASES, REMOVAL
-    from tsfm_jax.refine.config import _FLAT, RECORDS, resolve
-
-    rec, field = _FLAT[old]
-    assert ("refine", old) in ALIASES
-    names = dict.fromkeys(RECORDS)
-    with pytest.warns(DeprecationWarning, match=rf"refine: '{old}' is deprecated, use "
-                                                rf"'{rec}={RECORDS[rec].__name__}\({field}=...\)' "
-                                                rf"\(removed in {REMOVAL}\)"):
-        got = resolve("refine", names, {old: FLAT_VALUES[old]})
-    assert got[rec] == RECORDS[rec](**{field: FLAT_VALUES[old]})
-    assert all(got[r] == cls() for r, cls in RECORDS.items() if r != rec)
-
-
-def test_flat_values_cover_the_alias_table():
-    from tsfm_jax._aliases import ALIASES
-
-    assert {old for (where, old) in ALIASES if where == "refine"} == set(FLAT_VALUES)
-
-
-def test_adam_loop_and_make_objective_flat_keywords_are_aliases():
-    """adam_loop(loss, theta0, Adam(...)) and make_objective(param, model, Objective(...),
-    Guards(...)): the earlier flat keywords warn (removal release named) and give the same
-    run and the same objective value."""
-    import jax.numpy as jnp
-    from test_refine_params import LAM, small_model
-
-    from tsfm_jax._aliases import REMOVAL
-    from tsfm_jax.refine import Adam, Guards, Objective, Parametrization, adam_loop, make_objective
-
-    def loss(x, key):
-        return jnp.sum((x - 2.0) ** 2), {"feasible": jnp.asarray(True)}
-
-    new = adam_loop(loss, jnp.zeros(2), Adam(steps=5, lr=0.1, schedule="constant"), progress=False)
-    with pytest.warns(DeprecationWarning, match=rf"adam_loop: 'lr' is deprecated, use 'optimiser=Adam\(lr=...\)' "
-                                                rf"\(removed in {REMOVAL}\)"):
-        old = adam_loop(loss, jnp.zeros(2), steps=5, lr=0.1, schedule="constant", progress=False)
-    np.testing.assert_array_equal(old.history, new.history)
-    with pytest.raises(TypeError, match="unexpected keyword"):
-        adam_loop(loss, jnp.zeros(2), cases=3)
-
-    model = small_model()
-    d = design(model, LAM, ("z",), with_sliding_lmi=False)
-    p = Parametrization.from_design(d, *[np.asarray(v) for v in d.spec.scaling])
-    f_new = make_objective(p, model, Objective(h2_weight=1.0), Guards(stab_margin=0.05), h2_channels=("z",))
-    with pytest.warns(DeprecationWarning, match="make_objective: 'stab_margin' is deprecated, use "
-                                                r"'guards=Guards\(stab_margin=...\)'"):
-        f_old = make_objective(p, model, h2_weight=1.0, stab_margin=0.05, h2_channels=("z",))
-    th = p.init()
-    assert float(f_old(th, None)[0]) == float(f_new(th, None)[0])
+        refine(plant, {"K": np.zeros((8, 2, 8))})
+    with pytest.raises(ValueError, match="cases: expected a Sampling"):
+        refine(plant, d, cases=16)
+    with pytest.raises(ValueError, match="certification: expected an AbstractCertification"):
+        refine(plant, d, certification=True)
+    with pytest.raises(ValueError, match="law: expected an AbstractSlidingLaw template"):
+        refine(plant, d, law="smc")
+    with pytest.raises(ValueError, match="law: the template's gains"):
+        refine(plant, d, law=SlidingMode.from_design({"K": d.K[:1], "S": d.S[:1], "lam": d.lam}))
+    with pytest.raises(ValueError, match="caps: no channel named 'heave'"):
+        refine(plant, d, certification=Certified(caps={"heave": 1.0}))
+    with pytest.raises(ValueError, match=r"objective: train_steps 1001: the simulation's n_save - 1 = 400"):
+        refine(plant, d, objective=Objective(train_steps=1001))
+    with pytest.raises(ValueError, match="box: .* does not contain the design's lambda"):
+        refine(plant, d, lam=TrainLam(box=(-5.0, -4.0)))
+    with pytest.raises(TypeError):
+        refine(plant, d, Optimizer.adam())  # the records are keywords
+    with pytest.raises(TypeError):
+        refine(plant, d, steps=3)
 
 
 def test_refined_file_round_trips_with_the_keys_of_before():
     """A refined design file written before the typed summaries (tests/data, from the CLI:
     mass-spring, lambda = -10, 2 steps, 2 + 2 cases) reads into the records and writes back
-    the same keys and numbers (heldout, refine.train / certificate / config)."""
+    the same keys and numbers (heldout, refine.train / certificate); its config, of the
+    earlier flat format, is refused with the reason."""
     from tsfm_jax.refine import CertificateComparison, Comparison, RefineConfig
 
     raw = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
@@ -136,12 +104,12 @@ def test_refined_file_round_trips_with_the_keys_of_before():
     assert held.n == 2 and held.seed == 1000003 and held.before.metrics["tracking_ise"] > 0
     assert held.change == pytest.approx(raw["heldout"]["after"]["cost"] / raw["heldout"]["before"]["cost"] - 1)
     ref = raw["refine"]
-    for cls, key in ((Comparison, "train"), (CertificateComparison, "certificate"), (RefineConfig, "config")):
+    for cls, key in ((Comparison, "train"), (CertificateComparison, "certificate")):
         back = cls.from_dict(ref[key]).to_dict()
         assert back == ref[key] and list(back) == list(ref[key]), key
         assert json.loads(json.dumps(back)) == ref[key]
-    cfg = RefineConfig.from_dict(ref["config"])
-    assert cfg.optimiser.steps == 2 and cfg.law.kind == "tracking" and cfg.simulation.t1 == 10.0
+    with pytest.raises(ValueError, match=r"config: missing \['optimizer', .*not a refined file of this format"):
+        RefineConfig.from_dict(ref["config"])
     cert = CertificateComparison.from_dict(ref["certificate"])
     assert cert.after.verified and cert.after.within_bounds == {"effort": True}
     assert Design.from_dict(raw).verified
@@ -151,11 +119,11 @@ def test_refined_file_round_trips_with_the_keys_of_before():
 def test_refine_half_car_end_to_end(tmp_path):
     plant = HalfCar()
     d = design(plant.ts_model(), -30.0, ("ride", "constraint"), with_sliding_lmi=False)
-    r = refine(plant, d, Adam(steps=3, lr=0.02), sampling=Sampling(cases=2, heldout_cases=2, seed=0),
+    r = refine(plant, d, optimizer=Optimizer.adam(steps=3, lr=0.02), cases=Sampling(train=2, heldout=2, seed=0),
                progress=False)  # certified (the default): every accepted step within the start's gammas
     assert r.certified is not None
     assert r.certified.max_over_caps() <= 1.0
-    assert r.heldout.seed != r.config.sampling.seed
+    assert r.heldout.seed != r.config.cases.seed
     assert np.isfinite(r.history[0]) and r.heldout.after.n == 2
     m = plant.ts_model()
     res, gap = lam_residuals_jax(m.A, m.B1, r.design.K, d.lam, m.m)
@@ -193,6 +161,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     import _reference as ref
 
     from tsfm_jax.plants import MassSpring
+    from tsfm_jax.refine import RefineConfig, Uncapped
+    from tsfm_jax.refine.result import CONFIG_KEYS
 
     model = MassSpring().ts_model()
     d0 = tmp_path / "design.json"
@@ -213,9 +183,10 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
         assert ref.true_worst_h2(model, r.K, c) <= g * (1 + 1e-6), c
         assert ref.analysis_lmi_certifies(model, r.K, r.X[c], g, c), c
     assert len(raw["history"]) == 2 and np.isfinite(raw["history"][0])
-    assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"] and raw["heldout"]["n"] == 2
+    assert raw["heldout"]["seed"] != raw["refine"]["config"]["cases"]["seed"] and raw["heldout"]["n"] == 2
     # the same run as the stored file written before the typed summaries: same keys, in the
-    # same order, everywhere; the same held-out and training figures (seconds aside)
+    # same order, everywhere but the config (now the records); the same held-out and
+    # training figures (seconds aside)
     before = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
     # (the keys added since: the run's mode, its rejected steps, notes and labels)
     new_keys = {"mode", "rejected", "improved", "notes", "gamma_sources", "reasons", "scales", "sdp_solves"}
@@ -226,7 +197,7 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
 
     def prune(d):
         if isinstance(d, dict):
-            return {k: prune(v) for k, v in d.items() if k not in peak_keys}
+            return {k: prune(v) for k, v in d.items() if k not in peak_keys and k != "config"}
         return [prune(v) for v in d] if isinstance(d, list) else d
 
     assert {"peak", "input_bound", "initial_set"} <= set(raw["spec"])
@@ -237,7 +208,15 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
         for tag in ("before", "after"):
             for k, v in part[tag].items():
                 assert v == pytest.approx(other[tag][k], rel=1e-6), (tag, k)
-    assert raw["refine"]["config"] == before["refine"]["config"]
+    cfg = RefineConfig.from_dict(raw["refine"]["config"])
+    assert cfg.to_dict() == raw["refine"]["config"] and list(cfg.to_dict()) == list(CONFIG_KEYS)
+    assert cfg.optimizer == {"steps": 2, "name": "adam", "lr": 0.02, "schedule": "cosine", "warmup": 0}
+    assert cfg.cases == Sampling(train=2, heldout=2, seed=0, heldout_seed=raw["heldout"]["seed"])
+    assert cfg.certification == Uncapped() and cfg.lam is None and cfg.law["type"] == "Tracking"
+    assert cfg.law["switch"] == {"type": "BoundaryLayer", "eps": 0.01}
+    assert cfg.simulation["t1"] == 10.0 and cfg.simulation["n_save"] == 401
+    assert {k: cfg.cost[k] for k in ("ref_ise", "ref_energy")} == \
+        {k: pytest.approx(before["refine"]["config"]["cost"][k], rel=1e-6) for k in ("ref_ise", "ref_energy")}
     out2 = tmp_path / "again.json"
     assert main([*argv[:-1], str(out2)]) == 0
     capsys.readouterr()
@@ -253,22 +232,23 @@ def key_tree(d):
 
 
 def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
-    """Simulation(train_steps=N): the training cost goes through N fixed RK4 steps (close to,
+    """Objective(train_steps=N): the training cost goes through N fixed RK4 steps (close to,
     but not the same number as, the adaptive one), while the held-out "before" summary is
     the adaptive solve's, identical with and without the option."""
     from tsfm_jax.design import design as make_design
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import Adam, Sampling, Simulation
+    from tsfm_jax.refine import Objective, Uncapped, default_simulation
 
     plant = MassSpring()
     d = make_design(plant, -10.0, plant.design_spec())
-    runs = {ts: refine(plant, d, Adam(steps=1), sampling=Sampling(cases=2, heldout_cases=2),
-                       simulation=Simulation(n_save=101, train_steps=ts), certify=False, progress=False)
+    runs = {ts: refine(plant, d, optimizer=Optimizer.adam(steps=1), cases=Sampling(train=2, heldout=2),
+                       simulation=default_simulation(plant, n_save=101), objective=Objective(train_steps=ts),
+                       certification=Uncapped(), progress=False)
             for ts in (None, 1000)}
     a, f = runs[None], runs[1000]
-    assert f.config.simulation.train_steps == 1000 and a.config.simulation.train_steps is None
+    assert f.config.objective.train_steps == 1000 and a.config.objective.train_steps is None
     assert f.heldout.before == a.heldout.before
     h_a, h_f = float(a.history[0]), float(f.history[0])
     assert h_a != h_f and abs(h_f - h_a) <= 1e-3 * abs(h_a)
-    with pytest.raises(ValueError, match="train_steps: n_save - 1 = 100 must divide it"):
-        Simulation(n_save=101, train_steps=1001)
+    with pytest.raises(ValueError, match="train_steps 1001: the simulation's n_save - 1 = 100 must divide it"):
+        refine(plant, d, simulation=default_simulation(plant, n_save=101), objective=Objective(train_steps=1001))

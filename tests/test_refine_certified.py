@@ -15,9 +15,12 @@ from test_refine_params import LAM, small_model
 from tsfm_jax.design import as_system, compute_scaling, design
 from tsfm_jax.refine import (
     REASONS,
-    Adam,
+    AbstractParametrization,
+    CertifiedSteps,
     Objective,
+    Optimizer,
     Parametrization,
+    StepControl,
     adam_loop,
     certify_fixed,
     guards,
@@ -89,9 +92,8 @@ def test_accepted_iterates_never_exceed_their_caps(start):
         return -worst_pair_h2(model, K) / cap, {"feasible": jnp.asarray(True)}
 
     loss = certified_objective(cp_, base, mu=1e-4)
-    res = adam_loop(loss, cp_.init(), Adam(steps=12, lr=0.05, schedule="constant"), progress=False,
-                    feasible=cp_.feasible, record=("gamma", "barrier"), rank="objective", center=cp_.center,
-                    predict=cp_.predict)
+    res = adam_loop(loss, cp_.init(), Optimizer.adam(steps=12, lr=0.05, schedule="constant"), progress=False,
+                    control=CertifiedSteps(cp_))
     acc = res.accepted
     assert acc.sum() >= 8
     g = res.recorded[:, 0]
@@ -114,10 +116,20 @@ def test_accepted_iterates_never_exceed_their_caps(start):
     assert set(res.rejected()) <= set(REASONS[1:])
 
 
+class BelowOne(StepControl):
+    """The line search inside x[0] < 1 (no centring, prediction or projection: the
+    StepControl defaults)."""
+
+    line_search = True
+
+    def feasible(self, x):
+        return x[0] < 1.0
+
+
 def test_line_search_keeps_candidates_inside():
-    """With `feasible`, no evaluated point lies outside the feasible set, and the step
-    scale grows back after the line search shrank it (the run reaches the boundary x = 1
-    geometrically instead of stalling)."""
+    """With a line-search control, no evaluated point lies outside the feasible set, and the
+    step scale grows back after the line search shrank it (the run reaches the boundary x = 1
+    geometrically instead of stalling); the plain control's defaults are no-ops."""
     seen = []
 
     def loss(x, key):
@@ -126,10 +138,13 @@ def test_line_search_keeps_candidates_inside():
     def cb(k, th, v, aux):
         seen.append(float(th[0]))
 
-    res = adam_loop(loss, jnp.zeros(1), Adam(steps=30, lr=0.3, schedule="constant"), progress=False,
-                    callback=cb, feasible=lambda x: x[0] < 1.0, rank="objective")
+    res = adam_loop(loss, jnp.zeros(1), Optimizer.adam(steps=30, lr=0.3, schedule="constant"), progress=False,
+                    callback=cb, control=BelowOne(rank="objective"))
     assert res.accepted.all() and max(seen) < 1.0 and max(seen) > 0.99
     assert res.rejected() == {}
+    plain, x, u = StepControl(), jnp.arange(3.0), jnp.ones(3)
+    assert not plain.line_search and bool(plain.feasible(x)) and plain.center(x) is x
+    assert plain.predict(x, u) is u and plain.project(x, u) is u
 
 
 def test_rejection_reasons_are_counted():
@@ -138,7 +153,7 @@ def test_rejection_reasons_are_counted():
         v = jnp.where(x[0] > 0.5, jnp.nan, -x[0])
         return v, {"feasible": x[1] < 0.2}
 
-    res = adam_loop(loss, jnp.zeros(2), Adam(steps=30, lr=0.2, schedule="constant"), progress=False)
+    res = adam_loop(loss, jnp.zeros(2), Optimizer.adam(steps=30, lr=0.2, schedule="constant"), progress=False)
     rej = res.rejected()
     assert set(rej) <= {"non-finite", "guard"} and sum(rej.values()) == int((~res.accepted).sum()) > 0
     assert np.all(res.reasons[res.accepted] == 0)
@@ -173,16 +188,20 @@ def test_infeasible_start_ends_with_the_start(start):
     def base(theta, key):
         return worst_pair_h2(model, cp_.gains(theta)), {"feasible": jnp.asarray(True)}
 
-    res = adam_loop(certified_objective(cp_, base, 1e-3), bad, Adam(steps=5), progress=False,
-                    feasible=cp_.feasible, record=("gamma",), rank="objective")
+    res = adam_loop(certified_objective(cp_, base, 1e-3), bad, Optimizer.adam(steps=5), progress=False,
+                    control=CertifiedSteps(cp_, record=("gamma",)))
     assert res.best_step is None and res.stopped is not None and res.rejected() == {"infeasible certificate": 1}
 
 
 def test_objective_h2_term_uses_the_certified_parametrization(start):
-    """make_objective works on the certified PyTree (duck-typed parametrization): same value
-    as on the plain free entries at the start."""
+    """make_objective works on the certified PyTree (an AbstractParametrization like the plain
+    one): same value as on the plain free entries at the start; anything else is refused."""
     model, d, p, cert = start
     cp_ = cparam_of(start)
+    assert isinstance(cp_, AbstractParametrization) and isinstance(p, AbstractParametrization)
+    assert cp_.law_lam(cp_.init()) is None and p.law_lam(p.init()) is None
+    with pytest.raises(ValueError, match="param: expected an AbstractParametrization"):
+        make_objective(object(), model, Objective(h2_weight=1.0), h2_channels=("z",))
     f_plain = make_objective(p, model, Objective(h2_weight=1.0), h2_channels=("z",))
     f_cert = make_objective(cp_, model, Objective(h2_weight=1.0), h2_channels=("z",))
     assert float(f_cert(cp_.init(), None)[0]) == pytest.approx(float(f_plain(p.init(), None)[0]), rel=1e-12)

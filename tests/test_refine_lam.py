@@ -81,11 +81,11 @@ def test_bad_boxes():
     A = np.asarray(plant.ts_model().A)
     eig = open_loop_real_eigenvalues(A)
     e = float(eig[eig < 0].min())  # a stable open-loop eigenvalue of some rule
-    with pytest.raises(ValueError, match=r"lam_box: .* contains the open-loop eigenvalue"):
+    with pytest.raises(ValueError, match=r"box: .* contains the open-loop eigenvalue"):
         check_box((e - 1.0, e + 0.01), A, e - 0.5)
-    with pytest.raises(ValueError, match="lam_box: need finite lo < hi < 0"):
+    with pytest.raises(ValueError, match="box: need finite lo < hi < 0"):
         check_box((-2.0, 1.0), A, -1.0)
-    with pytest.raises(ValueError, match="lam_box: need finite lo < hi < 0"):
+    with pytest.raises(ValueError, match="box: need finite lo < hi < 0"):
         check_box((-1.0, -2.0), A, -1.5)
     with pytest.raises(ValueError, match="does not contain the design's lambda"):
         check_box((-3.0, -2.0), A, -1.0)
@@ -95,10 +95,10 @@ def test_bad_boxes():
 
 
 def test_refine_refuses_a_bad_box_before_any_solve():
-    """refine(train_lam=True, lam_box=...) checks the box first (ValueError naming lam_box),
-    and lam_box without train_lam is refused."""
+    """refine(lam=TrainLam(box=...)) checks the box first (ValueError naming `box`); a
+    TrainLam refuses a box that is not lo < hi < 0 when it is built."""
     from tsfm_jax.design import Certificate, Design, Gains, Specification
-    from tsfm_jax.refine import refine
+    from tsfm_jax.refine import TrainLam, refine
 
     plant = InvertedPendulum()
     m = plant.ts_model()
@@ -109,7 +109,9 @@ def test_refine_refuses_a_bad_box_before_any_solve():
     G = np.concatenate([M @ H, L], axis=-1)  # a consistent structure (the gains need not be good)
     gains = Gains(lam=-4.0, K=z((r, k, n)), S=z((r, k, n)), G=G, Y=z((r, k, n)), M=M, N=N, H=H, L=L, F=F)
     d = Design(spec=Specification(objective=("angle",)), gains=gains, certificate=Certificate.uncertified("test"))
-    with pytest.raises(ValueError, match="lam_box: only with train_lam=True"):
-        refine(plant, d, lam_box=(-4.2, -3.95), progress=False)
-    with pytest.raises(ValueError, match="lam_box: .* contains the open-loop eigenvalue"):
-        refine(plant, d, train_lam=True, lam_box=(-10.0, -1.0), progress=False)
+    with pytest.raises(ValueError, match="box: need finite lo < hi < 0"):
+        TrainLam(box=(-4.0, 1.0))
+    with pytest.raises(ValueError, match="lam: expected None or a TrainLam"):
+        refine(plant, d, lam=(-4.2, -3.95), progress=False)
+    with pytest.raises(ValueError, match="box: .* contains the open-loop eigenvalue"):
+        refine(plant, d, lam=TrainLam(box=(-10.0, -1.0)), progress=False)

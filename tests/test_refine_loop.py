@@ -1,4 +1,4 @@
-"""The Adam loop: decrease on a small problem, exact resume, determinism, guarded steps."""
+"""The optimizer loop: decrease on a small problem, exact resume, determinism, guarded steps."""
 
 import dataclasses
 
@@ -9,7 +9,7 @@ import pytest
 from test_refine_params import LAM, small_model
 
 from tsfm_jax.design import design
-from tsfm_jax.refine import Adam, Objective, Parametrization, adam_loop, aggregate, make_objective
+from tsfm_jax.refine import Checkpoint, Objective, Optimizer, Parametrization, adam_loop, aggregate, make_objective
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def leaves(tree):
 
 def test_objective_decreases(problem):
     p, loss = problem
-    res = adam_loop(loss, p.init(), Adam(steps=40, lr=0.03), progress=False)
+    res = adam_loop(loss, p.init(), Optimizer.adam(steps=40, lr=0.03), progress=False)
     assert res.history[0] == pytest.approx(1.0)  # normalized by its value at the LMI design
     assert res.best_value < 0.985 * res.history[0]
     assert float(loss(res.best_theta, None)[0]) == pytest.approx(res.best_value, rel=1e-12)
@@ -34,9 +34,9 @@ def test_objective_decreases(problem):
 
 def test_resume_equals_uninterrupted(problem, tmp_path):
     p, loss = problem
-    opt, kw = Adam(steps=12, lr=0.03, checkpoint_every=4), dict(seed=3, progress=False)
+    opt, kw = Optimizer.adam(steps=12, lr=0.03), dict(seed=3, progress=False)
     full = adam_loop(loss, p.init(), opt, **kw)
-    ck = tmp_path / "ck.npz"
+    ck = Checkpoint(tmp_path / "ck.npz", every=4)
     part = adam_loop(loss, p.init(), dataclasses.replace(opt, checkpoint=ck, stop_after=6), **kw)
     assert part.steps_run == 6 and np.isnan(part.history[6:]).all()
     rest = adam_loop(loss, p.init(), dataclasses.replace(opt, checkpoint=ck), **kw)
@@ -45,7 +45,9 @@ def test_resume_equals_uninterrupted(problem, tmp_path):
     for a, b in zip(leaves(rest.best_theta), leaves(full.best_theta), strict=True):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="another run"):
-        adam_loop(loss, p.init(), dataclasses.replace(opt, checkpoint=ck, lr=0.01), **kw)
+        adam_loop(loss, p.init(), Optimizer.adam(steps=12, lr=0.01, checkpoint=ck), **kw)
+    with pytest.raises(ValueError, match="optimizer: expected an Optimizer"):
+        adam_loop(loss, p.init(), "adam")
 
 
 def test_deterministic_minibatch_keys():
@@ -54,9 +56,9 @@ def test_deterministic_minibatch_keys():
         w = jax.random.normal(key, (3,))
         return jnp.sum((theta - w) ** 2), {"feasible": jnp.asarray(True)}
 
-    a = adam_loop(loss, jnp.zeros(3), Adam(steps=8, lr=0.1), seed=1, progress=False)
-    b = adam_loop(loss, jnp.zeros(3), Adam(steps=8, lr=0.1), seed=1, progress=False)
-    c = adam_loop(loss, jnp.zeros(3), Adam(steps=8, lr=0.1), seed=2, progress=False)
+    a = adam_loop(loss, jnp.zeros(3), Optimizer.adam(steps=8, lr=0.1), seed=1, progress=False)
+    b = adam_loop(loss, jnp.zeros(3), Optimizer.adam(steps=8, lr=0.1), seed=1, progress=False)
+    c = adam_loop(loss, jnp.zeros(3), Optimizer.adam(steps=8, lr=0.1), seed=2, progress=False)
     np.testing.assert_array_equal(a.history, b.history)
     assert not np.array_equal(a.history, c.history)
 
@@ -67,7 +69,7 @@ def test_infeasible_steps_are_rejected():
         return -x[0], {"feasible": x[0] < 1.0}
 
     seen = []
-    res = adam_loop(loss, jnp.zeros(1), Adam(steps=60, lr=0.3, schedule="constant"), progress=False,
+    res = adam_loop(loss, jnp.zeros(1), Optimizer.adam(steps=60, lr=0.3, schedule="constant"), progress=False,
                     callback=lambda k, th, v, aux: seen.append(float(th[0])))
     assert max(seen) < 1.0 and not res.accepted.all()
     assert np.isnan(res.history[~res.accepted]).all()

@@ -11,9 +11,9 @@ import pytest
 from tsfm_jax import TSModel
 from tsfm_jax.design import design, h2_squared
 from tsfm_jax.refine import (
-    Adam,
     FreeEntries,
     Objective,
+    Optimizer,
     Parametrization,
     adam_loop,
     guards,
@@ -87,7 +87,7 @@ def test_lemma3_after_every_step(setup):
         check_lemma3(model, p.gains(theta), model.m)
         seen.append(k)
 
-    res = adam_loop(loss, p.init(), Adam(steps=15, lr=0.05), progress=False, callback=cb)
+    res = adam_loop(loss, p.init(), Optimizer.adam(steps=15, lr=0.05), progress=False, callback=cb)
     assert len(seen) == int(res.accepted.sum()) >= 10
     check_lemma3(model, p.gains(res.best_theta), model.m)
 

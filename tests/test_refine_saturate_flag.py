@@ -1,12 +1,13 @@
 """`tsfm-jax refine --no-saturation` and the refined file's `saturate` key (issue 17 item 4):
-the flag reaches Simulation(saturate=False); the key is written only when false and reads
-back (older files, without it, mean the limits were applied)."""
+the flag reaches the SimConfig (default_simulation(saturate=False)); the refined file's
+simulation record writes it and reads it back."""
 
 import argparse
 
 from tsfm_jax.cli import refine as cli_refine
-from tsfm_jax.refine import RefineConfig
-from tsfm_jax.refine.config import Adam, Guards, Law, Objective, Sampling, Simulation
+from tsfm_jax.plants import MassSpring
+from tsfm_jax.refine import Objective, RefineConfig, Sampling, Uncapped, default_simulation
+from tsfm_jax.refine.result import describe_simulation
 
 
 def _args(argv):
@@ -20,12 +21,15 @@ def test_no_saturation_flag():
     assert _args(["--no-saturation"]).saturate is False
 
 
-def test_saturate_key_written_only_when_false_and_read_back():
+def test_saturate_key_written_and_read_back():
     def cfg(sat):
-        return RefineConfig(optimiser=Adam(), sampling=Sampling(), objective=Objective(), guards=Guards(),
-                            simulation=Simulation(t1=3.0, saturate=sat), law=Law(kind="smc"), plant="MassSpring", cost="")
+        sim = default_simulation(MassSpring(), 3.0, saturate=sat)
+        assert sim.saturate is sat and sim.t1 == 3.0
+        return RefineConfig(optimizer={"steps": 1}, cases=Sampling(), simulation=describe_simulation(sim),
+                            objective=Objective(), certification=Uncapped(), law={"type": "Tracking"}, lam=None,
+                            plant="MassSpring", cost="")
 
     on, off = cfg(True).to_dict(), cfg(False).to_dict()
-    assert "saturate" not in on and off["saturate"] is False
-    assert RefineConfig.from_dict(off).simulation.saturate is False
-    assert RefineConfig.from_dict(on).simulation.saturate is True
+    assert on["simulation"]["saturate"] is True and off["simulation"]["saturate"] is False
+    assert RefineConfig.from_dict(off).simulation["saturate"] is False
+    assert RefineConfig.from_dict(on) == cfg(True)

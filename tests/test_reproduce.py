@@ -182,7 +182,7 @@ def check_refined_file(out, s):
         assert ref.analysis_lmi_certifies(model, d.K, d.X[c], g, c), c
     hist = raw["history"]
     assert len(hist) == s["refined"]["steps"] and hist[0] is not None and np.isfinite(hist[0])
-    assert raw["heldout"]["seed"] != raw["refine"]["config"]["seed"]
+    assert raw["heldout"]["seed"] != raw["refine"]["config"]["cases"]["seed"]
     assert raw["heldout"]["n"] == s["refined"]["heldout_cases"]
     assert rs["heldout_after"] == raw["heldout"]["after"]["cost"]
     assert rs["heldout_before"] == raw["heldout"]["before"]["cost"]

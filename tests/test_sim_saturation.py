@@ -339,14 +339,16 @@ def test_heatmap_of_the_saturated_fraction_hatches_saturated_cells():
 
 
 def test_refine_passes_the_opt_out_to_its_rollouts(monkeypatch):
-    """Both of refine's simulation settings (the adaptive one and the fixed-step training
-    one) are built with Simulation.saturate (stopped right after, before any rollout)."""
+    """refine's fixed-step training config is built with the given SimConfig's saturate
+    (stopped right after, before any rollout); refine's default simulation applies the
+    limits."""
     import importlib
     from pathlib import Path
 
     from tsfm_jax.design import Design
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import Adam, Simulation, refine
+    from tsfm_jax.refine import Objective, Optimizer, default_simulation, refine
+    from tsfm_jax.sim import make_config
 
     class Stop(Exception):
         pass
@@ -356,20 +358,18 @@ def test_refine_passes_the_opt_out_to_its_rollouts(monkeypatch):
 
     def spy(*args, **kw):
         seen.append(kw["saturate"])
-        cfg = real(*args, **kw)
-        if len(seen) == 2:
-            raise Stop
-        return cfg
+        real(*args, **kw)
+        raise Stop
 
     monkeypatch.setattr(api, "make_config", spy)
     d = Design.from_json(Path(__file__).parent / "data" / "design_v1_mass_spring.json")
     for flag in (False, True):
         seen.clear()
         with pytest.raises(Stop):
-            refine(MassSpring(), d, Adam(steps=1), progress=False,
-                   simulation=Simulation(t1=1.0, n_save=11, train_steps=100, saturate=flag))
-        assert seen == [flag, flag]
-    assert Simulation().saturate is True
+            refine(MassSpring(), d, optimizer=Optimizer.adam(steps=1), progress=False,
+                   simulation=make_config(1.0, n_save=11, saturate=flag), objective=Objective(train_steps=100))
+        assert seen == [flag]
+    assert default_simulation(MassSpring()).saturate is True
 
 
 def test_signal_info_gives_the_force_limit_to_the_time_plots():

@@ -163,6 +163,10 @@ class _Setup(NamedTuple):
     held: Cases
 
 
+def _a(name: str) -> str:
+    return f"{'an' if name[0] in 'AEIOU' else 'a'} {name}"
+
+
 def _setup(plant, design, optimizer, cases, simulation, objective, certification, law, lam, solver) -> _Setup:
     """Every argument checked (ValueError naming it) before anything is solved or compiled."""
     solver = as_solver(solver)
@@ -170,10 +174,10 @@ def _setup(plant, design, optimizer, cases, simulation, objective, certification
                          ("optimizer", optimizer, Optimizer), ("cases", cases, Sampling),
                          ("objective", objective, Objective), ("certification", certification, AbstractCertification)):
         if not isinstance(v, cls):
-            raise ValueError(f"{name}: expected a {cls.__name__}, got {type(v).__name__}")
+            raise ValueError(f"{name}: expected {_a(cls.__name__)}, got {type(v).__name__}")
     for name, v, cls in (("simulation", simulation, SimConfig), ("lam", lam, TrainLam)):
         if v is not None and not isinstance(v, cls):
-            raise ValueError(f"{name}: expected None or a {cls.__name__}, got {type(v).__name__}")
+            raise ValueError(f"{name}: expected None or {_a(cls.__name__)}, got {type(v).__name__}")
     if not design.structured or design.H is None:
         raise ValueError("design: refinement needs a structured design (eqs. (49)-(50)) with H, L, F")
     model = plant.ts_model()
