@@ -67,14 +67,21 @@ def test_cli_defaults_are_the_class_defaults(tmp_path, ms_placement):
 
 
 @pytest.mark.parametrize("kind", tuple(SLIDING_LAWS))
-def test_refine_default_law_record_is_the_class_default(kind, ms_placement):
-    from tsfm_jax.refine.api import make_law_fn
-    from tsfm_jax.refine.config import Law
+def test_refine_trains_through_the_class_default(kind, ms_placement):
+    """refine's law (a template whose gains the training replaces; law=None: the plant's
+    default kind from make_law) at the design's gains is make_law's."""
+    from types import SimpleNamespace
 
-    rec = Law()
-    law = make_law_fn(MassSpring(), ms_placement["lam"], kind, rec.eps, rec.margin, rec.form)(
-        ms_placement["K"], ms_placement["S"])
+    import jax.numpy as jnp
+
+    from tsfm_jax.refine.law import training_law, with_gains
+
+    d = SimpleNamespace(**ms_placement)
+    template = training_law(MassSpring(), d, make_law(kind, d))
+    law = with_gains(template, jnp.asarray(d.K), jnp.asarray(d.S), jnp.asarray(d.lam))
     assert _same(law, make_law(kind, ms_placement))
+    if kind == MassSpring().default_law():
+        assert _same(training_law(MassSpring(), d), make_law(kind, ms_placement))
 
 
 def test_reproduce_and_explorer_use_the_default(ms_placement):
@@ -98,7 +105,7 @@ def test_one_table_of_law_kinds():
     from tsfm_jax import registry
     from tsfm_jax.cli import build_parser
     from tsfm_jax.control import AbstractSlidingLaw, law_class
-    from tsfm_jax.refine.config import Law
+    from tsfm_jax.refine import api, config
 
     def law_choices(command):
         sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
@@ -109,5 +116,4 @@ def test_one_table_of_law_kinds():
     assert tuple(SLIDING_LAWS) == tuple(k for k in LAWS if issubclass(law_class(k), AbstractSlidingLaw))
     assert law_choices("simulate") == law_choices("sweep") == tuple(LAWS)
     assert law_choices("refine") == tuple(SLIDING_LAWS)
-    with pytest.raises(ValueError, match=r"law: expected one of \('smc', 'tracking'\)"):
-        Law(kind="pdc")
+    assert not hasattr(config, "LAWS") and not hasattr(api, "LAWS")  # one set of names: control's
