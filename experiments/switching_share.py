@@ -48,9 +48,8 @@ class NoSwitching(AbstractGain):
         return jnp.zeros((), x.dtype)
 
 
-class BoxPendulum(InvertedPendulum):
-    def initial_set(self):
-        return InitialSet.box([-0.3, -0.5], [0.3, 0.5])
+#: the initial states the input bound is certified for
+BOX = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
 
 
 def main(argv=None) -> dict:
@@ -58,12 +57,13 @@ def main(argv=None) -> dict:
     ap.add_argument("--cases", type=int, default=1024)
     ap.add_argument("--t1", type=float, default=5.0)
     args = ap.parse_args(argv)
-    plant = BoxPendulum()
-    d = design(plant, plant.default_lam(), plant.design_spec(), peak=("effort",), input_bound=100.0)
+    plant = InvertedPendulum()
+    d = design(plant, plant.default_lam(), plant.design_spec(), peak=("effort",), input_bound=100.0,
+               initial_set=BOX)
     mu = float(d.certificate.input_bound.mu[0])
     calm = dataclasses.replace(plant, gust=0.0)
     cases = calm.sample(args.cases, seed=0)
-    x0 = plant.initial_set().sample(np.random.default_rng(0), args.cases)
+    x0 = BOX.sample(np.random.default_rng(0), args.cases)
     law = SlidingMode.from_design(d)
     res = simulate(cases.plant, law, make_config(args.t1, n_save=501), x0=x0)
     eq_law = eqx.tree_at(lambda lw: lw.gain, law, NoSwitching())

@@ -187,14 +187,12 @@ def test_param_keeps_an_integer_setting_an_integer(tmp_path):
     """A plant file's integer setting (static field with an int default) gets an int from
     --param, and a fractional value for it is refused in one line naming --param."""
     f = tmp_path / "gridplant.py"
-    f.write_text(
-        "import equinox as eqx\n"
-        "from tsfm_jax.plants import MassSpring\n\n"
-        "class GridSpring(MassSpring):\n"
-        "    n_grid: int = eqx.field(static=True, default=3)\n")
-    p = make_plant(f"{f}:GridSpring", ["n_grid=5"])
+    src = (Path(__file__).parent / "data" / "guide_plant.py").read_text()
+    setting = "    u_max: float = eqx.field(static=True, default=30.0)\n"
+    f.write_text(src.replace(setting, setting + "    n_grid: int = eqx.field(static=True, default=3)\n"))
+    p = make_plant(f"{f}:TorquePendulum", ["n_grid=5"])
     assert p.n_grid == 5 and isinstance(p.n_grid, int)
     from tsfm_jax.cli._common import UserError
 
     with pytest.raises(UserError, match=r"--param: setting 'n_grid' is an integer \(default 3\), got 2.5"):
-        make_plant(f"{f}:GridSpring", ["n_grid=2.5"])
+        make_plant(f"{f}:TorquePendulum", ["n_grid=2.5"])

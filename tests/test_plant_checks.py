@@ -4,6 +4,7 @@ torque pendulum, theta'' = (g/l) sin(theta) - c theta'/(m l^2) + u/(m l^2) + amp
 the mistakes users make; the right numbers (sin(0.8)/0.8, 1/m) are written out by hand."""
 
 import math
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -13,11 +14,11 @@ import pytest
 
 from tsfm_jax.design import as_system
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
-from tsfm_jax.plants import AbstractPlant, InvertedPendulum, Parameter
+from tsfm_jax.plants import AbstractPlant, InvertedPendulum, param
 
 
 class Pend(AbstractPlant):
-    m: float = 1.0
+    m: float = param(1.0, box=(0.8, 1.2), unit="kg")
     l: float = 1.0
     c: float = 0.2
     g: float = 9.8
@@ -40,9 +41,6 @@ class Pend(AbstractPlant):
 
     def initial_state(self):
         return jnp.array([0.4, 0.0])
-
-    def parameters(self):
-        return (Parameter("m", 1.0, (0.8, 1.2)),)
 
     def sinc(self, x, th):
         return jnp.sinc(x[0] / jnp.pi)
@@ -122,12 +120,9 @@ def test_item4_non_finite_fields_and_nominals_are_named():
     with pytest.raises(ValueError, match=r"m=nan is not finite"):
         Pend().with_parameters(amp=1.0, m=float("nan"))
 
-    class NanNominal(Pend):
-        def parameters(self):
-            return (Parameter("m", float("nan"), (0.8, 1.2)),)
-
-    with pytest.raises(ValueError, match=r"^NanNominal: parameters\(\): Parameter 'm': nominal nan is not finite$"):
-        NanNominal()
+    with pytest.raises(ValueError, match=r"^NanNominal: field 'm': param\(\.\.\.\): nominal nan is not finite$"):
+        class NanNominal(Pend):  # refused when the class is created
+            m: float = param(float("nan"), box=(0.8, 1.2))
 
     class NanField(Pend):
         def vector_field(self, t, x, u):
@@ -177,14 +172,13 @@ def test_item6_shape_errors_name_the_expected_sizes():
 def test_item6_param_prefix_only_for_errors_of_param(tmp_path, capsys):
     from tsfm_jax.cli import main
 
-    f = tmp_path / "nan_nominal.py"
-    f.write_text("from tsfm_jax.plants import InvertedPendulum, Parameter\n\n\n"
-                 "class P(InvertedPendulum):\n"
-                 "    def parameters(self):\n"
-                 "        return (Parameter('m', float('nan'), self.m_box), Parameter('M', 8.0, self.M_box))\n")
-    assert main(["design", f"{f}:P", "--out", str(tmp_path / "d.json")]) == 2
+    f = tmp_path / "wrong_box.py"
+    src = (Path(__file__).parent / "data" / "guide_plant.py").read_text()
+    f.write_text(src.replace("param(1.0, box=(0.8, 1.2)", "param(1.0, box=(1.2, 0.8)"))
+    assert main(["design", f"{f}:TorquePendulum", "--out", str(tmp_path / "d.json")]) == 2
     err = capsys.readouterr().err
-    assert "--param" not in err and "P: parameters(): Parameter 'm': nominal nan is not finite" in err
+    assert "--param" not in err and ("TorquePendulum: field 'm': param(...): empty or inverted box, need lo < hi, "
+                                     "got (1.2, 0.8)") in err
     assert err.count("\n") == 1
     assert main(["design", "inverted-pendulum", "--param", "gust=nan", "--out", str(tmp_path / "d.json")]) == 2
     assert "--param: gust=nan is not finite" in capsys.readouterr().err

@@ -165,12 +165,17 @@ def test_a_plant_whose_matrices_are_not_affine_is_refused_before_any_solver(tmp_
     assert "vector_field: the T-S vector field differs" in capsys.readouterr().err
 
 
-def test_sector_parameter_boxes_default_to_parameters_and_must_agree():
-    from tsfm_jax.fuzzy import SectorSpec
+def test_sector_parameter_boxes_come_from_the_declarations_and_are_not_repeated():
+    """The completed SectorSpec has the boxes and nominal values of the param(...) fields; a
+    sector() that repeats them is refused, naming what to leave out."""
+    import dataclasses
 
     p = InvertedPendulum()
     spec = p.sector()
-    assert p._complete(SectorSpec(**{**spec.__dict__, "parameters": {}, "nominal": None})).parameters == {
-        "m": (1.5, 2.5), "M": (6.0, 10.0)}
-    with pytest.raises(ValueError, match=r"sector: parameters\['m'\] = \(1.0, 2.5\) disagrees"):
-        p._complete(SectorSpec(**{**spec.__dict__, "parameters": {"m": (1.0, 2.5), "M": (6.0, 10.0)}}))
+    assert spec.parameters == {} and spec.nominal is None
+    done = p._complete(spec)
+    assert done.parameters == {"m": (1.5, 2.5), "M": (6.0, 10.0)} and done.nominal == {"m": 2.0, "M": 8.0}
+    for given in ({"parameters": {"m": (1.5, 2.5), "M": (6.0, 10.0)}}, {"nominal": {"m": 2.0, "M": 8.0}}):
+        with pytest.raises(ValueError, match=r"^sector: SectorSpec\((parameters|nominal)=\.\.\.\) repeats the "
+                                             r"uncertain parameters.*leave SectorSpec.parameters and .nominal out"):
+            p._complete(dataclasses.replace(spec, **given))

@@ -21,16 +21,11 @@ recertify = importlib.import_module("tsfm_jax.refine.recertify")
 BOX = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
 
 
-class BoxPendulum(InvertedPendulum):
-    def initial_set(self):
-        return BOX
-
-
 @pytest.fixture(scope="module")
 def peak_design():
-    plant = BoxPendulum()
+    plant = InvertedPendulum()
     d = design(plant, plant.default_lam(), plant.design_spec(), peak=("effort",), input_bound=100.0,
-               solver=Clarabel())
+               initial_set=BOX, solver=Clarabel())
     assert d.verified, d.reasons
     return plant, d
 

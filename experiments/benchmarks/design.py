@@ -98,8 +98,9 @@ def rules_model(r: int) -> TSModel:
     if r not in (4, 8, 16, 32):
         raise ValueError(f"r: expected 4, 8, 16 or 32, got {r}")
     hc = HalfCar()
-    inv = [(1.0 / hi, 1.0 / lo) for lo, hi in (hc.ms_box, hc.muf_box, hc.mur_box)]
-    nom_mur = 2.0 / (hc.mur_box[0] + hc.mur_box[1])
+    box = {p.name: p.box for p in hc.parameters()}
+    inv = [(1.0 / hi, 1.0 / lo) for lo, hi in (box["ms"], box["muf"], box["mur"])]
+    nom_mur = 2.0 / (box["mur"][0] + box["mur"][1])
     damp = [(0.8 * float(hc.csf), 1.2 * float(hc.csf)), (0.8 * float(hc.csr), 1.2 * float(hc.csr))]
     n_prem = {4: 2, 8: 3, 16: 4, 32: 5}[r]
     mats = []

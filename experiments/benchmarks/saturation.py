@@ -39,16 +39,6 @@ from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
 T1, RTOL, ATOL, NSAVE = 3.0, 1e-6, 1e-9, 301
 
 
-class LimitedHalfCar(HalfCar):
-    """The half-car with both actuator forces limited to +-force_limit N."""
-
-    force_limit: float = eqx.field(static=True, default=2000.0)
-
-    def actuator_limits(self):
-        f = float(self.force_limit)
-        return np.full(2, -f), np.full(2, f)
-
-
 def chunk(plant, law, cfg):
     """What one sweep chunk computes (`sim.sweep._chunk_fn`): rollout + metrics per case."""
     res = batch_rollout(plant, law, cfg)
@@ -77,9 +67,10 @@ def main(argv=None):
     compile0 = time.perf_counter() - t0
     peak = float(np.max(np.asarray(out0[0])))
     bind = a.binding * peak
-    variants = {"no_limits": (base, cfg_on), "limits_off": (batch(LimitedHalfCar()), cfg_off),
-                "limits_inactive": (batch(LimitedHalfCar()), cfg_on),
-                "limits_binding": (batch(LimitedHalfCar(force_limit=bind)), cfg_on)}
+    limited = HalfCar(force_limit=2000.0)  # +-force_max on both forces
+    variants = {"no_limits": (base, cfg_on), "limits_off": (batch(limited), cfg_off),
+                "limits_inactive": (batch(limited), cfg_on),
+                "limits_binding": (batch(HalfCar(force_limit=bind)), cfg_on)}
     compile_s, outs = {"no_limits": compile0}, {"no_limits": out0}
     for name, (p, c) in variants.items():
         if name == "no_limits":

@@ -13,13 +13,13 @@ import jax.numpy as jnp
 from tsfm_jax.core import ChainGenerator, Sinusoid
 from tsfm_jax.design import Specification
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
-from tsfm_jax.plants import AbstractPlant, Parameter
+from tsfm_jax.plants import AbstractPlant, param
 
 
 class TorquePendulum(AbstractPlant):
-    m: float = 1.0       # bob mass, kg (uncertain)
-    l: float = 1.0       # rod length, m
-    c: float = 0.2       # friction, N m s
+    m: float = param(1.0, box=(0.8, 1.2), unit="kg", doc="bob mass")
+    l: float = param(1.0, unit="m", doc="rod length")
+    c: float = param(0.2, unit="N m s", doc="friction")
     g: float = 9.8
     theta_max: float = eqx.field(static=True, default=0.8)
     u_max: float = eqx.field(static=True, default=30.0)
@@ -42,9 +42,6 @@ class TorquePendulum(AbstractPlant):
     def initial_state(self):
         return jnp.array([0.4, 0.0])
 
-    def parameters(self):
-        return (Parameter("m", 1.0, (0.8, 1.2)),)
-
     def sector(self):
         l2 = self.l**2
 
@@ -62,7 +59,6 @@ class TorquePendulum(AbstractPlant):
             matrices=matrices,
             n=2,
             region={0: (-self.theta_max, self.theta_max)},
-            parameters={"m": (0.8, 1.2)},
             channels=(Channel("angle", (0,), (0,)), Channel("effort", (1,), (0,))),
             free_box=(-3.0, 3.0),
             input_box=(-30.0, 30.0),

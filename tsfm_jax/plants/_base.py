@@ -1,17 +1,24 @@
 """The plant contract: everything plant-specific lives in the plant class (docs/OWN_PLANT.md,
 docs/METHOD.md sections 1, 8, 9).
 
-A plant is an `equinox.Module` whose dataclass fields are its physical parameters. Every
-method below is pure JAX unless it says "eager": it must run under `jax.jit`, `jax.vmap`
-(over a batch of plants, see `as_batch`) and `jax.grad`, with x a float64 array. Shapes:
-n states, m inputs, p disturbance inputs, q performance outputs, r rules.
+A plant is an `equinox.Module` whose dataclass fields are its physical parameters, each one
+declared once with `param` (its default = the nominal value, and for an uncertain parameter
+its box, unit and doc). `AbstractPlant` has three kinds of methods (its docstring has the
+tables): abstract ones every plant gives, hooks with documented defaults, and final ones
+(the machinery: the sampler, the checked copy, the sector model), which a plant does not
+override. Every method is pure JAX unless it says "eager": it must run under `jax.jit`,
+`jax.vmap` (over a batch of plants, see `as_batch`) and `jax.grad`, with x a float64 array.
+Shapes: n states, m inputs, p disturbance inputs, q performance outputs, r rules.
 """
 
 from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -30,13 +37,16 @@ from ._limits import checked_actuator_limits
 
 @dataclasses.dataclass(frozen=True)
 class Parameter:
-    """An uncertain plant parameter: the dataclass field `name`, its nominal value and its
-    box (lo, hi) (the T-S model must be exact for every value in the box)."""
+    """An uncertain plant parameter, as declared on its field by `param`: the field `name`,
+    its nominal value (the field's default), its box (lo, hi) (the T-S model must be exact
+    for every value in the box), its unit and doc. `AbstractPlant.parameters()` returns
+    them; a plant does not build them itself."""
 
     name: str
     nominal: float
     box: tuple[float, float]
-    description: str = ""
+    unit: str = ""
+    doc: str = ""
 
     def __post_init__(self):
         lo, hi = self.box
@@ -50,6 +60,67 @@ class Parameter:
             raise ValueError(f"Parameter {self.name!r}: nominal {self.nominal} outside its box {self.box}")
 
 
+#: the key of `param`'s declaration in a dataclass field's metadata
+PARAM_KEY = "tsfm_jax.param"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Declaration:
+    """What `param` stores in the field's metadata (the default is the field's own)."""
+
+    box: tuple[Any, Any] | None
+    unit: str
+    doc: str
+
+
+def param(default: float, *, box: tuple[float, float] | None = None, unit: str = "", doc: str = "") -> Any:
+    """A physical parameter of a plant, declared once, on its field:
+
+        m: float = param(2.0, box=(1.5, 2.5), unit="kg", doc="pendulum mass")
+
+    `default` is the field's default and, with a `box` (lo, hi), the parameter's nominal
+    value: the parameter is then uncertain. Everything else derives from this one line:
+    `parameters()` (a `Parameter` per boxed field, in field order), the sampler's draw
+    (uniform in the box), the checks of `with_parameters` and the constructor (a value
+    outside the box is refused), and the `parameters` / `nominal` entries of the plant's
+    `SectorSpec` (filled in from the declarations; `sector()` does not repeat them).
+    Without a box the field is a fixed parameter, documented by its `unit` and `doc`.
+
+    The field is an ordinary dataclass field (`equinox.field` with the declaration in its
+    metadata under PARAM_KEY): an array leaf, batched by `sample` / `as_batch`, traced
+    under jit and differentiable. The declaration is checked when the class is created
+    (finite nominal inside a finite box lo < hi)."""
+    return eqx.field(default=default, metadata={PARAM_KEY: _Declaration(box, str(unit), str(doc))})
+
+
+def _as_parameter(name: str, default, decl: _Declaration) -> Parameter:
+    """The `Parameter` of one boxed `param` field (ValueError naming the field)."""
+    try:
+        lo, hi = (float(v) for v in decl.box)
+    except (TypeError, ValueError):
+        raise ValueError(f"field {name!r}: param(box=...) must be (lo, hi), two numbers, got {decl.box!r}") from None
+    try:
+        nominal = float(default)
+    except (TypeError, ValueError):
+        raise ValueError(f"field {name!r}: param(...) default (the nominal value) must be a number, "
+                         f"got {default!r}") from None
+    try:
+        return Parameter(name, nominal, (lo, hi), decl.unit, decl.doc)
+    except ValueError as e:
+        raise ValueError(f"field {name!r}: param(...): {str(e).removeprefix(f'Parameter {name!r}: ')}") from None
+
+
+@functools.cache
+def _declared(cls: type) -> tuple[Parameter, ...]:
+    """The uncertain parameters of a plant class: its boxed `param` fields, in field order."""
+    out = []
+    for f in dataclasses.fields(cls):
+        decl = f.metadata.get(PARAM_KEY)
+        if decl is not None and decl.box is not None:
+            out.append(_as_parameter(f.name, f.default, decl))
+    return tuple(out)
+
+
 class Cases(eqx.Module):
     """A batch of simulation cases: `plant` with every parameter leaf batched "B", x0 "B n"."""
 
@@ -61,36 +132,121 @@ class Cases(eqx.Module):
         return int(self.x0.shape[0])
 
 
+#: the class default of `premise_bounds` until `AbstractPlant.__post_init__` sets it
+_NOT_BUILT = "not built"
+
+#: the machinery of AbstractPlant: a plant does not override these (refused at class creation)
+FINAL_METHODS = ("parameters", "theta", "with_parameters", "sample", "sector_model", "check_model")
+
+#: the hooks of the T-S model: `sector`, or all three of the others
+_MODEL_HOOKS = ("ts_model", "memberships", "in_region")
+
+
 class AbstractPlant(eqx.Module):
     """A nonlinear plant x' = A(x) x + B1(x) (u + g(x)) + B2(x) w, z = C(x) x + D(x) u
     (eq. (1)), with a T-S model that is exact on a region.
 
-    Must implement: `vector_field`, `disturbance`, `actuator_term`, `outputs`,
-    `initial_state`, and EITHER `sector` (the T-S model is then built automatically,
-    recommended) OR all three of `ts_model`, `memberships`, `in_region`.
-    Should implement (the defaults say what they do): `parameters`, `default_lam`,
-    `design_spec`, `default_horizon`, `default_law`, `tracking_generator`,
-    `named_metrics`, `default_cost`, `sample_initial_states`, `actuator_limits`.
+    **Fields.** The physical parameters are dataclass fields declared with `param`, one
+    line each (default = nominal, box, unit, doc); a box makes the parameter uncertain.
+    They are array leaves, so a batch of load cases is a plant PyTree with a leading batch
+    axis on those leaves (`as_batch`, `sample`). Settings that never vary (the region,
+    limits, scales) are `eqx.field(static=True)`.
 
-    Physical parameters are array leaves, so a batch of load cases is a plant PyTree with
-    a leading batch axis on those leaves (`as_batch`, `sample`). Everything static (boxes,
-    limits) is an `eqx.field(static=True)`.
+    **Abstract methods** (every plant gives them; pure JAX):
 
-    Building a plant (its constructor, or `with_parameters` of a fixed field) computes the
-    premise bounds of `sector()` once, eagerly, and checks the model; they are stored in the
-    static field `premise_bounds` (a `BoundsRecord`, with the fixed-field values they were
-    computed for) and travel with the plant into jit / vmap / grad (plants/_bounds.py).
+    | method | returns |
+    |---|---|
+    | `vector_field(t, x, u)` | x' "n": the whole right-hand side, B1 g(x) and B2 w included |
+    | `disturbance(t, x)` | w "p" |
+    | `actuator_term(x)` | g(x) "m" (zeros if none) |
+    | `outputs(x, u)` | z "q" |
+    | `initial_state()` | x(0) "n" |
+
+    **The T-S model:** `sector()` (the model is then built, checked and bounded for you,
+    recommended) or all three of `ts_model()`, `memberships(x)`, `in_region(x)`; checked
+    when the plant is built.
+
+    **Hooks** (override as needed; the section "hooks" of this class holds them all):
+
+    | hook | default |
+    |---|---|
+    | `sector()` | none: give it, or the three below |
+    | `ts_model()`, `memberships(x)`, `in_region(x)` | from `sector()` |
+    | `operating_point()` | None: the region contains x = 0 |
+    | `check_settings()` | no check (eager checks of the settings, before the model is built) |
+    | `actuator_limits()` | None: no limits |
+    | `simulation_field()` | `vector_field` |
+    | `sample_initial_states(rng, n)` | `initial_state()` for every case |
+    | `default_lam()` | None: lambda required |
+    | `design_spec()` | every channel in the objective, no bound |
+    | `initial_set()` | None |
+    | `default_horizon()` | 10.0 s |
+    | `default_law()` | "smc" |
+    | `tracking_generator()` | None: no tracking task |
+    | `named_metrics(res, generic)` | {} |
+    | `signal_info(kind)` | the T-S model's names |
+    | `default_cost(law)` | `TrackingCost()` |
+
+    **Final** (the machinery; refused at class creation when overridden): `parameters`,
+    `theta`, `with_parameters`, `sample`, `sector_model`, `check_model`. The built-in
+    plants are final classes (`typing.final`; subclassing one is refused): a plant of
+    your own derives from AbstractPlant.
+
+    Building a plant (its constructor, `dataclasses.replace`, or `with_parameters` of a
+    fixed field) checks it and computes the premise bounds of `sector()` once, eagerly;
+    they are stored in the field `premise_bounds` (a `BoundsRecord` with the fixed-field
+    values they were computed for, carried in the tree structure) and travel with the
+    plant into jit / vmap / grad (plants/_bounds.py).
     """
 
-    #: the premise bounds of `sector()` and the fixed-field values they belong to; set when
-    #: the plant is built (None for a plant without `sector()`); not an __init__ argument
-    premise_bounds: BoundsRecord | None = eqx.field(static=True, default=None, init=False, repr=False)
+    #: the premise bounds of `sector()` and the fixed-field values they belong to; set by
+    #: `__post_init__` (None for a plant without `sector()`); not an __init__ argument
+    premise_bounds: BoundsRecord | None = eqx.field(default=_NOT_BUILT, init=False, repr=False)
+
+    # --- class creation: the contract checked once per class -----------------------------------
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        name = cls.__name__
+        for base in cls.__mro__[1:]:
+            if base.__dict__.get("__final__", False):
+                raise TypeError(f"{name}: {base.__name__} is a final plant class and cannot be subclassed; "
+                                f"derive {name} from AbstractPlant (docs/OWN_PLANT.md), or set "
+                                f"{base.__name__}'s fields and settings through its constructor")
+        if "parameters" in cls.__dict__:
+            raise TypeError(f"{name}: parameters() is derived from the field declarations: declare each "
+                            f"uncertain parameter once, on its field, e.g. `m: float = param(2.0, box=(1.5, 2.5), "
+                            f"unit='kg', doc='pendulum mass')` (from tsfm_jax.plants import param), and delete "
+                            f"{name}.parameters()")
+        for meth in FINAL_METHODS:
+            if meth in cls.__dict__:
+                raise TypeError(f"{name}: {meth}() is final (the machinery of AbstractPlant) and is not "
+                                f"overridden; a plant gives the abstract methods and overrides hooks "
+                                f"(AbstractPlant's docstring lists them)")
+        for attr, value in cls.__dict__.items():  # the class's own declarations, before the dataclass
+            if isinstance(value, dataclasses.Field) and PARAM_KEY in value.metadata:
+                decl = value.metadata[PARAM_KEY]
+                if value.metadata.get("static", False):
+                    raise ValueError(f"{name}: field {attr!r}: a param(...) field is an array leaf, not static")
+                if decl.box is not None:
+                    try:
+                        _as_parameter(attr, value.default, decl)
+                    except ValueError as e:
+                        raise ValueError(f"{name}: {e}") from None
+
+    # --- construction: checks and the premise bounds ---------------------------------------------
+    def __post_init__(self):
+        # Runs at the end of the dataclass __init__, while equinox lets the fields be set:
+        # the settings' own checks first, then the plant's values, its T-S model and its
+        # premise bounds (every error one ValueError line starting with the class name).
+        self.check_settings()
+        self.premise_bounds = self._build_record()
 
     def __check_init__(self):
-        # Runs after every subclass's own __check_init__ (equinox calls them along the MRO),
-        # for the dataclass __init__ and a custom one alike: the one place every
-        # construction passes. The record is written into the new, not yet shared, object.
-        object.__setattr__(self, _bounds.FIELD, self._build_record())
+        if self.premise_bounds is _NOT_BUILT:
+            name = type(self).__name__
+            raise TypeError(f"{name}: AbstractPlant.__post_init__ did not run (it checks the plant and computes "
+                            f"its premise bounds): a __post_init__ of {name} must call super().__post_init__(), "
+                            f"and a custom __init__ must end with self.__post_init__()")
 
     def _build_record(self) -> BoundsRecord | None:
         """Check the plant (`_check_fields`) and compute its BoundsRecord (eager), or None
@@ -101,6 +257,10 @@ class AbstractPlant(eqx.Module):
         name = type(self).__name__
         self._check_fields()
         if type(self).sector is AbstractPlant.sector:
+            missing = [m for m in _MODEL_HOOKS if getattr(type(self), m) is getattr(AbstractPlant, m)]
+            if missing:
+                raise TypeError(f"{name}: no T-S model: define sector() (the model is built for you) or all "
+                                f"three of ts_model(), memberships() and in_region() (missing: {', '.join(missing)})")
             return None
 
         def spec_of(p):
@@ -118,21 +278,16 @@ class AbstractPlant(eqx.Module):
                 hint = (f"; it reads self.{declared[0]}, an uncertain parameter: read theta[{declared[0]!r}] "
                         f"instead" if declared else
                         f"; it reads the fixed field(s) {listed}: to let it vary, declare "
-                        f"{'it' if len(fields) == 1 else 'them'} uncertain (parameters()) and read the value "
-                        f"from theta")
+                        f"{'it' if len(fields) == 1 else 'them'} uncertain (param(..., box=...)) and read the "
+                        f"value from theta")
             raise ValueError(f"{name}: {e}{hint}") from None
         except ValueError as e:
             raise ValueError(f"{name}: {e}") from None
 
     def _check_fields(self) -> None:
-        """Eager checks of the values: every field leaf finite, the uncertain parameters
-        declared as fields with finite nominals and boxes, their current values in the box."""
+        """Eager checks of the values: every field leaf finite, every uncertain parameter's
+        current value in its box, the actuator limits well formed."""
         name = type(self).__name__
-        try:
-            params = self.parameters()
-        except ValueError as e:
-            raise ValueError(f"{name}: parameters(): {e}") from None
-        fields = {f.name for f in dataclasses.fields(self)}
         flat, _ = jax.tree_util.tree_flatten_with_path(self)
         for path, leaf in flat:
             if eqx.is_array_like(leaf) and not np.all(np.isfinite(np.asarray(leaf, dtype=float))):
@@ -140,9 +295,7 @@ class AbstractPlant(eqx.Module):
                 shown = float(a) if a.ndim == 0 else a.ravel()[~np.isfinite(a.ravel())][0]
                 raise ValueError(f"{name}: field {jax.tree_util.keystr(path).lstrip('.')!r} = {shown} is not "
                                  f"finite; every field must be a finite number (fix its default or the value passed)")
-        for p in params:
-            if p.name not in fields:
-                raise ValueError(f"{name}: parameters() names {p.name!r}, which is not a field of the plant")
+        for p in self.parameters():
             a = np.asarray(getattr(self, p.name), dtype=float)
             lo, hi = p.box
             if not np.all((a >= lo) & (a <= hi)):
@@ -151,14 +304,15 @@ class AbstractPlant(eqx.Module):
                                  f"is exact only inside it)")
         checked_actuator_limits(self)  # the number of inputs is checked where it is known (sim.validate)
 
-    # --- the nonlinear plant (must implement; pure JAX) -------------------------------------
+    # --- abstract methods: the nonlinear plant (pure JAX) -----------------------------------------
     @abc.abstractmethod
     def vector_field(self, t: Float[Array, ""], x: State, u: Input) -> State:
         """x' "n" of the nonlinear plant at time t, state x "n", input u "m".
 
         It is the WHOLE right-hand side: it includes the matched term B1(x) g(x) (with g from
         `actuator_term`) and the disturbance term B2(x) w (with w from `disturbance(t, x)`);
-        the simulator integrates exactly this. Pure JAX (runs under jit/vmap/grad)."""
+        the simulator integrates exactly this (or `simulation_field()`, the same field).
+        Pure JAX (runs under jit/vmap/grad)."""
 
     @abc.abstractmethod
     def disturbance(self, t: Float[Array, ""], x: State) -> Disturbance:
@@ -179,90 +333,18 @@ class AbstractPlant(eqx.Module):
     def initial_state(self) -> State:
         """x(0) "n" of the default simulation."""
 
-    def actuator_limits(self) -> tuple[Float[np.ndarray, " m"], Float[np.ndarray, " m"]] | None:
-        """The actuator limits (lo "m", hi "m"), or None (default): no limits.
-
-        With limits, `simulate`, `sweep` and `refine` integrate x' = f(t, x, clip(u, lo, hi))
-        (the law's command u saturated inside the vector field; opt out with
-        `make_config(..., saturate=False)` or `--no-saturation`) and report per case the
-        peak |u| per input (commanded and applied), the fraction of the horizon at a limit
-        and a `saturated` flag. An infinite entry leaves that side of that input unlimited.
-        The limits are constants of the plant (numbers or static fields, not uncertain
-        parameters); they are checked eagerly (`checked_actuator_limits`: one ValueError
-        line for NaN, lo >= hi, or a length other than m)."""
-        return None
-
-    # --- the T-S model ------------------------------------------------------------------------
+    # --- hooks: override as needed (each default documented here) ----------------------------------
     def sector(self) -> SectorSpec:
         """The sector-nonlinearity declaration of the T-S model (tsfm_jax.fuzzy.SectorSpec):
-        premises z_k = phi_k(x, theta), the matrices as (multi-)affine functions of z, the
-        region and the parameter boxes. Premise functions and `matrices` may use the
-        plant's fixed fields (self.l, ...); uncertain parameters come in through theta
-        (a dict name -> value, see `theta`). Override this, or the three methods below."""
+        premises z_k = phi_k(x, theta), the matrices as (multi-)affine functions of z and
+        the region. Premise functions and `matrices` may use the plant's fixed fields
+        (self.l, ...); uncertain parameters come in through theta (a dict name -> value, see
+        `theta`). The parameter boxes and nominal values are filled in from the `param`
+        declarations (leave SectorSpec.parameters and .nominal out). Default: none; give
+        it, or override `ts_model`, `memberships` and `in_region`."""
         raise NotImplementedError(
             f"{type(self).__name__}: define sector() (automatic T-S model) or override ts_model(), "
             f"memberships() and in_region()")
-
-    def sector_model(self) -> SectorModel:
-        """The SectorModel of `sector()` with this plant's premise bounds (`premise_bounds`,
-        computed when the plant was built: dense grid + pattern search, or the declared
-        bounds checked; the model checked against the plant at 2000 random points). Under
-        jit / vmap / grad the recorded bounds are used and the vertex matrices are rebuilt
-        from the (possibly traced) fields; if a fixed field the bounds depend on differs
-        from its recorded value, eagerly the bounds are recomputed, under a trace the
-        outputs raise (`equinox.error_if`)."""
-        rec = self.premise_bounds
-        spec = self._complete(self.sector())
-        if _bounds.is_concrete(self):
-            if rec is None or not _bounds.matches(rec, self):
-                rec = self._checked_record(rec)
-            return SectorModel.from_bounds(spec, rec.bounds)
-        if rec is None:
-            raise ValueError(f"{type(self).__name__}: no premise bounds: this plant was built inside "
-                             f"jit/vmap/grad (traced fields); build it outside and pass it in")
-        return SectorModel.from_bounds(spec, rec.bounds, guard=_bounds.guard(rec, self))
-
-    def _checked_record(self, rec: BoundsRecord | None) -> BoundsRecord:
-        """Eager recomputation for a plant whose record is missing or stale; a field batched
-        with values other than the recorded ones cannot have one set of bounds."""
-        if rec is not None:
-            for name in _bounds.stale_fields(rec, self):
-                a = np.asarray(_bounds._values(self, "." + name))
-                if a.ndim and not np.all(a == a.ravel()[0]):
-                    raise ValueError(f"{type(self).__name__}: field {name!r} is batched with different values "
-                                     f"{a.ravel()[:4].tolist()}..., but the premise bounds depend on it "
-                                     f"(computed for {rec.describe()}); declare {name!r} an uncertain "
-                                     f"parameter (parameters()) or build one plant per value")
-        new = self._build_record()
-        if new is None:
-            raise ValueError(f"{type(self).__name__}: define sector() (automatic T-S model) or override "
-                             f"ts_model(), memberships() and in_region()")
-        return new
-
-    def _complete(self, spec: SectorSpec) -> SectorSpec:
-        """Fill SectorSpec.parameters / nominal from `parameters()` where not given; refuse a
-        declaration whose boxes disagree with `parameters()`."""
-        if not isinstance(spec, SectorSpec):
-            raise ValueError(f"sector: {type(self).__name__}.sector() must return a SectorSpec, "
-                             f"got {type(spec).__name__}")
-        if spec.operating_point is None and self.operating_point() is not None:
-            spec = dataclasses.replace(spec, operating_point=tuple(
-                float(v) for v in np.asarray(self.operating_point(), dtype=float).ravel()))
-        params = self.parameters()
-        if not params:
-            return spec
-        mine = {p.name: (float(p.box[0]), float(p.box[1])) for p in params}
-        if not spec.parameters:
-            spec = dataclasses.replace(spec, parameters=mine)
-        else:
-            for k, box in spec.parameters.items():
-                if k in mine and tuple(float(b) for b in box) != mine[k]:
-                    raise ValueError(f"sector: parameters[{k!r}] = {tuple(box)} disagrees with "
-                                     f"parameters() box {mine[k]}")
-        if spec.nominal is None:
-            spec = dataclasses.replace(spec, nominal={p.name: float(p.nominal) for p in params
-                                                      if p.name in spec.parameters})
-        return spec
 
     def ts_model(self) -> TSModel:
         """The r stacked rule matrices A (r,n,n), B1 (r,n,m), B2 (r,n,p), C (r,q,n), D (r,q,m)
@@ -279,22 +361,6 @@ class AbstractPlant(eqx.Module):
         is inside its bounds. Pure JAX; default from `sector()`."""
         return self.sector_model().in_region(x, self.theta())
 
-    def check_model(self, *, n_points: int = 10_000, seed: int = 0, rtol_matrices: float = 1e-12,
-                    rtol_field: float = 1e-10) -> dict:
-        """Eager exactness check of the sector model (SectorModel.validate) at `n_points`
-        random points of the region x parameter box: blended rule matrices vs matrices(z(x))
-        and the T-S vector field vs `vector_field`. Returns the figures; ValueError above
-        the tolerances."""
-        return self._validate(self.sector_model(), n_points=n_points, seed=seed, rtol_matrices=rtol_matrices,
-                              rtol_field=rtol_field)
-
-    def _validate(self, sm: SectorModel, **kw) -> dict:
-        def field(t, x, u, theta):
-            p = self.with_parameters(check=False, **theta)
-            return p.vector_field(t, x, u), p.actuator_term(x), p.disturbance(t, x)
-
-        return sm.validate(field, **kw)
-
     def operating_point(self) -> State | None:
         """The state the sector region must contain and where every premise must be finite
         (checked when the plant is built). Default None: x = 0, the equilibrium the design
@@ -302,10 +368,106 @@ class AbstractPlant(eqx.Module):
         from 0); the region must still contain the returned state."""
         return None
 
-    # --- uncertain parameters and the one sampler -----------------------------------------------
+    def check_settings(self) -> None:
+        """Eager checks of the plant's settings (its static fields: a region, a scale, a
+        limit), run when the plant is built, before its T-S model is: raise one ValueError
+        line starting with the class name. Default: none."""
+
+    def actuator_limits(self) -> tuple[Float[np.ndarray, " m"], Float[np.ndarray, " m"]] | None:
+        """The actuator limits (lo "m", hi "m"), or None (default): no limits.
+
+        With limits, `simulate`, `sweep` and `refine` integrate x' = f(t, x, clip(u, lo, hi))
+        (the law's command u saturated inside the vector field; opt out with
+        `make_config(..., saturate=False)` or `--no-saturation`) and report per case the
+        peak |u| per input (commanded and applied), the fraction of the horizon at a limit
+        and a `saturated` flag. An infinite entry leaves that side of that input unlimited.
+        The limits are constants of the plant (numbers or static fields, not uncertain
+        parameters); they are checked eagerly (`checked_actuator_limits`: one ValueError
+        line for NaN, lo >= hi, or a length other than m)."""
+        return None
+
+    def simulation_field(self) -> Callable[[Float[Array, ""], State, Input], State]:
+        """The field (t, x, u) -> x' "n" the simulator integrates: the same dynamics as
+        `vector_field`, with what does not depend on (t, x, u) computed once. The simulator
+        calls this once per case, outside the ODE solve, and integrates the returned
+        callable (e.g. a module holding the true-parameter matrices). Default:
+        `self.vector_field`."""
+        return self.vector_field
+
+    def sample_initial_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, n_states) initial states of n sampled cases, drawn with `rng` after the
+        parameters (`sample`). Default: `initial_state()` for every case (no draw)."""
+        x0 = np.asarray(self.initial_state(), dtype=float)
+        return np.broadcast_to(x0, (n, x0.shape[0])).copy()
+
+    def default_lam(self) -> float | None:
+        """The sliding pole lambda < 0 of `design` when --lam is not given (None: required)."""
+        return None
+
+    def design_spec(self):
+        """The default H2 specification, a `Specification` (objective channels, bounds
+        {channel: bound on its squared H2 norm}; default: every channel in the objective, no
+        bound) (docs/METHOD.md sections 4, 8, 9: a one-channel problem with D = 0 is cheap
+        control; bound an effort channel)."""
+        from ..core.specification import Specification
+
+        return Specification(objective=tuple(self.ts_model().channel_names))
+
+    def initial_set(self):
+        """The set of initial states the design's peak input bound is certified for
+        (`design(..., input_bound=u_max)`; docs/METHOD.md section 12): a
+        `tsfm_jax.core.initial_set.InitialSet` (box vertices, vertices, or an ellipsoid,
+        containing the equilibrium x = 0), or None (the default: none declared)."""
+        return None
+
+    def default_horizon(self) -> float:
+        """Final time (s) of `simulate`, `sweep` and `refine` when none is given. Default 10."""
+        return 10.0
+
+    def default_law(self) -> str:
+        """The law `refine` uses when none is given: "smc" (eqs. (22)-(25), the default) or
+        "tracking" (eqs. (60)-(75), needs `tracking_generator`)."""
+        return "smc"
+
+    def tracking_generator(self):
+        """The desired-state generator of the tracking law (eqs. (71)-(72)), e.g.
+        `tsfm_jax.core.ChainGenerator(reference, n, y_index, v_index)`; None (default): this
+        plant has no tracking task."""
+        return None
+
+    def named_metrics(self, res, generic: dict) -> dict:
+        """Plant-specific metrics of ONE case (added to `core.metrics.case_metrics`): res a SimResult of one
+        case, generic the package's metrics of it (control_energy, z_rms "q", ...). Pure JAX,
+        each value a scalar. Default none."""
+        return {}
+
+    def signal_info(self, kind: str) -> list[tuple[str, float | None]] | None:
+        """Plot labels of the entries of x ("x"), z ("z") or u ("u"): [(label with unit,
+        |limit| or None)], or None for index labels. Default: the T-S model's state / output
+        names, no limits; for "u", with actuator limits declared, the input names (u1, u2,
+        ... without) with the limit where `actuator_limits()` gives a finite one symmetric
+        about 0 (None without limits). Plain Python, not under jit."""
+        model = self.ts_model()
+        if kind == "u":
+            lims = checked_actuator_limits(self)
+            if lims is None:
+                return None
+            labels = model.input_names or tuple(f"u{i + 1}" for i in range(model.m))
+            sym = [float(h) if np.isfinite(h) and lo == -h else None for lo, h in zip(*lims, strict=True)]
+            return [(str(nm), lim) for nm, lim in zip(labels, sym, strict=True)]
+        names = {"x": model.state_names, "z": model.output_names}.get(kind)
+        return [(str(nm), None) for nm in names] if names else None
+
+    def default_cost(self, law: str):
+        """The default per-case refinement cost for `law` (a tsfm_jax.core.costs cost object).
+        Default: tracking ISE + 0.1 x control energy (normalized), for any law."""
+        return TrackingCost()
+
+    # --- final: the machinery (not overridden) -----------------------------------------------------
     def parameters(self) -> tuple[Parameter, ...]:
-        """The uncertain parameters (name = a dataclass field, nominal, box). Default none."""
-        return ()
+        """The uncertain parameters: one `Parameter` per field declared with
+        `param(..., box=...)`, in field order (none without such fields)."""
+        return _declared(type(self))
 
     def theta(self) -> dict:
         """{name: current value} of the uncertain parameters (what premises receive)."""
@@ -318,7 +480,7 @@ class AbstractPlant(eqx.Module):
         bounds (recomputed eagerly)."""
         if not values:
             return self
-        fields = {f.name for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
+        fields = {f.name for f in dataclasses.fields(self) if f.init and not f.metadata.get("static", False)}
         boxes = {p.name: p.box for p in self.parameters()}
         for k, v in values.items():
             if k not in fields:
@@ -334,18 +496,12 @@ class AbstractPlant(eqx.Module):
         names = list(values)
         new = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
                           [jnp.asarray(values[k], dtype=float) for k in names])
-        rec = new.premise_bounds
-        if rec is not None and _bounds.is_concrete(new) and not _bounds.matches(rec, new):
+        rec = new.premise_bounds  # (not yet a record while the plant itself is being built)
+        if isinstance(rec, BoundsRecord) and _bounds.is_concrete(new) and not _bounds.matches(rec, new):
             # a fixed field the premise bounds depend on changed: this copy gets its own
-            # (a fresh object, not yet shared)
-            object.__setattr__(new, _bounds.FIELD, new._checked_record(rec))
+            new = eqx.tree_at(lambda q: q.premise_bounds, new, new._checked_record(rec),
+                              is_leaf=lambda v: isinstance(v, BoundsRecord))
         return new
-
-    def sample_initial_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        """(n, n_states) initial states of n sampled cases, drawn with `rng` after the
-        parameters. Default: `initial_state()` for every case (no draw)."""
-        x0 = np.asarray(self.initial_state(), dtype=float)
-        return np.broadcast_to(x0, (n, x0.shape[0])).copy()
 
     def sample(self, n: int, seed: int = 0, *, mode: str = "uniform") -> Cases:
         """n simulation cases: THE sampler of the package (sim, refine, reproduce use it).
@@ -378,69 +534,79 @@ class AbstractPlant(eqx.Module):
         x0 = self.sample_initial_states(rng, n)
         return Cases(plant=as_batch(self.with_parameters(check=False, **vals), n), x0=jnp.asarray(x0))
 
-    # --- defaults of the tool chain (override as needed) -----------------------------------------
-    def default_lam(self) -> float | None:
-        """The sliding pole lambda < 0 of `design` when --lam is not given (None: required)."""
-        return None
+    def sector_model(self) -> SectorModel:
+        """The SectorModel of `sector()` with this plant's premise bounds (`premise_bounds`,
+        computed when the plant was built: dense grid + pattern search, or the declared
+        bounds checked; the model checked against the plant at 2000 random points). Under
+        jit / vmap / grad the recorded bounds are used and the vertex matrices are rebuilt
+        from the (possibly traced) fields; if a fixed field the bounds depend on differs
+        from its recorded value, eagerly the bounds are recomputed, under a trace the
+        outputs raise (`equinox.error_if`)."""
+        rec = self.premise_bounds
+        spec = self._complete(self.sector())
+        if _bounds.is_concrete(self):
+            if rec is None or not _bounds.matches(rec, self):
+                rec = self._checked_record(rec)
+            return SectorModel.from_bounds(spec, rec.bounds)
+        if rec is None:
+            raise ValueError(f"{type(self).__name__}: no premise bounds: this plant was built inside "
+                             f"jit/vmap/grad (traced fields); build it outside and pass it in")
+        return SectorModel.from_bounds(spec, rec.bounds, guard=_bounds.guard(rec, self))
 
-    def design_spec(self):
-        """The default H2 specification, a `Specification` (objective channels, bounds
-        {channel: bound on its squared H2 norm}; default: every channel in the objective, no
-        bound) (docs/METHOD.md sections 4, 8, 9: a one-channel problem with D = 0 is cheap
-        control; bound an effort channel)."""
-        from ..core.specification import Specification
+    def check_model(self, *, n_points: int = 10_000, seed: int = 0, rtol_matrices: float = 1e-12,
+                    rtol_field: float = 1e-10) -> dict:
+        """Eager exactness check of the sector model (SectorModel.validate) at `n_points`
+        random points of the region x parameter box: blended rule matrices vs matrices(z(x))
+        and the T-S vector field vs `vector_field`. Returns the figures; ValueError above
+        the tolerances."""
+        return self._validate(self.sector_model(), n_points=n_points, seed=seed, rtol_matrices=rtol_matrices,
+                              rtol_field=rtol_field)
 
-        return Specification(objective=tuple(self.ts_model().channel_names))
+    # --- private helpers of the machinery ------------------------------------------------------------
+    def _checked_record(self, rec: BoundsRecord | None) -> BoundsRecord:
+        """Eager recomputation for a plant whose record is missing or stale; a field batched
+        with values other than the recorded ones cannot have one set of bounds."""
+        if rec is not None:
+            for name in _bounds.stale_fields(rec, self):
+                a = np.asarray(_bounds._values(self, "." + name))
+                if a.ndim and not np.all(a == a.ravel()[0]):
+                    raise ValueError(f"{type(self).__name__}: field {name!r} is batched with different values "
+                                     f"{a.ravel()[:4].tolist()}..., but the premise bounds depend on it "
+                                     f"(computed for {rec.describe()}); declare {name!r} an uncertain "
+                                     f"parameter (param(..., box=...)) or build one plant per value")
+        new = self._build_record()
+        if new is None:
+            raise ValueError(f"{type(self).__name__}: define sector() (automatic T-S model) or override "
+                             f"ts_model(), memberships() and in_region()")
+        return new
 
-    def initial_set(self):
-        """The set of initial states the design's peak input bound is certified for
-        (`design(..., input_bound=u_max)`; docs/METHOD.md section 12): a
-        `tsfm_jax.core.initial_set.InitialSet` (box vertices, vertices, or an ellipsoid,
-        containing the equilibrium x = 0), or None (the default: none declared)."""
-        return None
+    def _complete(self, spec: SectorSpec) -> SectorSpec:
+        """`sector()`'s SectorSpec with the parameter boxes and nominal values of the `param`
+        declarations and the plant's operating point; a declaration that repeats the boxes
+        or nominal values is refused (they are declared once, on the fields)."""
+        if not isinstance(spec, SectorSpec):
+            raise ValueError(f"sector: {type(self).__name__}.sector() must return a SectorSpec, "
+                             f"got {type(spec).__name__}")
+        if spec.parameters or spec.nominal is not None:
+            given = "parameters=" if spec.parameters else "nominal="
+            raise ValueError(f"sector: SectorSpec({given}...) repeats the uncertain parameters, which are "
+                             f"declared once, on their fields (param(nominal, box=(lo, hi))): leave "
+                             f"SectorSpec.parameters and .nominal out, the plant fills them in")
+        if spec.operating_point is None and self.operating_point() is not None:
+            spec = dataclasses.replace(spec, operating_point=tuple(
+                float(v) for v in np.asarray(self.operating_point(), dtype=float).ravel()))
+        params = self.parameters()
+        if params:
+            spec = dataclasses.replace(spec, parameters={p.name: p.box for p in params},
+                                       nominal={p.name: p.nominal for p in params})
+        return spec
 
-    def default_horizon(self) -> float:
-        """Final time (s) of `simulate`, `sweep` and `refine` when none is given."""
-        return 10.0
+    def _validate(self, sm: SectorModel, **kw) -> dict:
+        def field(t, x, u, theta):
+            p = self.with_parameters(check=False, **theta)
+            return p.vector_field(t, x, u), p.actuator_term(x), p.disturbance(t, x)
 
-    def default_law(self) -> str:
-        """The law `refine` uses when none is given: "smc" (eqs. (22)-(25)) or "tracking"
-        (eqs. (60)-(75), needs `tracking_generator`)."""
-        return "smc"
-
-    def tracking_generator(self):
-        """The desired-state generator of the tracking law (eqs. (71)-(72)), e.g.
-        `tsfm_jax.core.ChainGenerator(reference, n, y_index, v_index)`; None: this plant
-        has no tracking task."""
-        return None
-
-    def named_metrics(self, res, generic: dict) -> dict:
-        """Plant-specific metrics of ONE case (added to `core.metrics.case_metrics`): res a SimResult of one
-        case, generic the package's metrics of it (control_energy, z_rms "q", ...). Pure JAX,
-        each value a scalar. Default none."""
-        return {}
-
-    def signal_info(self, kind: str) -> list[tuple[str, float | None]] | None:
-        """Plot labels of the entries of x ("x"), z ("z") or u ("u"): [(label with unit,
-        |limit| or None)], or None for index labels. Default: the T-S model's state / output
-        names, no limits; for "u", with actuator limits declared, the input names (u1, u2,
-        ... without) with the limit where `actuator_limits()` gives a finite one symmetric
-        about 0 (None without limits). Plain Python, not under jit."""
-        model = self.ts_model()
-        if kind == "u":
-            lims = checked_actuator_limits(self)
-            if lims is None:
-                return None
-            labels = model.input_names or tuple(f"u{i + 1}" for i in range(model.m))
-            sym = [float(h) if np.isfinite(h) and lo == -h else None for lo, h in zip(*lims, strict=True)]
-            return [(str(nm), lim) for nm, lim in zip(labels, sym, strict=True)]
-        names = {"x": model.state_names, "z": model.output_names}.get(kind)
-        return [(str(nm), None) for nm in names] if names else None
-
-    def default_cost(self, law: str):
-        """The default per-case refinement cost for `law` (a tsfm_jax.core.costs cost object).
-        Default: tracking ISE + 0.1 x control energy (normalized), for any law."""
-        return TrackingCost()
+        return sm.validate(field, **kw)
 
 
 def as_batch(plant: AbstractPlant, n: int | None = None) -> AbstractPlant:

@@ -20,7 +20,9 @@ Table 1 is missing from the paper; the values are ref. [30]'s (docs/METHOD.md se
 Chosen here (the paper is silent): the force limit umax = 2000 N; the static wheel
 loads Fsf = (ms0 l2/(l1+l2) + muf0) g0, Fsr = (ms0 l1/(l1+l2) + mur0) g0 at the NOMINAL
 masses in the design channel (a fixed normalization; metrics use the true masses);
-actuator term g(x) = (0.5 x1, 0.5 x1) as printed in the paper.
+actuator term g(x) = (0.5 x1, 0.5 x1) as printed in the paper. force_limit (default None: no
+actuator limit, the paper's setting): both forces limited to |u| <= force_limit N in the
+simulation (`actuator_limits()`); it is not force_max, the scale of the constraint channel.
 
 T-S model (built by `fuzzy.sector_model` from `sector()`): premises mu = (1/ms, 1/muf,
 1/mur); A(mu), B1(mu), D(mu) are affine in each premise, so the 8 vertex rules are exact
@@ -32,22 +34,21 @@ is the vertex with the upper value of the premise (the LIGHT mass: M1 = (1/ms -
 
 from __future__ import annotations
 
+from typing import final
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from ..core.costs import HalfCarCost
 from ..fuzzy import Channel, Premise, SectorSpec, TSModel
-from ._base import AbstractPlant, Parameter
+from ._base import AbstractPlant, param
 from .road import bump_velocity
 
 #: the paper's rule order; entry 1 = upper premise value (light mass), 0 = lower value
 _PAPER_ORDER = ("M1N1O1", "M1N2O1", "M2N1O1", "M2N2O1", "M2N2O2", "M2N1O2", "M1N2O2", "M1N1O2")
 RULES = np.array([[1 if s[k] == "1" else 0 for k in (1, 3, 5)] for s in _PAPER_ORDER])
 
-MS_BOX = (621.0, 759.0)
-MUF_BOX = (39.6, 40.4)
-MUR_BOX = (44.55, 45.45)
 GRAVITY = 9.81
 
 CHANNELS = (
@@ -57,37 +58,34 @@ CHANNELS = (
 )
 
 
+@final
 class HalfCar(AbstractPlant):
-    """Example 2 plant. Masses and stiffnesses are leaves (vmap over load cases)."""
+    """Example 2 plant. Masses and stiffnesses are leaves (vmap over load cases); the three
+    masses are the uncertain parameters (eq. (84))."""
 
-    ms: float | jnp.ndarray = 690.0
-    muf: float | jnp.ndarray = 40.0
-    mur: float | jnp.ndarray = 45.0
-    inertia: float | jnp.ndarray = 1222.0
-    ksf: float | jnp.ndarray = 18000.0
-    ksr: float | jnp.ndarray = 22000.0
-    ktf: float | jnp.ndarray = 200000.0
-    ktr: float | jnp.ndarray = 200000.0
-    csf: float | jnp.ndarray = 1000.0
-    csr: float | jnp.ndarray = 1000.0
-    l1: float | jnp.ndarray = 1.3
-    l2: float | jnp.ndarray = 1.5
-    fault_gain: float | jnp.ndarray = 0.5
-    bump_height: float | jnp.ndarray = 0.1
-    bump_length: float | jnp.ndarray = 2.5
-    speed: float | jnp.ndarray = 20.0 / 3.6
+    ms: float | jnp.ndarray = param(690.0, box=(621.0, 759.0), unit="kg", doc="sprung (body) mass")
+    muf: float | jnp.ndarray = param(40.0, box=(39.6, 40.4), unit="kg", doc="front unsprung mass")
+    mur: float | jnp.ndarray = param(45.0, box=(44.55, 45.45), unit="kg", doc="rear unsprung mass")
+    inertia: float | jnp.ndarray = param(1222.0, unit="kg m^2", doc="body pitch inertia I")
+    ksf: float | jnp.ndarray = param(18000.0, unit="N/m", doc="front suspension stiffness")
+    ksr: float | jnp.ndarray = param(22000.0, unit="N/m", doc="rear suspension stiffness")
+    ktf: float | jnp.ndarray = param(200000.0, unit="N/m", doc="front tire stiffness")
+    ktr: float | jnp.ndarray = param(200000.0, unit="N/m", doc="rear tire stiffness")
+    csf: float | jnp.ndarray = param(1000.0, unit="N s/m", doc="front suspension damping")
+    csr: float | jnp.ndarray = param(1000.0, unit="N s/m", doc="rear suspension damping")
+    l1: float | jnp.ndarray = param(1.3, unit="m", doc="front axle to centre of mass")
+    l2: float | jnp.ndarray = param(1.5, unit="m", doc="rear axle to centre of mass")
+    fault_gain: float | jnp.ndarray = param(0.5, unit="N/m", doc="actuator term g(x) = fault_gain (x1, x1)")
+    bump_height: float | jnp.ndarray = param(0.1, unit="m", doc="height of the road bump")
+    bump_length: float | jnp.ndarray = param(2.5, unit="m", doc="length of the road bump")
+    speed: float | jnp.ndarray = param(20.0 / 3.6, unit="m/s", doc="vehicle speed")
     stroke_max: float = eqx.field(static=True, default=0.1)
     force_max: float = eqx.field(static=True, default=2000.0)
-    ms_box: tuple[float, float] = eqx.field(static=True, default=MS_BOX)
-    muf_box: tuple[float, float] = eqx.field(static=True, default=MUF_BOX)
-    mur_box: tuple[float, float] = eqx.field(static=True, default=MUR_BOX)
-    nominal: tuple[float, float, float] = eqx.field(static=True, default=(690.0, 40.0, 45.0))
+    force_limit: float | None = eqx.field(static=True, default=None)
 
-    def __check_init__(self):
-        for name in ("ms_box", "muf_box", "mur_box"):
-            lo, hi = getattr(self, name)
-            if not 0 < lo < hi:
-                raise ValueError(f"HalfCar: {name} must be (lo, hi) with 0 < lo < hi, got {(lo, hi)}")
+    def check_settings(self):
+        if self.force_limit is not None and not float(self.force_limit) > 0:  # NaN fails too
+            raise ValueError(f"HalfCar: force_limit must be > 0 (N) or None, got {self.force_limit}")
 
     # matrices as functions of the premises (1/ms, 1/muf, 1/mur) -----------------------------
     def _matrices(self, ims, imuf, imur):
@@ -116,7 +114,7 @@ class HalfCar(AbstractPlant):
         ])
         B1 = B1 * jnp.ones_like(ims * 1.0)
         B2 = jnp.zeros((8, 2)).at[2, 0].set(-1.0).at[3, 1].set(-1.0)
-        ms0, muf0, mur0 = self.nominal
+        ms0, muf0, mur0 = self._nominal()
         fsf = (ms0 * l2 / (l1 + l2) + muf0) * GRAVITY
         fsr = (ms0 * l1 / (l1 + l2) + mur0) * GRAVITY
         C = jnp.stack([
@@ -151,6 +149,13 @@ class HalfCar(AbstractPlant):
     def disturbance(self, t, x):
         return self.road_velocity(t)
 
+    def actuator_limits(self):
+        """|uf|, |ur| <= force_limit N, or None (no limit, the default)."""
+        if self.force_limit is None:
+            return None
+        f = float(self.force_limit)
+        return np.full(2, -f), np.full(2, f)
+
     def actuator_term(self, x):
         return self.fault_gain * jnp.stack([x[0], x[0]])
 
@@ -168,22 +173,20 @@ class HalfCar(AbstractPlant):
         """z at the true masses; the tire-load rows use the true static loads."""
         _, _, _, C, D = self._true()
         z = C @ x + D @ u
-        ms0, muf0, mur0 = self.nominal
+        ms0, muf0, mur0 = self._nominal()
         l1, l2 = self.l1, self.l2
         scale_f = (ms0 * l2 / (l1 + l2) + muf0) / (self.ms * l2 / (l1 + l2) + self.muf)
         scale_r = (ms0 * l1 / (l1 + l2) + mur0) / (self.ms * l1 / (l1 + l2) + self.mur)
         return z.at[4].multiply(scale_f).at[5].multiply(scale_r)
 
     # the T-S model ----------------------------------------------------------------------------
-    def _premise_bounds(self):
-        return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (self.ms_box, self.muf_box, self.mur_box))
+    def _nominal(self) -> tuple[float, float, float]:
+        """The nominal masses (ms, muf, mur) of the declarations: 690, 40, 45 kg."""
+        return tuple(p.nominal for p in self.parameters())
 
-    def parameters(self):
-        """ms, muf, mur uniform in their boxes (eq. (84)); nominal 690, 40, 45 kg."""
-        ms0, muf0, mur0 = self.nominal
-        return (Parameter("ms", ms0, self.ms_box, "sprung (body) mass, kg"),
-                Parameter("muf", muf0, self.muf_box, "front unsprung mass, kg"),
-                Parameter("mur", mur0, self.mur_box, "rear unsprung mass, kg"))
+    def _premise_bounds(self):
+        """(1/hi, 1/lo) of each mass box (ms, muf, mur)."""
+        return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (p.box for p in self.parameters()))
 
     def sector(self) -> SectorSpec:
         """Premises 1/ms, 1/muf, 1/mur (bounds given: exact, from the mass boxes); the
@@ -196,8 +199,6 @@ class HalfCar(AbstractPlant):
             matrices=lambda z: dict(zip(("A", "B1", "B2", "C", "D"), self._matrices(z[0], z[1], z[2]),
                                         strict=True)),
             n=8,
-            parameters={"ms": self.ms_box, "muf": self.muf_box, "mur": self.mur_box},
-            nominal=dict(zip(("ms", "muf", "mur"), self.nominal, strict=True)),
             rules=RULES,
             channels=CHANNELS,
             state_names=("x1 front stroke", "x2 rear stroke", "x3 front tire", "x4 rear tire",

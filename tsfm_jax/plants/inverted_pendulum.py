@@ -48,6 +48,8 @@ Choices (and why):
 
 from __future__ import annotations
 
+from typing import final
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -55,7 +57,7 @@ import numpy as np
 from ..core.reference import ChainGenerator, Sinusoid
 from ..core.signals import reaching_time
 from ..fuzzy import Channel, Premise, SectorSpec
-from ._base import AbstractPlant, Parameter
+from ._base import AbstractPlant, param
 
 CHANNELS = (
     Channel("angle", (0,), (0,), "pendulum angle theta (rad)"),
@@ -63,22 +65,21 @@ CHANNELS = (
 )
 
 
+@final
 class InvertedPendulum(AbstractPlant):
     """Inverted pendulum on a cart; m and M are the uncertain parameters."""
 
-    m: float | jnp.ndarray = 2.0
-    M: float | jnp.ndarray = 8.0
-    l: float | jnp.ndarray = 0.5
-    g: float | jnp.ndarray = 9.8
-    gust: float | jnp.ndarray = 1.0
+    m: float | jnp.ndarray = param(2.0, box=(1.5, 2.5), unit="kg", doc="pendulum mass")
+    M: float | jnp.ndarray = param(8.0, box=(6.0, 10.0), unit="kg", doc="cart mass")
+    l: float | jnp.ndarray = param(0.5, unit="m", doc="half length of the pendulum")
+    g: float | jnp.ndarray = param(9.8, unit="m/s^2", doc="gravity")
+    gust: float | jnp.ndarray = param(1.0, unit="rad/s^2", doc="peak of the gust disturbance")
     theta_max: float = eqx.field(static=True, default=0.5)
-    m_box: tuple[float, float] = eqx.field(static=True, default=(1.5, 2.5))
-    M_box: tuple[float, float] = eqx.field(static=True, default=(6.0, 10.0))
     u_max: float = eqx.field(static=True, default=200.0)
     theta0: float = eqx.field(static=True, default=0.3)
     force_limit: float | None = eqx.field(static=True, default=None)
 
-    def __check_init__(self):
+    def check_settings(self):
         if not 0 < self.theta_max < np.pi / 2:
             raise ValueError(f"InvertedPendulum: theta_max must be in (0, pi/2), got {self.theta_max}")
         if not self.u_max > 0:
@@ -122,10 +123,6 @@ class InvertedPendulum(AbstractPlant):
         return np.array([-f]), np.array([f])
 
     # the T-S model -------------------------------------------------------------------------------
-    def parameters(self):
-        return (Parameter("m", 2.0, self.m_box, "pendulum mass, kg"),
-                Parameter("M", 8.0, self.M_box, "cart mass, kg"))
-
     def _z1(self, x, th):
         theta = x[0]
         return self.g * jnp.sinc(theta / jnp.pi) / self._den(theta, th["m"], th["M"])
@@ -145,8 +142,6 @@ class InvertedPendulum(AbstractPlant):
                                 "D": jnp.array([[0.0], [1.0 / self.u_max]])},
             n=2,
             region={0: (-self.theta_max, self.theta_max)},
-            parameters={"m": self.m_box, "M": self.M_box},
-            nominal={"m": 2.0, "M": 8.0},
             channels=CHANNELS,
             state_names=("theta", "theta'"),
             input_names=("u cart force",),

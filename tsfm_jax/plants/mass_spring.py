@@ -29,6 +29,8 @@ one place, and overridable as constructor arguments:
 
 from __future__ import annotations
 
+from typing import final
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -36,7 +38,7 @@ import numpy as np
 from ..core.reference import example1_generator
 from ..core.signals import safe_norm, trapezoid
 from ..fuzzy import Channel, Premise, SectorSpec, TSModel, default_rules
-from ._base import AbstractPlant
+from ._base import AbstractPlant, param
 
 #: rule i uses (theta1 vertex, theta2 vertex); 0 = lower bound, 1 = upper bound (the
 #: default order of `fuzzy.sector_model`)
@@ -50,19 +52,21 @@ CHANNELS = (
 )
 
 
+@final
 class MassSpring(AbstractPlant):
-    """Example 1 plant. Physical parameters are leaves; sector bounds are static."""
+    """Example 1 plant. Physical parameters are leaves (none uncertain: the premises are
+    states); sector bounds are static."""
 
-    k: float | jnp.ndarray = 1.0
-    ka: float | jnp.ndarray = 1.0
-    c: float | jnp.ndarray = 0.5
-    fault_gain: float | jnp.ndarray = 0.1
-    w_amplitude: float | jnp.ndarray = 0.01
+    k: float | jnp.ndarray = param(1.0, unit="N/m", doc="linear spring stiffness")
+    ka: float | jnp.ndarray = param(1.0, unit="(N/m^3)^(1/2)", doc="hardening: stiffness k + ka^2 X1^2")
+    c: float | jnp.ndarray = param(0.5, unit="N s/m", doc="damping")
+    fault_gain: float | jnp.ndarray = param(0.1, unit="N/m", doc="actuator term g(X) = fault_gain X1")
+    w_amplitude: float | jnp.ndarray = param(0.01, unit="N", doc="amplitude of the disturbance w")
     X1_bound: float = eqx.field(static=True, default=1.0)
     X3_bound: float = eqx.field(static=True, default=1.0)
     u_max: float = eqx.field(static=True, default=5.0)
 
-    def __check_init__(self):
+    def check_settings(self):
         if not (self.X1_bound > 0 and self.X3_bound > 0 and self.u_max > 0):
             raise ValueError(f"MassSpring: X1_bound, X3_bound and u_max must be > 0, got "
                              f"{self.X1_bound}, {self.X3_bound}, {self.u_max}")

@@ -13,7 +13,7 @@ values, simulated with the sliding-mode law of the current design (`law`: a kind
 `control.make_law`, default "smc" = eq. (24) with the boundary layer eps = 0.01, the law of
 the CLI and `reproduce`; or a function design -> law; the controller knows the true
 masses), drawn as median, band and worst case (`plot.batch`). A plant without
-parameter boxes (`<name>_box` attributes) gets the lambda slider only, and its batch is
+uncertain parameters (`param(..., box=...)` fields) gets the lambda slider only, and its batch is
 a set of initial states around `initial_state()`.
 """
 

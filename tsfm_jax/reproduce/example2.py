@@ -67,8 +67,9 @@ def printed_gains_check(model, lam: float) -> dict:
 
 
 def _grid_plant(nominal: HalfCar, n_ms: int, n_muf: int):
-    ms = np.linspace(*nominal.ms_box, n_ms)
-    muf = np.linspace(*nominal.muf_box, n_muf)
+    box = {p.name: p.box for p in nominal.parameters()}
+    ms = np.linspace(*box["ms"], n_ms)
+    muf = np.linspace(*box["muf"], n_muf)
     MS, MUF = np.meshgrid(ms, muf, indexing="xy")  # (n_muf, n_ms)
     p = nominal.with_parameters(ms=MS.ravel(), muf=MUF.ravel())
     return as_batch(p, MS.size), ms, muf

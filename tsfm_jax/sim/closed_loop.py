@@ -10,8 +10,9 @@ Functional API (pure; jit, vmap and grad work on each):
   devices). A result has a leading case axis iff some input is batched.
 
 The ODE state is (x, aux): the plant state and the law's auxiliary state (the tracking
-law's desired state, eq. (71)). The right-hand side is `plant.vector_field(t, x, u)`, the
-NONLINEAR plant with its own disturbance / road input, not the T-S model.
+law's desired state, eq. (71)). The right-hand side is `plant.simulation_field()` (by
+default `plant.vector_field`), the NONLINEAR plant with its own disturbance / road input,
+not the T-S model.
 
 Actuator limits: when the plant declares them (`AbstractPlant.actuator_limits`) and
 `cfg.saturate` (the default), the right-hand side is `vector_field(t, x, clip(u, lo, hi))`:
@@ -43,14 +44,6 @@ def _rhs(t, y, args):
     x, aux = y
     out = bound(t, x, aux)
     return field(t, x, out.u), bound.aux_rhs(t, x, aux)
-
-
-def _field(plant: AbstractPlant):
-    """The plant's vector field for the ODE: `plant.simulation_field()` where the plant
-    offers one (the same dynamics with the x-independent parts built once per case),
-    else `plant.vector_field`."""
-    make = getattr(plant, "simulation_field", None)
-    return make() if make is not None else plant.vector_field
 
 
 class Saturated(eqx.Module):
@@ -101,7 +94,7 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
     aux0 = bound.init_aux(cfg.t0, x0)
     limits = _limits(plant)
     clip = limits if cfg.saturate else None
-    field = _field(plant) if clip is None else Saturated(_field(plant), *clip)
+    field = plant.simulation_field() if clip is None else Saturated(plant.simulation_field(), *clip)
     args = (field, bound)
     if cfg.steps is not None:
         xs, auxs = rk4_solve(lambda t, y: _rhs(t, y, args), (x0, aux0), cfg)

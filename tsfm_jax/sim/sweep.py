@@ -196,7 +196,7 @@ def chunk_cases(plant: AbstractPlant, n: int, chunk: int, index: int, seed: int 
 
     boxes = parameter_boxes(plant)
     if not boxes:
-        raise ValueError(f"plant: {type(plant).__name__} has no parameter boxes (<name>_box attributes)")
+        raise ValueError(f"plant: {type(plant).__name__} has no uncertain parameters (param(..., box=...) fields)")
     n, chunk, index = int(n), int(chunk), int(index)
     n_chunks = -(-n // chunk)
     if not 0 <= index < n_chunks:
