@@ -83,6 +83,7 @@ _EXPORTS: dict[str, str] = {
     # the plant contract (docs/OWN_PLANT.md) and the plants
     "AbstractPlant": "tsfm_jax.plants",
     "Parameter": "tsfm_jax.plants",
+    "param": "tsfm_jax.plants",
     "Premise": "tsfm_jax.fuzzy",
     "SectorSpec": "tsfm_jax.fuzzy",
     "Channel": "tsfm_jax.fuzzy",
@@ -136,6 +137,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
         InvertedPendulum as InvertedPendulum,
         MassSpring as MassSpring,
         Parameter as Parameter,
+        param as param,
     )
     from .refine import refine as refine, tune as tune
     from .sim import SimConfig as SimConfig, simulate as simulate, sweep as sweep

@@ -193,15 +193,15 @@ class AbstractPlant(eqx.Module):
     your own derives from AbstractPlant.
 
     Building a plant (its constructor, `dataclasses.replace`, or `with_parameters` of a
-    fixed field) checks it and computes the premise bounds of `sector()` once, eagerly;
-    they are stored in the field `premise_bounds` (a `BoundsRecord` with the fixed-field
-    values they were computed for, carried in the tree structure) and travel with the
-    plant into jit / vmap / grad (plants/_bounds.py).
+    fixed field) checks it and computes the premise bounds of `sector()` once, eagerly, in
+    `__post_init__`; they are stored in the static field `premise_bounds` (a `BoundsRecord`
+    with the fixed-field values they were computed for) and travel with the plant into
+    jit / vmap / grad (plants/_bounds.py).
     """
 
     #: the premise bounds of `sector()` and the fixed-field values they belong to; set by
     #: `__post_init__` (None for a plant without `sector()`); not an __init__ argument
-    premise_bounds: BoundsRecord | None = eqx.field(default=_NOT_BUILT, init=False, repr=False)
+    premise_bounds: BoundsRecord | None = eqx.field(static=True, default=_NOT_BUILT, init=False, repr=False)
 
     # --- class creation: the contract checked once per class -----------------------------------
     def __init_subclass__(cls, **kwargs):
@@ -464,10 +464,12 @@ class AbstractPlant(eqx.Module):
         return TrackingCost()
 
     # --- final: the machinery (not overridden) -----------------------------------------------------
-    def parameters(self) -> tuple[Parameter, ...]:
+    @classmethod
+    def parameters(cls) -> tuple[Parameter, ...]:
         """The uncertain parameters: one `Parameter` per field declared with
-        `param(..., box=...)`, in field order (none without such fields)."""
-        return _declared(type(self))
+        `param(..., box=...)`, in field order (none without such fields). A classmethod:
+        the declarations belong to the class (`HalfCar.parameters()` needs no instance)."""
+        return _declared(cls)
 
     def theta(self) -> dict:
         """{name: current value} of the uncertain parameters (what premises receive)."""
@@ -480,7 +482,7 @@ class AbstractPlant(eqx.Module):
         bounds (recomputed eagerly)."""
         if not values:
             return self
-        fields = {f.name for f in dataclasses.fields(self) if f.init and not f.metadata.get("static", False)}
+        fields = {f.name for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
         boxes = {p.name: p.box for p in self.parameters()}
         for k, v in values.items():
             if k not in fields:
@@ -494,13 +496,14 @@ class AbstractPlant(eqx.Module):
                 if not np.all((a >= lo) & (a <= hi)):
                     raise ValueError(f"{k}={v} is outside its box [{lo}, {hi}]")
         names = list(values)
-        new = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self,
-                          [jnp.asarray(values[k], dtype=float) for k in names])
+        arrays = {k: jnp.asarray(v, dtype=float) for k, v in values.items()}
+        new = eqx.tree_at(lambda q: [getattr(q, k) for k in names], self, [arrays[k] for k in names])
         rec = new.premise_bounds  # (not yet a record while the plant itself is being built)
         if isinstance(rec, BoundsRecord) and _bounds.is_concrete(new) and not _bounds.matches(rec, new):
-            # a fixed field the premise bounds depend on changed: this copy gets its own
-            new = eqx.tree_at(lambda q: q.premise_bounds, new, new._checked_record(rec),
-                              is_leaf=lambda v: isinstance(v, BoundsRecord))
+            # a fixed field the premise bounds depend on changed: this copy is built through
+            # the constructor, which computes its own bounds
+            new._checked_record(rec, stale_only=True)
+            return dataclasses.replace(self, **arrays)
         return new
 
     def sample(self, n: int, seed: int = 0, *, mode: str = "uniform") -> Cases:
@@ -563,9 +566,10 @@ class AbstractPlant(eqx.Module):
                               rtol_field=rtol_field)
 
     # --- private helpers of the machinery ------------------------------------------------------------
-    def _checked_record(self, rec: BoundsRecord | None) -> BoundsRecord:
+    def _checked_record(self, rec: BoundsRecord | None, stale_only: bool = False) -> BoundsRecord | None:
         """Eager recomputation for a plant whose record is missing or stale; a field batched
-        with values other than the recorded ones cannot have one set of bounds."""
+        with values other than the recorded ones cannot have one set of bounds (stale_only:
+        only that check, no recomputation)."""
         if rec is not None:
             for name in _bounds.stale_fields(rec, self):
                 a = np.asarray(_bounds._values(self, "." + name))
@@ -574,6 +578,8 @@ class AbstractPlant(eqx.Module):
                                      f"{a.ravel()[:4].tolist()}..., but the premise bounds depend on it "
                                      f"(computed for {rec.describe()}); declare {name!r} an uncertain "
                                      f"parameter (param(..., box=...)) or build one plant per value")
+        if stale_only:
+            return None
         new = self._build_record()
         if new is None:
             raise ValueError(f"{type(self).__name__}: define sector() (automatic T-S model) or override "

@@ -5,11 +5,10 @@ declaration: the premise functions, the region and the parameter boxes, and thro
 some of the plant's *fixed* fields (the non-uncertain ones; e.g. the pendulum's half length
 l). `record_of(plant)` computes them (grid + pattern search, the exactness check) and
 returns a `BoundsRecord`: the bounds together with the values of the fixed fields they were
-computed for. `AbstractPlant.__post_init__` stores it in the plant's field `premise_bounds`;
-a record is a PyTree node without leaves (`jax.tree_util.register_static`), so it lives in
-the plant's tree structure and travels into jit / vmap / grad with the plant, and is never
-looked up in a table keyed by structure: two plants that differ in a fixed field always
-carry their own bounds.
+computed for. `AbstractPlant.__post_init__` stores it in the plant's static field
+`premise_bounds`, so it travels into jit / vmap / grad with the plant (as part of the tree
+structure) and is never looked up in a table keyed by structure: two plants that differ in
+a fixed field always carry their own bounds.
 
 Which fixed fields the bounds depend on is read from the jaxpr of the declaration (a field
 that reaches a premise value, a region end, a declared premise bound or a box), so a plant
@@ -53,6 +52,9 @@ import numpy as np
 from ..fuzzy import sector as _sector
 from ..fuzzy.sector import PremiseBounds, SectorModel, premise_bounds_of
 
+#: field of AbstractPlant that holds the record (excluded from the memo key)
+FIELD = "premise_bounds"
+
 _MEMO: collections.OrderedDict = collections.OrderedDict()
 _MEMO_SIZE = 64
 
@@ -64,8 +66,7 @@ class BoundsRecord:
     bounds: one `PremiseBounds` per premise of `sector()`, in order.
     computed_for: ((path, shape, values), ...): the plant's fixed leaves (by key path, e.g.
     ".l") that the bounds depend on, with their shape and flattened float values.
-    Hashable: a PyTree node without leaves (registered below), part of the plant's tree
-    structure."""
+    Hashable (it is a static field of the plant, part of its tree structure)."""
 
     bounds: tuple[PremiseBounds, ...]
     computed_for: tuple[tuple[str, tuple[int, ...], tuple[float, ...]], ...] = ()
@@ -77,9 +78,6 @@ class BoundsRecord:
             v = vals[0] if shape == () else np.asarray(vals).reshape(shape).tolist()
             parts.append(f"{path.lstrip('.')}={v}")
         return ", ".join(parts) or "no fixed field"
-
-
-jax.tree_util.register_static(BoundsRecord)
 
 
 def _leaf_paths(plant, everything: bool = False) -> list[tuple[str, int]]:
@@ -106,7 +104,7 @@ def _memo_key(plant):
     """(class, static fields, every fixed leaf's path/shape/bytes), or None if unhashable."""
     statics = []
     for f in dataclasses.fields(plant):
-        if f.metadata.get("static", False):
+        if f.metadata.get("static", False) and f.name != FIELD:
             statics.append((f.name, getattr(plant, f.name)))
     leaves = jax.tree_util.tree_leaves(plant)
     fixed = []

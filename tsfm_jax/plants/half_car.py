@@ -114,7 +114,7 @@ class HalfCar(AbstractPlant):
         ])
         B1 = B1 * jnp.ones_like(ims * 1.0)
         B2 = jnp.zeros((8, 2)).at[2, 0].set(-1.0).at[3, 1].set(-1.0)
-        ms0, muf0, mur0 = self._nominal()
+        ms0, muf0, mur0 = (p.nominal for p in self.parameters())
         fsf = (ms0 * l2 / (l1 + l2) + muf0) * GRAVITY
         fsr = (ms0 * l1 / (l1 + l2) + mur0) * GRAVITY
         C = jnp.stack([
@@ -173,17 +173,13 @@ class HalfCar(AbstractPlant):
         """z at the true masses; the tire-load rows use the true static loads."""
         _, _, _, C, D = self._true()
         z = C @ x + D @ u
-        ms0, muf0, mur0 = self._nominal()
+        ms0, muf0, mur0 = (p.nominal for p in self.parameters())
         l1, l2 = self.l1, self.l2
         scale_f = (ms0 * l2 / (l1 + l2) + muf0) / (self.ms * l2 / (l1 + l2) + self.muf)
         scale_r = (ms0 * l1 / (l1 + l2) + mur0) / (self.ms * l1 / (l1 + l2) + self.mur)
         return z.at[4].multiply(scale_f).at[5].multiply(scale_r)
 
     # the T-S model ----------------------------------------------------------------------------
-    def _nominal(self) -> tuple[float, float, float]:
-        """The nominal masses (ms, muf, mur) of the declarations: 690, 40, 45 kg."""
-        return tuple(p.nominal for p in self.parameters())
-
     def _premise_bounds(self):
         """(1/hi, 1/lo) of each mass box (ms, muf, mur)."""
         return tuple((1.0 / hi, 1.0 / lo) for lo, hi in (p.box for p in self.parameters()))
