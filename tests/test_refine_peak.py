@@ -22,15 +22,10 @@ recertify = importlib.import_module("tsfm_jax.refine.recertify")
 BOX = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
 
 
-class BoxPendulum(InvertedPendulum):
-    def initial_set(self):
-        return BOX
-
-
 @pytest.fixture(scope="module")
 def peak_design():
-    plant = BoxPendulum()
-    spec = dataclasses.replace(plant.design_spec(), peak=("effort",), input_bound=100.0)
+    plant = InvertedPendulum()
+    spec = dataclasses.replace(plant.design_spec(), peak=("effort",), input_bound=100.0, initial_set=BOX)
     d = design(plant, plant.default_lam(), spec, solver=Clarabel())
     assert d.verified, d.reasons
     return plant, d

@@ -5,10 +5,10 @@ declaration: the premise functions, the region and the parameter boxes, and thro
 some of the plant's *fixed* fields (the non-uncertain ones; e.g. the pendulum's half length
 l). `record_of(plant)` computes them (grid + pattern search, the exactness check) and
 returns a `BoundsRecord`: the bounds together with the values of the fixed fields they were
-computed for. `AbstractPlant` stores it in its static field `premise_bounds`, so it travels
-into jit / vmap / grad with the plant (as part of the tree structure) and is never looked up
-in a table keyed by structure: two plants that differ in a fixed field always carry their
-own bounds.
+computed for. `AbstractPlant.__post_init__` stores it in the plant's static field
+`premise_bounds`, so it travels into jit / vmap / grad with the plant (as part of the tree
+structure) and is never looked up in a table keyed by structure: two plants that differ in
+a fixed field always carry their own bounds.
 
 Which fixed fields the bounds depend on is read from the jaxpr of the declaration (a field
 that reaches a premise value, a region end, a declared premise bound or a box), so a plant
@@ -250,7 +250,7 @@ def guard(rec: BoundsRecord, plant) -> Callable:
     msg = (f"{type(plant).__name__}: the premise bounds were computed for {rec.describe()}, and this "
            f"plant has other values there (changed with eqx.tree_at?); bounds are not recomputed under "
            f"jit/vmap/grad: change fixed fields with the constructor or plant.with_parameters(...) "
-           f"outside jit, or declare the field an uncertain parameter (parameters())")
+           f"outside jit, or declare the field an uncertain parameter (param(..., box=...))")
 
     def apply(tree):
         return eqx.error_if(tree, stale, msg)
