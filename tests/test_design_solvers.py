@@ -259,14 +259,12 @@ def test_defaults_are_auto_everywhere():
 
 
 def test_cli_names_parse_into_objects():
-    from tsfm_jax.cli._common import UserError
-    from tsfm_jax.cli.design import SOLVER_CHOICES, solver_from_name
+    from tsfm_jax.design.solver import from_name
 
-    assert solver_from_name("auto") == Auto() and solver_from_name("clarabel") == Clarabel()
-    assert solver_from_name("scs") == SCS() and solver_from_name("ipm") == IPM()
-    assert SOLVER_CHOICES == ("auto", "clarabel", "scs", "ipm")
-    with pytest.raises(UserError, match="--solver: expected one of"):
-        solver_from_name("mosek")
+    assert from_name("auto") == Auto() and from_name("clarabel") == Clarabel()
+    assert from_name("scs") == SCS() and from_name("ipm") == IPM()
+    with pytest.raises(ValueError, match="--solver: .*expected one of"):
+        from_name("mosek", "--solver")
     assert build_parser().parse_args(["design", "mass_spring", "--solver", "ipm"]).solver == "ipm"
 
 

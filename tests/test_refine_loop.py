@@ -9,7 +9,15 @@ import pytest
 from test_refine_params import LAM, small_model
 
 from tsfm_jax.design import Specification, design
-from tsfm_jax.refine import Checkpoint, Objective, Optimizer, Parametrization, adam_loop, aggregate, make_objective
+from tsfm_jax.refine import (
+    Checkpoint,
+    Objective,
+    Optimizer,
+    Parametrization,
+    adam_loop,
+    aggregate,
+    make_objective,
+)
 
 
 @pytest.fixture(scope="module")

@@ -41,15 +41,6 @@ from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse
 AUTO_IPM_MIN_CONIC_DIM = 2500
 
 
-def solver_from_name(name: str):
-    """The solver object a --solver NAME means: `Auto()`, `Clarabel()`, `SCS()` or `IPM()`."""
-    from ..design import solver
-
-    if name not in SOLVERS:
-        raise UserError(f"--solver: expected one of {SOLVER_CHOICES}, got {name!r}")
-    return getattr(solver, SOLVERS[name])()
-
-
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "design", help="H2 design with eigenstructure assignment (Algorithm 1 steps 1-8)",
@@ -93,6 +84,7 @@ def run(args) -> int:
     import dataclasses
 
     from ..design import Specification, design
+    from ..design.solver import from_name
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam
@@ -126,7 +118,7 @@ def run(args) -> int:
     spec = dataclasses.replace(base, objective=None if channels is None else tuple(channels), bounds=bounds,
                                peak=peak, structured=not args.unstructured, input_bound=input_bound,
                                initial_set=initial_set)
-    d = design(model, lam, spec, solver=solver_from_name(args.solver),
+    d = design(model, lam, spec, solver=from_name(args.solver, "--solver"),
                progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
     print(summary(d, args.out))
