@@ -23,10 +23,10 @@ import numpy as np  # noqa: E402
 
 from tsfm_jax.control import make_law  # noqa: E402
 from tsfm_jax.core import STATUS_NAMES  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Optimizer, Sampling, refine  # noqa: E402
+from tsfm_jax.refinement import Optimizer, Sampling, refine  # noqa: E402
 from tsfm_jax.sim import make_config, simulate, sweep  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 
 def independent_checks(model, d) -> dict:

@@ -30,10 +30,10 @@ from refine_certified import SETTINGS, lyapunov_check  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
-from tsfm_jax.refine.recertify import certify_fixed  # noqa: E402
+from tsfm_jax.refinement import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
+from tsfm_jax.refinement.recertify import certify_fixed  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 
 def one(plant, d, s, caps) -> dict:

@@ -32,9 +32,9 @@ import scipy.linalg  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar, InvertedPendulum  # noqa: E402
-from tsfm_jax.refine import Certified, Objective, Optimizer, Sampling, Uncapped, refine  # noqa: E402
+from tsfm_jax.refinement import Certified, Objective, Optimizer, Sampling, Uncapped, refine  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 SETTINGS = {"half-car": {"steps": 60, "cases": 32, "heldout_cases": 64, "objective": Objective(stab_margin=0.5),
                          "caps": None},

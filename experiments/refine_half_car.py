@@ -1,6 +1,6 @@
 """Refinement of the half-car LMI design (Example 2) on held-out load cases.
 
-Designs the structured H2 LMI controller (tsfm_jax.design.design; minimize gamma_ride +
+Designs the structured H2 LMI controller (tsfm_jax.synthesis.design; minimize gamma_ride +
 gamma_constraint at --lam), refines its free entries (H_j, L_j, F_j, eqs. (49)-(50)) by
 Adam on the simulated SMC closed loop over --cases training load cases (masses in the
 T-S box), re-certifies the refined gains (analysis LMI, K fixed) and compares before /
@@ -23,9 +23,9 @@ import numpy as np  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json, write_text  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
-from tsfm_jax.refine import Checkpoint, Objective, Optimizer, Sampling, refine  # noqa: E402
+from tsfm_jax.refinement import Checkpoint, Objective, Optimizer, Sampling, refine  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 ROWS = (("rms_heave", "RMS heave acc (m/s^2), mean"), ("rms_pitch", "RMS pitch acc (rad/s^2), mean"),
         ("stroke_ratio_max", "max stroke ratio (worst case)"),

@@ -22,10 +22,10 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc  # noqa: E402
 from tsfm_jax.control import SlidingMode, mixing_named  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 from tsfm_jax.reproduce import example1, example2  # noqa: E402
 from tsfm_jax.sim import make_config, metrics, simulate  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 KEYS = ("control_energy", "u_peak", "chattering", "rms_heave", "rms_pitch", "max_force_ratio", "final_error")
 

@@ -34,9 +34,9 @@ from tsfm_jax._io import write_json
 from tsfm_jax.control import SlidingMode
 from tsfm_jax.control.gain import AbstractGain
 from tsfm_jax.core.initial_set import InitialSet
-from tsfm_jax.design import design
 from tsfm_jax.plants import InvertedPendulum
 from tsfm_jax.sim import make_config, simulate
+from tsfm_jax.synthesis import design
 
 ROOT = Path(__file__).resolve().parents[1]
 

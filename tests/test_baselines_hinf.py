@@ -5,8 +5,8 @@ import pytest
 
 from tsfm_jax import TSModel
 from tsfm_jax.baselines import hinf_norm, hinf_pdc
-from tsfm_jax.design import DesignError
 from tsfm_jax.plants import MassSpring
+from tsfm_jax.synthesis import DesignError
 
 
 def _grid_norm(A, B, C, w):
@@ -69,7 +69,7 @@ def test_hinf_certificate_checks_its_lmi_margins():
     import dataclasses
 
     from tsfm_jax.baselines.hinf import brl_margin
-    from tsfm_jax.design import as_system, certificate
+    from tsfm_jax.synthesis import as_system, certificate
 
     model = MassSpring().ts_model()
     d = hinf_pdc(model, "z")

@@ -24,7 +24,8 @@ import pytest
 import scipy.sparse as sparse
 from hypothesis import given, settings, strategies as st
 
-from tsfm_jax.design import (
+from tsfm_jax.fuzzy import Premise, SectorSpec, sector_model
+from tsfm_jax.synthesis import (
     IPM as IPMSolver,
     Clarabel,
     DesignError,
@@ -35,9 +36,8 @@ from tsfm_jax.design import (
     certify_gains,
     design,
 )
-from tsfm_jax.design._ipm import CvxpyIPM as IPM, solve_lmi
-from tsfm_jax.design.certify import analysis_margins
-from tsfm_jax.fuzzy import Premise, SectorSpec, sector_model
+from tsfm_jax.synthesis._ipm import CvxpyIPM as IPM, solve_lmi
+from tsfm_jax.synthesis.certify import analysis_margins
 
 OK = SolverOutcome(solver="clarabel", status="optimal")
 
@@ -211,7 +211,7 @@ def solver_stops_off_the_equalities(monkeypatch):
     """The IPM's iterations return a point 1e-6 (relative) off its equalities, as a solve
     stopped early or a regularized KKT system leaves it (on these small problems the
     iterations themselves keep the equalities to ~1e-16, which would hide the projection)."""
-    from tsfm_jax.design import _ipm
+    from tsfm_jax.synthesis import _ipm
 
     real = _ipm._core
     rng = np.random.default_rng(11)

@@ -20,8 +20,8 @@ ROOT = str(Path(tsfm_jax.__file__).resolve().parents[1])
 
 #: modules that parsing must not import (what made `tsfm-jax --help` take seconds)
 HEAVY = ("jax", "jaxlib", "cvxpy", "scipy", "equinox", "diffrax", "optax", "matplotlib", "control",
-         "tsfm_jax.fuzzy", "tsfm_jax.plants", "tsfm_jax.design", "tsfm_jax.sim", "tsfm_jax.control",
-         "tsfm_jax.refine", "tsfm_jax.reproduce", "tsfm_jax.plot", "tsfm_jax.baselines")
+         "tsfm_jax.fuzzy", "tsfm_jax.plants", "tsfm_jax.synthesis", "tsfm_jax.sim", "tsfm_jax.control",
+         "tsfm_jax.refinement", "tsfm_jax.reproduce", "tsfm_jax.plot", "tsfm_jax.baselines")
 
 
 def _python(code: str, **env) -> subprocess.CompletedProcess:
@@ -113,8 +113,8 @@ def test_a_bad_device_count_fails_at_import_before_jax():
 
 def test_spelled_out_parser_values_equal_the_layers_own():
     from tsfm_jax.cli import design as cli_design, refine as cli_refine
-    from tsfm_jax.design.solver import AUTO_IPM_MIN_CONIC_DIM
-    from tsfm_jax.refine.config import SIMULATION
+    from tsfm_jax.refinement.config import SIMULATION
+    from tsfm_jax.synthesis.solver import AUTO_IPM_MIN_CONIC_DIM
 
     assert cli_design.AUTO_IPM_MIN_CONIC_DIM == AUTO_IPM_MIN_CONIC_DIM
     assert cli_refine._INTERVALS == SIMULATION["n_save"] - 1
@@ -125,8 +125,8 @@ def test_the_parsers_names_are_the_registrys():
     (`tsfm_jax.registry`), and each name loads the object the Python side uses."""
     from tsfm_jax import control, registry
     from tsfm_jax.cli import _common, build_parser
-    from tsfm_jax.design import solver
     from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+    from tsfm_jax.synthesis import solver
 
     def choices(command, dest):
         sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]
@@ -147,9 +147,9 @@ def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):
     """main() prints a DesignError (raised by the design layer, imported by then) as one line."""
     import json
 
-    design_pkg = importlib.import_module("tsfm_jax.design")
+    design_pkg = importlib.import_module("tsfm_jax.synthesis")
     from tsfm_jax.cli import main
-    from tsfm_jax.design import DesignError
+    from tsfm_jax.synthesis import DesignError
 
     def infeasible(*a, **k):
         raise DesignError("design SDP infeasible (channel z bounded by 0.001)", status="infeasible")

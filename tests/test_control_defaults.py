@@ -74,7 +74,7 @@ def test_refine_trains_through_the_class_default(kind, ms_placement):
 
     import jax.numpy as jnp
 
-    from tsfm_jax.refine.law import training_law, with_gains
+    from tsfm_jax.refinement.law import training_law, with_gains
 
     d = SimpleNamespace(**ms_placement)
     template = training_law(MassSpring(), d, make_law(kind, d))
@@ -105,7 +105,7 @@ def test_one_table_of_law_kinds():
     from tsfm_jax import registry
     from tsfm_jax.cli import build_parser
     from tsfm_jax.control import AbstractSlidingLaw, law_class
-    from tsfm_jax.refine import api, config
+    from tsfm_jax.refinement import api, config
 
     def law_choices(command):
         sub = next(a for a in build_parser()._actions if a.dest == "command").choices[command]

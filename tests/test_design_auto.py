@@ -1,4 +1,4 @@
-"""Auto() (design/solver.py, design/algorithm.py): the size rule, the fallback to the
+"""Auto() (synthesis/solver.py, synthesis/algorithm.py): the size rule, the fallback to the
 other solver when a point does not verify or no point is returned, what is recorded, and
 every offered solver route on Example 1 and Example 2.
 
@@ -13,7 +13,8 @@ import dataclasses
 import pytest
 
 from tsfm_jax.cli import build_parser
-from tsfm_jax.design import (
+from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+from tsfm_jax.synthesis import (
     AUTO_IPM_MIN_CONIC_DIM,
     IPM,
     SCS,
@@ -27,9 +28,8 @@ from tsfm_jax.design import (
     design,
     design_sweep,
 )
-from tsfm_jax.design._result import Design
-from tsfm_jax.design.certify import certify_gains
-from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+from tsfm_jax.synthesis._result import Design
+from tsfm_jax.synthesis.certify import certify_gains
 
 EX1 = Specification(objective="z", bounds={"effort": 1.0})  # MassSpring().design_spec()
 #: without the eq. (58) surfaces, 8 random blends in the certificate

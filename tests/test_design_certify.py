@@ -7,7 +7,8 @@ import control
 import numpy as np
 import pytest
 
-from tsfm_jax.design import (
+from tsfm_jax.plants import MassSpring
+from tsfm_jax.synthesis import (
     Clarabel,
     DesignError,
     SolverOutcome,
@@ -19,7 +20,6 @@ from tsfm_jax.design import (
     design,
     membership_grid,
 )
-from tsfm_jax.plants import MassSpring
 
 #: no eq. (58) surfaces, 8 random blends in the certificate
 QUICK_KW = dict(lmi_surfaces=False, blend_samples=8)
@@ -265,7 +265,7 @@ def test_certify_gains_bound_clause():
 def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypatch):
     """A fixed-gain minimizer that fails its own LMI margins is re-solved at
     gamma (1 + BACKOFF) as a feasibility problem, and that larger gamma is what is certified."""
-    from tsfm_jax.design import certify as cert
+    from tsfm_jax.synthesis import certify as cert
 
     model = MassSpring().ts_model()
     K = design(model, -10.0, Specification(objective="z", bounds={"effort": 1.0})).K
@@ -292,7 +292,7 @@ def test_certify_gains_backs_off_when_the_minimizer_misses_its_margins(monkeypat
 def test_relaxed_form_certifies_blends_not_pairs():
     """Phi_ii, Phi_ij + Phi_ji (form (b) relaxed) certify blended loops only: the certificate
     checks the grid's blends (python-control here) and its stability clause is on the grid."""
-    from tsfm_jax.design import pdc_h2
+    from tsfm_jax.synthesis import pdc_h2
 
     s = _random_ts(3)
     d = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxed=True, **QUICK_KW))

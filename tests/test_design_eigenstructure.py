@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from tsfm_jax.design import gains_from_slack, lam_multiplicity, null_basis, structured_slack
+from tsfm_jax.synthesis import gains_from_slack, lam_multiplicity, null_basis, structured_slack
 
 
 @settings(max_examples=60, deadline=None)

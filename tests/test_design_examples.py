@@ -2,15 +2,15 @@
 independently: squared H2 norms from SciPy Lyapunov solves over every rule pair and a
 blended grid (tests/_reference.py), Lemma 3 and the surfaces by NumPy linear algebra.
 
-The gammas are NOT the paper's (13.4741, 2.7982, 7.71): see tsfm_jax/design/algorithm.py
+The gammas are NOT the paper's (13.4741, 2.7982, 7.71): see tsfm_jax/synthesis/algorithm.py
 for the specification each uses and why they differ."""
 
 import _reference as ref
 import numpy as np
 import pytest
 
-from tsfm_jax.design import Specification, design, design_sweep
 from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.synthesis import Specification, design, design_sweep
 
 
 def _check(d, model, lam):

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from tsfm_jax.design import (
+from tsfm_jax.plants import MassSpring
+from tsfm_jax.synthesis import (
     DesignError,
     DesignProblem,
     FailedDesign,
@@ -14,7 +15,6 @@ from tsfm_jax.design import (
     design_sweep,
     pdc_h2,
 )
-from tsfm_jax.plants import MassSpring
 
 NO_LMI = Specification(lmi_surfaces=False)  # the model's only channel; no eq. (58) surfaces
 

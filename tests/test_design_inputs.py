@@ -4,7 +4,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tsfm_jax.design import (
+from tsfm_jax.plants import InvertedPendulum, MassSpring
+from tsfm_jax.synthesis import (
     DesignProblem,
     Specification,
     certify_gains,
@@ -13,7 +14,6 @@ from tsfm_jax.design import (
     pdc_h2,
     sliding_lmi,
 )
-from tsfm_jax.plants import InvertedPendulum, MassSpring
 
 
 @pytest.fixture(autouse=True)
@@ -105,7 +105,7 @@ def test_problem_mismatch():
 def test_one_system_type():
     """TSModel.to_system(), a plant and a plain mapping give the same validated System;
     duck-typed look-alikes are refused (isinstance, not hasattr)."""
-    from tsfm_jax.design import System, as_system
+    from tsfm_jax.synthesis import System, as_system
 
     plant = MassSpring()
     model = plant.ts_model()

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tsfm_jax.cli import main
-from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import MassSpring
+from tsfm_jax.synthesis import Design, Specification, design
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +170,7 @@ def test_design_spec_is_a_specification_and_design_takes_one():
     without one use it (the plant's default), giving the same design."""
     import dataclasses
 
-    from tsfm_jax.design import design_sweep, pdc_h2
+    from tsfm_jax.synthesis import design_sweep, pdc_h2
 
     plant = MassSpring()
     spec = plant.design_spec()

@@ -1,4 +1,4 @@
-"""The Schur-complement interior-point solver (design/_ipm.py, solver=IPM()).
+"""The Schur-complement interior-point solver (synthesis/_ipm.py, solver=IPM()).
 
 References: Clarabel (an independent conic solver) on random SDPs; hand-derived optima;
 the design layer's a-posteriori certificate (true H2 norms from Lyapunov solves, LMI
@@ -10,9 +10,9 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from tsfm_jax.design import IPM, Clarabel, Specification, design
-from tsfm_jax.design._ipm import SOLVER, solve_lmi
 from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.synthesis import IPM, Clarabel, Specification, design
+from tsfm_jax.synthesis._ipm import SOLVER, solve_lmi
 
 
 def _random_sdp(seed):

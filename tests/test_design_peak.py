@@ -1,5 +1,5 @@
 """Energy-to-peak channels (forms (b) and (c)) and the peak input bound from a set of
-initial states (design/peak.py, docs/METHOD.md section 12), against independent numbers:
+initial states (synthesis/peak.py, docs/METHOD.md section 12), against independent numbers:
 Gramians by a Kronecker solve in NumPy, worst-case inputs simulated by quadrature, and the
 closed loop simulated from sampled initial states."""
 
@@ -11,11 +11,11 @@ import scipy.linalg
 
 from tsfm_jax.core.initial_set import InitialSet
 from tsfm_jax.core.specification import Specification
-from tsfm_jax.design import Clarabel, DesignProblem, design
-from tsfm_jax.design.certify import input_bound_check, membership_grid, peak_channel_check
-from tsfm_jax.design.peak import peak_gain, peak_rows
 from tsfm_jax.fuzzy import Channel, TSModel
 from tsfm_jax.plants import InvertedPendulum, MassSpring
+from tsfm_jax.synthesis import Clarabel, DesignProblem, design
+from tsfm_jax.synthesis.certify import input_bound_check, membership_grid, peak_channel_check
+from tsfm_jax.synthesis.peak import peak_gain, peak_rows
 
 CLA = Clarabel()
 
@@ -186,7 +186,7 @@ def test_peak_check_fails_and_names_the_channel():
     s = _multi_rule(4, r=2)
     d = design(s, -1.0, Specification(objective="pk", peak=("pk",), form="common", structured=False,
                                       lmi_surfaces=False), solver=CLA)
-    from tsfm_jax.design import as_system
+    from tsfm_jax.synthesis import as_system
 
     sys = as_system(s)
     grid = membership_grid(2, 4)
@@ -273,7 +273,7 @@ def test_input_bound_check_names_the_vertex_and_input():
 
 
 def test_infeasible_input_bound_reports_smallest_achievable():
-    from tsfm_jax.design import DesignError
+    from tsfm_jax.synthesis import DesignError
 
     p = InvertedPendulum()
     iset = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
@@ -297,7 +297,7 @@ def test_specification_and_design_file_round_trip(tmp_path):
     assert Specification.from_dict(Specification().to_dict()) == Specification()
     d = design(InvertedPendulum(), -4.0, spec, solver=CLA)
     d.to_json(tmp_path / "d.json")
-    from tsfm_jax.design import Design
+    from tsfm_jax.synthesis import Design
 
     e = Design.from_json(tmp_path / "d.json")
     assert e.verified and e.certificate.channels["effort"].norm == "peak"
@@ -386,7 +386,7 @@ def test_cli_bad_peak_input_one_line(argv, match, capsys, tmp_path):
 
 
 def test_certify_gains_keeps_peak_channels_peak():
-    from tsfm_jax.design import certify_gains
+    from tsfm_jax.synthesis import certify_gains
 
     p = InvertedPendulum()
     sys = p.ts_model().to_system()

@@ -1,4 +1,4 @@
-"""Solver objects (design/solver.py): the one try-and-fall-back (`Auto.run`) on scripted
+"""Solver objects (synthesis/solver.py): the one try-and-fall-back (`Auto.run`) on scripted
 attempts, a user's own solver through `design` (recorded by name, its settings reaching the
 backend), the defaults, the command line's names, and no keyword solver options anywhere
 (the options are the solver object's fields).
@@ -20,7 +20,10 @@ import pytest
 
 from tsfm_jax.baselines.hinf import hinf_pdc
 from tsfm_jax.cli import build_parser
-from tsfm_jax.design import (
+from tsfm_jax.plants import MassSpring
+from tsfm_jax.refinement import refine
+from tsfm_jax.refinement.recertify import certify_fixed, refined_design
+from tsfm_jax.synthesis import (
     IPM,
     SCS,
     AbstractCvxpySolver,
@@ -43,9 +46,6 @@ from tsfm_jax.design import (
     sensitivity_sweep,
     sliding_lmi,
 )
-from tsfm_jax.plants import MassSpring
-from tsfm_jax.refine import refine
-from tsfm_jax.refine.recertify import certify_fixed, refined_design
 
 EX1 = Specification(objective=("z",), bounds={"effort": 1.0})  # MassSpring().design_spec()
 QUICK = dataclasses.replace(EX1, lmi_surfaces=False, blend_samples=8)
@@ -259,7 +259,7 @@ def test_defaults_are_auto_everywhere():
 
 
 def test_cli_names_parse_into_objects():
-    from tsfm_jax.design.solver import from_name
+    from tsfm_jax.synthesis.solver import from_name
 
     assert from_name("auto") == Auto() and from_name("clarabel") == Clarabel()
     assert from_name("scs") == SCS() and from_name("ipm") == IPM()

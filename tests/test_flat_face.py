@@ -28,9 +28,11 @@ def test_all_is_exactly_the_documented_list():
 
 # where each name is defined (an independent statement of the layers, not read from tsfm_jax)
 HOMES = {
-    "design": "tsfm_jax.design.algorithm", "Design": "tsfm_jax.design._result",
-    "Specification": "tsfm_jax.design._specification", "simulate": "tsfm_jax.sim.closed_loop",
-    "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "refine": "tsfm_jax.refine.api", "tune": "tsfm_jax.refine.tuning",
+    "design": "tsfm_jax.synthesis.algorithm", "Design": "tsfm_jax.synthesis._result",
+    "Specification": "tsfm_jax.synthesis._specification", "simulate": "tsfm_jax.sim.closed_loop",
+    "sweep": "tsfm_jax.sim.sweep", "SimConfig": "tsfm_jax.sim.config", "make_config": "tsfm_jax.sim.config",
+    "metrics": "tsfm_jax.sim.metrics", "sample_load_cases": "tsfm_jax.sim.sweep",
+    "refine": "tsfm_jax.refinement.api", "tune": "tsfm_jax.refinement.tuning",
     "SimResult": "tsfm_jax.core.result", "Status": "tsfm_jax.core.result",
     "ChainGenerator": "tsfm_jax.core.reference", "Sinusoid": "tsfm_jax.core.reference",
     "InitialSet": "tsfm_jax.core.initial_set",
@@ -51,16 +53,21 @@ def test_every_name_resolves_to_its_layer(name):
         assert getattr(obj, "__module__", "").startswith("tsfm_jax."), obj
 
 
-def test_function_names_survive_importing_their_packages():
-    """tsfm_jax.design / tsfm_jax.refine are packages too; importing them (or any module in
-    them) keeps the top-level names bound to the functions."""
-    import tsfm_jax.design.certify  # noqa: F401
-    import tsfm_jax.refine.recertify  # noqa: F401
-    from tsfm_jax.design import Design, design
-    from tsfm_jax.refine import refine
+def test_no_public_name_is_also_a_package_or_module():
+    """One meaning per name: `tj.design` is the function of the package tsfm_jax.synthesis,
+    `tj.refine` that of tsfm_jax.refinement; no name of `__all__` is also a module of
+    tsfm_jax, so importing any layer leaves every top-level name what it was."""
+    import importlib.util
 
+    import tsfm_jax.refinement.recertify  # noqa: F401
+    import tsfm_jax.synthesis.certify  # noqa: F401
+    from tsfm_jax.refinement import refine
+    from tsfm_jax.synthesis import Design, design
+
+    clashes = [n for n in tj.__all__ if importlib.util.find_spec(f"tsfm_jax.{n}") is not None]
+    assert clashes == []
     assert tj.design is design and tj.refine is refine and tj.Design is Design
-    assert callable(tj.design) and not isinstance(tj.design, type(sys))
+    assert not hasattr(tj, "_FlatFace") and type(tj) is type(sys)
     with pytest.raises(AttributeError, match="no_such_name"):
         tj.no_such_name  # noqa: B018
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from tsfm_jax._io import atomic_open, save_npz_atomic
-from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import MassSpring
+from tsfm_jax.synthesis import Design, Specification, design
 
 
 def _files(d):

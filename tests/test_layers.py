@@ -82,14 +82,14 @@ def test_no_private_name_is_imported_across_packages():
 
 
 @pytest.mark.parametrize("source, importer, expected", [
-    ("from ..plants._base import Cases", "tsfm_jax.refine.cases", ["tsfm_jax.refine.cases -> tsfm_jax.plants._base.Cases"]),
-    ("from ..design.solver import _run", "tsfm_jax.refine.api", ["tsfm_jax.refine.api -> tsfm_jax.design.solver._run"]),
-    ("from ..design import _ipm", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.design._ipm"]),
+    ("from ..plants._base import Cases", "tsfm_jax.refinement.cases", ["tsfm_jax.refinement.cases -> tsfm_jax.plants._base.Cases"]),
+    ("from ..design.solver import _run", "tsfm_jax.refinement.api", ["tsfm_jax.refinement.api -> tsfm_jax.synthesis.solver._run"]),
+    ("from ..design import _ipm", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.synthesis._ipm"]),
     ("import tsfm_jax.plants._base", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.plants._base"]),
     ("from ._base import Cases", "tsfm_jax.plants.road", []),         # inside its own package
-    ("from .solver import _run", "tsfm_jax.design.h2", []),
+    ("from .solver import _run", "tsfm_jax.synthesis.h2", []),
     ("from .._io import write_json", "tsfm_jax.sim.sweep", []),       # the package-wide private modules
-    ("from ..plants import Cases", "tsfm_jax.refine.cases", []),
+    ("from ..plants import Cases", "tsfm_jax.refinement.cases", []),
 ])
 def test_the_private_name_rule_itself(source, importer, expected):
     """The checker flags the imports the rule forbids (and only those)."""

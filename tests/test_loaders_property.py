@@ -15,8 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from tsfm_jax.cli._common import UserError, load_model
-from tsfm_jax.design import Design
 from tsfm_jax.fuzzy import Channel, TSModel
+from tsfm_jax.synthesis import Design
 
 DATA = Path(__file__).parent / "data"
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -12,9 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tsfm_jax.design import as_system
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
 from tsfm_jax.plants import AbstractPlant, InvertedPendulum, param
+from tsfm_jax.synthesis import as_system
 
 
 class Pend(AbstractPlant):

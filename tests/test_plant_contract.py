@@ -18,7 +18,7 @@ from tsfm_jax.core import (
     resolve_cost,
 )
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring, Parameter
-from tsfm_jax.refine import sample_cases, train_and_heldout
+from tsfm_jax.refinement import sample_cases, train_and_heldout
 from tsfm_jax.sim import sample_load_cases
 
 ROOT = Path(__file__).resolve().parents[1] / "tsfm_jax"

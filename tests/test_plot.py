@@ -19,9 +19,9 @@ from tsfm_jax import plot  # noqa: E402
 from tsfm_jax.core import STATUS_NAMES, SimResult, status_from_code  # noqa: E402
 
 DIVERGED = STATUS_NAMES.index("diverged")
-from tsfm_jax.design import FailedDesign, design_sweep  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 from tsfm_jax.sim import SweepArrays  # noqa: E402
+from tsfm_jax.synthesis import FailedDesign, design_sweep  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

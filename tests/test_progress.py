@@ -66,7 +66,7 @@ def test_stages_report_elapsed_and_durations():
 def test_design_reports_its_stages_only_when_asked(tty, capsys):
     import numpy as np
 
-    from tsfm_jax.design import Specification, design
+    from tsfm_jax.synthesis import Specification, design
 
     # one rule, a double integrator: cheap to solve, certified
     model = {"A": np.array([[[0.0, 1.0], [0.0, 0.0]]]), "B1": np.array([[[0.0], [1.0]]]),

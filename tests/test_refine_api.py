@@ -8,9 +8,9 @@ import pytest
 import scipy.linalg
 
 from tsfm_jax.cli import main
-from tsfm_jax.design import Design, Specification, design
 from tsfm_jax.plants import HalfCar
-from tsfm_jax.refine import Optimizer, Sampling, lam_residuals_jax, refine
+from tsfm_jax.refinement import Optimizer, Sampling, lam_residuals_jax, refine
+from tsfm_jax.synthesis import Design, Specification, design
 
 
 def test_cli_errors(tmp_path, capsys):
@@ -28,7 +28,7 @@ def test_typed_configuration():
     import optax
 
     from tsfm_jax.control import SlidingMode
-    from tsfm_jax.refine import (
+    from tsfm_jax.refinement import (
         Certified,
         Checkpoint,
         Objective,
@@ -96,7 +96,7 @@ def test_refined_file_round_trips_with_the_keys_of_before():
     mass-spring, lambda = -10, 2 steps, 2 + 2 cases) reads into the records and writes back
     the same keys and numbers (heldout, refine.train / certificate); its config, of the
     earlier flat format, is refused with the reason."""
-    from tsfm_jax.refine import CertificateComparison, Comparison, RefineConfig
+    from tsfm_jax.refinement import CertificateComparison, Comparison, RefineConfig
 
     raw = json.loads((Path(__file__).parent / "data" / "refine_v2_mass_spring.json").read_text())
     held = Comparison.from_dict(raw["heldout"])
@@ -161,8 +161,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     import _reference as ref
 
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import RefineConfig, Uncapped
-    from tsfm_jax.refine.result import CONFIG_KEYS
+    from tsfm_jax.refinement import RefineConfig, Uncapped
+    from tsfm_jax.refinement.result import CONFIG_KEYS
 
     model = MassSpring().ts_model()
     d0 = tmp_path / "design.json"
@@ -235,9 +235,9 @@ def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
     """Objective(train_steps=N): the training cost goes through N fixed RK4 steps (close to,
     but not the same number as, the adaptive one), while the held-out "before" summary is
     the adaptive solve's, identical with and without the option."""
-    from tsfm_jax.design import design as make_design
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import Objective, Uncapped, default_simulation
+    from tsfm_jax.refinement import Objective, Uncapped, default_simulation
+    from tsfm_jax.synthesis import design as make_design
 
     plant = MassSpring()
     d = make_design(plant, -10.0, plant.design_spec())

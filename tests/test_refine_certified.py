@@ -1,4 +1,4 @@
-"""Certified refinement (refine/barrier.py, refine/capped.py): the barrier's start point is
+"""Certified refinement (refinement/barrier.py, refinement/capped.py): the barrier's start point is
 strictly feasible, every accepted iterate's carried certificate stays below its cap (read
 from the recorded history) while the objective pushes against the cap, the carried
 certificate holds under an independent re-derivation of the analysis LMI (tests/_reference.py)
@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import Specification, as_system, compute_scaling, design
-from tsfm_jax.refine import (
+from tsfm_jax.refinement import (
     REASONS,
     AbstractParametrization,
     CertifiedSteps,
@@ -26,13 +25,14 @@ from tsfm_jax.refine import (
     guards,
     make_objective,
 )
-from tsfm_jax.refine.capped import (
+from tsfm_jax.refinement.capped import (
     certified_objective,
     certified_parametrization,
     check_caps_given,
     check_carried,
     resolve_caps,
 )
+from tsfm_jax.synthesis import Specification, as_system, compute_scaling, design
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax.cli import main
-from tsfm_jax.design import Design
+from tsfm_jax.synthesis import Design
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_tune_table_says_which_route_kept_the_start_gammas():
     gradient route's gammas at or below the start's "yes"; table.json carries the flags."""
     import types
 
-    from tsfm_jax.refine.tuning import TuneResult
+    from tsfm_jax.refinement.tuning import TuneResult
 
     gam = {"start": {"a": 1.0, "b": 2.0}, "tuned": {"a": 1.0, "b": 1.5},
            "dense_best": {"a": 1.04, "b": 1.0}, "dense_refined": {"a": 0.9, "b": 2.1}}

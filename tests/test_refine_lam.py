@@ -1,4 +1,4 @@
-"""Lambda as a trainable parameter (refine/lam.py): M_j(lambda) = -(A_j - lambda I)^-1 B1_j N_j
+"""Lambda as a trainable parameter (refinement/lam.py): M_j(lambda) = -(A_j - lambda I)^-1 B1_j N_j
 equals the design's M_j at lambda0; Lemma 3 at every trained lambda (NumPy singular values);
 the box stays; d K / d u against central differences; bad boxes; the NumPy re-derivation."""
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import Specification, design, null_basis
 from tsfm_jax.plants import InvertedPendulum
-from tsfm_jax.refine import FreeEntries, TunedEntries, TunedParametrization
-from tsfm_jax.refine.lam import check_box, default_box, open_loop_real_eigenvalues, rederive
+from tsfm_jax.refinement import FreeEntries, TunedEntries, TunedParametrization
+from tsfm_jax.refinement.lam import check_box, default_box, open_loop_real_eigenvalues, rederive
+from tsfm_jax.synthesis import Specification, design, null_basis
 
 
 @pytest.fixture(scope="module")
@@ -97,8 +97,8 @@ def test_bad_boxes():
 def test_refine_refuses_a_bad_box_before_any_solve():
     """refine(lam=TrainLam(box=...)) checks the box first (ValueError naming `box`); a
     TrainLam refuses a box that is not lo < hi < 0 when it is built."""
-    from tsfm_jax.design import Certificate, Design, Gains, Specification
-    from tsfm_jax.refine import TrainLam, refine
+    from tsfm_jax.refinement import TrainLam, refine
+    from tsfm_jax.synthesis import Certificate, Design, Gains, Specification
 
     plant = InvertedPendulum()
     m = plant.ts_model()

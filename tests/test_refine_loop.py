@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from test_refine_params import LAM, small_model
 
-from tsfm_jax.design import Specification, design
-from tsfm_jax.refine import (
+from tsfm_jax.refinement import (
     Checkpoint,
     Objective,
     Optimizer,
@@ -18,6 +17,7 @@ from tsfm_jax.refine import (
     aggregate,
     make_objective,
 )
+from tsfm_jax.synthesis import Specification, design
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax import TSModel
-from tsfm_jax.design import Specification, design, h2_squared
-from tsfm_jax.refine import (
+from tsfm_jax.refinement import (
     FreeEntries,
     Objective,
     Optimizer,
@@ -20,6 +19,7 @@ from tsfm_jax.refine import (
     lam_residuals_jax,
     make_objective,
 )
+from tsfm_jax.synthesis import Specification, design, h2_squared
 
 LAM = -2.0
 

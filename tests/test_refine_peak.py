@@ -12,13 +12,13 @@ import pytest
 
 from tsfm_jax.control import PDC
 from tsfm_jax.core.initial_set import InitialSet
-from tsfm_jax.design import Clarabel, design
-from tsfm_jax.design.peak import peak_gain
 from tsfm_jax.plants import InvertedPendulum
-from tsfm_jax.refine.capped import resolve_caps
+from tsfm_jax.refinement.capped import resolve_caps
 from tsfm_jax.sim import make_config, simulate
+from tsfm_jax.synthesis import Clarabel, design
+from tsfm_jax.synthesis.peak import peak_gain
 
-recertify = importlib.import_module("tsfm_jax.refine.recertify")
+recertify = importlib.import_module("tsfm_jax.refinement.recertify")
 BOX = InitialSet.box([-0.3, -0.5], [0.3, 0.5])
 
 

@@ -8,9 +8,9 @@ import _reference as ref
 import numpy as np
 import pytest
 
-from tsfm_jax.design import Design, design
 from tsfm_jax.plants import MassSpring
-from tsfm_jax.refine import refined_design
+from tsfm_jax.refinement import refined_design
+from tsfm_jax.synthesis import Design, design
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +69,9 @@ def test_moved_gains_that_break_a_bound_are_not_verified(base):
 def test_refined_gains_without_an_analysis_point_come_back_unverified(monkeypatch):
     """When the analysis LMI of the refined gains has no point (infeasible), refinement
     returns the gains with an unverified certificate that says so, instead of failing."""
-    from tsfm_jax.design import DesignError, design
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import recertify as rc
+    from tsfm_jax.refinement import recertify as rc
+    from tsfm_jax.synthesis import DesignError, design
 
     plant = MassSpring()
     d = design(plant, -10.0, plant.design_spec())

@@ -6,8 +6,8 @@ import argparse
 
 from tsfm_jax.cli import refine as cli_refine
 from tsfm_jax.plants import MassSpring
-from tsfm_jax.refine import Objective, RefineConfig, Sampling, Uncapped, default_simulation
-from tsfm_jax.refine.result import describe_simulation
+from tsfm_jax.refinement import Objective, RefineConfig, Sampling, Uncapped, default_simulation
+from tsfm_jax.refinement.result import describe_simulation
 
 
 def _args(argv):

@@ -1,4 +1,4 @@
-"""refine/smallchol.py (plain-op Cholesky, log-det and forward substitution, used by the
+"""refinement/smallchol.py (plain-op Cholesky, log-det and forward substitution, used by the
 barrier instead of LAPACK's batched kernels, which can deadlock inside compiled loops) against
 NumPy/SciPy, and the barrier's closed-form gradient and Hessian in (Xs, Z)
 (barrier.ChannelBarrier._grad_hess) against JAX's automatic ones."""
@@ -11,7 +11,7 @@ import scipy.linalg
 from hypothesis import given, settings, strategies as st
 from test_refine_certified import cparam_of, start  # noqa: F401  (fixture)
 
-from tsfm_jax.refine import smallchol
+from tsfm_jax.refinement import smallchol
 
 
 @settings(max_examples=8, deadline=None)  # each new (k, b) compiles: kept few

@@ -50,7 +50,7 @@ TOY_SOLVER = '''
 """Clarabel, recording every solve it is asked for."""
 import dataclasses
 
-from tsfm_jax.design.solver import AbstractSDPSolver, Clarabel
+from tsfm_jax.synthesis.solver import AbstractSDPSolver, Clarabel
 
 RUNS = []
 
@@ -124,9 +124,9 @@ def test_a_registered_law_is_a_choice_of_the_command_line(user_files, tmp_path, 
 
 
 def test_a_registered_solver_is_found_by_name_and_designs(user_files):
-    from tsfm_jax.design import Clarabel, Specification, design
-    from tsfm_jax.design.solver import from_name
     from tsfm_jax.fuzzy import TSModel
+    from tsfm_jax.synthesis import Clarabel, Specification, design
+    from tsfm_jax.synthesis.solver import from_name
 
     model = TSModel(A=np.array([[[0.0, 1.0], [-1.0, -1.0]]]), B1=np.array([[[0.0], [1.0]]]),
                     B2=np.array([[[0.0], [1.0]]]), C=np.array([[[1.0, 0.0], [0.0, 0.0]]]),
@@ -172,8 +172,8 @@ def test_register_checks_its_arguments_and_keeps_the_built_ins():
 
 def test_a_broken_row_is_named_when_used(monkeypatch, tmp_path):
     from tsfm_jax.control import make_law, placement_design
-    from tsfm_jax.design.solver import from_name
     from tsfm_jax.plants import MassSpring
+    from tsfm_jax.synthesis.solver import from_name
 
     (tmp_path / "toy_registry_misc.py").write_text("class NotALaw:\n    pass\n\n\nclass NotASolver:\n    pass\n")
     monkeypatch.syspath_prepend(str(tmp_path))

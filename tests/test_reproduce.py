@@ -16,8 +16,8 @@ import _reference as ref
 import numpy as np
 import pytest
 
-from tsfm_jax.design import Design
 from tsfm_jax.plants import HalfCar, MassSpring
+from tsfm_jax.synthesis import Design
 
 REL = 1e-6  # the certificate's own relative H2 tolerance, and solver-level slack on bounds
 

@@ -28,8 +28,8 @@ def test_lambda_scan_keeps_every_row_and_the_pick_is_the_smallest_true_gain(monk
     bookkeeping is tested here; the real designs run in reproduce's full mode)."""
     import types
 
-    from tsfm_jax.design import DesignError
     from tsfm_jax.reproduce import example2_peak as ep
+    from tsfm_jax.synthesis import DesignError
 
     gains = {-5.0: (40.0, 20.0, 21.0), -15.0: (15.0, 8.0, 8.5), -30.0: (13.0, 9.5, 9.2)}
 

@@ -1,5 +1,5 @@
-"""Dual gradients and sensitivities (design/gradient.py, design/sensitivity.py,
-refine/certified.py, plot.lambda_tradeoff's slopes), each against an independent reference:
+"""Dual gradients and sensitivities (synthesis/gradient.py, synthesis/sensitivity.py,
+refinement/certified.py, plot.lambda_tradeoff's slopes), each against an independent reference:
 central finite differences of the re-solved SDP value, cvxpy's own derivative through diffcp
 (implicit differentiation of SCS's conic KKT system), the analysis gamma of
 `certify_gains`, and cvxpy's sign conventions on problems whose optimum is known by hand.
@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from tsfm_jax import plot
-from tsfm_jax.design import Auto, Clarabel, Specification, certify_gains, design
-from tsfm_jax.design._duals import DUAL_CLARABEL, DualSolve, kkt_gap, parameter_derivative
-from tsfm_jax.design.gradient import GammaAnalysis, certified_gamma
-from tsfm_jax.design.h2 import DesignProblem
-from tsfm_jax.design.sensitivity import DesignSensitivity, design_sensitivity, sensitivity_sweep
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
-from tsfm_jax.refine.certified import certified_gamma_fn
+from tsfm_jax.refinement.certified import certified_gamma_fn
+from tsfm_jax.synthesis import Auto, Clarabel, Specification, certify_gains, design
+from tsfm_jax.synthesis._duals import DUAL_CLARABEL, DualSolve, kkt_gap, parameter_derivative
+from tsfm_jax.synthesis.gradient import GammaAnalysis, certified_gamma
+from tsfm_jax.synthesis.h2 import DesignProblem
+from tsfm_jax.synthesis.sensitivity import DesignSensitivity, design_sensitivity, sensitivity_sweep
 
 
 def _perturbed(K, seed=5, rel=0.05):
@@ -357,7 +357,7 @@ def test_lambda_tradeoff_draws_tangents_of_the_given_slopes():
 
 def test_dual_solver_takes_backend_objects_only():
     """None means the tight IPM; an object is taken as given; a name or a strategy is refused."""
-    from tsfm_jax.design._duals import DUAL_IPM, dual_solver
+    from tsfm_jax.synthesis._duals import DUAL_IPM, dual_solver
 
     assert dual_solver(None) is DUAL_IPM and DUAL_IPM.tol == 1e-10
     assert dual_solver(DUAL_CLARABEL) is DUAL_CLARABEL

@@ -14,9 +14,9 @@ from tsfm_jax.control import (
     make_law,
     placement_design,
 )
-from tsfm_jax.design.eigenstructure import null_basis
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.sim import batch_rollout, make_config, metrics
+from tsfm_jax.synthesis.eigenstructure import null_basis
 
 CFG = make_config(2.0, n_save=41, rtol=1e-10, atol=1e-12)
 

@@ -346,15 +346,15 @@ def test_refine_passes_the_opt_out_to_its_rollouts(monkeypatch):
     import importlib
     from pathlib import Path
 
-    from tsfm_jax.design import Design
     from tsfm_jax.plants import MassSpring
-    from tsfm_jax.refine import Objective, Optimizer, default_simulation, refine
+    from tsfm_jax.refinement import Objective, Optimizer, default_simulation, refine
     from tsfm_jax.sim import make_config
+    from tsfm_jax.synthesis import Design
 
     class Stop(Exception):
         pass
 
-    api = importlib.import_module("tsfm_jax.refine.api")  # (tsfm_jax.refine is also the function's name)
+    api = importlib.import_module("tsfm_jax.refinement.api")  # (tsfm_jax.refinement is also the function's name)
     seen, real = [], api.make_config
 
     def spy(*args, **kw):

@@ -10,10 +10,10 @@ import pytest
 import scipy.linalg
 
 from tsfm_jax import control
-from tsfm_jax.refine import guards
+from tsfm_jax.refinement import guards
 
-# the design package (the name tsfm_jax.design at the top level is the function tj.design)
-D = importlib.import_module("tsfm_jax.design")
+# the design package (the name tsfm_jax.synthesis at the top level is the function tj.design)
+D = importlib.import_module("tsfm_jax.synthesis")
 
 R, N_, M_, LAM = 3, 4, 2, -2.0
 

@@ -5,7 +5,9 @@ generalized partial eigenstructure assignment (Soltanian et al., IEEE Access 12,
 docs/api.md): tj.design, tj.simulate, tj.sweep, tj.refine; the records tj.Design,
 tj.Specification, tj.SimConfig, tj.SimResult, tj.Status; the solver and law objects; the
 plant contract and the plants. The layers below (docs/ARCHITECTURE.md) stay importable by
-their paths (`from tsfm_jax.design import certify_gains`).
+their paths (`from tsfm_jax.synthesis import certify_gains`); no layer shares a name with a
+function here (`tj.design` is the function of the package `tsfm_jax.synthesis`, `tj.refine`
+that of `tsfm_jax.refinement`).
 
 float64 is enabled for JAX whenever tsfm_jax is imported: at once if JAX is already
 imported, else the moment JAX is (`tsfm_jax._config`): the LMI certificates and the
@@ -20,8 +22,6 @@ access (PEP 562), so that the `tsfm-jax` command parses its arguments without th
 from __future__ import annotations
 
 import importlib as _importlib
-import sys as _sys
-import types as _types
 from typing import TYPE_CHECKING
 
 from . import _config
@@ -31,42 +31,29 @@ _config.install()
 __version__ = "0.1.0"
 
 
-class _FlatFace(_types.ModuleType):
-    """The top-level module: `tj.design` and `tj.refine` are the functions, although
-    `tsfm_jax.design` and `tsfm_jax.refine` are also packages. Python binds a subpackage
-    on its parent when it is first imported; that binding is skipped for these two names,
-    so the function stays (reach the packages by `from tsfm_jax.design import ...`)."""
-
-    def __setattr__(self, name, value):
-        if name in _SHADOWED and isinstance(value, _types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-#: top-level names that are a function here and a subpackage below
-_SHADOWED = frozenset({"design", "refine"})
-_sys.modules[__name__].__class__ = _FlatFace
-
 #: public name -> the module that defines it (loaded on first access)
 _EXPORTS: dict[str, str] = {
     # functions
-    "design": "tsfm_jax.design",
+    "design": "tsfm_jax.synthesis",
     "simulate": "tsfm_jax.sim",
     "sweep": "tsfm_jax.sim",
-    "refine": "tsfm_jax.refine",
-    "tune": "tsfm_jax.refine",
+    "make_config": "tsfm_jax.sim",
+    "metrics": "tsfm_jax.sim",
+    "sample_load_cases": "tsfm_jax.sim",
+    "refine": "tsfm_jax.refinement",
+    "tune": "tsfm_jax.refinement",
     # records
-    "Design": "tsfm_jax.design",
-    "Specification": "tsfm_jax.design",
+    "Design": "tsfm_jax.synthesis",
+    "Specification": "tsfm_jax.synthesis",
     "SimConfig": "tsfm_jax.sim",
     "SimResult": "tsfm_jax.core",
     "Status": "tsfm_jax.core",
-    # solver objects (design/solver.py)
-    "AbstractSDPSolver": "tsfm_jax.design",
-    "Auto": "tsfm_jax.design",
-    "Clarabel": "tsfm_jax.design",
-    "SCS": "tsfm_jax.design",
-    "IPM": "tsfm_jax.design",
+    # solver objects (synthesis/solver.py)
+    "AbstractSDPSolver": "tsfm_jax.synthesis",
+    "Auto": "tsfm_jax.synthesis",
+    "Clarabel": "tsfm_jax.synthesis",
+    "SCS": "tsfm_jax.synthesis",
+    "IPM": "tsfm_jax.synthesis",
     # law objects (control/)
     "AbstractLaw": "tsfm_jax.control",
     "PDC": "tsfm_jax.control",
@@ -120,16 +107,6 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
         Sinusoid as Sinusoid,
         Status as Status,
     )
-    from .design import (
-        IPM as IPM,
-        SCS as SCS,
-        AbstractSDPSolver as AbstractSDPSolver,
-        Auto as Auto,
-        Clarabel as Clarabel,
-        Design as Design,
-        Specification as Specification,
-        design as design,
-    )
     from .fuzzy import Channel as Channel, Premise as Premise, SectorSpec as SectorSpec, TSModel as TSModel
     from .plants import (
         AbstractPlant as AbstractPlant,
@@ -139,8 +116,25 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
         Parameter as Parameter,
         param as param,
     )
-    from .refine import refine as refine, tune as tune
-    from .sim import SimConfig as SimConfig, simulate as simulate, sweep as sweep
+    from .refinement import refine as refine, tune as tune
+    from .sim import (
+        SimConfig as SimConfig,
+        make_config as make_config,
+        metrics as metrics,
+        sample_load_cases as sample_load_cases,
+        simulate as simulate,
+        sweep as sweep,
+    )
+    from .synthesis import (
+        IPM as IPM,
+        SCS as SCS,
+        AbstractSDPSolver as AbstractSDPSolver,
+        Auto as Auto,
+        Clarabel as Clarabel,
+        Design as Design,
+        Specification as Specification,
+        design as design,
+    )
 
 
 def __getattr__(name: str):

@@ -37,13 +37,13 @@ import time
 import numpy as np
 
 from tsfm_jax._io import write_json
-from tsfm_jax.design import IPM, Auto, DesignError, DesignProblem, design
-from tsfm_jax.design.certify import certify_gains
-from tsfm_jax.design.sliding import sliding_lmi
-from tsfm_jax.design.solver import from_name
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS
+from tsfm_jax.synthesis import IPM, Auto, DesignError, DesignProblem, design
+from tsfm_jax.synthesis.certify import certify_gains
+from tsfm_jax.synthesis.sliding import sliding_lmi
+from tsfm_jax.synthesis.solver import from_name
 
 LAM2 = -30.0
 SPEC2 = (["ride", "constraint"], {})
@@ -132,8 +132,8 @@ def main(argv=None) -> int:
     hc = HalfCar().ts_model()
 
     # 1. Example 2 per solver, interleaved
-    from tsfm_jax.design import as_system
-    from tsfm_jax.design.certify import h2_checks
+    from tsfm_jax.synthesis import as_system
+    from tsfm_jax.synthesis.certify import h2_checks
     pas = h2_checks(as_system(hc), np.zeros((hc.r, hc.m, hc.n)), {"ride": 1.0, "constraint": 1.0}, 0)
     out["example2"]["passive_h2sq"] = {c: v["worst_pair"] for c, v in pas.items()}
     # warm-up (untimed): the first solve in a process pays one-time costs (imports, cvxpy's

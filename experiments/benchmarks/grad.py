@@ -37,9 +37,9 @@ import numpy as np
 import tsfm_jax  # noqa: F401  (float64)
 from tsfm_jax._io import write_json
 from tsfm_jax.control import Blended, BoundaryLayer, SlidingMode
-from tsfm_jax.design import IPM, design
 from tsfm_jax.plants import HalfCar
 from tsfm_jax.sim import batch_rollout, make_config, metrics, sample_load_cases
+from tsfm_jax.synthesis import IPM, design
 
 T1, RTOL, ATOL, NSAVE, LAM, WIDTH = 3.0, 1e-6, 1e-9, 301, -10.0, 1e-2
 

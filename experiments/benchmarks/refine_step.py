@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
 from tsfm_jax.plants import HalfCar  # noqa: E402
-from tsfm_jax.refine import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
+from tsfm_jax.refinement import Certified, Optimizer, Sampling, Uncapped, refine  # noqa: E402
+from tsfm_jax.synthesis import design  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 

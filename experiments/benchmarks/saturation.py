@@ -88,7 +88,7 @@ def main(argv=None):
             warm[name].append(time.perf_counter() - t0)
     med = {k: float(np.median(v)) for k, v in warm.items()}
     res = {"device": str(jax.devices()[0]), "n_devices": len(jax.devices()), "platform": platform.platform(),
-           "design": f"tsfm_jax.design.design ({d.spec.text})", "law": "smc blended, boundary layer width 1e-2",
+           "design": f"tsfm_jax.synthesis.design ({d.spec.text})", "law": "smc blended, boundary layer width 1e-2",
            "t1": T1, "rtol": RTOL, "atol": ATOL, "n_save": NSAVE, "cases": a.cases, "reps": a.reps,
            "baseline_peak_force_N": peak, "binding_limit_N": bind, "variants": {}}
     for name in variants:

@@ -74,7 +74,7 @@ def main(argv=None):
     a.grad_cases = a.grad_cases or (64 if a.quick else 256)
     plant = HalfCar()
     law, d = benchmark_law(plant)  # the half-car's default specification, verified
-    source = f"tsfm_jax.design.design ({d.spec.text})"
+    source = f"tsfm_jax.synthesis.design ({d.spec.text})"
     cfg = make_config(T1, n_save=NSAVE, rtol=RTOL, atol=ATOL)
     fwd = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg).x)
     fwd1 = jax.jit(lambda p, lw: batch_rollout(p, lw, cfg, split=False).x)

@@ -11,9 +11,9 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from tsfm_jax.core import ChainGenerator, Sinusoid
-from tsfm_jax.design import Specification
 from tsfm_jax.fuzzy import Channel, Premise, SectorSpec
 from tsfm_jax.plants import AbstractPlant, param
+from tsfm_jax.synthesis import Specification
 
 
 class TorquePendulum(AbstractPlant):

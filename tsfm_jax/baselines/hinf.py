@@ -13,7 +13,7 @@ common Lyapunov matrix (X > 0, Y_j = K_j X) and Tanaka's relaxation
 which certifies ||T_wz||_inf < g for every membership. Channels: minimize g on the
 objective channel, with other channels' H-infinity gains bounded. NumPy + cvxpy only.
 The returned point goes through the design layer's one certify path
-(`tsfm_jax.design.certificate`, norm "hinf"): the margins of every relaxed block, on the
+(`tsfm_jax.synthesis.certificate`, norm "hinf"): the margins of every relaxed block, on the
 unscaled point with Y_j := K_j X (the gains the law uses), and the H-infinity norm
 (Hamiltonian bisection) and spectral abscissa of the blended loop on the membership grid
 (rule vertices, pairwise midpoints, centroid, random memberships; the relaxation certifies
@@ -28,7 +28,7 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from ..design import (
+from ..synthesis import (
     AbstractSDPSolver,
     Auto,
     Certificate,

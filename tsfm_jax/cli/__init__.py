@@ -44,7 +44,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from ._common import UserError
 
     errors: tuple[type[BaseException], ...] = (UserError, ValueError, FileNotFoundError)
-    design_errors = sys.modules.get("tsfm_jax.design._errors")
+    design_errors = sys.modules.get("tsfm_jax.synthesis._errors")
     return errors + ((design_errors.DesignError,) if design_errors is not None else ())
 
 

@@ -1,5 +1,5 @@
 """`tsfm-jax design PLANT [--lam L] [--channel NAME ...] [--bound NAME=VALUE ...]`:
-Algorithm 1 steps 1-8 (tsfm_jax.design.design), written to a Design JSON file.
+Algorithm 1 steps 1-8 (tsfm_jax.synthesis.design), written to a Design JSON file.
 
 PLANT is a built-in plant, package.module:Class, path/to/file.py:Class (docs/OWN_PLANT.md)
 or a model JSON file. --lam defaults to the plant's `default_lam()`.
@@ -36,7 +36,7 @@ from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 
 #: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
-#: (tests/test_cli_startup.py checks it against tsfm_jax.design.solver); the --solver
+#: (tests/test_cli_startup.py checks it against tsfm_jax.synthesis.solver); the --solver
 #: values are the registry's solver names (`tsfm_jax.registry`)
 AUTO_IPM_MIN_CONIC_DIM = 2500
 
@@ -83,8 +83,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     import dataclasses
 
-    from ..design import Specification, design
-    from ..design.solver import from_name
+    from ..synthesis import Specification, design
+    from ..synthesis.solver import from_name
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam

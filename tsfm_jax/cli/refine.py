@@ -1,6 +1,6 @@
 """`tsfm-jax refine PLANT --design design.json [--steps N] [--cases M] [--seed S] --out refined.json`:
 gradient refinement of the free eigenstructure entries (H_j, L_j, F_j, eqs. (49)-(50)) of
-a structured design on the simulated closed loop of a plant (tsfm_jax.refine), against
+a structured design on the simulated closed loop of a plant (tsfm_jax.refinement), against
 the plant's default cost (`default_cost`), its default law and horizon unless given.
 Training and held-out cases come from the plant's sampler with different seeds.
 
@@ -79,8 +79,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from ..control import make_law
-    from ..design import Design
-    from ..refine import Checkpoint, Objective, Optimizer, Sampling, default_simulation, refine
+    from ..refinement import Checkpoint, Objective, Optimizer, Sampling, default_simulation, refine
+    from ..synthesis import Design
 
     plant = load_plant(args.model, args.params)
     data = read_json(args.design, "--design")
@@ -147,7 +147,7 @@ def certification_arg(args, caps):
     """refine's `certification` from --uncapped / --cap / --mu."""
     import dataclasses
 
-    from ..refine import Certified, Uncapped
+    from ..refinement import Certified, Uncapped
 
     if args.uncapped:
         return Uncapped()

@@ -1,6 +1,6 @@
 """`tsfm-jax tune PLANT [--steps N] [--cases M] [--lam-box LO HI] [--cap NAME=VALUE] --out DIR`:
 choose lambda and the free eigenstructure entries by gradient against the plant's cost,
-under certified caps (tsfm_jax.refine.tune).
+under certified caps (tsfm_jax.refinement.tune).
 
 From the plant's default lambda and specification: one design SDP, then a certified
 refinement with lambda trainable (every accepted step carries its certificate, the analysis
@@ -68,14 +68,14 @@ def run(args) -> int:
     if args.lam_box is not None:
         import numpy as np
 
-        from ..refine.lam import check_box
+        from ..refinement.lam import check_box
 
         try:
             check_box(args.lam_box, np.asarray(plant.ts_model().A), float(plant.default_lam()))
         except ValueError as e:
             raise UserError(f"--lam-box: {str(e).removeprefix('box: ')}") from None
     from ..plot import learning_curve
-    from ..refine import (
+    from ..refinement import (
         SIMULATION,
         Certified,
         Objective,
@@ -85,7 +85,7 @@ def run(args) -> int:
         default_simulation,
         tune,
     )
-    from ..refine.tuning import QUICK
+    from ..refinement.tuning import QUICK
 
     q = args.quick
     opt = Optimizer.adam(args.steps if args.steps is not None else (QUICK["steps"] if q else _STEPS), args.lr)

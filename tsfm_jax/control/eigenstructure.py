@@ -6,7 +6,7 @@ by gradient steps while Lemma 3 (lambda is an eigenvalue of A_j + B1_j K_j of ge
 multiplicity m) keeps holding by construction.
 
 Each function has a NumPy twin of the same name in the design layer
-(tsfm_jax.design: `structured_slack`, `gains_from_slack`, `gains_from_free`,
+(tsfm_jax.synthesis: `structured_slack`, `gains_from_slack`, `gains_from_free`,
 `surfaces_from_gains`, `surface_residual`); tests/test_twins.py checks that each pair agrees.
 """
 

@@ -1,6 +1,6 @@
 """A quick non-LMI design for tests and benchmarks: pole placement per rule with lambda
 of multiplicity m, and the exact surfaces (section 6). It carries no H2 certificate;
-use `tsfm_jax.design` for the paper's designs."""
+use `tsfm_jax.synthesis` for the paper's designs."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def placement_design(model, lam: float, poles=None) -> dict:
             poles.append(complex(lam * (1.5 + 0.25 * len(poles)), 0.0))
     poles = np.concatenate([np.full(m, lam, dtype=complex), np.asarray(poles, dtype=complex)])
     K = np.stack([-scipy.signal.place_poles(A[j], B1[j], poles, method="YT").gain_matrix for j in range(r)])
-    from ..design import surfaces_from_gains  # the design layer's exact surfaces (NumPy)
+    from ..synthesis import surfaces_from_gains  # the design layer's exact surfaces (NumPy)
 
     S, _ = surfaces_from_gains(A, B1, K, lam)
     return {"K": K, "S": S, "lam": float(lam)}

@@ -18,7 +18,7 @@ A cost is an `AbstractCost` (`names`, `metrics`, `from_metrics`, `normalized`); 
 here are its final subclasses. A named cost of your own is one subclass.
 
 A case whose rollout does not finish (diverged, max_steps) costs NaN, which the loop
-rejects (refine/loop.py). Peaks are taken over the saved grid.
+rejects (refinement/loop.py). Peaks are taken over the saved grid.
 
 No `from __future__ import annotations` here: equinox reads the `AbstractClassVar`
 annotation at class creation.

@@ -43,7 +43,7 @@ class Specification:
       (form "common" only).
     - eps: strictness margin of every "< 0" LMI, in the scaled data (-Phi >= eps I); None:
       design.h2.EPS.
-    - scaling: the power-of-two diagonals (t "n", tu "m") of design/scaling.py, as tuples;
+    - scaling: the power-of-two diagonals (t "n", tu "m") of synthesis/scaling.py, as tuples;
       None: computed from the model (`compute_scaling(sys, "auto")`). A `Design` records
       the ones it used.
 

@@ -10,7 +10,7 @@ import numpy as np
 
 
 def _system(model):
-    from ..design import as_system
+    from ..synthesis import as_system
 
     if hasattr(model, "ts_model") and callable(model.ts_model) and not hasattr(model, "all_channels"):
         model = model.ts_model()
@@ -102,7 +102,7 @@ def eigenvalues_vs_lambda(designs: Sequence, model, *, title: str = "", clip: fl
     """Real parts of every rule's closed-loop eigenvalues for each design of a lambda sweep,
     against the design's lambda; the diagonal real part = lambda is where Lemma 3 puts one
     eigenvalue per input. clip: hide real parts below this value. Returns the Figure."""
-    from ..design import Design
+    from ..synthesis import Design
 
     sys = _system(model)
     good = [d for d in designs if isinstance(d, Design)]

@@ -43,8 +43,8 @@ class Explorer:
                  signals: Sequence[tuple[str, int]] | None = None, lam_range: tuple[float, float] = (-60.0, -2.0),
                  law="smc"):
         from ..control import LAWS
-        from ..design import Design, DesignProblem
         from ..sim.sweep import parameter_boxes
+        from ..synthesis import Design, DesignProblem
 
         if not callable(law) and law not in LAWS:
             raise ValueError(f"law: must be one of {tuple(LAWS)} or a function design -> law, got {law!r}")
@@ -70,7 +70,7 @@ class Explorer:
     # ----------------------------------------------------------------------------------
     def design(self, lam: float):
         """The design at lam: from the cache, or one re-solve of the compiled problem."""
-        from ..design import Design, DesignError, design_sweep
+        from ..synthesis import Design, DesignError, design_sweep
 
         key = round(float(lam), 6)
         if key not in self.cache:

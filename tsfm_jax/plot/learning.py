@@ -1,4 +1,4 @@
-"""The learning curve of a gradient refinement (`tsfm_jax.refine.refine`)."""
+"""The learning curve of a gradient refinement (`tsfm_jax.refinement.refine`)."""
 
 from __future__ import annotations
 

@@ -178,7 +178,7 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
     lie on its curve; with several, a dotted "gamma* (objective sum)" curve is drawn for them.
     Returns the Figure.
     """
-    from ..design import Design
+    from ..synthesis import Design
 
     designs = list(designs)
     if not designs:
@@ -235,7 +235,7 @@ def lambda_tradeoff(designs: Sequence, metrics: Mapping[str, Sequence[float]] | 
 
 def _tangents(slopes, good) -> list[tuple[float, float, float, tuple[str, ...]]]:
     """(lam, value, slope, objective channels) per drawable slope."""
-    from ..design import DesignSensitivity
+    from ..synthesis import DesignSensitivity
 
     out = []
     if isinstance(slopes, Mapping):

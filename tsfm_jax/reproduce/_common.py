@@ -8,8 +8,8 @@ import traceback
 import diffrax
 import numpy as np
 
-from ..design import Design, as_system
 from ..sim import make_config, metrics, simulate
+from ..synthesis import Design, as_system
 
 #: the sliding-mode law of the reproduction: eq. (24)'s per-rule switch
 #: -sum_i h_i (S_i B1_i)^-1 rho sigma_i / ||sigma_i|| (SlidingMode mixing "rule"); the blended

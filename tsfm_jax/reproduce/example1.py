@@ -22,8 +22,8 @@ import numpy as np
 from ..baselines import hinf_pdc
 from ..control import ExactSwitch, make_law
 from ..core.reference import example1_reference
-from ..design import Specification, design, pdc_h2
 from ..plants import MassSpring
+from ..synthesis import Specification, design, pdc_h2
 from . import figures, paper
 from ._common import (
     Timer,

@@ -17,9 +17,9 @@ import numpy as np
 
 from ..baselines import hinf_pdc, passive_law
 from ..control import ExactSwitch, make_law
-from ..design import Design, DesignError, DesignProblem, as_system, design_sweep, pdc_h2
 from ..plants import HalfCar, as_batch
 from ..sim import make_config, metrics, sample_load_cases, simulate
+from ..synthesis import Design, DesignError, DesignProblem, as_system, design_sweep, pdc_h2
 from . import figures, paper
 from ._common import (
     Timer,

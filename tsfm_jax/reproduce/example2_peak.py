@@ -26,9 +26,17 @@ from pathlib import Path
 import numpy as np
 
 from ..control import make_law
-from ..design import DesignError, Specification, as_system, blended_loop, design, h2_squared, membership_grid
 from ..plants import HalfCar
 from ..sim import make_config, metrics, sample_load_cases, simulate
+from ..synthesis import (
+    DesignError,
+    Specification,
+    as_system,
+    blended_loop,
+    design,
+    h2_squared,
+    membership_grid,
+)
 from . import paper
 from ._common import design_record, smc_law
 from .example2 import T1, worst_ratio

@@ -32,7 +32,7 @@ STAB_MARGIN = 0.5
 
 
 def _one_refinement(plant, d, out: Path, tag: str, steps, cases, held, certified: bool) -> tuple[dict, object]:
-    from ..refine import Certified, Objective, Optimizer, Sampling, Uncapped, refine
+    from ..refinement import Certified, Objective, Optimizer, Sampling, Uncapped, refine
 
     # every pair loop kept left of -0.5 (the default guard, -0.01, let the 60 uncapped steps end
     # with a pair loop at -0.017 whose common-X analysis LMI has no point: refined, not certified)
@@ -65,8 +65,8 @@ def _refined(out: Path, quick: bool, progress) -> dict:
     """Gradient refinement of Example 2's free entries on held-out load cases: certified
     (every accepted iterate keeps each channel's analysis-LMI gamma at or below the start's:
     refine's default, docs/METHOD.md section 13) and, for comparison, uncapped."""
-    from ..design import Design
     from ..plants import HalfCar
+    from ..synthesis import Design
 
     d = Design.from_json(out / "example2" / "design.json")
     steps, cases, held = (3, 4, 4) if quick else (60, 32, 64)

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..design import (
+from ..synthesis import (
     AbstractSDPSolver,
     Auto,
     Certificate,

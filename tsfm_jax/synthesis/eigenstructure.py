@@ -1,9 +1,16 @@
 """Generalized partial eigenstructure assignment (eqs. (48)-(50), Lemma 3), in NumPy.
 
-Twins: `structured_slack`, `gains_from_slack`, `gains_from_free` have JAX twins of the same
-names in tsfm_jax.control.eigenstructure (differentiable, for refinement); the NumPy
-`surfaces_from_gains` / `surface_residual` are in design/sliding.py, `lam_residuals` in
-design/certify.py (JAX twin: tsfm_jax.refine.guards.lam_residuals)."""
+Twins: `structured_slack`, `gains_from_slack`, `gains_from_free` have JAX twins
+(`structured_slack_jax`, ... in tsfm_jax.control.eigenstructure, differentiable, for
+refinement); the NumPy `surfaces_from_gains` / `surface_residual` are in synthesis/sliding.py
+(twins `surfaces_from_gains_jax`, `surface_residual_jax`), `lam_residuals` in
+synthesis/certify.py (twin: tsfm_jax.refinement.guards.lam_residuals). They stay two
+implementations because the design layer would pay for the JAX ones at every call: measured
+on Example 2's shapes (r = 8, n = 8, m = 2; 2-core CPU), `gains_from_slack` takes 0.2 ms in
+NumPy against 1.28 s for the JAX twin's first call (0.4 ms after), `surfaces_from_gains`
+2.5 ms against 1.41 s (each eager JAX op compiles on first use), while `tsfm-jax design`
+has a budget of about 2.5 s in all; and the layer order puts control above synthesis, so
+one implementation would have to move into core. tests/test_twins.py keeps each pair equal."""
 
 from __future__ import annotations
 

@@ -26,9 +26,9 @@ import numpy as np
 
 from .._io import write_json, write_text
 from ..core.costs import resolve_cost
-from ..design import AbstractSDPSolver, Auto, Design, design, design_sweep
 from ..plants import AbstractPlant
 from ..sim import SimConfig, rollout
+from ..synthesis import AbstractSDPSolver, Auto, Design, design, design_sweep
 from .api import refine
 from .cases import train_and_heldout
 from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation

@@ -1,8 +1,8 @@
-"""The analysis LMIs of fixed gains (eqs. (29)-(31), (34); design/gradient.py) in JAX, as
+"""The analysis LMIs of fixed gains (eqs. (29)-(31), (34); synthesis/gradient.py) in JAX, as
 a log-det barrier over the gains and the analysis variables together, so that every
 iterate of a certified refinement carries its own certificate.
 
-Per channel c, in the design's scaled coordinates (design/scaling.py: As = T^-1 A T,
+Per channel c, in the design's scaled coordinates (synthesis/scaling.py: As = T^-1 A T,
 B1s = T^-1 B1 Tu, B2s = T^-1 B2, Cs = C T, Ds = D Tu, Ks = Tu^-1 K T, Xs = T^-1 X T^-1;
 every H2 norm is unchanged), with the cap gamma_c fixed:
 
@@ -28,7 +28,7 @@ relative amount, while the set of certifying Xs is, at the start, as thin as the
 margin. The gradient in the gains is then the barrier's partial derivative at the
 centre (envelope theorem), which points to where the certified set widens. The barrier is -sum logdet(-Phi_ij - margin I) - sum logdet(Gram_i - margin I)
 - log(1 - trace Z), each logdet by Cholesky (a failed Cholesky is NaN: infeasible, and
-the loop rejects the step). The analysis SDP solves with margin EPS (design/h2.py), so
+the loop rejects the step). The analysis SDP solves with margin EPS (synthesis/h2.py), so
 its optimum (Xs0, Z0) at the start's gains is interior to the barrier's set whenever the
 barrier's margin is smaller (MARGIN = EPS / 100), with trace Z0 <= 1 shrunk by 1e-9 to be
 strict; `start_point` checks it.
@@ -42,8 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..design import Scaling
-from ..design.h2 import EPS
+from ..synthesis import Scaling
+from ..synthesis.h2 import EPS
 from . import smallchol
 from .guards import pair_closed_loops
 

@@ -1,6 +1,6 @@
 """Certified gamma as a differentiable function of the gains: the analysis SDP's optimal
 value gamma_psi(K) per channel and its gradient d gamma_psi / dK "r m n", from the SDP's
-duals (envelope theorem). NumPy + cvxpy (the JAX wrapper is tsfm_jax.refine.certified).
+duals (envelope theorem). NumPy + cvxpy (the JAX wrapper is tsfm_jax.refinement.certified).
 
 The analysis SDP (form (b) with the gains fixed, eqs. (29)-(31); the one `certify_gains`
 solves, same scaling and strictness margin eps): for each channel psi,

@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from .._io import write_json
-from ..design import Design
+from ..synthesis import Design
 from .config import AbstractCertification, Objective, Sampling, TrainLam, certification_from_dict
 
 _COUNTS = ("cost", "cost_max", "n_ok", "n")

@@ -47,7 +47,7 @@ DUAL_CLARABEL = Clarabel(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, m
 DUAL_SCS = SCS(eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
 def dual_solver(solver=None, arg: str = "solver") -> AbstractCvxpySolver:
     """The solver object the sensitivities solve with: `DUAL_IPM` for None; a backend
-    solver object of design/solver.py as given (its own tolerances: use tight ones, e.g.
+    solver object of synthesis/solver.py as given (its own tolerances: use tight ones, e.g.
     `DUAL_CLARABEL`, `DUAL_SCS`). ValueError naming `arg` for anything else, e.g. `Auto()`
     (the duals come from one solve by one backend) or a name such as "ipm"."""
     if solver is None:

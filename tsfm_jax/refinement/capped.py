@@ -27,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..design import Certificate, as_system
-from ..design.certify import analysis_margins
+from ..synthesis import Certificate, as_system
+from ..synthesis.certify import analysis_margins
 from .barrier import CertificateVars, ChannelBarrier, channel_barrier
 from .loop import StepControl
 from .params import AbstractParametrization

@@ -26,7 +26,7 @@ FORMAT = 2
 
 @dataclasses.dataclass(frozen=True)
 class Design:
-    """Result of Algorithm 1 steps 1-8 (`tsfm_jax.design.design`), of a refinement or of an
+    """Result of Algorithm 1 steps 1-8 (`tsfm_jax.synthesis.design`), of a refinement or of an
     analysis of fixed gains. All arrays unscaled.
 
     spec: the `Specification` solved for. gains: the `Gains` (lam, K, S, S_lmi, G, Y, M, N,

@@ -8,7 +8,7 @@ loop with geometric multiplicity m whenever G_j is invertible (guarded in guards
 
 The trained leaves are dimensionless offsets: H = H0 + sH * dH (likewise L, F), with
 entry scales sH, sL, sF taken from the design's power-of-two state/input scaling T, Tu
-(design/scaling.py) and the block's size in scaled coordinates. A unit step in any leaf
+(synthesis/scaling.py) and the block's size in scaled coordinates. A unit step in any leaf
 is then a comparable relative change, which is what Adam's per-coordinate step assumes.
 """
 
@@ -62,7 +62,7 @@ class AbstractParametrization(eqx.Module):
 
     @abc.abstractmethod
     def scaled_slack(self, theta) -> Float[Array, "r n n"]:
-        """T^-1 G_j T^-1 (design/scaling.py): where cond(G_j) is meaningful in size."""
+        """T^-1 G_j T^-1 (synthesis/scaling.py): where cond(G_j) is meaningful in size."""
 
     @abc.abstractmethod
     def gains(self, theta) -> Float[Array, "r m n"]:
@@ -125,7 +125,7 @@ class Parametrization(AbstractParametrization):
         tm, tr = t[:m], t[m:]
         sH, sL, sF = np.empty_like(H), np.empty_like(L), np.empty_like(F)
         for j in range(r):
-            # G = T Gs T (design/scaling.py): the columns b < m of G = M H scale with t_b
+            # G = T Gs T (synthesis/scaling.py): the columns b < m of G = M H scale with t_b
             sH[j] = tm[None, :] * _rms(H[j] / tm[None, :])
             sL[j] = t[:, None] * tr[None, :] * _rms(L[j] / (t[:, None] * tr[None, :]))
             sF[j] = tu[:, None] * tr[None, :] * _rms(F[j] / (tu[:, None] * tr[None, :]))
@@ -146,7 +146,7 @@ class Parametrization(AbstractParametrization):
         return structured_slack_jax(self.M, self.N, *self.free(theta))
 
     def scaled_slack(self, theta: FreeEntries) -> Float[Array, "r n n"]:
-        """T^-1 G_j T^-1 (design/scaling.py): where cond(G_j) is meaningful in size."""
+        """T^-1 G_j T^-1 (synthesis/scaling.py): where cond(G_j) is meaningful in size."""
         G, _ = self.slack(theta)
         return G / self.t[:, None] / self.t[None, :]
 

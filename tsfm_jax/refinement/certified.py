@@ -2,9 +2,9 @@
 composes with `jax.grad`, `jax.jit` and `jax.vmap` (for a penalty or a constraint on the
 certified bound during refinement).
 
-The value is solved by `tsfm_jax.design.gradient.GammaAnalysis` (NumPy + cvxpy: the design
+The value is solved by `tsfm_jax.synthesis.gradient.GammaAnalysis` (NumPy + cvxpy: the design
 layer stays free of JAX) through `jax.pure_callback`; the backward pass is the dual
-gradient of that solve (envelope theorem, design/gradient.py): for a cotangent
+gradient of that solve (envelope theorem, synthesis/gradient.py): for a cotangent
 ct "c" over the channels, the K cotangent is sum_c ct_c d gamma_c/dK. The forward pass
 solves once and keeps the gradient, so a `jax.value_and_grad` costs one SDP solve per
 channel. Under `vmap` the callback runs the solves one case after the other.
@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..design.gradient import GammaAnalysis
+from ..synthesis.gradient import GammaAnalysis
 
 
 def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float | None = None,

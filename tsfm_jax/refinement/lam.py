@@ -155,7 +155,7 @@ def rederive(design, model, lam: float, H, L, F, M_jax, N0):
     [M; N] = design.null_basis(A, B1, lambda) and H' = N^-1 N0 H (so M H' = M(lambda) H,
     N H' = N0 H), K = design.gains_from_free(M, N, H', L, F). Returns (M, N, H', K, G, Y,
     relative difference of M H' from the JAX M(lambda) H)."""
-    from ..design import gains_from_free as np_gains, null_basis, structured_slack as np_slack
+    from ..synthesis import gains_from_free as np_gains, null_basis, structured_slack as np_slack
 
     A, B1 = np.asarray(model.A, float), np.asarray(model.B1, float)
     M, N = null_basis(A, B1, float(lam))

@@ -21,7 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.costs import resolve_cost
-from ..design import (
+from ..plants import AbstractPlant, Cases
+from ..sim import SimConfig, make_config, rollout
+from ..synthesis import (
     AbstractSDPSolver,
     Auto,
     Certificate,
@@ -31,8 +33,6 @@ from ..design import (
     as_system,
     compute_scaling,
 )
-from ..plants import AbstractPlant, Cases
-from ..sim import SimConfig, make_config, rollout
 from .capped import (
     CertifiedSteps,
     certified_objective,
@@ -457,8 +457,8 @@ def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta,
     """The certificate assembled from the carried (X, Z, gamma) of the capped channels (and
     the SDP's point for the others: peak channels and the input bound as the SDP certified
     them), by the design layer's one assembly (design.certificate)."""
-    from ..design import SolverOutcome, certificate
-    from ..design.certify import analysis_margins
+    from ..synthesis import SolverOutcome, certificate
+    from ..synthesis.certify import analysis_margins
 
     sys = as_system(model)
     X, Z = cparam.points(theta)
