@@ -40,7 +40,16 @@ from tsfm_jax._io import write_json
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS
-from tsfm_jax.synthesis import IPM, Auto, DesignError, DesignProblem, design
+from tsfm_jax.synthesis import (
+    IPM,
+    Auto,
+    DesignError,
+    DesignProblem,
+    FailedDesign,
+    Specification,
+    design,
+    design_sweep,
+)
 from tsfm_jax.synthesis.certify import certify_gains
 from tsfm_jax.synthesis.sliding import sliding_lmi
 from tsfm_jax.synthesis.solver import from_name
@@ -50,18 +59,27 @@ SPEC2 = (["ride", "constraint"], {})
 SWEEP = [-30.0, -20.0, -15.0, -10.0, -7.0, -5.0, -3.0, -2.0]
 
 
+def _spec(channels, bounds, n_random=16) -> Specification:
+    """The benchmark's specification: no eq. (58) surfaces, `n_random` blended memberships."""
+    return Specification(objective=tuple(channels), bounds=dict(bounds), lmi_surfaces=False, blend_samples=n_random)
+
+
 def _run(model, lam, channels, bounds, solver, problem=None, **opts):
-    """`design` with the solver named `solver` (as on the command line) and options `opts`."""
+    """`design` with the solver named `solver` (as on the command line) and options `opts`;
+    with `problem`: one lam re-solved on that compiled DesignProblem (`design_sweep`)."""
     t0 = time.perf_counter()
+    spec, sv = _spec(channels, bounds), from_name(solver).with_options(**opts)
     try:
-        d = design(model, lam, channels, bounds, solver=from_name(solver).with_options(**opts), problem=problem,
-                   with_sliding_lmi=False, n_random=16)
+        d = design(model, lam, spec, solver=sv) if problem is None else \
+            design_sweep(model, [lam], spec, solver=sv, problem=problem, progress=False)[0]
     except DesignError as e:
-        return {"seconds": time.perf_counter() - t0, "status": e.status, "verified": False,
-                "error": str(e)[:300]}
+        d = FailedDesign(lam=lam, error=str(e), status=e.status)
+    if isinstance(d, FailedDesign):
+        return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": False,
+                "error": d.error[:300]}
     out = d.certificate.solver
     return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
-            "solver_used": d.solver, "fell_back": out.fell_back, "note": out.note,
+            "solver_used": d.solver_name, "fell_back": out.fell_back, "note": out.note,
             "reasons": list(d.reasons), "gamma": dict(d.gamma), "true_worst": {c: max(ch.worst_blend, ch.worst_blend if ch.worst_pair is None
                                                                          else ch.worst_pair)
                                                    for c, ch in d.certificate.channels.items()},
@@ -71,7 +89,7 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
 def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
     """Model -> certified design on a NEW problem (build + compile + solve + certify)."""
     tb = time.perf_counter()
-    prob = DesignProblem(model, channels, bounds)
+    prob = DesignProblem(model, _spec(channels, bounds))
     build = time.perf_counter() - tb
     r = _run(model, lam, channels, bounds, solver, problem=prob, **opts)
     r["seconds"] += build
@@ -184,7 +202,7 @@ def main(argv=None) -> int:
 
     # 3. lam sweep on one compiled problem, fastest certified solver
     sw_solver = out["example2"]["fastest_certified"] or solvers[0]
-    prob = probs.get(sw_solver) or DesignProblem(hc, *SPEC2)
+    prob = probs.get(sw_solver) or DesignProblem(hc, _spec(*SPEC2))
     lams = SWEEP[:4] if args.quick else SWEEP
     sweep = []
     t0 = time.perf_counter()
@@ -245,12 +263,12 @@ def main(argv=None) -> int:
             print(f"small {name:9s} {solver:9s} {r['seconds']:6.2f} s verified={r['verified']} "
                   f"used={r.get('solver_used')} dim={prob.conic_dimension}", flush=True)
     for solver in small:
-        prob = DesignProblem(msm, ("z",))
+        prob = DesignProblem(msm, _spec(["z"], {}))
         rows = [{"lam": lam, **_run(msm, lam, ["z"], {}, solver, problem=prob)} for lam in (-10.0, -5.0, -2.0)]
         auto["example1_cheap_sweep"][solver] = {"designs": rows, "compiles": prob.compiles}
         print(f"ex1 cheap sweep {solver:9s} verified={[r['verified'] for r in rows]} "
               f"used={[r.get('solver_used') for r in rows]} compiles={prob.compiles}", flush=True)
-    d2 = design(hc, LAM2, *SPEC2, solver=IPM(), with_sliding_lmi=False, n_random=8)
+    d2 = design(hc, LAM2, _spec(*SPEC2, n_random=8), solver=IPM())
     sysm = as_system(hc)
     for solver in small:
         t0 = time.perf_counter()

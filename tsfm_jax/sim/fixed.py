@@ -9,7 +9,7 @@ adaptive loop with its checkpointed while loop, its step-size controller and its
 output (experiments/benchmarks/grad.py measures both). Its error is that of RK4 at step h,
 not controlled: pick N by comparing the cost with the adaptive solve (the benchmark reports
 `cost_rel_dev`), use it for training and evaluate with the adaptive solver (refinement's
-`Simulation(train_steps=N)` does exactly that).
+`Objective(train_steps=N)` does exactly that).
 
 No event stops a blown-up case: a case whose saved states leave |x_k| <= x_max (or become
 non-finite) is marked DIVERGED after the fact; the result has the same fields as the
