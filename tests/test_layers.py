@@ -1,7 +1,7 @@
 """The layer rules of docs/ARCHITECTURE.md that import-linter cannot state.
 
 import-linter (the contracts in pyproject.toml, run by .ci/run) checks the layers, circles
-and private *modules*; a private *name* (`from ..design.solver import _helper`) is invisible
+and private *modules*; a private *name* (`from ..synthesis.solver import _helper`) is invisible
 to it. Here: a name starting with one underscore, defined in module M, is imported only by
 modules inside M's parent package (as import-linter's private_modules rule for modules).
 """
@@ -83,8 +83,8 @@ def test_no_private_name_is_imported_across_packages():
 
 @pytest.mark.parametrize("source, importer, expected", [
     ("from ..plants._base import Cases", "tsfm_jax.refinement.cases", ["tsfm_jax.refinement.cases -> tsfm_jax.plants._base.Cases"]),
-    ("from ..design.solver import _run", "tsfm_jax.refinement.api", ["tsfm_jax.refinement.api -> tsfm_jax.synthesis.solver._run"]),
-    ("from ..design import _ipm", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.synthesis._ipm"]),
+    ("from ..synthesis.solver import _run", "tsfm_jax.refinement.api", ["tsfm_jax.refinement.api -> tsfm_jax.synthesis.solver._run"]),
+    ("from ..synthesis import _ipm", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.synthesis._ipm"]),
     ("import tsfm_jax.plants._base", "tsfm_jax.sim.fixed", ["tsfm_jax.sim.fixed -> tsfm_jax.plants._base"]),
     ("from ._base import Cases", "tsfm_jax.plants.road", []),         # inside its own package
     ("from .solver import _run", "tsfm_jax.synthesis.h2", []),

@@ -1,5 +1,5 @@
 """The registry of names (tsfm_jax.registry): a law and a solver added from a user's own file,
-with no file of the package edited, are built by name (`make_law`, `design.solver.from_name`),
+with no file of the package edited, are built by name (`make_law`, `synthesis.solver.from_name`),
 run (a simulation, a design), and are choices of the command line; the registry itself checks
 what it is given and imports nothing until a name is used."""
 

@@ -13,7 +13,7 @@ its objects from the same rows:
                (tag "sliding": it has sliding surfaces S)      --law of simulate / sweep / refine
     "switch"   an `AbstractSwitch` class                       `control.switch_named`, --switch
     "mixing"   an `AbstractMixing` class                       `control.mixing_named`, --mixing
-    "solver"   an `AbstractSDPSolver` class                    `design.solver.from_name`, --solver
+    "solver"   an `AbstractSDPSolver` class                    `synthesis.solver.from_name`, --solver
     "plant"    an `AbstractPlant` class (built with defaults)  the command line's PLANT
     =========  ==============================================  =====================================
 
