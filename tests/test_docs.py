@@ -93,7 +93,7 @@ def test_api_page_covers_the_flat_face():
     names = hook.flat_face()
     assert "TSModel" in names and all(hasattr(tsfm_jax, n) for n in names)
     assert not [n for n in names if n not in hook.documented((DOCS / "api.md").read_text())]
-    assert hook.documented("::: tsfm_jax.synthesis\n::: tsfm_jax.synthesis.design\n") == {"design"}
+    assert hook.documented("::: tsfm_jax.design\n::: tsfm_jax.synthesis.design\n") == {"design"}  # flat or in its layer
 
 
 def test_cli_reference_is_every_parsers_help():

@@ -194,6 +194,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     # (and the peak-limit fields, issue 17: the specification's peak, input_bound, initial_set and
     # each certificate channel's norm)
     peak_keys = {"peak", "input_bound", "initial_set", "norm"}
+    # (and the specification's design options, issue 28: the peak tangents and the certificate's)
+    peak_keys |= {"peak_beta", "peak_dilation", "peak_steps", "blend_samples", "lmi_surfaces"}
 
     def prune(d):
         if isinstance(d, dict):
@@ -213,7 +215,7 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert cfg.optimizer == {"steps": 2, "name": "adam", "lr": 0.02, "schedule": "cosine", "warmup": 0}
     assert cfg.cases == Sampling(train=2, heldout=2, seed=0, heldout_seed=raw["heldout"]["seed"])
     assert cfg.certification == Uncapped() and cfg.lam is None and cfg.law["type"] == "Tracking"
-    assert cfg.law["switch"] == {"type": "BoundaryLayer", "eps": 0.01}
+    assert cfg.law["switch"] == {"type": "BoundaryLayer", "width": 0.01}
     assert cfg.simulation["t1"] == 10.0 and cfg.simulation["n_save"] == 401
     assert {k: cfg.cost[k] for k in ("ref_ise", "ref_energy")} == \
         {k: pytest.approx(before["refine"]["config"]["cost"][k], rel=1e-6) for k in ("ref_ise", "ref_energy")}

@@ -20,7 +20,7 @@ import pytest
 from tsfm_jax import plot
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.refinement.certified import certified_gamma_fn
-from tsfm_jax.synthesis import Auto, Clarabel, Specification, certify_gains, design
+from tsfm_jax.synthesis import Auto, Clarabel, Design, Specification, certify_gains, design
 from tsfm_jax.synthesis._duals import DUAL_CLARABEL, DualSolve, kkt_gap, parameter_derivative
 from tsfm_jax.synthesis.gradient import GammaAnalysis, certified_gamma
 from tsfm_jax.synthesis.h2 import DesignProblem
@@ -115,7 +115,10 @@ def test_gamma_gradient_small_model_every_entry_fd():
 
 def test_gamma_gradient_example1_directional_fd(ms_placement):
     """Example 1 (pole-placement gains, lambda = -10), channels z and effort: along the
-    gradient and a random direction (steps 1e-5 ||K||), relative 1e-3 (measured 2e-6 to 1e-5)."""
+    gradient and a random direction (steps 1e-4 ||K||), relative 1e-3 (measured 1e-6 to 9e-6).
+    The random direction's derivative is small (-0.023 against 3.19 along the gradient): at
+    steps 1e-5 ||K|| the solves' gamma noise (about 1e-9) over 2h gave relative 1.5e-3
+    (numpy 2.4.6, scipy 1.17.1, clarabel 0.11.1), at 1e-4 ||K|| 9e-6."""
     model = MassSpring().ts_model()
     K = np.asarray(ms_placement["K"])
     ga = GammaAnalysis(model, ("z",))
@@ -123,7 +126,7 @@ def test_gamma_gradient_example1_directional_fd(ms_placement):
     rng = np.random.default_rng(0)
     for D in (g, rng.normal(size=K.shape) * np.abs(K)):
         D = D / np.linalg.norm(D) * np.linalg.norm(K)
-        fd = _directional_fd(lambda k: ga.solve(k)["z"].gamma, K, D, 1e-5)
+        fd = _directional_fd(lambda k: ga.solve(k)["z"].gamma, K, D, 1e-4)
         assert abs(fd - np.sum(g * D)) <= 1e-3 * abs(fd), (fd, np.sum(g * D))
 
 
@@ -317,8 +320,12 @@ def test_sensitivity_bad_input():
 
 # --- plot.lambda_tradeoff's slopes ----------------------------------------------------------
 def _fake_design(lam, gamma, objective):
-    return types.SimpleNamespace(lam=lam, K=np.zeros((1, 1, 1)), gamma=gamma, verified=True,
-                                 spec=types.SimpleNamespace(objective=objective))
+    """A `Design` (the plot tells designs from failed entries by type) holding only what
+    lambda_tradeoff reads: lam, gamma, verified, K and spec.objective."""
+    fake = type("FakeDesign", (Design,), {"__init__": lambda self: None, "lam": lam, "K": np.zeros((1, 1, 1)),
+                                          "gamma": gamma, "verified": True,
+                                          "spec": types.SimpleNamespace(objective=objective)})
+    return fake()
 
 
 def _sens(lam, value, slope, objective=("z",)):
