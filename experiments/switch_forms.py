@@ -10,6 +10,7 @@ results/switch_forms.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -22,7 +23,7 @@ import tsfm_jax  # noqa: E402,F401  (float64)
 from tsfm_jax._io import write_json  # noqa: E402
 from tsfm_jax.baselines import IntegralAdaptiveSMC, hinf_pdc  # noqa: E402
 from tsfm_jax.control import SlidingMode, form_named  # noqa: E402
-from tsfm_jax.design import design  # noqa: E402
+from tsfm_jax.design import Specification, design  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 from tsfm_jax.reproduce import example1, example2  # noqa: E402
 from tsfm_jax.sim import make_config, metrics, simulate  # noqa: E402
@@ -57,7 +58,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = {}
     p1 = MassSpring()
-    d1 = design(p1, -10.0, ("z",), {"effort": example1.EFFORT_BOUND}, with_sliding_lmi=False)
+    d1 = design(p1, -10.0, Specification(objective=("z",), bounds={"effort": example1.EFFORT_BOUND}, lmi_surfaces=False))
     h1 = hinf_pdc(p1.ts_model(), "z", bounds={"effort": example1.EFFORT_BOUND},
                   pole_radius=example1.REF30_POLE_RADIUS)
     res["example1_regulation"] = runs(p1, d1, h1, -10.0, t1=20.0, n_save=2001)
@@ -65,7 +66,7 @@ def main(argv=None):
     h2 = hinf_pdc(p2.ts_model(), "ride", bounds={"constraint": example2.REF30_CONSTRAINT_HINF},
                   pole_radius=example2.REF30_POLE_RADIUS)
     for lam in (-30.0, -5.0):
-        d2 = design(p2, lam, p2.design_spec(), with_sliding_lmi=False)
+        d2 = design(p2, lam, dataclasses.replace(p2.design_spec(), lmi_surfaces=False))
         res[f"example2_bump_lam{lam:g}"] = runs(p2, d2, h2, lam, t1=example2.T1, n_save=example2.N_SAVE[False])
         res[f"example2_bump_lam{lam:g}"]["verified"] = d2.verified
     res["seconds"] = time.perf_counter() - t0

@@ -59,7 +59,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--t1", type=float, default=5.0)
     args = ap.parse_args(argv)
     plant = BoxPendulum()
-    d = design(plant, plant.default_lam(), plant.design_spec(), peak=("effort",), input_bound=100.0)
+    d = design(plant, plant.default_lam(), dataclasses.replace(plant.design_spec(), peak=("effort",), input_bound=100.0))
     mu = float(d.certificate.input_bound.mu[0])
     calm = dataclasses.replace(plant, gust=0.0)
     cases = calm.sample(args.cases, seed=0)

@@ -223,6 +223,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     # (and the peak-limit fields, issue 17: the specification's peak, input_bound, initial_set and
     # each certificate channel's norm)
     peak_keys = {"peak", "input_bound", "initial_set", "norm"}
+    # (and the specification's design options, issue 28: the peak tangents and the certificate's)
+    peak_keys |= {"peak_beta", "peak_dilation", "peak_steps", "blend_samples", "lmi_surfaces"}
 
     def prune(d):
         if isinstance(d, dict):

@@ -37,10 +37,20 @@ import time
 import numpy as np
 
 from tsfm_jax._io import write_json
-from tsfm_jax.design import IPM, Auto, DesignError, DesignProblem, design
+from tsfm_jax.design import (
+    IPM,
+    SCS,
+    Auto,
+    Clarabel,
+    Design,
+    DesignError,
+    DesignProblem,
+    Specification,
+    design,
+    design_sweep,
+)
 from tsfm_jax.design.certify import certify_gains
 from tsfm_jax.design.sliding import sliding_lmi
-from tsfm_jax.design.solver import from_name
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.plants.half_car import CHANNELS
@@ -50,18 +60,33 @@ SPEC2 = (["ride", "constraint"], {})
 SWEEP = [-30.0, -20.0, -15.0, -10.0, -7.0, -5.0, -3.0, -2.0]
 
 
+#: the command line's solver names (`tsfm-jax design --solver`) and the objects they build
+SOLVERS = {"auto": Auto, "clarabel": Clarabel, "scs": SCS, "ipm": IPM}
+
+
+def _spec(channels, bounds) -> Specification:
+    """The benchmark's specification: no eq. (58) surfaces, 16 random blends in the certificate."""
+    return Specification(objective=channels, bounds=bounds, lmi_surfaces=False, blend_samples=16)
+
+
 def _run(model, lam, channels, bounds, solver, problem=None, **opts):
-    """`design` with the solver named `solver` (as on the command line) and options `opts`."""
+    """`design` with the solver named `solver` (as on the command line) and options `opts`;
+    on a compiled `problem` (a one-lambda `design_sweep`) when given."""
     t0 = time.perf_counter()
+    spec, sv = _spec(channels, bounds), SOLVERS[solver]().with_options(**opts)
     try:
-        d = design(model, lam, channels, bounds, solver=from_name(solver).with_options(**opts), problem=problem,
-                   with_sliding_lmi=False, n_random=16)
+        if problem is None:
+            d = design(model, lam, spec, solver=sv)
+        else:
+            (d,) = design_sweep(model, [lam], spec, solver=sv, problem=problem, progress=False)
+            if not isinstance(d, Design):
+                raise DesignError(d.error, status=d.status)
     except DesignError as e:
         return {"seconds": time.perf_counter() - t0, "status": e.status, "verified": False,
                 "error": str(e)[:300]}
     out = d.certificate.solver
     return {"seconds": time.perf_counter() - t0, "status": d.status, "verified": bool(d.verified),
-            "solver_used": d.solver, "fell_back": out.fell_back, "note": out.note,
+            "solver_used": d.solver_name, "fell_back": out.fell_back, "note": out.note,
             "reasons": list(d.reasons), "gamma": dict(d.gamma), "true_worst": {c: max(ch.worst_blend, ch.worst_blend if ch.worst_pair is None
                                                                          else ch.worst_pair)
                                                    for c, ch in d.certificate.channels.items()},
@@ -71,7 +96,7 @@ def _run(model, lam, channels, bounds, solver, problem=None, **opts):
 def _fresh(model, solver, channels=SPEC2[0], bounds=SPEC2[1], lam=LAM2, **opts):
     """Model -> certified design on a NEW problem (build + compile + solve + certify)."""
     tb = time.perf_counter()
-    prob = DesignProblem(model, channels, bounds)
+    prob = DesignProblem(model, _spec(channels, bounds))
     build = time.perf_counter() - tb
     r = _run(model, lam, channels, bounds, solver, problem=prob, **opts)
     r["seconds"] += build
@@ -183,7 +208,7 @@ def main(argv=None) -> int:
 
     # 3. lam sweep on one compiled problem, fastest certified solver
     sw_solver = out["example2"]["fastest_certified"] or solvers[0]
-    prob = probs.get(sw_solver) or DesignProblem(hc, *SPEC2)
+    prob = probs.get(sw_solver) or DesignProblem(hc, _spec(*SPEC2))
     lams = SWEEP[:4] if args.quick else SWEEP
     sweep = []
     t0 = time.perf_counter()
@@ -244,18 +269,18 @@ def main(argv=None) -> int:
             print(f"small {name:9s} {solver:9s} {r['seconds']:6.2f} s verified={r['verified']} "
                   f"used={r.get('solver_used')} dim={prob.conic_dimension}", flush=True)
     for solver in small:
-        prob = DesignProblem(msm, ("z",))
+        prob = DesignProblem(msm, _spec(("z",), {}))
         rows = [{"lam": lam, **_run(msm, lam, ["z"], {}, solver, problem=prob)} for lam in (-10.0, -5.0, -2.0)]
         auto["example1_cheap_sweep"][solver] = {"designs": rows, "compiles": prob.compiles}
         print(f"ex1 cheap sweep {solver:9s} verified={[r['verified'] for r in rows]} "
               f"used={[r.get('solver_used') for r in rows]} compiles={prob.compiles}", flush=True)
-    d2 = design(hc, LAM2, *SPEC2, solver=IPM(), with_sliding_lmi=False, n_random=8)
+    d2 = design(hc, LAM2, Specification(objective=SPEC2[0], lmi_surfaces=False, blend_samples=8), solver=IPM())
     sysm = as_system(hc)
     for solver in small:
         t0 = time.perf_counter()
-        _, res, _ = sliding_lmi(sysm.A, sysm.B1, d2.K, LAM2, solver=from_name(solver))
+        _, res, _ = sliding_lmi(sysm.A, sysm.B1, d2.K, LAM2, solver=SOLVERS[solver]())
         t1 = time.perf_counter()
-        c = certify_gains(hc, d2.K, SPEC2[0], lam=LAM2, solver=from_name(solver), n_random=8)
+        c = certify_gains(hc, d2.K, SPEC2[0], lam=LAM2, solver=SOLVERS[solver](), n_random=8)
         t2 = time.perf_counter()
         auto["small_sdps"][solver] = {"sliding_lmi_seconds": t1 - t0, "sliding_max_residual": float(res.max()),
                                       "certify_gains_seconds": t2 - t1, "certify_gains_verified": c.verified,
