@@ -234,7 +234,7 @@ def test_own_solver_settings_reach_the_backend():
         direct.solve(solver=cp.CLARABEL, max_iter=3, tol_gap_abs=1e-10, tol_gap_rel=1e-10)
     assert out.iterations == direct.solver_stats.num_iters == 3
     assert out.status == out.outcome.status == str(direct.status) != "optimal"
-    assert out.solver == out.outcome.solver == "tight_clarabel"
+    assert out.solver_name == out.outcome.solver == "tight_clarabel"
 
 
 def test_tiny_own_solver_inside_auto_is_chosen_and_recorded():

@@ -92,7 +92,7 @@ class SDPSolution:
         return self.outcome.status
 
     @property
-    def solver(self) -> str:
+    def solver_name(self) -> str:
         """The name of the solver that produced the point."""
         return self.outcome.solver
 
