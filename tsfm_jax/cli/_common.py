@@ -20,7 +20,6 @@ if TYPE_CHECKING:
     from ..plants import AbstractPlant
 
 
-
 def plant_help() -> str:
     """What PLANT may be: a plant name of the registry (`tsfm_jax.registry`, kind "plant":
     the built-in plants and any registered one, imported when a command runs, not while
