@@ -57,14 +57,16 @@ def test_no_public_name_is_also_a_package_or_module():
     """One meaning per name: `tj.design` is the function of the package tsfm_jax.synthesis,
     `tj.refine` that of tsfm_jax.refinement; no name of `__all__` is also a module of
     tsfm_jax, so importing any layer leaves every top-level name what it was."""
-    import importlib.util
+    import pkgutil
 
     import tsfm_jax.refinement.recertify  # noqa: F401
     import tsfm_jax.synthesis.certify  # noqa: F401
     from tsfm_jax.refinement import refine
     from tsfm_jax.synthesis import Design, design
 
-    clashes = [n for n in tj.__all__ if importlib.util.find_spec(f"tsfm_jax.{n}") is not None]
+    modules = {m.name for m in pkgutil.iter_modules([str(Path(tj.__file__).parent)])}
+    assert {"synthesis", "refinement", "sim", "control"} <= modules
+    clashes = sorted(set(tj.__all__) & modules)
     assert clashes == []
     assert tj.design is design and tj.refine is refine and tj.Design is Design
     assert not hasattr(tj, "_FlatFace") and type(tj) is type(sys)
