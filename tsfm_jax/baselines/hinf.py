@@ -32,6 +32,7 @@ from ..synthesis import (
     AbstractSDPSolver,
     Auto,
     Certificate,
+    CertifiedRecord,
     DesignError,
     as_solver,
     as_system,
@@ -43,7 +44,7 @@ from ..synthesis import (
 
 
 @dataclasses.dataclass(frozen=True)
-class HinfDesign:
+class HinfDesign(CertifiedRecord):
     """K (r,m,n) PDC gains; X "n n": the common Lyapunov matrix (unscaled); certificate:
     the a-posteriori checks (norm "hinf": LMI margins, blended-grid H-infinity norms and
     abscissae; `verified` derived from it).
@@ -63,18 +64,6 @@ class HinfDesign:
     @property
     def worst(self) -> dict[str, float]:
         return {c: ch.worst_blend for c, ch in self.certificate.channels.items()}
-
-    @property
-    def verified(self) -> bool:
-        return self.certificate.verified
-
-    @property
-    def reasons(self) -> list[str]:
-        return self.certificate.reasons
-
-    @property
-    def status(self) -> str:
-        return self.certificate.solver.status
 
 
 def brl_block(Ai, B1i, B2i, Ci, Di, Kj, X, g) -> np.ndarray:

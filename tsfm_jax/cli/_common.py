@@ -188,7 +188,9 @@ def make_plant(spec: str, params=None, where: str = "PLANT") -> AbstractPlant:
         raise UserError(f"{where}: instantiating {cls.__name__}({args}) failed: {type(e).__name__}: {e}") from None
     if not values:
         return plant
-    fields = {f.name for f in dataclasses.fields(plant) if not f.metadata.get("static", False)}
+    from ..plants import leaf_fields
+
+    fields = leaf_fields(plant)
     unknown = sorted(set(values) - fields)
     if unknown:
         raise UserError(f"--param: {cls.__name__} has no parameter or setting {unknown[0]!r}; its parameters "

@@ -13,6 +13,7 @@ from ._base import (
     Cases as Cases,
     Parameter as Parameter,
     as_batch as as_batch,
+    leaf_fields as leaf_fields,
     param as param,
 )
 from ._limits import checked_actuator_limits as checked_actuator_limits

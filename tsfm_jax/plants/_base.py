@@ -111,6 +111,12 @@ def _as_parameter(name: str, default, decl: _Declaration) -> Parameter:
 
 
 @functools.cache
+def leaf_fields(plant) -> set[str]:
+    """The names of a plant's (class's or instance's) leaf fields: the non-static fields,
+    which `with_parameters` and `--param` may set (parameters, uncertain or fixed)."""
+    return {f.name for f in dataclasses.fields(plant) if not f.metadata.get("static", False)}
+
+
 def _declared(cls: type) -> tuple[Parameter, ...]:
     """The uncertain parameters of a plant class: its boxed `param` fields, in field order."""
     out = []
@@ -482,7 +488,7 @@ class AbstractPlant(eqx.Module):
         bounds (recomputed eagerly)."""
         if not values:
             return self
-        fields = {f.name for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
+        fields = leaf_fields(self)
         boxes = {p.name: p.box for p in self.parameters()}
         for k, v in values.items():
             if k not in fields:

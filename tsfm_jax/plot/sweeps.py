@@ -244,7 +244,7 @@ def _tangents(slopes, good) -> list[tuple[float, float, float, tuple[str, ...]]]
             if not match:
                 raise ValueError(f"slopes: no design at lambda = {lam}")
             d = match[0]
-            obj = tuple(getattr(getattr(d, "spec", None), "objective", ()) or tuple(d.gamma)[:1])
+            obj = tuple(d.spec.objective or tuple(d.gamma)[:1])
             out.append((float(lam), float(sum(d.gamma[c] for c in obj)), float(sl), obj))
         return out
     for s in slopes:

@@ -463,7 +463,7 @@ def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta,
     sys = as_system(model)
     X, Z = cparam.points(theta)
     gam = {c: v["gamma"] for c, v in carried.items()}
-    peak = tuple(getattr(design.spec, "peak", ()) or ())
+    peak = tuple(design.spec.peak or ())
     for c, ch in sdp.channels.items():
         if c not in gam and ch.X is not None:
             X[c], gam[c] = ch.X, ch.solver_gamma

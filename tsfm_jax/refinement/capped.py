@@ -192,7 +192,7 @@ def resolve_caps(caps, start: Certificate, spec) -> dict[str, float]:
     input bound are re-certified at the end (recertify.certify_fixed), their bounds as
     clauses of `verified`. ValueError naming `caps` for an unknown channel, a peak channel,
     a cap that is not a positive finite number or one below the start's certified gamma."""
-    peak = tuple(getattr(spec, "peak", ()) or ())
+    peak = tuple(spec.peak or ())
     start_gamma = {c: g for c, g in start.gamma.items() if c not in peak}
     for c in (caps if isinstance(caps, dict) else {}):
         if c in peak:

@@ -43,11 +43,11 @@ def certify_fixed(model, K, design: Design, *, solver: AbstractSDPSolver = Auto(
     (solver: an `AbstractSDPSolver`, default `Auto()`)."""
     solver = as_solver(solver)
     spec = design.spec
-    ib = getattr(spec, "input_bound", None)
+    ib = spec.input_bound
     return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or spec.channels,
                          lam=design.lam, bounds=design_bounds(design), solver=solver,
-                         peak=tuple(getattr(spec, "peak", ()) or ()), input_bound=ib,
-                         initial_set=getattr(spec, "initial_set", None) if ib is not None else None)
+                         peak=tuple(spec.peak or ()), input_bound=ib,
+                         initial_set=spec.initial_set if ib is not None else None)
 
 
 def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractSDPSolver = Auto(),

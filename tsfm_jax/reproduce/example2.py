@@ -196,7 +196,7 @@ def run(out: Path, quick: bool, progress) -> dict:
     if good:
         figs.append("example2/" + figures.lambda_plot(
             fdir / "lambda_sweep.png", "lambda trade-off (bump, sliding mode with boundary layer)",
-            [dd for dd in ds if hasattr(dd, "K")],
+            ok,
             {"RMS heave [m/s²]": [rms.get(dd.lam, {}).get("rms_heave", np.nan) for dd in ok],
              "RMS pitch [rad/s²]": [rms.get(dd.lam, {}).get("rms_pitch", np.nan) for dd in ok]},
             metric_label="RMS acceleration on the bump"))

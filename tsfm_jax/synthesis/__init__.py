@@ -11,6 +11,7 @@ from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
     Certificate as Certificate,
+    CertifiedRecord as CertifiedRecord,
     ChannelCertificate as ChannelCertificate,
     InputBoundCertificate as InputBoundCertificate,
     RuleLemma3 as RuleLemma3,

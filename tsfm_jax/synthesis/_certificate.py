@@ -346,3 +346,26 @@ class Certificate:
                    cond_G=tuple(float(v) for v in d.get("cond_G") or ()), note=str(d.get("note", "")),
                    rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)),
                    input_bound=InputBoundCertificate.from_dict(d.get("input_bound")))
+
+
+class CertifiedRecord:
+    """The verdicts a record derives from its `certificate` field (a `Certificate`), never
+    stored: `verified`, `reasons`, `status` and `solver_name` (who produced the point). The
+    design record (`Design`) and the H-infinity baseline's (`baselines.HinfDesign`) share it."""
+
+    @property
+    def verified(self) -> bool:
+        return self.certificate.verified
+
+    @property
+    def reasons(self) -> list[str]:
+        return self.certificate.reasons
+
+    @property
+    def status(self) -> str:
+        return self.certificate.solver.status
+
+    @property
+    def solver_name(self) -> str:
+        """The name of the solver that produced the point (`certificate.solver.solver`)."""
+        return self.certificate.solver.solver

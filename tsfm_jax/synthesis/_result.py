@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from .._io import read_document, write_json
-from ._certificate import Certificate
+from ._certificate import Certificate, CertifiedRecord
 from ._gains import Gains
 from ._specification import Specification
 
 FORMAT = 2
 
 @dataclasses.dataclass(frozen=True)
-class Design:
+class Design(CertifiedRecord):
     """Result of Algorithm 1 steps 1-8 (`tsfm_jax.synthesis.design`), of a refinement or of an
     analysis of fixed gains. All arrays unscaled.
 
@@ -68,23 +68,6 @@ class Design:
     @property
     def X(self) -> dict[str, np.ndarray]:
         return self.certificate.X
-
-    @property
-    def verified(self) -> bool:
-        return self.certificate.verified
-
-    @property
-    def reasons(self) -> list[str]:
-        return self.certificate.reasons
-
-    @property
-    def solver_name(self) -> str:
-        """The name of the solver that produced the point (`certificate.solver.solver`)."""
-        return self.certificate.solver.solver
-
-    @property
-    def status(self) -> str:
-        return self.certificate.solver.status
 
     @property
     def r(self) -> int:
