@@ -110,13 +110,13 @@ def _as_parameter(name: str, default, decl: _Declaration) -> Parameter:
         raise ValueError(f"field {name!r}: param(...): {str(e).removeprefix(f'Parameter {name!r}: ')}") from None
 
 
-@functools.cache
 def leaf_fields(plant) -> set[str]:
     """The names of a plant's (class's or instance's) leaf fields: the non-static fields,
     which `with_parameters` and `--param` may set (parameters, uncertain or fixed)."""
     return {f.name for f in dataclasses.fields(plant) if not f.metadata.get("static", False)}
 
 
+@functools.cache
 def _declared(cls: type) -> tuple[Parameter, ...]:
     """The uncertain parameters of a plant class: its boxed `param` fields, in field order."""
     out = []
