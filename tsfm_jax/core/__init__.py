@@ -6,7 +6,9 @@ design, control, sim, refine, the applications). It imports nothing from them.
 - result: the simulation record `SimResult` and its per-case status;
 - metrics: the per-case metrics of a SimResult;
 - costs: the refinement costs built on those metrics (plants name their default one);
-- initial_set: the set of initial states a peak input bound is certified for.
+- initial_set: the set of initial states a peak input bound is certified for;
+- relaxation: how the rule sums of an LMI family become finitely many LMIs;
+- lyapunov: how a certificate's Lyapunov matrix depends on the memberships.
 """
 
 from .costs import (
@@ -19,12 +21,26 @@ from .costs import (
     tracking_metrics as tracking_metrics,
 )
 from .initial_set import InitialSet as InitialSet
+from .lyapunov import (
+    AbstractLyapunov as AbstractLyapunov,
+    Common as Common,
+    MembershipDependent as MembershipDependent,
+    ParameterDependent as ParameterDependent,
+)
 from .metrics import case_metrics as case_metrics
 from .reference import (
     ChainGenerator as ChainGenerator,
     Sinusoid as Sinusoid,
     example1_generator as example1_generator,
     example1_reference as example1_reference,
+)
+from .relaxation import (
+    AbstractRelaxation as AbstractRelaxation,
+    Condition as Condition,
+    EveryPair as EveryPair,
+    Polya as Polya,
+    Tanaka as Tanaka,
+    Tuan as Tuan,
 )
 from .result import (
     STATUS_NAMES as STATUS_NAMES,
