@@ -11,6 +11,7 @@ loads / static load, forces / 2000 N). `HalfCar.design_spec()` is that default.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -95,7 +96,9 @@ def run(out: Path, quick: bool, progress) -> dict:
     progress("example 2: designs")
     # one compiled SDP (DPP, lam a Parameter) serves this design and the lambda sweep below
     problem = DesignProblem(model, spec)
+    t0 = time.perf_counter()
     (d,) = design_sweep(plant, [lam], spec, problem=problem, progress=False)
+    res["design_seconds"] = time.perf_counter() - t0
     if not isinstance(d, Design):
         raise DesignError(d.error, status=d.status)
     d.to_json(fdir / "design.json")

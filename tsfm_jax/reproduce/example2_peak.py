@@ -118,7 +118,7 @@ def scan_pick(rows: list[dict]) -> float | None:
     return min(ok, key=lambda r: r["true_worst_gain"])["lam"] if ok else None
 
 
-def run(out: Path, quick: bool, progress) -> dict:
+def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     """The peak design of Example 2, its certificate and the bump over the mass box.
 
     The constraint channel (every row) as the peak objective: the smallest certifiable
@@ -131,7 +131,10 @@ def run(out: Path, quick: bool, progress) -> dict:
     `lambda_scan_pick` (its smallest true worst gain). Measured at lambda = -30 (not run
     here, 6 min): minimizing gamma_ride with the constraint gain bounded,
     even by 1.5 x the smallest, is infeasible: the ride channel's eq. (33) blocks (s = 1) and
-    the peak blocks share G_j."""
+    the peak blocks share G_j.
+
+    h2: (design, seconds) of today's H2 design at lambda = -30 when example 2 has made it
+    (not designed again); None: designed here."""
     out = Path(out)
     fdir = out / "example2_peak"
     fdir.mkdir(parents=True, exist_ok=True)
@@ -142,10 +145,12 @@ def run(out: Path, quick: bool, progress) -> dict:
     res: dict = {"lam": lam, "h2_lam": paper.EX2_LAM, "road_energy": wn, "bound": bound,
                  "spec": "minimize the energy-to-peak gain of every row of the constraint channel (strokes, tire "
                          f"loads, forces; 1 / ||w_bump||_2 = {bound:.4g} would make every bump ratio <= 1)"}
-    progress("example 2 (peak): today's H2 design, for the time ratio")
-    t0 = time.perf_counter()
-    d_h2 = design(plant, paper.EX2_LAM, plant.design_spec())
-    t_h2 = time.perf_counter() - t0
+    if h2 is None:
+        progress("example 2 (peak): today's H2 design, for the time ratio")
+        t0 = time.perf_counter()
+        d_h2 = design(plant, paper.EX2_LAM, plant.design_spec())
+        h2 = (d_h2, time.perf_counter() - t0)
+    d_h2, t_h2 = h2
     progress("example 2 (peak): the constraint rows' peak gain minimized")
     t0 = time.perf_counter()
     try:

@@ -61,6 +61,16 @@ def _figure_and_bump(plant, r, out: Path, quick: bool, title: str) -> dict:
     return {"figures": [fig], "bump": bump}
 
 
+def _h2_design(out: Path, ex2: dict):
+    """Example 2's H2 design and its seconds, as example 2 wrote them (None if it did not)."""
+    from ..synthesis import Design
+
+    f = out / "example2" / "design.json"
+    if "design_seconds" not in ex2 or not f.exists():
+        return None
+    return Design.from_json(f), ex2["design_seconds"]
+
+
 def _refined(out: Path, quick: bool, progress) -> dict:
     """Gradient refinement of Example 2's free entries on held-out load cases: certified
     (every accepted iterate keeps each channel's analysis-LMI gamma at or below the start's:
@@ -122,7 +132,7 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         s["example2"] = example2.run(out, quick, say)
     with st("example 2 (peak)"):
         try:
-            s["example2_peak"] = example2_peak.run(out, quick, say)
+            s["example2_peak"] = example2_peak.run(out, quick, say, h2=_h2_design(out, s["example2"]))
         except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
             s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
     if refine:
