@@ -109,3 +109,47 @@ def test_example2_design_certifies_with_ipm():
         assert max(h.worst_pair, h.worst_blend) <= g * (1 + 1e-6)
     # Lemma 3 holds on each rule's loop (the equality constraints were kept exactly)
     assert d.certificate.lemma3_ok
+
+
+def test_schur_complement_equals_the_dense_trace_formula():
+    """`_schur` (one matrix product per block, the blocks' c x c parts added into N x N)
+    against the definition H[a, b] = sum_k tr(F_ka W_k^-1 F_kb W_k^-1), from dense F_ka
+    rebuilt from cvxpy's own problem data, with random positive definite W_k; on a problem
+    with rays, blocks of three sizes and variables missing from some blocks."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import _ipm
+
+    p = _random_sdp(3)
+    data, _, _ = p.get_problem_data(SOLVER)
+    dims = data["dims"]
+    A = sp.csr_matrix(data["A"])
+    G, h = A[dims.zero:], data["b"][dims.zero:]
+    N = G.shape[1]
+    groups = _ipm._groups(G, h, int(dims.nonneg), [int(v) for v in dims.psd])
+    assert sorted(g.n for g in groups) == [1, 3, 4, 5]
+    for g in groups:
+        g._sparse()
+    rng = np.random.default_rng(0)
+
+    class W:  # what _schur reads of an NT scaling: W^-1 per block
+        def __init__(self, g):
+            M = rng.standard_normal((g.nb, g.n, g.n))
+            self.Winv = M @ np.swapaxes(M, 1, 2) + g.n * np.eye(g.n)
+
+    scal = [W(g) for g in groups]
+    dense = []  # per group: F[k, x] = the symmetric coefficient of x_x in block k
+    for g in groups:
+        F = np.zeros((g.nb, N, g.n, g.n))
+        np.add.at(F, (g.k, g.idx[g.k, g.a], g.i, g.j), g.v)
+        dense.append(F)
+    H = _ipm._schur(groups, scal, N)
+    ref = np.zeros((N, N))
+    for F, w in zip(dense, scal, strict=True):
+        WF = np.einsum("kil,kxlj->kxij", w.Winv, F)  # W^-1 F
+        ref += np.einsum("kaij,kbji->ab", WF, WF)  # tr(W^-1 F_a W^-1 F_b)
+    np.testing.assert_allclose(H, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    # and with W = I (the initial point's least-squares system): H = sum_k <F_ka, F_kb>
+    H0 = _ipm._schur(groups, [None] * len(groups), N)
+    ref0 = sum(np.einsum("kaij,kbij->ab", F, F) for F in dense)
+    np.testing.assert_allclose(H0, ref0, rtol=1e-12, atol=1e-12 * np.abs(ref0).max())

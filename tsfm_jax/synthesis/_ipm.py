@@ -104,18 +104,23 @@ class _Group:
                                    minlength=self.nb * self.na)).reshape(self.nb, self.na)
 
     def _sparse(self):
-        """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(a i) j" and
-        BG[k] "a (i j)" (CSR), for F_ka W_k^-1 and <F_ka, T_kb> in one product each; Gs
-        "(k i j) N" for G x and G'Z."""
+        """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(i a) j" and
+        BG[k] "a (i j)" (CSR), for F_ka W_k^-1 (rows ordered so that the product reshapes
+        to "i (a j)", the operand of one matrix product with W_k^-1) and <F_ka, T_kb> in
+        one product each; flat: where each block's packed c x c Schur block adds into the
+        N x N Schur complement (`_schur`); Gs "(k i j) N" for G x and G'Z."""
         nb, n = self.nb, self.n
         k, a, i, j, v = self.k, self.a, self.i, self.j, self.v
         cut = np.searchsorted(k, np.arange(nb + 1))
-        self.BF, self.BG = [], []
+        self.BF, self.BG, flat = [], [], []
         for kk in range(nb):
             sl = slice(cut[kk], cut[kk + 1])
             c = self.cnt[kk]
-            self.BF.append(sp.csr_matrix((v[sl], (a[sl] * n + i[sl], j[sl])), shape=(c * n, n)))
+            self.BF.append(sp.csr_matrix((v[sl], (i[sl] * c + a[sl], j[sl])), shape=(c * n, n)))
             self.BG.append(sp.csr_matrix((v[sl], (a[sl], i[sl] * n + j[sl])), shape=(c, n * n)))
+            ix = self.idx[kk, :c]
+            flat.append((ix[:, None] * self.N + ix[None, :]).ravel())
+        self.flat = np.concatenate(flat) if flat else np.zeros(0, dtype=np.int64)
         self.Gs = sp.csr_matrix((v, ((k * n + i) * n + j, self.idx[k, a])), shape=(nb * n * n, self.N))
         self.GsT = self.Gs.T.tocsr()
 
@@ -217,29 +222,30 @@ class _Scaling:
 def _schur(groups, scal, N):
     """H = sum_k H_k, H_k[a, b] = <F_ka, W_k^-1 F_kb W_k^-1> (W = I when scal is None).
 
-    Per block: Y_b = F_b W^-1 (sparse F), T_b = Y_b' W^-1 = W^-1 F_b W^-1, then
-    H_k = BG_k T' (sparse F again): small enough to stay in cache, which on a CPU beats
-    one batched dense product over all blocks (measured ~3x on Example 2's 22 x 22 group)."""
+    Per block: Y = [F_a W^-1]_a (sparse F, rows "i (a j)"), T = W^-1 Y = [W^-1 F_a W^-1]_a
+    in ONE matrix product (n x n times n x c n), then H_k = BG_k T' (sparse F again). A
+    block's operands stay in cache, which on a CPU beats one batched product over all
+    blocks (measured ~3x on Example 2's 22 x 22 group); one product per block instead of
+    c small ones halves the time of the step (experiments/benchmarks/design.py)."""
     H = np.zeros(N * N)
     for g, sc in zip(groups, scal, strict=True):
-        nb, na, n = g.nb, g.na, g.n
-        Hk = np.zeros((nb, na, na))
+        n = g.n
         Wi = None if sc is None else sc.Winv
-        for k in range(nb):
+        parts = []
+        for k in range(g.nb):
             c = g.cnt[k]
             if c == 0:
                 continue
             if Wi is None:
-                Hk[k, :c, :c] = (g.BG[k] @ g.BG[k].T).toarray()
+                parts.append((g.BG[k] @ g.BG[k].T).toarray().ravel())
             elif n == 1:
                 f = g.BG[k].toarray()[:, 0] * Wi[k, 0, 0]
-                Hk[k, :c, :c] = np.outer(f, f)
+                parts.append(np.outer(f, f).ravel())
             else:
-                Y = (g.BF[k] @ Wi[k]).reshape(c, n, n)
-                T = (np.swapaxes(Y, 1, 2) @ Wi[k]).reshape(c, n * n)
-                Hk[k, :c, :c] = g.BG[k] @ T.T
-        flat = (g.idx[:, :, None] * N + g.idx[:, None, :]).ravel()
-        H += np.bincount(flat, weights=Hk.ravel(), minlength=N * N)
+                T = Wi[k] @ (g.BF[k] @ Wi[k]).reshape(n, c * n)  # T[i, (b j)] = (W^-1 F_b W^-1)[i, j]
+                parts.append((g.BG[k] @ T.reshape(n, c, n).transpose(0, 2, 1).reshape(n * n, c)).ravel())
+        if parts:
+            H += np.bincount(g.flat, weights=np.concatenate(parts), minlength=N * N)
     return H.reshape(N, N)
 
 
