@@ -12,6 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import tsfm_jax
@@ -162,3 +163,73 @@ def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["tsfm-jax design: error: design SDP infeasible (channel z bounded by 0.001)"]
 
+
+
+COMPILE_CACHE = """
+    import os, sys
+    from tsfm_jax.cli._common import compile_cache
+    print("RESULT", compile_cache(), os.environ.get("JAX_COMPILATION_CACHE_DIR"),
+          os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"), "jax" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("env, expect", [
+    ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c"}, ["/tmp/tsfm_c/jax_compilation", "/tmp/tsfm_c/jax_compilation", "0"]),
+    ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c", "TSFM_JAX_NO_CACHE": "1"}, ["None", "None", "None"]),
+    ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c", "JAX_COMPILATION_CACHE_DIR": "/mine"}, ["None", "/mine", "None"]),
+    ({"XDG_CACHE_HOME": "/tmp/xdg"}, ["/tmp/xdg/tsfm_jax/jax_compilation", "/tmp/xdg/tsfm_jax/jax_compilation", "0"]),
+])
+def test_compile_cache_folder_and_its_off_switches(env, expect):
+    """The CLI's JAX compilation cache: beside the other disk caches, off with
+    TSFM_JAX_NO_CACHE=1, a JAX_COMPILATION_CACHE_DIR of the user's own kept, JAX not imported."""
+    base = {k: None for k in ("TSFM_JAX_NO_CACHE", "TSFM_JAX_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR",
+                              "XDG_CACHE_HOME", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")}
+    r = _python_env(COMPILE_CACHE, {**base, **env})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split("RESULT", 1)[1].split() == [*expect, "False"]
+
+
+def _python_env(code: str, env: dict, *args: str) -> subprocess.CompletedProcess:
+    """`_python` with variables set (a value None: removed) and command-line arguments."""
+    e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "TSFM_JAX_CPU_DEVICES")}
+    e.update(PYTHONPATH=os.pathsep.join([ROOT, e.get("PYTHONPATH", "")]), JAX_PLATFORMS="cpu")
+    for k, v in env.items():
+        if v is None:
+            e.pop(k, None)
+        else:
+            e[k] = v
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], env=e, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_design_command_fills_the_compile_cache_and_reads_it_back(tmp_path):
+    """`tsfm-jax design` with the caches on writes JAX's compiled executables under
+    TSFM_JAX_CACHE_DIR/jax_compilation; a second process finds them (JAX's own cache-hit
+    log line) and designs the same gains as a process with every cache off."""
+    code = """
+        import logging, sys
+        logging.basicConfig(level=logging.WARNING, format="%(name)s %(message)s", stream=sys.stderr)
+        logging.getLogger("jax._src.compiler").setLevel(logging.DEBUG)  # its cache-hit lines
+        from tsfm_jax.cli import main
+        sys.exit(main(["design", "inverted-pendulum", "--quiet", "--out", sys.argv[1]]))
+    """
+    env = {"TSFM_JAX_CACHE_DIR": str(tmp_path / "cache"), "TSFM_JAX_NO_CACHE": None,
+           "JAX_COMPILATION_CACHE_DIR": None}
+
+    def run(out, **more):
+        r = _python_env(code, {**env, **more}, str(out))
+        assert r.returncode == 0, r.stderr[-3000:]
+        return r.stderr
+
+    import json
+
+    run(tmp_path / "a.json")
+    entries = sorted(p.name for p in (tmp_path / "cache" / "jax_compilation").iterdir())
+    assert entries, "the first design wrote no compiled executable"
+    log = run(tmp_path / "b.json")
+    assert "Persistent compilation cache hit" in log, log[-3000:]
+    assert sorted(p.name for p in (tmp_path / "cache" / "jax_compilation").iterdir()) == entries  # nothing new
+    run(tmp_path / "c.json", TSFM_JAX_NO_CACHE="1")
+    K = [np.asarray(json.loads((tmp_path / f"{n}.json").read_text())["K"]) for n in "abc"]
+    np.testing.assert_array_equal(K[0], K[1])
+    np.testing.assert_array_equal(K[0], K[2])

@@ -9,6 +9,7 @@ import importlib
 import importlib.util
 import inspect
 import json
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,6 +45,36 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         if action.required:
             return h + " (required)"
         return h + " (default: %(default)s)"
+
+
+#: the JAX options `compile_cache` sets unless given (JAX reads them from the environment
+#: when it is imported): every compile is kept, however short (the design command's ten
+#: or so are 10-100 ms each and a few kB on disk)
+_JAX_CACHE_OPTIONS = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+                      "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
+
+
+def compile_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache for this process (a command that builds
+    a plant, e.g. `tsfm-jax design`, compiles the same small functions in every process;
+    from the disk they load in milliseconds): folder $TSFM_JAX_CACHE_DIR/jax_compilation,
+    else $XDG_CACHE_HOME/tsfm_jax/jax_compilation or ~/.cache/tsfm_jax/jax_compilation,
+    beside the premise-bounds records. Off with TSFM_JAX_NO_CACHE=1 (the switch of every
+    tsfm_jax disk cache), or JAX's own JAX_ENABLE_COMPILATION_CACHE=false; a
+    JAX_COMPILATION_CACHE_DIR of the user's own is left as it is, and so is a JAX imported
+    before (its options are read then). Returns the folder, or
+    None when nothing was turned on. Measured (experiments/benchmarks/latency.py): the
+    pendulum's plant and T-S model, 0.53 s of CPU without, 0.28 s with a filled cache."""
+    if os.environ.get("TSFM_JAX_NO_CACHE", "") not in ("", "0") or os.environ.get("JAX_COMPILATION_CACHE_DIR") \
+            or "jax" in sys.modules:
+        return None
+    root = os.environ.get("TSFM_JAX_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "tsfm_jax")
+    folder = os.path.join(root, "jax_compilation")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+    for k, v in _JAX_CACHE_OPTIONS.items():
+        os.environ.setdefault(k, v)
+    return folder
 
 
 def add_plant_args(p: argparse.ArgumentParser, *, model_file: bool = False) -> None:

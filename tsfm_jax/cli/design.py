@@ -33,7 +33,7 @@ from __future__ import annotations
 import argparse
 
 from .. import registry
-from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
+from ._common import HelpFormatter, UserError, add_plant_args, compile_cache, load_model, parse_assignments
 
 #: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
 #: (tests/test_cli_startup.py checks it against tsfm_jax.synthesis.solver); the --solver
@@ -81,6 +81,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    compile_cache()  # before JAX is imported (it reads the options then)
     import dataclasses
 
     from ..synthesis import Specification, design

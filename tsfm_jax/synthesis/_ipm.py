@@ -226,7 +226,8 @@ def _schur(groups, scal, N):
     in ONE matrix product (n x n times n x c n), then H_k = BG_k T' (sparse F again). A
     block's operands stay in cache, which on a CPU beats one batched product over all
     blocks (measured ~3x on Example 2's 22 x 22 group); one product per block instead of
-    c small ones halves the time of the step (experiments/benchmarks/design.py)."""
+    c small ones took the step from 124-132 ms to 74-118 ms on Example 2 (same runs, a
+    loaded 2-core machine)."""
     H = np.zeros(N * N)
     for g, sc in zip(groups, scal, strict=True):
         n = g.n
