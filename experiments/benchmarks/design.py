@@ -20,7 +20,16 @@
    ipm's points at -5 and -2 fail Lemma 3's multiplicity clause; and the sliding-surface
    (eq. (58)) and fixed-gain analysis (certify_gains) SDPs on Example 2's gains per solver.
 
-Run: python experiments/benchmarks/design.py [--quick] [--solvers auto ipm clarabel scs]
+7. The targets of issue 27 item 5 (`targets`): Example 2's verified design as
+   `tsfm-jax design half-car` makes it (the plant's `design_spec()`, lam = -30: eq. (58)
+   surfaces, 32 blended memberships), in one process, model to certified `Design`, with
+   `auto` and with Clarabel interleaved (target: auto <= 2 s on an idle machine); and auto
+   on `rules_model(8)` against `rules_model(16)` with the same specification (target:
+   16 rules at most 4 x 8 rules). The process's CPU seconds are recorded beside each wall
+   time (less sensitive to a shared machine's load), and `os.getloadavg()` before and after.
+
+Run: python experiments/benchmarks/design.py [--quick] [--targets] [--solvers auto ipm clarabel scs]
+(--targets: item 7 only.)
 (quick: one repeat, no SCS, Clarabel settings reduced to the default, scaling up to 8
 rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
 (32 would take tens of minutes), ipm and auto up to 32).
@@ -30,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import platform
 import statistics
 import time
@@ -133,15 +143,65 @@ def rules_model(r: int) -> TSModel:
     return TSModel(A=A, B1=B1, B2=B2, C=C, D=D, channels=CHANNELS)
 
 
+def _timed_design(model, solver: str) -> dict:
+    """Item 7: `design` of `model` at LAM2 with HalfCar's design_spec() and the solver named
+    `solver`: wall and CPU seconds, and what the certificate says."""
+    spec = HalfCar().design_spec()
+    t0, c0 = time.perf_counter(), time.process_time()
+    d = design(model, LAM2, spec, solver=from_name(solver), progress=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"seconds": wall, "cpu_seconds": cpu, "verified": bool(d.verified), "solver_used": d.solver_name,
+            "gamma": dict(d.gamma), "iterations": d.certificate.solver.iterations, "breakdown": dict(d.seconds)}
+
+
+def targets(reps: int) -> dict:
+    """Item 7 (module docstring): Example 2 auto vs Clarabel, auto on 8 vs 16 rules, every
+    run interleaved and listed, medians."""
+    hc = HalfCar().ts_model()
+    models = {"example2": hc, "rules8": rules_model(8), "rules16": rules_model(16)}
+    plan = [("example2", "auto"), ("example2", "clarabel"), ("rules8", "auto"), ("rules16", "auto")]
+    _timed_design(rules_model(4), "auto")  # warm-up (untimed): first-call costs fall on no one
+    _timed_design(rules_model(4), "clarabel")
+    runs = {f"{m}:{s}": [] for m, s in plan}
+    load0 = os.getloadavg()
+    for _ in range(reps):
+        for m, s in plan:
+            r = _timed_design(models[m], s)
+            runs[f"{m}:{s}"].append(r)
+            print(f"targets {m:9s} {s:9s} {r['seconds']:7.2f} s wall {r['cpu_seconds']:7.2f} s CPU "
+                  f"verified={r['verified']} used={r['solver_used']} gamma={r['gamma']}", flush=True)
+    med = {k: {"median_seconds": statistics.median(r["seconds"] for r in v),
+               "median_cpu_seconds": statistics.median(r["cpu_seconds"] for r in v),
+               "verified": all(r["verified"] for r in v), "runs": v} for k, v in runs.items()}
+    a, c = med["example2:auto"], med["example2:clarabel"]
+    return {"repeats": reps, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
+            "goal": {"example2_auto_idle_seconds": 2.0, "rules16_over_rules8": 4.0},
+            "example2_auto": a, "example2_clarabel": c,
+            "example2_auto_over_clarabel": a["median_seconds"] / c["median_seconds"],
+            "rules8_auto": med["rules8:auto"], "rules16_auto": med["rules16:auto"],
+            "rules16_over_rules8": med["rules16:auto"]["median_seconds"] / med["rules8:auto"]["median_seconds"],
+            "rules16_over_rules8_cpu": (med["rules16:auto"]["median_cpu_seconds"]
+                                        / med["rules8:auto"]["median_cpu_seconds"])}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats (default 3, quick 1)")
     ap.add_argument("--solvers", nargs="+", default=None,
                     help="Example 2 solvers (default: auto ipm clarabel scs; quick: auto ipm clarabel)")
+    ap.add_argument("--targets", action="store_true", help="only item 7 (issue 27's targets)")
     ap.add_argument("--out", default="results/benchmarks/design.json")
     args = ap.parse_args(argv)
     reps = args.repeats or (1 if args.quick else 3)
+    if args.targets:
+        t0 = time.perf_counter()
+        out = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
+               "targets": targets(reps)}
+        out["total_seconds"] = time.perf_counter() - t0
+        write_json(args.out, out)
+        print(f"written {args.out} ({out['total_seconds']:.0f} s)")
+        return 0
     solvers = args.solvers or (["auto", "ipm", "clarabel"] if args.quick else ["auto", "ipm", "clarabel", "scs"])
     t_all = time.perf_counter()
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor()},
@@ -282,6 +342,9 @@ def main(argv=None) -> int:
         print(f"example 2 gains {solver:9s} sliding_lmi {t1 - t0:.2f} s, certify_gains {t2 - t1:.2f} s "
               f"({c.solver.solver}, verified={c.verified})", flush=True)
     out["auto"] = auto
+
+    # 7. issue 27's targets
+    out["targets"] = targets(reps)
     out["total_seconds"] = time.perf_counter() - t_all
     write_json(args.out, out)
     print(f"written {args.out} ({out['total_seconds']:.0f} s)")
