@@ -110,6 +110,25 @@ def design(d: dict) -> str:
         parts += ["**Scaling in the number of rules** (models of the half-car's size, n = 8, m = 2; "
                   "seconds from the model to a certified design):", "",
                   table(["solver", "4 rules", "8 rules", "16 rules", "32 rules", "16 rules / 8 rules"], rows), ""]
+    tg = d.get("targets")
+    if tg:
+        goal = tg.get("goal", {})
+        rows = [[label, num(get(tg, k, "median_seconds")), num(get(tg, k, "median_cpu_seconds")),
+                 yes(get(tg, k, "verified")), target]
+                for label, k, target in (("Example 2, `auto`", "example2_auto",
+                                          f"<= {num(goal.get('example2_auto_idle_seconds'))} s idle"),
+                                         ("Example 2, `clarabel`", "example2_clarabel", "-"),
+                                         ("8 rules, `auto`", "rules8_auto", "-"),
+                                         ("16 rules, `auto`", "rules16_auto", "-"))]
+        rows.append(["ratio Example 2 auto / Clarabel (wall)", num(tg.get("example2_auto_over_clarabel")), "-", "-",
+                     "-"])
+        rows.append(["ratio 16 rules / 8 rules (wall; CPU)", num(tg.get("rules16_over_rules8")),
+                     num(tg.get("rules16_over_rules8_cpu")), "-", f"<= {num(goal.get('rules16_over_rules8'))}"])
+        la = [num(v) for v in (get(tg, "loadavg_before", default=[None])[0], get(tg, "loadavg_after", default=[None])[0])]
+        parts += [f"**The design command's targets** (Example 2's own specification, `HalfCar().design_spec()`: "
+                  f"eq. (58) surfaces and 32 blended memberships; model to certified `Design` in one process; median "
+                  f"of {tg.get('repeats', '-')} interleaved repeat(s); load average {la[0]} before, {la[1]} after):",
+                  "", table(["design", "seconds (wall)", "CPU seconds", "verified", "target"], rows), ""]
     ex1 = get(d, "example1", "designs", default={})
     if ex1:
         rows = []
@@ -238,8 +257,17 @@ def latency(d: dict) -> str:
         rows.append([f"build `{cls}()`, disk cache of an earlier process", num(b.get("cached_median_seconds")),
                      target])
         rows.append([f"build `{cls}()` again in the same process", num(b.get("again_median_seconds")), "-"])
+    if "import_jax_cvxpy" in d:
+        rows.append(['`python -c "import jax, cvxpy"` (the floor of a design through cvxpy; wall, CPU)',
+                     f"{num(get(d, 'import_jax_cvxpy', 'median_seconds'))}, "
+                     f"{num(get(d, 'import_jax_cvxpy', 'median_cpu_seconds'))}", "-"])
     rows.append(["`tsfm-jax design inverted-pendulum` (fresh process, wall)",
                  num(get(d, "design_pendulum", "median_seconds")), num(tg.get("design_pendulum_wall_seconds"))])
+    if "over_import_seconds" in d.get("design_pendulum", {}):
+        rows.append(["the same: CPU; its excess over the import (wall, CPU; median of the per-repeat differences)",
+                     f"{num(get(d, 'design_pendulum', 'median_cpu_seconds'))}; "
+                     f"{num(get(d, 'design_pendulum', 'over_import_seconds'))}, "
+                     f"{num(get(d, 'design_pendulum', 'over_import_cpu_seconds'))}", "-"])
     rows.append(["`tsfm-jax --help` (fresh process, wall)", num(get(d, "help", "median_seconds")),
                  num(tg.get("help_wall_seconds"))])
     hc = d.get("design_half_car", {})
