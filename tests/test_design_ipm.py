@@ -153,3 +153,26 @@ def test_schur_complement_equals_the_dense_trace_formula():
     H0 = _ipm._schur(groups, [None] * len(groups), N)
     ref0 = sum(np.einsum("kaij,kbij->ab", F, F) for F in dense)
     np.testing.assert_allclose(H0, ref0, rtol=1e-12, atol=1e-12 * np.abs(ref0).max())
+
+
+def test_kkt_solve_equals_the_dense_saddle_point_solve():
+    """`_kkt` (H's Cholesky factor, the equalities through M = L^-1 Ae') against
+    numpy.linalg.solve of [[H, Ae'], [Ae, 0]] [dx; dy] = [r1; r2]."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import _ipm
+
+    rng = np.random.default_rng(4)
+    N, neq = 40, 7
+    B = rng.standard_normal((N, N))
+    H = B @ B.T + 0.1 * np.eye(N)
+    Ae = sp.random(neq, N, density=0.3, random_state=5, format="csr") + sp.eye(neq, N, format="csr")
+    r1, r2 = rng.standard_normal(N), rng.standard_normal(neq)
+    dx, dy = _ipm._kkt(H, Ae, 0.0)(r1, r2)
+    K = np.block([[H, Ae.toarray().T], [Ae.toarray(), np.zeros((neq, neq))]])
+    ref = np.linalg.solve(K, np.concatenate([r1, r2]))
+    np.testing.assert_allclose(dx, ref[:N], rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(dy, ref[N:], rtol=1e-9, atol=1e-10)
+    dx0, dy0 = _ipm._kkt(H, sp.csr_matrix((0, N)), 0.0)(r1, np.zeros(0))  # no equalities: H dx = r1
+    np.testing.assert_allclose(dx0, np.linalg.solve(H, r1), rtol=1e-9, atol=1e-10)
+    assert dy0.shape == (0,)

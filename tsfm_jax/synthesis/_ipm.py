@@ -268,19 +268,21 @@ def _kkt(H, Ae, reg):
         raise np.linalg.LinAlgError("Schur complement not positive definite")
     if Ae.shape[0]:
         Aed = Ae.toarray() if sp.issparse(Ae) else np.asarray(Ae)
-        HiAt = scipy.linalg.cho_solve(cf, Aed.T, check_finite=False)
-        Se = Aed @ HiAt
+        # Ae H^-1 Ae' = M'M with M = L^-1 Ae' (H = L L'): one triangular solve with the
+        # equalities as right-hand sides, where H^-1 Ae' took two
+        M = scipy.linalg.solve_triangular(cf[0], Aed.T, lower=True, check_finite=False)
+        Se = M.T @ M
         cfe = scipy.linalg.cho_factor(Se + 1e-14 * max(1.0, float(np.diag(Se).max())) * np.eye(Se.shape[0]),
                                       lower=True, check_finite=False)
     else:
-        Aed = HiAt = cfe = None
+        Aed = cfe = None
 
     def solve(r1, r2):
         u = scipy.linalg.cho_solve(cf, r1, check_finite=False)
         if Aed is None:
             return u, np.zeros(0)
         dy = scipy.linalg.cho_solve(cfe, Aed @ u - r2, check_finite=False)
-        return u - HiAt @ dy, dy
+        return u - scipy.linalg.cho_solve(cf, Aed.T @ dy, check_finite=False), dy
 
     def refine(r1, r2, k=4):
         dx, dy = solve(r1, r2)
