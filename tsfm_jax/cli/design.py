@@ -26,6 +26,10 @@ not squared) by BOUND; without --channel the rest of the plant's design_spec() i
 marked "peak": true. --input-bound U certifies |u_k(t)| <= U_k for the PDC law from every
 state of the initial set (--initial-box, else the plant's initial_set() or the model
 file's "initial_set"), with w = 0.
+
+The plant's premise bounds and JAX's compiled functions are kept on disk for the next run
+(under $TSFM_JAX_CACHE_DIR, else ~/.cache/tsfm_jax; TSFM_JAX_NO_CACHE=1 turns both off;
+docs/usage.md, "Disk caches").
 """
 
 from __future__ import annotations
