@@ -302,7 +302,7 @@ def main(argv=None) -> int:
     ex1 = {}
     for solver in [s for s in solvers if s != "scs"] + (["scs"] if "scs" in solvers else []):
         for key, ch, b, paper in (("z", "z", {}, 13.4741), ("z1|z2<=2.5891", "z1", {"z2": 2.5891}, 2.7982)):
-            r = _run(msm, -10.0, ch, b, solver)
+            r = _run(msm, -10.0, [ch], b, solver)
             r["paper"] = paper
             ex1[f"{solver}:{key}"] = r
             print(f"example 1 {solver} {key:14s} gamma={r.get('gamma')} verified={r['verified']} "
