@@ -109,3 +109,70 @@ def test_example2_design_certifies_with_ipm():
         assert max(h.worst_pair, h.worst_blend) <= g * (1 + 1e-6)
     # Lemma 3 holds on each rule's loop (the equality constraints were kept exactly)
     assert d.certificate.lemma3_ok
+
+
+def test_schur_complement_equals_the_dense_trace_formula():
+    """`_schur` (one matrix product per block, the blocks' c x c parts added into N x N)
+    against the definition H[a, b] = sum_k tr(F_ka W_k^-1 F_kb W_k^-1), from dense F_ka
+    rebuilt from cvxpy's own problem data, with random positive definite W_k; on a problem
+    with rays, blocks of three sizes and variables missing from some blocks."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import _ipm
+
+    p = _random_sdp(3)
+    data, _, _ = p.get_problem_data(SOLVER)
+    dims = data["dims"]
+    A = sp.csr_matrix(data["A"])
+    G, h = A[dims.zero:], data["b"][dims.zero:]
+    N = G.shape[1]
+    groups = _ipm._groups(G, h, int(dims.nonneg), [int(v) for v in dims.psd])
+    assert sorted(g.n for g in groups) == [1, 3, 4, 5]
+    for g in groups:
+        g._sparse()
+    rng = np.random.default_rng(0)
+
+    class W:  # what _schur reads of an NT scaling: W^-1 per block
+        def __init__(self, g):
+            M = rng.standard_normal((g.nb, g.n, g.n))
+            self.Winv = M @ np.swapaxes(M, 1, 2) + g.n * np.eye(g.n)
+
+    scal = [W(g) for g in groups]
+    dense = []  # per group: F[k, x] = the symmetric coefficient of x_x in block k
+    for g in groups:
+        F = np.zeros((g.nb, N, g.n, g.n))
+        np.add.at(F, (g.k, g.idx[g.k, g.a], g.i, g.j), g.v)
+        dense.append(F)
+    H = _ipm._schur(groups, scal, N)
+    ref = np.zeros((N, N))
+    for F, w in zip(dense, scal, strict=True):
+        WF = np.einsum("kil,kxlj->kxij", w.Winv, F)  # W^-1 F
+        ref += np.einsum("kaij,kbji->ab", WF, WF)  # tr(W^-1 F_a W^-1 F_b)
+    np.testing.assert_allclose(H, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    # and with W = I (the initial point's least-squares system): H = sum_k <F_ka, F_kb>
+    H0 = _ipm._schur(groups, [None] * len(groups), N)
+    ref0 = sum(np.einsum("kaij,kbij->ab", F, F) for F in dense)
+    np.testing.assert_allclose(H0, ref0, rtol=1e-12, atol=1e-12 * np.abs(ref0).max())
+
+
+def test_kkt_solve_equals_the_dense_saddle_point_solve():
+    """`_kkt` (H's Cholesky factor, the equalities through M = L^-1 Ae') against
+    numpy.linalg.solve of [[H, Ae'], [Ae, 0]] [dx; dy] = [r1; r2]."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import _ipm
+
+    rng = np.random.default_rng(4)
+    N, neq = 40, 7
+    B = rng.standard_normal((N, N))
+    H = B @ B.T + 0.1 * np.eye(N)
+    Ae = sp.random(neq, N, density=0.3, random_state=5, format="csr") + sp.eye(neq, N, format="csr")
+    r1, r2 = rng.standard_normal(N), rng.standard_normal(neq)
+    dx, dy = _ipm._kkt(H, Ae, 0.0)(r1, r2)
+    K = np.block([[H, Ae.toarray().T], [Ae.toarray(), np.zeros((neq, neq))]])
+    ref = np.linalg.solve(K, np.concatenate([r1, r2]))
+    np.testing.assert_allclose(dx, ref[:N], rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(dy, ref[N:], rtol=1e-9, atol=1e-10)
+    dx0, dy0 = _ipm._kkt(H, sp.csr_matrix((0, N)), 0.0)(r1, np.zeros(0))  # no equalities: H dx = r1
+    np.testing.assert_allclose(dx0, np.linalg.solve(H, r1), rtol=1e-9, atol=1e-10)
+    assert dy0.shape == (0,)

@@ -26,6 +26,10 @@ not squared) by BOUND; without --channel the rest of the plant's design_spec() i
 marked "peak": true. --input-bound U certifies |u_k(t)| <= U_k for the PDC law from every
 state of the initial set (--initial-box, else the plant's initial_set() or the model
 file's "initial_set"), with w = 0.
+
+The plant's premise bounds and JAX's compiled functions are kept on disk for the next run
+(under $TSFM_JAX_CACHE_DIR, else ~/.cache/tsfm_jax; TSFM_JAX_NO_CACHE=1 turns both off;
+docs/usage.md, "Disk caches").
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from __future__ import annotations
 import argparse
 
 from .. import registry
-from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
+from ._common import HelpFormatter, UserError, add_plant_args, compile_cache, load_model, parse_assignments
 
 #: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
 #: (tests/test_cli_startup.py checks it against tsfm_jax.synthesis.solver); the --solver
@@ -81,6 +85,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    compile_cache()  # before JAX is imported (it reads the options then)
     import dataclasses
 
     from ..synthesis import Specification, design
