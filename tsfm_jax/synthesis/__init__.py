@@ -42,6 +42,7 @@ from .eigenstructure import (
     null_basis as null_basis,
     structured_slack as structured_slack,
 )
+from .export import export_arrays as export_arrays, export_design as export_design
 from .gradient import (
     ChannelGradient as ChannelGradient,
     GammaAnalysis as GammaAnalysis,
