@@ -5,6 +5,8 @@
 - `batch(res, plant, signals=)`: a batch of cases as median, percentile band and worst case;
 - `heatmap(x, y, {name: values})` and `sweep_heatmap(sweep_summary, cases, metric=, x=, y=)`:
   a metric over two parameters (a grid, or scattered load cases binned);
+  `sweep_heatmap("sweep.json", metric=, x=, y=)` draws the files of `tsfm-jax sweep`
+  (`read_sweep` reads them);
 - `lambda_tradeoff(designs, metrics)`: certified gamma (and simulated metrics) against lambda;
 - `learning_curve(refine_result)`: training objective per step, held-out cost before / after;
 - `certificate(design)`: gamma beside the true worst squared H2 norms it bounds, per channel;
@@ -24,5 +26,6 @@ from .certificate import (
 )
 from .explore import Explorer as Explorer
 from .learning import learning_curve as learning_curve
+from .sweep_files import read_sweep as read_sweep
 from .sweeps import heatmap as heatmap, lambda_tradeoff as lambda_tradeoff, sweep_heatmap as sweep_heatmap
 from .time import batch as batch, time_panels as time_panels, trajectory as trajectory

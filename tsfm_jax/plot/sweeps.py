@@ -3,12 +3,14 @@ lambda trade-off (certified gamma and simulated metrics against lambda)."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from ._style import as_np
+from .sweep_files import read_sweep
 
 
 def heatmap(x, y, values: Mapping[str, np.ndarray], *, xlabel: str, ylabel: str, cbar: str,
@@ -111,7 +113,7 @@ def binned(px: np.ndarray, py: np.ndarray, v: np.ndarray, bins: int | None = Non
     return xc, yc, out
 
 
-def sweep_heatmap(summaries, cases, *, metric: str, x: str, y: str,
+def sweep_heatmap(summaries, cases=None, *, metric: str, x: str, y: str,
                   bins: int | None = None, agg: str = "max", xlabel: str | None = None,
                   ylabel: str | None = None, cbar: str | None = None, title: str = "",
                   mark: tuple[float, float] | None = None, fmt: str | None = None,
@@ -121,8 +123,9 @@ def sweep_heatmap(summaries, cases, *, metric: str, x: str, y: str,
     summaries: what `tsfm_jax.sim.sweep` or `sweep_cases` returns (a `SweepArrays`: its
     per-case metrics, status and saturated flags), or {label: such a record} for
     side-by-side panels on one colour scale (a derived metric: `dataclasses.replace(s,
-    metrics={...})`). cases: the batched plant the sweep ran (e.g. `sample_load_cases`) or
-    a dict {parameter: "B"}. Cases whose status is not OK are left out. Scattered cases are
+    metrics={...})`); or the path of the sweep.json (or .npz) that `tsfm-jax sweep` wrote,
+    one panel per design (`read_sweep`). cases: the batched plant the sweep ran (e.g.
+    `sample_load_cases`) or a dict {parameter: "B"}; for a file, default: its parameters. Cases whose status is not OK are left out. Scattered cases are
     binned (bins x bins cells, `agg` per cell); a full grid is drawn as it is. Returns the
     Figure.
 
@@ -132,6 +135,11 @@ def sweep_heatmap(summaries, cases, *, metric: str, x: str, y: str,
     """
     from ..sim import SweepArrays
 
+    if isinstance(summaries, (str, os.PathLike)):
+        summaries, params = read_sweep(summaries)
+        cases = params if cases is None else cases
+    if cases is None:
+        raise ValueError("cases: give the cases the sweep ran (a batched plant or {parameter: values})")
     if isinstance(summaries, SweepArrays):
         summaries = {"": summaries}
     if not (isinstance(summaries, Mapping) and summaries
