@@ -16,7 +16,7 @@ import importlib
 import sys
 
 #: subcommand modules, in help order
-_COMMANDS = ("design", "simulate", "sweep", "refine", "tune", "reproduce", "export")
+_COMMANDS = ("design", "simulate", "sweep", "refine", "tune", "reproduce", "export", "plot")
 
 
 def build_parser() -> argparse.ArgumentParser:
