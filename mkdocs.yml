@@ -29,10 +29,12 @@ nav:
       - Precision, cores, progress, plots: usage.md
       - Solvers: SOLVERS.md
       - File formats: formats.md
+      - "Other tools: MATLAB, CSV, python-control, NumPy": recipes.md
       - Benchmarks: benchmarks.md
   - Reference:
       - Command line: cli.md
       - Python API: api.md
+      - Glossary: glossary.md
 
 exclude_docs: |
   /_hooks/
