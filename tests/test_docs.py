@@ -176,3 +176,50 @@ def test_getting_started_runs(tmp_path, monkeypatch):
         exec(compile(code, "getting_started.md", "exec"), ns)  # noqa: S102 - the page's own code
     assert ns["d"].verified and (tmp_path / "design.json").exists() and (tmp_path / "trajectory.png").exists()
     assert set(ns["res"].status_names()) == {"ok"}
+
+
+BOX = "what-certified-covers-and-what-it-does-not"
+#: pages other work of this round is extending (METHOD.md section 13, OWN_PLANT.md): the
+#: box's link is added to them with that work
+BOX_PENDING = {"METHOD.md", "OWN_PLANT.md"}
+
+
+def _box(text: str) -> str:
+    m = re.search(r"<!-- tsfm:certified-box -->\n(.*?)<!-- /tsfm:certified-box -->", text, flags=re.S)
+    assert m, "no certified box"
+    return m.group(1)
+
+
+def test_the_certified_box_is_in_readme_and_getting_started():
+    readme, guide = README.read_text(), (DOCS / "getting_started.md").read_text()
+    assert _box(readme).replace("](docs/", "](") == _box(guide)
+    for text in (readme, guide):
+        assert "## What \"certified\" covers and what it does not\n\n<!-- tsfm:certified-box -->" in text
+    for words in ("frozen", "PDC loop of the T-S model", "sampling", "margin", "switching term", "saturation",
+                  "mis-estimated premises", "stays in the region"):
+        assert words in _box(guide).replace("**", "").replace("\n", " "), words
+
+
+@pytest.mark.parametrize("page", [README, *sorted(DOCS.glob("*.md"))], ids=lambda p: p.name)
+def test_every_page_that_says_certified_links_the_box(page):
+    text = page.read_text()
+    if page.name in BOX_PENDING or not re.search(r"certified", text, flags=re.I):
+        return
+    if "<!-- tsfm:certified-box -->" in text:  # the box itself
+        return
+    assert f"getting_started.md#{BOX}" in text, f"{page.name} says 'certified' without linking the box"
+
+
+#: words a user page does not use (they speak of the development, not of the package)
+JARGON = re.compile(r"\b(today|today's|issues?|targets?|main job|flat face|dense route|carried certificate|"
+                    r"carried certified)\b", flags=re.I)
+
+
+@pytest.mark.parametrize("page", [README, *sorted(p for p in DOCS.glob("*.md") if p.name not in BOX_PENDING)],
+                         ids=lambda p: p.name)
+def test_user_pages_speak_of_the_package_not_its_development(page):
+    text = page.read_text()
+    found = [m.group(0) for m in JARGON.finditer(text)]
+    assert not found, f"{page.name}: {found}"
+    if "PSD cone dimension" in text and page.name != "glossary.md":  # a solver's word: defined there
+        assert "glossary.md#psd-cone-dimension" in text, page.name

@@ -252,7 +252,7 @@ def latency(d: dict) -> str:
         f"Median of {d.get('repeats', '-')} run(s) each; {m.get('cpus', '-')} CPUs, load average "
         f"{num(get(m, 'loadavg_before', default=[None])[0])} before and "
         f"{num(get(m, 'loadavg_after', default=[None])[0])} after.", "",
-        table(["what", "seconds (or ratio)", "target"], rows)])
+        table(["what", "seconds (or ratio)", "goal"], rows)])
 
 
 def saturation(d: dict) -> str:

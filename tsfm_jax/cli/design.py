@@ -1,5 +1,6 @@
 """`tsfm-jax design PLANT [--lam L] [--channel NAME ...] [--bound NAME=VALUE ...]`:
-Algorithm 1 steps 1-8 (tsfm_jax.synthesis.design), written to a Design JSON file.
+Algorithm 1 steps 1-7 (tsfm_jax.synthesis.design: the structured slack, the H2 LMIs, the
+gains and the sliding surfaces) and the a-posteriori certificate, written to a Design JSON file.
 
 PLANT is a built-in plant, package.module:Class, path/to/file.py:Class (docs/OWN_PLANT.md)
 or a model JSON file. --lam defaults to the plant's `default_lam()`.
@@ -11,7 +12,7 @@ Default specification (used when no --channel/--bound is given): the plant's
 - half-car: minimize gamma_ride + gamma_constraint. The ride channel alone is degenerate
   (D_i invertible: infimum 0, no stabilizing minimizer; docs/METHOD.md section 9), so a
   constraint channel must enter. Bounding it by 1 (the |.| <= 1 of ref. [30] read as a
-  squared H2 bound) is infeasible at lam = -30: the smallest constraint gamma there is
+  squared H2 bound) is infeasible at lam = -30: the smallest constraint gamma there (design LMI) is
   about 4.8e2 for unit-intensity white road velocity. Minimizing the sum is feasible
   whenever any structured design exists and needs no scale-dependent bound; give
   --channel ride --bound constraint=VALUE for the bounded form.
@@ -43,7 +44,7 @@ AUTO_IPM_MIN_CONIC_DIM = 2500
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "design", help="H2 design with eigenstructure assignment (Algorithm 1 steps 1-8)",
+        "design", help="H2 design with eigenstructure assignment (Algorithm 1 steps 1-7) and its certificate",
         description=__doc__, formatter_class=HelpFormatter)
     add_plant_args(p, model_file=True)
     p.add_argument("--lam", type=float, default=None,
@@ -65,8 +66,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "(a value starting with - needs the =) (default: the plant's "
                         "initial_set(), or the model file's \"initial_set\")")
     p.add_argument("--solver", choices=registry.names("solver"), default="auto",
-                   help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
-                        f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
+                   help=f"SDP solver (auto, the default: ipm for SDPs of size >= {AUTO_IPM_MIN_CONIC_DIM}, the sum of "
+                        "k(k+1)/2 over their k x k matrix blocks (the half-car and larger), clarabel below (Example 1, "
                         "the pendulum), and a re-solve with the other one when the first point is not verified or no point is "
                         "returned; the design file records which solver produced the point; clarabel: the "
                         "general-purpose conic solver; ipm: the structure-exploiting interior-point route, "

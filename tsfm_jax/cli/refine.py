@@ -14,8 +14,8 @@ certificate redone only at the end (it may be lost). A run in which no step coul
 certified, or none improved, writes the starting gains and says why.
 
 The output is a design file (the keys of design.json, loadable by Design.from_json) with
-K, S, gamma, verified, checks re-computed for the refined gains (gamma from the analysis
-LMI with K fixed), plus `heldout` ({before, after} on held-out load cases drawn with a
+K, S, gamma, verified and the certificate re-computed for the refined gains (gamma from the
+analysis LMI with K fixed), `refine` (the run's record; docs/formats.md#refined-json), plus `heldout` ({before, after} on held-out load cases drawn with a
 different seed) and `history` (training objective per step). Printed: the held-out cost
 before and after, each gamma labelled by the problem that produced it ("design LMI
 (structured slack)" or "analysis LMI (gains fixed)"), and the rejected steps by reason.

@@ -1,4 +1,4 @@
-"""`tsfm-jax reproduce [--quick] [--out DIR]`: the main job (see README)."""
+"""`tsfm-jax reproduce [--quick] [--out DIR]`: both examples of the paper end to end (docs/reproduce.md)."""
 
 from __future__ import annotations
 

@@ -4,8 +4,8 @@ under certified caps (tsfm_jax.refinement.tune).
 
 From the plant's default lambda and specification: one design SDP, then a certified
 refinement with lambda trainable (every accepted step carries its certificate, the analysis
-LMI with the gains fixed; Lemma 3 holds for every lambda of the box). Compared with the
-dense route: --n-dense lambdas log-spaced over the same box, each designed, the best (lowest
+LMI with the gains fixed; Lemma 3 holds for every lambda of the box). Compared with a
+lambda-sweep baseline ("dense" in the flags): --n-dense lambdas log-spaced over the same box, each designed, the best (lowest
 training cost) refined the same way. Both routes' held-out costs use one normalization.
 
 Writes into --out: tuned.json (the certified design, a refined design file), table.json and
@@ -28,7 +28,7 @@ _STEPS, _CASES, _HELD = 100, 16, 32
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "tune", help="choose lambda and the free entries by gradient under certified caps; vs the dense sweep",
+        "tune", help="choose lambda and the free entries by gradient under certified caps; vs a lambda sweep",
         description=__doc__, formatter_class=HelpFormatter)
     add_plant_args(p)
     p.add_argument("--steps", type=int, default=None, help=f"Adam steps of each refinement (default: {_STEPS})")
@@ -44,8 +44,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--cap", action="append", default=None, metavar="NAME=VALUE",
                    help="cap of a channel's certified gamma (repeatable; 'spec': the specification's bounds; "
                         "default: each channel's gamma at the start)")
-    p.add_argument("--n-dense", type=int, default=12, help="lambdas of the dense route's sweep")
-    p.add_argument("--no-dense", action="store_true", help="skip the dense route")
+    p.add_argument("--n-dense", type=int, default=12, help="lambdas of the baseline's sweep")
+    p.add_argument("--no-dense", action="store_true", help="skip the lambda-sweep baseline")
     p.add_argument("--quick", action="store_true", help="tiny settings (2 steps, 2 cases, 3 dense lambdas)")
     add_quiet(p)
     p.add_argument("--out", default="tuned", help="output folder")

@@ -1,10 +1,11 @@
-"""Algorithm 1, steps 1-8, as one call: model + lam + specification -> certified `Design`.
+"""Algorithm 1, steps 1-7, and the certificate as one call: model + lam + specification -> certified `Design`.
 
 Step 1: structured G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (48)-(50)).
 Steps 2-3: the H2 SDP, one channel (eqs. (33)-(35)) or several (eqs. (44)-(47), (51)).
 Steps 4-7: K_j = Y_j G_j^-1 (eq. (51)) and the sliding gains S_j (eqs. (56)-(59), exact
 left eigenvectors and eq. (58) with the normalization B1_j' P_j B1_j = I).
-Step 8: the a-posteriori certificate (certify.certify_design).
+Then the a-posteriori certificate (certify.certify_design; not a step of the paper's Algorithm 1,
+whose steps 8-12 are the laws).
 
 Our gammas against the paper's (13.4741, 2.7982, 7.71), with the specification behind
 each, are computed by `tsfm-jax reproduce` (REPORT.md); why they differ is listed in
@@ -34,7 +35,7 @@ from .solver import AbstractSDPSolver, Auto, as_solver
 
 def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDPSolver = Auto(),
            progress: bool | None = False) -> Design:
-    """Algorithm 1 steps 1-8 (see module docstring) -> `Design` (all arrays unscaled).
+    """Algorithm 1 steps 1-7 and the certificate (see module docstring) -> `Design` (all arrays unscaled).
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
     lam: the sliding pole (< 0, a controllable mode of every (A_j, B1_j)).
@@ -123,7 +124,7 @@ def _check_problem(problem: DesignProblem, sys, spec: Specification) -> None:
 
 def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: AbstractSDPSolver, st, t0: float,
                build: float) -> Design:
-    """Steps 2-8 at `lam` on a built `problem` for the resolved `spec` (its bound values,
+    """Steps 2-7 and the certificate at `lam` on a built `problem` for the resolved `spec` (its bound values,
     peak tangents and certificate options), with `solver`'s strategy (`Auto`: fall back)."""
     beta = 1.0 / (1.0 + abs(lam)) if spec.peak_beta is None else spec.peak_beta
     dilation = spec.peak_dilation or tuple(dict.fromkeys((abs(lam) / 2, abs(lam) / 8, 1.0)))
@@ -140,7 +141,7 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
 
 def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, build, sliding_solver: AbstractSDPSolver,
                    peak_opts: dict, solver: AbstractSDPSolver) -> Design:
-    """Steps 2-8 with one solver on a built `problem` (eq. (58) with `sliding_solver`, the
+    """Steps 2-7 and the certificate with one solver on a built `problem` (eq. (58) with `sliding_solver`, the
     caller's: `Auto` sends those tiny SDPs to its small solver)."""
     sys, structured = problem.sys, problem.structured
     with st(f"solve at lambda = {lam:g} ({solver.name}, {problem.n_psd} PSD blocks)"):
