@@ -34,12 +34,13 @@ class UserError(Exception):
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Keeps the module docstrings' layout and appends "(default: X)" to every option whose
-    help does not already say its default."""
+    """Keeps the module docstrings' layout and appends "(default: X)" to every option that
+    takes a value and whose help does not already say its default (a flag, store_true or
+    store_false, is off unless given: its stored default would read backwards)."""
 
     def _get_help_string(self, action):
         h = action.help or ""
-        if "default" in h or action.default is argparse.SUPPRESS or not action.option_strings:
+        if "default" in h or action.default is argparse.SUPPRESS or not action.option_strings or action.nargs == 0:
             return h
         if action.required:
             return h + " (required)"
