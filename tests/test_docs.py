@@ -79,7 +79,7 @@ def test_names_imported_in_examples_exist(page):
 
 
 def test_api_page_names_exist():
-    refs = re.findall(r"^:::\s+(tsfm_jax[\w.]*)\s*$", (DOCS / "api.md").read_text(), flags=re.M)
+    refs = load_hook("api_check").entries((DOCS / "api.md").read_text())
     assert len(refs) > 40
     for ref in refs:
         mod, _, name = ref.rpartition(".")
@@ -218,8 +218,36 @@ JARGON = re.compile(r"\b(today|today's|issues?|targets?|main job|flat face|dense
 @pytest.mark.parametrize("page", [README, *sorted(p for p in DOCS.glob("*.md") if p.name not in BOX_PENDING)],
                          ids=lambda p: p.name)
 def test_user_pages_speak_of_the_package_not_its_development(page):
-    text = page.read_text()
+    # the generated parts (api.md, cli.md) quote the code's docstrings and help: their words
+    # are the API's (a registry row's `target`, `tune(..., dense=)`), checked where they are written
+    text = re.sub(r"<!-- tsfm:(\w+)[^>]*-->\n.*?<!-- /tsfm:\1 -->", "", page.read_text(), flags=re.S)
     found = [m.group(0) for m in JARGON.finditer(text)]
     assert not found, f"{page.name}: {found}"
     if "PSD cone dimension" in text and page.name != "glossary.md":  # a solver's word: defined there
         assert "glossary.md#psd-cone-dimension" in text, page.name
+
+
+@pytest.mark.parametrize("name", ["cli.md", "api.md", "benchmarks.md"])
+def test_generated_pages_are_committed_and_current(name):
+    """cli.md, api.md and benchmarks.md read on the repository host: their generated parts
+    are committed, and are what `python docs/_hooks/generate.py` writes now (run it after
+    changing a parser, a docstring or a committed benchmark JSON)."""
+    gen = load_hook("generate")
+    text = (DOCS / name).read_text()
+    assert "<!-- tsfm:" in text and not re.search(r"^:::", text, flags=re.M)  # no bare placeholder
+    if name == "cli.md":
+        m = re.search(r"argparse of Python (\d+\.\d+) -->", text)
+        assert m, "cli.md: no generated header"
+        if m.group(1) != load_hook("cli_reference").python_version():
+            pytest.skip(f"cli.md was generated with Python {m.group(1)}: argparse lays help out differently")
+    new = gen.regenerate(name, text)
+    assert new == text, f"docs/{name} is stale: run python docs/_hooks/generate.py"
+    for m in re.finditer(r"<!-- tsfm:(cli|benchmarks \w+|api [\w.]+)( optional)? -->\n(.*?)<!-- /tsfm", text, flags=re.S):
+        assert m.group(3).strip(), f"{name}: empty generated part {m.group(1)}"
+
+
+def test_site_hooks_turn_api_entries_into_mkdocstrings_blocks():
+    hook = load_hook("api_check")
+    md = "a\n<!-- tsfm:api tsfm_jax.synthesis.design -->\n### x\n\ntext\n<!-- /tsfm:api -->\nb"
+    assert hook.to_mkdocstrings(md) == "a\n::: tsfm_jax.synthesis.design\nb"
+    assert hook.documented(md) == {"design"}

@@ -1,7 +1,9 @@
 """mkdocs hook: the benchmark tables, generated from the benchmark scripts' JSON files.
 
-A page that contains `<!-- tsfm:benchmarks NAME -->` (NAME one of design, simulate,
-profile_simulate, grad, sweep) gets, in its place, the tables of
+The part of a page between `<!-- tsfm:benchmarks NAME -->` and `<!-- /tsfm:benchmarks -->`
+(NAME one of design, simulate, profile_simulate, grad, sweep, latency, saturation,
+refine_step) is committed, written from the committed JSON by docs/_hooks/generate.py (a test
+checks it is current); when the site is built it is replaced by the tables of
 `experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
 run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
 script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
@@ -21,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 LOCAL = ROOT / "results" / "benchmarks"
 COMMITTED = ROOT / "docs" / "benchmarks"
-MARKER = re.compile(r"<!-- tsfm:benchmarks (\w+)( optional)? -->")
+MARKER = re.compile(r"(<!-- tsfm:benchmarks (\w+)( optional)? -->\n)(.*?)(<!-- /tsfm:benchmarks -->)", flags=re.S)
 log = logging.getLogger("mkdocs.hooks.benchmark_tables")
 
 
@@ -85,7 +87,7 @@ def design(d: dict) -> str:
               f"{size.get('n_scalar_variables', '-')} scalar variables; median of "
               f"{e2.get('repeats', '-')} interleaved repeat(s)):", "",
               table(["solver", "seconds", "ratio to Clarabel", "verified", "solver used", "iterations",
-                     "gamma ride", "gamma constraint"], rows), ""]
+                     "gamma ride (design LMI)", "gamma constraint (design LMI)"], rows), ""]
     sw = e2.get("lam_sweep")
     if sw:
         rows = [[num(r.get("lam")), num(r.get("seconds")), yes(r.get("verified"))] for r in sw.get("designs", [])]
@@ -120,7 +122,7 @@ def design(d: dict) -> str:
                          yes(r.get("verified")), num(r.get("seconds"))])
         parts += [f"**Example 1** (lambda = {num(get(d, 'example1', 'lam'))}; the paper's problems, "
                   "see [Readings](READING.md) #10 for why ours differ):", "",
-                  table(["solver", "objective, bound", "gamma", "paper", "verified", "seconds"], rows), ""]
+                  table(["solver", "objective, bound", "gamma (design LMI)", "paper", "verified", "seconds"], rows), ""]
     auto = d.get("auto", {})
     small = auto.get("small_models", {})
     if small:
@@ -325,4 +327,5 @@ def block(name: str, optional: bool = False) -> str:
 
 
 def on_page_markdown(markdown, page, config, files):
-    return MARKER.sub(lambda m: block(m.group(1), optional=bool(m.group(2))), markdown)
+    return MARKER.sub(lambda m: m.group(1) + block(m.group(2), optional=bool(m.group(3))) + "\n\n" + m.group(5),
+                      markdown)
