@@ -1,8 +1,10 @@
 # The documentation site: `pip install ".[docs]"`, then `mkdocs serve` (live preview) or
 # `mkdocs build --strict` (what .ci/run does: a broken link, a missing page or an unknown
-# API name fails the build). The hooks under docs/_hooks/ generate the CLI reference from
-# the argparse parsers, the benchmark tables from the benchmark JSON files, and add the
-# notebooks (rendered from their stored outputs, never executed here).
+# API name fails the build). cli.md, api.md and benchmarks.md hold their generated parts as
+# committed Markdown (`python docs/_hooks/generate.py` writes them; a test checks they are
+# current); the hooks under docs/_hooks/ render those parts again on the site (the API
+# entries with mkdocstrings, the benchmark tables from a local run where one exists) and
+# add the notebooks (rendered from their stored outputs, never executed here).
 site_name: tsfm_jax
 site_description: >-
   T-S fuzzy output tracking by sliding mode control with H2 LMIs and generalized partial
