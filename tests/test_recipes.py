@@ -44,3 +44,28 @@ def test_numpy_law_is_the_pdc_law(tmp_path, monkeypatch, capsys):
     assert np.ptp(np.array(spread), axis=0).min() > 0.1  # every rule's weight varies over the states
     np.testing.assert_allclose(ns["u"], ns["pdc"](ns["x"], np.array([ns["x"][0] ** 2, ns["x"][2] ** 2])))
     capsys.readouterr()
+
+
+def test_glossary_claim_analysis_gamma_at_most_design_gamma():
+    """docs/glossary.md#design-lmi: for the same gains the analysis LMI's gamma is at most the
+    design LMI's, and both bound the true worst squared H2 norm of the frozen pair loops
+    (here an independent Lyapunov solve per pair with SciPy)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from tsfm_jax.synthesis import certify_gains
+
+    d, plant = Design.from_json(DESIGN), MassSpring()
+    c = certify_gains(plant, d.K, ["z", "effort"])
+    assert c.verified
+    ts = plant.ts_model()
+    for ch in ("z", "effort"):
+        B2, C, D = (np.asarray(v) for v in ts.channel(ch))
+        worst = 0.0
+        for i in range(4):
+            for j in range(4):
+                A = np.asarray(ts.A[i]) + np.asarray(ts.B1[i]) @ d.K[j]
+                Cc = C[i] + D[i] @ d.K[j]
+                Wc = solve_continuous_lyapunov(A, -B2[i] @ B2[i].T)
+                worst = max(worst, float(np.trace(Cc @ Wc @ Cc.T)))
+        assert worst <= c.channels[ch].gamma * (1 + 1e-6) <= d.gamma[ch] * (1 + 1e-6), ch
+        assert c.channels[ch].gamma < 0.7 * d.gamma[ch]  # well below, not only at most
