@@ -47,7 +47,7 @@ def test_numpy_law_is_the_pdc_law(tmp_path, monkeypatch, capsys):
 
 
 def test_glossary_claim_analysis_gamma_at_most_design_gamma():
-    """docs/glossary.md#design-lmi: for the same gains the analysis LMI's gamma is at most the
+    """docs/glossary.md#design-lmi-analysis-lmi: for the same gains the analysis LMI's gamma is at most the
     design LMI's, and both bound the true worst squared H2 norm of the frozen pair loops
     (here an independent Lyapunov solve per pair with SciPy)."""
     from scipy.linalg import solve_continuous_lyapunov

@@ -6,7 +6,7 @@ and S. With PLANT (the plant or model file the design was made for): the rule ma
 B1, B2, C, D and the channels' rows and columns; with a plant, also the premise names and
 bounds and the vertex table `rules` that give the memberships h(x), and reference states
 check_x with their premises check_z, memberships check_h and commands check_u, to test a
-re-implementation against (docs/recipes.md#export).
+re-implementation against (docs/recipes.md#export-a-design).
 
 Formats: npz (numpy.load); mat (scipy.io.savemat: 3-D arrays with the rule index last, so
 K(:,:,j) is rule j in MATLAB); csv (a folder, one file per array, 3-D arrays as stacked row

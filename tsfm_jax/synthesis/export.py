@@ -136,7 +136,7 @@ def _write_csv(folder: Path, arrays: Mapping[str, np.ndarray]) -> list[Path]:
 _SCRIPT = '''"""{title}
 
 Written by tsfm_jax.synthesis.export (`tsfm-jax export --to python-control`). DATA holds the
-arrays of docs/recipes.md#export; NumPy needs nothing else, python-control only for
+arrays of docs/recipes.md#export-a-design; NumPy needs nothing else, python-control only for
 `closed_loops`.
 
     lam, K, S         the sliding pole, the PDC gains K_j (u = sum_j h_j K_j x), the surfaces S_j
