@@ -79,7 +79,7 @@ def test_names_imported_in_examples_exist(page):
 
 
 def test_api_page_names_exist():
-    refs = re.findall(r"^:::\s+(tsfm_jax[\w.]*)\s*$", (DOCS / "api.md").read_text(), flags=re.M)
+    refs = load_hook("api_check").entries((DOCS / "api.md").read_text())
     assert len(refs) > 40
     for ref in refs:
         mod, _, name = ref.rpartition(".")
@@ -176,3 +176,78 @@ def test_getting_started_runs(tmp_path, monkeypatch):
         exec(compile(code, "getting_started.md", "exec"), ns)  # noqa: S102 - the page's own code
     assert ns["d"].verified and (tmp_path / "design.json").exists() and (tmp_path / "trajectory.png").exists()
     assert set(ns["res"].status_names()) == {"ok"}
+
+
+BOX = "what-certified-covers-and-what-it-does-not"
+#: pages other work of this round is extending (METHOD.md section 13, OWN_PLANT.md): the
+#: box's link is added to them with that work
+BOX_PENDING = {"METHOD.md", "OWN_PLANT.md"}
+
+
+def _box(text: str) -> str:
+    m = re.search(r"<!-- tsfm:certified-box -->\n(.*?)<!-- /tsfm:certified-box -->", text, flags=re.S)
+    assert m, "no certified box"
+    return m.group(1)
+
+
+def test_the_certified_box_is_in_readme_and_getting_started():
+    readme, guide = README.read_text(), (DOCS / "getting_started.md").read_text()
+    assert _box(readme).replace("](docs/", "](") == _box(guide)
+    for text in (readme, guide):
+        assert "## What \"certified\" covers and what it does not\n\n<!-- tsfm:certified-box -->" in text
+    for words in ("frozen", "PDC loop of the T-S model", "sampling", "margin", "switching term", "saturation",
+                  "mis-estimated premises", "stays in the region"):
+        assert words in _box(guide).replace("**", "").replace("\n", " "), words
+
+
+@pytest.mark.parametrize("page", [README, *sorted(DOCS.glob("*.md"))], ids=lambda p: p.name)
+def test_every_page_that_says_certified_links_the_box(page):
+    text = page.read_text()
+    if page.name in BOX_PENDING or not re.search(r"certified", text, flags=re.I):
+        return
+    if "<!-- tsfm:certified-box -->" in text:  # the box itself
+        return
+    assert f"getting_started.md#{BOX}" in text, f"{page.name} says 'certified' without linking the box"
+
+
+#: words a user page does not use (they speak of the development, not of the package)
+JARGON = re.compile(r"\b(today|today's|issues?|targets?|main job|flat face|dense route|carried certificate|"
+                    r"carried certified)\b", flags=re.I)
+
+
+@pytest.mark.parametrize("page", [README, *sorted(p for p in DOCS.glob("*.md") if p.name not in BOX_PENDING)],
+                         ids=lambda p: p.name)
+def test_user_pages_speak_of_the_package_not_its_development(page):
+    # the generated parts (api.md, cli.md) quote the code's docstrings and help: their words
+    # are the API's (a registry row's `target`, `tune(..., dense=)`), checked where they are written
+    text = re.sub(r"<!-- tsfm:(\w+)[^>]*-->\n.*?<!-- /tsfm:\1 -->", "", page.read_text(), flags=re.S)
+    found = [m.group(0) for m in JARGON.finditer(text)]
+    assert not found, f"{page.name}: {found}"
+    if "PSD cone dimension" in text and page.name != "glossary.md":  # a solver's word: defined there
+        assert "glossary.md#psd-cone-dimension" in text, page.name
+
+
+@pytest.mark.parametrize("name", ["cli.md", "api.md", "benchmarks.md"])
+def test_generated_pages_are_committed_and_current(name):
+    """cli.md, api.md and benchmarks.md read on the repository host: their generated parts
+    are committed, and are what `python docs/_hooks/generate.py` writes now (run it after
+    changing a parser, a docstring or a committed benchmark JSON)."""
+    gen = load_hook("generate")
+    text = (DOCS / name).read_text()
+    assert "<!-- tsfm:" in text and not re.search(r"^:::", text, flags=re.M)  # no bare placeholder
+    if name == "cli.md":
+        m = re.search(r"argparse of Python (\d+\.\d+) -->", text)
+        assert m, "cli.md: no generated header"
+        if m.group(1) != load_hook("cli_reference").python_version():
+            pytest.skip(f"cli.md was generated with Python {m.group(1)}: argparse lays help out differently")
+    new = gen.regenerate(name, text)
+    assert new == text, f"docs/{name} is stale: run python docs/_hooks/generate.py"
+    for m in re.finditer(r"<!-- tsfm:(cli|benchmarks \w+|api [\w.]+)( optional)? -->\n(.*?)<!-- /tsfm", text, flags=re.S):
+        assert m.group(3).strip(), f"{name}: empty generated part {m.group(1)}"
+
+
+def test_site_hooks_turn_api_entries_into_mkdocstrings_blocks():
+    hook = load_hook("api_check")
+    md = "a\n<!-- tsfm:api tsfm_jax.synthesis.design -->\n### x\n\ntext\n<!-- /tsfm:api -->\nb"
+    assert hook.to_mkdocstrings(md) == "a\n::: tsfm_jax.synthesis.design\nb"
+    assert hook.documented(md) == {"design"}
