@@ -112,7 +112,7 @@ def design(d: dict) -> str:
         parts += ["**Scaling in the number of rules** (models of the half-car's size, n = 8, m = 2; "
                   "seconds from the model to a certified design):", "",
                   table(["solver", "4 rules", "8 rules", "16 rules", "32 rules", "16 rules / 8 rules"], rows), ""]
-    tg = d.get("targets")
+    tg = d.get("headline")
     if tg:
         goal = tg.get("goal", {})
         rows = [[label, num(get(tg, k, "median_seconds")), num(get(tg, k, "median_cpu_seconds")),
@@ -127,7 +127,7 @@ def design(d: dict) -> str:
         rows.append(["ratio 16 rules / 8 rules (wall; CPU)", num(tg.get("rules16_over_rules8")),
                      num(tg.get("rules16_over_rules8_cpu")), "-", f"<= {num(goal.get('rules16_over_rules8'))}"])
         la = [num(v) for v in (get(tg, "loadavg_before", default=[None])[0], get(tg, "loadavg_after", default=[None])[0])]
-        parts += [f"**The design command's targets** (Example 2's own specification, `HalfCar().design_spec()`: "
+        parts += [f"**The design command, Example 2 and 16 rules** (Example 2's own specification, `HalfCar().design_spec()`: "
                   f"eq. (58) surfaces and 32 blended memberships; model to certified `Design` in one process; median "
                   f"of {tg.get('repeats', '-')} interleaved repeat(s); load average {la[0]} before, {la[1]} after):",
                   "", table(["design", "seconds (wall)", "CPU seconds", "verified", "target"], rows), ""]
@@ -251,7 +251,7 @@ def sweep(d: dict) -> str:
 
 
 def latency(d: dict) -> str:
-    tg = d.get("targets", {})
+    tg = d.get("headline", {})
     rows = []
     for cls, b in d.get("model_build", {}).items():
         target = num(tg.get("pendulum_build_seconds")) if cls == "InvertedPendulum" else "-"

@@ -20,7 +20,7 @@
    ipm's points at -5 and -2 fail Lemma 3's multiplicity clause; and the sliding-surface
    (eq. (58)) and fixed-gain analysis (certify_gains) SDPs on Example 2's gains per solver.
 
-7. The targets of issue 27 item 5 (`targets`): Example 2's verified design as
+7. The headline rows (`headline`): Example 2's verified design as
    `tsfm-jax design half-car` makes it (the plant's `design_spec()`, lam = -30: eq. (58)
    surfaces, 32 blended memberships), in one process, model to certified `Design`, with
    `auto` and with Clarabel interleaved (target: auto <= 2 s on an idle machine); and auto
@@ -28,8 +28,8 @@
    16 rules at most 4 x 8 rules). The process's CPU seconds are recorded beside each wall
    time (less sensitive to a shared machine's load), and `os.getloadavg()` before and after.
 
-Run: python experiments/benchmarks/design.py [--quick] [--targets] [--solvers auto ipm clarabel scs]
-(--targets: item 7 only.)
+Run: python experiments/benchmarks/design.py [--quick] [--headline] [--solvers auto ipm clarabel scs]
+(--headline: item 7 only.)
 (quick: one repeat, no SCS, Clarabel settings reduced to the default, scaling up to 8
 rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
 (32 would take tens of minutes), ipm and auto up to 32).
@@ -154,7 +154,7 @@ def _timed_design(model, solver: str) -> dict:
             "gamma": dict(d.gamma), "iterations": d.certificate.solver.iterations, "breakdown": dict(d.seconds)}
 
 
-def targets(reps: int) -> dict:
+def headline(reps: int) -> dict:
     """Item 7 (module docstring): Example 2 auto vs Clarabel, auto on 8 vs 16 rules, every
     run interleaved and listed, medians."""
     hc = HalfCar().ts_model()
@@ -168,7 +168,7 @@ def targets(reps: int) -> dict:
         for m, s in plan:
             r = _timed_design(models[m], s)
             runs[f"{m}:{s}"].append(r)
-            print(f"targets {m:9s} {s:9s} {r['seconds']:7.2f} s wall {r['cpu_seconds']:7.2f} s CPU "
+            print(f"headline {m:9s} {s:9s} {r['seconds']:7.2f} s wall {r['cpu_seconds']:7.2f} s CPU "
                   f"verified={r['verified']} used={r['solver_used']} gamma={r['gamma']}", flush=True)
     med = {k: {"median_seconds": statistics.median(r["seconds"] for r in v),
                "median_cpu_seconds": statistics.median(r["cpu_seconds"] for r in v),
@@ -190,14 +190,14 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats (default 3, quick 1)")
     ap.add_argument("--solvers", nargs="+", default=None,
                     help="Example 2 solvers (default: auto ipm clarabel scs; quick: auto ipm clarabel)")
-    ap.add_argument("--targets", action="store_true", help="only item 7 (issue 27's targets)")
+    ap.add_argument("--headline", action="store_true", help="only item 7 (the headline rows)")
     ap.add_argument("--out", default="results/benchmarks/design.json")
     args = ap.parse_args(argv)
     reps = args.repeats or (1 if args.quick else 3)
-    if args.targets:
+    if args.headline:
         t0 = time.perf_counter()
         out = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-               "targets": targets(reps)}
+               "headline": headline(reps)}
         out["total_seconds"] = time.perf_counter() - t0
         write_json(args.out, out)
         print(f"written {args.out} ({out['total_seconds']:.0f} s)")
@@ -343,8 +343,8 @@ def main(argv=None) -> int:
               f"({c.solver.solver}, verified={c.verified})", flush=True)
     out["auto"] = auto
 
-    # 7. issue 27's targets
-    out["targets"] = targets(reps)
+    # 7. the headline rows
+    out["headline"] = headline(reps)
     out["total_seconds"] = time.perf_counter() - t_all
     write_json(args.out, out)
     print(f"written {args.out} ({out['total_seconds']:.0f} s)")
