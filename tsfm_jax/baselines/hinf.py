@@ -28,6 +28,7 @@ import time
 import cvxpy as cp
 import numpy as np
 
+from ..core.relaxation import Tanaka
 from ..synthesis import (
     AbstractSDPSolver,
     Auto,
@@ -188,7 +189,7 @@ def hinf_pdc(model, objective: str, bounds: dict[str, float] | None = None, *,
     gv.update({k: float(v) for k, v in bounds.items() if k not in gv})
     margins = {name: (brl_margin(sys, K, Xu, name, gv[name]), None, None) for name in names}
     cert = certificate(sys, K, {name: gv[name] for name in names}, margins, outcome, bounds=bounds,
-                       X={name: Xu for name in names}, pairs=False, norm="hinf", norm_fn=hinf_norm,
+                       X={name: Xu for name in names}, pairs=False, relaxation=Tanaka(), norm="hinf", norm_fn=hinf_norm,
                        n_random=n_check)
     if not all(np.isfinite(ch.worst_blend) for ch in cert.channels.values()):
         # an inaccurate solver point whose gains do not even stabilize: report it as what

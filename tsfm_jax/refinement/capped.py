@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.relaxation import EveryPair
 from ..synthesis import Certificate, as_system
 from ..synthesis.certify import analysis_margins
 from .barrier import CertificateVars, ChannelBarrier, channel_barrier
@@ -278,7 +279,7 @@ def certified_objective(cparam: CertifiedParametrization, base_loss, mu: float):
     return loss
 
 
-def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bool = False) -> dict:
+def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=None) -> dict:
     """The a-posteriori NumPy check of the carried certificate on the returned gains K:
     {channel: {"gamma", "cap", "lmi_margin", "gram_margin", "trace_Z", "ok"}} with gamma the
     carried gamma times (1 + CARRIED_SLACK) (design.certify.analysis_margins: all pairs)."""
@@ -289,7 +290,7 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bo
     out = {}
     for k, c in enumerate(cparam.channels):
         gc = float(g[k]) * (1 + CARRIED_SLACK)
-        main, gram, tr = analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gc}, relaxed)[c]
+        main, gram, tr = analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gc}, relaxation or EveryPair())[c]
         cap = float(cparam.barriers[k].cap)
         out[c] = {"gamma": gc, "cap": cap, "lmi_margin": float(main), "gram_margin": float(gram),
                   "trace_Z": float(tr), "ok": bool(main > 0 and gram > 0 and tr <= 1 and gc <= cap)}

@@ -22,7 +22,7 @@ import numpy as np
 from ..synthesis.gradient import GammaAnalysis
 
 
-def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float | None = None,
+def certified_gamma_fn(model, channels=None, *, relaxation=None, scaling="auto", eps: float | None = None,
                        solver=None):
     """A function K "r m n" -> gamma "c" (one entry per channel, in `channels` order;
     default all of the model's) with the dual gradient as its VJP.
@@ -30,8 +30,8 @@ def certified_gamma_fn(model, channels=None, *, relaxed: bool = False, scaling="
     The analysis SDP is compiled once (a `GammaAnalysis`, reachable as `fn.analysis`;
     `fn.channels` names the output entries) and re-solved at each call. Raises (from the
     callback) DesignError when some pair loop has no certificate at K."""
-    kw = {} if eps is None else {"eps": eps}
-    analysis = GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, solver=solver, **kw)
+    kw = ({} if eps is None else {"eps": eps}) | ({} if relaxation is None else {"relaxation": relaxation})
+    analysis = GammaAnalysis(model, channels, scaling=scaling, solver=solver, **kw)
     names = analysis.channels
     r, m, n = analysis.sys.r, analysis.sys.m, analysis.sys.n
     nc = len(names)

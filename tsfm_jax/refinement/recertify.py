@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from ..core.lyapunov import Common
+from ..core.relaxation import EveryPair
 from ..synthesis import (
     AbstractSDPSolver,
     Auto,
@@ -77,7 +79,7 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
         cond_G=tuple(float(np.linalg.cond(g)) for g in np.asarray(G)))
     extra = {**design.spec.extra, "gamma_source": "analysis LMI with K fixed (eqs. (29)-(31), common X per "
              "channel; design.certify_gains)", "refined": True, **(extra_spec or {})}
-    spec = dataclasses.replace(design.spec, form="analysis", relaxed=False, extra=extra)
+    spec = dataclasses.replace(design.spec, form="analysis", relaxation=EveryPair(), lyapunov=Common(), extra=extra)
     gains = Gains(lam=design.lam, K=K, S=S, S_lmi=S_lmi, G=np.asarray(G, float), Y=np.asarray(Y, float),
                   M=design.M, N=design.N, H=np.asarray(H, float), L=np.asarray(L, float), F=np.asarray(F, float))
     return Design(spec=spec, gains=gains, certificate=cert,
