@@ -7,6 +7,7 @@ import control
 import numpy as np
 import pytest
 
+from tsfm_jax.core.relaxation import Tanaka
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.synthesis import (
     Clarabel,
@@ -295,7 +296,7 @@ def test_relaxed_form_certifies_blends_not_pairs():
     from tsfm_jax.synthesis import pdc_h2
 
     s = _random_ts(3)
-    d = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxed=True, **QUICK_KW))
+    d = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxation=Tanaka(), **QUICK_KW))
     c = d.certificate.channels["z"]
     assert d.certificate.stability_over == "grid" and c.worst_pair is None and c.pair is None
     assert d.verified, d.reasons

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from tsfm_jax.core.relaxation import Tanaka
 from tsfm_jax.plants import MassSpring
 from tsfm_jax.synthesis import (
     DesignError,
@@ -109,7 +110,7 @@ def test_bound_is_respected_and_relaxed_common_form():
     # so the relaxation is compared on a two-rule system with D'D > 0
     a, b = _single_rule(4), _single_rule(5)
     s = {k: np.stack([a[k], a[k] + 0.3 * (b[k] - a[k])]) for k in a}
-    d2 = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxed=True, lmi_surfaces=False))
+    d2 = pdc_h2(s, -1.0, Specification(form="common", structured=False, relaxation=Tanaka(), lmi_surfaces=False))
     d3 = pdc_h2(s, -1.0, NO_LMI)
     assert d2.verified and d3.verified
     assert d2.gamma["z"] <= d3.gamma["z"] * (1 + 1e-5)  # the relaxation is less conservative

@@ -4,6 +4,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from tsfm_jax.core.lyapunov import ParameterDependent
+from tsfm_jax.core.relaxation import Tanaka
 from tsfm_jax.plants import InvertedPendulum, MassSpring
 from tsfm_jax.synthesis import (
     DesignProblem,
@@ -135,7 +137,9 @@ def test_one_system_type():
     ("bounds", {"z": 1.0}, "bounds: \\['z'\\] are both objective and bounded"),
     ("form", "other", "form: expected one of"),
     ("structured", "yes", "structured: expected True or False"),
-    ("relaxed", True, "relaxed: the Phi_ij"),
+    ("relaxation", Tanaka(), r"relaxation: Tanaka\(\) needs form 'common'"),
+    ("relaxation", "tanaka", "relaxation: expected a relaxation object"),
+    ("lyapunov", "common", "lyapunov: expected a Lyapunov class object"),
     ("scaling", "auto", r"scaling: expected \(t, tu\)"),
     ("scaling", ((1.0, -1.0), (1.0,)), "scaling: every diagonal entry"),
     ("eps", -1e-5, "eps: must be finite and >= 0"),
@@ -164,9 +168,11 @@ def test_specification_fields(field, value, match):
 def test_specification_pairs():
     with pytest.raises(ValueError, match="structured: the eigenstructure"):
         Specification(form="common")
-    with pytest.raises(ValueError, match="relaxed: peak channels and the input bound"):
-        Specification(form="common", structured=False, relaxed=True, input_bound=1.0)
-    s = Specification(form="common", structured=False, relaxed=True, objective="z", bounds={"effort": 2},
+    with pytest.raises(ValueError, match="lyapunov: ParameterDependent.. covers H2 channels only"):
+        Specification(lyapunov=ParameterDependent(), input_bound=1.0)
+    with pytest.raises(ValueError, match="lyapunov: ParameterDependent.. X_k per rule needs form 'dilated'"):
+        Specification(form="common", structured=False, lyapunov=ParameterDependent())
+    s = Specification(form="common", structured=False, relaxation=Tanaka(), objective="z", bounds={"effort": 2},
                       peak_dilation=3, scaling=([1, 2], [4]))
     assert s.objective == ("z",) and s.bounds == {"effort": 2.0} and s.peak_dilation == (3.0,)
     assert s.scaling == ((1.0, 2.0), (4.0,)) and s.peak is None and s.channels == ("z", "effort")

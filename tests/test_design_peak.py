@@ -10,6 +10,7 @@ import pytest
 import scipy.linalg
 
 from tsfm_jax.core.initial_set import InitialSet
+from tsfm_jax.core.lyapunov import ParameterDependent
 from tsfm_jax.core.specification import Specification
 from tsfm_jax.fuzzy import Channel, TSModel
 from tsfm_jax.plants import InvertedPendulum, MassSpring
@@ -334,7 +335,7 @@ def test_model_file_peak_marks_are_the_default(tmp_path):
     ({"input_bound": 0.0, "initial_set": InitialSet.box([-1, -1], [1, 1])}, "input_bound: every u_max"),
     ({"initial_set": InitialSet.box([-1, -1], [1, 1])}, "initial_set: given without input_bound"),
     ({"input_bound": 1.0, "initial_set": InitialSet.box([-1], [1])}, "the model has n=2"),
-    ({"peak": ("effort",), "form": "common", "structured": False, "relaxed": True}, "relaxed: peak channels"),
+    ({"peak": ("effort",), "lyapunov": ParameterDependent()}, "lyapunov: ParameterDependent.. covers H2"),
 ])
 def test_bad_peak_input_is_refused_before_any_solve(kw, match, monkeypatch):
     monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))

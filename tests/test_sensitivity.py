@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from tsfm_jax import plot
+from tsfm_jax.core.relaxation import Tanaka
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
 from tsfm_jax.refinement.certified import certified_gamma_fn
 from tsfm_jax.synthesis import Auto, Clarabel, Design, Specification, certify_gains, design
@@ -173,15 +174,18 @@ def test_gamma_gradient_against_diffcp():
 
 
 def test_gamma_gradient_relaxed_form_fd():
-    """The Phi_ij + Phi_ji relaxation (K_i and K_j in one block): gradient vs central
+    """Tanaka's relaxation (Phi_ij + Phi_ji: K_i and K_j in one block): gradient vs central
     differences of every entry."""
     model, K = _small_model()
-    ga = GammaAnalysis(model, relaxed=True)
+    ga = GammaAnalysis(model, relaxation=Tanaka())
     g = ga.solve(K)["z"].grad
     for idx in np.ndindex(K.shape):
+        # step 1e-4: with the conditions normalized ((Phi_ij + Phi_ji)/2 <= -eps I) one
+        # one-sided difference at 1e-5 is off by 2e-3 (solver noise; at 1e-4 and 1e-6 both
+        # sides agree with the dual gradient to 1e-4)
         E = np.zeros_like(K)
-        E[idx] = 1e-5
-        fd = (ga.solve(K + E)["z"].gamma - ga.solve(K - E)["z"].gamma) / 2e-5
+        E[idx] = 1e-4
+        fd = (ga.solve(K + E)["z"].gamma - ga.solve(K - E)["z"].gamma) / 2e-4
         assert g[idx] == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.abs(g).max())
 
 

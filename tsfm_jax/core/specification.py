@@ -13,6 +13,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from .initial_set import InitialSet
+from .lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
+from .relaxation import AbstractRelaxation, EveryPair, Tanaka, relaxation_from_dict
 
 #: "dilated" (Lemma 2 (c)), "common" (Lemma 2 (b)), "analysis" (fixed gains, form (b))
 FORMS = ("dilated", "common", "analysis")
@@ -39,8 +41,17 @@ class Specification:
     - structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (49)-(50); form
       "dilated" only); False is the plain PDC H2 baseline, whose lam only enters the
       sliding gains.
-    - relaxed: Phi_ii < 0 and Phi_ij + Phi_ji < 0, i < j, instead of every ordered pair
-      (form "common" only).
+    - relaxation: an `AbstractRelaxation` (core/relaxation.py): how the rule sums of every
+      LMI family become finitely many LMIs. `EveryPair()` (the default, the paper's: every
+      ordered pair (i, j) separately; default designs are these), `Tanaka()` (Phi_ii and
+      (Phi_ij + Phi_ji)/2; the former `relaxed=True`), `Tuan()`, `Polya(degree=d)`. Form
+      "dilated" has a slack G_j per gain rule, so pair sums Phi_ij + Phi_ji are not the
+      PDC loop's: with `Common()` it takes `EveryPair()` only (with `ParameterDependent()`
+      the relaxation acts on the plant x Lyapunov index pair, for each gain rule).
+    - lyapunov: an `AbstractLyapunov` (core/lyapunov.py): `Common()` (one X per channel,
+      the default) or `ParameterDependent()` (X(h) = sum_k h_k X_k, for models whose
+      premises are constant parameters: the certificate holds for each constant h, not for
+      time-varying memberships; H2 channels only, no peak channels or input bound).
     - eps: strictness margin of every "< 0" LMI, in the scaled data (-Phi >= eps I); None:
       design.h2.EPS.
     - scaling: the power-of-two diagonals (t "n", tu "m") of synthesis/scaling.py, as tuples;
@@ -83,7 +94,8 @@ class Specification:
     bounds: dict[str, float] = dataclasses.field(default_factory=dict)
     form: str = "dilated"
     structured: bool = True
-    relaxed: bool = False
+    relaxation: AbstractRelaxation = EveryPair()
+    lyapunov: AbstractLyapunov = Common()
     scaling: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     eps: float | None = None
     text: str = ""
@@ -109,14 +121,28 @@ class Specification:
             raise ValueError(f"bounds: {both} are both objective and bounded")
         if self.form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {self.form!r}")
-        for k in ("structured", "relaxed", "lmi_surfaces"):
+        for k in ("structured", "lmi_surfaces"):
             put(k, _flag(getattr(self, k), k))
+        if not isinstance(self.relaxation, AbstractRelaxation):
+            raise ValueError(f"relaxation: expected a relaxation object (EveryPair(), Tanaka(), Tuan(), "
+                             f"Polya(degree=d)), got {self.relaxation!r}")
+        if not isinstance(self.lyapunov, AbstractLyapunov):
+            raise ValueError(f"lyapunov: expected a Lyapunov class object (Common(), ParameterDependent()), "
+                             f"got {self.lyapunov!r}")
+        if not isinstance(self.lyapunov, Common | ParameterDependent):
+            raise ValueError(f"lyapunov: {self.lyapunov} is not supported by the design and analysis LMIs "
+                             f"(Common() or ParameterDependent())")
         if self.structured and self.form == "common":
             raise ValueError("structured: the eigenstructure (eqs. (49)-(50)) needs the free X of form "
                              "'dilated'; use structured=False with form='common'")
-        if self.relaxed and self.form == "dilated":
-            raise ValueError("relaxed: the Phi_ij + Phi_ji relaxation is valid for form 'common' (Lemma 2 (b)) "
-                             "only, not for the dilated form")
+        if self.form == "dilated" and isinstance(self.lyapunov, Common) \
+                and not isinstance(self.relaxation, EveryPair):
+            raise ValueError(f"relaxation: {self.relaxation} needs form 'common' (Lemma 2 (b)); the dilated form "
+                             f"has a slack G_j per gain rule, so Phi_ij + Phi_ji is not the PDC loop's LMI "
+                             f"(EveryPair() only, or lyapunov=ParameterDependent())")
+        if isinstance(self.lyapunov, ParameterDependent) and self.form == "common":
+            raise ValueError("lyapunov: ParameterDependent() X_k per rule needs form 'dilated' (Lemma 2 (c)); "
+                             "form 'common' has Y_j = K_j X with one X")
         if self.scaling is not None:  # plain tuples: comparable, JSON-able
             try:
                 t, tu = self.scaling
@@ -145,9 +171,9 @@ class Specification:
             put("input_bound", check_input_bound(self.input_bound))
         if self.initial_set is not None:
             put("initial_set", InitialSet.from_dict(self.initial_set))
-        if self.relaxed and (self.peak or self.input_bound is not None):
-            raise ValueError("relaxed: peak channels and the input bound need every pair (i, j) of form (b); "
-                             "the Phi_ij + Phi_ji relaxation is not supported for them")
+        if isinstance(self.lyapunov, ParameterDependent) and (self.peak or self.input_bound is not None):
+            raise ValueError("lyapunov: ParameterDependent() covers H2 channels only; peak channels and the input "
+                             "bound need Common()")
         if self.peak_beta is not None:
             put("peak_beta", _positive(self.peak_beta, "peak_beta"))
         if self.peak_dilation is not None:
@@ -171,7 +197,8 @@ class Specification:
     def to_dict(self) -> dict:
         sc = None if self.scaling is None else {"t": list(self.scaling[0]), "tu": list(self.scaling[1])}
         return {"objective": None if self.objective is None else list(self.objective), "bounds": dict(self.bounds),
-                "form": self.form, "structured": self.structured, "relaxed": self.relaxed, "scaling": sc, "eps": self.eps,
+                "form": self.form, "structured": self.structured,
+                "relaxation": self.relaxation.to_dict(), "lyapunov": self.lyapunov.to_dict(), "scaling": sc, "eps": self.eps,
                 "text": self.text, "extra": dict(self.extra),
                 "peak": None if self.peak is None else list(self.peak),
                 "input_bound": None if self.input_bound is None else list(self.input_bound),
@@ -184,20 +211,30 @@ class Specification:
     @classmethod
     def from_dict(cls, d: dict) -> Specification:
         """`to_dict`'s document; a key it lacks takes the field's default (a file without
-        "peak" has no peak channels; without "structured", an unstructured design)."""
+        "peak" has no peak channels; without "structured", an unstructured design; without
+        "relaxation", `EveryPair()`, and a file of the former format with "relaxed": true,
+        `Tanaka()`)."""
         sc = d.get("scaling")
         scaling = None if not sc else (np.asarray(sc["t"], dtype=float), np.asarray(sc["tu"], dtype=float))
         opt = lambda k, f: None if d.get(k) is None else f(d[k])  # noqa: E731
         return cls(objective=opt("objective", tuple),
                    bounds={str(k): float(v) for k, v in (d.get("bounds") or {}).items()},
                    form=str(d.get("form", "dilated")), structured=bool(d.get("structured", False)),
-                   relaxed=bool(d.get("relaxed", False)), scaling=scaling, eps=opt("eps", float),
+                   relaxation=_relaxation_of(d), lyapunov=lyapunov_from_dict(d.get("lyapunov")), scaling=scaling, eps=opt("eps", float),
                    text=str(d.get("text", "")), extra=dict(d.get("extra") or {}),
                    peak=() if "peak" not in d else opt("peak", tuple),
                    input_bound=opt("input_bound", tuple), initial_set=opt("initial_set", InitialSet.from_dict),
                    peak_beta=opt("peak_beta", float), peak_dilation=opt("peak_dilation", tuple),
                    peak_steps=int(d.get("peak_steps", 3)), blend_samples=int(d.get("blend_samples", 32)),
                    lmi_surfaces=bool(d.get("lmi_surfaces", True)))
+
+
+def _relaxation_of(d: dict) -> AbstractRelaxation:
+    """A document's relaxation: its "relaxation" record, else the former flag "relaxed"
+    (true: `Tanaka()`, Phi_ii and Phi_ij + Phi_ji), else `EveryPair()`."""
+    if d.get("relaxation") is not None:
+        return relaxation_from_dict(d["relaxation"])
+    return Tanaka() if d.get("relaxed", False) else EveryPair()
 
 
 def _name(c, arg: str) -> str:

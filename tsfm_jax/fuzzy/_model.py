@@ -42,6 +42,10 @@ class TSModel(eqx.Module):
     performance channels; the default is one channel "z" with every output and every
     disturbance. `state_names` (n), `input_names` (m), `output_names` (q) are optional
     labels for plots and reports (empty, or one per state / input / output).
+    `constant_premises`: True when the memberships are functions of constant uncertain
+    parameters only, not of the state (set by `sector_model` for a declaration without a
+    state region, e.g. Example 2's masses); what admits a parameter-dependent Lyapunov
+    function (core.lyapunov.ParameterDependent). False (the default) claims nothing.
     """
 
     A: RuleA
@@ -53,6 +57,7 @@ class TSModel(eqx.Module):
     state_names: tuple[str, ...] = eqx.field(static=True, default=())
     output_names: tuple[str, ...] = eqx.field(static=True, default=())
     input_names: tuple[str, ...] = eqx.field(static=True, default=())
+    constant_premises: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         # the one validator of rule stacks (shared with the design layer's System)
@@ -134,6 +139,8 @@ class TSModel(eqx.Module):
         d["state_names"] = list(self.state_names)
         d["input_names"] = list(self.input_names)
         d["output_names"] = list(self.output_names)
+        if self.constant_premises:
+            d["constant_premises"] = True
         return d
 
     @classmethod
@@ -175,8 +182,11 @@ class TSModel(eqx.Module):
             if not isinstance(v, (list, tuple)) or not all(isinstance(s, str) for s in v):
                 raise ValueError(f"{where}: {k} must be a list of strings")
             names[k] = tuple(v)
+        cp_ = data.get("constant_premises", False)
+        if not isinstance(cp_, bool):
+            raise ValueError(f"{where}: constant_premises must be true or false, got {cp_!r}")
         try:
-            return cls(**mats, channels=tuple(chans), **names)
+            return cls(**mats, channels=tuple(chans), **names, constant_premises=cp_)
         except ValueError as e:
             raise ValueError(f"{where}: {e}") from None
 

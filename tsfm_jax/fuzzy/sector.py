@@ -566,8 +566,10 @@ def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
     except _UserFunctionError as e:
         raise ValueError(str(e)) from None
     try:
+        # no state region: the premises are functions of the parameters alone (constant in time)
         return TSModel(**stacked, channels=tuple(spec.channels), state_names=tuple(spec.state_names),
-                       input_names=tuple(spec.input_names), output_names=tuple(spec.output_names))
+                       input_names=tuple(spec.input_names), output_names=tuple(spec.output_names),
+                       constant_premises=not spec.region)
     except ValueError as e:
         raise ValueError(f"matrices: {e}") from None
 

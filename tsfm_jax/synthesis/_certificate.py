@@ -29,6 +29,8 @@ import math
 
 import numpy as np
 
+from ..core.lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
+from ..core.relaxation import AbstractRelaxation, EveryPair, relaxation_from_dict
 from .solver import SolverOutcome
 
 #: relative tolerance of the true-norm and bound clauses (well above a Lyapunov solve's
@@ -242,7 +244,9 @@ class Certificate:
     spectral abscissa over the checked loops (`stability_over`: "pairs" or "grid").
     solver: the SolverOutcome of the SDP. surfaces: sliding residuals (informational).
     cond_G: cond(G_j) (informational). note: why a certificate is empty (e.g. a design
-    that was not re-certified). rtol, lam_rtol: the tolerances used.
+    that was not re-certified). rtol, lam_rtol: the tolerances used. relaxation, lyapunov:
+    the classes whose LMIs the margins were recomputed for (core/relaxation.py,
+    core/lyapunov.py); `holds_for` says which memberships the certificate covers.
     """
 
     channels: dict[str, ChannelCertificate]
@@ -259,6 +263,17 @@ class Certificate:
     rtol: float = H2_RTOL
     lam_rtol: float = LAM_RTOL
     input_bound: InputBoundCertificate | None = None
+    relaxation: AbstractRelaxation = EveryPair()
+    lyapunov: AbstractLyapunov = Common()
+
+    @property
+    def holds_for(self) -> str:
+        """Which memberships the LMI certificate covers: any time-varying blend (one
+        common X per channel), or constant memberships only (X(h) = sum_k h_k X_k: the
+        Lyapunov function of each frozen h; premises that are constant parameters)."""
+        if isinstance(self.lyapunov, ParameterDependent):
+            return "constant memberships h (premises that are parameters): one X(h) per h"
+        return "any memberships, also time-varying (one common X per channel)"
 
     def __post_init__(self):
         # every channel judged with this certificate's tolerance
@@ -330,7 +345,8 @@ class Certificate:
                 "abscissa": self.abscissa, "stability_over": self.stability_over,
                 "surfaces": None if self.surfaces is None else self.surfaces.to_dict(),
                 "cond_G": list(self.cond_G), "note": self.note, "rtol": self.rtol, "lam_rtol": self.lam_rtol,
-                "input_bound": None if self.input_bound is None else self.input_bound.to_dict()}
+                "input_bound": None if self.input_bound is None else self.input_bound.to_dict(),
+                "relaxation": self.relaxation.to_dict(), "lyapunov": self.lyapunov.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Certificate:
@@ -345,7 +361,8 @@ class Certificate:
                    surfaces=SurfaceCheck.from_dict(d.get("surfaces")),
                    cond_G=tuple(float(v) for v in d.get("cond_G") or ()), note=str(d.get("note", "")),
                    rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)),
-                   input_bound=InputBoundCertificate.from_dict(d.get("input_bound")))
+                   input_bound=InputBoundCertificate.from_dict(d.get("input_bound")),
+                   relaxation=relaxation_from_dict(d.get("relaxation")), lyapunov=lyapunov_from_dict(d.get("lyapunov")))
 
 
 class CertifiedRecord:

@@ -9,7 +9,7 @@ from ..core.specification import check_input_bound
 from ._system import System
 
 
-def check_peak_spec(sys: System, channels, bounds, peak, input_bound, initial_set, relaxed: bool = False):
+def check_peak_spec(sys: System, channels, bounds, peak, input_bound, initial_set):
     """-> (peak names, u_max tuple | None, InitialSet | None) for `sys` with objective
     `channels` and `bounds` (already checked)."""
     if isinstance(peak, str):
@@ -34,7 +34,4 @@ def check_peak_spec(sys: System, channels, bounds, peak, input_bound, initial_se
             raise ValueError("initial_set: required with input_bound (box vertices or an ellipsoid of initial "
                              "states; a plant may declare it: initial_set())")
         iset = InitialSet.from_dict(initial_set).check_states(sys.n)
-    if relaxed and (peak or input_bound is not None):
-        raise ValueError("relaxed: peak channels and the input bound need every pair (i, j) of form (b); "
-                         "the Phi_ij + Phi_ji relaxation is not supported for them")
     return peak, input_bound, iset

@@ -10,6 +10,7 @@ from collections.abc import Mapping
 
 from ..core.specification import FORMS, Specification
 from ._peak_spec import check_peak_spec
+from ._relax import check_model_lyapunov
 from ._system import System, check_channels
 
 __all__ = ["DESIGN_FORMS", "FORMS", "Specification", "resolve"]
@@ -60,11 +61,13 @@ def model_peak_marks(model) -> tuple[str, ...]:
     return tuple(ch.name for ch in chans() if getattr(ch, "peak", False))
 
 
-def resolve(model, sys: System, spec: Specification | None) -> Specification:
+def resolve(model, sys: System, spec: Specification | None, constant_premises: bool | None = None) -> Specification:
     """`spec` (None: `default_spec(model)`) with the objective, the peak channels (None:
     the model's marks among the specified channels) and the initial set (None with an input
     bound: the plant's `initial_set()`) filled in, and checked against `sys` (the model's
-    `as_system`): ValueError naming the field."""
+    `as_system`): ValueError naming the field. constant_premises: whether the model's
+    premises are constant parameters (None: read from `model`; what `ParameterDependent()`
+    needs)."""
     if spec is None:
         spec = default_spec(model)
     if not isinstance(spec, Specification):
@@ -72,6 +75,7 @@ def resolve(model, sys: System, spec: Specification | None) -> Specification:
     if spec.form not in DESIGN_FORMS:
         raise ValueError(f"spec: form {spec.form!r} is not a design form ({DESIGN_FORMS}); an 'analysis' "
                          f"specification records a check of fixed gains (certify.certify_gains)")
+    check_model_lyapunov(model, spec.lyapunov, constant_premises)
     objective = default_objective(sys, spec.objective, spec.bounds)
     objective, bounds = check_channels(sys, objective, spec.bounds, "objective")
     peak = spec.peak
@@ -83,6 +87,6 @@ def resolve(model, sys: System, spec: Specification | None) -> Specification:
         hook = getattr(model, "initial_set", None)
         if callable(hook):
             iset = hook()
-    peak, input_bound, iset = check_peak_spec(sys, objective, bounds, peak, spec.input_bound, iset, spec.relaxed)
+    peak, input_bound, iset = check_peak_spec(sys, objective, bounds, peak, spec.input_bound, iset)
     return dataclasses.replace(spec, objective=objective, bounds=bounds, peak=peak, input_bound=input_bound,
                                initial_set=iset)

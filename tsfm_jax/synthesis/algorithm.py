@@ -22,6 +22,7 @@ import numpy as np
 from ._certificate import SurfaceCheck
 from ._errors import DesignError
 from ._gains import Gains
+from ._relax import constant_if_needed
 from ._result import Design, FailedDesign
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
@@ -38,7 +39,8 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
 
     model: a TSModel, an AbstractPlant (its `ts_model()`), or a mapping A, B1, B2, C, D.
     lam: the sliding pole (< 0, a controllable mode of every (A_j, B1_j)).
-    spec: the `Specification`: objective channels, bounds, LMI form, structured, relaxed,
+    spec: the `Specification`: objective channels, bounds, LMI form, structured, relaxation,
+    lyapunov,
     eps, scaling, the peak limits (peak channels, input bound and initial set, the form
     (c) tangents and dilations) and the certificate's options (core/specification.py
     documents each field). None: the plant's `design_spec()` when the model has one, else
@@ -87,11 +89,12 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
         except TypeError:  # a solver of the user's own without a verbose option
             pass
     sys = as_system(model)
-    spec = resolve(model, sys, spec)
+    const = constant_if_needed(model, getattr(spec, "lyapunov", None))
+    spec = resolve(model, sys, spec, const)
     lam = check_lam(lam, sys)
     tb = time.perf_counter()
     with st("build the LMIs"):
-        problem = DesignProblem(sys, spec)
+        problem = DesignProblem(sys, spec, constant_premises=const)
     return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
 
 
@@ -106,11 +109,11 @@ def _check_problem(problem: DesignProblem, sys, spec: Specification) -> None:
     if problem.channels != tuple(spec.objective) or set(problem.bounds) != set(spec.bounds):
         raise ValueError(f"problem: was built for objective {problem.channels} and bounded "
                          f"{tuple(problem.bounds)}, not {tuple(spec.objective)} and {tuple(spec.bounds)}")
-    mine = (problem.form, problem.structured, problem.relaxed, problem.eps)
-    theirs = (spec.form, spec.structured, spec.relaxed, EPS if spec.eps is None else spec.eps)
+    mine = (problem.form, problem.structured, problem.relaxation, problem.lyapunov, problem.eps)
+    theirs = (spec.form, spec.structured, spec.relaxation, spec.lyapunov, EPS if spec.eps is None else spec.eps)
     if mine != theirs:
-        raise ValueError("problem: was built for form={!r}, structured={}, relaxed={}, eps={:g}, not form={!r}, "
-                         "structured={}, relaxed={}, eps={:g}".format(*mine, *theirs))
+        raise ValueError("problem: was built for form={!r}, structured={}, relaxation={}, lyapunov={}, eps={:g}, "
+                         "not form={!r}, structured={}, relaxation={}, lyapunov={}, eps={:g}".format(*mine, *theirs))
     if spec.scaling is not None and not (np.array_equal(problem.scaling.t, spec.scaling[0])
                                          and np.array_equal(problem.scaling.tu, spec.scaling[1])):
         raise ValueError("problem: was built with another scaling than the spec's")
@@ -175,7 +178,8 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
         lmi_residual=None if res_lmi is None else tuple(float(v) for v in res_lmi), lmi_status=tuple(st_lmi))
     bound_values = {c: problem.bound_value(c) for c in problem.bounds}
     cert = certify_design(sys, problem.form, K, G, X, Z, out.gamma, lam, out.outcome,
-                          structured=structured, relaxed=problem.relaxed, bounds=bound_values,
+                          structured=structured, relaxation=problem.relaxation, lyapunov=problem.lyapunov,
+                          bounds=bound_values,
                           n_random=spec.blend_samples, surfaces=surfaces, peak=problem.peak, X_input=X_input,
                           input_bound=problem.input_bound, initial_set=problem.initial_set)
     tcert = time.perf_counter() - tc
@@ -205,7 +209,8 @@ def design_sweep(model, lams, spec: Specification | None = None, *, solver: Abst
 
     problem: a `DesignProblem` to re-solve (built here when None), e.g. one kept from an
     earlier sweep of the same model; it must have been built for the model and the
-    structure of `spec` (objective and bounded channels, form, structured, relaxed, eps,
+    structure of `spec` (objective and bounded channels, form, structured, relaxation,
+    lyapunov, eps,
     scaling, peak channels, input bound), else ValueError; the spec's bound values, peak
     tangents and certificate options are this call's. spec=None with a problem: the
     problem's `spec`. A lam whose solve raises DesignError (or ValueError, e.g. an
@@ -218,12 +223,14 @@ def design_sweep(model, lams, spec: Specification | None = None, *, solver: Abst
     sys = as_system(model)
     if problem is not None and not isinstance(problem, DesignProblem):
         raise ValueError(f"problem: expected a DesignProblem, got {type(problem).__name__}")
-    spec = resolve(model, sys, problem.spec if spec is None and problem is not None else spec)
+    spec = problem.spec if spec is None and problem is not None else spec
+    const = constant_if_needed(model, getattr(spec, "lyapunov", None))
+    spec = resolve(model, sys, spec, const)
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
     for v in lams:
         check_lam(v)  # sign/finiteness up front; mode checks per lam below
     if problem is None:
-        problem = DesignProblem(sys, spec)
+        problem = DesignProblem(sys, spec, constant_premises=const)
     else:
         _check_problem(problem, sys, spec)
     out = []
@@ -242,7 +249,8 @@ def pdc_h2(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
     structured are not used; for the unstructured dilated form pass
     `Specification(structured=False)` to `design`). lam only sets the sliding gains S.
     spec: as in `design` (None: the plant's `design_spec()`, else the model's only
-    channel); relaxed=True (Phi_ii, Phi_ij + Phi_ji) is this form's."""
+    channel); every relaxation (`Specification.relaxation`, e.g. `Tanaka()`: Phi_ii and
+    (Phi_ij + Phi_ji)/2) is this form's."""
     spec = default_spec(model) if spec is None else spec
     if not isinstance(spec, Specification):
         raise ValueError(f"spec: expected a Specification, got {type(spec).__name__}")

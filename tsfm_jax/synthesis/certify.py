@@ -22,7 +22,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from . import lmi, peak as _peak
+from ..core.lyapunov import AbstractLyapunov, ParameterDependent
+from ..core.relaxation import AbstractRelaxation
+from . import _relax, lmi, peak as _peak
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
@@ -32,6 +34,7 @@ from ._certificate import (
     RuleLemma3,
 )
 from ._errors import DesignError
+from ._relax import COMMON, EVERY_PAIR
 from ._system import System, as_system, check_channels, check_lam, check_rule_gains
 from .h2 import EPS
 from .scaling import balance, compute_scaling
@@ -133,11 +136,21 @@ def pair_abscissa(sys: System, K) -> np.ndarray:
                       for j in range(sys.r)] for i in range(sys.r)])
 
 
+def _gram_margin(sys: System, B2c, X, Z) -> float:
+    """eq. (34)'s margin: per rule i with the common X "n n", per rule k with X_k of a
+    parameter-dependent X "r n n" ([[X(h), B2(h)], [B2(h)', Z]] is affine in h)."""
+    Xs = X if np.ndim(X) == 3 else [X] * sys.r
+    return min(lmi.definiteness_margin(lmi.gram_num(Xs[i], B2c[i], Z)) for i in range(sys.r))
+
+
 def design_margins(sys: System, form: str, G, K, X: dict, Z: dict, gamma: dict,
-                   relaxed: bool = False) -> dict[str, tuple[float, float, float]]:
+                   relaxation: AbstractRelaxation = EVERY_PAIR,
+                   lyapunov: AbstractLyapunov = COMMON) -> dict[str, tuple[float, float, float]]:
     """{channel: (main margin, eq. (34) margin, trace Z)} of the design LMIs on the unscaled
-    point: eq. (33) with Y_j := K_j G_j (form "dilated", all ordered pairs) or form (b)
-    with Y_j = K_j X (form "common": all pairs, or `relaxed` Phi_ii and Phi_ij + Phi_ji)."""
+    point, for the conditions of `relaxation`: eq. (33) with Y_j := K_j G_j (form
+    "dilated": every ordered pair; `ParameterDependent`: X "r n n", the blocks
+    Psi_ijk = eq. (33)(A_i, G_j, K_j G_j, X_k), the relaxation over (i, k) for each j) or
+    form (b) with Y_j = K_j X (form "common": the relaxation's weighted sums of Phi_ij)."""
     r = sys.r
     out = {}
     for c, g in gamma.items():
@@ -145,56 +158,68 @@ def design_margins(sys: System, form: str, G, K, X: dict, Z: dict, gamma: dict,
             continue
         B2c, Cc, Dc = sys.channel(c)
         Xc, Zc = X[c], Z[c]
-        m_main = np.inf
-        for j in range(r):
-            for i in range(r):
-                if form == "dilated":
-                    Phi = lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], K[j] @ G[j], Xc, g)
-                elif relaxed:  # Phi_ii < 0 and Phi_ij + Phi_ji < 0 (i < j), as solved
-                    if i > j:
-                        continue
-                    Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
-                    if i != j:
-                        Phi = Phi + lmi.common_num(sys.A[j], sys.B1[j], Cc[j], Dc[j], K[i], Xc, g)
-                else:
-                    Phi = lmi.common_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], K[j], Xc, g)
-                m_main = min(m_main, lmi.definiteness_margin(-Phi))
-        m_gram = min(lmi.definiteness_margin(lmi.gram_num(Xc, B2c[i], Zc)) for i in range(r))
-        out[c] = (float(m_main), float(m_gram), float(np.trace(Zc)))
+        if isinstance(lyapunov, ParameterDependent):
+            blocks = [_relax.weighted(cond, lambda ik, j=j, Cc=Cc, Dc=Dc, Xc=Xc, g=g: lmi.dilated_num(
+                sys.A[ik[0]], sys.B1[ik[0]], Cc[ik[0]], Dc[ik[0]], G[j], K[j] @ G[j], Xc[ik[1]], g))
+                for j in range(r) for cond in relaxation.conditions(r, 2)]
+        elif form == "dilated":
+            blocks = [lmi.dilated_num(sys.A[i], sys.B1[i], Cc[i], Dc[i], G[j], K[j] @ G[j], Xc, g)
+                      for j in range(r) for i in range(r)]
+        else:
+            blocks = [_relax.weighted(cond, lambda ij, Cc=Cc, Dc=Dc, Xc=Xc, g=g: lmi.common_num(
+                sys.A[ij[0]], sys.B1[ij[0]], Cc[ij[0]], Dc[ij[0]], K[ij[1]], Xc, g))
+                for cond in relaxation.conditions(r, 2)]
+        m_main = min(lmi.definiteness_margin(-b) for b in blocks)
+        out[c] = (float(m_main), float(_gram_margin(sys, B2c, Xc, Zc)), float(np.trace(Zc)))
     return out
+
+
+def analysis_blocks(sys: System, K, c: str, X, g, relaxation: AbstractRelaxation = EVERY_PAIR,
+                    lyapunov: AbstractLyapunov = COMMON) -> list[np.ndarray]:
+    """The analysis LMIs of channel c with the gains K fixed, as NumPy matrices (each must
+    be < 0): the relaxation's weighted sums of Phi_ij = [[Acl_ij X + X Acl_ij', X Ccl_ij'],
+    [Ccl_ij X, -g I]] (`Common`, X "n n") or of Phi_ijk (the same with X_k,
+    `ParameterDependent`, X "r n n": the three-fold sum of A_cl(h) X(h))."""
+    _, Cc, Dc = sys.channel(c)
+
+    def phi(idx):
+        i, j = idx[0], idx[1]
+        Xk = X[idx[2]] if len(idx) == 3 else X
+        return lmi.analysis_num(sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], Xk, g)
+
+    return [_relax.weighted(cond, phi) for cond in relaxation.conditions(sys.r, _relax.lyapunov_q(lyapunov))]
 
 
 def analysis_margins(sys: System, K, X: dict, Z: dict, gamma: dict,
-                     relaxed: bool = False) -> dict[str, tuple[float, float, float]]:
-    """{channel: (main margin, eq. (34) margin, trace Z)} of the analysis form (b) with K
-    fixed: all ordered pairs, or (relaxed) Phi_ii and Phi_ij + Phi_ji for i < j, as solved."""
+                     relaxation: AbstractRelaxation = EVERY_PAIR,
+                     lyapunov: AbstractLyapunov = COMMON) -> dict[str, tuple[float, float, float]]:
+    """{channel: (main margin, eq. (34) margin, trace Z)} of the analysis LMIs with K
+    fixed (`analysis_blocks`: the conditions of `relaxation` for `lyapunov`), as solved."""
     out = {}
-    r = sys.r
-
-    def phi(c, i, j, g):
-        _, Cc, Dc = sys.channel(c)
-        return lmi.analysis_num(sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], X[c], g)
-
     for c, g in gamma.items():
         B2c, _, _ = sys.channel(c)
-        if relaxed:
-            blocks = [phi(c, i, i, g) for i in range(r)] + \
-                [phi(c, i, j, g) + phi(c, j, i, g) for i in range(r) for j in range(i + 1, r)]
-        else:
-            blocks = [phi(c, i, j, g) for i in range(r) for j in range(r)]
-        m_main = min(lmi.definiteness_margin(-b) for b in blocks)
-        m_gram = min(lmi.definiteness_margin(lmi.gram_num(X[c], B2c[i], Z[c])) for i in range(r))
-        out[c] = (float(m_main), float(m_gram), float(np.trace(Z[c])))
+        m_main = min(lmi.definiteness_margin(-b) for b in analysis_blocks(sys, K, c, X[c], g, relaxation, lyapunov))
+        out[c] = (float(m_main), float(_gram_margin(sys, B2c, X[c], Z[c])), float(np.trace(Z[c])))
     return out
 
 
-def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bound: float | None = None
-                       ) -> ChannelCertificate:
+def _decay_num(Acl, X, B2=None) -> np.ndarray:
+    """[[Acl X + X Acl', B2], [B2', -I]] (B2 None: Acl X + X Acl'), symmetric (< 0)."""
+    L = Acl @ X + X @ Acl.T
+    if B2 is None:
+        return L
+    return np.block([[L, B2], [B2.T, -np.eye(B2.shape[1])]])
+
+
+def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bound: float | None = None,
+                       relaxation: AbstractRelaxation = EVERY_PAIR) -> ChannelCertificate:
     """The checks of energy-to-peak channel c on the returned X "n n" and K "r m n" alone
     (docs/METHOD.md section 12): the Lyapunov inequality A_ij X + X A_ij' + B2_i B2_i' < 0
-    for every pair (its margin), the proved gain sqrt(max(solver_gamma^2,
-    max_ijk (C_ij X C_ij')_kk)), and, independently, the Gramian energy-to-peak gain of
-    every pair loop and of the blended loops of `grid` (peak.peak_gain)."""
+    for the conditions of `relaxation` (their margin; every pair for `EveryPair`), the
+    proved gain sqrt(max(solver_gamma^2, max_ijk (C_ij X C_ij')_kk)) (the pair maximum
+    bounds every blend: c -> c X c' is convex), and, independently, the Gramian
+    energy-to-peak gain of every pair loop and of the blended loops of `grid`
+    (peak.peak_gain)."""
     K = np.asarray(K, float)
     X = np.asarray(X, float)
     B2c, Cc, Dc = sys.channel(c)
@@ -204,9 +229,11 @@ def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bou
     for i in range(r):
         for j in range(r):
             Acl, Ccl = sys.A[i] + sys.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j]
-            margin = min(margin, _peak.decay_margin(Acl, X, B2c[i]))
             rows = max(rows, float(np.max(_peak.row_values(Ccl, X))))
             pair[i, j] = _peak.peak_gain(Acl, B2c[i], Ccl)
+    for cond in relaxation.conditions(r, 2):
+        blk = _relax.weighted(cond, lambda ij: _decay_num(sys.A[ij[0]] + sys.B1[ij[0]] @ K[ij[1]], X, B2c[ij[0]]))
+        margin = min(margin, lmi.definiteness_margin(-blk))
     blend = max(_peak.peak_gain(*blended_loop(sys, K, h, c)) for h in grid)
     proved = float(np.sqrt(max(float(solver_gamma) ** 2, rows)))
     return ChannelCertificate(name=c, gamma=proved, solver_gamma=float(solver_gamma), lmi_margin=float(margin),
@@ -214,19 +241,21 @@ def peak_channel_check(sys: System, K, c: str, X, solver_gamma: float, grid, bou
                               pair=pair, n_grid=len(grid), bound=bound, norm="peak", X=X, Z=None)
 
 
-def input_bound_check(sys: System, K, X, u_max, initial_set) -> InputBoundCertificate:
+def input_bound_check(sys: System, K, X, u_max, initial_set,
+                      relaxation: AbstractRelaxation = EVERY_PAIR) -> InputBoundCertificate:
     """The peak input bound on the returned X_input "n n" and K "r m n" alone
-    (docs/METHOD.md section 12): the decrease A_ij X + X A_ij' < 0 of every pair loop,
+    (docs/METHOD.md section 12): the decrease A_ij X + X A_ij' < 0 for the conditions of
+    `relaxation` (every pair loop for `EveryPair`; decay_pair: the first block of the
+    worst condition),
     x0' X^-1 x0 <= 1 at every vertex of `initial_set` (an ellipsoid: E <= X), and
     mu_k = sqrt(max_j (K_j X K_j')_kk) against u_max_k."""
     K = np.asarray(K, float)
     X = np.asarray(X, float)
     margin, worst = np.inf, (0, 0)
-    for i in range(sys.r):
-        for j in range(sys.r):
-            mg = _peak.decay_margin(sys.A[i] + sys.B1[i] @ K[j], X)
-            if mg < margin:
-                margin, worst = mg, (i, j)
+    for cond in relaxation.conditions(sys.r, 2):
+        mg = lmi.definiteness_margin(-_relax.weighted(cond, lambda ij: _decay_num(sys.A[ij[0]] + sys.B1[ij[0]] @ K[ij[1]], X)))
+        if mg < margin:
+            margin, worst = mg, cond.terms[0][0]
     rows = np.max([_peak.row_values(K[j], X) for j in range(sys.r)], axis=0)
     mu = tuple(float(v) for v in np.sqrt(np.maximum(rows, 0.0)))
     if initial_set.kind == "vertices":
@@ -242,7 +271,8 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
                 lam: float | None = None, lemma3_required: bool = False, bounds: dict | None = None,
                 X: dict | None = None, Z: dict | None = None, pairs: bool = True, norm: str = "h2sq",
                 norm_fn=None, n_random: int = 32, surfaces=None, cond_G=(), peak=(),
-                input_bound: InputBoundCertificate | None = None) -> Certificate:
+                input_bound: InputBoundCertificate | None = None, relaxation: AbstractRelaxation = EVERY_PAIR,
+                lyapunov: AbstractLyapunov = COMMON) -> Certificate:
     """The one assembly of a `Certificate` from an LMI point's margins and the gains K "r m n".
 
     solver_gamma: channel -> the solver's gamma; margins: channel -> (main, gram | None,
@@ -254,6 +284,7 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     (default h2_squared; baselines pass their H-infinity norm with norm="hinf").
     peak: the energy-to-peak channels (peak_channel_check; they need X, no margins).
     input_bound: the input bound's checks (input_bound_check), a clause when given.
+    relaxation, lyapunov: the classes the margins were computed for (recorded).
     """
     K = np.asarray(K, float)
     bounds = dict(bounds or {})
@@ -262,7 +293,7 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     chans = {}
     for c, g in solver_gamma.items():
         if c in peak:
-            chans[c] = peak_channel_check(sys, K, c, X[c], g, grid, bounds.get(c))
+            chans[c] = peak_channel_check(sys, K, c, X[c], g, grid, bounds.get(c), relaxation)
             continue
         main, gram, tr = margins[c]
         proved = float(g) * max(tr, 1.0) if tr is not None else float(g)
@@ -287,28 +318,32 @@ def certificate(sys: System, K, solver_gamma: dict, margins: dict, outcome: Solv
     return Certificate(channels=chans, solver=outcome, lam=None if lam is None else float(lam), m=sys.m,
                        lemma3=lem, lemma3_required=bool(lemma3_required), abscissa=absc,
                        stability_over="pairs" if pairs else "grid", surfaces=surfaces,
-                       cond_G=tuple(float(v) for v in cond_G), input_bound=input_bound)
+                       cond_G=tuple(float(v) for v in cond_G), input_bound=input_bound, relaxation=relaxation,
+                       lyapunov=lyapunov)
 
 
 def certify_design(sys: System, form: str, K, G, X: dict, Z: dict, gamma: dict, lam, outcome: SolverOutcome,
-                   *, structured: bool = True, relaxed: bool = False, bounds: dict | None = None,
+                   *, structured: bool = True, relaxation: AbstractRelaxation = EVERY_PAIR,
+                   lyapunov: AbstractLyapunov = COMMON, bounds: dict | None = None,
                    n_random: int = 32, surfaces=None, peak=(), X_input=None, input_bound=None,
                    initial_set=None) -> Certificate:
     """The certificate of a design point (unscaled K, G, X, Z; the solver's gamma): eq. (33)
     with Y_j := K_j G_j or form (b), eq. (34), true H2 of pairs and grid blends, stability,
     bounds, and Lemma 3 (a clause when `structured`; recorded otherwise). peak: the
     energy-to-peak channels (peak_channel_check); input_bound (u_max), initial_set and
-    X_input: the peak input bound (input_bound_check)."""
-    margins = design_margins(sys, form, G, K, X, Z, gamma, relaxed)
+    X_input: the peak input bound (input_bound_check). relaxation, lyapunov: the classes the
+    design LMIs were posed in (their conditions are the ones recomputed)."""
+    margins = design_margins(sys, form, G, K, X, Z, gamma, relaxation, lyapunov)
     cond = [float(np.linalg.cond(G[j])) for j in range(sys.r)] if G is not None else ()
-    ib = None if input_bound is None else input_bound_check(sys, K, X_input, input_bound, initial_set)
+    ib = None if input_bound is None else input_bound_check(sys, K, X_input, input_bound, initial_set, relaxation)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=structured, bounds=bounds,
-                       X=X, Z=Z, pairs=not relaxed, n_random=n_random, surfaces=surfaces, cond_G=cond,
-                       peak=tuple(peak), input_bound=ib)
+                       X=X, Z=Z, pairs=_relax.certifies_pairs(relaxation), n_random=n_random, surfaces=surfaces,
+                       cond_G=cond, peak=tuple(peak), input_bound=ib, relaxation=relaxation, lyapunov=lyapunov)
 
 
 def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: dict | None = None,
-                  solver: AbstractSDPSolver = Auto(), relaxed: bool = False, scaling="auto",
+                  solver: AbstractSDPSolver = Auto(), relaxation: AbstractRelaxation = EVERY_PAIR,
+                  lyapunov: AbstractLyapunov = COMMON, scaling="auto",
                   eps: float = EPS, n_random: int = 32, peak=(), input_bound=None,
                   initial_set=None) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
@@ -317,7 +352,14 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     minimize gamma_psi over a common X_psi > 0, Z_psi subject to, for all ordered pairs
     (i, j), [[Acl_ij X + X Acl_ij', X Ccl_ij'], [Ccl_ij X, -gamma I]] < 0 with
     Acl_ij = A_i + B1_i K_j, Ccl_ij = C_i + D_i K_j, and [[X, B2_i], [B2_i', Z]] > 0,
-    trace(Z) <= 1 (eqs. (29)-(31); `relaxed=True`: Phi_ii and Phi_ij + Phi_ji instead).
+    trace(Z) <= 1 (eqs. (29)-(31)). relaxation (core/relaxation.py; default `EveryPair()`,
+    the ordered pairs above): the weighted sums of the blocks Phi_ij its conditions name
+    instead (e.g. `Tanaka()`: Phi_ii and (Phi_ij + Phi_ji)/2), for the H2 and peak channels
+    and the input bound's decay blocks. lyapunov: `Common()` (one X_psi) or
+    `ParameterDependent()` (X_psi(h) = sum_k h_k X_psi,k, H2 channels only, for models
+    with `constant_premises`: the blocks Phi_ijk with X_k, a three-fold rule sum
+    relaxed by `relaxation`; docs/METHOD.md section 14; the certificate then holds for
+    each constant h, `Certificate.holds_for`).
 
     peak: channels certified by their energy-to-peak gain instead (common X for every pair,
     peak_channel_check on the result; gamma and bounds are the gain itself, not squared);
@@ -338,10 +380,15 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     clauses, the first on a tie). The outcome records `requested="auto"` and both
     attempts. Its options are the solver object's fields.
     """
+    relaxation, lyapunov = _relax.check_relaxation(relaxation), _relax.check_lyapunov(lyapunov)
+    _relax.check_model_lyapunov(model, lyapunov)
+    if isinstance(lyapunov, ParameterDependent) and (peak or input_bound is not None):
+        raise ValueError("lyapunov: ParameterDependent() covers H2 channels only; peak channels and the input "
+                         "bound need Common()")
     sys = as_system(model)
     solver = as_solver(solver)
     n, r = sys.n, sys.r
-    npairs = r * (r + 1) // 2 if relaxed else r * r
+    npairs = relaxation.n_conditions(r, _relax.lyapunov_q(lyapunov))
     dims = [0]
     chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
     for c in chs + tuple(bounds or ()):
@@ -352,48 +399,60 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
         dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
     if (input_bound is None) != (initial_set is None):
         raise ValueError("input_bound: needs initial_set, and initial_set needs input_bound")
-    kw = dict(channels=channels, lam=lam, bounds=bounds, relaxed=relaxed, scaling=scaling, eps=eps,
+    kw = dict(channels=channels, lam=lam, bounds=bounds, relaxation=relaxation, lyapunov=lyapunov,
+              scaling=scaling, eps=eps,
               n_random=n_random, peak=peak, input_bound=input_bound, initial_set=initial_set)
     cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
                                max(dims))  # the largest per-channel analysis SDP
     return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
 
 
-def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float):
+def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float,
+                   relaxation: AbstractRelaxation = EVERY_PAIR):
     """min gamma^2 over a common X of the energy-to-peak LMIs of channel c with the (scaled)
     gains Ks fixed: [[A_ij X + X A_ij', B2_i], [B2_i', -I]] < 0 and
-    [[X, X C_ij'], [C_ij X, Q_ij]] >= 0, diag(Q_ij) <= gamma^2, every pair (peak.py).
+    [[X, X C_ij'], [C_ij X, Q_ij]] >= 0, diag(Q_ij) <= gamma^2 (peak.py), every pair or the
+    conditions of `relaxation` (weighted sums of the blocks, one Q per block).
     -> (gamma, X scaled, outcome)."""
     B2c, Cc, Dc = ss.channel(c)
     n, pc, qc = ss.n, B2c.shape[2], Cc.shape[1]
     Xv, g2 = cp.Variable((n, n), symmetric=True), cp.Variable()
-    cons = []
-    for i in range(ss.r):
-        for j in range(ss.r):
-            Acl, Ccl = ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j]
-            cons.append(-_peak.decay_common_expr(Acl, np.zeros((n, 0)), np.zeros((0, n)), Xv, B2c[i])
-                        - eps * np.eye(n + pc) >> 0)
+    cons, Qs = [], {}
+    acl = lambda i, j: ss.A[i] + ss.B1[i] @ Ks[j]  # noqa: E731
+
+    def rows(ij):
+        i, j = ij
+        if ij not in Qs:
             Q, qcons = _peak.row_bound_matrix(g2, qc, f"Q_{i}_{j}")
-            cons += qcons
-            cons.append(_peak.rows_common_expr(Ccl @ Xv, Xv, Q) >> 0)  # non-strict: gamma re-derived from X
+            cons.extend(qcons)
+            Qs[ij] = Q
+        return _peak.rows_common_expr((Cc[i] + Dc[i] @ Ks[j]) @ Xv, Xv, Qs[ij])
+
+    for cond in _relax.conditions(relaxation, ss.r, 2):
+        blk = _relax.weighted(cond, lambda ij: _peak.decay_common_expr(
+            acl(*ij), np.zeros((n, 0)), np.zeros((0, n)), Xv, B2c[ij[0]]))
+        cons.append(-blk - eps * np.eye(n + pc) >> 0)
+        cons.append(_relax.weighted(cond, rows) >> 0)  # non-strict: gamma re-derived from X
     prob = cp.Problem(cp.Minimize(g2), cons)
     out = solver.solve(prob, f"energy-to-peak analysis of fixed gains, channel {c}", [g2, Xv])
     return float(np.sqrt(max(float(g2.value), 0.0))), np.asarray(Xv.value), out
 
 
-def _input_bound_analysis(ss: System, sc, Ks, u_max, initial_set, solver: AbstractSDPSolver, eps: float):
+def _input_bound_analysis(ss: System, sc, Ks, u_max, initial_set, solver: AbstractSDPSolver, eps: float,
+                          relaxation: AbstractRelaxation = EVERY_PAIR):
     """min t over X_input of the peak input bound of the (scaled) gains Ks fixed (docs/METHOD.md
-    section 12): A_ij X + X A_ij' < 0 for every pair, the initial set inside
+    section 12): A_ij X + X A_ij' < 0 for every pair (or the conditions of `relaxation`),
+    the initial set inside
     {x : x' X^-1 x <= 1} ([[1, v'], [v, X]] >= 0 at every vertex v, or X >= E), and
     (K_j X K_j')_kk <= t (u_max_k / tu_k)^2 for every rule j and input k. -> (X unscaled, outcome);
     the bound itself is read off X afterwards (input_bound_check)."""
     n = ss.n
     Xv, t = cp.Variable((n, n), symmetric=True), cp.Variable()
     cons = []
-    for i in range(ss.r):
-        for j in range(ss.r):
-            Acl = ss.A[i] + ss.B1[i] @ Ks[j]
-            cons.append(-(Acl @ Xv + Xv @ Acl.T) - eps * np.eye(n) >> 0)
+    for cond in _relax.conditions(relaxation, ss.r, 2):
+        blk = _relax.weighted(cond, lambda ij: (ss.A[ij[0]] + ss.B1[ij[0]] @ Ks[ij[1]]) @ Xv
+                              + Xv @ (ss.A[ij[0]] + ss.B1[ij[0]] @ Ks[ij[1]]).T)
+        cons.append(-blk - eps * np.eye(n) >> 0)
     if initial_set.kind == "vertices":
         for v in initial_set.vertices / sc.t[None, :]:
             if np.any(v):
@@ -408,8 +467,8 @@ def _input_bound_analysis(ss: System, sc, Ks, u_max, initial_set, solver: Abstra
     return sc.unscale_x(np.asarray(Xv.value)), out
 
 
-def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxed,
-                        scaling, eps, n_random, peak=(), input_bound=None, initial_set=None) -> Certificate:
+def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: AbstractSDPSolver, relaxation,
+                        lyapunov, scaling, eps, n_random, peak=(), input_bound=None, initial_set=None) -> Certificate:
     """`certify_gains` with one solver: each channel's analysis SDP (eqs. (29)-(31)) is
     built and solved here (its constraints `cons`, hence their duals, are local to the
     channel loop)."""
@@ -438,65 +497,65 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     unknown = [c for c in peak if c not in channels]
     if unknown:
         raise ValueError(f"peak: channel(s) {unknown} are not among the certified channels {channels}")
-    if peak and relaxed:
-        raise ValueError("relaxed: peak channels need every pair (i, j); the relaxation is not supported for them")
+    pd = isinstance(lyapunov, ParameterDependent)
+    q = _relax.lyapunov_q(lyapunov)
     for c in channels:
         if c in peak:
-            gamma[c], Xs, out = _peak_analysis(ss, Ks, c, solver, eps)
+            gamma[c], Xs, out = _peak_analysis(ss, Ks, c, solver, eps, relaxation)
             X[c] = sc.unscale_x(Xs)
             outs.append(out)
             continue
         B2c, Cc, Dc = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
-        Xv = cp.Variable((n, n), symmetric=True)
+        # X "n n", or X_k per rule (ParameterDependent: X(h) = sum_k h_k X_k)
+        Xv = [cp.Variable((n, n), symmetric=True) for _ in range(r)] if pd else cp.Variable((n, n), symmetric=True)
         Zv = cp.Variable((pc, pc), symmetric=True)
         g = cp.Variable()
         cons = [cp.trace(Zv) <= 1]
         for i in range(r):
             # eq. (34) (erratum fixed): [[X, B2_i], [B2_i', Z]] > 0, as in the design SDP
-            cons.append(lmi.gram_expr(Xv, B2c[i], Zv) - eps * np.eye(n + pc) >> 0)
-        for i in range(r):
-            for j in range(r):
-                if relaxed and i > j:
-                    continue
-                Acl = ss.A[i] + ss.B1[i] @ Ks[j]
-                Ccl = Cc[i] + Dc[i] @ Ks[j]
-                if relaxed and i != j:
-                    Acl = Acl + ss.A[j] + ss.B1[j] @ Ks[i]
-                    Ccl = Ccl + Cc[j] + Dc[j] @ Ks[i]
-                    blk = lmi.analysis_expr(Acl, Ccl, Xv, 2 * g)
-                else:
-                    blk = lmi.analysis_expr(Acl, Ccl, Xv, g)
-                cons.append(-blk - eps * np.eye(n + qc) >> 0)
+            cons.append(lmi.gram_expr(Xv[i] if pd else Xv, B2c[i], Zv) - eps * np.eye(n + pc) >> 0)
+
+        def phi(idx, Cc=Cc, Dc=Dc, Xv=Xv, g=g):
+            i, j = idx[0], idx[1]
+            return lmi.analysis_expr(ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j],
+                                     Xv[idx[2]] if pd else Xv, g)
+
+        for cond in _relax.conditions(relaxation, r, q):
+            cons.append(-_relax.weighted(cond, phi) - eps * np.eye(n + qc) >> 0)
+        xval = lambda Xv=Xv: sc.unscale_x(np.stack([np.asarray(x.value) for x in Xv]) if pd  # noqa: E731
+                                    else np.asarray(Xv.value))
         prob = cp.Problem(cp.Minimize(g), cons)
-        out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, Xv, Zv])
+        out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, *(Xv if pd else [Xv]), Zv])
         outs.append(out)
         gamma[c] = float(g.value)
-        X[c] = sc.unscale_x(np.asarray(Xv.value))
+        X[c] = xval()
         Z[c] = np.asarray(Zv.value)
-        if not analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gamma[c]}, relaxed)[c][0] > 0:
+        if not analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gamma[c]}, relaxation, lyapunov)[c][0] > 0:
             # the minimizer sits on the boundary of the LMI set, where an inaccurate solver
             # point can miss the margins by rounding: back off to gamma (1 + BACKOFF) and ask
             # for any feasible (interior-point: central) X, Z; the larger gamma is reported
             g_back = gamma[c] * (1 + BACKOFF)
             back = cp.Problem(cp.Minimize(0), cons + [g == g_back])
             try:
-                ob = solver.solve(back, f"back-off of channel {c}", [Xv, Zv])
+                ob = solver.solve(back, f"back-off of channel {c}", [*(Xv if pd else [Xv]), Zv])
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {ob.status}")
                 gamma[c] = g_back
-                X[c] = sc.unscale_x(np.asarray(Xv.value))
+                X[c] = xval()
                 Z[c] = np.asarray(Zv.value)
             except DesignError as e:
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {e.status}")
     ib = None
     if input_bound is not None:
-        X_in, out = _input_bound_analysis(ss, sc, Ks, input_bound, initial_set, solver, eps)
+        X_in, out = _input_bound_analysis(ss, sc, Ks, input_bound, initial_set, solver, eps, relaxation)
         outs.append(out)
-        ib = input_bound_check(sys, K, X_in, input_bound, initial_set)
+        ib = input_bound_check(sys, K, X_in, input_bound, initial_set, relaxation)
     worst = next((o.status for o in outs if o.status != "optimal"), "optimal")
     outcome = SolverOutcome(solver=solver.name, status=worst, iterations=sum(o.iterations or 0 for o in outs),
                             solve_seconds=sum(o.solve_seconds for o in outs),
                             wall_seconds=sum(o.wall_seconds for o in outs), note="; ".join(notes))
-    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxed)
+    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gamma.items() if c not in peak}, relaxation,
+                               lyapunov)
     return certificate(sys, K, gamma, margins, outcome, lam=lam, lemma3_required=lam is not None,
-                       bounds=bounds, X=X, Z=Z, pairs=not relaxed, n_random=n_random, peak=peak, input_bound=ib)
+                       bounds=bounds, X=X, Z=Z, pairs=_relax.certifies_pairs(relaxation), n_random=n_random,
+                       peak=peak, input_bound=ib, relaxation=relaxation, lyapunov=lyapunov)

@@ -10,7 +10,11 @@ solves, same scaling and strictness margin eps): for each channel psi,
       Acl_ij = A_i + B1_i K_j,  Ccl_ij = C_i + D_i K_j,  for all ordered pairs (i, j);
       [[X, B2_i], [B2_i', Z]] >= eps I  (eq. (34), erratum fixed);  trace(Z) <= 1.
 
-(`relaxed=True`: Phi_ii and Phi_ij + Phi_ji, i < j, with 2 g, instead of all pairs.)
+A relaxation (core/relaxation.py; default `EveryPair()`, the pairs above) imposes instead
+each of its conditions sum_t w_t Phi_t <= -eps I (weights w_t > 0 summing to one, so g
+enters each with coefficient one); `ParameterDependent()` (models with constant premises)
+has X_k per rule and blocks Phi_ijk = Phi_ij(X_k), a three-fold rule sum, and eq. (34) per
+rule k with X_k.
 
 Which variables enter: Phi_ij is bilinear in (K, X) -- Acl_ij X is a product -- so the
 SDP is not jointly convex in (K, X). It does not need to be. For FIXED K the problem is a
@@ -29,15 +33,16 @@ primal variables). Only Phi_ij depends on K, through K_j alone. Partition Lambda
     <Lambda, Phi> = 2 tr(L11 Acl X) + 2 tr(L21' Ccl X) - g tr L22,
     d/dK_j tr(L11 B1_i K_j X) = B1_i' L11 X,   d/dK_j tr(L21' D_i K_j X) = D_i' L21 X,
 
-so  d gamma / dK_j = sum_i 2 (B1_i' L11^ij + D_i' L21^ij) X  (each pair whose block holds
-K_j; in the relaxed block Phi_ij + Phi_ji, K_j enters with (B1_i, D_i) and K_i with
-(B1_j, D_j)). The SDP is solved on the scaled data (scaling.py: Ks = Tu^-1 K T), so the
+so  d gamma / dK_j = sum_c sum_t w_t 2 (B1_i' L11^c + D_i' L21^c) X_k  over the conditions
+c and their terms t = (i, j[, k]) that hold K_j (X_k = X for `Common`). The SDP is solved on the scaled data (scaling.py: Ks = Tu^-1 K T), so the
 gradient of the unscaled K is dgamma/dKs[a, b] t_b / tu_a.
 
 A posteriori, the returned point is checked as a KKT point (`ChannelGradient.kkt`): the
 complementary slackness sum_k |<y_k, slack_k>| relative to gamma (the duality gap),
-stationarity in g (1 = sum_ij c_ij tr L22^ij, c = 1, or 2 for relaxed blocks) and in X
-(sum_ij sym(2 Acl' L11 + 2 Ccl' L21) = sum_i W_i[:n, :n]), dual feasibility (smallest
+stationarity in g (1 = sum_c tr L22^c: every condition's weights sum to one) and in each
+X_k (sum_c sum_t w_t sym(2 Acl_t' L11^c + 2 Ccl_t' L21^c) over the terms with X_k =
+W_k[:n, :n], the eq. (34) dual of rule k; `Common`: one X, the sum of every W_i), dual
+feasibility (smallest
 eigenvalue of each dual block), and the primal LMI margins (certify.analysis_margins on
 the unscaled point). The gradient is as good as these residuals; it is a gradient only
 where the dual is unique (away from points where the optimum switches between pair
@@ -53,8 +58,11 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from . import lmi
+from ..core.lyapunov import AbstractLyapunov, ParameterDependent
+from ..core.relaxation import AbstractRelaxation
+from . import _relax, lmi
 from ._duals import DualSolve, dual_psd_margin
+from ._relax import COMMON, EVERY_PAIR
 from ._system import as_system, check_rule_gains
 from .certify import analysis_margins
 from .h2 import EPS
@@ -68,7 +76,7 @@ class ChannelGradient:
     gamma: the optimal value of the analysis SDP (certify_gains' `solver_gamma`; the
     certificate's proved gamma is gamma * max(trace_Z, 1)). grad "r m n": d gamma / dK
     (unscaled K). X "n n" (unscaled), Z "p p": the primal optimum. status, iterations,
-    solve_seconds: the solver's. kkt: {"complementarity": sum |<y, slack>| / gamma,
+    solve_seconds: the solver's (X "r n n" for `ParameterDependent`). kkt: {"complementarity": sum |<y, slack>| / gamma,
     "stationarity_gamma": |1 - sum c tr L22|, "stationarity_X": relative residual of
     dL/dX = 0, "dual_margin": min normalized eigenvalue of the dual blocks (>= -tol),
     "lmi_margin", "gram_margin": primal margins (> 0)}."""
@@ -97,13 +105,16 @@ class GammaAnalysis:
     cvxpy Parameters (DPP): `.solve(K)` re-solves for new gains without recompiling.
 
     model: a TSModel, a plant or a mapping (design._system.as_system). channels: names
-    (default: all the model's channels). relaxed, scaling, eps: as `certify_gains`.
+    (default: all the model's channels). relaxation, lyapunov, scaling, eps: as
+    `certify_gains` (lyapunov=ParameterDependent() needs a model with constant premises).
     solver: a backend solver object; default `IPM(tol=1e-10)` (_duals.DUAL_IPM, whose
     comment says why: duals need a tighter KKT point than a certificate).
     """
 
-    def __init__(self, model, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
-                 solver=None):
+    def __init__(self, model, channels=None, *, relaxation: AbstractRelaxation = EVERY_PAIR,
+                 lyapunov: AbstractLyapunov = COMMON, scaling="auto", eps: float = EPS, solver=None):
+        relaxation, lyapunov = _relax.check_relaxation(relaxation), _relax.check_lyapunov(lyapunov)
+        _relax.check_model_lyapunov(model, lyapunov)
         sys = as_system(model)
         if channels is None:
             channels = tuple(sys.channels)
@@ -120,7 +131,9 @@ class GammaAnalysis:
         eps = float(eps)
         if not np.isfinite(eps) or eps < 0:
             raise ValueError(f"eps: must be finite and >= 0, got {eps}")
-        self.sys, self.channels, self.relaxed, self.eps = sys, channels, bool(relaxed), eps
+        self.sys, self.channels, self.eps = sys, channels, eps
+        self.relaxation, self.lyapunov = relaxation, lyapunov
+        self.pd = isinstance(lyapunov, ParameterDependent)
         self.dual = DualSolve(solver)
         self.scaling = compute_scaling(sys, scaling)
         self.ssys = self.scaling.apply(sys)
@@ -136,25 +149,24 @@ class GammaAnalysis:
         for c in self.channels:
             B2c, Cc, Dc = s.channel(c)
             pc, qc = B2c.shape[2], Cc.shape[1]
-            X = cp.Variable((n, n), symmetric=True, name=f"X_{c}")
+            nx = r if self.pd else 1  # X_k per rule, or the one X
+            X = [cp.Variable((n, n), symmetric=True, name=f"X_{c}" + (f"_{k}" if self.pd else ""))
+                 for k in range(nx)]
             Z = cp.Variable((pc, pc), symmetric=True, name=f"Z_{c}")
             g = cp.Variable(name=f"gamma_{c}")
             trace = cp.trace(Z) <= 1
-            grams = [lmi.gram_expr(X, B2c[i], Z) - eps * np.eye(n + pc) >> 0 for i in range(r)]
-            blocks = []  # (constraint, ((rule i of B1/D, gain j), ...), gamma coefficient)
-            for i in range(r):
-                for j in range(r):
-                    if self.relaxed and i > j:
-                        continue
-                    Acl = s.A[i] + s.B1[i] @ self.K[j]
-                    Ccl = Cc[i] + Dc[i] @ self.K[j]
-                    terms, coef = ((i, j),), 1.0
-                    if self.relaxed and i != j:
-                        Acl = Acl + s.A[j] + s.B1[j] @ self.K[i]
-                        Ccl = Ccl + Cc[j] + Dc[j] @ self.K[i]
-                        terms, coef = ((i, j), (j, i)), 2.0
-                    con = -lmi.analysis_expr(Acl, Ccl, X, coef * g) - eps * np.eye(n + qc) >> 0
-                    blocks.append((con, terms, coef))
+            grams = [lmi.gram_expr(X[i if self.pd else 0], B2c[i], Z) - eps * np.eye(n + pc) >> 0 for i in range(r)]
+            blocks = []  # (constraint, ((i, j, k), w) terms: plant i, gain j, Lyapunov index k)
+
+            def phi(idx, Cc=Cc, Dc=Dc, X=X, g=g):
+                i, j = idx[0], idx[1]
+                return lmi.analysis_expr(s.A[i] + s.B1[i] @ self.K[j], Cc[i] + Dc[i] @ self.K[j],
+                                         X[idx[2] if self.pd else 0], g)
+
+            for cond in _relax.conditions(self.relaxation, r, _relax.lyapunov_q(self.lyapunov)):
+                con = -_relax.weighted(cond, phi) - eps * np.eye(n + qc) >> 0
+                terms = tuple(((idx[0], idx[1], idx[2] if self.pd else 0), w) for idx, w in cond.terms)
+                blocks.append((con, terms))
             prob = cp.Problem(cp.Minimize(g), [trace, *grams, *(b[0] for b in blocks)])
             assert prob.is_dpp()
             self._chan[c] = {"problem": prob, "X": X, "Z": Z, "g": g, "trace": trace, "grams": grams,
@@ -181,38 +193,40 @@ class GammaAnalysis:
         s, sc = self.ssys, self.scaling
         n = self.sys.n
         g = float(d["g"].value)
-        Xs = np.asarray(d["X"].value, float)
-        Xs = 0.5 * (Xs + Xs.T)
+        Xs = np.stack([np.asarray(x.value, float) for x in d["X"]])
+        Xs = 0.5 * (Xs + np.swapaxes(Xs, 1, 2))
         Zv = np.asarray(d["Z"].value, float)
         B2c, Cc, Dc = d["B2"], d["C"], d["D"]
         grad_s = np.zeros_like(Ks)
         comp, st_g = 0.0, 1.0
-        dLdX = np.zeros((n, n))
-        for con, terms, coef in d["blocks"]:
+        dLdX = np.zeros_like(Xs)
+        for con, terms in d["blocks"]:
             Lam = np.asarray(con.dual_value, float)
             Lam = 0.5 * (Lam + Lam.T)
             L11, L21, L22 = Lam[:n, :n], Lam[n:, :n], Lam[n:, n:]
-            Acl = sum(s.A[i] + s.B1[i] @ Ks[j] for i, j in terms)
-            Ccl = sum(Cc[i] + Dc[i] @ Ks[j] for i, j in terms)
-            for i, j in terms:
-                grad_s[j] += 2.0 * (s.B1[i].T @ L11 + Dc[i].T @ L21) @ Xs
-            st_g -= coef * float(np.trace(L22))
-            M = 2.0 * (Acl.T @ L11 + Ccl.T @ L21)
-            dLdX += 0.5 * (M + M.T)
-            slack = -lmi.analysis_num(Acl, Ccl, Xs, coef * g) - self.eps * np.eye(Lam.shape[0])
+            blk = 0.0
+            for (i, j, k), w in terms:
+                Acl, Ccl = s.A[i] + s.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j]
+                grad_s[j] += w * 2.0 * (s.B1[i].T @ L11 + Dc[i].T @ L21) @ Xs[k]
+                M = w * 2.0 * (Acl.T @ L11 + Ccl.T @ L21)
+                dLdX[k] += 0.5 * (M + M.T)
+                blk = blk + w * lmi.analysis_num(Acl, Ccl, Xs[k], g)
+            st_g -= float(np.trace(L22))
+            slack = -blk - self.eps * np.eye(Lam.shape[0])
             comp += abs(float(np.sum(Lam * slack)))
-        Wsum = np.zeros((n, n))
+        Wsum = np.zeros_like(Xs)
         for i, con in enumerate(d["grams"]):
+            k = i if self.pd else 0
             W = np.asarray(con.dual_value, float)
-            Wsum += 0.5 * (W[:n, :n] + W[:n, :n].T)
-            slack = lmi.gram_num(Xs, B2c[i], Zv) - self.eps * np.eye(W.shape[0])
+            Wsum[k] += 0.5 * (W[:n, :n] + W[:n, :n].T)
+            slack = lmi.gram_num(Xs[k], B2c[i], Zv) - self.eps * np.eye(W.shape[0])
             comp += abs(float(np.sum(W * slack)))
         nu = float(np.asarray(d["trace"].dual_value))
         comp += abs(nu * (1.0 - float(np.trace(Zv))))
         st_X = float(np.linalg.norm(dLdX - Wsum) / max(np.linalg.norm(Wsum), np.linalg.norm(dLdX), 1e-300))
         grad = grad_s * sc.t[None, None, :] / sc.tu[None, :, None]
-        X = sc.unscale_x(Xs)
-        main, gram, trz = analysis_margins(self.sys, K, {c: X}, {c: Zv}, {c: g}, self.relaxed)[c]
+        X = sc.unscale_x(Xs if self.pd else Xs[0])
+        main, gram, trz = analysis_margins(self.sys, K, {c: X}, {c: Zv}, {c: g}, self.relaxation, self.lyapunov)[c]
         kkt = {"complementarity": comp / max(abs(g), 1e-300), "stationarity_gamma": abs(st_g),
                "stationarity_X": st_X, "dual_margin": dual_psd_margin(prob), "lmi_margin": float(main),
                "gram_margin": float(gram)}
@@ -221,7 +235,8 @@ class GammaAnalysis:
             iterations=info["iterations"], solve_seconds=info["solve_seconds"], kkt=kkt)
 
 
-def certified_gamma(model, K, channels=None, *, relaxed: bool = False, scaling="auto", eps: float = EPS,
+def certified_gamma(model, K, channels=None, *, relaxation: AbstractRelaxation = EVERY_PAIR,
+                    lyapunov: AbstractLyapunov = COMMON, scaling="auto", eps: float = EPS,
                     solver=None) -> dict[str, ChannelGradient]:
     """Each channel's analysis-SDP gamma(K) and d gamma / dK "r m n" (module docstring).
 
@@ -229,4 +244,5 @@ def certified_gamma(model, K, channels=None, *, relaxed: bool = False, scaling="
     Returns {channel: ChannelGradient} (`.gamma`, `.grad`, `.kkt`). For repeated calls on
     one model (an optimizer, finite differences) build a `GammaAnalysis` once and call its
     `solve`: the SDP is compiled once (DPP) and re-solved."""
-    return GammaAnalysis(model, channels, relaxed=relaxed, scaling=scaling, eps=eps, solver=solver).solve(K)
+    return GammaAnalysis(model, channels, relaxation=relaxation, lyapunov=lyapunov, scaling=scaling, eps=eps,
+                         solver=solver).solve(K)

@@ -23,7 +23,8 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from . import lmi, peak, solver as _solver
+from ..core.lyapunov import ParameterDependent
+from . import _relax, lmi, peak, solver as _solver
 from ._errors import DesignError
 from ._specification import Specification, resolve
 from ._system import System, as_system, check_lam
@@ -105,23 +106,31 @@ class DesignProblem:
     `Specification` (None: the plant's `design_spec()`, else the model's only channel),
     resolved against the model as `design` does (default objective, peak marks, the
     plant's initial set; `.spec` holds the result) and checked before anything is built.
-    The spec's form, structured, relaxed, eps, scaling, peak and input bound shape the
-    SDP: form "dilated" (Lemma 2 (c), eq. (33), all ordered pairs (i, j)) or "common"
-    (Lemma 2 (b), common X, Y_j = K_j X; relaxed: Phi_ii < 0 and Phi_ij + Phi_ji < 0,
-    i < j); structured: G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] (eqs. (49)-(50)). The
-    problem is built on the scaled data (see scaling.py); `solve` returns scaled values.
-    Pairs (i, j) with identical rule data i are generated once (redundant LMIs).
+    The spec's form, structured, relaxation, lyapunov, eps, scaling, peak and input bound
+    shape the SDP: form "dilated" (Lemma 2 (c), eq. (33), every ordered pair (i, j)) or
+    "common" (Lemma 2 (b), common X, Y_j = K_j X; the relaxation's weighted sums of the
+    blocks Phi_ij, which are affine in (X, Y, gamma)); structured: G_j = [M_j H_j, L_j],
+    Y_j = [N_j H_j, F_j] (eqs. (49)-(50)). lyapunov=ParameterDependent() (form "dilated"):
+    X_c(h) = sum_k h_k X_ck per channel and the blocks Psi_ijk = eq. (33) with (A_i, B1_i,
+    C_i, D_i, G_j, Y_j, X_k), the relaxation over (i, k) for each gain rule j
+    (docs/METHOD.md section 14). The problem is built on the scaled data (see
+    scaling.py); `solve` returns scaled values. Blocks with identical rule data are
+    generated once (redundant LMIs). constant_premises: whether the model's premises are
+    constant parameters (None: read from `model`; `design` passes what it read from the
+    plant, since it builds the problem on the plant's System).
     """
 
-    def __init__(self, model, spec: Specification | None = None):
+    def __init__(self, model, spec: Specification | None = None, *, constant_premises: bool | None = None):
         sys = as_system(model)
-        spec = resolve(model, sys, spec)
+        spec = resolve(model, sys, spec, constant_premises)
         #: the resolved specification (objective, peak channels and initial set filled in)
         self.spec = spec
         self.channels, self.bounds = tuple(spec.objective), dict(spec.bounds)
         self.peak, self.input_bound, self.initial_set = tuple(spec.peak), spec.input_bound, spec.initial_set
         self.sys = sys
-        self.form, self.structured, self.relaxed = spec.form, spec.structured, spec.relaxed
+        self.form, self.structured = spec.form, spec.structured
+        self.relaxation, self.lyapunov = spec.relaxation, spec.lyapunov
+        self.pd = isinstance(spec.lyapunov, ParameterDependent)
         self.eps = EPS if spec.eps is None else float(spec.eps)
         self.scaling = compute_scaling(sys, "auto" if spec.scaling is None else spec.scaling)
         self.ssys = self.scaling.apply(sys)
@@ -188,42 +197,45 @@ class DesignProblem:
                 continue
             B2c, Cc, Dc = s.channel(c)
             pc, qc = B2c.shape[2], Cc.shape[1]
-            X = cp.Variable((n, n), symmetric=True, name=f"X_{c}") if self.form == "dilated" \
-                else self.Xc
             Z = cp.Variable((pc, pc), symmetric=True, name=f"Z_{c}")
             g = cp.Variable(name=f"gamma_{c}")
-            self.X[c], self.Z[c], self.gamma[c] = X, Z, g
-            for i in _unique([_key(B2c[i]) for i in range(r)]):
-                cons.append(lmi.gram_expr(X, B2c[i], Z) - eps * np.eye(n + pc) >> 0)
-                self.n_psd += 1
+            if self.pd:  # X_c(h) = sum_k h_k X_ck: one X per rule, eq. (34) per rule k (affine in h)
+                Xk = [cp.Variable((n, n), symmetric=True, name=f"X_{c}_{k}") for k in range(r)]
+                self.X[c] = Xk
+                for k in range(r):
+                    cons.append(lmi.gram_expr(Xk[k], B2c[k], Z) - eps * np.eye(n + pc) >> 0)
+                    self.n_psd += 1
+            else:
+                X = cp.Variable((n, n), symmetric=True, name=f"X_{c}") if self.form == "dilated" \
+                    else self.Xc
+                self.X[c] = X
+                for i in _unique([_key(B2c[i]) for i in range(r)]):
+                    cons.append(lmi.gram_expr(X, B2c[i], Z) - eps * np.eye(n + pc) >> 0)
+                    self.n_psd += 1
+            self.Z[c], self.gamma[c] = Z, g
             cons.append(cp.trace(Z) <= 1)
-            uniq = _unique([_key(s.A[i], s.B1[i], Cc[i], Dc[i]) for i in range(r)])
+            data = lambda i, Cc=Cc, Dc=Dc: _key(s.A[i], s.B1[i], Cc[i], Dc[i])  # noqa: E731
             I = np.eye(2 * n + qc) if self.form == "dilated" else np.eye(n + qc)
-            if self.form == "dilated":
+            if self.pd:  # for each gain rule j, the relaxation over (plant i, Lyapunov k)
                 for j in range(r):
-                    for i in uniq:
+                    for cond in _relax.conditions(self.relaxation, r, 2, key=lambda ik: (data(ik[0]), ik[1])):
+                        blk = _relax.weighted(cond, lambda ik, j=j, Cc=Cc, Dc=Dc, g=g, Xk=Xk: lmi.dilated_expr(
+                            s.A[ik[0]], s.B1[ik[0]], Cc[ik[0]], Dc[ik[0]], self.G[j], self.Y[j], Xk[ik[1]], g))
+                        cons.append(-blk - eps * I >> 0)
+                        self.n_psd += 1
+            elif self.form == "dilated":  # EveryPair (Specification refuses others): G_j per gain rule
+                for j in range(r):
+                    for i in _unique([data(i) for i in range(r)]):
                         cons.append(-lmi.dilated_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.G[j],
                                                       self.Y[j], X, g) - eps * I >> 0)
                         self.n_psd += 1
-            else:
-                for j in range(r):
-                    for i in range(r):
-                        if self.relaxed:
-                            if i > j:
-                                continue
-                            if i == j:
-                                blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j],
-                                                      X, g)
-                            else:
-                                blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j],
-                                                      X, 2 * g, self.Y[i], s.A[j], s.B1[j],
-                                                      Cc[j], Dc[j])
-                        else:
-                            if i not in uniq:
-                                continue
-                            blk = lmi.common_expr(s.A[i], s.B1[i], Cc[i], Dc[i], self.Y[j], X, g)
-                        cons.append(-blk - eps * I >> 0)
-                        self.n_psd += 1
+            else:  # form (b): the relaxation's weighted sums of Phi_ij (affine in X, Y, gamma)
+                for cond in _relax.conditions(self.relaxation, r, 2, key=lambda ij: (data(ij[0]), ij[1]),
+                                              gain_major=True):
+                    blk = _relax.weighted(cond, lambda ij, Cc=Cc, Dc=Dc, X=X, g=g: lmi.common_expr(
+                        s.A[ij[0]], s.B1[ij[0]], Cc[ij[0]], Dc[ij[0]], self.Y[ij[1]], X, g))
+                    cons.append(-blk - eps * I >> 0)
+                    self.n_psd += 1
             if c in self.bound_params:
                 bound_cons.append((c, g))
         self.X_input, input_cons = None, []
@@ -239,10 +251,12 @@ class DesignProblem:
         # minimize t s.t. gamma_theta <= t b_theta; t* > 1 proves the bounds infeasible at lam.
         self._base_cons, self._bound_vars, self._phase1 = cons, bound_cons, None
 
-    def _pairs(self, keys_of_i):
-        """(i, j) over all ordered pairs, i restricted to distinct rule data `keys_of_i`."""
-        uniq = _unique([keys_of_i(i) for i in range(self.ssys.r)])
-        return [(i, j) for j in range(self.ssys.r) for i in uniq]
+    def _conds(self, keys_of_i):
+        """The relaxation's conditions over (plant i, gain j), blocks with identical rule
+        data `keys_of_i(i)` and gain j generated once (EveryPair: every ordered pair, j
+        outer; form (c) takes EveryPair only)."""
+        return _relax.conditions(self.relaxation, self.ssys.r, 2, key=lambda ij: (keys_of_i(ij[0]), ij[1]),
+                                 gain_major=True)
 
     def _decay(self, i, j, X, B2i):
         s = self.ssys
@@ -281,14 +295,23 @@ class DesignProblem:
         self.X[c], self.Z[c], self.gamma[c] = X, None, g2
         cons = []
         dim = (2 * n if self.form == "dilated" else n) + pc
-        for i, j in self._pairs(lambda i: _key(s.A[i], s.B1[i], B2c[i])):
-            cons.append(-self._decay(i, j, X, B2c[i]) - eps * np.eye(dim) >> 0)
+        for cond in self._conds(lambda i: _key(s.A[i], s.B1[i], B2c[i])):
+            blk = _relax.weighted(cond, lambda ij: self._decay(ij[0], ij[1], X, B2c[ij[0]]))
+            cons.append(-blk - eps * np.eye(dim) >> 0)
             self.n_psd += 1
-        for i, j in self._pairs(lambda i: _key(Cc[i], Dc[i])):
+        Qs = {}
+
+        def rows(ij):  # [[X, W_ij'], [W_ij, Q_ij]], diag Q_ij <= gamma^2: one Q per block (i, j)
+            i, j = ij
+            if ij not in Qs:
+                Q, qcons = peak.row_bound_matrix(g2, qc, f"Q_{c}_{i}_{j}")
+                cons.extend(qcons)
+                Qs[ij] = Q
             W = Cc[i] @ (self.G[j] if self.form == "dilated" else X) + Dc[i] @ self.Y[j]
-            Q, qcons = peak.row_bound_matrix(g2, qc, f"Q_{c}_{i}_{j}")
-            cons += qcons
-            cons.append(self._rows(W, j, X, Q, c) >> 0)  # non-strict: gamma is re-derived from X
+            return self._rows(W, j, X, Qs[ij], c)
+
+        for cond in self._conds(lambda i: _key(Cc[i], Dc[i])):
+            cons.append(_relax.weighted(cond, rows) >> 0)  # non-strict: gamma is re-derived from X
             self.n_psd += 1
         return cons
 
@@ -302,8 +325,9 @@ class DesignProblem:
         self.X_input = X
         cons = []
         dim = 2 * n if self.form == "dilated" else n
-        for i, j in self._pairs(lambda i: _key(s.A[i], s.B1[i])):
-            cons.append(-self._decay(i, j, X, None) - eps * np.eye(dim) >> 0)
+        for cond in self._conds(lambda i: _key(s.A[i], s.B1[i])):
+            blk = _relax.weighted(cond, lambda ij: self._decay(ij[0], ij[1], X, None))
+            cons.append(-blk - eps * np.eye(dim) >> 0)
             self.n_psd += 1
         iset = self.initial_set
         if iset.kind == "vertices":
@@ -354,7 +378,12 @@ class DesignProblem:
         pk = f"; peak (energy-to-peak) channels {', '.join(self.peak)}" if self.peak else ""
         st = "structured (eqs. (49)-(50))" if self.structured else "unstructured PDC"
         return (f"minimize {obj}" + (f" s.t. {bnd}" if bnd else "") + pk
-                + f"; lam={lam:g}; form={self.form}{' relaxed' if self.relaxed else ''}; {st}")
+                + f"; lam={lam:g}; form={self.form}{self._class_text()}; {st}")
+
+    def _class_text(self) -> str:
+        """'' for the defaults (every pair, common X), else the certificate's classes."""
+        rel = "" if isinstance(self.relaxation, _relax.EveryPair) else f" {self.relaxation}"
+        return rel + (f" {self.lyapunov}" if self.pd else "")
 
     def _phase_one(self, solver: AbstractSDPSolver):
         """min t s.t. the LMIs and gamma_theta <= t b_theta: (t*, gammas) or (None, {})."""
@@ -545,7 +574,10 @@ class DesignProblem:
         wall, tsolve = outcome.wall_seconds, outcome.solve_seconds
         tcomp = max(wall - tsolve, 0.0) if first else 0.0
         val = lambda v: np.asarray(v.value, dtype=float)  # noqa: E731
-        if self.form == "dilated":
+        if self.pd:
+            X = {c: np.stack([val(x) for x in xs]) for c, xs in self.X.items()}
+            G = np.stack([val(g) for g in self.G])
+        elif self.form == "dilated":
             X = {c: val(x) for c, x in self.X.items()}
             G = np.stack([val(g) for g in self.G])
         else:

@@ -42,6 +42,7 @@ import numpy as np
 
 from ._duals import DualSolve, dual_psd_margin, kkt_gap, parameter_derivative
 from ._errors import DesignError
+from ._relax import constant_if_needed
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
 from .algorithm import _check_problem
@@ -101,7 +102,7 @@ def design_sensitivity(model, lam, spec: Specification | None = None, *, problem
     d gamma*/d lambda and d gamma*/d b_theta from the duals (module docstring).
 
     model, lam, spec: as `design` (the spec's objective, bounds, form, structured,
-    relaxed, eps and scaling; no peak channels, no input bound). problem: a DesignProblem
+    relaxation, lyapunov, eps and scaling; no peak channels, no input bound). problem: a DesignProblem
     built for this model and the spec's structure, re-solved (DPP); its bound values are
     replaced by the spec's. solver: a backend solver object, default `IPM(tol=1e-10)`
     (_duals.DUAL_IPM); dual: a `DualSolve` to re-use (a sweep passes one, so ipm's
@@ -114,7 +115,7 @@ def design_sensitivity(model, lam, spec: Specification | None = None, *, problem
     channels, bounds = spec.objective, spec.bounds
     lam = check_lam(lam, sys if spec.structured else None)
     if problem is None:
-        problem = DesignProblem(sys, spec)
+        problem = DesignProblem(sys, spec, constant_premises=constant_if_needed(model, spec.lyapunov))
     else:
         _check_problem(problem, sys, spec)
     if dual is None:
@@ -157,7 +158,7 @@ def sensitivity_sweep(model, lams: Sequence[float], spec: Specification | None =
         raise ValueError("lams: empty")
     for v in lams:
         check_lam(v)
-    problem = DesignProblem(sys, spec)
+    problem = DesignProblem(sys, spec, constant_premises=constant_if_needed(model, spec.lyapunov))
     dual = DualSolve(solver)
     out = []
     for v in lams:
