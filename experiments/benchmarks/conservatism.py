@@ -1,0 +1,164 @@
+"""The conservatism of a certificate class, measured -> docs/benchmarks/conservatism.json.
+
+For the shipped plants' default designs (Example 1: mass-spring, lam = -10, gamma_z with
+gamma_effort <= 1; Example 2: half-car, lam = -30, gamma_ride + gamma_constraint; the
+inverted pendulum's design_spec at lam = -4), per channel:
+
+- the design gamma (today's certificate: form (c), every ordered pair, common X);
+- the analysis gamma of the same gains (certify_gains: the gains fixed, the smallest
+  certified gamma) for each relaxation x Lyapunov class that applies (ParameterDependent
+  only where the premises are constant parameters: Example 2), with its wall time;
+- the true worst squared H2 norm over the rule pairs and over the blended grid (the
+  certificate's own Lyapunov solves), and each gamma's ratio to the blended worst.
+
+Example 2 with `ParameterDependent()` in the design (form (c), slack G_j per gain rule,
+the relaxation over (plant rule, Lyapunov index)): design gammas, their sum against
+today's certified sum, and each channel's ratio to its own loops' blended worst.
+
+Cost: wall time and LMI block count of the analysis SDP per class on Example 2 (8 rules)
+and on a 16-rule model of the half-car's size (experiments/benchmarks/design.py's
+rules_model(16): front damping as a fourth premise), and the largest Polya degree whose
+time stays within 5x of `EveryPair()`'s (today's) on Example 2.
+
+Run: python experiments/benchmarks/conservatism.py [--quick] [--out PATH]
+(quick: Example 1 and the pendulum only, Polya up to degree 2).
+Times are wall seconds on a shared machine: read them as ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import sys
+import time
+from pathlib import Path
+
+from tsfm_jax._io import write_json
+from tsfm_jax.core.lyapunov import Common, ParameterDependent
+from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
+from tsfm_jax.fuzzy import TSModel
+from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
+from tsfm_jax.synthesis import Specification, certify_gains, design
+from tsfm_jax.synthesis._relax import lyapunov_q, premises_constant
+
+sys.path.insert(0, str(Path(__file__).parent))
+from design import rules_model  # noqa: E402
+
+OUT = Path(__file__).resolve().parents[2] / "docs" / "benchmarks" / "conservatism.json"
+
+
+def _cases(quick: bool):
+    out = [("ex1_mass_spring", MassSpring(), -10.0, Specification(objective=("z",), bounds={"effort": 1.0})),
+           ("pendulum", InvertedPendulum(), -4.0, None)]
+    if not quick:
+        out.insert(1, ("ex2_half_car", HalfCar(), -30.0, None))
+    return out
+
+
+def _classes(model, max_degree: int):
+    rels = [EveryPair(), Tanaka(), Tuan()] + [Polya(degree=d) for d in range(1, max_degree + 1)]
+    lys = [Common()] + ([ParameterDependent()] if premises_constant(model) else [])
+    return [(r, ly) for ly in lys for r in rels
+            if not (isinstance(ly, ParameterDependent) and isinstance(r, Polya) and r.degree > 1)]
+
+
+def _channels(cert) -> dict:
+    return {c: {"gamma": ch.gamma, "worst_pair": ch.worst_pair, "worst_blend": ch.worst_blend,
+                "ratio_to_blend": ch.gamma / ch.worst_blend} for c, ch in cert.channels.items()}
+
+
+def _analysis(model, K, channels, rel, ly) -> dict:
+    t0 = time.perf_counter()
+    cert = certify_gains(model, K, channels, relaxation=rel, lyapunov=ly)
+    wall = time.perf_counter() - t0
+    return {"relaxation": str(rel), "lyapunov": str(ly), "verified": cert.verified, "reasons": cert.reasons,
+            "seconds": wall, "n_blocks_per_channel": rel.n_conditions(K.shape[0], lyapunov_q(ly)),
+            "channels": {c: {"gamma": ch.gamma, "ratio_to_blend": ch.gamma / ch.worst_blend}
+                         for c, ch in cert.channels.items()}}
+
+
+def _design_row(name, model, lam, spec, max_degree):
+    t0 = time.perf_counter()
+    d = design(model, lam, spec)
+    row = {"lam": lam, "spec": d.spec.text, "verified": d.verified, "design_seconds": time.perf_counter() - t0,
+           "design": _channels(d.certificate), "analysis": []}
+    chans = tuple(d.certificate.channels)
+    for rel, ly in _classes(model, max_degree):
+        row["analysis"].append(_analysis(model, d.K, chans, rel, ly))
+        a = row["analysis"][-1]
+        print(f"{name}: {a['relaxation']} {a['lyapunov']}: {a['seconds']:.1f} s, "
+              + ", ".join(f"{c} {v['gamma']:.5g} ({v['ratio_to_blend']:.4f}x)" for c, v in a["channels"].items()),
+              flush=True)
+    best = {c: min(a["channels"][c]["ratio_to_blend"] for a in row["analysis"] if a["verified"]) for c in chans}
+    row["best_ratio_to_blend"] = best
+    row["today_ratio_to_blend"] = {c: row["design"][c]["gamma"] / row["design"][c]["worst_blend"] for c in chans}
+    return row, d
+
+
+def _pd_design(model, lam, today, relaxations) -> list:
+    out = []
+    for rel in relaxations:
+        spec = dataclasses.replace(model.design_spec(), relaxation=rel, lyapunov=ParameterDependent())
+        t0 = time.perf_counter()
+        d = design(model, lam, spec)
+        wall = time.perf_counter() - t0
+        ch = _channels(d.certificate)
+        total = sum(v["gamma"] for v in ch.values())
+        today_sum = sum(v["gamma"] for v in today.values())
+        out.append({"relaxation": str(rel), "lyapunov": "ParameterDependent()", "verified": d.verified,
+                    "reasons": d.reasons, "seconds": wall, "n_psd": d.spec.extra.get("n_psd"), "channels": ch,
+                    "sum": total, "today_sum": today_sum, "sum_change": total / today_sum - 1.0})
+        print(f"PD design {rel}: {wall:.1f} s, verified {d.verified}, "
+              + ", ".join(f"{c} {v['gamma']:.5g} ({v['ratio_to_blend']:.3f}x)" for c, v in ch.items())
+              + f", sum {total / today_sum - 1:+.1%}", flush=True)
+    return out
+
+
+def _cost_16(max_degree: int) -> dict:
+    m = rules_model(16)
+    m = TSModel(A=m.A, B1=m.B1, B2=m.B2, C=m.C, D=m.D, channels=m.channels, constant_premises=True)
+    t0 = time.perf_counter()
+    d = design(m, -30.0, Specification(objective=("ride", "constraint")))
+    out = {"design_seconds": time.perf_counter() - t0, "design_verified": d.verified,
+           "design": _channels(d.certificate), "analysis": []}
+    rels = [EveryPair(), Tanaka(), Tuan()] + [Polya(degree=d) for d in range(1, max_degree + 1)]
+    for rel, ly in [(r, Common()) for r in rels] + [(Tanaka(), ParameterDependent())]:
+        out["analysis"].append(_analysis(m, d.K, ("ride", "constraint"), rel, ly))
+        a = out["analysis"][-1]
+        print(f"16 rules: {a['relaxation']} {a['lyapunov']}: {a['seconds']:.1f} s, {a['n_blocks_per_channel']} blocks",
+              flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args(argv)
+    max_degree = 2 if args.quick else 3
+    res = {"platform": platform.platform(), "python": platform.python_version(), "quick": args.quick,
+           "designs": {}}
+    for name, model, lam, spec in _cases(args.quick):
+        row, d = _design_row(name, model, lam, spec, max_degree)
+        res["designs"][name] = row
+        if name == "ex2_half_car":
+            row["parameter_dependent_design"] = _pd_design(model, lam, row["design"], [Tanaka()])
+        write_json(args.out, res)
+    if not args.quick:
+        ex2 = res["designs"]["ex2_half_car"]["analysis"]
+        base = next(a["seconds"] for a in ex2 if a["relaxation"] == "EveryPair()" and a["lyapunov"] == "Common()")
+        within = [a for a in ex2 if a["lyapunov"] == "Common()" and a["relaxation"].startswith("Polya")
+                  and a["seconds"] <= 5 * base]
+        res["cost"] = {"ex2_8_rules": [{k: a[k] for k in ("relaxation", "lyapunov", "seconds", "n_blocks_per_channel")}
+                                       | {"time_ratio": a["seconds"] / base} for a in ex2],
+                       "largest_polya_degree_within_5x": max((int(a["relaxation"].split("=")[1].rstrip(")"))
+                                                              for a in within), default=0),
+                       "rules_16": _cost_16(2)}
+    write_json(args.out, res)
+    print(f"written: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
