@@ -73,6 +73,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "about 5x faster on Example 2; scs: first-order, slow)")
     p.add_argument("--unstructured", action="store_true",
                    help="plain PDC H2 baseline (no eigenstructure assignment)")
+    p.add_argument("--relaxation", default="every-pair", metavar="every-pair|tanaka|tuan|polya:D",
+                   help="how the rule-pair sums become LMIs (default every-pair, the paper's); tanaka, tuan and "
+                        "polya:D need a common slack: with --lyapunov common they use form (b), so give "
+                        "--unstructured; with --lyapunov parameter they act on (plant, Lyapunov) pairs")
+    p.add_argument("--lyapunov", default="common", choices=("common", "parameter"),
+                   help="common: one X for every rule (default); parameter: X(h) = sum_k h_k X_k, for plants whose "
+                        "premises are constant parameters (the half-car's masses)")
     p.add_argument("--out", default="design.json", help="output Design JSON")
     p.add_argument("--quiet", action="store_true", help="no stage messages (they are shown on a terminal only)")
     p.add_argument("--verbose", action="store_true", help="stage messages always, and the solver's iteration log")
@@ -83,8 +90,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     import dataclasses
 
+    from ..core.lyapunov import Common, lyapunov_from_name
+    from ..core.relaxation import EveryPair, relaxation_from_name
     from ..synthesis import Specification, design
     from ..synthesis.solver import from_name
+
+    try:
+        relaxation = relaxation_from_name(args.relaxation, "--relaxation")
+        lyapunov = lyapunov_from_name(args.lyapunov, "--lyapunov")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    classes = {"relaxation": relaxation, "lyapunov": lyapunov}
+    if args.unstructured and lyapunov == Common() and relaxation != EveryPair():
+        classes["form"] = "common"  # the relaxations of a common X need form (b)
 
     plant, model = load_model(args.model, args.params)
     lam = args.lam
@@ -117,7 +135,7 @@ def run(args) -> int:
         peak = (*marks, *peaks)
     spec = dataclasses.replace(base, objective=None if channels is None else tuple(channels), bounds=bounds,
                                peak=peak, structured=not args.unstructured, input_bound=input_bound,
-                               initial_set=initial_set)
+                               initial_set=initial_set, **classes)
     d = design(model, lam, spec, solver=from_name(args.solver, "--solver"),
                progress=False if args.quiet else (True if args.verbose else None))
     d.to_json(args.out)
@@ -197,7 +215,8 @@ def summary(d, out: str | None = None) -> str:
     """One screen: specification, gamma per channel vs true worst squared H2, checks."""
     cert = d.certificate
     lines = [f"design: {d.spec.text}",
-             f"solver {d.solver_name}: status {d.status}; verified: {d.verified}"]
+             f"solver {d.solver_name}: status {d.status}; verified: {d.verified}",
+             f"certificate: {cert.relaxation}, {cert.lyapunov}; holds for {cert.holds_for}"]
     for c, g in d.gamma.items():
         ch = cert.channels[c]
         worst_pair = ch.worst_pair if ch.worst_pair is not None else ch.worst_blend
