@@ -13,17 +13,19 @@
 """
 
 import dataclasses
+import re
 
 import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.linalg
 
+from tsfm_jax.cli import main
 from tsfm_jax.core.initial_set import InitialSet
 from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDependent
 from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
-from tsfm_jax.synthesis import DesignError, DesignProblem, Specification, certify_gains, design
+from tsfm_jax.synthesis import Design, DesignError, DesignProblem, Specification, certify_gains, design
 from tsfm_jax.synthesis.gradient import GammaAnalysis
 
 RELAX = [EveryPair(), Tanaka(), Tuan(), Polya(degree=1), Polya(degree=2)]
@@ -226,3 +228,25 @@ def test_the_flag_comes_from_the_sector_declaration():
     assert MassSpring().ts_model().constant_premises is False
     m = HalfCar().ts_model()
     assert type(m).from_dict(m.to_dict()).constant_premises is True
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--relaxation", "polya:-1"], "--relaxation: degree: expected an integer >= 0"),
+    (["--relaxation", "sos"], "--relaxation: expected one of every-pair"),
+    (["--lyapunov", "parameter"], "lyapunov: ParameterDependent.. needs premises that are constant parameters"),
+    (["--relaxation", "tanaka"], r"relaxation: Tanaka\(\) needs form 'common'"),
+])
+def test_cli_classes_exit_2_before_any_solve(argv, match, tmp_path, capsys, monkeypatch):
+    _no_solve(monkeypatch)
+    assert main(["design", "inverted-pendulum", "--quiet", "--out", str(tmp_path / "d.json"), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+
+
+def test_cli_prints_the_class(tmp_path, capsys):
+    out = tmp_path / "d.json"
+    assert main(["design", "mass-spring", "--quiet", "--unstructured", "--relaxation", "tanaka", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "certificate: Tanaka(), Common(); holds for any memberships" in text
+    d = Design.from_json(out)
+    assert d.spec.relaxation == Tanaka() and d.certificate.relaxation == Tanaka() and d.spec.form == "common"
