@@ -5,8 +5,12 @@ bound (peak.py, docs/METHOD.md section 12), and a-posteriori certificates.
 A `Design` holds a `Specification`, the `Gains` and a `Certificate` whose `verified` is
 derived from the checked numbers; `certify_design`, `certify_gains` and `certificate` are
 the one certify path (design, refinement, baselines); solver.py is the one solver module
-(solver objects: `Auto`, `Clarabel`, `SCS`, `IPM`, or a subclass of `AbstractSDPSolver`)."""
+(solver objects: `Auto`, `Clarabel`, `SCS`, `IPM`, or a subclass of `AbstractSDPSolver`).
+The certificate classes every LMI family takes (`EveryPair`, `Tanaka`, `Tuan`, `Polya`;
+`Common`, `ParameterDependent`) are core's records, re-exported here."""
 
+from ..core.lyapunov import Common as Common, ParameterDependent as ParameterDependent
+from ..core.relaxation import EveryPair as EveryPair, Polya as Polya, Tanaka as Tanaka, Tuan as Tuan
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
