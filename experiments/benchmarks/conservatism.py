@@ -20,8 +20,10 @@ and on a 16-rule model of the half-car's size (experiments/benchmarks/design.py'
 rules_model(16): front damping as a fourth premise), and the largest Polya degree whose
 time stays within 5x of `EveryPair()`'s (today's) on Example 2.
 
-Run: python experiments/benchmarks/conservatism.py [--quick] [--out PATH]
-(quick: Example 1 and the pendulum only, Polya up to degree 2).
+Run: python experiments/benchmarks/conservatism.py [--quick] [--cost-only] [--cost-degree D]
+[--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2; cost-only: the
+designs read from PATH, only the cost table recomputed; cost-degree: the largest Polya degree
+on the 16-rule model, default 1: degree 2 has 3876 blocks per channel there).
 Times are wall seconds on a shared machine: read them as ratios within one run.
 """
 
@@ -135,11 +137,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--cost-only", action="store_true")
+    ap.add_argument("--cost-degree", type=int, default=1)
     args = ap.parse_args(argv)
     max_degree = 2 if args.quick else 3
     res = {"platform": platform.platform(), "python": platform.python_version(), "quick": args.quick,
            "designs": {}}
-    for name, model, lam, spec in _cases(args.quick):
+    if args.cost_only:
+        import json
+
+        res = json.loads(args.out.read_text())
+    for name, model, lam, spec in ([] if args.cost_only else _cases(args.quick)):
         row, d = _design_row(name, model, lam, spec, max_degree)
         res["designs"][name] = row
         if name == "ex2_half_car":
@@ -154,7 +162,7 @@ def main(argv=None) -> int:
                                        | {"time_ratio": a["seconds"] / base} for a in ex2],
                        "largest_polya_degree_within_5x": max((int(a["relaxation"].split("=")[1].rstrip(")"))
                                                               for a in within), default=0),
-                       "rules_16": _cost_16(2)}
+                       "rules_16": _cost_16(args.cost_degree)}
     write_json(args.out, res)
     print(f"written: {args.out}")
     return 0
