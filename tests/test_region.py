@@ -1,0 +1,149 @@
+"""The region-of-validity certificate (synthesis/region.py) against independent numbers: face
+margins from a NumPy eigen-decomposition of X, the reachable set of a 1-rule linear model
+from its controllability Gramian, a dropped face caught, the simulated cross-check on the
+pendulum at a small size, and the bad inputs (ValueError before any solve)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from tsfm_jax.core.initial_set import InitialSet
+from tsfm_jax.core.region import Disturbance, Faces, RegionRequest
+from tsfm_jax.plants.half_car import HalfCar
+from tsfm_jax.plants.inverted_pendulum import InvertedPendulum
+from tsfm_jax.synthesis import design
+from tsfm_jax.synthesis.region import certify_region, region_check, region_faces, scaled_set
+
+BOX = InitialSet.box([-0.1, -0.1], [0.1, 0.1])
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    p = InvertedPendulum()
+    return p, design(p, p.default_lam())
+
+
+@pytest.fixture(scope="module")
+def pend_cert(pendulum):
+    p, d = pendulum
+    return certify_region(p, d.K, RegionRequest(BOX, Disturbance(1.0, "peak")))
+
+
+def test_faces_of_the_pendulum_region():
+    f = region_faces(InvertedPendulum(theta_max=0.4))
+    np.testing.assert_array_equal(f.a, [[1.0, 0.0], [-1.0, 0.0]])
+    np.testing.assert_array_equal(f.b, [0.4, 0.4])
+    assert f.names == ("theta <= 0.4", "theta >= -0.4")
+
+
+def test_face_margins_against_numpy_eigen(pend_cert):
+    """max over {x' X^-1 x <= 1} of a' x, from the eigen-decomposition X = U diag(l) U':
+    x = U sqrt(l) y, |y| <= 1, so the maximum is |sqrt(l) U' a|; and a boundary point
+    attains it."""
+    c = pend_cert
+    lam, U = np.linalg.eigh(c.X)
+    for a, b, r in zip(c.faces.a, c.faces.b, c.face_ratios, strict=True):
+        y = np.sqrt(lam) * (U.T @ a)
+        assert r == pytest.approx(np.linalg.norm(y) / b, rel=1e-10)
+        x = U @ (np.sqrt(lam) * y / np.linalg.norm(y))  # the maximizer, on the boundary
+        assert x @ np.linalg.solve(c.X, x) == pytest.approx(1.0, rel=1e-10)
+        assert a @ x == pytest.approx(np.linalg.norm(y), rel=1e-10)
+    assert c.verified, c.reasons
+    # the vertices' values re-derived by an explicit inverse
+    Xi = np.linalg.inv(c.X)
+    np.testing.assert_allclose(c.set_values, [v @ Xi @ v for v in BOX.vertices], rtol=1e-9)
+
+
+def test_reachable_set_of_a_linear_model_is_its_gramian():
+    """x' = A x + B w from x(0) = 0, ||w||_2 <= W: the reachable set is {x' Wc^-1 x <= W^2}
+    (Wc the controllability Gramian), so the largest W keeping a' x <= b is
+    b / sqrt(a' Wc a); the bisection of the certified size must find it."""
+    A = np.array([[0.0, 1.0], [-2.0, -1.5]])
+    B = np.array([[0.0], [1.0]])
+    model = {"A": A, "B1": np.array([[0.0], [1.0]]), "B2": B, "C": np.eye(2), "D": np.zeros((2, 1))}
+    a = np.array([[1.0, 0.0], [-1.0, 0.0], [0.3, 1.0]])
+    Wc = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    reach = np.sqrt(np.einsum("ln,nm,lm->l", a, Wc, a))
+    tiny = InitialSet.box([0.0, 0.0], [0.0, 0.0])  # x(0) = 0
+    for l in range(3):  # each face in turn the binding one (a dropped face changes the answer)
+        b = np.where(np.arange(3) == l, 1.0, 2.0) * reach
+        faces = Faces(a, b, ("a", "b", "c"))
+        cert = certify_region(model, np.zeros((1, 1, 2)), RegionRequest(tiny, Disturbance(0.1)), faces=faces)
+        assert cert.verified, cert.reasons
+        assert cert.largest_disturbance == pytest.approx(1.0, rel=2e-3)
+    expect = 1.0
+    # just above the Gramian's figure no certificate exists
+    over = certify_region(model, np.zeros((1, 1, 2)), RegionRequest(tiny, Disturbance(1.02 * expect)),
+                          faces=faces, bisect=False)
+    assert not over.verified
+
+
+def test_every_face_is_checked(pendulum, pend_cert):
+    """A mutation dropping any face fails here: with face l alone moved inside the
+    ellipsoid's reach, the check refuses and names exactly that face."""
+    p, d = pendulum
+    c = pend_cert
+    sys = p.ts_model().to_system()
+    for l in range(len(c.faces.b)):
+        b = c.faces.b.copy()
+        b[l] = 0.9 * c.face_ratios[l] * c.faces.b[l]
+        moved = Faces(c.faces.a, b, c.faces.names)
+        bad = region_check(sys, d.K, c.X, c.mu, c.alpha, moved, c.initial_set, c.disturbance)
+        assert [r for r in bad.reasons if "face" in r] == [
+            f"region: the invariant ellipsoid crosses the face {c.faces.names[l]!r} (reaches "
+            f"{c.face_ratios[l] * c.faces.b[l] / b[l]:.6g} of it)"]
+
+
+def test_check_names_the_failing_vertex(pendulum, pend_cert):
+    p, d = pendulum
+    c = pend_cert
+    big = scaled_set(BOX, 3 * c.largest_scale)
+    bad = region_check(p.ts_model().to_system(), d.K, c.X, c.mu, c.alpha, c.faces, big, c.disturbance)
+    assert any("initial-set vertex 0" in r for r in bad.reasons)
+
+
+def test_simulated_crosscheck_pendulum(pendulum, pend_cert):
+    """Cases from the certified set (largest certified box) with the gust at the
+    certified peak never leave the region; from 2x that box some do."""
+    from tsfm_jax.sim.region import crosscheck, inside_certified
+    from tsfm_jax.sim.sweep import sample_load_cases
+
+    p, d = pendulum
+    c = pend_cert
+    assert c.largest_scale > 1.0
+    plants = sample_load_cases(p, 24, seed=3)  # gust = 1.0 = the certified peak
+    inside = crosscheck(plants, d, c, scaled_set(BOX, c.largest_scale), 24, t1=4.0, n_save=201)
+    assert inside.left == 0 and inside.worst_ratio <= 1.0
+    outside = crosscheck(plants, d, c, scaled_set(BOX, 2 * c.largest_scale), 24, t1=4.0, n_save=201)
+    assert outside.left > 0
+    assert inside_certified(c, BOX.vertices).all()
+    assert not inside_certified(c, 3 * c.largest_scale * BOX.vertices).any()
+
+
+def test_record_round_trip(pend_cert):
+    from tsfm_jax.synthesis.region import RegionCertificate
+
+    back = RegionCertificate.from_dict(pend_cert.to_dict())
+    assert back.verified and back.face_ratios == pend_cert.face_ratios
+    assert back.largest_scale == pend_cert.largest_scale and back.disturbance == pend_cert.disturbance
+
+
+def test_bad_input_before_any_solve(pendulum, monkeypatch):
+    p, d = pendulum
+    import cvxpy as cp
+
+    monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
+    with pytest.raises(ValueError, match=r"^region.initial_set: not inside the region: vertex 0 .*theta >= -0.5"):
+        certify_region(p, d.K, RegionRequest(InitialSet.box([-0.6, -0.1], [0.6, 0.1])))
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="^disturbance: the disturbance size must be positive and finite"):
+            Disturbance(bad)
+    with pytest.raises(ValueError, match="^--disturbance: "):
+        Disturbance.parse("peak=-2", "--disturbance")
+    with pytest.raises(ValueError, match="^region: the premises of HalfCar are all constant parameters"):
+        region_faces(HalfCar())
+    assert dataclasses.replace(Disturbance(1.0), size=2.0).size == 2.0
