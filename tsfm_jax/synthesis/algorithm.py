@@ -127,10 +127,26 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
     peak tangents and certificate options), with `solver`'s strategy (`Auto`: fall back)."""
     beta = 1.0 / (1.0 + abs(lam)) if spec.peak_beta is None else spec.peak_beta
     dilation = spec.peak_dilation or tuple(dict.fromkeys((abs(lam) / 2, abs(lam) / 8, 1.0)))
-    peak_opts = {"beta": float(beta), "tangent_steps": spec.peak_steps, "dilation": dilation}
-    d, outcome = solver.run(lambda s: (x := _solve_certify(problem, spec, lam, st, t0, build, solver, peak_opts, s),
-                                       x.certificate.solver, x.reasons),
-                            problem.conic_dimension, say=st.say)
+    # the form (c) row blocks need beta (G_j + G_j') - beta^2 X >= 0 at the first solve: a
+    # default beta too large for the X an initial set needs leaves no point at all (issue 26's
+    # flexible arm: beta = 1/6 infeasible for every u_max, 1/60 certified), so a default beta
+    # is retried at 1/10 and 1/100 of itself before the error is raised
+    retry = spec.peak_beta is None and problem.form == "dilated" and (problem.peak or problem.input_bound)
+    betas = (beta, beta / 10, beta / 100) if retry else (beta,)
+    for k, b in enumerate(betas):
+        peak_opts = {"beta": float(b), "tangent_steps": spec.peak_steps, "dilation": dilation}
+        try:
+            d, outcome = solver.run(lambda s, o=peak_opts: (x := _solve_certify(problem, spec, lam, st, t0, build,
+                                                                                solver, o, s),
+                                                            x.certificate.solver, x.reasons),
+                                    problem.conic_dimension, say=st.say)
+            break
+        except DesignError as e:
+            if k + 1 == len(betas):
+                tried = ", ".join(f"{v:.4g}" for v in betas)
+                raise DesignError(f"{e} (peak_beta tried: {tried})" if len(betas) > 1 else str(e),
+                                  status=e.status, spec=e.spec) from None
+            st.say(f"no point with peak_beta {b:.4g}; retrying with {betas[k + 1]:.4g}")
     if outcome is d.certificate.solver:
         return d
     cert = dataclasses.replace(d.certificate, solver=outcome)
