@@ -35,7 +35,6 @@ from ..core.initial_set import InitialSet
 from ..core.region import Disturbance, Faces, RegionRequest
 from ..core.relaxation import AbstractRelaxation, EveryPair
 from . import lmi
-from ._certificate import H2_RTOL
 from ._errors import DesignError
 from ._system import System, as_system, check_rule_gains
 from .scaling import Scaling, compute_scaling
@@ -43,8 +42,8 @@ from .solver import AbstractSDPSolver, Auto, as_solver
 
 #: strictness margin of the decay blocks in the scaled data (as design.h2.EPS)
 EPS = 1e-5
-#: relative tolerance of the face and initial-set clauses
-RTOL = H2_RTOL
+#: relative tolerance of the face and initial-set clauses (the certificate's H2_RTOL)
+RTOL = 1e-6
 #: bisection steps of `largest_scale` / `largest_disturbance` (relative width 2^-12 of the bracket)
 BISECT_STEPS = 12
 #: the decay rate used by the design SDP for a peak bound without alpha (the a-posteriori
@@ -205,7 +204,8 @@ def region_blocks(problem) -> list:
     problem.mu_region."""
     s = problem.ssys
     faces, iset, dist = problem.region_data
-    relax = getattr(problem, "relaxation", None) or EveryPair()
+    relax = getattr(problem, "relaxation", None)
+    relax = relax if isinstance(relax, AbstractRelaxation) else EveryPair()
     eps, n = problem.eps, s.n
     if problem.form == "dilated":
         X = cp.Variable((n, n), symmetric=True, name="X_region")
