@@ -13,6 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .initial_set import InitialSet
+from .region import RegionRequest
 
 #: "dilated" (Lemma 2 (c)), "common" (Lemma 2 (b)), "analysis" (fixed gains, form (b))
 FORMS = ("dilated", "common", "analysis")
@@ -71,6 +72,12 @@ class Specification:
     - lmi_surfaces: also solve the sliding gains of eq. (58) (B1_j' P_j B1_j = I), recorded
       beside the exact ones for comparison with the paper (not a clause).
 
+    The region of validity (docs/METHOD.md section 13):
+    - region: a `RegionRequest` (initial set, disturbance size) or None: the design also
+      keeps every trajectory from that set, under that disturbance, inside the sector
+      region of a plant with state premises (an invariant ellipsoid inside its faces); the
+      certificate checks it (`Certificate.region`).
+
     Records (filled in by `design`): text, a one-line statement; extra, anything else worth
     recording (SDP size, iterations, the peak tangents used, refinement provenance, ...).
 
@@ -96,6 +103,7 @@ class Specification:
     peak_steps: int = 3
     blend_samples: int = 32
     lmi_surfaces: bool = True
+    region: RegionRequest | None = None
 
     def __post_init__(self):
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -160,6 +168,8 @@ class Specification:
                 raise ValueError(f"peak_dilation: every time scale must be finite and > 0, got {dil.tolist()}")
             put("peak_dilation", tuple(float(v) for v in dil))
         put("peak_steps", _count(self.peak_steps, "peak_steps"))
+        if self.region is not None:
+            put("region", RegionRequest.from_dict(self.region))
         put("blend_samples", _count(self.blend_samples, "blend_samples"))
 
     @property
@@ -179,7 +189,8 @@ class Specification:
                 "peak_beta": self.peak_beta,
                 "peak_dilation": None if self.peak_dilation is None else list(self.peak_dilation),
                 "peak_steps": self.peak_steps, "blend_samples": self.blend_samples,
-                "lmi_surfaces": self.lmi_surfaces}
+                "lmi_surfaces": self.lmi_surfaces,
+                "region": None if self.region is None else self.region.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Specification:
@@ -197,7 +208,7 @@ class Specification:
                    input_bound=opt("input_bound", tuple), initial_set=opt("initial_set", InitialSet.from_dict),
                    peak_beta=opt("peak_beta", float), peak_dilation=opt("peak_dilation", tuple),
                    peak_steps=int(d.get("peak_steps", 3)), blend_samples=int(d.get("blend_samples", 32)),
-                   lmi_surfaces=bool(d.get("lmi_surfaces", True)))
+                   lmi_surfaces=bool(d.get("lmi_surfaces", True)), region=opt("region", RegionRequest.from_dict))
 
 
 def _name(c, arg: str) -> str:
