@@ -8,8 +8,9 @@ into LMIs and an a-posteriori check (synthesis/region.py).
   `size`; kind "peak" bounds |w(t)| (Euclidean) by `size` at every t, with the decay rate
   `alpha` of the invariant-ellipsoid argument (None: a line search picks it).
 - `Faces(a, b, names)`: the region box as half-spaces a_l' x <= b_l.
-- `RegionRequest(initial_set, disturbance)`: the set of initial states (an `InitialSet`;
-  None: the plant's `initial_set()`) and the disturbance (None: w = 0).
+- `RegionRequest(initial_set, disturbance, faces)`: the set of initial states (an
+  `InitialSet`; None: the plant's `initial_set()`), the disturbance (None: w = 0) and the
+  region's faces (None: the plant's sector region; `design` fills them in).
 """
 
 from __future__ import annotations
@@ -144,8 +145,11 @@ class RegionRequest:
 
     initial_set: InitialSet | None = None
     disturbance: Disturbance | None = None
+    faces: Faces | None = None
 
     def __post_init__(self):
+        if self.faces is not None and not isinstance(self.faces, Faces):
+            object.__setattr__(self, "faces", Faces.from_dict(self.faces))
         if self.initial_set is not None:
             object.__setattr__(self, "initial_set", InitialSet.from_dict(self.initial_set, "region.initial_set"))
         if self.disturbance is not None:
@@ -153,7 +157,8 @@ class RegionRequest:
 
     def to_dict(self) -> dict:
         return {"initial_set": None if self.initial_set is None else self.initial_set.to_dict(),
-                "disturbance": None if self.disturbance is None else self.disturbance.to_dict()}
+                "disturbance": None if self.disturbance is None else self.disturbance.to_dict(),
+                "faces": None if self.faces is None else self.faces.to_dict()}
 
     @classmethod
     def from_dict(cls, d) -> RegionRequest:
@@ -161,4 +166,4 @@ class RegionRequest:
             return d
         if not isinstance(d, dict):
             raise ValueError(f"region: expected an object with initial_set and disturbance, got {d!r}")
-        return cls(initial_set=d.get("initial_set"), disturbance=d.get("disturbance"))
+        return cls(initial_set=d.get("initial_set"), disturbance=d.get("disturbance"), faces=d.get("faces"))

@@ -93,6 +93,13 @@ def set_outside(iset: InitialSet, faces: Faces) -> str | None:
     return None
 
 
+def resolved(model, request: RegionRequest) -> RegionRequest:
+    """`request` with its faces and initial set filled in from `model` and checked
+    (`resolve_request`): what `design` records in the specification."""
+    faces, iset, dist = resolve_request(model, request)
+    return RegionRequest(initial_set=iset, disturbance=dist, faces=faces)
+
+
 def resolve_request(model, request: RegionRequest, faces: Faces | None = None
                     ) -> tuple[Faces, InitialSet, Disturbance | None]:
     """(faces, initial set, disturbance) of `request` for `model`, checked before any
@@ -100,7 +107,7 @@ def resolve_request(model, request: RegionRequest, faces: Faces | None = None
     plant's `initial_set()`, of the model's dimension and inside the region."""
     if not isinstance(request, RegionRequest):
         raise ValueError(f"region: expected a RegionRequest, got {type(request).__name__}")
-    faces = region_faces(model) if faces is None else faces
+    faces = faces if faces is not None else request.faces if request.faces is not None else region_faces(model)
     iset = request.initial_set
     if iset is None:
         hook = getattr(model, "initial_set", None)
@@ -523,3 +530,15 @@ def largest_disturbance(model, K, request: RegionRequest, **kw) -> float:
     if request.disturbance is None:
         raise ValueError("region.disturbance: needed (its kind) for the largest certified size")
     return certify_region(model, K, request, bisect=True, **kw).largest_disturbance
+
+
+def region_check_of(problem, sys: System, K) -> RegionCertificate:
+    """`region_check` on a solved `DesignProblem`'s X_region (unscaled) and mu, with the
+    gains K "r m n" the laws use."""
+    faces, iset, dist = problem.region_data
+    X = problem.scaling.unscale_x(np.asarray(problem.X_region.value, dtype=float))
+    mu = problem.mu_region
+    mu = 0.0 if mu is None else float(mu.value) if isinstance(mu, cp.Variable) else float(mu)
+    relax = getattr(problem, "relaxation", None)
+    relax = relax if isinstance(relax, AbstractRelaxation) else EveryPair()
+    return region_check(sys, K, X, mu, problem.alpha_region, faces, iset, dist, relax)
