@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from .region import RegionCertificate
 from .solver import SolverOutcome
 
 #: relative tolerance of the true-norm and bound clauses (well above a Lyapunov solve's
@@ -259,6 +260,8 @@ class Certificate:
     rtol: float = H2_RTOL
     lam_rtol: float = LAM_RTOL
     input_bound: InputBoundCertificate | None = None
+    #: the region of validity (synthesis/region.py), a clause when given
+    region: RegionCertificate | None = None
 
     def __post_init__(self):
         # every channel judged with this certificate's tolerance
@@ -286,6 +289,8 @@ class Certificate:
             out.extend(ch.reasons)
         if self.input_bound is not None:
             out.extend(self.input_bound.reasons)
+        if self.region is not None:
+            out.extend(self.region.reasons)
         if self.lemma3_required:
             if not self.lemma3:
                 out.append("Lemma 3: not checked")
@@ -330,7 +335,8 @@ class Certificate:
                 "abscissa": self.abscissa, "stability_over": self.stability_over,
                 "surfaces": None if self.surfaces is None else self.surfaces.to_dict(),
                 "cond_G": list(self.cond_G), "note": self.note, "rtol": self.rtol, "lam_rtol": self.lam_rtol,
-                "input_bound": None if self.input_bound is None else self.input_bound.to_dict()}
+                "input_bound": None if self.input_bound is None else self.input_bound.to_dict(),
+                "region": None if self.region is None else self.region.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Certificate:
@@ -345,7 +351,8 @@ class Certificate:
                    surfaces=SurfaceCheck.from_dict(d.get("surfaces")),
                    cond_G=tuple(float(v) for v in d.get("cond_G") or ()), note=str(d.get("note", "")),
                    rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)),
-                   input_bound=InputBoundCertificate.from_dict(d.get("input_bound")))
+                   input_bound=InputBoundCertificate.from_dict(d.get("input_bound")),
+                   region=RegionCertificate.from_dict(d.get("region")))
 
 
 class CertifiedRecord:

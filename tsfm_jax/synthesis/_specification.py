@@ -84,5 +84,12 @@ def resolve(model, sys: System, spec: Specification | None) -> Specification:
         if callable(hook):
             iset = hook()
     peak, input_bound, iset = check_peak_spec(sys, objective, bounds, peak, spec.input_bound, iset, spec.relaxed)
+    region = spec.region
+    if region is not None:
+        from .region import resolved
+
+        region = resolved(model, region)
+        if region.faces.n != sys.n:
+            raise ValueError(f"region: faces of dimension {region.faces.n}, the model has n={sys.n} states")
     return dataclasses.replace(spec, objective=objective, bounds=bounds, peak=peak, input_bound=input_bound,
-                               initial_set=iset)
+                               initial_set=iset, region=region)

@@ -25,6 +25,7 @@ from ._gains import Gains
 from ._result import Design, FailedDesign
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
+from .region import region_check_of
 from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
@@ -194,6 +195,8 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
                           structured=structured, relaxed=problem.relaxed, bounds=bound_values,
                           n_random=spec.blend_samples, surfaces=surfaces, peak=problem.peak, X_input=X_input,
                           input_bound=problem.input_bound, initial_set=problem.initial_set)
+    if problem.region_data is not None:  # the region of validity, on the returned X_region and K
+        cert = dataclasses.replace(cert, region=region_check_of(problem, sys, K))
     tcert = time.perf_counter() - tc
     st.say(f"certificate done in {tcert:.1f} s: "
            + ("verified" if cert.verified else "NOT verified: " + "; ".join(cert.reasons)))

@@ -28,6 +28,7 @@ from ._errors import DesignError
 from ._specification import Specification, resolve
 from ._system import System, as_system, check_lam
 from .eigenstructure import annihilators
+from .region import region_blocks, resolve_request
 from .scaling import compute_scaling
 from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver
 
@@ -121,6 +122,9 @@ class DesignProblem:
         self.channels, self.bounds = tuple(spec.objective), dict(spec.bounds)
         self.peak, self.input_bound, self.initial_set = tuple(spec.peak), spec.input_bound, spec.initial_set
         self.sys = sys
+        #: (faces, initial set, disturbance) of spec.region (synthesis/region.py), or None
+        self.region_data = None if spec.region is None else resolve_request(model, spec.region)
+        self.X_region = self.mu_region = None
         self.form, self.structured, self.relaxed = spec.form, spec.structured, spec.relaxed
         self.eps = EPS if spec.eps is None else float(spec.eps)
         self.scaling = compute_scaling(sys, "auto" if spec.scaling is None else spec.scaling)
@@ -230,6 +234,8 @@ class DesignProblem:
         if self.input_bound is not None:
             cons.extend(self._input_blocks())
             input_cons = [cp.diag(Q) <= u2 for Q, u2 in self._input_rows]
+        if self.region_data is not None:
+            cons.extend(region_blocks(self))
         obj = cp.sum(cp.hstack([self.gamma[c] for c in self.channels])) if self.channels \
             else cp.Constant(0.0)
         self.problem = cp.Problem(cp.Minimize(obj), cons + input_cons
