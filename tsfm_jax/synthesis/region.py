@@ -44,6 +44,9 @@ from .solver import AbstractSDPSolver, Auto, as_solver
 EPS = 1e-5
 #: relative tolerance of the face and initial-set clauses (the certificate's H2_RTOL)
 RTOL = 1e-6
+#: the initial-set and face conditions are imposed at 1 - MARGIN instead of 1, so that the
+#: solver's feasibility tolerance stays inside the certificate's RTOL
+MARGIN = 1e-5
 #: bisection steps of `largest_scale` / `largest_disturbance` (relative width 2^-12 of the bracket)
 BISECT_STEPS = 12
 #: the decay rate used by the design SDP for a peak bound without alpha (the a-posteriori
@@ -177,7 +180,8 @@ def _set_and_faces(X, mu, dist, iset: InitialSet, faces: Faces, sc: Scaling, t=N
     variable (a_l' X a_l <= t b_l^2), None: t = 1."""
     n = X.shape[0]
     cons = []
-    slack = 1.0 if (mu is None or dist.kind != "energy") else 1.0 - dist.size**2 * mu
+    one = 1.0 - MARGIN
+    slack = one if (mu is None or dist.kind != "energy") else one - dist.size**2 * mu
     if iset.kind == "vertices":
         for v in iset.vertices / sc.t[None, :]:
             if np.any(v):
@@ -193,7 +197,7 @@ def _set_and_faces(X, mu, dist, iset: InitialSet, faces: Faces, sc: Scaling, t=N
     As = faces.a * sc.t[None, :]
     for a, b in zip(As, faces.b, strict=True):
         lhs = a @ X @ a
-        cons.append(lhs <= (t if t is not None else 1.0) * b * b)
+        cons.append(lhs <= (t if t is not None else one) * b * b)
     return cons
 
 
