@@ -209,7 +209,8 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
         extra={"n_psd": problem.n_psd, "iterations": out.iterations,
                **({"peak_beta": peak_opts["beta"], "peak_dilation": out.dilation,
                    "peak_solves": out.tangent_solves}
-                  if problem.form == "dilated" and (problem.peak or problem.input_bound) else {}),
+                  if problem.form == "dilated" and (problem.peak or problem.input_bound
+                                                    or problem.region_data is not None) else {}),
                "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"
                + ("; for the peak channels the energy-to-peak gain sup_t |z_k(t)| / ||w||_2 itself (not squared), "
                   "every row k" if problem.peak else "")})

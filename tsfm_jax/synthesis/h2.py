@@ -408,7 +408,8 @@ class DesignProblem:
 
     def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> SDPSolution:
         """`_solve_once` at each dilation s of `dilation` in turn, until one returns a point."""
-        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None)):
+        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None
+                                                                or self.region_data is not None)):
             return self._solve_once(lam, solver, bounds, beta, steps)
         cands = [float(v) for v in np.atleast_1d(np.asarray(dilation, dtype=float))]
         if not cands or not all(np.isfinite(v) and v > 0 for v in cands):
