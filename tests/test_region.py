@@ -147,3 +147,48 @@ def test_bad_input_before_any_solve(pendulum, monkeypatch):
     with pytest.raises(ValueError, match="^region: the premises of HalfCar are all constant parameters"):
         region_faces(HalfCar())
     assert dataclasses.replace(Disturbance(1.0), size=2.0).size == 2.0
+
+
+@pytest.mark.parametrize("form", ["dilated", "common"])
+def test_design_constraint_certified_and_recorded(form):
+    """spec.region makes the design keep the ellipsoid inside the faces; the certificate's
+    region clause is re-derived on the returned X_region and K (NumPy), survives the design
+    file, and the fixed-gain analysis of the same gains certifies at least as much."""
+    from tsfm_jax.synthesis import Design, Specification
+
+    p = InvertedPendulum()
+    req = RegionRequest(InitialSet.box([-0.3, -0.3], [0.3, 0.3]), Disturbance(1.0, "peak"))
+    kw = {} if form == "dilated" else {"form": "common", "structured": False}
+    spec = Specification(objective=("angle",), bounds={"effort": 1.0}, region=req, **kw)
+    d = design(p, p.default_lam(), spec)
+    assert d.verified, d.reasons
+    rc = d.certificate.region
+    assert rc is not None and rc.verified and max(rc.face_ratios) <= 1.0
+    assert d.spec.region.faces.names == ("theta <= 0.5", "theta >= -0.5")
+    back = Design.from_dict(d.to_dict())
+    assert back.certificate.region.face_ratios == rc.face_ratios and back.verified
+    assert back.spec.region.disturbance == req.disturbance
+    # the recorded X_region re-checked from scratch: the same numbers
+    again = region_check(p.ts_model().to_system(), d.K, rc.X, rc.mu, rc.alpha, rc.faces, rc.initial_set,
+                         rc.disturbance)
+    np.testing.assert_allclose(again.face_ratios, rc.face_ratios, rtol=1e-12)
+    fixed = certify_region(p, d.K, req, bisect=False)
+    assert fixed.verified and max(fixed.face_ratios) <= max(rc.face_ratios) * (1 + 1e-6)
+
+
+def test_design_region_bad_input_before_any_solve(monkeypatch):
+    from tsfm_jax.synthesis import Specification
+
+    import cvxpy as cp
+
+    monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
+    p = InvertedPendulum()
+    bad = Specification(objective=("angle",), bounds={"effort": 1.0},
+                        region=RegionRequest(InitialSet.box([-0.7, -0.1], [0.7, 0.1])))
+    with pytest.raises(ValueError, match="^region.initial_set: not inside the region"):
+        design(p, p.default_lam(), bad)
+    with pytest.raises(ValueError, match="^region.initial_set: none given and the plant declares no initial_set"):
+        design(p, p.default_lam(), Specification(objective=("angle",), bounds={"effort": 1.0},
+                                                 region=RegionRequest()))
+    with pytest.raises(ValueError, match="^region: the premises of HalfCar are all constant parameters"):
+        design(HalfCar(), -2.0, dataclasses.replace(HalfCar().design_spec(), region=RegionRequest()))
