@@ -34,6 +34,7 @@ import argparse
 
 from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
+from ._region import add_region_args, region_lines, region_request, with_largest
 
 #: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
 #: (tests/test_cli_startup.py checks it against tsfm_jax.synthesis.solver); the --solver
@@ -63,7 +64,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--initial-box", dest="initial_box", metavar="LO:HI[,LO:HI...]", default=None,
                    help="the initial set of --input-bound: a box, one LO:HI per state, written --initial-box=LO:HI,... "
                         "(a value starting with - needs the =) (default: the plant's "
-                        "initial_set(), or the model file's \"initial_set\")")
+                        "initial_set(), or the model file's \"initial_set\"); for a plant whose premises read the "
+                        "state it also certifies the region of validity (docs/METHOD.md section 13)")
+    add_region_args(p)
     p.add_argument("--solver", choices=registry.names("solver"), default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "
                         f"{AUTO_IPM_MIN_CONIC_DIM} (the half-car and larger), clarabel below (Example 1, "
@@ -96,6 +99,11 @@ def run(args) -> int:
     bounds = parse_assignments(args.bounds, "--bound")
     peaks = parse_peaks(args.peaks, bounds, model)
     input_bound, initial_set = parse_input_bound(args, plant, model)
+    region = region_request(args, plant, initial_set if args.initial_box is not None else None)
+    if args.initial_box is not None and input_bound is None and region is None:
+        raise UserError("--initial-box: the initial set is only used with --input-bound, or by the region "
+                        "certificate of a plant whose premises read the state")
+    initial_set = initial_set if input_bound is not None else None
     channels = args.channels
     base, peak = Specification(), None
     if channels is None and not bounds and plant is not None:
@@ -117,9 +125,11 @@ def run(args) -> int:
         peak = (*marks, *peaks)
     spec = dataclasses.replace(base, objective=None if channels is None else tuple(channels), bounds=bounds,
                                peak=peak, structured=not args.unstructured, input_bound=input_bound,
-                               initial_set=initial_set)
-    d = design(model, lam, spec, solver=from_name(args.solver, "--solver"),
+                               initial_set=initial_set, region=region)
+    d = design(plant if region is not None else model, lam, spec, solver=from_name(args.solver, "--solver"),
                progress=False if args.quiet else (True if args.verbose else None))
+    if region is not None:
+        d = with_largest(d, plant)
     d.to_json(args.out)
     print(summary(d, args.out))
     return 0
@@ -188,8 +198,6 @@ def parse_input_bound(args, plant, model):
     if u is not None and iset is None:
         raise UserError("--input-bound: needs an initial set: --initial-box, the plant's initial_set() or the "
                         "model file's \"initial_set\"")
-    if iset is not None and u is None:
-        raise UserError("--initial-box: the initial set is only used with --input-bound")
     return u, iset
 
 
@@ -209,6 +217,7 @@ def summary(d, out: str | None = None) -> str:
     if ib is not None:
         lines.append("  input bound from the initial set: |u| <= (" + ", ".join(f"{v:.6g}" for v in ib.mu)
                      + ") certified, u_max (" + ", ".join(f"{v:g}" for v in ib.u_max) + ")")
+    lines += region_lines(d)
     if cert.lemma3:
         lines.append(f"  Lemma 3 (lam={d.lam:g} multiplicity m on each A_j + B1_j K_j): "
                      f"{cert.lemma3_ok}, max residual {max(r.residual for r in cert.lemma3):.2e}")
