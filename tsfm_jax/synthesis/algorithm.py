@@ -134,6 +134,7 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
     # is retried at 1/10 and 1/100 of itself before the error is raised
     retry = spec.peak_beta is None and problem.form == "dilated" and (problem.peak or problem.input_bound)
     betas = (beta, beta / 10, beta / 100) if retry else (beta,)
+    errors = []
     for k, b in enumerate(betas):
         peak_opts = {"beta": float(b), "tangent_steps": spec.peak_steps, "dilation": dilation}
         try:
@@ -143,10 +144,13 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
                                     problem.conic_dimension, say=st.say)
             break
         except DesignError as e:
+            errors.append((b, e))
             if k + 1 == len(betas):
-                tried = ", ".join(f"{v:.4g}" for v in betas)
-                raise DesignError(f"{e} (peak_beta tried: {tried})" if len(betas) > 1 else str(e),
-                                  status=e.status, spec=e.spec) from None
+                # the first error that says by how much the bounds fail (phase one), else the first
+                b0, e = next(((v, x) for v, x in errors if "smallest achievable" in str(x)), errors[0])
+                others = ", ".join(f"{v:.4g}" for v in betas if v != b0)
+                raise DesignError(f"{e} (at peak_beta {b0:.4g}; no point either at {others})" if len(betas) > 1
+                                  else str(e), status=e.status, spec=e.spec) from None
             st.say(f"no point with peak_beta {b:.4g}; retrying with {betas[k + 1]:.4g}")
     if outcome is d.certificate.solver:
         return d
