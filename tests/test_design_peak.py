@@ -374,7 +374,7 @@ def test_initial_set_contains_origin_on_the_boundary_and_samples_inside():
     (["--input-bound", "200"], "--input-bound: needs an initial set"),
     (["--input-bound", "200", "--initial-box=0.1:0.3,-1:1"], "--initial-box: the box does not contain the equilibrium"),
     (["--input-bound", "200,1", "--initial-box=-0.1:0.3,-1:1"], "--input-bound: expected 1 values"),
-    (["--initial-box=-0.1:0.3,-1:1"], "only used with --input-bound"),
+    (["--initial-box=-0.1:0.3,-1:1", "--no-region"], "only used with --input-bound"),
 ])
 def test_cli_bad_peak_input_one_line(argv, match, capsys, tmp_path):
     from tsfm_jax.cli import main
