@@ -50,6 +50,7 @@ def test_fixed_gain_input_bound_within_2x_of_simulated_peak(arm):
     assert mu >= max(abs(float(K[0] @ v)) for K in d.K for v in V)
 
 
+@pytest.mark.slow
 def test_input_bound_design_has_a_point(arm):
     """u_max = 200 N m from the declared box: no point with beta = 1/6 before the fix."""
     p, _ = arm
@@ -57,3 +58,17 @@ def test_input_bound_design_has_a_point(arm):
     assert d.verified, d.reasons
     assert d.certificate.input_bound.mu[0] <= 200.0 * (1 + 1e-6)
     assert d.spec.extra["peak_beta"] < 1.0 / 6.0
+
+
+def test_input_bound_below_form_c_reach_certified_by_fixed_gains(arm):
+    """u_max = 14 N m: form (c) has no point at any beta; the design without the bound,
+    its gains fixed, certifies 13.9 N m from the box (within 2x of the simulated peak of
+    test_fixed_gain_input_bound_within_2x_of_simulated_peak)."""
+    p, d0 = arm
+    d = design(p, p.default_lam(), dataclasses.replace(p.design_spec(), input_bound=14.0))
+    assert d.verified, d.reasons
+    ib = d.certificate.input_bound
+    assert ib is not None and ib.mu[0] <= 14.0 and not ib.reasons
+    assert "fixed-gain analysis" in d.spec.extra["input_bound_by"]
+    assert d.spec.input_bound == (14.0,)
+    np.testing.assert_allclose(d.K, d0.K, rtol=1e-6, atol=1e-9)  # the H2 design's gains
