@@ -25,6 +25,7 @@ from ._gains import Gains
 from ._result import Design, FailedDesign
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
+from .input_bound import design_input_bound_fallback
 from .region import region_check_of
 from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
@@ -93,7 +94,13 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
     tb = time.perf_counter()
     with st("build the LMIs"):
         problem = DesignProblem(sys, spec)
-    return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
+    try:
+        return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
+    except DesignError as e:
+        if spec.input_bound is None or spec.form != "dilated":
+            raise
+        st.say("the form (c) input-bound design has no point: the design without it, gains fixed")
+        return design_input_bound_fallback(design, model, sys, spec, lam, solver, e)
 
 
 def _check_problem(problem: DesignProblem, sys, spec: Specification) -> None:
