@@ -1,4 +1,4 @@
-"""The region of validity on the command line (`tsfm-jax design`; docs/METHOD.md section 13):
+"""The region of validity on the command line (`tsfm-jax design`; docs/METHOD.md section 14):
 `--initial-box` also certifies, by default, that trajectories from the box stay inside the
 sector region of a plant with state premises; `--disturbance` gives the disturbance size
 (`energy=W`: ||w||_2 <= W, `peak=W`: |w(t)| <= W, a bare W: energy); `--no-region` opts

@@ -65,7 +65,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the initial set of --input-bound: a box, one LO:HI per state, written --initial-box=LO:HI,... "
                         "(a value starting with - needs the =) (default: the plant's "
                         "initial_set(), or the model file's \"initial_set\"); for a plant whose premises read the "
-                        "state it also certifies the region of validity (docs/METHOD.md section 13)")
+                        "state it also certifies the region of validity (docs/METHOD.md section 14)")
     add_region_args(p)
     p.add_argument("--solver", choices=registry.names("solver"), default="auto",
                    help=f"SDP solver (auto, the default: ipm for SDPs of PSD cone dimension >= "

@@ -1,6 +1,6 @@
 """The region-of-validity request: for which initial states and which disturbance size a
 design must keep every trajectory inside the sector region of its T-S model (on that set
-the T-S certificate holds for the nonlinear plant; docs/METHOD.md section 13). A record of
+the T-S certificate holds for the nonlinear plant; docs/METHOD.md section 14). A record of
 the bottom layer: a `Specification` carries one (`region=`), the design layer turns it
 into LMIs and an a-posteriori check (synthesis/region.py).
 

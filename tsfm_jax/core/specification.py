@@ -72,7 +72,7 @@ class Specification:
     - lmi_surfaces: also solve the sliding gains of eq. (58) (B1_j' P_j B1_j = I), recorded
       beside the exact ones for comparison with the paper (not a clause).
 
-    The region of validity (docs/METHOD.md section 13):
+    The region of validity (docs/METHOD.md section 14):
     - region: a `RegionRequest` (initial set, disturbance size) or None: the design also
       keeps every trajectory from that set, under that disturbance, inside the sector
       region of a plant with state premises (an invariant ellipsoid inside its faces); the

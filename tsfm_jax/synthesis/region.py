@@ -1,4 +1,4 @@
-"""The region of validity, certified (docs/METHOD.md section 13): an invariant ellipsoid
+"""The region of validity, certified (docs/METHOD.md section 14): an invariant ellipsoid
 E = {x : x' X^-1 x <= 1} of the closed loop x' = A(h) x + B2(h) w, A(h) = sum_ij h_i h_j
 (A_i + B1_i K_j), that holds the declared initial set, absorbs the disturbance and lies
 inside every face a_l' x <= b_l of the sector region. While x stays in E it stays in the
@@ -164,7 +164,7 @@ def _block_dilated(A, B1, B2, G, Y, X, mu, alpha, s):
     """Phi_ij in the dilated form (peak.decay_dilated_expr with -mu I and A + alpha/2 I):
     [[-(G + G'), *, *], [(A + alpha/2) G + B1 Y + s G + X, -2 s X, *], [0, B2', -mu I]];
     with N = [[A_ij + (alpha/2 + s) I, I, 0], [0, 0, I]] the G terms cancel and N (.) N' is
-    the form (b) block (docs/METHOD.md section 13)."""
+    the form (b) block (docs/METHOD.md section 14)."""
     n = A.shape[0]
     T21 = A @ G + (0.5 * alpha + s) * G + B1 @ Y + X
     rows = [[-(G + G.T), T21.T], [T21, -2 * s * X]]
