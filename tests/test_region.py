@@ -177,9 +177,9 @@ def test_design_constraint_certified_and_recorded(form):
 
 
 def test_design_region_bad_input_before_any_solve(monkeypatch):
-    from tsfm_jax.synthesis import Specification
-
     import cvxpy as cp
+
+    from tsfm_jax.synthesis import Specification
 
     monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
     p = InvertedPendulum()

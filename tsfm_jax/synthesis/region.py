@@ -336,12 +336,13 @@ class RegionCertificate:
 
 
 def region_check(sys: System, K, X, mu: float, alpha: float, faces: Faces, iset: InitialSet,
-                 dist: Disturbance | None, relaxation: AbstractRelaxation = EveryPair()) -> RegionCertificate:
+                 dist: Disturbance | None, relaxation: AbstractRelaxation | None = None) -> RegionCertificate:
     """Every number of the region certificate re-derived with NumPy on the unscaled X "n n"
     and gains K "r m n" (module docstring): the relaxation's weighted sums of the blocks
     Phi_ij (lmi.definiteness_margin), v' X^-1 v at the initial set's vertices (Cholesky) or
     the largest generalized eigenvalue of (E, X), and sqrt(a_l' X a_l) / b_l per face."""
     K = check_rule_gains(sys, K)
+    relaxation = EveryPair() if relaxation is None else relaxation
     X = 0.5 * (np.asarray(X, float) + np.asarray(X, float).T)
     mu = float(mu) if dist is not None else 0.0
     blocks = {}
@@ -451,8 +452,8 @@ def _best(ss, Ks, sc, faces, iset, dist, relaxation, solver, eps, sys, K):
     return best
 
 
-def certify_region(model, K, request: RegionRequest = RegionRequest(), *, faces: Faces | None = None,
-                   relaxation: AbstractRelaxation = EveryPair(), solver: AbstractSDPSolver = Auto(),
+def certify_region(model, K, request: RegionRequest | None = None, *, faces: Faces | None = None,
+                   relaxation: AbstractRelaxation | None = None, solver: AbstractSDPSolver = Auto(),
                    eps: float = EPS, bisect: bool = True, scaling=None) -> RegionCertificate:
     """The region certificate of fixed gains K "r m n" on `model` (a plant: its sector
     region's faces and `initial_set()`; otherwise give `faces`): the analysis SDP (min the
@@ -462,6 +463,8 @@ def certify_region(model, K, request: RegionRequest = RegionRequest(), *, faces:
     declared set), each by bisection. Bad input raises ValueError before any solve."""
     sys = as_system(model)
     K = check_rule_gains(sys, K)
+    request = RegionRequest() if request is None else request
+    relaxation = EveryPair() if relaxation is None else relaxation
     faces, iset, dist = resolve_request(model, request, faces)
     if faces.n != sys.n:
         raise ValueError(f"faces: of dimension {faces.n}, the model has n={sys.n} states")
@@ -524,7 +527,7 @@ def _bisect(feasible, start: float = 1.0, steps: int = BISECT_STEPS) -> float:
     return lo
 
 
-def largest_scale(model, K, request: RegionRequest = RegionRequest(), **kw) -> float:
+def largest_scale(model, K, request: RegionRequest | None = None, **kw) -> float:
     """The largest s such that s x (the declared initial set) is certified (bisection)."""
     return certify_region(model, K, request, bisect=True, **kw).largest_scale
 
