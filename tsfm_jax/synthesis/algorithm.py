@@ -25,11 +25,11 @@ from ._gains import Gains
 from ._result import Design, FailedDesign
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
-from .input_bound import design_input_bound_fallback
-from .region import region_check_of
 from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
+from .input_bound import design_input_bound_fallback
+from .region import region_check_of
 from .sliding import sliding_lmi, surfaces_from_gains
 from .solver import AbstractSDPSolver, Auto, as_solver
 
