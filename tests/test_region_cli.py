@@ -13,6 +13,14 @@ from tsfm_jax.cli import main
 from tsfm_jax.synthesis import Design
 
 
+@pytest.fixture(scope="module")
+def region_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("region") / "d.json"
+    assert main(["design", "inverted-pendulum", "--initial-box=-0.1:0.1,-0.1:0.1", "--disturbance", "peak=1",
+                 "--out", str(out), "--quiet"]) == 0
+    return out
+
+
 def test_design_certifies_the_region(tmp_path, capsys):
     out = tmp_path / "d.json"
     assert main(["design", "inverted-pendulum", "--initial-box=-0.1:0.1,-0.1:0.1", "--disturbance", "peak=1",
@@ -62,3 +70,22 @@ def test_parameter_premises_need_no_region(capsys, monkeypatch):
     assert main(["design", "half-car", "--disturbance", "1", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "--disturbance: the premises of HalfCar are all constant parameters" in err and "needs no region" in err
+
+
+def test_simulate_and_sweep_say_which_cases_start_inside(region_file, tmp_path, capsys):
+    import numpy as np
+
+    d = Design.from_json(region_file)
+    Xi = np.linalg.inv(d.certificate.region.X)
+    out = tmp_path / "sim.json"
+    assert main(["simulate", "inverted-pendulum", "--design", str(region_file), "--law", "pdc", "--cases", "6",
+                 "--horizon", "0.5", "--out", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    x0 = np.load(out.with_suffix(".npz"))["x"][:, 0, :]
+    expect = [bool(v @ Xi @ v <= 1 + 1e-6) for v in x0]
+    assert doc["inside_certified_set"] == expect
+    assert f"{sum(expect)} of 6 start inside the certified set" in capsys.readouterr().out
+    sw = tmp_path / "sweep.json"
+    assert main(["sweep", "inverted-pendulum", "--design", str(region_file), "--law", "pdc", "--cases", "6",
+                 "--horizon", "0.5", "--out", str(sw), "--quiet"]) == 0
+    assert json.loads(sw.read_text())["designs"][0]["inside_certified_set"] == expect

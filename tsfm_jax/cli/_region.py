@@ -99,3 +99,35 @@ def region_lines(d) -> list[str]:
                       f"; largest certified disturbance from the declared box: {rc.largest_disturbance:.4g} "
                       f"({rc.disturbance.kind})"))
     return out
+
+
+def certified_starts(design_path, plant, x0, n: int):
+    """Per case, whether its initial state lies in the certified initial set of the design
+    file's region certificate (sim/region.inside_certified; the certificate is for the PDC
+    law of the design's gains, under its disturbance size); None when the file has none."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..sim.region import inside_certified
+    from ..synthesis.region import RegionCertificate
+
+    try:
+        doc = json.loads(Path(design_path).read_bytes())
+        rc = RegionCertificate.from_dict((doc.get("certificate") or {}).get("region"))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if rc is None:
+        return None
+    x = np.asarray(plant.initial_state(), dtype=float)[None] if x0 is None else np.asarray(x0, dtype=float)
+    x = np.broadcast_to(x, (n, x.shape[-1]))
+    if x.shape[1] != rc.X.shape[0]:
+        return None
+    return [bool(v) for v in inside_certified(rc, x)]
+
+
+def certified_note(flags) -> str:
+    if flags is None:
+        return ""
+    return f", {sum(flags)} of {len(flags)} start inside the certified set"
