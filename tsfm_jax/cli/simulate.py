@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import registry
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
+from ._region import certified_note, certified_starts
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
@@ -195,11 +196,13 @@ def run(args) -> int:
         "saturated": jsonable(res.saturated), "saturated_cases": int(np.sum(np.asarray(res.saturated))),
         "parameters": {k: jsonable(v) for k, v in params.items()},
     }
+    out["inside_certified_set"] = certified_starts(args.design, plant, x0, args.cases)
     write_json(args.out, out)
     n_ok = sum(s == "ok" for s in out["status"])
     n_left = int(np.sum(np.asarray(res.left_region)))
     sat = saturation_note(out["saturation"], out["saturated_cases"])
-    print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region{sat} -> {args.out} (+ {traj})")
+    print(f"simulate: {args.cases} case(s), {n_ok} ok, {n_left} left the region{sat}"
+          f"{certified_note(out['inside_certified_set'])} -> {args.out} (+ {traj})")
     return 0
 
 

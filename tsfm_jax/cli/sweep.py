@@ -18,6 +18,7 @@ import argparse
 import numpy as np
 
 from ._common import HelpFormatter, UserError, load_plant
+from ._region import certified_starts
 from .simulate import (
     add_common,
     cases_of,
@@ -92,6 +93,7 @@ def run(args) -> int:
             "status": status,
             "left_region": jsonable(r.left_region),
             "saturated": jsonable(r.saturated),
+            "inside_certified_set": certified_starts(f, plant, x0, args.cases),
         })
         arrays.update({f"d{i}_{k}": np.asarray(v) for k, v in r.metrics.items()})
         arrays[f"d{i}_status"] = np.asarray(r.status)
