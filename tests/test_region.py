@@ -192,3 +192,18 @@ def test_design_region_bad_input_before_any_solve(monkeypatch):
                                                  region=RegionRequest()))
     with pytest.raises(ValueError, match="^region: the premises of HalfCar are all constant parameters"):
         design(HalfCar(), -2.0, dataclasses.replace(HalfCar().design_spec(), region=RegionRequest()))
+
+
+def test_ellipsoid_initial_set_energy_bound(pendulum):
+    """An ellipsoid initial set {x' E^-1 x <= 1} under ||w||_2 <= W: the check's one value
+    (largest generalized eigenvalue of (E, X), plus mu W^2) against points of E's boundary."""
+    p, d = pendulum
+    E = np.array([[0.02, 0.005], [0.005, 0.03]])
+    c = certify_region(p, d.K, RegionRequest(InitialSet.ellipsoid(E), Disturbance(0.3)), bisect=False)
+    assert c.verified, c.reasons and c.set_kind == "ellipsoid"
+    L = np.linalg.cholesky(E)
+    th = np.linspace(0.0, 2 * np.pi, 2001)
+    pts = (L @ np.stack([np.cos(th), np.sin(th)])).T
+    vals = np.einsum("kn,nk->k", pts, np.linalg.solve(c.X, pts.T)) + c.mu * 0.3**2
+    assert np.max(vals) == pytest.approx(c.set_values[0], rel=1e-5)
+    assert np.max(vals) <= 1.0
