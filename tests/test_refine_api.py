@@ -196,6 +196,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     peak_keys = {"peak", "input_bound", "initial_set", "norm"}
     # (and the specification's design options, issue 28: the peak tangents and the certificate's)
     peak_keys |= {"peak_beta", "peak_dilation", "peak_steps", "blend_samples", "lmi_surfaces"}
+    # (and the region of validity, issue 26: the specification's region, the certificate's region)
+    peak_keys |= {"region"}
 
     def prune(d):
         if isinstance(d, dict):
