@@ -474,9 +474,13 @@ def certify_region(model, K, request: RegionRequest | None = None, *, faces: Fac
     args = (ss, Ks, sc, faces)
     tail = (relaxation, solver, eps, sys, K)
     t, X, mu, alpha = _best(*args, iset, dist, *tail)
-    if X is None:
-        # no point at all: report the blocks' failure on a zero-margin placeholder
-        X, mu = np.full((sys.n, sys.n), np.nan), 0.0
+    if X is None:  # no invariant ellipsoid at all for these gains: every clause fails, saying so
+        nv = len(iset.vertices) if iset.kind == "vertices" else 1
+        return RegionCertificate(X=np.full((sys.n, sys.n), np.nan), mu=0.0, alpha=float(alpha), disturbance=dist,
+                                 faces=faces, face_ratios=(math.inf,) * len(faces.b), decay_margin=-math.inf,
+                                 decay_where="the analysis SDP, which has no point (no invariant ellipsoid for "
+                                             "these gains)", set_kind=iset.kind, set_values=(math.inf,) * nv,
+                                 initial_set=iset, relaxation=relaxation.name)
     cert = region_check(sys, K, X, mu, alpha, faces, iset, dist, relaxation)
     if not bisect:
         return cert
