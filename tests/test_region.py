@@ -207,3 +207,23 @@ def test_ellipsoid_initial_set_energy_bound(pendulum):
     vals = np.einsum("kn,nk->k", pts, np.linalg.solve(c.X, pts.T)) + c.mu * 0.3**2
     assert np.max(vals) == pytest.approx(c.set_values[0], rel=1e-5)
     assert np.max(vals) <= 1.0
+
+
+def test_refined_gains_keep_the_region_clause():
+    """refinement.recertify: the refined design's certificate re-derives the start design's
+    region for the refined gains (a clause: it names the face when it fails)."""
+    from tsfm_jax.refinement.recertify import refined_design
+    from tsfm_jax.synthesis import Specification
+
+    p = InvertedPendulum()
+    req = RegionRequest(InitialSet.box([-0.1, -0.1], [0.1, 0.1]), Disturbance(1.0, "peak"))
+    d = design(p, p.default_lam(), Specification(objective=("angle",), bounds={"effort": 1.0}, region=req))
+    K = 1.02 * d.K
+    r = refined_design(p, d, K, d.G, d.Y, d.H, d.L, d.F)
+    rc = r.certificate.region
+    assert rc is not None and rc.verified
+    direct = certify_region(p, K, d.spec.region, bisect=False)
+    np.testing.assert_allclose(rc.face_ratios, direct.face_ratios, rtol=1e-9)
+    # gains that leave the region from this box: the clause fails, naming a face
+    bad = refined_design(p, d, 0.02 * d.K, d.G, d.Y, d.H, d.L, d.F)
+    assert any(x.startswith("region:") for x in bad.reasons)

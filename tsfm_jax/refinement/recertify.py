@@ -5,7 +5,8 @@ analysis LMI once the free entries have moved).
 The certificate comes from `design.certify_gains` (analysis LMI of eqs. (29)-(31), common
 X per channel, all ordered pairs (i, j)) with K fixed, Lemma 3 per rule as a clause and the
 design's bounded channels as bound clauses: the one certify path of the design layer, so
-`verified` is derived exactly as for `design()`.
+`verified` is derived exactly as for `design()`. A start design with a region of validity
+(spec.region) has it re-derived for the refined gains (fixed-gain analysis), a clause too.
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
         cert = dataclasses.replace(
             Certificate.uncertified(f"re-certification of the refined gains found no point: {e}"),
             abscissa=float(pair_abscissa(sys, K).max()))
+    if design.spec.region is not None:  # the region of validity, re-derived for the refined gains (issue 26)
+        cert = dataclasses.replace(cert, region=_region_for(model, K, design, solver))
     cert = dataclasses.replace(
         cert, surfaces=SurfaceCheck(tuple(float(x) for x in res), (),
                                     None if res_lmi is None else tuple(float(x) for x in res_lmi), tuple(st_lmi)),
@@ -82,3 +85,14 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
                   M=design.M, N=design.N, H=np.asarray(H, float), L=np.asarray(L, float), F=np.asarray(F, float))
     return Design(spec=spec, gains=gains, certificate=cert,
                   seconds={"certify": time.perf_counter() - t0, "total": time.perf_counter() - t0})
+
+
+def _region_for(model, K, design: Design, solver):
+    """The region certificate of the fixed refined gains for the start design's request
+    (synthesis/region.certify_region: its own X, checked with NumPy); a clause of the refined
+    design's certificate. Refinement does not carry it through the steps: it is checked on
+    the final gains only, so a refined design that leaves it is returned unverified, naming
+    the face or vertex."""
+    from ..synthesis.region import certify_region
+
+    return certify_region(model, K, design.spec.region, solver=solver, bisect=False)
