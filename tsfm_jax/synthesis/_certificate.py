@@ -31,6 +31,7 @@ import numpy as np
 
 from ..core.lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
 from ..core.relaxation import AbstractRelaxation, EveryPair, relaxation_from_dict
+from .region import RegionCertificate
 from .solver import SolverOutcome
 
 #: relative tolerance of the true-norm and bound clauses (well above a Lyapunov solve's
@@ -265,6 +266,8 @@ class Certificate:
     input_bound: InputBoundCertificate | None = None
     relaxation: AbstractRelaxation = EveryPair()
     lyapunov: AbstractLyapunov = Common()
+    #: the region of validity (synthesis/region.py), a clause when given
+    region: RegionCertificate | None = None
 
     @property
     def holds_for(self) -> str:
@@ -301,6 +304,8 @@ class Certificate:
             out.extend(ch.reasons)
         if self.input_bound is not None:
             out.extend(self.input_bound.reasons)
+        if self.region is not None:
+            out.extend(self.region.reasons)
         if self.lemma3_required:
             if not self.lemma3:
                 out.append("Lemma 3: not checked")
@@ -346,7 +351,8 @@ class Certificate:
                 "surfaces": None if self.surfaces is None else self.surfaces.to_dict(),
                 "cond_G": list(self.cond_G), "note": self.note, "rtol": self.rtol, "lam_rtol": self.lam_rtol,
                 "input_bound": None if self.input_bound is None else self.input_bound.to_dict(),
-                "relaxation": self.relaxation.to_dict(), "lyapunov": self.lyapunov.to_dict()}
+                "relaxation": self.relaxation.to_dict(), "lyapunov": self.lyapunov.to_dict(),
+                "region": None if self.region is None else self.region.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Certificate:
@@ -362,7 +368,9 @@ class Certificate:
                    cond_G=tuple(float(v) for v in d.get("cond_G") or ()), note=str(d.get("note", "")),
                    rtol=float(d.get("rtol", H2_RTOL)), lam_rtol=float(d.get("lam_rtol", LAM_RTOL)),
                    input_bound=InputBoundCertificate.from_dict(d.get("input_bound")),
-                   relaxation=relaxation_from_dict(d.get("relaxation")), lyapunov=lyapunov_from_dict(d.get("lyapunov")))
+                   relaxation=relaxation_from_dict(d.get("relaxation")), lyapunov=lyapunov_from_dict(d.get("lyapunov")),
+
+                   region=RegionCertificate.from_dict(d.get("region")))
 
 
 class CertifiedRecord:

@@ -30,6 +30,8 @@ from ._system import as_system, check_lam
 from .certify import certify_design
 from .eigenstructure import gains_from_slack, null_basis
 from .h2 import EPS, DesignProblem
+from .input_bound import design_input_bound_fallback
+from .region import region_check_of
 from .sliding import sliding_lmi, surfaces_from_gains
 from .solver import AbstractSDPSolver, Auto, as_solver
 
@@ -96,7 +98,13 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
     tb = time.perf_counter()
     with st("build the LMIs"):
         problem = DesignProblem(sys, spec, constant_premises=const)
-    return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
+    try:
+        return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
+    except DesignError as e:
+        if spec.input_bound is None or spec.form != "dilated":
+            raise
+        st.say("the form (c) input-bound design has no point: the design without it, gains fixed")
+        return design_input_bound_fallback(design, model, sys, spec, lam, solver, e)
 
 
 def _check_problem(problem: DesignProblem, sys, spec: Specification) -> None:
@@ -131,10 +139,30 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
     peak tangents and certificate options), with `solver`'s strategy (`Auto`: fall back)."""
     beta = 1.0 / (1.0 + abs(lam)) if spec.peak_beta is None else spec.peak_beta
     dilation = spec.peak_dilation or tuple(dict.fromkeys((abs(lam) / 2, abs(lam) / 8, 1.0)))
-    peak_opts = {"beta": float(beta), "tangent_steps": spec.peak_steps, "dilation": dilation}
-    d, outcome = solver.run(lambda s: (x := _solve_certify(problem, spec, lam, st, t0, build, solver, peak_opts, s),
-                                       x.certificate.solver, x.reasons),
-                            problem.conic_dimension, say=st.say)
+    # the form (c) row blocks need beta (G_j + G_j') - beta^2 X >= 0 at the first solve: a
+    # default beta too large for the X an initial set needs leaves no point at all (issue 26's
+    # flexible arm: beta = 1/6 infeasible for every u_max, 1/60 certified), so a default beta
+    # is retried at 1/10 and 1/100 of itself before the error is raised
+    retry = spec.peak_beta is None and problem.form == "dilated" and (problem.peak or problem.input_bound)
+    betas = (beta, beta / 10, beta / 100) if retry else (beta,)
+    errors = []
+    for k, b in enumerate(betas):
+        peak_opts = {"beta": float(b), "tangent_steps": spec.peak_steps, "dilation": dilation}
+        try:
+            d, outcome = solver.run(lambda s, o=peak_opts: (x := _solve_certify(problem, spec, lam, st, t0, build,
+                                                                                solver, o, s),
+                                                            x.certificate.solver, x.reasons),
+                                    problem.conic_dimension, say=st.say)
+            break
+        except DesignError as e:
+            errors.append((b, e))
+            if k + 1 == len(betas):
+                # the first error that says by how much the bounds fail (phase one), else the first
+                b0, e = next(((v, x) for v, x in errors if "smallest achievable" in str(x)), errors[0])
+                others = ", ".join(f"{v:.4g}" for v in betas if v != b0)
+                raise DesignError(f"{e} (at peak_beta {b0:.4g}; no point either at {others})" if len(betas) > 1
+                                  else str(e), status=e.status, spec=e.spec) from None
+            st.say(f"no point with peak_beta {b:.4g}; retrying with {betas[k + 1]:.4g}")
     if outcome is d.certificate.solver:
         return d
     cert = dataclasses.replace(d.certificate, solver=outcome)
@@ -183,6 +211,8 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
                           bounds=bound_values,
                           n_random=spec.blend_samples, surfaces=surfaces, peak=problem.peak, X_input=X_input,
                           input_bound=problem.input_bound, initial_set=problem.initial_set)
+    if problem.region_data is not None:  # the region of validity, on the returned X_region and K
+        cert = dataclasses.replace(cert, region=region_check_of(problem, sys, K))
     tcert = time.perf_counter() - tc
     st.say(f"certificate done in {tcert:.1f} s: "
            + ("verified" if cert.verified else "NOT verified: " + "; ".join(cert.reasons)))
@@ -195,7 +225,8 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
         extra={"n_psd": problem.n_psd, "iterations": out.iterations,
                **({"peak_beta": peak_opts["beta"], "peak_dilation": out.dilation,
                    "peak_solves": out.tangent_solves}
-                  if problem.form == "dilated" and (problem.peak or problem.input_bound) else {}),
+                  if problem.form == "dilated" and (problem.peak or problem.input_bound
+                                                    or problem.region_data is not None) else {}),
                "gamma_meaning": "bound on the squared H2 norm w -> z of every frozen membership"
                + ("; for the peak channels the energy-to-peak gain sup_t |z_k(t)| / ||w||_2 itself (not squared), "
                   "every row k" if problem.peak else "")})

@@ -29,6 +29,7 @@ from ._errors import DesignError
 from ._specification import Specification, resolve
 from ._system import System, as_system, check_lam
 from .eigenstructure import annihilators
+from .region import region_blocks, resolve_request
 from .scaling import compute_scaling
 from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver
 
@@ -131,6 +132,9 @@ class DesignProblem:
         self.form, self.structured = spec.form, spec.structured
         self.relaxation, self.lyapunov = spec.relaxation, spec.lyapunov
         self.pd = isinstance(spec.lyapunov, ParameterDependent)
+        #: (faces, initial set, disturbance) of spec.region (synthesis/region.py), or None
+        self.region_data = None if spec.region is None else resolve_request(model, spec.region)
+        self.X_region = self.mu_region = None
         self.eps = EPS if spec.eps is None else float(spec.eps)
         self.scaling = compute_scaling(sys, "auto" if spec.scaling is None else spec.scaling)
         self.ssys = self.scaling.apply(sys)
@@ -242,6 +246,8 @@ class DesignProblem:
         if self.input_bound is not None:
             cons.extend(self._input_blocks())
             input_cons = [cp.diag(Q) <= u2 for Q, u2 in self._input_rows]
+        if self.region_data is not None:
+            cons.extend(region_blocks(self))
         obj = cp.sum(cp.hstack([self.gamma[c] for c in self.channels])) if self.channels \
             else cp.Constant(0.0)
         self.problem = cp.Problem(cp.Minimize(obj), cons + input_cons
@@ -431,7 +437,8 @@ class DesignProblem:
 
     def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> SDPSolution:
         """`_solve_once` at each dilation s of `dilation` in turn, until one returns a point."""
-        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None)):
+        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None
+                                                                or self.region_data is not None)):
             return self._solve_once(lam, solver, bounds, beta, steps)
         cands = [float(v) for v in np.atleast_1d(np.asarray(dilation, dtype=float))]
         if not cands or not all(np.isfinite(v) and v > 0 for v in cands):
