@@ -215,8 +215,7 @@ def region_blocks(problem) -> list:
     problem.mu_region."""
     s = problem.ssys
     faces, iset, dist = problem.region_data
-    relax = getattr(problem, "relaxation", None)
-    relax = relax if isinstance(relax, AbstractRelaxation) else EveryPair()
+    relax = problem.relaxation
     eps, n = problem.eps, s.n
     if problem.form == "dilated":
         X = cp.Variable((n, n), symmetric=True, name="X_region")
@@ -550,6 +549,5 @@ def region_check_of(problem, sys: System, K) -> RegionCertificate:
     X = problem.scaling.unscale_x(np.asarray(problem.X_region.value, dtype=float))
     mu = problem.mu_region
     mu = 0.0 if mu is None else float(mu.value) if isinstance(mu, cp.Variable) else float(mu)
-    relax = getattr(problem, "relaxation", None)
-    relax = relax if isinstance(relax, AbstractRelaxation) else EveryPair()
+    relax = problem.relaxation
     return region_check(sys, K, X, mu, problem.alpha_region, faces, iset, dist, relax)
