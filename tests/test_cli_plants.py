@@ -32,6 +32,8 @@ def _subparsers():
 
 
 def test_every_option_has_help_text_and_shows_its_default():
+    """Every option that takes a value shows its default (or says it is required); an on/off
+    flag (no value) shows none: its default is its absence."""
     for name, sp in _subparsers().items():
         fmt = HelpFormatter(prog=name)
         for a in sp._actions:
@@ -40,7 +42,10 @@ def test_every_option_has_help_text_and_shows_its_default():
             assert a.help and a.help.strip(), f"{name} {a.option_strings or a.dest}: no help text"
             if a.option_strings:
                 text = fmt._get_help_string(a)
-                assert "default" in text or "required" in text, f"{name} {a.option_strings}: {text!r}"
+                if a.nargs == 0:
+                    assert "(default:" not in text, f"{name} {a.option_strings}: {text!r}"
+                else:
+                    assert "default" in text or "required" in text, f"{name} {a.option_strings}: {text!r}"
         if name in ("simulate", "sweep", "refine"):
             assert any("--quiet" in a.option_strings for a in sp._actions), name
 
