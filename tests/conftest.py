@@ -28,6 +28,53 @@ def hc_placement():
     return placement_design(HalfCar().ts_model(), -10.0)
 
 
+class CompileCounter:
+    """XLA compiles (jax's backend-compile monitoring event, one per executable built)
+    while it is active: `with counter: ...`, then `counter.names` (the compiled functions'
+    names, from the compile log) and `counter.n`."""
+
+    def __init__(self):
+        self.n, self.names, self._on = 0, [], False
+
+    def _event(self, event, duration, **kw):
+        from jax._src import dispatch
+
+        if self._on and event == dispatch.BACKEND_COMPILE_EVENT:
+            self.n += 1
+
+    def _log(self, record):
+        msg = record.getMessage()
+        if self._on and msg.startswith("Finished XLA compilation of "):
+            self.names.append(msg[len("Finished XLA compilation of "):].split(" in ")[0])
+        return False  # the compile log stays out of the test's output
+
+    def __enter__(self):
+        import logging
+
+        self.n, self.names, self._on = 0, [], True
+        self._ctx = jax.log_compiles(True)
+        self._ctx.__enter__()
+        logging.getLogger("jax._src.dispatch").addFilter(self._log)
+        return self
+
+    def __exit__(self, *exc):
+        import logging
+
+        self._on = False
+        logging.getLogger("jax._src.dispatch").removeFilter(self._log)
+        self._ctx.__exit__(*exc)
+        return False
+
+
+@pytest.fixture
+def compile_counter():
+    """A `CompileCounter` (jax.monitoring listener registered for the test's duration)."""
+    c = CompileCounter()
+    jax.monitoring.register_event_duration_secs_listener(c._event)
+    yield c
+    jax.monitoring.unregister_event_duration_listener(c._event)
+
+
 def pytest_collection_modifyitems(config, items):
     """Slow tests (`-m slow`) get a longer hang timeout than the fast set's (pyproject.toml:
     timeout = 900 s) unless they set their own with @pytest.mark.timeout."""

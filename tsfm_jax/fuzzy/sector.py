@@ -33,6 +33,7 @@ T-S vector field equals the plant) at random points of the region and the box.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import itertools
 from collections.abc import Callable, Mapping, Sequence
@@ -539,9 +540,73 @@ class _UserFunctionError(Exception):
     """A message about the user's `matrices` function, raised from inside a trace."""
 
 
+#: eagerly built vertex matrices by content (`_content_key` of `matrices` and the vertices):
+#: a plant's `ts_model()` builds a new SectorSpec, and so a new `matrices` closure, at every
+#: call; the same content gives the same matrices without a new compile
+_VERTEX_MEMO: collections.OrderedDict = collections.OrderedDict()
+_VERTEX_MEMO_SIZE = 64
+
+
+class _NoKey(Exception):
+    """The object has no content key (a tracer, an unhashable object)."""
+
+
+def _content_key(obj, depth: int = 0):
+    """A hashable key of `obj` by content: a function by its code, defaults and closure
+    cells (each by content, recursively); anything else by its PyTree structure and leaves
+    (arrays by shape, dtype and bytes; other leaves as themselves when hashable). Raises
+    `_NoKey` for a traced leaf or an unhashable one, or past a small depth."""
+    if depth > 4:
+        raise _NoKey
+    if callable(obj) and hasattr(obj, "__code__"):
+        cells = tuple(_content_key(c.cell_contents, depth + 1) for c in (obj.__closure__ or ()))
+        return ("fn", obj.__code__, _content_key(obj.__defaults__, depth + 1), cells)
+    if hasattr(obj, "__func__") and hasattr(obj, "__self__"):  # a bound method
+        return ("method", _content_key(obj.__func__, depth + 1), _content_key(obj.__self__, depth + 1))
+    leaves, treedef = jax.tree_util.tree_flatten(obj)
+    out = []
+    for leaf in leaves:
+        if isinstance(leaf, jax.core.Tracer):
+            raise _NoKey
+        if isinstance(leaf, (jax.Array, np.ndarray, np.generic)):
+            a = np.asarray(leaf)
+            out.append((a.shape, a.dtype.str, a.tobytes()))
+        elif callable(leaf) and hasattr(leaf, "__code__") and leaf is not obj:
+            out.append(_content_key(leaf, depth + 1))
+        else:
+            try:
+                hash(leaf)
+            except TypeError:
+                raise _NoKey from None
+            out.append((type(leaf), leaf))
+    try:
+        hash(treedef)
+    except TypeError:
+        raise _NoKey from None
+    return treedef, tuple(out)
+
+
+def _vertex_matrices(one, Z: np.ndarray, matrices) -> dict:
+    """{key: "r . ."} = jax.vmap(one)(Z), compiled; memoized by the content of `matrices`
+    (what `one` evaluates, `_content_key`) and Z when every leaf is concrete."""
+    try:
+        key = (_content_key(matrices), Z.shape, Z.tobytes())
+    except _NoKey:
+        key = None
+    if key is not None and key in _VERTEX_MEMO:
+        _VERTEX_MEMO.move_to_end(key)
+        return _VERTEX_MEMO[key]
+    stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
+    if key is not None:
+        _VERTEX_MEMO[key] = stacked
+        while len(_VERTEX_MEMO) > _VERTEX_MEMO_SIZE:
+            _VERTEX_MEMO.popitem(last=False)
+    return stacked
+
+
 def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
     """The TSModel of the vertex rules: matrices(z) at every vertex z of the bounds, by one
-    vmapped (and, eagerly, compiled) call."""
+    vmapped (and, eagerly, compiled) call, memoized by content (`_vertex_matrices`)."""
     p = len(bounds)
     Z = np.array([[bounds[k].hi if v[k] else bounds[k].lo for k in range(p)] for v in rules],
                  dtype=float).reshape(len(rules), p)
@@ -562,7 +627,7 @@ def _vertex_model(spec: SectorSpec, bounds, rules) -> TSModel:
                 raise _UserFunctionError(f"matrices: {k} must be a 2-D matrix, got shape {shapes[k].shape}")
         if shapes["A"].shape != (spec.n, spec.n):
             raise _UserFunctionError(f"matrices: A has shape {shapes['A'].shape}, but n = {spec.n}")
-        stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
+        stacked = _vertex_matrices(one, Z, spec.matrices)
     except _UserFunctionError as e:
         raise ValueError(str(e)) from None
     try:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core.costs import resolve_cost
 from ..plants import AbstractPlant, Cases
-from ..sim import SimConfig, make_config, rollout
+from ..sim import SimConfig, make_config
 from ..synthesis import (
     AbstractSDPSolver,
     Auto,
@@ -44,7 +44,7 @@ from .capped import (
 from .cases import train_and_heldout
 from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation
 from .lam import TunedParametrization, check_box, rederive
-from .law import describe as describe_law, law_kind, training_law, with_gains
+from .law import describe as describe_law, law_kind, training_law
 from .loop import LoopResult, StepControl, adam_loop
 from .objective import make_objective
 from .optimizer import Optimizer
@@ -61,6 +61,7 @@ from .result import (
     describe_cost,
     describe_simulation,
 )
+from .simulated import batch_metrics, case_cost as simulated_cost, case_metrics
 
 __all__ = ["RefineResult", "refine", "summarize"]
 
@@ -244,7 +245,7 @@ def _problem(s: _Setup, notes: list) -> _Problem:
     t, tu = _scaling(design, model)
     inner = (Parametrization.from_design(design, t, tu) if s.lam is None
              else TunedParametrization.from_design(design, model, t, tu, box=s.lam.box))
-    batch_metrics, case_metrics = _metrics(s)
+    batch, _ = _metrics(s)
     K0, S0 = inner.gains(inner.init()), inner.surfaces(inner.init(), A, B1)
     param, control, cert_before = inner, StepControl(), None
     if isinstance(s.certification, Certified):
@@ -259,30 +260,28 @@ def _problem(s: _Setup, notes: list) -> _Problem:
             notes.append("the start's analysis point is not strictly inside the barrier's set")
         control = CertifiedSteps(param, project_updates=s.certification.project,
                                  max_halvings=s.certification.max_halvings)
-    mt0 = batch_metrics(K0, S0, s.train)
+    mt0 = batch(K0, S0, s.train)
     if not bool(jnp.all(mt0["ok"])):
         raise ValueError("design: the LMI design's closed loop does not finish on every training case "
                          "(diverged or max_steps); refinement needs a working start")
     cost = s.cost.normalized(mt0)
 
-    def case_cost(K, S, case, lam=None):
-        return cost.from_metrics(case_metrics(K, S, case, s.training, lam))
-
+    training = case_metrics(s.law, s.cost, s.training, design.lam)  # on the training cost's integrator
     bounds = design_bounds(design)
-    loss = make_objective(param, model, s.objective, case_cost=case_cost, cases=s.train,
+    loss = make_objective(param, model, s.objective, case_cost=simulated_cost(training, cost), cases=s.train,
                           h2_channels=tuple(c for c in design.gamma if c not in bounds), bounds=bounds)
     if param is not inner:
         loss = certified_objective(param, loss, s.certification.mu)
     config = RefineConfig(optimizer=s.optimizer.describe(), cases=s.cases, simulation=describe_simulation(s.simulation),
                           objective=s.objective, certification=s.certification, law=describe_law(s.law),
-                          lam=None if s.lam is None else TrainLam(box=(inner.lo, inner.hi)),
+                          lam=None if s.lam is None else TrainLam(box=(float(inner.lo), float(inner.hi))),
                           plant=type(s.plant).__name__, cost=describe_cost(cost))
     # a checkpoint belongs to the run of these settings (and these initial gains and caps)
     fingerprint = {k: v for k, v in _flat(config.to_dict()).items() if k not in ("cases.heldout", "cases.heldout_seed")}
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     if param is not inner:
         fingerprint["caps"] = ",".join(f"{c}={v!r}" for c, v in zip(param.channels, param.caps(), strict=True))
-    return _Problem(param, inner, loss, control, batch_metrics, cost, K0, S0, mt0, cert_before, config, fingerprint)
+    return _Problem(param, inner, loss, control, batch, cost, K0, S0, mt0, cert_before, config, fingerprint)
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -297,25 +296,17 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 
 def _metrics(s: _Setup):
-    """(batch_metrics(K, S, cases[, lam]), case_metrics(K, S, case, config, lam=None)): the
-    cost's metrics of the law at gains (K, S) (and lambda: None, the design's) on one case,
-    and jitted over a batch on the adaptive solve. A trained lambda is an argument of the
-    batch's compiled function; a fixed one is a constant of it."""
-    lam0 = jnp.asarray(s.design.lam)
+    """(batch_metrics(K, S, cases[, lam]), case_metrics): the cost's metrics of the law at
+    gains (K, S) (and lambda: None, the design's) on one case on the adaptive solve (a
+    `simulated.CaseMetrics`), and over a batch by the module-level compiled
+    `simulated.batch_metrics`: the law, the cost, the config and lambda are its arguments,
+    so another design of the same shapes compiles nothing new."""
+    cm = case_metrics(s.law, s.cost, s.simulation, s.design.lam)
 
-    def case_metrics(K, S, case: Cases, c=s.simulation, lam=None):
-        res = rollout(case.plant, with_gains(s.law, K, S, lam0 if lam is None else lam), c, case.x0)
-        return s.cost.metrics(res, case.plant)
+    def batch(K, S, cs, lam=None):
+        return batch_metrics(cm, K, S, cs, None if lam is None else jnp.asarray(float(lam), dtype=jnp.float64))
 
-    if s.lam is None:
-        return jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0))), case_metrics
-    _bm = jax.jit(jax.vmap(lambda K, S, case, lam: case_metrics(K, S, case, s.simulation, lam),
-                           in_axes=(None, None, 0, None)))
-
-    def batch_metrics(K, S, cs, lam=None):
-        return _bm(K, S, cs, jnp.asarray(s.design.lam if lam is None else lam))
-
-    return batch_metrics, case_metrics
+    return batch, cm
 
 
 def _solve(s: _Setup, p: _Problem, progress: bool, callback) -> LoopResult:
@@ -371,7 +362,7 @@ def _trained(s: _Setup, p: _Problem, res: LoopResult, notes: list) -> _Trained:
     if not (err <= 1e-8 and kdiff <= 1e-8):
         notes.append(f"lambda re-derivation: the NumPy maps differ from the JAX ones (M H {err:.1e}, "
                      f"K {kdiff:.1e}, relative)")
-    extra["refine"].update({"lam_from": float(design.lam), "lam": lam1, "lam_box": [p.inner.lo, p.inner.hi],
+    extra["refine"].update({"lam_from": float(design.lam), "lam": lam1, "lam_box": [float(p.inner.lo), float(p.inner.hi)],
                             "rederive_rel_diff": max(err, kdiff)})
     at = dataclasses.replace(design, gains=dataclasses.replace(design.gains, lam=lam1, M=M1n, N=N1n))
     return _Trained(K1n, S1, G1n, Y1n, H1n, L1, F1, lam1, at, extra, improved, K1)

@@ -259,23 +259,32 @@ def certified_parametrization(inner, model, start: Certificate, caps: dict[str, 
     return CertifiedParametrization(inner, tuple(barriers), tuple(caps))
 
 
-def certified_objective(cparam: CertifiedParametrization, base_loss, mu: float):
+def certified_objective(cparam: CertifiedParametrization, base_loss, mu: float) -> CertifiedObjective:
     """loss(theta: CertifiedEntries, key) -> (J + mu * barrier, aux) with aux["objective"]
     (J alone), aux["barrier"], aux["gamma"] (the carried gammas "c", no gradient) and
-    aux["feasible_cert"] (every barrier block positive definite)."""
+    aux["feasible_cert"] (every barrier block positive definite): a `CertifiedObjective`."""
+    return CertifiedObjective(cparam, base_loss, float(mu))
 
-    def loss(theta, key):
-        J, aux = base_loss(theta, key)
+
+class CertifiedObjective(eqx.Module):
+    """The certified refinement's loss (certified_objective) as a PyTree: the barriers' data
+    (start point, caps, scaled model) and the base objective's arrays are leaves, so that a
+    second refinement of the same structure reuses the loop's compiled value-and-gradient."""
+
+    cparam: CertifiedParametrization
+    base: object
+    mu: float = eqx.field(static=True)
+
+    def __call__(self, theta, key):
+        J, aux = self.base(theta, key)
         # (X, Z) are re-centred by Newton steps, not trained: no gradient reaches them
         theta = CertifiedEntries(theta.free, jax.lax.stop_gradient(theta.cert))
-        B = cparam.barrier(theta)
-        feas = cparam.feasible(theta) & jnp.isfinite(B)
+        B = self.cparam.barrier(theta)
+        feas = self.cparam.feasible(theta) & jnp.isfinite(B)
         aux = {**aux, "objective": J, "barrier": B, "feasible_cert": feas,
-               "gamma": jax.lax.stop_gradient(cparam.carried(theta))}
+               "gamma": jax.lax.stop_gradient(self.cparam.carried(theta))}
         aux["feasible"] = aux["feasible"] & feas
-        return J + mu * B, aux
-
-    return loss
+        return J + self.mu * B, aux
 
 
 def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bool = False) -> dict:
@@ -297,6 +306,6 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxed: bo
 
 
 __all__ = ["CARRIED_SLACK", "CENTER_TOL", "CertificateVars", "CertifiedEntries", "CertifiedParametrization",
-           "CertifiedSteps", "ChannelBarrier",
+           "CertifiedObjective", "CertifiedSteps", "ChannelBarrier",
            "certified_objective", "certified_parametrization", "check_caps_given", "check_carried",
            "resolve_caps"]

@@ -91,9 +91,9 @@ class TunedParametrization(AbstractParametrization):
     base: Parametrization
     A: Float[Array, "r n n"]
     B1: Float[Array, "r n m"]
-    lo: float = eqx.field(static=True)
-    hi: float = eqx.field(static=True)
-    u0: float = eqx.field(static=True)
+    lo: Float[Array, ""]
+    hi: Float[Array, ""]
+    u0: Float[Array, ""]
 
     @classmethod
     def from_design(cls, design, model, t=None, tu=None, box=None) -> TunedParametrization:
@@ -113,13 +113,14 @@ class TunedParametrization(AbstractParametrization):
         a, b = math.log(-hi), math.log(-lo)
         s = (math.log(-lam0) - a) / (b - a)
         s = min(max(s, 1e-6), 1 - 1e-6)
-        return cls(base, jnp.asarray(A), jnp.asarray(B1), float(lo), float(hi), float(math.log(s / (1 - s))))
+        leaf = lambda x: jnp.asarray(float(x), dtype=jnp.float64)  # noqa: E731 - leaves: one compile for any box
+        return cls(base, jnp.asarray(A), jnp.asarray(B1), leaf(lo), leaf(hi), leaf(math.log(s / (1 - s))))
 
     def init(self) -> TunedEntries:
         return TunedEntries(self.base.init(), jnp.asarray(self.u0))
 
     def lam(self, theta: TunedEntries) -> Float[Array, ""]:
-        a, b = math.log(-self.hi), math.log(-self.lo)
+        a, b = jnp.log(-self.hi), jnp.log(-self.lo)
         return -jnp.exp(a + (b - a) * jax.nn.sigmoid(theta.u))
 
     def bases(self, theta: TunedEntries):

@@ -25,6 +25,7 @@ A rejected candidate is replaced by the midpoint between it and the last accepte
 from __future__ import annotations
 
 import dataclasses
+import functools as ft
 from collections.abc import Callable
 from pathlib import Path
 from typing import ClassVar
@@ -151,7 +152,7 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
     record, rank, max_halvings = tuple(control.record), control.rank, int(control.max_halvings)
     sizes = [1] * len(record)
     if record:  # the recorded aux entries' sizes, from the loss's shapes (nothing computed)
-        _, aux_shape = eqx.filter_eval_shape(loss, theta0, jax.random.PRNGKey(0))
+        (_, aux_shape), _ = eqx.filter_eval_shape(value_and_grad, loss, theta0, jax.random.PRNGKey(0))
         sizes = [int(np.prod(aux_shape[name].shape)) for name in record]
     width = int(sum(sizes))
     state = LoopState(step=jnp.asarray(0), theta=theta0, opt_state=opt0, good_theta=theta0,
@@ -168,30 +169,15 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
                              f"(differs in {diff}); delete it or pass Checkpoint(..., resume=False)")
         resumed_from = int(state.step)
 
-    vg = eqx.filter_jit(jax.value_and_grad(loss, has_aux=True))
-
-    @eqx.filter_jit
-    def apply(theta, opt_state, grads, scale):
-        updates, opt_state = opt.update(grads, opt_state, theta)
-        updates = jax.tree_util.tree_map(lambda u: scale * u, updates)
-        return optax.apply_updates(theta, updates), opt_state
-
-    @eqx.filter_jit
-    def direction(theta, opt_state, grads):
-        return opt.update(grads, opt_state, theta)
-
-    @eqx.filter_jit
-    def move(theta, updates, s):
-        return jax.tree_util.tree_map(lambda x, u: x + s * u, theta, updates)
-
+    vg = ft.partial(value_and_grad, loss)
+    apply, direction = ft.partial(_apply, opt), ft.partial(_direction, opt)
     searching = control.line_search
-    feas, centre, pred, proj = (eqx.filter_jit(f) for f in (control.feasible, control.center, control.predict,
-                                                             control.project))
+    feas, centre, pred, proj = (ft.partial(f, control) for f in (_feasible, _center, _predict, _project))
 
     def search(base, updates, s):
         """(candidate, scale): halve s until base + s updates passes `feasible` (None: none did)."""
         for _ in range(int(max_halvings) + 1):
-            cand = pred(base, move(base, updates, s))
+            cand = pred(base, _move(base, updates, s))
             if bool(feas(cand)):
                 return centre(cand), s
             s = s * 0.5
@@ -282,3 +268,51 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
                       resumed_from=resumed_from, reasons=reasons, recorded=recorded,
                       best_step=None if best_step < 0 else best_step, stopped=stopped,
                       scales=np.asarray(scales, float))
+
+
+# ---- the loop's compiled pieces: module-level, so that they compile once per structure --------
+# The loss, the control and the optax transform are arguments (PyTrees: their arrays are
+# traced, the rest, e.g. the transform's functions, static), not closed-over constants: a
+# second run whose loss has the same structure (another design of the same shapes, a re-run
+# in a notebook) finds them compiled.
+@eqx.filter_jit
+def value_and_grad(loss: Callable, theta, key):
+    """((loss(theta, key) value, aux), d value / d theta), compiled once per structure of `loss`."""
+    return jax.value_and_grad(loss, has_aux=True)(theta, key)
+
+
+@eqx.filter_jit
+def _apply(opt, theta, opt_state, grads, scale):
+    updates, opt_state = opt.update(grads, opt_state, theta)
+    updates = jax.tree_util.tree_map(lambda u: scale * u, updates)
+    return optax.apply_updates(theta, updates), opt_state
+
+
+@eqx.filter_jit
+def _direction(opt, theta, opt_state, grads):
+    return opt.update(grads, opt_state, theta)
+
+
+@eqx.filter_jit
+def _move(theta, updates, s):
+    return jax.tree_util.tree_map(lambda x, u: x + s * u, theta, updates)
+
+
+@eqx.filter_jit
+def _feasible(control: StepControl, theta):
+    return control.feasible(theta)
+
+
+@eqx.filter_jit
+def _center(control: StepControl, theta):
+    return control.center(theta)
+
+
+@eqx.filter_jit
+def _predict(control: StepControl, base, candidate):
+    return control.predict(base, candidate)
+
+
+@eqx.filter_jit
+def _project(control: StepControl, theta, updates):
+    return control.project(theta, updates)

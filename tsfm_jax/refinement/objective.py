@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -47,80 +48,119 @@ def _channel(model, name):
 def make_objective(param: AbstractParametrization, model, objective: Objective = Objective(), *,
                    case_cost: Callable | None = None, cases=None, h2_channels=(), h2_ref: dict | None = None,
                    bounds: dict | None = None, bound_margin: float = 0.02, cond_weight: float = 1.0,
-                   stab_weight: float = 1.0, cond_hard: float = 1e10) -> Callable:
-    """loss(theta, key) -> (J, aux) for `loop.adam_loop` (see module docstring).
+                   stab_weight: float = 1.0, cond_hard: float = 1e10) -> SimulatedObjective:
+    """loss(theta, key) -> (J, aux) for `loop.adam_loop` (see module docstring): a
+    `SimulatedObjective`, a PyTree whose arrays (the parametrization's, the model's, the
+    cases', the normalizations) are leaves, so that the loop's one compiled value-and-gradient
+    serves every objective of the same structure.
 
     objective: the `Objective` record (aggregate `agg` with `cvar_alpha`, `batch_size`,
     `h2_weight`, and the guards cond_max, stab_margin, bound_weight; its `cost` and
     `train_steps` are not read: `case_cost` is the resolved cost on the training
     integrator). case_cost(K "r m n", S "r m n", case, lam) -> scalar: the simulated cost of
     one load case, lam the parametrization's `law_lam(theta)` (None: the design's lambda);
-    `cases` is a PyTree whose leaves have a leading batch axis (vmapped). batch_size: use a
-    random subset of that many cases per step (drawn from `key`). h2_ref: normalization of
-    the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every
-    cond(T^-1 G_j T^-1) <= cond_hard, every pair loop Hurwitz and J finite.
+    an equinox Module (e.g. refinement.simulated.CaseCost) keeps the compile cache across
+    objectives, a plain function is a constant of its own compile. `cases` is a PyTree whose
+    leaves have a leading batch axis (vmapped). batch_size: use a random subset of that many
+    cases per step (drawn from `key`). h2_ref: normalization of the H2 term per channel
+    (default: its value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <=
+    cond_hard, every pair loop Hurwitz and J finite.
     """
     if not isinstance(param, AbstractParametrization):
         raise ValueError(f"param: expected an AbstractParametrization, got {type(param).__name__}")
     if not isinstance(objective, Objective):
         raise ValueError(f"objective: expected an Objective, got {type(objective).__name__}")
     obj = objective
-    agg, cvar_alpha, batch_size, h2_weight = obj.agg, obj.cvar_alpha, obj.batch_size, obj.h2_weight
-    cond_max, stab_margin, bound_weight = obj.cond_max, obj.stab_margin, obj.bound_weight
-    if case_cost is None and h2_weight == 0.0:
+    if case_cost is None and obj.h2_weight == 0.0:
         raise ValueError("make_objective: give case_cost (with cases) or a positive h2_weight")
     if case_cost is not None and cases is None:
         raise ValueError("cases: required with case_cost")
     A, B1 = jnp.asarray(model.A), jnp.asarray(model.B1)
     h2_channels = tuple(h2_channels)
-    bounds = dict(bounds or {})
-    chans = {c: _channel(model, c) for c in set(h2_channels) | set(bounds)}
+    bounds = {c: jnp.asarray(float(b)) for c, b in dict(bounds or {}).items()}
+    chans = {c: _channel(model, c) for c in sorted(set(h2_channels) | set(bounds))}
     n_cases = None
-    if cases is not None:
+    if case_cost is not None:
         n_cases = int(jax.tree_util.tree_leaves(cases)[0].shape[0])
-        if batch_size is not None and not 0 < batch_size <= n_cases:
-            raise ValueError(f"batch_size: must be in 1..{n_cases}, got {batch_size}")
-
-    def worst_h2(K, c):
-        B2, C, D = chans[c]
-        return jnp.max(checks.pair_h2_squared_jax(A, B1, B2, C, D, K))
-
-    if h2_weight and h2_ref is None:
+        if obj.batch_size is not None and not 0 < obj.batch_size <= n_cases:
+            raise ValueError(f"batch_size: must be in 1..{n_cases}, got {obj.batch_size}")
+    else:
+        cases = None
+    if obj.h2_weight and h2_ref is None:
         K0 = param.gains(param.init())
-        h2_ref = {c: float(worst_h2(K0, c)) for c in h2_channels}
+        h2_ref = {c: _worst_h2(A, B1, chans[c], K0) for c in h2_channels}
+    h2_ref = {c: jnp.asarray(h2_ref[c], dtype=float) for c in h2_channels} if obj.h2_weight else {}
+    return SimulatedObjective(
+        param=param, A=A, B1=B1, chans=chans, case_cost=case_cost, cases=cases, h2_ref=h2_ref, bounds=bounds,
+        h2_channels=h2_channels, n_cases=n_cases, agg=obj.agg, cvar_alpha=float(obj.cvar_alpha),
+        batch_size=obj.batch_size, h2_weight=float(obj.h2_weight), cond_max=float(obj.cond_max),
+        stab_margin=float(obj.stab_margin), bound_weight=float(obj.bound_weight), bound_margin=float(bound_margin),
+        cond_weight=float(cond_weight), stab_weight=float(stab_weight), cond_hard=float(cond_hard))
 
-    def loss(theta, key):
+
+def _worst_h2(A, B1, chan, K):
+    B2, C, D = chan
+    return jnp.max(checks.pair_h2_squared_jax(A, B1, B2, C, D, K))
+
+
+class SimulatedObjective(eqx.Module):
+    """J(theta) of the module docstring, as a PyTree: the parametrization, the model's A, B1
+    and channel matrices, the per-case cost and its cases, the H2 normalizations and the
+    bounds are leaves (or PyTrees of leaves); the settings (aggregate, weights, guards) are
+    static. Call it as loss(theta, key) -> (J, aux)."""
+
+    param: AbstractParametrization
+    A: jax.Array
+    B1: jax.Array
+    chans: dict
+    case_cost: object
+    cases: object
+    h2_ref: dict
+    bounds: dict
+    h2_channels: tuple = eqx.field(static=True)
+    n_cases: int | None = eqx.field(static=True)
+    agg: str = eqx.field(static=True)
+    cvar_alpha: float = eqx.field(static=True)
+    batch_size: int | None = eqx.field(static=True)
+    h2_weight: float = eqx.field(static=True)
+    cond_max: float = eqx.field(static=True)
+    stab_margin: float = eqx.field(static=True)
+    bound_weight: float = eqx.field(static=True)
+    bound_margin: float = eqx.field(static=True)
+    cond_weight: float = eqx.field(static=True)
+    stab_weight: float = eqx.field(static=True)
+    cond_hard: float = eqx.field(static=True)
+
+    def __call__(self, theta, key):
+        param, A, B1 = self.param, self.A, self.B1
         G = param.scaled_slack(theta)
         K = param.gains(theta)
         aux = {}
         J = jnp.asarray(0.0)
-        if case_cost is not None:
+        if self.case_cost is not None:
             S = param.surfaces(theta, A, B1)
-            sel = cases
-            if batch_size is not None and batch_size < n_cases:
-                idx = jax.random.choice(key, n_cases, (batch_size,), replace=False)
-                sel = jax.tree_util.tree_map(lambda x: x[idx], cases)
+            sel = self.cases
+            if self.batch_size is not None and self.batch_size < self.n_cases:
+                idx = jax.random.choice(key, self.n_cases, (self.batch_size,), replace=False)
+                sel = jax.tree_util.tree_map(lambda x: x[idx], sel)
             lam = param.law_lam(theta)  # None: the design's; else e.g. a trained lambda
-            costs = jax.vmap(lambda case: case_cost(K, S, case, lam))(sel)
-            aux["sim"] = aggregate(costs, agg, cvar_alpha)
+            costs = jax.vmap(lambda case: self.case_cost(K, S, case, lam))(sel)
+            aux["sim"] = aggregate(costs, self.agg, self.cvar_alpha)
             J = J + aux["sim"]
-        if h2_weight:
-            h2 = sum(worst_h2(K, c) / h2_ref[c] for c in h2_channels)
+        if self.h2_weight:
+            h2 = sum(_worst_h2(A, B1, self.chans[c], K) / self.h2_ref[c] for c in self.h2_channels)
             aux["h2"] = h2
-            J = J + h2_weight * h2
-        if bounds:
-            pen = sum(jax.nn.relu(worst_h2(K, c) / (b * (1 - bound_margin)) - 1.0) ** 2
-                      for c, b in bounds.items())
+            J = J + self.h2_weight * h2
+        if self.bounds:
+            pen = sum(jax.nn.relu(_worst_h2(A, B1, self.chans[c], K) / (b * (1 - self.bound_margin)) - 1.0) ** 2
+                      for c, b in self.bounds.items())
             aux["bound_penalty"] = pen
-            J = J + bound_weight * pen
+            J = J + self.bound_weight * pen
         alpha = checks.pair_abscissa_jax(A, B1, K)
         cond = checks.cond_numbers(G)
-        J = J + cond_weight * checks.cond_penalty(G, cond_max) + \
-            stab_weight * checks.stability_penalty(alpha, stab_margin)
+        J = J + self.cond_weight * checks.cond_penalty(G, self.cond_max) + \
+            self.stab_weight * checks.stability_penalty(alpha, self.stab_margin)
         aux["alpha_max"] = jnp.max(alpha)
         aux["cond_max"] = jnp.max(cond)
-        aux["feasible"] = (jnp.max(cond) <= cond_hard) & (jnp.max(alpha) < 0) & jnp.isfinite(J)
+        aux["feasible"] = (jnp.max(cond) <= self.cond_hard) & (jnp.max(alpha) < 0) & jnp.isfinite(J)
         return J, aux
-
-    return loss
-

@@ -12,6 +12,7 @@ Every field is checked when the record is built (ValueError naming the field).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -114,13 +115,20 @@ class Optimizer:
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule: expected one of {SCHEDULES}, got {schedule!r}")
         _count("warmup", warmup, allow_zero=True)
-        transform = optax.adam(make_schedule(lr, steps, schedule, warmup))
+        transform = _adam(float(lr), int(steps), schedule, int(warmup))
         settings = MappingProxyType({"name": "adam", "lr": float(lr), "schedule": schedule, "warmup": int(warmup)})
         return cls(transform, steps, settings, checkpoint=checkpoint, stop_after=stop_after)
 
     def describe(self) -> dict:
         """{"steps": steps, **settings}: what the fingerprint and the refined file record."""
         return {"steps": int(self.steps), **self.settings}
+
+
+@functools.lru_cache(maxsize=64)
+def _adam(lr: float, steps: int, schedule: str, warmup: int) -> optax.GradientTransformation:
+    """One optax Adam per setting: its functions are static arguments of the loop's compiled
+    update (loop.py), so the same object for the same settings keeps that compile."""
+    return optax.adam(make_schedule(lr, steps, schedule, warmup))
 
 
 __all__ = ["SCHEDULES", "Checkpoint", "Optimizer", "make_schedule"]

@@ -82,7 +82,8 @@ class Parametrization(AbstractParametrization):
 
     M "r n m", N "r m m": null-space bases (eq. (48)); H0, L0, F0: the design's free
     entries (eqs. (49)-(50)); sH, sL, sF: entry scales of the offsets; t: the state scaling
-(cond(G_j) is measured on T^-1 G_j T^-1, the LMI's own coordinates); lam: the sliding pole.
+(cond(G_j) is measured on T^-1 G_j T^-1, the LMI's own coordinates); lam: the sliding pole
+    (a leaf: designs at another lambda share the compiled refinement).
     """
 
     M: Float[Array, "r n m"]
@@ -94,7 +95,7 @@ class Parametrization(AbstractParametrization):
     sL: Float[Array, "r n nm"]
     sF: Float[Array, "r m nm"]
     t: Float[Array, " n"]
-    lam: float = eqx.field(static=True)
+    lam: Float[Array, ""]
 
     @classmethod
     def from_design(cls, design, t=None, tu=None) -> Parametrization:
@@ -130,7 +131,7 @@ class Parametrization(AbstractParametrization):
             sL[j] = t[:, None] * tr[None, :] * _rms(L[j] / (t[:, None] * tr[None, :]))
             sF[j] = tu[:, None] * tr[None, :] * _rms(F[j] / (tu[:, None] * tr[None, :]))
         a = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
-        return cls(a(M), a(N), a(H), a(L), a(F), a(sH), a(sL), a(sF), a(t), float(design.lam))
+        return cls(a(M), a(N), a(H), a(L), a(F), a(sH), a(sL), a(sF), a(t), a(float(design.lam)))
 
     def init(self) -> FreeEntries:
         """Zero offsets: the LMI design itself."""

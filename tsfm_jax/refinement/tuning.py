@@ -27,15 +27,16 @@ import numpy as np
 from .._io import write_json, write_text
 from ..core.costs import resolve_cost
 from ..plants import AbstractPlant
-from ..sim import SimConfig, rollout
+from ..sim import SimConfig
 from ..synthesis import AbstractSDPSolver, Auto, Design, design, design_sweep
 from .api import refine
 from .cases import train_and_heldout
 from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation
 from .lam import check_box, default_box
-from .law import law_kind, training_law, with_gains
+from .law import law_kind, training_law
 from .optimizer import Optimizer
 from .result import ANALYSIS_LMI, DESIGN_LMI, RefineResult
+from .simulated import batch_metrics, case_metrics
 
 #: the quick mode's settings (`tsfm-jax tune --quick`: tests, CI): tiny steps, cases and
 #: horizon resolution
@@ -165,13 +166,11 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
     # one evaluator for every design: the law's lambda is an argument, one normalization
     cost = resolve_cost(objective.cost, plant, law_kind(law))
 
-    def case_metrics(K, S, case, lam_):
-        return cost.metrics(rollout(case.plant, with_gains(law, K, S, lam_), simulation, case.x0), case.plant)
-
-    bm = jax.jit(jax.vmap(case_metrics, in_axes=(None, None, 0, None)))
+    cm = case_metrics(law, cost, simulation, lam0)  # compiled once (simulated.batch_metrics), lambda an argument
     train, held, _ = train_and_heldout(plant, cases.train, cases.seed, cases.heldout, g.config.cases.heldout_seed)
+
     def metrics_of(d, cs):
-        return bm(jnp.asarray(d.K), jnp.asarray(d.S), cs, jnp.asarray(float(d.lam)))
+        return batch_metrics(cm, jnp.asarray(d.K), jnp.asarray(d.S), cs, jnp.asarray(float(d.lam)))
 
     norm = cost.normalized(metrics_of(d0, train))
 
