@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 
 from .. import registry
+from . import _compile_cache as compile_cache
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
 #: saved intervals of refinement's rollouts (n_save - 1 of `refine.SIMULATION`, the default
@@ -73,11 +74,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
     add_quiet(p)
     p.add_argument("--out", default="refined.json", help="output design JSON")
+    compile_cache.add_argument(p)
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
+    compile_cache.enable(args)  # before anything is compiled (the plant's premise bounds)
     from ..control import make_law
     from ..refinement import Checkpoint, Objective, Optimizer, Sampling, default_simulation, refine
     from ..synthesis import Design

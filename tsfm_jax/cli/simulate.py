@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import registry
+from . import _compile_cache as compile_cache
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant, read_json
 
 
@@ -140,6 +141,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_common(p)
     p.add_argument("--design", required=True, help="Design JSON (from `tsfm-jax design`)")
     p.add_argument("--out", default="sim.json", help="output JSON (trajectories: the same name with .npz)")
+    compile_cache.add_argument(p)
     p.set_defaults(func=run)
     return p
 
@@ -151,6 +153,7 @@ def _jsonable_metrics(m, cases: int) -> list[dict]:
 
 
 def run(args) -> int:
+    compile_cache.enable(args)  # before anything is compiled (the plant's premise bounds)
     check_common(args)
     plant = load_plant(args.model, args.params)
     kind = law_kind(args, plant)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 
+from . import _compile_cache as compile_cache
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant
 from .refine import parse_caps
 
@@ -49,11 +50,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="tiny settings (2 steps, 2 cases, 3 dense lambdas)")
     add_quiet(p)
     p.add_argument("--out", default="tuned", help="output folder")
+    compile_cache.add_argument(p)
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
+    compile_cache.enable(args)  # before anything is compiled (the plant's premise bounds)
     plant = load_plant(args.model, args.params)
     for name, v, lo in (("--steps", args.steps, 0), ("--cases", args.cases, 1),
                         ("--heldout-cases", args.heldout_cases, 1), ("--n-dense", args.n_dense, 2)):

@@ -303,8 +303,8 @@ def _metrics(s: _Setup):
     so another design of the same shapes compiles nothing new."""
     cm = case_metrics(s.law, s.cost, s.simulation, s.design.lam)
 
-    def batch(K, S, cs, lam=None):
-        return batch_metrics(cm, K, S, cs, None if lam is None else jnp.asarray(float(lam), dtype=jnp.float64))
+    def batch(K, S, cs, lam=None):  # lambda always an argument: fixed and trained runs share one compile
+        return batch_metrics(cm, K, S, cs, jnp.asarray(float(s.design.lam if lam is None else lam), dtype=jnp.float64))
 
     return batch, cm
 
