@@ -246,14 +246,16 @@ def test_fixed_step_training_keeps_the_reported_figures_adaptive(ms_placement):
 
     plant = MassSpring()
     d = make_design(plant, -10.0, plant.design_spec())
-    runs = {ts: refine(plant, d, optimizer=Optimizer.adam(steps=1), cases=Sampling(train=2, heldout=2),
-                       simulation=default_simulation(plant, n_save=101), objective=Objective(train_steps=ts),
+    # the CLI test's settings (default simulation, 2 steps, 2 + 2 cases): in one process the
+    # adaptive run reuses that test's compiled refinement (compile once per structure)
+    runs = {ts: refine(plant, d, optimizer=Optimizer.adam(steps=2), cases=Sampling(train=2, heldout=2),
+                       simulation=default_simulation(plant), objective=Objective(train_steps=ts),
                        certification=Uncapped(), progress=False)
-            for ts in (None, 1000)}
-    a, f = runs[None], runs[1000]
-    assert f.config.objective.train_steps == 1000 and a.config.objective.train_steps is None
+            for ts in (None, 1200)}
+    a, f = runs[None], runs[1200]
+    assert f.config.objective.train_steps == 1200 and a.config.objective.train_steps is None
     assert f.heldout.before == a.heldout.before
     h_a, h_f = float(a.history[0]), float(f.history[0])
     assert h_a != h_f and abs(h_f - h_a) <= 1e-3 * abs(h_a)
-    with pytest.raises(ValueError, match="train_steps 1001: the simulation's n_save - 1 = 100 must divide it"):
-        refine(plant, d, simulation=default_simulation(plant, n_save=101), objective=Objective(train_steps=1001))
+    with pytest.raises(ValueError, match="train_steps 1001: the simulation's n_save - 1 = 400 must divide it"):
+        refine(plant, d, simulation=default_simulation(plant), objective=Objective(train_steps=1001))

@@ -13,6 +13,10 @@ from test_refine_certified import cparam_of, start  # noqa: F401  (fixture)
 
 from tsfm_jax.refinement import smallchol
 
+_chol, _logdet, _solve_lower = (jax.jit(f) for f in (smallchol.cholesky, smallchol.logdet, smallchol.solve_lower))
+_grad_logdet = jax.jit(jax.grad(lambda X: jnp.sum(smallchol.logdet(X))))
+_jvp_logdet = jax.jit(lambda M, dM: jax.jvp(smallchol.logdet, (M,), (dM,))[1])
+
 
 @settings(max_examples=8, deadline=None)  # each new (k, b) compiles: kept few
 @given(k=st.integers(1, 9), b=st.integers(1, 3), seed=st.integers(0, 10_000))
@@ -20,20 +24,20 @@ def test_cholesky_logdet_solve_match_numpy(k, b, seed):
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(b, k, k))
     M = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(k)
-    L = np.asarray(smallchol.cholesky(jnp.asarray(M)))
+    L = np.asarray(_chol(jnp.asarray(M)))  # jitted: one compile per shape, not one per plain op
     np.testing.assert_allclose(L, np.linalg.cholesky(M), rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(smallchol.logdet(jnp.asarray(M))), np.linalg.slogdet(M)[1], rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(_logdet(jnp.asarray(M))), np.linalg.slogdet(M)[1], rtol=1e-10)
     # the closed-form derivative (custom JVP): d log det M / dM = M^-1, in reverse and forward mode
-    G = np.asarray(jax.grad(lambda X: jnp.sum(smallchol.logdet(X)))(jnp.asarray(M)))
+    G = np.asarray(_grad_logdet(jnp.asarray(M)))
     np.testing.assert_allclose(G, np.linalg.inv(M), rtol=1e-7, atol=1e-9 * np.abs(np.linalg.inv(M)).max())
     dM = rng.normal(size=M.shape)
     dM = dM + np.swapaxes(dM, -1, -2)
-    _, tan = jax.jvp(smallchol.logdet, (jnp.asarray(M),), (jnp.asarray(dM),))
+    tan = _jvp_logdet(jnp.asarray(M), jnp.asarray(dM))
     h = 1e-6
     fd = (np.linalg.slogdet(M + h * dM)[1] - np.linalg.slogdet(M - h * dM)[1]) / (2 * h)
     np.testing.assert_allclose(np.asarray(tan), fd, rtol=1e-5, atol=1e-7)
     B = rng.normal(size=(b, k, 3))
-    W = np.asarray(smallchol.solve_lower(jnp.asarray(L), jnp.asarray(B)))
+    W = np.asarray(_solve_lower(jnp.asarray(L), jnp.asarray(B)))
     for i in range(b):
         np.testing.assert_allclose(W[i], scipy.linalg.solve_triangular(L[i], B[i], lower=True), rtol=1e-8, atol=1e-10)
 
@@ -53,12 +57,13 @@ def test_barrier_closed_form_grad_hess_match_autodiff(start):  # noqa: F811
         x = b._pack(v)
         g, H = eqx.filter_jit(b._grad_hess)(K, x)
         f = lambda y, b=b: b.barrier(K, b._unpack(y))  # noqa: E731
-        np.testing.assert_allclose(np.asarray(g), np.asarray(jax.grad(f)(x)), rtol=1e-7, atol=1e-9 * float(jnp.max(jnp.abs(g))))
+        np.testing.assert_allclose(np.asarray(g), np.asarray(jax.jit(jax.grad(f))(x)), rtol=1e-7, atol=1e-9 * float(jnp.max(jnp.abs(g))))
         Hr = np.asarray(jax.jit(jax.hessian(f))(x))
         assert np.linalg.norm(np.asarray(H) - Hr) <= 1e-8 * np.linalg.norm(Hr)
         # the predictor's direction: d/dK of the gradient along a gain move, against JAX's own
         dK = 1e-3 * K
-        _, dg = jax.jvp(lambda KK, b=b, x=x: b._grad(KK, x), (K,), (dK,))
-        _, fd = jax.jvp(lambda KK, b=b, x=x: jax.grad(lambda y: b.barrier(KK, b._unpack(y)))(x), (K,), (dK,))
+        _, dg = jax.jit(lambda K, dK, b=b, x=x: jax.jvp(lambda KK: b._grad(KK, x), (K,), (dK,)))(K, dK)
+        _, fd = jax.jit(lambda K, dK, b=b, x=x: jax.jvp(lambda KK: jax.grad(lambda y: b.barrier(KK, b._unpack(y)))(x),
+                                                       (K,), (dK,)))(K, dK)
         fd = np.asarray(fd)
         assert np.linalg.norm(np.asarray(dg) - fd) <= 1e-7 * np.linalg.norm(fd)
