@@ -44,6 +44,9 @@ def test_stored_outputs_show_figures_and_no_error(path):
 def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     """Execute a copy in quick mode; return its `summary` dict (written by an added cell)."""
     monkeypatch.setenv("TSFM_QUICK", "1")
+    # a quick run is mostly XLA compiles of a few steps: XLA's cheap compile (about half the
+    # compile time of the refinement's gradient; docs/benchmarks/compile.json, opt_off)
+    monkeypatch.setenv("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     nb = nbformat.read(path, as_version=4)

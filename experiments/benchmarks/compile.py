@@ -14,6 +14,9 @@ Each row: first_s / second_s (wall), first_compiles / second_compiles (XLA execu
 built: jax's backend-compile monitoring event) and first_compile_s / second_compile_s
 (their summed backend-compile time).
 
+--opt-off ROW: ROW with JAX_DISABLE_MOST_OPTIMIZATIONS=0 and =1 (XLA's cheap compile, which
+the notebook tests' quick runs use: a quick run is mostly compiles).
+
 --baseline DIR: run every row also with the package tree in DIR (e.g. `git archive` of
 the commit before compile-once, unpacked), interleaved with the current tree's run of the
 same row, so that both see the same machine load; rows then carry "before" and "after".
@@ -192,7 +195,9 @@ def main(argv=None) -> int:
     ap.add_argument("--grad-cases", type=int, default=16)
     ap.add_argument("--baseline", help="a package tree to compare with (its tsfm_jax/ inside)")
     ap.add_argument("--cli-cache", action="store_true", help="measure the persistent compilation cache")
-    ap.add_argument("--no-rows", action="store_true", help="only --cli-cache")
+    ap.add_argument("--opt-off", metavar="ROW", help="also run ROW with JAX_DISABLE_MOST_OPTIMIZATIONS=1 and =0 "
+                    "(what the notebook tests' quick runs set)")
+    ap.add_argument("--no-rows", action="store_true", help="only --cli-cache / --opt-off")
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "compile.json"))
     a = ap.parse_args(argv)
     if a.row:
@@ -203,7 +208,7 @@ def main(argv=None) -> int:
            "settings": {"steps": a.steps, "cases": a.cases, "grad_cases": a.grad_cases}, "rows": {}}
     if Path(a.out).exists():  # keep the rows of an earlier run that this one does not redo
         old = json.loads(Path(a.out).read_text())
-        out["rows"], out["cli_cache"] = old.get("rows", {}), old.get("cli_cache")
+        out["rows"], out["cli_cache"], out["opt_off"] = old.get("rows", {}), old.get("cli_cache"), old.get("opt_off")
     for row in ([] if a.no_rows else a.rows):
         r = {}
         if a.baseline:
@@ -211,6 +216,14 @@ def main(argv=None) -> int:
         r["after"] = _subprocess_row(row, None, a)
         out["rows"][row] = r
         print(row, json.dumps(r), flush=True)
+    if a.opt_off:
+        r = {"row": a.opt_off}
+        for tag, v in (("optimized", "0"), ("most_optimizations_off", "1")):
+            os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = v
+            r[tag] = _subprocess_row(a.opt_off, None, a)
+        os.environ.pop("JAX_DISABLE_MOST_OPTIMIZATIONS")
+        out["opt_off"] = r
+        print("opt_off", json.dumps(r), flush=True)
     if a.cli_cache:
         out["cli_cache"] = cli_cache()
         print("cli_cache", json.dumps(out["cli_cache"]), flush=True)
