@@ -142,6 +142,8 @@ def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
         "sweep": lambda d: [d["throughput_cpu"]["cases_per_s"], d["scale"]["peak_rss_gib"]],
         "saturation": lambda d: [v["ratio"] for v in d["variants"].values()] + [d["binding_limit_N"]],
         "refine_step": lambda d: [d["uncapped"]["median_step_s"], d["certified"]["median_step_s"], d["ratio"]],
+        "compile": lambda d: [v[t][k] for v in d["rows"].values() for t in ("before", "after") if t in v
+                              for k in ("first_s", "second_s")] + [d["cli_cache"]["cache_warm_s"]],
         "latency": lambda d: [d["model_build"]["InvertedPendulum"]["cached_median_seconds"],
                               d["design_pendulum"]["median_seconds"], d["help"]["median_seconds"],
                               d["design_half_car"]["ratio_auto_over_clarabel"]],

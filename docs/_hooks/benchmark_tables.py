@@ -286,8 +286,36 @@ def refine_step(d: dict) -> str:
         table(["mode", "seconds per step (median)", "accepted steps", "rejected (reason: count)"], rows)])
 
 
+def compile_(d: dict) -> str:
+    rows = []
+    for name, r in d.get("rows", {}).items():
+        for tag in ("before", "after"):
+            v = r.get(tag)
+            if v:
+                rows.append([f"`{name}`", tag, num(v.get("first_s")), str(v.get("first_compiles", "-")),
+                             num(v.get("second_s")), str(v.get("second_compiles", "-")), num(v.get("second_compile_s"))])
+    out = ["Each row in a fresh process: a first call, then a second with another design of the same shapes "
+           "(`before`: the package before compile-once, `after`: now, run one after the other). Compiles: XLA "
+           "executables built (jax's backend-compile event).", "",
+           table(["row", "code", "first call s", "first compiles", "second call s", "second compiles",
+                  "second's compile s"], rows)]
+    c = d.get("cli_cache")
+    if c:
+        out += ["", f"A user's second run of `{c.get('command')}` with JAX's persistent compilation cache "
+                f"({c.get('method', '')}): without the cache {num(c.get('no_cache_s'))} s and "
+                f"{num(c.get('no_cache_again_s'))} s, first run with it {num(c.get('cache_cold_s'))} s, second run "
+                f"{num(c.get('cache_warm_s'))} s ({num(c.get('warm_over_no_cache'))}x; cache {num(c.get('cache_mb'))} MB)."]
+    o = d.get("opt_off")
+    if o:
+        a, b = o.get("optimized", {}), o.get("most_optimizations_off", {})
+        out += ["", f"`JAX_DISABLE_MOST_OPTIMIZATIONS=1` (the notebook tests' quick runs), `{o.get('row')}`: first call "
+                f"{num(a.get('first_s'))} s -> {num(b.get('first_s'))} s, its compiles {num(a.get('first_compile_s'))} s "
+                f"-> {num(b.get('first_compile_s'))} s."]
+    return "\n".join(out)
+
+
 RENDER = {"refine_step": refine_step, "saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
-          "sweep": sweep}
+          "sweep": sweep, "compile": compile_}
 
 
 # ---------------------------------------------------------------- the hook
