@@ -69,7 +69,9 @@ def _run(code, **env):
 
 
 def test_split_batch_and_gradients_equal_one_device():
-    r = _run(SPLIT_SCRIPT, TSFM_JAX_CPU_DEVICES="3")
+    # XLA's cheap compile (the script is four gradient compiles of a few tiny solves; split and
+    # one-device results are compared within the same process, so under the same compiler)
+    r = _run(SPLIT_SCRIPT, TSFM_JAX_CPU_DEVICES="3", JAX_DISABLE_MOST_OPTIMIZATIONS="1")
     assert r.returncode == 0 and "SPLIT-OK" in r.stdout, r.stderr[-4000:]
 
 
