@@ -167,17 +167,17 @@ def test_a_design_error_is_still_one_line(monkeypatch, capsys, tmp_path):
 
 COMPILE_CACHE = """
     import os, sys
-    from tsfm_jax.cli._common import compile_cache
-    print("RESULT", compile_cache(), os.environ.get("JAX_COMPILATION_CACHE_DIR"),
+    from tsfm_jax.cli._compile_cache import enable
+    print("RESULT", enable(), os.environ.get("JAX_COMPILATION_CACHE_DIR"),
           os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"), "jax" in sys.modules)
 """
 
 
 @pytest.mark.parametrize("env, expect", [
-    ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c"}, ["/tmp/tsfm_c/jax_compilation", "/tmp/tsfm_c/jax_compilation", "0"]),
+    ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c"}, ["/tmp/tsfm_c/jax", "/tmp/tsfm_c/jax", "0"]),
     ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c", "TSFM_JAX_NO_CACHE": "1"}, ["None", "None", "None"]),
     ({"TSFM_JAX_CACHE_DIR": "/tmp/tsfm_c", "JAX_COMPILATION_CACHE_DIR": "/mine"}, ["None", "/mine", "None"]),
-    ({"XDG_CACHE_HOME": "/tmp/xdg"}, ["/tmp/xdg/tsfm_jax/jax_compilation", "/tmp/xdg/tsfm_jax/jax_compilation", "0"]),
+    ({"XDG_CACHE_HOME": "/tmp/xdg"}, ["/tmp/xdg/tsfm_jax/jax", "/tmp/xdg/tsfm_jax/jax", "0"]),
 ])
 def test_compile_cache_folder_and_its_off_switches(env, expect):
     """The CLI's JAX compilation cache: beside the other disk caches, off with
@@ -204,7 +204,7 @@ def _python_env(code: str, env: dict, *args: str) -> subprocess.CompletedProcess
 
 def test_design_command_fills_the_compile_cache_and_reads_it_back(tmp_path):
     """`tsfm-jax design` with the caches on writes JAX's compiled executables under
-    TSFM_JAX_CACHE_DIR/jax_compilation; a second process finds them (JAX's own cache-hit
+    TSFM_JAX_CACHE_DIR/jax; a second process finds them (JAX's own cache-hit
     log line) and designs the same gains as a process with every cache off."""
     code = """
         import logging, sys
@@ -224,11 +224,11 @@ def test_design_command_fills_the_compile_cache_and_reads_it_back(tmp_path):
     import json
 
     run(tmp_path / "a.json")
-    entries = sorted(p.name for p in (tmp_path / "cache" / "jax_compilation").iterdir())
+    entries = sorted(p.name for p in (tmp_path / "cache" / "jax").iterdir())
     assert entries, "the first design wrote no compiled executable"
     log = run(tmp_path / "b.json")
     assert "Persistent compilation cache hit" in log, log[-3000:]
-    assert sorted(p.name for p in (tmp_path / "cache" / "jax_compilation").iterdir()) == entries  # nothing new
+    assert sorted(p.name for p in (tmp_path / "cache" / "jax").iterdir()) == entries  # nothing new
     run(tmp_path / "c.json", TSFM_JAX_NO_CACHE="1")
     K = [np.asarray(json.loads((tmp_path / f"{n}.json").read_text())["K"]) for n in "abc"]
     np.testing.assert_array_equal(K[0], K[1])

@@ -38,7 +38,8 @@ from __future__ import annotations
 import argparse
 
 from .. import registry
-from ._common import HelpFormatter, UserError, add_plant_args, compile_cache, load_model, parse_assignments
+from . import _compile_cache as compile_cache
+from ._common import HelpFormatter, UserError, add_plant_args, load_model, parse_assignments
 from ._region import add_region_args, region_lines, region_request, with_largest
 
 #: Auto's AUTO_IPM_MIN_CONIC_DIM, spelled out so that parsing needs no cvxpy
@@ -91,12 +92,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="design.json", help="output Design JSON")
     p.add_argument("--quiet", action="store_true", help="no stage messages (they are shown on a terminal only)")
     p.add_argument("--verbose", action="store_true", help="stage messages always, and the solver's iteration log")
+    compile_cache.add_argument(p)
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
-    compile_cache()  # before JAX is imported (it reads the options then)
+    compile_cache.enable(args)  # before JAX is imported (it reads the options then)
     import dataclasses
 
     from ..core.lyapunov import Common, lyapunov_from_name
