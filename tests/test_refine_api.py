@@ -198,6 +198,9 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     peak_keys |= {"peak_beta", "peak_dilation", "peak_steps", "blend_samples", "lmi_surfaces"}
     # (and the region of validity, issue 26: the specification's region, the certificate's region)
     peak_keys |= {"region"}
+    # (and the certificate classes, issue 25: `relaxed` became the specification's and the
+    # certificate's relaxation and lyapunov records)
+    peak_keys |= {"relaxed", "relaxation", "lyapunov"}
 
     def prune(d):
         if isinstance(d, dict):
