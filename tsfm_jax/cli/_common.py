@@ -9,7 +9,6 @@ import importlib
 import importlib.util
 import inspect
 import json
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
