@@ -183,7 +183,7 @@ def test_getting_started_runs(tmp_path, monkeypatch):
 BOX = "what-certified-covers-and-what-it-does-not"
 #: pages other work of this round is extending (METHOD.md section 13, OWN_PLANT.md): the
 #: box's link is added to them with that work
-BOX_PENDING = {"METHOD.md", "OWN_PLANT.md"}
+BOX_PENDING: set[str] = set()
 
 
 def _box(text: str) -> str:
