@@ -92,8 +92,8 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
         except TypeError:  # a solver of the user's own without a verbose option
             pass
     sys = as_system(model)
-    const = constant_if_needed(model, getattr(spec, "lyapunov", None))
-    spec = resolve(model, sys, spec, const)
+    spec = resolve(model, sys, spec)
+    const = constant_if_needed(model, spec.lyapunov)
     lam = check_lam(lam, sys)
     tb = time.perf_counter()
     with st("build the LMIs"):
@@ -256,8 +256,8 @@ def design_sweep(model, lams, spec: Specification | None = None, *, solver: Abst
     if problem is not None and not isinstance(problem, DesignProblem):
         raise ValueError(f"problem: expected a DesignProblem, got {type(problem).__name__}")
     spec = problem.spec if spec is None and problem is not None else spec
-    const = constant_if_needed(model, getattr(spec, "lyapunov", None))
-    spec = resolve(model, sys, spec, const)
+    spec = resolve(model, sys, spec)
+    const = constant_if_needed(model, spec.lyapunov)
     lams = [float(v) for v in np.atleast_1d(np.asarray(lams, dtype=float))]
     for v in lams:
         check_lam(v)  # sign/finiteness up front; mode checks per lam below
