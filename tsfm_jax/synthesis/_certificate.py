@@ -29,7 +29,13 @@ import math
 
 import numpy as np
 
-from ..core.lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
+from ..core.lyapunov import (
+    AbstractLyapunov,
+    Common,
+    MembershipDependent,
+    ParameterDependent,
+    lyapunov_from_dict,
+)
 from ..core.relaxation import AbstractRelaxation, EveryPair, relaxation_from_dict
 from .region import RegionCertificate
 from .solver import SolverOutcome
@@ -276,6 +282,8 @@ class Certificate:
         Lyapunov function of each frozen h; premises that are constant parameters)."""
         if isinstance(self.lyapunov, ParameterDependent):
             return "constant memberships h (premises that are parameters): one X(h) per h"
+        if isinstance(self.lyapunov, MembershipDependent):
+            return self.lyapunov.holds_for
         return "any memberships, also time-varying (one common X per channel)"
 
     def __post_init__(self):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Hashable
 
-from ..core.lyapunov import AbstractLyapunov, Common, ParameterDependent
+from ..core.lyapunov import AbstractLyapunov, Common, MembershipDependent, ParameterDependent
 from ..core.relaxation import AbstractRelaxation, Condition, EveryPair
 
 #: the defaults of the families' keyword arguments (immutable records)
@@ -30,10 +30,16 @@ def check_relaxation(relaxation, arg: str = "relaxation") -> AbstractRelaxation:
     return relaxation
 
 
-def check_lyapunov(lyapunov, arg: str = "lyapunov") -> AbstractLyapunov:
-    if not isinstance(lyapunov, Common | ParameterDependent):
-        raise ValueError(f"{arg}: expected Common() or ParameterDependent() (the classes the LMIs support), "
-                         f"got {lyapunov!r}")
+def check_lyapunov(lyapunov, arg: str = "lyapunov", membership: bool = False) -> AbstractLyapunov:
+    """`lyapunov` if the LMIs of the caller support it: Common() and ParameterDependent()
+    everywhere, MembershipDependent(...) where `membership` (the H2 analysis of fixed
+    gains)."""
+    ok = Common | ParameterDependent | MembershipDependent if membership else Common | ParameterDependent
+    if not isinstance(lyapunov, ok):
+        names = "Common(), ParameterDependent() or MembershipDependent()" if membership else \
+            "Common() or ParameterDependent() (the classes these LMIs support; MembershipDependent() is " \
+            "supported by the H2 analysis of fixed gains)"
+        raise ValueError(f"{arg}: expected {names}, got {lyapunov!r}")
     return lyapunov
 
 
@@ -71,8 +77,8 @@ def weighted(cond: Condition, block: Callable[[tuple], object]):
 
 def lyapunov_q(lyapunov: AbstractLyapunov) -> int:
     """The rule-sum degree of the analysis blocks: 2 (plant i, gain j) for `Common`, 3
-    (plant i, gain j, Lyapunov k) for `ParameterDependent`."""
-    return 3 if isinstance(lyapunov, ParameterDependent) else 2
+    (plant i, gain j, Lyapunov k) for `ParameterDependent` and `MembershipDependent`."""
+    return 3 if isinstance(lyapunov, ParameterDependent | MembershipDependent) else 2
 
 
 def certifies_pairs(relaxation: AbstractRelaxation) -> bool:

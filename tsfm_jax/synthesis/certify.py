@@ -22,9 +22,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from ..core.lyapunov import AbstractLyapunov, ParameterDependent
+from ..core.lyapunov import AbstractLyapunov, MembershipDependent, ParameterDependent
 from ..core.relaxation import AbstractRelaxation
-from . import _relax, lmi, peak as _peak
+from . import _relax, fuzzy_lyapunov as _fl, lmi, peak as _peak, rates as _rates, region as _region
 from ._certificate import (
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
@@ -179,7 +179,11 @@ def analysis_blocks(sys: System, K, c: str, X, g, relaxation: AbstractRelaxation
     """The analysis LMIs of channel c with the gains K fixed, as NumPy matrices (each must
     be < 0): the relaxation's weighted sums of Phi_ij = [[Acl_ij X + X Acl_ij', X Ccl_ij'],
     [Ccl_ij X, -g I]] (`Common`, X "n n") or of Phi_ijk (the same with X_k,
-    `ParameterDependent`, X "r n n": the three-fold sum of A_cl(h) X(h))."""
+    `ParameterDependent`, X "r n n": the three-fold sum of A_cl(h) X(h)); for
+    `MembershipDependent` X holds P_k "r n n" and the blocks are fuzzy_lyapunov's (P form,
+    one per condition and rate vertex)."""
+    if isinstance(lyapunov, MembershipDependent):
+        return _fl.analysis_blocks(sys, K, c, X, g, relaxation, _rates.rate_vertices(lyapunov.rate_bounds))
     _, Cc, Dc = sys.channel(c)
 
     def phi(idx):
@@ -199,7 +203,9 @@ def analysis_margins(sys: System, K, X: dict, Z: dict, gamma: dict,
     for c, g in gamma.items():
         B2c, _, _ = sys.channel(c)
         m_main = min(lmi.definiteness_margin(-b) for b in analysis_blocks(sys, K, c, X[c], g, relaxation, lyapunov))
-        out[c] = (float(m_main), float(_gram_margin(sys, B2c, X[c], Z[c])), float(np.trace(Z[c])))
+        gram = _fl.gram_margin(sys, B2c, X[c], Z[c]) if isinstance(lyapunov, MembershipDependent) else \
+            _gram_margin(sys, B2c, X[c], Z[c])
+        out[c] = (float(m_main), float(gram), float(np.trace(Z[c])))
     return out
 
 
@@ -345,7 +351,7 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
                   solver: AbstractSDPSolver = Auto(), relaxation: AbstractRelaxation = EVERY_PAIR,
                   lyapunov: AbstractLyapunov = COMMON, scaling="auto",
                   eps: float = EPS, n_random: int = 32, peak=(), input_bound=None,
-                  initial_set=None) -> Certificate:
+                  initial_set=None, region=None) -> Certificate:
     """The certificate of FIXED gains K "r m n" (analysis LMI, form (b)).
 
     For each channel psi (default: all of the model's channels, plus those of `bounds`),
@@ -359,7 +365,13 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     `ParameterDependent()` (X_psi(h) = sum_k h_k X_psi,k, H2 channels only, for models
     with `constant_premises`: the blocks Phi_ijk with X_k, a three-fold rule sum
     relaxed by `relaxation`; docs/METHOD.md section 14; the certificate then holds for
-    each constant h, `Certificate.holds_for`).
+    each constant h, `Certificate.holds_for`) or `MembershipDependent()`
+    (P(h) = sum_k h_k P_k with |dh_k/dt| <= phi_k, H2 channels only: fuzzy_lyapunov.py;
+    the rates are derived on the invariant ellipsoid of `region` (a RegionRequest, certified
+    here for K, or a RegionCertificate) by rates.membership_rates, or taken from
+    `rate_bounds`; the certificate records the rates and their source in its `lyapunov`,
+    the region as a clause, and holds only for trajectories with w = 0 that stay in that
+    ellipsoid; X of each channel holds the P_k "r n n").
 
     peak: channels certified by their energy-to-peak gain instead (common X for every pair,
     peak_channel_check on the result; gamma and bounds are the gain itself, not squared);
@@ -380,15 +392,28 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     clauses, the first on a tie). The outcome records `requested="auto"` and both
     attempts. Its options are the solver object's fields.
     """
-    relaxation, lyapunov = _relax.check_relaxation(relaxation), _relax.check_lyapunov(lyapunov)
+    relaxation = _relax.check_relaxation(relaxation)
+    lyapunov = _relax.check_lyapunov(lyapunov, membership=True)
     _relax.check_model_lyapunov(model, lyapunov)
-    if isinstance(lyapunov, ParameterDependent) and (peak or input_bound is not None):
-        raise ValueError("lyapunov: ParameterDependent() covers H2 channels only; peak channels and the input "
-                         "bound need Common()")
+    md = isinstance(lyapunov, MembershipDependent)
+    if isinstance(lyapunov, ParameterDependent | MembershipDependent) and (peak or input_bound is not None):
+        raise ValueError(f"lyapunov: {type(lyapunov).__name__}() covers H2 channels only; peak channels and the "
+                         f"input bound need Common()")
+    if region is not None and not md:
+        raise ValueError("region: used to derive the membership rates of lyapunov=MembershipDependent() only")
+    if md:
+        _rates.check_derivable(model, lyapunov, region)
+    if region is not None and not isinstance(region, _region.RegionCertificate):
+        _region.resolve_request(model, region)  # bad input named before any solve
     sys = as_system(model)
     solver = as_solver(solver)
     n, r = sys.n, sys.r
     npairs = relaxation.n_conditions(r, _relax.lyapunov_q(lyapunov))
+    if md:
+        if lyapunov.rate_bounds is not None and len(lyapunov.rate_bounds) != r:
+            raise ValueError(f"lyapunov: rate_bounds has {len(lyapunov.rate_bounds)} entries, the model has "
+                             f"{r} memberships")
+        npairs *= len(_rates.check_vertices(np.ones(r) if lyapunov.rate_bounds is None else lyapunov.rate_bounds))
     dims = [0]
     chs = (channels,) if isinstance(channels, str) else tuple(channels or sys.channels)
     for c in chs + tuple(bounds or ()):
@@ -399,12 +424,26 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
         dims.append(npairs * k * (k + 1) // 2 + r * kg * (kg + 1) // 2)
     if (input_bound is None) != (initial_set is None):
         raise ValueError("input_bound: needs initial_set, and initial_set needs input_bound")
+    region_cert = None
+    if md:
+        K = check_rule_gains(sys, K)
+        if region is not None:
+            region_cert = region if isinstance(region, _region.RegionCertificate) else \
+                _region.certify_region(model, K, region, relaxation=relaxation, solver=solver, bisect=False)
+        if lyapunov.rate_bounds is None:
+            if not np.all(np.isfinite(region_cert.X)):
+                raise DesignError("lyapunov: MembershipDependent(): no invariant ellipsoid of the region of "
+                                  "validity for these gains, so no membership rates to derive "
+                                  f"({'; '.join(region_cert.reasons[:1])})", "infeasible")
+            lyapunov = _rates.membership_rates(model, K, region_cert.X)
     kw = dict(channels=channels, lam=lam, bounds=bounds, relaxation=relaxation, lyapunov=lyapunov,
               scaling=scaling, eps=eps,
               n_random=n_random, peak=peak, input_bound=input_bound, initial_set=initial_set)
-    cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
+    cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw),
+                                          c.solver, c.reasons + ([] if region_cert is None else region_cert.reasons)),
                                max(dims))  # the largest per-channel analysis SDP
-    return cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
+    cert = cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
+    return cert if region_cert is None else dataclasses.replace(cert, region=region_cert)
 
 
 def _peak_analysis(ss: System, Ks, c: str, solver: AbstractSDPSolver, eps: float,
@@ -498,6 +537,8 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
     if unknown:
         raise ValueError(f"peak: channel(s) {unknown} are not among the certified channels {channels}")
     pd = isinstance(lyapunov, ParameterDependent)
+    md = isinstance(lyapunov, MembershipDependent)
+    vertices = _rates.rate_vertices(lyapunov.rate_bounds) if md else None
     q = _relax.lyapunov_q(lyapunov)
     for c in channels:
         if c in peak:
@@ -507,26 +548,43 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
             continue
         B2c, Cc, Dc = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
-        # X "n n", or X_k per rule (ParameterDependent: X(h) = sum_k h_k X_k)
-        Xv = [cp.Variable((n, n), symmetric=True) for _ in range(r)] if pd else cp.Variable((n, n), symmetric=True)
-        Zv = cp.Variable((pc, pc), symmetric=True)
-        g = cp.Variable()
-        cons = [cp.trace(Zv) <= 1]
-        for i in range(r):
-            # eq. (34) (erratum fixed): [[X, B2_i], [B2_i', Z]] > 0, as in the design SDP
-            cons.append(lmi.gram_expr(Xv[i] if pd else Xv, B2c[i], Zv) - eps * np.eye(n + pc) >> 0)
+        if md:  # P_k per rule (fuzzy_lyapunov.py), one LMI per condition and rate vertex
+            Xv = [cp.Variable((n, n), symmetric=True) for _ in range(r)]
+            Zv, g = cp.Variable((pc, pc), symmetric=True), cp.Variable()
+            cons = [cp.trace(Zv) <= 1] + [_fl.gram_expr(Xv[k], B2c[i], Zv) - eps * np.eye(n + pc) >> 0
+                                          for i, k in _fl.gram_pairs(B2c)]
 
-        def phi(idx, Cc=Cc, Dc=Dc, Xv=Xv, g=g):
-            i, j = idx[0], idx[1]
-            return lmi.analysis_expr(ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j],
-                                     Xv[idx[2]] if pd else Xv, g)
+            def blk(idx, Cc=Cc, Dc=Dc, Xv=Xv, g=g):
+                i, j, k = idx
+                return _fl.block_expr(ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j], Xv[k], g)
 
-        for cond in _relax.conditions(relaxation, r, q):
-            cons.append(-_relax.weighted(cond, phi) - eps * np.eye(n + qc) >> 0)
-        xval = lambda Xv=Xv: sc.unscale_x(np.stack([np.asarray(x.value) for x in Xv]) if pd  # noqa: E731
-                                    else np.asarray(Xv.value))
+            for cond in _relax.conditions(relaxation, r, q):
+                base = _relax.weighted(cond, blk)
+                cons.extend(-(base + _fl.rate_expr(Xv, d, qc)) - eps * np.eye(n + qc) >> 0 for d in vertices)
+            xval = lambda Xv=Xv: _fl.unscale_p(np.stack([np.asarray(x.value) for x in Xv]), sc.t)  # noqa: E731
+            xvars = Xv
+        else:
+            # X "n n", or X_k per rule (ParameterDependent: X(h) = sum_k h_k X_k)
+            Xv = [cp.Variable((n, n), symmetric=True) for _ in range(r)] if pd else cp.Variable((n, n), symmetric=True)
+            Zv = cp.Variable((pc, pc), symmetric=True)
+            g = cp.Variable()
+            cons = [cp.trace(Zv) <= 1]
+            for i in range(r):
+                # eq. (34) (erratum fixed): [[X, B2_i], [B2_i', Z]] > 0, as in the design SDP
+                cons.append(lmi.gram_expr(Xv[i] if pd else Xv, B2c[i], Zv) - eps * np.eye(n + pc) >> 0)
+
+            def phi(idx, Cc=Cc, Dc=Dc, Xv=Xv, g=g):
+                i, j = idx[0], idx[1]
+                return lmi.analysis_expr(ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j],
+                                         Xv[idx[2]] if pd else Xv, g)
+
+            for cond in _relax.conditions(relaxation, r, q):
+                cons.append(-_relax.weighted(cond, phi) - eps * np.eye(n + qc) >> 0)
+            xval = lambda Xv=Xv: sc.unscale_x(np.stack([np.asarray(x.value) for x in Xv]) if pd  # noqa: E731
+                                        else np.asarray(Xv.value))
+            xvars = Xv if pd else [Xv]
         prob = cp.Problem(cp.Minimize(g), cons)
-        out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, *(Xv if pd else [Xv]), Zv])
+        out = solver.solve(prob, f"analysis of fixed gains, channel {c}", [g, *xvars, Zv])
         outs.append(out)
         gamma[c] = float(g.value)
         X[c] = xval()
@@ -538,7 +596,7 @@ def _certify_gains_with(sys: System, K, channels=None, *, lam, bounds, solver: A
             g_back = gamma[c] * (1 + BACKOFF)
             back = cp.Problem(cp.Minimize(0), cons + [g == g_back])
             try:
-                ob = solver.solve(back, f"back-off of channel {c}", [*(Xv if pd else [Xv]), Zv])
+                ob = solver.solve(back, f"back-off of channel {c}", [*xvars, Zv])
                 notes.append(f"{c}: backoff to gamma (1 + {BACKOFF:g}): {ob.status}")
                 gamma[c] = g_back
                 X[c] = xval()
