@@ -58,9 +58,9 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from ..core.lyapunov import AbstractLyapunov, ParameterDependent
+from ..core.lyapunov import AbstractLyapunov, MembershipDependent, ParameterDependent
 from ..core.relaxation import AbstractRelaxation
-from . import _relax, lmi
+from . import _relax, fuzzy_lyapunov as _fl, lmi, rates as _rates
 from ._duals import DualSolve, dual_psd_margin
 from ._relax import COMMON, EVERY_PAIR
 from ._system import as_system, check_rule_gains
@@ -106,16 +106,31 @@ class GammaAnalysis:
 
     model: a TSModel, a plant or a mapping (design._system.as_system). channels: names
     (default: all the model's channels). relaxation, lyapunov, scaling, eps: as
-    `certify_gains` (lyapunov=ParameterDependent() needs a model with constant premises).
+    `certify_gains` (lyapunov=ParameterDependent() needs a model with constant premises;
+    MembershipDependent(rate_bounds=phi) is solved in the P form of fuzzy_lyapunov.py with
+    phi fixed, so the value and gradient are those of the SDP at these rates: the rates of
+    a plant depend on the gains, and a certificate re-derives them, certify_gains(...,
+    region=...); ChannelGradient.X then holds P_k "r n n").
     solver: a backend solver object; default `IPM(tol=1e-10)` (_duals.DUAL_IPM, whose
     comment says why: duals need a tighter KKT point than a certificate).
     """
 
     def __init__(self, model, channels=None, *, relaxation: AbstractRelaxation = EVERY_PAIR,
                  lyapunov: AbstractLyapunov = COMMON, scaling="auto", eps: float = EPS, solver=None):
-        relaxation, lyapunov = _relax.check_relaxation(relaxation), _relax.check_lyapunov(lyapunov)
+        relaxation = _relax.check_relaxation(relaxation)
+        lyapunov = _relax.check_lyapunov(lyapunov, membership=True)
         _relax.check_model_lyapunov(model, lyapunov)
         sys = as_system(model)
+        self.md = isinstance(lyapunov, MembershipDependent)
+        if self.md:
+            if lyapunov.rate_bounds is None:
+                raise ValueError("lyapunov: GammaAnalysis needs MembershipDependent(rate_bounds=...) (the rates "
+                                 "depend on the gains: derive them with rates.membership_rates(model, K, X_region) "
+                                 "or read them off a certify_gains(..., region=...) certificate's lyapunov)")
+            if len(lyapunov.rate_bounds) != sys.r:
+                raise ValueError(f"lyapunov: rate_bounds has {len(lyapunov.rate_bounds)} entries, the model has "
+                                 f"{sys.r} memberships")
+            self.vertices = _rates.check_vertices(lyapunov.rate_bounds)
         if channels is None:
             channels = tuple(sys.channels)
         elif isinstance(channels, str):
@@ -147,6 +162,9 @@ class GammaAnalysis:
         self.K = [cp.Parameter((m, n), name=f"K{j}", value=np.zeros((m, n))) for j in range(r)]
         self._chan = {}
         for c in self.channels:
+            if self.md:
+                self._build_md(c)
+                continue
             B2c, Cc, Dc = s.channel(c)
             pc, qc = B2c.shape[2], Cc.shape[1]
             nx = r if self.pd else 1  # X_k per rule, or the one X
@@ -172,6 +190,83 @@ class GammaAnalysis:
             self._chan[c] = {"problem": prob, "X": X, "Z": Z, "g": g, "trace": trace, "grams": grams,
                              "blocks": blocks, "B2": B2c, "C": Cc, "D": Dc}
 
+    def _build_md(self, c):
+        """Channel c's SDP in the P form of fuzzy_lyapunov.py (`MembershipDependent`): P_k per
+        rule, one LMI per relaxation condition (q = 3) and vertex d of the rate set."""
+        s, r, n = self.ssys, self.sys.r, self.sys.n
+        eps = self.eps
+        B2c, Cc, Dc = s.channel(c)
+        pc, qc = B2c.shape[2], Cc.shape[1]
+        P = [cp.Variable((n, n), symmetric=True, name=f"P_{c}_{k}") for k in range(r)]
+        Z = cp.Variable((pc, pc), symmetric=True, name=f"Z_{c}")
+        g = cp.Variable(name=f"gamma_{c}")
+        trace = cp.trace(Z) <= 1
+        grams = [(_fl.gram_expr(P[k], B2c[i], Z) - eps * np.eye(n + pc) >> 0, i, k) for i, k in _fl.gram_pairs(B2c)]
+
+        def blk(idx):
+            i, j, k = idx
+            return _fl.block_expr(s.A[i] + s.B1[i] @ self.K[j], Cc[i] + Dc[i] @ self.K[j], P[k], g)
+
+        blocks = []  # (constraint, ((i, j, k), w) terms, rate vertex d)
+        for cond in _relax.conditions(self.relaxation, r, 3):
+            base = _relax.weighted(cond, blk)
+            for d in self.vertices:
+                con = -(base + _fl.rate_expr(P, d, qc)) - eps * np.eye(n + qc) >> 0
+                blocks.append((con, cond.terms, d))
+        prob = cp.Problem(cp.Minimize(g), [trace, *(gr[0] for gr in grams), *(b[0] for b in blocks)])
+        assert prob.is_dpp()
+        self._chan[c] = {"problem": prob, "X": P, "Z": Z, "g": g, "trace": trace, "grams": grams,
+                         "blocks": blocks, "B2": B2c, "C": Cc, "D": Dc}
+
+    def _solve_md(self, c, K, Ks, d, info) -> ChannelGradient:
+        """`_solve_channel` for the P form: d gamma / dK_j = sum_c sum_t w_t 2 (B1_i' P_k L11^c
+        + D_i' L21^c); stationarity in P_k: sum_c [sum_t w_t (Acl_t L11^c + L11^c Acl_t')
+        + d_k L11^c] = sum_(i,k) (W21 B2_i' + B2_i W21' + W22) over the G_ik duals."""
+        s, sc, n = self.ssys, self.scaling, self.sys.n
+        prob = d["problem"]
+        g = float(d["g"].value)
+        Ps = np.stack([np.asarray(x.value, float) for x in d["X"]])
+        Ps = 0.5 * (Ps + np.swapaxes(Ps, 1, 2))
+        Zv = np.asarray(d["Z"].value, float)
+        B2c, Cc, Dc = d["B2"], d["C"], d["D"]
+        qc, pc = Cc.shape[1], B2c.shape[2]
+        grad_s = np.zeros_like(Ks)
+        comp, st_g = 0.0, 1.0
+        dLdP = np.zeros_like(Ps)
+        for con, terms, dv in d["blocks"]:
+            Lam = np.asarray(con.dual_value, float)
+            Lam = 0.5 * (Lam + Lam.T)
+            L11, L21, L22 = Lam[:n, :n], Lam[n:, :n], Lam[n:, n:]
+            blk = _fl.rate_num(Ps, dv, qc)
+            for (i, j, k), w in terms:
+                Acl, Ccl = s.A[i] + s.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j]
+                grad_s[j] += w * 2.0 * (s.B1[i].T @ Ps[k] @ L11 + Dc[i].T @ L21)
+                dLdP[k] += w * (Acl @ L11 + L11 @ Acl.T)
+                blk = blk + w * _fl.block_num(Acl, Ccl, Ps[k], g)
+            dLdP += np.asarray(dv, float)[:, None, None] * L11[None]
+            st_g -= float(np.trace(L22))
+            comp += abs(float(np.sum(Lam * (-blk - self.eps * np.eye(Lam.shape[0])))))
+        Wsum = np.zeros_like(Ps)
+        for con, i, k in d["grams"]:
+            W = np.asarray(con.dual_value, float)
+            W = 0.5 * (W + W.T)
+            W21, W22 = W[pc:, :pc], W[pc:, pc:]
+            Wsum[k] += W21 @ B2c[i].T + B2c[i] @ W21.T + W22
+            slack = _fl.gram_num(Ps[k], B2c[i], Zv) - self.eps * np.eye(W.shape[0])
+            comp += abs(float(np.sum(W * slack)))
+        nu = float(np.asarray(d["trace"].dual_value))
+        comp += abs(nu * (1.0 - float(np.trace(Zv))))
+        st_P = float(np.linalg.norm(dLdP - Wsum) / max(np.linalg.norm(Wsum), np.linalg.norm(dLdP), 1e-300))
+        grad = grad_s * sc.t[None, None, :] / sc.tu[None, :, None]
+        P = _fl.unscale_p(Ps, sc.t)
+        main, gram, trz = analysis_margins(self.sys, K, {c: P}, {c: Zv}, {c: g}, self.relaxation, self.lyapunov)[c]
+        kkt = {"complementarity": comp / max(abs(g), 1e-300), "stationarity_gamma": abs(st_g),
+               "stationarity_X": st_P, "dual_margin": dual_psd_margin(prob), "lmi_margin": float(main),
+               "gram_margin": float(gram)}
+        return ChannelGradient(
+            name=c, gamma=g, grad=grad, X=P, Z=Zv, trace_Z=float(trz), status=info["status"],
+            iterations=info["iterations"], solve_seconds=info["solve_seconds"], kkt=kkt)
+
     def solve(self, K) -> dict[str, ChannelGradient]:
         """{channel: ChannelGradient} at the gains K "r m n" (unscaled). Raises DesignError
         when a channel's SDP returns no point (e.g. a pair loop A_i + B1_i K_j is not
@@ -190,6 +285,8 @@ class GammaAnalysis:
         d = self._chan[c]
         prob = d["problem"]
         info = self.dual.solve(prob, f"analysis of fixed gains, channel {c}")
+        if self.md:
+            return self._solve_md(c, K, Ks, d, info)
         s, sc = self.ssys, self.scaling
         n = self.sys.n
         g = float(d["g"].value)
