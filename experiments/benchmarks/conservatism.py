@@ -20,10 +20,18 @@ and on a 16-rule model of the half-car's size (experiments/benchmarks/design.py'
 rules_model(16): front damping as a fourth premise), and the largest Polya degree whose
 time stays within 5x of `EveryPair()`'s (today's) on Example 2.
 
+The pendulum with `MembershipDependent()` (its premises read the state): the analysis
+gamma of the same gains with P(h) = sum_k h_k P_k, the rates |dh_k/dt| <= phi_k sampled on
+the invariant ellipsoid of the region certificate of REGION (|theta|, |theta'| <= 0.1, gust
+|w(t)| <= 1 rad/s^2, as docs/METHOD.md section 15), per relaxation, with the default solver
+and with the interior-point one (IPM(tol=1e-9)); the rows "membership" of the pendulum.
+
 Run: python experiments/benchmarks/conservatism.py [--quick] [--cost-only] [--cost-degree D]
-[--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2; cost-only: the
-designs read from PATH, only the cost table recomputed; cost-degree: the largest Polya degree
-on the 16-rule model, default 1: degree 2 has 3876 blocks per channel there).
+[--membership-only] [--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2;
+cost-only: the designs read from PATH, only the cost table recomputed; cost-degree: the largest
+Polya degree on the 16-rule model, default 1: degree 2 has 3876 blocks per channel there;
+membership-only: the designs read from PATH, only the pendulum's MembershipDependent rows
+recomputed and merged in).
 Times are wall seconds on a shared machine: read them as ratios within one run.
 """
 
@@ -37,7 +45,9 @@ import time
 from pathlib import Path
 
 from tsfm_jax._io import write_json
-from tsfm_jax.core.lyapunov import Common, ParameterDependent
+from tsfm_jax.core.initial_set import InitialSet
+from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDependent
+from tsfm_jax.core.region import Disturbance, RegionRequest
 from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
 from tsfm_jax.fuzzy import TSModel
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
@@ -48,6 +58,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from design import rules_model  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[2] / "docs" / "benchmarks" / "conservatism.json"
+#: the region of validity the pendulum's membership rates are derived on
+REGION = RegionRequest(InitialSet.box([-0.1, -0.1], [0.1, 0.1]), Disturbance(1.0, "peak"))
 
 
 def _cases(quick: bool):
@@ -117,6 +129,35 @@ def _pd_design(model, lam, today, relaxations) -> list:
     return out
 
 
+def _membership_rows(model, lam) -> list:
+    """The pendulum's MembershipDependent analysis rows (module docstring)."""
+    from tsfm_jax.synthesis.solver import IPM
+
+    d = design(model, lam)
+    chans = tuple(d.certificate.channels)
+    out = []
+    for rel, solver in ((EveryPair(), None), (Tanaka(), None), (Polya(degree=1), None), (Tanaka(), IPM(tol=1e-9))):
+        kw = {} if solver is None else {"solver": solver}
+        t0 = time.perf_counter()
+        cert = certify_gains(model, d.K, chans, relaxation=rel, lyapunov=MembershipDependent(), region=REGION, **kw)
+        wall = time.perf_counter() - t0
+        r = cert.region
+        row = {"relaxation": str(rel), "lyapunov": "MembershipDependent()", "solver": cert.solver.solver,
+               "verified": cert.verified, "reasons": cert.reasons, "seconds": wall,
+               "rate_bounds": list(cert.lyapunov.rate_bounds), "rate_source": cert.lyapunov.rate_source,
+               "holds_for": cert.holds_for, "region": {"request": REGION.to_dict(), "verified": r.verified,
+                                                       "face_ratios": list(r.face_ratios), "alpha": r.alpha},
+               "n_blocks_per_channel": rel.n_conditions(d.K.shape[0], 3),
+               "channels": {c: {"gamma": ch.gamma, "worst_blend": ch.worst_blend,
+                                "ratio_to_blend": ch.gamma / ch.worst_blend} for c, ch in cert.channels.items()}}
+        out.append(row)
+        print(f"pendulum: {rel} MembershipDependent() ({row['solver']}): {wall:.1f} s, phi "
+              + ", ".join(f"{v:.3g}" for v in row["rate_bounds"]) + "; "
+              + ", ".join(f"{c} {v['gamma']:.5g} ({v['ratio_to_blend']:.4f}x)" for c, v in row["channels"].items()),
+              flush=True)
+    return out
+
+
 def _cost_16(max_degree: int) -> dict:
     m = rules_model(16)
     m = TSModel(A=m.A, B1=m.B1, B2=m.B2, C=m.C, D=m.D, channels=m.channels, constant_premises=True)
@@ -139,19 +180,28 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--cost-only", action="store_true")
     ap.add_argument("--cost-degree", type=int, default=1)
+    ap.add_argument("--membership-only", action="store_true")
     args = ap.parse_args(argv)
     max_degree = 2 if args.quick else 3
     res = {"platform": platform.platform(), "python": platform.python_version(), "quick": args.quick,
            "designs": {}}
-    if args.cost_only:
+    if args.cost_only or args.membership_only:
         import json
 
         res = json.loads(args.out.read_text())
+    if args.membership_only:
+        res["designs"]["pendulum"]["membership"] = _membership_rows(InvertedPendulum(), -4.0)
+        res["membership_platform"] = platform.platform()
+        write_json(args.out, res)
+        print(f"written: {args.out}")
+        return 0
     for name, model, lam, spec in ([] if args.cost_only else _cases(args.quick)):
         row, d = _design_row(name, model, lam, spec, max_degree)
         res["designs"][name] = row
         if name == "ex2_half_car":
             row["parameter_dependent_design"] = _pd_design(model, lam, row["design"], [Tanaka()])
+        if name == "pendulum":
+            row["membership"] = _membership_rows(model, lam)
         write_json(args.out, res)
     if not args.quick:
         ex2 = res["designs"]["ex2_half_car"]["analysis"]
