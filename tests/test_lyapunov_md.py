@@ -25,12 +25,13 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
+from tsfm_jax.cli import main
 from tsfm_jax.core.initial_set import InitialSet
 from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDependent, lyapunov_from_dict
 from tsfm_jax.core.region import Disturbance, RegionRequest
 from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
 from tsfm_jax.plants import HalfCar, InvertedPendulum
-from tsfm_jax.synthesis import DesignProblem, certify_gains, design, fuzzy_lyapunov as fl
+from tsfm_jax.synthesis import DesignProblem, Specification, certify_gains, design, fuzzy_lyapunov as fl
 from tsfm_jax.synthesis.gradient import GammaAnalysis
 from tsfm_jax.synthesis.rates import membership_rates, rate_vertices
 from tsfm_jax.synthesis.region import certify_region
@@ -283,3 +284,20 @@ def test_bad_input_is_one_line_before_any_solve(make, match, monkeypatch):
     with pytest.raises(ValueError, match=match) as e:
         make()
     assert "\n" not in str(e.value)
+
+
+def test_specification_takes_membership_for_the_analysis_record_only():
+    ly = MembershipDependent(rate_bounds=(0.1, 0.2), rate_source="sampled: test")
+    s = Specification(form="analysis", structured=False, lyapunov=ly)
+    assert Specification.from_dict(s.to_dict()).lyapunov == ly
+    with pytest.raises(ValueError, match="lyapunov: .* is not supported by the design LMIs"):
+        Specification(lyapunov=ly)
+
+
+def test_cli_design_refuses_membership_with_exit_2(tmp_path, capsys, monkeypatch):
+    _no_solve(monkeypatch)
+    assert main(["design", "inverted-pendulum", "--quiet", "--out", str(tmp_path / "d.json"),
+                 "--lyapunov", "membership"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--lyapunov: membership (MembershipDependent()) is supported by the H2 " \
+        "analysis of fixed gains only" in err, err

@@ -86,9 +86,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="how the rule-pair sums become LMIs (default every-pair, the paper's); tanaka, tuan and "
                         "polya:D need a common slack: with --lyapunov common they use form (b), so give "
                         "--unstructured; with --lyapunov parameter they act on (plant, Lyapunov) pairs")
-    p.add_argument("--lyapunov", default="common", choices=("common", "parameter"),
+    p.add_argument("--lyapunov", default="common", choices=("common", "parameter", "membership"),
                    help="common: one X for every rule (default); parameter: X(h) = sum_k h_k X_k, for plants whose "
-                        "premises are constant parameters (the half-car's masses)")
+                        "premises are constant parameters (the half-car's masses); membership: "
+                        "P(h) = sum_k h_k P_k with derived rate bounds, supported by the H2 analysis of fixed gains "
+                        "only (certify_gains), so the design refuses it")
     p.add_argument("--out", default="design.json", help="output Design JSON")
     p.add_argument("--quiet", action="store_true", help="no stage messages (they are shown on a terminal only)")
     p.add_argument("--verbose", action="store_true", help="stage messages always, and the solver's iteration log")
@@ -111,6 +113,10 @@ def run(args) -> int:
         lyapunov = lyapunov_from_name(args.lyapunov, "--lyapunov")
     except ValueError as e:
         raise UserError(str(e)) from None
+    if lyapunov.name == "membership":
+        raise UserError("--lyapunov: membership (MembershipDependent()) is supported by the H2 analysis of fixed "
+                        "gains only (synthesis.certify_gains(..., lyapunov=MembershipDependent(), region=...)); "
+                        "the design LMIs take common or parameter")
     classes = {"relaxation": relaxation, "lyapunov": lyapunov}
     if args.unstructured and lyapunov == Common() and relaxation != EveryPair():
         classes["form"] = "common"  # the relaxations of a common X need form (b)

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .initial_set import InitialSet
-from .lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
+from .lyapunov import AbstractLyapunov, Common, MembershipDependent, ParameterDependent, lyapunov_from_dict
 from .region import RegionRequest
 from .relaxation import AbstractRelaxation, EveryPair, Tanaka, relaxation_from_dict
 
@@ -137,9 +137,11 @@ class Specification:
         if not isinstance(self.lyapunov, AbstractLyapunov):
             raise ValueError(f"lyapunov: expected a Lyapunov class object (Common(), ParameterDependent()), "
                              f"got {self.lyapunov!r}")
-        if not isinstance(self.lyapunov, Common | ParameterDependent):
-            raise ValueError(f"lyapunov: {self.lyapunov} is not supported by the design and analysis LMIs "
-                             f"(Common() or ParameterDependent())")
+        if not isinstance(self.lyapunov, Common | ParameterDependent) and not (
+                isinstance(self.lyapunov, MembershipDependent) and self.form == "analysis"):
+            raise ValueError(f"lyapunov: {self.lyapunov} is not supported by the design LMIs (Common() or "
+                             f"ParameterDependent()); MembershipDependent() is supported by the H2 analysis of "
+                             f"fixed gains (certify_gains(..., region=...))")
         if self.structured and self.form == "common":
             raise ValueError("structured: the eigenstructure (eqs. (49)-(50)) needs the free X of form "
                              "'dilated'; use structured=False with form='common'")
