@@ -18,6 +18,8 @@ synthesis/rates.py) against independent references:
 - bad input: one ValueError line naming the argument, before any solve.
 """
 
+import dataclasses
+
 import cvxpy as cp
 import jax
 import numpy as np
@@ -245,6 +247,17 @@ def test_pendulum_md_certificate(pendulum):
     assert "sampled" in md.holds_for and "stays in that set" in md.holds_for
     assert lyapunov_from_dict(md.lyapunov.to_dict()) == md.lyapunov
     assert ch.X.shape == (4, 2, 2)
+
+
+def test_a_failing_region_fails_the_md_certificate(pendulum):
+    """The region certificate is a clause: one whose ellipsoid crosses a face (here its
+    ratios replaced) makes the membership-dependent certificate unverified, saying why."""
+    p, K, reg = pendulum
+    bad = dataclasses.replace(reg, face_ratios=(1.5, 1.5))
+    cert = certify_gains(p, K, ("angle",), relaxation=Tanaka(), lyapunov=MembershipDependent(), region=bad)
+    assert not cert.verified
+    assert any("region: the invariant ellipsoid crosses the face" in r for r in cert.reasons), cert.reasons
+    assert all(r.startswith("region:") for r in cert.reasons)
 
 
 # --- bad input --------------------------------------------------------------------------------

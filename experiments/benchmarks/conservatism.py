@@ -131,6 +131,7 @@ def _pd_design(model, lam, today, relaxations) -> list:
 
 def _membership_rows(model, lam) -> list:
     """The pendulum's MembershipDependent analysis rows (module docstring)."""
+    from tsfm_jax.synthesis.rates import rate_vertices
     from tsfm_jax.synthesis.solver import IPM
 
     d = design(model, lam)
@@ -147,7 +148,8 @@ def _membership_rows(model, lam) -> list:
                "rate_bounds": list(cert.lyapunov.rate_bounds), "rate_source": cert.lyapunov.rate_source,
                "holds_for": cert.holds_for, "region": {"request": REGION.to_dict(), "verified": r.verified,
                                                        "face_ratios": list(r.face_ratios), "alpha": r.alpha},
-               "n_blocks_per_channel": rel.n_conditions(d.K.shape[0], 3),
+               "n_rate_vertices": len(rate_vertices(cert.lyapunov.rate_bounds)),
+               "n_blocks_per_channel": rel.n_conditions(d.K.shape[0], 3) * len(rate_vertices(cert.lyapunov.rate_bounds)),
                "channels": {c: {"gamma": ch.gamma, "worst_blend": ch.worst_blend,
                                 "ratio_to_blend": ch.gamma / ch.worst_blend} for c, ch in cert.channels.items()}}
         out.append(row)

@@ -439,9 +439,8 @@ def certify_gains(model, K, channels=None, *, lam: float | None = None, bounds: 
     kw = dict(channels=channels, lam=lam, bounds=bounds, relaxation=relaxation, lyapunov=lyapunov,
               scaling=scaling, eps=eps,
               n_random=n_random, peak=peak, input_bound=input_bound, initial_set=initial_set)
-    cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw),
-                                          c.solver, c.reasons + ([] if region_cert is None else region_cert.reasons)),
-                               max(dims))  # the largest per-channel analysis SDP
+    cert, outcome = solver.run(lambda s: (c := _certify_gains_with(sys, K, solver=s, **kw), c.solver, c.reasons),
+                               max(dims))  # the largest per-channel analysis SDP (the region: its own solves)
     cert = cert if outcome is cert.solver else dataclasses.replace(cert, solver=outcome)
     return cert if region_cert is None else dataclasses.replace(cert, region=region_cert)
 
