@@ -14,7 +14,8 @@ synthesis/rates.py) against independent references:
   term leaves the program unchanged);
 - the dual gradient against central finite differences;
 - the pendulum's sampled rates against finite differences of the memberships along the
-  closed loop on the invariant ellipsoid;
+  closed loop on the invariant ellipsoid; its certified bound int |z|^2 dt <= g x0' P(h(x0)) x0
+  against free responses integrated by scipy (h = h(x(t)) varying; measured up to 0.75 of it);
 - bad input: one ValueError line naming the argument, before any solve.
 """
 
@@ -24,6 +25,7 @@ import cvxpy as cp
 import jax
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.linalg
 import scipy.optimize
 
@@ -247,6 +249,28 @@ def test_pendulum_md_certificate(pendulum):
     assert "sampled" in md.holds_for and "stays in that set" in md.holds_for
     assert lyapunov_from_dict(md.lyapunov.to_dict()) == md.lyapunov
     assert ch.X.shape == (4, 2, 2)
+    # the bound along free responses of the loop with h = h(x(t)) (scipy.integrate, no LMI
+    # code): int |z|^2 dt <= g x0' P(h(x0)) x0 from x0 on the invariant ellipsoid's boundary
+    P, g = ch.X, ch.solver_gamma
+    ts, sm = p.ts_model(), p.sector_model()
+    mem = jax.jit(lambda x: sm.memberships(x, p.theta()))
+    A, B1, C = np.asarray(ts.A), np.asarray(ts.B1), np.asarray(ts.channel("angle")[1])
+    L = np.linalg.cholesky(md.region.X)
+
+    def field(t, v):
+        x = v[:2]
+        h = np.asarray(mem(x))
+        u = np.einsum("j,jab->ab", h, K) @ x
+        z = np.einsum("i,iab->ab", h, C) @ x
+        return np.append(np.einsum("i,iab->ab", h, A) @ x + np.einsum("i,iab->ab", h, B1) @ u, z @ z)
+
+    ratios = []
+    for a in np.linspace(0.0, np.pi, 7):
+        x0 = 0.99 * L @ np.array([np.cos(a), np.sin(a)])
+        sol = scipy.integrate.solve_ivp(field, (0.0, 30.0), np.append(x0, 0.0), rtol=1e-9, atol=1e-12)
+        bound = g * x0 @ np.einsum("k,kab->ab", np.asarray(mem(x0)), P) @ x0
+        ratios.append(sol.y[2, -1] / bound)
+    assert max(ratios) <= 1.0, ratios
 
 
 def test_a_failing_region_fails_the_md_certificate(pendulum):
