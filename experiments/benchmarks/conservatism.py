@@ -24,7 +24,8 @@ The pendulum with `MembershipDependent()` (its premises read the state): the ana
 gamma of the same gains with P(h) = sum_k h_k P_k, the rates |dh_k/dt| <= phi_k sampled on
 the invariant ellipsoid of the region certificate of REGION (|theta|, |theta'| <= 0.1, gust
 |w(t)| <= 1 rad/s^2, as docs/METHOD.md section 15), per relaxation, with the default solver
-and with the interior-point one (IPM(tol=1e-9)); the rows "membership" of the pendulum.
+with the interior-point one (IPM(tol=1e-9)) and with Clarabel at tight tolerances; the rows
+"membership" of the pendulum.
 
 Run: python experiments/benchmarks/conservatism.py [--quick] [--cost-only] [--cost-degree D]
 [--membership-only] [--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2;
@@ -132,18 +133,21 @@ def _pd_design(model, lam, today, relaxations) -> list:
 def _membership_rows(model, lam) -> list:
     """The pendulum's MembershipDependent analysis rows (module docstring)."""
     from tsfm_jax.synthesis.rates import rate_vertices
-    from tsfm_jax.synthesis.solver import IPM
+    from tsfm_jax.synthesis.solver import IPM, Clarabel
 
     d = design(model, lam)
     chans = tuple(d.certificate.channels)
     out = []
-    for rel, solver in ((EveryPair(), None), (Tanaka(), None), (Polya(degree=1), None), (Tanaka(), IPM(tol=1e-9))):
+    tight = Clarabel(tol_gap_abs=1e-12, tol_gap_rel=1e-10, max_iter=500)
+    for rel, solver in ((EveryPair(), None), (Tanaka(), None), (Polya(degree=1), None), (Tanaka(), IPM(tol=1e-9)),
+                        (Tanaka(), tight), (Polya(degree=1), tight)):
         kw = {} if solver is None else {"solver": solver}
         t0 = time.perf_counter()
         cert = certify_gains(model, d.K, chans, relaxation=rel, lyapunov=MembershipDependent(), region=REGION, **kw)
         wall = time.perf_counter() - t0
         r = cert.region
         row = {"relaxation": str(rel), "lyapunov": "MembershipDependent()", "solver": cert.solver.solver,
+               "solver_options": "default" if solver is None else str(solver),
                "verified": cert.verified, "reasons": cert.reasons, "seconds": wall,
                "rate_bounds": list(cert.lyapunov.rate_bounds), "rate_source": cert.lyapunov.rate_source,
                "holds_for": cert.holds_for, "region": {"request": REGION.to_dict(), "verified": r.verified,
