@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from tsfm_jax.synthesis import System
-from tsfm_jax.synthesis import bump as B
+from tsfm_jax.synthesis import System, bump as B
 
 #: two overlapping one-second bumps (the second starts before the first ends)
 ROAD = B.SineBumps(amplitude=1.0, omega=2 * np.pi, delays=(0.0, 0.6))

@@ -16,6 +16,15 @@ g = 0); the sliding-mode law adds its switching term and the plant its matched t
 the mass box and their ratios reported beside the certified bound. The energy-to-peak bound
 holds for the worst road input of the bump's energy, not only for the bump, so it can lie
 far above the bump's own ratios.
+
+The bump itself (`bump_certificate`, synthesis/bump.py; docs/METHOD.md section 12, "The bump
+itself"): the bound on every constraint ratio along THIS road, for every constant mass in
+the box, with the plant's linear matched term 0.5 x1 included (PDC law): the bump written as
+an exosystem phase by phase, the mass box tiled by cells, each cell's centre trajectory and its
+first-order error exact, the remainder bounded by a common-X energy-to-peak gain. The tire-load
+rows are scaled by the true static loads (as the simulation's metrics are). The PDC
+simulation's ratios on the mass box are checked against it (a simulated ratio above the bound
+makes it unverified).
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ from ..synthesis import (
     h2_squared,
     membership_grid,
 )
+from ..synthesis.bump import SineBumps, bump_bound, grid_cells
 from . import paper
 from ._common import design_record, smc_law
 from .example2 import T1, worst_ratio
@@ -52,6 +62,12 @@ LAM_SCAN = (-5.0, -10.0, -15.0, -20.0, -30.0, -50.0)
 PEAK_SPEC = Specification(objective=("constraint",), peak=("constraint",))
 #: saved points of the bump simulations (the ratios are maxima over the saved times)
 N_SAVE = {True: 301, False: 601}
+#: the bump certificate's cells along (1/ms, 1/muf, 1/mur) and sampling step (quick, full)
+BUMP_CELLS = {True: (2, 1, 1), False: (4, 1, 1)}
+BUMP_DT = {True: 5e-4, False: 2e-4}
+#: the constraint rows of the T-S model's outputs and the metric each belongs to
+BUMP_ROWS = (2, 3, 4, 5, 6, 7)
+BUMP_KINDS = {"max_stroke_ratio": (0, 1), "max_tire_load_ratio": (2, 3), "max_force_ratio": (4, 5)}
 
 
 def road_energy(plant: HalfCar, t1: float = T1, n: int = 30001) -> float:
@@ -64,6 +80,91 @@ def road_energy(plant: HalfCar, t1: float = T1, n: int = 30001) -> float:
     x = jnp.zeros(8)
     w = np.asarray(jax.vmap(lambda t: plant.disturbance(t, x))(ts))
     return float(np.sqrt(np.trapezoid(np.sum(w**2, axis=1), np.asarray(ts))))
+
+
+def bump_road(plant: HalfCar) -> SineBumps:
+    """The plant's road as sine bumps: zr = (H/2)(1 - cos(2 pi V t / L)) has velocity
+    (H pi V / L) sin(2 pi V t / L) for one period, the rear wheel delayed by (l1 + l2) / V."""
+    v, L, H = float(plant.speed), float(plant.bump_length), float(plant.bump_height)
+    return SineBumps(H * np.pi * v / L, 2 * np.pi * v / L, (0.0, (float(plant.l1) + float(plant.l2)) / v))
+
+
+def matched_gain(plant: HalfCar) -> np.ndarray:
+    """G with g(x) = G x (the plant's actuator term, its Jacobian at 0), checked linear at
+    random states (ValueError otherwise)."""
+    import jax
+    import jax.numpy as jnp
+
+    n = 8
+    G = np.asarray(jax.jacfwd(plant.actuator_term)(jnp.zeros(n)))
+    x = np.random.default_rng(0).normal(size=(4, n))
+    g = np.stack([np.asarray(plant.actuator_term(jnp.asarray(xi))) for xi in x])
+    if not np.allclose(g, x @ G.T, rtol=1e-12, atol=1e-12):
+        raise ValueError("plant: the actuator term is not linear; the bump certificate needs g(x) = G x")
+    return G
+
+
+def _masses(plant: HalfCar, theta):
+    """(ms, muf, mur) "v 3" of normalized premises theta "v 3" (1: the upper premise value)."""
+    b = np.array([pr.bounds for pr in plant.sector().premises])
+    return 1.0 / (b[:, 0] + np.asarray(theta) * (b[:, 1] - b[:, 0]))
+
+
+def _row_scale(plant: HalfCar):
+    """theta "v 3" -> "v 6": 1 on the strokes and forces; the tire-load rows times nominal /
+    true static load (the metrics' normalization; decreasing in each mass, so monotone in
+    each premise)."""
+    ms0, muf0, mur0 = (p.nominal for p in plant.parameters())
+    l1, l2 = float(plant.l1), float(plant.l2)
+
+    def scale(theta):
+        ms, muf, mur = np.atleast_2d(_masses(plant, theta)).T
+        out = np.ones((len(ms), len(BUMP_ROWS)))
+        out[:, 2] = (ms0 * l2 / (l1 + l2) + muf0) / (ms * l2 / (l1 + l2) + muf)
+        out[:, 3] = (ms0 * l1 / (l1 + l2) + mur0) / (ms * l1 / (l1 + l2) + mur)
+        return out
+
+    return scale
+
+
+def bump_certificate(plant: HalfCar, K, quick: bool) -> dict:
+    """The certified bound on every constraint ratio along the bump (synthesis/bump.py) for
+    PDC gains K, every constant mass of the box: summary dict with `bound` (the largest ratio),
+    `by_metric` (stroke, tire load, force), `rows`, `verified`, `reasons`, `holds` (verified
+    and bound <= 1), the parts of the gap (`centre_worst`: the cells' centres' own exact
+    ratios, sampled; `first_order_worst`: the centre trajectory plus the first-order error over
+    the cell; `remainder`: the second-order term; `tail`), `cells`, `dt`, `seconds`."""
+    t0 = time.perf_counter()
+    sec = plant.sector()
+    names = [sec.output_names[k] for k in BUMP_ROWS]
+    c = bump_bound(plant, K, sec.rules, bump_road(plant), BUMP_ROWS, cells=grid_cells(BUMP_CELLS[bool(quick)]),
+                   G=matched_gain(plant), row_scale=_row_scale(plant), dt=BUMP_DT[bool(quick)])
+    bound = [float(b) for b in c.bound]
+    scale = _row_scale(plant)
+    centre = np.max([cb.center_peak * scale((0.5 * (cb.lo + cb.hi))[None])[0] for cb in c.cells], axis=0)
+    first = np.max([cb.peak * cb.scale for cb in c.cells], axis=0)
+    rem = np.max([c.gamma * cb.v_norm * cb.scale for cb in c.cells], axis=0)
+    tail = np.max([cb.tail * cb.scale for cb in c.cells], axis=0)
+    return {"bound": max(bound), "rows": dict(zip(names, bound, strict=True)),
+            "by_metric": {k: max(bound[i] for i in ix) for k, ix in BUMP_KINDS.items()},
+            "verified": bool(c.verified), "reasons": list(c.reasons), "holds": bool(c.verified and max(bound) <= 1.0),
+            "centre_worst": float(centre.max()), "first_order_worst": float(first.max()),
+            "remainder": float(rem.max()), "tail": float(tail.max()),
+            "error_gain": [float(g) for g in c.gamma], "decay_margin": c.decay_margin,
+            "cells": list(BUMP_CELLS[bool(quick)]), "dt": c.dt, "t_end": c.t_end,
+            "seconds": time.perf_counter() - t0}
+
+
+def check_against_simulation(bump: dict, sim: dict, law: str) -> dict:
+    """A simulated ratio (maximum over saved times, so below the true peak) above the
+    certified bound makes the certificate unverified (the reason names the metric)."""
+    out = dict(bump)
+    bad = [f"{law} simulation: {k} {sim[k]:.4g} above the certified {b:.4g}"
+           for k, b in bump["by_metric"].items() if not sim.get(k, 0.0) <= b * (1 + 1e-9)]
+    if bad:
+        out["reasons"] = list(bump["reasons"]) + bad
+        out["verified"], out["holds"] = False, False
+    return out
 
 
 def _ratios(plant_batch, law, t1, n_save) -> dict:
@@ -126,7 +227,10 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     on every constraint ratio over the bump; it holds as a ratio <= 1 when gamma <= 1 / W.
     Returns the summary dict (`bound` = 1 / W, `road_energy`, `design`, `certified_gain`,
     `true_worst_gain` (Gramians), `bound_on_bump`, `bound_holds`, `ride_true_worst_h2sq`,
-    `simulations` per law, `design_seconds` against today's Example 2 design, `holds`).
+    `simulations` per law, `design_seconds` against today's Example 2 design, `bump` (the
+    certificate along the bump itself, `bump_certificate`, checked against the PDC
+    simulation), `bump_bound_holds`, `holds`: a certified bound <= 1 of either kind and the
+    sliding-mode simulation's ratios <= 1 on every case).
     Full mode adds `lambda_scan` (one peak design per LAM_SCAN lambda) and
     `lambda_scan_pick` (its smallest true worst gain). Measured at lambda = -30 (not run
     here, 6 min): minimizing gamma_ride with the constraint gain bounded,
@@ -174,6 +278,11 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     res["ride_true_worst_h2sq"] = float(max(h2_squared(*blended_loop(sys, d.K, h, "ride"))
                                             for h in membership_grid(sys.r, 0)))
     res["design_seconds"] = {"h2": t_h2, "peak": t_pk, "ratio": t_pk / t_h2}
+    progress("example 2 (peak): the constraint ratios certified along the bump itself")
+    try:
+        res["bump"] = bump_certificate(plant, np.asarray(d.K), quick)
+    except (DesignError, ValueError, np.linalg.LinAlgError) as e:
+        res["bump"] = {"error": f"{type(e).__name__}: {e}", "verified": False, "holds": False}
     if not quick:
         res["lambda_scan"] = scan = lambda_scan(plant, progress=progress, done={lam: (d, t_pk)})
         res["lambda_scan_pick"] = scan_pick(scan)
@@ -186,6 +295,10 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
             "H2 design (today's), sliding mode": _ratios(cases, smc_law(d_h2), T1, n_save)}
     res["simulations"] = sims
     res["cases"], res["seed"] = n, 0
+    if "error" not in res["bump"]:
+        res["bump"] = check_against_simulation(res["bump"], sims["peak design, PDC"], "PDC")
+    res["bump_bound_holds"] = bool(res["bump"]["holds"])
     sm = sims["peak design, sliding mode"]
-    res["holds"] = bool(res["bound_holds"] and sm["worst_constraint_ratio"] <= 1.0 and sm["ok_cases"] == n)
+    res["holds"] = bool((res["bound_holds"] or res["bump_bound_holds"]) and sm["worst_constraint_ratio"] <= 1.0
+                        and sm["ok_cases"] == n)
     return res

@@ -26,6 +26,34 @@ def _table(header: list[str], rows: list[list]) -> str:
     return "\n".join(out)
 
 
+def _bump_lines(pk: dict) -> list[str]:
+    """The peak section's lines on the certificate along the bump itself (summary key `bump`)."""
+    bp = pk.get("bump")
+    if not bp:
+        return []
+    if bp.get("error"):
+        return [f"The certificate along the bump itself failed: {bp['error']}", ""]
+    m = bp.get("by_metric", {})
+    sims = pk.get("simulations", {})
+    pdc = sims.get("peak design, PDC", {}).get("worst_constraint_ratio")
+    smc = sims.get("peak design, sliding mode", {}).get("worst_constraint_ratio")
+    status = "certified" if bp.get("verified") else "unverified (" + "; ".join(bp.get("reasons", [])) + ")"
+    L = [f"Along the bump itself (the road as an exosystem, phase by phase; every constant mass of the box; "
+         f"PDC law on the plant with its matched term; docs/METHOD.md, 'The bump itself'): every constraint "
+         f"ratio <= {_f(bp.get('bound'))} (stroke {_f(m.get('max_stroke_ratio'))}, tire load "
+         f"{_f(m.get('max_tire_load_ratio'))}, force {_f(m.get('max_force_ratio'))}), {status}; "
+         f"{'x'.join(str(c) for c in bp.get('cells', []))} mass cells, step {_f(bp.get('dt'))} s, "
+         f"{_f(bp.get('seconds'), 3)} s. Its gap to the PDC simulation's worst ratio {_f(pdc)}: the cells' "
+         f"centres' own ratios reach {_f(bp.get('centre_worst'))}, the centre trajectories with their "
+         f"first-order error over each cell {_f(bp.get('first_order_worst'))}, and the second-order "
+         f"remainder adds up to {_f(bp.get('remainder'))}.", ""]
+    if bp.get("holds") and isinstance(smc, float) and smc <= 1.0:
+        L += [f"**Constraints on the bump: hold, certified** for the PDC law (bound {_f(bp.get('bound'))} "
+              f"<= 1 on every ratio, every mass); the sliding-mode law's simulated worst ratio is "
+              f"{_f(smc)} (its switching term is not covered by the certificate).", ""]
+    return L
+
+
 def _gamma(rec: dict | None, ch: str):
     return None if rec is None else rec.get("gamma", {}).get(ch)
 
@@ -126,6 +154,7 @@ def render(s: dict) -> str:
                          [[k, v.get("cases"), v.get("ok_cases"), v.get("max_stroke_ratio"),
                            v.get("max_tire_load_ratio"), v.get("max_force_ratio"), v.get("worst_constraint_ratio")]
                           for k, v in sims.items()]), ""]
+            L += _bump_lines(pk)
             scan = pk.get("lambda_scan")
             if scan:
                 L += [f"The peak design's lambda: the scan below, one peak design per lambda; the smallest true "
@@ -136,6 +165,8 @@ def render(s: dict) -> str:
                                r.get("verified", r.get("error")), r.get("seconds")] for r in scan]), ""]
             if not pk.get("bound_holds"):
                 tw, b = pk.get("true_worst_gain"), pk.get("bound")
+                along = (" The certificate along the bump itself (above) does not have this limit."
+                         if pk.get("bump_bound_holds") else "")
                 own = (f", and the design's own loops (true worst gain {_f(tw)}) are above it too, so no "
                        "certificate of this kind can reach it for this design"
                        if isinstance(tw, float) and isinstance(b, float) and tw > b else "")
@@ -144,7 +175,7 @@ def render(s: dict) -> str:
                       f"the bump needs{own}. It bounds the worst road input of the bump's energy, not only "
                       "the bump. "
                       "The sliding-mode law's switching term and the plant's matched term are not covered by "
-                      "it (docs/METHOD.md, 'Peak limits').", ""]
+                      f"it (docs/METHOD.md, 'Peak limits').{along}", ""]
     L += ["", "Comparisons with [30] use our reconstruction of it (`baselines/`): an H-infinity PDC LMI "
           "with an integral-type adaptive sliding mode term. The paper gives neither [30]'s matrices nor "
           "its LMIs, so a 'no' there is about that reconstruction.", ""]

@@ -38,7 +38,7 @@ import numpy as np
 import scipy.linalg
 from jaxtyping import Float
 
-from . import lmi, peak as _peak
+from . import peak as _peak
 from ._system import System, as_system, check_rule_gains
 
 #: default sampling step of the trajectories (s)
