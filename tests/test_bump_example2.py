@@ -92,3 +92,25 @@ def test_shipped_peak_design_bound_covers_dense_corner_solves():
     bound = np.array(list(b["rows"].values()))
     assert np.all(bound >= worst), (bound, worst)
     assert np.all(bound <= worst + 0.05), (bound, worst)
+
+
+def test_lambda_scan_carries_the_bump_bound_and_picks_by_it(monkeypatch):
+    """lambda_scan with a bump callable: each row's verified bump bound (None when unverified),
+    and scan_pick by it (the stand-in designs and bounds test the bookkeeping only)."""
+    import types
+
+    gains = {-10.0: 9.0, -15.0: 8.5, -20.0: 8.6}
+    bounds = {-10.0: (0.99, True), -15.0: (0.97, True), -20.0: (0.5, False)}
+
+    def fake_design(plant, lam, spec):
+        ch = types.SimpleNamespace(gamma=2 * gains[lam], worst_pair=gains[lam], worst_blend=gains[lam])
+        return types.SimpleNamespace(certificate=types.SimpleNamespace(channels={"constraint": ch}), verified=True,
+                                     lam=lam)
+
+    monkeypatch.setattr(ep, "design", fake_design)
+    rows = ep.lambda_scan(HalfCar(), lams=(-10.0, -15.0, -20.0),
+                          bump=lambda d: {"bound": bounds[d.lam][0], "verified": bounds[d.lam][1]})
+    assert [r["bump_bound"] for r in rows] == [0.99, 0.97, None]
+    assert [r["bump_verified"] for r in rows] == [True, True, False]
+    assert ep.scan_pick(rows, "bump_bound") == -15.0 and ep.scan_pick(rows) == -15.0
+    assert "bump_bound" not in ep.lambda_scan(HalfCar(), lams=(-10.0,))[0]

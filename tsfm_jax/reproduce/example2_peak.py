@@ -185,21 +185,35 @@ def _true_worst(ch) -> float:
     return max(ch.worst_pair, ch.worst_blend)
 
 
-def _scan_row(lam: float, d, seconds: float) -> dict:
+def _scan_row(lam: float, d, seconds: float, bump=None) -> dict:
     ch = d.certificate.channels["constraint"]
-    return {"lam": lam, "certified_gain": ch.gamma, "true_worst_gain": _true_worst(ch),
-            "verified": bool(d.verified), "seconds": seconds}
+    row = {"lam": lam, "certified_gain": ch.gamma, "true_worst_gain": _true_worst(ch),
+           "verified": bool(d.verified), "seconds": seconds}
+    if bump is not None:
+        b = bump(d)
+        row["bump_bound"] = b.get("bound") if b.get("verified") else None
+        row["bump_verified"] = bool(b.get("verified"))
+    return row
 
 
-def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None, done=None) -> list[dict]:
+def _scan_bump(plant: HalfCar, d) -> dict:
+    """The quick bump certificate of a scanned design ({"verified": False, "error"} if it fails)."""
+    try:
+        return bump_certificate(plant, np.asarray(d.K), quick=True)
+    except (DesignError, ValueError, np.linalg.LinAlgError) as e:
+        return {"error": f"{type(e).__name__}: {e}", "verified": False}
+
+
+def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None, done=None, bump=None) -> list[dict]:
     """One peak design per lambda: its certified gain, its true worst gain (Gramians of the
     rule pairs and the blended grid), `verified` and the design seconds; a failed design is
     a row with its error (the other rows are kept). done: {lam: (design, seconds)} already
-    designed (not designed again)."""
+    designed (not designed again). bump: design -> `bump_certificate` dict (None: not
+    computed); its verified bound is the row's `bump_bound` (None when unverified)."""
     rows = []
     for lam in lams:
         if done and lam in done:
-            rows.append(_scan_row(lam, *done[lam]))
+            rows.append(_scan_row(lam, *done[lam], bump=bump))
             continue
         if progress is not None:
             progress(f"example 2 (peak): lambda scan, lambda = {lam:g}")
@@ -209,14 +223,15 @@ def lambda_scan(plant: HalfCar, lams=LAM_SCAN, progress=None, done=None) -> list
         except DesignError as e:
             rows.append({"lam": lam, "error": str(e), "seconds": time.perf_counter() - t0})
             continue
-        rows.append(_scan_row(lam, d, time.perf_counter() - t0))
+        rows.append(_scan_row(lam, d, time.perf_counter() - t0, bump=bump))
     return rows
 
 
-def scan_pick(rows: list[dict]) -> float | None:
-    """The lambda of the scan's smallest true worst gain (None if every design failed)."""
-    ok = [r for r in rows if "error" not in r]
-    return min(ok, key=lambda r: r["true_worst_gain"])["lam"] if ok else None
+def scan_pick(rows: list[dict], key: str = "true_worst_gain") -> float | None:
+    """The lambda of the scan's smallest `key` (default: the true worst gain; "bump_bound":
+    the certified bound along the bump); None if no row has it."""
+    ok = [r for r in rows if "error" not in r and r.get(key) is not None]
+    return min(ok, key=lambda r: r[key])["lam"] if ok else None
 
 
 def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
@@ -231,8 +246,9 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     certificate along the bump itself, `bump_certificate`, checked against the PDC
     simulation), `bump_bound_holds`, `holds`: a certified bound <= 1 of either kind and the
     sliding-mode simulation's ratios <= 1 on every case).
-    Full mode adds `lambda_scan` (one peak design per LAM_SCAN lambda) and
-    `lambda_scan_pick` (its smallest true worst gain). Measured at lambda = -30 (not run
+    Full mode adds `lambda_scan` (one peak design per LAM_SCAN lambda, with its bump bound in
+    the quick configuration, the same for every row), `lambda_scan_pick` (its
+    smallest true worst gain) and `lambda_scan_bump_pick` (its smallest certified bump bound). Measured at lambda = -30 (not run
     here, 6 min): minimizing gamma_ride with the constraint gain bounded,
     even by 1.5 x the smallest, is infeasible: the ride channel's eq. (33) blocks (s = 1) and
     the peak blocks share G_j.
@@ -284,8 +300,10 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     except (DesignError, ValueError, np.linalg.LinAlgError) as e:
         res["bump"] = {"error": f"{type(e).__name__}: {e}", "verified": False, "holds": False}
     if not quick:
-        res["lambda_scan"] = scan = lambda_scan(plant, progress=progress, done={lam: (d, t_pk)})
+        res["lambda_scan"] = scan = lambda_scan(plant, progress=progress, done={lam: (d, t_pk)},
+                                                bump=lambda dd: _scan_bump(plant, dd))
         res["lambda_scan_pick"] = scan_pick(scan)
+        res["lambda_scan_bump_pick"] = scan_pick(scan, "bump_bound")
 
     progress("example 2 (peak): the bump over the mass box")
     n, n_save = CASES[bool(quick)], N_SAVE[bool(quick)]

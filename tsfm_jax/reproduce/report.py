@@ -159,10 +159,13 @@ def render(s: dict) -> str:
             if scan:
                 L += [f"The peak design's lambda: the scan below, one peak design per lambda; the smallest true "
                       f"worst gain (Gramians of the rule pairs and the blended loops) is at lambda = "
-                      f"{_f(pk.get('lambda_scan_pick'))}.", "",
-                      _table(["lambda", "certified gain", "true worst gain", "verified", "design s"],
+                      f"{_f(pk.get('lambda_scan_pick'))}; the smallest certified bound along the bump "
+                      f"(quick cells) at lambda = {_f(pk.get('lambda_scan_bump_pick'))}.", "",
+                      _table(["lambda", "certified gain", "true worst gain", "verified", "bump bound (quick)",
+                              "design s"],
                              [[r["lam"], r.get("certified_gain"), r.get("true_worst_gain"),
-                               r.get("verified", r.get("error")), r.get("seconds")] for r in scan]), ""]
+                               r.get("verified", r.get("error")), r.get("bump_bound"), r.get("seconds")]
+                              for r in scan]), ""]
             if not pk.get("bound_holds"):
                 tw, b = pk.get("true_worst_gain"), pk.get("bound")
                 along = (" The certificate along the bump itself (above) does not have this limit."
