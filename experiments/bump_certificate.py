@@ -3,9 +3,11 @@ reproduce/example2_peak.py `bump_certificate`) for the shipped peak design (lamb
 in the quick and the full configuration of the reproduce stage, against dense DOP853 solves
 of the frozen loop at the 8 corners of the mass box and the cells' centres, and against the
 PDC and sliding-mode simulations over the bump on n mass-box cases (seed 0, as the stage).
-Writes docs/benchmarks/bump_certificate.json.
+Writes docs/benchmarks/bump_certificate.json. --scan: instead, the full-mode lambda scan of
+the peak design (reproduce/example2_peak.py `lambda_scan`) with each design's bump bound in
+the quick configuration -> docs/benchmarks/bump_scan.json.
 
-    python experiments/bump_certificate.py [--n 4096]
+    python experiments/bump_certificate.py [--n 4096] [--scan]
 """
 
 from __future__ import annotations
@@ -47,8 +49,21 @@ def dense_rows(p, K, th, t1=4.0):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4096)
-    ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "bump_certificate.json"))
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--scan", action="store_true")
     a = ap.parse_args()
+    if a.scan:
+        from tsfm_jax.plants import HalfCar
+        from tsfm_jax.reproduce import example2_peak as ep
+
+        p = HalfCar()
+        rows = ep.lambda_scan(p, progress=print, bump=lambda d: ep._scan_bump(p, d))
+        res = {"lambda_scan": rows, "pick_true_worst_gain": ep.scan_pick(rows),
+               "pick_bump_bound": ep.scan_pick(rows, "bump_bound")}
+        Path(a.out or ROOT / "docs" / "benchmarks" / "bump_scan.json").write_text(json.dumps(res, indent=1))
+        print(json.dumps(res, indent=1))
+        return
+    a.out = a.out or str(ROOT / "docs" / "benchmarks" / "bump_certificate.json")
     from tsfm_jax.control import make_law
     from tsfm_jax.plants import HalfCar
     from tsfm_jax.reproduce import example2_peak as ep

@@ -120,6 +120,10 @@ def test_bad_inputs_are_rejected_before_any_solve():
     sys = _model([P_HI, P_LO])
     with pytest.raises(ValueError, match="rules"):
         B.bump_bound(sys, K2, np.array([[1], [2]]), ROAD, (0,))
+    with pytest.raises(ValueError, match="distinct corners"):
+        B.bump_bound(sys, K2, np.array([[1], [1]]), ROAD, (0,))
+    with pytest.raises(ValueError, match="dt"):
+        B.bump_bound(sys, K2, RULES, ROAD, (0,), dt=0.0)
     with pytest.raises(ValueError, match="rows"):
         B.bump_bound(sys, K2, RULES, ROAD, (5,))
     with pytest.raises(ValueError, match="road"):

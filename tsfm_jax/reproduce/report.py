@@ -173,7 +173,7 @@ def render(s: dict) -> str:
                 own = (f", and the design's own loops (true worst gain {_f(tw)}) are above it too, so no "
                        "certificate of this kind can reach it for this design"
                        if isinstance(tw, float) and isinstance(b, float) and tw > b else "")
-                L += [f"The certified bound does not reach 1: the smallest certifiable gain is "
+                L += [f"The energy-to-peak bound does not reach 1: the smallest certifiable gain is "
                       f"{_f(pk.get('certified_gain'))} against the {_f(b)} that ratio <= 1 on "
                       f"the bump needs{own}. It bounds the worst road input of the bump's energy, not only "
                       "the bump. "

@@ -11,22 +11,25 @@ xi = (0, 1) when a bump starts), so on each phase the loop with its exosystem is
 The premises are constant uncertain parameters, normalized to theta in [0, 1]^k (theta_k = 1:
 the rule value 1 of `rules`); the box is tiled by cells. For a cell with centre theta0 and
 vertices theta_v, every theta in it and the PDC loop with the linear matched term
-g(x) = G x (x' = A x + B1 (K x + G x) + B2 w):
+g(x) = G x (x' = A_cl(theta) x + B2 w, A_cl = A + B1 (K + G)):
 
-1. the centre's trajectory x0 (the exosystem phases, exact transition matrices) and its
-   rows' peak over [0, t_end] (samples plus a Taylor margin for the time between them);
-2. the error e = x - x0 obeys e' = A_cl(theta) e + E v, v = E' (A_cl(theta) - A_cl(theta0)) x0,
-   e(0) = 0 (E the rows where the rules differ), and |c(theta) e(t)| <= gamma_l ||v||_2 with
-   gamma_l the component-wise energy-to-peak gain of (A_cl, E, c) certified by ONE common X
-   for the whole box (`certify_gains`); ||v||_2 <= max over the cell's pair matrices
-   (A(theta_i) + B1(theta_i)(K(theta_j) + G) - A_cl(theta0)) of ||. x0||_2 (convexity),
-   each from the Gram matrix of x0 (Van Loan per step, Lyapunov tail);
+1. x0, the centre's loop along the road, and for each of the cell's pair matrices
+   Delta_vu = A(theta_v) + B1(theta_v)(K(theta_u) + G) - A_cl(theta0) the first-order error
+   e1' = A_cl(theta0) e1 + Delta_vu x0 (exact transition matrices per phase); the rows'
+   peak of x0 + e1 over [0, t_end] for every pair row c^vu (samples plus a Taylor margin for
+   the time between them) bounds the first-order part for every theta of the cell (convexity);
+2. the rest e2 = x - x0 - e1 obeys e2' = A_cl(theta) e2 + Delta(theta) e1, so
+   |c(theta) e2(t)| <= gamma_l max ||Delta_vu e1_v'u'||_2, gamma_l the component-wise
+   energy-to-peak gain from the varying state rows certified by ONE common X for the whole
+   box (`certify_gains`), the L2 norms from the Gram matrices of e1 (Van Loan per step,
+   Lyapunov tail);
 3. after t_end the loop is autonomous and x' X^-1 x does not increase.
 
-The bound of row l on the cell is max(peak_l, tail_l) + gamma_l ||v||_2, times the largest
-row scale over the cell's vertices (`row_scale`, which must be monotone in each coordinate,
-as the half-car's true static loads are). Everything is recomputed a posteriori on the
-returned numbers (`BumpCertificate.reasons`).
+The bound of row l on the cell is max(peak_l, tail_l) + gamma_l R, times the largest row
+scale over the cell's vertices (`row_scale`, which must be monotone in each coordinate, as
+the half-car's true static loads are). The checks are recomputed on the returned numbers
+(`BumpCertificate.reasons`: the error system's certificate and pair margins, the centres'
+eigenvalues, the tiling).
 """
 
 from __future__ import annotations
@@ -95,12 +98,12 @@ class CellBound:
 
     lo: np.ndarray
     hi: np.ndarray
-    bound: np.ndarray        # "q": (max(peak, tail) + gamma v) x scale
-    center_peak: np.ndarray  # "q": the centre's own rows (its gains), samples only, unscaled
-    peak: np.ndarray         # "q": max over the cell's pair rows along x0, with the sampling margin
-    tail: np.ndarray         # "q": gamma_X ||x0(t_end)||_{X^-1}
-    v_norm: float            # max ||v||_2
-    scale: np.ndarray        # "q"
+    bound: np.ndarray        # "q": (max(peak, tail) + gamma v_norm) x scale
+    center_peak: np.ndarray  # "q": the centre's own rows (its gains) along x0, samples only, unscaled
+    peak: np.ndarray         # "q": max over pair rows and errors of |c (x0 + e1)|, with the sampling margin
+    tail: np.ndarray         # "q": gamma max ||(x0 + e1)(t_end)||_{X^-1}
+    v_norm: float            # R: max ||Delta_vu e1_v'u'||_2 (the second-order input's L2 norm)
+    scale: np.ndarray        # "q": the rows' largest scale over the cell's vertices
 
 
 @dataclasses.dataclass(frozen=True)
@@ -266,6 +269,10 @@ def bump_bound(model, K: Float[np.ndarray, "r m n"], rules, road: SineBumps, row
     if rules.shape[0] != r or not np.isin(rules, (0, 1)).all():
         raise ValueError(f"rules: expected a 0/1 array with {r} rows (one corner per rule), got shape {rules.shape}")
     kdim = rules.shape[1]
+    if r != 2 ** kdim or len({tuple(row) for row in rules.tolist()}) != r:
+        raise ValueError(f"rules: the {r} rules must be the {2 ** kdim} distinct corners of the premise box")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: must be finite and > 0, got {dt}")
     if len(road.delays) != sys.B2.shape[2]:
         raise ValueError(f"road: {len(road.delays)} delays for {sys.B2.shape[2]} disturbance columns")
     if np.any(np.abs(sys.B2 - sys.B2[:1]) > 0):
