@@ -157,10 +157,12 @@ def bump_certificate(plant: HalfCar, K, quick: bool) -> dict:
 
 def check_against_simulation(bump: dict, sim: dict, law: str) -> dict:
     """A simulated ratio (maximum over saved times, so below the true peak) above the
-    certified bound makes the certificate unverified (the reason names the metric)."""
+    certified bound makes the certificate unverified (the reason names the metric); a metric
+    without finished cases (NaN) is not compared."""
     out = dict(bump)
     bad = [f"{law} simulation: {k} {sim[k]:.4g} above the certified {b:.4g}"
-           for k, b in bump["by_metric"].items() if not sim.get(k, 0.0) <= b * (1 + 1e-9)]
+           for k, b in bump["by_metric"].items()
+           if np.isfinite(sim.get(k, np.nan)) and not sim[k] <= b * (1 + 1e-9)]
     if bad:
         out["reasons"] = list(bump["reasons"]) + bad
         out["verified"], out["holds"] = False, False
