@@ -18,6 +18,7 @@ nav:
   - Getting started: getting_started.md
   - Your own plant: OWN_PLANT.md
   - Reproducing the paper: reproduce.md
+  - Gallery: gallery.md
   - Notebooks:
       - Example 1, quick start: notebooks/01_quickstart.ipynb
       - Example 2, sweeps: notebooks/02_half_car_sweeps.ipynb
@@ -40,6 +41,7 @@ nav:
 
 exclude_docs: |
   /_hooks/
+  /results/
 
 hooks:
   - docs/_hooks/notebooks.py

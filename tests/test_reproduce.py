@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 
+import _gallery
 import _reference as ref
 import numpy as np
 import pytest
@@ -29,6 +30,7 @@ def test_reproduce_quick(tmp_path, monkeypatch):
     assert proc.returncode == 0, proc.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     check_report_figures_and_summary(out, s)
+    _gallery.check_gallery(out, s["figures"])  # docs/gallery.md shows what the run draws
     check_no_item_failed(s)
     for example, plant in (("example1", MassSpring), ("example2", HalfCar)):
         check_summary_matches_the_design_it_came_from(out, s, example, plant)

@@ -7,8 +7,12 @@ files,
     <!-- tsfm:cli -->                  ...  <!-- /tsfm:cli -->          every parser's --help
     <!-- tsfm:benchmarks NAME -->      ...  <!-- /tsfm:benchmarks -->   docs/benchmarks/NAME.json's tables
     <!-- tsfm:api tsfm_jax.x.NAME -->  ...  <!-- /tsfm:api -->          NAME's signature and docstring
+    <!-- tsfm:numbers NAME -->         ...  <!-- /tsfm:numbers -->      run figures (README.md, docs/*.md),
+                                                                        from docs/results/summary.json and
+                                                                        docs/benchmarks/*.json (run_numbers.py)
 
-`python docs/_hooks/generate.py` rewrites the parts in place; `--check` only says which
+`python docs/_hooks/generate.py` rewrites the parts in place (the numbers parts of the README
+and of every page under docs/ too); `--check` only says which
 page is stale (exit 1). tests/test_docs.py regenerates the pages and compares them with the
 committed ones. On the site the hooks replace the parts again: the CLI's with the same
 text, the benchmarks' with a local run's tables where one exists (results/benchmarks/), and
@@ -26,6 +30,7 @@ from pathlib import Path
 
 HOOKS = Path(__file__).resolve().parent
 DOCS = HOOKS.parent
+ROOT = DOCS.parent
 PAGES = ("cli.md", "api.md", "benchmarks.md")
 
 CLI = re.compile(r"(<!-- tsfm:cli -->\n)(.*?)(<!-- /tsfm:cli -->)", flags=re.S)
@@ -120,22 +125,28 @@ def regenerate(name: str, text: str) -> str:
                          + m.group(5), text)
     elif name == "api.md":
         text = API.sub(lambda m: m.group(1) + api_entry(m.group(2)) + "\n" + m.group(4), text)
+    if "<!-- tsfm:numbers " in text:
+        text = _hook("run_numbers").regenerate(text)
     return text
+
+
+def pages() -> list[Path]:
+    """Every page with generated parts to write: README.md and docs/*.md."""
+    return [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
 
 
 def main(argv: list[str]) -> int:
     check = "--check" in argv
     stale = []
-    for name in PAGES:
-        path = DOCS / name
+    for path in pages():
         old = path.read_text()
-        new = regenerate(name, old)
+        new = regenerate(path.name if path.parent == DOCS else "", old)
         if new != old:
-            stale.append(name)
+            stale.append(str(path.relative_to(ROOT)))
             if not check:
                 path.write_text(new)
     if stale:
-        print(("stale: " if check else "rewrote: ") + ", ".join(f"docs/{n}" for n in stale))
+        print(("stale: " if check else "rewrote: ") + ", ".join(stale))
     return 1 if (check and stale) else 0
 
 

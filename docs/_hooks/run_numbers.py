@@ -1,0 +1,304 @@
+"""The run numbers of the README and the user pages, written from committed JSON files.
+
+A page's part between `<!-- tsfm:numbers NAME -->` and `<!-- /tsfm:numbers -->` is the
+rendering of block NAME (`BLOCKS`) from its source files (`SOURCES`): the last full
+`tsfm-jax reproduce` run (docs/results/summary.json, with the paper's own values from
+`tsfm_jax.reproduce.paper`) and the benchmark scripts' committed runs
+(docs/benchmarks/NAME.json). `python docs/_hooks/generate.py` writes the parts;
+tests/test_docs_numbers.py regenerates them and checks that every number a part shows is a
+number of its sources, or one the rendering derived from them (a ratio, a percent change;
+each rendering lists what it derived), so a figure typed by hand into a part fails.
+
+To refresh the figures: run `tsfm-jax reproduce --out DIR`, copy DIR/summary.json and
+DIR/REPORT.md to docs/results/, rerun a benchmark script into docs/benchmarks/ where it
+changed, then `python docs/_hooks/generate.py`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+HOOKS = Path(__file__).resolve().parent
+MARKER = re.compile(r"(<!-- tsfm:numbers ([\w-]+) -->\n)(.*?)(<!-- /tsfm:numbers -->)", flags=re.S)
+
+#: source name -> committed file (relative to the repository root)
+SOURCES = {"summary": "docs/results/summary.json",
+           **{n: f"docs/benchmarks/{n}.json" for n in ("simulate", "sweep", "grad", "saturation", "compile",
+                                                        "refine_step")}}
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("_tsfm_docs_benchmark_tables", HOOKS / "benchmark_tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+num = _bench().num
+
+
+def load(name: str):
+    """The parsed JSON of source `name`; "paper": the paper's values (tsfm_jax.reproduce.paper)."""
+    if name == "paper":
+        from tsfm_jax.reproduce import paper
+
+        return {k: v for k, v in vars(paper).items() if k.isupper() and isinstance(v, (int, float))}
+    return json.loads((ROOT / SOURCES[name]).read_text())
+
+
+class Derived:
+    """The numbers a rendering computes from its sources (not stored in them): recorded, so
+    the number check knows them, and formatted like the stored ones."""
+
+    def __init__(self):
+        self.values: list[float] = []
+
+    def __call__(self, v: float, digits: int = 3) -> str:
+        self.values.append(float(v))
+        return num(float(v), digits)
+
+    def pct(self, after: float, before: float) -> str:
+        """The relative change in percent, one decimal, signed: '-95.7%'."""
+        v = 100.0 * (after / before - 1.0)
+        self.values.append(v)
+        return f"{v:+.1f}%"
+
+
+def _src(*names: str) -> str:
+    return ", ".join(f"`{SOURCES[n]}`" if n in SOURCES else "`tsfm_jax/reproduce/paper.py`" for n in names)
+
+
+def _table(rows: list[tuple[str, str, tuple[str, ...]]]) -> str:
+    out = ["| what | figure | from |", "|---|---|---|"]
+    out += [f"| {w} | {f} | {_src(*s)} |" for w, f, s in rows]
+    return "\n".join(out)
+
+
+def _cert(rec: dict) -> str:
+    return "certified" if rec.get("verified") else "**not certified**"
+
+
+# ---------------------------------------------------------------- the blocks
+def headline(data: dict, dv: Derived) -> str:
+    """README's headline figures."""
+    s, rows = data["summary"], []
+    sim, sw = data["simulate"], data["sweep"]
+    big = max(sim["sizes"], key=int)
+    rows.append((f"simulated half-car case, batched, {big} cases",
+                 f"{num(sim['sizes'][big]['per_case_ms'])} ms per case; a streaming sweep of "
+                 f"{sw['scale']['cases']} cases: {num(sw['scale']['ms_per_case'])} ms per case, peak memory "
+                 f"{num(sw['scale']['peak_rss_gib'])} GiB", ("simulate", "sweep")))
+    g = data["grad"]
+    ratios = [v["grad_over_forward"] for v in g["settings"].values()]
+    rows.append((f"gradient through the closed loop, half-car, {g['cases']} cases",
+                 f"{num(min(ratios), 2)}-{num(max(ratios), 2)}x the forward time ({len(ratios)} integrator "
+                 "settings)", ("grad",)))
+    sat = data["saturation"]
+    v = sat["variants"]
+    rows.append((f"actuator limits in the loop, {sat['cases']} half-car cases",
+                 f"{num(v['limits_off']['ratio'], 2)}x (limits off) and {num(v['limits_inactive']['ratio'], 2)}x "
+                 f"(never reached) the time without limits; {num(v['limits_binding']['ratio'], 2)}x when binding at "
+                 f"{num(sat['binding_limit_N'])} N (the unlimited peak: {num(sat['baseline_peak_force_N'])} N)",
+                 ("saturation",)))
+    e1, e2 = s["example1"]["designs"]["ours"], s["example2"]["designs"]["ours"]
+    rows.append(("Example 1 and Example 2 designs (design LMI), the last full run",
+                 f"Example 1 gamma_z {num(e1['gamma']['z'])}, {_cert(e1)}; Example 2 lambda = "
+                 f"{num(s['example2']['lam'])}: gamma_ride {num(e2['gamma']['ride'])}, gamma_constraint "
+                 f"{num(e2['gamma']['constraint'])}, {_cert(e2)}", ("summary",)))
+    pk = s.get("example2_peak", {})
+    if "error" not in pk and pk:
+        sims = pk["simulations"]
+        sm, h2 = sims["peak design, sliding mode"], sims["H2 design (today's), sliding mode"]
+        rows.append((f"Example 2 peak-constrained design (constraint rows as one peak channel, lambda = "
+                     f"{num(pk['lam'])})",
+                     f"{num(pk['design_seconds']['ratio'], 2)}x the design time of the H2 design, "
+                     f"{_cert(pk['design'])}; certified bump bound {num(pk['bound_on_bump'])} "
+                     f"({'<= 1' if pk['bound_on_bump'] <= 1 else 'not <= 1'}); over the bump on {pk['cases']} "
+                     f"mass-box cases the worst constraint ratio is {num(sm['worst_constraint_ratio'])} (the H2 "
+                     f"design's: {num(h2['worst_constraint_ratio'])})", ("summary",)))
+    r = s.get("refined", {})
+    if "error" not in r and r:
+        gb, ga, unc = r["gamma_before"], r["gamma_after"], r["uncapped"]
+        ch = " and ".join(f"{c} {num(gb[c])} -> {num(ga[c])}" for c in gb)
+        extra = ""
+        if "error" not in unc:
+            extra = (f" (uncapped: held-out {num(unc['heldout_after'])}, "
+                     + ", ".join(f"{c} {num(unc['gamma_after'][c])}" for c in unc["gamma_after"]) + ")")
+        rows.append((f"certified refinement, half-car (Example 2, lambda = {num(s['example2']['lam'])}; "
+                     f"{r['steps']} steps, {r['cases']} load cases, {r['heldout_cases']} held out)",
+                     f"held-out cost {num(r['heldout_before'])} -> {num(r['heldout_after'])} "
+                     f"({dv.pct(r['heldout_after'], r['heldout_before'])}); certified gammas (analysis LMI) "
+                     f"{ch}, {_cert({'verified': r.get('verified_after')})}{extra}", ("summary",)))
+    c = data["compile"]
+    parts = [f"{k.replace(':', ' ')} {num(row['before']['second_s'])} -> {num(row['after']['second_s'])} s "
+             f"({row['after']['second_compiles']} compiles)"
+             for k, row in c["rows"].items() if k.startswith("refine:") and "after" in row]
+    rows.append((f"a second `refine` (another design, same shapes) in one process, {c['settings']['steps']} steps",
+                 "; ".join(parts), ("compile",)))
+    cc = c["cli_cache"]
+    rows.append(("a second `tsfm-jax refine inverted-pendulum` run, persistent compilation cache",
+                 f"{num(cc['cache_warm_s'])} s against {num(cc['no_cache_s'])} s without "
+                 f"({num(cc['warm_over_no_cache'], 2)}x)", ("compile",)))
+    st = data["refine_step"]
+    rows.append((f"one certified refinement step on Example 2 against an uncapped one ({st['cases']} training cases)",
+                 f"{num(st['ratio'], 2)}x ({num(st['certified']['median_step_s'], 2)} s against "
+                 f"{num(st['uncapped']['median_step_s'], 2)} s)", ("refine_step",)))
+    t = s["timings"]
+    rows.append(("`tsfm-jax reproduce`, the last full run",
+                 f"{num(t['total'])} s: Example 1 {num(t['example1'])} s, Example 2 {num(t['example2'])} s, "
+                 f"peak design {num(t.get('example2_peak'))} s, refinement {num(t.get('refinement'))} s",
+                 ("summary",)))
+    return _table(rows)
+
+
+def reproduce_timings(data: dict, dv: Derived) -> str:
+    """docs/reproduce.md: how long the last full run took, stage by stage (each example's
+    marks are times since its start: a stage's duration is the difference of two marks)."""
+    s = data["summary"]
+    t = s["timings"]
+    stages = [f"Example 1 {num(t['example1'])} s", f"Example 2 {num(t['example2'])} s"]
+    if "example2_peak" in t:
+        stages.append(f"Example 2's peak design {num(t['example2_peak'])} s")
+    if "refinement" in t:
+        stages.append(f"refinement {num(t['refinement'])} s")
+
+    def parts(marks: dict) -> str:
+        out, last = [], 0.0
+        for k, v in marks.items():
+            if k != "total":
+                out.append(f"{k.replace('_', ' ')} {dv(v - last)}")
+                last = v
+        return ", ".join(out)
+
+    return (f"The last full run (`docs/results/summary.json`, {s['date'][:10]}, {s['platform']}) took "
+            f"{num(t['total'])} s: " + ", ".join(stages) + ". Inside Example 1 (s): "
+            + parts(s["example1"]["timings"]) + "; inside Example 2 (s): " + parts(s["example2"]["timings"]) + ".")
+
+
+def reproduce_designs(data: dict, dv: Derived) -> str:
+    """docs/reproduce.md: the paper's gammas beside ours."""
+    s, pp = data["summary"], data["paper"]
+    d1, d2 = s["example1"]["designs"], s["example2"]["designs"]
+    ps, ours, tc, o2 = d1["paper_spec"], d1["ours"], d1["two_channel_paper_spec"], d2["ours"]
+    rows = ["| quantity | paper | ours | our specification |", "|---|---|---|---|",
+            f"| Ex. 1 gamma (design LMI), one channel z = (X1, X3), lambda = {num(s['example1']['lam'])} | "
+            f"{pp['EX1_GAMMA_ONE_CHANNEL']} | {num(ps['gamma']['z'])}, {_cert(ps)}, but max abs K "
+            f"{num(ps['max_abs_K'], 1)} | the paper's problem: z has no input weight (cheap control), so gains grow "
+            "without bound |",
+            f"| Ex. 1 gamma (design LMI), well-posed (what we simulate) | {pp['EX1_GAMMA_ONE_CHANNEL']} | "
+            f"{num(ours['gamma']['z'])}, {_cert(ours)} (true worst {num(ours['true_worst_h2sq']['z'])}) | minimize "
+            f"gamma_z with gamma_effort <= {num(s['example1']['designs']['ours']['gamma']['effort'], 2)}, effort = "
+            "u / u_max |",
+            f"| Ex. 1 gamma_z1 (design LMI) with gamma_z2 = {pp['EX1_GAMMA_Z2_FIXED']} | {pp['EX1_GAMMA_Z1']} | "
+            f"{num(tc['gamma']['z1'])}, {_cert(tc)} | the paper's second scenario (cheap control again) |",
+            f"| Ex. 2 gamma (design LMI), lambda = {num(s['example2']['lam'])} | < {pp['EX2_GAMMA']} | ride "
+            f"{num(o2['gamma']['ride'])} + constraint {num(o2['gamma']['constraint'])}, {_cert(o2)} | minimize "
+            "gamma_ride + gamma_constraint (one channel is degenerate) |"]
+    return "\n".join(rows)
+
+
+def reproduce_findings(data: dict, dv: Derived) -> str:
+    """docs/reproduce.md: the lambda sweep, the refinement and the claims, from the last full run."""
+    s = data["summary"]
+    e1, e2 = s["example1"], s["example2"]
+    L = []
+    sweep = [r for r in e2.get("lambda_sweep", []) if "rms_heave" in r]
+    at = next((r for r in sweep if r["lam"] == e2["lam"]), None)
+    if at and sweep:
+        best = min(sweep, key=lambda r: r["rms_heave"])
+        L.append(f"- **lambda = {num(e2['lam'])} is a poor choice for ride comfort.** Over the bump our Example 2 "
+                 f"design's RMS heave is {num(at['rms_heave'])} (passive: "
+                 f"{num(e2['simulations']['bump']['passive (u = 0)']['rms_heave'])}), its worst constraint ratio "
+                 f"{num(at['worst_constraint_ratio'])}. The lambda sweep shows why: the assigned eigenvalue dominates "
+                 f"ride comfort, and lambda = {num(best['lam'])} gives an RMS heave of {num(best['rms_heave'])}, "
+                 f"{dv(at['rms_heave'] / best['rms_heave'], 2)} times lower.")
+    r = s.get("refined", {})
+    if r and "error" not in r:
+        gb, ga, unc = r["gamma_before"], r["gamma_after"], r.get("uncapped", {})
+        kept = r.get("verified_after") and all(ga[c] <= gb[c] * (1 + 1e-6) for c in gb)
+        better = r["heldout_after"] < r["heldout_before"]
+        head = ("Certified refinement keeps the H2 bounds" + (" and lowers the held-out cost." if better else
+                                                                ", but does not lower the held-out cost.")
+                if kept else "The certified refinement did not keep its caps (reported, not certified).")
+        line = (f"- **{head}** Gradient refinement of the "
+                f"free entries at lambda = {num(e2['lam'])} ({r['steps']} steps, {r['cases']} training load cases, "
+                f"{r['heldout_cases']} held out, every pair loop kept left of -{num(r['stab_margin'])}) takes the "
+                f"held-out mean cost from {num(r['heldout_before'])} to {num(r['heldout_after'])} "
+                f"({dv.pct(r['heldout_after'], r['heldout_before'])}); each channel's certified gamma (analysis "
+                "LMI) is capped at the start's: " + ", ".join(f"{c} {num(gb[c])} -> {num(ga[c])}" for c in gb)
+                + f", {_cert({'verified': r.get('verified_after')})}.")
+        b = r.get("bump")
+        r30 = e2["simulations"]["bump"].get("[30] (reconstruction)")
+        if b and r30:
+            line += (f" Over the nominal bump the refined gains give RMS heave {num(b['rms_heave'])} (the [30] "
+                     f"reconstruction: {num(r30['rms_heave'])}) and force ratio {num(b['max_force_ratio'])}.")
+        if unc and "error" not in unc:
+            line += (f" The uncapped run on the same settings reaches {num(unc['heldout_after'])} and lets the bounds "
+                     "move: " + ", ".join(f"{c} {num(gb[c])} -> {num(unc['gamma_after'][c])}"
+                                          for c in unc["gamma_after"]) + ".")
+        L.append(line)
+    reg, bump = e1["simulations"].get("regulation", {}), e2["simulations"].get("bump", {})
+    claims = {(ex, k): c["holds"] for ex, e in (("1", e1), ("2", e2)) for k, c in e.get("claims", {}).items()}
+
+    def holds(ex, k):
+        return "holds" if claims.get((ex, k)) else "does not hold"
+
+    L.append("- Claims checked from numbers (`REPORT.md`, with the evidence of each):")
+    L.append(f"    - sigma reaches 0 in finite time: Example 1 {holds('1', 'finite_time_reaching')}, Example 2 "
+             f"{holds('2', 'finite_time_reaching')} (in Example 2 only after the bump: the road enters unmatched "
+             "and pushes sigma off the surface while the wheels are on it);")
+    L.append(f"    - no chattering with the boundary layer: Example 1 {holds('1', 'no_chattering')}, Example 2 "
+             f"{holds('2', 'no_chattering')};")
+    if "[30] (reconstruction)" in reg:
+        o, t = reg["ours"], reg["[30] (reconstruction)"]
+        L.append(f"    - less control effort than [30]: Example 1 {holds('1', 'less_effort_than_30')}: the "
+                 f"integral of u^2 is {dv.pct(o['control_energy'], t['control_energy'])} against our [30] "
+                 f"reconstruction's, the peak |u| {dv.pct(o['u_peak'], t['u_peak'])};")
+    if "[30] (reconstruction)" in bump:
+        o, t = bump["ours"], bump["[30] (reconstruction)"]
+        L.append(f"    - better ride than [30]: Example 2 at lambda = {num(e2['lam'])} "
+                 f"{holds('2', 'better_ride_than_30')} (RMS heave {num(o['rms_heave'])} against "
+                 f"{num(t['rms_heave'])}, RMS pitch {num(o['rms_pitch'])} against {num(t['rms_pitch'])}).")
+    return "\n".join(L)
+
+
+#: block name -> (rendering, source names)
+BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
+    "headline": (headline, ("summary", "simulate", "sweep", "grad", "saturation", "compile", "refine_step")),
+    "reproduce-timings": (reproduce_timings, ("summary",)),
+    "reproduce-designs": (reproduce_designs, ("summary", "paper")),
+    "reproduce-findings": (reproduce_findings, ("summary",)),
+}
+
+
+def render(name: str) -> tuple[str, dict, list[float]]:
+    """Block `name`'s Markdown, its parsed sources and the numbers the rendering derived."""
+    fn, sources = BLOCKS[name]
+    data = {n: load(n) for n in sources}
+    dv = Derived()
+    text = fn(data, dv)
+    return text, data, dv.values
+
+
+def regenerate(text: str) -> str:
+    """`text` with every numbers block written again."""
+    return MARKER.sub(lambda m: m.group(1) + "\n" + render(m.group(2))[0] + "\n\n" + m.group(4), text)
+
+
+def leaves(obj) -> list[float]:
+    """Every number in a parsed JSON value (booleans excluded)."""
+    if isinstance(obj, bool):
+        return []
+    if isinstance(obj, (int, float)):
+        return [float(obj)] if math.isfinite(obj) else []
+    if isinstance(obj, dict):
+        return [x for v in obj.values() for x in leaves(v)]
+    if isinstance(obj, list):
+        return [x for v in obj for x in leaves(v)]
+    return []
