@@ -268,12 +268,41 @@ def reproduce_findings(data: dict, dv: Derived) -> str:
     return "\n".join(L)
 
 
+def method_refined_half_car(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 13: certified against uncapped refinement on Example 2."""
+    s, st = data["summary"], data["refine_step"]
+    r = s["refined"]
+    if "error" in r:
+        return f"The last full run's certified refinement failed (`docs/results/summary.json`): {r['error']}"
+    gb, ga, unc = r["gamma_before"], r["gamma_after"], r.get("uncapped", {})
+    down = all(ga[c] <= gb[c] for c in gb)
+    text = (f"On the half-car (Example 2 at lambda = {num(s['example2']['lam'])}, `reproduce`'s settings: "
+            f"{r['steps']} steps, {r['cases']} training load cases, {r['heldout_cases']} held-out ones, stability "
+            f"guard {num(r['stab_margin'])}) the certified run of the last full `reproduce` "
+            f"(`docs/results/summary.json`) takes the held-out cost from {num(r['heldout_before'], 4)} to "
+            f"{num(r['heldout_after'])} ({dv.pct(r['heldout_after'], r['heldout_before'])}). "
+            + ("Both certified gammas went down: " if down else "Its certified gammas: ")
+            + " and ".join(f"{c} {num(gb[c], 5)} -> {num(ga[c], 5)}" for c in gb)
+            + f" (analysis LMI, gains fixed; {'verified' if r.get('verified_after') else 'NOT verified'}).")
+    if unc and "error" not in unc:
+        text += (f" The uncapped run on the same settings reaches {num(unc['heldout_after'])} "
+                 f"({dv.pct(unc['heldout_after'], unc['heldout_before'])}), with certified gammas "
+                 + " and ".join(f"{c} {num(gb[c], 4)} -> {num(unc['gamma_after'][c], 4)}" for c in unc["gamma_after"])
+                 + ".")
+    text += (f" One certified step costs {num(st['ratio'], 2)}x an uncapped one on {st['cases']} training cases "
+             f"(`experiments/benchmarks/refine_step.py`, `docs/benchmarks/refine_step.json`: "
+             f"{num(st['certified']['median_step_s'], 2)} s against {num(st['uncapped']['median_step_s'], 2)} s; "
+             "the barrier's work does not grow with the case count, so the ratio is smaller on more cases).")
+    return text
+
+
 #: block name -> (rendering, source names)
 BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
     "headline": (headline, ("summary", "simulate", "sweep", "grad", "saturation", "compile", "refine_step")),
     "reproduce-timings": (reproduce_timings, ("summary",)),
     "reproduce-designs": (reproduce_designs, ("summary", "paper")),
     "reproduce-findings": (reproduce_findings, ("summary",)),
+    "method-refined-half-car": (method_refined_half_car, ("summary", "refine_step")),
 }
 
 
