@@ -85,6 +85,16 @@ def _cert(rec: dict) -> str:
 
 
 # ---------------------------------------------------------------- the blocks
+def _bump(pk: dict) -> str:
+    """The peak stage's certificate along the bump itself, when the run has one."""
+    b = pk.get("bump") or {}
+    if "error" in b or "bound" not in b:
+        return ""
+    state = "certified" if b.get("verified") else "unverified"
+    return (f"; along the bump itself (every mass of the box, PDC law) every constraint ratio <= "
+            f"{num(b['bound'])}, {state}")
+
+
 def headline(data: dict, dv: Derived) -> str:
     """README's headline figures."""
     s, rows = data["summary"], []
@@ -118,8 +128,8 @@ def headline(data: dict, dv: Derived) -> str:
         rows.append((f"Example 2 peak-constrained design (constraint rows as one peak channel, lambda = "
                      f"{num(pk['lam'])})",
                      f"{num(pk['design_seconds']['ratio'], 2)}x the design time of the H2 design, "
-                     f"{_cert(pk['design'])}; certified bump bound {num(pk['bound_on_bump'])} "
-                     f"({'<= 1' if pk['bound_on_bump'] <= 1 else 'not <= 1'}); over the bump on {pk['cases']} "
+                     f"{_cert(pk['design'])}; energy-to-peak bound on the bump {num(pk['bound_on_bump'])} "
+                     f"({'<= 1' if pk['bound_on_bump'] <= 1 else 'not <= 1'}){_bump(pk)}; over the bump on {pk['cases']} "
                      f"mass-box cases the worst constraint ratio is {num(sm['worst_constraint_ratio'])} (the H2 "
                      f"design's: {num(h2['worst_constraint_ratio'])})", ("summary",)))
     r = s.get("refined", {})
