@@ -13,8 +13,9 @@ Each executed notebook's metadata records what its outputs were computed with,
 `metadata.tsfm_jax = {"quick": ..., "version": ..., "defaults_hash": ...}`: the package's
 version and a SHA-256 of the defaults the notebook's outputs depend on (`defaults(name)`:
 the plants' default design specifications and parameters, the default Specification, the
-defaults of design, design_sweep, make_config, simulate, sweep and refine: solver,
-optimizer, sampling, objective, certification). tests/test_notebook_meta.py fails when a
+defaults of design, design_sweep, make_config, simulate and sweep, and for the notebooks
+that refine (`REFINES`) those of refine: solver, optimizer, sampling, objective,
+certification). tests/test_notebook_meta.py fails when a
 stored notebook's record differs from the current one: re-execute that notebook.
 """
 
@@ -38,6 +39,8 @@ HERE = Path(__file__).resolve().parent
 
 #: the package's plants each notebook designs for (04 writes its own plant)
 PLANTS = {"01": ("MassSpring",), "02": ("HalfCar",), "03": ("HalfCar",), "04": ()}
+#: the notebooks that call `refine` (only their outputs depend on the refinement's defaults)
+REFINES = {"03", "04"}
 
 
 def canonical(x):
@@ -76,11 +79,12 @@ def defaults(name: str) -> dict:
     import tsfm_jax.plants as plants
     from tsfm_jax import refinement, sim, synthesis
 
-    out = {"specification": canonical(synthesis.Specification()),
-           "refine_records": {n: canonical(getattr(refinement, n)()) for n in ("Sampling", "Objective", "Certified")},
-           **{f"{mod.__name__.rpartition('.')[2]}.{fn}": _signature_defaults(getattr(mod, fn))
-              for mod, fn in ((synthesis, "design"), (synthesis, "design_sweep"), (sim, "make_config"),
-                              (sim, "simulate"), (sim, "sweep"), (refinement, "refine"))}}
+    fns = [(synthesis, "design"), (synthesis, "design_sweep"), (sim, "make_config"), (sim, "simulate"), (sim, "sweep")]
+    out = {"specification": canonical(synthesis.Specification())}
+    if name[:2] in REFINES:
+        out["refine_records"] = {n: canonical(getattr(refinement, n)()) for n in ("Sampling", "Objective", "Certified")}
+        fns.append((refinement, "refine"))
+    out.update({f"{mod.__name__.rpartition('.')[2]}.{fn}": _signature_defaults(getattr(mod, fn)) for mod, fn in fns})
     for p in PLANTS[name[:2]]:
         plant = getattr(plants, p)()
         out[f"plant.{p}"] = {"parameters": canonical(plant), "design_spec": canonical(plant.design_spec())}

@@ -56,6 +56,9 @@ def test_the_hash_changes_with_a_default_and_not_with_the_order_of_keys():
     assert EXE.defaults_hash(old) != h
     # a plant's default specification is part of the notebooks that design for it
     assert "plant.HalfCar" in EXE.defaults("02") and "plant.HalfCar" not in EXE.defaults("04")
+    # only the notebooks that refine depend on the refinement's defaults
+    assert "refine_records" in EXE.defaults("03") and "refinement.refine" in EXE.defaults("04")
+    assert "refine_records" not in EXE.defaults("01") and "refinement.refine" not in EXE.defaults("02")
     assert EXE.defaults("02")["plant.HalfCar"]["design_spec"]["objective"] == ["ride", "constraint"]
 
 
