@@ -306,6 +306,334 @@ def method_refined_half_car(data: dict, dv: Derived) -> str:
     return text
 
 
+# ------------------------------------------- METHOD 12 (peak design) and 14 (conservatism)
+SOURCES["conservatism"] = "docs/benchmarks/conservatism.json"
+
+
+def _peak_record(data: dict) -> dict | None:
+    pk = data["summary"].get("example2_peak") or {}
+    return None if (not pk or "error" in pk) else pk
+
+
+def method_peak_scan(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the bump's energy, the peak design's lambda scan, and what an
+    energy-to-peak certificate of these designs can prove (the last full run's example2_peak)."""
+    pk = _peak_record(data)
+    if pk is None:
+        err = (data["summary"].get("example2_peak") or {}).get("error", "no peak stage in the run")
+        return f"The last full run has no peak design (`docs/results/summary.json`): {err}"
+    W, need, scan = pk["road_energy"], pk["bound"], pk["lambda_scan"]
+    ok = [r for r in scan if "true_worst_gain" in r]
+    best = min(ok, key=lambda r: r["true_worst_gain"]) if ok else None
+
+    def cell(r, key):
+        if key not in r:
+            return "failed"
+        v = num(r[key])
+        v = f"**{v}**" if key == "true_worst_gain" and best is not None and r is best else v
+        return v if r.get("verified", True) else f"{v} (not certified)"
+
+    L = [f"The bump's road velocities have energy W = ||w||_2 = {num(W)} (closed form of the cosine bump: "
+         f"h pi V / L sqrt(L / V)), so every bump ratio would be certified <= 1 by a gain <= 1 / W = {num(need)}.",
+         "",
+         f"Lambda is not the paper's {num(pk['h2_lam'])} here: that value was chosen for the H2 design. One peak "
+         "design per lambda (full mode of `reproduce` re-runs this scan; the last full run, "
+         "`docs/results/summary.json`) gives the smallest gain form (c) certifies and the true worst gain of the "
+         "design's own loops (Gramians of the rule pairs and of the blended grid, a posteriori):",
+         "",
+         "| lambda | " + " | ".join(num(r["lam"]) for r in scan) + " |",
+         "|---|" + "---|" * len(scan),
+         "| certified gain | " + " | ".join(cell(r, "certified_gain") for r in scan) + " |",
+         "| true worst gain | " + " | ".join(cell(r, "true_worst_gain") for r in scan) + " |",
+         ""]
+    pick, d = pk["lambda_scan_pick"], pk["design"]
+    why = ("the smallest true worst gain" if best is not None and best["lam"] == pick
+           else "not the scan's smallest true worst gain")
+    text = (f"The peak design takes lambda = {num(pick)}, {why} (a choice made on the design's own loops, not on "
+            f"the simulation); its design is {_cert(d)}. The certified bound on every ratio over the bump is "
+            f"{num(pk['certified_gain'])} x {num(W)} = {num(pk['bound_on_bump'])}")
+    if pk["bound_holds"]:
+        text += ", <= 1: the goal (every ratio <= 1, certified) is reached by the energy-to-peak certificate."
+    else:
+        text += ", not <= 1, and the goal (every ratio <= 1, certified) is **not reached** by it"
+        if best is not None and best["true_worst_gain"] > need:
+            text += (f": no lambda's own loops get below {num(best['true_worst_gain'])} against the {num(need)} "
+                     "needed, so no energy-to-peak certificate of these designs, however tight, can reach it")
+        sims = pk.get("simulations", {})
+        pdc = sims.get("peak design, PDC")
+        text += "."
+        if pdc:
+            worst_in = pk["true_worst_gain"] * W
+            text += (f" The reason is the certificate's kind: it bounds the peak for the worst road input of the "
+                     f"bump's energy, which drives the design's own frozen loops to {dv(worst_in)} (true worst gain "
+                     f"x W), while the bump itself gives at most {num(pdc['worst_constraint_ratio'])} in simulation "
+                     f"(below), {dv(worst_in / pdc['worst_constraint_ratio'], 2)} times less. Proving the bump's "
+                     "ratios <= 1 needs a certificate for that input, not for its energy: **the bump itself**, "
+                     "below, is one.")
+    L.append(text)
+    return "\n".join(L)
+
+
+def _worst_metric(rec: dict) -> str:
+    names = {"max_stroke_ratio": "stroke", "max_tire_load_ratio": "tire load", "max_force_ratio": "force"}
+    return names[max(names, key=lambda k: rec[k])]
+
+
+def method_peak_simulated(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the peak design and the H2 design simulated over the bump on
+    the mass box, and the design times (the last full run's example2_peak)."""
+    pk = _peak_record(data)
+    if pk is None:
+        return "The last full run has no peak design (`docs/results/summary.json`)."
+    sims = pk["simulations"]
+    sm, pdc = sims["peak design, sliding mode"], sims["peak design, PDC"]
+    h2 = sims["H2 design (today's), sliding mode"]
+    worst = max(sm["worst_constraint_ratio"], pdc["worst_constraint_ratio"])
+    below = "keeps every ratio below 1" if worst < 1 else "does not keep every ratio below 1"
+    done = ("every case finished" if sm["ok_cases"] == sm["cases"] and pdc["ok_cases"] == pdc["cases"]
+            else f"{sm['ok_cases']} (sliding mode) and {pdc['ok_cases']} (PDC) of {sm['cases']} cases finished")
+    left = sm["left_region_cases"] + pdc["left_region_cases"]
+    left = "none left the region" if left == 0 else (f"{sm['left_region_cases']} (sliding mode) and "
+                                                      f"{pdc['left_region_cases']} (PDC) left the region")
+    frac = h2["fraction_violating"]
+    past = ("every case past a limit" if frac == 1 else
+            f"{dv(100 * frac)}% of the cases past a limit")
+    ds = pk["design_seconds"]
+    return (f"Simulated over the bump on all {pk['cases']} cases of the mass box (`docs/results/summary.json`), the "
+            f"lambda = {num(pk['lam'])} peak design {below}: worst {num(sm['worst_constraint_ratio'])} with the "
+            f"sliding-mode law (the {_worst_metric(sm)}; stroke {num(sm['max_stroke_ratio'])}, tire load "
+            f"{num(sm['max_tire_load_ratio'])}) and {num(pdc['worst_constraint_ratio'])} with PDC, {done}, {left}. "
+            f"The default H2 design (lambda = {num(pk['h2_lam'])}) gives {num(h2['worst_constraint_ratio'])} on the "
+            f"same cases (the {_worst_metric(h2)}), {past}. The peak design minimizes the constraint rows only; its "
+            f"ride channel is left free (the worst squared H2 norm over its blended grid is "
+            f"{num(pk['ride_true_worst_h2sq'])}). Designing it took {num(ds['ratio'])}x the default Example 2 "
+            f"design's time in the same run ({num(ds['peak'])} s against {num(ds['h2'])} s).")
+
+
+#: the analysis classes of section 14's table, in its column order: (relaxation, lyapunov)
+_CLASSES = [("EveryPair()", "Common()"), ("Tanaka()", "Common()"), ("Tuan()", "Common()"),
+            ("Polya(degree=1)", "Common()"), ("Polya(degree=2)", "Common()"), ("Polya(degree=3)", "Common()"),
+            ("Tanaka()", "ParameterDependent()"), ("Polya(degree=1)", "ParameterDependent()")]
+_CASE_NAMES = {"ex1_mass_spring": "Ex. 1", "ex2_half_car": "Ex. 2", "pendulum": "pendulum"}
+
+
+def _class_name(rel: str, ly: str) -> str:
+    rel = rel.replace("(degree=", "(").replace("()", "")
+    return rel if ly == "Common()" else f"{rel}, {ly.replace('()', '')}"
+
+
+def _row(rows: list[dict], rel: str, ly: str, **match) -> dict | None:
+    return next((r for r in rows if r["relaxation"] == rel and r["lyapunov"] == ly
+                 and all(r.get(k) == v for k, v in match.items())), None)
+
+
+def _gamma(rec: dict | None, ch: str, digits: int = 5) -> str:
+    if rec is None:
+        return "-"
+    v = num(rec["channels"][ch]["gamma"], digits)
+    return v if rec.get("verified") in (True, "True") else f"{v} (not certified)"
+
+
+def _md_default(case: dict, rel: str = "Tanaka()") -> dict | None:
+    return _row(case.get("membership", []), rel, "MembershipDependent()", solver_options="default")
+
+
+def method_conservatism(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 14: each certificate class's analysis gamma of the default designs'
+    gains against the true worst (docs/benchmarks/conservatism.json)."""
+    c = data["conservatism"]
+    D = c["designs"]
+    ex1, ex2, pe = D.get("ex1_mass_spring"), D.get("ex2_half_car"), D.get("pendulum")
+    L = ["**Measured** (`experiments/benchmarks/conservatism.py` -> `docs/benchmarks/conservatism.json`; the "
+         f"default designs: Example 1 at lambda = {num(ex1['lam'])} with gamma_effort <= "
+         f"{num(ex1['design']['effort']['gamma'], 5)}, Example 2 at lambda = {num(ex2['lam'])}, the pendulum's "
+         f"design_spec at lambda = {num(pe['lam'])}; analysis gamma: the same gains fixed, the smallest gamma each "
+         "class certifies; true worst: the certificate's Lyapunov solves over the rule pairs and the blended grid; "
+         "`MembershipDependent` with Clarabel's default tolerances; the last column: the best class's analysis "
+         "gamma over the grid's worst, against the default design gamma over it):", ""]
+    cols = [_class_name(*k) for k in _CLASSES] + ["Tanaka, MembershipDependent"]
+    L.append("| design, channel | design gamma (default class) | true worst: pairs / grid | " + " | ".join(cols)
+             + " | best / grid (default design / grid) |")
+    L.append("|---|---|---|" + "---|" * len(cols) + "---|")
+    for key, case in D.items():
+        md = _md_default(case)
+        for ch, des in case["design"].items():
+            cells = [_gamma(_row(case["analysis"], rel, ly), ch) for rel, ly in _CLASSES]
+            constant = any(r["lyapunov"] == "ParameterDependent()" for r in case["analysis"])
+            cells.append(_gamma(md, ch) if md else ("-" if constant else "not run"))
+            best = num(case["best_ratio_to_blend"][ch], 5)
+            if md:
+                best = f"{num(md['channels'][ch]['ratio_to_blend'], 5)} membership, {best} common"
+            L.append(f"| {_CASE_NAMES.get(key, key)}, {ch} | {num(des['gamma'], 5)} | {num(des['worst_pair'], 5)} / "
+                     f"{num(des['worst_blend'], 5)} | " + " | ".join(cells)
+                     + f" | {best} ({num(case['today_ratio_to_blend'][ch], 4)}) |")
+    L.append("")
+    L += _conservatism_findings(ex1, ex2, pe, dv)
+    return "\n".join(L)
+
+
+def _same(values: list[float]) -> bool:
+    return len({num(v, 5) for v in values}) == 1
+
+
+def _conservatism_findings(ex1: dict, ex2: dict, pe: dict, dv: Derived) -> list[str]:
+    L = []
+    an2 = ex2["analysis"]
+    ep, tpd, p1pd = (_row(an2, "EveryPair()", "Common()"), _row(an2, "Tanaka()", "ParameterDependent()"),
+                     _row(an2, "Polya(degree=1)", "ParameterDependent()"))
+    common = [r for r in an2 if r["lyapunov"] == "Common()" and r["relaxation"] != "EveryPair()"]
+    stops = all(_same([r["channels"][ch]["gamma"] for r in common]) for ch in ("ride", "constraint"))
+    tan = _row(an2, "Tanaka()", "Common()")
+    rb = {ch: {k: r["channels"][ch]["ratio_to_blend"] for k, r in (("ep", ep), ("t", tpd), ("p1", p1pd))}
+          for ch in ("ride", "constraint")}
+    line = (f"- Example 2: with `Tanaka()` and `ParameterDependent()` the analysis is within {num(rb['ride']['t'], 5)}x "
+            f"(ride) and {num(rb['constraint']['t'], 5)}x (constraint) of the blended grid's true worst (`Polya(1)`: "
+            f"{num(rb['constraint']['p1'], 5)}x), against {num(rb['ride']['ep'], 4)}x and "
+            f"{num(rb['constraint']['ep'], 4)}x for the default analysis class: the common X binds there, not the "
+            "relaxation")
+    line += (f" (every common-X relaxation stops at {num(tan['channels']['ride']['gamma'], 4)} / "
+             f"{num(tan['channels']['constraint']['gamma'], 4)})." if stops else ".")
+    pdd = (ex2.get("parameter_dependent_design") or [{}])[0]
+    today = pdd.get("today_sum")
+    if today:
+        s = tpd["channels"]["ride"]["gamma"] + tpd["channels"]["constraint"]["gamma"]
+        line += (f" Re-certifying the default design's gains this way gives a certified ride + constraint of "
+                 f"{dv(s, 4)} ({dv.pct(s, today)} against the default design certificate, {num(today, 4)}; "
+                 f"{_cert(tpd)}).")
+    L.append(line)
+    e1 = {k: _row(ex1["analysis"], k, "Common()") for k in ("EveryPair()", "Tanaka()")}
+    p = {k: _row(pe["analysis"], k, "Common()") for k in ("EveryPair()", "Tanaka()")}
+    pc = [r["channels"]["angle"]["gamma"] for r in pe["analysis"] if r["relaxation"] != "EveryPair()"]
+    L.append(f"- Example 1 and the pendulum have state premises, so `ParameterDependent()` does not apply: with a "
+             f"common X the best ratio is {num(ex1['best_ratio_to_blend']['z'], 3)}x (Example 1, z: every pair "
+             f"{num(e1['EveryPair()']['channels']['z']['gamma'], 5)}, `Tanaka()` "
+             f"{num(e1['Tanaka()']['channels']['z']['gamma'], 5)}) and {num(pe['best_ratio_to_blend']['angle'], 4)}x "
+             f"(pendulum, angle: `Tanaka()` gives {num(p['Tanaka()']['channels']['angle']['gamma'], 5)}"
+             + (", as every relaxation does," if _same(pc) else ",")
+             + f" against {num(p['EveryPair()']['channels']['angle']['gamma'], 5)} for every pair). What binds "
+             "there is the one X.")
+    md = _md_default(pe)
+    if md:
+        L.append(_membership_findings(pe, md, dv))
+    if pdd:
+        ch = pdd["channels"]
+        dsg = ex2["design"]
+        L.append(f"- `ParameterDependent()` in the design (Example 2, form (c), `Tanaka()` over (plant, Lyapunov) for "
+                 f"each gain rule, {pdd['n_psd']} PSD blocks, {num(pdd['seconds'])} s against "
+                 f"{num(ex2['design_seconds'])} s for the default in the same run; {_cert(pdd)}): ride "
+                 f"{num(ch['ride']['gamma'], 4)} and constraint {num(ch['constraint']['gamma'], 4)}, a certified sum "
+                 f"{dv(-100 * pdd['sum_change'], 2)}% "
+                 + ("below" if pdd["sum_change"] < 0 else "above")
+                 + f" the default's {num(pdd['today_sum'], 4)}, {num(ch['ride']['ratio_to_blend'], 3)}x and "
+                 f"{num(ch['constraint']['ratio_to_blend'], 3)}x of their own loops' blended worst (default "
+                 f"{num(dsg['ride']['ratio_to_blend'], 3)}x and {num(dsg['constraint']['ratio_to_blend'], 3)}x). Its "
+                 f"loops are about as good as the default's (blended worst {num(ch['ride']['worst_blend'], 4)} / "
+                 f"{num(ch['constraint']['worst_blend'], 4)}, default {num(dsg['ride']['worst_blend'], 4)} / "
+                 f"{num(dsg['constraint']['worst_blend'], 4)}); the design LMI's conservatism is in the slack of "
+                 "form (c), not in X.")
+    return L
+
+
+def _membership_findings(pe: dict, md: dict, dv: Derived) -> str:
+    """The pendulum's MembershipDependent rows (`conservatism.py --membership-only`)."""
+    rows = pe["membership"]
+    req, reg = md["region"]["request"], md["region"]
+    box = req["initial_set"]["box"]
+    m = re.search(r"over (\d+) points", md.get("rate_source", ""))
+    phi = ", ".join(num(v, 3) for v in md["rate_bounds"])
+    ang = md["channels"]["angle"]
+    tan_c = _row(pe["analysis"], "Tanaka()", "Common()")
+    ep_c = _row(pe["analysis"], "EveryPair()", "Common()")
+    conds = md["n_blocks_per_channel"] / md["n_rate_vertices"]
+    text = (f"- The pendulum with `MembershipDependent()` (`conservatism.py --membership-only`, the rows "
+            f"\"membership\" of the JSON): the rates sampled on the invariant ellipsoid of the region certificate "
+            f"for |theta|, |theta'| <= {num(max(box['hi']))} and a gust |w(t)| <= {num(req['disturbance']['size'])} "
+            f"rad/s^2 (section 15; face ratio {num(max(reg['face_ratios']))}"
+            + (f"; {m.group(1)} sampled points" if m else "")
+            + f") are phi = ({phi}) 1/s ({md['n_rate_vertices']} vertices of D). With `Tanaka()` "
+            f"({dv(conds, 3)} conditions x {md['n_rate_vertices']} vertices = {md['n_blocks_per_channel']} blocks "
+            f"per channel) the angle gamma is {num(ang['gamma'], 5)}, **{num(ang['ratio_to_blend'], 5)}x** the "
+            f"blended grid's true worst (common X: {num(tan_c['channels']['angle']['ratio_to_blend'], 4)}x), effort "
+            f"{num(md['channels']['effort']['ratio_to_blend'], 5)}x; {num(md['seconds'], 2)} s for both channels "
+            f"with the region and the rates (Clarabel, the default; the common-X analysis: "
+            f"{num(tan_c['seconds'], 2)} s); {_cert({'verified': md.get('verified') in (True, 'True')})}.")
+    ipm = next((r for r in rows if r["relaxation"] == "Tanaka()" and r["solver"] == "ipm"), None)
+    tight = next((r for r in rows if r["relaxation"] == "Tanaka()" and r["solver"] == "clarabel"
+                  and r["solver_options"] != "default"), None)
+    if ipm and tight:
+        ti = tight["channels"]["angle"]
+        text += (f" On the same SDP the interior-point solver (`IPM(tol=1e-9)`) reaches "
+                 f"{num(ipm['channels']['angle']['gamma'], 5)} and Clarabel at tight tolerances "
+                 f"(`Clarabel(tol_gap_abs=1e-12, tol_gap_rel=1e-10, max_iter=500)`) {num(ti['gamma'], 5)} "
+                 f"(**{num(ti['ratio_to_blend'], 5)}x**): Clarabel's default tolerances stop "
+                 f"{dv(100 * (ang['gamma'] / ti['gamma'] - 1), 2)}% above the tight value there.")
+        p1d = _md_default(pe, "Polya(degree=1)")
+        p1t = next((r for r in rows if r["relaxation"] == "Polya(degree=1)" and r["solver_options"] != "default"), None)
+        if p1d and p1t:
+            text += (f" So does `Polya(1)`: {num(p1d['channels']['angle']['gamma'], 5)} at the defaults, "
+                     f"{num(p1t['channels']['angle']['gamma'], 5)} tight (`Tanaka()` tight: {num(ti['gamma'], 5)}).")
+    epm = _md_default(pe, "EveryPair()")
+    if epm:
+        text += (f" With `EveryPair()` the membership-dependent gamma is {num(epm['channels']['angle']['gamma'], 5)} "
+                 f"(common: {num(ep_c['channels']['angle']['gamma'], 5)}): each block Phi_ijk alone must hold for "
+                 "every Lyapunov index k, so every P_k must serve every pair loop, and the relaxation binds.")
+    return text + (" This certificate is narrower than the common X's: free responses (w = 0) that stay in that "
+                   "ellipsoid, with sampled rates.")
+
+
+def method_conservatism_cost(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 14: the analysis SDP's cost per class on Example 2 and on the
+    16-rule model (docs/benchmarks/conservatism.json)."""
+    c = data["conservatism"]
+    cost, D = c["cost"], c["designs"]
+    r8, r16 = cost["ex2_8_rules"], cost.get("rules_16", {})
+    a16 = r16.get("analysis", [])
+    ep16 = _row(a16, "EveryPair()", "Common()")
+    L = ["Cost of the analysis SDP (both channels, one wall time each, shared machine; "
+         "`docs/benchmarks/conservatism.json`):", "",
+         "| class | Ex. 2 (8 rules): blocks / channel | wall s | / EveryPair | 16 rules: blocks / channel | wall s | "
+         "/ EveryPair | 16 rules: ride gamma |", "|---|---|---|---|---|---|---|---|"]
+    for r in r8:
+        rel, ly = r["relaxation"], r["lyapunov"]
+        s = _row(a16, rel, ly)
+        right = ("- | - | - | -" if s is None else
+                 f"{s['n_blocks_per_channel']} | {num(s['seconds'], 2)} | {dv(s['seconds'] / ep16['seconds'], 2)} | "
+                 f"{_gamma(s, 'ride')}")
+        L.append(f"| {rel}, {ly} | {r['n_blocks_per_channel']} | {num(r['seconds'], 3)} | {num(r['time_ratio'], 2)} | "
+                 f"{right} |")
+    L.append("")
+    deg = cost["largest_polya_degree_within_5x"]
+    pol = {int(re.search(r"\d+", r["relaxation"]).group()): r for r in r8
+           if r["relaxation"].startswith("Polya") and r["lyapunov"] == "Common()"}
+    text = (f"`Polya({deg})` is the largest degree within five times `EveryPair()`'s time on Example 2 "
+            f"({num(pol[deg]['time_ratio'], 2)}x" if deg in pol else f"`Polya` degree {deg} is the largest within "
+            "five times `EveryPair()`'s time on Example 2 (")
+    if deg + 1 in pol:
+        text += f"; degree {deg + 1}: {num(pol[deg + 1]['time_ratio'], 2)}x"
+    text += ")"
+    gained = all(_same([r["channels"][ch]["gamma"] for r in case["analysis"]
+                        if r["lyapunov"] == "Common()" and r["relaxation"] != "EveryPair()"])
+                 for case in D.values() for ch in case["design"])
+    text += (" and gained nothing over `Tanaka()` on the shipped plants (the same gamma to five digits)."
+             if gained else ".")
+    p16 = {int(re.search(r"\d+", r["relaxation"]).group()): r for r in a16
+           if r["relaxation"].startswith("Polya") and r["lyapunov"] == "Common()"}
+    if ep16 and 1 in p16:
+        ratio = p16[1]["seconds"] / ep16["seconds"]
+        text += (f" On the 16-rule model (the half-car with the front damping as a fourth premise, "
+                 f"experiments/benchmarks/design.py's rules_model(16)) `Polya(1)` takes {dv(ratio, 2)}x")
+        text += (", so no Polya degree of one or more stays within five times there." if ratio > 5 else ".")
+    t16 = _row(a16, "Tanaka()", "ParameterDependent()")
+    if t16 and ep16:
+        d16 = r16["design"]["ride"]
+        text += (f" On that model too `Tanaka()` with `ParameterDependent()` certifies ride {_gamma(t16, 'ride')} "
+                 f"against a blended worst of {num(d16['worst_blend'], 5)} (its design's gamma: "
+                 f"{num(d16['gamma'], 5)}; common X, every pair: {_gamma(ep16, 'ride')}), at "
+                 f"{dv(t16['seconds'] / ep16['seconds'], 2)}x the time.")
+    L.append(text)
+    return "\n".join(L)
+
+
 #: block name -> (rendering, source names)
 BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
     "headline": (headline, ("summary", "simulate", "sweep", "grad", "saturation", "compile", "refine_step")),
@@ -313,6 +641,10 @@ BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
     "reproduce-designs": (reproduce_designs, ("summary", "paper")),
     "reproduce-findings": (reproduce_findings, ("summary",)),
     "method-refined-half-car": (method_refined_half_car, ("summary", "refine_step")),
+    "method-peak-scan": (method_peak_scan, ("summary",)),
+    "method-peak-simulated": (method_peak_simulated, ("summary",)),
+    "method-conservatism": (method_conservatism, ("conservatism",)),
+    "method-conservatism-cost": (method_conservatism_cost, ("conservatism",)),
 }
 
 
