@@ -162,9 +162,20 @@ def headline(data: dict, dv: Derived) -> str:
     t = s["timings"]
     rows.append(("`tsfm-jax reproduce`, the last full run",
                  f"{num(t['total'])} s: Example 1 {num(t['example1'])} s, Example 2 {num(t['example2'])} s, "
-                 f"peak design {num(t.get('example2_peak'))} s, refinement {num(t.get('refinement'))} s",
+                 f"peak design {num(t.get('example2_peak'))} s, refinement {num(t.get('refinement'))} s"
+                 f"{_load_clause(s)}",
                  ("summary",)))
     return _table(rows)
+
+
+def _load_clause(s: dict) -> str:
+    """What the wall times were measured beside, when the run recorded it (CPU seconds of the
+    process, the machine's load average); else that the machine was a shared one."""
+    m = s.get("machine_load")
+    if "cpu_seconds" not in s or not m:
+        return " (wall time on a shared 2-core machine; its load was not recorded)"
+    return (f" (wall time; {num(s['cpu_seconds'])} CPU seconds, load average {num(m['start'])} at the start and "
+            f"{num(m['end'])} at the end on {m['cpus']} cores)")
 
 
 def reproduce_timings(data: dict, dv: Derived) -> str:
@@ -187,7 +198,7 @@ def reproduce_timings(data: dict, dv: Derived) -> str:
         return ", ".join(out)
 
     return (f"The last full run (`docs/results/summary.json`, {s['date'][:10]}, {s['platform']}) took "
-            f"{num(t['total'])} s: " + ", ".join(stages) + ". Inside Example 1 (s): "
+            f"{num(t['total'])} s{_load_clause(s)}: " + ", ".join(stages) + ". Inside Example 1 (s): "
             + parts(s["example1"]["timings"]) + "; inside Example 2 (s): " + parts(s["example2"]["timings"]) + ".")
 
 

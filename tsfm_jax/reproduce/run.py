@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import os
 import importlib.metadata
 import json
 import platform
@@ -105,6 +106,14 @@ def _refined(out: Path, quick: bool, progress) -> dict:
                     "design file)."}
 
 
+def _loadavg() -> float | None:
+    """The 1-minute load average (None where the platform has none)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except (AttributeError, OSError):
+        return None
+
+
 def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
               quiet: bool = False) -> dict:
     """Run Examples 1 and 2 (designs, simulations, baselines, sweeps), write figures,
@@ -120,7 +129,8 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
+    load0 = _loadavg()
     st = Stages(progress, quiet=quiet)
     say = st.say
     s = {"quick": bool(quick), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -149,6 +159,11 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         s["timings"]["refinement"] = st.seconds["refinement"]
     s["seconds"] = time.perf_counter() - t0
     s["timings"]["total"] = round(s["seconds"], 1)
+    # what the wall times were measured beside: this process's CPU seconds (every thread) and
+    # the machine's 1-minute load average at the start and the end (a shared machine inflates
+    # the wall times, not the CPU seconds as much)
+    s["cpu_seconds"] = round(time.process_time() - c0, 1)
+    s["machine_load"] = {"start": load0, "end": _loadavg(), "cpus": os.cpu_count()}
     write_json(out / "summary.json", s)
     write_text(out / "REPORT.md", report.render(json.loads((out / "summary.json").read_text())))
     say(f"wrote {out / 'summary.json'} and {out / 'REPORT.md'} in {s['seconds']:.0f} s")
