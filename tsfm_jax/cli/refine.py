@@ -176,6 +176,15 @@ def summary(r, out: str | None = None) -> str:
             before = c.before.gamma.get(ch, float("nan"))
             lines.append(f"  certified gamma[{ch}] (analysis LMI (gains fixed)): before {before:.6g}, after {g:.6g}")
         lines.append(f"  verified: before {c.before.verified}, after {c.after.verified}")
+    reg = None if r.certified is None else r.certified.region
+    if reg is not None:
+        if reg.get("carried"):
+            fr = [v for v in reg.get("face_ratio", ()) if v == v]
+            lines.append(f"  region of validity: carried at every accepted step (largest face ratio "
+                         f"{max(fr) if fr else float('nan'):.4g}); on the returned gains "
+                         f"{'verified' if reg.get('final_verified') else 'NOT verified'}")
+        else:
+            lines.append(f"  region of validity: {reg.get('note')}")
     rej = getattr(r, "rejected", {}) or {}
     n_rej = sum(rej.values())
     lines.append(f"  rejected steps: {n_rej}" + (" (" + ", ".join(f"{k} {v}" for k, v in rej.items()) + ")"

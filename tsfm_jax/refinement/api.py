@@ -39,6 +39,7 @@ from .capped import (
     certified_parametrization,
     check_caps_given,
     check_carried,
+    check_carried_region,
     resolve_caps,
 )
 from .cases import train_and_heldout
@@ -227,6 +228,8 @@ class _Problem(NamedTuple):
     cert_before: Certificate | None
     config: RefineConfig
     fingerprint: dict
+    region_start: object = None
+    region_note: str | None = None
 
 
 def _scaling(design: Design, model):
@@ -248,6 +251,7 @@ def _problem(s: _Setup, notes: list) -> _Problem:
     batch, _ = _metrics(s)
     K0, S0 = inner.gains(inner.init()), inner.surfaces(inner.init(), A, B1)
     param, control, cert_before = inner, StepControl(), None
+    region_start, region_note = None, None
     if isinstance(s.certification, Certified):
         try:
             cert_before = certify_fixed(model, np.asarray(K0), design, solver=s.solver)
@@ -255,9 +259,19 @@ def _problem(s: _Setup, notes: list) -> _Problem:
             raise ValueError(f"design: the starting gains have no certificate of the analysis LMI (gains fixed): "
                              f"{e}; a certified refinement needs one (certification=Uncapped())") from None
         caps = resolve_caps(s.certification.caps, cert_before, design.spec)
-        param = certified_parametrization(inner, model, cert_before, caps, compute_scaling(as_system(model), "auto"))
+        scaling = compute_scaling(as_system(model), "auto")
+        region_start, region_note = _start_region(s, model, np.asarray(K0))
+        param = certified_parametrization(inner, model, cert_before, caps, scaling, region=region_start)
+        if region_start is not None and not bool(param.feasible(param.init())):
+            without = certified_parametrization(inner, model, cert_before, caps, scaling)
+            if bool(without.feasible(without.init())):
+                param, region_start = without, None
+                region_note = ("dropped: the start's region point is not strictly inside the region barrier's set, "
+                               "so the steps do not carry the region (the final gains are re-checked)")
         if not bool(param.feasible(param.init())):
             notes.append("the start's analysis point is not strictly inside the barrier's set")
+        if region_note is not None and region_note.startswith("dropped"):
+            notes.append(f"region of validity {region_note}")
         control = CertifiedSteps(param, project_updates=s.certification.project,
                                  max_halvings=s.certification.max_halvings)
     mt0 = batch(K0, S0, s.train)
@@ -281,7 +295,34 @@ def _problem(s: _Setup, notes: list) -> _Problem:
     fingerprint["K0"] = float(np.sum(np.abs(design.K)))
     if param is not inner:
         fingerprint["caps"] = ",".join(f"{c}={v!r}" for c, v in zip(param.channels, param.caps(), strict=True))
-    return _Problem(param, inner, loss, control, batch, cost, K0, S0, mt0, cert_before, config, fingerprint)
+    if region_start is not None:
+        fingerprint["region"] = "carried"
+    return _Problem(param, inner, loss, control, batch, cost, K0, S0, mt0, cert_before, config, fingerprint,
+                    region_start, region_note)
+
+
+def _start_region(s: _Setup, model, K0):
+    """(the region certificate the steps carry, or None; a line saying what happens to the
+    region): None, None when the design asks no region; the fixed-gain analysis of the
+    start gains (synthesis.region.certify_region, a peak bound at the start certificate's
+    decay rate alpha) when it verifies and `Certified.region` is on; otherwise None and the
+    reason it is dropped."""
+    req = s.design.spec.region
+    if req is None:
+        return None, None
+    if not s.certification.region:
+        return None, "dropped: not carried through the steps (Certified(region=False)); the final gains are re-checked"
+    from ..synthesis.region import certify_region
+
+    dist = req.disturbance
+    start = s.design.certificate.region
+    if dist is not None and dist.kind == "peak" and dist.alpha is None and start is not None:
+        req = dataclasses.replace(req, disturbance=dataclasses.replace(dist, alpha=float(start.alpha)))
+    rc = certify_region(model, K0, req, solver=s.solver, bisect=False)
+    if not rc.verified:
+        return None, ("dropped: the start gains have no certified region of validity ("
+                      + "; ".join(rc.reasons) + "), so the steps cannot carry one")
+    return rc, "carried: every accepted step keeps an invariant ellipsoid inside the region (region barrier)"
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -398,7 +439,8 @@ def _recertify(s: _Setup, p: _Problem, tr: _Trained, res: LoopResult, notes: lis
     n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
     crun = None
     if p.param is not p.inner:
-        new, crun = _certified_after(model, tr.at, new, p.param, res.best_theta, res, s.certification, notes)
+        new, crun = _certified_after(model, tr.at, new, p.param, res.best_theta, res, s.certification, notes,
+                                     p.region_start, p.region_note)
     after = new.certificate
     certificate = CertificateComparison(
         before=GainsCheck(gamma=cert_before.gamma, verified=cert_before.verified, reasons=tuple(cert_before.reasons)),
@@ -417,11 +459,15 @@ def sdp_solves(cert: Certificate) -> int:
     return len(cert.channels) * max(1, len(getattr(out, "attempts", ()) or ())) + str(out.note or "").count("backoff")
 
 
-def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg: Certified, notes: list):
+def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg: Certified, notes: list,
+                     region_start=None, region_note=None):
     """The returned design of a certified run and its `CertifiedRun`: the carried
     certificate checked in NumPy on the returned gains; the analysis SDP's certificate
-    kept when it verifies within every cap, else the carried one (when it verifies)."""
+    kept when it verifies within every cap, else the carried one (when it verifies). A
+    carried region is checked in NumPy on the returned gains too, and it replaces the
+    re-derived region (the fixed-gain analysis) when that one does not verify."""
     K = np.asarray(new.K)
+    new, region = _region_after(model, K, new, cparam, theta, res, region_start, region_note, notes)
     carried = check_carried(model, K, cparam, theta)
     caps = dict(zip(cparam.channels, (float(v) for v in cparam.caps()), strict=True))
     sdp = new.certificate
@@ -440,8 +486,34 @@ def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg
         notes.append(msg)
     g = np.asarray(res.recorded)[:, :len(caps)]
     run = CertifiedRun(caps=caps, mu=float(cfg.mu), gamma={c: g[:, k].tolist() for k, c in enumerate(caps)},
-                       barrier=np.asarray(res.recorded)[:, len(caps)].tolist(), final=carried, source=source)
+                       barrier=np.asarray(res.recorded)[:, len(caps)].tolist(), final=carried, source=source,
+                       region=region)
     return new, run
+
+
+def _region_after(model, K, new: Design, cparam, theta, res, region_start, region_note, notes: list):
+    """(design, the run's region record or None). With a carried region: its NumPy check on
+    the returned gains (capped.check_carried_region); when the re-derived region of `new`
+    does not verify and the carried one does, the design holds the carried one."""
+    if region_note is None:
+        return new, None
+    out = {"carried": region_start is not None, "note": region_note}
+    if region_start is None:
+        return new, out
+    rc = check_carried_region(model, K, cparam, theta, region_start)
+    rec = np.asarray(res.recorded)
+    out.update({"face_ratio": rec[:, rec.shape[1] - 1].tolist(), "final_verified": bool(rc.verified),
+                "final_face_ratios": list(rc.face_ratios), "final_set_values": list(rc.set_values),
+                "final_decay_margin": float(rc.decay_margin), "source": "re-derived (fixed-gain analysis SDP)"})
+    sdp = new.certificate.region
+    if (sdp is None or not sdp.verified) and rc.verified:
+        new = dataclasses.replace(new, certificate=dataclasses.replace(new.certificate, region=rc))
+        out["source"] = "carried (X_region, mu) of the certified refinement, checked in NumPy"
+        notes.append("the re-derived region of validity does not verify; the returned design carries the "
+                     "refinement's own region certificate instead")
+    elif not rc.verified:
+        notes.append("the carried region fails its NumPy check on the returned gains: " + "; ".join(rc.reasons))
+    return new, out
 
 
 def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta, sdp: Certificate) -> Certificate:
@@ -466,4 +538,4 @@ def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta,
     cert = certificate(sys, K, gam, margins, out, lam=design.lam, lemma3_required=True,
                        bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=True, peak=peak,
                        input_bound=sdp.input_bound)
-    return dataclasses.replace(cert, surfaces=sdp.surfaces, cond_G=sdp.cond_G)
+    return dataclasses.replace(cert, surfaces=sdp.surfaces, cond_G=sdp.cond_G, region=sdp.region)

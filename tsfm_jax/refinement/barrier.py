@@ -42,6 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..core.lyapunov import Common, ParameterDependent
+from ..core.relaxation import EveryPair
 from ..synthesis import Scaling
 from ..synthesis.h2 import EPS
 from . import smallchol
@@ -85,12 +87,16 @@ class ChannelBarrier(eqx.Module):
     B2s: Float[Array, "r n p"]
     Cs: Float[Array, "r q n"]
     Ds: Float[Array, "r q m"]
-    Xs0: Float[Array, "n n"]
+    Xs0: Float[Array, "*l n n"]
     Z0: Float[Array, "p p"]
     cap: Float[Array, ""]
     t: Float[Array, " n"]
     tu: Float[Array, " m"]
     margin: float = eqx.field(static=True)
+    #: the conditions' weights "c r r l" on the blocks Phi_ij(X_k) (l = 1: one common X;
+    #: l = r: X(h) = sum_k h_k X_k, `ParameterDependent`); None: every ordered pair, common X
+    W: Float[Array, "c r r l"] | None = None
+    pd: bool = eqx.field(static=True, default=False)
 
     def init(self) -> CertificateVars:
         return CertificateVars(self.Xs0, self.Z0)
@@ -99,22 +105,32 @@ class ChannelBarrier(eqx.Module):
         """(Xs "n n", Z "p p"), symmetrized."""
         return _sym(v.Xs), _sym(v.Z)
 
+    def _nl(self) -> int:
+        """l: the number of Lyapunov matrices (1: common X)."""
+        return self.Xs0.shape[0] if self.pd else 1
+
+    def _xs(self, v: CertificateVars):
+        """The carried X_k "l n n" (a common X as l = 1), symmetrized."""
+        Xs = _sym(v.Xs)
+        return Xs if self.pd else Xs[None]
+
     def _pack(self, v: CertificateVars):
-        n, p = self.Xs0.shape[0], self.Z0.shape[0]
+        n, p = self.Xs0.shape[-1], self.Z0.shape[0]
         (ia, ja), (ib, jb) = _vech_index(n), _vech_index(p)
-        return jnp.concatenate([_sym(v.Xs)[ia, ja], _sym(v.Z)[ib, jb]])
+        return jnp.concatenate([jnp.ravel(self._xs(v)[:, ia, ja]), _sym(v.Z)[ib, jb]])
 
     def _unpack(self, x) -> CertificateVars:
-        n, p = self.Xs0.shape[0], self.Z0.shape[0]
+        n, p, nl = self.Xs0.shape[-1], self.Z0.shape[0], self._nl()
         (ia, ja), (ib, jb) = _vech_index(n), _vech_index(p)
         k = len(ia)
-        X = jnp.zeros((n, n)).at[ia, ja].set(x[:k])
-        Z = jnp.zeros((p, p)).at[ib, jb].set(x[k:])
-        return CertificateVars(X + jnp.triu(X, 1).T, Z + jnp.triu(Z, 1).T)
+        X = jnp.zeros((nl, n, n)).at[:, ia, ja].set(jnp.reshape(x[:nl * k], (nl, k)))
+        X = X + jnp.swapaxes(jnp.triu(X, 1), -1, -2)
+        Z = jnp.zeros((p, p)).at[ib, jb].set(x[nl * k:])
+        return CertificateVars(X if self.pd else X[0], Z + jnp.triu(Z, 1).T)
 
     def _dup(self) -> np.ndarray:
-        """The duplication matrix "n*n nX" of the packed Xs: vec(Xs) = D x[:nX] (row-major vec)."""
-        n = self.Xs0.shape[0]
+        """The duplication matrix "n*n nX" of one packed X_k: vec(X_k) = D x_k (row-major vec)."""
+        n = self.Xs0.shape[-1]
         ia, ja = _vech_index(n)
         D = np.zeros((n * n, len(ia)))
         for a, (i, j) in enumerate(zip(ia, ja, strict=True)):
@@ -122,24 +138,36 @@ class ChannelBarrier(eqx.Module):
             D[j * n + i, a] = 1.0
         return D
 
+    def weights(self) -> jax.Array:
+        """W "c r r l" (module docstring; None: every ordered pair, common X)."""
+        if self.W is not None:
+            return self.W
+        r = self.As.shape[0]
+        return jnp.reshape(jnp.eye(r * r), (r * r, r, r, 1))
+
     def _phi_factors(self, K, x):
-        """(A1, A2, A3) "r r n n" of the Phi blocks at x: with -Phi_ij - margin I = F = L L',
-        P = [I; 0] "k n" and R = [Acl; Ccl] "k n", dF along a symmetric direction E of Xs is
-        -(P E R' + R E P'); A1 = Lp' Lp, A2 = Lr' Lr, A3 = Lp' Lr with Lp = L^-1 P, Lr = L^-1 R."""
+        """(A1 "c n n", A2 "c l l n n", A3 "c l n n") of the conditions' blocks at x: with
+        -Phi_c - margin I = F = L L', P = [I; 0] "k n" and R_ck = [Acl_ck; Ccl_ck] "k n" (the
+        condition's weighted closed loops acting on X_k), dF along a symmetric direction E of
+        X_k is -(P E R_ck' + R_ck E P'); A1 = Lp' Lp, A2_kl = Lr_k' Lr_l, A3_k = Lp' Lr_k with
+        Lp = L^-1 P, Lr_k = L^-1 R_ck."""
         negphi, _, _, _, _ = self.blocks(K, self._unpack(x))
-        n = self.Xs0.shape[0]
-        R = jnp.concatenate(self.closed_loops(K), axis=-2)
-        Li = smallchol.inverse_lower(smallchol.cholesky(negphi))
-        Lp, Lr = Li[..., :, :n], Li @ R
-        tr = lambda M: jnp.swapaxes(M, -1, -2)  # noqa: E731
-        return tr(Lp) @ Lp, tr(Lr) @ Lr, tr(Lp) @ Lr
+        n = self.Xs0.shape[-1]
+        R = jnp.concatenate(self.closed_loops(K), axis=-2)  # "c l k n"
+        Li = smallchol.inverse_lower(smallchol.cholesky(negphi))  # "c k k"
+        Lp, Lr = Li[..., :, :n], jnp.einsum("cab,clbn->clan", Li, R)
+        A1 = jnp.swapaxes(Lp, -1, -2) @ Lp
+        A2 = jnp.einsum("ckai,claj->cklij", Lr, Lr)
+        A3 = jnp.einsum("cai,claj->clij", Lp, Lr)
+        return A1, A2, A3
 
     @staticmethod
     def _phi_gradient(D, A3):
-        """The Phi blocks' part of the gradient in the packed Xs: 2 tr(E_a A3) summed over
-        the pairs, mapped by the duplication matrix D."""
+        """The Phi blocks' part of the gradient in the packed X_k: 2 tr(E_a A3_k) summed over
+        the conditions, mapped by the duplication matrix D, for each k in turn."""
         n = A3.shape[-1]
-        return D.T @ jnp.reshape(2.0 * jnp.sum(A3, axis=(0, 1)), (n * n,))
+        G = 2.0 * jnp.sum(A3, axis=0)  # "l n n"
+        return jnp.ravel(jnp.einsum("xa,lx->la", D, jnp.reshape(G, (G.shape[0], n * n))))
 
     def _rest(self, K, x):
         """The Gram blocks and the trace slack at x, and their derivatives in x (forward
@@ -174,16 +202,18 @@ class ChannelBarrier(eqx.Module):
         blocks use G_a directly; -log(1 - tr Z) adds t_a / s and t_a t_b / s^2 (t_a = d tr Z /
         dx_a). The closed form keeps the compiled program small (no second derivative of a
         factorization) and uses smallchol's plain-op factors."""
-        n = self.Xs0.shape[0]
+        n, nl = self.Xs0.shape[-1], self._nl()
         D = jnp.asarray(self._dup())
         A1, A2, A3 = self._phi_factors(K, x)
         A3t = jnp.swapaxes(A3, -1, -2)
-        op = (jnp.einsum("...ai,...jb->abij", A3t, A3t) + jnp.einsum("...ai,...jb->abij", A2, A1)
-              + jnp.einsum("...ai,...jb->abij", A1, A2) + jnp.einsum("...ai,...jb->abij", A3, A3))
-        op = jnp.sum(op, axis=tuple(range(op.ndim - 4))).reshape(n * n, n * n)
-        nx = D.shape[1]
+        # <G_E^k, G_F^l> = tr(E (A3_k' F A3_l' + A2_kl F A1 + A1 F A2_lk + A3_l F A3_k)),
+        # summed over the conditions c
+        op = (jnp.einsum("ckai,cljb->klabij", A3t, A3t) + jnp.einsum("cklai,cjb->klabij", A2, A1)
+              + jnp.einsum("cai,clkjb->klabij", A1, A2) + jnp.einsum("clai,ckjb->klabij", A3, A3))
+        op = jnp.reshape(op, (nl, nl, n * n, n * n))
+        nx = nl * D.shape[1]
         g_phi = self._phi_gradient(D, A3)
-        H_phi = D.T @ op @ D
+        H_phi = jnp.einsum("xa,klxy,yb->kalb", D, op, D).reshape(nx, nx)
         (gram, slack), (dG, ds) = self._rest(K, x)
         Li = smallchol.inverse_lower(smallchol.cholesky(gram))
         Ga = jnp.einsum("...ij,...jla,...ml->...aim", Li, dG, Li)  # L^-1 F_a L^-T
@@ -239,26 +269,34 @@ class ChannelBarrier(eqx.Module):
         return K / self.tu[None, :, None] * self.t[None, None, :]
 
     def closed_loops(self, K):
-        """(Acl_ij "r r n n", Ccl_ij "r r q n") of every ordered rule pair, scaled coordinates
-        (guards.pair_closed_loops: X_i + Y_i K_j)."""
+        """(Acl_ck "c l n n", Ccl_ck "c l q n"): each condition's weighted closed loops
+        sum_ij W_cijk (A_i + B1_i K_j), sum_ij W_cijk (C_i + D_i K_j) acting on X_k, scaled
+        coordinates (guards.pair_closed_loops: X_i + Y_i K_j)."""
         Ks = self.scaled_gains(K)
-        return pair_closed_loops(self.As, self.B1s, Ks), pair_closed_loops(self.Cs, self.Ds, Ks)
+        W = self.weights()
+        Acl, Ccl = pair_closed_loops(self.As, self.B1s, Ks), pair_closed_loops(self.Cs, self.Ds, Ks)
+        return jnp.einsum("cijl,ijab->clab", W, Acl), jnp.einsum("cijl,ijab->clab", W, Ccl)
 
     def blocks(self, K, v: CertificateVars):
-        """(-Phi_ij - margin I "r r k k", Gram_i - margin I "r l l", 1 - trace Z, Q_ij, Xs Ccl_ij')."""
-        Xs, Z = self.point(v)
+        """(-Phi_c - margin I "c k k", Gram_i - margin I "r l l", 1 - trace Z, Q_c, XC_c): per
+        condition c, Phi_c = [[sum_k (Acl_ck X_k + X_k Acl_ck'), XC_c], [XC_c', -s_c cap I]]
+        with XC_c = sum_k X_k Ccl_ck' and s_c the condition's total weight; Gram_i holds
+        X_i (`ParameterDependent`) or the common X."""
+        Xk, Z = self._xs(v), _sym(v.Z)
         Acl, Ccl = self.closed_loops(K)
-        AX = Acl @ Xs
+        AX = jnp.einsum("clab,lbd->cad", Acl, Xk)
         Q = -(AX + jnp.swapaxes(AX, -1, -2))
-        XC = jnp.einsum("ab,ijqb->ijaq", Xs, Ccl)
-        r, q = Ccl.shape[0], Ccl.shape[2]
-        capI = jnp.broadcast_to(self.cap * jnp.eye(q), (r, r, q, q))
+        XC = jnp.einsum("lab,clqb->caq", Xk, Ccl)
+        q = Ccl.shape[-2]
+        s = jnp.sum(self.weights(), axis=(1, 2, 3))
+        capI = (s * self.cap)[:, None, None] * jnp.eye(q)
         negphi = jnp.concatenate([jnp.concatenate([Q, -XC], axis=-1),
                                   jnp.concatenate([-jnp.swapaxes(XC, -1, -2), capI], axis=-1)], axis=-2)
         k = negphi.shape[-1]
         negphi = negphi - self.margin * jnp.eye(k)
-        n, p = Xs.shape[0], Z.shape[0]
-        XB = jnp.broadcast_to(Xs, (r, n, n))
+        r = self.As.shape[0]
+        n, p = Xk.shape[-1], Z.shape[0]
+        XB = Xk if self.pd else jnp.broadcast_to(Xk[0], (r, n, n))
         ZB = jnp.broadcast_to(Z, (r, p, p))
         gram = jnp.concatenate([jnp.concatenate([XB, self.B2s], axis=-1),
                                 jnp.concatenate([jnp.swapaxes(self.B2s, -1, -2), ZB], axis=-1)], axis=-2)
@@ -282,27 +320,49 @@ class ChannelBarrier(eqx.Module):
         _, _, slack, Q, XC = self.blocks(K, v)
         W = smallchol.solve_lower(smallchol.cholesky(Q), XC)  # S = XC' Q^-1 XC = W' W
         S = jnp.swapaxes(W, -1, -2) @ W
-        g = jnp.max(jnp.linalg.eigvalsh(0.5 * (S + jnp.swapaxes(S, -1, -2)))[..., -1])
+        s = jnp.sum(self.weights(), axis=(1, 2, 3))  # the condition's -s_c gamma I
+        g = jnp.max(jnp.linalg.eigvalsh(0.5 * (S + jnp.swapaxes(S, -1, -2)))[..., -1] / s)
         return g * jnp.maximum(1.0 - slack, 1.0)
 
     def unscaled(self, v: CertificateVars) -> tuple[np.ndarray, np.ndarray]:
-        """(X "n n" unscaled = T Xs T, Z) as NumPy arrays (for design.certify.analysis_margins)."""
+        """(X "n n" (X_k "r n n" for `ParameterDependent`) unscaled = T Xs T, Z) as NumPy
+        arrays (for design.certify.analysis_margins)."""
         Xs, Z = self.point(v)
         Xs = np.asarray(Xs)
         t = np.asarray(self.t)
         return Xs * t[:, None] * t[None, :], np.asarray(Z)
 
 
+def condition_weights(relaxation, lyapunov, r: int) -> np.ndarray:
+    """W "c r r l" of the analysis conditions of `relaxation` for `lyapunov` (Common: the
+    q = 2 conditions on (i, j), l = 1; ParameterDependent: the q = 3 conditions on (i, j, k),
+    l = r; docs/METHOD.md section 14)."""
+    pd = isinstance(lyapunov, ParameterDependent)
+    conds = relaxation.conditions(r, 3 if pd else 2)
+    W = np.zeros((len(conds), r, r, r if pd else 1))
+    for c, cond in enumerate(conds):
+        for idx, w in cond.terms:
+            W[c, idx[0], idx[1], idx[2] if pd else 0] += w
+    return W
+
+
 def channel_barrier(sys, scaling: Scaling, channel: str, X0, Z0, cap: float,
-                    margin: float = MARGIN) -> ChannelBarrier:
-    """The barrier data of `channel` of the NumPy system `sys` (design._system.System) in
-    `scaling`, around the start's analysis point X0 (unscaled) "n n", Z0 "p p", with its cap.
-    Z0 is shrunk so that trace Z0 <= 1 - TRACE_SHRINK (strict)."""
+                    margin: float = MARGIN, relaxation=None, lyapunov=None) -> ChannelBarrier:
+    """The barrier data of `channel` of the NumPy system `sys` in `scaling`, around the start's
+    analysis point X0 (unscaled) "n n" (X_k "r n n" for `ParameterDependent`), Z0 "p p", with
+    its cap; its blocks the conditions of `relaxation` for `lyapunov` (None, None: every
+    ordered pair, common X). Z0 is shrunk so that trace Z0 <= 1 - TRACE_SHRINK (strict)."""
     ss = scaling.apply(sys)
     B2s, Cs, Ds = ss.channel(channel)
     t, tu = np.asarray(scaling.t, float), np.asarray(scaling.tu, float)
+    pd = isinstance(lyapunov, ParameterDependent)
     Xs0 = np.asarray(X0, float) / t[:, None] / t[None, :]
-    Xs0 = 0.5 * (Xs0 + Xs0.T)
+    Xs0 = 0.5 * (Xs0 + np.swapaxes(Xs0, -1, -2))
+    if Xs0.ndim != (3 if pd else 2):
+        raise ValueError(f"design: the start point of channel {channel!r} has X of shape {Xs0.shape}; its "
+                         f"certificate class needs {'(r, n, n)' if pd else '(n, n)'}")
+    W = None if relaxation is None and lyapunov is None else \
+        condition_weights(relaxation or EveryPair(), lyapunov or Common(), sys.r)
     Z0 = np.asarray(Z0, float)
     Z0 = 0.5 * (Z0 + Z0.T)
     tr = float(np.trace(Z0))
@@ -310,4 +370,4 @@ def channel_barrier(sys, scaling: Scaling, channel: str, X0, Z0, cap: float,
         Z0 = Z0 * (1 - TRACE_SHRINK) / tr
     a = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
     return ChannelBarrier(a(ss.A), a(ss.B1), a(B2s), a(Cs), a(Ds), a(Xs0), a(Z0), a(cap), a(t), a(tu),
-                          float(margin))
+                          float(margin), None if W is None else a(W), pd)

@@ -33,6 +33,7 @@ from ..synthesis.certify import analysis_margins
 from .barrier import CertificateVars, ChannelBarrier, channel_barrier
 from .loop import StepControl
 from .params import AbstractParametrization
+from .region_barrier import RegionBarrier, region_barrier
 
 #: Newton centring stops once the decrement^2 of a step is below this (the barrier is then
 #: within about CENTER_TOL / 2 of its minimum in (X, Z) at the current gains)
@@ -48,6 +49,7 @@ class CertifiedEntries(eqx.Module):
 
     free: object
     cert: tuple
+    region: object = None
 
 
 class CertifiedParametrization(AbstractParametrization):
@@ -57,9 +59,11 @@ class CertifiedParametrization(AbstractParametrization):
     inner: AbstractParametrization
     barriers: tuple
     channels: tuple = eqx.field(static=True)
+    region: RegionBarrier | None = None
 
     def init(self) -> CertifiedEntries:
-        return CertifiedEntries(self.inner.init(), tuple(b.init() for b in self.barriers))
+        return CertifiedEntries(self.inner.init(), tuple(b.init() for b in self.barriers),
+                                None if self.region is None else self.region.init())
 
     def gains(self, theta: CertifiedEntries):
         return self.inner.gains(theta.free)
@@ -81,14 +85,15 @@ class CertifiedParametrization(AbstractParametrization):
 
     def barrier(self, theta: CertifiedEntries) -> jax.Array:
         K = self.gains(theta)
-        return sum(b.barrier(K, v) for b, v in zip(self.barriers, theta.cert, strict=True))
+        out = sum(b.barrier(K, v) for b, v in zip(self.barriers, theta.cert, strict=True))
+        return out if self.region is None else out + self.region.barrier(K, theta.region)
 
     def feasible(self, theta: CertifiedEntries) -> jax.Array:
         K = self.gains(theta)
         ok = jnp.all(jnp.isfinite(K))
         for b, v in zip(self.barriers, theta.cert, strict=True):
             ok = ok & b.feasible(K, v)
-        return ok
+        return ok if self.region is None else ok & self.region.feasible(K, theta.region)
 
     def center(self, theta: CertifiedEntries, iters: int = 30, tol: float = CENTER_TOL) -> CertifiedEntries:
         """theta with each channel's (Xs, Z) moved by damped Newton steps of its barrier at the
@@ -109,14 +114,16 @@ class CertifiedParametrization(AbstractParametrization):
 
             _, v, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), v, jnp.asarray(jnp.inf, v.Xs.dtype)))
             out.append(v)
-        return CertifiedEntries(theta.free, tuple(out))
+        return CertifiedEntries(theta.free, tuple(out), None if self.region is None else
+                                _centre(self.region, K, theta.region, iters, tol))
 
     def predict(self, base: CertifiedEntries, cand: CertifiedEntries) -> CertifiedEntries:
         """cand with each channel's (Xs, Z) moved from base's by the centre's first-order
         change for the gains' move base -> cand (barrier.ChannelBarrier.predict)."""
         K0, K1 = self.gains(base), self.gains(cand)
         return CertifiedEntries(cand.free, tuple(b.predict(K0, K1, v)
-                                                 for b, v in zip(self.barriers, base.cert, strict=True)))
+                                                 for b, v in zip(self.barriers, base.cert, strict=True)),
+                                None if self.region is None else self.region.predict(K0, K1, base.region))
 
     def project(self, theta: CertifiedEntries, updates: CertifiedEntries) -> CertifiedEntries:
         """The optimizer's update with its component towards each channel's certified-set
@@ -127,9 +134,12 @@ class CertifiedParametrization(AbstractParametrization):
         cert = jax.lax.stop_gradient(theta.cert)
         leaves_u, tdef = jax.tree_util.tree_flatten(updates.free)
         u = jnp.concatenate([jnp.ravel(x) for x in leaves_u])
+        parts = [(b, cert[k]) for k, b in enumerate(self.barriers)]
+        if self.region is not None:
+            parts.append((self.region, jax.lax.stop_gradient(theta.region)))
         normals = []
-        for k, b in enumerate(self.barriers):
-            g = jax.grad(lambda f, k=k, b=b: b.barrier(self.inner.gains(f), cert[k]))(theta.free)
+        for b, v in parts:
+            g = jax.grad(lambda f, b=b, v=v: b.barrier(self.inner.gains(f), v))(theta.free)
             normals.append(jnp.concatenate([jnp.ravel(x) for x in jax.tree_util.tree_leaves(g)]))
         for _ in range(2):
             for nv in normals:
@@ -140,12 +150,19 @@ class CertifiedParametrization(AbstractParametrization):
         for x in leaves_u:
             out.append(u[i:i + x.size].reshape(x.shape))
             i += x.size
-        return CertifiedEntries(jax.tree_util.tree_unflatten(tdef, out), updates.cert)
+        return CertifiedEntries(jax.tree_util.tree_unflatten(tdef, out), updates.cert, updates.region)
 
     def carried(self, theta: CertifiedEntries) -> jax.Array:
         """The certified gamma "c" each capped channel's carried (X, Z) proves at theta."""
         K = self.gains(theta)
         return jnp.stack([b.carried_gamma(K, v) for b, v in zip(self.barriers, theta.cert, strict=True)])
+
+    def region_ratio(self, theta: CertifiedEntries) -> jax.Array:
+        """The carried region's largest face ratio (< 1: inside every face; NaN without a
+        carried region)."""
+        if self.region is None:
+            return jnp.asarray(jnp.nan)
+        return self.region.face_ratio(self.gains(theta), theta.region)
 
     def caps(self) -> np.ndarray:
         return np.array([float(b.cap) for b in self.barriers])
@@ -158,6 +175,21 @@ class CertifiedParametrization(AbstractParametrization):
         return X, Z
 
 
+def _centre(barrier, K, v, iters: int, tol: float):
+    """v moved by damped Newton steps of `barrier` at gains K (CertifiedParametrization.center)."""
+    def body(c):
+        i, w, _ = c
+        w, dec = barrier.newton_step(K, w)
+        return i + 1, w, dec
+
+    def cond(c):
+        i, _, dec = c
+        return (i < iters) & ~(dec < tol)
+
+    _, v, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), v, jnp.asarray(jnp.inf, v.Xs.dtype)))
+    return v
+
+
 class CertifiedSteps(StepControl):
     """The loop's control of a certified refinement: the line search inside the barrier's
     set of `param` (`feasible`, Newton `center`, first-order `predict`, and `project` when
@@ -166,7 +198,7 @@ class CertifiedSteps(StepControl):
 
     param: CertifiedParametrization
     project_updates: bool = eqx.field(static=True, default=False)
-    record: tuple[str, ...] = eqx.field(static=True, kw_only=True, default=("gamma", "barrier"))
+    record: tuple[str, ...] = eqx.field(static=True, kw_only=True, default=("gamma", "barrier", "region_ratio"))
     rank: str | None = eqx.field(static=True, kw_only=True, default="objective")
     max_halvings: int = eqx.field(static=True, kw_only=True, default=40)
 
@@ -247,9 +279,12 @@ def check_caps_given(caps, channels) -> None:
 
 
 def certified_parametrization(inner, model, start: Certificate, caps: dict[str, float],
-                              scaling) -> CertifiedParametrization:
+                              scaling, region=None, relaxation=None) -> CertifiedParametrization:
     """The barriers of the capped channels around the start certificate's (X, Z) (the
-    analysis SDP's point at the start gains, in `scaling`: the one the SDP was solved in)."""
+    analysis SDP's point at the start gains, in `scaling`: the one the SDP was solved in),
+    and, when `region` (a verified synthesis.region.RegionCertificate of the start gains) is
+    given, the region barrier around its (X, mu) (region_barrier.py; its conditions reduced
+    by `relaxation`, default EveryPair())."""
     sys = as_system(model)
     barriers = []
     for c, cap in caps.items():
@@ -257,7 +292,24 @@ def certified_parametrization(inner, model, start: Certificate, caps: dict[str, 
         if ch.X is None or ch.Z is None:
             raise ValueError(f"design: the start certificate of channel {c!r} carries no (X, Z)")
         barriers.append(channel_barrier(sys, scaling, c, ch.X, ch.Z, cap))
-    return CertifiedParametrization(inner, tuple(barriers), tuple(caps))
+    rb = None if region is None else region_barrier(sys, scaling, region, relaxation or EveryPair())
+    return CertifiedParametrization(inner, tuple(barriers), tuple(caps), rb)
+
+
+def check_carried_region(model, K, cparam: CertifiedParametrization, theta, start, relaxation=None):
+    """The a-posteriori NumPy check of the carried region on gains K
+    (synthesis.region.region_check on the carried X, mu and the alpha, faces, initial set
+    and disturbance of `start`, the region certificate the barrier started from): a
+    RegionCertificate, or None without a carried region."""
+    rb = cparam.region
+    if rb is None:
+        return None
+    from ..synthesis.region import region_check
+
+    X, mu = rb.unscaled(theta.region)
+    st = start
+    return region_check(as_system(model), np.asarray(K, float), X, mu, float(rb.alpha), st.faces, st.initial_set,
+                        st.disturbance, relaxation or EveryPair())
 
 
 def certified_objective(cparam: CertifiedParametrization, base_loss, mu: float) -> CertifiedObjective:
@@ -279,11 +331,12 @@ class CertifiedObjective(eqx.Module):
     def __call__(self, theta, key):
         J, aux = self.base(theta, key)
         # (X, Z) are re-centred by Newton steps, not trained: no gradient reaches them
-        theta = CertifiedEntries(theta.free, jax.lax.stop_gradient(theta.cert))
+        theta = CertifiedEntries(theta.free, jax.lax.stop_gradient(theta.cert), jax.lax.stop_gradient(theta.region))
         B = self.cparam.barrier(theta)
         feas = self.cparam.feasible(theta) & jnp.isfinite(B)
         aux = {**aux, "objective": J, "barrier": B, "feasible_cert": feas,
-               "gamma": jax.lax.stop_gradient(self.cparam.carried(theta))}
+               "gamma": jax.lax.stop_gradient(self.cparam.carried(theta)),
+               "region_ratio": jax.lax.stop_gradient(self.cparam.region_ratio(theta))}
         aux["feasible"] = aux["feasible"] & feas
         return J + self.mu * B, aux
 
@@ -309,4 +362,5 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=
 __all__ = ["CARRIED_SLACK", "CENTER_TOL", "CertificateVars", "CertifiedEntries", "CertifiedParametrization",
            "CertifiedObjective", "CertifiedSteps", "ChannelBarrier",
            "certified_objective", "certified_parametrization", "check_caps_given", "check_carried",
+           "check_carried_region",
            "resolve_caps"]

@@ -113,12 +113,16 @@ class Certified(AbstractCertification):
     from each step its component into the certified set's boundary
     (capped.CertifiedParametrization.project). Off by default: on the pendulum (40 steps) it
     gave a smoother but slower descent than the plain step with the line search (training
-    objective 1.0947 vs 1.0923 from 1.100)."""
+    objective 1.0947 vs 1.0923 from 1.100). region: when the start design has a region of
+    validity (spec.region), carry it through every accepted step (region_barrier.py) as the
+    caps are carried; False, or a start whose gains have no certified region, drops it
+    during the steps (the result says so; the final gains are still re-checked)."""
 
     caps: None | str | dict = None
     mu: float = 1e-5
     max_halvings: int = 40
     project: bool = False
+    region: bool = True
 
     def __post_init__(self):
         c = self.caps
@@ -137,10 +141,12 @@ class Certified(AbstractCertification):
         _pos("max_halvings", self.max_halvings, integer=True)
         if not isinstance(self.project, bool):
             raise ValueError(f"project: must be True or False, got {self.project!r}")
+        if not isinstance(self.region, bool):
+            raise ValueError(f"region: must be True or False, got {self.region!r}")
 
     def to_dict(self) -> dict:
         return {"kind": "certified", "caps": self.caps if not isinstance(self.caps, dict) else dict(self.caps),
-                "mu": self.mu, "max_halvings": self.max_halvings, "project": self.project}
+                "mu": self.mu, "max_halvings": self.max_halvings, "project": self.project, "region": self.region}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,7 +165,7 @@ def certification_from_dict(d: dict) -> AbstractCertification:
         return Uncapped()
     if kind == "certified":
         return Certified(caps=d["caps"], mu=float(d["mu"]), max_halvings=int(d["max_halvings"]),
-                         project=bool(d["project"]))
+                         project=bool(d["project"]), region=bool(d.get("region", True)))
     raise ValueError(f"certification: expected kind 'certified' or 'uncapped', got {kind!r}")
 
 

@@ -6,7 +6,8 @@ The certificate comes from `design.certify_gains` (analysis LMI of eqs. (29)-(31
 X per channel, all ordered pairs (i, j)) with K fixed, Lemma 3 per rule as a clause and the
 design's bounded channels as bound clauses: the one certify path of the design layer, so
 `verified` is derived exactly as for `design()`. A start design with a region of validity
-(spec.region) has it re-derived for the refined gains (fixed-gain analysis), a clause too.
+(spec.region) has it re-derived for the refined gains (fixed-gain analysis), a clause too
+(a certified refinement's carried region replaces it when it does not verify).
 """
 
 from __future__ import annotations
@@ -92,9 +93,10 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
 def _region_for(model, K, design: Design, solver):
     """The region certificate of the fixed refined gains for the start design's request
     (synthesis/region.certify_region: its own X, checked with NumPy); a clause of the refined
-    design's certificate. Refinement does not carry it through the steps: it is checked on
-    the final gains only, so a refined design that leaves it is returned unverified, naming
-    the face or vertex."""
+    design's certificate. A certified refinement also carries the region through its steps
+    (region_barrier.py) and keeps its carried one when this re-derivation does not verify
+    (api._region_after); an uncapped one has only this check, so a refined design that
+    leaves the region is returned unverified, naming the face or vertex."""
     from ..synthesis.region import certify_region
 
     return certify_region(model, K, design.spec.region, solver=solver, bisect=False)

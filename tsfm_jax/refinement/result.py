@@ -147,7 +147,12 @@ class CertifiedRun:
     a step was rejected; every accepted entry is below its cap), the barrier per step, the
     NumPy check of the carried certificate on the returned gains (`final`: channel ->
     {gamma, cap, lmi_margin, gram_margin, trace_Z, ok}) and which certificate the
-    returned design holds (`source`)."""
+    returned design holds (`source`). region: None when the design asks no region of
+    validity; else {"carried": whether every accepted step carried it, "note": why or why
+    not, and when carried the carried face ratio per step ("face_ratio", NaN where
+    rejected), the NumPy check on the returned gains ("final_verified",
+    "final_face_ratios", "final_set_values", "final_decay_margin") and which region the
+    returned design holds ("source")}."""
 
     caps: dict[str, float]
     mu: float
@@ -155,6 +160,7 @@ class CertifiedRun:
     barrier: list
     final: dict
     source: str
+    region: dict | None = None
 
     def max_over_caps(self) -> float:
         """max over accepted steps and channels of carried gamma / cap (< 1 when every
@@ -166,14 +172,15 @@ class CertifiedRun:
     def to_dict(self) -> dict:
         return {"caps": dict(self.caps), "mu": self.mu, "gamma": {c: list(v) for c, v in self.gamma.items()},
                 "barrier": list(self.barrier), "final": {c: dict(v) for c, v in self.final.items()},
-                "source": self.source, "gamma_source": ANALYSIS_LMI}
+                "source": self.source, "gamma_source": ANALYSIS_LMI,
+                "region": None if self.region is None else dict(self.region)}
 
     @classmethod
     def from_dict(cls, d: dict) -> CertifiedRun:
         return cls(caps={str(k): float(v) for k, v in d["caps"].items()}, mu=float(d["mu"]),
                    gamma={str(k): [float(x) for x in v] for k, v in d["gamma"].items()},
                    barrier=[float(x) for x in d["barrier"]], final={str(k): dict(v) for k, v in d["final"].items()},
-                   source=str(d["source"]))
+                   source=str(d["source"]), region=None if d.get("region") is None else dict(d["region"]))
 
 
 def describe_simulation(cfg) -> dict:
