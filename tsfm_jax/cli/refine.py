@@ -71,6 +71,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "for the others (default: each channel's gamma at the start)")
     p.add_argument("--mu", type=float, default=None,
                    help="barrier weight of the certified refinement (default: refine.Certified().mu = 1e-5)")
+    add_class_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar (same as --quiet)")
     add_quiet(p)
     p.add_argument("--out", default="refined.json", help="output design JSON")
@@ -146,15 +147,47 @@ def parse_caps(given, channels) -> dict | str | None:
     return out
 
 
+def add_class_arguments(p) -> None:
+    """--relaxation / --lyapunov of refine and tune: the class of the certificate every
+    iterate carries (the design command's flags, the same spellings)."""
+    p.add_argument("--relaxation", default=None, metavar="every-pair|tanaka|tuan|polya:D",
+                   help="class of the certificate each step carries: how its rule-pair sums become LMIs "
+                        "(default every-pair); the caps stay in the units of every-pair with a common X, so a "
+                        "tighter class starts below them")
+    p.add_argument("--lyapunov", default=None, choices=("common", "parameter"),
+                   help="Lyapunov function of the carried certificate: common X (default) or X(h) = sum_k h_k X_k "
+                        "(plants whose premises are constant parameters)")
+
+
+def class_args(args) -> dict:
+    """{"relaxation": ..., "lyapunov": ...} from --relaxation / --lyapunov (the ones given;
+    UserError naming the flag)."""
+    from ..core.lyapunov import lyapunov_from_name
+    from ..core.relaxation import relaxation_from_name
+
+    out = {}
+    try:
+        if getattr(args, "relaxation", None) is not None:
+            out["relaxation"] = relaxation_from_name(args.relaxation, "--relaxation")
+        if getattr(args, "lyapunov", None) is not None:
+            out["lyapunov"] = lyapunov_from_name(args.lyapunov, "--lyapunov")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    return out
+
+
 def certification_arg(args, caps):
-    """refine's `certification` from --uncapped / --cap / --mu."""
+    """refine's `certification` from --uncapped / --cap / --mu / --relaxation / --lyapunov."""
     import dataclasses
 
     from ..refinement import Certified, Uncapped
 
+    cls = class_args(args)
     if args.uncapped:
+        if cls:
+            raise UserError("--uncapped: --relaxation and --lyapunov name the class the certified steps carry")
         return Uncapped()
-    c = Certified(caps=caps)
+    c = Certified(caps=caps, **cls)
     return c if args.mu is None else dataclasses.replace(c, mu=args.mu)
 
 
@@ -168,6 +201,8 @@ def summary(r, out: str | None = None) -> str:
     mode = "uncapped" if r.certified is None else "certified"
     lines.insert(1, f"  mode: {mode}" + ("" if r.certified is None else ", caps (analysis LMI (gains fixed)): "
                                           + ", ".join(f"{k} {v:.6g}" for k, v in r.certified.caps.items())))
+    if r.certified is not None and (r.certified.relaxation, r.certified.lyapunov) != ("EveryPair()", "Common()"):
+        lines.insert(2, f"  carried certificate: {r.certified.relaxation}, {r.certified.lyapunov}")
     if c.after is not None:
         if c.design_lmi_gamma:
             lines.append("  start gamma (design LMI (structured slack)): "

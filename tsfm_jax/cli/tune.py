@@ -21,7 +21,7 @@ import argparse
 
 from . import _compile_cache as compile_cache
 from ._common import HelpFormatter, UserError, add_plant_args, add_quiet, load_plant
-from .refine import parse_caps
+from .refine import add_class_arguments, class_args, parse_caps
 
 #: the defaults of refine.Optimizer.adam / Sampling, spelled out so that parsing imports no JAX
 _STEPS, _CASES, _HELD = 100, 16, 32
@@ -45,6 +45,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--cap", action="append", default=None, metavar="NAME=VALUE",
                    help="cap of a channel's certified gamma (repeatable; 'spec': the specification's bounds; "
                         "default: each channel's gamma at the start)")
+    add_class_arguments(p)
     p.add_argument("--n-dense", type=int, default=12, help="lambdas of the baseline's sweep")
     p.add_argument("--no-dense", action="store_true", help="skip the lambda-sweep baseline")
     p.add_argument("--quick", action="store_true", help="tiny settings (2 steps, 2 cases, 3 dense lambdas)")
@@ -100,7 +101,7 @@ def run(args) -> int:
         if args.train_steps < 1 or args.train_steps % intervals:
             raise UserError(f"--train-steps: must be a positive multiple of {intervals}, got {args.train_steps}")
     res = tune(plant, optimizer=opt, cases=smp, simulation=sim, objective=Objective(train_steps=args.train_steps),
-               certification=Certified(caps=caps), lam=TrainLam(box=None if args.lam_box is None else
+               certification=Certified(caps=caps, **class_args(args)), lam=TrainLam(box=None if args.lam_box is None else
                                                                 tuple(args.lam_box)),
                n_dense=min(args.n_dense, QUICK["n_dense"]) if q else args.n_dense, dense=not args.no_dense,
                progress=not args.quiet)

@@ -21,6 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..core.costs import resolve_cost
+from ..core.lyapunov import Common, ParameterDependent
+from ..core.relaxation import EveryPair
 from ..plants import AbstractPlant, Cases
 from ..sim import SimConfig, make_config
 from ..synthesis import (
@@ -188,6 +190,12 @@ def _setup(plant, design, optimizer, cases, simulation, objective, certification
                          f"{(model.r, model.m, model.n)}")
     if isinstance(certification, Certified):
         check_caps_given(certification.caps, tuple(design.gamma) or design.spec.channels)
+        if isinstance(certification.lyapunov, ParameterDependent) and not model.constant_premises:
+            raise ValueError("certification: lyapunov ParameterDependent() needs premises that are constant "
+                             f"parameters; the model of {type(plant).__name__} has state premises")
+        if isinstance(certification.lyapunov, ParameterDependent) and design.spec.peak:
+            raise ValueError("certification: lyapunov ParameterDependent() carries H2 channels only; the design "
+                             f"has peak channels {tuple(design.spec.peak)}")
     if lam is not None and lam.box is not None:
         check_box(lam.box, np.asarray(model.A, float), float(design.lam))
     law = training_law(plant, design, law)
@@ -261,9 +269,11 @@ def _problem(s: _Setup, notes: list) -> _Problem:
         caps = resolve_caps(s.certification.caps, cert_before, design.spec)
         scaling = compute_scaling(as_system(model), "auto")
         region_start, region_note = _start_region(s, model, np.asarray(K0))
-        param = certified_parametrization(inner, model, cert_before, caps, scaling, region=region_start)
+        cls = _class(s.certification)
+        cert_start = cert_before if not cls else _class_start(s, model, K0, caps, cls)
+        param = certified_parametrization(inner, model, cert_start, caps, scaling, region=region_start, **cls)
         if region_start is not None and not bool(param.feasible(param.init())):
-            without = certified_parametrization(inner, model, cert_before, caps, scaling)
+            without = certified_parametrization(inner, model, cert_start, caps, scaling, **cls)
             if bool(without.feasible(without.init())):
                 param, region_start = without, None
                 region_note = ("dropped: the start's region point is not strictly inside the region barrier's set, "
@@ -299,6 +309,26 @@ def _problem(s: _Setup, notes: list) -> _Problem:
         fingerprint["region"] = "carried"
     return _Problem(param, inner, loss, control, batch, cost, K0, S0, mt0, cert_before, config, fingerprint,
                     region_start, region_note)
+
+
+def _class(cfg) -> dict:
+    """{"relaxation": ..., "lyapunov": ...} of a Certified config's carried class, only the
+    ones given ({}: every ordered pair, common X)."""
+    return {k: getattr(cfg, k) for k in ("relaxation", "lyapunov") if getattr(cfg, k, None) is not None}
+
+
+def _class_start(s: _Setup, model, K0, caps: dict, cls: dict) -> Certificate:
+    """The start gains' certificate in the carried class (the barrier's start point); each
+    capped channel's gamma must be at or below its cap (ValueError naming `certification`)."""
+    try:
+        cert = certify_fixed(model, np.asarray(K0), s.design, solver=s.solver, **cls)
+    except DesignError as e:
+        raise ValueError(f"certification: the starting gains have no certificate of the class {cls}: {e}") from None
+    for c, cap in caps.items():
+        if not cert.gamma.get(c, np.inf) <= cap:
+            raise ValueError(f"certification: channel {c!r}: the class {cls} certifies {cert.gamma.get(c)} at the "
+                             f"start, above its cap {cap:.6g}")
+    return cert
 
 
 def _start_region(s: _Setup, model, K0):
@@ -435,7 +465,9 @@ def _recertify(s: _Setup, p: _Problem, tr: _Trained, res: LoopResult, notes: lis
             cert_before = certify_fixed(model, np.asarray(p.K0), design, solver=s.solver)
         except DesignError as e:
             cert_before = Certificate.uncertified(f"analysis of the initial gains found no point: {e}")
-    new = refined_design(model, tr.at, tr.K, tr.G, tr.Y, tr.H, tr.L, tr.F, solver=s.solver, extra_spec=tr.extra)
+    cls = _class(s.certification)
+    new = refined_design(model, tr.at, tr.K, tr.G, tr.Y, tr.H, tr.L, tr.F, solver=s.solver, extra_spec=tr.extra,
+                         **cls)
     n_sdp = sdp_solves(cert_before) + sdp_solves(new.certificate)
     crun = None
     if p.param is not p.inner:
@@ -468,7 +500,8 @@ def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg
     re-derived region (the fixed-gain analysis) when that one does not verify."""
     K = np.asarray(new.K)
     new, region = _region_after(model, K, new, cparam, theta, res, region_start, region_note, notes)
-    carried = check_carried(model, K, cparam, theta)
+    cls = _class(cfg)
+    carried = check_carried(model, K, cparam, theta, **cls)
     caps = dict(zip(cparam.channels, (float(v) for v in cparam.caps()), strict=True))
     sdp = new.certificate
     sdp_ok = bool(new.verified) and all(c in sdp.gamma and sdp.gamma[c] <= caps[c] for c in caps)
@@ -478,7 +511,7 @@ def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg
         msg = (f"the analysis SDP's re-certification is not within the caps ({over}; verified "
                f"{bool(new.verified)})")
         if all(v["ok"] for v in carried.values()):
-            cert = _carried_certificate(model, design, K, carried, cparam, theta, sdp)
+            cert = _carried_certificate(model, design, K, carried, cparam, theta, sdp, **cls)
             if cert.verified:
                 new = dataclasses.replace(new, certificate=cert)
                 source = "carried (X, Z) of the certified refinement, checked in NumPy"
@@ -487,7 +520,8 @@ def _certified_after(model, design: Design, new: Design, cparam, theta, res, cfg
     g = np.asarray(res.recorded)[:, :len(caps)]
     run = CertifiedRun(caps=caps, mu=float(cfg.mu), gamma={c: g[:, k].tolist() for k, c in enumerate(caps)},
                        barrier=np.asarray(res.recorded)[:, len(caps)].tolist(), final=carried, source=source,
-                       region=region)
+                       region=region, relaxation=str(cfg.relaxation or EveryPair()),
+                       lyapunov=str(cfg.lyapunov or Common()))
     return new, run
 
 
@@ -516,7 +550,8 @@ def _region_after(model, K, new: Design, cparam, theta, res, region_start, regio
     return new, out
 
 
-def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta, sdp: Certificate) -> Certificate:
+def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta, sdp: Certificate,
+                         relaxation=None, lyapunov=None) -> Certificate:
     """The certificate assembled from the carried (X, Z, gamma) of the capped channels (and
     the SDP's point for the others: peak channels and the input bound as the SDP certified
     them), by the design layer's one assembly (design.certificate)."""
@@ -532,10 +567,11 @@ def _carried_certificate(model, design: Design, K, carried: dict, cparam, theta,
             X[c], gam[c] = ch.X, ch.solver_gamma
             if c not in peak:
                 Z[c] = ch.Z
-    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gam.items() if c not in peak})
+    relaxation, lyapunov = relaxation or EveryPair(), lyapunov or Common()
+    margins = analysis_margins(sys, K, X, Z, {c: g for c, g in gam.items() if c not in peak}, relaxation, lyapunov)
     out = SolverOutcome(solver="certified refinement (carried point)", status="optimal", iterations=0,
                         solve_seconds=0.0, wall_seconds=0.0, note="no SDP: the refinement's own (X, Z) at these gains")
     cert = certificate(sys, K, gam, margins, out, lam=design.lam, lemma3_required=True,
-                       bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=True, peak=peak,
-                       input_bound=sdp.input_bound)
+                       bounds=dict(design.spec.bounds), X=X, Z=Z, pairs=isinstance(relaxation, EveryPair),
+                       peak=peak, input_bound=sdp.input_bound, relaxation=relaxation, lyapunov=lyapunov)
     return dataclasses.replace(cert, surfaces=sdp.surfaces, cond_G=sdp.cond_G, region=sdp.region)

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core.lyapunov import Common
 from ..core.relaxation import EveryPair
 from ..synthesis import Certificate, as_system
 from ..synthesis.certify import analysis_margins
@@ -279,20 +280,22 @@ def check_caps_given(caps, channels) -> None:
 
 
 def certified_parametrization(inner, model, start: Certificate, caps: dict[str, float],
-                              scaling, region=None, relaxation=None) -> CertifiedParametrization:
+                              scaling, region=None, relaxation=None, lyapunov=None) -> CertifiedParametrization:
     """The barriers of the capped channels around the start certificate's (X, Z) (the
     analysis SDP's point at the start gains, in `scaling`: the one the SDP was solved in),
     and, when `region` (a verified synthesis.region.RegionCertificate of the start gains) is
-    given, the region barrier around its (X, mu) (region_barrier.py; its conditions reduced
-    by `relaxation`, default EveryPair())."""
+    given, the region barrier around its (X, mu) (region_barrier.py, every ordered pair).
+    relaxation, lyapunov: the class of the channels' carried certificate (barrier.py; None:
+    every ordered pair, common X); `start` must be a certificate of that class."""
     sys = as_system(model)
     barriers = []
     for c, cap in caps.items():
         ch = start.channels[c]
         if ch.X is None or ch.Z is None:
             raise ValueError(f"design: the start certificate of channel {c!r} carries no (X, Z)")
-        barriers.append(channel_barrier(sys, scaling, c, ch.X, ch.Z, cap))
-    rb = None if region is None else region_barrier(sys, scaling, region, relaxation or EveryPair())
+        barriers.append(channel_barrier(sys, scaling, c, ch.X, ch.Z, cap, relaxation=relaxation,
+                                        lyapunov=lyapunov))
+    rb = None if region is None else region_barrier(sys, scaling, region, EveryPair())
     return CertifiedParametrization(inner, tuple(barriers), tuple(caps), rb)
 
 
@@ -341,10 +344,11 @@ class CertifiedObjective(eqx.Module):
         return J + self.mu * B, aux
 
 
-def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=None) -> dict:
+def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=None, lyapunov=None) -> dict:
     """The a-posteriori NumPy check of the carried certificate on the returned gains K:
     {channel: {"gamma", "cap", "lmi_margin", "gram_margin", "trace_Z", "ok"}} with gamma the
-    carried gamma times (1 + CARRIED_SLACK) (design.certify.analysis_margins: all pairs)."""
+    carried gamma times (1 + CARRIED_SLACK) (design.certify.analysis_margins: the conditions
+    of `relaxation` for `lyapunov`, default every ordered pair with a common X)."""
     sys = as_system(model)
     K = np.asarray(K, float)
     X, Z = cparam.points(theta)
@@ -352,7 +356,8 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=
     out = {}
     for k, c in enumerate(cparam.channels):
         gc = float(g[k]) * (1 + CARRIED_SLACK)
-        main, gram, tr = analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gc}, relaxation or EveryPair())[c]
+        main, gram, tr = analysis_margins(sys, K, {c: X[c]}, {c: Z[c]}, {c: gc}, relaxation or EveryPair(),
+                                          lyapunov or Common())[c]
         cap = float(cparam.barriers[k].cap)
         out[c] = {"gamma": gc, "cap": cap, "lmi_margin": float(main), "gram_margin": float(gram),
                   "trace_Z": float(tr), "ok": bool(main > 0 and gram > 0 and tr <= 1 and gc <= cap)}

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..core.lyapunov import AbstractLyapunov, Common, ParameterDependent, lyapunov_from_dict
+from ..core.relaxation import AbstractRelaxation, relaxation_from_dict
 from ..sim import SimConfig, make_config
 
 AGGREGATES = ("mean", "cvar", "max")
@@ -116,13 +118,22 @@ class Certified(AbstractCertification):
     objective 1.0947 vs 1.0923 from 1.100). region: when the start design has a region of
     validity (spec.region), carry it through every accepted step (region_barrier.py) as the
     caps are carried; False, or a start whose gains have no certified region, drops it
-    during the steps (the result says so; the final gains are still re-checked)."""
+    during the steps (the result says so; the final gains are still re-checked).
+    relaxation, lyapunov: the class of the certificate every iterate carries
+    (docs/METHOD.md section 14; None, None: every ordered pair with one common X, the
+    analysis LMI of eqs. (29)-(31)); e.g. `Tanaka()`, or `ParameterDependent()` for a model
+    whose premises are constant parameters. The caps stay in the units of the default class
+    (the start's certified gammas with every pair and a common X), so a tighter class starts
+    below its caps: the room it proves is room the steps may use. The returned gains are
+    re-certified in the same class."""
 
     caps: None | str | dict = None
     mu: float = 1e-5
     max_halvings: int = 40
     project: bool = False
     region: bool = True
+    relaxation: object | None = None
+    lyapunov: object | None = None
 
     def __post_init__(self):
         c = self.caps
@@ -143,10 +154,19 @@ class Certified(AbstractCertification):
             raise ValueError(f"project: must be True or False, got {self.project!r}")
         if not isinstance(self.region, bool):
             raise ValueError(f"region: must be True or False, got {self.region!r}")
+        if self.relaxation is not None and not isinstance(self.relaxation, AbstractRelaxation):
+            raise ValueError(f"relaxation: expected None or a relaxation (EveryPair(), Tanaka(), Tuan(), "
+                             f"Polya(d)), got {self.relaxation!r}")
+        if self.lyapunov is not None and not isinstance(self.lyapunov, (Common, ParameterDependent)):
+            why = ("the barrier carries Common() and ParameterDependent() certificates only"
+                   if isinstance(self.lyapunov, AbstractLyapunov) else "expected None, Common() or ParameterDependent()")
+            raise ValueError(f"lyapunov: {why}, got {self.lyapunov!r}")
 
     def to_dict(self) -> dict:
         return {"kind": "certified", "caps": self.caps if not isinstance(self.caps, dict) else dict(self.caps),
-                "mu": self.mu, "max_halvings": self.max_halvings, "project": self.project, "region": self.region}
+                "mu": self.mu, "max_halvings": self.max_halvings, "project": self.project, "region": self.region,
+                "relaxation": None if self.relaxation is None else self.relaxation.to_dict(),
+                "lyapunov": None if self.lyapunov is None else self.lyapunov.to_dict()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,7 +184,9 @@ def certification_from_dict(d: dict) -> AbstractCertification:
     if kind == "uncapped":
         return Uncapped()
     if kind == "certified":
-        return Certified(caps=d["caps"], mu=float(d["mu"]), max_halvings=int(d["max_halvings"]),
+        cls = {k: (None if d.get(k) is None else f(d[k]))
+               for k, f in (("relaxation", relaxation_from_dict), ("lyapunov", lyapunov_from_dict))}
+        return Certified(**cls, caps=d["caps"], mu=float(d["mu"]), max_halvings=int(d["max_halvings"]),
                          project=bool(d["project"]), region=bool(d.get("region", True)))
     raise ValueError(f"certification: expected kind 'certified' or 'uncapped', got {kind!r}")
 

@@ -41,21 +41,24 @@ def design_bounds(design: Design) -> dict:
     return dict(design.spec.bounds)
 
 
-def certify_fixed(model, K, design: Design, *, solver: AbstractSDPSolver = Auto()):
+def certify_fixed(model, K, design: Design, *, solver: AbstractSDPSolver = Auto(), relaxation=None,
+                  lyapunov=None):
     """The `Certificate` of fixed gains K "r m n" for `design`'s channels, bounds and lam, its
     peak channels by their energy-to-peak gain and its peak input bound re-derived for K
-    (solver: an `AbstractSDPSolver`, default `Auto()`)."""
+    (solver: an `AbstractSDPSolver`, default `Auto()`); relaxation, lyapunov: the certificate
+    class (None: every ordered pair, common X)."""
     solver = as_solver(solver)
     spec = design.spec
     ib = spec.input_bound
+    cls = {k: v for k, v in (("relaxation", relaxation), ("lyapunov", lyapunov)) if v is not None}
     return certify_gains(model, np.asarray(K, float), tuple(design.gamma) or spec.channels,
                          lam=design.lam, bounds=design_bounds(design), solver=solver,
                          peak=tuple(spec.peak or ()), input_bound=ib,
-                         initial_set=spec.initial_set if ib is not None else None)
+                         initial_set=spec.initial_set if ib is not None else None, **cls)
 
 
 def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractSDPSolver = Auto(),
-                   extra_spec: dict | None = None) -> Design:
+                   extra_spec: dict | None = None, relaxation=None, lyapunov=None) -> Design:
     """A `Design` for the refined gains: S_j from the exact left eigenspaces (section 6),
     the certificate of the analysis LMI with K fixed (bounds and Lemma 3 as clauses). When
     that LMI has no point (infeasible for these gains), the design is returned unverified,
@@ -70,7 +73,7 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
     except DesignError as e:
         S_lmi, res_lmi, st_lmi = None, None, (f"no surface: {e}",)
     try:
-        cert = certify_fixed(model, K, design, solver=solver)
+        cert = certify_fixed(model, K, design, solver=solver, relaxation=relaxation, lyapunov=lyapunov)
     except DesignError as e:  # no point: the refined gains are returned, not certified
         cert = dataclasses.replace(
             Certificate.uncertified(f"re-certification of the refined gains found no point: {e}"),
@@ -81,9 +84,12 @@ def refined_design(model, design: Design, K, G, Y, H, L, F, *, solver: AbstractS
         cert, surfaces=SurfaceCheck(tuple(float(x) for x in res), (),
                                     None if res_lmi is None else tuple(float(x) for x in res_lmi), tuple(st_lmi)),
         cond_G=tuple(float(np.linalg.cond(g)) for g in np.asarray(G)))
-    extra = {**design.spec.extra, "gamma_source": "analysis LMI with K fixed (eqs. (29)-(31), common X per "
-             "channel; design.certify_gains)", "refined": True, **(extra_spec or {})}
-    spec = dataclasses.replace(design.spec, form="analysis", relaxation=EveryPair(), lyapunov=Common(), extra=extra)
+    relaxation, lyapunov = relaxation or EveryPair(), lyapunov or Common()
+    where = ("common X per channel" if (relaxation, lyapunov) == (EveryPair(), Common())
+             else f"certificate class {relaxation}, {lyapunov}")
+    extra = {**design.spec.extra, "gamma_source": f"analysis LMI with K fixed (eqs. (29)-(31), {where}; "
+             "design.certify_gains)", "refined": True, **(extra_spec or {})}
+    spec = dataclasses.replace(design.spec, form="analysis", relaxation=relaxation, lyapunov=lyapunov, extra=extra)
     gains = Gains(lam=design.lam, K=K, S=S, S_lmi=S_lmi, G=np.asarray(G, float), Y=np.asarray(Y, float),
                   M=design.M, N=design.N, H=np.asarray(H, float), L=np.asarray(L, float), F=np.asarray(F, float))
     return Design(spec=spec, gains=gains, certificate=cert,

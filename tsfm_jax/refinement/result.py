@@ -152,7 +152,8 @@ class CertifiedRun:
     not, and when carried the carried face ratio per step ("face_ratio", NaN where
     rejected), the NumPy check on the returned gains ("final_verified",
     "final_face_ratios", "final_set_values", "final_decay_margin") and which region the
-    returned design holds ("source")}."""
+    returned design holds ("source")}. relaxation, lyapunov: the class of the carried
+    certificate (Certified.relaxation / .lyapunov)."""
 
     caps: dict[str, float]
     mu: float
@@ -161,6 +162,8 @@ class CertifiedRun:
     final: dict
     source: str
     region: dict | None = None
+    relaxation: str = "EveryPair()"
+    lyapunov: str = "Common()"
 
     def max_over_caps(self) -> float:
         """max over accepted steps and channels of carried gamma / cap (< 1 when every
@@ -173,14 +176,16 @@ class CertifiedRun:
         return {"caps": dict(self.caps), "mu": self.mu, "gamma": {c: list(v) for c, v in self.gamma.items()},
                 "barrier": list(self.barrier), "final": {c: dict(v) for c, v in self.final.items()},
                 "source": self.source, "gamma_source": ANALYSIS_LMI,
-                "region": None if self.region is None else dict(self.region)}
+                "region": None if self.region is None else dict(self.region),
+                "relaxation": self.relaxation, "lyapunov": self.lyapunov}
 
     @classmethod
     def from_dict(cls, d: dict) -> CertifiedRun:
         return cls(caps={str(k): float(v) for k, v in d["caps"].items()}, mu=float(d["mu"]),
                    gamma={str(k): [float(x) for x in v] for k, v in d["gamma"].items()},
                    barrier=[float(x) for x in d["barrier"]], final={str(k): dict(v) for k, v in d["final"].items()},
-                   source=str(d["source"]), region=None if d.get("region") is None else dict(d["region"]))
+                   source=str(d["source"]), region=None if d.get("region") is None else dict(d["region"]),
+                   relaxation=str(d.get("relaxation", "EveryPair()")), lyapunov=str(d.get("lyapunov", "Common()")))
 
 
 def describe_simulation(cfg) -> dict:
