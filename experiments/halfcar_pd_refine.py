@@ -25,8 +25,8 @@ from tsfm_jax.plants import HalfCar
 from tsfm_jax.refinement import Certified, Objective, Optimizer, Sampling, refine
 from tsfm_jax.synthesis import design
 
-CLASSES = {"Tanaka(), ParameterDependent()": {"relaxation": Tanaka(), "lyapunov": ParameterDependent()},
-           "default (every pair, common X)": {}}
+CLASSES = {"parameter": {"relaxation": Tanaka(), "lyapunov": ParameterDependent()},
+           "default": {}}  # Tanaka() with X(h) = sum_k h_k X_k; every ordered pair with a common X
 
 
 def main(argv=None) -> dict:
@@ -36,6 +36,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--cases", type=int, default=8)
     ap.add_argument("--heldout", type=int, default=16)
     ap.add_argument("--classes", default=",".join(CLASSES), help="comma list of: " + ", ".join(CLASSES))
+    bad = [c for c in ap.parse_args(argv).classes.split(",") if c not in CLASSES]
+    if bad:
+        ap.error(f"--classes: unknown {bad}; choose from {tuple(CLASSES)}")
     a = ap.parse_args(argv)
     plant = HalfCar()
     d = design(plant, plant.default_lam())

@@ -71,6 +71,7 @@ def test_closed_form_derivatives_and_start(cls):
     g, H = b._grad_hess(K, x)
     f = lambda y: b.barrier(K, b._unpack(y))  # noqa: E731
     np.testing.assert_allclose(np.asarray(g), np.asarray(jax.grad(f)(x)), rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(g))))
+    np.testing.assert_allclose(np.asarray(b._grad(K, x)), np.asarray(g), rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(g))))
     Hr = np.asarray(jax.hessian(f)(x))
     np.testing.assert_allclose(np.asarray(H), Hr, rtol=1e-6, atol=1e-7 * np.max(np.abs(Hr)))
     # the carried gamma at the start is the class's SDP gamma; its NumPy check passes

@@ -189,7 +189,7 @@ class ChannelBarrier(eqx.Module):
         (gram, slack), (dG, ds) = self._rest(K, x)
         Fi = smallchol.inverse_spd(smallchol.cholesky(gram))
         g = -ds / slack - jnp.einsum("...ij,...ija->a", Fi, dG)
-        return g.at[:D.shape[1]].add(g_phi)
+        return g.at[:self._nl() * D.shape[1]].add(g_phi)
 
     def _grad_hess(self, K, x):
         """(gradient "N", Hessian "N N") of the barrier in the packed (Xs, Z) x "N" at gains K, in
