@@ -133,3 +133,32 @@ def test_certified_class_inputs():
     c = Certified(relaxation=Tanaka(), lyapunov=Common())
     from tsfm_jax.refinement.config import certification_from_dict
     assert certification_from_dict(c.to_dict()) == c
+
+
+def test_class_flags_and_premises_checked_before_any_solve(monkeypatch):
+    """--relaxation / --lyapunov parse to refine's classes (UserError naming the flag, and with
+    --uncapped); ParameterDependent() on a model with state premises is refused by refine
+    before any SDP, naming `certification`."""
+    import argparse
+
+    from tsfm_jax.cli._common import UserError
+    from tsfm_jax.cli.refine import certification_arg, class_args
+    from tsfm_jax.plants.inverted_pendulum import InvertedPendulum
+    from tsfm_jax.refinement import recertify, refine
+
+    ns = argparse.Namespace(relaxation="tanaka", lyapunov="parameter", uncapped=False, mu=None)
+    assert class_args(ns) == {"relaxation": Tanaka(), "lyapunov": ParameterDependent()}
+    assert certification_arg(ns, None) == Certified(relaxation=Tanaka(), lyapunov=ParameterDependent())
+    with pytest.raises(UserError, match="^--relaxation"):
+        class_args(argparse.Namespace(relaxation="bogus", lyapunov=None))
+    with pytest.raises(UserError, match="^--uncapped: --relaxation and --lyapunov"):
+        certification_arg(argparse.Namespace(relaxation="tanaka", lyapunov=None, uncapped=True, mu=None), None)
+    p = InvertedPendulum()
+    d = design(p, p.default_lam(), p.design_spec())
+
+    def no_solve(*a, **k):
+        raise AssertionError("an SDP was solved before the check")
+
+    monkeypatch.setattr(recertify, "certify_gains", no_solve)
+    with pytest.raises(ValueError, match="^certification: lyapunov ParameterDependent\\(\\) needs premises"):
+        refine(p, d, certification=Certified(lyapunov=ParameterDependent()), progress=False)
