@@ -155,7 +155,7 @@ def add_class_arguments(p) -> None:
                         "(default every-pair); the caps stay in the units of every-pair with a common X, so a "
                         "tighter class starts below them")
     p.add_argument("--lyapunov", default=None, choices=("common", "parameter"),
-                   help="Lyapunov function of the carried certificate: common X (default) or X(h) = sum_k h_k X_k "
+                   help="Lyapunov function of the certificate each step carries: common X (default) or X(h) = sum_k h_k X_k "
                         "(plants whose premises are constant parameters)")
 
 
@@ -202,7 +202,7 @@ def summary(r, out: str | None = None) -> str:
     lines.insert(1, f"  mode: {mode}" + ("" if r.certified is None else ", caps (analysis LMI (gains fixed)): "
                                           + ", ".join(f"{k} {v:.6g}" for k, v in r.certified.caps.items())))
     if r.certified is not None and (r.certified.relaxation, r.certified.lyapunov) != ("EveryPair()", "Common()"):
-        lines.insert(2, f"  carried certificate: {r.certified.relaxation}, {r.certified.lyapunov}")
+        lines.insert(2, f"  certificate each step carries: {r.certified.relaxation}, {r.certified.lyapunov}")
     if c.after is not None:
         if c.design_lmi_gamma:
             lines.append("  start gamma (design LMI (structured slack)): "
