@@ -56,6 +56,7 @@ def _cparam(model, p, base, start, d, factor=1.0, **cls):
     return certified_parametrization(p, model, start, caps, compute_scaling(as_system(model), "auto"), **cls)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cls", [{"relaxation": Tanaka()}, {"relaxation": Tanaka(), "lyapunov": ParameterDependent()}],
                          ids=["tanaka", "parameter-dependent"])
 def test_closed_form_derivatives_and_start(cls):
@@ -92,6 +93,7 @@ def _blended_worst(model, K, n_random=64):
     return worst
 
 
+@pytest.mark.slow
 def test_tighter_class_uses_its_room():
     """The objective maximizes the blended H2 at cap = the default class's start gamma (c = 1):
     with the default class carried the run sits at its cap; carried with Tanaka the start

@@ -60,6 +60,7 @@ def cparam_of(start, region=True):
                                      region=rc if region else None)
 
 
+@pytest.mark.slow
 def test_start_region_is_strictly_inside(start):
     """The fixed-gain analysis point of the start gains is strictly inside the region
     barrier's set; Newton centring keeps it inside and its NumPy check verified."""
