@@ -341,3 +341,126 @@ def leaves(obj) -> list[float]:
     if isinstance(obj, list):
         return [x for v in obj for x in leaves(v)]
     return []
+
+
+# ---------------------------------------------------------------- docs/OWN_PLANT.md (docs/results/own_plant.json)
+SOURCES["own_plant"] = "docs/results/own_plant.json"
+
+
+def _own_run(o: dict) -> str:
+    return f"`experiments/own_plant_guide.py`, `docs/results/own_plant.json`, {o['date'][:10]}"
+
+
+def own_plant_exactness(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md section 2: the exactness figures and premise bounds of the guide's plant."""
+    o = data["own_plant"]
+    e = o["exactness"]
+    bounds = ", ".join(f"{k} in [{num(lo, 4)}, {num(hi, 4)}]" for k, (lo, hi) in e["bounds"].items())
+    return (f"On the guide's plant ({_own_run(o)}) the check on {e['n_points']} points gives "
+            f"{num(e['matrices_max_rel_error'], 2)} for the matrices and {num(e['vector_field_max_rel_error'], 2)} "
+            f"for the vector field, and the premise bounds are {bounds}.")
+
+
+def own_plant_region_size(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md section 3: which theta_max the default design certifies."""
+    o = data["own_plant"]
+    r = o["region_sizes"]
+    parts = []
+    for th, row in r["theta_max"].items():
+        if row["status"] == "solved":
+            parts.append(f"`theta_max` = {th}: {'certified' if row['verified'] else 'solved, not certified'} "
+                         f"with effort gamma {num(row['gamma_effort'], 2)}")
+        else:
+            parts.append(f"`theta_max` = {th}: infeasible")
+    return (f"For the pendulum (default box, lambda = {num(r['lam'])}, effort bound {num(r['effort_bound'])}; "
+            f"{_own_run(o)}): " + "; ".join(parts) + ".")
+
+
+def own_plant_peak(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md section 3: the peak design's certificate and its simulated peaks."""
+    o = data["own_plant"]
+    p = o["peak"]
+    sim = p["simulated"]
+    return (f"Here ({_own_run(o)}): effort gain {num(p['gamma_effort'])} {_cert(p)} (pairs "
+            f"{num(p['worst_pair_effort'])}), |u| <= {num(p['input_bound_N'])} N "
+            f"{'certified' if p['verified'] else 'not certified'}. Over {p['cases']} cases of the uncertain box, "
+            f"the calm plant started in the set peaks at {num(sim['pdc']['peak_u_N'])} N with PDC and "
+            f"{num(sim['smc']['peak_u_N'])} N with the sliding-mode law.")
+
+
+def own_plant_peak_infeasible(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md section 3: the error of an input bound no design of the form reaches."""
+    o = data["own_plant"]
+    q = o["peak_infeasible"]
+    if q["feasible"]:
+        return (f"With `input_bound={num(q['input_bound'])}` the design was feasible on this run "
+                f"({_own_run(o)}): |u| <= {num(q['mu'])} N, {_cert(q)}.")
+    msg = q["error"]
+    i = msg.find("the smallest achievable")
+    j = msg.find(")", msg.find("phase one reached")) + 1 if "phase one reached" in msg else len(msg)
+    excerpt = msg[i:j] if i >= 0 else msg
+    text = (f"With `input_bound={num(q['input_bound'])}` the error ends ({_own_run(o)}):\n\n"
+            + "\n".join("    " + ln for ln in _wrap("... " + excerpt + " ...", 92)))
+    if "phase_one" in q:
+        text += (f"\n\nRead it as: with the effort bound kept at 1, no design of this form certifies less than "
+                 f"{num(q['input_bound'])} N x sqrt({num(q['phase_one'], 4)}) = "
+                 f"{dv(q['input_bound'] * math.sqrt(q['phase_one']), 2)} N on this initial set.")
+    return text
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    lines, cur = [], ""
+    for w in text.split():
+        if cur and len(cur) + 1 + len(w) > width:
+            lines.append(cur)
+            cur = w
+        else:
+            cur = f"{cur} {w}" if cur else w
+    return lines + ([cur] if cur else [])
+
+
+def own_plant_region(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md section 3: the region-of-validity certificate and its cross-check."""
+    o = data["own_plant"]
+    r = o["region"]
+    ins, out = r["certified_box"], r["twice_certified_box"]
+    return (f"The largest certified box is {num(r['largest_scale'])} x the declared one and the largest certified "
+            f"gust from the declared box {num(r['largest_disturbance'])} rad/s^2 ({_cert(r)}). Measured on "
+            f"{r['cases']} cases ({_own_run(o)}; the block above, t1 = {num(r['t1'])} s): "
+            f"{'none' if ins['left'] == 0 else ins['left']} of {ins['n']} "
+            f"{'leaves' if ins['left'] <= 1 else 'leave'} from the certified box (the worst reaches "
+            f"{num(ins['worst_ratio'])} of theta_max), {out['left']} of {out['n']} from twice it.")
+
+
+def own_plant_limits(data: dict, dv: Derived) -> str:
+    """docs/OWN_PLANT.md, actuator limits: the H2 design of section 7 under a 40 N and a 30 N limit."""
+    o = data["own_plant"]
+    a, pk = o["actuator_limits"], o["peak"]
+    free, l40, l30 = a["none"], a["40"], a["30"]
+
+    def fate(row):
+        return ("it leaves the region where the T-S model holds (`left_region`)" if row["left_region"]
+                else "it stays in the region")
+
+    return (f"From {num(a['x0'][0])} rad this design commands {num(free['u0_commanded_N'])} N at t = 0 "
+            f"({_own_run(o)}): it is the H2 design of section 7, not the peak design of section 3, so nothing "
+            f"bounds its command, and the {num(pk['input_bound_asked_N'])} N motor of section 3 would clip it at "
+            f"the start (the peak design, certified at {num(pk['input_bound_N'])} N from the same initial set, "
+            f"never reaches that limit). To see what saturation does, take smaller motors than section 3's. "
+            f"With a {num(l40['limit_N'])} N limit the command is at the limit until "
+            f"t = {num(l40['last_saturated_s'], 2)} s ({num(l40['saturated_percent'], 2)}% of the "
+            f"{num(a['horizon_s'])} s horizon); {fate(l40)}, its peak |theta| is {num(l40['max_abs_theta_rad'])} "
+            f"rad and sigma reaches 0 at {num(l40['reaching_time_s'])} s (without a limit: "
+            f"{num(free['reaching_time_s'])} s). With {num(l30['limit_N'])} N the pendulum falls: {fate(l30)}, "
+            f"the angle reaches {num(l30['max_abs_theta_rad'])} rad and the clipped command stays at its limit for "
+            f"{num(l30['saturated_percent'], 3)}% of the horizon.")
+
+
+BLOCKS.update({
+    "own-plant-exactness": (own_plant_exactness, ("own_plant",)),
+    "own-plant-region-size": (own_plant_region_size, ("own_plant",)),
+    "own-plant-peak": (own_plant_peak, ("own_plant",)),
+    "own-plant-peak-infeasible": (own_plant_peak_infeasible, ("own_plant",)),
+    "own-plant-region": (own_plant_region, ("own_plant",)),
+    "own-plant-limits": (own_plant_limits, ("own_plant",)),
+})
