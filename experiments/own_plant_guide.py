@@ -151,6 +151,11 @@ def region_of_validity(workdir: Path, MyPendulum, n_cases: int) -> dict:
             "cases": n_cases, "certified_box": inside.to_dict(), "twice_certified_box": outside.to_dict()}
 
 
+def _finite(v: float) -> float | str:
+    """A number for the JSON file: non-finite ones as strings ("inf": never reached)."""
+    return v if np.isfinite(v) else str(v)
+
+
 def actuator_limits(MyPendulum) -> dict:
     """Actuator limits: the H2 design of section 7 (sliding mode, x0 = (0.3, 0)) without a
     limit and with the guide's 40 N and 30 N limits."""
@@ -177,7 +182,7 @@ def actuator_limits(MyPendulum) -> dict:
         m = metrics(res, p)
         u, t = np.asarray(res.u)[:, 0], np.asarray(res.t)
         row = {"u0_commanded_N": float(abs(u[0])), "u_peak_commanded_N": float(m["u_peak_commanded"][0]),
-               "u_peak_applied_N": float(m["u_peak_applied"][0]), "reaching_time_s": float(m["reaching_time"]),
+               "u_peak_applied_N": float(m["u_peak_applied"][0]), "reaching_time_s": _finite(float(m["reaching_time"])),
                "max_abs_theta_rad": float(np.max(np.abs(np.asarray(res.x)[:, 0]))),
                "saturated": bool(res.saturated), "left_region": bool(res.left_region)}
         if name != "none":

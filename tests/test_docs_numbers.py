@@ -157,3 +157,11 @@ def test_number_reading():
     k = Known([0.153128, 7464.31, 2.0e-5, -95.71])
     assert "0.153" in k and "7464" in k and "2.00e-05" in k and "95.7" in k
     assert "0.154" not in k and "7465" not in k
+
+
+def test_the_own_plant_guide_quotes_its_run_from_blocks():
+    """docs/OWN_PLANT.md's run figures are the blocks of experiments/own_plant_guide.py's run
+    (docs/results/own_plant.json), one per quoted paragraph."""
+    names = {n for p, n, _ in blocks() if p.name == "OWN_PLANT.md"}
+    assert names == {n for n in hook().BLOCKS if n.startswith("own-plant-")}
+    assert {"own-plant-peak", "own-plant-region", "own-plant-limits"} <= names

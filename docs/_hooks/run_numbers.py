@@ -348,7 +348,7 @@ SOURCES["own_plant"] = "docs/results/own_plant.json"
 
 
 def _own_run(o: dict) -> str:
-    return f"`experiments/own_plant_guide.py`, `docs/results/own_plant.json`, {o['date'][:10]}"
+    return f"`experiments/own_plant_guide.py`, its run of `{o['date'][:10]}` in `docs/results/own_plant.json`"
 
 
 def own_plant_exactness(data: dict, dv: Derived) -> str:
@@ -382,10 +382,10 @@ def own_plant_peak(data: dict, dv: Derived) -> str:
     p = o["peak"]
     sim = p["simulated"]
     return (f"Here ({_own_run(o)}): effort gain {num(p['gamma_effort'])} {_cert(p)} (pairs "
-            f"{num(p['worst_pair_effort'])}), |u| <= {num(p['input_bound_N'])} N "
+            f"{num(p['worst_pair_effort'])}), |u| <= {num(p['input_bound_N'], 4)} N "
             f"{'certified' if p['verified'] else 'not certified'}. Over {p['cases']} cases of the uncertain box, "
-            f"the calm plant started in the set peaks at {num(sim['pdc']['peak_u_N'])} N with PDC and "
-            f"{num(sim['smc']['peak_u_N'])} N with the sliding-mode law.")
+            f"the calm plant started in the set peaks at {num(sim['pdc']['peak_u_N'], 4)} N with PDC and "
+            f"{num(sim['smc']['peak_u_N'], 4)} N with the sliding-mode law.")
 
 
 def own_plant_peak_infeasible(data: dict, dv: Derived) -> str:
@@ -397,8 +397,8 @@ def own_plant_peak_infeasible(data: dict, dv: Derived) -> str:
                 f"({_own_run(o)}): |u| <= {num(q['mu'])} N, {_cert(q)}.")
     msg = q["error"]
     i = msg.find("the smallest achievable")
-    j = msg.find(")", msg.find("phase one reached")) + 1 if "phase one reached" in msg else len(msg)
-    excerpt = msg[i:j] if i >= 0 else msg
+    ph = re.search(r"phase one reached [\d.]+", msg)
+    excerpt = msg[max(i, 0):ph.end() if ph else len(msg)]
     text = (f"With `input_bound={num(q['input_bound'])}` the error ends ({_own_run(o)}):\n\n"
             + "\n".join("    " + ln for ln in _wrap("... " + excerpt + " ...", 92)))
     if "phase_one" in q:
@@ -445,12 +445,12 @@ def own_plant_limits(data: dict, dv: Derived) -> str:
     return (f"From {num(a['x0'][0])} rad this design commands {num(free['u0_commanded_N'])} N at t = 0 "
             f"({_own_run(o)}): it is the H2 design of section 7, not the peak design of section 3, so nothing "
             f"bounds its command, and the {num(pk['input_bound_asked_N'])} N motor of section 3 would clip it at "
-            f"the start (the peak design, certified at {num(pk['input_bound_N'])} N from the same initial set, "
+            f"the start (the peak design, certified at {num(pk['input_bound_N'], 4)} N from the same initial set, "
             f"never reaches that limit). To see what saturation does, take smaller motors than section 3's. "
             f"With a {num(l40['limit_N'])} N limit the command is at the limit until "
             f"t = {num(l40['last_saturated_s'], 2)} s ({num(l40['saturated_percent'], 2)}% of the "
             f"{num(a['horizon_s'])} s horizon); {fate(l40)}, its peak |theta| is {num(l40['max_abs_theta_rad'])} "
-            f"rad and sigma reaches 0 at {num(l40['reaching_time_s'])} s (without a limit: "
+            f"rad and its reaching time (`metrics`' `reaching_time`) is {num(l40['reaching_time_s'])} s (without a limit: "
             f"{num(free['reaching_time_s'])} s). With {num(l30['limit_N'])} N the pendulum falls: {fate(l30)}, "
             f"the angle reaches {num(l30['max_abs_theta_rad'])} rad and the clipped command stays at its limit for "
             f"{num(l30['saturated_percent'], 3)}% of the horizon.")
