@@ -71,6 +71,35 @@ def region_sizes(MyPendulum, sizes=(0.5, 0.6, 0.7)) -> dict:
     return out
 
 
+def switching_share(plants, law, res) -> dict:
+    """The sliding-mode law's switching term against its command, per case: max_t |u - u_eq|
+    / max_t |u|, u_eq the same law with rho = 0 evaluated on the simulated states (the
+    method of experiments/switching_share.py)."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    from tsfm_jax.control.gain import AbstractGain
+
+    class NoSwitching(AbstractGain):
+        def __call__(self, bound, x):
+            return jnp.zeros((), x.dtype)
+
+    eq_law = eqx.tree_at(lambda lw: lw.gain, law, NoSwitching())
+
+    def u_eq_case(p, xs, ts):
+        bound = eq_law.bind(p)
+        return jax.vmap(lambda t, x: bound(t, x, jnp.zeros((0,), x.dtype)).u)(ts, xs)
+
+    u = np.asarray(res.u)
+    u_eq = np.asarray(jax.jit(jax.vmap(u_eq_case))(plants, jnp.asarray(res.x), jnp.asarray(res.t)))
+    ok = np.asarray(res.ok)
+    pk = np.max(np.abs(u), axis=(1, 2))
+    share = np.max(np.abs(u - u_eq), axis=(1, 2)) / np.where(pk > 0, pk, 1.0)
+    return {"max_percent": 100.0 * float(np.max(share[ok])), "median_percent": 100.0 * float(np.median(share[ok])),
+            "peak_u_eq_N": float(np.max(np.abs(u_eq[ok])))}
+
+
 def peak_design(MyPendulum, n_cases: int) -> tuple[dict, object]:
     """Section 3, hard limits: the peak design on |theta| <= 0.3, |theta'| <= 0.5 and the
     simulated peak |u| of the calm plant (PDC and sliding mode) from `n_cases` initial states."""
@@ -94,6 +123,7 @@ def peak_design(MyPendulum, n_cases: int) -> tuple[dict, object]:
         res = simulate(cases.plant, law, make_config(5.0), x0=x0)
         ok = np.asarray(res.ok)
         peaks[name] = {"peak_u_N": float(np.max(np.abs(np.asarray(res.u)[ok]))), "finished": int(ok.sum())}
+    peaks["smc"]["switching_share"] = switching_share(cases.plant, SlidingMode.from_design(d), res)
     mu = float(d.certificate.input_bound.mu[0])
     return ({"initial_box": [list(map(float, box.box_lo)), list(map(float, box.box_hi))],
              "input_bound_asked_N": 100.0, "u_max_N": float(plant.u_max), "verified": bool(d.verified), "gamma_effort": float(d.gamma["effort"]),

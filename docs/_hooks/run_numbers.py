@@ -385,7 +385,11 @@ def own_plant_peak(data: dict, dv: Derived) -> str:
             f"{num(p['worst_pair_effort'])}), |u| <= {num(p['input_bound_N'], 4)} N "
             f"{'certified' if p['verified'] else 'not certified'}. Over {p['cases']} cases of the uncertain box, "
             f"the calm plant started in the set peaks at {num(sim['pdc']['peak_u_N'], 4)} N with PDC and "
-            f"{num(sim['smc']['peak_u_N'], 4)} N with the sliding-mode law.")
+            f"{num(sim['smc']['peak_u_N'], 4)} N with the sliding-mode law."
+            + (f" The switching term's share of the sliding-mode command, max_t |u - u_eq| / max_t |u| per case, "
+               f"is at most {num(sw['max_percent'], 2)}% (median {num(sw['median_percent'], 2)}%), without a gust; "
+               f"the equivalent-control part alone peaks at {num(sw['peak_u_eq_N'], 4)} N."
+               if (sw := sim["smc"].get("switching_share")) else ""))
 
 
 def own_plant_peak_infeasible(data: dict, dv: Derived) -> str:
