@@ -24,7 +24,27 @@ def _zeros(a, b):
 def dilated_expr(Ai, B1i, Ci, Di, G, Y, X, gamma):
     """Lower-triangular cvxpy expression whose symmetric part is eq. (33):
     [[-(G_j + G_j'), *, *], [A_i G_j + B1_i Y_j + X + G_j, -2X, *],
-     [C_i G_j + D_i Y_j, 0, -gamma I]]  (n + n + q square)."""
+     [C_i G_j + D_i Y_j, 0, -gamma I]]  (n + n + q square).
+
+    Written as (L_G G + L_Y Y) E_1' + E_2 X (2 E_1 - 2 E_2)' - gamma E_3 E_3' with the
+    block-row selectors E_1, E_2, E_3 (columns of the identity) and L_G = 2 E_2 (A_i + I)
+    + 2 E_3 C_i - 2 E_1, L_Y = 2 E_2 B1_i + 2 E_3 D_i: the same matrix, entry for entry, as
+    the block matrix of its docstring's lower triangle (`cvxpy.bmat` of nine blocks), in
+    about a third of the expression nodes, which is what cvxpy's compilation time goes
+    with (`_dilated_expr_bmat` is the nine-block form, kept as the reference; measured
+    back to back in experiments/benchmarks/design.py --profile, docs/benchmarks/
+    ipm_profile.json)."""
+    n, q = Ai.shape[0], Ci.shape[0]
+    eye = np.eye(2 * n + q)
+    E1, E2, E3 = eye[:, :n], eye[:, n:2 * n], eye[:, 2 * n:]
+    LG = E2 @ (2.0 * (Ai + np.eye(n))) + E3 @ (2.0 * Ci) - 2.0 * E1
+    LY = E2 @ (2.0 * B1i) + E3 @ (2.0 * Di)
+    return (LG @ G + LY @ Y) @ E1.T + E2 @ X @ (2.0 * (E1 - E2).T) - gamma * (E3 @ E3.T)
+
+
+def _dilated_expr_bmat(Ai, B1i, Ci, Di, G, Y, X, gamma):
+    """`dilated_expr` as the block matrix of its lower triangle (`cvxpy.bmat` of nine
+    blocks): the reference it is tested and timed against."""
     n = Ai.shape[0]
     q = Ci.shape[0]
     T21 = Ai @ G + B1i @ Y + X + G
