@@ -28,8 +28,16 @@
    16 rules at most 4 x 8 rules). The process's CPU seconds are recorded beside each wall
    time (less sensitive to a shared machine's load), and `os.getloadavg()` before and after.
 
-Run: python experiments/benchmarks/design.py [--quick] [--headline] [--solvers auto ipm clarabel scs]
-(--headline: item 7 only.)
+8. The profile (`--profile` only, written to docs/benchmarks/ipm_profile.json): where the
+   time of item 7's designs goes, measured back to back in one process so that ratios
+   survive a loaded machine: each design with `lmi.dilated_expr` and with its nine-block
+   reference form (`lmi._dilated_expr_bmat`, same conic data), interleaved; the IPM's own
+   time split by function (cProfile, CPU clock) on Example 2's and the 16-rule model's
+   conic data; the wall and CPU seconds of the `tsfm-jax design inverted-pendulum`
+   command; `os.getloadavg()` throughout.
+
+Run: python experiments/benchmarks/design.py [--quick] [--headline] [--profile] [--solvers auto ipm clarabel scs]
+(--headline: item 7 only; --profile: item 8 only.)
 (quick: one repeat, no SCS, Clarabel settings reduced to the default, scaling up to 8
 rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
 (32 would take tens of minutes), ipm and auto up to 32).
@@ -184,6 +192,103 @@ def headline(reps: int) -> dict:
                                         / med["rules8:auto"]["median_cpu_seconds"])}
 
 
+_IPM_PARTS = {"_schur": "schur_complement", "__init__": "nt_scaling", "_max_step": "step_length",
+              "_kkt": "kkt_factor", "refine": "kkt_solves", "_direction": "directions"}
+
+
+def _ipm_split(model) -> dict:
+    """Item 8: `solve_lmi` on the conic data of `model`'s design (design_spec, LAM2),
+    under cProfile with the CPU clock: cumulative CPU seconds of the IPM's parts."""
+    import cProfile
+    import pstats
+
+    from tsfm_jax.synthesis import _ipm
+
+    seen = []
+    orig = _ipm.solve_lmi
+
+    def spy(*a, **k):
+        seen.append((a, k))
+        return orig(*a, **k)
+
+    _ipm.solve_lmi = spy
+    try:
+        design(model, LAM2, HalfCar().design_spec(), solver=from_name("ipm"), progress=False)
+    finally:
+        _ipm.solve_lmi = orig
+    a, k = seen[-1]
+    pr = cProfile.Profile(timer=time.process_time)
+    with _ipm.blas_threads(1):
+        pr.enable()
+        out = _ipm.solve_lmi(*a, **k)
+        pr.disable()
+    st = pstats.Stats(pr).stats
+    total = next(v[3] for f, v in st.items() if f[2] == "solve_lmi")
+    parts = {name: 0.0 for name in _IPM_PARTS.values()}
+    for (file, _, fn), v in st.items():
+        if file.endswith("_ipm.py") and fn in _IPM_PARTS:
+            parts[_IPM_PARTS[fn]] += v[3]
+    return {"cpu_seconds_profiled": total, "iterations": out["iterations"], "status": out["status"],
+            "n_scalar_variables": int(a[3].shape[1]), "psd_blocks": len(a[6]),
+            "cumulative_cpu_seconds": parts, "fractions": {k2: v / total for k2, v in parts.items()}}
+
+
+def profile(reps: int) -> dict:
+    """Item 8 (module docstring)."""
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+
+    from tsfm_jax.synthesis import lmi
+
+    forms = {"compact": lmi.dilated_expr, "bmat_reference": lmi._dilated_expr_bmat}
+    models = {"example2": HalfCar(), "rules8": rules_model(8), "rules16": rules_model(16)}
+    _timed_design(rules_model(4), "auto")  # warm-up (untimed)
+    out = {"loadavg_before": os.getloadavg(), "designs": {}}
+    try:
+        for _ in range(reps):
+            for m, model in models.items():
+                for f, fn in forms.items():
+                    lmi.dilated_expr = fn
+                    r = _timed_design(model, "auto")
+                    out["designs"].setdefault(f"{m}:{f}", []).append(r)
+                    print(f"profile {m:9s} {f:15s} {r['seconds']:7.2f} s wall {r['cpu_seconds']:7.2f} s CPU "
+                          f"compile {r['breakdown'].get('compile', 0.0):6.2f} s verified={r['verified']} "
+                          f"gamma={r['gamma']}", flush=True)
+    finally:
+        lmi.dilated_expr = forms["compact"]
+    med = lambda k, key: statistics.median(r[key] for r in out["designs"][k])  # noqa: E731
+    medc = lambda k: statistics.median(r["breakdown"].get("compile", 0.0) for r in out["designs"][k])  # noqa: E731
+    out["ratios"] = {f: {"rules16_over_rules8_wall": med(f"rules16:{f}", "seconds") / med(f"rules8:{f}", "seconds"),
+                         "rules16_over_rules8_cpu": (med(f"rules16:{f}", "cpu_seconds")
+                                                     / med(f"rules8:{f}", "cpu_seconds")),
+                         "compile_rules16_over_rules8": medc(f"rules16:{f}") / medc(f"rules8:{f}")}
+                     for f in forms}
+    out["compact_over_reference"] = {m: {"cpu": med(f"{m}:compact", "cpu_seconds") / med(f"{m}:bmat_reference",
+                                                                                          "cpu_seconds"),
+                                         "compile_wall": medc(f"{m}:compact") / medc(f"{m}:bmat_reference")}
+                                     for m in models}
+    out["ipm_split"] = {m: _ipm_split(models[m]) for m in ("example2", "rules16")}
+    for m, v in out["ipm_split"].items():
+        print(f"ipm split {m}: {v['cpu_seconds_profiled']:.2f} s CPU (profiled), {v['iterations']} iterations, "
+              + ", ".join(f"{k} {x:.0%}" for k, x in v["fractions"].items()), flush=True)
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    tmp = tempfile.mkdtemp()
+    cp_ = subprocess.run([os.path.join(os.path.dirname(sys.executable), "tsfm-jax"), "design", "inverted-pendulum",
+                          "--out", os.path.join(tmp, "design.json")], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    out["pendulum_command"] = {"argv": "tsfm-jax design inverted-pendulum", "returncode": cp_.returncode,
+                               "wall_seconds": wall,
+                               "cpu_seconds": (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)}
+    print(f"pendulum command: {wall:.2f} s wall, {out['pendulum_command']['cpu_seconds']:.2f} s CPU, "
+          f"rc {cp_.returncode}", flush=True)
+    out["loadavg_after"] = os.getloadavg()
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -191,9 +296,22 @@ def main(argv=None) -> int:
     ap.add_argument("--solvers", nargs="+", default=None,
                     help="Example 2 solvers (default: auto ipm clarabel scs; quick: auto ipm clarabel)")
     ap.add_argument("--headline", action="store_true", help="only item 7 (the headline rows)")
-    ap.add_argument("--out", default="results/benchmarks/design.json")
+    ap.add_argument("--profile", action="store_true", help="only item 8 (the profile), to docs/benchmarks/"
+                                                             "ipm_profile.json unless --out is given")
+    ap.add_argument("--out", default=None, help="default results/benchmarks/design.json")
     args = ap.parse_args(argv)
     reps = args.repeats or (1 if args.quick else 3)
+    if args.profile:
+        t0 = time.perf_counter()
+        out = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
+               "note": "back-to-back ratios in one process; absolute seconds depend on the machine's load "
+                       "(loadavg recorded)", "profile": profile(args.repeats or 1)}
+        out["total_seconds"] = time.perf_counter() - t0
+        path = args.out or "docs/benchmarks/ipm_profile.json"
+        write_json(path, out)
+        print(f"written {path} ({out['total_seconds']:.0f} s)")
+        return 0
+    args.out = args.out or "results/benchmarks/design.json"
     if args.headline:
         t0 = time.perf_counter()
         out = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
