@@ -31,7 +31,8 @@
 8. The profile (`--profile` only, written to docs/benchmarks/ipm_profile.json): where the
    time of item 7's designs goes, measured back to back in one process so that ratios
    survive a loaded machine: each design with `lmi.dilated_expr` and with its nine-block
-   reference form (`lmi._dilated_expr_bmat`, same conic data), interleaved; the IPM's own
+   reference form (`lmi._dilated_expr_bmat`, same conic data), interleaved, and the SDP's
+   build and cvxpy compilation alone per form (CPU clock, interleaved); the IPM's own
    time split by function (cProfile, CPU clock) on Example 2's and the 16-rule model's
    conic data; the wall and CPU seconds of the `tsfm-jax design inverted-pendulum`
    command; `os.getloadavg()` throughout.
@@ -216,7 +217,7 @@ def _ipm_split(model) -> dict:
         design(model, LAM2, HalfCar().design_spec(), solver=from_name("ipm"), progress=False)
     finally:
         _ipm.solve_lmi = orig
-    a, k = seen[-1]
+    a, k = max(seen, key=lambda ak: len(ak[0][6]))  # the design SDP (the most PSD blocks), not eq. (58)'s
     pr = cProfile.Profile(timer=time.process_time)
     with _ipm.blas_threads(1):
         pr.enable()
@@ -269,6 +270,29 @@ def profile(reps: int) -> dict:
                                                                                           "cpu_seconds"),
                                          "compile_wall": medc(f"{m}:compact") / medc(f"{m}:bmat_reference")}
                                      for m in models}
+    # the SDP's build and cvxpy compilation alone (CPU clock), per form, interleaved
+    comp = {}
+    try:
+        for _ in range(max(2, reps)):
+            for m, model in models.items():
+                for f, fn in forms.items():
+                    lmi.dilated_expr = fn
+                    c0 = time.process_time()
+                    prob = DesignProblem(model, HalfCar().design_spec())
+                    c1 = time.process_time()
+                    prob.lam.value = LAM2
+                    prob.problem.get_problem_data(from_name("ipm").cvxpy_solver)
+                    c2 = time.process_time()
+                    comp.setdefault(f"{m}:{f}", []).append({"build_cpu": c1 - c0, "compile_cpu": c2 - c1})
+                    print(f"compile {m:9s} {f:15s} build {c1 - c0:6.2f} s CPU, compile {c2 - c1:6.2f} s CPU", flush=True)
+    finally:
+        lmi.dilated_expr = forms["compact"]
+    mc = {k: {q: statistics.median(r[q] for r in v) for q in ("build_cpu", "compile_cpu")} for k, v in comp.items()}
+    out["compile_cpu"] = {"runs": comp, "medians": mc,
+                          "compact_over_reference": {m: mc[f"{m}:compact"]["compile_cpu"]
+                                                     / mc[f"{m}:bmat_reference"]["compile_cpu"] for m in models},
+                          "rules16_over_rules8": {f: mc[f"rules16:{f}"]["compile_cpu"] / mc[f"rules8:{f}"]["compile_cpu"]
+                                                  for f in forms}}
     out["ipm_split"] = {m: _ipm_split(models[m]) for m in ("example2", "rules16")}
     for m, v in out["ipm_split"].items():
         print(f"ipm split {m}: {v['cpu_seconds_profiled']:.2f} s CPU (profiled), {v['iterations']} iterations, "
