@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import datetime
-import os
 import importlib.metadata
 import json
+import os
 import platform
 import time
 from pathlib import Path
