@@ -34,15 +34,25 @@ eigenvalues, the tiling).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 
+import cvxpy as cp
 import numpy as np
 import scipy.linalg
 from jaxtyping import Float
 
 from . import peak as _peak
 from ._system import System, as_system, check_rule_gains
+from .h2 import EPS
+from .scaling import compute_scaling
+
+try:  # the matrices here are small (n + 2 bumps + n): one BLAS thread is faster than many
+    from threadpoolctl import threadpool_limits as _blas_limits
+except ImportError:  # pragma: no cover - threadpoolctl absent: BLAS as configured
+    def _blas_limits(limits=None):
+        return contextlib.nullcontext()
 
 #: default sampling step of the trajectories (s)
 DT = 2e-4
@@ -175,32 +185,41 @@ def responses(Acl0, B2, road: SineBumps, t_end: float, deltas, rows, dt: float =
         Fk[:, N:, N:] = Acl0
         steps = max(1, int(np.ceil((b - a) / dt)))
         h = (b - a) / steps
-        Phi = scipy.linalg.expm(Fk * h)
-        Z = np.empty((steps + 1, nk, N + n))
-        Z[0, :, :n], Z[0, :, N:] = z[:, :n], z[:, n:]
+        Phi = scipy.linalg.expm(Fk * h)   # [[P, 0], [Gamma_k, Q]]: P, Q shared, Gamma_k per error
+        P, Q, Gam = Phi[0, :N, :N], Phi[0, N:, N:], Phi[:, N:, :N]
+        Y = np.empty((steps + 1, N))                                  # (x0, xi), shared by every k
+        Y[0, :n] = z[0, :n]
         for i, k in enumerate(active):  # xi_k = (sin, cos) of the bump's phase at t = a: (0, 1) at its start
             ph = road.omega * (a - road.delays[k])
-            Z[0, :, n + 2 * i], Z[0, :, n + 2 * i + 1] = np.sin(ph), np.cos(ph)
+            Y[0, n + 2 * i], Y[0, n + 2 * i + 1] = np.sin(ph), np.cos(ph)
         for s in range(steps):
-            Z[s + 1] = np.einsum("kab,kb->ka", Phi, Z[s])
+            Y[s + 1] = P @ Y[s]
+        U = (Y[:-1] @ Gam.reshape(nk * n, N).T).reshape(steps, nk, n)   # Gamma_k y_s
+        E = np.empty((steps + 1, nk, n))                              # e1_k
+        E[0] = z[:, n:]
+        Qt = Q.T
+        for s in range(steps):
+            E[s + 1] = E[s] @ Qt + U[s]
+        Z = np.concatenate([np.broadcast_to(Y[:, None], (steps + 1, nk, N)), E], axis=2)   # "s k (N + n)"
+        f = (Y[:, :n] @ rows.T)[:, None] + E @ rows.T                 # "s k q": rows (x0 + e1_k)
+        F2 = Fk @ Fk
         c = np.zeros((q, N + n))
         c[:, :n], c[:, N:] = rows, rows
-        f = Z @ c.T                                                   # "s k q"
-        F2 = Fk @ Fk
         c2 = np.einsum("qa,kab->kqb", c, F2)
         c3 = np.linalg.norm(np.einsum("kqa,kab->kqb", c2, Fk), axis=-1)    # "k q"
         grow = np.exp(np.linalg.norm(Fk, 2, axis=(1, 2)) * h)               # "k"
-        f2 = np.abs(np.einsum("skb,kqb->skq", Z[:-1], c2))
+        Zk = np.ascontiguousarray(Z[:-1].transpose(1, 0, 2))                # "k s (N + n)"
+        f2 = np.abs(Zk @ c2.transpose(0, 2, 1)).transpose(1, 0, 2)          # "s k q"
         znorm = np.linalg.norm(Z[:-1], axis=-1)                             # "s k"
         sup2 = f2 + h * (grow[None, :, None] * c3[None]) * znorm[..., None]
         ends = np.maximum(np.abs(f[:-1]), np.abs(f[1:]))
         peak = np.maximum(peak, np.max(ends + h * h / 8.0 * sup2, axis=0))
-        center = np.maximum(center, np.max(np.abs(Z[:, 0, :n] @ rows.T), axis=0))
-        S = np.einsum("ska,skb->kab", Z[:-1], Z[:-1])
+        center = np.maximum(center, np.max(np.abs(Y[:, :n] @ rows.T), axis=0))
+        S = Zk.transpose(0, 2, 1) @ Zk                                      # "k a b": sum_s z_s z_s'
         gram += _van_loan(Fk, S, h)[:, N:, N:]
-        z = np.concatenate([Z[-1, :, :n], Z[-1, :, N:]], axis=1)
+        z = np.concatenate([np.broadcast_to(Y[-1, :n], (nk, n)), E[-1]], axis=1)
         ts.extend(a + h * np.arange(1, steps + 1))
-        xs.extend(Z[1:, 0, :n])
+        xs.extend(Y[1:, :n])
     for k in range(nk):  # the autonomous tail of (x0, e1_k) after t_end
         Ft = np.block([[Acl0, np.zeros((n, n))], [deltas[k], Acl0]])
         W = scipy.linalg.solve_continuous_lyapunov(Ft, -np.outer(z[k], z[k]))
@@ -218,6 +237,33 @@ def _error_system(sys: System, G, rows, vary):
     A = sys.A + np.einsum("rnm,mk->rnk", sys.B1, G)
     return System.from_arrays({"A": A, "B1": sys.B1, "B2": E, "C": sys.C[:, rows], "D": sys.D[:, rows]},
                               {"err": (tuple(range(len(rows))), tuple(range(len(vary))))}, "model")
+
+
+def error_gains(esys: System, K, solver, eps: float = EPS):
+    """min gamma^2 over ONE X > 0 with A_ij X + X A_ij' + E E' < 0 (the decay blocks of
+    `certify_gains`' energy-to-peak analysis, every ordered pair, A_ij = A_i + B1_i K_j) and
+    (C_ij X C_ij')_ll <= gamma^2 for every row l and pair: the same optimum as `certify_gains`'
+    peak analysis, whose row blocks [[X, X C_ij'], [C_ij X, Q_ij]] >= 0 with diag(Q_ij) <=
+    gamma^2 reduce, for fixed gains, to these linear rows (Q_ij = C_ij X C_ij'), so the SDP
+    has X and gamma^2 only. State-scaled as `certify_gains` (scaling.py). -> (X unscaled,
+    SolverOutcome); the point is judged by the caller's checks (decay margins, row values)."""
+    sc = compute_scaling(esys, "auto")
+    ss = sc.apply(esys)
+    Ks = K / sc.tu[None, :, None] * sc.t[None, None, :]
+    n, r, p = ss.n, ss.r, ss.B2.shape[2]
+    Xv, g2 = cp.Variable((n, n), symmetric=True), cp.Variable()
+    cons, R = [], []
+    for i in range(r):
+        for j in range(r):
+            Aij = ss.A[i] + ss.B1[i] @ Ks[j]
+            blk = _peak.decay_common_expr(Aij, np.zeros((n, 0)), np.zeros((0, n)), Xv, ss.B2[i])
+            cons.append(-blk - eps * np.eye(n + p) >> 0)
+            Cij = ss.C[i] + ss.D[i] @ Ks[j]
+            R.append(np.einsum("la,lb->lab", Cij, Cij).reshape(len(Cij), -1))
+    cons.append(np.vstack(R) @ cp.vec(Xv, order="F") <= g2)
+    out = solver.solve(cp.Problem(cp.Minimize(g2), cons), "energy-to-peak gains of the bump's error system",
+                       [g2, Xv])
+    return sc.unscale_x(np.asarray(Xv.value)), out
 
 
 def varying_rows(sys: System) -> np.ndarray:
@@ -259,7 +305,6 @@ def bump_bound(model, K: Float[np.ndarray, "r m n"], rules, road: SineBumps, row
     indices; cells: [(lo, hi)] tiling [0, 1]^k (default: each coordinate halved, `grid_cells`);
     row_scale(theta "v k") -> "v len(rows)" multiplies the rows
     (monotone in each coordinate: its maximum over a cell is at a vertex)."""
-    from .certify import certify_gains
     from .solver import Auto
 
     sys = as_system(model)
@@ -290,18 +335,23 @@ def bump_bound(model, K: Float[np.ndarray, "r m n"], rules, road: SineBumps, row
     if any(lo.shape != (kdim,) or hi.shape != (kdim,) or np.any(lo < 0) or np.any(hi > 1) or np.any(hi <= lo)
            for lo, hi in cells):
         raise ValueError(f"cells: each (lo, hi) must have {kdim} coordinates with 0 <= lo < hi <= 1")
-    B2 = sys.B2[0]
-    Cr, Dr = sys.C[:, rows], sys.D[:, rows]
-    q = len(rows)
 
     # one common X for the error system over the whole box
     vary = varying_rows(sys)
     if vary.size == 0:  # one rule (or identical rules): no error input; any E gives a valid X for the tail
         vary = np.arange(n)
     esys = _error_system(sys, G, list(rows), vary)
-    cert = certify_gains(esys, K, channels=("err",), peak=("err",), solver=solver or Auto())
-    X = np.asarray(cert.channels["err"].X)
-    reasons = [f"error system: {x}" for x in cert.reasons]
+    with _blas_limits(1):
+        return _bump_bound(sys, esys, K, rules, road, rows, cells, G, row_scale, t_end, dt, solver or Auto())
+
+
+def _bump_bound(sys, esys, K, rules, road, rows, cells, G, row_scale, t_end, dt, solver) -> BumpCertificate:
+    r, n = sys.r, sys.n
+    B2 = sys.B2[0]
+    Cr, Dr = sys.C[:, rows], sys.D[:, rows]
+    q = len(rows)
+    X, _ = error_gains(esys, K, solver)
+    reasons = []
     Ebox = esys.B2[0]
     margin = np.inf
     rowsX = np.zeros(q)
