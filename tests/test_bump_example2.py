@@ -65,6 +65,31 @@ def test_report_says_hold_certified_only_when_certified_and_simulated_below_one(
     assert "hold, certified" not in text and "unverified (PDC simulation: x above)" in text
 
 
+def test_bump_claim_row_is_decided_by_the_certificate_and_rendered_beside_the_papers():
+    """The peak stage's claim: holds exactly when the (simulation-checked) bump certificate
+    holds; REPORT.md's claims table has it as its own labelled row after Example 2's."""
+    base = {"quick": True, "date": "d", "seconds": 1.0, "platform": "p", "versions": {}}
+    bump = {"bound": 0.97, "by_metric": {"max_stroke_ratio": 0.65, "max_tire_load_ratio": 0.79,
+                                         "max_force_ratio": 0.97}, "verified": True, "holds": True, "reasons": []}
+    sims = {"peak design, PDC": {"cases": 64, "worst_constraint_ratio": 0.951}}
+    pk = {"lam": -15.0, "simulations": sims, "bump": bump}
+    c = ep.bump_claim(pk)
+    assert c["holds"] is True and c["claim"] == ep.BUMP_CLAIM and "0.97" in c["evidence"] and "64" in c["evidence"]
+    over = ep.bump_claim({**pk, "bump": {**bump, "bound": 1.03, "holds": False}})
+    assert over["holds"] is False and "1.03" in over["evidence"]
+    checked = ep.check_against_simulation(bump, {"max_force_ratio": 0.99}, "PDC")  # simulated above the bound
+    bad = ep.bump_claim({**pk, "bump": checked})
+    assert bad["holds"] is False and "UNVERIFIED" in bad["evidence"]
+    assert ep.bump_claim({"lam": -15.0, "error": "infeasible"})["holds"] is False
+    assert ep.bump_claim({**pk, "bump": {"error": "LinAlgError: x", "verified": False}})["holds"] is False
+    e2 = {"claims": {"constraints_hold": {"holds": True, "evidence": "H2 design, nominal masses, simulated"}}}
+    text = report.render({**base, "example2": e2,
+                          "example2_peak": {**pk, "claims": {"constraints_certified_along_bump": c}}})
+    table = text[text.index("The paper's claims, tested"):]
+    i, j = table.index("constraints hold |"), table.index(ep.BUMP_CLAIM)
+    assert i < j and "| Example 2, peak design |" in table[table.rfind("\n", 0, j):j]
+
+
 @pytest.mark.slow
 def test_shipped_peak_design_bound_covers_dense_corner_solves():
     from tsfm_jax.synthesis import as_system, design

@@ -42,8 +42,10 @@ def test_reproduce_quick(tmp_path, monkeypatch):
 def check_report_figures_and_summary(out, s):
     assert s["quick"] is True
     report = (out / "REPORT.md").read_text()
+    from tsfm_jax.reproduce.example2_peak import BUMP_CLAIM
+
     for needle in ("13.47", "2.798", "7.71", "The paper's claims, tested", "lambda sweep", "Load sweep",
-                   "Switching law: eq. (24): per rule (default) against blended"):
+                   "Switching law: eq. (24): per rule (default) against blended", BUMP_CLAIM):
         assert needle in report
     # the report shows the certified gamma of the design files (4 significant digits)
     for ex in ("example1", "example2"):
@@ -206,7 +208,17 @@ def check_claims_are_decided_from_numbers(s):
         ("example2", "no_chattering"): bump["ours"]["chattering"] <= 1.25 * bump["ours, PDC part only"]["chattering"],
         ("example2", "constraints_hold"): bump["ours"]["worst_constraint_ratio"] <= 1.0,
     }
-    got = {(ex, k): c["holds"] for ex in ("example1", "example2") for k, c in s[ex]["claims"].items()}
+    # the peak stage's claim: the certificate along the bump (measured in quick mode: verified, 0.978)
+    pk = s["example2_peak"]
+    b, pdc = pk["bump"], pk["simulations"]["peak design, PDC"]
+    assert b["verified"], b["reasons"]
+    assert np.isfinite(b["bound"]) and b["bound"] == max(b["by_metric"].values())
+    for k, v in b["by_metric"].items():  # the bound covers every simulated PDC ratio on the mass box
+        assert np.isfinite(pdc[k]) and pdc[k] <= v, (k, pdc[k], v)
+    assert pdc["worst_constraint_ratio"] <= b["bound"]
+    expect[("example2_peak", "constraints_certified_along_bump")] = b["verified"] and b["bound"] <= 1.0
+    assert pk["bump_bound_holds"] is bool(b["verified"] and b["bound"] <= 1.0)
+    got = {(ex, k): c["holds"] for ex in ("example1", "example2", "example2_peak") for k, c in s[ex]["claims"].items()}
     assert set(got) == set(expect)
     for key, v in expect.items():
         assert got[key] is bool(v), key

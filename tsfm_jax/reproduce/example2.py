@@ -277,8 +277,8 @@ def run(out: Path, quick: bool, progress) -> dict:
                        if "ours (exact switch)" in bump else "")}
     claims["constraints_hold"] = {
         "holds": bool(ours["worst_constraint_ratio"] <= 1.0),
-        "evidence": f"stroke {ours['max_stroke_ratio']:.3g}, tire load {ours['max_tire_load_ratio']:.3g}, "
-                    f"force {ours['max_force_ratio']:.3g} (each must be <= 1)"}
+        "evidence": f"H2 design, nominal masses, simulated: stroke {ours['max_stroke_ratio']:.3g}, tire load "
+                    f"{ours['max_tire_load_ratio']:.3g}, force {ours['max_force_ratio']:.3g} (each must be <= 1)"}
     res["claims"] = claims
     res["seconds"] = timer.mark("total")
     res["timings"] = timer.marks

@@ -169,6 +169,33 @@ def check_against_simulation(bump: dict, sim: dict, law: str) -> dict:
     return out
 
 
+#: the label of the peak stage's claim in REPORT.md's claims table
+BUMP_CLAIM = "constraints hold along the bump, certified (peak design, PDC law, every mass of the box)"
+
+
+def bump_claim(res: dict) -> dict:
+    """The claim row beside the paper's "constraints hold" (which is the H2 design's nominal
+    simulation): `holds` is the bump certificate's `holds` (verified, checked against the PDC
+    simulation, bound <= 1), `claim` its label, `evidence` the numbers it is decided on."""
+    bp = res.get("bump") or {}
+    lam = res.get("lam")
+    if "error" in res or bp.get("error"):
+        why = res.get("error") or bp.get("error")
+        return {"holds": False, "claim": BUMP_CLAIM, "evidence": f"not certified: {why}"}
+    m = bp.get("by_metric", {})
+    pdc = (res.get("simulations") or {}).get("peak design, PDC", {})
+    status = ("certified" if bp.get("verified") else
+              "UNVERIFIED (" + "; ".join(bp.get("reasons", [])) + ")")
+    return {"holds": bool(bp.get("holds")), "claim": BUMP_CLAIM,
+            "evidence": f"peak design (lambda = {lam:g}, not the H2 design above): every constraint ratio along "
+                        f"the bump <= {bp['bound']:.4g} (stroke {m.get('max_stroke_ratio', float('nan')):.3g}, "
+                        f"tire load {m.get('max_tire_load_ratio', float('nan')):.3g}, force "
+                        f"{m.get('max_force_ratio', float('nan')):.3g}; each must be <= 1), {status}, for every "
+                        f"constant mass of the box with the plant's matched term; the PDC simulation's worst "
+                        f"ratio on {pdc.get('cases', 0)} mass-box cases: "
+                        f"{pdc.get('worst_constraint_ratio', float('nan')):.3g}"}
+
+
 def _ratios(plant_batch, law, t1, n_save) -> dict:
     r = simulate(plant_batch, law, make_config(t1, n_save=n_save, max_steps=200_000))
     met = metrics(r, plant_batch)
@@ -247,7 +274,8 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     `simulations` per law, `design_seconds` against today's Example 2 design, `bump` (the
     certificate along the bump itself, `bump_certificate`, checked against the PDC
     simulation), `bump_bound_holds`, `holds`: a certified bound <= 1 of either kind and the
-    sliding-mode simulation's ratios <= 1 on every case).
+    sliding-mode simulation's ratios <= 1 on every case), `claims` (`bump_claim`: the
+    constraints along the bump certified for this design, beside the paper's claim).
     Full mode adds `lambda_scan` (one peak design per LAM_SCAN lambda, with its bump bound in
     the quick configuration, the same for every row), `lambda_scan_pick` (its
     smallest true worst gain) and `lambda_scan_bump_pick` (its smallest certified bump bound). Measured at lambda = -30 (not run
@@ -281,6 +309,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
         res["error"] = str(e)
         res["design_seconds"] = {"h2": t_h2, "peak": time.perf_counter() - t0}
         res["holds"] = False
+        res["claims"] = {"constraints_certified_along_bump": bump_claim(res)}
         return res
     t_pk = time.perf_counter() - t0
     d.to_json(fdir / "design.json")
@@ -318,6 +347,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     if "error" not in res["bump"]:
         res["bump"] = check_against_simulation(res["bump"], sims["peak design, PDC"], "PDC")
     res["bump_bound_holds"] = bool(res["bump"]["holds"])
+    res["claims"] = {"constraints_certified_along_bump": bump_claim(res)}
     sm = sims["peak design, sliding mode"]
     res["holds"] = bool((res["bound_holds"] or res["bump_bound_holds"]) and sm["worst_constraint_ratio"] <= 1.0
                         and sm["ok_cases"] == n)

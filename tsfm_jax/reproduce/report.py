@@ -129,9 +129,10 @@ def render(s: dict) -> str:
               "S are in `example2/design.json`.", ""]
     L += ["## The paper's claims, tested", ""]
     rows = []
-    for ex, e in (("Example 1", e1), ("Example 2", e2)):
+    for ex, e in (("Example 1", e1), ("Example 2", e2), ("Example 2, peak design", s.get("example2_peak") or {})):
         for k, c in e.get("claims", {}).items():
-            rows.append([ex, paper.CLAIMS.get(k, k.replace("_", " ")), c.get("holds"), c.get("evidence", "")])
+            rows.append([ex, c.get("claim") or paper.CLAIMS.get(k, k.replace("_", " ")), c.get("holds"),
+                         c.get("evidence", "")])
     L.append(_table(["example", "claim", "holds here", "evidence"], rows))
     pk = s.get("example2_peak")
     if pk:
