@@ -136,3 +136,23 @@ def test_bad_inputs_are_rejected_before_any_solve():
         B.bump_bound(sys, K2, RULES, ROAD, (0,), G=np.zeros((2, 2)))
     with pytest.raises(ValueError, match="omega"):
         B.SineBumps(1.0, 0.0, (0.0,))
+
+
+def test_error_gains_match_certify_gains_peak_analysis_and_its_lmis():
+    """The reduced SDP (X and gamma^2, rows linear) against certify_gains' energy-to-peak
+    analysis with its Q_ij row blocks: the same optimum; and the returned X satisfies every
+    pair's decay block (NumPy eigenvalues) with gamma from X."""
+    from tsfm_jax.synthesis import certify_gains
+    from tsfm_jax.synthesis.solver import Auto
+
+    sys = _model([P_HI, P_LO])
+    es = B._error_system(sys, G, [0, 1], B.varying_rows(sys))
+    X, _ = B.error_gains(es, K2, Auto())
+    ref = certify_gains(es, K2, channels=("err",), peak=("err",))
+    g_ref = ref.channels["err"].gamma
+    pairs = [(es.A[i] + es.B1[i] @ K2[j], es.C[i] + es.D[i] @ K2[j]) for i in range(2) for j in range(2)]
+    E = es.B2[0]
+    for Aij, _ in pairs:
+        assert np.max(np.linalg.eigvalsh(Aij @ X + X @ Aij.T + E @ E.T)) < 0
+    g = np.sqrt(max(np.max(np.diag(C @ X @ C.T)) for _, C in pairs))
+    assert g == pytest.approx(g_ref, rel=1e-3)

@@ -21,8 +21,9 @@ g(x) = G x (x' = A_cl(theta) x + B2 w, A_cl = A + B1 (K + G)):
 2. the rest e2 = x - x0 - e1 obeys e2' = A_cl(theta) e2 + Delta(theta) e1, so
    |c(theta) e2(t)| <= gamma_l max ||Delta_vu e1_v'u'||_2, gamma_l the component-wise
    energy-to-peak gain from the varying state rows certified by ONE common X for the whole
-   box (`certify_gains`), the L2 norms from the Gram matrices of e1 (Van Loan per step,
-   Lyapunov tail);
+   box (`error_gains`: `certify_gains`' fixed-gain energy-to-peak analysis, its row blocks
+   reduced to the linear rows they are for fixed gains), the L2 norms from the Gram matrices
+   of e1 (Van Loan per step, Lyapunov tail);
 3. after t_end the loop is autonomous and x' X^-1 x does not increase.
 
 The bound of row l on the cell is max(peak_l, tail_l) + gamma_l R, times the largest row
@@ -161,7 +162,10 @@ def _van_loan(F, Z, dt):
 def responses(Acl0, B2, road: SineBumps, t_end: float, deltas, rows, dt: float = DT) -> dict:
     """The centre's trajectory x0 (x0' = Acl0 x0 + B2 w(t), x0(0) = 0) and, for each
     delta_k "k n n", the first-order error e1_k (e1' = Acl0 e1 + delta_k x0, e1(0) = 0), phase
-    by phase with exact transition matrices of the loop with its exosystem.
+    by phase with exact transition matrices of the loop with its exosystem: per phase one
+    batched matrix exponential of [[F, 0], [delta_k [I 0], Acl0]] over the step h (the step is
+    constant on the phase), then (x0, xi) propagated once by its block P and each e1_k by the
+    blocks Gamma_k and Q (e1_{s+1} = Q e1_s + Gamma_k (x0, xi)_s), all k in one product per step.
 
     rows "q n": output rows. Returns peak "k q" (max over [0, t_end] of |rows (x0 + e1_k)|:
     samples plus dt^2/8 sup|f''| of the linear interpolant, with sup|f''| <= |c F^2 z_s| +
@@ -304,7 +308,10 @@ def bump_bound(model, K: Float[np.ndarray, "r m n"], rules, road: SineBumps, row
     corner); K: PDC gains; G "m n": the linear matched term g(x) = G x (None: 0); rows: output
     indices; cells: [(lo, hi)] tiling [0, 1]^k (default: each coordinate halved, `grid_cells`);
     row_scale(theta "v k") -> "v len(rows)" multiplies the rows
-    (monotone in each coordinate: its maximum over a cell is at a vertex)."""
+    (monotone in each coordinate: its maximum over a cell is at a vertex). The error gains
+    come from one SDP over the whole box (`error_gains`), solved once for every cell; the
+    small dense matrix work runs with BLAS limited to one thread (threadpoolctl, when
+    installed), faster than many on these sizes."""
     from .solver import Auto
 
     sys = as_system(model)
