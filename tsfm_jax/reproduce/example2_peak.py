@@ -133,8 +133,10 @@ def bump_certificate(plant: HalfCar, K, quick: bool) -> dict:
     `by_metric` (stroke, tire load, force), `rows`, `verified`, `reasons`, `holds` (verified
     and bound <= 1), the parts of the gap (`centre_worst`: the cells' centres' own exact
     ratios, sampled; `first_order_worst`: the centre trajectory plus the first-order error over
-    the cell; `remainder`: the second-order term; `tail`), `cells`, `dt`, `seconds`."""
-    t0 = time.perf_counter()
+    the cell; `remainder`: the second-order term; `tail`), `cells`, `dt`, `seconds` (wall) and
+    `cpu_seconds` (the CPU time of the process, all its threads, over the call: on a loaded
+    machine closer than the wall time to what an idle one takes)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     sec = plant.sector()
     names = [sec.output_names[k] for k in BUMP_ROWS]
     c = bump_bound(plant, K, sec.rules, bump_road(plant), BUMP_ROWS, cells=grid_cells(BUMP_CELLS[bool(quick)]),
@@ -152,7 +154,7 @@ def bump_certificate(plant: HalfCar, K, quick: bool) -> dict:
             "remainder": float(rem.max()), "tail": float(tail.max()),
             "error_gain": [float(g) for g in c.gamma], "decay_margin": c.decay_margin,
             "cells": list(BUMP_CELLS[bool(quick)]), "dt": c.dt, "t_end": c.t_end,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}
 
 
 def check_against_simulation(bump: dict, sim: dict, law: str) -> dict:
