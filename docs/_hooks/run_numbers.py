@@ -317,6 +317,142 @@ def method_refined_half_car(data: dict, dv: Derived) -> str:
     return text
 
 
+# ------------------------------------------- METHOD 13 (certified refinement: caps and classes)
+SOURCES["pendulum_cap_classes"] = "docs/benchmarks/pendulum_cap_classes.json"
+SOURCES["halfcar_pd_refine"] = "docs/benchmarks/halfcar_pd_refine.json"
+_DEFAULT_CURVE, _TANAKA_CURVE, _TRUTH_CURVE = ("default (every pair, common X)", "Tanaka(), common X",
+                                               "truth-capped reference (certifies nothing)")
+
+
+def _change(dv: Derived, frac: float) -> str:
+    """A stored relative change (a fraction) in percent, two decimals, signed: '-11.37%'."""
+    dv.values.append(100.0 * frac)
+    return f"{100.0 * frac:+.2f}%"
+
+
+def _curves(pc: dict) -> dict[float, dict[str, dict]]:
+    """cap factor -> curve name -> its run (docs/benchmarks/pendulum_cap_classes.json)."""
+    out: dict[float, dict[str, dict]] = {}
+    for r in pc["runs"]:
+        out.setdefault(r["factor"], {})[r["curve"]] = r
+    return dict(sorted(out.items()))
+
+
+def _carried(r: dict) -> str:
+    return "carried (X, Z)" if r["certificate_source"].startswith("carried") else "analysis SDP"
+
+
+def method_refine_pendulum_caps(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 13: the pendulum's held-out cost against the angle cap, default
+    class (the default curve of experiments/pendulum_cap_classes.py)."""
+    pc = data["pendulum_cap_classes"]
+    st, g0 = pc["settings"], pc["start_gamma_angle"]["default"]
+    runs = {c: v[_DEFAULT_CURVE] for c, v in _curves(pc).items() if _DEFAULT_CURVE in v}
+    one = runs.get(1.0)
+    L = [f"Pendulum ({st['steps']} Adam steps, {st['cases']} training cases and {st['heldout']} "
+         f"held-out cases; the default curve of `experiments/pendulum_cap_classes.py`, "
+         f"`docs/benchmarks/pendulum_cap_classes.json`, on the shared development machine). The angle is capped at c "
+         f"times its start ({num(g0, 4)}, analysis LMI, gains fixed), the effort at its bound 1 (`caps=\"spec\"`)."]
+    if one:
+        rej = sum(one["rejected"].values())
+        L[0] += (f" At c = 1 the certified run ends at a held-out change of {_change(dv, one['heldout_change'])}, its "
+                 f"angle gamma {num(one['gamma_after']['angle'], 5)} (cap {num(one['caps']['angle'], 5)}; "
+                 f"certificate: {_carried(one)}, checked in NumPy: "
+                 f"{'yes' if all(v['ok'] for v in one['carried_check'].values()) else 'no'}); "
+                 + ("no step was rejected." if rej == 0 else f"{rej} steps were rejected."))
+    L += ["", "| angle cap / start | held-out change | gamma_angle after | gamma_effort after | certificate | verified |",
+          "|---|---|---|---|---|---|"]
+    for c, r in runs.items():
+        ga = r["gamma_after"]  # the gammas of the certificate the returned design holds
+        L.append(f"| {num(c)} | {_change(dv, r['heldout_change'])} | {num(ga['angle'])} | {num(ga['effort'])} | "
+                 f"{_carried(r)} | {'yes' if r['verified_after'] else '**no**'} |")
+    return "\n".join(L)
+
+
+def method_refine_pendulum_classes(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 13: the pendulum's three curves, default and Tanaka() carried and
+    the truth-capped reference (docs/benchmarks/pendulum_cap_classes.json)."""
+    pc = data["pendulum_cap_classes"]
+    st, g0 = pc["settings"], pc["start_gamma_angle"]
+    curves = _curves(pc)
+    truth0 = next((r["truth_start"]["angle"] for v in curves.values() for r in v.values() if "truth_start" in r), None)
+    L = [f"Measured on the pendulum (`experiments/pendulum_cap_classes.py --steps {st['steps']} --cases {st['cases']} "
+         f"--heldout {st['heldout']}` -> `docs/benchmarks/pendulum_cap_classes.json`; caps angle = c x "
+         f"{num(g0['default'], 5)} and effort = 1). There are three curves. The first carries the default certificate. "
+         f"The second carries `Tanaka()` with a common X, which certifies {num(g0['tanaka'], 5)} at the start. The "
+         "third is a reference that certifies nothing: it puts the same caps on the true worst squared H2 norms over "
+         "a blended membership grid (the rules, their midpoints and random blends; Lyapunov solves at every "
+         "candidate, a log barrier and the same line search"
+         + (f"; {num(truth0, 5)} at the start):" if truth0 is not None else "):"), "",
+         "| angle cap / start | carried: default | carried: Tanaka() | truth-capped reference | share of the gap "
+         "closed by Tanaka() |", "|---|---|---|---|---|"]
+    shares, tan_g, all_ok = {}, [], True
+    for c, v in curves.items():
+        d, t, ref = v.get(_DEFAULT_CURVE), v.get(_TANAKA_CURVE), v.get(_TRUTH_CURVE)
+        cells = [_change(dv, x["heldout_change"]) if x else "not in the run" for x in (d, t, ref)]
+        share = "-"
+        if d and t and ref and ref["heldout_change"] != d["heldout_change"]:
+            shares[c] = 100.0 * (t["heldout_change"] - d["heldout_change"]) / (ref["heldout_change"] - d["heldout_change"])
+            share = f"{dv(shares[c], 3)}%"
+        L.append(f"| {num(c)} | " + " | ".join(cells) + f" | {share} |")
+        for x in (d, t):
+            if x:
+                all_ok = all_ok and bool(x["verified_after"]) and all(
+                    x["gamma_after"][k] <= x["caps"][k] for k in x["caps"])
+        if t:
+            tan_g.append(t["gamma_after"]["angle"])
+    L.append("")
+    text = ("Every returned design of the two certified curves is verified, each in its own class, with the "
+            "certificate it holds at or below the caps" if all_ok else
+            "**Not every returned design of the two certified curves is verified within its caps**")
+    text += f" (Tanaka(), the angle gamma of the returned certificate: {', '.join(num(g, 4) for g in tan_g)})."
+    if shares:
+        lo, hi = min(shares.values()), max(shares.values())
+        text += (f" Where the reference ran (c = {', '.join(num(c) for c in shares)}), carrying `Tanaka()` closes "
+                 f"{dv(lo, 3)}% to {dv(hi, 3)}% of the gap between the default certificate and the truth-capped "
+                 "reference. The reference is a local run of the same length, not a bound, so Tanaka() can pass it.")
+    for c in (3.0, 10.0):
+        v = curves.get(c, {})
+        if _DEFAULT_CURVE in v and _TANAKA_CURVE in v:
+            text += (f" At c = {num(c)} the held-out change is {_change(dv, v[_TANAKA_CURVE]['heldout_change'])} "
+                     f"instead of {_change(dv, v[_DEFAULT_CURVE]['heldout_change'])}.")
+    missing = [num(c) for c, v in curves.items() if _TRUTH_CURVE not in v]
+    if missing:
+        text += f" The committed run has no reference at c = {', '.join(missing)}."
+    L.append(text)
+    return "\n".join(L)
+
+
+def method_refine_halfcar_pd(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 13: the half-car run carrying Tanaka() with ParameterDependent()
+    (docs/benchmarks/halfcar_pd_refine.json)."""
+    runs = data["halfcar_pd_refine"]["runs"]
+    r = next((x for x in runs if x["curve"] == "parameter"), None)
+    if r is None:
+        return "`docs/benchmarks/halfcar_pd_refine.json` has no run carrying `ParameterDependent()`."
+    s, caps, ga = r["settings"], r["caps"], r["gamma_after"]
+    rej = sum(r["rejected"].values())
+    within = all(ga[k] <= caps[k] for k in caps)
+    return (f"On the half-car the steps carry `{r['class'][0]}` with `{r['class'][1]}` (`experiments/"
+            f"halfcar_pd_refine.py --steps {s['steps']} --cases {s['cases']} --heldout {s['heldout']} --classes "
+            f"parameter` -> `docs/benchmarks/halfcar_pd_refine.json`; a short run: {s['cases']} training and "
+            f"{s['heldout']} held-out load cases, {num(r['seconds'])} s on the shared machine). The caps are the "
+            f"start's default-class gammas, " + ", ".join(f"{k} {num(v, 5)}" for k, v in caps.items())
+            + f". The held-out cost goes from {num(r['heldout_before'], 4)} to {num(r['heldout_after'])} "
+            f"({_change(dv, r['heldout_change'])}). The returned gains are certified by the analysis SDP of the same "
+            f"class (the returned certificate: {r['certificate_source']}): " + " and ".join(f"{k} {num(v, 4)}" for k, v in ga.items())
+            + (", both below the caps." if within else ", **not all below the caps**.")
+            + f" The design is {'verified' if r['verified_after'] else '**not verified**'}; its certificate holds "
+            f"for {r['holds_for']}, not for time-varying memberships. " + ("No step was rejected." if rej == 0 else f"{rej} steps were rejected."))
+
+
+BLOCKS_M13 = {
+    "method-refine-pendulum-caps": (method_refine_pendulum_caps, ("pendulum_cap_classes",)),
+    "method-refine-pendulum-classes": (method_refine_pendulum_classes, ("pendulum_cap_classes",)),
+    "method-refine-halfcar-pd": (method_refine_halfcar_pd, ("halfcar_pd_refine",)),
+}
+
+
 # ------------------------------------------- METHOD 12 (peak design) and 14 (conservatism)
 SOURCES["conservatism"] = "docs/benchmarks/conservatism.json"
 
@@ -657,6 +793,7 @@ BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
     "method-conservatism": (method_conservatism, ("conservatism",)),
     "method-conservatism-cost": (method_conservatism_cost, ("conservatism",)),
 }
+BLOCKS.update(BLOCKS_M13)  # METHOD section 13's blocks, defined beside method_refined_half_car
 
 
 def render(name: str) -> tuple[str, dict, list[float]]:
