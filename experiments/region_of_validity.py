@@ -1,6 +1,7 @@
 """Issue 26, measured: the region-of-validity certificate of the pendulum's default design
 (synthesis/region.py) against 4096 simulated cases, and the flexible arm's input bound
-(tests/_flexible_arm.py) against 1024. Writes results/region_of_validity.json.
+(tests/_flexible_arm.py) against 1024. Writes docs/benchmarks/region_of_validity.json (committed; the source of
+docs/METHOD.md section 15's figures).
 
 Pendulum: declared box |theta|, |theta'| <= 0.1, gust |w(t)| <= 1 rad/s^2 (the plant's
 default sin^2 pulse of peak `gust` = 1). The fixed-gain analysis bisects the largest
@@ -30,8 +31,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4096)
     ap.add_argument("--n-arm", type=int, default=1024)
-    ap.add_argument("--out", default=str(ROOT / "results" / "region_of_validity.json"))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "region_of_validity.json"))
     a = ap.parse_args()
+    t_start = time.perf_counter()
     from _flexible_arm import FlexibleArm
 
     from tsfm_jax.control import PDC
@@ -44,7 +46,8 @@ def main() -> None:
     from tsfm_jax.synthesis import certify_gains, design
     from tsfm_jax.synthesis.region import certify_region, scaled_set
 
-    out: dict = {}
+    out: dict = {"date": time.strftime("%Y-%m-%dT%H:%M:%S+00:00", time.gmtime()),
+                 "command": " ".join(["python experiments/region_of_validity.py", *sys.argv[1:]])}
     p = InvertedPendulum()
     d = design(p, p.default_lam())
     box = InitialSet.box([-0.1, -0.1], [0.1, 0.1])
@@ -66,7 +69,9 @@ def main() -> None:
     res = simulate(arm.sample(a.n_arm, seed=0).plant, PDC.from_design(da), make_config(5.0), x0=x0)
     peak = float(np.max(np.abs(np.asarray(res.u))))
     out["flexible_arm"] = {"certified_u": ca.input_bound.mu[0], "simulated_peak_u": peak, "n": a.n_arm,
+                           "initial_box": [list(map(float, arm.initial_set().box_lo)), list(map(float, arm.initial_set().box_hi))],
                            "ratio": ca.input_bound.mu[0] / peak}
+    out["seconds"] = time.perf_counter() - t_start
     print(json.dumps(out, indent=1))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1))

@@ -811,3 +811,101 @@ BLOCKS.update({
     "own-plant-region": (own_plant_region, ("own_plant",)),
     "own-plant-limits": (own_plant_limits, ("own_plant",)),
 })
+
+
+# ---------------------------------------------------------------- docs/METHOD.md sections 12 and 15
+SOURCES.update({n: f"docs/benchmarks/{n}.json" for n in ("peak_dilation", "region_of_validity")})
+
+
+def method_peak_dilation(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12, form (c): Example 1's effort peak gain at two dilations
+    (docs/benchmarks/peak_dilation.json)."""
+    e1 = data["peak_dilation"]["example1"]
+    s5, s1 = e1["dilation"]["5"], e1["dilation"]["1"]
+    return (f"On Example 1 (`python experiments/peak_dilation.py` -> `docs/benchmarks/peak_dilation.json`; the "
+            f"effort channel minimized as a peak channel, lambda = {num(e1['lam'])}), s = 5 certifies an effort "
+            f"peak gain of {num(s5['gamma_effort'])} ({_cert(s5)}) where s = 1 gives {num(s1['gamma_effort'])} "
+            f"({_cert(s1)}); the true worst gains of the two designs' pair loops are {num(s5['worst_pair_effort'])} "
+            f"and {num(s1['worst_pair_effort'])}.")
+
+
+def method_peak_pendulum_gain(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12, form (c)'s conservatism on the pendulum
+    (docs/benchmarks/peak_dilation.json)."""
+    pe = data["peak_dilation"]["pendulum"]
+    fc, cx = pe["form_c"], pe["common_x"]
+    return (f"On the pendulum (lambda = {num(pe['lam'])}, the same script), the certified peak gain of the effort "
+            f"channel is {num(fc['gamma_effort'])} ({_cert(fc)}), against a common-X bound of "
+            f"{num(cx['gamma_effort'])} for the same gains (`certify_gains`, form (b); {_cert(cx)}) and a true "
+            f"worst of {num(fc['worst_pair_effort'])} over the pair loops ({num(fc['worst_blend_effort'])} over the "
+            f"blended grid).")
+
+
+def method_peak_input_bound(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the pendulum's certified input bound against simulated peaks."""
+    o = data["own_plant"]
+    p = o["peak"]
+    sim = p["simulated"]
+    hi = p["initial_box"][1]
+    return (f"On the pendulum with u_max = {num(p['input_bound_asked_N'])} N and |theta| <= {num(hi[0])}, "
+            f"|theta'| <= {num(hi[1])} (docs/OWN_PLANT.md; {_own_run(o)}), {p['cases']} cases of the nonlinear "
+            f"plant without a gust peak at {num(sim['pdc']['peak_u_N'], 4)} N with PDC and "
+            f"{num(sim['smc']['peak_u_N'], 4)} N with the sliding-mode law (saved times), against the certified "
+            f"{num(p['input_bound_N'], 4)} N ({_cert(p)}).")
+
+
+def method_switching_share(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the switching term's measured share of the sliding-mode command."""
+    o = data["own_plant"]
+    p = o["peak"]
+    sim = p["simulated"]
+    sw = sim["smc"].get("switching_share")
+    if not sw:
+        return f"The run ({_own_run(o)}) holds no switching share."
+    return (f"The certified bound is {num(p['input_bound_N'], 4)} N; the peak of the equivalent-control part is "
+            f"{num(sw['peak_u_eq_N'], 4)} N and of the whole command {num(sim['smc']['peak_u_N'], 4)} N. Per "
+            f"case, max_t |u_sw| / max_t |u| has a median of {num(sw['median_percent'], 2)}% and a maximum of "
+            f"{num(sw['max_percent'], 2)}% ({p['cases']} cases; {_own_run(o)}).")
+
+
+def method_region_pendulum(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 15: the pendulum's region certificate and its simulated cross-check
+    (docs/benchmarks/region_of_validity.json; the guide's run in docs/results/own_plant.json)."""
+    r = data["region_of_validity"]
+    pe = r["pendulum"]
+    hi = pe["declared_box"][1]
+    s = pe["largest_scale"]
+    ins, out = pe["certified_box"], pe["twice_certified_box"]
+    g = data["own_plant"]["region"]
+    return (f"Measured (`python experiments/region_of_validity.py` -> `docs/benchmarks/region_of_validity.json`, "
+            f"its run of `{r['date'][:10]}`; the pendulum's default design, declared box |theta|, |theta'| <= "
+            f"{num(hi[0])}, gust peak W = {num(pe['disturbance']['size'])} rad/s^2): "
+            f"{'certified' if pe['verified'] else '**not certified**'} with face ratio {num(max(pe['face_ratios']))} "
+            f"at the line-searched alpha = {num(pe['alpha'])}; largest certified box {num(s)} x the declared one "
+            f"(|theta|, |theta'| <= {dv(s * hi[0])}) at W = {num(pe['disturbance']['size'])}, largest certified gust "
+            f"{num(pe['largest_disturbance'])} rad/s^2 from the declared box. Of {ins['n']} cases (masses uniform in "
+            f"their box, initial states uniform in the largest certified box, its vertices first, the plant's "
+            f"sin^2 gust of peak {num(pe['disturbance']['size'])}, PDC law, 5 s), "
+            f"{'none leaves' if ins['left'] == 0 else str(ins['left']) + ' leave'} the region (the worst reaches "
+            f"{num(ins['worst_ratio'])} of theta_max); from twice that box {out['left']} of {out['n']} do. The "
+            f"guide's run (docs/OWN_PLANT.md; {_own_run(data['own_plant'])}) gives {g['certified_box']['left']} of "
+            f"{g['certified_box']['n']} and {g['twice_certified_box']['left']} of {g['twice_certified_box']['n']}.")
+
+
+def method_region_arm(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 15: the flexible arm's certified input bound against its simulated peak."""
+    a = data["region_of_validity"]["flexible_arm"]
+    lo, hi = a["initial_box"]
+    return (f"For the arm it certifies |u| <= {num(a['certified_u'])} N m from the box |q1|, |q2| <= {num(hi[0])} rad, "
+            f"|q1'|, |q2'| <= {num(hi[1])} rad/s; the simulated peak over {a['n']} cases from the box is "
+            f"{num(a['simulated_peak_u'])} N m (ratio {num(a['ratio'], 3)}; `docs/benchmarks/region_of_validity.json`).")
+
+
+BLOCKS.update({
+    "method-peak-dilation": (method_peak_dilation, ("peak_dilation",)),
+    "method-peak-pendulum-gain": (method_peak_pendulum_gain, ("peak_dilation",)),
+    "method-peak-input-bound": (method_peak_input_bound, ("own_plant",)),
+    "method-switching-share": (method_switching_share, ("own_plant",)),
+    "method-region-pendulum": (method_region_pendulum, ("region_of_validity", "own_plant")),
+    "method-region-arm": (method_region_arm, ("region_of_validity",)),
+})
