@@ -909,3 +909,25 @@ BLOCKS.update({
     "method-region-pendulum": (method_region_pendulum, ("region_of_validity", "own_plant")),
     "method-region-arm": (method_region_arm, ("region_of_validity",)),
 })
+
+
+SOURCES["bump_certificate"] = "docs/benchmarks/bump_certificate.json"
+
+
+def method_bump_measured(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the bump certificate's quick and full configurations
+    (docs/benchmarks/bump_certificate.json)."""
+    b = data["bump_certificate"]
+    L = ["| configuration | cells (1/ms x 1/muf x 1/mur) | step | stroke | tire load | force | seconds |",
+         "|---|---|---|---|---|---|---|"]
+    for name, label in (("quick", "quick (`reproduce --quick`)"), ("full", "full")):
+        r = b[name]
+        m = r["by_metric"]
+        step = f"{r['dt']:.0e}".replace("e-0", "e-")
+        L.append(f"| {label} | {' x '.join(str(c) for c in r['cells'])} | {step} s | "
+                 f"{num(m['max_stroke_ratio'])} | {num(m['max_tire_load_ratio'])} | **{num(m['max_force_ratio'])}** | "
+                 f"{num(r['seconds'])} |")
+    return "\n".join(L)
+
+
+BLOCKS.update({"method-bump-measured": (method_bump_measured, ("bump_certificate",))})
