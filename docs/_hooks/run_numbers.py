@@ -931,3 +931,25 @@ def method_bump_measured(data: dict, dv: Derived) -> str:
 
 
 BLOCKS.update({"method-bump-measured": (method_bump_measured, ("bump_certificate",))})
+
+
+SOURCES["bump_scan"] = "docs/benchmarks/bump_scan.json"
+
+
+def method_bump_scan(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: each scanned peak design's bump bound, the pick in bold
+    (docs/benchmarks/bump_scan.json)."""
+    b = data["bump_scan"]
+    rows = b["lambda_scan"]
+    pick = b["pick_bump_bound"]
+
+    def cell(r):
+        v = num(r["bump_bound"]) if r.get("bump_verified") else f"{num(r['bump_bound'])} (not certified)"
+        return f"**{v}**" if r["lam"] == pick else v
+
+    return "\n".join(["| lambda | " + " | ".join(num(r["lam"]) for r in rows) + " |",
+                      "|---|" + "---|" * len(rows),
+                      "| certified bump bound | " + " | ".join(cell(r) for r in rows) + " |"])
+
+
+BLOCKS.update({"method-bump-scan": (method_bump_scan, ("bump_scan",))})
