@@ -1,4 +1,4 @@
-"""Issue 26, measured: the region-of-validity certificate of the pendulum's default design
+"""Measured: the region-of-validity certificate of the pendulum's default design
 (synthesis/region.py) against 4096 simulated cases, and the flexible arm's input bound
 (tests/_flexible_arm.py) against 1024. Writes docs/benchmarks/region_of_validity.json (committed; the source of
 docs/METHOD.md section 15's figures).
