@@ -75,9 +75,19 @@ def compile_counter():
     jax.monitoring.unregister_event_duration_listener(c._event)
 
 
+#: the longest files of the fast set (minutes on 2 cores: `reproduce --quick`, the notebooks),
+#: run first: pytest-xdist hands tests out in collection order, so a long test collected
+#: last becomes the suite's tail on one worker while the other idles (only these two: the
+#: first chunk of tests goes to one worker, which must not get more than half of the work)
+LONG_FIRST = ("test_reproduce.py", "test_notebooks.py")
+
+
 def pytest_collection_modifyitems(config, items):
     """Slow tests (`-m slow`) get a longer hang timeout than the fast set's (pyproject.toml:
-    timeout = 900 s) unless they set their own with @pytest.mark.timeout."""
+    timeout = 900 s) unless they set their own with @pytest.mark.timeout; the files of
+    `LONG_FIRST` are moved to the front (stable: the order inside each group is kept)."""
     for item in items:
         if item.get_closest_marker("slow") is not None and item.get_closest_marker("timeout") is None:
             item.add_marker(pytest.mark.timeout(3600))
+    rank = {name: i for i, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda it: rank.get(it.path.name, len(LONG_FIRST)))
