@@ -102,20 +102,8 @@ class CertifiedParametrization(AbstractParametrization):
         the Newton decrement^2 of the last step is below `tol` (centred to about tol / 2 in
         barrier value); feasible in, feasible out."""
         K = self.gains(theta)
-        out = []
-        for b, v in zip(self.barriers, theta.cert, strict=True):
-            def body(c, b=b):
-                i, w, _ = c
-                w, dec = b.newton_step(K, w)
-                return i + 1, w, dec
-
-            def cond(c):
-                i, _, dec = c
-                return (i < iters) & ~(dec < tol)
-
-            _, v, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), v, jnp.asarray(jnp.inf, v.Xs.dtype)))
-            out.append(v)
-        return CertifiedEntries(theta.free, tuple(out), None if self.region is None else
+        out = tuple(_centre(b, K, v, iters, tol) for b, v in zip(self.barriers, theta.cert, strict=True))
+        return CertifiedEntries(theta.free, out, None if self.region is None else
                                 _centre(self.region, K, theta.region, iters, tol))
 
     def predict(self, base: CertifiedEntries, cand: CertifiedEntries) -> CertifiedEntries:
