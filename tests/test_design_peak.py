@@ -167,11 +167,16 @@ def _fixed_k_peak(sys, K, c):
     return float(np.sqrt(g.value))
 
 
-@pytest.mark.slow
 def test_example1_effort_as_peak_channel():
+    """Also the polish of eq. (49): the solver meets B1_perp (A_j - lam I) V_j = 0 only to its
+    tolerance (Lemma 3 residual 1.1e-6 here before V_j was projected onto range(M_j))."""
     ms = MassSpring()
     d = design(ms, -10.0, Specification(objective="effort", peak=("effort",)), solver=CLA)
     assert d.verified, d.reasons
+    sys0 = ms.ts_model().to_system()
+    for j in range(sys0.r):
+        s = np.linalg.svd(sys0.A[j] + sys0.B1[j] @ d.K[j] + 10.0 * np.eye(sys0.n), compute_uv=False)
+        assert s[-1] <= 1e-12 * max(s[0], 1.0)
     ch = d.certificate.channels["effort"]
     assert ch.norm == "peak" and ch.gamma <= 1.0
     sys = ms.ts_model().to_system()

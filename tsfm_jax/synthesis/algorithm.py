@@ -28,7 +28,7 @@ from ._result import Design, FailedDesign
 from ._specification import Specification, default_spec, resolve
 from ._system import as_system, check_lam
 from .certify import certify_design
-from .eigenstructure import gains_from_slack, null_basis
+from .eigenstructure import gains_from_slack, null_basis, structured_slack
 from .h2 import EPS, DesignProblem
 from .input_bound import design_input_bound_fallback
 from .region import region_check_of
@@ -182,14 +182,18 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
     X = {c: sc.unscale_x(x) for c, x in out.X.items()}
     Z = out.Z
     X_input = None if out.X_input is None else sc.unscale_x(out.X_input)
-    K = gains_from_slack(G, Y)
     m = sys.m
     if structured:
+        # eq. (49) holds in the solve only to the solver's tolerance: project V_j onto range(M_j)
+        # (H_j = M_j^+ V_j, M_j has full column rank) and rebuild G_j, Y_j by eq. (50), so that
+        # Lemma 3 holds for K = Y G^-1 to rounding; the certificate then checks the LMIs on these
         M, N = null_basis(sys.A, sys.B1, lam)
-        H = np.linalg.pinv(M) @ G[:, :, :m]  # H_j = M_j^+ V_j (M_j has full column rank)
+        H = np.linalg.pinv(M) @ G[:, :, :m]
         L, F = G[:, :, m:], Y[:, :, m:]
+        G, Y = structured_slack(M, N, H, L, F)
     else:
         M = N = H = L = F = None
+    K = gains_from_slack(G, Y)
     tc = time.perf_counter()
     st.say("sliding surfaces and a-posteriori certificate")
     S, res = surfaces_from_gains(sys.A, sys.B1, K, lam)
