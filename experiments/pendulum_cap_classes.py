@@ -14,7 +14,7 @@ Dirichlet points; Lyapunov solves at every candidate, a log barrier and the same
 so it shows what the cost would be if a certificate were exact on that grid.
 
     python experiments/pendulum_cap_classes.py --out results/pendulum_cap_classes \
-        [--factors 1,1.5,3,10] [--steps 20] [--cases 8] [--heldout 32]
+        [--factors 1,1.5,3,10] [--steps 20] [--cases 8] [--heldout 32] [--update]
 
 Writes --out/summary.json and --out/cap_classes.png.
 """
@@ -22,6 +22,7 @@ Writes --out/summary.json and --out/cap_classes.png.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
@@ -157,6 +158,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--cases", type=int, default=8)
     ap.add_argument("--heldout", type=int, default=32)
+    ap.add_argument("--update", action="store_true",
+                    help="replace only these factors' rows in --out/summary.json (same settings), keep the others")
     args = ap.parse_args(argv)
     factors = [float(f) for f in args.factors.split(",")]
     if any(not f >= 1.0 for f in factors):
@@ -169,7 +172,19 @@ def main(argv=None) -> dict:
     model = plant.ts_model()
     g0 = float(certify_fixed(model, d.K, d).gamma["angle"])
     g_tanaka = float(certify_fixed(model, d.K, d, relaxation=Tanaka()).gamma["angle"])
-    rows = []
+    rows, kept = [], []
+    if args.update:  # keep the other factors' rows of an earlier run with the same settings
+        prev = json.loads((out / "summary.json").read_text())
+        if prev["settings"] != s:
+            ap.error(f"--update: {out / 'summary.json'} has settings {prev['settings']}, this run {s}")
+        kept = [r for r in prev["runs"] if r["factor"] not in factors]
+
+    def save(rows):
+        allrows = sorted(kept + rows, key=lambda r: (r["factor"], list(CLASSES).index(r["curve"])))
+        write_json(out / "summary.json", {"settings": s, "start_gamma_angle": {"default": g0, "tanaka": g_tanaka},
+                                          "runs": allrows})
+        return allrows
+
     for f in factors:
         caps = {"angle": f * g0, "effort": effort_bound}
         for name, cls in CLASSES.items():
@@ -179,14 +194,15 @@ def main(argv=None) -> dict:
                 print(f"c {f:g} {name}: held-out {row['heldout_before']:.4g} -> {row['heldout_after']:.4g} "
                       f"({100 * row['heldout_change']:+.2f}%), true angle after {row['truth_after']['angle']:.5g} "
                       f"(dense grid {row['truth_after_dense_grid']['angle']:.5g}), {row['seconds']:.0f} s", flush=True)
+                save(rows)
                 continue
             row = {"factor": f, "curve": name, **one(plant, d, s, caps, cls)}
             rows.append(row)
             print(f"c {f:g} {name}: held-out {row['heldout_before']:.4g} -> {row['heldout_after']:.4g} "
                   f"({100 * row['heldout_change']:+.2f}%), angle after {row['gamma_after']['angle']:.5g} "
                   f"(cap {f * g0:.5g}), verified {row['verified_after']}, {row['seconds']:.0f} s", flush=True)
-            write_json(out / "summary.json", {"settings": s, "start_gamma_angle": {"default": g0, "tanaka": g_tanaka},
-                                              "runs": rows})
+        save(rows)
+    rows = save(rows)
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for name in CLASSES:
         pts = [(r["factor"], 100 * r["heldout_change"]) for r in rows if r["curve"] == name]

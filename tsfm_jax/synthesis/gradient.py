@@ -223,7 +223,6 @@ class GammaAnalysis:
         + D_i' L21^c); stationarity in P_k: sum_c [sum_t w_t (Acl_t L11^c + L11^c Acl_t')
         + d_k L11^c] = sum_(i,k) (W21 B2_i' + B2_i W21' + W22) over the G_ik duals."""
         s, sc, n = self.ssys, self.scaling, self.sys.n
-        prob = d["problem"]
         g = float(d["g"].value)
         Ps = np.stack([np.asarray(x.value, float) for x in d["X"]])
         Ps = 0.5 * (Ps + np.swapaxes(Ps, 1, 2))
@@ -254,18 +253,7 @@ class GammaAnalysis:
             Wsum[k] += W21 @ B2c[i].T + B2c[i] @ W21.T + W22
             slack = _fl.gram_num(Ps[k], B2c[i], Zv) - self.eps * np.eye(W.shape[0])
             comp += abs(float(np.sum(W * slack)))
-        nu = float(np.asarray(d["trace"].dual_value))
-        comp += abs(nu * (1.0 - float(np.trace(Zv))))
-        st_P = float(np.linalg.norm(dLdP - Wsum) / max(np.linalg.norm(Wsum), np.linalg.norm(dLdP), 1e-300))
-        grad = grad_s * sc.t[None, None, :] / sc.tu[None, :, None]
-        P = _fl.unscale_p(Ps, sc.t)
-        main, gram, trz = analysis_margins(self.sys, K, {c: P}, {c: Zv}, {c: g}, self.relaxation, self.lyapunov)[c]
-        kkt = {"complementarity": comp / max(abs(g), 1e-300), "stationarity_gamma": abs(st_g),
-               "stationarity_X": st_P, "dual_margin": dual_psd_margin(prob), "lmi_margin": float(main),
-               "gram_margin": float(gram)}
-        return ChannelGradient(
-            name=c, gamma=g, grad=grad, X=P, Z=Zv, trace_Z=float(trz), status=info["status"],
-            iterations=info["iterations"], solve_seconds=info["solve_seconds"], kkt=kkt)
+        return self._result(c, K, d, info, g, _fl.unscale_p(Ps, sc.t), Zv, grad_s, comp, st_g, dLdP, Wsum)
 
     def solve(self, K) -> dict[str, ChannelGradient]:
         """{channel: ChannelGradient} at the gains K "r m n" (unscaled). Raises DesignError
@@ -318,14 +306,23 @@ class GammaAnalysis:
             Wsum[k] += 0.5 * (W[:n, :n] + W[:n, :n].T)
             slack = lmi.gram_num(Xs[k], B2c[i], Zv) - self.eps * np.eye(W.shape[0])
             comp += abs(float(np.sum(W * slack)))
+        return self._result(c, K, d, info, g, sc.unscale_x(Xs if self.pd else Xs[0]), Zv, grad_s, comp, st_g,
+                            dLdX, Wsum)
+
+    def _result(self, c, K, d, info, g, X, Zv, grad_s, comp, st_g, dLdX, Wsum) -> ChannelGradient:
+        """The KKT record and the ChannelGradient of channel c, from the sums both Lyapunov
+        forms accumulate: grad_s (d gamma / dK in the scaled coordinates), the
+        complementarity comp so far (the trace constraint's is added here), st_g = 1 - sum
+        tr L22, and the stationarity in X (dLdX against the Gram duals' Wsum). X: the
+        returned (unscaled) Lyapunov variable of the channel."""
+        sc = self.scaling
         nu = float(np.asarray(d["trace"].dual_value))
         comp += abs(nu * (1.0 - float(np.trace(Zv))))
         st_X = float(np.linalg.norm(dLdX - Wsum) / max(np.linalg.norm(Wsum), np.linalg.norm(dLdX), 1e-300))
         grad = grad_s * sc.t[None, None, :] / sc.tu[None, :, None]
-        X = sc.unscale_x(Xs if self.pd else Xs[0])
         main, gram, trz = analysis_margins(self.sys, K, {c: X}, {c: Zv}, {c: g}, self.relaxation, self.lyapunov)[c]
         kkt = {"complementarity": comp / max(abs(g), 1e-300), "stationarity_gamma": abs(st_g),
-               "stationarity_X": st_X, "dual_margin": dual_psd_margin(prob), "lmi_margin": float(main),
+               "stationarity_X": st_X, "dual_margin": dual_psd_margin(d["problem"]), "lmi_margin": float(main),
                "gram_margin": float(gram)}
         return ChannelGradient(
             name=c, gamma=g, grad=grad, X=X, Z=Zv, trace_Z=float(trz), status=info["status"],
