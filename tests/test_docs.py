@@ -220,9 +220,10 @@ JARGON = re.compile(r"\b(today|today's|issues?|targets?|main job|flat face|dense
 @pytest.mark.parametrize("page", [README, *sorted(p for p in DOCS.glob("*.md") if p.name not in BOX_PENDING)],
                          ids=lambda p: p.name)
 def test_user_pages_speak_of_the_package_not_its_development(page):
-    # the generated parts (api.md, cli.md) quote the code's docstrings and help: their words
-    # are the API's (a registry row's `target`, `tune(..., dense=)`), checked where they are written
-    text = re.sub(r"<!-- tsfm:(\w+)[^>]*-->\n.*?<!-- /tsfm:\1 -->", "", page.read_text(), flags=re.S)
+    # the generated parts of api.md, cli.md and benchmarks.md quote the code's docstrings and
+    # help: their words are the API's (a registry row's `target`, `tune(..., dense=)`), checked
+    # where they are written; the run-figure blocks (`tsfm:numbers`) are page prose and checked
+    text = re.sub(r"<!-- tsfm:(cli|api|benchmarks)\b[^>]*-->\n.*?<!-- /tsfm:\1 -->", "", page.read_text(), flags=re.S)
     found = [m.group(0) for m in JARGON.finditer(text)]
     assert not found, f"{page.name}: {found}"
     if "PSD cone dimension" in text and page.name != "glossary.md":  # a solver's word: defined there

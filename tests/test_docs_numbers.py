@@ -165,3 +165,100 @@ def test_the_own_plant_guide_quotes_its_run_from_blocks():
     names = {n for p, n, _ in blocks() if p.name == "OWN_PLANT.md"}
     assert names == {n for n in hook().BLOCKS if n.startswith("own-plant-")}
     assert {"own-plant-peak", "own-plant-region", "own-plant-limits"} <= names
+
+
+# ------------------------------------------- no run figure typed into a page's prose
+#: the pages whose prose is written by hand (cli.md, api.md and benchmarks.md are generated)
+PROSE_PAGES = [p for p in PAGES if p.name not in ("cli.md", "api.md", "benchmarks.md")]
+#: a decimal figure, a power of ten or a percent: what a measured number is written as
+TYPED = re.compile(r"(?<![\w.])(\d+\.\d+(?:e[-+]?\d+)?%?|\d+e[-+]?\d+|\d+%)")
+GENERATED = re.compile(r"<!-- tsfm:([\w-]+)[^>]*-->\n.*?<!-- /tsfm:\1 -->", flags=re.S)
+#: the decimal numbers a page writes outside its blocks, each an input or a constant (a model's
+#: parameter, a setting, a tolerance, a threshold, a version), never what a run measured. A
+#: figure a run produced belongs in a `tsfm:numbers` block rendered from that run's JSON.
+INPUTS = {
+    "README.md": {"3.11": "the Python version"},
+    "getting_started.md": {"3.11": "the Python version"},
+    "index.md": {"3.11": "the Python version"},
+    "METHOD.md": {
+        "0.1": "Example 1's matched term and region, Example 2's bump height and stroke limit",
+        "0.01": "Example 1's disturbance amplitude", "39.6": "muf's box", "40.4": "muf's box",
+        "44.55": "mur's box", "45.45": "mur's box", "0.5": "Example 2's matched term, a design setting of alpha",
+        "2.5": "the bump's length", "1.5": "a cap factor asked", "0.3": "a test's declared box",
+        "0.99": "a test's asserted face ratio", "0.5%": "a test's tolerance", "1%": "the rates' widening",
+        "0.10": "a jax version", "1e-3": "an order of magnitude of the pendulum's gamma",
+        "1e-5": "a tolerance", "1e-6": "a tolerance", "1e-7": "a margin", "1e-9": "a shrink",
+        "1e-10": "a solver tolerance",
+        # the pendulum's open-loop eigenvalues, checked against the model below
+        "4.34": "an open-loop eigenvalue of the pendulum's rules",
+        "3.90": "an open-loop eigenvalue of the pendulum's rules"},
+    "OWN_PLANT.md": {"2.0": "the guide's default mass", "0.1": "a declared box, the cost's weight",
+                     "0.2": "the reference's amplitude", "0.3": "the declared initial box",
+                     "0.5": "the region, the declared initial box", "1e-12": "a tolerance", "1e-10": "a tolerance"},
+    "READING.md": {"0.5": "Example 1's damping, the reference's frequency", "0.2": "Example 1's initial state",
+                   "0.1": "Example 1's initial state, the stroke limit", "0.3": "the reference's amplitude",
+                   "1.3": "ref. [30]'s l1", "1.5": "ref. [30]'s l2", "7.71": "the paper's gamma"},
+    "SOLVERS.md": {"1e-7": "a solver's default tolerance"},
+    "gallery.md": {"0.1": "the stroke limit"},
+    "reproduce.md": {"0.5": "a stability guard, the pendulum's region", "0.01": "the default guard",
+                     "1.5": "the pendulum's mass box", "2.5": "the pendulum's mass box",
+                     "0.3": "an initial angle", "0.2": "the reference's amplitude"},
+    "usage.md": {"1e-3": "a range of magnitudes", "5e3": "a range of magnitudes", "1e-6": "a tolerance",
+                 "1e-7": "a threshold", "0.10": "a JAX version", "0.13": "an equinox version"},
+}
+#: METHOD section 13's `tune` part: its table is measured by `tsfm-jax tune`, and not yet
+#: rendered from a committed JSON (the only typed run figures left; not checked here)
+UNRENDERED = [("METHOD.md", "**`tune`**", "**What it gives, measured.**")]
+
+
+def prose(page: Path) -> str:
+    """The hand-written prose of a page: its generated parts, code blocks (fenced or indented:
+    the equations), inline code and link targets taken out."""
+    text = GENERATED.sub(" ", page.read_text())
+    for name, start, end in UNRENDERED:
+        if page.name == name and start in text:
+            i = text.index(start)
+            text = text[:i] + text[text.index(end, i):]
+    text = re.sub(r"```.*?```", " ", text, flags=re.S)
+    text = re.sub(r"^(?: {4}|\t).*$", "", text, flags=re.M)
+    return re.sub(r"`[^`\n]*`|\]\([^)]*\)", " ", text)
+
+
+def typed(text: str, allowed: dict[str, str]) -> list[str]:
+    return [t for t in TYPED.findall(text) if t not in allowed]
+
+
+@pytest.mark.parametrize("page", PROSE_PAGES, ids=lambda p: p.name)
+def test_no_run_figure_is_typed_outside_a_block(page):
+    found = typed(prose(page), INPUTS.get(page.name, {}))
+    assert not found, (f"{page.name}: decimal figures outside a tsfm:numbers block: {found}; render them from "
+                       "the run's committed JSON (docs/_hooks/run_numbers.py), or, for an input or a constant, "
+                       "list them in INPUTS with what they are")
+
+
+def test_a_typed_figure_in_the_bump_paragraph_fails():
+    """METHOD section 12's bump certificate: its measured figures are blocks; a sentence with
+    one typed back in is caught, and the allowed inputs are not figures of its JSON."""
+    text = prose(ROOT / "docs" / "METHOD.md")
+    part = text[text.index("**The bump itself"):text.index("## 13.")]
+    assert typed(part, INPUTS["METHOD.md"]) == []
+    assert {"method-bump-measured", "method-bump-findings", "method-bump-scan"} <= {
+        n for p, n, _ in blocks() if p.name == "METHOD.md"}
+    fake = part + "\nDense solves give at most force 0.9524 and a remainder of 0.0088 (2.7% of it).\n"
+    assert typed(fake, INPUTS["METHOD.md"]) == ["0.9524", "0.0088", "2.7%"]
+
+
+def test_the_pendulums_open_loop_eigenvalues_are_the_models():
+    """METHOD section 13 quotes two rules' real open-loop eigenvalues of the pendulum (lambda's
+    default box): they are the model's, recomputed here with NumPy."""
+    import numpy as np
+
+    from tsfm_jax.plants import InvertedPendulum
+    from tsfm_jax.synthesis import as_system
+
+    text = " ".join((ROOT / "docs" / "METHOD.md").read_text().split())
+    m = re.search(r"rules' eigenvalues -(\d+\.\d+) and -(\d+\.\d+)", text)
+    assert m, "METHOD section 13: the pendulum's eigenvalues are no longer quoted (drop them from INPUTS)"
+    eig = sorted({round(float(v), 2) for A in as_system(InvertedPendulum()).A for v in np.linalg.eigvals(np.asarray(A))
+                  if abs(v.imag) < 1e-12 and v.real < 0})
+    assert [f"{-v:.2f}" for v in eig] == [m.group(1), m.group(2)]

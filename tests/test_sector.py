@@ -160,7 +160,7 @@ def test_pendulum_premise_bounds_against_analytic_extremes():
     assert b2.lo <= min(z2) and b2.hi >= max(z2) and b2.hi - b2.lo < max(z2) - min(z2) + 1e-6
 
 
-# --- the rebuilt examples equal today's hand-written models ------------------------------------
+# --- the rebuilt examples equal the hand-written models ----------------------------------------
 @pytest.mark.parametrize("name,plant", [
     ("ms", MassSpring()), ("hc", HalfCar()),
     ("ms2", MassSpring(k=1.3, ka=0.7, c=0.2, X1_bound=0.8, X3_bound=1.2)), ("hc2", HalfCar(ksf=17000.0, l1=1.2)),

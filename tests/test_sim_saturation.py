@@ -212,7 +212,7 @@ def pend_law():
 
 
 @pytest.mark.slow
-def test_opt_out_is_todays_loop_bit_for_bit(pend_law):
+def test_opt_out_is_the_unlimited_loop_bit_for_bit(pend_law):
     """A pendulum with a force limit and saturate=False, and a pendulum with no limit, give
     exactly the results of the loop without limits (the same fields, bit for bit); with the
     limit applied the trajectory changes."""

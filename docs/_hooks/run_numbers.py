@@ -124,7 +124,7 @@ def headline(data: dict, dv: Derived) -> str:
     pk = s.get("example2_peak", {})
     if "error" not in pk and pk:
         sims = pk["simulations"]
-        sm, h2 = sims["peak design, sliding mode"], sims["H2 design (today's), sliding mode"]
+        sm, h2 = sims["peak design, sliding mode"], sims["H2 design, sliding mode"]
         rows.append((f"Example 2 peak-constrained design (constraint rows as one peak channel, lambda = "
                      f"{num(pk['lam'])})",
                      f"{num(pk['design_seconds']['ratio'], 2)}x the design time of the H2 design, "
@@ -534,7 +534,7 @@ def method_peak_simulated(data: dict, dv: Derived) -> str:
         return "The last full run has no peak design (`docs/results/summary.json`)."
     sims = pk["simulations"]
     sm, pdc = sims["peak design, sliding mode"], sims["peak design, PDC"]
-    h2 = sims["H2 design (today's), sliding mode"]
+    h2 = sims["H2 design, sliding mode"]
     worst = max(sm["worst_constraint_ratio"], pdc["worst_constraint_ratio"])
     below = "keeps every ratio below 1" if worst < 1 else "does not keep every ratio below 1"
     done = ("every case finished" if sm["ok_cases"] == sm["cases"] and pdc["ok_cases"] == pdc["cases"]
@@ -613,7 +613,7 @@ def method_conservatism(data: dict, dv: Derived) -> str:
                 best = f"{num(md['channels'][ch]['ratio_to_blend'], 5)} membership, {best} common"
             L.append(f"| {_CASE_NAMES.get(key, key)}, {ch} | {num(des['gamma'], 5)} | {num(des['worst_pair'], 5)} / "
                      f"{num(des['worst_blend'], 5)} | " + " | ".join(cells)
-                     + f" | {best} ({num(case['today_ratio_to_blend'][ch], 4)}) |")
+                     + f" | {best} ({num(case['default_ratio_to_blend'][ch], 4)}) |")
     L.append("")
     L += _conservatism_findings(ex1, ex2, pe, dv)
     return "\n".join(L)
@@ -641,11 +641,11 @@ def _conservatism_findings(ex1: dict, ex2: dict, pe: dict, dv: Derived) -> list[
     line += (f" (every common-X relaxation stops at {num(tan['channels']['ride']['gamma'], 4)} / "
              f"{num(tan['channels']['constraint']['gamma'], 4)})." if stops else ".")
     pdd = (ex2.get("parameter_dependent_design") or [{}])[0]
-    today = pdd.get("today_sum")
-    if today:
+    dflt = pdd.get("default_sum")
+    if dflt:
         s = tpd["channels"]["ride"]["gamma"] + tpd["channels"]["constraint"]["gamma"]
         line += (f" Re-certifying the default design's gains this way gives a certified ride + constraint of "
-                 f"{dv(s, 4)} ({dv.pct(s, today)} against the default design certificate, {num(today, 4)}; "
+                 f"{dv(s, 4)} ({dv.pct(s, dflt)} against the default design certificate, {num(dflt, 4)}; "
                  f"{_cert(tpd)}).")
     L.append(line)
     e1 = {k: _row(ex1["analysis"], k, "Common()") for k in ("EveryPair()", "Tanaka()")}
@@ -671,7 +671,7 @@ def _conservatism_findings(ex1: dict, ex2: dict, pe: dict, dv: Derived) -> list[
                  f"{num(ch['ride']['gamma'], 4)} and constraint {num(ch['constraint']['gamma'], 4)}, a certified sum "
                  f"{dv(-100 * pdd['sum_change'], 2)}% "
                  + ("below" if pdd["sum_change"] < 0 else "above")
-                 + f" the default's {num(pdd['today_sum'], 4)}, {num(ch['ride']['ratio_to_blend'], 3)}x and "
+                 + f" the default's {num(pdd['default_sum'], 4)}, {num(ch['ride']['ratio_to_blend'], 3)}x and "
                  f"{num(ch['constraint']['ratio_to_blend'], 3)}x of their own loops' blended worst (default "
                  f"{num(dsg['ride']['ratio_to_blend'], 3)}x and {num(dsg['constraint']['ratio_to_blend'], 3)}x). Its "
                  f"loops are about as good as the default's (blended worst {num(ch['ride']['worst_blend'], 4)} / "
@@ -1055,7 +1055,9 @@ def method_bump_measured(data: dict, dv: Derived) -> str:
     """docs/METHOD.md section 12: the bump certificate's quick and full configurations
     (docs/benchmarks/bump_certificate.json)."""
     b = data["bump_certificate"]
-    L = ["| configuration | cells (1/ms x 1/muf x 1/mur) | step | stroke | tire load | force | seconds |",
+    L = [f"**Measured** (`python experiments/bump_certificate.py` -> `docs/benchmarks/bump_certificate.json`; the "
+         f"shipped lambda = {num(b['lam'])} peak design; wall seconds on a shared 2-core machine, loaded):", "",
+         "| configuration | cells (1/ms x 1/muf x 1/mur) | step | stroke | tire load | force | seconds |",
          "|---|---|---|---|---|---|---|"]
     for name, label in (("quick", "quick (`reproduce --quick`)"), ("full", "full")):
         r = b[name]
@@ -1067,15 +1069,61 @@ def method_bump_measured(data: dict, dv: Derived) -> str:
     return "\n".join(L)
 
 
-BLOCKS.update({"method-bump-measured": (method_bump_measured, ("bump_certificate",))})
+_METRICS = (("stroke", "stroke"), ("tire load", "tire load"), ("force", "force"))
+
+
+def _by_metric(names: list[str], values: list[float]) -> dict[str, float]:
+    """The largest of a row list (the order of a record's `rows`) per metric."""
+    return {m: max(v for n, v in zip(names, values, strict=True) if key in n) for m, key in _METRICS}
+
+
+def method_bump_findings(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 12: the bump certificate against dense solves and the simulation,
+    and its split into the first-order term and the second-order remainder
+    (docs/benchmarks/bump_certificate.json)."""
+    b = data["bump_certificate"]
+    q, f = b["quick"], b["full"]
+    names = list(f["rows"])
+    both = q["verified"] and f["verified"]
+    dense = _by_metric(names, b["dense_worst"])
+    at = {**b["dense_corners"], **b["dense_centres"]}
+    heavy = max(at, key=lambda k: max(at[k]))
+    heaviest = ", the heaviest body" if heavy.startswith("(0.0,") else ""
+    pdc, sm = b["simulations"]["PDC"], b["simulations"]["sliding mode"]
+    done = all(s["ok_cases"] == s["cases"] for s in (pdc, sm))
+    above = sum(s["worst_constraint_ratio"] > f["bound"] for s in (pdc, sm))
+    text = ("Both verified" if both else "**Not both verified**") + (
+        f"; the energy-to-peak bound of the same design is {num(b['energy_to_peak_bound'])}.")
+    if f["verified"] and f["bound"] <= 1:
+        text += " Every constraint ratio on the bump is certified <= 1 for the PDC law and every mass of the box."
+    text += (f" Dense DOP853 solves of the frozen loops at the {dv(len(b['dense_corners']))} corners of the box and the "
+             f"{dv(len(b['dense_centres']))} full-mode cell centres give at most stroke {num(dense['stroke'])}, tire load "
+             f"{num(dense['tire load'])}, force {num(dense['force'], 4)} (at the normalized premises {heavy}"
+             f"{heaviest}). Over the bump on {b['cases']} mass-box cases the simulation gives "
+             f"{num(pdc['worst_constraint_ratio'], 4)} with PDC (stroke {num(pdc['max_stroke_ratio'])}, tire load "
+             f"{num(pdc['max_tire_load_ratio'])}) and {num(sm['worst_constraint_ratio'], 4)} with the sliding-mode law, "
+             + ("every case finished" if done else "not every case finished")
+             + (" and none above the bound." if above == 0 else ", **above the bound**."))
+    text += (f" Of the full bound ({num(f['bound'], 4)}), the largest first-order part over the cells is "
+             f"{num(f['first_order_worst'])} (pair rows and error pairs mixing one vertex's plant with another's "
+             f"gain) and the largest second-order remainder {num(f['remainder'], 2)} (quick: "
+             f"{num(q['first_order_worst'])} and {num(q['remainder'], 2)}).")
+    cen = max(b["dense_centres"], key=lambda k: max(b["dense_centres"][k]))
+    text += (f" At the full-mode cells' centres the exosystem solution's largest ratio is "
+             f"{num(f['centre_worst'], 5)} and DOP853's {num(max(b['dense_centres'][cen]), 5)} (at {cen}).")
+    return text
+
+
+BLOCKS.update({"method-bump-measured": (method_bump_measured, ("bump_certificate",)),
+               "method-bump-findings": (method_bump_findings, ("bump_certificate",))})
 
 
 SOURCES["bump_scan"] = "docs/benchmarks/bump_scan.json"
 
 
 def method_bump_scan(data: dict, dv: Derived) -> str:
-    """docs/METHOD.md section 12: each scanned peak design's bump bound, the pick in bold
-    (docs/benchmarks/bump_scan.json)."""
+    """docs/METHOD.md section 12: each scanned peak design's bump bound, the pick in bold, and
+    which lambdas it certifies <= 1 (docs/benchmarks/bump_scan.json)."""
     b = data["bump_scan"]
     rows = b["lambda_scan"]
     pick = b["pick_bump_bound"]
@@ -1084,9 +1132,23 @@ def method_bump_scan(data: dict, dv: Derived) -> str:
         v = num(r["bump_bound"]) if r.get("bump_verified") else f"{num(r['bump_bound'])} (not certified)"
         return f"**{v}**" if r["lam"] == pick else v
 
+    ok = [r["lam"] for r in rows if r.get("bump_verified") and r["bump_bound"] <= 1]
+    tw = b["pick_true_worst_gain"]
+    if ok == [tw]:
+        text = (f"Only lambda = {num(tw)}, the scan's pick by the true worst energy-to-peak gain, is certified <= 1 on "
+                "the bump")
+    elif ok:
+        text = (f"lambda = {', '.join(num(v) for v in ok)} {'is' if len(ok) == 1 else 'are'} certified <= 1 on the "
+                f"bump (the scan's pick by the true worst energy-to-peak gain: {num(tw)})")
+    else:
+        text = f"No scanned lambda is certified <= 1 on the bump (the pick by the true worst gain: {num(tw)})"
+    text += ("; by the bump bound the pick is the same." if pick == tw else
+             f"; by the bump bound the pick is lambda = {num(pick)}.")
+    text += (" The bump bound is not an LMI in the gains, so the design does not minimize it; it selects among the "
+             "scanned designs.")
     return "\n".join(["| lambda | " + " | ".join(num(r["lam"]) for r in rows) + " |",
                       "|---|" + "---|" * len(rows),
-                      "| certified bump bound | " + " | ".join(cell(r) for r in rows) + " |"])
+                      "| certified bump bound | " + " | ".join(cell(r) for r in rows) + " |", "", text])
 
 
 BLOCKS.update({"method-bump-scan": (method_bump_scan, ("bump_scan",))})

@@ -4,7 +4,7 @@ For the shipped plants' default designs (Example 1: mass-spring, lam = -10, gamm
 gamma_effort <= 1; Example 2: half-car, lam = -30, gamma_ride + gamma_constraint; the
 inverted pendulum's design_spec at lam = -4), per channel:
 
-- the design gamma (today's certificate: form (c), every ordered pair, common X);
+- the design gamma (the default certificate: form (c), every ordered pair, common X);
 - the analysis gamma of the same gains (certify_gains: the gains fixed, the smallest
   certified gamma) for each relaxation x Lyapunov class that applies (ParameterDependent
   only where the premises are constant parameters: Example 2), with its wall time;
@@ -13,12 +13,12 @@ inverted pendulum's design_spec at lam = -4), per channel:
 
 Example 2 with `ParameterDependent()` in the design (form (c), slack G_j per gain rule,
 the relaxation over (plant rule, Lyapunov index)): design gammas, their sum against
-today's certified sum, and each channel's ratio to its own loops' blended worst.
+the default design's certified sum, and each channel's ratio to its own loops' blended worst.
 
 Cost: wall time and LMI block count of the analysis SDP per class on Example 2 (8 rules)
 and on a 16-rule model of the half-car's size (experiments/benchmarks/design.py's
 rules_model(16): front damping as a fourth premise), and the largest Polya degree whose
-time stays within 5x of `EveryPair()`'s (today's) on Example 2.
+time stays within 5x of `EveryPair()`'s (the default's) on Example 2.
 
 The pendulum with `MembershipDependent()` (its premises read the state): the analysis
 gamma of the same gains with P(h) = sum_k h_k P_k, the rates |dh_k/dt| <= phi_k sampled on
@@ -107,11 +107,11 @@ def _design_row(name, model, lam, spec, max_degree):
               flush=True)
     best = {c: min(a["channels"][c]["ratio_to_blend"] for a in row["analysis"] if a["verified"]) for c in chans}
     row["best_ratio_to_blend"] = best
-    row["today_ratio_to_blend"] = {c: row["design"][c]["gamma"] / row["design"][c]["worst_blend"] for c in chans}
+    row["default_ratio_to_blend"] = {c: row["design"][c]["gamma"] / row["design"][c]["worst_blend"] for c in chans}
     return row, d
 
 
-def _pd_design(model, lam, today, relaxations) -> list:
+def _pd_design(model, lam, default, relaxations) -> list:
     out = []
     for rel in relaxations:
         spec = dataclasses.replace(model.design_spec(), relaxation=rel, lyapunov=ParameterDependent())
@@ -120,13 +120,13 @@ def _pd_design(model, lam, today, relaxations) -> list:
         wall = time.perf_counter() - t0
         ch = _channels(d.certificate)
         total = sum(v["gamma"] for v in ch.values())
-        today_sum = sum(v["gamma"] for v in today.values())
+        default_sum = sum(v["gamma"] for v in default.values())
         out.append({"relaxation": str(rel), "lyapunov": "ParameterDependent()", "verified": d.verified,
                     "reasons": d.reasons, "seconds": wall, "n_psd": d.spec.extra.get("n_psd"), "channels": ch,
-                    "sum": total, "today_sum": today_sum, "sum_change": total / today_sum - 1.0})
+                    "sum": total, "default_sum": default_sum, "sum_change": total / default_sum - 1.0})
         print(f"PD design {rel}: {wall:.1f} s, verified {d.verified}, "
               + ", ".join(f"{c} {v['gamma']:.5g} ({v['ratio_to_blend']:.3f}x)" for c, v in ch.items())
-              + f", sum {total / today_sum - 1:+.1%}", flush=True)
+              + f", sum {total / default_sum - 1:+.1%}", flush=True)
     return out
 
 

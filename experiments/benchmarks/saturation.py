@@ -5,7 +5,7 @@ road, 3 s, rtol 1e-6, atol 1e-9, 301 saved points), run as `tsfm_jax.sim.sweep` 
 (`batch_rollout` + metrics, one chunk) on `--cases` load cases, in four variants timed
 interleaved in the same process (median of `--reps` warm runs each):
 
-- "no_limits": `HalfCar()` (no `actuator_limits()`: today's loop, the baseline);
+- "no_limits": `HalfCar()` (no `actuator_limits()`: the loop without limits, the baseline);
 - "limits_off": actuator limits declared, `make_config(..., saturate=False)` (the opt-out:
   the same computation as the baseline, so its ratio shows the timing noise);
 - "limits_inactive": limits +-force_max (2000 N) applied; the clip runs in every stage;

@@ -273,7 +273,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     on every constraint ratio over the bump; it holds as a ratio <= 1 when gamma <= 1 / W.
     Returns the summary dict (`bound` = 1 / W, `road_energy`, `design`, `certified_gain`,
     `true_worst_gain` (Gramians), `bound_on_bump`, `bound_holds`, `ride_true_worst_h2sq`,
-    `simulations` per law, `design_seconds` against today's Example 2 design, `bump` (the
+    `simulations` per law, `design_seconds` against the default Example 2 design, `bump` (the
     certificate along the bump itself, `bump_certificate`, checked against the PDC
     simulation), `bump_bound_holds`, `holds`: a certified bound <= 1 of either kind and the
     sliding-mode simulation's ratios <= 1 on every case), `claims` (`bump_claim`: the
@@ -285,7 +285,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     even by 1.5 x the smallest, is infeasible: the ride channel's eq. (33) blocks (s = 1) and
     the peak blocks share G_j.
 
-    h2: (design, seconds) of today's H2 design at lambda = -30 when example 2 has made it
+    h2: (design, seconds) of the default H2 design at lambda = -30 when example 2 has made it
     (not designed again); None: designed here."""
     out = Path(out)
     fdir = out / "example2_peak"
@@ -298,7 +298,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
                  "spec": "minimize the energy-to-peak gain of every row of the constraint channel (strokes, tire "
                          f"loads, forces; 1 / ||w_bump||_2 = {bound:.4g} would make every bump ratio <= 1)"}
     if h2 is None:
-        progress("example 2 (peak): today's H2 design, for the time ratio")
+        progress("example 2 (peak): the default H2 design, for the time ratio")
         t0 = time.perf_counter()
         d_h2 = design(plant, paper.EX2_LAM, plant.design_spec())
         h2 = (d_h2, time.perf_counter() - t0)
@@ -343,7 +343,7 @@ def run(out: Path, quick: bool, progress, h2: tuple | None = None) -> dict:
     cases = sample_load_cases(plant, n, seed=0)
     sims = {"peak design, sliding mode": _ratios(cases, smc_law(d), T1, n_save),
             "peak design, PDC": _ratios(cases, make_law("pdc", d), T1, n_save),
-            "H2 design (today's), sliding mode": _ratios(cases, smc_law(d_h2), T1, n_save)}
+            "H2 design, sliding mode": _ratios(cases, smc_law(d_h2), T1, n_save)}
     res["simulations"] = sims
     res["cases"], res["seed"] = n, 0
     if "error" not in res["bump"]:

@@ -149,7 +149,7 @@ def render(s: dict) -> str:
                           "design s"],
                          [["peak (constraint rows)", pk.get("certified_gain"), pk.get("bound_on_bump"),
                            pk.get("bound_holds"), (pk.get("design_seconds") or {}).get("peak")],
-                          ["H2 (today's)", None, None, None, (pk.get("design_seconds") or {}).get("h2")]]), "",
+                          ["H2 design", None, None, None, (pk.get("design_seconds") or {}).get("h2")]]), "",
                   _table(["simulated over the bump", "cases", "finished", "max stroke", "max tire load",
                           "max force", "worst ratio"],
                          [[k, v.get("cases"), v.get("ok_cases"), v.get("max_stroke_ratio"),
