@@ -116,7 +116,7 @@ def refine(plant: AbstractPlant, design: Design, *, optimizer: Optimizer = Optim
     the analysis LMI with K fixed, Lemma 3 and the design's bounds as clauses (the LMI
     design's gains are certified the same way for the "before" column); held-out comparison
     on cases drawn with another seed. A certified run returns the best certified iterate,
-    re-certified by the analysis SDP and its carried certificate checked in NumPy.
+    re-certified by the analysis SDP, and the (X, Z) its steps carried checked in NumPy.
     Bad input is a ValueError naming the argument, raised before any solve or compile.
     """
     t_start = time.perf_counter()
