@@ -170,8 +170,8 @@ def test_the_own_plant_guide_quotes_its_run_from_blocks():
 # ------------------------------------------- no run figure typed into a page's prose
 #: the pages whose prose is written by hand (cli.md, api.md and benchmarks.md are generated)
 PROSE_PAGES = [p for p in PAGES if p.name not in ("cli.md", "api.md", "benchmarks.md")]
-#: a decimal figure, a power of ten or a percent: what a measured number is written as
-TYPED = re.compile(r"(?<![\w.])(\d+\.\d+(?:e[-+]?\d+)?%?|\d+e[-+]?\d+|\d+%)")
+#: a decimal figure, a power of ten, a percent or a ratio ("3x"): what a measured number is written as
+TYPED = re.compile(r"(?<![\w.])(\d+\.\d+(?:e[-+]?\d+)?%?|\d+e[-+]?\d+|\d+%|\d+x\b)")
 GENERATED = re.compile(r"<!-- tsfm:([\w-]+)[^>]*-->\n.*?<!-- /tsfm:\1 -->", flags=re.S)
 #: the decimal numbers a page writes outside its blocks, each an input or a constant (a model's
 #: parameter, a setting, a tolerance, a threshold, a version), never what a run measured. A
@@ -218,6 +218,7 @@ def prose(page: Path) -> str:
     for name, start, end in UNRENDERED:
         if page.name == name and start in text:
             i = text.index(start)
+            assert end in text[i:], f"{name}: the unrendered part starting {start!r} no longer ends at {end!r}"
             text = text[:i] + text[text.index(end, i):]
     text = re.sub(r"```.*?```", " ", text, flags=re.S)
     text = re.sub(r"^(?: {4}|\t).*$", "", text, flags=re.M)
@@ -244,8 +245,8 @@ def test_a_typed_figure_in_the_bump_paragraph_fails():
     assert typed(part, INPUTS["METHOD.md"]) == []
     assert {"method-bump-measured", "method-bump-findings", "method-bump-scan"} <= {
         n for p, n, _ in blocks() if p.name == "METHOD.md"}
-    fake = part + "\nDense solves give at most force 0.9524 and a remainder of 0.0088 (2.7% of it).\n"
-    assert typed(fake, INPUTS["METHOD.md"]) == ["0.9524", "0.0088", "2.7%"]
+    fake = part + "\nDense solves give at most force 0.9524 and a remainder of 0.0088 (2.7% of it, 3x less).\n"
+    assert typed(fake, INPUTS["METHOD.md"]) == ["0.9524", "0.0088", "2.7%", "3x"]
 
 
 def test_the_pendulums_open_loop_eigenvalues_are_the_models():
