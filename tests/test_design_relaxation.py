@@ -19,13 +19,14 @@ import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.linalg
+from _guards import no_solve, one_line_error_before_any_solve
 
 from tsfm_jax.cli import main
 from tsfm_jax.core.initial_set import InitialSet
 from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDependent
 from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
 from tsfm_jax.plants import HalfCar, InvertedPendulum, MassSpring
-from tsfm_jax.synthesis import Design, DesignError, DesignProblem, Specification, certify_gains, design
+from tsfm_jax.synthesis import Design, DesignError, Specification, certify_gains, design
 from tsfm_jax.synthesis.gradient import GammaAnalysis
 
 RELAX = [EveryPair(), Tanaka(), Tuan(), Polya(degree=1), Polya(degree=2)]
@@ -197,11 +198,6 @@ def test_specification_records_the_classes():
     assert Specification.from_dict(old).relaxation == EveryPair()
 
 
-def _no_solve(monkeypatch):
-    monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: pytest.fail("solved an SDP"))
-    monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
-
-
 @pytest.mark.parametrize("make, match", [
     (lambda: Polya(degree=-1), "degree: expected an integer >= 0"),
     (lambda: Specification(relaxation=Tuan()), r"relaxation: Tuan\(\) needs form 'common'"),
@@ -216,10 +212,7 @@ def _no_solve(monkeypatch):
      "relaxation: expected a relaxation object"),
 ])
 def test_bad_input_is_one_line_before_any_solve(make, match, monkeypatch):
-    _no_solve(monkeypatch)
-    with pytest.raises(ValueError, match=match) as e:
-        make()
-    assert "\n" not in str(e.value)
+    one_line_error_before_any_solve(make, match, monkeypatch)
 
 
 def test_the_flag_comes_from_the_sector_declaration():
@@ -237,7 +230,7 @@ def test_the_flag_comes_from_the_sector_declaration():
     (["--relaxation", "tanaka"], r"relaxation: Tanaka\(\) needs form 'common'"),
 ])
 def test_cli_classes_exit_2_before_any_solve(argv, match, tmp_path, capsys, monkeypatch):
-    _no_solve(monkeypatch)
+    no_solve(monkeypatch)
     assert main(["design", "inverted-pendulum", "--quiet", "--out", str(tmp_path / "d.json"), *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err

@@ -28,6 +28,7 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 import scipy.optimize
+from _guards import no_solve, one_line_error_before_any_solve
 
 from tsfm_jax.cli import main
 from tsfm_jax.core.initial_set import InitialSet
@@ -35,7 +36,7 @@ from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDepende
 from tsfm_jax.core.region import Disturbance, RegionRequest
 from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
 from tsfm_jax.plants import HalfCar, InvertedPendulum
-from tsfm_jax.synthesis import DesignProblem, Specification, certify_gains, design, fuzzy_lyapunov as fl
+from tsfm_jax.synthesis import Specification, certify_gains, design, fuzzy_lyapunov as fl
 from tsfm_jax.synthesis.gradient import GammaAnalysis
 from tsfm_jax.synthesis.rates import membership_rates, rate_vertices
 from tsfm_jax.synthesis.region import certify_region
@@ -285,11 +286,6 @@ def test_a_failing_region_fails_the_md_certificate(pendulum):
 
 
 # --- bad input --------------------------------------------------------------------------------
-def _no_solve(monkeypatch):
-    monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: pytest.fail("solved an SDP"))
-    monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
-
-
 K4 = np.zeros((4, 1, 2))
 
 
@@ -317,10 +313,7 @@ K4 = np.zeros((4, 1, 2))
      "lyapunov: rate_bounds has 9 entries"),
 ])
 def test_bad_input_is_one_line_before_any_solve(make, match, monkeypatch):
-    _no_solve(monkeypatch)
-    with pytest.raises(ValueError, match=match) as e:
-        make()
-    assert "\n" not in str(e.value)
+    one_line_error_before_any_solve(make, match, monkeypatch)
 
 
 def test_specification_takes_membership_for_the_analysis_record_only():
@@ -332,7 +325,7 @@ def test_specification_takes_membership_for_the_analysis_record_only():
 
 
 def test_cli_design_refuses_membership_with_exit_2(tmp_path, capsys, monkeypatch):
-    _no_solve(monkeypatch)
+    no_solve(monkeypatch)
     assert main(["design", "inverted-pendulum", "--quiet", "--out", str(tmp_path / "d.json"),
                  "--lyapunov", "membership"]) == 2
     err = capsys.readouterr().err.strip()
