@@ -20,6 +20,13 @@ and on a 16-rule model of the half-car's size (experiments/benchmarks/design.py'
 rules_model(16): front damping as a fourth premise), and the largest Polya degree whose
 time stays within 5x of `EveryPair()`'s (today's) on Example 2.
 
+Example 2 with the alternating gain and Lyapunov steps (`Specification.alternations`,
+synthesis/alternation.py) for `ParameterDependent()` with `Tanaka()` and for `Common()` with
+`EveryPair()`: per round the certified ride and constraint gammas (analysis LMI of that
+round's gains), their sum against the default design certificate's, each channel's ratio
+to its own loops' blended worst, and the K-step / X-step seconds; the rows
+"alternation" of Example 2.
+
 The pendulum with `MembershipDependent()` (its premises read the state): the analysis
 gamma of the same gains with P(h) = sum_k h_k P_k, the rates |dh_k/dt| <= phi_k sampled on
 the invariant ellipsoid of the region certificate of REGION (|theta|, |theta'| <= 0.1, gust
@@ -28,11 +35,12 @@ with the interior-point one (IPM(tol=1e-9)) and with Clarabel at tight tolerance
 "membership" of the pendulum.
 
 Run: python experiments/benchmarks/conservatism.py [--quick] [--cost-only] [--cost-degree D]
-[--membership-only] [--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2;
+[--membership-only] [--alternation-only] [--alternations N] [--out PATH] (quick: Example 1 and the pendulum only, Polya up to degree 2;
 cost-only: the designs read from PATH, only the cost table recomputed; cost-degree: the largest
 Polya degree on the 16-rule model, default 1: degree 2 has 3876 blocks per channel there;
 membership-only: the designs read from PATH, only the pendulum's MembershipDependent rows
-recomputed and merged in).
+recomputed and merged in; alternation-only: likewise Example 2's alternation rows, N rounds,
+default 4).
 Times are wall seconds on a shared machine: read them as ratios within one run.
 """
 
@@ -130,6 +138,38 @@ def _pd_design(model, lam, today, relaxations) -> list:
     return out
 
 
+def _alternation_rows(model, lam, today_sum: float, rounds: int) -> list:
+    """Example 2's alternating designs (module docstring), one row per class."""
+    out = []
+    for rel, ly in ((Tanaka(), ParameterDependent()), (EveryPair(), Common())):
+        spec = dataclasses.replace(model.design_spec(), relaxation=rel, lyapunov=ly, alternations=rounds)
+        t0 = time.perf_counter()
+        d = design(model, lam, spec)
+        wall = time.perf_counter() - t0
+        alt = d.spec.extra["alternation"]
+        rows = []
+        for r in alt["rounds"]:
+            if "gamma" not in r:
+                rows.append(r)
+                continue
+            total = sum(r["gamma"].values())
+            rows.append({**r, "sum": total, "sum_change": total / today_sum - 1.0,
+                         "ratio_to_blend": {c: r["gamma"][c] / r["worst_blend"][c] for c in r["gamma"]}})
+        ch = _channels(d.certificate)
+        total = sum(v["gamma"] for v in ch.values())
+        out.append({"relaxation": str(rel), "lyapunov": str(ly), "alternations": rounds, "verified": d.verified,
+                    "reasons": d.reasons, "gamma_source": alt["gamma_source"], "start_gamma": alt["start_gamma"],
+                    "start_gamma_source": alt["start_gamma_source"], "design_seconds": d.seconds.get("solve_wall"),
+                    "alternation_seconds": d.seconds["alternation"], "seconds": wall, "stopped": alt["stopped"],
+                    "taken": alt["taken"], "channels": ch, "sum": total, "today_sum": today_sum,
+                    "sum_change": total / today_sum - 1.0, "rounds": rows,
+                    "lemma3_residual_max": max(x.residual for x in d.certificate.lemma3)})
+        print(f"alternation {rel} {ly}: {wall:.1f} s ({alt['stopped']}), verified {d.verified}, "
+              + ", ".join(f"{c} {v['gamma']:.5g} ({v['ratio_to_blend']:.4f}x)" for c, v in ch.items())
+              + f", sum {total / today_sum - 1:+.1%}", flush=True)
+    return out
+
+
 def _membership_rows(model, lam) -> list:
     """The pendulum's MembershipDependent analysis rows (module docstring)."""
     from tsfm_jax.synthesis.rates import rate_vertices
@@ -187,11 +227,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cost-only", action="store_true")
     ap.add_argument("--cost-degree", type=int, default=1)
     ap.add_argument("--membership-only", action="store_true")
+    ap.add_argument("--alternation-only", action="store_true")
+    ap.add_argument("--alternations", type=int, default=4)
     args = ap.parse_args(argv)
     max_degree = 2 if args.quick else 3
     res = {"platform": platform.platform(), "python": platform.python_version(), "quick": args.quick,
            "designs": {}}
-    if args.cost_only or args.membership_only:
+    if args.cost_only or args.membership_only or args.alternation_only:
         import json
 
         res = json.loads(args.out.read_text())
@@ -201,11 +243,21 @@ def main(argv=None) -> int:
         write_json(args.out, res)
         print(f"written: {args.out}")
         return 0
+    if args.alternation_only:
+        ex2 = res["designs"]["ex2_half_car"]
+        today = sum(v["gamma"] for v in ex2["design"].values())
+        ex2["alternation"] = _alternation_rows(HalfCar(), ex2["lam"], today, args.alternations)
+        res["alternation_platform"] = platform.platform()
+        write_json(args.out, res)
+        print(f"written: {args.out}")
+        return 0
     for name, model, lam, spec in ([] if args.cost_only else _cases(args.quick)):
         row, d = _design_row(name, model, lam, spec, max_degree)
         res["designs"][name] = row
         if name == "ex2_half_car":
             row["parameter_dependent_design"] = _pd_design(model, lam, row["design"], [Tanaka()])
+            row["alternation"] = _alternation_rows(model, lam, sum(v["gamma"] for v in row["design"].values()),
+                                                   args.alternations)
         if name == "pendulum":
             row["membership"] = _membership_rows(model, lam)
         write_json(args.out, res)

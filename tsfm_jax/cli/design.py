@@ -91,6 +91,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "premises are constant parameters (the half-car's masses); membership: "
                         "P(h) = sum_k h_k P_k with derived rate bounds, supported by the H2 analysis of fixed gains "
                         "only (certify_gains), so the design refuses it")
+    p.add_argument("--alternations", type=int, default=0, metavar="N",
+                   help="after the design SDP, up to N rounds of alternating gain and Lyapunov steps in the class of "
+                        "--lyapunov / --relaxation (docs/METHOD.md section 14); the gammas are then the analysis "
+                        "LMI's of the returned gains (default 0: the design SDP's own certificate; H2 channels, "
+                        "structured designs only)")
     p.add_argument("--out", default="design.json", help="output Design JSON")
     p.add_argument("--quiet", action="store_true", help="no stage messages (they are shown on a terminal only)")
     p.add_argument("--verbose", action="store_true", help="stage messages always, and the solver's iteration log")
@@ -157,7 +162,7 @@ def run(args) -> int:
         peak = (*marks, *peaks)
     spec = dataclasses.replace(base, objective=None if channels is None else tuple(channels), bounds=bounds,
                                peak=peak, structured=not args.unstructured, input_bound=input_bound,
-                               initial_set=initial_set, region=region, **classes)
+                               initial_set=initial_set, region=region, alternations=args.alternations, **classes)
     d = design(plant if region is not None else model, lam, spec, solver=from_name(args.solver, "--solver"),
                progress=False if args.quiet else (True if args.verbose else None))
     if region is not None:
@@ -246,6 +251,11 @@ def summary(d, out: str | None = None) -> str:
         what = "energy-to-peak gain (not squared)" if ch.norm == "peak" else "squared H2"
         lines.append(f"  gamma[{c}] = {g:.6g}  ({role}; true worst {what}: pairs "
                      f"{worst_pair:.6g}, blended {ch.worst_blend:.6g})")
+    alt = d.spec.extra.get("alternation")
+    if alt:
+        lines.append(f"  gammas: {alt['gamma_source']} after {alt['taken']} alternation(s) ({alt['stopped']}); the "
+                     f"design SDP's ({alt['start_gamma_source']}): "
+                     + ", ".join(f"{c} {g:.6g}" for c, g in alt["start_gamma"].items()))
     ib = cert.input_bound
     if ib is not None:
         lines.append("  input bound from the initial set: |u| <= (" + ", ".join(f"{v:.6g}" for v in ib.mu)

@@ -58,6 +58,13 @@ class Specification:
     - scaling: the power-of-two diagonals (t "n", tu "m") of synthesis/scaling.py, as tuples;
       None: computed from the model (`compute_scaling(sys, "auto")`). A `Design` records
       the ones it used.
+    - alternations: after the design SDP, up to this many rounds of the alternating gain
+      and Lyapunov steps (docs/METHOD.md section 14, synthesis/alternation.py): the
+      analysis LMI of `lyapunov` and `relaxation` with the gains fixed (X-step), then the
+      same LMIs with X fixed and the gains free on the affine set K_j M_j = N_j of Lemma 3
+      (K-step); the returned certificate is the last X-step's (the analysis LMI of the
+      returned gains). 0 (the default): the design SDP's own certificate. Structured H2
+      designs only (no peak channels, input bound or region).
 
     Peak limits (docs/METHOD.md section 12):
     - peak: the channels (each an objective or a bounded one) measured by their
@@ -116,6 +123,7 @@ class Specification:
     blend_samples: int = 32
     lmi_surfaces: bool = True
     region: RegionRequest | None = None
+    alternations: int = 0
 
     def __post_init__(self):
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -199,6 +207,7 @@ class Specification:
         if self.region is not None:
             put("region", RegionRequest.from_dict(self.region))
         put("blend_samples", _count(self.blend_samples, "blend_samples"))
+        put("alternations", _count(self.alternations, "alternations"))
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -219,7 +228,8 @@ class Specification:
                 "peak_dilation": None if self.peak_dilation is None else list(self.peak_dilation),
                 "peak_steps": self.peak_steps, "blend_samples": self.blend_samples,
                 "lmi_surfaces": self.lmi_surfaces,
-                "region": None if self.region is None else self.region.to_dict()}
+                "region": None if self.region is None else self.region.to_dict(),
+                "alternations": self.alternations}
 
     @classmethod
     def from_dict(cls, d: dict) -> Specification:
@@ -239,7 +249,8 @@ class Specification:
                    input_bound=opt("input_bound", tuple), initial_set=opt("initial_set", InitialSet.from_dict),
                    peak_beta=opt("peak_beta", float), peak_dilation=opt("peak_dilation", tuple),
                    peak_steps=int(d.get("peak_steps", 3)), blend_samples=int(d.get("blend_samples", 32)),
-                   lmi_surfaces=bool(d.get("lmi_surfaces", True)), region=opt("region", RegionRequest.from_dict))
+                   lmi_surfaces=bool(d.get("lmi_surfaces", True)), region=opt("region", RegionRequest.from_dict),
+                   alternations=int(d.get("alternations", 0)))
 
 
 def _relaxation_of(d: dict) -> AbstractRelaxation:

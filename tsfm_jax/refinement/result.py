@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from .._io import write_json
-from ..synthesis import Design
+from ..synthesis import ANALYSIS_LMI as ANALYSIS_LMI, DESIGN_LMI as DESIGN_LMI, Design
 from .config import AbstractCertification, Objective, Sampling, TrainLam, certification_from_dict
 
 _COUNTS = ("cost", "cost_max", "n_ok", "n")
@@ -135,9 +135,6 @@ class CertificateComparison:
                    design_verified=None if d.get("design_verified") is None else bool(d["design_verified"]))
 
 
-#: the problem each gamma comes from, as every output labels it
-DESIGN_LMI = "design LMI (structured slack)"
-ANALYSIS_LMI = "analysis LMI (gains fixed)"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,6 +12,8 @@ The certificate classes every LMI family takes (`EveryPair`, `Tanaka`, `Tuan`, `
 from ..core.lyapunov import Common as Common, ParameterDependent as ParameterDependent
 from ..core.relaxation import EveryPair as EveryPair, Polya as Polya, Tanaka as Tanaka, Tuan as Tuan
 from ._certificate import (
+    ANALYSIS_LMI as ANALYSIS_LMI,
+    DESIGN_LMI as DESIGN_LMI,
     H2_RTOL as H2_RTOL,
     LAM_RTOL as LAM_RTOL,
     Certificate as Certificate,

@@ -48,6 +48,12 @@ LAM_RTOL = 1e-7
 
 NORMS = ("h2sq", "hinf", "peak")
 
+#: the problem each gamma comes from, as every output labels it: the design SDP (form (c)
+#: with the structured slack) or the analysis SDP of the gains fixed (certify_gains; the
+#: refinement's certificates and the alternating design's, synthesis/alternation.py)
+DESIGN_LMI = "design LMI (structured slack)"
+ANALYSIS_LMI = "analysis LMI (gains fixed)"
+
 _WHAT = {"h2sq": "squared H2 norm", "hinf": "H-infinity norm", "peak": "energy-to-peak gain"}
 
 

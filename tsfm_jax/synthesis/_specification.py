@@ -95,5 +95,22 @@ def resolve(model, sys: System, spec: Specification | None, constant_premises: b
         region = resolved(model, region)
         if region.faces.n != sys.n:
             raise ValueError(f"region: faces of dimension {region.faces.n}, the model has n={sys.n} states")
-    return dataclasses.replace(spec, objective=objective, bounds=bounds, peak=peak, input_bound=input_bound,
-                               initial_set=iset, region=region)
+    out = dataclasses.replace(spec, objective=objective, bounds=bounds, peak=peak, input_bound=input_bound,
+                              initial_set=iset, region=region)
+    check_alternation(out)
+    return out
+
+
+def check_alternation(spec) -> None:
+    """ValueError naming `alternations` when the resolved `spec` asks for alternations the
+    K-step does not carry (synthesis/alternation.py; before any solve)."""
+    if not spec.alternations:
+        return
+    what = ("structured=False (the K-step keeps Lemma 3's K_j M_j = N_j)" if not spec.structured else
+            f"peak channels {tuple(spec.peak)}" if spec.peak else
+            "an input bound" if spec.input_bound is not None else
+            "a region of validity" if spec.region is not None else
+            "no objective channel (a feasibility problem has nothing to decrease)" if not spec.objective else None)
+    if what is not None:
+        raise ValueError(f"alternations: the alternating gain and Lyapunov steps carry structured H2 channels "
+                         f"only; this specification has {what}")

@@ -20,7 +20,6 @@ import time
 
 import numpy as np
 
-from ._certificate import SurfaceCheck
 from ._errors import DesignError
 from ._gains import Gains
 from ._relax import constant_if_needed
@@ -32,7 +31,7 @@ from .eigenstructure import gains_from_slack, null_basis, structured_slack
 from .h2 import EPS, DesignProblem
 from .input_bound import design_input_bound_fallback
 from .region import region_check_of
-from .sliding import sliding_lmi, surfaces_from_gains
+from .sliding import surface_record
 from .solver import AbstractSDPSolver, Auto, as_solver
 
 
@@ -163,11 +162,15 @@ def _design_on(problem: DesignProblem, spec: Specification, lam: float, solver: 
                 raise DesignError(f"{e} (at peak_beta {b0:.4g}; no point either at {others})" if len(betas) > 1
                                   else str(e), status=e.status, spec=e.spec) from None
             st.say(f"no point with peak_beta {b:.4g}; retrying with {betas[k + 1]:.4g}")
-    if outcome is d.certificate.solver:
-        return d
-    cert = dataclasses.replace(d.certificate, solver=outcome)
-    seconds = {**d.seconds, "total": time.perf_counter() - t0, "attempts": len(outcome.attempts)}
-    return d.replace(certificate=cert, seconds=seconds)
+    if outcome is not d.certificate.solver:
+        cert = dataclasses.replace(d.certificate, solver=outcome)
+        seconds = {**d.seconds, "total": time.perf_counter() - t0, "attempts": len(outcome.attempts)}
+        d = d.replace(certificate=cert, seconds=seconds)
+    if spec.alternations:  # the alternating gain and Lyapunov steps from this design (alternation.py)
+        from .alternation import alternate
+
+        d = alternate(problem.sys, d, lam, solver, solver, say=st.say)
+    return d
 
 
 def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, build, sliding_solver: AbstractSDPSolver,
@@ -196,19 +199,7 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
     K = gains_from_slack(G, Y)
     tc = time.perf_counter()
     st.say("sliding surfaces and a-posteriori certificate")
-    S, res = surfaces_from_gains(sys.A, sys.B1, K, lam)
-    S_lmi, res_lmi, st_lmi = None, None, ()
-    if spec.lmi_surfaces:
-        try:
-            S_lmi, res_lmi, st_lmi = sliding_lmi(sys.A, sys.B1, K, lam, solver=sliding_solver)
-        except DesignError as e:  # eq. (58) is a comparison with the paper, not a clause
-            st_lmi = (f"no surface: {e}",)
-    scale = [float(np.linalg.norm(sys.A[j] + sys.B1[j] @ K[j] - lam * np.eye(sys.n), 2)
-                   * np.linalg.norm(S[j], 2)) for j in range(sys.r)]
-    surfaces = SurfaceCheck(
-        exact_residual=tuple(float(v) for v in res),
-        exact_residual_rel=tuple(float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)),
-        lmi_residual=None if res_lmi is None else tuple(float(v) for v in res_lmi), lmi_status=tuple(st_lmi))
+    S, S_lmi, surfaces = surface_record(sys.A, sys.B1, K, lam, spec.lmi_surfaces, sliding_solver)
     bound_values = {c: problem.bound_value(c) for c in problem.bounds}
     cert = certify_design(sys, problem.form, K, G, X, Z, out.gamma, lam, out.outcome,
                           structured=structured, relaxation=problem.relaxation, lyapunov=problem.lyapunov,

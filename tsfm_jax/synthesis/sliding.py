@@ -87,3 +87,30 @@ def sliding_lmi(A, B1, K, lam: float, solver: AbstractSDPSolver = Auto()
         P = np.asarray(Pt.value) / d[:, None] / d[None, :]
         S[j] = B1[j].T @ P
     return S, surface_residual(A, B1, K, S, lam), tuple(statuses)
+
+
+def surface_record(A, B1, K, lam: float, lmi_surfaces: bool, solver: AbstractSDPSolver = Auto()):
+    """The sliding gains of a design's K "r m n" and their check: (S, S_lmi | None,
+    SurfaceCheck). S: `surfaces_from_gains`; S_lmi: eq. (58) (`sliding_lmi`, when
+    `lmi_surfaces`; a comparison with the paper, so a rule without a point is recorded in
+    `lmi_status`, not raised); the residuals absolute and relative to
+    ||A_j + B1_j K_j - lam I||_2 ||S_j||_2."""
+    from ._certificate import SurfaceCheck
+    from ._errors import DesignError
+
+    A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
+    S, res = surfaces_from_gains(A, B1, K, lam)
+    S_lmi, res_lmi, st_lmi = None, None, ()
+    if lmi_surfaces:
+        try:
+            S_lmi, res_lmi, st_lmi = sliding_lmi(A, B1, K, lam, solver=solver)
+        except DesignError as e:  # eq. (58) is a comparison with the paper, not a clause
+            st_lmi = (f"no surface: {e}",)
+    n = A.shape[-1]
+    scale = [float(np.linalg.norm(A[j] + B1[j] @ K[j] - lam * np.eye(n), 2) * np.linalg.norm(S[j], 2))
+             for j in range(K.shape[0])]
+    check = SurfaceCheck(
+        exact_residual=tuple(float(v) for v in res),
+        exact_residual_rel=tuple(float(a / b) if b > 0 else float(a) for a, b in zip(res, scale, strict=True)),
+        lmi_residual=None if res_lmi is None else tuple(float(v) for v in res_lmi), lmi_status=tuple(st_lmi))
+    return S, S_lmi, check
