@@ -616,7 +616,52 @@ def method_conservatism(data: dict, dv: Derived) -> str:
                      + f" | {best} ({num(case['today_ratio_to_blend'][ch], 4)}) |")
     L.append("")
     L += _conservatism_findings(ex1, ex2, pe, dv)
+    L += _alternation_lines(ex2, dv)
     return "\n".join(L)
+
+
+def _alternation_class(row: dict) -> str:
+    return f"{row['relaxation']}, {row['lyapunov']}".replace("()", "")
+
+
+def _alternation_lines(ex2: dict, dv: Derived) -> list[str]:
+    """Example 2's alternating gain and Lyapunov steps (`conservatism.py --alternation-only`, the
+    rows "alternation" of the JSON): one table row per round and class, then the results."""
+    rows = ex2.get("alternation") or []
+    if not rows:
+        return []
+    today = rows[0]["today_sum"]
+    L = ["", f"Example 2 with the alternating gain and Lyapunov steps (`Specification(alternations="
+         f"{rows[0]['alternations']})`, `conservatism.py --alternation-only`; round 0 is the X-step of the design "
+         "SDP's gains in the class, each later round a centred K-step then an X-step; gammas: the X-step's analysis "
+         "LMI of that round's gains; true worst: those gains' blended grid; seconds: centring and K-step / X-step):",
+         "", "| class | round | ride | constraint | sum (vs the default design, "
+         f"{num(today, 4)}) | ride / its grid worst | constraint / its grid worst | s: K-step / X-step | taken |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        name = _alternation_class(r)
+        for x in r["rounds"]:
+            if "gamma" not in x:
+                L.append(f"| {name} | {x['round']} | no point | | | | | {num(x['k_step_seconds'])} / - | no |")
+                continue
+            g, q = x["gamma"], x["ratio_to_blend"]
+            L.append(f"| {name} | {x['round']} | {num(g['ride'], 5)} | {num(g['constraint'], 5)} | "
+                     f"{num(x['sum'], 5)} ({dv.pct(x['sum'], today)}) | {num(q['ride'], 5)} | "
+                     f"{num(q['constraint'], 5)} | {num(x['k_step_seconds'])} / {num(x['x_step_seconds'])} | "
+                     f"{num(bool(x['taken']))} |")
+    L.append("")
+    for r in rows:
+        ch = r["channels"]
+        L.append(f"- {_alternation_class(r)}: {r['taken']} round(s) taken ({r['stopped']}); "
+                 f"the returned design ({_cert(r)}) certifies ride {num(ch['ride']['gamma'], 5)} and constraint "
+                 f"{num(ch['constraint']['gamma'], 5)}, a sum {dv.pct(r['sum'], today)} against the default design "
+                 f"certificate's {num(today, 4)} (the design SDP of this class: "
+                 f"{num(sum(r['start_gamma'].values()), 4)}), {num(ch['ride']['ratio_to_blend'], 4)}x and "
+                 f"{num(ch['constraint']['ratio_to_blend'], 4)}x of its own loops' blended worst "
+                 f"({num(ch['ride']['worst_blend'], 5)} / {num(ch['constraint']['worst_blend'], 5)}); Lemma 3 residual "
+                 f"{num(r['lemma3_residual_max'], 2)}; {num(r['seconds'])} s in all, {num(r['alternation_seconds'])} s "
+                 "of them alternating.")
+    return L
 
 
 def _same(values: list[float]) -> bool:
