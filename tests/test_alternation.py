@@ -36,6 +36,7 @@ from tsfm_jax.synthesis import (
     ANALYSIS_LMI,
     DESIGN_LMI,
     Auto,
+    Design,
     DesignProblem,
     Specification,
     alternation as alt,
@@ -121,6 +122,19 @@ def test_lemma3_holds_to_rounding(pair):
     # the returned slack completion reproduces K (K = Y G^-1) and the surfaces annihilate the loop
     assert np.abs(d.K - np.linalg.solve(np.swapaxes(d.G, 1, 2), np.swapaxes(d.Y, 1, 2)).swapaxes(1, 2)).max() < 1e-10
     assert max(d.certificate.surfaces.exact_residual_rel) < 1e-9
+
+
+def test_the_design_gains_lie_on_the_affine_set(pair):
+    """The plain design's K (K = Y G^-1, eq. (51)) is N_j M_j^+ + Xi_j Q_j with Xi_j = K_j Q_j'."""
+    model, d0, _ = pair
+    A, B1, *_ = _arrays(model)
+    K0, Q = alt.lemma3_affine(*null_basis(A, B1, LAM))
+    for j in range(A.shape[0]):
+        assert np.abs(Q[j] @ Q[j].T - np.eye(Q.shape[1])).max() < 1e-12
+        M, _ = _null(A[j], B1[j], LAM)
+        assert np.abs(Q[j] @ M).max() < 1e-12
+        Xi = d0.K[j] @ Q[j].T
+        assert np.abs(K0[j] + Xi @ Q[j] - d0.K[j]).max() <= 1e-9 * np.abs(d0.K[j]).max()
 
 
 def test_certificate_bounds_the_true_norms(pair):
@@ -247,6 +261,9 @@ def test_specification_and_cli_carry_the_field(tmp_path, capsys):
                  "--alternations", "2", "--quiet", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert ANALYSIS_LMI in text and "alternation" in text
+    back = Design.from_json(out)
+    assert back.spec.alternations == 2 and back.verified
+    assert back.spec.extra["alternation"]["gamma_source"] == ANALYSIS_LMI
     assert main(["design", str(path), "--lam", "-2", "--alternations", "-1", "--quiet", "--out", str(out)]) == 2
     assert "alternations" in capsys.readouterr().err
     assert Common() == Specification().lyapunov  # the default stays the common X
