@@ -40,7 +40,7 @@ cost-only: the designs read from PATH, only the cost table recomputed; cost-degr
 Polya degree on the 16-rule model, default 1: degree 2 has 3876 blocks per channel there;
 membership-only: the designs read from PATH, only the pendulum's MembershipDependent rows
 recomputed and merged in; alternation-only: likewise Example 2's alternation rows, N rounds,
-default 4).
+default 12).
 Times are wall seconds on a shared machine: read them as ratios within one run.
 """
 
@@ -228,7 +228,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cost-degree", type=int, default=1)
     ap.add_argument("--membership-only", action="store_true")
     ap.add_argument("--alternation-only", action="store_true")
-    ap.add_argument("--alternations", type=int, default=4)
+    ap.add_argument("--alternations", type=int, default=12)
     args = ap.parse_args(argv)
     max_degree = 2 if args.quick else 3
     res = {"platform": platform.platform(), "python": platform.python_version(), "quick": args.quick,
