@@ -42,6 +42,7 @@ from tsfm_jax.synthesis import (
     alternation as alt,
     as_system,
     design,
+    design_sweep,
     null_basis,
 )
 from tsfm_jax.synthesis.scaling import compute_scaling
@@ -201,6 +202,16 @@ def test_k_step_keeps_the_previous_gains_feasible():
     for j in range(2):
         M, N = _null(A[j], B1[j], LAM)
         assert np.abs(K[j] @ M - N).max() < 1e-10
+
+
+def test_design_sweep_alternates_at_each_lam():
+    model = _model()
+    spec = dataclasses.replace(SPECS["common"], alternations=1)
+    out = design_sweep(model, [-2.0, -1.5], spec)
+    for lam, d in zip((-2.0, -1.5), out, strict=True):
+        assert d.verified and d.lam == lam, d.reasons
+        assert d.gamma["z"] <= d.spec.extra["alternation"]["start_gamma"]["z"]
+        assert max(r.residual for r in d.certificate.lemma3) < 1e-12
 
 
 def test_dropping_the_lemma3_equality_is_caught(monkeypatch):
