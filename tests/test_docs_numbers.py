@@ -188,7 +188,7 @@ INPUTS = {
         "0.99": "a test's asserted face ratio", "0.5%": "a test's tolerance", "1%": "the rates' widening",
         "0.10": "a jax version", "1e-3": "an order of magnitude of the pendulum's gamma",
         "1e-5": "a tolerance", "1e-6": "a tolerance", "1e-7": "a margin", "1e-9": "a shrink",
-        "1e-10": "a solver tolerance",
+        "1e-10": "a solver tolerance", "0.005": "the alternation's smallest slack (synthesis/alternation.py)",
         # the pendulum's open-loop eigenvalues, checked against the model below
         "4.34": "an open-loop eigenvalue of the pendulum's rules",
         "3.90": "an open-loop eigenvalue of the pendulum's rules"},
