@@ -6,11 +6,15 @@ From the plant's default lambda and specification: one design SDP, then a certif
 refinement with lambda trainable (every accepted step carries its certificate, the analysis
 LMI with the gains fixed; Lemma 3 holds for every lambda of the box). Compared with a
 lambda-sweep baseline ("dense" in the flags): --n-dense lambdas log-spaced over the same box, each designed, the best (lowest
-training cost) refined the same way. Both routes' held-out costs use one normalization.
+training cost) refined the same way. Each swept design's gains are certified by the
+analysis LMI (gains fixed); where the best of them within the start's gammas is not the
+start, a second certified refinement starts there, capped at the start's gammas, and the
+tuned design is the better of the two runs by training cost. Every cost uses one
+normalization.
 
 Writes into --out: tuned.json (the certified design, a refined design file), table.json and
-table.md (both routes: lambda, held-out cost, certified gammas, whether every gamma is at or
-below the start's, SDP solves) and
+table.md (both routes: lambda, training and held-out cost, certified gammas, whether every
+gamma is at or below the start's, SDP solves; which gradient run won) and
 learning_curve.png. Prints the table, the rejected steps by reason, and notes (e.g. no step
 improved). `--quick`: tiny settings for a smoke test.
 """
@@ -47,7 +51,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "default: each channel's gamma at the start)")
     add_class_arguments(p)
     p.add_argument("--n-dense", type=int, default=12, help="lambdas of the baseline's sweep")
-    p.add_argument("--no-dense", action="store_true", help="skip the lambda-sweep baseline")
+    p.add_argument("--no-dense", action="store_true", help="skip the lambda-sweep baseline (and the second start)")
+    p.add_argument("--no-multistart", action="store_true",
+                   help="skip the second gradient run from the sweep's best point within the start's gammas")
     p.add_argument("--quick", action="store_true", help="tiny settings (2 steps, 2 cases, 3 dense lambdas)")
     add_quiet(p)
     p.add_argument("--out", default="tuned", help="output folder")
@@ -104,6 +110,7 @@ def run(args) -> int:
                certification=Certified(caps=caps, **class_args(args)), lam=TrainLam(box=None if args.lam_box is None else
                                                                 tuple(args.lam_box)),
                n_dense=min(args.n_dense, QUICK["n_dense"]) if q else args.n_dense, dense=not args.no_dense,
+               multistart=not args.no_multistart,
                progress=not args.quiet)
     paths = res.write(args.out)
     fig = learning_curve(res.gradient, title=f"tune {type(plant).__name__}: certified, lambda trained")
@@ -120,7 +127,13 @@ def summary(res, written=()) -> str:
     g = res.gradient
     rej = g.rejected
     lines = [f"tune: lambda {res.start.lam:.4g} -> {res.design.lam:.4g} (box {res.box[0]:.4g} .. {res.box[1]:.4g}); "
-             f"verified {res.design.verified}", res.table_md().rstrip(),
+             f"verified {res.design.verified}"]
+    if len(res.runs) > 1:  # the multi-start: which run the tuned design is, chosen on the training cases
+        lines.append("  gradient runs (training cost; held-out cost): " + ", ".join(
+            f"{k.replace('_', ' ')} {res.train.get(f'gradient_{k}', float('nan')):.4g}; "
+            f"{res.heldout.get(f'gradient_{k}', float('nan')):.4g}" for k in res.runs)
+            + f"; tuned = {res.won.replace('_', ' ')} (the lower training cost)")
+    lines += [res.table_md().rstrip(),
              f"  rejected steps: {sum(rej.values())}" + (" (" + ", ".join(f"{k} {v}" for k, v in rej.items()) + ")"
                                                          if rej else "")]
     lines += [f"  note: {n}" for n in g.notes]
