@@ -41,10 +41,13 @@ ROUTES = {"start": "start", "gradient_from_start": "gradient from start",
 
 
 def _git() -> dict:
+    """The commit the run starts from, and whether the code it runs (tsfm_jax/, experiments/)
+    differs from it."""
     def run(*a):
         return subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True).stdout.strip()
 
-    return {"commit": run("rev-parse", "HEAD"), "dirty": bool(run("status", "--porcelain", "--untracked-files=no"))}
+    return {"commit": run("rev-parse", "HEAD"),
+            "dirty": bool(run("status", "--porcelain", "--untracked-files=no", "--", "tsfm_jax", "experiments"))}
 
 
 def rows_of(res) -> list[dict]:
@@ -69,6 +72,7 @@ def rows_of(res) -> list[dict]:
 
 def one(name: str, s: dict) -> dict:
     plant = PLANTS[name]()
+    git, date = _git(), datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")  # where the run starts
     t0 = time.perf_counter()
     res = tune(plant, optimizer=Optimizer.adam(s["steps"], s["lr"]),
                cases=Sampling(train=s["cases"], heldout=s["heldout"], seed=s["seed"]), n_dense=s["n_dense"])
@@ -77,8 +81,7 @@ def one(name: str, s: dict) -> dict:
     tuned_ok = res.within_start().get("tuned", False)
     fe = res.heldout.get("dense_feasible")
     return {"plant": type(plant).__name__, "settings": s, "seconds": wall, "version": tsfm_jax.__version__,
-            "git": _git(), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "rows": rows_of(res),
+            "git": git, "date": date, "rows": rows_of(res),
             "won": res.won, "selected_by": "training cost", "box": list(res.box),
             "dense_feasible": d["dense_feasible"], "dense": d["dense"], "gradient_runs": d["gradient_runs"],
             "verified": d["verified"],

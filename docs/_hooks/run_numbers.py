@@ -1090,3 +1090,90 @@ def method_bump_scan(data: dict, dv: Derived) -> str:
 
 
 BLOCKS.update({"method-bump-scan": (method_bump_scan, ("bump_scan",))})
+
+
+# ------------------------------------------- METHOD 13: `tune`'s routes (docs/benchmarks/tune_routes.json)
+SOURCES["tune_routes"] = "docs/benchmarks/tune_routes.json"
+
+#: the routes of the `tune` table, in order: (key in the file's rows, the table's name)
+_TUNE_ROUTES = (("start", "start (plant's default lambda)"),
+                ("gradient_from_start", "gradient from the start"),
+                ("gradient_from_feasible", "gradient from the sweep's feasible point (caps: the start's)"),
+                ("dense_best", "dense: best of the sweep"),
+                ("dense_feasible", "dense: best within the start's gammas"),
+                ("dense_refined", "dense: best point refined"))
+_TUNE_PLANTS = (("pendulum", "pendulum"), ("half-car", "half-car"))
+
+
+def _tune_cost(v) -> str:
+    return num(v, 4) if isinstance(v, (int, float)) else "-"
+
+
+def _tune_rows(plant: str, rec: dict) -> list[str]:
+    s, rows = rec["settings"], {r["key"]: r for r in rec["rows"]}
+    label = f"{plant} ({s['steps']} steps, {s['cases']} / {s['heldout']} cases, {s['n_dense']} lambdas swept)"
+    out = []
+    for key, name in _TUNE_ROUTES:
+        r = rows.get(key)
+        if r is None:
+            continue
+        name = f"**{name}** (tuned)" if rows.get("tuned") and key == f"gradient_{rec['won']}" else name
+        gs = ", ".join(f"{c} {num(v, 4)}" for c, v in r["gamma"].items()) or "-"
+        ok = {True: "yes", False: "**no**", None: "-"}[r["within_start"]]
+        sec = num(r["seconds"]) if r.get("seconds") is not None else "-"
+        out.append(f"| {label} | {name} | {num(r['lam'], 4)} | {_tune_cost(r['train_cost'])} | "
+                   f"{_tune_cost(r['heldout_cost'])} | {gs} | {ok} | {num(r['sdp_solves'])} | {sec} |")
+        label = ""
+    return out
+
+
+def _tune_verdict(name: str, rec: dict, dv: Derived) -> str:
+    rows = {r["key"]: r for r in rec["rows"]}
+    t, fe = rows.get("tuned"), rows.get("dense_feasible")
+    if t is None or fe is None:
+        return f"On the {name} the run has no feasible point of the sweep to compare with."
+    won = "the run from the start" if rec["won"] == "from_start" else "the run from the feasible point"
+    where = ("the start itself (no swept design is certified within the start's gammas with a lower training "
+             "cost)" if rec["dense_feasible"]["from"] == "start" else f"the swept design at lambda {num(fe['lam'], 4)}")
+    ok = rec["check"]["tuned_within_start"]
+    below = rec["check"]["tuned_heldout_at_or_below_dense_feasible"]
+    text = (f"On the {name} the sweep's best point within the start's gammas is {where}; the tuned design is "
+            f"{won} (the lower training cost), "
+            + ("every certified gamma at or below the start's" if ok else "**not within the start's gammas**")
+            + f", and its held-out cost {_tune_cost(t['heldout_cost'])} is "
+            + ("at or below" if below else "**above**") + f" the feasible point's {_tune_cost(fe['heldout_cost'])} "
+            f"({dv.pct(t['heldout_cost'], fe['heldout_cost'])}).")
+    best = rows.get("dense_best")
+    if best is not None and not best["within_start"]:
+        over = [c for c, v in best["gamma"].items() if v > rows["start"]["gamma"].get(c, float("inf"))]
+        text += (f" The sweep's best point (held-out {_tune_cost(best['heldout_cost'])}) is certified worse than "
+                 f"the start on {', '.join(over)}, so it is not a point the gradient route may reach.")
+    return text
+
+
+def method_tune(data: dict, dv: Derived) -> str:
+    """docs/METHOD.md section 13, the `tune` paragraph: each plant's routes (the start, the
+    gradient runs from the start and from the dense feasible point, the dense route's best,
+    best within the start's gammas and refined) and the check of the tuned design against the
+    dense feasible point (experiments/tune_routes.py -> docs/benchmarks/tune_routes.json)."""
+    tr = data["tune_routes"]
+    plants = [(n, tr["plants"][k]) for k, n in _TUNE_PLANTS if k in tr["plants"]]
+    commits = sorted({p["git"]["commit"][:10] + (" (uncommitted changes)" if p["git"]["dirty"] else "")
+                      for _, p in plants})
+    L = ["Measured (`python experiments/tune_routes.py` -> `docs/benchmarks/tune_routes.json`, package "
+         f"`{tr['version']}`, commit " + ", ".join(f"`{c}`" for c in commits) + ", on the shared development "
+         "machine). Costs are mean costs on one normalization (the start's training means); the tuned design is the "
+         "gradient run with the lower training cost, in bold; the gammas are certified by the analysis LMI with the "
+         "gains fixed; SDP solves and seconds count what each route ran (the tuned route's: its runs and, for the "
+         "second start, the sweep that chose it):", "",
+         "| plant (settings) | route | lambda | training cost | held-out cost | certified gammas | every gamma <= "
+         "start's | SDP solves | seconds |", "|---|---|---|---|---|---|---|---|---|"]
+    for n, p in plants:
+        L += _tune_rows(n, p)
+    L.append("")
+    L.append(" ".join(_tune_verdict(n, p, dv) for n, p in plants)
+             + " Wall time of each plant's run: " + ", ".join(f"{n} {num(p['seconds'])} s" for n, p in plants) + ".")
+    return "\n".join(L)
+
+
+BLOCKS.update({"method-tune": (method_tune, ("tune_routes",))})
