@@ -1143,6 +1143,12 @@ def _tune_verdict(name: str, rec: dict, dv: Derived) -> str:
             + f", and its held-out cost {_tune_cost(t['heldout_cost'])} is "
             + ("at or below" if below else "**above**") + f" the feasible point's {_tune_cost(fe['heldout_cost'])} "
             f"({dv.pct(t['heldout_cost'], fe['heldout_cost'])}).")
+    ref = rows.get("dense_refined")
+    if t.get("seconds") is not None:
+        text += (f" The tuned route ran {num(t['sdp_solves'])} SDP solves in {num(t['seconds'])} s"
+                 + (" (the sweep that chose its second start included)" if "gradient_from_feasible" in rows else "")
+                 + (f"; the sweep with its best point refined, {num(ref['sdp_solves'])} in {num(ref['seconds'])} s."
+                    if ref is not None and ref.get("seconds") is not None else "."))
     best = rows.get("dense_best")
     if best is not None and not best["within_start"]:
         over = [c for c, v in best["gamma"].items() if v > rows["start"]["gamma"].get(c, float("inf"))]
@@ -1164,7 +1170,7 @@ def method_tune(data: dict, dv: Derived) -> str:
          f"`{tr['version']}`, commit " + ", ".join(f"`{c}`" for c in commits) + ", on the shared development "
          "machine). Costs are mean costs on one normalization (the start's training means); the tuned design is the "
          "gradient run with the lower training cost, in bold; the gammas are certified by the analysis LMI with the "
-         "gains fixed; SDP solves and seconds count what each route ran (the tuned route's: its runs and, for the "
+         "gains fixed; SDP solves and seconds (compiles included) count what each route ran (the tuned route's: its runs and, for the "
          "second start, the sweep that chose it):", "",
          "| plant (settings) | route | lambda | training cost | held-out cost | certified gammas | every gamma <= "
          "start's | SDP solves | seconds |", "|---|---|---|---|---|---|---|---|---|"]

@@ -85,7 +85,7 @@ class TuneResult:
     (the same normalization) of each key; dense_feasible: the dense route's best point by
     training cost among those certified within the start's gammas (the start itself
     included: {lam, train_cost, heldout, gamma, from: "start" or "sweep"}), None without the
-    dense route. The table and table.json say for each route whether every certified gamma
+    dense route; notes: why a second start did not run, where it was refused. The table and table.json say for each route whether every certified gamma
     is at or below the start's (`within_start`): the routes' costs compare fairly only where
     both are."""
 
@@ -103,6 +103,7 @@ class TuneResult:
     won: str = "from_start"
     train: dict = dataclasses.field(default_factory=dict)
     dense_feasible: dict | None = None
+    notes: tuple = ()
 
     def within_start(self) -> dict[str, bool]:
         """{route key: every certified gamma of the start's channels certified at or below the
@@ -130,7 +131,8 @@ class TuneResult:
                              "dense_refined": None if self.dense_refined is None
                              else bool(self.dense_refined.design.verified)},
                 "lam_dense_best": None if self.dense_refined is None else float(self.dense_refined.design.lam),
-                "rejected": dict(self.gradient.rejected), "notes": list(self.gradient.notes)}
+                "rejected": dict(self.gradient.rejected), "notes": list(self.gradient.notes),
+                "tune_notes": list(self.notes)}
 
     def lams(self) -> dict[str, float]:
         """{row key: lambda} of the table's rows."""
@@ -273,7 +275,7 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
     train_cost = {"start": mean_cost(d0, train), "gradient_from_start": mean_cost(g.design, train)}
     heldout = {"start": mean_cost(d0, held), "gradient_from_start": mean_cost(g.design, held)}
     gamma = {"start": g0, "gradient_from_start": dict(g.design.gamma)}
-    runs = {"from_start": g}
+    runs, notes = {"from_start": g}, []
     rows, dref, feasible = [], None, None
     if dense:
         t2 = time.perf_counter()
@@ -321,10 +323,15 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
             gamma["dense_refined"] = dict(dref.design.gamma)
         else:
             seconds["dense"] = seconds["dense_sweep"]
+        g2 = None
         if multistart and feasible_design is not d0:
             t4 = time.perf_counter()
-            g2 = refine(plant, feasible_design, lam=TrainLam(box=box), certification=_second_caps(certification, g),
-                        **kw)
+            try:
+                g2 = refine(plant, feasible_design, lam=TrainLam(box=box),
+                            certification=_second_caps(certification, g), **kw)
+            except ValueError as e:  # e.g. its N_j singular: lambda cannot be trained from it
+                notes.append(f"no second start from lambda {feasible['lam']:.6g}: {e}")
+        if g2 is not None:
             runs["from_feasible"] = g2
             solves["gradient_from_feasible"] = int(g2.sdp_solves or 0)
             seconds["gradient_from_feasible"] = time.perf_counter() - t4
@@ -342,7 +349,7 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
         seconds["dense_sweep"] + seconds["gradient_from_feasible"] if "from_feasible" in runs else 0)
     return TuneResult(design=g_won.design, gradient=g_won, start=d0, dense=rows, dense_refined=dref, heldout=heldout,
                       gamma=gamma, sdp_solves=solves, box=(float(box[0]), float(box[1])), seconds=seconds,
-                      runs=runs, won=won, train=train_cost, dense_feasible=feasible)
+                      runs=runs, won=won, train=train_cost, dense_feasible=feasible, notes=tuple(notes))
 
 
 def pick_run(runs: dict, train_cost: dict) -> str:
