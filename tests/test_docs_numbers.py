@@ -206,9 +206,8 @@ INPUTS = {
     "usage.md": {"1e-3": "a range of magnitudes", "5e3": "a range of magnitudes", "1e-6": "a tolerance",
                  "1e-7": "a threshold", "0.10": "a JAX version", "0.13": "an equinox version"},
 }
-#: METHOD section 13's `tune` part: its table is measured by `tsfm-jax tune`, and not yet
-#: rendered from a committed JSON (the only typed run figures left; not checked here)
-UNRENDERED = [("METHOD.md", "**`tune`**", "**What it gives, measured.**")]
+#: (page, start, end): parts of a page left out of the check (none: every page is checked whole)
+UNRENDERED: list[tuple[str, str, str]] = []
 
 
 def prose(page: Path) -> str:
