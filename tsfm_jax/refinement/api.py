@@ -16,6 +16,7 @@ import dataclasses
 import time
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -48,7 +49,7 @@ from .cases import train_and_heldout
 from .config import AbstractCertification, Certified, Objective, Sampling, TrainLam, default_simulation
 from .lam import TunedParametrization, check_box, rederive
 from .law import describe as describe_law, law_kind, training_law
-from .loop import LoopResult, StepControl, adam_loop
+from .loop import LoopResult, StepControl, adam_loop, compiled_feasible
 from .objective import make_objective
 from .optimizer import Optimizer
 from .params import AbstractParametrization, Parametrization
@@ -257,7 +258,7 @@ def _problem(s: _Setup, notes: list) -> _Problem:
     inner = (Parametrization.from_design(design, t, tu) if s.lam is None
              else TunedParametrization.from_design(design, model, t, tu, box=s.lam.box))
     batch, _ = _metrics(s)
-    K0, S0 = inner.gains(inner.init()), inner.surfaces(inner.init(), A, B1)
+    K0, S0, *_ = _readout(inner, inner.init(), A, B1)
     param, control, cert_before = inner, StepControl(), None
     region_start, region_note = None, None
     if isinstance(s.certification, Certified):
@@ -272,18 +273,17 @@ def _problem(s: _Setup, notes: list) -> _Problem:
         cls = _class(s.certification)
         cert_start = cert_before if not cls else _class_start(s, model, K0, caps, cls)
         param = certified_parametrization(inner, model, cert_start, caps, scaling, region=region_start, **cls)
-        if region_start is not None and not bool(param.feasible(param.init())):
+        if region_start is not None and not _start_feasible(s, param):
             without = certified_parametrization(inner, model, cert_start, caps, scaling, **cls)
-            if bool(without.feasible(without.init())):
+            if _start_feasible(s, without):
                 param, region_start = without, None
                 region_note = ("dropped: the start's region point is not strictly inside the region barrier's set, "
                                "so the steps do not carry the region (the final gains are re-checked)")
-        if not bool(param.feasible(param.init())):
+        if not _start_feasible(s, param):
             notes.append("the start's analysis point is not strictly inside the barrier's set")
         if region_note is not None and region_note.startswith("dropped"):
             notes.append(f"region of validity {region_note}")
-        control = CertifiedSteps(param, project_updates=s.certification.project,
-                                 max_halvings=s.certification.max_halvings)
+        control = _certified_steps(s, param)
     mt0 = batch(K0, S0, s.train)
     if not bool(jnp.all(mt0["ok"])):
         raise ValueError("design: the LMI design's closed loop does not finish on every training case "
@@ -309,6 +309,28 @@ def _problem(s: _Setup, notes: list) -> _Problem:
         fingerprint["region"] = "carried"
     return _Problem(param, inner, loss, control, batch, cost, K0, S0, mt0, cert_before, config, fingerprint,
                     region_start, region_note)
+
+
+@eqx.filter_jit
+def _readout(inner: AbstractParametrization, theta, A, B1):
+    """(K, S, G, Y, H, L, F) of the inner parametrization at theta (gains, surfaces, slack,
+    free entries) in one compiled call, module-level: the start's gains and the trained
+    point's share it (a certified run reads its inner entries, theta.free), and op by op
+    the gains' solve and the surfaces' pseudo-inverse were a few dozen small compiles."""
+    return (inner.gains(theta), inner.surfaces(theta, A, B1), *inner.slack(theta), *inner.free(theta))
+
+
+def _certified_steps(s: _Setup, param) -> CertifiedSteps:
+    """The loop's control of a certified run (the line search inside `param`'s barrier set)."""
+    return CertifiedSteps(param, project_updates=s.certification.project, max_halvings=s.certification.max_halvings)
+
+
+def _start_feasible(s: _Setup, param) -> bool:
+    """Whether param's start point is strictly inside the barrier's set: the loop's own
+    compiled feasibility test (loop.compiled_feasible) on the control the loop will get, so
+    the loop finds it compiled (op by op, the Cholesky factors were about a hundred small
+    compiles)."""
+    return bool(compiled_feasible(_certified_steps(s, param), param.init()))
 
 
 def _class(cfg) -> dict:
@@ -411,9 +433,8 @@ def _trained(s: _Setup, p: _Problem, res: LoopResult, notes: list) -> _Trained:
     """What the loop returned, read by the parametrization, with the notes on why."""
     design, param, theta = s.design, p.param, res.best_theta
     A, B1 = s.model.A, s.model.B1
-    K1, S1 = param.gains(theta), param.surfaces(theta, A, B1)
-    G1, Y1 = param.slack(theta)
-    H1, L1, F1 = param.free(theta)
+    th_free = theta if param is p.inner else theta.free
+    K1, S1, G1, Y1, H1, L1, F1 = _readout(p.inner, th_free, A, B1)
     if res.stopped:
         notes.append(f"stopped early: {res.stopped}")
     improved = res.best_step is not None and res.best_step > 0
@@ -425,7 +446,6 @@ def _trained(s: _Setup, p: _Problem, res: LoopResult, notes: list) -> _Trained:
     extra = {"refine": {"from_gamma": dict(design.gamma), "steps": int(s.optimizer.steps), "seed": int(s.cases.seed)}}
     if s.lam is None:
         return _Trained(K1, S1, G1, Y1, H1, L1, F1, None, design, extra, improved, K1)
-    th_free = theta if param is p.inner else theta.free
     lam1 = float(p.inner.lam(th_free))
     M_jax, N0 = p.inner.bases(th_free)
     M1n, N1n, H1n, K1n, G1n, Y1n, err = rederive(design, s.model, lam1, H1, L1, F1, M_jax, N0)

@@ -327,10 +327,11 @@ class ChannelBarrier(eqx.Module):
     def unscaled(self, v: CertificateVars) -> tuple[np.ndarray, np.ndarray]:
         """(X "n n" (X_k "r n n" for `ParameterDependent`) unscaled = T Xs T, Z) as NumPy
         arrays (for design.certify.analysis_margins)."""
-        Xs, Z = self.point(v)
-        Xs = np.asarray(Xs)
+        # in NumPy (the symmetric parts as `point` takes them): no compiled op of its own
+        Xs, Z = np.asarray(v.Xs, float), np.asarray(v.Z, float)
+        Xs, Z = 0.5 * (Xs + np.swapaxes(Xs, -1, -2)), 0.5 * (Z + Z.T)
         t = np.asarray(self.t)
-        return Xs * t[:, None] * t[None, :], np.asarray(Z)
+        return Xs * t[:, None] * t[None, :], Z
 
 
 def condition_weights(relaxation, lyapunov, r: int) -> np.ndarray:

@@ -332,6 +332,12 @@ class CertifiedObjective(eqx.Module):
         return J + self.mu * B, aux
 
 
+@eqx.filter_jit
+def _carried(cparam: CertifiedParametrization, theta) -> jax.Array:
+    """cparam.carried(theta) in one compiled call (module-level: once per structure)."""
+    return cparam.carried(theta)
+
+
 def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=None, lyapunov=None) -> dict:
     """The a-posteriori NumPy check of the carried certificate on the returned gains K:
     {channel: {"gamma", "cap", "lmi_margin", "gram_margin", "trace_Z", "ok"}} with gamma the
@@ -340,7 +346,7 @@ def check_carried(model, K, cparam: CertifiedParametrization, theta, relaxation=
     sys = as_system(model)
     K = np.asarray(K, float)
     X, Z = cparam.points(theta)
-    g = np.asarray(cparam.carried(theta), float)
+    g = np.asarray(_carried(cparam, theta), float)
     out = {}
     for k, c in enumerate(cparam.channels):
         gc = float(g[k]) * (1 + CARRIED_SLACK)

@@ -157,8 +157,8 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
     width = int(sum(sizes))
     state = LoopState(step=jnp.asarray(0), theta=theta0, opt_state=opt0, good_theta=theta0,
                       good_opt_state=opt0, scale=jnp.asarray(1.0), best_theta=theta0, best_value=jnp.asarray(jnp.inf),
-                      history=jnp.full((steps,), jnp.nan), accepted=jnp.zeros((steps,), bool),
-                      reasons=jnp.full((steps,), -1), recorded=jnp.full((steps, width), jnp.nan),
+                      history=jnp.asarray(np.full((steps,), np.nan)), accepted=jnp.asarray(np.zeros((steps,), bool)),
+                      reasons=jnp.asarray(np.full((steps,), -1)), recorded=jnp.asarray(np.full((steps, width), np.nan)),
                       best_step=jnp.asarray(-1))
     resumed_from = None
     if checkpoint is not None and ck.resume and Path(checkpoint).exists():
@@ -213,8 +213,9 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
     scales = []
     for k in range(start, end):
         (value, aux), grads = vg(theta, jax.random.fold_in(key0, k))
-        finite = bool(jnp.isfinite(value)) and all(
-            bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
+        # in NumPy: the tests on the host need no compiled op of their own
+        finite = bool(np.isfinite(float(value))) and all(
+            bool(np.all(np.isfinite(np.asarray(g)))) for g in jax.tree_util.tree_leaves(grads))
         cert_ok = bool(aux.get("feasible_cert", True))
         ok = finite and cert_ok and bool(aux.get("feasible", True))
         reasons[k] = 0 if ok else (1 if not cert_ok else (2 if not finite else 3))
@@ -301,6 +302,11 @@ def _move(theta, updates, s):
 @eqx.filter_jit
 def _feasible(control: StepControl, theta):
     return control.feasible(theta)
+
+
+#: the loop's compiled `control.feasible(theta)` (refine's start test calls it, so that the
+#: loop finds it compiled)
+compiled_feasible = _feasible
 
 
 @eqx.filter_jit

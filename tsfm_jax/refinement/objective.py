@@ -41,7 +41,9 @@ def aggregate(costs: jax.Array, how: str = "mean", alpha: float = 0.2) -> jax.Ar
 
 
 def _channel(model, name):
-    B2, C, D = model.channel(name)
+    """(B2, C, D) of channel `name` (fuzzy model's `channel`), sliced in NumPy (no compiled
+    gather of its own)."""
+    B2, C, D = jax.tree_util.tree_map(np.asarray, model).channel(name)
     return jnp.asarray(B2), jnp.asarray(C), jnp.asarray(D)
 
 
