@@ -8,6 +8,7 @@ specifications (a bounded channel stays under its bound, dropping a constraint c
 lower the optimum, the lambda sweep's lambda = -30 row is the main design)."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -25,8 +26,12 @@ REL = 1e-6  # the certificate's own relative H2 tolerance, and solver-level slac
 
 def test_reproduce_quick(tmp_path, monkeypatch):
     out = tmp_path / "run"
+    # XLA's cheap compile, as the notebooks' quick runs (a quick run is mostly compiles: about
+    # a fifth less CPU time for the whole command); every check below compares numbers of
+    # this one run with each other or with independent references, within tolerances
+    env = dict(os.environ, JAX_DISABLE_MOST_OPTIMIZATIONS="1")
     proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
-                          capture_output=True, text=True, timeout=1200)
+                          capture_output=True, text=True, timeout=1200, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     check_report_figures_and_summary(out, s)
