@@ -1,9 +1,37 @@
 import os
+import shutil
+import tempfile
+import uuid
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # the premise-bounds disk cache (plants/_bounds.py) off: every test computes what it checks
 # (tests/test_premise_bounds.py turns it on in a temporary folder)
 os.environ.setdefault("TSFM_JAX_NO_CACHE", "1")
+
+
+def _session_compile_cache() -> Path | None:
+    """JAX's persistent compilation cache in one folder for the whole test run: the
+    pytest-xdist workers and every process they start (`tsfm-jax` subprocesses, notebook
+    kernels) inherit JAX_COMPILATION_CACHE_DIR, so an executable one of them compiled is
+    loaded, not compiled again, by the others (only XLA's compile is saved; tracing and
+    lowering are redone). It starts empty, so a run reuses nothing from an earlier one.
+    On with TSFM_JAX_TEST_COMPILE_CACHE=1 (off by default: on a set of refine and CLI test
+    files run with -n 2 it cost about 8% more CPU time than it saved, their compiles being
+    mostly of different shapes); a JAX_COMPILATION_CACHE_DIR already set (the user's, or
+    this run's set by the pytest-xdist controller) is kept. Returns the folder this process
+    made (removed at the end of the run), else None."""
+    if os.environ.get("TSFM_JAX_TEST_COMPILE_CACHE", "0") != "1" or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return None
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or uuid.uuid4().hex
+    where = Path(tempfile.gettempdir()) / f"tsfm_jax_test_compile_cache_{run}"
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(where)
+    # every executable but the tiniest (their write would cost about what it saves)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
+    return None if "PYTEST_XDIST_WORKER" in os.environ else where
+
+
+SESSION_COMPILE_CACHE = _session_compile_cache()
 
 import jax  # noqa: E402
 
@@ -91,3 +119,10 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.timeout(3600))
     rank = {name: i for i, name in enumerate(LONG_FIRST)}
     items.sort(key=lambda it: rank.get(it.path.name, len(LONG_FIRST)))
+
+
+def pytest_unconfigure(config):
+    """The session's compilation cache folder removed by the process that made it (the
+    pytest-xdist controller, or a run without workers)."""
+    if SESSION_COMPILE_CACHE is not None:
+        shutil.rmtree(SESSION_COMPILE_CACHE, ignore_errors=True)
