@@ -201,6 +201,8 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     # (and the certificate classes, issue 25: `relaxed` became the specification's and the
     # certificate's relaxation and lyapunov records)
     peak_keys |= {"relaxed", "relaxation", "lyapunov"}
+    # (and the specification's alternating gain and Lyapunov steps)
+    peak_keys |= {"alternations"}
 
     def prune(d):
         if isinstance(d, dict):

@@ -181,3 +181,27 @@ def test_rebuilt_memberships_equal_the_hand_written_ones():
         np.testing.assert_allclose(ms.memberships(jnp.asarray(x)), h, rtol=0, atol=1e-15)
     for (a, b, c), h in zip(REF["hc_masses"], REF["hc_h"], strict=True):
         np.testing.assert_allclose(HalfCar(ms=a, muf=b, mur=c).memberships(), h, rtol=0, atol=1e-15)
+
+
+def test_a_model_first_built_inside_a_trace_leaks_no_tracer():
+    """The vertex matrices' memo is filled with arrays even when a plant's T-S model is first
+    built inside the caller's jit (e.g. a law bound inside a jitted cost): a later eager use of
+    the same model gets numbers, not that trace's tracer."""
+    import jax
+    import jax.numpy as jnp
+
+    from tsfm_jax.fuzzy import sector as sector_mod
+    from tsfm_jax.plants import MassSpring
+
+    plant = MassSpring(w_amplitude=0.0)
+    sector_mod._VERTEX_MEMO.clear()
+
+    @jax.jit
+    def f(k):
+        return jnp.sum(plant.ts_model().A) * k
+
+    traced = float(f(1.0))
+    A = np.asarray(plant.ts_model().A, float)  # raised UnexpectedTracerError / TracerArrayConversionError
+    assert np.isclose(A.sum(), traced)
+    assert not any(isinstance(v, jax.core.Tracer)
+                   for m in sector_mod._VERTEX_MEMO.values() for v in jax.tree_util.tree_leaves(m))

@@ -593,11 +593,16 @@ def _vertex_matrices(one, Z: np.ndarray, matrices) -> dict:
         key = (_content_key(matrices), Z.shape, Z.tobytes())
     except _NoKey:
         key = None
-    if key is not None and key in _VERTEX_MEMO:
+    if key is None:
+        return jax.jit(jax.vmap(one))(jnp.asarray(Z))
+    if key in _VERTEX_MEMO:
         _VERTEX_MEMO.move_to_end(key)
         return _VERTEX_MEMO[key]
-    stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
-    if key is not None:
+    # every leaf is concrete: evaluate now even inside a caller's jit / grad trace, so that what
+    # the memo keeps is an array and never that trace's tracer (which would leak into later calls)
+    with jax.ensure_compile_time_eval():
+        stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
+    if not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
         _VERTEX_MEMO[key] = stacked
         while len(_VERTEX_MEMO) > _VERTEX_MEMO_SIZE:
             _VERTEX_MEMO.popitem(last=False)
