@@ -91,7 +91,8 @@ def test_polya0_is_tanaka_and_the_degree_never_hurts(a, c):
 
 
 def test_every_class_gives_the_lyapunov_optimum_on_one_rule():
-    """r = 1: every relaxation and both Lyapunov classes certify the squared H2 norm itself."""
+    """r = 1: every relaxation and every Lyapunov class (membership-dependent with zero and
+    with large rate bounds too) certify the squared H2 norm itself."""
     A = np.array([[0.0, 1.0], [-2.0, -0.7]])
     B2 = np.array([[0.0], [1.0]])
     C = np.array([[1.0, 0.0], [0.3, 0.2]])
@@ -99,10 +100,11 @@ def test_every_class_gives_the_lyapunov_optimum_on_one_rule():
     W = scipy.linalg.solve_continuous_lyapunov(A, -B2 @ B2.T)
     h2sq = float(np.trace(C @ W @ C.T))
     for rel in RELAX:
-        for ly in (Common(), ParameterDependent()):
+        for ly in (Common(), ParameterDependent(), MembershipDependent(rate_bounds=(0.0,)),
+                   MembershipDependent(rate_bounds=(5.0,))):
             cert = certify_gains(model, np.zeros((1, 1, 2)), relaxation=rel, lyapunov=ly)
             assert cert.verified, (rel, ly, cert.reasons)
-            assert h2sq <= cert.gamma["z"] <= h2sq * (1 + 1e-3), (rel, ly)
+            assert h2sq <= cert.gamma["z"] <= h2sq * (1 + 1e-3), (rel, ly, cert.gamma, h2sq)
             assert cert.relaxation == rel and cert.lyapunov == ly
 
 

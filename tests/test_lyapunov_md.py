@@ -32,9 +32,9 @@ from _guards import no_solve, one_line_error_before_any_solve
 
 from tsfm_jax.cli import main
 from tsfm_jax.core.initial_set import InitialSet
-from tsfm_jax.core.lyapunov import Common, MembershipDependent, ParameterDependent, lyapunov_from_dict
+from tsfm_jax.core.lyapunov import MembershipDependent, lyapunov_from_dict
 from tsfm_jax.core.region import Disturbance, RegionRequest
-from tsfm_jax.core.relaxation import EveryPair, Polya, Tanaka, Tuan
+from tsfm_jax.core.relaxation import Tanaka
 from tsfm_jax.plants import HalfCar, InvertedPendulum
 from tsfm_jax.synthesis import Specification, certify_gains, design, fuzzy_lyapunov as fl
 from tsfm_jax.synthesis.gradient import GammaAnalysis
@@ -126,20 +126,7 @@ def test_rate_vertices_span_the_rate_set(phi):
         assert sorted(map(tuple, V)) == [(-m, m), (m, -m)]
 
 
-# --- 1 rule: the Gramian optimum -----------------------------------------------------------------
-def test_every_class_gives_the_lyapunov_optimum_on_one_rule():
-    A = np.array([[0.0, 1.0], [-2.0, -0.7]])
-    B2 = np.array([[0.0], [1.0]])
-    C = np.array([[1.0, 0.0], [0.3, 0.2]])
-    model = {"A": A, "B1": B2.copy(), "B2": B2, "C": C, "D": np.zeros((2, 1)), "constant_premises": True}
-    W = scipy.linalg.solve_continuous_lyapunov(A, -B2 @ B2.T)
-    h2sq = float(np.trace(C @ W @ C.T))
-    for rel in (EveryPair(), Tanaka(), Tuan(), Polya(degree=1)):
-        for ly in (Common(), ParameterDependent(), MembershipDependent(rate_bounds=(0.0,)),
-                   MembershipDependent(rate_bounds=(5.0,))):
-            cert = certify_gains(model, np.zeros((1, 1, 2)), relaxation=rel, lyapunov=ly)
-            assert cert.verified, (rel, ly, cert.reasons)
-            assert h2sq <= cert.gamma["z"] <= h2sq * (1 + 1e-3), (rel, ly, cert.gamma, h2sq)
+# --- 1 rule: the Gramian optimum, for every class: test_design_relaxation.py ----------------------
 
 
 # --- 2 rules: against the brute-force SDP ----------------------------------------------------

@@ -31,6 +31,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import smallchol
+from .barrier import _sym
 from .guards import pair_closed_loops
 
 #: the barrier's decay-block margin (scaled coordinates): below synthesis.region.EPS
@@ -43,10 +44,6 @@ class RegionVars(eqx.Module):
 
     Xs: Float[Array, "n n"]
     mu: Float[Array, ""]
-
-
-def _sym(M):
-    return 0.5 * (M + jnp.swapaxes(M, -1, -2))
 
 
 class RegionBarrier(eqx.Module):
