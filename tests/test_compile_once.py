@@ -59,3 +59,29 @@ def test_a_second_simulate_of_another_design_compiles_nothing(pendulum_designs, 
         x2.block_until_ready()
     assert c.n == 0, f"the second simulate compiled {c.n} executable(s): {c.names}"
     assert np.all(np.isfinite(np.asarray(x2))) and not np.allclose(np.asarray(x1), np.asarray(x2))
+
+
+def test_a_certified_refine_reuses_the_uncapped_ones_rollout_gradient(pendulum_designs, compile_counter,
+                                                                       monkeypatch):
+    """The rollouts' reverse pass (loop.value_and_grad's middle call) depends on the
+    simulated term alone, so a certified refine of the same design, cases and law calls it
+    without compiling it again after an uncapped one (3 training cases: shapes no other test
+    here uses)."""
+    from tsfm_jax.refinement import loop
+
+    calls = []
+    term_vg = loop._term_value_and_grad
+    monkeypatch.setattr(loop, "_term_value_and_grad", lambda *a: calls.append(1) or term_vg(*a))
+    plant, d1, _ = pendulum_designs
+    kw = dict(optimizer=Optimizer.adam(steps=2), cases=Sampling(train=3, heldout=2), progress=False)
+    with compile_counter as first:
+        r1 = refine(plant, d1, certification=Uncapped(), **kw)
+    assert "jit(_term_value_and_grad)" in first.names and calls, first.names
+    calls.clear()
+    with compile_counter as second:
+        r2 = refine(plant, d1, certification=Certified(), **kw)
+    assert calls, "the certified refine did not differentiate its simulated term on its own"
+    assert "jit(_term_value_and_grad)" not in second.names, second.names
+    # both trained from the same start on the same cases
+    assert r2.train.before.metrics == r1.train.before.metrics
+    assert np.isfinite(r2.history[0]) and r2.history[0] == pytest.approx(r1.history[0], rel=1e-12)

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,3 +92,35 @@ def test_aggregates():
     assert float(aggregate(c, "cvar", 0.2)) == 8.5
     with pytest.raises(ValueError):
         aggregate(c, "median")
+
+
+class _QuadCost(eqx.Module):
+    """A cost of (K, S) on one case with no simulation: sum (w K)^2 + c sum S^2 + c^2 sum K."""
+
+    def __call__(self, K, S, case, lam):
+        return jnp.sum((case["w"] * K) ** 2) + case["c"] * jnp.sum(S ** 2) + case["c"] ** 2 * jnp.sum(K)
+
+
+@pytest.mark.parametrize("batch_size", [None, 2])
+def test_split_gradient_equals_the_direct_one(problem, batch_size):
+    """loop.value_and_grad differentiates a loss with a simulated term in three calls (the
+    term on its own, then the loss around its linearization); value, aux and gradient equal
+    jax.value_and_grad of the whole loss (the same chain rule, summed in another order)."""
+    from tsfm_jax.refinement import loop
+
+    p, _ = problem
+    model = small_model()
+    rng = np.random.default_rng(3)
+    theta = jax.tree_util.tree_map(lambda x: x * (1 + 0.1 * rng.normal(size=np.shape(x))), p.init())
+    K = p.gains(theta)
+    cases = {"w": jnp.asarray(rng.normal(size=(3,) + K.shape)), "c": jnp.asarray(rng.normal(size=(3,)))}
+    loss = make_objective(p, model, Objective(h2_weight=1.0, batch_size=batch_size), h2_channels=("z",),
+                          case_cost=_QuadCost(), cases=cases)
+    key = jax.random.PRNGKey(7)
+    (v, aux), g = loop.value_and_grad(loss, theta, key)
+    (v0, aux0), g0 = jax.value_and_grad(loss, has_aux=True)(theta, key)
+    assert float(v) == pytest.approx(float(v0), rel=1e-13)
+    assert float(aux["sim"]) == pytest.approx(float(aux0["sim"]), rel=1e-13) and float(aux["sim"]) != 0.0
+    for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(g0), strict=True):
+        assert float(np.max(np.abs(np.asarray(b)))) > 0
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-13)

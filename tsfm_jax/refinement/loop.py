@@ -37,6 +37,7 @@ import numpy as np
 import optax
 
 from . import checkpoint as ckpt
+from .objective import LinearizedTerm, SimulatedTerm, simulated_part, with_term
 from .optimizer import Optimizer
 
 
@@ -152,7 +153,7 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
     record, rank, max_halvings = tuple(control.record), control.rank, int(control.max_halvings)
     sizes = [1] * len(record)
     if record:  # the recorded aux entries' sizes, from the loss's shapes (nothing computed)
-        (_, aux_shape), _ = eqx.filter_eval_shape(value_and_grad, loss, theta0, jax.random.PRNGKey(0))
+        aux_shape = _aux_shapes(loss, theta0, jax.random.PRNGKey(0))
         sizes = [int(np.prod(aux_shape[name].shape)) for name in record]
     width = int(sum(sizes))
     state = LoopState(step=jnp.asarray(0), theta=theta0, opt_state=opt0, good_theta=theta0,
@@ -276,10 +277,50 @@ def adam_loop(loss: Callable, theta0, optimizer: Optimizer, *, seed: int = 0, fi
 # traced, the rest, e.g. the transform's functions, static), not closed-over constants: a
 # second run whose loss has the same structure (another design of the same shapes, a re-run
 # in a notebook) finds them compiled.
-@eqx.filter_jit
 def value_and_grad(loss: Callable, theta, key):
-    """((loss(theta, key) value, aux), d value / d theta), compiled once per structure of `loss`."""
+    """((loss(theta, key) value, aux), d value / d theta), compiled once per structure of `loss`.
+
+    A loss with a simulated term (objective.simulated_part: a SimulatedObjective, or a loss
+    wrapping one as `base`, e.g. the certified refinement's) is differentiated in three
+    compiled calls: the term's inputs (K, S, lam) at theta; the term's value and gradient in
+    those inputs (the rollouts' reverse pass, most of the whole compile); and the loss with
+    the term replaced by its value and gradient (objective.LinearizedTerm). The middle call
+    depends on the term alone (its cost, cases, law and simulation), so refinements that
+    differ only around it (uncapped and certified, other caps or guards) share its compile.
+    The value is the same and the gradient the same chain rule, summed in another order."""
+    obj = simulated_part(loss)
+    if obj is None or not isinstance(obj.term, SimulatedTerm):
+        return _value_and_grad(loss, theta, key)
+    value, grads = _term_value_and_grad(obj.term, _term_inputs(obj, theta), key)
+    return _value_and_grad(with_term(loss, LinearizedTerm(value, grads)), theta, key)
+
+
+def _aux_shapes(loss, theta, key):
+    """The aux of loss(theta, key) as shapes, traced without the simulated term (its
+    place taken by a LinearizedTerm of zeros: the aux of `value_and_grad` is the same)."""
+    obj = simulated_part(loss)
+    if obj is not None and isinstance(obj.term, SimulatedTerm):
+        shapes = eqx.filter_eval_shape(_term_inputs, obj, theta)
+        zeros = tuple(None if x is None else jnp.zeros(x.shape, x.dtype) for x in shapes)
+        loss = with_term(loss, LinearizedTerm(jnp.zeros(()), zeros))
+    (_, aux), _ = eqx.filter_eval_shape(_value_and_grad, loss, theta, key)
+    return aux
+
+
+@eqx.filter_jit
+def _value_and_grad(loss: Callable, theta, key):
     return jax.value_and_grad(loss, has_aux=True)(theta, key)
+
+
+@eqx.filter_jit
+def _term_inputs(obj, theta):
+    return obj.term_inputs(theta)
+
+
+@eqx.filter_jit
+def _term_value_and_grad(term, inputs, key):
+    """(value, (dK, dS, dlam)) of the simulated term at its inputs (K, S, lam)."""
+    return jax.value_and_grad(lambda i: term(*i, key))(inputs)
 
 
 @eqx.filter_jit

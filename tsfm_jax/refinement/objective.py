@@ -92,10 +92,11 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
         K0 = param.gains(param.init())
         h2_ref = {c: _worst_h2(A, B1, chans[c], K0) for c in h2_channels}
     h2_ref = {c: jnp.asarray(h2_ref[c], dtype=float) for c in h2_channels} if obj.h2_weight else {}
+    term = None if case_cost is None else SimulatedTerm(case_cost, cases, n_cases, obj.agg, float(obj.cvar_alpha),
+                                                        obj.batch_size)
     return SimulatedObjective(
-        param=param, A=A, B1=B1, chans=chans, case_cost=case_cost, cases=cases, h2_ref=h2_ref, bounds=bounds,
-        h2_channels=h2_channels, n_cases=n_cases, agg=obj.agg, cvar_alpha=float(obj.cvar_alpha),
-        batch_size=obj.batch_size, h2_weight=float(obj.h2_weight), cond_max=float(obj.cond_max),
+        param=param, A=A, B1=B1, chans=chans, term=term, h2_ref=h2_ref, bounds=bounds,
+        h2_channels=h2_channels, h2_weight=float(obj.h2_weight), cond_max=float(obj.cond_max),
         stab_margin=float(obj.stab_margin), bound_weight=float(obj.bound_weight), bound_margin=float(bound_margin),
         cond_weight=float(cond_weight), stab_weight=float(stab_weight), cond_hard=float(cond_hard))
 
@@ -105,25 +106,58 @@ def _worst_h2(A, B1, chan, K):
     return jnp.max(checks.pair_h2_squared_jax(A, B1, B2, C, D, K))
 
 
+class SimulatedTerm(eqx.Module):
+    """The simulated part of J: agg_c case_cost(K, S, case_c, lam) over `cases` (leading case
+    axis, vmapped), or over a random `batch_size` subset of them drawn from `key`."""
+
+    case_cost: object
+    cases: object
+    n_cases: int = eqx.field(static=True)
+    agg: str = eqx.field(static=True)
+    cvar_alpha: float = eqx.field(static=True)
+    batch_size: int | None = eqx.field(static=True)
+
+    def __call__(self, K, S, lam, key):
+        sel = self.cases
+        if self.batch_size is not None and self.batch_size < self.n_cases:
+            idx = jax.random.choice(key, self.n_cases, (self.batch_size,), replace=False)
+            sel = jax.tree_util.tree_map(lambda x: x[idx], sel)
+        costs = jax.vmap(lambda case: self.case_cost(K, S, case, lam))(sel)
+        return aggregate(costs, self.agg, self.cvar_alpha)
+
+
+class LinearizedTerm(eqx.Module):
+    """A simulated term already evaluated at (K0, S0, lam0): its `value` there and its
+    gradient `grads` (dK, dS, dlam; None for an input that is None). Called at (K, S, lam)
+    it returns value + <(K, S, lam) - stop_gradient(K, S, lam), grads>: the value itself,
+    and, differentiated, the chain rule's term grads . d(K, S, lam). loop.value_and_grad
+    puts it in place of the `SimulatedTerm` of a loss."""
+
+    value: jax.Array
+    grads: tuple
+
+    def __call__(self, K, S, lam, key):
+        out = self.value
+        for x, g in zip((K, S, lam), self.grads, strict=True):
+            if g is not None:
+                out = out + jnp.sum((x - jax.lax.stop_gradient(x)) * g)
+        return out
+
+
 class SimulatedObjective(eqx.Module):
     """J(theta) of the module docstring, as a PyTree: the parametrization, the model's A, B1
-    and channel matrices, the per-case cost and its cases, the H2 normalizations and the
-    bounds are leaves (or PyTrees of leaves); the settings (aggregate, weights, guards) are
-    static. Call it as loss(theta, key) -> (J, aux)."""
+    and channel matrices, the simulated term (its per-case cost and cases), the H2
+    normalizations and the bounds are leaves (or PyTrees of leaves); the settings (weights,
+    guards) are static. Call it as loss(theta, key) -> (J, aux)."""
 
     param: AbstractParametrization
     A: jax.Array
     B1: jax.Array
     chans: dict
-    case_cost: object
-    cases: object
+    term: SimulatedTerm | LinearizedTerm | None
     h2_ref: dict
     bounds: dict
     h2_channels: tuple = eqx.field(static=True)
-    n_cases: int | None = eqx.field(static=True)
-    agg: str = eqx.field(static=True)
-    cvar_alpha: float = eqx.field(static=True)
-    batch_size: int | None = eqx.field(static=True)
     h2_weight: float = eqx.field(static=True)
     cond_max: float = eqx.field(static=True)
     stab_margin: float = eqx.field(static=True)
@@ -133,21 +167,18 @@ class SimulatedObjective(eqx.Module):
     stab_weight: float = eqx.field(static=True)
     cond_hard: float = eqx.field(static=True)
 
+    def term_inputs(self, theta) -> tuple:
+        """(K, S, lam) at theta: the simulated term's inputs (lam None: the design's)."""
+        return (self.param.gains(theta), self.param.surfaces(theta, self.A, self.B1), self.param.law_lam(theta))
+
     def __call__(self, theta, key):
         param, A, B1 = self.param, self.A, self.B1
         G = param.scaled_slack(theta)
         K = param.gains(theta)
         aux = {}
         J = jnp.asarray(0.0)
-        if self.case_cost is not None:
-            S = param.surfaces(theta, A, B1)
-            sel = self.cases
-            if self.batch_size is not None and self.batch_size < self.n_cases:
-                idx = jax.random.choice(key, self.n_cases, (self.batch_size,), replace=False)
-                sel = jax.tree_util.tree_map(lambda x: x[idx], sel)
-            lam = param.law_lam(theta)  # None: the design's; else e.g. a trained lambda
-            costs = jax.vmap(lambda case: self.case_cost(K, S, case, lam))(sel)
-            aux["sim"] = aggregate(costs, self.agg, self.cvar_alpha)
+        if self.term is not None:
+            aux["sim"] = self.term(*self.term_inputs(theta), key)
             J = J + aux["sim"]
         if self.h2_weight:
             h2 = sum(_worst_h2(A, B1, self.chans[c], K) / self.h2_ref[c] for c in self.h2_channels)
@@ -166,3 +197,20 @@ class SimulatedObjective(eqx.Module):
         aux["cond_max"] = jnp.max(cond)
         aux["feasible"] = (jnp.max(cond) <= self.cond_hard) & (jnp.max(alpha) < 0) & jnp.isfinite(J)
         return J, aux
+
+
+def simulated_part(loss) -> SimulatedObjective | None:
+    """The `SimulatedObjective` of a loss: the loss itself, or the one it wraps as `base`
+    (e.g. capped.CertifiedObjective); None for any other callable."""
+    while loss is not None:
+        if isinstance(loss, SimulatedObjective):
+            return loss
+        loss = getattr(loss, "base", None) if isinstance(loss, eqx.Module) else None
+    return None
+
+
+def with_term(loss, term):
+    """`loss` with the term of its `simulated_part` replaced by `term`."""
+    if isinstance(loss, SimulatedObjective):
+        return eqx.tree_at(lambda o: o.term, loss, term, is_leaf=lambda x: x is None)
+    return eqx.tree_at(lambda o: o.base, loss, with_term(loss.base, term))
