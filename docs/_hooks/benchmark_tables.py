@@ -307,13 +307,18 @@ def refine_step(d: dict) -> str:
     rows = []
     for k, label in (("uncapped", "uncapped step (`certified=False`)"), ("certified", "certified step (the default)")):
         v = d.get(k, {})
-        rows.append([label, num(v.get("median_step_s")), str(v.get("accepted", "-")), str(v.get("rejected", "-"))])
-    rows.append(["ratio certified / uncapped", num(d.get("ratio")), "-", "-"])
+        first = (v.get("steps_s") or [None])[0]
+        rows.append([label, num(v.get("median_step_s")), num(first), str(v.get("accepted", "-")),
+                     str(v.get("rejected", "-"))])
+    rows.append(["ratio certified / uncapped", num(d.get("ratio")), "-", "-", "-"])
     return "\n".join([
         f"{d.get('plant', '-')} at lambda = {num(d.get('lam'))}, {d.get('steps', '-')} steps on {d.get('cases', '-')} "
-        "training cases per mode; a step is the wall time between consecutive accepted points (the first step, "
-        "which compiles, is left out), median over the steps.", "",
-        table(["mode", "seconds per step (median)", "accepted steps", "rejected (reason: count)"], rows)])
+        "training cases per mode; a step is the wall time between consecutive accepted points, median over the "
+        "steps. The first step is also shown on its own: it holds the compiles of the step's update (and, "
+        "certified, of the line search's feasibility test, centring and predictor); the loss's own compile comes "
+        "before the first accepted point and is in neither column.", "",
+        table(["mode", "seconds per step (median)", "first step s", "accepted steps", "rejected (reason: count)"],
+              rows)])
 
 
 def compile_(d: dict) -> str:

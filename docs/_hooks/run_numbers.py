@@ -158,7 +158,8 @@ def headline(data: dict, dv: Derived) -> str:
     st = data["refine_step"]
     rows.append((f"one certified refinement step on Example 2 against an uncapped one ({st['cases']} training cases)",
                  f"{num(st['ratio'], 2)}x ({num(st['certified']['median_step_s'], 2)} s against "
-                 f"{num(st['uncapped']['median_step_s'], 2)} s)", ("refine_step",)))
+                 f"{num(st['uncapped']['median_step_s'], 2)} s); the certified run's first step, with the line "
+                 f"search's compiles, {num(st['certified']['steps_s'][0], 2)} s", ("refine_step",)))
     t = s["timings"]
     rows.append(("`tsfm-jax reproduce`, the last full run",
                  f"{num(t['total'])} s: Example 1 {num(t['example1'])} s, Example 2 {num(t['example2'])} s, "
