@@ -10,7 +10,7 @@ import pytest
 from tsfm_jax.control import make_law
 from tsfm_jax.core.costs import resolve_cost
 from tsfm_jax.plants import InvertedPendulum
-from tsfm_jax.refinement import Certified, Optimizer, Sampling, Uncapped, default_simulation, refine
+from tsfm_jax.refinement import Certified, Optimizer, Sampling, TrainLam, Uncapped, default_simulation, refine
 from tsfm_jax.refinement.cases import sample_cases
 from tsfm_jax.sim import make_config, simulate
 from tsfm_jax.synthesis import design
@@ -65,8 +65,8 @@ def test_a_certified_refine_reuses_the_uncapped_ones_rollout_gradient(pendulum_d
                                                                        monkeypatch):
     """The rollouts' reverse pass (loop.value_and_grad's middle call) depends on the
     simulated term alone, so a certified refine of the same design, cases and law calls it
-    without compiling it again after an uncapped one (3 training cases: shapes no other test
-    here uses)."""
+    without compiling it again after an uncapped one, and so does a refine that trains
+    lambda (3 training cases: shapes no other test here uses)."""
     from tsfm_jax.refinement import loop
 
     calls = []
@@ -82,6 +82,12 @@ def test_a_certified_refine_reuses_the_uncapped_ones_rollout_gradient(pendulum_d
         r2 = refine(plant, d1, certification=Certified(), **kw)
     assert calls, "the certified refine did not differentiate its simulated term on its own"
     assert "jit(_term_value_and_grad)" not in second.names, second.names
+    # lambda trained: the term gets lambda as an array either way (the design's where fixed)
+    calls.clear()
+    with compile_counter as third:
+        r3 = refine(plant, d1, certification=Uncapped(), lam=TrainLam(), **kw)
+    assert calls and "jit(_term_value_and_grad)" not in third.names, third.names
+    assert r3.design.lam != d1.lam
     # both trained from the same start on the same cases
     assert r2.train.before.metrics == r1.train.before.metrics
     assert np.isfinite(r2.history[0]) and r2.history[0] == pytest.approx(r1.history[0], rel=1e-12)

@@ -293,7 +293,8 @@ def _problem(s: _Setup, notes: list) -> _Problem:
     training = case_metrics(s.law, s.cost, s.training, design.lam)  # on the training cost's integrator
     bounds = design_bounds(design)
     loss = make_objective(param, model, s.objective, case_cost=simulated_cost(training, cost), cases=s.train,
-                          h2_channels=tuple(c for c in design.gamma if c not in bounds), bounds=bounds)
+                          h2_channels=tuple(c for c in design.gamma if c not in bounds), bounds=bounds,
+                          lam0=design.lam)
     if param is not inner:
         loss = certified_objective(param, loss, s.certification.mu)
     config = RefineConfig(optimizer=s.optimizer.describe(), cases=s.cases, simulation=describe_simulation(s.simulation),

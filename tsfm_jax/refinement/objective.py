@@ -50,7 +50,7 @@ def _channel(model, name):
 def make_objective(param: AbstractParametrization, model, objective: Objective = Objective(), *,
                    case_cost: Callable | None = None, cases=None, h2_channels=(), h2_ref: dict | None = None,
                    bounds: dict | None = None, bound_margin: float = 0.02, cond_weight: float = 1.0,
-                   stab_weight: float = 1.0, cond_hard: float = 1e10) -> SimulatedObjective:
+                   stab_weight: float = 1.0, cond_hard: float = 1e10, lam0: float | None = None) -> SimulatedObjective:
     """loss(theta, key) -> (J, aux) for `loop.adam_loop` (see module docstring): a
     `SimulatedObjective`, a PyTree whose arrays (the parametrization's, the model's, the
     cases', the normalizations) are leaves, so that the loop's one compiled value-and-gradient
@@ -64,7 +64,11 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
     an equinox Module (e.g. refinement.simulated.CaseCost) keeps the compile cache across
     objectives, a plain function is a constant of its own compile. `cases` is a PyTree whose
     leaves have a leading batch axis (vmapped). batch_size: use a random subset of that many
-    cases per step (drawn from `key`). h2_ref: normalization of the H2 term per channel
+    cases per step (drawn from `key`). lam0: the design's lambda, given to case_cost where the
+    parametrization keeps lambda fixed (law_lam None) instead of None, so that refinements
+    with a fixed and with a trained lambda call the simulated term with the same structure
+    (and share its compile, loop.value_and_grad); None: case_cost gets None there. h2_ref:
+    normalization of the H2 term per channel
     (default: its value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <=
     cond_hard, every pair loop Hurwitz and J finite.
     """
@@ -95,7 +99,8 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
     term = None if case_cost is None else SimulatedTerm(case_cost, cases, n_cases, obj.agg, float(obj.cvar_alpha),
                                                         obj.batch_size)
     return SimulatedObjective(
-        param=param, A=A, B1=B1, chans=chans, term=term, h2_ref=h2_ref, bounds=bounds,
+        param=param, A=A, B1=B1, chans=chans, term=term, lam0=None if lam0 is None else jnp.asarray(float(lam0), dtype=jnp.float64),
+        h2_ref=h2_ref, bounds=bounds,
         h2_channels=h2_channels, h2_weight=float(obj.h2_weight), cond_max=float(obj.cond_max),
         stab_margin=float(obj.stab_margin), bound_weight=float(obj.bound_weight), bound_margin=float(bound_margin),
         cond_weight=float(cond_weight), stab_weight=float(stab_weight), cond_hard=float(cond_hard))
@@ -155,6 +160,7 @@ class SimulatedObjective(eqx.Module):
     B1: jax.Array
     chans: dict
     term: SimulatedTerm | LinearizedTerm | None
+    lam0: jax.Array | None
     h2_ref: dict
     bounds: dict
     h2_channels: tuple = eqx.field(static=True)
@@ -168,8 +174,10 @@ class SimulatedObjective(eqx.Module):
     cond_hard: float = eqx.field(static=True)
 
     def term_inputs(self, theta) -> tuple:
-        """(K, S, lam) at theta: the simulated term's inputs (lam None: the design's)."""
-        return (self.param.gains(theta), self.param.surfaces(theta, self.A, self.B1), self.param.law_lam(theta))
+        """(K, S, lam) at theta: the simulated term's inputs (lam: the parametrization's
+        law_lam, or lam0 where that is None; None: the design's, to the case cost)."""
+        lam = self.param.law_lam(theta)
+        return (self.param.gains(theta), self.param.surfaces(theta, self.A, self.B1), self.lam0 if lam is None else lam)
 
     def __call__(self, theta, key):
         param, A, B1 = self.param, self.A, self.B1
