@@ -286,7 +286,8 @@ def value_and_grad(loss: Callable, theta, key):
     those inputs (the rollouts' reverse pass, most of the whole compile); and the loss with
     the term replaced by its value and gradient (objective.LinearizedTerm). The middle call
     depends on the term alone (its cost, cases, law and simulation), so refinements that
-    differ only around it (uncapped and certified, other caps or guards) share its compile.
+    differ only around it (uncapped and certified, other caps or guards, lambda fixed or
+    trained: objective.make_objective's lam0) share its compile.
     The value is the same and the gradient the same chain rule, summed in another order."""
     obj = simulated_part(loss)
     if obj is None or not isinstance(obj.term, SimulatedTerm):

@@ -67,9 +67,8 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
     cases per step (drawn from `key`). lam0: the design's lambda, given to case_cost where the
     parametrization keeps lambda fixed (law_lam None) instead of None, so that refinements
     with a fixed and with a trained lambda call the simulated term with the same structure
-    (and share its compile, loop.value_and_grad); None: case_cost gets None there. h2_ref:
-    normalization of the H2 term per channel
-    (default: its value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <=
+    (and share its compile, loop.value_and_grad); None: case_cost gets None there.
+    h2_ref: normalization of the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <=
     cond_hard, every pair loop Hurwitz and J finite.
     """
     if not isinstance(param, AbstractParametrization):
