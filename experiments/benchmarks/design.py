@@ -38,7 +38,7 @@
    command; `os.getloadavg()` throughout.
 
 Run: python experiments/benchmarks/design.py [--quick] [--headline] [--profile] [--solvers auto ipm clarabel scs]
-(--headline: item 7 only; --profile: item 8 only.)
+(--headline: item 7 only, merged into the --out file when it exists; --profile: item 8 only.)
 (quick: one repeat, no SCS, Clarabel settings reduced to the default, scaling up to 8
 rules for Clarabel and 16 for ipm and auto, 4 sweep values; full: Clarabel up to 16 rules
 (32 would take tens of minutes), ipm and auto up to 32).
@@ -48,10 +48,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import os
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -336,13 +338,15 @@ def main(argv=None) -> int:
         print(f"written {path} ({out['total_seconds']:.0f} s)")
         return 0
     args.out = args.out or "results/benchmarks/design.json"
-    if args.headline:
+    if args.headline:  # merged into an existing --out file: its other items are kept
         t0 = time.perf_counter()
-        out = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()},
-               "headline": headline(reps)}
-        out["total_seconds"] = time.perf_counter() - t0
-        write_json(args.out, out)
-        print(f"written {args.out} ({out['total_seconds']:.0f} s)")
+        path = Path(args.out)
+        out = json.loads(path.read_text()) if path.exists() else {
+            "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()}}
+        out["headline"] = headline(reps)
+        out["headline"]["seconds"] = time.perf_counter() - t0
+        write_json(path, out)
+        print(f"written {path} (the headline item, {out['headline']['seconds']:.0f} s)")
         return 0
     solvers = args.solvers or (["auto", "ipm", "clarabel"] if args.quick else ["auto", "ipm", "clarabel", "scs"])
     t_all = time.perf_counter()
