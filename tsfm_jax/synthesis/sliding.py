@@ -26,6 +26,8 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
+from ._certificate import SurfaceCheck
+from ._errors import DesignError
 from .scaling import balance
 from .solver import AbstractSDPSolver, Auto, as_solver
 
@@ -95,9 +97,6 @@ def surface_record(A, B1, K, lam: float, lmi_surfaces: bool, solver: AbstractSDP
     `lmi_surfaces`; a comparison with the paper, so a rule without a point is recorded in
     `lmi_status`, not raised); the residuals absolute and relative to
     ||A_j + B1_j K_j - lam I||_2 ||S_j||_2."""
-    from ._certificate import SurfaceCheck
-    from ._errors import DesignError
-
     A, B1, K = (np.asarray(a, float) for a in (A, B1, K))
     S, res = surfaces_from_gains(A, B1, K, lam)
     S_lmi, res_lmi, st_lmi = None, None, ()
