@@ -61,31 +61,38 @@ def lemma3_affine(M, N) -> tuple[np.ndarray, np.ndarray]:
     return K0, Q
 
 
+def _neg_conditions(ss: System, c: str, K, X, g, relaxation, lyapunov) -> list:
+    """-sum_t w_t Phi_t of every condition of `relaxation` for `lyapunov` on channel c of the
+    scaled data `ss`: Phi_ij(X_k) = lmi.analysis_expr(A_i + B1_i K_j, C_i + D_i K_j, X_k, g),
+    K per rule (arrays or cvxpy expressions), X "n n" (X_k "r n n" or a list per rule for
+    `ParameterDependent`), g a number or a variable; each block is built once (the
+    conditions of a Polya relaxation repeat them)."""
+    _, Cc, Dc = ss.channel(c)
+    pd = isinstance(lyapunov, ParameterDependent)
+    cache = {}
+
+    def phi(idx):
+        if idx not in cache:
+            i, j = idx[0], idx[1]
+            cache[idx] = lmi.analysis_expr(ss.A[i] + ss.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j], X[idx[2]] if pd else X, g)
+        return cache[idx]
+
+    return [-_relax.weighted(cond, phi) for cond in _relax.conditions(relaxation, ss.r, _relax.lyapunov_q(lyapunov))]
+
+
 def k_step(ss: System, K0, Q, X: dict, objective: tuple[str, ...], bounds: dict, relaxation, lyapunov,
            eps: float, solver: AbstractSDPSolver):
     """The K-step (module docstring) in the scaled data `ss`: X {channel: "n n" or "r n n"}
     fixed (scaled), K_j = K0_j + Xi_j Q_j. -> (K "r m n" scaled, {channel: g}, SolverOutcome).
     Raises DesignError when the solver returns no point."""
-    r, n, m = ss.r, ss.n, ss.m
-    pd = isinstance(lyapunov, ParameterDependent)
+    r, m = ss.r, ss.m
     Xi = [cp.Variable((m, Q[j].shape[0]), name=f"Xi_{j}") for j in range(r)]
     K = [K0[j] + Xi[j] @ Q[j] for j in range(r)]
     g = {c: cp.Variable(name=f"g_{c}") for c in tuple(objective) + tuple(bounds)}
     cons = []
     for c, gc in g.items():
-        _, Cc, Dc = ss.channel(c)
-        qc = Cc.shape[1]
-        cache = {}
-
-        def phi(idx, Cc=Cc, Dc=Dc, Xc=X[c], gc=gc, cache=cache):
-            if idx not in cache:
-                i, j = idx[0], idx[1]
-                cache[idx] = lmi.analysis_expr(ss.A[i] + ss.B1[i] @ K[j], Cc[i] + Dc[i] @ K[j],
-                                               Xc[idx[2]] if pd else Xc, gc)
-            return cache[idx]
-
-        for cond in _relax.conditions(relaxation, r, _relax.lyapunov_q(lyapunov)):
-            cons.append(-_relax.weighted(cond, phi) - eps * np.eye(n + qc) >> 0)
+        for blk in _neg_conditions(ss, c, K, X[c], gc, relaxation, lyapunov):
+            cons.append(blk - eps * np.eye(blk.shape[0]) >> 0)
         if c in bounds:
             cons.append(gc <= float(bounds[c]))
     prob = cp.Problem(cp.Minimize(sum(g[c] for c in objective)), cons)
@@ -105,24 +112,15 @@ def centre_step(ss: System, Ks, gamma: dict, relaxation, lyapunov, eps: float, s
     pd = isinstance(lyapunov, ParameterDependent)
     out = {}
     for c, gc in gamma.items():
-        B2c, Cc, Dc = ss.channel(c)
+        B2c, Cc, _ = ss.channel(c)
         pc, qc = B2c.shape[2], Cc.shape[1]
         Xv = [cp.Variable((n, n), symmetric=True) for _ in range(r if pd else 1)]
         Zv, t = cp.Variable((pc, pc), symmetric=True), cp.Variable()
         g = float(gc) * (1.0 + slack)
         cons = [cp.trace(Zv) <= 1, t <= 1.0]
         cons += [lmi.gram_expr(Xv[i if pd else 0], B2c[i], Zv) - eps * np.eye(n + pc) >> 0 for i in range(r)]
-        cache = {}
-
-        def phi(idx, Cc=Cc, Dc=Dc, Xv=Xv, g=g, cache=cache):
-            if idx not in cache:
-                i, j = idx[0], idx[1]
-                cache[idx] = lmi.analysis_expr(ss.A[i] + ss.B1[i] @ Ks[j], Cc[i] + Dc[i] @ Ks[j],
-                                               Xv[idx[2]] if pd else Xv[0], g)
-            return cache[idx]
-
-        for cond in _relax.conditions(relaxation, r, _relax.lyapunov_q(lyapunov)):
-            cons.append(-_relax.weighted(cond, phi) - eps * np.eye(n + qc) - t * np.eye(n + qc) >> 0)
+        for blk in _neg_conditions(ss, c, Ks, Xv if pd else Xv[0], g, relaxation, lyapunov):
+            cons.append(blk - eps * np.eye(n + qc) - t * np.eye(n + qc) >> 0)
         solver.solve(cp.Problem(cp.Maximize(t), cons), f"centring X of channel {c} (gains fixed)", [t, *Xv])
         X = np.stack([np.asarray(x.value) for x in Xv])
         out[c] = X if pd else X[0]
