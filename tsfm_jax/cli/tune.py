@@ -136,6 +136,6 @@ def summary(res, written=()) -> str:
     lines += [res.table_md().rstrip(),
              f"  rejected steps: {sum(rej.values())}" + (" (" + ", ".join(f"{k} {v}" for k, v in rej.items()) + ")"
                                                          if rej else "")]
-    lines += [f"  note: {n}" for n in (*g.notes, *getattr(res, "notes", ()))]
+    lines += [f"  note: {n}" for n in (*g.notes, *res.notes)]
     lines += [f"written: {w}" for w in written]
     return "\n".join(lines)

@@ -135,8 +135,6 @@ class CertificateComparison:
                    design_verified=None if d.get("design_verified") is None else bool(d["design_verified"]))
 
 
-
-
 @dataclasses.dataclass(frozen=True)
 class CertifiedRun:
     """What a certified refinement carried (capped.py): the caps per channel, the barrier

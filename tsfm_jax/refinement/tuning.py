@@ -283,7 +283,7 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
         ds = design_sweep(plant, lams, spec=spec, solver=solver, progress=False)
         sweep_solves = 0
         best, best_cost = None, float("inf")
-        feasible = {"lam": lam0, "train_cost": train_cost["start"], "from": "start"}
+        feasible = {"lam": lam0, "train_cost": train_cost["start"], "from": "start", "gamma": g0}
         feasible_design = d0
         for lm, d in zip(lams, ds, strict=True):
             if not isinstance(d, Design):
@@ -301,13 +301,11 @@ def tune(plant: AbstractPlant, *, optimizer: Optimizer = Optimizer.adam(), cases
             if d.verified and c < best_cost:
                 best, best_cost = d, c
             if d.verified and ok and c < feasible["train_cost"]:
-                feasible, feasible_design = {"lam": float(lm), "train_cost": c, "from": "sweep"}, d
+                feasible, feasible_design = {"lam": float(lm), "train_cost": c, "from": "sweep", "gamma": ga}, d
         solves["dense_sweep"] = sweep_solves
         seconds["dense_sweep"] = time.perf_counter() - t2
         heldout["dense_feasible"] = feasible["heldout"] = mean_cost(feasible_design, held)
-        gamma["dense_feasible"] = feasible["gamma"] = (g0 if feasible_design is d0 else
-                                                       next(r["gamma_analysis"] for r in rows
-                                                            if r.get("lam") == feasible["lam"]))
+        gamma["dense_feasible"] = feasible["gamma"]
         train_cost["dense_feasible"] = feasible["train_cost"]
         solves["dense"] = sweep_solves
         if best is not None:
