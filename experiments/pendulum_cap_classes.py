@@ -179,11 +179,12 @@ def main(argv=None) -> dict:
             ap.error(f"--update: {out / 'summary.json'} has settings {prev['settings']}, this run {s}")
         kept = [r for r in prev["runs"] if r["factor"] not in factors]
 
-    def save(rows):
-        allrows = sorted(kept + rows, key=lambda r: (r["factor"], list(CLASSES).index(r["curve"])))
+    def merged(rows):
+        return sorted(kept + rows, key=lambda r: (r["factor"], list(CLASSES).index(r["curve"])))
+
+    def save(rows):  # after every row: an interrupted run keeps what it has computed
         write_json(out / "summary.json", {"settings": s, "start_gamma_angle": {"default": g0, "tanaka": g_tanaka},
-                                          "runs": allrows})
-        return allrows
+                                          "runs": merged(rows)})
 
     for f in factors:
         caps = {"angle": f * g0, "effort": effort_bound}
@@ -201,8 +202,8 @@ def main(argv=None) -> dict:
             print(f"c {f:g} {name}: held-out {row['heldout_before']:.4g} -> {row['heldout_after']:.4g} "
                   f"({100 * row['heldout_change']:+.2f}%), angle after {row['gamma_after']['angle']:.5g} "
                   f"(cap {f * g0:.5g}), verified {row['verified_after']}, {row['seconds']:.0f} s", flush=True)
-        save(rows)
-    rows = save(rows)
+            save(rows)
+    rows = merged(rows)
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for name in CLASSES:
         pts = [(r["factor"], 100 * r["heldout_change"]) for r in rows if r["curve"] == name]
