@@ -43,6 +43,7 @@ def test_reproduce_quick(tmp_path, monkeypatch):
     check_example2_lambda_sweep_and_baselines(s["example2"])
     check_refined_file(out, s)
     check_claims_are_decided_from_numbers(s)
+    check_two_processes(s, (out / "REPORT.md").read_text())
     check_no_refine(tmp_path, s, out, monkeypatch)
 
 
@@ -231,6 +232,19 @@ def check_claims_are_decided_from_numbers(s):
         assert got[key] is bool(v), key
 
 
+def check_two_processes(s, report):
+    """The default on two cores: example 1 and the peak stage ran in a second process, which
+    took Example 2's H2 design from example 2 (its seconds are example 2's own, not those of
+    a second design); the report says the stage times overlap."""
+    from tsfm_jax._cores import usable_cores
+
+    assert s["jobs"] == (2 if usable_cores() >= 2 else 1)
+    assert s["example2_peak"]["design_seconds"]["h2"] == s["example2"]["design_seconds"]
+    assert ("Two processes" in report) is (s["jobs"] == 2)
+    stages = [v for k, v in s["timings"].items() if k != "total"]
+    assert (sum(stages) > s["timings"]["total"]) is (s["jobs"] == 2)
+
+
 def check_no_refine(tmp_path, s, out, monkeypatch):
     """`reproduce --no-refine` writes no refined.json and no refined section. The two
     examples are replayed from the run above (a second full run would cost ~2 CPU-minutes);
@@ -247,7 +261,8 @@ def check_no_refine(tmp_path, s, out, monkeypatch):
     monkeypatch.setattr(example1, "run", lambda *a, **k: s["example1"])
     monkeypatch.setattr(example2, "run", lambda *a, **k: s["example2"])
     monkeypatch.setattr(example2_peak, "run", lambda *a, **k: s["example2_peak"])
-    assert main(["reproduce", "--quick", "--no-refine", "--out", str(out2)]) == 0
+    # one process: the replayed stages are this process's monkeypatched functions
+    assert main(["reproduce", "--quick", "--no-refine", "--jobs", "1", "--out", str(out2)]) == 0
     s2 = json.loads((out2 / "summary.json").read_text())
     assert "refined" not in s2
     assert not (out2 / "example2" / "refined.json").exists()

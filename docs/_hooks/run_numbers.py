@@ -162,11 +162,18 @@ def headline(data: dict, dv: Derived) -> str:
                  f"search's compiles, {num(st['certified']['steps_s'][0], 2)} s", ("refine_step",)))
     t = s["timings"]
     rows.append(("`tsfm-jax reproduce`, the last full run",
-                 f"{num(t['total'])} s: Example 1 {num(t['example1'])} s, Example 2 {num(t['example2'])} s, "
-                 f"peak design {num(t.get('example2_peak'))} s, refinement {num(t.get('refinement'))} s"
-                 f"{_load_clause(s)}",
+                 f"{num(t['total'])} s{_jobs_clause(s)}: Example 1 {num(t['example1'])} s, Example 2 "
+                 f"{num(t['example2'])} s, peak design {num(t.get('example2_peak'))} s, refinement "
+                 f"{num(t.get('refinement'))} s{_load_clause(s)}",
                  ("summary",)))
     return _table(rows)
+
+
+def _jobs_clause(s: dict) -> str:
+    """How the run's stages shared the machine (summary.json's `jobs`; older runs: one process)."""
+    if s.get("jobs", 1) == 2:
+        return " in two processes (Example 1 and the peak design beside Example 2 and the refinement)"
+    return " in one process"
 
 
 def _load_clause(s: dict) -> str:
@@ -199,7 +206,7 @@ def reproduce_timings(data: dict, dv: Derived) -> str:
         return ", ".join(out)
 
     return (f"The last full run (`docs/results/summary.json`, {s['date'][:10]}, {s['platform']}) took "
-            f"{num(t['total'])} s{_load_clause(s)}: " + ", ".join(stages) + ". Inside Example 1 (s): "
+            f"{num(t['total'])} s{_jobs_clause(s)}{_load_clause(s)}: " + ", ".join(stages) + ". Inside Example 1 (s): "
             + parts(s["example1"]["timings"]) + "; inside Example 2 (s): " + parts(s["example2"]["timings"]) + ".")
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from ._common import HelpFormatter
 
 
@@ -14,13 +16,27 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="results", help="output directory")
     p.add_argument("--no-refine", action="store_true", help="skip the gradient refinement step")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                   help="1: one process; 2: example 1 and the peak stage in a second process beside example 2 "
+                        "and the refinement, about half the wall time (default: 2 on two cores or more)")
     p.set_defaults(func=_run)
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"a whole number >= 1, got {text!r}")
+    return n
 
 
 def _run(args) -> int:
     from ..reproduce import reproduce
 
-    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, quiet=args.quiet)
+    s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, quiet=args.quiet,
+                  jobs=args.jobs)
     claims = [(ex, k, c["holds"]) for ex in ("example1", "example2") for k, c in s[ex].get("claims", {}).items()]
     print(f"Example 1 gamma: {s['example1']['designs']['ours']['gamma']} "
           f"({'certified' if s['example1']['designs']['ours']['verified'] else 'UNVERIFIED'})")

@@ -76,7 +76,9 @@ def _grid_plant(nominal: HalfCar, n_ms: int, n_muf: int):
     return as_batch(p, MS.size), ms, muf
 
 
-def run(out: Path, quick: bool, progress) -> dict:
+def run(out: Path, quick: bool, progress, on_design=None) -> dict:
+    """Example 2 (see the module docstring); on_design: called with the H2 design's seconds
+    once example2/design.json is written (`reproduce`'s second process waits for it)."""
     out = Path(out)
     fdir = out / "example2"
     fdir.mkdir(parents=True, exist_ok=True)
@@ -103,6 +105,8 @@ def run(out: Path, quick: bool, progress) -> dict:
         raise DesignError(d.error, status=d.status)
     d.to_json(fdir / "design.json")
     res["design_file"] = "example2/design.json"
+    if on_design is not None:
+        on_design(res["design_seconds"])
     res["designs"]["ours"] = design_record(d, spec_text, "example2/design.json")
     res["designs"]["ours"]["lemma3"] = lemma3_record(d, model)
     pd = attempt(errors, "pdc_h2", pdc_h2, plant, lam, spec=spec)

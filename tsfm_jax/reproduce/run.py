@@ -114,8 +114,46 @@ def _loadavg() -> float | None:
         return None
 
 
+def _jobs(jobs) -> int:
+    """1 or 2 processes: `jobs` (None: 2 where this process may use two cores or more)."""
+    if jobs is None:
+        from .._cores import usable_cores
+
+        return 2 if usable_cores() >= 2 else 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs: a whole number >= 1 (1: one process, 2 or more: two), got {jobs!r}")
+    return min(jobs, 2)
+
+
+def _stages(s: dict, st: Stages, out: Path, quick: bool, refine: bool, side) -> None:
+    """The stages into `s`: all four here (side None), or example 2 and the refinement here
+    while `side` (a `_side.SideProcess`) runs the other two."""
+    say = st.say
+    if side is None:
+        with st("example 1"):
+            s["example1"] = example1.run(out, quick, say)
+    with st("example 2"):
+        try:
+            s["example2"] = example2.run(out, quick, say, on_design=None if side is None else side.design_ready)
+        finally:
+            if side is not None:
+                side.design_ready(None)  # the peak stage designs it itself when example 2 sent nothing
+    if side is None:
+        with st("example 2 (peak)"):
+            try:
+                s["example2_peak"] = example2_peak.run(out, quick, say, h2=_h2_design(out, s["example2"]))
+            except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+                s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
+    if refine:
+        with st("refinement"):
+            try:
+                s["refined"] = _refined(out, quick, say)
+            except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+                s["refined"] = {"error": f"{type(e).__name__}: {e}"}
+
+
 def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
-              quiet: bool = False) -> dict:
+              quiet: bool = False, jobs: int | None = None) -> dict:
     """Run Examples 1 and 2 (designs, simulations, baselines, sweeps), write figures,
     `summary.json` and `REPORT.md` under `out`, and return the summary dict.
 
@@ -126,31 +164,47 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     reported with the elapsed time since the start, "[  12.3 s] example 1: designs", and
     each stage's end with its duration. quiet=True or progress=None: nothing is printed
     (the stage durations are in summary.json's "timings" either way).
+    jobs: 2 (the default where two cores are usable) runs Example 1 and the peak stage of
+    Example 2 in a second process, beside Example 2 and the refinement (the results are the
+    same; the full run takes about half the wall time); 1: everything in this process, in
+    the order above. The stage times are each stage's own wall time in its process; the total
+    is the run's.
     """
+    n_jobs = _jobs(jobs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
     load0 = _loadavg()
     st = Stages(progress, quiet=quiet)
+    wall0 = time.time() - st.elapsed()  # the wall clock at st's start (the second process's lines count from it)
+    side = None
+    if n_jobs == 2:
+        from ._side import SideProcess
+
+        plain = st.say
+        side = SideProcess(out, quick, wall0, st.report).start()
+
+        def locked(text):  # one line at a time: the second process's lines come from a thread
+            with side.lock:
+                plain(text)
+
+        st.say = locked  # the stages' own start and end lines too
     say = st.say
     s = {"quick": bool(quick), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
          "platform": f"{platform.machine()}, {jax.devices()[0].platform}, {len(jax.devices())} device(s)",
-         "versions": _versions()}
-    with st("example 1"):
-        s["example1"] = example1.run(out, quick, say)
-    with st("example 2"):
-        s["example2"] = example2.run(out, quick, say)
-    with st("example 2 (peak)"):
-        try:
-            s["example2_peak"] = example2_peak.run(out, quick, say, h2=_h2_design(out, s["example2"]))
-        except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
-            s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
-    if refine:
-        with st("refinement"):
-            try:
-                s["refined"] = _refined(out, quick, say)
-            except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
-                s["refined"] = {"error": f"{type(e).__name__}: {e}"}
+         "versions": _versions(), "jobs": n_jobs}
+    try:
+        _stages(s, st, out, quick, refine, side)
+    except BaseException:
+        if side is not None:
+            side.stop()
+        raise
+    side_cpu = 0.0
+    if side is not None:
+        r = side.result()
+        s["example1"], s["example2_peak"] = r["example1"], r["example2_peak"]
+        st.seconds.update(r["seconds"])
+        side_cpu = r["cpu_seconds"]
     s["figures"] = s["example1"]["figures"] + s["example2"]["figures"] + s.get("refined", {}).get("figures", [])
     s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
     if "example 2 (peak)" in st.seconds:
@@ -159,10 +213,10 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         s["timings"]["refinement"] = st.seconds["refinement"]
     s["seconds"] = time.perf_counter() - t0
     s["timings"]["total"] = round(s["seconds"], 1)
-    # what the wall times were measured beside: this process's CPU seconds (every thread) and
+    # what the wall times were measured beside: the CPU seconds of the run's processes (every thread) and
     # the machine's 1-minute load average at the start and the end (a shared machine inflates
     # the wall times, not the CPU seconds as much)
-    s["cpu_seconds"] = round(time.process_time() - c0, 1)
+    s["cpu_seconds"] = round(time.process_time() - c0 + side_cpu, 1)
     s["machine_load"] = {"start": load0, "end": _loadavg(), "cpus": os.cpu_count()}
     write_json(out / "summary.json", s)
     write_text(out / "REPORT.md", report.render(json.loads((out / "summary.json").read_text())))
