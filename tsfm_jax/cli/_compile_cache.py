@@ -1,7 +1,10 @@
 """JAX's persistent compilation cache for the commands (`design`, `refine`, `simulate`,
-`tune`): a user's second run of the same command loads the compiled executables from disk
-instead of compiling them again (docs/benchmarks/compile.json, cli_cache, and
-latency.json have the measured walls).
+`tune`, `reproduce`): a user's second run of the same command loads the compiled
+executables from disk instead of compiling them again (docs/benchmarks/compile.json,
+cli_cache, and latency.json have the measured walls; a second full `reproduce` took about a
+sixth less wall time than the first, whose cache writes cost nothing measurable). The
+settings also go into the environment, so the processes a command starts (reproduce's
+second one) use the same cache.
 
 The folder is <cache>/jax, <cache> the package's cache folder (the one of the premise
 bounds' records, plants/_bounds.py: $TSFM_JAX_CACHE_DIR, else $XDG_CACHE_HOME/tsfm_jax or
@@ -46,16 +49,17 @@ def enable(args=None) -> Path | None:
     if os.environ.get("TSFM_JAX_NO_CACHE", "") not in ("", "0") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return None
     where = folder()
-    if "jax" not in sys.modules:
-        os.environ["JAX_COMPILATION_CACHE_DIR"] = str(where)
-        for k, (_, v) in _OPTIONS.items():
-            os.environ.setdefault(k, str(int(v)))
-        return where
-    import jax
+    if "jax" in sys.modules:
+        import jax
 
-    if jax.config.jax_compilation_cache_dir:
-        return None
-    jax.config.update("jax_compilation_cache_dir", str(where))
-    for name, v in _OPTIONS.values():
-        jax.config.update(name, v)
+        if jax.config.jax_compilation_cache_dir:
+            return None
+        jax.config.update("jax_compilation_cache_dir", str(where))
+        for name, v in _OPTIONS.values():
+            jax.config.update(name, v)
+    # JAX's environment variables: read by `import jax` in this process when it comes later,
+    # and by every process the command starts (reproduce's second one) in any case
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(where)
+    for k, (_, v) in _OPTIONS.items():
+        os.environ.setdefault(k, str(int(v)))
     return where

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from . import _compile_cache as compile_cache
 from ._common import HelpFormatter
 
 
@@ -19,6 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                    help="1: one process; 2: example 1 and the peak stage in a second process beside example 2 "
                         "and the refinement, about half the wall time (default: 2 on two cores or more)")
+    compile_cache.add_argument(p)
     p.set_defaults(func=_run)
 
 
@@ -33,6 +35,8 @@ def _jobs(text: str) -> int:
 
 
 def _run(args) -> int:
+    # before JAX is imported: the second process (spawned) inherits the cache's settings
+    compile_cache.enable(args)
     from ..reproduce import reproduce
 
     s = reproduce(args.out, quick=args.quick, refine=not args.no_refine, quiet=args.quiet,
