@@ -153,7 +153,7 @@ def _stages(s: dict, st: Stages, out: Path, quick: bool, refine: bool, side) -> 
 
 
 def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
-              quiet: bool = False, jobs: int | None = None) -> dict:
+              quiet: bool = False, jobs: int | None = 1) -> dict:
     """Run Examples 1 and 2 (designs, simulations, baselines, sweeps), write figures,
     `summary.json` and `REPORT.md` under `out`, and return the summary dict.
 
@@ -164,11 +164,13 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     reported with the elapsed time since the start, "[  12.3 s] example 1: designs", and
     each stage's end with its duration. quiet=True or progress=None: nothing is printed
     (the stage durations are in summary.json's "timings" either way).
-    jobs: 2 (the default where two cores are usable) runs Example 1 and the peak stage of
-    Example 2 in a second process, beside Example 2 and the refinement (the results are the
-    same; the full run takes about half the wall time); 1: everything in this process, in
-    the order above. The stage times are each stage's own wall time in its process; the total
-    is the run's.
+    jobs: 1 (the default here): everything in this process, in the order above; 2: Example 1
+    and the peak stage of Example 2 in a second process, beside Example 2 and the refinement
+    (the same numbers in about half the wall time; the stage times are each stage's own wall
+    time in its process, the total is the run's); None: 2 where two cores are usable (the
+    command line's default). The second process is started by multiprocessing's "spawn",
+    which imports the caller's main script again: in a script, call `reproduce(jobs=2)`
+    under `if __name__ == "__main__":` (a notebook needs nothing).
     """
     n_jobs = _jobs(jobs)
     out = Path(out)
