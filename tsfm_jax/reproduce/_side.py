@@ -6,7 +6,7 @@ times itself against: the parent sends that design's seconds through a queue onc
 example2/design.json is written (None when example 2 failed before it: the peak stage then
 designs it itself). Each stage is mostly one thread (XLA compiles, the package's IPM), so
 on two cores the groups run side by side with little contention (measured: the full run's
-wall time 319 s in one process, 163 s in two).
+wall time 319 s in one process, 165 s in two, with the same numbers).
 
 The process is started with "spawn" (a fork of a process running JAX's threads is
 unsafe); its progress lines come back through a queue and are reported by the parent's
@@ -76,9 +76,9 @@ def side_stages(out: str, quick: bool, wall0: float, lines, h2q, ppid: int) -> N
 class SideProcess:
     """`side_stages` in a spawned process, its progress lines (already "[ elapsed s] ...")
     passed to `report` by a thread of this process, under `lock` (the parent's own lines take
-    it too); report None: dropped. `start()`, `design_ready(seconds | None)`, then `result()`: the child's result
-    dict; RuntimeError (with the child's traceback) when Example 1 failed there or the process
-    ended without a result. `stop()` ends it early."""
+    it too); report None: dropped. `start()`, `design_ready(seconds | None)`, then
+    `result()`: the child's result dict; RuntimeError (with the child's traceback) when
+    Example 1 failed there or the process ended without a result. `stop()` ends it early."""
 
     def __init__(self, out: Path, quick: bool, wall0: float, report):
         import multiprocessing
