@@ -109,14 +109,15 @@ def test_matches_solve_ivp(example, kind, ms_placement, hc_placement):
 def test_jit_equals_eager_and_vmap_shapes(ms_placement, hc_placement):
     plant = HalfCar()
     law = make_law("smc", hc_placement)
-    cfg = make_config(0.5, n_save=6)
+    # 0.2 s (about 40 adaptive steps): op-by-op dispatch makes the eager solve the slow part
+    cfg = make_config(0.2, n_save=6)
     eager = rollout(plant, law, cfg)
     jitted = jax.jit(rollout)(plant, law, cfg)
     # eq. (24)'s per-rule inverses and sums are reassociated by XLA's fusion under jit: the
     # adaptive solve carries that rounding to ~1e-11 relative (measured 8.8e-12)
     np.testing.assert_allclose(np.asarray(eager.x), np.asarray(jitted.x), rtol=1e-10, atol=1e-14)
     pb = as_batch(HalfCar(ms=jnp.array([630.0, 690.0, 750.0])))
-    res = simulate(pb, law, make_config(0.5, n_save=6))
+    res = simulate(pb, law, cfg)
     assert res.x.shape == (3, 6, 8) and res.u.shape == (3, 6, 2) and res.z.shape == (3, 6, 8)
     assert res.h.shape == (3, 6, 8) and res.status_code.shape == (3,)
     np.testing.assert_allclose(np.asarray(res.x[1]), np.asarray(eager.x), rtol=1e-9, atol=1e-12)
