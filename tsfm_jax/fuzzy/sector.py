@@ -589,19 +589,20 @@ def _content_key(obj, depth: int = 0):
 def _vertex_matrices(one, Z: np.ndarray, matrices) -> dict:
     """{key: "r . ."} = jax.vmap(one)(Z), compiled; memoized by the content of `matrices`
     (what `one` evaluates, `_content_key`) and Z when every leaf is concrete."""
+    evaluate = jax.jit(jax.vmap(one))
     try:
         key = (_content_key(matrices), Z.shape, Z.tobytes())
     except _NoKey:
         key = None
     if key is None:
-        return jax.jit(jax.vmap(one))(jnp.asarray(Z))
+        return evaluate(jnp.asarray(Z))
     if key in _VERTEX_MEMO:
         _VERTEX_MEMO.move_to_end(key)
         return _VERTEX_MEMO[key]
     # every leaf is concrete: evaluate now even inside a caller's jit / grad trace, so that what
     # the memo keeps is an array and never that trace's tracer (which would leak into later calls)
     with jax.ensure_compile_time_eval():
-        stacked = jax.jit(jax.vmap(one))(jnp.asarray(Z))
+        stacked = evaluate(jnp.asarray(Z))
     if not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
         _VERTEX_MEMO[key] = stacked
         while len(_VERTEX_MEMO) > _VERTEX_MEMO_SIZE:
