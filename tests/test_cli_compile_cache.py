@@ -1,6 +1,7 @@
 """The CLI's persistent compilation cache (cli/_compile_cache.py): on in <cache>/jax for
-refine, simulate, tune and reproduce (and for the processes they start); off with --no-compile-cache or TSFM_JAX_NO_CACHE=1; a folder the
-user set for JAX is kept. (Whether it pays: experiments/benchmarks/compile.py, cli_cache.)"""
+refine, simulate, tune and reproduce (and for the processes they start); off with
+--no-compile-cache or TSFM_JAX_NO_CACHE=1; a folder the user set for JAX is kept. (Whether
+it pays: experiments/benchmarks/compile.py, cli_cache.)"""
 
 import os
 

@@ -206,7 +206,7 @@ def reproduce_timings(data: dict, dv: Derived) -> str:
         return ", ".join(out)
 
     return (f"The last full run (`docs/results/summary.json`, {s['date'][:10]}, {s['platform']}) took "
-            f"{num(t['total'])} s{_jobs_clause(s)}{_load_clause(s)}: " + ", ".join(stages) + ". Inside Example 1 (s): "
+            f"{num(t['total'])} s{_load_clause(s)}{_jobs_clause(s)}: " + ", ".join(stages) + ". Inside Example 1 (s): "
             + parts(s["example1"]["timings"]) + "; inside Example 2 (s): " + parts(s["example2"]["timings"]) + ".")
 
 
