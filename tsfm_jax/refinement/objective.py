@@ -68,8 +68,9 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
     parametrization keeps lambda fixed (law_lam None) instead of None, so that refinements
     with a fixed and with a trained lambda call the simulated term with the same structure
     (and share its compile, loop.value_and_grad); None: case_cost gets None there.
-    h2_ref: normalization of the H2 term per channel (default: its value at theta = 0). aux["feasible"]: every cond(T^-1 G_j T^-1) <=
-    cond_hard, every pair loop Hurwitz and J finite.
+    h2_ref: normalization of the H2 term per channel (default: its value at theta = 0).
+    aux["feasible"]: every cond(T^-1 G_j T^-1) <= cond_hard, every pair loop Hurwitz and J
+    finite.
     """
     if not isinstance(param, AbstractParametrization):
         raise ValueError(f"param: expected an AbstractParametrization, got {type(param).__name__}")
@@ -98,8 +99,8 @@ def make_objective(param: AbstractParametrization, model, objective: Objective =
     term = None if case_cost is None else SimulatedTerm(case_cost, cases, n_cases, obj.agg, float(obj.cvar_alpha),
                                                         obj.batch_size)
     return SimulatedObjective(
-        param=param, A=A, B1=B1, chans=chans, term=term, lam0=None if lam0 is None else jnp.asarray(float(lam0), dtype=jnp.float64),
-        h2_ref=h2_ref, bounds=bounds,
+        param=param, A=A, B1=B1, chans=chans, term=term,
+        lam0=None if lam0 is None else jnp.asarray(float(lam0), dtype=jnp.float64), h2_ref=h2_ref, bounds=bounds,
         h2_channels=h2_channels, h2_weight=float(obj.h2_weight), cond_max=float(obj.cond_max),
         stab_margin=float(obj.stab_margin), bound_weight=float(obj.bound_weight), bound_margin=float(bound_margin),
         cond_weight=float(cond_weight), stab_weight=float(stab_weight), cond_hard=float(cond_hard))

@@ -29,21 +29,29 @@ H2_WAIT_S = 3600.0
 
 
 def _h2(out: Path, h2q, ppid: int):
-    """(design, seconds) of Example 2's H2 design once the parent sends its seconds; None when
-    it sends None, when the parent is gone, or after H2_WAIT_S."""
-    from ..synthesis import Design
+    """`example2.h2_design` once the parent sends the design's seconds; None when it sends
+    None, when the parent is gone, or after H2_WAIT_S."""
+    from .example2 import h2_design
 
     t0 = time.monotonic()
     while time.monotonic() - t0 < H2_WAIT_S:
         try:
-            sec = h2q.get(timeout=1.0)
+            return h2_design(out, h2q.get(timeout=1.0))
         except queue.Empty:
             if os.getppid() != ppid:
                 return None
-            continue
-        f = out / "example2" / "design.json"
-        return None if sec is None or not f.exists() else (Design.from_json(f), float(sec))
     return None
+
+
+def locked(report):
+    """`report` called under one lock (the lines of two threads do not interleave)."""
+    lock = threading.Lock()
+
+    def call(text):
+        with lock:
+            report(text)
+
+    return call
 
 
 def side_stages(out: str, quick: bool, wall0: float, lines, h2q, ppid: int) -> None:
@@ -75,10 +83,11 @@ def side_stages(out: str, quick: bool, wall0: float, lines, h2q, ppid: int) -> N
 
 class SideProcess:
     """`side_stages` in a spawned process, its progress lines (already "[ elapsed s] ...")
-    passed to `report` by a thread of this process, under `lock` (the parent's own lines take
-    it too); report None: dropped. `start()`, `design_ready(seconds | None)`, then
-    `result()`: the child's result dict; RuntimeError (with the child's traceback) when
-    Example 1 failed there or the process ended without a result. `stop()` ends it early."""
+    passed to `report` by a thread of this process (so `report` must be safe beside the
+    caller's own lines: `locked`); report None: dropped. `start()`,
+    `design_ready(seconds | None)`, then `result()`: the child's result dict; RuntimeError
+    (with the child's traceback) when Example 1 failed there or the process ended without a
+    result. `stop()` ends it early."""
 
     def __init__(self, out: Path, quick: bool, wall0: float, report):
         import multiprocessing
@@ -88,7 +97,6 @@ class SideProcess:
         self._proc = ctx.Process(target=side_stages, name="tsfm-jax reproduce: example 1 and the peak stage",
                                  args=(str(out), bool(quick), float(wall0), self._lines, self._h2q, os.getpid()),
                                  daemon=True)
-        self.lock = threading.Lock()
         self._report = report
         self._msg = None
         self._thread = threading.Thread(target=self._drain, daemon=True)
@@ -121,8 +129,7 @@ class SideProcess:
                     continue
             if msg[0] == "say":
                 if self._report is not None:
-                    with self.lock:
-                        self._report(msg[1])
+                    self._report(msg[1])
                 continue
             self._msg = msg
             return

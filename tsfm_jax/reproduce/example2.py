@@ -76,6 +76,13 @@ def _grid_plant(nominal: HalfCar, n_ms: int, n_muf: int):
     return as_batch(p, MS.size), ms, muf
 
 
+def h2_design(out: Path, seconds):
+    """(Design, seconds) of the H2 design `run` wrote to out/example2/design.json, for the
+    peak stage; None when seconds is None (run did not get that far) or there is no file."""
+    f = Path(out) / "example2" / "design.json"
+    return None if seconds is None or not f.exists() else (Design.from_json(f), float(seconds))
+
+
 def run(out: Path, quick: bool, progress, on_design=None) -> dict:
     """Example 2 (see the module docstring); on_design: called with the H2 design's seconds
     once example2/design.json is written (`reproduce`'s second process waits for it)."""

@@ -62,16 +62,6 @@ def _figure_and_bump(plant, r, out: Path, quick: bool, title: str) -> dict:
     return {"figures": [fig], "bump": bump}
 
 
-def _h2_design(out: Path, ex2: dict):
-    """Example 2's H2 design and its seconds, as example 2 wrote them (None if it did not)."""
-    from ..synthesis import Design
-
-    f = out / "example2" / "design.json"
-    if "design_seconds" not in ex2 or not f.exists():
-        return None
-    return Design.from_json(f), ex2["design_seconds"]
-
-
 def _refined(out: Path, quick: bool, progress) -> dict:
     """Gradient refinement of Example 2's free entries on held-out load cases: certified
     (every accepted iterate keeps each channel's analysis-LMI gamma at or below the start's:
@@ -141,7 +131,7 @@ def _stages(s: dict, st: Stages, out: Path, quick: bool, refine: bool, side) -> 
     if side is None:
         with st("example 2 (peak)"):
             try:
-                s["example2_peak"] = example2_peak.run(out, quick, say, h2=_h2_design(out, s["example2"]))
+                s["example2_peak"] = example2_peak.run(out, quick, say, h2=example2.h2_design(out, s["example2"].get("design_seconds")))
             except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
                 s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
     if refine:
@@ -181,16 +171,11 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
     wall0 = time.time() - st.elapsed()  # the wall clock at st's start (the second process's lines count from it)
     side = None
     if n_jobs == 2:
-        from ._side import SideProcess
+        from ._side import SideProcess, locked
 
-        plain = st.say
+        if st.report is not None:  # one line at a time: the second process's lines come from a thread
+            st.report = locked(st.report)
         side = SideProcess(out, quick, wall0, st.report).start()
-
-        def locked(text):  # one line at a time: the second process's lines come from a thread
-            with side.lock:
-                plain(text)
-
-        st.say = locked  # the stages' own start and end lines too
     say = st.say
     s = {"quick": bool(quick), "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
          "platform": f"{platform.machine()}, {jax.devices()[0].platform}, {len(jax.devices())} device(s)",
