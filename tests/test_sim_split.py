@@ -42,10 +42,16 @@ SPLIT_SCRIPT = textwrap.dedent("""
 
     def cost(K, x, split, c):
         lw = law.__class__(**{**law.__dict__, "K": K})
-        r = batch_rollout(plant, lw, c, x, split=split)
+        if split and c.steps is None:
+            # batch_rollout sees the gradient's tracers and does not split the adaptive solve
+            # (cl._differentiated); _split itself is what runs when that detection misses
+            # (e.g. grad of a vmap): its custom VJP is the path checked here
+            r = cl._split(plant, lw, c, x, cl.case_axes(plant, lw, x), B, cl.split_devices(B))
+        else:
+            r = batch_rollout(plant, lw, c, x, split=split)
         return jnp.mean(r.x[:, :, 0] ** 2 + 0.1 * r.u[..., 0] ** 2)
 
-    # adaptive (custom VJP) and fixed-step (shard_map differentiated directly)
+    # adaptive (_split's custom VJP) and fixed-step (shard_map differentiated directly)
     for c in (cfg, make_config(0.5, n_save=11, steps=50)):
         gs = jax.jit(jax.grad(lambda K, x: cost(K, x, True, c), argnums=(0, 1)))(law.K, x0)
         gu = jax.jit(jax.grad(lambda K, x: cost(K, x, False, c), argnums=(0, 1)))(law.K, x0)
