@@ -147,6 +147,8 @@ def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
         "latency": lambda d: [d["model_build"]["InvertedPendulum"]["cached_median_seconds"],
                               d["design_pendulum"]["median_seconds"], d["help"]["median_seconds"],
                               d["design_half_car"]["ratio_auto_over_clarabel"]],
+        "suite": lambda d: [d["suite"]["wall_seconds"], d["suite"]["cpu_seconds"], d["collection"]["wall_seconds"],
+                            d["reference_before"]["cpu_seconds"], d["suite"]["slowest_tests"][0]["seconds"]],
     }[name](data)
     for v in expect:
         assert hook.num(v) in text, (name, v)

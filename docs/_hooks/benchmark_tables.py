@@ -2,8 +2,8 @@
 
 The part of a page between `<!-- tsfm:benchmarks NAME -->` and `<!-- /tsfm:benchmarks -->`
 (NAME one of design, simulate, profile_simulate, grad, sweep, latency, saturation,
-refine_step) is committed, written from the committed JSON by docs/_hooks/generate.py (a test
-checks it is current); when the site is built it is replaced by the tables of
+refine_step, compile, suite) is committed, written from the committed JSON by
+docs/_hooks/generate.py (a test checks it is current); when the site is built it is replaced by the tables of
 `experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
 run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
 script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
@@ -349,8 +349,31 @@ def compile_(d: dict) -> str:
     return "\n".join(out)
 
 
+def suite(d: dict) -> str:
+    s, c = d.get("suite", {}), d.get("collection", {})
+    rb, ra = d.get("reference_before", {}), d.get("reference_after", {})
+    oc = ", ".join(f"{v} {k}" for k, v in s.get("outcome", {}).items()) or "-"
+    rows = [["the README's test command (2 workers): wall", num(s.get("wall_seconds")), num(d.get("target_wall_seconds"))],
+            ["the same: CPU of every process under it (workers, kernels, subprocesses)", num(s.get("cpu_seconds")), "-"],
+            ["the sum of the tests' own seconds (as each worker timed them)", num(s.get("sum_test_seconds")), "-"],
+            ["collection alone, one process (`pytest --collect-only`; every worker pays it)",
+             num(c.get("wall_seconds")), "-"],
+            ["reference workload (import, build the half-car, simulate it once; fresh process): CPU before, after",
+             f"{num(rb.get('cpu_seconds'))}, {num(ra.get('cpu_seconds'))}", "-"],
+            ["suite CPU / reference CPU (the speed of one core taken out)",
+             num(s.get("cpu_over_reference_cpu")), "-"]]
+    m = d.get("machine", {})
+    out = [f"Commit `{d.get('commit', '?')}`: {oc}; {m.get('usable_cpus', '-')} usable CPUs, load average "
+           f"{num(get(m, 'loadavg_before', default=[None])[0])} before and "
+           f"{num(get(m, 'loadavg_after', default=[None])[0])} after. Goal met: {yes(s.get('met'))}.", "",
+           table(["what", "seconds (or ratio)", "goal"], rows), "",
+           table(["slowest tests", "seconds"], [[f"`{t['test']}`", num(t["seconds"])] for t in s.get("slowest_tests", [])[:10]]),
+           "", table(["slowest files", "seconds"], [[f"`{f['file']}`", num(f["seconds"])] for f in s.get("slowest_files", [])[:10]])]
+    return "\n".join(out)
+
+
 RENDER = {"refine_step": refine_step, "saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
-          "sweep": sweep, "compile": compile_}
+          "sweep": sweep, "compile": compile_, "suite": suite}
 
 
 # ---------------------------------------------------------------- the hook

@@ -30,7 +30,7 @@ MARKER = re.compile(r"(<!-- tsfm:numbers ([\w-]+) -->\n)(.*?)(<!-- /tsfm:numbers
 #: source name -> committed file (relative to the repository root)
 SOURCES = {"summary": "docs/results/summary.json",
            **{n: f"docs/benchmarks/{n}.json" for n in ("simulate", "sweep", "grad", "saturation", "compile",
-                                                        "refine_step")}}
+                                                        "refine_step", "suite")}}
 
 
 def _bench():
@@ -166,6 +166,11 @@ def headline(data: dict, dv: Derived) -> str:
                  f"{num(t['example2'])} s, peak design {num(t.get('example2_peak'))} s, refinement "
                  f"{num(t.get('refinement'))} s{_load_clause(s)}",
                  ("summary",)))
+    su = data["suite"]["suite"]
+    rows.append(("the README's test command (2 workers), the last benchmark run",
+                 f"{num(su['wall_seconds'])} s wall against the goal of {num(data['suite']['target_wall_seconds'])} s "
+                 f"({num(su['cpu_seconds'])} CPU seconds); slowest: `{su['slowest_tests'][0]['test']}` "
+                 f"{num(su['slowest_tests'][0]['seconds'])} s", ("suite",)))
     return _table(rows)
 
 
@@ -836,7 +841,8 @@ def method_conservatism_cost(data: dict, dv: Derived) -> str:
 
 #: block name -> (rendering, source names)
 BLOCKS: dict[str, tuple[Callable[[dict, Derived], str], tuple[str, ...]]] = {
-    "headline": (headline, ("summary", "simulate", "sweep", "grad", "saturation", "compile", "refine_step")),
+    "headline": (headline, ("summary", "simulate", "sweep", "grad", "saturation", "compile", "refine_step",
+                            "suite")),
     "reproduce-timings": (reproduce_timings, ("summary",)),
     "reproduce-designs": (reproduce_designs, ("summary", "paper")),
     "reproduce-findings": (reproduce_findings, ("summary",)),
