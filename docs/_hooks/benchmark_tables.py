@@ -3,8 +3,8 @@
 The part of a page between `<!-- tsfm:benchmarks NAME -->` and `<!-- /tsfm:benchmarks -->`
 (NAME one of design, simulate, profile_simulate, grad, sweep, latency, saturation,
 refine_step, compile, suite) is committed, written from the committed JSON by
-docs/_hooks/generate.py (a test checks it is current); when the site is built it is replaced by the tables of
-`experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
+docs/_hooks/generate.py (a test checks it is current); when the site is built it is
+replaced by the tables of `experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
 run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
 script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
 read from those files; none is typed by hand. A missing file, or one that cannot be read,
@@ -360,7 +360,7 @@ def suite(d: dict) -> str:
              num(c.get("wall_seconds")), "-"],
             ["reference workload (import, build the half-car, simulate it once; fresh process): CPU before, after",
              f"{num(rb.get('cpu_seconds'))}, {num(ra.get('cpu_seconds'))}", "-"],
-            ["suite CPU / reference CPU (the speed of one core taken out)",
+            ["suite CPU / reference CPU",
              num(s.get("cpu_over_reference_cpu")), "-"]]
     m = d.get("machine", {})
     out = [f"Commit `{d.get('commit', '?')}`: {oc}; {m.get('usable_cpus', '-')} usable CPUs, load average "

@@ -13,8 +13,9 @@ a JUnit XML file for the per-test seconds) in this checkout and records:
    simulate it once: mostly tracing and XLA compiles, like the suite) in a fresh process,
    CPU seconds before and after the suite. On this 2-core machine the suite took 733 s
    wall (22.7 CPU-minutes) in one run and 1061 s (32.2 CPU-minutes, 1% more tests) four
-   hours later: the machine's speed moves that much. The reference says how fast the
-   machine was, so that two runs compare by the ratio of suite CPU to reference CPU.
+   hours later: the machine's speed moves that much. The reference is one process: it
+   says how fast one core was, not how much slower two busy cores (the suite's case) were,
+   so it is read beside a run, not used to convert one run into another.
 
 Run: python experiments/benchmarks/suite.py [--out results/benchmarks/suite.json] [--top 20]
 (about 13-18 minutes on 2 cores). Nothing here is timed inside a test.
