@@ -3,13 +3,14 @@
 The part of a page between `<!-- tsfm:benchmarks NAME -->` and `<!-- /tsfm:benchmarks -->`
 (NAME one of design, simulate, profile_simulate, grad, sweep, latency, saturation,
 refine_step, compile, suite) is committed, written from the committed JSON by
-docs/_hooks/generate.py (a test checks it is current); when the site is built it is
-replaced by the tables of `experiments/benchmarks/NAME.py`'s JSON file: `results/benchmarks/NAME.json` when a local
-run left one, else the committed copy `docs/benchmarks/NAME.json` (a real run of the same
-script; how it was run is in `docs/benchmarks/runs.json`). Every figure on the page is
-read from those files; none is typed by hand. A missing file, or one that cannot be read,
-is a warning (and so fails `mkdocs build --strict`), except for a marker ending in
-` optional -->`, where a missing file gives a line saying how to produce it.
+docs/_hooks/generate.py (a test checks it is current); when the site is built it is replaced
+by the tables of `experiments/benchmarks/NAME.py`'s JSON file:
+`results/benchmarks/NAME.json` when a local run left one, else the committed copy
+`docs/benchmarks/NAME.json` (a real run of the same script; how it was run is in
+`docs/benchmarks/runs.json`). Every figure on the page is read from those files; none is
+typed by hand. A missing file, or one that cannot be read, is a warning (and so fails
+`mkdocs build --strict`), except for a marker ending in ` optional -->`, where a missing
+file gives a line saying how to produce it.
 """
 
 from __future__ import annotations
