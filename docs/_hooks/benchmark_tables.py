@@ -354,8 +354,10 @@ def suite(d: dict) -> str:
     s, c = d.get("suite", {}), d.get("collection", {})
     rb, ra = d.get("reference_before", {}), d.get("reference_after", {})
     oc = ", ".join(f"{v} {k}" for k, v in s.get("outcome", {}).items()) or "-"
-    rows = [["the README's test command (2 workers): wall", num(s.get("wall_seconds")), num(d.get("target_wall_seconds"))],
-            ["the same: CPU of every process under it (workers, kernels, subprocesses)", num(s.get("cpu_seconds")), "-"],
+    rows = [["the README's test command (2 workers): wall", num(s.get("wall_seconds")),
+             num(d.get("target_wall_seconds"))],
+            ["the same: CPU of every process under it (workers, kernels, subprocesses)",
+             num(s.get("cpu_seconds")), "-"],
             ["the sum of the tests' own seconds (as each worker timed them)", num(s.get("sum_test_seconds")), "-"],
             ["collection alone, one process (`pytest --collect-only`; every worker pays it)",
              num(c.get("wall_seconds")), "-"],
@@ -367,9 +369,10 @@ def suite(d: dict) -> str:
     out = [f"Commit `{d.get('commit', '?')}`: {oc}; {m.get('usable_cpus', '-')} usable CPUs, load average "
            f"{num(get(m, 'loadavg_before', default=[None])[0])} before and "
            f"{num(get(m, 'loadavg_after', default=[None])[0])} after. Goal met: {yes(s.get('met'))}.", "",
-           table(["what", "seconds (or ratio)", "goal"], rows), "",
-           table(["slowest tests", "seconds"], [[f"`{t['test']}`", num(t["seconds"])] for t in s.get("slowest_tests", [])[:10]]),
-           "", table(["slowest files", "seconds"], [[f"`{f['file']}`", num(f["seconds"])] for f in s.get("slowest_files", [])[:10]])]
+           table(["what", "seconds (or ratio)", "goal"], rows)]
+    for kind in ("test", "file"):  # the ten slowest of each
+        top = [[f"`{r[kind]}`", num(r["seconds"])] for r in s.get(f"slowest_{kind}s", [])[:10]]
+        out += ["", table([f"slowest {kind}s", "seconds"], top)]
     return "\n".join(out)
 
 

@@ -58,7 +58,8 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _run(cmd: list[str], env: dict | None = None, timeout: float = 5400) -> tuple[subprocess.CompletedProcess, float, float]:
+def _run(cmd: list[str], env: dict | None = None,
+         timeout: float = 5400) -> tuple[subprocess.CompletedProcess, float, float]:
     """(result, wall seconds, CPU seconds of the process and everything it waited for)."""
     c0, t0 = _children_cpu(), time.perf_counter()
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
     except OSError:
         out["commit"] = None
     out["reference_before"] = reference()
-    r, wall, cpu = _run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "not slow"])
+    _, wall, cpu = _run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "not slow"])
     out["collection"] = {"wall_seconds": round(wall, 1), "cpu_seconds": round(cpu, 1)}
     with tempfile.TemporaryDirectory() as tmp:
         xml = Path(tmp) / "suite.xml"

@@ -308,8 +308,9 @@ def render(s: dict) -> str:
     L += ["## Figures", ""] + [f"- `{f}`" for f in s.get("figures", [])] + [""]
     L += ["## Timings (s)", "", _table(["step", "seconds"], [[k, v] for k, v in s.get("timings", {}).items()]), ""]
     if s.get("jobs", 1) == 2:
-        L += ["Two processes (`--jobs 2`, the command line's default on two cores or more): example 1 and the peak stage ran "
-              "beside example 2 and the refinement, so the stages' seconds (each its own wall time) add up to "
-              f"more than the total (the run's wall time). CPU time of both processes: {s.get('cpu_seconds')} s.",
+        L += ["Two processes (`--jobs 2`, the command line's default on two cores or more): example 1 and "
+              "the peak stage ran beside example 2 and the refinement, so the stages' seconds (each its own "
+              "wall time) add up to more than the total (the run's wall time). CPU time of both processes: "
+              f"{s.get('cpu_seconds')} s.",
               ""]
     return "\n".join(L)

@@ -131,7 +131,8 @@ def _stages(s: dict, st: Stages, out: Path, quick: bool, refine: bool, side) -> 
     if side is None:
         with st("example 2 (peak)"):
             try:
-                s["example2_peak"] = example2_peak.run(out, quick, say, h2=example2.h2_design(out, s["example2"].get("design_seconds")))
+                h2 = example2.h2_design(out, s["example2"].get("design_seconds"))
+                s["example2_peak"] = example2_peak.run(out, quick, say, h2=h2)
             except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
                 s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
     if refine:
