@@ -10,28 +10,27 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("TSFM_JAX_NO_CACHE", "1")
 
 
-def _session_compile_cache() -> Path | None:
-    """JAX's persistent compilation cache in one folder for the whole test run: the
-    pytest-xdist workers and every process they start (`tsfm-jax` subprocesses, notebook
-    kernels) inherit JAX_COMPILATION_CACHE_DIR, so an executable one of them compiled is
-    loaded, not compiled again, by the others (only XLA's compile is saved; tracing and
-    lowering are redone). It starts empty, so a run reuses nothing from an earlier one.
-    On with TSFM_JAX_TEST_COMPILE_CACHE=1 (off by default: on a set of refine and CLI test
-    files run with -n 2 it cost about 8% more CPU time than it saved, their compiles being
-    mostly of different shapes); a JAX_COMPILATION_CACHE_DIR already set (the user's, or
-    this run's set by the pytest-xdist controller) is kept. Returns the folder this process
-    made (removed at the end of the run), else None."""
-    if os.environ.get("TSFM_JAX_TEST_COMPILE_CACHE", "0") != "1" or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+def _child_compile_cache() -> Path | None:
+    """A folder for JAX's persistent compilation cache, one per test run, shared by the
+    processes the tests start that compile the same programs: the notebook kernels and
+    `tsfm-jax reproduce --quick` (tests/_child.py's `child_env`). What one of them
+    compiled, the others load (only XLA's compile is saved; tracing and lowering are
+    redone). It starts empty, so a run reuses nothing from an earlier one. Measured on
+    tests/test_notebooks.py plus test_reproduce_quick (-n 2, two A/B pairs): 498 / 484
+    CPU-s without, 447 / 441 with. The pytest processes themselves keep JAX's cache off:
+    on a set of refine and CLI test files the in-process cache cost about 8% more CPU time
+    than it saved, their compiles being mostly of different shapes. Off with
+    TSFM_JAX_TEST_CHILD_CACHE=0. The first pytest process (the pytest-xdist controller, or
+    a run without workers) names the folder in TSFM_JAX_TEST_CHILD_CACHE_DIR, which the
+    workers inherit, and returns it, to remove it at the end; a worker returns None."""
+    if os.environ.get("TSFM_JAX_TEST_CHILD_CACHE", "1") == "0" or os.environ.get("TSFM_JAX_TEST_CHILD_CACHE_DIR"):
         return None
-    run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or uuid.uuid4().hex
-    where = Path(tempfile.gettempdir()) / f"tsfm_jax_test_compile_cache_{run}"
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(where)
-    # every executable but the tiniest (their write would cost about what it saves)
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
-    return None if "PYTEST_XDIST_WORKER" in os.environ else where
+    where = Path(tempfile.gettempdir()) / f"tsfm_jax_test_child_cache_{uuid.uuid4().hex}"
+    os.environ["TSFM_JAX_TEST_CHILD_CACHE_DIR"] = str(where)
+    return where
 
 
-SESSION_COMPILE_CACHE = _session_compile_cache()
+CHILD_COMPILE_CACHE = _child_compile_cache()
 
 import jax  # noqa: E402
 
@@ -122,7 +121,7 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_unconfigure(config):
-    """The session's compilation cache folder removed by the process that made it (the
+    """The run's shared compilation cache folder removed by the process that named it (the
     pytest-xdist controller, or a run without workers)."""
-    if SESSION_COMPILE_CACHE is not None:
-        shutil.rmtree(SESSION_COMPILE_CACHE, ignore_errors=True)
+    if CHILD_COMPILE_CACHE is not None:
+        shutil.rmtree(CHILD_COMPILE_CACHE, ignore_errors=True)
