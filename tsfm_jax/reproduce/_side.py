@@ -81,13 +81,19 @@ def side_stages(out: str, quick: bool, wall0: float, lines, h2q, ppid: int) -> N
         lines.put(("error", traceback.format_exc(), res))
 
 
+class SideProcessLost(RuntimeError):
+    """The second process ended without a result and without an error message: it was
+    killed or crashed (its exit code is in the message). Its stages did not fail, so the
+    caller may run them again itself (`reproduce` does)."""
+
+
 class SideProcess:
     """`side_stages` in a spawned process, its progress lines (already "[ elapsed s] ...")
     passed to `report` by a thread of this process (so `report` must be safe beside the
     caller's own lines: `locked`); report None: dropped. `start()`,
     `design_ready(seconds | None)`, then `result()`: the child's result dict; RuntimeError
-    (with the child's traceback) when Example 1 failed there or the process ended without a
-    result. `stop()` ends it early."""
+    (with the child's traceback) when Example 1 failed there, `SideProcessLost` when the
+    process ended without a result (killed, crashed). `stop()` ends it early."""
 
     def __init__(self, out: Path, quick: bool, wall0: float, report):
         import multiprocessing
@@ -138,8 +144,8 @@ class SideProcess:
         self._thread.join()
         self._proc.join(timeout=60)
         if self._msg is None:
-            raise RuntimeError(f"reproduce: the second process (example 1 and the peak stage) ended without a "
-                               f"result (exit code {self._proc.exitcode})")
+            raise SideProcessLost(f"reproduce: the second process (example 1 and the peak stage) ended without a "
+                                  f"result (exit code {self._proc.exitcode})")
         if self._msg[0] == "error":
             raise RuntimeError("reproduce: example 1 failed in the second process:\n" + self._msg[1])
         return self._msg[1]

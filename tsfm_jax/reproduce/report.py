@@ -307,10 +307,21 @@ def render(s: dict) -> str:
         L += [f"- {k}: {v}" for k, v in errs.items()] + [""]
     L += ["## Figures", ""] + [f"- `{f}`" for f in s.get("figures", [])] + [""]
     L += ["## Timings (s)", "", _table(["step", "seconds"], [[k, v] for k, v in s.get("timings", {}).items()]), ""]
-    if s.get("jobs", 1) == 2:
-        L += ["Two processes (`--jobs 2`, the command line's default on two cores or more): example 1 and "
-              "the peak stage ran beside example 2 and the refinement, so the stages' seconds (each its own "
-              "wall time) add up to more than the total (the run's wall time). CPU time of both processes: "
-              f"{s.get('cpu_seconds')} s.",
-              ""]
+    L += processes_note(s)
     return "\n".join(L)
+
+
+def processes_note(s: dict) -> list[str]:
+    """REPORT.md's lines on a two-process run (none for one process): why the stage times
+    add up to more than the total or, when the second process did not finish (summary.json's
+    "second_process"), that its stages ran again in the first."""
+    if s.get("jobs", 1) != 2:
+        return []
+    if s.get("second_process"):
+        return [f"Two processes (`--jobs 2`), but the second did not finish: {s['second_process']}. "
+                "Their seconds were measured there, after its own stages, and the CPU time "
+                f"({s.get('cpu_seconds')} s) is the first process's alone.", ""]
+    return ["Two processes (`--jobs 2`, the command line's default on two cores or more): example 1 and "
+            "the peak stage ran beside example 2 and the refinement, so the stages' seconds (each its own "
+            "wall time) add up to more than the total (the run's wall time). CPU time of both processes: "
+            f"{s.get('cpu_seconds')} s.", ""]

@@ -115,32 +115,60 @@ def _jobs(jobs) -> int:
     return min(jobs, 2)
 
 
+def _example1(s: dict, st: Stages, out: Path, quick: bool) -> None:
+    with st("example 1"):
+        s["example1"] = example1.run(out, quick, st.say)
+
+
+def _peak(s: dict, st: Stages, out: Path, quick: bool) -> None:
+    """The peak stage on Example 2's H2 design (designed here when example 2 has none)."""
+    with st("example 2 (peak)"):
+        try:
+            h2 = example2.h2_design(out, s["example2"].get("design_seconds"))
+            s["example2_peak"] = example2_peak.run(out, quick, st.say, h2=h2)
+        except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
+            s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
+
+
 def _stages(s: dict, st: Stages, out: Path, quick: bool, refine: bool, side) -> None:
     """The stages into `s`: all four here (side None), or example 2 and the refinement here
     while `side` (a `_side.SideProcess`) runs the other two."""
-    say = st.say
     if side is None:
-        with st("example 1"):
-            s["example1"] = example1.run(out, quick, say)
+        _example1(s, st, out, quick)
     with st("example 2"):
         try:
-            s["example2"] = example2.run(out, quick, say, on_design=None if side is None else side.design_ready)
+            s["example2"] = example2.run(out, quick, st.say, on_design=None if side is None else side.design_ready)
         finally:
             if side is not None:
                 side.design_ready(None)  # the peak stage designs it itself when example 2 sent nothing
     if side is None:
-        with st("example 2 (peak)"):
-            try:
-                h2 = example2.h2_design(out, s["example2"].get("design_seconds"))
-                s["example2_peak"] = example2_peak.run(out, quick, say, h2=h2)
-            except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
-                s["example2_peak"] = {"error": f"{type(e).__name__}: {e}", "holds": False}
+        _peak(s, st, out, quick)
     if refine:
         with st("refinement"):
             try:
-                s["refined"] = _refined(out, quick, say)
+                s["refined"] = _refined(out, quick, st.say)
             except Exception as e:  # noqa: BLE001 - recorded in summary.json and REPORT.md
                 s["refined"] = {"error": f"{type(e).__name__}: {e}"}
+
+
+def _side_result(s: dict, st: Stages, out: Path, quick: bool, side) -> float:
+    """The second process's stages into `s`; returns its CPU seconds. When it ended without
+    a result (killed, crashed: `SideProcessLost`), its two stages run again here, after
+    this process's own, and s["second_process"] says so: the first process's results are
+    kept, and the run's numbers are those of one process."""
+    from ._side import SideProcessLost
+
+    try:
+        r = side.result()
+    except SideProcessLost as e:
+        s["second_process"] = f"{e}; its stages (example 1, the peak stage) were run again in the first process"
+        st.say(s["second_process"])
+        _example1(s, st, out, quick)
+        _peak(s, st, out, quick)
+        return 0.0
+    s["example1"], s["example2_peak"] = r["example1"], r["example2_peak"]
+    st.seconds.update(r["seconds"])
+    return r["cpu_seconds"]
 
 
 def reproduce(out="results", *, quick: bool = False, progress=print, refine: bool = True,
@@ -187,12 +215,7 @@ def reproduce(out="results", *, quick: bool = False, progress=print, refine: boo
         if side is not None:
             side.stop()
         raise
-    side_cpu = 0.0
-    if side is not None:
-        r = side.result()
-        s["example1"], s["example2_peak"] = r["example1"], r["example2_peak"]
-        st.seconds.update(r["seconds"])
-        side_cpu = r["cpu_seconds"]
+    side_cpu = 0.0 if side is None else _side_result(s, st, out, quick, side)
     s["figures"] = s["example1"]["figures"] + s["example2"]["figures"] + s.get("refined", {}).get("figures", [])
     s["timings"] = {"example1": s["example1"]["seconds"], "example2": s["example2"]["seconds"]}
     if "example 2 (peak)" in st.seconds:
