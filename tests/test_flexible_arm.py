@@ -60,12 +60,23 @@ def test_input_bound_design_has_a_point(arm):
     assert d.spec.extra["peak_beta"] < 1.0 / 6.0
 
 
-def test_input_bound_below_form_c_reach_certified_by_fixed_gains(arm):
+def test_input_bound_below_form_c_reach_certified_by_fixed_gains(arm, monkeypatch):
     """u_max = 14 N m: form (c) has no point at any beta; the design without the bound,
     its gains fixed, certifies 13.9 N m from the box (within 2x of the simulated peak of
-    test_fixed_gain_input_bound_within_2x_of_simulated_peak)."""
+    test_fixed_gain_input_bound_within_2x_of_simulated_peak). The package's IPM proves
+    each infeasible attempt infeasible (its normalized dual ray) in well under its 100
+    iterations: with the old test (the ray's objective 1e6 times the primal one's) 8 of
+    them ran into the limit as solver_error."""
+    from tsfm_jax.synthesis import _ipm
+
+    solves, orig = [], _ipm.solve_lmi
+    monkeypatch.setattr(_ipm, "solve_lmi", lambda *a, **k: solves.append(orig(*a, **k)) or solves[-1])
     p, d0 = arm
     d = design(p, p.default_lam(), dataclasses.replace(p.design_spec(), input_bound=14.0))
+    assert solves, "the input-bound attempts are sized for the package's IPM (Auto)"
+    assert {o["status"] for o in solves} <= {"optimal", "optimal_inaccurate", "infeasible"}, \
+        [(o["status"], o["iterations"]) for o in solves]
+    assert max(o["iterations"] for o in solves if o["status"] == "infeasible") <= 70
     assert d.verified, d.reasons
     ib = d.certificate.input_bound
     assert ib is not None and ib.mu[0] <= 14.0 and not ib.reasons

@@ -483,9 +483,16 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
             break
         # certificates (no embedding): a dual ray (h'z + b'y < 0, G'z + A'y ~ 0) proves primal
         # infeasibility, a primal ray (c'x < 0, G x + s ~ h, A x ~ b) unboundedness; the
-        # iterates run off along them, so test the normalized residuals once they are large
+        # iterates run off along them, so test the normalized residuals once the ray's
+        # objective dominates the other one. The infeasibility test asks only that
+        # -(h'z + b'y) exceed max(1, |c'x|) (it asked 1e6 times that, which the primal
+        # iterates, drifting too, often kept out of reach: solver_error after max_iter).
+        # Measured on 112 solves (Examples 1 and 2, the 16-rule model, the pendulum, the
+        # peak design, the flexible arm with input bounds 14 and 200): no solve that ends
+        # optimal passes it at any iteration; the 20 infeasible attempts stop after 23-57
+        # iterations (635 in all) instead of 41-100 (1724, 11 of them solver_error)
         hz = -dcost
-        if hz < -1e6 * max(1.0, abs(pcost)) and np.linalg.norm(rx - c) / -hz < tol:
+        if hz < -max(1.0, abs(pcost)) and np.linalg.norm(rx - c) / -hz < tol:
             status = "infeasible"
             break
         if pcost < -1e6 * max(1.0, abs(dcost)) and np.sqrt(inner(rz, rz)) / -pcost < tol and \
