@@ -319,8 +319,8 @@ def processes_note(s: dict) -> list[str]:
         return []
     if s.get("second_process"):
         return [f"Two processes (`--jobs 2`), but the second did not finish: {s['second_process']}. "
-                "Their seconds were measured there, after its own stages, and the CPU time "
-                f"({s.get('cpu_seconds')} s) is the first process's alone.", ""]
+                "Their seconds are the first process's, measured after its own stages, and the CPU "
+                f"time ({s.get('cpu_seconds')} s) is the first process's alone.", ""]
     return ["Two processes (`--jobs 2`, the command line's default on two cores or more): example 1 and "
             "the peak stage ran beside example 2 and the refinement, so the stages' seconds (each its own "
             "wall time) add up to more than the total (the run's wall time). CPU time of both processes: "
