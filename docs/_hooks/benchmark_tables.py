@@ -319,7 +319,18 @@ def refine_step(d: dict) -> str:
         "certified, of the line search's feasibility test, centring and predictor); the loss's own compile comes "
         "before the first accepted point and is in neither column.", "",
         table(["mode", "seconds per step (median)", "first step s", "accepted steps", "rejected (reason: count)"],
-              rows)])
+              rows)] + _first_call(d.get("first_call")))
+
+
+def _first_call(f: dict | None) -> list[str]:
+    """refine_step's `first_call` sentence (none in runs before it was measured)."""
+    if not f:
+        return []
+    return ["", f"What a user waits for the first time: one certified `refine` of the same design in a fresh "
+            f"interpreter ({f['steps']} steps, {f['cases']} training and {f['heldout']} held-out cases), every "
+            f"compile included, took {num(f['certified_wall_s'])} s wall ({num(f['certified_cpu_s'])} CPU "
+            "seconds). Most of it is tracing and XLA compiles of the loss, its gradient and the certified "
+            "step; JAX's persistent cache saves part of it on a second run ([usage](usage.md#disk-caches))."]
 
 
 def compile_(d: dict) -> str:

@@ -159,7 +159,9 @@ def headline(data: dict, dv: Derived) -> str:
     rows.append((f"one certified refinement step on Example 2 against an uncapped one ({st['cases']} training cases)",
                  f"{num(st['ratio'], 2)}x ({num(st['certified']['median_step_s'], 2)} s against "
                  f"{num(st['uncapped']['median_step_s'], 2)} s); the certified run's first step, with the line "
-                 f"search's compiles, {num(st['certified']['steps_s'][0], 2)} s", ("refine_step",)))
+                 f"search's compiles, {num(st['certified']['steps_s'][0], 2)} s; a first certified `refine` in a "
+                 f"fresh process ({st['first_call']['steps']} steps, {st['first_call']['cases']} cases), every "
+                 f"compile included, {num(st['first_call']['certified_wall_s'])} s", ("refine_step",)))
     t = s["timings"]
     rows.append(("`tsfm-jax reproduce`, the last full run",
                  f"{num(t['total'])} s{_jobs_clause(s)}: Example 1 {num(t['example1'])} s, Example 2 "
