@@ -13,7 +13,7 @@ os.environ.setdefault("TSFM_JAX_NO_CACHE", "1")
 def _child_compile_cache() -> Path | None:
     """A folder for JAX's persistent compilation cache, one per test run, shared by the
     processes the tests start that compile the same programs: the notebook kernels and
-    `tsfm-jax reproduce --quick` (tests/_child.py's `child_env`). What one of them
+    `tsfm-jax reproduce --quick` (tests/_child.py's `child_cache_env`). What one of them
     compiled, the others load (only XLA's compile is saved; tracing and lowering are
     redone). It starts empty, so a run reuses nothing from an earlier one. Measured on
     tests/test_notebooks.py plus test_reproduce_quick (-n 2, two A/B pairs): 498 / 484

@@ -11,7 +11,7 @@ import nbformat
 import numpy as np
 import pytest
 import scipy.linalg
-from _child import child_env
+from _child import child_cache_env
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).parent.parent
@@ -50,9 +50,8 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     monkeypatch.setenv("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
     # the kernel (started with this environment) shares the run's XLA cache with the other
     # notebooks and reproduce --quick (tests/conftest.py)
-    for k, v in child_env().items():
-        if os.environ.get(k) != v:
-            monkeypatch.setenv(k, v)
+    for k, v in child_cache_env().items():
+        monkeypatch.setenv(k, v)
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     nb = nbformat.read(path, as_version=4)

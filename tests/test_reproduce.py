@@ -17,7 +17,7 @@ import _gallery
 import _reference as ref
 import numpy as np
 import pytest
-from _child import child_env
+from _child import child_cache_env
 
 from tsfm_jax.plants import HalfCar, MassSpring
 from tsfm_jax.synthesis import Design
@@ -30,7 +30,7 @@ def test_reproduce_quick(tmp_path, monkeypatch):
     # XLA's cheap compile, as the notebooks' quick runs (a quick run is mostly compiles: about
     # a fifth less CPU time for the whole command); every check below compares numbers of
     # this one run with each other or with independent references, within tolerances
-    env = child_env(dict(os.environ, JAX_DISABLE_MOST_OPTIMIZATIONS="1"))  # + the run's shared XLA cache
+    env = dict(os.environ, JAX_DISABLE_MOST_OPTIMIZATIONS="1", **child_cache_env())  # + the run's shared XLA cache
     proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
                           capture_output=True, text=True, timeout=1200, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
