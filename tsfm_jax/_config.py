@@ -1,5 +1,5 @@
-"""The package's JAX configuration (float64, one CPU device per core: `tsfm_jax._cores`),
-applied whenever JAX is in use, without importing JAX at `import tsfm_jax`.
+"""The package's JAX configuration (float64, one CPU device per core: `tsfm_jax._cores`,
+XLA's faster-compiling CPU emitters: `tsfm_jax._compiler`), applied whenever JAX is in use, without importing JAX at `import tsfm_jax`.
 
 `import tsfm_jax` stays free of JAX (and cvxpy), so that the `tsfm-jax` command parses its
 arguments and prints `--help` in a fraction of a second. The configuration must still hold
@@ -22,16 +22,17 @@ import importlib.abc
 import importlib.util
 import sys
 
-from . import _cores
+from . import _compiler, _cores
 
 
 def configure(jax=None) -> None:
-    """float64 on, and the CPU device count of `tsfm_jax._cores` (a no-op once JAX's
-    backends run)."""
+    """float64 on, the CPU device count of `tsfm_jax._cores` and the compiler flag of
+    `tsfm_jax._compiler` (the last two: no-ops once JAX's backends run)."""
     if jax is None:
         import jax
     jax.config.update("jax_enable_x64", True)
     _cores.configure()
+    _compiler.configure()
 
 
 class _ConfigureAfterJax(importlib.abc.MetaPathFinder):
@@ -58,8 +59,10 @@ class _ConfigureAfterJax(importlib.abc.MetaPathFinder):
 
 def install() -> None:
     """Configure JAX now if it is imported, else when it is (module docstring). The
-    environment's device count is checked here already (ValueError naming the variable)."""
+    environment's device count and compile switch are checked here already (ValueError
+    naming the variable)."""
     _cores.from_environment()
+    _compiler.from_environment()
     if "jax" in sys.modules:
         configure(sys.modules["jax"])
     elif not any(isinstance(f, _ConfigureAfterJax) for f in sys.meta_path):

@@ -358,6 +358,22 @@ def compile_(d: dict) -> str:
         out += ["", f"`JAX_DISABLE_MOST_OPTIMIZATIONS=1` (the notebook tests' quick runs), `{o.get('row')}`: first call "
                 f"{num(a.get('first_s'))} s -> {num(b.get('first_s'))} s, its compiles {num(a.get('first_compile_s'))} s "
                 f"-> {num(b.get('first_compile_s'))} s."]
+    e = d.get("emitters")
+    if e:
+        rows = []
+        for name, r in e.get("rows", {}).items():
+            med, q = r.get("median", {}), r.get("package_over_xla_default", {})
+            for tag in ("xla_default", "package"):
+                v = med.get(tag, {})
+                rows.append([f"`{name}`", tag, num(v.get("first_s")), num(v.get("first_compile_s")),
+                             num(v.get("process_cpu_s"))])
+            rows.append([f"`{name}`", "package / xla_default", num(q.get("first_s")), num(q.get("first_compile_s")),
+                         num(q.get("process_cpu_s"))])
+        out += ["", "XLA's CPU fusion emitters ([Compile time](usage.md#compile-time)): each row in fresh processes "
+                "with XLA's default emitters (`TSFM_JAX_FAST_COMPILE=0`) and with the package's choice, the "
+                f"earlier emitters, interleaved, {e.get('repeats', '-')} runs each (medians; the process's CPU "
+                "includes its designs).", "",
+                table(["row", "emitters", "first call s", "its compiles s", "process CPU s"], rows)]
     return "\n".join(out)
 
 

@@ -21,6 +21,11 @@ the notebook tests' quick runs use: a quick run is mostly compiles).
 the commit before compile-once, unpacked), interleaved with the current tree's run of the
 same row, so that both see the same machine load; rows then carry "before" and "after".
 
+--emitters ROW [ROW ...]: each ROW in fresh processes with XLA's default CPU fusion emitters
+(TSFM_JAX_FAST_COMPILE=0) and with the package's choice, the earlier emitters
+(tsfm_jax/_compiler.py; =1), interleaved `--repeats` times: the row's walls and compile
+seconds plus the process's CPU seconds (its designs included), and the medians' ratios.
+
 --cli-cache: the persistent compilation cache for a user's second CLI run: `tsfm-jax
 refine inverted-pendulum --design d.json --steps 3 --cases 2 --heldout-cases 2` (the
 premise-bounds disk cache warmed first, so that every run finds it), run with
@@ -28,6 +33,7 @@ premise-bounds disk cache warmed first, so that every run finds it), run with
 it; warm: the user's second run), then with --no-compile-cache again. Wall times.
 
     python experiments/benchmarks/compile.py [--baseline DIR] [--cli-cache] [--rows refine:pendulum:uncapped ...]
+        [--emitters ROW ... [--repeats 2]] [--no-rows]
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ import argparse
 import json
 import os
 import platform
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -140,17 +148,46 @@ def run_row(row: str, steps: int, cases: int, grad_cases: int) -> dict:
     return out
 
 
-def _subprocess_row(row: str, src: str | None, a) -> dict:
-    env = dict(os.environ, TSFM_JAX_NO_CACHE="1")  # every run computes its premise bounds alike
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _subprocess_row(row: str, src: str | None, a, env_extra: dict | None = None) -> dict:
+    """`row` in a fresh process (with the package tree in `src`, None: this checkout, and
+    `env_extra` in its environment); its figures and `process_cpu_s`."""
+    env = dict(os.environ, TSFM_JAX_NO_CACHE="1", **(env_extra or {}))  # every run computes its premise bounds alike
     if src is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(Path(src).resolve()), env.get("PYTHONPATH", "")])
     cmd = [sys.executable, __file__, "--row", row, "--steps", str(a.steps), "--cases", str(a.cases),
            "--grad-cases", str(a.grad_cases)]
+    c0 = _children_cpu()
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    cpu = _children_cpu() - c0
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
     if res.returncode or not lines:
         raise RuntimeError(f"{row} ({src or 'current'}) failed:\n{res.stderr[-3000:]}")
-    return json.loads(lines[-1])
+    return {**json.loads(lines[-1]), "process_cpu_s": cpu}
+
+
+def emitters(rows: list[str], a) -> dict:
+    """--emitters (module docstring): per row, the runs with XLA's default CPU emitters
+    ("xla_default") and with the package's ("package"), interleaved, and the ratios of
+    the medians package / xla_default."""
+    out = {"method": "fresh process per run, TSFM_JAX_FAST_COMPILE=0 (xla_default) and =1 (package), interleaved",
+           "repeats": a.repeats, "rows": {}}
+    for row in rows:
+        runs = {"xla_default": [], "package": []}
+        for _ in range(a.repeats):
+            for tag, v in (("xla_default", "0"), ("package", "1")):
+                runs[tag].append(_subprocess_row(row, None, a, {"TSFM_JAX_FAST_COMPILE": v}))
+                print(row, tag, json.dumps(runs[tag][-1]), flush=True)
+        med = {tag: {k: statistics.median(r[k] for r in rs) for k in ("first_s", "first_compile_s", "process_cpu_s")}
+               for tag, rs in runs.items()}
+        out["rows"][row] = {"runs": runs, "median": med,
+                            "package_over_xla_default": {k: med["package"][k] / med["xla_default"][k]
+                                                         for k in med["package"]}}
+    return out
 
 
 def cli_cache() -> dict:
@@ -197,7 +234,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cli-cache", action="store_true", help="measure the persistent compilation cache")
     ap.add_argument("--opt-off", metavar="ROW", help="also run ROW with JAX_DISABLE_MOST_OPTIMIZATIONS=1 and =0 "
                     "(what the notebook tests' quick runs set)")
-    ap.add_argument("--no-rows", action="store_true", help="only --cli-cache / --opt-off")
+    ap.add_argument("--emitters", nargs="*", metavar="ROW", help="also run each ROW with XLA's default CPU fusion "
+                    "emitters and with the package's (TSFM_JAX_FAST_COMPILE=0 / 1), interleaved")
+    ap.add_argument("--repeats", type=int, default=2, help="runs per setting of --emitters")
+    ap.add_argument("--no-rows", action="store_true", help="only --cli-cache / --opt-off / --emitters")
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "compile.json"))
     a = ap.parse_args(argv)
     if a.row:
@@ -209,6 +249,7 @@ def main(argv=None) -> int:
     if Path(a.out).exists():  # keep the rows of an earlier run that this one does not redo
         old = json.loads(Path(a.out).read_text())
         out["rows"], out["cli_cache"], out["opt_off"] = old.get("rows", {}), old.get("cli_cache"), old.get("opt_off")
+        out["emitters"] = old.get("emitters")
     for row in ([] if a.no_rows else a.rows):
         r = {}
         if a.baseline:
@@ -224,6 +265,9 @@ def main(argv=None) -> int:
         os.environ.pop("JAX_DISABLE_MOST_OPTIMIZATIONS")
         out["opt_off"] = r
         print("opt_off", json.dumps(r), flush=True)
+    if a.emitters:
+        out["emitters"] = emitters(a.emitters, a)
+        print("emitters", json.dumps(out["emitters"]["rows"][a.emitters[-1]]["package_over_xla_default"]), flush=True)
     if a.cli_cache:
         out["cli_cache"] = cli_cache()
         print("cli_cache", json.dumps(out["cli_cache"]), flush=True)
