@@ -155,6 +155,13 @@ def headline(data: dict, dv: Derived) -> str:
     rows.append(("a second `tsfm-jax refine inverted-pendulum` run, persistent compilation cache",
                  f"{num(cc['cache_warm_s'])} s against {num(cc['no_cache_s'])} s without "
                  f"({num(cc['warm_over_no_cache'], 2)}x)", ("compile",)))
+    em = (c.get("emitters") or {}).get("rows", {}).get("refine:half-car:certified")
+    if em:
+        a, b, q = em["median"]["xla_default"], em["median"]["package"], em["package_over_xla_default"]
+        rows.append((f"a first certified `refine` of Example 2 in a fresh process ({c['settings']['steps']} steps), "
+                     "XLA's earlier CPU emitters (the package's setting) against XLA's default",
+                     f"{num(b['first_s'])} s against {num(a['first_s'])} s ({num(q['first_s'], 2)}x); its compiles "
+                     f"{num(b['first_compile_s'])} s against {num(a['first_compile_s'])} s", ("compile",)))
     st = data["refine_step"]
     rows.append((f"one certified refinement step on Example 2 against an uncapped one ({st['cases']} training cases)",
                  f"{num(st['ratio'], 2)}x ({num(st['certified']['median_step_s'], 2)} s against "
