@@ -6,8 +6,8 @@ emitters" by default. The package's programs are hundreds of small fusions insid
 loops (diffrax's adaptive solves and their checkpointed reverse passes, the barrier's small
 factorizations), and for those the emitters that XLA keeps behind
 `--xla_cpu_use_fusion_emitters=false` compile markedly faster with the same results. Measured
-on the 2-core development machine, back to back (experiments/benchmarks/compile.py records
-the user-facing rows): tests/test_compile_once.py plus test_sim_closed_loop.py 255 / 204
+on the 2-core development machine, back to back (experiments/benchmarks/compile.py
+--emitters records the user-facing rows): tests/test_compile_once.py plus test_sim_closed_loop.py 255 / 204
 user-s with XLA's default against 156 / 140 with this setting; a certified refine's
 rollout gradient compiled in 8.9 s against 5.5 s, its results equal to 3e-17 relative.
 

@@ -1,5 +1,6 @@
 """The package's JAX configuration (float64, one CPU device per core: `tsfm_jax._cores`,
-XLA's faster-compiling CPU emitters: `tsfm_jax._compiler`), applied whenever JAX is in use, without importing JAX at `import tsfm_jax`.
+XLA's faster-compiling CPU emitters: `tsfm_jax._compiler`), applied whenever JAX is in
+use, without importing JAX at `import tsfm_jax`.
 
 `import tsfm_jax` stays free of JAX (and cvxpy), so that the `tsfm-jax` command parses its
 arguments and prints `--help` in a fraction of a second. The configuration must still hold
@@ -26,8 +27,9 @@ from . import _compiler, _cores
 
 
 def configure(jax=None) -> None:
-    """float64 on, the CPU device count of `tsfm_jax._cores` and the compiler flag of
-    `tsfm_jax._compiler` (the last two: no-ops once JAX's backends run)."""
+    """float64 on, the CPU device count of `tsfm_jax._cores` (a no-op once JAX's backends
+    run) and the compiler flag of `tsfm_jax._compiler` (once they run, it reaches only the
+    processes started from this one)."""
     if jax is None:
         import jax
     jax.config.update("jax_enable_x64", True)
