@@ -19,7 +19,7 @@ SHOW = ("import os, jax.numpy as jnp; float(jnp.ones(3).sum()); "
 
 
 def _run(code, **env):
-    base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", _compiler.ENV)}
+    base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", _compiler.ENV, "JAX_DISABLE_MOST_OPTIMIZATIONS")}
     base.update(JAX_PLATFORMS="cpu", **env)
     return subprocess.run([sys.executable, "-c", code], env=base, capture_output=True, text=True, timeout=300)
 
