@@ -34,7 +34,6 @@ it concerns the CPU backend only.
 from __future__ import annotations
 
 import os
-import sys
 
 ENV = "TSFM_JAX_FAST_COMPILE"
 FLAG = "--xla_cpu_use_fusion_emitters=false"
@@ -62,12 +61,11 @@ def from_environment() -> bool:
 
 
 def _cheap_compile() -> bool:
-    """JAX_DISABLE_MOST_OPTIMIZATIONS on: JAX's config where JAX is imported (it reads the
-    variable at import), else the variable itself."""
-    jax = sys.modules.get("jax")
-    if jax is not None and hasattr(jax, "config"):
-        return bool(jax.config.values.get("jax_disable_most_optimizations", False))
-    return os.environ.get("JAX_DISABLE_MOST_OPTIMIZATIONS", "").strip().lower() in ("1", "true", "yes", "on", "t", "y")
+    """JAX_DISABLE_MOST_OPTIMIZATIONS on, as JAX's config has it (JAX reads the variable at
+    import; `configure` runs once JAX is imported)."""
+    import jax
+
+    return bool(jax.config.values.get("jax_disable_most_optimizations", False))
 
 
 def wanted() -> bool:

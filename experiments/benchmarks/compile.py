@@ -42,13 +42,14 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from suite import _children_cpu  # the sibling benchmark script (run from this folder or by path)
 
 ROOT = Path(__file__).resolve().parents[2]
 ROWS = ("refine:pendulum:uncapped", "refine:pendulum:certified", "refine:half-car:uncapped",
@@ -146,11 +147,6 @@ def run_row(row: str, steps: int, cases: int, grad_cases: int) -> dict:
         n, s = counter.take()
         out[f"{tag}_compiles"], out[f"{tag}_compile_s"] = n, s
     return out
-
-
-def _children_cpu() -> float:
-    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return ru.ru_utime + ru.ru_stime
 
 
 def _subprocess_row(row: str, src: str | None, a, env_extra: dict | None = None) -> dict:
