@@ -45,9 +45,10 @@ def test_stored_outputs_show_figures_and_no_error(path):
 def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     """Execute a copy in quick mode; return its `summary` dict (written by an added cell)."""
     monkeypatch.setenv("TSFM_QUICK", "1")
-    # a quick run is mostly XLA compiles of a few steps: XLA's cheap compile (about half the
-    # compile time of the refinement's gradient; docs/benchmarks/compile.json, opt_off)
-    monkeypatch.setenv("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
+    # the kernel compiles as a user's does (XLA's earlier CPU emitters at full optimization,
+    # tsfm_jax/_compiler.py), not with JAX_DISABLE_MOST_OPTIMIZATIONS=1: on the quick
+    # reproduction and tests/test_sim_split.py that cheap compile cost 4-13% more CPU time
+    # (interleaved pairs, tests/test_reproduce.py and test_sim_split.py say the figures)
     # the kernel (started with this environment) shares the run's XLA cache with the other
     # notebooks and reproduce --quick (tests/conftest.py)
     for k, v in child_cache_env().items():

@@ -27,10 +27,10 @@ REL = 1e-6  # the certificate's own relative H2 tolerance, and solver-level slac
 
 def test_reproduce_quick(tmp_path, monkeypatch):
     out = tmp_path / "run"
-    # XLA's cheap compile, as the notebooks' quick runs (a quick run is mostly compiles: about
-    # a fifth less CPU time for the whole command); every check below compares numbers of
-    # this one run with each other or with independent references, within tolerances
-    env = dict(os.environ, JAX_DISABLE_MOST_OPTIMIZATIONS="1", **child_cache_env())  # + the run's shared XLA cache
+    # the user's compiler settings (XLA's earlier CPU emitters, tsfm_jax/_compiler.py), not
+    # JAX_DISABLE_MOST_OPTIMIZATIONS=1: measured on this command (2 cores, interleaved A/B
+    # pairs) 190 / 202 CPU-s with that cheap compile, 183 / 179 without it
+    env = dict(os.environ, **child_cache_env())  # + the run's shared XLA cache
     proc = subprocess.run([sys.executable, "-m", "tsfm_jax", "reproduce", "--quick", "--out", str(out)],
                           capture_output=True, text=True, timeout=1200, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -75,9 +75,9 @@ def _run(code, **env):
 
 
 def test_split_batch_and_gradients_equal_one_device():
-    # XLA's cheap compile (the script is four gradient compiles of a few tiny solves; split and
-    # one-device results are compared within the same process, so under the same compiler)
-    r = _run(SPLIT_SCRIPT, TSFM_JAX_CPU_DEVICES="3", JAX_DISABLE_MOST_OPTIMIZATIONS="1")
+    # compiled as a user's process compiles (no JAX_DISABLE_MOST_OPTIMIZATIONS: with it, 75-79
+    # CPU-s for this script, 68-71 without, interleaved pairs)
+    r = _run(SPLIT_SCRIPT, TSFM_JAX_CPU_DEVICES="3")
     assert r.returncode == 0 and "SPLIT-OK" in r.stdout, r.stderr[-4000:]
 
 
