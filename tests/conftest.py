@@ -39,6 +39,12 @@ jax.config.update("jax_enable_x64", True)
 import pytest  # noqa: E402
 
 import tsfm_jax  # noqa: E402,F401
+from tsfm_jax import _gc  # noqa: E402
+
+# the collector's thresholds of the package's commands (tsfm_jax/_gc.py: the tests trace
+# thousands of programs; Python's defaults spent about a tenth of a test process's time in
+# full collections); each pytest-xdist worker imports this file
+_gc.configure()
 from tsfm_jax.control import placement_design  # noqa: E402
 from tsfm_jax.plants import HalfCar, MassSpring  # noqa: E402
 

@@ -51,6 +51,9 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        from .. import _gc
+
+        _gc.configure()  # the collector's thresholds for a tracing process (tsfm_jax/_gc.py)
         return int(args.func(args) or 0)
     except Exception as e:
         if not isinstance(e, _user_errors()):

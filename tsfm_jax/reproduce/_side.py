@@ -59,8 +59,10 @@ def side_stages(out: str, quick: bool, wall0: float, lines, h2q, ppid: int) -> N
     put on `lines` as ("say", text); at the end ("result", {"example1", "example2_peak",
     "seconds", "cpu_seconds"}) or, when Example 1 raises, ("error", traceback text, partial
     result). A failure of the peak stage is recorded in its dict, as in one process."""
+    from .. import _gc
     from . import example1, example2_peak
 
+    _gc.configure()  # as the command's own process (a spawned process starts with Python's)
     out = Path(out)
     st = Stages(lambda text: lines.put(("say", text)))
     st.t0 -= time.time() - wall0  # the parent's clock (wall0: its start, time.time()): elapsed since ITS start
