@@ -3,6 +3,7 @@ running anything), and each runs top to bottom in quick mode (TSFM_QUICK=1) on a
 kernel, with its numbers checked against independent computations (SciPy Lyapunov solves
 for the H2 norms, singular values for Lemma 3, a trapezoid RMS)."""
 
+import gc
 import json
 import os
 from pathlib import Path
@@ -54,12 +55,21 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
     for k, v in child_cache_env().items():
         monkeypatch.setenv(k, v)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    # the kernel's collector thresholds are those of the package's commands (tsfm_jax/_gc.py,
+    # TSFM_JAX_GC=0 keeps Python's), set by an IPython startup file of a profile of its own,
+    # so that the notebook's cells run as they are (notebooks 02 and 03 together, interleaved
+    # pairs: 93 / 79 s with it, 101 / 95 s with TSFM_JAX_GC=0)
+    startup = tmp_path / "ipython" / "profile_default" / "startup"
+    startup.mkdir(parents=True)
+    (startup / "00_tsfm_jax_gc.py").write_text("from tsfm_jax import _gc\n_gc.configure()\n")
+    monkeypatch.setenv("IPYTHONDIR", str(tmp_path / "ipython"))
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     nb = nbformat.read(path, as_version=4)
     out = tmp_path / "summary.json"
     nb.cells.append(nbformat.v4.new_code_cell(
-        "import json, pathlib\n"
-        f"pathlib.Path({str(out)!r}).write_text(json.dumps(summary) if 'summary' in globals() else '{{}}')"))
+        "import gc, json, pathlib\n"
+        f"pathlib.Path({str(out)!r}).write_text(json.dumps({{'summary': summary if 'summary' in globals() else {{}}, "
+        "'gc': list(gc.get_threshold())}))"))
     client = NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     try:
@@ -69,7 +79,12 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
         print(f"{path.stem}: per-cell seconds " + ", ".join(f"[{i}] {t:.1f}" for i, t in times.items()))
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
-    return json.loads(out.read_text())
+    got = json.loads(out.read_text())
+    from tsfm_jax import _gc
+
+    # the startup file ran in the kernel
+    assert tuple(got["gc"]) == (_gc.THRESHOLDS if os.environ.get(_gc.ENV, "1") != "0" else gc.get_threshold()), got["gc"]
+    return got["summary"]
 
 
 #: one cell of a quick run may take this long (seconds) before nbclient stops it with a

@@ -11,7 +11,7 @@ and 2.6 s there and took 148 and 149 s (interleaved pairs; the peak resident mem
 of the files was 1.60 GB either way: what these processes free, reference counting frees).
 `tsfm-jax reproduce --quick` (two processes, interleaved pairs): 104 and 109 s wall, 150
 and 174 CPU-s with Python's thresholds; 86.5 and 86.7 s, 143 and 140 CPU-s with these;
-peak resident memory 1.36 GB in all four.
+peak resident memory 1.36 GB in all four (the 104 s run overlapped a 21 s test run).
 
 `configure()` sets them; TSFM_JAX_GC=0 keeps Python's own. Importing the package changes
 nothing: a program of your own that traces a lot can call `gc.set_threshold(*THRESHOLDS)`
