@@ -15,6 +15,8 @@ SPLIT_SCRIPT = textwrap.dedent("""
     import jax, jax.numpy as jnp, numpy as np
     import tsfm_jax
     import tsfm_jax.sim.closed_loop as cl
+    from tsfm_jax import _gc
+    _gc.configure()  # the commands' collector thresholds (tsfm_jax/_gc.py): 58.5 s against 63.8 s, one pair
     from jax.sharding import Mesh, PartitionSpec as P
     from tsfm_jax.control import Blended, BoundaryLayer, LemmaOneGain, make_law, placement_design
     from tsfm_jax.plants import MassSpring
