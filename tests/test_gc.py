@@ -3,6 +3,7 @@
 line before a command runs."""
 
 import gc
+from pathlib import Path
 
 import pytest
 
@@ -48,3 +49,9 @@ def test_the_command_line_sets_them_before_the_command(thresholds, monkeypatch, 
     err = capsys.readouterr().err.strip()
     assert err.startswith("tsfm-jax plot: error: TSFM_JAX_GC") and len(err.splitlines()) == 1, err
     assert gc.get_threshold() == (700, 10, 10)
+
+
+def test_the_usage_page_quotes_the_thresholds():
+    """docs/usage.md gives the one line a user's own process can run: the same numbers."""
+    usage = (Path(__file__).resolve().parents[1] / "docs" / "usage.md").read_text()
+    assert f"gc.set_threshold({', '.join(f'{v:_}' for v in _gc.THRESHOLDS)})" in usage

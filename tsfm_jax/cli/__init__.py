@@ -15,6 +15,8 @@ import argparse
 import importlib
 import sys
 
+from .. import _gc
+
 #: subcommand modules, in help order
 _COMMANDS = ("design", "simulate", "sweep", "refine", "tune", "reproduce", "export", "plot")
 
@@ -51,8 +53,6 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from .. import _gc
-
         _gc.configure()  # the collector's thresholds for a tracing process (tsfm_jax/_gc.py)
         return int(args.func(args) or 0)
     except Exception as e:
