@@ -126,6 +126,19 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda it: rank.get(it.path.name, len(LONG_FIRST)))
 
 
+def pytest_terminal_summary(terminalreporter):
+    """The per-cell seconds of every notebook test (tests/test_notebooks.py records them as
+    the test's `cell_seconds` property), passed or failed, in a section of the run's
+    summary: a cell that stalled in a passing run shows in the CI log."""
+    rows = [(rep.nodeid, rep.outcome, v) for key in ("passed", "failed")
+            for rep in terminalreporter.stats.get(key, []) if rep.when == "call"
+            for k, v in getattr(rep, "user_properties", ()) if k == "cell_seconds"]
+    if rows:
+        terminalreporter.section("notebook cell seconds")
+        for nodeid, outcome, v in rows:
+            terminalreporter.write_line(f"{nodeid.split('[')[-1].rstrip(']')} ({outcome}): {v}")
+
+
 def pytest_unconfigure(config):
     """The run's shared compilation cache folder removed by the process that named it (the
     pytest-xdist controller, or a run without workers)."""

@@ -38,13 +38,14 @@ EX1Q = dataclasses.replace(EX1, **QUICK)
 EX2Q = Specification(objective=("ride", "constraint"), **QUICK)
 
 
-@pytest.mark.parametrize("plant,spec,expected", [
-    (MassSpring(), EX1, "clarabel"),
-    (InvertedPendulum(), Specification(objective="angle", bounds={"effort": 1.0}), "clarabel"),
-    (HalfCar(), Specification(objective=("ride", "constraint")), "ipm"),
+# (plant classes, built in the test: not by every pytest-xdist worker at collection)
+@pytest.mark.parametrize("cls,spec,expected", [
+    (MassSpring, EX1, "clarabel"),
+    (InvertedPendulum, Specification(objective="angle", bounds={"effort": 1.0}), "clarabel"),
+    (HalfCar, Specification(objective=("ride", "constraint")), "ipm"),
 ], ids=["example1", "pendulum", "example2"])
-def test_auto_choice_by_problem_size(plant, spec, expected):
-    prob = DesignProblem(plant.ts_model(), spec)
+def test_auto_choice_by_problem_size(cls, spec, expected):
+    prob = DesignProblem(cls().ts_model(), spec)
     assert Auto().choose(prob.conic_dimension).name == expected
     assert (prob.conic_dimension >= AUTO_IPM_MIN_CONIC_DIM) == (expected == "ipm")
     auto = Auto()

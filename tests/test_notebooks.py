@@ -43,8 +43,10 @@ def test_stored_outputs_show_figures_and_no_error(path):
         assert prose > 3000
 
 
-def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
-    """Execute a copy in quick mode; return its `summary` dict (written by an added cell)."""
+def run_quick(path: Path, tmp_path, monkeypatch, record_property) -> dict:
+    """Execute a copy in quick mode; return its `summary` dict (written by an added cell).
+    The per-cell seconds (and each cell's start, UTC) are the test's `cell_seconds`
+    property, passed or failed: tests/conftest.py prints them in the run's summary."""
     monkeypatch.setenv("TSFM_QUICK", "1")
     # the kernel compiles as a user's does (XLA's earlier CPU emitters at full optimization,
     # tsfm_jax/_compiler.py), not with JAX_DISABLE_MOST_OPTIMIZATIONS=1: on the quick
@@ -76,7 +78,9 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
         client.execute()
     finally:  # the per-cell times, printed on success and failure (pytest shows them for a failure)
         times = cell_seconds(nb)
-        print(f"{path.stem}: per-cell seconds " + ", ".join(f"[{i}] {t:.1f}" for i, t in times.items()))
+        line = ", ".join(f"[{i}] {t:.1f} s at {start}" for i, (t, start) in times.items())
+        print(f"{path.stem}: per-cell seconds {line}")
+        record_property("cell_seconds", line)
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
     got = json.loads(out.read_text())
@@ -92,8 +96,9 @@ def run_quick(path: Path, tmp_path, monkeypatch) -> dict:
 CELL_TIMEOUT = 420
 
 
-def cell_seconds(nb) -> dict[int, float]:
-    """Seconds each executed code cell took (nbclient's execution timestamps), by cell index."""
+def cell_seconds(nb) -> dict[int, tuple[float, str]]:
+    """Seconds each executed code cell took and its start (UTC, hh:mm:ss) from nbclient's
+    execution timestamps, by cell index."""
     from datetime import datetime
 
     out = {}
@@ -101,8 +106,9 @@ def cell_seconds(nb) -> dict[int, float]:
         ex = c.get("metadata", {}).get("execution", {})
         a, b = ex.get("iopub.execute_input"), ex.get("shell.execute_reply")
         if c.cell_type == "code" and a and b:
-            out[i] = (datetime.fromisoformat(b.replace("Z", "+00:00"))
-                      - datetime.fromisoformat(a.replace("Z", "+00:00"))).total_seconds()
+            t0 = datetime.fromisoformat(a.replace("Z", "+00:00"))
+            out[i] = ((datetime.fromisoformat(b.replace("Z", "+00:00")) - t0).total_seconds(),
+                      t0.strftime("%H:%M:%S"))
     return out
 
 
@@ -131,10 +137,10 @@ def lemma3(model, K, lam) -> float:
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs_in_quick_mode_and_its_numbers_hold(path, tmp_path, monkeypatch):
+def test_notebook_runs_in_quick_mode_and_its_numbers_hold(path, tmp_path, monkeypatch, record_property):
     from tsfm_jax.plants import HalfCar, MassSpring
 
-    s = run_quick(path, tmp_path, monkeypatch)
+    s = run_quick(path, tmp_path, monkeypatch, record_property)
     if path.stem == "01_quickstart":
         model = MassSpring().ts_model()
         K = np.asarray(s["K"])

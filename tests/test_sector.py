@@ -125,9 +125,11 @@ def test_default_rules_shape():
 
 
 # --- the three plants: exactness figures at 1e4 points -------------------------------------
-@pytest.mark.parametrize("plant", [MassSpring(), HalfCar(), InvertedPendulum()], ids=lambda p: type(p).__name__)
-def test_plant_sector_models_are_exact(plant):
-    rep = plant.check_model(n_points=10_000, seed=3)
+# (classes, not instances: a plant is built, and its model validated, by the worker that runs
+# the test, not by every pytest-xdist worker at collection)
+@pytest.mark.parametrize("cls", [MassSpring, HalfCar, InvertedPendulum], ids=lambda c: c.__name__)
+def test_plant_sector_models_are_exact(cls):
+    rep = cls().check_model(n_points=10_000, seed=3)
     assert rep["n_points"] == 10_000
     assert rep["matrices_max_rel_error"] < 1e-12
     assert rep["vector_field_max_rel_error"] < 1e-10
@@ -161,16 +163,17 @@ def test_pendulum_premise_bounds_against_analytic_extremes():
 
 
 # --- the rebuilt examples equal the hand-written models ----------------------------------------
-@pytest.mark.parametrize("name,plant", [
-    ("ms", MassSpring()), ("hc", HalfCar()),
-    ("ms2", MassSpring(k=1.3, ka=0.7, c=0.2, X1_bound=0.8, X3_bound=1.2)), ("hc2", HalfCar(ksf=17000.0, l1=1.2)),
-])
-def test_rebuilt_models_equal_the_hand_written_ones(name, plant):
+@pytest.mark.parametrize("name,make", [
+    ("ms", MassSpring), ("hc", HalfCar),
+    ("ms2", lambda: MassSpring(k=1.3, ka=0.7, c=0.2, X1_bound=0.8, X3_bound=1.2)),
+    ("hc2", lambda: HalfCar(ksf=17000.0, l1=1.2)),
+], ids=lambda v: v if isinstance(v, str) else "")
+def test_rebuilt_models_equal_the_hand_written_ones(name, make):
     """tests/data/handwritten_models.npz: the rule matrices of the hand-stacked models this
     package had before the sector constructor (rule order included: the paper's for Ex. 2),
     to the last bit (the vertex matrices come from one compiled call, whose fused arithmetic
     may round a product differently: 1.8e-16 relative, measured)."""
-    m = plant.ts_model().numpy()
+    m = make().ts_model().numpy()
     for k in ("A", "B1", "B2", "C", "D"):
         np.testing.assert_allclose(m[k], REF[f"{name}_{k}"], rtol=1e-15, atol=0, err_msg=f"{name} {k}")
 
