@@ -187,7 +187,9 @@ def test_item6_param_prefix_only_for_errors_of_param(tmp_path, capsys):
 def test_item7_building_a_plant_compiles_a_few_functions_once_and_reuses_them():
     """Was 133 XLA compilations per pendulum build (op-by-op vmap, one jit per premise,
     eager gradients); now one compiled survey of all premises, one validation, one vertex
-    model. An identical plant built again compiles nothing."""
+    model (6 in all with the premise-bounds cache off, as here; 13 while the vertex model's
+    compiled call ran op by op under ensure_compile_time_eval, fuzzy/sector.py). An
+    identical plant built again compiles nothing."""
     count = []
 
     def listen(event, duration, **kw):
@@ -202,4 +204,4 @@ def test_item7_building_a_plant_compiles_a_few_functions_once_and_reuses_them():
         again = len(count) - first
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
-    assert 1 <= first <= 20 and again == 0
+    assert 1 <= first <= 9 and again == 0, (first, again)

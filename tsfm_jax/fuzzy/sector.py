@@ -600,9 +600,13 @@ def _vertex_matrices(one, Z: np.ndarray, matrices) -> dict:
         _VERTEX_MEMO.move_to_end(key)
         return _VERTEX_MEMO[key]
     # every leaf is concrete: evaluate now even inside a caller's jit / grad trace, so that what
-    # the memo keeps is an array and never that trace's tracer (which would leak into later calls)
-    with jax.ensure_compile_time_eval():
-        stacked = evaluate(jnp.asarray(Z))
+    # the memo keeps is an array and never that trace's tracer (which would leak into later
+    # calls). Outside a trace the compiled call runs as it is: under ensure_compile_time_eval
+    # its primitives ran one by one, each compiled on its own (HalfCar: 41 compiles, 1.2 s)
+    stacked = evaluate(jnp.asarray(Z))
+    if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
+        with jax.ensure_compile_time_eval():
+            stacked = evaluate(jnp.asarray(Z))
     if not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
         _VERTEX_MEMO[key] = stacked
         while len(_VERTEX_MEMO) > _VERTEX_MEMO_SIZE:
