@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsfm_jax.control import Blended, BoundaryLayer, ExactSwitch, LemmaOneGain, make_law
+from tsfm_jax.control import Blended, BoundaryLayer, ExactSwitch, LemmaOneGain, make_law, placement_design
 from tsfm_jax.core import Status
 from tsfm_jax.plants import HalfCar, MassSpring, as_batch
 from tsfm_jax.sim import make_config, metrics, rollout, simulate
@@ -213,3 +213,33 @@ def test_simulate_takes_a_sim_config_and_no_make_config_keywords(ms_placement):
     for kw in ({"t1": 0.5}, {"rtol": 1e-7}, {"horizon": 1.0}):
         with pytest.raises(TypeError, match="unexpected keyword"):
             simulate(MassSpring(), law, make_config(0.5), **kw)
+
+
+def test_a_rollout_traced_again_reuses_diffrax_s_traced_solve(monkeypatch):
+    """The vector field handed to diffrax is one module-level function (closed_loop._term_rhs),
+    so diffeqsolve's own jit finds its trace again when a rollout of the same structure is
+    traced for another batch size (or another outer program): the closed loop's right-hand
+    side is not traced again. With a fresh lambda per rollout every outer trace re-traced
+    the whole adaptive solve (half-car, 2 CPU cores: a re-trace of the vmapped rollout took
+    0.64-0.74 s instead of 1.29-1.45 s, unbatched 0.09-0.14 s instead of 0.58-1.06 s)."""
+    import tsfm_jax.sim.closed_loop as cl
+
+    plant = MassSpring(w_amplitude=0.0)
+    law = make_law("smc", placement_design(plant.ts_model(), -10.0))
+    cfg = make_config(0.37, n_save=7)
+    calls = []
+    real = cl._rhs
+    monkeypatch.setattr(cl, "_rhs", lambda t, y, args: calls.append(1) or real(t, y, args))
+
+    def trace(B):
+        n = len(calls)
+        jax.jit(jax.vmap(lambda x: cl.rollout(plant, law, cfg, x).x)).trace(jnp.full((B, 4), 0.01))
+        return len(calls) - n
+
+    trace(2)
+    assert trace(3) == 0 and trace(5) == 0
+    # the reused trace computes the same closed loop: one case of a batch equals it alone
+    x0 = jnp.asarray([[0.02, -0.01, 0.0, 0.01], [0.01, 0.0, 0.0, 0.0]])
+    both = jax.vmap(lambda x: cl.rollout(plant, law, cfg, x).x)(x0)
+    one = cl.rollout(plant, law, cfg, x0[0]).x
+    np.testing.assert_allclose(np.asarray(both[0]), np.asarray(one), rtol=1e-12, atol=1e-15)

@@ -45,6 +45,11 @@ def _rhs(t, y, args):
     return field(t, x, out.u), bound.aux_rhs(t, x, aux)
 
 
+def _term_rhs(t, y, args):
+    """`_rhs` as diffrax calls it: args = (field, bound, x_max)."""
+    return _rhs(t, y, args[:2])
+
+
 class Saturated(eqx.Module):
     """The plant's vector field driven by the saturated input clip(u, lo, hi)."""
 
@@ -101,7 +106,7 @@ def rollout(plant: AbstractPlant, law: AbstractLaw, cfg: SimConfig, x0=None) -> 
         n_steps = jnp.asarray(cfg.steps, dtype=jnp.int32)
         return _result(plant, bound, cfg.ts, xs, auxs, status, n_steps, limits, clip)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(lambda t, y, a: _rhs(t, y, a[:2])),
+        diffrax.ODETerm(_term_rhs),
         cfg.solver,
         t0=cfg.t0,
         t1=cfg.t1,
