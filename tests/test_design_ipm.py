@@ -16,7 +16,7 @@ from tsfm_jax.synthesis._ipm import SOLVER, solve_lmi
 
 
 def _random_sdp(seed):
-    """min <C, X1> + <D, X2> + c'v s.t. a mix of PSD blocks (3x3, 4x4, a 5x5 LMI in v),
+    """min <C, X1> + <D, X2> + c'v s.t. a mix of PSD blocks (3x3, 4x4, two 5x5 LMIs in v),
     equalities and nonnegative rows; bounded and strictly feasible by construction."""
     rng = np.random.default_rng(seed)
     X1 = cp.Variable((3, 3), symmetric=True)
@@ -29,7 +29,10 @@ def _random_sdp(seed):
     F = [rng.standard_normal((5, 5)) for _ in range(3)]
     F = [0.5 * (f + f.T) for f in F]
     lmi = np.eye(5) * 3 + sum(v[i] * F[i] for i in range(3))
-    cons = [X1 >> 0, X2 >> 0, lmi >> 0, cp.trace(X1) + cp.trace(X2) == 2.0,
+    # a second LMI in the same variables: two 5 x 5 blocks of one pattern (`_ipm._schur`)
+    G2 = [rng.standard_normal((5, 5)) for _ in range(3)]
+    lmi2 = np.eye(5) * 4 + sum(v[i] * 0.5 * (g + g.T) for i, g in enumerate(G2))
+    cons = [X1 >> 0, X2 >> 0, lmi >> 0, lmi2 >> 0, cp.trace(X1) + cp.trace(X2) == 2.0,
             X1[0, 1] >= -0.1, v >= -1, v <= 1]
     obj = cp.trace(C @ X1) + cp.trace(D @ X2) + rng.standard_normal(3) @ v
     return cp.Problem(cp.Minimize(obj), cons)
@@ -112,10 +115,11 @@ def test_example2_design_certifies_with_ipm():
 
 
 def test_schur_complement_equals_the_dense_trace_formula():
-    """`_schur` (one matrix product per block, the blocks' c x c parts added into N x N)
-    against the definition H[a, b] = sum_k tr(F_ka W_k^-1 F_kb W_k^-1), from dense F_ka
-    rebuilt from cvxpy's own problem data, with random positive definite W_k; on a problem
-    with rays, blocks of three sizes and variables missing from some blocks."""
+    """`_schur` (one matrix product per block, the c x c parts of the blocks of one pattern
+    summed, then added into N x N) against the definition H[a, b] = sum_k tr(F_ka W_k^-1
+    F_kb W_k^-1), from dense F_ka rebuilt from cvxpy's own problem data, with random
+    positive definite W_k; on a problem with rays, blocks of three sizes, variables missing
+    from some blocks, and blocks sharing their variables (patterns of several blocks)."""
     import scipy.sparse as sp
 
     from tsfm_jax.synthesis import _ipm
@@ -130,6 +134,8 @@ def test_schur_complement_equals_the_dense_trace_formula():
     assert sorted(g.n for g in groups) == [1, 3, 4, 5]
     for g in groups:
         g._sparse()
+    # the rays on v and the two LMIs in v share their patterns
+    assert {g.n for g in groups if len(g.flat) < g.nb} == {1, 5}
     rng = np.random.default_rng(0)
 
     class W:  # what _schur reads of an NT scaling: W^-1 per block

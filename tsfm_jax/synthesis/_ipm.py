@@ -107,20 +107,26 @@ class _Group:
         """Per-block sparse copies of F (rebuilt after equilibration): BF[k] "(i a) j" and
         BG[k] "a (i j)" (CSR), for F_ka W_k^-1 (rows ordered so that the product reshapes
         to "i (a j)", the operand of one matrix product with W_k^-1) and <F_ka, T_kb> in
-        one product each; flat: where each block's packed c x c Schur block adds into the
-        N x N Schur complement (`_schur`); Gs "(k i j) N" for G x and G'Z."""
+        one product each; pattern, flat: blocks with the same variables (the same columns of
+        x, in the same slots) share a pattern, and flat[p] says where a c x c Schur block of
+        pattern p adds into the N x N Schur complement, no position twice (`_schur` sums the
+        blocks of a pattern first); Gs "(k i j) N" for G x and G'Z."""
         nb, n = self.nb, self.n
         k, a, i, j, v = self.k, self.a, self.i, self.j, self.v
         cut = np.searchsorted(k, np.arange(nb + 1))
-        self.BF, self.BG, flat = [], [], []
+        self.BF, self.BG, self.pattern, self.flat = [], [], [], []
+        seen: dict[bytes, int] = {}
         for kk in range(nb):
             sl = slice(cut[kk], cut[kk + 1])
             c = self.cnt[kk]
             self.BF.append(sp.csr_matrix((v[sl], (i[sl] * c + a[sl], j[sl])), shape=(c * n, n)))
             self.BG.append(sp.csr_matrix((v[sl], (a[sl], i[sl] * n + j[sl])), shape=(c, n * n)))
             ix = self.idx[kk, :c]
-            flat.append((ix[:, None] * self.N + ix[None, :]).ravel())
-        self.flat = np.concatenate(flat) if flat else np.zeros(0, dtype=np.int64)
+            key = ix.tobytes()
+            if key not in seen:
+                seen[key] = len(self.flat)
+                self.flat.append((ix[:, None] * self.N + ix[None, :]).ravel())
+            self.pattern.append(seen[key])
         self.Gs = sp.csr_matrix((v, ((k * n + i) * n + j, self.idx[k, a])), shape=(nb * n * n, self.N))
         self.GsT = self.Gs.T.tocsr()
 
@@ -232,21 +238,27 @@ def _schur(groups, scal, N):
     for g, sc in zip(groups, scal, strict=True):
         n = g.n
         Wi = None if sc is None else sc.Winv
-        parts = []
+        acc = [None] * len(g.flat)  # the sum of each pattern's blocks
         for k in range(g.nb):
             c = g.cnt[k]
             if c == 0:
                 continue
             if Wi is None:
-                parts.append((g.BG[k] @ g.BG[k].T).toarray().ravel())
+                Hk = (g.BG[k] @ g.BG[k].T).toarray().ravel()
             elif n == 1:
                 f = g.BG[k].toarray()[:, 0] * Wi[k, 0, 0]
-                parts.append(np.outer(f, f).ravel())
+                Hk = np.outer(f, f).ravel()
             else:
                 T = Wi[k] @ (g.BF[k] @ Wi[k]).reshape(n, c * n)  # T[i, (b j)] = (W^-1 F_b W^-1)[i, j]
-                parts.append((g.BG[k] @ T.reshape(n, c, n).transpose(0, 2, 1).reshape(n * n, c)).ravel())
-        if parts:
-            H += np.bincount(g.flat, weights=np.concatenate(parts), minlength=N * N)
+                Hk = (g.BG[k] @ T.reshape(n, c, n).transpose(0, 2, 1).reshape(n * n, c)).ravel()
+            p = g.pattern[k]
+            if acc[p] is None:
+                acc[p] = Hk
+            else:
+                acc[p] += Hk
+        for where, Hp in zip(g.flat, acc, strict=True):
+            if Hp is not None:
+                H[where] += Hp  # no position twice within a pattern
     return H.reshape(N, N)
 
 
