@@ -233,7 +233,12 @@ def _schur(groups, scal, N):
     block's operands stay in cache, which on a CPU beats one batched product over all
     blocks (measured ~3x on Example 2's 22 x 22 group); one product per block instead of
     c small ones took the step from 124-132 ms to 74-118 ms on Example 2 (same runs, a
-    loaded 2-core machine)."""
+    loaded 2-core machine). The H_k of blocks that share their variables (a pattern,
+    `_Group._sparse`) are summed first and each sum is added into H at its positions: one
+    bincount of every block's part into N x N had taken 23% of the assembly (Example 2:
+    35 -> 21 ms per assembly). Neither a block-diagonal batch of all of a group's blocks
+    (70-103 ms against 39-41 ms) nor two threads over the blocks (42-54 ms against 30-35
+    ms; the per-block work holds the GIL) was faster, measured on Example 2's data."""
     H = np.zeros(N * N)
     for g, sc in zip(groups, scal, strict=True):
         n = g.n
