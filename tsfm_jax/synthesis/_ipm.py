@@ -11,8 +11,9 @@ Each iteration is a Mehrotra predictor-corrector step with the Nesterov-Todd sca
 W_k = R_k R_k' (R_k^-1 S_k R_k^-T = R_k' Z_k R_k = Lambda_k diagonal), solved through the
 Schur complement H = sum_k H_k, H_k[a, b] = tr(F_ka W_k^-1 F_kb W_k^-1), a dense matrix
 of the scalar variables only, with the equality constraints eliminated by a second
-(small) Schur complement. Blocks of one size are batched: P_k = R_k^-1, and
-H_k = U_k' U_k with U_k[:, a] = vec(P_k F_ka P_k'), one batched matrix product per group.
+(small) Schur complement. Blocks of one size are grouped: the NT scalings, steps and
+directions are batched over a group, and H_k is assembled per block from the sparse F_ka
+and one dense product with W_k^-1 (`_schur`).
 A general-purpose sparse conic solver (Clarabel) instead factors a KKT matrix that holds
 one dense n_k(n_k+1)/2 square block per cone; with ~130 blocks of 22 x 22 and ~750
 variables (Example 2) the Schur complement is far smaller.
