@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._membership import normalized_memberships, sector_weights
-from ._model import Channel, TSModel
+from ._model import Channel, TSModel, _is_concrete
 
 MATRIX_KEYS = ("A", "B1", "B2", "C", "D")
 #: premise values whose magnitude exceeds this on the region count as unbounded
@@ -603,11 +603,14 @@ def _vertex_matrices(one, Z: np.ndarray, matrices) -> dict:
     # the memo keeps is an array and never that trace's tracer (which would leak into later
     # calls). Outside a trace the compiled call runs as it is: under ensure_compile_time_eval
     # its primitives ran one by one, each compiled on its own (HalfCar: 41 compiles, 1.2 s)
+    def concrete(tree) -> bool:
+        return all(_is_concrete(v) for v in jax.tree_util.tree_leaves(tree))
+
     stacked = evaluate(jnp.asarray(Z))
-    if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
+    if not concrete(stacked):
         with jax.ensure_compile_time_eval():
             stacked = evaluate(jnp.asarray(Z))
-    if not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(stacked)):
+    if concrete(stacked):
         _VERTEX_MEMO[key] = stacked
         while len(_VERTEX_MEMO) > _VERTEX_MEMO_SIZE:
             _VERTEX_MEMO.popitem(last=False)
