@@ -35,7 +35,7 @@ def test_dilated_expr_equals_the_block_form_and_the_numpy_matrix(seed):
 
 
 def _data(problem: DesignProblem) -> dict:
-    problem.lam.value = -30.0
+    problem.set_lam(-30.0)
     data, _, _ = problem.problem.get_problem_data(SOLVER)
     return data
 

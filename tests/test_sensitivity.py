@@ -246,7 +246,10 @@ def test_design_sensitivity_small_model_fd():
         return design_sensitivity(model, lam_, spec(b_), problem=dp, dual=dual).value
 
     s = design_sensitivity(model, lam, spec(b), problem=dp, dual=dual)
-    assert s.kkt["complementarity"] < 1e-6 and s.kkt["dual_margin"] > -1e-8
+    # the IPM stops on an absolute gap of 1e-10 when |objective| < 1 (_ipm.solve_lmi), so for
+    # this value (about 1.1e-4) the complementarity relative to it is bounded by about 1e-6:
+    # measured 8.6e-8 and 1.03e-6 in the two ways of writing lam in (h2.py)
+    assert s.kkt["complementarity"] < 1e-5 and s.kkt["dual_margin"] > -1e-8
     assert s.d_bound["u"] < -1.0 * s.value  # active: loosening the bound pays
     h = 1e-4 * abs(lam)
     assert s.d_lam == pytest.approx((value(lam + h, b) - value(lam - h, b)) / (2 * h), rel=1e-3)

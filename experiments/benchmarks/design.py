@@ -282,7 +282,7 @@ def profile(reps: int) -> dict:
                     c0 = time.process_time()
                     prob = DesignProblem(model, HalfCar().design_spec())
                     c1 = time.process_time()
-                    prob.lam.value = LAM2
+                    prob.set_lam(LAM2)
                     prob.problem.get_problem_data(from_name("ipm").cvxpy_solver)
                     c2 = time.process_time()
                     comp.setdefault(f"{m}:{f}", []).append({"build_cpu": c1 - c0, "compile_cpu": c2 - c1})

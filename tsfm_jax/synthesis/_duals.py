@@ -128,23 +128,37 @@ def parameter_derivative(problem: cp.Problem, param: cp.Parameter, step: float |
     The objective must not contain `param`. `param` is restored afterwards."""
     if not isinstance(param, cp.Parameter) or param.size != 1:
         raise ValueError("param: expected a scalar cvxpy Parameter")
-    if any(p is param for p in problem.objective.parameters()):
-        raise ValueError("param: appears in the objective; only constraint parameters are supported")
     p0 = float(np.asarray(param.value))
-    h = float(step) if step is not None else 1e-3 * max(abs(p0), 1.0)
-    cons = [c for c in problem.constraints if any(p is param for p in c.parameters())]
-    total = 0.0
+
+    def move(t):
+        param.value = t
+
+    return path_derivative(problem, [param], move, p0, step)
+
+
+def path_derivative(problem: cp.Problem, params, move, t0: float, step: float | None = None) -> float:
+    """dp*/dt of a solved DPP `problem` whose Parameters `params` move along a smooth path
+    t -> move(t) (a callable that writes their values; move(t0) gives the values solved
+    with): by the envelope theorem, sum over the constraints that contain one of them of
+    sign <y, d expr(path(t))/dt>, the derivative a central difference of the expressions'
+    values at the optimum (`step` default 1e-3 max(|t0|, 1); its error is O(step^2) times
+    the path's curvature, zero on a straight path). The objective must not contain them.
+    move(t0) is called again afterwards."""
+    params = list(params)
+    if any(p is q for q in problem.objective.parameters() for p in params):
+        raise ValueError("param: appears in the objective; only constraint parameters are supported")
+    h = float(step) if step is not None else 1e-3 * max(abs(t0), 1.0)
+    cons = [c for c in problem.constraints if any(p is q for q in c.parameters() for p in params)]
+    ups, dns = [], []
     try:
-        for con in cons:
-            param.value = p0 + h
-            up = expr_value(con)
-            param.value = p0 - h
-            dn = expr_value(con)
-            param.value = p0
-            total += _sign(con) * float(np.sum(np.asarray(con.dual_value, float) * (up - dn))) / (2 * h)
+        move(t0 + h)
+        ups = [expr_value(con) for con in cons]
+        move(t0 - h)
+        dns = [expr_value(con) for con in cons]
     finally:
-        param.value = p0
-    return total
+        move(t0)
+    return sum(_sign(con) * float(np.sum(np.asarray(con.dual_value, float) * (up - dn))) / (2 * h)
+               for con, up, dn in zip(cons, ups, dns, strict=True))
 
 
 def kkt_gap(problem: cp.Problem) -> float:

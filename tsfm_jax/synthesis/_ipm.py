@@ -385,7 +385,11 @@ def solve_lmi(c, Ae, be, G, h, nonneg, psd, *, tol=1e-7, max_iter=100, verbose=F
     "solver_error", x, y (equality duals), z (cone duals, same layout as h), iterations,
     seconds, pres, dres, gap}. Stopping: relative primal residual, dual residual and
     relative gap all <= tol ("optimal"); <= sqrt(tol) after max_iter or a stalled step
-    ("optimal_inaccurate"). The data are Ruiz-equilibrated first (`_equilibrate`)."""
+    ("optimal_inaccurate"). Without convergence the best iterate (smallest max of the three
+    measures) is returned, not the last one; the iteration stops early when the measures grow
+    1000-fold from a best point already within sqrt(tol) (the KKT solves have run out of
+    accuracy as mu -> 0: seen at tol 1e-10 on Example 1's design SDP, whose dual residual went
+    from 1e-8 to 2e-5 in two iterations). The data are Ruiz-equilibrated first (`_equilibrate`)."""
     t0 = time.perf_counter()
     N = G.shape[1]
     groups = _groups(G, h, nonneg, psd)
@@ -474,6 +478,7 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
     S, Z = shift(S), shift(Z)
     status, it = "solver_error", 0
     hist = {}
+    best = None  # (max(pres, dres, gap), x, y, S, Z, hist) of the best iterate
     for it in range(1, max_iter + 1):
         Gx = Gop(x)
         rz = [gx + s - cc for gx, s, cc in zip(Gx, S, C, strict=True)]
@@ -493,6 +498,14 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
         gap = sz
         rgap = gap / max(1.0, min(abs(pcost), abs(dcost)))
         hist = {"pres": pres, "dres": dres, "gap": rgap, "pcost": pcost, "dcost": dcost}
+        score = max(pres, dres, rgap)
+        if best is None or score < best[0]:
+            best = (score, x, y, S, Z, dict(hist))
+        elif score > 1e3 * best[0] and best[0] <= np.sqrt(tol):
+            # the residuals diverge from a point already within sqrt(tol) (the KKT solves have
+            # run out of accuracy as mu -> 0): stop; the best point is returned below
+            status = "stalled"
+            break
         if verbose:
             print(f"{it:3d} pcost {pcost:+.6e} dcost {dcost:+.6e} gap {rgap:.1e} pres {pres:.1e} "
                   f"dres {dres:.1e} mu {mu:.1e}")
@@ -557,6 +570,8 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
         Z = [_sym(z + a * d) for z, d in zip(Z, dZ, strict=True)]
     else:
         status = "max_iter"
+    if status in ("stalled", "max_iter", "solver_error") and best is not None:
+        _, x, y, S, Z, hist = best  # not converged: the best iterate, not the last one
     hist["stop"] = status
     if status in ("stalled", "max_iter", "solver_error") and hist:
         lim = np.sqrt(tol)

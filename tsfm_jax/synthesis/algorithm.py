@@ -187,9 +187,10 @@ def _solve_certify(problem: DesignProblem, spec: Specification, lam, st, t0, bui
     X_input = None if out.X_input is None else sc.unscale_x(out.X_input)
     m = sys.m
     if structured:
-        # eq. (49) holds in the solve only to the solver's tolerance: project V_j onto range(M_j)
-        # (H_j = M_j^+ V_j, M_j has full column rank) and rebuild G_j, Y_j by eq. (50), so that
-        # Lemma 3 holds for K = Y G^-1 to rounding; the certificate then checks the LMIs on these
+        # eq. (49) holds in the SDP's equality form (h2.py) only to the solver's tolerance, in its
+        # basis form to the rounding of the scaled basis: project V_j onto range(M_j) of the
+        # unscaled data (H_j = M_j^+ V_j, M_j has full column rank) and rebuild G_j, Y_j by
+        # eq. (50), so that Lemma 3 holds for K = Y G^-1 to rounding; the certificate then checks the LMIs on these
         M, N = null_basis(sys.A, sys.B1, lam)
         H = np.linalg.pinv(M) @ G[:, :, :m]
         L, F = G[:, :, m:], Y[:, :, m:]

@@ -80,9 +80,10 @@ def lam_multiplicity(Acl, lam: float, m: int, rtol: float = 1e-7) -> dict:
 
 
 def annihilators(B1) -> tuple[np.ndarray, np.ndarray]:
-    """(B1_perp "n-m n", B1_pinv "m n") with B1_perp B1 = 0 and B1_pinv B1 = I. Used to
-    write the first m columns of G_j as V_j with B1_perp (A_j - lam I) V_j = 0, i.e.
-    V_j = M_j H_j for some H_j, with N_j H_j = -B1_pinv (A_j - lam I) V_j (eq. (49))."""
+    """(B1_perp "n-m n", B1_pinv "m n") with B1_perp B1 = 0 and B1_pinv B1 = I. Used by the
+    design SDP's equality form (h2.py) to write the first m columns of G_j as V_j with
+    B1_perp (A_j - lam I) V_j = 0, i.e. V_j = M_j H_j for some H_j, with
+    N_j H_j = -B1_pinv (A_j - lam I) V_j (eq. (49))."""
     B1 = np.asarray(B1, float)
     n, m = B1.shape
     Q = scipy.linalg.null_space(B1.T).T  # (n-m, n), orthonormal rows

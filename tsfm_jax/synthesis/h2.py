@@ -5,14 +5,23 @@ Each channel psi has its own X_psi, Z_psi, gamma_psi; the slack G_j and Y_j are 
 (eqs. (44)-(47)). The objective is sum of gamma_psi over the objective channels, with
 gamma_theta <= b_theta for the bounded channels: a plain SDP (gamma enters linearly).
 
-How lam enters (DPP, one scalar Parameter): the first m columns V_j of G_j must be
-M_j H_j for some H_j (eq. (49)). With B1_perp B1 = 0 and B1_pinv B1 = I (both
-lam-independent) that is exactly the linear constraint B1_perp (A_j V_j - lam V_j) = 0,
-and then N_j H_j = -B1_pinv (A_j V_j - lam V_j). So G_j = [V_j, L_j],
-Y_j = [-B1_pinv (A_j - lam I) V_j, F_j] is affine in (V_j, L_j, F_j) with lam a
-Parameter multiplying a variable: DPP-compliant, and the compiled problem is re-used for
-every lam. (M_j, N_j) themselves are computed from eq. (48) at the returned lam, and
-H_j = M_j^+ V_j.
+How lam enters (DPP): the first m columns of G_j and Y_j are M_j H_j and N_j H_j
+(eqs. (48)-(50)), [M_j; N_j] a basis of null([A_j - lam I, B1_j]). Two ways of writing it,
+both DPP, so the compiled problem is re-used for every lam (`set_lam` writes lam in):
+- the basis form (the default): [M_j; N_j] orthonormal, held in cvxpy Parameters, H_j "m m"
+  a variable; G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] is affine in (H_j, L_j, F_j), each
+  term a Parameter times a variable. This is eq. (50) itself.
+- the equality form (when a block multiplies G_j or Y_j by another Parameter: the form (c)
+  peak rows' tangents F, the decay and region blocks' time scale s; a product of two
+  Parameters is not DPP): V_j "n m" free under the linear constraint
+  B1_perp (A_j V_j - lam V_j) = 0 (B1_perp B1 = 0, B1_pinv B1 = I, both lam-independent),
+  G_j = [V_j, L_j], Y_j = [-B1_pinv (A_j - lam I) V_j, F_j], with lam one scalar Parameter.
+  The feasible set is the same, with 16 variables per rule of the half-car where H_j has
+  4, and 12 equalities.
+Measured (experiments/benchmarks/design.py's harness, one process, two runs each): the
+verified Example 2 design took 2.11-2.14 s in the equality form and 1.80-1.82 s in the basis
+form, the 16-rule model 10.0-10.3 s and 8.6-8.9 s; the gammas agree to 1e-10 (Example 2) and
+1e-8 (16 rules) relative, within the solver's tolerance.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from . import _relax, lmi, peak, solver as _solver
 from ._errors import DesignError
 from ._specification import Specification, resolve
 from ._system import System, as_system, check_lam
-from .eigenstructure import annihilators
+from .eigenstructure import annihilators, null_basis
 from .region import region_blocks, resolve_request
 from .scaling import compute_scaling
 from .solver import AbstractSDPSolver, Auto, SolverOutcome, as_solver
@@ -154,7 +163,15 @@ class DesignProblem:
         s: System = self.ssys
         r, n, m = s.r, s.n, s.m
         eps = self.eps
-        self.lam = cp.Parameter(name="lam", value=-1.0)
+        #: the lam last written in (`set_lam`)
+        self.lam: float | None = None
+        #: the basis form's Parameters M_j, N_j and variables H_j (module docstring); empty
+        #: in the equality form and without structure
+        self.M: list[cp.Parameter] = []
+        self.N: list[cp.Parameter] = []
+        self.H: list[cp.Variable] = []
+        #: the equality form's lam Parameter (None in the basis form and without structure)
+        self.lam_parameter: cp.Parameter | None = None
         #: the tangent matrices F of the form (c) peak rows (peak.rows_dilated_expr), one per
         #: (channel or "input", rule j); set by `solve(beta=)` and `set_tangents`
         self.F: dict[tuple[str, int], cp.Parameter] = {}
@@ -168,19 +185,30 @@ class DesignProblem:
         self.V = self.Lv = self.Fv = None
         if self.form == "dilated":
             if self.structured:
-                self.V = [cp.Variable((n, m), name=f"V{j}") for j in range(r)]
+                if self.peak or self.input_bound is not None or self.region_data is not None:
+                    self.lam_parameter = cp.Parameter(name="lam", value=-1.0)
+                    self.V = [cp.Variable((n, m), name=f"V{j}") for j in range(r)]
+                else:
+                    self.M = [cp.Parameter((n, m), name=f"M{j}") for j in range(r)]
+                    self.N = [cp.Parameter((m, m), name=f"N{j}") for j in range(r)]
+                    self.H = [cp.Variable((m, m), name=f"H{j}") for j in range(r)]
+                    self.V = [self.M[j] @ self.H[j] for j in range(r)]
                 self.Lv = [cp.Variable((n, n - m), name=f"L{j}") for j in range(r)] \
                     if n > m else []
                 self.Fv = [cp.Variable((m, n - m), name=f"F{j}") for j in range(r)] \
                     if n > m else []
                 G, Y = [], []
                 for j in range(r):
-                    Bp, Bi = annihilators(s.B1[j])
-                    W = s.A[j] @ self.V[j] - self.lam * self.V[j]
-                    if n > m:
-                        cons.append(Bp @ W == 0)
+                    if self.lam_parameter is None:
+                        NH = self.N[j] @ self.H[j]
+                    else:
+                        Bp, Bi = annihilators(s.B1[j])
+                        W = s.A[j] @ self.V[j] - self.lam_parameter * self.V[j]
+                        if n > m:
+                            cons.append(Bp @ W == 0)
+                        NH = -Bi @ W
                     G.append(cp.hstack([self.V[j], self.Lv[j]]) if n > m else self.V[j])
-                    Y.append(cp.hstack([-Bi @ W, self.Fv[j]]) if n > m else -Bi @ W)
+                    Y.append(cp.hstack([NH, self.Fv[j]]) if n > m else NH)
             else:
                 G = [cp.Variable((n, n), name=f"G{j}") for j in range(r)]
                 Y = [cp.Variable((m, n), name=f"Y{j}") for j in range(r)]
@@ -373,6 +401,31 @@ class DesignProblem:
         v = float(self.bound_params[c].value)
         return float(np.sqrt(v)) if c in self.peak else v
 
+    def set_lam(self, lam: float, anchor: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Write lam into the problem (module docstring): the basis form's [M_j; N_j] = the
+        orthonormal basis of null([A_j - lam I, B1_j]) of eq. (48) on the scaled data, the
+        equality form's lam Parameter (without structure lam is only recorded). anchor (the
+        basis form): bases (M "r n m", N "r m m") from another lam; their orthogonal
+        projection onto the null spaces at this lam is written instead, a basis that moves
+        smoothly with lam (for derivatives in lam, sensitivity.py). lam must have passed
+        `check_lam` (a controllable mode of every rule)."""
+        self.lam = float(lam)
+        if self.lam_parameter is not None:
+            self.lam_parameter.value = self.lam
+        if not self.M:
+            return
+        s = self.ssys
+        if anchor is None:
+            M, N = null_basis(s.A, s.B1, self.lam)
+        else:
+            B0 = np.concatenate([np.asarray(anchor[0], float), np.asarray(anchor[1], float)], axis=1)
+            W = np.concatenate([s.A - self.lam * np.eye(s.n)[None], s.B1], axis=2)  # "r n (n+m)"
+            Wt = np.swapaxes(W, 1, 2)
+            B = B0 - Wt @ np.linalg.solve(W @ Wt, W @ B0)
+            M, N = B[:, :s.n], B[:, s.n:]
+        for j in range(s.r):
+            self.M[j].value, self.N[j].value = M[j], N[j]
+
     def spec_text(self, lam) -> str:
         obj = " + ".join(f"gamma[{c}]^2" if c in self.peak else f"gamma[{c}]" for c in self.channels) \
             or "0 (feasibility)"
@@ -537,7 +590,7 @@ class DesignProblem:
         elif lam is not None:
             lam = check_lam(lam)
         if lam is not None:
-            self.lam.value = lam
+            self.set_lam(lam)
         if beta is not None:
             beta = float(beta)
             if not (np.isfinite(beta) and beta > 0):

@@ -9,23 +9,28 @@ Bounds. The bound enters one constraint, gamma_theta <= b_theta, with dual mu_th
 (L += mu_theta (gamma_theta - b_theta)), so d gamma*/d b_theta = -mu_theta <= 0: loosening
 a bound never costs, and an inactive bound (mu = 0) has slope zero.
 
-Lambda. lambda enters through the eigenstructure maps (eqs. (48)-(50)). The design SDP
-writes the first m columns of G_j as V_j (= M_j H_j) with the linear constraint
-B1_j^perp (A_j - lambda I) V_j = 0 (dual nu_j) and Y_j = [-B1_j^+ (A_j - lambda I) V_j, F_j]
-(h2.py), which is how lambda reaches eq. (33): dY_j/d lambda = [B1_j^+ V_j, 0]. With the
-duals Lambda^{psi ij} >= 0 of the dilated blocks -Phi_ij^psi - eps I >= 0 (blocks (2,1)
-and (3,1) of the 3 x 3 partition: T21 = A_i G_j + B1_i Y_j + X + G_j, T31 = C_i G_j + D_i Y_j),
+Lambda. lambda enters through the eigenstructure maps (eqs. (48)-(50)): the design SDP
+writes the first m columns of G_j and Y_j as M_j H_j and N_j H_j, [M_j; N_j] a basis of
+null([A_j - lambda I, B1_j]) held in Parameters (h2.py's basis form; in its equality form,
+lambda is one Parameter and `_duals.parameter_derivative` reads the same slope). Along the smooth basis
+B_j(lambda) = [M_j; N_j](lambda) that projects the basis solved with onto the null space at
+lambda, W_j B_j = 0 with W_j = [A_j - lambda I, B1_j] gives dB_j/dlambda = W_j^+ M_j =:
+[dM_j; dN_j]. With the duals Lambda^{psi ij} >= 0 of the dilated blocks
+-Phi_ij^psi - eps I >= 0 (the 3 x 3 partition of eq. (33): Phi11 = -(G_j + G_j'),
+T21 = A_i G_j + B1_i Y_j + X + G_j, T31 = C_i G_j + D_i Y_j) and dG_j = [dM_j H_j, 0],
+dY_j = [dN_j H_j, 0],
 
-    d gamma*/d lambda = sum_{psi, i, j} 2 <Lambda21^{psi ij}, B1_i [B1_j^+ V_j, 0]>
-                                     + 2 <Lambda31^{psi ij}, D_i [B1_j^+ V_j, 0]>
-                        - sum_j <nu_j, B1_j^perp V_j>.
+    d gamma*/d lambda = sum_{psi, i, j} 2 <Lambda21^{psi ij}, (A_i + I) dG_j + B1_i dY_j>
+                                     + 2 <Lambda31^{psi ij}, C_i dG_j + D_i dY_j>
+                                     - <Lambda11^{psi ij}, dG_j + dG_j'>.
 
-The parametrization by V_j (rather than H_j with M_j(lambda) from eq. (48)) changes nothing:
-the optimal value is the same function of lambda whatever the coordinates of the feasible
-set. The code does not re-derive these terms block by block: every constraint of the DPP
-problem is affine in the lambda and bound Parameters for fixed variables, so
-`_duals.parameter_derivative` reads dexpr/dtheta of each constraint at the optimum and sums
-sign <y, dexpr/dtheta> -- the formula above, term by term, whatever the constraint layout.
+The optimal value is the same function of lambda whatever the basis or the coordinates
+of the feasible set, so any smooth basis gives the same slope. The code does not re-derive
+these terms block by block: every constraint of the DPP problem is affine in the
+Parameters for fixed variables, so `_duals.path_derivative` reads d expr/d lambda of each
+constraint at the optimum along the path (a central difference, its error O(h^2) times the
+path's curvature) and sums sign <y, d expr/d lambda>: the formula above, term by term,
+whatever the constraint layout. The bounds' slopes use `_duals.parameter_derivative`.
 
 A posteriori: the complementary slackness sum_k |<y_k, slack_k>| (relative to gamma*), the
 smallest normalized eigenvalue of the PSD duals, and the solver status are recorded in
@@ -40,7 +45,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._duals import DualSolve, dual_psd_margin, kkt_gap, parameter_derivative
+from ._duals import DualSolve, dual_psd_margin, kkt_gap, parameter_derivative, path_derivative
 from ._errors import DesignError
 from ._relax import constant_if_needed
 from ._specification import Specification, default_spec, resolve
@@ -96,6 +101,18 @@ def _resolve(model, sys, spec: Specification | None) -> Specification:
     return spec
 
 
+def _lam_derivative(problem: DesignProblem, lam: float) -> float:
+    """d gamma*/d lambda of the solved `problem` (module docstring): the envelope derivative
+    along lambda -> (M_j, N_j)(lambda), the basis solved with projected onto the null
+    spaces at lambda (`DesignProblem.set_lam`'s anchor), a smooth path through it; in the
+    equality form (h2.py) the derivative in its lam Parameter."""
+    if problem.lam_parameter is not None:
+        return parameter_derivative(problem.problem, problem.lam_parameter)
+    anchor = (np.stack([p.value for p in problem.M]), np.stack([p.value for p in problem.N]))
+    return path_derivative(problem.problem, problem.M + problem.N,
+                           lambda t: problem.set_lam(t, anchor=anchor), lam)
+
+
 def design_sensitivity(model, lam, spec: Specification | None = None, *, problem: DesignProblem | None = None,
                        solver=None, dual: DualSolve | None = None) -> DesignSensitivity:
     """Solve the design SDP at `lam` (and the spec's bounds) and return gamma* with
@@ -120,14 +137,14 @@ def design_sensitivity(model, lam, spec: Specification | None = None, *, problem
         _check_problem(problem, sys, spec)
     if dual is None:
         dual = DualSolve(solver)
-    problem.lam.value = lam
+    problem.set_lam(lam)
     for c, b in bounds.items():
         problem.bound_params[c].value = b
     prob = problem.problem
     info = dual.solve(prob, f"design SDP at lam={lam:g}" + "".join(f", {c} <= {b:g}" for c, b in bounds.items()))
     gamma = {c: float(g.value) for c, g in problem.gamma.items()}
     value = float(sum(gamma[c] for c in channels))
-    d_lam = parameter_derivative(prob, problem.lam) if problem.structured else 0.0
+    d_lam = _lam_derivative(problem, lam) if problem.structured else 0.0
     d_bound = {c: parameter_derivative(prob, problem.bound_params[c]) for c in bounds}
     kkt = {"complementarity": kkt_gap(prob) / max(abs(value), 1e-300), "dual_margin": dual_psd_margin(prob)}
     return DesignSensitivity(lam=lam, objective=tuple(channels), value=value, gamma=gamma, bounds=dict(bounds),
