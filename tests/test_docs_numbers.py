@@ -37,8 +37,8 @@ def hook():
 def stored_numbers(obj, max_list: int = MAX_LIST) -> list[float]:
     """The numbers of a parsed JSON value: its numbers, and the numbers written in its strings
     (a run's date, its conditions: "load average 6-7"), lists longer than `max_list` left out."""
-    if isinstance(obj, str):
-        return [float(t) for t in NUMBER.findall(obj)]
+    if isinstance(obj, str):  # an ISO timestamp's date and time: "2026-12-25T06:34:30" reads as "2026-12-25 06:34:30"
+        return [float(t) for t in NUMBER.findall(re.sub(r"(?<=\d)T(?=\d)", " ", obj))]
     if isinstance(obj, bool) or obj is None:
         return []
     if isinstance(obj, (int, float)):
