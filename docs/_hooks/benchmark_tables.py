@@ -122,14 +122,21 @@ def design(d: dict) -> str:
                                           f"<= {num(goal.get('example2_auto_idle_seconds'))} s idle"),
                                          ("Example 2, `clarabel`", "example2_clarabel", "-"),
                                          ("8 rules, `auto`", "rules8_auto", "-"),
-                                         ("16 rules, `auto`", "rules16_auto", "-"))]
+                                         ("16 rules, `auto`", "rules16_auto", "-"),
+                                         ("Example 2, `auto`, again (compiled SDP re-used)", "example2_auto_again", "-"),
+                                         ("8 rules, `auto`, again", "rules8_auto_again", "-"),
+                                         ("16 rules, `auto`, again", "rules16_auto_again", "-"))
+                if k in tg]
         rows.append(["ratio Example 2 auto / Clarabel (wall)", num(tg.get("example2_auto_over_clarabel")), "-", "-",
                      "-"])
         rows.append(["ratio 16 rules / 8 rules (wall; CPU)", num(tg.get("rules16_over_rules8")),
                      num(tg.get("rules16_over_rules8_cpu")), "-", f"<= {num(goal.get('rules16_over_rules8'))}"])
+        if "rules16_over_rules8_again" in tg:
+            rows.append(["ratio 16 rules / 8 rules, again (wall)", num(tg["rules16_over_rules8_again"]), "-", "-", "-"])
         la = [num(v) for v in (get(tg, "loadavg_before", default=[None])[0], get(tg, "loadavg_after", default=[None])[0])]
         parts += [f"**The design command, Example 2 and 16 rules** (Example 2's own specification, `HalfCar().design_spec()`: "
-                  f"eq. (58) surfaces and 32 blended memberships; model to certified `Design` in one process; median "
+                  f"eq. (58) surfaces and 32 blended memberships; model to certified `Design` in one process, the SDP built anew "
+                  f"each time except in the rows marked again, a second `design` of the same model and specification; median "
                   f"of {tg.get('repeats', '-')} interleaved repeat(s); load average {la[0]} before, {la[1]} after):",
                   "", table(["design", "seconds (wall)", "CPU seconds", "verified", "target"], rows), ""]
     ex1 = get(d, "example1", "designs", default={})

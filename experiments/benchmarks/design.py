@@ -27,6 +27,9 @@
    on `rules_model(8)` against `rules_model(16)` with the same specification (target:
    16 rules at most 4 x 8 rules). The process's CPU seconds are recorded beside each wall
    time (less sensitive to a shared machine's load), and `os.getloadavg()` before and after.
+   Every timed design builds its SDP anew (`design`'s cache of compiled problems is off in
+   this script, `DESIGN_CACHE_SIZE = 0`); the `*_again` rows are a second `design` of the
+   same model and specification with the cache on (what a re-run notebook cell gets).
 
 8. The profile (`--profile` only, written to docs/benchmarks/ipm_profile.json): where the
    time of item 7's designs goes, measured back to back in one process so that ratios
@@ -68,6 +71,7 @@ from tsfm_jax.synthesis import (
     DesignProblem,
     FailedDesign,
     Specification,
+    algorithm,
     design,
     design_sweep,
 )
@@ -78,6 +82,7 @@ from tsfm_jax.synthesis.solver import from_name
 LAM2 = -30.0
 SPEC2 = (["ride", "constraint"], {})
 SWEEP = [-30.0, -20.0, -15.0, -10.0, -7.0, -5.0, -3.0, -2.0]
+algorithm.DESIGN_CACHE_SIZE = 0  # every timed design builds its SDP (item 7's `*_again` rows aside)
 
 
 def _spec(channels, bounds, n_random=16) -> Specification:
@@ -154,10 +159,19 @@ def rules_model(r: int) -> TSModel:
     return TSModel(A=A, B1=B1, B2=B2, C=C, D=D, channels=CHANNELS)
 
 
-def _timed_design(model, solver: str) -> dict:
+def _timed_design(model, solver: str, again: bool = False) -> dict:
     """Item 7: `design` of `model` at LAM2 with HalfCar's design_spec() and the solver named
-    `solver`: wall and CPU seconds, and what the certificate says."""
+    `solver`: wall and CPU seconds, and what the certificate says. again: the second of two
+    designs with `design`'s cache of compiled problems on (the first untimed)."""
     spec = HalfCar().design_spec()
+    if again:
+        algorithm.DESIGN_CACHE_SIZE = 1
+        try:
+            design(model, LAM2, spec, solver=from_name(solver), progress=False)
+            return _timed_design(model, solver)
+        finally:
+            algorithm.DESIGN_CACHE_SIZE = 0
+            algorithm.clear_design_cache()
     t0, c0 = time.perf_counter(), time.process_time()
     d = design(model, LAM2, spec, solver=from_name(solver), progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -170,14 +184,15 @@ def headline(reps: int) -> dict:
     run interleaved and listed, medians."""
     hc = HalfCar().ts_model()
     models = {"example2": hc, "rules8": rules_model(8), "rules16": rules_model(16)}
-    plan = [("example2", "auto"), ("example2", "clarabel"), ("rules8", "auto"), ("rules16", "auto")]
+    plan = [("example2", "auto"), ("example2", "clarabel"), ("rules8", "auto"), ("rules16", "auto"),
+            ("example2", "auto_again"), ("rules8", "auto_again"), ("rules16", "auto_again")]
     _timed_design(rules_model(4), "auto")  # warm-up (untimed): first-call costs fall on no one
     _timed_design(rules_model(4), "clarabel")
     runs = {f"{m}:{s}": [] for m, s in plan}
     load0 = os.getloadavg()
     for _ in range(reps):
         for m, s in plan:
-            r = _timed_design(models[m], s)
+            r = _timed_design(models[m], s.removesuffix("_again"), again=s.endswith("_again"))
             runs[f"{m}:{s}"].append(r)
             print(f"headline {m:9s} {s:9s} {r['seconds']:7.2f} s wall {r['cpu_seconds']:7.2f} s CPU "
                   f"verified={r['verified']} used={r['solver_used']} gamma={r['gamma']}", flush=True)
@@ -192,7 +207,11 @@ def headline(reps: int) -> dict:
             "rules8_auto": med["rules8:auto"], "rules16_auto": med["rules16:auto"],
             "rules16_over_rules8": med["rules16:auto"]["median_seconds"] / med["rules8:auto"]["median_seconds"],
             "rules16_over_rules8_cpu": (med["rules16:auto"]["median_cpu_seconds"]
-                                        / med["rules8:auto"]["median_cpu_seconds"])}
+                                        / med["rules8:auto"]["median_cpu_seconds"]),
+            "example2_auto_again": med["example2:auto_again"], "rules8_auto_again": med["rules8:auto_again"],
+            "rules16_auto_again": med["rules16:auto_again"],
+            "rules16_over_rules8_again": (med["rules16:auto_again"]["median_seconds"]
+                                          / med["rules8:auto_again"]["median_seconds"])}
 
 
 _IPM_PARTS = {"_schur": "schur_complement", "__init__": "nt_scaling", "_max_step": "step_length",

@@ -28,7 +28,12 @@ from ._gains import Gains as Gains
 from ._result import Design as Design, FailedDesign as FailedDesign
 from ._specification import Specification as Specification
 from ._system import System as System, as_system as as_system, check_channels as check_channels
-from .algorithm import design as design, design_sweep as design_sweep, pdc_h2 as pdc_h2
+from .algorithm import (
+    clear_design_cache as clear_design_cache,
+    design as design,
+    design_sweep as design_sweep,
+    pdc_h2 as pdc_h2,
+)
 from .certify import (
     blended_loop as blended_loop,
     certificate as certificate,

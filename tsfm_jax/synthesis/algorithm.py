@@ -15,7 +15,10 @@ Example 2: the one-channel problem is degenerate, and the scales differ).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import hashlib
+import json
 import time
 
 import numpy as np
@@ -79,6 +82,13 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
     returned point, not the solver's own accuracy claim; `certificate.solver.optimal`
     records the latter). `Design.reasons` names every failed check. To solve one
     specification at many lams on one compiled SDP, use `design_sweep`.
+
+    Re-use: the compiled SDP of the last `DESIGN_CACHE_SIZE` (model data, specification)
+    pairs is kept, so a second `design` of the same model and specification (another lam or
+    other bound values included; a re-run notebook cell) builds and compiles nothing and
+    returns the same numbers as a fresh build (`seconds["build"]` ~0, `seconds["recompiled"]`
+    False). Changed model arrays or a changed specification field build anew.
+    `clear_design_cache()` frees them.
     """
     t0 = time.perf_counter()
     from .._progress import Stages, enabled
@@ -96,7 +106,7 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
     lam = check_lam(lam, sys)
     tb = time.perf_counter()
     with st("build the LMIs"):
-        problem = DesignProblem(sys, spec, constant_premises=const)
+        problem = _problem(sys, spec, const)
     try:
         return _design_on(problem, spec, lam, solver, st, t0, time.perf_counter() - tb)
     except DesignError as e:
@@ -104,6 +114,48 @@ def design(model, lam, spec: Specification | None = None, *, solver: AbstractSDP
             raise
         st.say("the form (c) input-bound design has no point: the design without it, gains fixed")
         return design_input_bound_fallback(design, model, sys, spec, lam, solver, e)
+
+
+#: the SDPs `design` built, most recently used last: a second `design` of the same model
+#: data and specification (another lam or bound values included: they are Parameters) re-uses
+#: the compiled problem instead of building and compiling it again (`clear_design_cache`)
+_PROBLEMS: collections.OrderedDict[str, DesignProblem] = collections.OrderedDict()
+#: how many problems `_PROBLEMS` keeps (measured as the process's resident memory after the
+#: first design: about 23 MB for Example 2's problem, about 100 MB for the 16-rule model's)
+DESIGN_CACHE_SIZE = 4
+
+
+def clear_design_cache() -> None:
+    """Forget the SDPs `design` keeps for re-use (a later `design` builds and compiles again)."""
+    _PROBLEMS.clear()
+
+
+def _problem_key(sys, spec: Specification, const) -> str:
+    """The model's data (A, B1, B2, C, D bytes, shapes, channels), the resolved spec with its
+    bound values left out, and the premises' constancy, hashed."""
+    h = hashlib.sha256()
+    for k in ("A", "B1", "B2", "C", "D"):
+        a = np.ascontiguousarray(getattr(sys, k), dtype=float)
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    d = spec.to_dict()
+    d["bounds"] = sorted(d.get("bounds", {}) or {})
+    h.update(repr(sys.channels).encode())
+    h.update(json.dumps(d, sort_keys=True, default=repr).encode())
+    h.update(repr(const).encode())
+    return h.hexdigest()
+
+
+def _problem(sys, spec: Specification, const) -> DesignProblem:
+    """`DesignProblem(sys, spec)`, from `_PROBLEMS` when one was built for the same key."""
+    key = _problem_key(sys, spec, const)
+    problem = _PROBLEMS.pop(key, None)
+    if problem is None:
+        problem = DesignProblem(sys, spec, constant_premises=const)
+    _PROBLEMS[key] = problem
+    while len(_PROBLEMS) > DESIGN_CACHE_SIZE:
+        _PROBLEMS.popitem(last=False)
+    return problem
 
 
 def _check_problem(problem: DesignProblem, sys, spec: Specification) -> None:
