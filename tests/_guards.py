@@ -12,7 +12,7 @@ from tsfm_jax.synthesis import DesignProblem
 def no_solve(monkeypatch) -> None:
     """Make building or solving any SDP fail the test."""
     monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: pytest.fail("solved an SDP"))
-    monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
+    monkeypatch.setattr(DesignProblem, "_build", lambda self, *a: pytest.fail("built an SDP"))
 
 
 def one_line_error_before_any_solve(make, match: str, monkeypatch) -> None:

@@ -230,7 +230,7 @@ def test_dropping_the_lemma3_equality_is_caught(monkeypatch):
 
 def _no_solve(monkeypatch):
     monkeypatch.setattr(cp.Problem, "solve", lambda *a, **k: pytest.fail("solved an SDP"))
-    monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
+    monkeypatch.setattr(DesignProblem, "_build", lambda self, *a: pytest.fail("built an SDP"))
 
 
 @pytest.mark.parametrize("make, match", [

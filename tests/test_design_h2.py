@@ -114,3 +114,31 @@ def test_bound_is_respected_and_relaxed_common_form():
     d3 = pdc_h2(s, -1.0, NO_LMI)
     assert d2.verified and d3.verified
     assert d2.gamma["z"] <= d3.gamma["z"] * (1 + 1e-5)  # the relaxation is less conservative
+
+
+def test_the_basis_and_equality_forms_give_the_same_design(monkeypatch):
+    """h2.py writes the eigenstructure of eq. (49) in two ways with one feasible set: the
+    basis form (G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j]) in SDPs of at least
+    AUTO_IPM_MIN_CONIC_DIM, the equality form (V_j free, B1_perp (A_j - lam I) V_j = 0) below.
+    On Example 1 (forced into each form, the IPM at tol 1e-9): the same gammas to the solver's
+    tolerance, both verified, Lemma 3 to rounding, and the forms are what they claim."""
+    from tsfm_jax.synthesis import IPM, solver as solver_mod
+
+    ms = MassSpring()
+    spec = Specification(objective=("z",), bounds={"effort": 1.0}, lmi_surfaces=False, blend_samples=4)
+    out = {}
+    for form, threshold in (("equality", 10**9), ("basis", 0)):
+        monkeypatch.setattr(solver_mod, "AUTO_IPM_MIN_CONIC_DIM", threshold)
+        prob = DesignProblem(ms, spec)
+        assert bool(prob.M) == (form == "basis") and (prob.lam_parameter is None) == (form == "basis")
+        n_eq = sum(1 for c in prob.problem.constraints if type(c).__name__ in ("Zero", "Equality"))
+        assert (n_eq == 0) == (form == "basis")
+        out[form] = design_sweep(ms, [-10.0], spec, solver=IPM(tol=1e-9), problem=prob, progress=False)[0]
+    for d in out.values():
+        assert d.verified, d.reasons
+        sys0 = ms.ts_model().to_system()
+        for j in range(sys0.r):
+            s = np.linalg.svd(sys0.A[j] + sys0.B1[j] @ d.K[j] + 10.0 * np.eye(sys0.n), compute_uv=False)
+            assert s[-1] <= 1e-10 * max(s[0], 1.0)
+    for c in ("z", "effort"):
+        assert out["basis"].gamma[c] == pytest.approx(out["equality"].gamma[c], rel=1e-6)

@@ -343,7 +343,7 @@ def test_model_file_peak_marks_are_the_default(tmp_path):
     ({"peak": ("effort",), "lyapunov": ParameterDependent()}, "lyapunov: ParameterDependent.. covers H2"),
 ])
 def test_bad_peak_input_is_refused_before_any_solve(kw, match, monkeypatch):
-    monkeypatch.setattr(DesignProblem, "_build", lambda self: pytest.fail("built an SDP"))
+    monkeypatch.setattr(DesignProblem, "_build", lambda self, *a: pytest.fail("built an SDP"))
     kw = {"objective": ("angle",), "bounds": {"effort": 1.0}, **kw}
     with pytest.raises(ValueError, match=match):
         design(InvertedPendulum(), -4.0, Specification(**kw))

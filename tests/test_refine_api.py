@@ -212,18 +212,14 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert {"peak", "input_bound", "initial_set"} <= set(raw["spec"])
     assert key_tree(prune({**raw, "refine": {k: v for k, v in raw["refine"].items() if k not in new_keys}})) \
         == key_tree(prune(before))
-    # (to the design's and the integrator's tolerance: refine's simulation runs at rtol 1e-5,
-    # and its adaptive steps move with the last digits of the design's gains, which differ
-    # between machines and library builds: measured 1.8e-6 on control_energy in a fresh
-    # environment; the gains themselves are one point of an optimal face of the design SDP, and
-    # writing lam into the SDP by a null-space basis instead of an equality constraint (h2.py)
-    # moved them by 9e-5 relative (gamma_z by 4.5e-7) and these figures by up to 2.3e-4, on
-    # control_energy_max after the two Adam steps)
+    # (to the integrator's tolerance: refine's simulation runs at rtol 1e-5, and its adaptive
+    # steps move with the last digits of the design's gains, which differ between machines
+    # and library builds: measured 1.8e-6 on control_energy in a fresh environment)
     for part in (raw["heldout"], raw["refine"]["train"]):
         other = before["heldout"] if part is raw["heldout"] else before["refine"]["train"]
         for tag in ("before", "after"):
             for k, v in part[tag].items():
-                assert v == pytest.approx(other[tag][k], rel=1e-3), (tag, k)
+                assert v == pytest.approx(other[tag][k], rel=1e-5), (tag, k)
     cfg = RefineConfig.from_dict(raw["refine"]["config"])
     assert cfg.to_dict() == raw["refine"]["config"] and list(cfg.to_dict()) == list(CONFIG_KEYS)
     assert cfg.optimizer == {"steps": 2, "name": "adam", "lr": 0.02, "schedule": "cosine", "warmup": 0}
@@ -232,7 +228,7 @@ def test_cli_refine_recertifies_and_resumes_from_its_checkpoint(tmp_path, capsys
     assert cfg.law["switch"] == {"type": "BoundaryLayer", "width": 0.01}
     assert cfg.simulation["t1"] == 10.0 and cfg.simulation["n_save"] == 401
     assert {k: cfg.cost[k] for k in ("ref_ise", "ref_energy")} == \
-        {k: pytest.approx(before["refine"]["config"]["cost"][k], rel=1e-3) for k in ("ref_ise", "ref_energy")}  # as above
+        {k: pytest.approx(before["refine"]["config"]["cost"][k], rel=1e-5) for k in ("ref_ise", "ref_energy")}
     out2 = tmp_path / "again.json"
     assert main([*argv[:-1], str(out2)]) == 0
     capsys.readouterr()

@@ -246,10 +246,7 @@ def test_design_sensitivity_small_model_fd():
         return design_sensitivity(model, lam_, spec(b_), problem=dp, dual=dual).value
 
     s = design_sensitivity(model, lam, spec(b), problem=dp, dual=dual)
-    # the IPM stops on an absolute gap of 1e-10 when |objective| < 1 (_ipm.solve_lmi), so for
-    # this value (about 1.1e-4) the complementarity relative to it is bounded by about 1e-6:
-    # measured 8.6e-8 and 1.03e-6 in the two ways of writing lam in (h2.py)
-    assert s.kkt["complementarity"] < 1e-5 and s.kkt["dual_margin"] > -1e-8
+    assert s.kkt["complementarity"] < 1e-6 and s.kkt["dual_margin"] > -1e-8
     assert s.d_bound["u"] < -1.0 * s.value  # active: loosening the bound pays
     h = 1e-4 * abs(lam)
     assert s.d_lam == pytest.approx((value(lam + h, b) - value(lam - h, b)) / (2 * h), rel=1e-3)
@@ -274,6 +271,33 @@ def test_design_sensitivity_pendulum_lambda_fd_and_inactive_bound():
     assert s.d_lam == pytest.approx((value(lam + h, 1.0) - value(lam - h, 1.0)) / (2 * h), rel=1e-3)
     assert abs(s.d_bound["effort"]) < 1e-6 * s.value
     assert abs(value(lam, 1.01) - value(lam, 0.99)) / 0.02 < 1e-5 * s.value
+
+
+def test_lambda_slope_is_the_same_in_the_basis_form(monkeypatch):
+    """h2.py writes lam in by a null-space basis (Parameters M_j, N_j) in SDPs of at least
+    AUTO_IPM_MIN_CONIC_DIM, by one lam Parameter and an equality constraint below it. Forced
+    into the basis form, the small model's d gamma*/d lambda (the envelope derivative along
+    the projected basis path) equals the equality form's and a central difference of the
+    optimal values, and the optimal value is the same."""
+    from tsfm_jax.synthesis import solver as solver_mod
+
+    model, _ = _small_model()
+    model = {**model, "channels": {"x1": ((0,), (0,)), "u": ((1,), (0,))}}
+    lam, spec = -3.0, Specification(objective="x1", bounds={"u": 0.5})
+    eq = design_sensitivity(model, lam, spec)
+    monkeypatch.setattr(solver_mod, "AUTO_IPM_MIN_CONIC_DIM", 0)
+    dp, dual = DesignProblem(model, spec), DualSolve()
+    assert dp.M and dp.lam_parameter is None  # the basis form
+    assert eq.d_lam != 0.0
+
+    def value(lam_):
+        return design_sensitivity(model, lam_, spec, problem=dp, dual=dual).value
+
+    s = design_sensitivity(model, lam, spec, problem=dp, dual=dual)
+    assert s.value == pytest.approx(eq.value, rel=1e-6)
+    assert s.d_lam == pytest.approx(eq.d_lam, rel=1e-4)
+    h = 1e-4 * abs(lam)
+    assert s.d_lam == pytest.approx((value(lam + h) - value(lam - h)) / (2 * h), rel=1e-3)
 
 
 def test_unstructured_design_has_no_lambda_slope():

@@ -12,8 +12,10 @@ both DPP, so the compiled problem is re-used for every lam (`set_lam` writes lam
   a variable; G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] is affine in (H_j, L_j, F_j), each
   term a Parameter times a variable. This is eq. (50) itself.
 - the equality form (when a block multiplies G_j or Y_j by another Parameter: the form (c)
-  peak rows' tangents F, the decay and region blocks' time scale s; a product of two
-  Parameters is not DPP): V_j "n m" free under the linear constraint
+  peak rows' tangents F, the decay and region blocks' time scale s, since a product of two
+  Parameters is not DPP; and for SDPs below `AUTO_IPM_MIN_CONIC_DIM`, which `Auto` gives to
+  Clarabel: on Example 1's design Clarabel stalled in the basis form, "AlmostSolved" with its
+  dual residual at 3.3e-8 against its 1e-8, and converges in this one): V_j "n m" free under the linear constraint
   B1_perp (A_j V_j - lam V_j) = 0 (B1_perp B1 = 0, B1_pinv B1 = I, both lam-independent),
   G_j = [V_j, L_j], Y_j = [-B1_pinv (A_j - lam I) V_j, F_j], with lam one scalar Parameter.
   The feasible set is the same, with 16 variables per rule of the half-car where H_j has
@@ -149,7 +151,11 @@ class DesignProblem:
         self.ssys = self.scaling.apply(sys)
         self._solved_lams: list[float] = []
         t0 = time.perf_counter()
-        self._build()
+        basis = self.structured and self.form == "dilated" and not (
+            self.peak or self.input_bound is not None or self.region_data is not None)
+        self._build(basis)
+        if basis and self.conic_dimension < _solver.AUTO_IPM_MIN_CONIC_DIM:
+            self._build(False)  # a small SDP (`Auto` gives it to Clarabel): the equality form
         self.build_seconds = time.perf_counter() - t0
         #: one cvxpy Problem per solver name used (same variables, constraints and
         #: objective): cvxpy caches one parametrized program per Problem object, so a sweep
@@ -159,7 +165,9 @@ class DesignProblem:
         self.compiles = 0
 
     # ------------------------------------------------------------------------------
-    def _build(self):
+    def _build(self, basis: bool):
+        """The SDP, structured gains in the basis form when `basis`, else in the equality form
+        (module docstring)."""
         s: System = self.ssys
         r, n, m = s.r, s.n, s.m
         eps = self.eps
@@ -185,7 +193,7 @@ class DesignProblem:
         self.V = self.Lv = self.Fv = None
         if self.form == "dilated":
             if self.structured:
-                if self.peak or self.input_bound is not None or self.region_data is not None:
+                if not basis:
                     self.lam_parameter = cp.Parameter(name="lam", value=-1.0)
                     self.V = [cp.Variable((n, m), name=f"V{j}") for j in range(r)]
                 else:
