@@ -23,6 +23,8 @@ def _same(d1, d2):
     np.testing.assert_array_equal(d1.K, d2.K)
     np.testing.assert_array_equal(d1.S, d2.S)
     assert d1.gamma == d2.gamma and d1.verified == d2.verified and d1.reasons == d2.reasons
+    assert d1.spec == d2.spec
+    assert {c: ch.bound for c, ch in d1.certificate.channels.items()} == {c: ch.bound for c, ch in d2.certificate.channels.items()}
 
 
 @pytest.fixture(autouse=True)

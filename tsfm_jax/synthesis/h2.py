@@ -8,15 +8,16 @@ gamma_theta <= b_theta for the bounded channels: a plain SDP (gamma enters linea
 How lam enters (DPP): the first m columns of G_j and Y_j are M_j H_j and N_j H_j
 (eqs. (48)-(50)), [M_j; N_j] a basis of null([A_j - lam I, B1_j]). Two ways of writing it,
 both DPP, so the compiled problem is re-used for every lam (`set_lam` writes lam in):
-- the basis form (the default): [M_j; N_j] orthonormal, held in cvxpy Parameters, H_j "m m"
+- the basis form (the default for SDPs the IPM solves): [M_j; N_j] orthonormal, held in cvxpy Parameters, H_j "m m"
   a variable; G_j = [M_j H_j, L_j], Y_j = [N_j H_j, F_j] is affine in (H_j, L_j, F_j), each
   term a Parameter times a variable. This is eq. (50) itself.
 - the equality form (when a block multiplies G_j or Y_j by another Parameter: the form (c)
   peak rows' tangents F, the decay and region blocks' time scale s, since a product of two
   Parameters is not DPP; and for SDPs below `AUTO_IPM_MIN_CONIC_DIM`, which `Auto` gives to
   Clarabel: on Example 1's design Clarabel stalled in the basis form, "AlmostSolved" with its
-  dual residual at 3.3e-8 against its 1e-8, and converges in this one): V_j "n m" free under the linear constraint
-  B1_perp (A_j V_j - lam V_j) = 0 (B1_perp B1 = 0, B1_pinv B1 = I, both lam-independent),
+  dual residual at 3.3e-8 against its 1e-8, and converges in this one): V_j "n m" free
+  under the linear constraint B1_perp (A_j V_j - lam V_j) = 0 (B1_perp B1 = 0,
+  B1_pinv B1 = I, both lam-independent),
   G_j = [V_j, L_j], Y_j = [-B1_pinv (A_j - lam I) V_j, F_j], with lam one scalar Parameter.
   The feasible set is the same, with 16 variables per rule of the half-car where H_j has
   4, and 12 equalities.
