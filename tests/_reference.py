@@ -9,6 +9,7 @@ and SciPy, never calling the package's own certificate, law or metric code.
 - `surfaces_ok`: S_j B1_j = I and S_j (A_j + B1_j K_j - lam I) = 0 (section 6).
 - `law_at`: what a law outputs at given states, read from a simulation's first saved point
   (the public `simulate`, so the test does not depend on how laws are bound internally).
+- `two_rule_model`: the tests' smallest T-S model (arrays only).
 """
 
 from __future__ import annotations
@@ -206,3 +207,13 @@ def analysis_lmi_certifies(model, K, X, gamma: float, name: str, trace_tol: floa
             if not _negdef(Phi):
                 return False
     return True
+
+
+def two_rule_model(a: float = 1.0) -> dict:
+    """Two rules, n = 2, m = 1: x1' = x2, x2' = a_i x1 + b_i x2 + u + w with a = (a, 2) and
+    b = (-0.5, -0.2), z = [x1; 0.1 u]; the arrays A, B1, B2, C, D."""
+    A = np.array([[[0.0, 1.0], [a, -0.5]], [[0.0, 1.0], [2.0, -0.2]]])
+    B1 = np.tile(np.array([[0.0], [1.0]]), (2, 1, 1))
+    C = np.tile(np.array([[1.0, 0.0], [0.0, 0.0]]), (2, 1, 1))
+    D = np.tile(np.array([[0.0], [0.1]]), (2, 1, 1))
+    return {"A": A, "B1": B1, "B2": B1.copy(), "C": C, "D": D}

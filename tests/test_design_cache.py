@@ -4,6 +4,7 @@ nothing and returns exactly what a fresh build returns; other data build anew.""
 
 from __future__ import annotations
 
+import _reference as ref
 import numpy as np
 import pytest
 
@@ -11,12 +12,8 @@ from tsfm_jax.synthesis import Specification, algorithm, clear_design_cache, des
 
 
 def _model(a=1.0):
-    """Two rules, n = 2, m = 1, channels x1 and u."""
-    A = np.array([[[0.0, 1.0], [a, -0.5]], [[0.0, 1.0], [2.0, -0.2]]])
-    B1 = np.tile(np.array([[0.0], [1.0]]), (2, 1, 1))
-    C = np.tile(np.array([[1.0, 0.0], [0.0, 0.0]]), (2, 1, 1))
-    D = np.tile(np.array([[0.0], [0.1]]), (2, 1, 1))
-    return {"A": A, "B1": B1, "B2": B1.copy(), "C": C, "D": D, "channels": {"x1": ((0,), (0,)), "u": ((1,), (0,))}}
+    """The two-rule model (tests/_reference.py) with channels x1 and u."""
+    return {**ref.two_rule_model(a), "channels": {"x1": ((0,), (0,)), "u": ((1,), (0,))}}
 
 
 def _same(d1, d2):

@@ -15,6 +15,7 @@
 import dataclasses
 import re
 
+import _reference
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -124,12 +125,8 @@ def test_parameter_dependent_analysis_of_example2_is_between_truth_and_common_x(
 
 
 def _small():
-    A = np.array([[[0.0, 1.0], [1.0, -0.5]], [[0.0, 1.0], [2.0, -0.2]]])
-    B1 = np.tile(np.array([[0.0], [1.0]]), (2, 1, 1))
-    C = np.tile(np.array([[1.0, 0.0], [0.0, 0.0]]), (2, 1, 1))
-    D = np.tile(np.array([[0.0], [0.1]]), (2, 1, 1))
     K = np.array([[[-6.0, -3.0]], [[-7.5, -2.6]]])
-    return {"A": A, "B1": B1, "B2": B1.copy(), "C": C, "D": D, "constant_premises": True}, K
+    return {**_reference.two_rule_model(), "constant_premises": True}, K
 
 
 @pytest.mark.parametrize("rel", [EveryPair(), Tanaka(), Tuan(), Polya(degree=1)], ids=str)

@@ -11,6 +11,7 @@ by 5% (fixed seed), or pole-placement gains are used."""
 
 import types
 
+import _reference
 import cvxpy as cp
 import jax
 import jax.numpy as jnp
@@ -41,13 +42,8 @@ def pendulum():
 
 def _small_model():
     """Two rules, n = 2, m = 1: x1' = x2, x2' = a_i x1 + b_i x2 + u + w, z = [x1; 0.1 u]."""
-    A = np.array([[[0.0, 1.0], [1.0, -0.5]], [[0.0, 1.0], [2.0, -0.2]]])
-    B1 = np.tile(np.array([[0.0], [1.0]]), (2, 1, 1))
-    B2 = B1.copy()
-    C = np.tile(np.array([[1.0, 0.0], [0.0, 0.0]]), (2, 1, 1))
-    D = np.tile(np.array([[0.0], [0.1]]), (2, 1, 1))
     K = np.array([[[-6.0, -3.0]], [[-7.5, -2.6]]])
-    return {"A": A, "B1": B1, "B2": B2, "C": C, "D": D}, K
+    return _reference.two_rule_model(), K
 
 
 def _directional_fd(f, K, D, h):
