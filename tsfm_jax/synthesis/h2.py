@@ -152,8 +152,7 @@ class DesignProblem:
         self.ssys = self.scaling.apply(sys)
         self._solved_lams: list[float] = []
         t0 = time.perf_counter()
-        basis = self.structured and self.form == "dilated" and not (
-            self.peak or self.input_bound is not None or self.region_data is not None)
+        basis = self.structured and self.form == "dilated" and not self._parametrized_blocks
         self._build(basis)
         if basis and self.conic_dimension < _solver.AUTO_IPM_MIN_CONIC_DIM:
             self._build(False)  # a small SDP (`Auto` gives it to Clarabel): the equality form
@@ -410,6 +409,12 @@ class DesignProblem:
         v = float(self.bound_params[c].value)
         return float(np.sqrt(v)) if c in self.peak else v
 
+    @property
+    def _parametrized_blocks(self) -> bool:
+        """Whether some blocks multiply G_j and Y_j by another Parameter: the form (c) peak rows'
+        tangents F (peak channels, the input bound) and the decay and region blocks' time scale s."""
+        return bool(self.peak) or self.input_bound is not None or self.region_data is not None
+
     def set_lam(self, lam: float, anchor: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Write lam into the problem (module docstring): the basis form's [M_j; N_j] = the
         orthonormal basis of null([A_j - lam I, B1_j]) of eq. (48) on the scaled data, the
@@ -499,8 +504,7 @@ class DesignProblem:
 
     def _solve_dilations(self, lam, solver, bounds, beta, steps, dilation) -> SDPSolution:
         """`_solve_once` at each dilation s of `dilation` in turn, until one returns a point."""
-        if dilation is None or not (self.form == "dilated" and (self.peak or self.input_bound is not None
-                                                                or self.region_data is not None)):
+        if dilation is None or not (self.form == "dilated" and self._parametrized_blocks):
             return self._solve_once(lam, solver, bounds, beta, steps)
         cands = [float(v) for v in np.atleast_1d(np.asarray(dilation, dtype=float))]
         if not cands or not all(np.isfinite(v) and v > 0 for v in cands):
