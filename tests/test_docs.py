@@ -149,6 +149,8 @@ def test_benchmark_tables_show_the_committed_numbers(name, monkeypatch):
                               d["design_half_car"]["ratio_auto_over_clarabel"]],
         "suite": lambda d: [d["suite"]["wall_seconds"], d["suite"]["cpu_seconds"], d["collection"]["wall_seconds"],
                             d["reference_before"]["cpu_seconds"], d["suite"]["slowest_tests"][0]["seconds"]],
+        "nbclient_stall": lambda d: [v[k] for v in d["modes"].values() for k in ("wall_seconds", "stalls",
+                                                                                 "max_gap_seconds")],
     }[name](data)
     for v in expect:
         assert hook.num(v) in text, (name, v)

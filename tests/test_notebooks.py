@@ -74,6 +74,7 @@ def run_quick(path: Path, tmp_path, monkeypatch, record_property) -> dict:
         "'gc': list(gc.get_threshold())}))"))
     client = NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
+    without_output_widget_frontend(client)
     try:
         client.execute()
     finally:  # the per-cell times, printed on success and failure (pytest shows them for a failure)
@@ -89,6 +90,22 @@ def run_quick(path: Path, tmp_path, monkeypatch, record_property) -> dict:
     # the startup file ran in the kernel
     assert tuple(got["gc"]) == (_gc.THRESHOLDS if os.environ.get(_gc.ENV, "1") != "0" else gc.get_threshold()), got["gc"]
     return got["summary"]
+
+
+def without_output_widget_frontend(client: NotebookClient) -> NotebookClient:
+    """Stop `client` from acting as the frontend of ipywidgets' Output widget (it does by
+    default: for each output written into an Output it sends the widget's new state back
+    on the shell channel, from its IOPub task, while its reply task polls the same socket).
+    That send can leave the reply poll asleep after the cell's execute_reply has arrived:
+    the client then waits out the whole cell timeout and goes on as if nothing happened
+    (the reply is found by the final non-blocking poll). Notebook 02's Explorer cell hit
+    it: one cell timeout between two cells, 1 run in 13.
+    experiments/benchmarks/nbclient_stall.py measures it (300 cells of Output writes:
+    6 stalls of the full 12 s timeout with the handler, none without). Without the
+    handler the Output's writes land in the cell's own outputs, where the error check
+    below sees them."""
+    client.comm_open_handlers = {k: v for k, v in client.comm_open_handlers.items() if k != "jupyter.widget"}
+    return client
 
 
 #: one cell of a quick run may take this long (seconds) before nbclient stops it with a

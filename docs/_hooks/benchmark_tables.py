@@ -410,7 +410,18 @@ def suite(d: dict) -> str:
     return "\n".join(out)
 
 
-RENDER = {"refine_step": refine_step, "saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
+def nbclient_stall(d: dict) -> str:
+    modes = d.get("modes", {})
+    label = {"default": "nbclient's defaults (it is the Output widget's frontend)",
+             "without_output_widget": "without the `jupyter.widget` comm handler (the notebook tests)"}
+    rows = [[label.get(k, k), num(m.get("cells")), num(m.get("wall_seconds")), num(m.get("stalls")),
+             num(m.get("max_gap_seconds"))] for k, m in modes.items()]
+    return (f"nbclient {d.get('nbclient', '?')}, pyzmq {d.get('pyzmq', '?')}; {num(d.get('pairs'))} pairs of cells "
+            f"on one kernel, cell timeout {num(d.get('timeout_seconds'))} s.\n\n"
+            + table(["client", "cells", "wall s", "stalls", "largest gap between cells s"], rows))
+
+
+RENDER = {"nbclient_stall": nbclient_stall, "refine_step": refine_step, "saturation": saturation, "latency": latency, "design": design, "simulate": simulate, "profile_simulate": profile_simulate, "grad": grad,
           "sweep": sweep, "compile": compile_, "suite": suite}
 
 
