@@ -58,7 +58,7 @@ def run(mode: str, pairs: int, timeout: int) -> dict:
     wall = time.perf_counter() - t0
     gaps = [(_stamp(b.metadata.execution["iopub.execute_input"])
              - _stamp(a.metadata.execution["shell.execute_reply"])).total_seconds()
-            for a, b in zip(nb.cells, nb.cells[1:])]
+            for a, b in zip(nb.cells, nb.cells[1:], strict=False)]
     return {"wall_seconds": wall, "cells": len(cells), "max_gap_seconds": max(gaps),
             "stalls": sum(g > 0.5 * timeout for g in gaps),
             "stall_gaps_seconds": [g for g in gaps if g > 0.5 * timeout]}
