@@ -182,3 +182,123 @@ def test_kkt_solve_equals_the_dense_saddle_point_solve():
     dx0, dy0 = _ipm._kkt(H, sp.csr_matrix((0, N)), 0.0)(r1, np.zeros(0))  # no equalities: H dx = r1
     np.testing.assert_allclose(dx0, np.linalg.solve(H, r1), rtol=1e-9, atol=1e-10)
     assert dy0.shape == (0,)
+
+
+def _arrow_h(rng, sizes, nb):
+    """A random positive definite H with the arrow structure: diagonal blocks of `sizes`
+    and a border of nb, coupled only through the border, its indices shuffled; and the
+    matching `_ipm._Arrow`."""
+    from tsfm_jax.synthesis import _ipm
+
+    N = sum(sizes) + nb
+    perm = rng.permutation(N)
+    Hp = np.zeros((N, N))
+    off, comps = 0, []
+    for s in sizes:
+        M = rng.standard_normal((s, s))
+        Hp[off:off + s, off:off + s] = M @ M.T + 0.1 * np.eye(s)
+        comps.append(np.arange(off, off + s))
+        off += s
+    E = rng.standard_normal((off, nb))
+    Hp[:off, off:], Hp[off:, :off] = E, E.T
+    Dinv = np.linalg.inv(Hp[:off, :off])
+    M = rng.standard_normal((nb, nb))
+    Hp[off:, off:] = E.T @ Dinv @ E + M @ M.T + 0.1 * np.eye(nb)
+    H = np.zeros((N, N))
+    H[np.ix_(perm, perm)] = Hp  # variable perm[a] of H is variable a of Hp
+    parts = [np.stack([perm[c] for c in comps if len(c) == s]) for s in sorted(set(sizes))]
+    return H, _ipm._Arrow(parts, perm[off:])
+
+
+def test_kkt_arrow_factor_equals_the_dense_saddle_point_solve():
+    """`_kkt` through the arrow structure (per diagonal block, then the border's Schur
+    complement) against numpy.linalg.solve, with and without equalities, for a vector and
+    a matrix right-hand side, on blocks of three sizes (two of one size)."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import _ipm
+
+    rng = np.random.default_rng(7)
+    H, arrow = _arrow_h(rng, [6, 6, 9, 4], 5)
+    N, neq = H.shape[0], 4
+    Ae = sp.random(neq, N, density=0.3, random_state=3, format="csr") + sp.eye(neq, N, format="csr")
+    r1, r2 = rng.standard_normal(N), rng.standard_normal(neq)
+    dx, dy = _ipm._kkt(H, Ae, 0.0, arrow)(r1, r2)
+    K = np.block([[H, Ae.toarray().T], [Ae.toarray(), np.zeros((neq, neq))]])
+    ref = np.linalg.solve(K, np.concatenate([r1, r2]))
+    np.testing.assert_allclose(dx, ref[:N], rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(dy, ref[N:], rtol=1e-9, atol=1e-10)
+    R = rng.standard_normal((N, 3))
+    solve = _ipm._cholesky(H, np.abs(np.diag(H)), 0.0, arrow)
+    np.testing.assert_allclose(solve(R), np.linalg.solve(H, R), rtol=1e-9, atol=1e-10)
+    # the regularization r diag(dg) enters as it does in the dense factor
+    dg = np.abs(np.diag(H))
+    np.testing.assert_allclose(_ipm._cholesky(H, dg, 0.3, arrow)(R), np.linalg.solve(H + 0.3 * np.diag(dg), R),
+                               rtol=1e-9, atol=1e-10)
+    with pytest.raises(np.linalg.LinAlgError):  # an indefinite diagonal block is not factored
+        Hbad = H.copy()
+        i = arrow.parts[0][0, 0]
+        Hbad[i, i] = -1.0
+        _ipm._cholesky(Hbad, dg, 0.0, arrow)
+
+
+def test_example2_schur_complement_is_an_arrow_and_the_solve_is_unchanged():
+    """On Example 2's design SDP `_arrow` finds one diagonal block per gain j (the 64
+    variables of G_j, Y_j in the basis form) and the shared border; every entry of H
+    outside that structure is exactly zero (H from random NT scalings); and the IPM's
+    solution with the arrow factor equals the dense factor's. A random SDP whose H is
+    dense gets no structure."""
+    import scipy.sparse as sp
+
+    from tsfm_jax.synthesis import DesignProblem, _ipm
+
+    hc = HalfCar()
+    problem = DesignProblem(hc, hc.design_spec())
+    problem.set_lam(-30.0)
+    data, _, _ = problem.problem.get_problem_data(SOLVER)
+    dims = data["dims"]
+    A = sp.csr_matrix(data["A"])
+    G, h = A[dims.zero:], data["b"][dims.zero:]
+    N = G.shape[1]
+    groups = _ipm._groups(G, h, int(dims.nonneg), [int(v) for v in dims.psd])
+    for g in groups:
+        g._sparse()
+    arrow = _ipm._arrow(groups, N)
+    assert arrow is not None
+    big = [p for p in arrow.parts if p.shape[1] > 10]
+    assert [p.shape for p in big] == [(hc.ts_model().r, 64)]
+    rng = np.random.default_rng(1)
+
+    class W:
+        def __init__(self, g):
+            M = rng.standard_normal((g.nb, g.n, g.n))
+            self.Winv = M @ np.swapaxes(M, 1, 2) + g.n * np.eye(g.n)
+
+    H = _ipm._schur(groups, [W(g) for g in groups], N)
+    label = np.full(N, -1)
+    for t, ix in enumerate(ix for p in arrow.parts for ix in p):
+        label[ix] = t
+    assert set(label[arrow.border]) == {-1} and (np.sort(np.concatenate(
+        [arrow.border, *[p.ravel() for p in arrow.parts]])) == np.arange(N)).all()
+    off = (label[:, None] != label[None, :]) & (label[:, None] >= 0) & (label[None, :] >= 0)
+    assert off.any() and not H[off].any()
+    # the whole solve, arrow against dense
+    args = (data["c"], A[:dims.zero], data["b"][:dims.zero], G, h, int(dims.nonneg), [int(v) for v in dims.psd])
+    got = solve_lmi(*args)
+    try:
+        _ipm.ARROW = False
+        ref = solve_lmi(*args)
+    finally:
+        _ipm.ARROW = True
+    assert got["status"] == ref["status"] == "optimal"
+    assert got["value"] == pytest.approx(ref["value"], rel=1e-7)
+    # the detection alone, on patterns written out: four gains of 30 variables and a border
+    # of 10 (an arrow); one pattern holding every variable (dense: none)
+    from types import SimpleNamespace
+
+    border = np.arange(120, 130)
+    comps = [np.arange(30 * b, 30 * b + 30) for b in range(4)]
+    found = _ipm._arrow([SimpleNamespace(pvars=[np.concatenate([c, border]) for c in comps])], 130)
+    assert [p.tolist() for p in found.parts] == [[c.tolist() for c in comps]]
+    assert found.border.tolist() == border.tolist()
+    assert _ipm._arrow([SimpleNamespace(pvars=[np.arange(130)])], 130) is None

@@ -13,7 +13,9 @@ Schur complement H = sum_k H_k, H_k[a, b] = tr(F_ka W_k^-1 F_kb W_k^-1), a dense
 of the scalar variables only, with the equality constraints eliminated by a second
 (small) Schur complement. Blocks of one size are grouped: the NT scalings, steps and
 directions are batched over a group, and H_k is assembled per block from the sparse F_ka
-and one dense product with W_k^-1 (`_schur`).
+and one dense product with W_k^-1 (`_schur`). Where H is an arrow (the design SDPs: gain
+j's variables meet only themselves and the shared ones), it is factored per diagonal
+block and through the border's Schur complement (`_arrow`, `_cholesky`).
 A general-purpose sparse conic solver (Clarabel) instead factors a KKT matrix that holds
 one dense n_k(n_k+1)/2 square block per cone; with ~130 blocks of 22 x 22 and ~750
 variables (Example 2) the Schur complement is far smaller.
@@ -43,6 +45,9 @@ from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver as _
 __all__ = ["SOLVER", "CvxpyIPM", "blas_threads", "solve_lmi"]
 
 _BLAS_SETTERS: list | None = None
+#: factor the Schur complement by its arrow structure where it has one (`_arrow`); False:
+#: always the dense Cholesky (kept for comparisons: tests/test_design_ipm.py)
+ARROW = True
 
 
 def _blas_setters() -> list:
@@ -115,7 +120,7 @@ class _Group:
         nb, n = self.nb, self.n
         k, a, i, j, v = self.k, self.a, self.i, self.j, self.v
         cut = np.searchsorted(k, np.arange(nb + 1))
-        self.BF, self.BG, self.pattern, self.flat = [], [], [], []
+        self.BF, self.BG, self.pattern, self.flat, self.pvars = [], [], [], [], []
         seen: dict[bytes, int] = {}
         for kk in range(nb):
             sl = slice(cut[kk], cut[kk + 1])
@@ -127,6 +132,7 @@ class _Group:
             if key not in seen:
                 seen[key] = len(self.flat)
                 self.flat.append((ix[:, None] * self.N + ix[None, :]).ravel())
+                self.pvars.append(ix)
             self.pattern.append(seen[key])
         self.Gs = sp.csr_matrix((v, ((k * n + i) * n + j, self.idx[k, a])), shape=(nb * n * n, self.N))
         self.GsT = self.Gs.T.tocsr()
@@ -268,39 +274,126 @@ def _schur(groups, scal, N):
     return H.reshape(N, N)
 
 
-def _kkt(H, Ae, reg):
+class _Arrow:
+    """The sparsity of the Schur complement H when it is an arrow: after a symmetric
+    permutation, [[D, E], [E', F]] with D block diagonal. The design SDPs have it: a
+    block of rule pair (i, j) holds the variables of gain j (G_j, Y_j) and the shared
+    ones (X, gamma, the H2 bounds), so H couples gain j's variables only with themselves
+    and with the shared "border" (Example 2, basis form: 8 diagonal blocks of 64, two of 3
+    and a border of 74, N = 592; 16 rules: 16 of 64, N = 1104). H is then factored per
+    diagonal block and through the border's Schur complement S = F - E' D^-1 E, about
+    r (64^3 / 3 + 64^2 74) + 74^3 / 3 flops against N^3 / 3 for the dense Cholesky
+    (16 rules: 4 ms against 15 ms per factorization, measured on the 2-core machine).
+
+    parts: index arrays "k s" (the diagonal blocks, grouped by size s); border: indices."""
+
+    def __init__(self, parts, border):
+        self.parts, self.border = parts, border
+
+
+def _arrow(groups, N: int) -> _Arrow | None:
+    """The arrow structure of H (structural nonzeros: the union of the patterns' c x c
+    squares), or None where it does not pay: the border is the variables coupled with more
+    than half of all, the diagonal blocks are the connected components of the rest; None
+    unless that leaves two or more components, the largest at most half of N, and a
+    factorization at most a third of the dense one's flops."""
+    if N < 64:
+        return None
+    pv = [ix for g in groups for ix in g.pvars]
+    rows = np.concatenate([np.full(len(ix), t) for t, ix in enumerate(pv)])
+    P = sp.csr_matrix((np.ones(len(rows)), (rows, np.concatenate(pv))), shape=(len(pv), N))
+    A = (P.T @ P).tocsr()  # structural nonzeros of H
+    deg = np.diff(A.indptr)
+    border = np.nonzero(deg > N // 2)[0]
+    rest = np.nonzero(deg <= N // 2)[0]
+    if len(rest) < 2:
+        return None
+    from scipy.sparse.csgraph import connected_components
+
+    ncomp, label = connected_components(A[rest][:, rest], directed=False)
+    sizes = np.bincount(label, minlength=ncomp)
+    nb = len(border)
+    flops = float(np.sum(sizes.astype(float) ** 3 / 3 + sizes.astype(float) ** 2 * nb + sizes * nb ** 2)) \
+        + nb ** 3 / 3
+    if ncomp < 2 or sizes.max() > N // 2 or flops > N ** 3 / 9:
+        return None
+    members = [rest[label == c] for c in range(ncomp)]
+    parts = [np.stack([m for m in members if len(m) == n]) for n in sorted(set(sizes.tolist()))]
+    return _Arrow(parts, border)
+
+
+def _cholesky(H, dg, r, arrow: _Arrow | None):
+    """A factorization of H + r diag(dg) (LinAlgError if not positive definite) and its
+    solve(R) -> (H + r diag(dg))^-1 R, R "N" or "N q"."""
+    if arrow is None:
+        cf = scipy.linalg.cho_factor(H + np.diag(r * dg), lower=True, check_finite=False)
+        return lambda R: scipy.linalg.cho_solve(cf, R, check_finite=False)
+    b = arrow.border
+    blocks = []
+    Sf = H[np.ix_(b, b)] + np.diag(r * dg[b])
+    for ix in arrow.parts:
+        D = H[ix[:, :, None], ix[:, None, :]]
+        D = D + (r * dg[ix])[:, :, None] * np.eye(ix.shape[1])[None]
+        L = np.linalg.cholesky(D)  # LinAlgError where a block is not positive definite
+        Li = np.empty_like(L)  # "k s s", L^-1 per diagonal block (LAPACK's triangular inverse)
+        for k in range(len(L)):
+            Li[k], info = scipy.linalg.lapack.dtrtri(L[k], lower=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("singular Cholesky factor")
+        W = Li @ H[ix[:, :, None], b[None, None, :]]  # L^-1 E, "k s nb"
+        Wf = W.reshape(-1, len(b))
+        Sf -= Wf.T @ Wf
+        blocks.append((ix, Li, np.swapaxes(Li, 1, 2), W, Wf))
+    cf = scipy.linalg.cho_factor(Sf, lower=True, check_finite=False)
+
+    def solve(R):
+        R2 = R.reshape(R.shape[0], -1)  # "N q"
+        out = np.empty(R2.shape)
+        ys = [Li @ R2[ix] for ix, Li, _, _, _ in blocks]  # "k s q"
+        rb = R2[b]
+        for (_, _, _, _, Wf), y in zip(blocks, ys, strict=True):
+            rb = rb - Wf.T @ y.reshape(Wf.shape[0], -1)
+        xb = scipy.linalg.cho_solve(cf, rb, check_finite=False)
+        out[b] = xb
+        for (ix, _, LiT, W, _), y in zip(blocks, ys, strict=True):
+            out[ix] = LiT @ (y - W @ xb)
+        return out.reshape(R.shape)
+
+    return solve
+
+
+def _kkt(H, Ae, reg, arrow: _Arrow | None = None):
     """Factor [[H, Ae'], [Ae, 0]]: returns solve(r1, r2) -> (dx, dy) (with iterative
     refinement against the unregularized H). H is regularized by reg * max diag, raised
-    by factors of 100 from 1e-14 if the Cholesky factorization fails."""
+    by factors of 100 from 1e-14 if the Cholesky factorization fails; arrow: H's arrow
+    structure (`_arrow`), factored per diagonal block, or None (dense)."""
     dg = np.maximum(np.abs(np.diag(H)), 1e-300)
-    cf = None
+    hsolve = None
     for r in [reg] + [1e-14 * 100.0 ** k for k in range(5)]:
         if r < reg:
             continue
         try:
-            cf = scipy.linalg.cho_factor(H + np.diag(r * dg), lower=True, check_finite=False)
+            hsolve = _cholesky(H, dg, r, arrow)
             break
         except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
             continue
-    if cf is None:
+    if hsolve is None:
         raise np.linalg.LinAlgError("Schur complement not positive definite")
     if Ae.shape[0]:
         Aed = Ae.toarray() if sp.issparse(Ae) else np.asarray(Ae)
-        # Ae H^-1 Ae' = M'M with M = L^-1 Ae' (H = L L'): one triangular solve with the
-        # equalities as right-hand sides, where H^-1 Ae' took two
-        M = scipy.linalg.solve_triangular(cf[0], Aed.T, lower=True, check_finite=False)
-        Se = M.T @ M
+        Se = Aed @ hsolve(Aed.T)
+        Se = 0.5 * (Se + Se.T)
         cfe = scipy.linalg.cho_factor(Se + 1e-14 * max(1.0, float(np.diag(Se).max())) * np.eye(Se.shape[0]),
                                       lower=True, check_finite=False)
     else:
         Aed = cfe = None
 
     def solve(r1, r2):
-        u = scipy.linalg.cho_solve(cf, r1, check_finite=False)
+        u = hsolve(r1)
         if Aed is None:
             return u, np.zeros(0)
         dy = scipy.linalg.cho_solve(cfe, Aed @ u - r2, check_finite=False)
-        return u - scipy.linalg.cho_solve(cf, Aed.T @ dy, check_finite=False), dy
+        return u - hsolve(Aed.T @ dy), dy
 
     def refine(r1, r2, k=4):
         dx, dy = solve(r1, r2)
@@ -461,7 +554,8 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
 
     # initial point (as CVXOPT's conelp): least squares x, minimum-norm z, shifted inside
     H0 = _schur(groups, [None] * len(groups), N)
-    kkt = _kkt(H0, Ae, 1e-10)
+    arrow = _arrow(groups, N) if ARROW else None
+    kkt = _kkt(H0, Ae, 1e-10, arrow)
     x, _ = kkt(Gadj(C), be)
     S = [Cg - Gx for Cg, Gx in zip(C, Gop(x), strict=True)]
     v, y = kkt(-c, np.zeros(Ae.shape[0]))
@@ -537,7 +631,7 @@ def _core(groups, c, Ae, be, N, *, tol, max_iter, verbose, reg):
             break
         H = _schur(groups, sc, N)
         try:
-            kkt = _kkt(H, Ae, reg)
+            kkt = _kkt(H, Ae, reg, arrow)
         except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
             status = "solver_error"
             break
