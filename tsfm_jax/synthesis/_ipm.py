@@ -208,7 +208,8 @@ def _groups(G: sp.csr_matrix, h: np.ndarray, nonneg: int, psd: list[int]) -> lis
 
 
 class _Scaling:
-    """NT scaling of one group: R with R^-1 S R^-T = R' Z R = diag(lam); P = R^-1."""
+    """NT scaling of one group: R with R^-1 S R^-T = R' Z R = diag(lam), kept as P = R^-1
+    (R itself, Ls V diag(lam^-1/2), is never needed: directions map S by P and Z by P')."""
 
     def __init__(self, S, Z):
         Ls = np.linalg.cholesky(S)
@@ -219,14 +220,10 @@ class _Scaling:
         sq = np.sqrt(lam)
         Lsinv = np.linalg.inv(Ls)
         self.P = sq[:, :, None] * (Vt @ Lsinv)  # diag(sqrt lam) V' Ls^-1
-        self.R = (Ls @ np.swapaxes(Vt, -1, -2)) / sq[:, None, :]  # Ls V diag(lam^-1/2)
         self.Winv = np.swapaxes(self.P, -1, -2) @ self.P  # W^-1 = P'P
 
     def to_scaled_s(self, M):  # P M P'
         return self.P @ M @ np.swapaxes(self.P, -1, -2)
-
-    def to_scaled_z(self, M):  # R' M R
-        return np.swapaxes(self.R, -1, -2) @ M @ self.R
 
     def from_scaled_z(self, M):  # P' M P
         return np.swapaxes(self.P, -1, -2) @ M @ self.P
