@@ -116,7 +116,11 @@ def design(d: dict) -> str:
     tg = d.get("headline")
     if tg:
         goal = tg.get("goal", {})
-        rows = [[label, num(get(tg, k, "median_seconds")), num(get(tg, k, "median_cpu_seconds")),
+        def fastest(k):  # the fastest of the interleaved runs (the machine's speed drifts between them)
+            runs = get(tg, k, "runs", default=None) or []
+            return num(min(r["seconds"] for r in runs)) if runs else "-"
+
+        rows = [[label, num(get(tg, k, "median_seconds")), fastest(k), num(get(tg, k, "median_cpu_seconds")),
                  yes(get(tg, k, "verified")), target]
                 for label, k, target in (("Example 2, `auto`", "example2_auto",
                                           f"<= {num(goal.get('example2_auto_idle_seconds'))} s idle"),
@@ -128,17 +132,19 @@ def design(d: dict) -> str:
                                          ("16 rules, `auto`, again", "rules16_auto_again", "-"))
                 if k in tg]
         rows.append(["ratio Example 2 auto / Clarabel (wall)", num(tg.get("example2_auto_over_clarabel")), "-", "-",
-                     "-"])
-        rows.append(["ratio 16 rules / 8 rules (wall; CPU)", num(tg.get("rules16_over_rules8")),
+                     "-", "-"])
+        rows.append(["ratio 16 rules / 8 rules (wall; CPU)", num(tg.get("rules16_over_rules8")), "-",
                      num(tg.get("rules16_over_rules8_cpu")), "-", f"<= {num(goal.get('rules16_over_rules8'))}"])
         if "rules16_over_rules8_again" in tg:
-            rows.append(["ratio 16 rules / 8 rules, again (wall)", num(tg["rules16_over_rules8_again"]), "-", "-", "-"])
+            rows.append(["ratio 16 rules / 8 rules, again (wall)", num(tg["rules16_over_rules8_again"]), "-", "-", "-",
+                         "-"])
         la = [num(v) for v in (get(tg, "loadavg_before", default=[None])[0], get(tg, "loadavg_after", default=[None])[0])]
         parts += [f"**The design command, Example 2 and 16 rules** (Example 2's own specification, `HalfCar().design_spec()`: "
                   f"eq. (58) surfaces and 32 blended memberships; model to certified `Design` in one process, the SDP built anew "
                   f"each time except in the rows marked again, a second `design` of the same model and specification; median "
                   f"of {tg.get('repeats', '-')} interleaved repeat(s); load average {la[0]} before, {la[1]} after):",
-                  "", table(["design", "seconds (wall)", "CPU seconds", "verified", "target"], rows), ""]
+                  "", table(["design", "seconds (wall, median)", "fastest run (wall)", "CPU seconds", "verified",
+                             "target"], rows), ""]
     ex1 = get(d, "example1", "designs", default={})
     if ex1:
         rows = []
