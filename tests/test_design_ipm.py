@@ -212,8 +212,9 @@ def _arrow_h(rng, sizes, nb):
 
 def test_kkt_arrow_factor_equals_the_dense_saddle_point_solve():
     """`_kkt` through the arrow structure (per diagonal block, then the border's Schur
-    complement) against numpy.linalg.solve, with and without equalities, for a vector and
-    a matrix right-hand side, on blocks of three sizes (two of one size)."""
+    complement) against numpy.linalg.solve, with equalities and without (H alone), for a
+    vector and a matrix right-hand side, on blocks of three sizes (two of one size); and
+    each factor's half solve L^-1 R (the equalities' Schur complement is M'M, M = L^-1 Ae')."""
     import scipy.sparse as sp
 
     from tsfm_jax.synthesis import _ipm
@@ -229,12 +230,17 @@ def test_kkt_arrow_factor_equals_the_dense_saddle_point_solve():
     np.testing.assert_allclose(dx, ref[:N], rtol=1e-9, atol=1e-10)
     np.testing.assert_allclose(dy, ref[N:], rtol=1e-9, atol=1e-10)
     R = rng.standard_normal((N, 3))
-    solve = _ipm._cholesky(H, np.abs(np.diag(H)), 0.0, arrow)
-    np.testing.assert_allclose(solve(R), np.linalg.solve(H, R), rtol=1e-9, atol=1e-10)
-    # the regularization r diag(dg) enters as it does in the dense factor
     dg = np.abs(np.diag(H))
-    np.testing.assert_allclose(_ipm._cholesky(H, dg, 0.3, arrow)(R), np.linalg.solve(H + 0.3 * np.diag(dg), R),
-                               rtol=1e-9, atol=1e-10)
+    for a in (arrow, None):  # the arrow factor and the dense one
+        solve, half = _ipm._cholesky(H, dg, 0.0, a)
+        np.testing.assert_allclose(solve(R), np.linalg.solve(H, R), rtol=1e-9, atol=1e-10)
+        # half(R) = L^-1 R of a factor H = L L': half(R)' half(R) = R' H^-1 R
+        M = half(R)
+        np.testing.assert_allclose(M.T @ M, R.T @ np.linalg.solve(H, R), rtol=1e-9, atol=1e-10)
+        assert half(R[:, 0]).shape == (N,)
+        # the regularization r diag(dg) enters as in H + r diag(dg)
+        np.testing.assert_allclose(_ipm._cholesky(H, dg, 0.3, a)[0](R), np.linalg.solve(H + 0.3 * np.diag(dg), R),
+                                   rtol=1e-9, atol=1e-10)
     with pytest.raises(np.linalg.LinAlgError):  # an indefinite diagonal block is not factored
         Hbad = H.copy()
         i = arrow.parts[0][0, 0]

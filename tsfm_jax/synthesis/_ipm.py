@@ -320,11 +320,13 @@ def _arrow(groups, N: int) -> _Arrow | None:
 
 
 def _cholesky(H, dg, r, arrow: _Arrow | None):
-    """A factorization of H + r diag(dg) (LinAlgError if not positive definite) and its
-    solve(R) -> (H + r diag(dg))^-1 R, R "N" or "N q"."""
+    """A Cholesky factorization L L' of H + r diag(dg) (LinAlgError if not positive
+    definite): returns solve(R) -> (L L')^-1 R and half(R) -> L^-1 R (its rows in the
+    factor's own order), R "N" or "N q"."""
     if arrow is None:
         cf = scipy.linalg.cho_factor(H + np.diag(r * dg), lower=True, check_finite=False)
-        return lambda R: scipy.linalg.cho_solve(cf, R, check_finite=False)
+        return (lambda R: scipy.linalg.cho_solve(cf, R, check_finite=False),
+                lambda R: scipy.linalg.solve_triangular(cf[0], R, lower=True, check_finite=False))
     b = arrow.border
     blocks = []
     Sf = H[np.ix_(b, b)] + np.diag(r * dg[b])
@@ -343,20 +345,31 @@ def _cholesky(H, dg, r, arrow: _Arrow | None):
         blocks.append((ix, Li, np.swapaxes(Li, 1, 2), W, Wf))
     cf = scipy.linalg.cho_factor(Sf, lower=True, check_finite=False)
 
-    def solve(R):
-        R2 = R.reshape(R.shape[0], -1)  # "N q"
-        out = np.empty(R2.shape)
+    # in the permuted order L = [[L_D, 0], [W', L_S]]: L^-1 R = [L_D^-1 R_D; L_S^-1 (R_b - W' L_D^-1 R_D)]
+    def forward(R2):
         ys = [Li @ R2[ix] for ix, Li, _, _, _ in blocks]  # "k s q"
         rb = R2[b]
         for (_, _, _, _, Wf), y in zip(blocks, ys, strict=True):
             rb = rb - Wf.T @ y.reshape(Wf.shape[0], -1)
+        return ys, rb
+
+    def solve(R):
+        R2 = R.reshape(R.shape[0], -1)  # "N q"
+        ys, rb = forward(R2)
+        out = np.empty(R2.shape)
         xb = scipy.linalg.cho_solve(cf, rb, check_finite=False)
         out[b] = xb
         for (ix, _, LiT, W, _), y in zip(blocks, ys, strict=True):
             out[ix] = LiT @ (y - W @ xb)
         return out.reshape(R.shape)
 
-    return solve
+    def half(R):
+        R2 = R.reshape(R.shape[0], -1)
+        ys, rb = forward(R2)
+        yb = scipy.linalg.solve_triangular(cf[0], rb, lower=True, check_finite=False)
+        return np.concatenate([y.reshape(-1, R2.shape[1]) for y in ys] + [yb]).reshape((-1,) + R.shape[1:])
+
+    return solve, half
 
 
 def _kkt(H, Ae, reg, arrow: _Arrow | None = None):
@@ -370,7 +383,7 @@ def _kkt(H, Ae, reg, arrow: _Arrow | None = None):
         if r < reg:
             continue
         try:
-            hsolve = _cholesky(H, dg, r, arrow)
+            hsolve, half = _cholesky(H, dg, r, arrow)
             break
         except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
             continue
@@ -378,8 +391,10 @@ def _kkt(H, Ae, reg, arrow: _Arrow | None = None):
         raise np.linalg.LinAlgError("Schur complement not positive definite")
     if Ae.shape[0]:
         Aed = Ae.toarray() if sp.issparse(Ae) else np.asarray(Ae)
-        Se = Aed @ hsolve(Aed.T)
-        Se = 0.5 * (Se + Se.T)
+        # Ae H^-1 Ae' = M'M with M = L^-1 Ae' (H = L L'): one triangular solve with the
+        # equalities as right-hand sides, where H^-1 Ae' took two
+        M = half(Aed.T)
+        Se = M.T @ M
         cfe = scipy.linalg.cho_factor(Se + 1e-14 * max(1.0, float(np.diag(Se).max())) * np.eye(Se.shape[0]),
                                       lower=True, check_finite=False)
     else:
