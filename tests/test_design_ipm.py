@@ -248,12 +248,13 @@ def test_kkt_arrow_factor_equals_the_dense_saddle_point_solve():
         _ipm._cholesky(Hbad, dg, 0.0, arrow)
 
 
-def test_example2_schur_complement_is_an_arrow_and_the_solve_is_unchanged():
-    """On Example 2's design SDP `_arrow` finds one diagonal block per gain j (the 64
-    variables of G_j, Y_j in the basis form) and the shared border; every entry of H
-    outside that structure is exactly zero (H from random NT scalings); and the IPM's
-    solution with the arrow factor equals the dense factor's. A random SDP whose H is
-    dense gets no structure."""
+def test_design_sdps_schur_complements_are_arrows_and_the_solve_is_unchanged():
+    """On Example 2's design SDP (the basis form, no equalities) `_arrow` finds one diagonal
+    block per gain j (the 64 variables of G_j, Y_j) and the shared border, and every entry
+    of H outside that structure is exactly zero (H from random NT scalings). On Example 1's
+    design SDP (the equality form: 12 equalities, N = 100, also an arrow) the IPM's solution
+    with the arrow factor equals the dense factor's. Patterns written out by hand: an arrow
+    is found, one dense pattern gives none."""
     import scipy.sparse as sp
 
     from tsfm_jax.synthesis import DesignProblem, _ipm
@@ -288,8 +289,18 @@ def test_example2_schur_complement_is_an_arrow_and_the_solve_is_unchanged():
         [arrow.border, *[p.ravel() for p in arrow.parts]])) == np.arange(N)).all()
     off = (label[:, None] != label[None, :]) & (label[:, None] >= 0) & (label[None, :] >= 0)
     assert off.any() and not H[off].any()
-    # the whole solve, arrow against dense
-    args = (data["c"], A[:dims.zero], data["b"][:dims.zero], G, h, int(dims.nonneg), [int(v) for v in dims.psd])
+    # the whole solve, arrow against dense, on Example 1's SDP (equalities through M'M)
+    ms = MassSpring()
+    p1 = DesignProblem(ms, ms.design_spec())
+    p1.set_lam(-10.0)
+    d1, _, _ = p1.problem.get_problem_data(SOLVER)
+    dm, A1 = d1["dims"], sp.csr_matrix(d1["A"])
+    args = (d1["c"], A1[:dm.zero], d1["b"][:dm.zero], A1[dm.zero:], d1["b"][dm.zero:], int(dm.nonneg),
+            [int(v) for v in dm.psd])
+    g1 = _ipm._groups(*args[3:])
+    for g in g1:
+        g._sparse()
+    assert dm.zero > 0 and _ipm._arrow(g1, A1.shape[1]) is not None
     got = solve_lmi(*args)
     try:
         _ipm.ARROW = False
