@@ -175,10 +175,15 @@ def headline(data: dict, dv: Derived) -> str:
                  f"{num(t['example2'])} s, peak design {num(t.get('example2_peak'))} s, refinement "
                  f"{num(t.get('refinement'))} s{_load_clause(s)}",
                  ("summary",)))
-    su = data["suite"]["suite"]
+    su, ref = data["suite"]["suite"], data["suite"].get("reference_before", {})
+    # the reference workload (one fresh process: import, build the half-car, simulate once)
+    # says how fast the machine was during the run: the wall time moves with it
+    ref_clause = (f", {num(su['cpu_over_reference_cpu'])}x the {num(ref['cpu_seconds'])} CPU seconds of a fixed "
+                  f"reference workload run just before it, which says how fast the machine was"
+                  if ref.get("cpu_seconds") and su.get("cpu_over_reference_cpu") else "")
     rows.append(("the README's test command (2 workers), the last benchmark run",
                  f"{num(su['wall_seconds'])} s wall against the goal of {num(data['suite']['target_wall_seconds'])} s "
-                 f"({num(su['cpu_seconds'])} CPU seconds); slowest: `{su['slowest_tests'][0]['test']}` "
+                 f"({num(su['cpu_seconds'])} CPU seconds{ref_clause}); slowest: `{su['slowest_tests'][0]['test']}` "
                  f"{num(su['slowest_tests'][0]['seconds'])} s", ("suite",)))
     return _table(rows)
 
