@@ -340,17 +340,16 @@ def _cholesky(H, dg, r, arrow: _Arrow | None):
             if info != 0:
                 raise np.linalg.LinAlgError("singular Cholesky factor")
         W = Li @ H[ix[:, :, None], b[None, None, :]]  # L^-1 E, "k s nb"
-        Wf = W.reshape(-1, len(b))
-        Sf -= Wf.T @ Wf
-        blocks.append((ix, Li, np.swapaxes(Li, 1, 2), W, Wf))
+        Sf -= W.reshape(-1, len(b)).T @ W.reshape(-1, len(b))
+        blocks.append((ix, Li, W))
     cf = scipy.linalg.cho_factor(Sf, lower=True, check_finite=False)
 
     # in the permuted order L = [[L_D, 0], [W', L_S]]: L^-1 R = [L_D^-1 R_D; L_S^-1 (R_b - W' L_D^-1 R_D)]
     def forward(R2):
-        ys = [Li @ R2[ix] for ix, Li, _, _, _ in blocks]  # "k s q"
+        ys = [Li @ R2[ix] for ix, Li, _ in blocks]  # "k s q"
         rb = R2[b]
-        for (_, _, _, _, Wf), y in zip(blocks, ys, strict=True):
-            rb = rb - Wf.T @ y.reshape(Wf.shape[0], -1)
+        for (_, _, W), y in zip(blocks, ys, strict=True):
+            rb = rb - W.reshape(-1, len(b)).T @ y.reshape(-1, R2.shape[1])
         return ys, rb
 
     def solve(R):
@@ -359,8 +358,8 @@ def _cholesky(H, dg, r, arrow: _Arrow | None):
         out = np.empty(R2.shape)
         xb = scipy.linalg.cho_solve(cf, rb, check_finite=False)
         out[b] = xb
-        for (ix, _, LiT, W, _), y in zip(blocks, ys, strict=True):
-            out[ix] = LiT @ (y - W @ xb)
+        for (ix, Li, W), y in zip(blocks, ys, strict=True):
+            out[ix] = np.swapaxes(Li, 1, 2) @ (y - W @ xb)
         return out.reshape(R.shape)
 
     def half(R):
